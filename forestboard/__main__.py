@@ -1,0 +1,5 @@
+import sys
+
+from forestboard.cli import main
+
+sys.exit(main())

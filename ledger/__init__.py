@@ -1,0 +1,1 @@
+"""Append-only, hash-chained event ledger: envelopes, canonical codec, stores (memory, MCAP). Imports nothing of the project."""

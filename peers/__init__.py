@@ -1,0 +1,1 @@
+"""Robot peers and proposal sources, and the bus adapters (the only modules that import zenoh)."""

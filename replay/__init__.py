@@ -1,0 +1,1 @@
+"""Rebuild, audit, inspect and diff the mission state at any version of a ledger."""

@@ -1,0 +1,1 @@
+"""2D world: pymunk physics, terrain/cost fields, path planning, scenario generators and fault schedules. Imports nothing of the project."""

@@ -1,0 +1,81 @@
+"""The import rules of DESIGN.md, checked on the source: a change that crosses a boundary fails here."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PROJECT = ("ledger", "governor", "peers", "sim2d", "replay", "forestboard")
+
+# package -> project modules it may import (a prefix match: "governor.events" allows governor.events.*)
+ALLOWED: dict[str, tuple[str, ...]] = {
+    "ledger": (),
+    "sim2d": (),
+    "governor": ("ledger",),
+    "replay": ("ledger", "governor", "sim2d"),
+    "peers": (
+        "ledger",
+        "sim2d",
+        "governor.events",
+        "governor.keys",
+        "governor.messages",
+        "governor.codec",
+        "governor.proposals",
+    ),
+    "forestboard": PROJECT,
+}
+
+# third-party module -> the only places allowed to import it
+EDGE_ONLY: dict[str, tuple[str, ...]] = {
+    "zenoh": ("peers/bus_zenoh.py",),
+    "mcap": ("ledger/mcap_store.py",),
+    "pymunk": ("sim2d/",),
+}
+
+
+def _imports(path: Path) -> list[str]:
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    pkg = path.relative_to(ROOT).parts[0]
+    found: list[str] = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found.extend(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                found.append(pkg)  # relative import stays inside its own package
+            elif node.module:
+                found.append(node.module)
+                found.extend(f"{node.module}.{alias.name}" for alias in node.names)
+    return found
+
+
+def _sources() -> list[Path]:
+    return sorted(p for pkg in PROJECT for p in (ROOT / pkg).rglob("*.py"))
+
+
+def test_the_source_tree_is_not_empty() -> None:
+    assert len(_sources()) >= len(PROJECT)
+
+
+@pytest.mark.parametrize("path", _sources(), ids=lambda p: str(p.relative_to(ROOT)))
+def test_imports_respect_the_layering(path: Path) -> None:
+    rel = path.relative_to(ROOT).as_posix()
+    pkg = rel.split("/")[0]
+    for name in _imports(path):
+        top = name.split(".")[0]
+        if top in PROJECT and top != pkg:
+            assert top != "forestboard", f"{rel} imports the CLI ({name}); nothing may import it"
+            allowed = ALLOWED[pkg]
+            # "from governor import events" lists both "governor" and "governor.events": judge the longer one
+            if name == top and any(a.startswith(top + ".") for a in allowed):
+                continue
+            assert any(name == a or name.startswith(a + ".") for a in allowed), (
+                f"{rel} imports {name}; {pkg} may import only {allowed or 'nothing of the project'}"
+            )
+        if top in EDGE_ONLY:
+            assert any(rel == p or (p.endswith("/") and rel.startswith(p)) for p in EDGE_ONLY[top]), (
+                f"{rel} imports {top}; only {EDGE_ONLY[top]} may"
+            )
