@@ -1,0 +1,229 @@
+"""The event union: every fact the governor writes to the ledger. One module owns the union and its one decoder.
+
+Events are facts (something was declared, reported, verified, committed), proposals are requests. Each event is a
+frozen, kw_only msgspec Struct with an explicit string tag in the `kind` field; the ledger envelope's `kind` is the
+same tag. Schema evolution: new fields get defaults, a field never changes type, a tag is never reused."""
+
+from __future__ import annotations
+
+from typing import Union
+
+import msgspec
+
+from governor.model import (
+    Attributes,
+    Constraint,
+    ConstraintStatus,
+    NodeSpec,
+    ResourceSpec,
+    RobotSpec,
+    Trigger,
+    WorldSpec,
+)
+from governor.proposals import BlackboardDelta, ForestDelta, Proposal, ProposalKind, Verdict
+
+
+class Event(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True, tag_field="kind"):
+    """Base of the union."""
+
+
+class Params(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """Mission parameters the verifier and cost use: risk weight β, time weight γ, epoch length, tick length."""
+
+    beta: float = 1.0
+    gamma: float = 1.0
+    epoch_ticks: int = 10
+    tick_s: float = 1.0
+    max_epochs: int = 2000
+
+
+class MissionDeclared(Event, tag="mission-declared", kw_only=True):
+    """The mission: initial forest, robots, resources, prior world belief, declared constraints."""
+
+    mission: str
+    scenario: str
+    seed: int
+    method: str
+    params: Params = Params()
+    nodes: tuple[NodeSpec, ...]
+    robots: tuple[RobotSpec, ...]
+    resources: tuple[ResourceSpec, ...] = ()
+    world: WorldSpec | None = None
+    constraints: tuple[Constraint, ...] = ()
+
+
+class EpochStarted(Event, tag="epoch-started", kw_only=True):
+    epoch: int
+    tick: int
+
+
+class EpochEnded(Event, tag="epoch-ended", kw_only=True):
+    epoch: int
+    tick: int
+    candidates: int = 0
+    commits: int = 0
+    rejections: int = 0
+
+
+class Observation(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """What a robot sensed: `kind` is obstacle (cells now known blocked), clear (cells known free), terrain (cell
+    estimates), hazard (a temporary spatial danger over cells until a tick) or site (an ungrounded node's site)."""
+
+    kind: str
+    cells: tuple[int, ...] = ()
+    values: tuple[float, ...] = ()  # terrain: μ_E, σ_E, μ_T, σ_T per cell, flattened
+    node: str | None = None
+    until: int | None = None
+
+
+class FeedbackRecorded(Event, tag="feedback", kw_only=True):
+    """A robot's report for an epoch: pose, energy, status, progress on its current node, observations."""
+
+    epoch: int
+    robot: str
+    tick: int
+    x: float
+    y: float
+    energy: float
+    status: str = "idle"  # idle | moving | working | broken
+    node: str | None = None
+    progress: float = 0.0
+    observations: tuple[Observation, ...] = ()
+
+
+class NodeTransitioned(Event, tag="node-transitioned", kw_only=True):
+    """A governed node-state transition (start/complete/fail from the owner, block/abandon from repair...)."""
+
+    node: str
+    trigger: Trigger
+    tick: int
+    robot: str | None = None
+    reason: str = ""
+
+
+class NodeGrounded(Event, tag="node-grounded", kw_only=True):
+    """Delayed grounding: the node's attributes became known; `expansion` are the descendants it reveals."""
+
+    node: str
+    attrs: Attributes
+    expansion: tuple[NodeSpec, ...] = ()
+    source: str = ""
+    tick: int = 0
+
+
+class ProposalReceived(Event, tag="proposal-received", kw_only=True):
+    """A candidate on the blackboard (B^prop). Nothing is committed by receiving it."""
+
+    epoch: int
+    proposal: Proposal
+
+
+class VerificationRecorded(Event, tag="verification", kw_only=True):
+    """Ω's verdict for a proposal (B^ver), one entry per predicate."""
+
+    epoch: int
+    verdict: Verdict
+    nodes: tuple[str, ...] = ()
+    source: str = ""
+
+
+class Committed(Event, tag="commit", kw_only=True):
+    """An atomic commit of a verified proposal: its ΔF and ΔB in one record (Eq. 8)."""
+
+    epoch: int
+    proposal: str
+    proposal_kind: ProposalKind
+    source: str
+    coalition: tuple[str, ...] = ()
+    delta_f: ForestDelta = ForestDelta()
+    delta_b: BlackboardDelta = BlackboardDelta()
+    cost: float = 0.0
+    repair: str | None = None
+    tick: int = 0
+
+
+class ConstraintAdmitted(Event, tag="constraint-admitted", kw_only=True):
+    constraint: Constraint
+
+
+class ConstraintChanged(Event, tag="constraint-changed", kw_only=True):
+    id: str
+    status: ConstraintStatus
+    reason: str = ""
+
+
+class RepairScoped(Event, tag="repair-scoped", kw_only=True):
+    """Bounded repair opened (Eq. 10): disturbed nodes, affected units by hard closure, the subforest it may touch,
+    and the boundary it must leave intact."""
+
+    repair: str
+    epoch: int
+    disturbed: tuple[str, ...]
+    units: tuple[str, ...]
+    scope: tuple[str, ...]
+    boundary: tuple[str, ...] = ()
+    reason: str = ""
+
+
+class BranchBlocked(Event, tag="branch-blocked", kw_only=True):
+    """No verified repair nor fallback: the affected branch waits (blocked or deferred)."""
+
+    repair: str
+    nodes: tuple[str, ...]
+    reason: str = ""
+    tick: int = 0
+
+
+class RobotLost(Event, tag="robot-lost", kw_only=True):
+    robot: str
+    epoch: int
+    reason: str = ""
+
+
+class InputRejected(Event, tag="input-rejected", kw_only=True):
+    """Input refused before it reached the blackboard: undecodable, spoofed identity, stale epoch..."""
+
+    epoch: int
+    source: str
+    channel: str
+    reason: str
+
+
+class MissionEnded(Event, tag="mission-ended", kw_only=True):
+    epoch: int
+    tick: int
+    reason: str = ""
+
+
+AnyEvent = Union[
+    MissionDeclared,
+    EpochStarted,
+    EpochEnded,
+    FeedbackRecorded,
+    NodeTransitioned,
+    NodeGrounded,
+    ProposalReceived,
+    VerificationRecorded,
+    Committed,
+    ConstraintAdmitted,
+    ConstraintChanged,
+    RepairScoped,
+    BranchBlocked,
+    RobotLost,
+    InputRejected,
+    MissionEnded,
+]
+
+EVENT_TYPES: tuple[type[Event], ...] = AnyEvent.__args__  # type: ignore[attr-defined]
+EVENT_KINDS: frozenset[str] = frozenset(t.__struct_config__.tag for t in EVENT_TYPES)  # type: ignore[misc]
+
+_DECODER = msgspec.json.Decoder(AnyEvent)
+
+
+def decode_event(payload: bytes) -> Event:
+    """Decode canonical JSON into its event type; msgspec.ValidationError / DecodeError on bad input."""
+    return _DECODER.decode(payload)  # type: ignore[no-any-return]
+
+
+def event_kind(event: Event) -> str:
+    return event.__struct_config__.tag  # type: ignore[return-value]

@@ -1,0 +1,256 @@
+"""The vocabulary of the mission state (paper appendix): node states and their transition table, node contracts
+ζ(v) = (P, O, R, C, T, Z, S), grounded attributes θ_v = ⟨x, κ, W, e, ρ, φ⟩, robots, resources, world beliefs and
+scene-temporary constraints ⟨τ, scope, g, φ, s, q, η, λ⟩.
+
+Every record is a frozen msgspec Struct, so a state is a tree of immutable values held in dicts; `evolve` replaces
+records instead of editing them. Everything that affects node-state transitions lives in `TRANSITIONS` below: a
+trigger not listed for a state is illegal (h11-style), and raises `IllegalTransition` without touching state.
+
+Decisions recorded here:
+- θ_v's φ_v is `team`: the minimum coalition size the work needs (1 for single-robot tasks).
+- ζ(v)'s resources R_v are θ_v's ρ_v once the node is grounded; an ungrounded node claims no resource yet.
+- Times are integer simulation ticks; energies are in the scenario's energy unit (J in the construction maps).
+"""
+
+from __future__ import annotations
+
+import enum
+
+import msgspec
+
+
+class NodeState(enum.Enum):
+    OPEN = "open"
+    READY = "ready"
+    COMMITTED = "committed"
+    RUNNING = "running"
+    BLOCKED = "blocked"
+    COMPLETED = "completed"
+    FAILED = "failed"
+    FROZEN = "frozen"
+    ABANDONED = "abandoned"
+
+
+class Trigger(enum.Enum):
+    READY = "ready"  # grounded and every predecessor completed
+    UNREADY = "unready"  # a new predecessor or a lost grounding takes readiness back
+    COMMIT = "commit"  # a verified assignment
+    START = "start"  # the owner reports it has begun
+    COMPLETE = "complete"  # the owner reports it done (or, for a composite, all children done)
+    FAIL = "fail"  # the owner reports failure
+    RELEASE = "release"  # commitment withdrawn (repair, robot lost, defer)
+    RETRY = "retry"  # a repair re-opens failed work
+    BLOCK = "block"  # no verified repair: the branch waits
+    UNBLOCK = "unblock"
+    FREEZE = "freeze"  # deferred by a verified proposal
+    THAW = "thaw"
+    ABANDON = "abandon"  # given up for good
+    CLOSE = "close"  # a composite node whose children are all completed
+
+
+S, T = NodeState, Trigger
+TRANSITIONS: dict[tuple[NodeState, Trigger], NodeState] = {
+    (S.OPEN, T.READY): S.READY,
+    (S.READY, T.UNREADY): S.OPEN,
+    (S.READY, T.COMMIT): S.COMMITTED,
+    (S.COMMITTED, T.START): S.RUNNING,
+    (S.COMMITTED, T.COMPLETE): S.COMPLETED,
+    (S.RUNNING, T.COMPLETE): S.COMPLETED,
+    (S.COMMITTED, T.FAIL): S.FAILED,
+    (S.RUNNING, T.FAIL): S.FAILED,
+    (S.COMMITTED, T.RELEASE): S.READY,
+    (S.RUNNING, T.RELEASE): S.READY,
+    (S.FAILED, T.RETRY): S.READY,
+    (S.OPEN, T.BLOCK): S.BLOCKED,
+    (S.READY, T.BLOCK): S.BLOCKED,
+    (S.FAILED, T.BLOCK): S.BLOCKED,
+    (S.BLOCKED, T.UNBLOCK): S.OPEN,
+    (S.OPEN, T.FREEZE): S.FROZEN,
+    (S.READY, T.FREEZE): S.FROZEN,
+    (S.BLOCKED, T.FREEZE): S.FROZEN,
+    (S.FROZEN, T.THAW): S.OPEN,
+    (S.OPEN, T.ABANDON): S.ABANDONED,
+    (S.READY, T.ABANDON): S.ABANDONED,
+    (S.BLOCKED, T.ABANDON): S.ABANDONED,
+    (S.FAILED, T.ABANDON): S.ABANDONED,
+    (S.FROZEN, T.ABANDON): S.ABANDONED,
+    (S.OPEN, T.CLOSE): S.COMPLETED,
+}
+del S, T
+
+TERMINAL = frozenset({NodeState.COMPLETED, NodeState.ABANDONED})
+ACTIVE = frozenset({NodeState.COMMITTED, NodeState.RUNNING})
+
+
+def next_state(node: str, state: NodeState, trigger: Trigger) -> NodeState:
+    """The state `trigger` leads to from `state`, or IllegalTransition."""
+    from governor.errors import IllegalTransition
+
+    try:
+        return TRANSITIONS[(state, trigger)]
+    except KeyError:
+        raise IllegalTransition(node, state.value, trigger.value) from None
+
+
+class Record(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """Base of every state record and event body."""
+
+
+class Anchor(Record, kw_only=True):
+    """Temporal anchor T_v: the work may not start before `earliest` and must end by `deadline` (ticks)."""
+
+    earliest: int = 0
+    deadline: int | None = None
+
+
+class Attributes(Record, kw_only=True):
+    """Grounded task attributes θ_v = ⟨x, κ, W, e, ρ, φ⟩."""
+
+    x: float
+    y: float
+    caps: tuple[str, ...] = ()
+    work: float = 0.0
+    energy: float = 0.0
+    resources: tuple[str, ...] = ()
+    team: int = 1
+
+
+class Contract(Record, kw_only=True):
+    """Node contract ζ(v) = (preconditions, outputs, resources (θ_v.ρ), candidates, anchor, zones, summary)."""
+
+    preconditions: tuple[str, ...] = ()
+    outputs: tuple[str, ...] = ()
+    candidates: tuple[str, ...] = ()
+    anchor: Anchor | None = None
+    zones: tuple[str, ...] = ()
+    summary: str = ""
+    safety_critical: bool = False
+
+
+class NodeSpec(Record, kw_only=True):
+    """A task-forest node as declared or inserted: structure, contract and (if grounded) attributes."""
+
+    id: str
+    parent: str | None = None
+    tree: str = ""
+    executable: bool = True
+    preds: tuple[str, ...] = ()
+    contract: Contract = Contract()
+    attrs: Attributes | None = None
+    expandable: bool = False  # an ungrounded node whose grounding may reveal descendants
+
+
+class Node(Record, kw_only=True):
+    """A node of the task forest F_t with its state χ_v and children (decomposition edges E^h)."""
+
+    id: str
+    parent: str | None
+    tree: str
+    executable: bool
+    preds: tuple[str, ...]
+    contract: Contract
+    attrs: Attributes | None
+    expandable: bool
+    state: NodeState
+    children: tuple[str, ...] = ()
+
+    @property
+    def grounded(self) -> bool:
+        return self.attrs is not None
+
+
+class RobotSpec(Record, kw_only=True):
+    """A robot of the team M: capabilities κ_r, power P_r, energy model and start pose."""
+
+    id: str
+    caps: tuple[str, ...]
+    power: float
+    capacity: float
+    reserve: float
+    eta_e: float = 1.0
+    eta_t: float = 1.0
+    x: float = 0.0
+    y: float = 0.0
+    sensor_radius: float = 0.0
+
+
+class ResourceSpec(Record, kw_only=True):
+    """A non-shareable resource (workstation, lane, zone, tool) that locks protect."""
+
+    id: str
+    kind: str = "resource"
+    shareable: bool = False
+    zone: str | None = None
+
+
+class Grid(Record, kw_only=True):
+    """A row-major float64 little-endian grid (width × height cells of `cell_m` metres)."""
+
+    width: int
+    height: int
+    cell_m: float
+    data: bytes
+
+
+class WorldSpec(Record, kw_only=True):
+    """The declared prior belief: terrain cost fields μ_E, σ_E, μ_T, σ_T and the obstacles known at start."""
+
+    mu_e: Grid
+    sigma_e: Grid
+    mu_t: Grid
+    sigma_t: Grid
+    blocked: tuple[int, ...] = ()
+
+
+class CellBelief(Record, kw_only=True):
+    """An observed cell: updated terrain estimates."""
+
+    mu_e: float
+    sigma_e: float
+    mu_t: float
+    sigma_t: float
+
+
+class ConstraintStatus(enum.Enum):
+    CANDIDATE = "candidate"
+    PROTECTIVE = "protective"
+    VERIFIED_SOFT = "verified-soft"
+    VERIFIED_HARD = "verified-hard"
+    REJECTED = "rejected"
+    EXPIRED = "expired"
+
+
+LIVE_CONSTRAINT = frozenset(
+    {ConstraintStatus.PROTECTIVE, ConstraintStatus.VERIFIED_SOFT, ConstraintStatus.VERIFIED_HARD}
+)
+
+
+class ConstraintScope(Record, kw_only=True):
+    """What a constraint covers: nodes, resources, robots, zones and map cells."""
+
+    nodes: tuple[str, ...] = ()
+    resources: tuple[str, ...] = ()
+    robots: tuple[str, ...] = ()
+    zones: tuple[str, ...] = ()
+    cells: tuple[int, ...] = ()
+
+
+class Constraint(Record, kw_only=True):
+    """A scene-temporary constraint c = ⟨τ, scope, g, φ, s, q, η, λ⟩.
+
+    `type` τ is one of: keepout (no path may cross scope.cells), mutex (scope.nodes never overlap in time),
+    order (scope.nodes[0] ends before scope.nodes[1] starts), sync (scope.nodes start together), spatial
+    (scope.nodes share space and are coupled), preference (soft: ranking only). `guard` g names when it is active
+    ("always" or "while-unresolved"), `check` φ the deterministic check that decides it, `until` λ the tick at
+    which it expires (None: until an event resolves it)."""
+
+    id: str
+    type: str
+    scope: ConstraintScope
+    guard: str = "always"
+    check: str = ""
+    source: str = ""
+    status: ConstraintStatus = ConstraintStatus.CANDIDATE
+    evidence: tuple[str, ...] = ()
+    until: int | None = None
+    safety_critical: bool = False

@@ -1,0 +1,164 @@
+"""Typed proposals p = ⟨α, S, C, ΔF, ΔB, J⟩ and the verdicts the verifier Ω returns for them.
+
+A proposal is a request: any source (a robot's bid, an allocator, a language-model planner) may send one, and it
+changes nothing until the verifier accepts it and the governor commits it as one event. Its effect is spelled out
+as explicit deltas (ΔF on the forest, ΔB on the blackboard) so that the verifier judges exactly what would be
+written, and the commit writes exactly what was judged. The claims carry what the proposer asserts about travel
+(the path it will drive, its energy and time) so that verification evaluates a claim instead of searching.
+
+A proposal id makes re-sending idempotent: the blackboard remembers committed ids and Ω_dep rejects a repeat.
+`version` is the ledger version the proposal was made against (stale proposals are fenced by the verifier)."""
+
+from __future__ import annotations
+
+import enum
+
+from governor.model import Constraint, ConstraintStatus, NodeSpec, Record, Trigger
+
+
+class ProposalKind(enum.Enum):
+    ASSIGN = "assign"
+    DEFER = "defer"
+    SWAP = "swap"
+    INSERT = "insert"
+    DIAGNOSE = "diagnose"
+    RELAX = "relax"
+    REPAIR = "repair"
+    CONSTRAINT = "constraint"
+
+
+class NodeChange(Record, kw_only=True):
+    """ΔF item: apply `trigger` to `node`."""
+
+    node: str
+    trigger: Trigger
+
+
+class PredEdge(Record, kw_only=True):
+    """ΔF item: a new precedence edge pred → node."""
+
+    node: str
+    pred: str
+
+
+class ForestDelta(Record, kw_only=True):
+    """ΔF: node-state triggers, inserted nodes (diagnostic branches, rework) and new precedence edges."""
+
+    changes: tuple[NodeChange, ...] = ()
+    insert: tuple[NodeSpec, ...] = ()
+    add_preds: tuple[PredEdge, ...] = ()
+
+
+class TaskUpdate(Record, kw_only=True):
+    """ΔB item: the node-anchored record b_v after the commit (owner, reservation, predicted interval)."""
+
+    node: str
+    owner: tuple[str, ...] = ()
+    reservation: tuple[str, ...] = ()
+    start: int | None = None
+    end: int | None = None
+    diagnostics: tuple[str, ...] = ()
+
+
+class LockGrant(Record, kw_only=True):
+    """ΔB item: a lock on a non-shareable resource for `node`, held by `holders` over [start, end)."""
+
+    resource: str
+    node: str
+    holders: tuple[str, ...]
+    start: int
+    end: int
+
+
+class LockRelease(Record, kw_only=True):
+    resource: str
+    node: str
+
+
+class TraceEntry(Record, kw_only=True):
+    """One action a_{r,k} of a robot's committed trace Γ_r: go to `node` along `path`, work over [start, end)."""
+
+    node: str
+    start: int
+    end: int
+    energy: float
+    path: tuple[int, ...] = ()
+
+
+class TraceAdd(Record, kw_only=True):
+    robot: str
+    entry: TraceEntry
+
+
+class TraceRemove(Record, kw_only=True):
+    robot: str
+    node: str
+
+
+class ConstraintChange(Record, kw_only=True):
+    """ΔB item: a new status for an existing constraint (e.g. verified-hard → expired)."""
+
+    id: str
+    status: ConstraintStatus
+    reason: str = ""
+
+
+class BlackboardDelta(Record, kw_only=True):
+    """ΔB: task records, locks, robot traces and constraint updates."""
+
+    tasks: tuple[TaskUpdate, ...] = ()
+    locks_add: tuple[LockGrant, ...] = ()
+    locks_release: tuple[LockRelease, ...] = ()
+    trace_add: tuple[TraceAdd, ...] = ()
+    trace_remove: tuple[TraceRemove, ...] = ()
+    constraints_add: tuple[Constraint, ...] = ()
+    constraints_change: tuple[ConstraintChange, ...] = ()
+
+
+class TravelClaim(Record, kw_only=True):
+    """What a coalition member asserts: the cells it will drive, E_trav, Δt_trav and its execution energy e_v."""
+
+    robot: str
+    path: tuple[int, ...]
+    energy: float
+    ticks: int
+    exec_energy: float
+
+
+class Proposal(Record, kw_only=True):
+    """p = ⟨α, S, C, ΔF, ΔB, J⟩ plus identity (id, source), the version it was made against, and claims."""
+
+    id: str
+    kind: ProposalKind
+    source: str
+    version: int
+    scope: tuple[str, ...] = ()
+    coalition: tuple[str, ...] = ()
+    delta_f: ForestDelta = ForestDelta()
+    delta_b: BlackboardDelta = BlackboardDelta()
+    cost: float = 0.0
+    claims: tuple[TravelClaim, ...] = ()
+    repair: str | None = None  # the repair scope this proposal answers, if any
+    rationale: str = ""
+
+
+PREDICATES = ("dep", "cap", "eng", "temp", "res", "bd")
+
+
+class Check(Record, kw_only=True):
+    """One predicate's result and its reason."""
+
+    predicate: str
+    ok: bool
+    reason: str = ""
+
+
+class Verdict(Record, kw_only=True):
+    """Ω(p, F, B, G): the conjunction, with one entry per predicate."""
+
+    proposal: str
+    ok: bool
+    checks: tuple[Check, ...]
+
+    def failed(self) -> tuple[str, ...]:
+        return tuple(c.predicate for c in self.checks if not c.ok)
