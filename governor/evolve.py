@@ -304,6 +304,7 @@ def _epoch_started(d: Draft, e: EpochStarted) -> None:
     if e.epoch <= s.epoch and s.epochs:
         raise NotApplicable("epoch-started", f"epoch {e.epoch} does not follow {s.epoch}")
     s.epoch, s.tick = e.epoch, e.tick
+    s.epoch_version = s.version + 1
     s.epochs += 1
     if s.proposals:
         d.w("proposals").clear()

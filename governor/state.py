@@ -88,6 +88,7 @@ class State(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     version: int = 0
     mission: Mission | None = None
     epoch: int = 0
+    epoch_version: int = 0  # version at which the open epoch started (fences proposals made before it)
     tick: int = 0
     ended: bool = False
     # task forest F_t
