@@ -1,1 +1,32 @@
 """2D world: pymunk physics, terrain/cost fields, path planning, scenario generators and fault schedules. Imports nothing of the project."""
+
+from sim2d.errors import BadParameter, NoPath, Sim2dError, UnknownRobot, UnknownScenario
+from sim2d.forest import Counts, counts, cross_tree_edges, final_forest
+from sim2d.generate import NAMES, generate
+from sim2d.scenario import (
+    Fault,
+    Grid,
+    Grounding,
+    Obstacle,
+    Rect,
+    Robot,
+    Scenario,
+    Station,
+    Task,
+    Terrain,
+    Truth,
+    Zone,
+    decode,
+    encode,
+    execution_energy,
+    grid_from_array,
+    known_blocked,
+    true_blocked,
+)
+
+__all__ = [
+    "NAMES", "BadParameter", "Counts", "Fault", "Grid", "Grounding", "NoPath", "Obstacle", "Rect", "Robot",
+    "Scenario", "Sim2dError", "Station", "Task", "Terrain", "Truth", "UnknownRobot", "UnknownScenario", "Zone",
+    "counts", "cross_tree_edges", "decode", "encode", "execution_energy", "final_forest", "generate",
+    "grid_from_array", "known_blocked", "true_blocked",
+]
