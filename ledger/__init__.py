@@ -1,1 +1,40 @@
 """Append-only, hash-chained event ledger: envelopes, canonical codec, stores (memory, MCAP). Imports nothing of the project."""
+
+from .chain import ChainCheck, Recovery, seal, verify_chain
+from .codec import canonical_bytes
+from .envelope import GENESIS_HASH, Envelope, Head, PendingEvent, Snapshot
+from .errors import (
+    ChainBroken,
+    CorruptLedger,
+    HeadMismatch,
+    InvalidEvent,
+    LedgerError,
+    LedgerFileMissing,
+    NotALedger,
+)
+from .mcap_store import MCAPStore, open_ledger
+from .store import LedgerStore, MemoryStore
+
+__all__ = [
+    "GENESIS_HASH",
+    "ChainBroken",
+    "ChainCheck",
+    "CorruptLedger",
+    "Envelope",
+    "Head",
+    "HeadMismatch",
+    "InvalidEvent",
+    "LedgerError",
+    "LedgerFileMissing",
+    "LedgerStore",
+    "MCAPStore",
+    "MemoryStore",
+    "NotALedger",
+    "PendingEvent",
+    "Recovery",
+    "Snapshot",
+    "canonical_bytes",
+    "open_ledger",
+    "seal",
+    "verify_chain",
+]

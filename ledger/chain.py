@@ -1,0 +1,103 @@
+"""The hash chain: sealing an event onto a head, and checking that a run of envelopes really is a chain.
+
+``hash = sha256(bytes.fromhex(prev_hash) || canonical_bytes)`` (see codec). Each hash commits to every event
+before it, so the chain is the integrity check of the whole ledger: an MCAP record has no checksum of its own,
+and a torn or flipped record is caught here or nowhere. ``ChainVerifier`` is the incremental form used by the
+stores while scanning a file; ``verify_chain`` is the one-shot form for auditors.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Iterable
+
+import msgspec
+
+from .codec import canonical_bytes, is_json_object
+from .envelope import GENESIS_HASH, Envelope
+from .errors import InvalidEvent
+
+_U64 = 1 << 64
+
+
+def seal(seq: int, kind: str, log_time: int, payload: bytes, prev_hash: str) -> Envelope:
+    """The envelope of ``payload`` appended as event ``seq`` after ``prev_hash``; raises InvalidEvent on bad input."""
+    if not kind:
+        raise InvalidEvent(seq, "empty kind")
+    if not 0 <= log_time < _U64:
+        raise InvalidEvent(seq, f"log_time {log_time} is not an unsigned 64-bit nanosecond count")
+    if not is_json_object(payload):
+        raise InvalidEvent(seq, "payload is not one JSON object without surrounding whitespace")
+    raw = msgspec.Raw(payload)
+    digest = hashlib.sha256(bytes.fromhex(prev_hash) + canonical_bytes(seq, kind, log_time, raw)).hexdigest()
+    return Envelope(seq=seq, kind=kind, log_time=log_time, payload=raw, prev_hash=prev_hash, hash=digest)
+
+
+class ChainCheck(msgspec.Struct):
+    """Outcome of a chain check: how many envelopes verified, the head they reach, and the first failure."""
+
+    valid_count: int
+    head_hash: str
+    first_bad_seq: int | None = None
+    reason: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        """True when every envelope verified."""
+        return self.reason is None
+
+
+class Recovery(msgspec.Struct):
+    """What opening a ledger file found: the intact prefix, where damage starts, snapshots that were skipped.
+
+    ``reason`` is None only for a cleanly closed, undamaged file. ``damage_offset`` is the byte offset where the
+    valid prefix ends (the file is good before it). ``index_used`` says the file was opened through its summary
+    index instead of a full scan.
+    """
+
+    intact_events: int
+    first_bad_seq: int | None = None
+    damage_offset: int | None = None
+    reason: str | None = None
+    snapshots_ignored: list[str] = msgspec.field(default_factory=list)
+    index_used: bool = False
+
+
+class ChainVerifier:
+    """Checks envelopes one at a time against a running head."""
+
+    __slots__ = ("count", "head")
+
+    def __init__(self, start_hash: str = GENESIS_HASH, start_seq: int = 0) -> None:
+        self.count = start_seq
+        self.head = start_hash
+
+    def problem(self, env: Envelope) -> str | None:
+        """Why ``env`` does not extend the chain, or None (and then the head advances)."""
+        if env.seq != self.count:
+            return f"expected seq {self.count}, found {env.seq}"
+        if env.prev_hash != self.head:
+            return f"prev_hash {env.prev_hash[:12]}… does not match head {self.head[:12]}…"
+        try:
+            prev = bytes.fromhex(self.head)
+        except ValueError:
+            return "head is not a hex hash"
+        body = canonical_bytes(env.seq, env.kind, env.log_time, env.payload)
+        digest = hashlib.sha256(prev + body).hexdigest()
+        if digest != env.hash:
+            return f"hash mismatch: recorded {env.hash[:12]}…, computed {digest[:12]}…"
+        self.count += 1
+        self.head = digest
+        return None
+
+
+def verify_chain(
+    envelopes: Iterable[Envelope], start_hash: str = GENESIS_HASH, start_seq: int = 0
+) -> ChainCheck:
+    """Check that ``envelopes`` continue the chain from (``start_seq``, ``start_hash``); stops at the first bad one."""
+    verifier = ChainVerifier(start_hash, start_seq)
+    for env in envelopes:
+        reason = verifier.problem(env)
+        if reason is not None:
+            return ChainCheck(verifier.count - start_seq, verifier.head, verifier.count, reason)
+    return ChainCheck(verifier.count - start_seq, verifier.head)

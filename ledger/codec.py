@@ -1,0 +1,127 @@
+"""Canonical bytes for hashing, and the JSON messages written to the MCAP channels.
+
+Hashing needs one byte string per event that no dict order, float repr or whitespace choice can change. The
+body ``{seq, kind, log_time, payload}`` is encoded by msgspec with ``order="deterministic"``; as a Struct its
+fields come out in declaration order, and the payload (already canonical JSON from the caller) is embedded
+verbatim as ``msgspec.Raw``. So the canonical bytes of an event are exactly::
+
+    {"seq":<int>,"kind":<json string>,"log_time":<int>,"payload":<payload bytes>}
+
+with no whitespace. A ledger message on the MCAP channel is ``{"events":[<envelope>, ...]}`` where each envelope
+is ``{"seq","kind","log_time","payload","prev_hash","hash"}`` with the payload again embedded verbatim as a JSON
+object, so any JSON tool reads every event; decoding it back yields the payload's exact bytes for re-hashing.
+"""
+
+from __future__ import annotations
+
+import msgspec
+
+from .envelope import Envelope, Snapshot
+
+_canonical = msgspec.json.Encoder(order="deterministic")
+
+
+class _Body(msgspec.Struct):
+    seq: int
+    kind: str
+    log_time: int
+    payload: msgspec.Raw
+
+
+class LedgerBatch(msgspec.Struct, frozen=True):
+    """One MCAP message on the ledger channel: the events of one append call, in seq order."""
+
+    events: list[Envelope]
+
+
+def canonical_bytes(seq: int, kind: str, log_time: int, payload: msgspec.Raw) -> bytes:
+    """The exact bytes hashed for an event (layout in the module docstring)."""
+    return _canonical.encode(_Body(seq, kind, log_time, payload))
+
+
+def is_json_object(data: bytes) -> bool:
+    """True when ``data`` is one JSON object with no surrounding whitespace (so it round-trips as Raw)."""
+    if data[:1] != b"{" or data[-1:] != b"}":
+        return False
+    try:
+        msgspec.json.decode(data, type=msgspec.Raw)
+    except msgspec.DecodeError:
+        return False
+    return True
+
+
+def is_json(data: bytes) -> bool:
+    """True when ``data`` is one JSON value."""
+    try:
+        msgspec.json.decode(data, type=msgspec.Raw)
+    except msgspec.DecodeError:
+        return False
+    return True
+
+
+_batch_encoder = msgspec.json.Encoder()
+_batch_decoder = msgspec.json.Decoder(LedgerBatch)
+_snapshot_decoder = msgspec.json.Decoder(Snapshot)
+
+
+def encode_batch(envelopes: list[Envelope]) -> bytes:
+    """The ledger-channel message for one batch."""
+    return _batch_encoder.encode(LedgerBatch(envelopes))
+
+
+def decode_batch(data: bytes) -> list[Envelope]:
+    """Envelopes of one ledger-channel message; raises ``msgspec.DecodeError`` (or ValidationError) if malformed."""
+    return _batch_decoder.decode(data).events
+
+
+def encode_snapshot(snapshot: Snapshot) -> bytes:
+    """The snapshot-channel message."""
+    return _batch_encoder.encode(snapshot)
+
+
+def decode_snapshot(data: bytes) -> Snapshot:
+    """A snapshot back from its message; raises ``msgspec.DecodeError`` if malformed."""
+    return _snapshot_decoder.decode(data)
+
+
+_HEX64 = {"type": "string", "pattern": "^[0-9a-f]{64}$"}
+_ENVELOPE_SCHEMA: dict[str, object] = {
+    "type": "object",
+    "required": ["seq", "kind", "log_time", "payload", "prev_hash", "hash"],
+    "properties": {
+        "seq": {"type": "integer", "minimum": 0},
+        "kind": {"type": "string", "minLength": 1},
+        "log_time": {"type": "integer", "minimum": 0},
+        "payload": {"type": "object"},
+        "prev_hash": _HEX64,
+        "hash": _HEX64,
+    },
+    "additionalProperties": False,
+}
+BATCH_SCHEMA: bytes = _canonical.encode(
+    {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": "forestboard.LedgerBatch",
+        "description": "Events of one ledger append, hash-chained: hash = sha256(prev_hash || canonical body).",
+        "type": "object",
+        "required": ["events"],
+        "properties": {"events": {"type": "array", "minItems": 1, "items": _ENVELOPE_SCHEMA}},
+        "additionalProperties": False,
+    }
+)
+SNAPSHOT_SCHEMA: bytes = _canonical.encode(
+    {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": "forestboard.LedgerSnapshot",
+        "description": "Cached folded state after `version` events; a cache, never the truth.",
+        "type": "object",
+        "required": ["version", "head_hash", "state_digest", "state"],
+        "properties": {
+            "version": {"type": "integer", "minimum": 0},
+            "head_hash": _HEX64,
+            "state_digest": {"type": "string"},
+            "state": {},
+        },
+        "additionalProperties": False,
+    }
+)

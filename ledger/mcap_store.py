@@ -1,0 +1,610 @@
+"""The ledger as an MCAP file, readable by the ``mcap`` CLI and Foxglove, recoverable after a crash.
+
+Layout: an unchunked file (``use_chunking=False``: a chunked writer holds up to a MiB of accepted events in memory
+that a crash loses). The preamble is the Header (profile ``forestboard``), two jsonschema Schemas, the ledger and
+snapshot Channels (JSON) and a ``forestboard.ledger`` Metadata record that marks the file as ours. Each append
+call becomes one Message on ``/forestboard/ledger`` holding ``{"events":[...]}``; its ``sequence`` field is the
+batch's first seq (mod 2**32, MCAP's field is 32 bits) and its log/publish time the first event's log_time. The
+stream is flushed after every append (``fsync=True`` adds an fsync). Snapshots are Messages on
+``/forestboard/snapshot``. ``close()`` writes a ``forestboard.ledger_index`` Metadata record (seq blocks and
+snapshot versions -> byte offsets, head) and then the MCAP summary, which points at it.
+
+Reading: with an intact summary, ``open`` reads only the footer, the summary and the index, and every ``read``
+seeks to the nearest indexed block and streams from there with ``StreamReader(skip_magic=True)`` in file order;
+envelopes are checked for seq order and hash linkage as they stream, their hashes by ``verify_chain`` (which the
+replay layer runs). Without a summary (a crash) or with a damaged one, the file is scanned in full through
+``StreamReader`` (the seeking reader returns nothing for a torn file), every batch is chain-verified, and the
+store exposes the longest valid prefix of whole batches; ``recovery`` says where damage starts. An unchunked
+record has no CRC, so the chain is the check: a batch that fails it, and everything after, is never returned.
+``open_ledger`` always does the full verifying scan. Mode ``"a"`` rewrites the verified prefix to a temporary file
+with a fresh ``mcap`` Writer and renames it over the original (the Writer cannot resume a finished file), so
+reopening for append costs one pass over the file.
+"""
+
+from __future__ import annotations
+
+import bisect
+import io
+import os
+import struct
+import zlib
+from collections.abc import Iterator, Sequence
+from types import TracebackType
+from typing import Literal, Self
+
+import msgspec
+from mcap.exceptions import McapError
+from mcap.records import Channel, DataEnd, Footer, Header, Message, Metadata, MetadataIndex, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import Writer
+
+from .chain import ChainVerifier, Recovery
+from .codec import BATCH_SCHEMA, SNAPSHOT_SCHEMA, decode_batch, decode_snapshot, encode_batch, encode_snapshot
+from .envelope import GENESIS_HASH, Envelope, Head, PendingEvent, Snapshot
+from .errors import ChainBroken, CorruptLedger, HeadMismatch, LedgerError, LedgerFileMissing, NotALedger
+from .store import check_range, check_snapshot, seal_batch
+
+LEDGER_TOPIC = "/forestboard/ledger"
+SNAPSHOT_TOPIC = "/forestboard/snapshot"
+BATCH_SCHEMA_NAME = "forestboard.LedgerBatch"
+SNAPSHOT_SCHEMA_NAME = "forestboard.LedgerSnapshot"
+PROFILE = "forestboard"
+MARK_NAME = "forestboard.ledger"
+INDEX_NAME = "forestboard.ledger_index"
+MARK = {"format": "forestboard.ledger", "format_version": "1", "ledger_topic": LEDGER_TOPIC,
+        "snapshot_topic": SNAPSHOT_TOPIC, "hash": "sha256(prev_hash || canonical body)"}
+BLOCK = 256
+_MAGIC = b"\x89MCAP0\r\n"
+_FOOTER_LEN = 9 + 20
+_SEQ_MASK = 0xFFFFFFFF
+_MESSAGE_OVERHEAD = 9 + 22
+
+Mode = Literal["r", "a"]
+
+
+class _IndexRecord(msgspec.Struct):
+    count: int
+    head_hash: str
+    last_log_time: int
+    blocks: list[tuple[int, int]]
+    snapshots: list[tuple[int, int, str]]
+
+
+class _Index:
+    """Where things are: seq blocks and snapshots -> byte offsets, and the head."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.head = GENESIS_HASH
+        self.last_log_time = 0
+        self.block_seqs: list[int] = []
+        self.block_offsets: list[int] = []
+        self.snap_versions: list[int] = []
+        self.snap_offsets: list[int] = []
+        self.snap_digests: list[str] = []
+        self.data_end = 0
+
+    def add_batch(self, first: int, n: int, offset: int, head: str, log_time: int, end: int) -> None:
+        if first == 0 or first % BLOCK == 0 or first // BLOCK != (first + n - 1) // BLOCK:
+            self.block_seqs.append(first)
+            self.block_offsets.append(offset)
+        self.count = first + n
+        self.head = head
+        self.last_log_time = log_time
+        self.data_end = end
+
+    def add_snapshot(self, version: int, offset: int, digest: str, end: int) -> None:
+        i = bisect.bisect_left(self.snap_versions, version)
+        if i < len(self.snap_versions) and self.snap_versions[i] == version:
+            self.snap_offsets[i], self.snap_digests[i] = offset, digest
+        else:
+            self.snap_versions.insert(i, version)
+            self.snap_offsets.insert(i, offset)
+            self.snap_digests.insert(i, digest)
+        self.data_end = end
+
+    def encode(self) -> str:
+        rec = _IndexRecord(self.count, self.head, self.last_log_time,
+                           list(zip(self.block_seqs, self.block_offsets)),
+                           list(zip(self.snap_versions, self.snap_offsets, self.snap_digests)))
+        return msgspec.json.encode(rec).decode()
+
+    @classmethod
+    def decode(cls, text: str, data_end: int) -> _Index:
+        rec = msgspec.json.decode(text, type=_IndexRecord)
+        idx = cls()
+        idx.count, idx.head, idx.last_log_time = rec.count, rec.head_hash, rec.last_log_time
+        idx.block_seqs = [s for s, _ in rec.blocks]
+        idx.block_offsets = [o for _, o in rec.blocks]
+        idx.snap_versions = [v for v, _, _ in rec.snapshots]
+        idx.snap_offsets = [o for _, o, _ in rec.snapshots]
+        idx.snap_digests = [d for _, _, d in rec.snapshots]
+        idx.data_end = data_end
+        if any(o >= data_end for o in idx.block_offsets + idx.snap_offsets):
+            raise ValueError("index points past the data")
+        if idx.count and not idx.block_seqs:
+            raise ValueError("index has events but no blocks")
+        return idx
+
+
+class _FileWriter:
+    """An mcap Writer on an open file plus the index it builds; one flush per call."""
+
+    def __init__(self, f: io.BufferedWriter, fsync: bool) -> None:
+        self.f = f
+        self.fsync = fsync
+        self.index = _Index()
+        self.writer = Writer(f, use_chunking=False)
+        self.writer.start(profile=PROFILE)
+        batch_schema = self.writer.register_schema(BATCH_SCHEMA_NAME, "jsonschema", BATCH_SCHEMA)
+        snap_schema = self.writer.register_schema(SNAPSHOT_SCHEMA_NAME, "jsonschema", SNAPSHOT_SCHEMA)
+        self.ledger_ch = self.writer.register_channel(LEDGER_TOPIC, "json", batch_schema)
+        self.snap_ch = self.writer.register_channel(SNAPSHOT_TOPIC, "json", snap_schema)
+        self.writer.add_metadata(MARK_NAME, MARK)
+        self.index.data_end = f.tell()
+        self._sync()
+
+    def batch(self, first: int, n: int, head: str, log_time: int, data: bytes) -> None:
+        offset = self.f.tell()
+        self.writer.add_message(self.ledger_ch, log_time, data, log_time, first & _SEQ_MASK)
+        self._sync()
+        self.index.add_batch(first, n, offset, head, log_time, self.f.tell())
+
+    def snapshot(self, snapshot: Snapshot, data: bytes) -> None:
+        offset = self.f.tell()
+        t = self.index.last_log_time
+        self.writer.add_message(self.snap_ch, t, data, t, snapshot.version & _SEQ_MASK)
+        self._sync()
+        self.index.add_snapshot(snapshot.version, offset, snapshot.state_digest, self.f.tell())
+
+    def finish(self) -> None:
+        self.writer.add_metadata(INDEX_NAME, {"index": self.index.encode()})
+        self.writer.finish()
+        self._sync()
+        self.f.close()
+
+    def _sync(self) -> None:
+        self.f.flush()
+        if self.fsync:
+            os.fsync(self.f.fileno())
+
+
+class _Scan:
+    """A full verifying pass over a ledger file through StreamReader."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        self.index = _Index()
+        self.recovery = Recovery(0)
+        self.snapshot_offsets: set[int] = set()
+        self.ledger_ch: int | None = None
+        self.snap_ch: int | None = None
+        self._verifier = ChainVerifier()
+        self._marked = False
+        self._index_ok = False
+        self._data_ended = False
+
+    def run(self) -> Self:
+        size = _size(self.path)
+        with open(self.path, "rb") as f:
+            lead = f.read(8)
+            if lead != _MAGIC[: len(lead)]:
+                raise NotALedger(self.path, "not an MCAP file (bad magic)")
+            if len(lead) < 8:
+                self._damage(len(lead), "file ends inside the MCAP magic")
+                raise CorruptLedger(self.path, self.recovery)
+            f.seek(0)
+            records = StreamReader(f, record_size_limit=size).records
+            start = 8
+            while True:
+                try:
+                    rec = next(records)
+                except StopIteration:
+                    break
+                except (McapError, struct.error, ValueError, UnicodeDecodeError, MemoryError, OverflowError) as e:
+                    self._torn(start, size, f"{type(e).__name__}: {e}")
+                    break
+                end = f.tell()
+                if not self._take(rec, start, end, f):
+                    break
+                start = end
+        self.index.count, self.index.head = self._verifier.count, self._verifier.head
+        self.recovery.intact_events = self._verifier.count
+        if not self._marked:
+            if self.recovery.reason is None or self._data_ended:
+                raise NotALedger(self.path, "an MCAP file without the forestboard.ledger mark")
+            raise CorruptLedger(self.path, self.recovery)
+        if self.recovery.reason is None and not (self._data_ended and self._index_ok):
+            self._damage(self.index.data_end, "ledger was not closed (no index); recovered by a full scan",
+                         bad_seq=False)
+        return self
+
+    def _damage(self, offset: int, reason: str, bad_seq: bool = True) -> None:
+        if self.recovery.reason is None:
+            self.recovery.damage_offset = offset
+            self.recovery.reason = reason
+            self.recovery.first_bad_seq = self._verifier.count if bad_seq else None
+
+    def _torn(self, start: int, size: int, detail: str) -> None:
+        if self._data_ended:
+            self._damage(self.index.data_end, f"summary section damaged ({detail})", bad_seq=False)
+        elif start >= size:
+            self._damage(start, "ledger was not closed (file ends after a whole record); recovered by a full scan",
+                         bad_seq=False)
+        else:
+            self._damage(start, f"torn or unreadable record at byte {start} ({detail})")
+
+    def _take(self, rec: object, start: int, end: int, f: io.BufferedReader) -> bool:
+        if self._data_ended:
+            if isinstance(rec, Footer):
+                self._check_summary(rec, start, f)
+            return True
+        if isinstance(rec, Header):
+            if rec.profile != PROFILE:
+                self._damage(start, f"header profile {rec.profile!r} is not {PROFILE!r}")
+                return False
+        elif isinstance(rec, Schema):
+            expected = {BATCH_SCHEMA_NAME: BATCH_SCHEMA, SNAPSHOT_SCHEMA_NAME: SNAPSHOT_SCHEMA}.get(rec.name)
+            if expected is not None and (rec.data != expected or rec.encoding != "jsonschema"):
+                self._damage(start, f"schema {rec.name} damaged")
+                return False
+        elif isinstance(rec, Channel):
+            return self._take_channel(rec, start)
+        elif isinstance(rec, Metadata):
+            return self._take_metadata(rec, start, end)
+        elif isinstance(rec, Message):
+            return self._take_message(rec, start, end)
+        elif isinstance(rec, DataEnd):
+            self._data_ended = True
+        return True
+
+    def _take_channel(self, rec: Channel, start: int) -> bool:
+        if rec.topic == LEDGER_TOPIC and rec.message_encoding == "json":
+            self.ledger_ch = rec.id
+        elif rec.topic == SNAPSHOT_TOPIC and rec.message_encoding == "json":
+            self.snap_ch = rec.id
+        return True
+
+    def _take_metadata(self, rec: Metadata, start: int, end: int) -> bool:
+        if rec.name == MARK_NAME:
+            if rec.metadata != MARK or self.ledger_ch is None or self.snap_ch is None:
+                self._damage(start, "forestboard.ledger mark or channels damaged")
+                return False
+            self._marked = True
+            self.index.data_end = end
+        elif rec.name == INDEX_NAME and self._marked:
+            try:
+                written = _Index.decode(rec.metadata.get("index", ""), start)
+            except (msgspec.DecodeError, ValueError) as e:
+                self._damage(start, f"ledger index unreadable ({e})", bad_seq=False)
+                return True
+            v = self._verifier
+            self._index_ok = (written.count, written.head) == (v.count, v.head) and start == self.index.data_end
+        return True
+
+    def _take_message(self, rec: Message, start: int, end: int) -> bool:
+        if not self._marked:
+            self._damage(start, "message before the forestboard.ledger mark")
+            return False
+        if end - start != _MESSAGE_OVERHEAD + len(rec.data):
+            self._damage(start, f"unexpected bytes before the message at byte {start}")
+            return False
+        self._index_ok = False
+        if rec.channel_id == self.ledger_ch:
+            return self._take_batch(rec, start, end)
+        if rec.channel_id == self.snap_ch:
+            self._take_snapshot(rec, start, end)
+            return True
+        self._damage(start, f"message on unknown channel {rec.channel_id}")
+        return False
+
+    def _take_batch(self, rec: Message, start: int, end: int) -> bool:
+        v = self._verifier
+        first, head = v.count, v.head
+        try:
+            envs = decode_batch(rec.data)
+        except (msgspec.DecodeError, msgspec.ValidationError) as e:
+            self._damage(start, f"batch at byte {start} does not decode ({e})")
+            return False
+        reason = _frame_problem(rec, envs, first)
+        if reason is None:
+            for env in envs:
+                reason = v.problem(env)
+                if reason is not None:
+                    reason = f"seq {v.count}: {reason}"
+                    break
+        if reason is not None:
+            v.count, v.head = first, head
+            self._damage(start, f"batch at byte {start} fails the chain check ({reason})")
+            return False
+        self.index.add_batch(first, len(envs), start, v.head, envs[0].log_time, end)
+        return True
+
+    def _take_snapshot(self, rec: Message, start: int, end: int) -> None:
+        try:
+            snap = decode_snapshot(rec.data)
+            if snap.version > self._verifier.count or rec.sequence != snap.version & _SEQ_MASK:
+                raise ValueError(f"version {snap.version} does not fit the ledger at this point")
+            if snap.version == self._verifier.count and snap.head_hash != self._verifier.head:
+                raise ValueError(f"head_hash does not match the chain at version {snap.version}")
+        except (msgspec.DecodeError, msgspec.ValidationError, ValueError) as e:
+            self.recovery.snapshots_ignored.append(f"snapshot at byte {start}: {e}")
+            self.index.data_end = end
+            return
+        self.snapshot_offsets.add(start)
+        self.index.add_snapshot(snap.version, start, snap.state_digest, end)
+
+    def _check_summary(self, footer: Footer, start: int, f: io.BufferedReader) -> None:
+        here = f.tell()
+        f.seek(footer.summary_start)
+        blob = f.read(start + 9 + 16 - footer.summary_start) if footer.summary_start else b""
+        f.seek(here)
+        if footer.summary_crc and zlib.crc32(blob) != footer.summary_crc:
+            self._damage(self.index.data_end, "summary section fails its CRC", bad_seq=False)
+            self._index_ok = False
+
+
+def _frame_problem(rec: Message, envs: list[Envelope], first: int) -> str | None:
+    if not envs:
+        return "empty batch"
+    if rec.sequence != first & _SEQ_MASK or rec.log_time != envs[0].log_time or rec.publish_time != rec.log_time:
+        return "message header disagrees with its events"
+    return None
+
+
+def _size(path: str) -> int:
+    try:
+        size = os.path.getsize(path)
+    except FileNotFoundError:
+        raise LedgerFileMissing(path) from None
+    except OSError as e:
+        raise NotALedger(path, str(e)) from None
+    if size == 0:
+        raise NotALedger(path, "empty file")
+    return size
+
+
+def _read_indexed(path: str, size: int) -> tuple[_Index, int] | None:
+    """Index and ledger channel id from an intact summary, or None if the file has none we trust."""
+    if size < 8 + _FOOTER_LEN + 8:
+        return None
+    try:
+        with open(path, "rb") as f:
+            f.seek(size - 8 - _FOOTER_LEN)
+            tail = f.read(_FOOTER_LEN + 8)
+            if tail[-8:] != _MAGIC or tail[0] != 0x02 or tail[1:9] != struct.pack("<Q", 20):
+                return None
+            summary_start, _, crc = struct.unpack("<QQI", tail[9:29])
+            if not 8 < summary_start < size - 8 - _FOOTER_LEN:
+                return None
+            f.seek(summary_start)
+            summary = f.read()
+            if crc and zlib.crc32(summary[: len(summary) - 12]) != crc:
+                return None
+            entries: dict[str, MetadataIndex] = {}
+            ledger_ch: int | None = None
+            for rec in StreamReader(io.BytesIO(summary), skip_magic=True, record_size_limit=len(summary)).records:
+                if isinstance(rec, MetadataIndex):
+                    entries[rec.name] = rec
+                elif isinstance(rec, Channel) and rec.topic == LEDGER_TOPIC:
+                    ledger_ch = rec.id
+            where = entries.get(INDEX_NAME)
+            if where is None or MARK_NAME not in entries or ledger_ch is None:
+                return None
+            f.seek(where.offset)
+            blob = f.read(where.length)
+            rec = next(iter(StreamReader(io.BytesIO(blob), skip_magic=True).records))
+            if not isinstance(rec, Metadata) or rec.name != INDEX_NAME:
+                return None
+            return _Index.decode(rec.metadata["index"], where.offset), ledger_ch
+    except (McapError, struct.error, ValueError, KeyError, UnicodeDecodeError, msgspec.DecodeError,
+            StopIteration, MemoryError, OSError):
+        return None
+
+
+class MCAPStore:
+    """A LedgerStore backed by one MCAP file (see the module docstring for layout and recovery)."""
+
+    def __init__(self, path: str, index: _Index, ledger_ch: int, recovery: Recovery,
+                 writer: _FileWriter | None = None) -> None:
+        self.path = path
+        self.recovery = recovery
+        self._index = writer.index if writer is not None else index
+        self._ledger_ch = writer.ledger_ch if writer is not None else ledger_ch
+        self._writer = writer
+        self._closed = False
+
+    @classmethod
+    def create(cls, path: str | os.PathLike[str], fsync: bool = False) -> MCAPStore:
+        """A new, empty ledger file at ``path``; refuses to overwrite an existing file."""
+        p = os.fspath(path)
+        try:
+            f = open(p, "xb")
+        except FileExistsError:
+            raise LedgerError(f"{p}: file exists; open it instead of creating it") from None
+        w = _FileWriter(f, fsync)
+        return cls(p, w.index, w.ledger_ch, Recovery(0), w)
+
+    @classmethod
+    def open(cls, path: str | os.PathLike[str], mode: Mode = "r", fsync: bool = False) -> MCAPStore:
+        """Open a ledger: "r" through its summary index when intact; else a full scan. "a" recovers and appends.
+
+        In mode "r" a damaged file raises CorruptLedger (use ``open_ledger`` to read its valid prefix).
+        """
+        store = cls._open(os.fspath(path), mode, fsync, full_scan=False)
+        if mode == "r" and store.recovery.first_bad_seq is not None:
+            store.close()
+            raise CorruptLedger(store.path, store.recovery)
+        return store
+
+    @classmethod
+    def _open(cls, p: str, mode: Mode, fsync: bool, full_scan: bool) -> MCAPStore:
+        if mode not in ("r", "a"):
+            raise LedgerError(f"mode must be 'r' or 'a', not {mode!r}")
+        size = _size(p)
+        if mode == "r" and not full_scan:
+            found = _read_indexed(p, size)
+            if found is not None:
+                index, ch = found
+                return cls(p, index, ch, Recovery(index.count, index_used=True))
+        scan = _Scan(p).run()
+        assert scan.ledger_ch is not None
+        if mode == "r":
+            return cls(p, scan.index, scan.ledger_ch, scan.recovery)
+        return cls(p, scan.index, scan.ledger_ch, scan.recovery, _rewrite(scan, fsync))
+
+    def head(self) -> Head:
+        """Count of events and the hash of the last one."""
+        return Head(self._index.count, self._index.head)
+
+    def append(self, events: Sequence[PendingEvent], expected_head: str) -> list[Envelope]:
+        """Seal ``events`` and write them as one flushed MCAP message if the head is ``expected_head``."""
+        w = self._writable()
+        head = self.head()
+        if expected_head != head.hash:
+            raise HeadMismatch(expected_head, head.hash)
+        sealed = seal_batch(events, head)
+        if sealed:
+            w.batch(head.count, len(sealed), sealed[-1].hash, sealed[0].log_time, encode_batch(sealed))
+        return sealed
+
+    def read(self, start: int = 0, stop: int | None = None) -> Iterator[Envelope]:
+        """Envelopes with ``start <= seq < stop``, streamed in file order from the nearest indexed block."""
+        end = check_range(start, stop, self._index.count)
+        if start >= end:
+            return iter(())
+        return self._stream(start, end)
+
+    def _stream(self, start: int, end: int) -> Iterator[Envelope]:
+        idx = self._index
+        i = bisect.bisect_right(idx.block_seqs, start) - 1
+        expected, offset = idx.block_seqs[i], idx.block_offsets[i]
+        prev: str | None = None
+        with open(self.path, "rb") as f:
+            f.seek(offset)
+            records = StreamReader(f, skip_magic=True, record_size_limit=idx.data_end).records
+            while True:
+                try:
+                    rec = next(records)
+                    if not isinstance(rec, Message) or rec.channel_id != self._ledger_ch:
+                        continue
+                    envs = decode_batch(rec.data)
+                except (McapError, struct.error, ValueError, UnicodeDecodeError, msgspec.DecodeError,
+                        StopIteration) as e:
+                    raise LedgerError(f"{self.path}: ledger unreadable near seq {expected} ({e})") from None
+                for env in envs:
+                    if env.seq != expected:
+                        raise ChainBroken(expected, str(expected), str(env.seq))
+                    if prev is not None and env.prev_hash != prev:
+                        raise ChainBroken(env.seq, prev, env.prev_hash)
+                    if env.seq >= end:
+                        return
+                    if env.seq >= start:
+                        yield env
+                    prev = env.hash
+                    expected += 1
+                if expected >= end:
+                    return
+
+    def put_snapshot(self, snapshot: Snapshot) -> None:
+        """Write ``snapshot`` as one flushed message on the snapshot channel."""
+        w = self._writable()
+        v = snapshot.version
+        head = self.head()
+        if v == head.count:
+            at: str | None = head.hash
+        elif 0 < v < head.count:
+            at = next(self._stream(v - 1, v)).hash
+        else:
+            at = GENESIS_HASH if v == 0 else None
+        check_snapshot(snapshot, head, at)
+        w.snapshot(snapshot, encode_snapshot(snapshot))
+
+    def snapshot_at_or_before(self, version: int) -> Snapshot | None:
+        """The newest readable snapshot at or before ``version``; unreadable ones are skipped and reported."""
+        idx = self._index
+        i = bisect.bisect_right(idx.snap_versions, version)
+        while i > 0:
+            i -= 1
+            snap = self._read_snapshot(idx.snap_offsets[i])
+            if snap is not None and snap.version == idx.snap_versions[i]:
+                return snap
+            note = f"snapshot at byte {idx.snap_offsets[i]} (version {idx.snap_versions[i]}) unreadable"
+            if note not in self.recovery.snapshots_ignored:
+                self.recovery.snapshots_ignored.append(note)
+        return None
+
+    def _read_snapshot(self, offset: int) -> Snapshot | None:
+        try:
+            with open(self.path, "rb") as f:
+                f.seek(offset)
+                rec = next(iter(StreamReader(f, skip_magic=True, record_size_limit=self._index.data_end).records))
+            if not isinstance(rec, Message):
+                return None
+            return decode_snapshot(rec.data)
+        except (McapError, struct.error, ValueError, UnicodeDecodeError, msgspec.DecodeError, StopIteration,
+                OSError):
+            return None
+
+    def snapshots(self) -> list[tuple[int, str]]:
+        """(version, state_digest) of every indexed snapshot."""
+        return list(zip(self._index.snap_versions, self._index.snap_digests))
+
+    def close(self) -> None:
+        """Write the index and MCAP summary (when writing) and close the file."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._writer is not None:
+            self._writer.finish()
+
+    def _writable(self) -> _FileWriter:
+        if self._closed:
+            raise LedgerError(f"{self.path}: ledger store is closed")
+        if self._writer is None:
+            raise LedgerError(f"{self.path}: ledger opened read-only")
+        return self._writer
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+
+def _rewrite(scan: _Scan, fsync: bool) -> _FileWriter:
+    """Copy the verified prefix of ``scan.path`` into a fresh file and rename it over the original."""
+    tmp = scan.path + ".rewrite"
+    f = open(tmp, "wb")
+    w = _FileWriter(f, fsync)
+    count = 0
+    with open(scan.path, "rb") as src:
+        records = StreamReader(src, record_size_limit=scan.index.data_end).records
+        start = 8
+        for rec in records:
+            end = src.tell()
+            if start >= scan.index.data_end:
+                break
+            if isinstance(rec, Message) and rec.channel_id == scan.ledger_ch:
+                envs = decode_batch(rec.data)
+                w.batch(count, len(envs), envs[-1].hash, envs[0].log_time, rec.data)
+                count += len(envs)
+            elif isinstance(rec, Message) and start in scan.snapshot_offsets:
+                w.snapshot(decode_snapshot(rec.data), rec.data)
+            start = end
+    os.replace(tmp, scan.path)
+    if fsync:
+        dir_fd = os.open(os.path.dirname(os.path.abspath(scan.path)), os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)
+        finally:
+            os.close(dir_fd)
+    return w
+
+
+def open_ledger(path: str | os.PathLike[str], mode: Mode = "r", fsync: bool = False) -> tuple[MCAPStore, Recovery]:
+    """Open a ledger file after a full verifying scan; a damaged file yields its valid prefix and the report."""
+    store = MCAPStore._open(os.fspath(path), mode, fsync, full_scan=True)
+    return store, store.recovery
