@@ -1,0 +1,187 @@
+"""`forestboard replay`, `audit` and `diff`: verify a ledger, rebuild state at a version, inspect and compare."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from forestboard.errors import UserError
+from forestboard.ledgerio import EXIT_DAMAGED, damage_line, open_for_reading, warn_damage
+from ledger.chain import verify_chain
+from replay.audit import audit_summary
+from replay.diff import diff_states
+from replay.errors import ReplayError
+from replay.provenance import node_history
+from replay.rebuild import Rebuilt, rebuild
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "replay",
+        help="verify a ledger's hash chain and rebuild the mission state",
+        description=(
+            "Verify every event of LEDGER (hash chain, decodable events that apply in order) and rebuild the task "
+            "forest and blackboard at version V (default: the head) from the newest trusted snapshot plus a fold "
+            f"of the tail. Exit 0 when the ledger is valid, {EXIT_DAMAGED} when it is damaged (one line says where), "
+            "2 for bad input."
+        ),
+    )
+    p.add_argument("ledger", metavar="LEDGER", help="ledger file (.mcap)")
+    p.add_argument("--to", type=int, metavar="V", help="rebuild the state after V events (default: all)")
+    p.add_argument("--no-snapshots", action="store_true", help="fold every event from the start")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=_replay)
+
+    a = sub.add_parser(
+        "audit",
+        help="the mission state at one version: nodes, robots, locks, constraints, ECT",
+        description=(
+            "Rebuild the state of LEDGER at version V and print node-state counts, robots (pose, energy, trace), "
+            "locks, constraints with their status, repairs and the derived ECT; with --node, that node's "
+            "provenance (every event, proposal and verdict that touched it)."
+        ),
+    )
+    a.add_argument("ledger", metavar="LEDGER")
+    a.add_argument("--at", type=int, metavar="V", help="version to audit (default: the head)")
+    a.add_argument("--node", metavar="ID", help="print this node's provenance")
+    a.add_argument("--json", action="store_true", help="print one JSON object")
+    a.set_defaults(handler=_audit)
+
+    d = sub.add_parser(
+        "diff",
+        help="what changed between two versions",
+        description="Rebuild LEDGER at versions V1 and V2 and list what changed, record group by record group.",
+    )
+    d.add_argument("ledger", metavar="LEDGER")
+    d.add_argument("v1", type=int, metavar="V1")
+    d.add_argument("v2", type=int, metavar="V2")
+    d.add_argument("--json", action="store_true", help="print one JSON object")
+    d.set_defaults(handler=_diff)
+
+
+def _rebuild(store: Any, to: int | None, use_snapshots: bool = True) -> Rebuilt:
+    try:
+        return rebuild(store, to, use_snapshots=use_snapshots)
+    except ReplayError as err:
+        raise UserError(str(err)) from None
+
+
+def _replay(args: argparse.Namespace) -> int:
+    store, rec = open_for_reading(args.ledger, full_scan=True)
+    with store:
+        check = verify_chain(store.read())
+        result = _rebuild(store, args.to, not args.no_snapshots)
+    first_bad = rec.first_bad_seq if rec.first_bad_seq is not None else check.first_bad_seq
+    if first_bad is None and not result.valid:
+        first_bad = result.first_bad_seq
+    valid = first_bad is None and result.valid
+    out = {
+        "events": rec.intact_events if rec.first_bad_seq is not None else check.valid_count,
+        "version": result.version,
+        "head_hash": result.head_hash,
+        "state_digest": result.state_digest,
+        "valid": valid,
+        "first_bad_seq": first_bad,
+    }
+    for note in result.snapshots_ignored:
+        print(f"warning: {note} (ignored)", file=sys.stderr)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"events       {out['events']}")
+        print(f"version      {out['version']}")
+        print(f"head hash    {out['head_hash']}")
+        print(f"state digest {out['state_digest']}")
+        print(f"snapshot     {result.snapshot_used if result.snapshot_used is not None else 'none (full fold)'}")
+        print(f"valid        {'yes' if valid else 'NO'}")
+    if not valid:
+        if rec.first_bad_seq is not None:
+            print(f"forestboard replay: {damage_line(args.ledger, rec)}", file=sys.stderr)
+        else:
+            reason = check.reason if check.first_bad_seq is not None else result.reason
+            print(
+                f"forestboard replay: {args.ledger}: ledger invalid at seq {first_bad}: {reason}; "
+                f"{first_bad} events intact",
+                file=sys.stderr,
+            )
+        return EXIT_DAMAGED
+    return 0
+
+
+def _audit(args: argparse.Namespace) -> int:
+    store, rec = open_for_reading(args.ledger)
+    warn_damage(args.ledger, rec)
+    with store:
+        result = _rebuild(store, args.at)
+        history = node_history(store, args.node, result.version) if args.node else None
+    if args.node and args.node not in result.state.nodes and not history:
+        raise UserError(f"no node {args.node!r} at version {result.version}")
+    out = audit_summary(result.state)
+    if not result.valid:
+        print(f"warning: {args.ledger}: {result.reason}; audited the last good version", file=sys.stderr)
+    if history is not None:
+        node = result.state.nodes.get(args.node)
+        out["node"] = {
+            "id": args.node,
+            "state": node.state.value if node else None,
+            "history": [{"seq": h.seq, "kind": h.kind, "summary": h.summary} for h in history],
+        }
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    _print_audit(out)
+    return 0
+
+
+def _print_audit(out: dict[str, Any]) -> None:
+    m = out["mission"]
+    print(f"version {out['version']}  digest {out['state_digest']}")
+    if m:
+        print(f"mission {m['id']}  scenario {m['scenario']}  seed {m['seed']}  method {m['method']}")
+    print(f"epoch {out['epoch']}  tick {out['tick']}  commits {out['commits']}  ended {out['ended']}")
+    print("nodes   " + "  ".join(f"{k} {v}" for k, v in out["nodes"].items() if v))
+    for rid, r in out["robots"].items():
+        trace = ", ".join(e["node"] for e in r["trace"]) or "-"
+        print(f"robot {rid:>6}  ({r['x']:.1f}, {r['y']:.1f})  energy {r['energy']:.1f}  {r['status']:<8} trace {trace}")
+    for res, held in out["locks"].items():
+        print(f"lock  {res}: " + ", ".join(f"{h['node']} [{h['start']},{h['end']})" for h in held))
+    for cid, c in out["constraints"].items():
+        print(f"constraint {cid}: {c['type']} {c['status']} from {c['source']}")
+    if out["rejections"]:
+        print("rejections " + "  ".join(f"{k} {v}" for k, v in out["rejections"].items()))
+    if out["ect"]:
+        e = out["ect"]
+        print(f"ect   units {e['units']}  " + "  ".join(f"{k} {v}" for k, v in e["edges"].items()))
+    if "node" in out:
+        n = out["node"]
+        print(f"\nnode {n['id']} ({n['state']}):")
+        for h in n["history"]:
+            print(f"  seq {h['seq']:>7}  {h['kind']:<18} {h['summary']}")
+
+
+def _diff(args: argparse.Namespace) -> int:
+    store, rec = open_for_reading(args.ledger)
+    warn_damage(args.ledger, rec)
+    with store:
+        a = _rebuild(store, args.v1).state
+        b = _rebuild(store, args.v2).state
+    out = diff_states(a, b)
+    if args.json:
+        print(json.dumps(out, default=str))
+        return 0
+    print(f"versions {out['from']} -> {out['to']}")
+    for name, (old, new) in out["scalars"].items():
+        print(f"  {name}: {old} -> {new}")
+    for group, change in out.items():
+        if group in ("from", "to", "scalars"):
+            continue
+        print(f"{group}:")
+        for k, v in change["added"].items():
+            print(f"  + {k}: {v}")
+        for k in change["removed"]:
+            print(f"  - {k}")
+        for k, (old, new) in change["changed"].items():
+            print(f"  ~ {k}: {old} -> {new}")
+    return 0

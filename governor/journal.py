@@ -1,0 +1,61 @@
+"""The single writer's path from events to the ledger: encode canonically, append conditionally on the head this
+writer last saw, fold into the live state with the same `evolve` replay uses, and store a snapshot every N events.
+
+An event is folded *before* it is appended, so an event that does not apply never reaches the ledger; it is
+appended before the live state advances, so a crash between the two loses nothing that was acknowledged. The
+store is handed in (memory or MCAP file): the governor core never opens a file or reads a clock itself;
+`log_time` comes from simulation ticks, which keeps ledgers byte-identical across runs."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import msgspec
+
+from governor.codec import canonical
+from governor.events import Event, event_kind
+from governor.evolve import Draft, initial_state
+from governor.state import State, state_bytes, state_digest
+from ledger import Envelope, LedgerStore, PendingEvent, Snapshot
+
+
+class Journal:
+    """Appends events to a store and keeps the folded state of everything appended."""
+
+    def __init__(self, store: LedgerStore, state: State | None = None, *, snapshot_every: int = 1000) -> None:
+        self.store = store
+        self.state = state if state is not None else initial_state()
+        self.head = store.head().hash
+        self.snapshot_every = snapshot_every
+        if self.state.version != store.head().count:
+            raise ValueError(f"state is at version {self.state.version}, the store holds {store.head().count}")
+
+    def append(self, events: Sequence[Event], log_time: int) -> list[Envelope]:
+        """Fold, then durably append `events` as one batch; the live state advances only once they are stored."""
+        if not events:
+            return []
+        draft = Draft(self.state)
+        pending: list[PendingEvent] = []
+        for e in events:
+            draft.apply(e)
+            pending.append(PendingEvent(event_kind(e), canonical(e), log_time))
+        new_state = draft.freeze()
+        sealed = self.store.append(pending, self.head)
+        self.head = sealed[-1].hash
+        old_version = self.state.version
+        self.state = new_state
+        every = self.snapshot_every
+        if every > 0 and new_state.version // every > old_version // every:
+            self.snapshot()
+        return sealed
+
+    def snapshot(self) -> Snapshot:
+        """Store a snapshot of the current state."""
+        snap = Snapshot(
+            version=self.state.version,
+            head_hash=self.head,
+            state_digest=state_digest(self.state),
+            state=msgspec.Raw(state_bytes(self.state)),
+        )
+        self.store.put_snapshot(snap)
+        return snap

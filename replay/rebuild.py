@@ -1,0 +1,159 @@
+"""Rebuild (F_v, B_v) at any version v of a ledger: the newest trusted snapshot at or before v, then a fold of the
+events after it (eventsourcing's replay: snapshot ≤ v, then events in (snapshot, v]).
+
+Snapshots are caches, never trusted: one is used only if its state decodes, its digest recomputes to the digest it
+names, its version matches, and the chain from its head hash verifies up to v. Anything else is ignored and
+reported, and the rebuild falls back to an earlier snapshot or to the full fold. An event that does not decode into
+the event union, carries a kind that disagrees with its payload, or does not apply to the state (evolve refuses it)
+makes the ledger invalid from that seq on, exactly like a broken hash."""
+
+from __future__ import annotations
+
+import msgspec
+
+from governor.errors import GovernorError
+from governor.events import Event, decode_event, event_kind
+from governor.evolve import Draft, initial_state
+from governor.state import State, decode_state, state_bytes, state_digest
+from ledger import GENESIS_HASH, Envelope, LedgerStore, Snapshot
+from ledger.chain import ChainVerifier
+from replay.errors import VersionOutOfRange
+
+
+class Rebuilt(msgspec.Struct, kw_only=True):
+    """The outcome of a rebuild: the state at `version` (or the last good version before damage)."""
+
+    state: State
+    version: int
+    head_hash: str
+    state_digest: str
+    valid: bool
+    first_bad_seq: int | None = None
+    reason: str | None = None
+    snapshot_used: int | None = None
+    snapshots_ignored: list[str] = []
+
+
+def decode_envelope(env: Envelope) -> Event:
+    """The event in an envelope; GovernorError-free: raises ValueError with a one-line reason on bad payloads."""
+    try:
+        event = decode_event(bytes(env.payload))
+    except (msgspec.DecodeError, msgspec.ValidationError) as err:
+        raise ValueError(f"seq {env.seq}: payload is not a known event ({err})") from None
+    if event_kind(event) != env.kind:
+        raise ValueError(f"seq {env.seq}: envelope kind {env.kind!r} disagrees with payload {event_kind(event)!r}")
+    return event
+
+
+def rebuild(store: LedgerStore, to: int | None = None, *, use_snapshots: bool = True) -> Rebuilt:
+    """The state at version `to` (default: the head). Raises VersionOutOfRange for a version outside the ledger."""
+    count = store.head().count
+    target = count if to is None else to
+    if not 0 <= target <= count:
+        raise VersionOutOfRange(target, count)
+    ignored: list[str] = []
+    if use_snapshots:
+        bound = target
+        while True:
+            snap = store.snapshot_at_or_before(bound)
+            if snap is None:
+                break
+            trusted, why = _trust(snap)
+            if trusted is not None:
+                result = _fold_range(store, trusted, snap.head_hash, snap.version, target, ignored)
+                if result is not None:
+                    result.snapshot_used = snap.version
+                    return result
+                ignored.append(f"snapshot at version {snap.version}: chain after it does not verify")
+            else:
+                ignored.append(f"snapshot at version {snap.version}: {why}")
+            if snap.version == 0:
+                break
+            bound = snap.version - 1
+    result = _fold_range(store, initial_state(), GENESIS_HASH, 0, target, ignored, final=True)
+    assert result is not None
+    return result
+
+
+def _trust(snap: Snapshot) -> tuple[State | None, str]:
+    try:
+        state = decode_state(bytes(snap.state))
+    except (msgspec.DecodeError, msgspec.ValidationError) as err:
+        return None, f"state does not decode ({err})"
+    if state.version != snap.version:
+        return None, f"state is at version {state.version}, snapshot claims {snap.version}"
+    actual = state_digest(state)
+    if actual != snap.state_digest:
+        return None, f"digest {actual[:12]}… disagrees with recorded {snap.state_digest[:12]}…"
+    return state, ""
+
+
+def _fold_range(
+    store: LedgerStore,
+    state: State,
+    start_hash: str,
+    start: int,
+    stop: int,
+    ignored: list[str],
+    final: bool = False,
+) -> Rebuilt | None:
+    """Fold [start, stop) onto `state`. When the range is damaged: None for a snapshot path (caller falls back),
+    an invalid Rebuilt at the last good version for the full fold."""
+    verifier = ChainVerifier(start_hash, start)
+    draft = Draft(state)
+    bad: tuple[int, str] | None = None
+    for env in store.read(start, stop):
+        problem = verifier.problem(env)
+        if problem is not None:
+            bad = (env.seq, f"hash chain broken at seq {env.seq}: {problem}")
+            break
+        try:
+            event = decode_envelope(env)
+        except ValueError as err:
+            bad = (env.seq, str(err))
+            break
+        try:
+            draft.apply(event)
+        except GovernorError as err:
+            bad = (env.seq, f"seq {env.seq}: event does not apply: {err}")
+            break
+    if bad is not None and not final:
+        return None
+    if bad is not None:
+        # the refused event may be half-applied in the draft: fold the good prefix again
+        draft = Draft(state)
+        for env in store.read(start, bad[0]):
+            draft.apply(decode_envelope(env))
+    reached = draft.freeze()
+    if bad is None and reached.version == stop:
+        return Rebuilt(
+            state=reached,
+            version=stop,
+            head_hash=verifier.head,
+            state_digest=state_digest(reached),
+            valid=True,
+            snapshots_ignored=ignored,
+        )
+    if not final:
+        return None
+    seq, reason = bad if bad is not None else (reached.version, f"ledger ends at {reached.version} events")
+    return Rebuilt(
+        state=reached,
+        version=reached.version,
+        head_hash=verifier.head,
+        state_digest=state_digest(reached),
+        valid=False,
+        first_bad_seq=seq,
+        reason=reason,
+        snapshots_ignored=ignored,
+    )
+
+
+def make_snapshot(state: State, head_hash: str) -> Snapshot:
+    """A snapshot of `state` (its version, the chain hash after it, its digest, its canonical bytes)."""
+    return Snapshot(
+        version=state.version,
+        head_hash=head_hash,
+        state_digest=state_digest(state),
+        state=msgspec.Raw(state_bytes(state)),
+    )
