@@ -53,8 +53,11 @@ class MissionDeclared(Event, tag="mission-declared", kw_only=True):
 
 
 class EpochStarted(Event, tag="epoch-started", kw_only=True):
+    """A decision epoch opens at `tick`; `frontier` is the executable frontier peers may bid on this epoch."""
+
     epoch: int
     tick: int
+    frontier: tuple[str, ...] = ()
 
 
 class EpochEnded(Event, tag="epoch-ended", kw_only=True):
@@ -77,7 +80,10 @@ class Observation(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fiel
 
 
 class FeedbackRecorded(Event, tag="feedback", kw_only=True):
-    """A robot's report for an epoch: pose, energy, status, progress on its current node, observations."""
+    """A robot's report for an epoch, as received: pose, energy, status, progress on its current node, the nodes
+    it started, completed or failed since its last report, and observations. Recording it updates the robot's
+    record and the world beliefs; the node transitions it implies are separate events the governor derives after
+    checking that the reporter owns those nodes."""
 
     epoch: int
     robot: str
@@ -88,6 +94,9 @@ class FeedbackRecorded(Event, tag="feedback", kw_only=True):
     status: str = "idle"  # idle | moving | working | broken
     node: str | None = None
     progress: float = 0.0
+    started: tuple[str, ...] = ()
+    completed: tuple[str, ...] = ()
+    failed: tuple[str, ...] = ()
     observations: tuple[Observation, ...] = ()
 
 
