@@ -241,8 +241,7 @@ class _Scan:
             return True
         if isinstance(rec, Header):
             if rec.profile != PROFILE:
-                self._damage(start, f"header profile {rec.profile!r} is not {PROFILE!r}")
-                return False
+                raise NotALedger(self.path, f"an MCAP file with profile {rec.profile!r}, not {PROFILE!r}")
         elif isinstance(rec, Schema):
             expected = {BATCH_SCHEMA_NAME: BATCH_SCHEMA, SNAPSHOT_SCHEMA_NAME: SNAPSHOT_SCHEMA}.get(rec.name)
             if expected is not None and (rec.data != expected or rec.encoding != "jsonschema"):
@@ -335,9 +334,13 @@ class _Scan:
         self.index.add_snapshot(snap.version, start, snap.state_digest, end)
 
     def _check_summary(self, footer: Footer, start: int, f: io.BufferedReader) -> None:
+        if not self.index.data_end < footer.summary_start < start:
+            self._damage(self.index.data_end, "footer does not point at the summary", bad_seq=False)
+            self._index_ok = False
+            return
         here = f.tell()
         f.seek(footer.summary_start)
-        blob = f.read(start + 9 + 16 - footer.summary_start) if footer.summary_start else b""
+        blob = f.read(start + 9 + 16 - footer.summary_start)
         f.seek(here)
         if footer.summary_crc and zlib.crc32(blob) != footer.summary_crc:
             self._damage(self.index.data_end, "summary section fails its CRC", bad_seq=False)
@@ -583,10 +586,9 @@ def _rewrite(scan: _Scan, fsync: bool) -> _FileWriter:
     with open(scan.path, "rb") as src:
         records = StreamReader(src, record_size_limit=scan.index.data_end).records
         start = 8
-        for rec in records:
+        while start < scan.index.data_end:
+            rec = next(records)
             end = src.tell()
-            if start >= scan.index.data_end:
-                break
             if isinstance(rec, Message) and rec.channel_id == scan.ledger_ch:
                 envs = decode_batch(rec.data)
                 w.batch(count, len(envs), envs[-1].hash, envs[0].log_time, rec.data)
