@@ -32,20 +32,26 @@ class Journal:
 
     def append(self, events: Sequence[Event], log_time: int) -> list[Envelope]:
         """Fold, then durably append `events` as one batch; the live state advances only once they are stored."""
-        if not events:
-            return []
         draft = Draft(self.state)
-        pending: list[PendingEvent] = []
         for e in events:
             draft.apply(e)
-            pending.append(PendingEvent(event_kind(e), canonical(e), log_time))
-        new_state = draft.freeze()
+        return self.commit(events, draft.freeze(), log_time)
+
+    def commit(self, events: Sequence[Event], state_after: State, log_time: int) -> list[Envelope]:
+        """Append events the caller already folded (the decision cycle's Draft): `state_after` must be
+        fold(self.state, events); its version is checked, its contents are trusted."""
+        if state_after.version != self.state.version + len(events):
+            raise ValueError(f"state_after is at version {state_after.version}, expected "
+                             f"{self.state.version + len(events)}")
+        if not events:
+            return []
+        pending = [PendingEvent(event_kind(e), canonical(e), log_time) for e in events]
         sealed = self.store.append(pending, self.head)
         self.head = sealed[-1].hash
         old_version = self.state.version
-        self.state = new_state
+        self.state = state_after
         every = self.snapshot_every
-        if every > 0 and new_state.version // every > old_version // every:
+        if every > 0 and state_after.version // every > old_version // every:
             self.snapshot()
         return sealed
 
