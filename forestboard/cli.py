@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from forestboard.errors import UserError
 
 COMMAND_MODULES: tuple[str, ...] = (
+    "forestboard.cmd_scenario",
     "forestboard.cmd_replay",
 )
 
