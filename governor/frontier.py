@@ -1,0 +1,113 @@
+"""Eq. (3), the executable frontier V^front_t: the executable nodes a proposal may commit right now.
+
+A node v is on the frontier when all of these hold at `state.tick`:
+
+- g_v(t) = grounded: θ_v is known (`attrs` is set);
+- Pred(v, t): every precedence predecessor of v *and of every ancestor of v* is completed (a composite's
+  predecessors gate its whole subtree, as in `evolve`);
+- Res(v, t): no resource in θ_v.ρ that is non-shareable is locked by another node over an interval that has not
+  ended, i.e. a lock [start, end) held by a node other than v with `end > state.tick` (a future reservation counts:
+  the frontier offers only work that can claim its resources now and keep them). A resource the blackboard does
+  not declare is treated as non-shareable. Locks whose interval is over (`end <= tick`) do not block; an overrunning
+  holder is the verifier's Ω_res business, not the frontier's;
+- χ_v(t) = ready;
+- no live protective hold covers v: a PROTECTIVE constraint that has not expired (`until` is None or
+  `until > tick`) whose scope names v, one of v's ancestors, one of v's contract zones or one of v's resources
+  (protective holds are verifier guards, never ECT edges, but they keep risky work off the frontier);
+- no ancestor of v is blocked, frozen or abandoned.
+
+`evolve` keeps χ_v = ready consistent with grounding and Pred, so most of the conditions are re-checked here to make
+the frontier safe against any state, not to second-guess the fold. Ancestor results are memoised per call, so the
+cost is linear in the forest (well under a millisecond for an XL mission)."""
+
+from __future__ import annotations
+
+from governor.model import ConstraintStatus, Node, NodeState
+from governor.state import State
+
+_HALTED = frozenset({NodeState.BLOCKED, NodeState.FROZEN, NodeState.ABANDONED})
+
+
+def protective_holds(state: State) -> tuple[frozenset[str], frozenset[str], frozenset[str]]:
+    """The (nodes, zones, resources) named by live protective constraints at `state.tick`."""
+    nodes: set[str] = set()
+    zones: set[str] = set()
+    resources: set[str] = set()
+    tick = state.tick
+    for c in state.constraints.values():
+        if c.status is ConstraintStatus.PROTECTIVE and (c.until is None or c.until > tick):
+            nodes.update(c.scope.nodes)
+            zones.update(c.scope.zones)
+            resources.update(c.scope.resources)
+    return frozenset(nodes), frozenset(zones), frozenset(resources)
+
+
+def busy_resources(state: State) -> dict[str, frozenset[str]]:
+    """Non-shareable resource -> nodes holding a lock on it whose interval has not ended at `state.tick`."""
+    tick = state.tick
+    declared = state.resources
+    out: dict[str, frozenset[str]] = {}
+    for rid, held in state.locks.items():
+        spec = declared.get(rid)
+        if spec is not None and spec.shareable:
+            continue
+        holders = frozenset(lk.node for lk in held if lk.end > tick)
+        if holders:
+            out[rid] = holders
+    return out
+
+
+def frontier(state: State) -> tuple[str, ...]:
+    """Sorted ids of the executable nodes on the frontier V^front_t (Eq. 3)."""
+    nodes = state.nodes
+    hold_nodes, hold_zones, hold_res = protective_holds(state)
+    busy = busy_resources(state)
+    clear: dict[str, bool] = {}
+
+    def ancestry_clear(pid: str | None) -> bool:
+        """Every ancestor from `pid` up is not halted, not held and has its predecessors completed."""
+        chain: list[str] = []
+        ok = True
+        while pid is not None:
+            known = clear.get(pid)
+            if known is not None:
+                ok = known
+                break
+            p = nodes[pid]
+            chain.append(pid)
+            if not _own_clear(p, nodes, hold_nodes):
+                ok = False
+                break
+            pid = p.parent
+        for cid in chain:
+            clear[cid] = ok
+        return ok
+
+    out: list[str] = []
+    for node in nodes.values():
+        if node.state is not NodeState.READY or not node.executable:
+            continue
+        attrs = node.attrs
+        if attrs is None or node.id in hold_nodes:
+            continue
+        if any(nodes[p].state is not NodeState.COMPLETED for p in node.preds):
+            continue
+        if hold_zones and not hold_zones.isdisjoint(node.contract.zones):
+            continue
+        if attrs.resources and (
+            not hold_res.isdisjoint(attrs.resources)
+            or any(busy.get(r, frozenset({node.id})) - {node.id} for r in attrs.resources)
+        ):
+            continue
+        if not ancestry_clear(node.parent):
+            continue
+        out.append(node.id)
+    out.sort()
+    return tuple(out)
+
+
+def _own_clear(node: Node, nodes: dict[str, Node], hold_nodes: frozenset[str]) -> bool:
+    """A composite ancestor's own part of the frontier test: not halted, not held, predecessors completed."""
+    if node.state in _HALTED or node.id in hold_nodes:
+        return False
+    return all(nodes[p].state is NodeState.COMPLETED for p in node.preds)
