@@ -88,7 +88,7 @@ class _Bot:
 
     __slots__ = ("robot", "x", "y", "energy", "body", "path", "seg", "seg_t", "seg_e", "seg_te", "seg_done_e",
                  "sx", "sy", "ex", "ey", "task", "work_left", "exec_power", "exec_e", "down_until", "bucket",
-                 "cands", "seen", "hazard_seen", "history")
+                 "cands", "seen", "hazard_seen", "history", "sensed_at")
 
     def __init__(self, robot: Robot, body: pymunk.Body) -> None:
         self.robot = robot
@@ -112,6 +112,7 @@ class _Bot:
         self.seen: set[str] = set()
         self.hazard_seen: dict[str, bool] = {}
         self.history: list[tuple[int, float, float, float]] = []
+        self.sensed_at: tuple[float, float, int] = (math.nan, math.nan, -1)
 
 
 class World:
@@ -151,6 +152,7 @@ class World:
         self._fault_i = 0
         self._failing: dict[str, int] = {}
         self._active: dict[str, Fault] = {}
+        self._hazard_version = 0
         self._outcome_reveals: dict[tuple[str, str], list[Grounding]] = {}
         for g in scn.truth.groundings:
             if g.trigger == "outcome" and g.trigger_node is not None and g.outcome is not None:
@@ -393,6 +395,10 @@ class World:
             out.append(Observation(tick=tick, robot=b.robot.id, kind="outcome", id=g.node, grounding=g))
 
     def _sense(self, b: _Bot, tick: int, out: list[Observation | Event]) -> None:
+        here = (b.x, b.y, self._hazard_version)
+        if here == b.sensed_at:
+            return  # nothing moved and no hazard changed: the same query would return the same answer
+        b.sensed_at = here
         key = (int(b.x // BUCKET_M), int(b.y // BUCKET_M))
         if key != b.bucket:
             b.bucket = key
@@ -485,6 +491,7 @@ class World:
                     b.energy -= loss
                     out.append(Event(tick=tick, robot=f.robot, kind="energy_anomaly", value=loss))
         if changed:
+            self._hazard_version += 1
             rects = [f.rect for f in self._active.values() if f.rect is not None]
             self._dyn_blocked = rect_mask(rects, self.shape, self.cell_m)
 
