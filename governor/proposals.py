@@ -162,3 +162,50 @@ class Verdict(Record, kw_only=True):
 
     def failed(self) -> tuple[str, ...]:
         return tuple(c.predicate for c in self.checks if not c.ok)
+
+
+def assignment(
+    *,
+    pid: str,
+    source: str,
+    version: int,
+    node: str,
+    coalition: tuple[str, ...],
+    claims: tuple[TravelClaim, ...],
+    start: int,
+    end: int,
+    resources: tuple[str, ...] = (),
+    cost: float = 0.0,
+    scope: tuple[str, ...] | None = None,
+    repair: str | None = None,
+    rationale: str = "",
+) -> Proposal:
+    """A consistent ASSIGN proposal: ΔF = COMMIT node; ΔB = the task record, one lock per resource over
+    [start, end), and one trace entry per member (its claimed path, E_trav + e_v as its pending energy)."""
+    by_robot = {c.robot: c for c in claims}
+    traces = []
+    for rid in coalition:
+        claim = by_robot.get(rid)
+        energy = claim.energy + claim.exec_energy if claim is not None else 0.0
+        path = claim.path if claim is not None else ()
+        traces.append(TraceAdd(robot=rid, entry=TraceEntry(node=node, start=start, end=end, energy=energy, path=path)))
+    return Proposal(
+        id=pid,
+        kind=ProposalKind.ASSIGN,
+        source=source,
+        version=version,
+        scope=(node,) if scope is None else scope,
+        coalition=coalition,
+        delta_f=ForestDelta(changes=(NodeChange(node=node, trigger=Trigger.COMMIT),)),
+        delta_b=BlackboardDelta(
+            tasks=(TaskUpdate(node=node, owner=coalition, reservation=resources, start=start, end=end),),
+            locks_add=tuple(
+                LockGrant(resource=r, node=node, holders=coalition, start=start, end=end) for r in resources
+            ),
+            trace_add=tuple(traces),
+        ),
+        cost=cost,
+        claims=claims,
+        repair=repair,
+        rationale=rationale,
+    )

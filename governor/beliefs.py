@@ -1,0 +1,249 @@
+"""The verifier's view of the world belief B^world: the declared prior grids plus what peers reported since.
+
+Ω evaluates a proposal's travel claim against *beliefs*, never truth (DESIGN rule 8, Assumption 1), so this module
+is the only place that reads terrain. A `Grid` is decoded from its row-major float64 LE bytes once and cached by
+object identity (the mission's WorldSpec lives for the whole mission); the risk-aware per-cell cost field
+(μ_E + βσ_E, μ_T + βσ_T) merged with the observed cell overrides in `state.cells` is cached per (world, cells dict,
+β) — `evolve` replaces a dict whenever it writes to it, so identity is a sound version key and one field serves
+every candidate of an epoch. Forbidden cells (verified-hard keepouts, live protective holds) are cached the same
+way per constraints dict and tick.
+
+Travel model (appendix, E_trav and Δt_trav), the same convention as the sim2d planner:
+    E = η_E Σ_{k=1..n} (μ_E(x_k) + β σ_E(x_k)) Δs_k,   Δt = η_T Σ_{k=1..n} (μ_T(x_k) + β σ_T(x_k)) Δs_k
+over a path (x_0, ..., x_n) of 8-connected cells: x_0 is the cell the robot stands in and is not charged
+(Δs_0 = 0), Δs_k is `cell_m` for an axis step and `cell_m·√2` for a diagonal step. Δt is in seconds; ticks are
+⌈Δt / tick_s⌉. A diagonal step may not cut the corner of a known-blocked or forbidden cell. Where the mission has
+no world (`state.world is None`, synthetic missions) travel is free and any path, including the empty one, is
+accepted."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from governor.model import CellBelief, ConstraintStatus, Grid, WorldSpec
+from governor.state import RobotRecord, State
+
+SQRT2 = math.sqrt(2.0)
+_EPS_TICKS = 1e-9
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class BeliefMap:
+    """A decoded world prior: dimensions and a (cells, 4) array of μ_E, σ_E, μ_T, σ_T."""
+
+    __slots__ = ("width", "height", "cell_m", "n", "prior")
+
+    def __init__(self, width: int, height: int, cell_m: float, prior: FloatArray) -> None:
+        self.width, self.height, self.cell_m, self.n, self.prior = width, height, cell_m, width * height, prior
+
+
+def grid_array(grid: Grid) -> FloatArray:
+    """The grid's values as a flat read-only float64 array (ValueError if the bytes do not match its size)."""
+    if grid.width <= 0 or grid.height <= 0 or not (math.isfinite(grid.cell_m) and grid.cell_m > 0):
+        raise ValueError(f"grid {grid.width}x{grid.height} with cell {grid.cell_m} m is not a map")
+    if len(grid.data) != 8 * grid.width * grid.height:
+        raise ValueError(f"grid {grid.width}x{grid.height} needs {8 * grid.width * grid.height} bytes")
+    return np.frombuffer(grid.data, dtype="<f8")
+
+
+def grid_from_array(values: npt.ArrayLike, cell_m: float) -> Grid:
+    """Pack a 2-D array (rows = y) into a Grid."""
+    arr = np.ascontiguousarray(np.asarray(values, dtype="<f8"))
+    if arr.ndim != 2:
+        raise ValueError("a grid must be 2-D")
+    return Grid(width=int(arr.shape[1]), height=int(arr.shape[0]), cell_m=float(cell_m), data=arr.tobytes())
+
+
+_MAPS: dict[int, tuple[WorldSpec, BeliefMap]] = {}
+_FIELDS: dict[tuple[int, int, float], tuple[WorldSpec, dict[int, CellBelief], FloatArray]] = {}
+_FORBIDDEN: dict[tuple[int, int], tuple[dict[str, Any], frozenset[int]]] = {}
+_CACHE_SIZE = 8
+
+
+def _remember(cache: dict[Any, Any], key: Any, value: Any) -> None:
+    if len(cache) >= _CACHE_SIZE:
+        cache.pop(next(iter(cache)))
+    cache[key] = value
+
+
+def belief_map(world: WorldSpec) -> BeliefMap:
+    """The decoded prior of `world` (cached by identity)."""
+    hit = _MAPS.get(id(world))
+    if hit is not None and hit[0] is world:
+        return hit[1]
+    grids = (world.mu_e, world.sigma_e, world.mu_t, world.sigma_t)
+    ref = world.mu_e
+    for g in grids:
+        if (g.width, g.height, g.cell_m) != (ref.width, ref.height, ref.cell_m):
+            raise ValueError("the world's grids differ in shape or cell size")
+    prior = np.stack([grid_array(g) for g in grids], axis=1)
+    prior.setflags(write=False)
+    bm = BeliefMap(ref.width, ref.height, float(ref.cell_m), prior)
+    _remember(_MAPS, id(world), (world, bm))
+    return bm
+
+
+def cell_of(world: WorldSpec, x: float, y: float) -> int:
+    """The cell containing (x, y) metres: iy·width + ix with ix = ⌊x / cell_m⌋ (ValueError off the map)."""
+    bm = belief_map(world)
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ValueError(f"position ({x}, {y}) is not finite")
+    ix, iy = math.floor(x / bm.cell_m), math.floor(y / bm.cell_m)
+    if not (0 <= ix < bm.width and 0 <= iy < bm.height):
+        raise ValueError(f"position ({x:g}, {y:g}) is off the {bm.width}x{bm.height} map")
+    return iy * bm.width + ix
+
+
+def cell_center(world: WorldSpec, cell: int) -> tuple[float, float]:
+    """The centre of `cell` in metres (ValueError off the map)."""
+    bm = belief_map(world)
+    if not 0 <= cell < bm.n:
+        raise ValueError(f"cell {cell} is off the map")
+    iy, ix = divmod(cell, bm.width)
+    return ((ix + 0.5) * bm.cell_m, (iy + 0.5) * bm.cell_m)
+
+
+def belief(state: State, cell: int) -> CellBelief:
+    """The believed terrain of `cell`: the observed override if any, else the prior."""
+    if state.world is None:
+        raise ValueError("the mission declares no world")
+    override = state.cells.get(cell)
+    if override is not None:
+        return override
+    bm = belief_map(state.world)
+    if not 0 <= cell < bm.n:
+        raise ValueError(f"cell {cell} is off the map")
+    me, se, mt, st = (float(v) for v in bm.prior[cell])
+    return CellBelief(mu_e=me, sigma_e=se, mu_t=mt, sigma_t=st)
+
+
+def cost_field(state: State, beta: float) -> FloatArray:
+    """Per-cell risk-aware costs (cells, 2): [μ_E + βσ_E, μ_T + βσ_T] with observed overrides (cached)."""
+    world = state.world
+    if world is None:
+        raise ValueError("the mission declares no world")
+    cells = state.cells
+    key = (id(world), id(cells), beta)
+    hit = _FIELDS.get(key)
+    if hit is not None and hit[0] is world and hit[1] is cells:
+        return hit[2]
+    bm = belief_map(world)
+    prior = bm.prior
+    field = np.empty((bm.n, 2), dtype=np.float64)
+    field[:, 0] = prior[:, 0] + beta * prior[:, 1]
+    field[:, 1] = prior[:, 2] + beta * prior[:, 3]
+    for c, b in cells.items():
+        if 0 <= c < bm.n:
+            field[c, 0] = b.mu_e + beta * b.sigma_e
+            field[c, 1] = b.mu_t + beta * b.sigma_t
+    field.setflags(write=False)
+    _remember(_FIELDS, key, (world, cells, field))
+    return field
+
+
+def forbidden_cells(state: State) -> frozenset[int]:
+    """Cells no path may enter: verified-hard keepouts and live protective holds (cached per constraints, tick)."""
+    cs = state.constraints
+    key = (id(cs), state.tick)
+    hit = _FORBIDDEN.get(key)
+    if hit is not None and hit[0] is cs:
+        return hit[1]
+    out: set[int] = set()
+    for c in cs.values():
+        if c.until is not None and c.until <= state.tick:
+            continue
+        if c.status is ConstraintStatus.PROTECTIVE or (
+            c.status is ConstraintStatus.VERIFIED_HARD and c.type == "keepout"
+        ):
+            out.update(c.scope.cells)
+    result = frozenset(out)
+    _remember(_FORBIDDEN, key, (cs, result))
+    return result
+
+
+def _geometry(bm: BeliefMap, path: Sequence[int]) -> tuple[str | None, npt.NDArray[np.int64] | None, Any]:
+    """Bounds and 8-connectivity of a path: (reason, cells array, diagonal-step mask)."""
+    n = len(path)
+    if n == 0:
+        return "empty path", None, None
+    lo, hi = min(path), max(path)
+    if lo < 0 or hi >= bm.n:
+        return f"cell {lo if lo < 0 else hi} is off the map", None, None
+    arr = np.fromiter(path, dtype=np.int64, count=n)
+    if n == 1:
+        return None, arr, np.zeros(0, dtype=bool)
+    ix = arr % bm.width
+    dix = np.diff(ix)
+    dc = np.diff(arr)
+    diy = dc - dix
+    bad = (np.abs(dix) > 1) | ((diy != 0) & (np.abs(diy) != bm.width)) | (dc == 0)
+    if bad.any():
+        k = int(np.argmax(bad))
+        return f"step {path[k]}->{path[k + 1]} is not an 8-neighbour move", None, None
+    return None, arr, (dix != 0) & (diy != 0)
+
+
+def path_ok(state: State, path: Sequence[int]) -> str | None:
+    """Why `path` is not passable on the belief map (None if it is): bounds, 8-connected steps, known obstacles,
+    verified-hard keepouts, protective holds, no diagonal corner cut past a blocked cell."""
+    if state.world is None:
+        return None
+    reason, arr, diag = _geometry(belief_map(state.world), path)
+    if reason is not None or arr is None:
+        return reason
+    return _passable(state, path, arr, diag)
+
+
+def _passable(state: State, path: Sequence[int], arr: npt.NDArray[np.int64], diag: Any) -> str | None:
+    blocked = state.blocked
+    if blocked and not blocked.keys().isdisjoint(path):
+        return f"cell {next(c for c in path if c in blocked)} is known blocked"
+    forbidden = forbidden_cells(state)
+    if forbidden and not forbidden.isdisjoint(path):
+        return f"cell {next(c for c in path if c in forbidden)} is inside a keepout or protective hold"
+    if (blocked or forbidden) and diag.any():
+        w = belief_map(state.world).width if state.world is not None else 1
+        prev, cur = arr[:-1][diag], arr[1:][diag]
+        dix = (cur % w) - (prev % w)
+        for corner in (prev + dix).tolist() + (cur - dix).tolist():
+            if corner in blocked or corner in forbidden:
+                return f"a diagonal step cuts the corner of blocked cell {corner}"
+    return None
+
+
+def travel(state: State, path: Sequence[int], beta: float) -> tuple[str | None, float, float]:
+    """(reason the path is not passable or None, Σ(μ_E+βσ_E)Δs, Σ(μ_T+βσ_T)Δs) with η = 1, in one pass."""
+    if state.world is None:
+        return None, 0.0, 0.0
+    bm = belief_map(state.world)
+    reason, arr, diag = _geometry(bm, path)
+    if reason is not None or arr is None:
+        return reason, math.nan, math.nan
+    if len(path) == 1:
+        return _passable(state, path, arr, diag), 0.0, 0.0
+    ds = np.where(diag, bm.cell_m * SQRT2, bm.cell_m)
+    e, t = (ds @ cost_field(state, beta)[arr[1:]]).tolist()
+    return _passable(state, path, arr, diag), float(e), float(t)
+
+
+def to_ticks(seconds: float, tick_s: float) -> int:
+    """⌈seconds / tick_s⌉ (ValueError if not finite or negative)."""
+    if not (math.isfinite(seconds) and seconds >= 0 and math.isfinite(tick_s) and tick_s > 0):
+        raise ValueError(f"{seconds} s at {tick_s} s per tick is not a duration")
+    return max(0, math.ceil(seconds / tick_s - _EPS_TICKS))
+
+
+def path_cost(state: State, robot: RobotRecord, path: Sequence[int], beta: float) -> tuple[float, int]:
+    """(E_trav, Δt_trav in ticks) of `robot` driving `path` on the belief map; passability is path_ok's question
+    (ValueError only if the path is off the map or not 8-connected)."""
+    reason, e, t = travel(state, path, beta)
+    if reason is not None and math.isnan(e):
+        raise ValueError(reason)
+    tick_s = state.mission.params.tick_s if state.mission is not None else 1.0
+    return robot.eta_e * e, to_ticks(robot.eta_t * t, tick_s)
