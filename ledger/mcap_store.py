@@ -26,17 +26,31 @@ from __future__ import annotations
 import bisect
 import io
 import os
+import shutil
 import struct
 import zlib
 from collections.abc import Iterator, Sequence
 from types import TracebackType
-from typing import Literal, Self
+from typing import BinaryIO, Literal, Self
 
 import msgspec
+from mcap.data_stream import RecordBuilder
 from mcap.exceptions import McapError
-from mcap.records import Channel, DataEnd, Footer, Header, Message, Metadata, MetadataIndex, Schema
+from mcap.opcode import Opcode
+from mcap.records import (
+    Channel,
+    DataEnd,
+    Footer,
+    Header,
+    McapRecord,
+    Message,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
 from mcap.stream_reader import StreamReader
-from mcap.writer import Writer
 
 from .chain import ChainVerifier, Recovery
 from .codec import BATCH_SCHEMA, SNAPSHOT_SCHEMA, decode_batch, decode_snapshot, encode_batch, encode_snapshot
@@ -58,6 +72,16 @@ _MAGIC = b"\x89MCAP0\r\n"
 _FOOTER_LEN = 9 + 20
 _SEQ_MASK = 0xFFFFFFFF
 _MESSAGE_OVERHEAD = 9 + 22
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")
+LIBRARY = "forestboard.ledger/1"
+_SCHEMAS = (
+    Schema(id=1, name=BATCH_SCHEMA_NAME, encoding="jsonschema", data=BATCH_SCHEMA),
+    Schema(id=2, name=SNAPSHOT_SCHEMA_NAME, encoding="jsonschema", data=SNAPSHOT_SCHEMA),
+)
+_CHANNELS = (
+    Channel(id=1, topic=LEDGER_TOPIC, message_encoding="json", metadata={}, schema_id=1),
+    Channel(id=2, topic=SNAPSHOT_TOPIC, message_encoding="json", metadata={}, schema_id=2),
+)
 
 Mode = Literal["r", "a"]
 
@@ -127,39 +151,103 @@ class _Index:
         return idx
 
 
-class _FileWriter:
-    """An mcap Writer on an open file plus the index it builds; one flush per call."""
+class _Stats:
+    """What the MCAP summary's Statistics record counts, kept while writing or rebuilt by a scan."""
 
-    def __init__(self, f: io.BufferedWriter, fsync: bool) -> None:
+    def __init__(self) -> None:
+        self.per_channel: dict[int, int] = {}
+        self.messages = 0
+        self.start_time = 0
+        self.end_time = 0
+
+    def add(self, channel: int, log_time: int) -> None:
+        self.start_time = log_time if self.messages == 0 else min(log_time, self.start_time)
+        self.end_time = max(log_time, self.end_time)
+        self.per_channel[channel] = self.per_channel.get(channel, 0) + 1
+        self.messages += 1
+
+
+class _FileWriter:
+    """Writes the ledger layout record by record with mcap's record classes; one flush per call.
+
+    The bytes are exactly those of ``mcap.Writer(use_chunking=False)`` given the same calls (a test checks it);
+    writing Message records directly saves the Writer's per-message overhead, and owning the state lets a file
+    be resumed in place after a scan, which the Writer cannot do.
+    """
+
+    def __init__(self, f: BinaryIO, fsync: bool, resume: _Scan | None = None) -> None:
         self.f = f
         self.fsync = fsync
-        self.index = _Index()
-        self.writer = Writer(f, use_chunking=False)
-        self.writer.start(profile=PROFILE)
-        batch_schema = self.writer.register_schema(BATCH_SCHEMA_NAME, "jsonschema", BATCH_SCHEMA)
-        snap_schema = self.writer.register_schema(SNAPSHOT_SCHEMA_NAME, "jsonschema", SNAPSHOT_SCHEMA)
-        self.ledger_ch = self.writer.register_channel(LEDGER_TOPIC, "json", batch_schema)
-        self.snap_ch = self.writer.register_channel(SNAPSHOT_TOPIC, "json", snap_schema)
-        self.writer.add_metadata(MARK_NAME, MARK)
-        self.index.data_end = f.tell()
+        self.ledger_ch, self.snap_ch = _CHANNELS[0].id, _CHANNELS[1].id
+        if resume is None:
+            self.index = _Index()
+            self.stats = _Stats()
+            rb = RecordBuilder()
+            for record in (Header(profile=PROFILE, library=LIBRARY), *_SCHEMAS, *_CHANNELS):
+                record.write(rb)
+            preamble = rb.end()
+            mark = _record_bytes(Metadata(name=MARK_NAME, metadata=MARK))
+            self.mark_index = MetadataIndex(offset=len(_MAGIC) + len(preamble), length=len(mark), name=MARK_NAME)
+            f.write(_MAGIC + preamble + mark)
+            self.pos = self.index.data_end = len(_MAGIC) + len(preamble) + len(mark)
+        else:
+            assert resume.mark_index is not None
+            self.index, self.stats, self.mark_index = resume.index, resume.stats, resume.mark_index
+            self.pos = self.index.data_end
         self._sync()
 
     def batch(self, first: int, n: int, head: str, log_time: int, data: bytes) -> None:
-        offset = self.f.tell()
-        self.writer.add_message(self.ledger_ch, log_time, data, log_time, first & _SEQ_MASK)
-        self._sync()
-        self.index.add_batch(first, n, offset, head, log_time, self.f.tell())
+        offset = self.pos
+        self._message(self.ledger_ch, first & _SEQ_MASK, log_time, data)
+        self.index.add_batch(first, n, offset, head, log_time, self.pos)
 
     def snapshot(self, snapshot: Snapshot, data: bytes) -> None:
-        offset = self.f.tell()
-        t = self.index.last_log_time
-        self.writer.add_message(self.snap_ch, t, data, t, snapshot.version & _SEQ_MASK)
+        offset = self.pos
+        self._message(self.snap_ch, snapshot.version & _SEQ_MASK, self.index.last_log_time, data)
+        self.index.add_snapshot(snapshot.version, offset, snapshot.state_digest, self.pos)
+
+    def _message(self, channel: int, sequence: int, log_time: int, data: bytes) -> None:
+        self.f.write(_MESSAGE_HEAD.pack(Opcode.MESSAGE, 22 + len(data), channel, sequence, log_time, log_time))
+        self.f.write(data)
         self._sync()
-        self.index.add_snapshot(snapshot.version, offset, snapshot.state_digest, self.f.tell())
+        self.pos += _MESSAGE_OVERHEAD + len(data)
+        self.stats.add(channel, log_time)
 
     def finish(self) -> None:
-        self.writer.add_metadata(INDEX_NAME, {"index": self.index.encode()})
-        self.writer.finish()
+        """Write the index record, DataEnd, the summary (as mcap.Writer.finish lays it out) and the footer."""
+        index = _record_bytes(Metadata(name=INDEX_NAME, metadata={"index": self.index.encode()}))
+        metadata_indexes = [self.mark_index, MetadataIndex(offset=self.pos, length=len(index), name=INDEX_NAME)]
+        data_end = _record_bytes(DataEnd(data_section_crc=0))
+        summary_start = self.pos + len(index) + len(data_end)
+        rb = RecordBuilder()
+        offsets: list[SummaryOffset] = []
+
+        def group(opcode: Opcode, records: Sequence[McapRecord]) -> None:
+            start = rb.count
+            for record in records:
+                record.write(rb)
+            offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
+                                         group_length=rb.count - start))
+
+        group(Opcode.SCHEMA, _SCHEMAS)
+        group(Opcode.CHANNEL, _CHANNELS)
+        st = self.stats
+        group(Opcode.STATISTICS, [Statistics(
+            attachment_count=0, channel_count=len(_CHANNELS), channel_message_counts=dict(st.per_channel),
+            chunk_count=0, message_count=st.messages, message_end_time=st.end_time,
+            message_start_time=st.start_time, metadata_count=len(metadata_indexes), schema_count=len(_SCHEMAS))])
+        group(Opcode.CHUNK_INDEX, [])
+        group(Opcode.ATTACHMENT_INDEX, [])
+        group(Opcode.METADATA_INDEX, metadata_indexes)
+        summary_offset_start = summary_start + rb.count
+        for offset in offsets:
+            offset.write(rb)
+        summary = rb.end()
+        crc = zlib.crc32(summary)
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, summary_offset_start), crc)
+        footer = _record_bytes(Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
+                                      summary_crc=crc))
+        self.f.write(index + data_end + summary + footer + _MAGIC)
         self._sync()
         self.f.close()
 
@@ -169,6 +257,12 @@ class _FileWriter:
             os.fsync(self.f.fileno())
 
 
+def _record_bytes(record: McapRecord) -> bytes:
+    rb = RecordBuilder()
+    record.write(rb)
+    return bytes(rb.end())
+
+
 class _Scan:
     """A full verifying pass over a ledger file through StreamReader."""
 
@@ -176,7 +270,8 @@ class _Scan:
         self.path = path
         self.index = _Index()
         self.recovery = Recovery(0)
-        self.snapshot_offsets: set[int] = set()
+        self.stats = _Stats()
+        self.mark_index: MetadataIndex | None = None
         self.ledger_ch: int | None = None
         self.snap_ch: int | None = None
         self._verifier = ChainVerifier()
@@ -258,9 +353,15 @@ class _Scan:
         return True
 
     def _take_channel(self, rec: Channel, start: int) -> bool:
-        if rec.topic == LEDGER_TOPIC and rec.message_encoding == "json":
+        expected = {c.topic: c for c in _CHANNELS}.get(rec.topic)
+        if expected is None:
+            return True
+        if rec != expected:
+            self._damage(start, f"channel {rec.topic} damaged")
+            return False
+        if rec.topic == LEDGER_TOPIC:
             self.ledger_ch = rec.id
-        elif rec.topic == SNAPSHOT_TOPIC and rec.message_encoding == "json":
+        else:
             self.snap_ch = rec.id
         return True
 
@@ -270,6 +371,7 @@ class _Scan:
                 self._damage(start, "forestboard.ledger mark or channels damaged")
                 return False
             self._marked = True
+            self.mark_index = MetadataIndex(offset=start, length=end - start, name=MARK_NAME)
             self.index.data_end = end
         elif rec.name == INDEX_NAME and self._marked:
             try:
@@ -317,9 +419,11 @@ class _Scan:
             self._damage(start, f"batch at byte {start} fails the chain check ({reason})")
             return False
         self.index.add_batch(first, len(envs), start, v.head, envs[0].log_time, end)
+        self.stats.add(rec.channel_id, rec.log_time)
         return True
 
     def _take_snapshot(self, rec: Message, start: int, end: int) -> None:
+        self.stats.add(rec.channel_id, rec.log_time)
         try:
             snap = decode_snapshot(rec.data)
             if snap.version > self._verifier.count or rec.sequence != snap.version & _SEQ_MASK:
@@ -330,7 +434,6 @@ class _Scan:
             self.recovery.snapshots_ignored.append(f"snapshot at byte {start}: {e}")
             self.index.data_end = end
             return
-        self.snapshot_offsets.add(start)
         self.index.add_snapshot(snap.version, start, snap.state_digest, end)
 
     def _check_summary(self, footer: Footer, start: int, f: io.BufferedReader) -> None:
@@ -454,7 +557,7 @@ class MCAPStore:
         assert scan.ledger_ch is not None
         if mode == "r":
             return cls(p, scan.index, scan.ledger_ch, scan.recovery)
-        return cls(p, scan.index, scan.ledger_ch, scan.recovery, _rewrite(scan, fsync))
+        return cls(p, scan.index, scan.ledger_ch, scan.recovery, _resume(scan, fsync))
 
     def head(self) -> Head:
         """Count of events and the hash of the last one."""
@@ -577,33 +680,19 @@ class MCAPStore:
         self.close()
 
 
-def _rewrite(scan: _Scan, fsync: bool) -> _FileWriter:
-    """Copy the verified prefix of ``scan.path`` into a fresh file and rename it over the original."""
-    tmp = scan.path + ".rewrite"
-    f = open(tmp, "wb")
-    w = _FileWriter(f, fsync)
-    count = 0
-    with open(scan.path, "rb") as src:
-        records = StreamReader(src, record_size_limit=scan.index.data_end).records
-        start = 8
-        while start < scan.index.data_end:
-            rec = next(records)
-            end = src.tell()
-            if isinstance(rec, Message) and rec.channel_id == scan.ledger_ch:
-                envs = decode_batch(rec.data)
-                w.batch(count, len(envs), envs[-1].hash, envs[0].log_time, rec.data)
-                count += len(envs)
-            elif isinstance(rec, Message) and start in scan.snapshot_offsets:
-                w.snapshot(decode_snapshot(rec.data), rec.data)
-            start = end
-    os.replace(tmp, scan.path)
-    if fsync:
-        dir_fd = os.open(os.path.dirname(os.path.abspath(scan.path)), os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
-    return w
+def _resume(scan: _Scan, fsync: bool) -> _FileWriter:
+    """Cut the file back to its verified prefix (keeping damaged bytes beside it) and continue writing there."""
+    end = scan.index.data_end
+    if scan.recovery.first_bad_seq is not None:
+        kept = f"{scan.path}.damaged-{end}"
+        with open(scan.path, "rb") as src, open(kept, "wb") as dst:
+            src.seek(end)
+            shutil.copyfileobj(src, dst)
+        scan.recovery.reason = f"{scan.recovery.reason}; damaged bytes kept in {os.path.basename(kept)}"
+    f = open(scan.path, "r+b")
+    f.truncate(end)
+    f.seek(end)
+    return _FileWriter(f, fsync, resume=scan)
 
 
 def open_ledger(path: str | os.PathLike[str], mode: Mode = "r", fsync: bool = False) -> tuple[MCAPStore, Recovery]:
