@@ -20,7 +20,7 @@ from governor.model import (
     Trigger,
     WorldSpec,
 )
-from governor.proposals import BlackboardDelta, ForestDelta, Proposal, ProposalKind, Verdict
+from governor.proposals import BlackboardDelta, ForestDelta, PredEdge, Proposal, ProposalKind, Verdict
 
 
 class Event(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True, tag_field="kind"):
@@ -114,11 +114,14 @@ class NodeTransitioned(Event, tag="node-transitioned", kw_only=True):
 
 
 class NodeGrounded(Event, tag="node-grounded", kw_only=True):
-    """Delayed grounding: the node's attributes became known; `expansion` are the descendants it reveals."""
+    """Delayed grounding: the node's attributes became known; `expansion` are the descendants it reveals and
+    `add_preds` the precedence edges that appear with them. With `attrs` None the node turns out to be a composite
+    whose children are the expansion (a placeholder that revealed a group of tasks)."""
 
     node: str
-    attrs: Attributes
+    attrs: Attributes | None = None
     expansion: tuple[NodeSpec, ...] = ()
+    add_preds: tuple[PredEdge, ...] = ()
     source: str = ""
     tick: int = 0
 

@@ -348,13 +348,22 @@ def _node_transitioned(d: Draft, e: NodeTransitioned) -> None:
 
 def _node_grounded(d: Draft, e: NodeGrounded) -> None:
     node = d.node(e.node, "node-grounded")
-    if node.attrs is not None:
+    if node.attrs is not None or not node.executable:
         raise NotApplicable("node-grounded", f"node {e.node!r} is already grounded")
-    d.w("nodes")[e.node] = replace(node, attrs=e.attrs, expandable=False)
+    if node.state is not NodeState.OPEN:
+        raise NotApplicable("node-grounded", f"node {e.node!r} is {node.state.value}, not open")
+    if e.attrs is None:
+        if not e.expansion:
+            raise NotApplicable("node-grounded", f"node {e.node!r}: a composite grounding needs its children")
+        d.w("nodes")[e.node] = replace(node, executable=False, expandable=False)
+        del d.w("tasks")[e.node]
+    else:
+        d.w("nodes")[e.node] = replace(node, attrs=e.attrs, expandable=False)
     if e.expansion:
         d.insert(e.expansion, "node-grounded", under=e.node)
-    else:
-        d.refresh_ready()
+    if e.add_preds:
+        apply_forest_delta(d, ForestDelta(add_preds=e.add_preds), "node-grounded")
+    d.refresh_ready()
 
 
 def _proposal_received(d: Draft, e: ProposalReceived) -> None:

@@ -1,0 +1,557 @@
+"""The decision cycle (Algorithm 1) as a pure function over (state, this epoch's inputs) → events.
+
+Each epoch has two halves, so that lockstep peers can answer in between:
+
+- `open_epoch` emits EpochStarted with the executable frontier (Eq. 3) peers may bid on.
+- `close_epoch` takes the epoch's inputs — one report per robot (feedback + bids), robots found lost, inputs the
+  bus already refused, proposals from other sources — and, in canonical order (robot id), records the feedback,
+  derives the node transitions it implies (only for nodes the reporter owns), applies verified grounding and
+  expansion, runs the constraint lifecycle, and then either repairs (a disturbance was detected: bounded repair,
+  Eq. 10, then no new assignment this epoch) or assigns: every candidate proposal is recorded on the blackboard,
+  verified by the gate, and the valid ones are committed in order of cost J (Eq. 8), each re-verified against the
+  state the previous commits produced, so parallel commits never conflict. No valid proposal ⇒ no commitment.
+
+Everything is applied to a `Draft` as it is emitted, so every check sees the state the previous events made, and
+the events returned are exactly those whose fold gives the returned state. A commit that does not apply is never
+half-applied: it is tried on a fork of the draft. Evaluation swaps parts through `Policy` (DESIGN rule 9): the gate
+(full Ω, a coarse baseline gate, none), the repair policy (bounded, global, none), the forest mode (evolving,
+static: no delayed-grounding refresh) and the blackboard mode (governed, flat: no ownership checks on reports and
+no proposal or verification records). Wall-clock instrumentation (`Stats`) never enters an event."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import msgspec
+
+from governor.errors import GovernorError
+from governor.events import (
+    BranchBlocked,
+    Committed,
+    ConstraintAdmitted,
+    ConstraintChanged,
+    EpochEnded,
+    EpochStarted,
+    Event,
+    FeedbackRecorded,
+    InputRejected,
+    MissionEnded,
+    NodeGrounded,
+    NodeTransitioned,
+    ProposalReceived,
+    RepairScoped,
+    RobotLost,
+    VerificationRecorded,
+)
+from governor.evolve import Draft
+from governor.model import (
+    ACTIVE,
+    LIVE_CONSTRAINT,
+    Constraint,
+    ConstraintScope,
+    ConstraintStatus,
+    NodeState,
+    Trigger,
+)
+from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind, Verdict
+from governor.state import State
+
+Gate = Callable[[Proposal, State], Verdict]
+
+
+class Policy(msgspec.Struct, frozen=True, kw_only=True):
+    """A method's governance parts (DESIGN rule 9)."""
+
+    name: str = "ours"
+    gate: str = "full"  # full | coarse | none
+    repair: str = "bounded"  # bounded | global | none
+    forest: str = "evolving"  # evolving | static
+    blackboard: str = "governed"  # governed | flat
+    stall_epochs: int = 40  # end the mission after this many epochs without any progress
+
+
+class Report(msgspec.Struct, frozen=True, kw_only=True):
+    """What one robot sends for one epoch: its feedback and its bids."""
+
+    epoch: int
+    feedback: FeedbackRecorded
+    bids: tuple[Proposal, ...] = ()
+
+
+class EpochInputs(msgspec.Struct, kw_only=True):
+    """Everything the governor received for the open epoch."""
+
+    reports: Mapping[str, Report] = {}
+    lost: tuple[str, ...] = ()
+    rejected: tuple[InputRejected, ...] = ()
+    proposals: tuple[Proposal, ...] = ()
+    tick_end: int | None = None
+
+
+class ProposalSource(Protocol):
+    """Anything that proposes assignments for the frontier (an allocator, an agentic planner)."""
+
+    name: str
+
+    def propose(self, state: State, frontier: tuple[str, ...]) -> list[Proposal]: ...
+
+
+class RepairSource(Protocol):
+    """Proposes repairs inside a scope, and the deterministic fallback optimisation in the same scope."""
+
+    def propose_repair(self, state: State, scope: RepairScopeLike, repair: str) -> list[Proposal]: ...
+
+    def fallback(self, state: State, scope: RepairScopeLike, repair: str) -> list[Proposal]: ...
+
+
+class RepairScopeLike(Protocol):
+    disturbed: tuple[str, ...]
+    units: tuple[str, ...]
+    scope: tuple[str, ...]
+    boundary: tuple[str, ...]
+
+
+@dataclass
+class Stats:
+    """Instrumentation: counts and wall-clock seconds (never written to the ledger)."""
+
+    epochs: int = 0
+    candidates: int = 0
+    commits: int = 0
+    rejections: int = 0
+    repairs: int = 0
+    blocked: int = 0
+    t_verify: float = 0.0
+    t_ect: float = 0.0
+    t_repair: float = 0.0
+    t_decide: float = 0.0
+    rejected_by: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass
+class _Epoch:
+    """Working set of one close_epoch call."""
+
+    draft: Draft
+    events: list[Event]
+    epoch: int
+    tick: int
+    candidates: int = 0
+    commits: int = 0
+    rejections: int = 0
+
+
+class DecisionCycle:
+    """Algorithm 1 with pluggable gate, sources and repair."""
+
+    def __init__(
+        self,
+        policy: Policy,
+        gate: Gate,
+        *,
+        allocators: Sequence[ProposalSource] = (),
+        repairer: RepairSource | None = None,
+        clock: Callable[[], float] = time.perf_counter,
+    ) -> None:
+        self.policy = policy
+        self.gate = gate
+        self.allocators = tuple(allocators)
+        self.repairer = repairer
+        self.clock = clock
+        self.stats = Stats()
+        self._idle_epochs = 0
+        self._last_progress: tuple[int, int] = (-1, -1)
+
+    # -- epoch halves ----------------------------------------------------------------------------------------
+
+    def open_epoch(self, state: State, tick: int) -> tuple[list[Event], State]:
+        """EpochStarted with the frontier peers may bid on."""
+        from governor.frontier import frontier
+
+        t0 = self.clock()
+        event = EpochStarted(epoch=state.epoch + 1, tick=tick, frontier=frontier(state))
+        d = Draft(state)
+        d.apply(event)
+        self.stats.t_decide += self.clock() - t0
+        return [event], d.freeze()
+
+    def close_epoch(self, state: State, inputs: EpochInputs) -> tuple[list[Event], State]:
+        """Record the epoch's inputs, repair or assign, close the epoch (and the mission when it is over)."""
+        t0 = self.clock()
+        ep = _Epoch(draft=Draft(state), events=[], epoch=state.epoch, tick=state.tick)
+        disturbed: set[str] = set()
+        for rej in inputs.rejected:
+            self._emit(ep, rej)
+        for rid in sorted(set(inputs.lost)):
+            disturbed |= self._robot_lost(ep, rid, "liveliness lost")
+        for rid in sorted(inputs.reports):
+            disturbed |= self._record_report(ep, rid, inputs.reports[rid])
+        self._constraint_lifecycle(ep)
+        disturbed |= self._path_and_energy_disturbances(ep)
+        proposals = [b for rid in sorted(inputs.reports) for b in inputs.reports[rid].bids]
+        proposals += list(inputs.proposals)
+        if disturbed and self.policy.repair != "none":
+            self._repair(ep, sorted(disturbed))
+        else:
+            if disturbed:
+                self._local_release(ep, sorted(disturbed))
+            self._assign(ep, proposals)
+        tick_end = inputs.tick_end if inputs.tick_end is not None else ep.tick
+        self._emit(ep, EpochEnded(epoch=ep.epoch, tick=tick_end, candidates=ep.candidates, commits=ep.commits,
+                                  rejections=ep.rejections))
+        self._maybe_end(ep, tick_end)
+        self.stats.epochs += 1
+        self.stats.t_decide += self.clock() - t0
+        return ep.events, ep.draft.freeze()
+
+    # -- recording inputs ------------------------------------------------------------------------------------
+
+    def _emit(self, ep: _Epoch, event: Event) -> None:
+        ep.draft.apply(event)
+        ep.events.append(event)
+
+    def _try(self, ep: _Epoch, event: Event) -> GovernorError | None:
+        """Apply an event on a fork of the draft; keep the fork only if it applied."""
+        fork = Draft(ep.draft.freeze())
+        try:
+            fork.apply(event)
+        except GovernorError as err:
+            return err
+        ep.draft = fork
+        ep.events.append(event)
+        return None
+
+    def _reject(self, ep: _Epoch, source: str, channel: str, reason: str) -> None:
+        self._emit(ep, InputRejected(epoch=ep.epoch, source=source, channel=channel, reason=reason))
+
+    def _robot_lost(self, ep: _Epoch, rid: str, reason: str) -> set[str]:
+        s = ep.draft.state
+        robot = s.robots.get(rid)
+        if robot is None or robot.status == "lost":
+            return set()
+        self._emit(ep, RobotLost(robot=rid, epoch=ep.epoch, reason=reason))
+        return self._active_of(ep.draft.state, rid)
+
+    @staticmethod
+    def _active_of(s: State, rid: str) -> set[str]:
+        return {t.node for t in s.tasks.values() if rid in t.owner and s.nodes[t.node].state in ACTIVE}
+
+    def _record_report(self, ep: _Epoch, rid: str, rep: Report) -> set[str]:
+        s = ep.draft.state
+        fb = rep.feedback
+        if fb.robot != rid:
+            self._reject(ep, rid, "feedback", f"spoofed: report names robot {fb.robot!r}")
+            return set()
+        if rid not in s.robots:
+            self._reject(ep, rid, "feedback", "unknown robot")
+            return set()
+        if s.robots[rid].status == "lost":
+            self._reject(ep, rid, "feedback", "robot was declared lost")
+            return set()
+        if rep.epoch != ep.epoch or fb.epoch != ep.epoch:
+            self._reject(ep, rid, "feedback", f"stale: report for epoch {fb.epoch}, open epoch is {ep.epoch}")
+            return set()
+        if not all(math.isfinite(v) for v in (fb.x, fb.y, fb.energy, fb.progress)) or fb.energy < 0:
+            self._reject(ep, rid, "feedback", "malformed: non-finite or negative pose/energy/progress")
+            return set()
+        err = self._try(ep, fb)
+        if err is not None:
+            self._reject(ep, rid, "feedback", f"malformed: {err}")
+            return set()
+        disturbed: set[str] = set()
+        for nodes, trigger in ((fb.started, Trigger.START), (fb.completed, Trigger.COMPLETE), (fb.failed, Trigger.FAIL)):
+            for nid in sorted(set(nodes)):
+                if not self._owned(ep.draft.state, nid, rid):
+                    self._reject(ep, rid, "feedback", f"not owner: {trigger.value} of {nid!r}")
+                    continue
+                node = ep.draft.state.nodes[nid]
+                if trigger is Trigger.START and node.state is not NodeState.COMMITTED:
+                    continue
+                event = NodeTransitioned(node=nid, trigger=trigger, tick=fb.tick, robot=rid)
+                if self._try(ep, event) is not None:
+                    self._reject(ep, rid, "feedback", f"illegal: {trigger.value} of {nid!r} in {node.state.value}")
+                    continue
+                if trigger is Trigger.FAIL:
+                    disturbed.add(nid)
+        if fb.status == "broken":
+            disturbed |= self._active_of(ep.draft.state, rid)
+        for ob in fb.observations:
+            if ob.kind == "site":
+                self._ground(ep, rid, ob.node, ob.attrs, ob.expansion, fb.tick)
+            elif ob.kind == "hazard":
+                self._admit_hazard(ep, rid, ob.cells, ob.until, ob.node)
+        return disturbed
+
+    def _owned(self, s: State, nid: str, rid: str) -> bool:
+        if nid not in s.nodes:
+            return False
+        if self.policy.blackboard == "flat":
+            return True
+        task = s.tasks.get(nid)
+        return task is not None and rid in task.owner
+
+    def _ground(self, ep: _Epoch, rid: str, nid: str | None, attrs, expansion, tick: int) -> None:  # type: ignore[no-untyped-def]
+        if self.policy.forest == "static":
+            return
+        s = ep.draft.state
+        if nid is None or attrs is None or nid not in s.nodes or s.nodes[nid].attrs is not None:
+            return
+        if not all(math.isfinite(v) for v in (attrs.x, attrs.y, attrs.work, attrs.energy)) or attrs.work < 0:
+            self._reject(ep, rid, "feedback", f"malformed: grounding of {nid!r} has non-finite attributes")
+            return
+        err = self._try(ep, NodeGrounded(node=nid, attrs=attrs, expansion=tuple(expansion), source=rid, tick=tick))
+        if err is not None:
+            self._reject(ep, rid, "feedback", f"malformed: grounding of {nid!r}: {err}")
+
+    def _admit_hazard(self, ep: _Epoch, rid: str, cells: tuple[int, ...], until: int | None, node: str | None) -> None:
+        """A hazard becomes a candidate keepout; its check (the reporter's sensor covers the cells) verifies it hard,
+        and a hazard over a node's site also holds that node (protective) until it expires."""
+        s = ep.draft.state
+        if not cells:
+            return
+        base = f"hz-{ep.epoch}-{rid}-{min(cells)}"
+        if base in s.constraints:
+            return
+        scope = ConstraintScope(cells=tuple(sorted(set(cells))))
+        cand = Constraint(id=base, type="keepout", scope=scope, guard="while-unresolved", check="sensor-covers",
+                          source=rid, status=ConstraintStatus.CANDIDATE, evidence=(f"{rid}@{s.tick}",), until=until)
+        if self._try(ep, ConstraintAdmitted(constraint=cand)) is not None:
+            return
+        ok = self._sensor_covers(ep.draft.state, rid, cells)
+        status = ConstraintStatus.VERIFIED_HARD if ok else ConstraintStatus.REJECTED
+        self._emit(ep, ConstraintChanged(id=base, status=status, reason="sensor-covers" if ok else "outside sensor range"))
+        if ok and node is not None and node in s.nodes:
+            hold = Constraint(id=base + "-hold", type="keepout", scope=ConstraintScope(nodes=(node,), cells=scope.cells),
+                              guard="while-unresolved", check="hazard-at-site", source=rid,
+                              status=ConstraintStatus.PROTECTIVE, evidence=(base,), until=until, safety_critical=True)
+            self._try(ep, ConstraintAdmitted(constraint=hold))
+
+    @staticmethod
+    def _sensor_covers(s: State, rid: str, cells: tuple[int, ...]) -> bool:
+        world, robot = s.world, s.robots.get(rid)
+        if world is None or robot is None:
+            return False
+        w, cm = world.mu_e.width, world.mu_e.cell_m
+        reach = robot.sensor_radius + cm * 1.5
+        for c in cells:
+            if not 0 <= c < w * world.mu_e.height:
+                return False
+            cx, cy = (c % w + 0.5) * cm, (c // w + 0.5) * cm
+            if math.hypot(cx - robot.x, cy - robot.y) > reach:
+                return False
+        return True
+
+    def _constraint_lifecycle(self, ep: _Epoch) -> None:
+        s = ep.draft.state
+        for cid in sorted(s.constraints):
+            c = s.constraints[cid]
+            if c.status in LIVE_CONSTRAINT or c.status is ConstraintStatus.CANDIDATE:
+                if c.until is not None and c.until <= s.tick:
+                    self._emit(ep, ConstraintChanged(id=cid, status=ConstraintStatus.EXPIRED, reason="lifetime over"))
+
+    def _path_and_energy_disturbances(self, ep: _Epoch) -> set[str]:
+        """Committed work whose claimed path crosses a newly blocked cell or a hard keepout, or whose robot's
+        reported energy no longer covers its pending trace plus reserve."""
+        from governor.beliefs import forbidden_cells
+
+        s = ep.draft.state
+        bad = forbidden_cells(s)
+        out: set[str] = set()
+        for rid in sorted(s.robots):
+            r = s.robots[rid]
+            if r.status == "lost" or not r.trace:
+                continue
+            pending = [e for e in r.trace if s.nodes[e.node].state is NodeState.COMMITTED]
+            for e in pending:
+                if bad and any(c in bad for c in e.path):
+                    out.add(e.node)
+            if pending and sum(e.energy for e in pending) + r.reserve > r.energy + 1e-9:
+                out |= {e.node for e in pending}
+        return out
+
+    # -- assignment ------------------------------------------------------------------------------------------
+
+    def _verify(self, ep: _Epoch, p: Proposal) -> Verdict:
+        t0 = self.clock()
+        verdict = self.gate(p, ep.draft.state)
+        self.stats.t_verify += self.clock() - t0
+        self.stats.candidates += 1
+        ep.candidates += 1
+        if not verdict.ok:
+            ep.rejections += 1
+            self.stats.rejections += 1
+            for pred in verdict.failed():
+                self.stats.rejected_by[pred] = self.stats.rejected_by.get(pred, 0) + 1
+        return verdict
+
+    def _record_verdict(self, ep: _Epoch, p: Proposal, verdict: Verdict) -> None:
+        if self.policy.blackboard == "governed":
+            self._emit(ep, VerificationRecorded(epoch=ep.epoch, verdict=verdict, nodes=_nodes_of(p), source=p.source))
+
+    def _commit(self, ep: _Epoch, p: Proposal) -> bool:
+        event = Committed(
+            epoch=ep.epoch,
+            proposal=p.id,
+            proposal_kind=p.kind,
+            source=p.source,
+            coalition=p.coalition,
+            delta_f=p.delta_f,
+            delta_b=p.delta_b,
+            cost=p.cost,
+            repair=p.repair,
+            tick=ep.draft.state.tick,
+        )
+        if self._try(ep, event) is not None:
+            return False
+        ep.commits += 1
+        self.stats.commits += 1
+        return True
+
+    def _select_and_commit(self, ep: _Epoch, proposals: Sequence[Proposal]) -> list[Proposal]:
+        """Verify every candidate, then commit valid ones by (J, id), re-verifying after each commit (Eq. 8)."""
+        unique: dict[str, Proposal] = {}
+        for p in proposals:
+            unique.setdefault(p.id, p)
+        if self.policy.blackboard == "governed":
+            for p in unique.values():
+                self._try(ep, ProposalReceived(epoch=ep.epoch, proposal=p))
+        valid: list[Proposal] = []
+        for p in unique.values():
+            verdict = self._verify(ep, p)
+            self._record_verdict(ep, p, verdict)
+            if verdict.ok:
+                valid.append(p)
+        valid.sort(key=lambda p: (_finite(p.cost), p.id))
+        committed: list[Proposal] = []
+        dirty = False
+        for p in valid:
+            if dirty:
+                verdict = self._verify(ep, p)
+                if not verdict.ok:
+                    self._record_verdict(ep, p, verdict)
+                    continue
+            if self._commit(ep, p):
+                committed.append(p)
+                dirty = True
+        return committed
+
+    def _assign(self, ep: _Epoch, bids: list[Proposal]) -> None:
+        from governor.frontier import frontier
+
+        front = frontier(ep.draft.state)
+        proposals = list(bids)
+        if front:
+            for src in self.allocators:
+                proposals += src.propose(ep.draft.state, front)
+        if proposals:
+            self._select_and_commit(ep, proposals)
+
+    # -- repair ----------------------------------------------------------------------------------------------
+
+    def _repair(self, ep: _Epoch, disturbed: list[str]) -> None:
+        """Bounded repair (Eq. 10): scope by hard closure, repair proposals in scope, else fallback in the same
+        scope, else defer (release to the frontier), else block the branch."""
+        from governor.ect import derive_ect
+        from governor.scope import affected_scope
+
+        t0 = self.clock()
+        s = ep.draft.state
+        t1 = self.clock()
+        ect = derive_ect(s)
+        self.stats.t_ect += self.clock() - t1
+        if self.policy.repair == "global":
+            scope = _global_scope(s, disturbed)
+        else:
+            scope = affected_scope(s, ect, disturbed)
+        rid = f"R{ep.epoch}"
+        self._emit(ep, RepairScoped(repair=rid, epoch=ep.epoch, disturbed=tuple(disturbed), units=scope.units,
+                                    scope=scope.scope, boundary=scope.boundary, reason="disturbance"))
+        self.stats.repairs += 1
+        pending = set(disturbed)
+        if self.repairer is not None:
+            for stage in (self.repairer.propose_repair, self.repairer.fallback):
+                if not pending:
+                    break
+                done = self._select_and_commit(ep, stage(ep.draft.state, scope, rid))
+                for p in done:
+                    pending -= set(_nodes_of(p))
+        needs = sorted(n for n in pending if ep.draft.state.nodes[n].state in (NodeState.COMMITTED, NodeState.RUNNING, NodeState.FAILED))
+        if needs:
+            defer = _defer_proposal(ep.draft.state, needs, rid, ep.epoch)
+            if self._select_and_commit(ep, [defer]):
+                pending -= set(needs)
+        blockable = sorted(n for n in pending if ep.draft.state.nodes[n].state in (NodeState.OPEN, NodeState.READY, NodeState.FAILED))
+        if blockable:
+            if self._try(ep, BranchBlocked(repair=rid, nodes=tuple(blockable), reason="no verified repair", tick=ep.tick)) is None:
+                self.stats.blocked += 1
+        self.stats.t_repair += self.clock() - t0
+
+    def _local_release(self, ep: _Epoch, disturbed: list[str]) -> None:
+        """Without structural repair: a lost robot's commitments go back to the frontier; failed work stays failed."""
+        s = ep.draft.state
+        for nid in disturbed:
+            if s.nodes[nid].state in ACTIVE:
+                self._try(ep, NodeTransitioned(node=nid, trigger=Trigger.RELEASE, tick=ep.tick, reason="owner lost"))
+
+    # -- end of mission --------------------------------------------------------------------------------------
+
+    def _maybe_end(self, ep: _Epoch, tick: int) -> None:
+        s = ep.draft.state
+        execs = [n for n in s.nodes.values() if n.executable]
+        if all(n.state in (NodeState.COMPLETED, NodeState.ABANDONED) for n in execs):
+            self._emit(ep, MissionEnded(epoch=ep.epoch, tick=tick, reason="all executable nodes completed"))
+            return
+        progress = (sum(1 for n in execs if n.state is NodeState.COMPLETED), s.commits)
+        self._idle_epochs = 0 if progress != self._last_progress else self._idle_epochs + 1
+        self._last_progress = progress
+        active = any(n.state in ACTIVE for n in execs)
+        if not active and self._idle_epochs >= self.policy.stall_epochs:
+            self._emit(ep, MissionEnded(epoch=ep.epoch, tick=tick, reason=f"stalled: no progress for {self._idle_epochs} epochs"))
+        elif s.mission is not None and ep.epoch >= s.mission.params.max_epochs:
+            self._emit(ep, MissionEnded(epoch=ep.epoch, tick=tick, reason="epoch limit reached"))
+
+
+def _finite(x: float) -> float:
+    return x if math.isfinite(x) else math.inf
+
+
+def _nodes_of(p: Proposal) -> tuple[str, ...]:
+    nodes = set(p.scope) | {c.node for c in p.delta_f.changes} | {t.node for t in p.delta_b.tasks}
+    return tuple(sorted(nodes))
+
+
+def _defer_proposal(s: State, nodes: list[str], repair: str, epoch: int) -> Proposal:
+    """Release active or failed work back to the frontier (kind DEFER): the smallest verified repair."""
+    changes = []
+    for n in nodes:
+        trig = Trigger.RETRY if s.nodes[n].state is NodeState.FAILED else Trigger.RELEASE
+        changes.append(NodeChange(node=n, trigger=trig))
+    return Proposal(
+        id=f"{repair}-defer",
+        kind=ProposalKind.DEFER,
+        source="governor",
+        version=s.version,
+        scope=tuple(nodes),
+        delta_f=ForestDelta(changes=tuple(changes)),
+        cost=0.0,
+        repair=repair,
+        rationale="release disturbed work to the frontier",
+    )
+
+
+class _Scope(msgspec.Struct, frozen=True, kw_only=True):
+    disturbed: tuple[str, ...]
+    units: tuple[str, ...]
+    scope: tuple[str, ...]
+    boundary: tuple[str, ...] = ()
+
+
+def _global_scope(s: State, disturbed: list[str]) -> _Scope:
+    """Global repair: every node that is not completed or frozen is in scope."""
+    nodes = tuple(sorted(n for n, v in s.nodes.items() if v.state not in (NodeState.COMPLETED, NodeState.FROZEN)))
+    return _Scope(disturbed=tuple(disturbed), units=nodes, scope=nodes)
+
