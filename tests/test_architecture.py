@@ -20,6 +20,7 @@ ALLOWED: dict[str, tuple[str, ...]] = {
         "ledger",
         "sim2d",
         "governor.events",
+        "governor.model",
         "governor.keys",
         "governor.messages",
         "governor.codec",

@@ -1,0 +1,47 @@
+"""Wire messages between the governor and peers (msgspec JSON). Events travel inside ledger envelopes exactly as
+stored, so a peer verifies the hash chain of what it receives; reports and proposals travel as typed messages
+whose sender is known only from the key they arrived on."""
+
+from __future__ import annotations
+
+import msgspec
+
+from governor.cycle import Report
+from governor.proposals import Proposal
+from ledger import Envelope
+
+
+class LedgerBatch(msgspec.Struct, frozen=True, kw_only=True):
+    """Consecutive envelopes published on fb/<m>/ledger."""
+
+    events: tuple[Envelope, ...]
+
+
+class RangeRequest(msgspec.Struct, frozen=True, kw_only=True):
+    """Ask the governor for envelopes [start, stop) (stop None: to the head)."""
+
+    start: int
+    stop: int | None = None
+
+
+class RangeReply(msgspec.Struct, frozen=True, kw_only=True):
+    events: tuple[Envelope, ...]
+    head_count: int
+    head_hash: str
+
+
+class ProposalMessage(msgspec.Struct, frozen=True, kw_only=True):
+    epoch: int
+    proposal: Proposal
+
+
+_ENC = msgspec.json.Encoder()
+BATCH = msgspec.json.Decoder(LedgerBatch)
+RANGE_REQUEST = msgspec.json.Decoder(RangeRequest)
+RANGE_REPLY = msgspec.json.Decoder(RangeReply)
+REPORT = msgspec.json.Decoder(Report)
+PROPOSAL = msgspec.json.Decoder(ProposalMessage)
+
+
+def encode(msg: msgspec.Struct) -> bytes:
+    return _ENC.encode(msg)
