@@ -104,68 +104,48 @@ def derive_ect(state: State) -> ECT:
 def _cut(state: State) -> tuple[dict[str, str], tuple[Unit, ...], dict[str, tuple[str, ...]]]:
     """The antichain cut by the exposure rule: node -> anchor, the units, and spine composite -> anchors below."""
     nodes = state.nodes
-    exposed: dict[str, bool] = {}
-
-    def expose(nid: str) -> bool:
-        node = nodes[nid]
-        if node.executable:
-            hit = _exposed_state(node.state)
-        else:
-            hit = False
-            for c in node.children:
-                if expose(c):
-                    hit = True
-        exposed[nid] = hit
-        return hit
-
-    roots = sorted(n.id for n in nodes.values() if n.parent is None)
-    for r in roots:
-        expose(r)
-
+    opened: set[str] = set()
+    for node in nodes.values():
+        if node.executable and id(node.state) in _EXPOSED_IDS:
+            p = node.parent
+            while p is not None and p not in opened:
+                opened.add(p)
+                p = nodes[p].parent
     index: dict[str, str] = {}
     units: list[Unit] = []
-    spine: dict[str, tuple[str, ...]] = {}
-
-    def cut(nid: str) -> list[str]:
+    below: dict[str, list[str]] = {c: [] for c in opened}
+    stack = [n.id for n in nodes.values() if n.parent is None]
+    while stack:
+        nid = stack.pop()
         node = nodes[nid]
-        if not node.children:
-            index[nid] = nid
-            units.append(Unit(anchor=nid, nodes=(nid,)))
-            return [nid]
-        if node.executable or not exposed[nid]:
+        if nid in opened:
+            stack.extend(node.children)
+            continue
+        if node.children:
             members = [nid]
-            stack = list(node.children)
-            while stack:
-                m = stack.pop()
+            sub = list(node.children)
+            while sub:
+                m = sub.pop()
                 members.append(m)
-                stack.extend(nodes[m].children)
+                sub.extend(nodes[m].children)
             members.sort()
             for m in members:
                 index[m] = nid
             units.append(Unit(anchor=nid, nodes=tuple(members)))
-            return [nid]
-        below: list[str] = []
-        for c in node.children:
-            below.extend(cut(c))
-        below.sort()
-        spine[nid] = tuple(below)
-        return below
-
-    for r in roots:
-        cut(r)
+        else:
+            index[nid] = nid
+            units.append(Unit(anchor=nid, nodes=(nid,)))
+        p = node.parent
+        while p is not None:
+            below[p].append(nid)
+            p = nodes[p].parent
     units.sort(key=lambda u: u.anchor)
+    spine = {c: tuple(sorted(below[c])) for c in sorted(opened)}
     return index, tuple(units), spine
 
 
-def _exposed_state(s: NodeState) -> bool:
-    """Whether an executable node in state `s` is exposed work (identity tests: enum hashing is slow)."""
-    return (
-        s is NodeState.READY
-        or s is NodeState.COMMITTED
-        or s is NodeState.RUNNING
-        or s is NodeState.FAILED
-        or s is NodeState.BLOCKED
-    )
+_EXPOSED_IDS = frozenset(map(id, EXPOSED))  # membership by identity: hashing an Enum member runs Python code
+_COMPLETED, _ABANDONED = NodeState.COMPLETED, NodeState.ABANDONED
 
 
 def _edges(state: State, cover: dict[str, tuple[str, ...]]) -> set[tuple[str, str, str, str]]:
@@ -192,7 +172,7 @@ def _edges(state: State, cover: dict[str, tuple[str, ...]]) -> set[tuple[str, st
         for tok in contract.preconditions:
             consumers.setdefault(tok, []).append(v)
         st = node.state
-        if st is NodeState.COMPLETED or st is NodeState.ABANDONED:
+        if st is _COMPLETED or st is _ABANDONED:
             continue
         if node.attrs is not None:
             for r in node.attrs.resources:
