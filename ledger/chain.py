@@ -9,12 +9,12 @@ stores while scanning a file; ``verify_chain`` is the one-shot form for auditors
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
 import msgspec
 
-from .codec import canonical_bytes, is_json_object
-from .envelope import GENESIS_HASH, Envelope
+from .codec import Body, canonical_bytes, encode_canonical, validate_json
+from .envelope import GENESIS_HASH, Envelope, PendingEvent
 from .errors import InvalidEvent
 
 _U64 = 1 << 64
@@ -22,15 +22,50 @@ _U64 = 1 << 64
 
 def seal(seq: int, kind: str, log_time: int, payload: bytes, prev_hash: str) -> Envelope:
     """The envelope of ``payload`` appended as event ``seq`` after ``prev_hash``; raises InvalidEvent on bad input."""
+    return seal_batch([PendingEvent(kind, payload, log_time)], seq, prev_hash)[0]
+
+
+def seal_batch(events: Sequence[PendingEvent], count: int, head_hash: str) -> list[Envelope]:
+    """Seal ``events`` one after another onto the head (``count``, ``head_hash``); InvalidEvent on bad input."""
+    return seal_framed(events, count, head_hash)[0]
+
+
+def seal_framed(events: Sequence[PendingEvent], count: int, head_hash: str) -> tuple[list[Envelope], bytes]:
+    """``seal_batch`` plus the batch's ledger-channel message, built from the canonical bytes already made.
+
+    An envelope's JSON is its canonical body with the two hashes appended before the closing brace, which is
+    exactly what msgspec encodes for ``Envelope`` (same field order, no whitespace; a test holds them equal).
+    """
+    sealed: list[Envelope] = []
+    framed: list[bytes] = []
+    prev, prev_hex, seq = bytes.fromhex(head_hash), head_hash, count
+    for event in events:
+        kind, log_time, payload = event.kind, event.log_time, event.payload
+        if not kind or not 0 <= log_time < _U64 or payload[:1] != b"{" or payload[-1:] != b"}":
+            raise InvalidEvent(seq, _why_invalid(kind, log_time))
+        try:
+            validate_json(payload)
+        except msgspec.DecodeError:
+            raise InvalidEvent(seq, _why_invalid(kind, log_time)) from None
+        raw = msgspec.Raw(payload)
+        body = encode_canonical(Body(seq, kind, log_time, raw))
+        h = hashlib.sha256(prev)
+        h.update(body)
+        prev = h.digest()
+        digest = prev.hex()
+        sealed.append(Envelope(seq=seq, kind=kind, log_time=log_time, payload=raw, prev_hash=prev_hex, hash=digest))
+        framed.append(b"%s,\"prev_hash\":\"%s\",\"hash\":\"%s\"}" % (body[:-1], prev_hex.encode(), digest.encode()))
+        prev_hex = digest
+        seq += 1
+    return sealed, b'{"events":[' + b",".join(framed) + b"]}"
+
+
+def _why_invalid(kind: str, log_time: int) -> str:
     if not kind:
-        raise InvalidEvent(seq, "empty kind")
+        return "empty kind"
     if not 0 <= log_time < _U64:
-        raise InvalidEvent(seq, f"log_time {log_time} is not an unsigned 64-bit nanosecond count")
-    if not is_json_object(payload):
-        raise InvalidEvent(seq, "payload is not one JSON object without surrounding whitespace")
-    raw = msgspec.Raw(payload)
-    digest = hashlib.sha256(bytes.fromhex(prev_hash) + canonical_bytes(seq, kind, log_time, raw)).hexdigest()
-    return Envelope(seq=seq, kind=kind, log_time=log_time, payload=raw, prev_hash=prev_hash, hash=digest)
+        return f"log_time {log_time} is not an unsigned 64-bit nanosecond count"
+    return "payload is not one JSON object without surrounding whitespace"
 
 
 class ChainCheck(msgspec.Struct):

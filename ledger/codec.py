@@ -19,9 +19,14 @@ import msgspec
 from .envelope import Envelope, Snapshot
 
 _canonical = msgspec.json.Encoder(order="deterministic")
+encode_canonical = _canonical.encode
+_raw_decoder = msgspec.json.Decoder(msgspec.Raw)
+validate_json = _raw_decoder.decode
 
 
-class _Body(msgspec.Struct):
+class Body(msgspec.Struct):
+    """What an event's hash commits to (everything but the hashes themselves)."""
+
     seq: int
     kind: str
     log_time: int
@@ -36,7 +41,7 @@ class LedgerBatch(msgspec.Struct, frozen=True):
 
 def canonical_bytes(seq: int, kind: str, log_time: int, payload: msgspec.Raw) -> bytes:
     """The exact bytes hashed for an event (layout in the module docstring)."""
-    return _canonical.encode(_Body(seq, kind, log_time, payload))
+    return encode_canonical(Body(seq, kind, log_time, payload))
 
 
 def is_json_object(data: bytes) -> bool:
@@ -44,7 +49,7 @@ def is_json_object(data: bytes) -> bool:
     if data[:1] != b"{" or data[-1:] != b"}":
         return False
     try:
-        msgspec.json.decode(data, type=msgspec.Raw)
+        _raw_decoder.decode(data)
     except msgspec.DecodeError:
         return False
     return True
@@ -53,7 +58,7 @@ def is_json_object(data: bytes) -> bool:
 def is_json(data: bytes) -> bool:
     """True when ``data`` is one JSON value."""
     try:
-        msgspec.json.decode(data, type=msgspec.Raw)
+        _raw_decoder.decode(data)
     except msgspec.DecodeError:
         return False
     return True

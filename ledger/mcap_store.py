@@ -52,11 +52,11 @@ from mcap.records import (
 )
 from mcap.stream_reader import StreamReader
 
-from .chain import ChainVerifier, Recovery
-from .codec import BATCH_SCHEMA, SNAPSHOT_SCHEMA, decode_batch, decode_snapshot, encode_batch, encode_snapshot
+from .chain import ChainVerifier, Recovery, seal_framed
+from .codec import BATCH_SCHEMA, SNAPSHOT_SCHEMA, decode_batch, decode_snapshot, encode_snapshot
 from .envelope import GENESIS_HASH, Envelope, Head, PendingEvent, Snapshot
 from .errors import ChainBroken, CorruptLedger, HeadMismatch, LedgerError, LedgerFileMissing, NotALedger
-from .store import check_range, check_snapshot, seal_batch
+from .store import check_range, check_snapshot
 
 LEDGER_TOPIC = "/forestboard/ledger"
 SNAPSHOT_TOPIC = "/forestboard/snapshot"
@@ -72,7 +72,8 @@ _MAGIC = b"\x89MCAP0\r\n"
 _FOOTER_LEN = 9 + 20
 _SEQ_MASK = 0xFFFFFFFF
 _MESSAGE_OVERHEAD = 9 + 22
-_MESSAGE_HEAD = struct.Struct("<BQHIQQ")
+_pack_message_head = struct.Struct("<BQHIQQ").pack
+_OP_MESSAGE = int(Opcode.MESSAGE)
 LIBRARY = "forestboard.ledger/1"
 _SCHEMAS = (
     Schema(id=1, name=BATCH_SCHEMA_NAME, encoding="jsonschema", data=BATCH_SCHEMA),
@@ -82,6 +83,7 @@ _CHANNELS = (
     Channel(id=1, topic=LEDGER_TOPIC, message_encoding="json", metadata={}, schema_id=1),
     Channel(id=2, topic=SNAPSHOT_TOPIC, message_encoding="json", metadata={}, schema_id=2),
 )
+_LEDGER_CH = _CHANNELS[0].id
 
 Mode = Literal["r", "a"]
 
@@ -161,9 +163,12 @@ class _Stats:
         self.end_time = 0
 
     def add(self, channel: int, log_time: int) -> None:
-        self.start_time = log_time if self.messages == 0 else min(log_time, self.start_time)
-        self.end_time = max(log_time, self.end_time)
-        self.per_channel[channel] = self.per_channel.get(channel, 0) + 1
+        if log_time < self.start_time or self.messages == 0:
+            self.start_time = log_time
+        if log_time > self.end_time:
+            self.end_time = log_time
+        counts = self.per_channel
+        counts[channel] = counts.get(channel, 0) + 1
         self.messages += 1
 
 
@@ -197,9 +202,21 @@ class _FileWriter:
         self._sync()
 
     def batch(self, first: int, n: int, head: str, log_time: int, data: bytes) -> None:
-        offset = self.pos
-        self._message(self.ledger_ch, first & _SEQ_MASK, log_time, data)
-        self.index.add_batch(first, n, offset, head, log_time, self.pos)
+        offset, f, size = self.pos, self.f, len(data)
+        f.write(_pack_message_head(_OP_MESSAGE, 22 + size, _LEDGER_CH, first & _SEQ_MASK, log_time, log_time))
+        f.write(data)
+        f.flush()
+        if self.fsync:
+            os.fsync(f.fileno())
+        self.pos = end = offset + _MESSAGE_OVERHEAD + size
+        st = self.stats
+        if log_time < st.start_time or st.messages == 0:
+            st.start_time = log_time
+        if log_time > st.end_time:
+            st.end_time = log_time
+        st.per_channel[_LEDGER_CH] = st.per_channel.get(_LEDGER_CH, 0) + 1
+        st.messages += 1
+        self.index.add_batch(first, n, offset, head, log_time, end)
 
     def snapshot(self, snapshot: Snapshot, data: bytes) -> None:
         offset = self.pos
@@ -207,7 +224,7 @@ class _FileWriter:
         self.index.add_snapshot(snapshot.version, offset, snapshot.state_digest, self.pos)
 
     def _message(self, channel: int, sequence: int, log_time: int, data: bytes) -> None:
-        self.f.write(_MESSAGE_HEAD.pack(Opcode.MESSAGE, 22 + len(data), channel, sequence, log_time, log_time))
+        self.f.write(_pack_message_head(_OP_MESSAGE, 22 + len(data), channel, sequence, log_time, log_time))
         self.f.write(data)
         self._sync()
         self.pos += _MESSAGE_OVERHEAD + len(data)
@@ -565,13 +582,13 @@ class MCAPStore:
 
     def append(self, events: Sequence[PendingEvent], expected_head: str) -> list[Envelope]:
         """Seal ``events`` and write them as one flushed MCAP message if the head is ``expected_head``."""
-        w = self._writable()
-        head = self.head()
-        if expected_head != head.hash:
-            raise HeadMismatch(expected_head, head.hash)
-        sealed = seal_batch(events, head)
+        w = self._writer if not self._closed and self._writer is not None else self._writable()
+        idx = self._index
+        if expected_head != idx.head:
+            raise HeadMismatch(expected_head, idx.head)
+        sealed, message = seal_framed(events, idx.count, idx.head)
         if sealed:
-            w.batch(head.count, len(sealed), sealed[-1].hash, sealed[0].log_time, encode_batch(sealed))
+            w.batch(idx.count, len(sealed), sealed[-1].hash, sealed[0].log_time, message)
         return sealed
 
     def read(self, start: int = 0, stop: int | None = None) -> Iterator[Envelope]:

@@ -13,7 +13,7 @@ from collections.abc import Iterator, Sequence
 from types import TracebackType
 from typing import Protocol, Self, runtime_checkable
 
-from .chain import seal
+from .chain import seal_batch
 from .codec import is_json
 from .envelope import GENESIS_HASH, Envelope, Head, PendingEvent, Snapshot
 from .errors import HeadMismatch, LedgerError
@@ -58,17 +58,6 @@ class LedgerStore(Protocol):
     ) -> None: ...
 
 
-def seal_batch(events: Sequence[PendingEvent], head: Head) -> list[Envelope]:
-    """Seal ``events`` one after another onto ``head``."""
-    sealed: list[Envelope] = []
-    prev, seq = head.hash, head.count
-    for event in events:
-        env = seal(seq, event.kind, event.log_time, event.payload, prev)
-        sealed.append(env)
-        prev, seq = env.hash, seq + 1
-    return sealed
-
-
 def check_snapshot(snapshot: Snapshot, head: Head, hash_at: str | None) -> None:
     """Refuse a snapshot that claims a version past the head, a different chain hash, or non-JSON state."""
     if not 0 <= snapshot.version <= head.count:
@@ -106,7 +95,7 @@ class MemoryStore:
         head = self.head()
         if expected_head != head.hash:
             raise HeadMismatch(expected_head, head.hash)
-        sealed = seal_batch(events, head)
+        sealed = seal_batch(events, head.count, head.hash)
         self._events.extend(sealed)
         return sealed
 

@@ -175,3 +175,14 @@ def test_identical_inputs_write_byte_identical_files(tmp_path: Path) -> None:
             _fill(s, 20, batch=3)
             s.put_snapshot(_snap(s, "d"))
     assert (tmp_path / "a.mcap").read_bytes() == (tmp_path / "b.mcap").read_bytes()
+
+
+def test_the_framed_batch_is_exactly_what_msgspec_encodes() -> None:
+    from ledger.chain import seal_framed
+    from ledger.codec import encode_batch
+
+    tricky = [PendingEvent('k"\\u00e9\n', b'{"a":"\\"}","b":[1,{"c":null}]}', 0), *events(1, 3),
+              PendingEvent("x", b"{}", 2**64 - 1)]
+    sealed, framed = seal_framed(tricky, 41, "ab" * 32)
+    assert framed == encode_batch(sealed)
+    assert [e.seq for e in sealed] == [41, 42, 43, 44, 45]
