@@ -1,26 +1,27 @@
 """The ledger as an MCAP file, readable by the ``mcap`` CLI and Foxglove, recoverable after a crash.
 
-Layout: an unchunked file (``use_chunking=False``: a chunked writer holds up to a MiB of accepted events in memory
-that a crash loses). The preamble is the Header (profile ``forestboard``), two jsonschema Schemas, the ledger and
-snapshot Channels (JSON) and a ``forestboard.ledger`` Metadata record that marks the file as ours. Each append
-call becomes one Message on ``/forestboard/ledger`` holding ``{"events":[...]}``; its ``sequence`` field is the
-batch's first seq (mod 2**32, MCAP's field is 32 bits) and its log/publish time the first event's log_time. The
-stream is flushed after every append (``fsync=True`` adds an fsync). Snapshots are Messages on
-``/forestboard/snapshot``. ``close()`` writes a ``forestboard.ledger_index`` Metadata record (seq blocks and
-snapshot versions -> byte offsets, head) and then the MCAP summary, which points at it.
+Layout (byte for byte what ``mcap.Writer(use_chunking=False)`` writes for the same calls; a test holds them
+equal): no chunks, because a chunked writer keeps up to a MiB of accepted events in memory that a crash loses.
+The preamble is the Header (profile ``forestboard``), two jsonschema Schemas, the ledger and snapshot Channels
+(JSON) and a ``forestboard.ledger`` Metadata record that marks the file as ours. Each append call is one Message
+on ``/forestboard/ledger`` holding ``{"events":[...]}``; its ``sequence`` is the batch's first seq (mod 2**32,
+MCAP's field is 32 bits), its log and publish time the first event's log_time; the file is flushed after every
+append (``fsync=True`` adds an fsync). Snapshots are Messages on ``/forestboard/snapshot``. ``close()`` writes a
+``forestboard.ledger_index`` Metadata record (seq blocks and snapshots -> byte offsets, head), DataEnd and the
+summary, whose Metadata index points at it. Messages are written as records directly rather than through
+``Writer.add_message``: the Writer costs ~3 us a message (the single-append target leaves ~6 us for everything)
+and cannot resume a file, which reopening a ledger for append needs.
 
-Reading: with an intact summary, ``open`` reads only the footer, the summary and the index, and every ``read``
-seeks to the nearest indexed block and streams from there with ``StreamReader(skip_magic=True)`` in file order;
-envelopes are checked for seq order and hash linkage as they stream, their hashes by ``verify_chain`` (which the
-replay layer runs). Without a summary (a crash) or with a damaged one, the file is scanned in full through
-``StreamReader`` (the seeking reader returns nothing for a torn file), every batch is chain-verified, and the
-store exposes the longest valid prefix of whole batches; ``recovery`` says where damage starts. An unchunked
-record has no CRC, so the chain is the check: a batch that fails it, and everything after, is never returned.
-``open_ledger`` always does the full verifying scan. Mode ``"a"`` rewrites the verified prefix to a temporary file
-with a fresh ``mcap`` Writer and renames it over the original (the Writer cannot resume a finished file), so
-reopening for append costs one pass over the file.
+Reading: with an intact summary (its CRC checked), ``open`` reads only the footer, the summary and the index;
+``read`` seeks to the nearest indexed block and streams from there with ``StreamReader(skip_magic=True)`` in file
+order, checking seq order and hash linkage as it goes; recomputing each hash is ``verify_chain``'s job, which the
+replay layer runs (doing it in both places would halve replay speed). Without a trusted summary (a crash), the
+file is scanned in full through ``StreamReader`` (the seeking reader returns nothing for a torn file), every batch
+is chain-verified, and the store holds the longest valid prefix of whole batches; ``recovery`` says where damage
+starts. An unchunked record has no CRC, so the chain is the check: a batch that fails it, and everything after,
+is never returned. ``open_ledger`` always does the full verifying scan. Mode ``"a"`` scans, cuts the file back to
+its verified prefix (damaged bytes are kept beside it as ``<name>.damaged-<offset>``) and appends in place.
 """
-
 from __future__ import annotations
 
 import bisect
@@ -56,6 +57,7 @@ from .chain import ChainVerifier, Recovery, seal_framed
 from .codec import BATCH_SCHEMA, SNAPSHOT_SCHEMA, decode_batch, decode_snapshot, encode_snapshot
 from .envelope import GENESIS_HASH, Envelope, Head, PendingEvent, Snapshot
 from .errors import ChainBroken, CorruptLedger, HeadMismatch, LedgerError, LedgerFileMissing, NotALedger
+from .index import Index, Stats
 from .store import check_range, check_snapshot
 
 LEDGER_TOPIC = "/forestboard/ledger"
@@ -67,7 +69,6 @@ MARK_NAME = "forestboard.ledger"
 INDEX_NAME = "forestboard.ledger_index"
 MARK = {"format": "forestboard.ledger", "format_version": "1", "ledger_topic": LEDGER_TOPIC,
         "snapshot_topic": SNAPSHOT_TOPIC, "hash": "sha256(prev_hash || canonical body)"}
-BLOCK = 256
 _MAGIC = b"\x89MCAP0\r\n"
 _FOOTER_LEN = 9 + 20
 _SEQ_MASK = 0xFFFFFFFF
@@ -88,90 +89,6 @@ _LEDGER_CH = _CHANNELS[0].id
 Mode = Literal["r", "a"]
 
 
-class _IndexRecord(msgspec.Struct):
-    count: int
-    head_hash: str
-    last_log_time: int
-    blocks: list[tuple[int, int]]
-    snapshots: list[tuple[int, int, str]]
-
-
-class _Index:
-    """Where things are: seq blocks and snapshots -> byte offsets, and the head."""
-
-    def __init__(self) -> None:
-        self.count = 0
-        self.head = GENESIS_HASH
-        self.last_log_time = 0
-        self.block_seqs: list[int] = []
-        self.block_offsets: list[int] = []
-        self.snap_versions: list[int] = []
-        self.snap_offsets: list[int] = []
-        self.snap_digests: list[str] = []
-        self.data_end = 0
-
-    def add_batch(self, first: int, n: int, offset: int, head: str, log_time: int, end: int) -> None:
-        if first == 0 or first % BLOCK == 0 or first // BLOCK != (first + n - 1) // BLOCK:
-            self.block_seqs.append(first)
-            self.block_offsets.append(offset)
-        self.count = first + n
-        self.head = head
-        self.last_log_time = log_time
-        self.data_end = end
-
-    def add_snapshot(self, version: int, offset: int, digest: str, end: int) -> None:
-        i = bisect.bisect_left(self.snap_versions, version)
-        if i < len(self.snap_versions) and self.snap_versions[i] == version:
-            self.snap_offsets[i], self.snap_digests[i] = offset, digest
-        else:
-            self.snap_versions.insert(i, version)
-            self.snap_offsets.insert(i, offset)
-            self.snap_digests.insert(i, digest)
-        self.data_end = end
-
-    def encode(self) -> str:
-        rec = _IndexRecord(self.count, self.head, self.last_log_time,
-                           list(zip(self.block_seqs, self.block_offsets)),
-                           list(zip(self.snap_versions, self.snap_offsets, self.snap_digests)))
-        return msgspec.json.encode(rec).decode()
-
-    @classmethod
-    def decode(cls, text: str, data_end: int) -> _Index:
-        rec = msgspec.json.decode(text, type=_IndexRecord)
-        idx = cls()
-        idx.count, idx.head, idx.last_log_time = rec.count, rec.head_hash, rec.last_log_time
-        idx.block_seqs = [s for s, _ in rec.blocks]
-        idx.block_offsets = [o for _, o in rec.blocks]
-        idx.snap_versions = [v for v, _, _ in rec.snapshots]
-        idx.snap_offsets = [o for _, o, _ in rec.snapshots]
-        idx.snap_digests = [d for _, _, d in rec.snapshots]
-        idx.data_end = data_end
-        if any(o >= data_end for o in idx.block_offsets + idx.snap_offsets):
-            raise ValueError("index points past the data")
-        if idx.count and not idx.block_seqs:
-            raise ValueError("index has events but no blocks")
-        return idx
-
-
-class _Stats:
-    """What the MCAP summary's Statistics record counts, kept while writing or rebuilt by a scan."""
-
-    def __init__(self) -> None:
-        self.per_channel: dict[int, int] = {}
-        self.messages = 0
-        self.start_time = 0
-        self.end_time = 0
-
-    def add(self, channel: int, log_time: int) -> None:
-        if log_time < self.start_time or self.messages == 0:
-            self.start_time = log_time
-        if log_time > self.end_time:
-            self.end_time = log_time
-        counts = self.per_channel
-        counts[channel] = counts.get(channel, 0) + 1
-        self.messages += 1
-
-
 class _FileWriter:
     """Writes the ledger layout record by record with mcap's record classes; one flush per call.
 
@@ -185,8 +102,8 @@ class _FileWriter:
         self.fsync = fsync
         self.ledger_ch, self.snap_ch = _CHANNELS[0].id, _CHANNELS[1].id
         if resume is None:
-            self.index = _Index()
-            self.stats = _Stats()
+            self.index = Index()
+            self.stats = Stats()
             rb = RecordBuilder()
             for record in (Header(profile=PROFILE, library=LIBRARY), *_SCHEMAS, *_CHANNELS):
                 record.write(rb)
@@ -285,9 +202,9 @@ class _Scan:
 
     def __init__(self, path: str) -> None:
         self.path = path
-        self.index = _Index()
+        self.index = Index()
         self.recovery = Recovery(0)
-        self.stats = _Stats()
+        self.stats = Stats()
         self.mark_index: MetadataIndex | None = None
         self.ledger_ch: int | None = None
         self.snap_ch: int | None = None
@@ -392,7 +309,7 @@ class _Scan:
             self.index.data_end = end
         elif rec.name == INDEX_NAME and self._marked:
             try:
-                written = _Index.decode(rec.metadata.get("index", ""), start)
+                written = Index.decode(rec.metadata.get("index", ""), start)
             except (msgspec.DecodeError, ValueError) as e:
                 self._damage(start, f"ledger index unreadable ({e})", bad_seq=False)
                 return True
@@ -487,7 +404,7 @@ def _size(path: str) -> int:
     return size
 
 
-def _read_indexed(path: str, size: int) -> tuple[_Index, int] | None:
+def _read_indexed(path: str, size: int) -> tuple[Index, int] | None:
     """Index and ledger channel id from an intact summary, or None if the file has none we trust."""
     if size < 8 + _FOOTER_LEN + 8:
         return None
@@ -519,7 +436,7 @@ def _read_indexed(path: str, size: int) -> tuple[_Index, int] | None:
             rec = next(iter(StreamReader(io.BytesIO(blob), skip_magic=True).records))
             if not isinstance(rec, Metadata) or rec.name != INDEX_NAME:
                 return None
-            return _Index.decode(rec.metadata["index"], where.offset), ledger_ch
+            return Index.decode(rec.metadata["index"], where.offset), ledger_ch
     except (McapError, struct.error, ValueError, KeyError, UnicodeDecodeError, msgspec.DecodeError,
             StopIteration, MemoryError, OSError):
         return None
@@ -528,7 +445,7 @@ def _read_indexed(path: str, size: int) -> tuple[_Index, int] | None:
 class MCAPStore:
     """A LedgerStore backed by one MCAP file (see the module docstring for layout and recovery)."""
 
-    def __init__(self, path: str, index: _Index, ledger_ch: int, recovery: Recovery,
+    def __init__(self, path: str, index: Index, ledger_ch: int, recovery: Recovery,
                  writer: _FileWriter | None = None) -> None:
         self.path = path
         self.recovery = recovery
