@@ -25,6 +25,7 @@ its verified prefix (damaged bytes are kept beside it as ``<name>.damaged-<offse
 from __future__ import annotations
 
 import bisect
+import fcntl
 import io
 import os
 import shutil
@@ -459,10 +460,12 @@ class MCAPStore:
         """A new, empty ledger file at ``path``; refuses to overwrite an existing file."""
         p = os.fspath(path)
         try:
-            f = open(p, "xb")
+            f = _locked(open(p, "xb"), p)
         except FileExistsError:
             raise LedgerError(f"{p}: file exists; open it instead of creating it") from None
         w = _FileWriter(f, fsync)
+        if fsync:
+            _fsync_dir(p)
         return cls(p, w.index, w.ledger_ch, Recovery(0), w)
 
     @classmethod
@@ -487,11 +490,19 @@ class MCAPStore:
             if found is not None:
                 index, ch = found
                 return cls(p, index, ch, Recovery(index.count, index_used=True))
-        scan = _Scan(p).run()
-        assert scan.ledger_ch is not None
         if mode == "r":
+            scan = _Scan(p).run()
+            assert scan.ledger_ch is not None
             return cls(p, scan.index, scan.ledger_ch, scan.recovery)
-        return cls(p, scan.index, scan.ledger_ch, scan.recovery, _resume(scan, fsync))
+        f = _locked(open(p, "r+b"), p)
+        try:
+            scan = _Scan(p).run()
+            writer = _resume(scan, f, fsync)
+        except BaseException:
+            f.close()
+            raise
+        assert scan.ledger_ch is not None
+        return cls(p, scan.index, scan.ledger_ch, scan.recovery, writer)
 
     def head(self) -> Head:
         """Count of events and the hash of the last one."""
@@ -614,7 +625,7 @@ class MCAPStore:
         self.close()
 
 
-def _resume(scan: _Scan, fsync: bool) -> _FileWriter:
+def _resume(scan: _Scan, f: BinaryIO, fsync: bool) -> _FileWriter:
     """Cut the file back to its verified prefix (keeping damaged bytes beside it) and continue writing there."""
     end = scan.index.data_end
     if scan.recovery.first_bad_seq is not None:
@@ -623,10 +634,27 @@ def _resume(scan: _Scan, fsync: bool) -> _FileWriter:
             src.seek(end)
             shutil.copyfileobj(src, dst)
         scan.recovery.reason = f"{scan.recovery.reason}; damaged bytes kept in {os.path.basename(kept)}"
-    f = open(scan.path, "r+b")
     f.truncate(end)
     f.seek(end)
     return _FileWriter(f, fsync, resume=scan)
+
+
+def _locked(f: BinaryIO, path: str) -> BinaryIO:
+    """``f`` with an exclusive advisory lock: a ledger has one writer, across processes too."""
+    try:
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.close()
+        raise LedgerError(f"{path}: ledger is open for writing elsewhere") from None
+    return f
+
+
+def _fsync_dir(path: str) -> None:
+    fd = os.open(os.path.dirname(os.path.abspath(path)), os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def open_ledger(path: str | os.PathLike[str], mode: Mode = "r", fsync: bool = False) -> tuple[MCAPStore, Recovery]:

@@ -186,3 +186,16 @@ def test_the_framed_batch_is_exactly_what_msgspec_encodes() -> None:
     sealed, framed = seal_framed(tricky, 41, "ab" * 32)
     assert framed == encode_batch(sealed)
     assert [e.seq for e in sealed] == [41, 42, 43, 44, 45]
+
+
+def test_a_file_ledger_has_one_writer_at_a_time(tmp_path: Path) -> None:
+    path = tmp_path / "l.mcap"
+    with MCAPStore.create(path) as first:
+        first.append(events(0, 1), GENESIS_HASH)
+        with pytest.raises(LedgerError, match="open for writing elsewhere"):
+            MCAPStore.open(path, mode="a")
+        with MCAPStore.open(path) as reader:  # readers are never locked out
+            assert reader.head().count == 1
+    with MCAPStore.open(path, mode="a", fsync=True) as second:
+        second.append(events(1, 1), second.head().hash)
+        assert second.head().count == 2
