@@ -30,18 +30,22 @@ def _states() -> dict[str, State]:
     return {"declared": declared, "driven": driven}
 
 
+def _report(name: str, s: State) -> None:
+    ect = derive_ect(s)
+    some = [u.anchor for u in ect.units[:: max(1, len(ect.units) // 5)]]
+    disturbed = [n for n in sorted(s.nodes) if s.nodes[n].executable][:3]
+    scope = affected_scope(s, ect, disturbed)
+    print(f"{name}: {len(s.nodes)} nodes, {ect_summary(ect)}, scope {len(scope.scope)} nodes")
+    print(f"  frontier        {_median_us(lambda: frontier(s)):8.1f} us  ({len(frontier(s))} nodes)")
+    print(f"  derive_ect      {_median_us(lambda: derive_ect(s)):8.1f} us")
+    print(f"  hard_closure    {_median_us(lambda: hard_closure(ect, some)):8.1f} us")
+    print(f"  affected_scope  {_median_us(lambda: affected_scope(s, ect, disturbed)):8.1f} us")
+    print(f"  outside_bytes   {_median_us(lambda: outside_scope_bytes(s, scope), 50):8.1f} us")
+
+
 def main() -> None:
     for name, s in _states().items():
-        ect = derive_ect(s)
-        some = [u.anchor for u in ect.units[:: max(1, len(ect.units) // 5)]]
-        disturbed = [n for n in sorted(s.nodes) if s.nodes[n].executable][:3]
-        scope = affected_scope(s, ect, disturbed)
-        print(f"{name}: {len(s.nodes)} nodes, {ect_summary(ect)}")
-        print(f"  frontier        {_median_us(lambda: frontier(s)):8.1f} us  ({len(frontier(s))} nodes)")
-        print(f"  derive_ect      {_median_us(lambda: derive_ect(s)):8.1f} us")
-        print(f"  hard_closure    {_median_us(lambda: hard_closure(ect, some)):8.1f} us")
-        print(f"  affected_scope  {_median_us(lambda: affected_scope(s, ect, disturbed)):8.1f} us")
-        print(f"  outside_bytes   {_median_us(lambda: outside_scope_bytes(s, scope), 50):8.1f} us")
+        _report(name, s)
 
 
 if __name__ == "__main__":

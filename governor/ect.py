@@ -1,4 +1,5 @@
-"""Eqs. (4)-(6), the execution coupling topology G^ECT_t = (U_t, R_t) = Π_ECT(F_t, B_t): derived, never stored.
+"""The execution coupling topology G^ECT_t = (U_t, R_t) = Π_ECT(F_t, B_t), Eqs. (6)-(8) of the paper
+(eq:ect_projection, eq:ect_graph, eq:ect_edges): derived, never stored.
 
 The ECT is recomputed from a state at a version (DESIGN rule 4); nothing in it is canonical, so two replicas that
 agree on the state digest agree on the ECT byte for byte (every tuple below is sorted).
@@ -28,13 +29,14 @@ constraints are hypotheses or history and give no edge; protective constraints a
 Ω_bd), not topology, and give no edge either. pre and flow edges are directed (a -> b); the others are stored once
 per unordered pair with a < b.
 
-`hard_closure` is cl_{R^hard} of Eq. (10): it follows pre and flow edges downstream only (a disturbed producer
-disturbs its consumers; a consumer's trouble does not reach back into finished or upstream work, which becomes
-boundary context instead) and mutex, sync and spatial edges both ways (either side of a shared resource, a
-rendezvous or a shared space can invalidate the other). Soft edges never enter it."""
+`hard_closure` is cl_{R^hard} of Eq. (12) (eq:affected_subforest): it follows pre and flow edges downstream only
+(a disturbed producer disturbs its consumers; a consumer's trouble does not reach back into finished or upstream
+work, which becomes boundary context instead) and mutex, sync and spatial edges both ways (either side of a shared
+resource, a rendezvous or a shared space can invalidate the other). Soft edges never enter it."""
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Iterable
 
 import msgspec
@@ -48,6 +50,8 @@ DIRECTED = frozenset({"pre", "flow"})
 EXPOSED = frozenset(
     {NodeState.READY, NodeState.COMMITTED, NodeState.RUNNING, NodeState.FAILED, NodeState.BLOCKED}
 )
+_EXPOSED_IDS = frozenset(map(id, EXPOSED))  # membership by identity: hashing an Enum member runs Python code
+_COMPLETED, _ABANDONED = NodeState.COMPLETED, NodeState.ABANDONED
 _HARD_CONSTRAINT_EDGE = {"sync": "sync", "mutex": "mutex", "spatial": "spatial", "keepout": "spatial"}
 
 
@@ -144,10 +148,6 @@ def _cut(state: State) -> tuple[dict[str, str], tuple[Unit, ...], dict[str, tupl
     return index, tuple(units), spine
 
 
-_EXPOSED_IDS = frozenset(map(id, EXPOSED))  # membership by identity: hashing an Enum member runs Python code
-_COMPLETED, _ABANDONED = NodeState.COMPLETED, NodeState.ABANDONED
-
-
 def _edges(state: State, cover: dict[str, tuple[str, ...]]) -> set[tuple[str, str, str, str]]:
     """Every (type, a, b, source) coupling between distinct units."""
     nodes = state.nodes
@@ -181,12 +181,12 @@ def _edges(state: State, cover: dict[str, tuple[str, ...]]) -> set[tuple[str, st
             zoned.setdefault(z, set()).update(cv)
     for tok, cons in consumers.items():
         for p in producers.get(tok, ()):
-            for c in cons:
-                if p == c:
+            for q in cons:
+                if p == q:
                     continue
-                src = f"token:{tok}:{p}->{c}"
+                src = f"token:{tok}:{p}->{q}"
                 for a in cover[p]:
-                    for b in cover[c]:
+                    for b in cover[q]:
                         if a != b:
                             out.add(("flow", a, b, src))
     for r, us in users.items():
@@ -205,7 +205,7 @@ def _edges(state: State, cover: dict[str, tuple[str, ...]]) -> set[tuple[str, st
         soft = c.status is ConstraintStatus.VERIFIED_SOFT or c.type == "preference"
         if not soft and c.type == "order":
             named = [n for n in c.scope.nodes if n in cover]
-            for x, y in zip(named, named[1:]):
+            for x, y in itertools.pairwise(named):
                 for a in cover[x]:
                     for b in cover[y]:
                         if a != b:
@@ -246,7 +246,7 @@ def hard_adjacency(ect: ECT) -> dict[str, set[str]]:
 
 
 def hard_closure(ect: ECT, anchors: Iterable[str]) -> frozenset[str]:
-    """cl_{R^hard}(anchors): the anchors and every unit reachable from them over hard edges (Eq. 10)."""
+    """cl_{R^hard}(anchors): the anchors and every unit reachable from them over hard edges (Eq. 12)."""
     adj = hard_adjacency(ect)
     seen = set(anchors)
     stack = list(seen)

@@ -1,4 +1,5 @@
-"""Eq. (3), the executable frontier V^front_t: the executable nodes a proposal may commit right now.
+"""The executable frontier V^front_t, Eq. (4) of the paper (eq:executable_frontier): the executable nodes a
+proposal may commit right now.
 
 A node v is on the frontier when all of these hold at `state.tick`:
 
@@ -58,7 +59,7 @@ def busy_resources(state: State) -> dict[str, frozenset[str]]:
 
 
 def frontier(state: State) -> tuple[str, ...]:
-    """Sorted ids of the executable nodes on the frontier V^front_t (Eq. 3)."""
+    """Sorted ids of the executable nodes on the frontier V^front_t (Eq. 4)."""
     nodes = state.nodes
     hold_nodes, hold_zones, hold_res = protective_holds(state)
     busy = busy_resources(state)

@@ -1,4 +1,5 @@
-"""Eq. (10) and the appendix's repair boundary: where a bounded repair may write, and what it must leave alone.
+"""Bounded repair scoping, Eq. (12) of the paper (eq:affected_subforest), and the appendix's repair boundary:
+where a bounded repair may write, and what it must leave alone.
 
 Given disturbed nodes V^dist, the disturbed units are the ECT units whose subtree meets V^dist (`ECT.cover`: a node's
 own unit, or every unit below a spine composite), U^aff is their hard closure (`hard_closure`: pre/flow downstream,
@@ -68,9 +69,11 @@ class Projection(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_field
 
 
 def affected_scope(state: State, ect: ECT, disturbed: Iterable[str]) -> RepairScope:
-    """U^aff, F^aff and C^bd for the disturbed nodes (Eq. 10); NotApplicable on an unknown node or a stale ECT."""
+    """U^aff, F^aff and C^bd for the disturbed nodes (Eq. 12); NotApplicable on an unknown node or a stale ECT."""
     if ect.version != state.version:
-        raise NotApplicable("repair-scope", f"ECT of version {ect.version} used on state version {state.version}")
+        raise NotApplicable(
+            "repair-scope", f"ECT of version {ect.version} used on state version {state.version}"
+        )
     nodes = state.nodes
     dist = tuple(sorted(set(disturbed)))
     for v in dist:

@@ -28,8 +28,13 @@ from governor.state import State
 
 CS = ConstraintStatus
 ROBOTS = tuple(
-    RobotSpec(id=f"r{k}", caps=(synthetic.CAPS[k % 4], synthetic.CAPS[(k + 1) % 4]), power=1.0, capacity=500.0,
-              reserve=10.0)
+    RobotSpec(
+        id=f"r{k}",
+        caps=(synthetic.CAPS[k % 4], synthetic.CAPS[(k + 1) % 4]),
+        power=1.0,
+        capacity=500.0,
+        reserve=10.0,
+    )
     for k in range(4)
 )
 RESOURCES = (
@@ -48,8 +53,16 @@ def _g(*resources: str) -> Attributes:
 def declare(nodes: tuple[NodeSpec, ...], constraints: tuple[Constraint, ...] = ()) -> State:
     return evolve(
         initial_state(),
-        MissionDeclared(mission="m", scenario="hand", seed=0, method="test", nodes=nodes, robots=ROBOTS,
-                        resources=RESOURCES, constraints=constraints),
+        MissionDeclared(
+            mission="m",
+            scenario="hand",
+            seed=0,
+            method="test",
+            nodes=nodes,
+            robots=ROBOTS,
+            resources=RESOURCES,
+            constraints=constraints,
+        ),
     )
 
 
@@ -64,7 +77,9 @@ def cons(cid: str, type_: str, status: ConstraintStatus, *nodes: str, **kw: obje
 HAND = (
     NodeSpec(id="A", executable=False),
     NodeSpec(id="a1", parent="A", attrs=_g("ws0"), contract=Contract(outputs=("beam",), zones=("z1",))),
-    NodeSpec(id="a2", parent="A", preds=("a1",), attrs=_g("dock"), contract=Contract(preconditions=("beam",))),
+    NodeSpec(
+        id="a2", parent="A", preds=("a1",), attrs=_g("dock"), contract=Contract(preconditions=("beam",))
+    ),
     NodeSpec(id="B", executable=False),
     NodeSpec(id="b1", parent="B", attrs=_g("ws0")),
     NodeSpec(id="b2", parent="B", preds=("a2",), contract=Contract(zones=("z1",))),
@@ -90,10 +105,14 @@ def random_mission(seed: int, n: int = 30) -> MissionDeclared:
         specs.append(NodeSpec(id=f"R{t}", executable=False))
         composites.append(f"R{t}")
     for k in range(int(rng.integers(0, 5))):
-        specs.append(NodeSpec(id=f"C{k}", parent=composites[int(rng.integers(len(composites)))], executable=False))
+        specs.append(
+            NodeSpec(id=f"C{k}", parent=composites[int(rng.integers(len(composites)))], executable=False)
+        )
         composites.append(f"C{k}")
     ids: list[str] = []
-    pick = lambda pool, k: tuple(sorted({pool[int(i)] for i in rng.integers(len(pool), size=k)})) if pool else ()  # noqa: E731
+    pick = lambda pool, k: (
+        tuple(sorted({pool[int(i)] for i in rng.integers(len(pool), size=k)})) if pool else ()
+    )
     for i in range(n):
         nid = f"n{i:02d}"
         contract = Contract(
@@ -105,7 +124,10 @@ def random_mission(seed: int, n: int = 30) -> MissionDeclared:
         attrs = None
         if rng.random() < 0.7:
             attrs = Attributes(
-                x=0.0, y=0.0, caps=(synthetic.CAPS[int(rng.integers(4))],), work=float(rng.integers(3, 15)),
+                x=0.0,
+                y=0.0,
+                caps=(synthetic.CAPS[int(rng.integers(4))],),
+                work=float(rng.integers(3, 15)),
                 resources=pick(["ws0", "ws1", "ws2", "ws3", "dock"], int(rng.random() < 0.4)),
             )
         parent = None if rng.random() < 0.1 else composites[int(rng.integers(len(composites)))]
@@ -128,8 +150,16 @@ def random_mission(seed: int, n: int = 30) -> MissionDeclared:
                 safety_critical=bool(rng.random() < 0.2),
             )
         )
-    return MissionDeclared(mission=f"rand-{seed}", scenario="random", seed=seed, method="test", nodes=tuple(specs),
-                           robots=ROBOTS, resources=RESOURCES, constraints=tuple(constraints))
+    return MissionDeclared(
+        mission=f"rand-{seed}",
+        scenario="random",
+        seed=seed,
+        method="test",
+        nodes=tuple(specs),
+        robots=ROBOTS,
+        resources=RESOURCES,
+        constraints=tuple(constraints),
+    )
 
 
 def random_state(seed: int, steps: int) -> State:
@@ -144,7 +174,7 @@ def random_state(seed: int, steps: int) -> State:
 def test_units_open_exposed_branches_and_keep_quiet_ones_whole() -> None:
     ect = derive_ect(hand())
     assert [u.anchor for u in ect.units] == ["C", "a1", "a2", "b1", "b2", "d"]
-    assert dict((u.anchor, u.nodes) for u in ect.units)["C"] == ("C", "C1", "c11", "c12", "c2")
+    assert {u.anchor: u.nodes for u in ect.units}["C"] == ("C", "C1", "c11", "c12", "c2")
     assert ect.spine == {"A": ("a1", "a2"), "B": ("b1", "b2")}
     assert ect.unit_of("c12") == "C" and ect.unit_of("A") is None and ect.cover("A") == ("a1", "a2")
 
@@ -162,7 +192,8 @@ def test_contract_edges_on_the_hand_forest() -> None:
         ("spatial", "a1", "b2", "zone:z1"),
     }
     assert ect_summary(ect) == {
-        "units": 6, "edges": {"pre": 3, "flow": 2, "mutex": 1, "sync": 0, "spatial": 1, "soft": 0}
+        "units": 6,
+        "edges": {"pre": 3, "flow": 2, "mutex": 1, "sync": 0, "spatial": 1, "soft": 0},
     }
 
 
@@ -173,9 +204,14 @@ def test_a_candidate_constraint_adds_no_hard_edge() -> None:
 
 
 def test_a_verified_hard_constraint_does() -> None:
-    ect = derive_ect(hand(cons("k1", "sync", CS.VERIFIED_HARD, "b1", "d"),
-                          cons("k2", "order", CS.VERIFIED_HARD, "d", "c11")))
-    got = {(e.type, e.a, e.b, e.source) for e in ect.edges} - {(e.type, e.a, e.b, e.source) for e in derive_ect(hand()).edges}
+    ect = derive_ect(
+        hand(
+            cons("k1", "sync", CS.VERIFIED_HARD, "b1", "d"), cons("k2", "order", CS.VERIFIED_HARD, "d", "c11")
+        )
+    )
+    got = {(e.type, e.a, e.b, e.source) for e in ect.edges} - {
+        (e.type, e.a, e.b, e.source) for e in derive_ect(hand()).edges
+    }
     assert got == {("sync", "b1", "d", "constraint:k1"), ("pre", "d", "C", "constraint:k2")}
     assert "C" in hard_closure(ect, ["b1"])
 
@@ -187,7 +223,9 @@ def test_an_expired_lifetime_removes_a_verified_hard_edge() -> None:
 
 
 def test_a_soft_edge_never_enters_the_closure() -> None:
-    s = hand(cons("k1", "preference", CS.VERIFIED_HARD, "d", "b1"), cons("k2", "sync", CS.VERIFIED_SOFT, "C", "b2"))
+    s = hand(
+        cons("k1", "preference", CS.VERIFIED_HARD, "d", "b1"), cons("k2", "sync", CS.VERIFIED_SOFT, "C", "b2")
+    )
     ect = derive_ect(s)
     assert {(e.a, e.b) for e in ect.edges if e.type == "soft"} == {("b1", "d"), ("C", "b2")}
     assert hard_closure(ect, ["d"]) == {"d"}
@@ -195,8 +233,10 @@ def test_a_soft_edge_never_enters_the_closure() -> None:
 
 
 def test_a_protective_hold_adds_no_edge() -> None:
-    held = hand(cons("k1", "sync", CS.PROTECTIVE, "b1", "d", safety_critical=True),
-                cons("k2", "keepout", CS.PROTECTIVE, "a2", "C"))
+    held = hand(
+        cons("k1", "sync", CS.PROTECTIVE, "b1", "d", safety_critical=True),
+        cons("k2", "keepout", CS.PROTECTIVE, "a2", "C"),
+    )
     assert derive_ect(held).edges == derive_ect(hand()).edges
 
 
@@ -209,8 +249,13 @@ def test_closure_goes_downstream_over_pre_and_flow_and_both_ways_over_mutex() ->
 
 
 def test_edges_match_a_networkx_oracle_on_the_hand_forest() -> None:
-    for s in (hand(), hand(cons("k1", "spatial", CS.VERIFIED_HARD, "b1", "c2"),
-                           cons("k2", "mutex", CS.VERIFIED_HARD, "A", "d"))):
+    for s in (
+        hand(),
+        hand(
+            cons("k1", "spatial", CS.VERIFIED_HARD, "b1", "c2"),
+            cons("k2", "mutex", CS.VERIFIED_HARD, "A", "d"),
+        ),
+    ):
         assert _edge_set(derive_ect(s)) == _oracle_edges(s)
 
 
@@ -234,13 +279,16 @@ def _oracle_units(s: State) -> tuple[nx.DiGraph, dict[str, str], dict[str, set[s
     for a in anchors:
         for v in {a} | nx.descendants(tree, a):
             owner[v] = a
-    cover = {v: ({owner[v]} if v in owner else {a for a in anchors if a in nx.descendants(tree, v)}) for v in s.nodes}
+    cover = {
+        v: ({owner[v]} if v in owner else {a for a in anchors if a in nx.descendants(tree, v)})
+        for v in s.nodes
+    }
     return tree, owner, cover
 
 
 def _oracle_edges(s: State) -> set[tuple[str, str, str, str]]:
     _, _, cover = _oracle_units(s)
-    live = lambda n: s.nodes[n].state not in (NodeState.COMPLETED, NodeState.ABANDONED)  # noqa: E731
+    live = lambda n: s.nodes[n].state not in (NodeState.COMPLETED, NodeState.ABANDONED)
     out: set[tuple[str, str, str, str]] = set()
     prec = nx.DiGraph((p, n.id) for n in s.nodes.values() for p in n.preds)
     for p, v in prec.edges:
@@ -272,16 +320,26 @@ def _oracle_edges(s: State) -> set[tuple[str, str, str, str]]:
             for r in n.attrs.resources:
                 users.setdefault(f"r:{r}", set()).update(cover[n.id])
     for c in s.constraints.values():
-        if c.status not in (CS.VERIFIED_HARD, CS.VERIFIED_SOFT) or (c.until is not None and c.until <= s.tick):
+        if c.status not in (CS.VERIFIED_HARD, CS.VERIFIED_SOFT) or (
+            c.until is not None and c.until <= s.tick
+        ):
             continue
         src = f"constraint:{c.id}"
         soft = c.status is CS.VERIFIED_SOFT or c.type == "preference"
         if c.type == "order" and not soft:
-            chain = nx.path_graph(c.scope.nodes, create_using=nx.DiGraph) if len(c.scope.nodes) > 1 else nx.DiGraph()
+            chain = (
+                nx.path_graph(c.scope.nodes, create_using=nx.DiGraph)
+                if len(c.scope.nodes) > 1
+                else nx.DiGraph()
+            )
             for x, y in chain.edges:
                 out |= {("pre", a, b, src) for a in cover[x] for b in cover[y] if a != b}
             continue
-        kind = "soft" if soft else {"sync": "sync", "mutex": "mutex", "spatial": "spatial", "keepout": "spatial"}.get(c.type)
+        kind = (
+            "soft"
+            if soft
+            else {"sync": "sync", "mutex": "mutex", "spatial": "spatial", "keepout": "spatial"}.get(c.type)
+        )
         if kind is None:
             continue
         us = {a for v in c.scope.nodes for a in cover[v]}
@@ -339,7 +397,9 @@ def test_hard_closure_equals_networkx_descendants(seed: int, steps: int) -> None
 
 @settings(max_examples=20, deadline=None)
 @given(seed=st.integers(0, 10_000), steps=st.integers(0, 250), data=st.data())
-def test_ect_is_deterministic_and_independent_of_dict_order(seed: int, steps: int, data: st.DataObject) -> None:
+def test_ect_is_deterministic_and_independent_of_dict_order(
+    seed: int, steps: int, data: st.DataObject
+) -> None:
     s = random_state(seed, steps)
     shuffled = msgspec.structs.replace(s)
     for name in ("nodes", "constraints", "resources", "locks", "tasks"):
@@ -348,7 +408,9 @@ def test_ect_is_deterministic_and_independent_of_dict_order(seed: int, steps: in
         setattr(shuffled, name, dict(items[i] for i in order))
     shuffled.roots = tuple(reversed(s.roots))
     assert canonical(derive_ect(shuffled)) == canonical(derive_ect(s)) == canonical(derive_ect(s))
-    assert list(derive_ect(s).edges) == sorted(derive_ect(s).edges, key=lambda e: (e.type, e.a, e.b, e.source))
+    assert list(derive_ect(s).edges) == sorted(
+        derive_ect(s).edges, key=lambda e: (e.type, e.a, e.b, e.source)
+    )
 
 
 @settings(max_examples=25, deadline=None)

@@ -1,4 +1,5 @@
-"""Eq. (3): which ready work may be committed now, told on a small forest and checked against a brute-force oracle."""
+"""Eq. (4), the executable frontier: which ready work may be committed now, on a small site and against a
+brute-force oracle."""
 
 from __future__ import annotations
 
@@ -45,8 +46,15 @@ def _site() -> State:
     )
     return evolve(
         initial_state(),
-        MissionDeclared(mission="m", scenario="hand", seed=0, method="test", nodes=nodes, robots=(ROBOT,),
-                        resources=(ResourceSpec(id="ws0"), ResourceSpec(id="dock", shareable=True))),
+        MissionDeclared(
+            mission="m",
+            scenario="hand",
+            seed=0,
+            method="test",
+            nodes=nodes,
+            robots=(ROBOT,),
+            resources=(ResourceSpec(id="ws0"), ResourceSpec(id="dock", shareable=True)),
+        ),
     )
 
 
@@ -57,8 +65,12 @@ def _with(state: State, **dicts: dict[str, object]) -> State:
     return d.freeze()
 
 
-def _hold(cid: str, status: ConstraintStatus = ConstraintStatus.PROTECTIVE, until: int | None = None,
-          **scope: tuple[str, ...]) -> Constraint:
+def _hold(
+    cid: str,
+    status: ConstraintStatus = ConstraintStatus.PROTECTIVE,
+    until: int | None = None,
+    **scope: tuple[str, ...],
+) -> Constraint:
     return Constraint(id=cid, type="keepout", scope=ConstraintScope(**scope), status=status, until=until)
 
 
@@ -87,13 +99,20 @@ def test_a_protective_hold_on_the_node_its_zone_its_resource_or_an_ancestor_keep
     assert frontier(_with(s, constraints={"h": _hold("h", zones=("z1",))})) == ("a2", "c")
     assert frontier(_with(s, constraints={"h": _hold("h", resources=("ws0",))})) == ("a2",)
     assert frontier(_with(s, constraints={"h": _hold("h", nodes=("A",))})) == ("c",)
-    assert frontier(_with(s, constraints={"h": _hold("h", zones=("z9",))})) == ("a1", "a2", "c")  # ancestor zone
+    assert frontier(_with(s, constraints={"h": _hold("h", zones=("z9",))})) == (
+        "a1",
+        "a2",
+        "c",
+    )  # ancestor zone
 
 
 def test_expired_candidate_and_verified_constraints_hold_nothing() -> None:
     s = replace(_site(), tick=50)
-    for c in (_hold("h", until=50, nodes=("a1",)), _hold("h", ConstraintStatus.CANDIDATE, nodes=("a1",)),
-              _hold("h", ConstraintStatus.VERIFIED_HARD, nodes=("a1",))):
+    for c in (
+        _hold("h", until=50, nodes=("a1",)),
+        _hold("h", ConstraintStatus.CANDIDATE, nodes=("a1",)),
+        _hold("h", ConstraintStatus.VERIFIED_HARD, nodes=("a1",)),
+    ):
         assert frontier(_with(s, constraints={"h": c})) == ("a1", "a2", "c")
 
 
@@ -120,9 +139,12 @@ def test_committed_work_leaves_the_frontier_and_completion_opens_its_successors(
 
 
 def oracle(s: State) -> tuple[str, ...]:
-    """Eq. (3) written out literally, one node at a time."""
-    holds = [c for c in s.constraints.values()
-             if c.status is ConstraintStatus.PROTECTIVE and (c.until is None or c.until > s.tick)]
+    """Eq. (4) written out literally, one node at a time."""
+    holds = [
+        c
+        for c in s.constraints.values()
+        if c.status is ConstraintStatus.PROTECTIVE and (c.until is None or c.until > s.tick)
+    ]
     out = []
     for v in s.nodes.values():
         if not v.executable or v.attrs is None or v.state is not NodeState.READY:
@@ -136,8 +158,10 @@ def oracle(s: State) -> tuple[str, ...]:
             continue
         if any(n.id in c.scope.nodes for c in holds for n in chain):
             continue
-        if any(set(c.scope.zones) & set(v.contract.zones) or set(c.scope.resources) & set(v.attrs.resources)
-               for c in holds):
+        if any(
+            set(c.scope.zones) & set(v.contract.zones) or set(c.scope.resources) & set(v.attrs.resources)
+            for c in holds
+        ):
             continue
         taken = False
         for r in v.attrs.resources:
@@ -170,24 +194,38 @@ def perturbed(seed: int, steps: int) -> State:
     for c in comps:
         r = rng.random()
         if r < 0.15:
-            nodes[c] = replace(nodes[c], state=(NodeState.BLOCKED, NodeState.FROZEN, NodeState.ABANDONED)[int(rng.integers(3))])
+            nodes[c] = replace(
+                nodes[c],
+                state=(NodeState.BLOCKED, NodeState.FROZEN, NodeState.ABANDONED)[int(rng.integers(3))],
+            )
         elif r < 0.3:
             nodes[c] = replace(nodes[c], preds=(execs[int(rng.integers(len(execs)))],))
     cons = d.w("constraints")
     for k in range(int(rng.integers(0, 5))):
         cons[f"h{k}"] = Constraint(
-            id=f"h{k}", type="keepout", status=list(ConstraintStatus)[int(rng.integers(6))],
+            id=f"h{k}",
+            type="keepout",
+            status=list(ConstraintStatus)[int(rng.integers(6))],
             until=None if rng.random() < 0.5 else int(rng.integers(0, 400)),
-            scope=ConstraintScope(nodes=(ids[int(rng.integers(len(ids)))],) if rng.random() < 0.6 else (),
-                                  zones=("z0",) if rng.random() < 0.3 else (),
-                                  resources=("ws1",) if rng.random() < 0.3 else ()),
+            scope=ConstraintScope(
+                nodes=(ids[int(rng.integers(len(ids)))],) if rng.random() < 0.6 else (),
+                zones=("z0",) if rng.random() < 0.3 else (),
+                resources=("ws1",) if rng.random() < 0.3 else (),
+            ),
         )
     locks = d.w("locks")
     for _ in range(int(rng.integers(0, 4))):
         r = f"ws{int(rng.integers(4))}"
         start = int(rng.integers(0, 300))
-        locks[r] = locks.get(r, ()) + (Lock(resource=r, node=execs[int(rng.integers(len(execs)))], holders=("r00",),
-                                            start=start, end=start + int(rng.integers(1, 60))),)
+        locks[r] = locks.get(r, ()) + (
+            Lock(
+                resource=r,
+                node=execs[int(rng.integers(len(execs)))],
+                holders=("r00",),
+                start=start,
+                end=start + int(rng.integers(1, 60)),
+            ),
+        )
     d.state.tick = int(rng.integers(0, 400))
     return d.freeze()
 

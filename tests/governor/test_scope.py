@@ -1,4 +1,4 @@
-"""Bounded repair scoping (Eq. 10) and Proposition 2: a repair confined to F^aff leaves the rest byte-identical."""
+"""Bounded repair scoping (Eq. 12) and Proposition 2: a repair confined to F^aff leaves the rest byte-identical."""
 
 from __future__ import annotations
 
@@ -54,18 +54,35 @@ def _yard() -> State:
         NodeSpec(id="q2", parent="Q", preds=("q1",), attrs=_g(), contract=Contract(outputs=("kit",))),
         NodeSpec(id="R", executable=False),
         NodeSpec(id="r1", parent="R", attrs=_g("ws0")),
-        NodeSpec(id="r2", parent="R", attrs=_g(),
-                 contract=Contract(preconditions=("kit",), anchor=Anchor(earliest=5), safety_critical=True)),
+        NodeSpec(
+            id="r2",
+            parent="R",
+            attrs=_g(),
+            contract=Contract(preconditions=("kit",), anchor=Anchor(earliest=5), safety_critical=True),
+        ),
         NodeSpec(id="S", executable=False),
         NodeSpec(id="s1", parent="S", preds=("q2",)),
         NodeSpec(id="s2", parent="S"),
     )
     s = evolve(
         initial_state(),
-        MissionDeclared(mission="m", scenario="hand", seed=0, method="test", nodes=nodes, robots=ROBOTS,
-                        resources=(ResourceSpec(id="ws0"), ResourceSpec(id="ws1")),
-                        constraints=(Constraint(id="h1", type="keepout", scope=ConstraintScope(cells=(3,)),
-                                                status=ConstraintStatus.PROTECTIVE),)),
+        MissionDeclared(
+            mission="m",
+            scenario="hand",
+            seed=0,
+            method="test",
+            nodes=nodes,
+            robots=ROBOTS,
+            resources=(ResourceSpec(id="ws0"), ResourceSpec(id="ws1")),
+            constraints=(
+                Constraint(
+                    id="h1",
+                    type="keepout",
+                    scope=ConstraintScope(cells=(3,)),
+                    status=ConstraintStatus.PROTECTIVE,
+                ),
+            ),
+        ),
     )
     d = Draft(s)  # p1 is committed to r0 and holds ws1
     d.w("nodes")["p1"] = replace(s.nodes["p1"], state=NodeState.COMMITTED)
@@ -85,8 +102,12 @@ def test_a_disturbance_with_no_hard_coupling_stays_in_its_own_unit() -> None:
 
 def test_hard_coupling_pulls_in_mutex_partners_and_downstream_units_but_not_soft_or_upstream() -> None:
     s = _yard()
-    soft = Constraint(id="k1", type="preference", scope=ConstraintScope(nodes=("q1", "p2")),
-                      status=ConstraintStatus.VERIFIED_SOFT)
+    soft = Constraint(
+        id="k1",
+        type="preference",
+        scope=ConstraintScope(nodes=("q1", "p2")),
+        status=ConstraintStatus.VERIFIED_SOFT,
+    )
     s = _with(s, constraints={"k1": soft})
     sc = affected_scope(s, derive_ect(s), ["q1"])
     assert sc.units == ("S", "q1", "q2", "r1", "r2")  # ws0 mutex, pred q1->q2, kit flow, pred q2->s1
@@ -166,19 +187,25 @@ def rich_state(seed: int, steps: int) -> State:
         node = nodes[v]
         if node.executable and rng.random() < 0.4:
             toks = ("t0", "t1")
-            nodes[v] = replace(node, contract=Contract(
-                outputs=(toks[int(rng.integers(2))],) if rng.random() < 0.3 else (),
-                preconditions=(toks[int(rng.integers(2))],) if rng.random() < 0.2 else (),
-                zones=(f"z{int(rng.integers(3))}",) if rng.random() < 0.3 else (),
-                safety_critical=bool(rng.random() < 0.1),
-            ))
+            nodes[v] = replace(
+                node,
+                contract=Contract(
+                    outputs=(toks[int(rng.integers(2))],) if rng.random() < 0.3 else (),
+                    preconditions=(toks[int(rng.integers(2))],) if rng.random() < 0.2 else (),
+                    zones=(f"z{int(rng.integers(3))}",) if rng.random() < 0.3 else (),
+                    safety_critical=bool(rng.random() < 0.1),
+                ),
+            )
     ids = sorted(nodes)
     cons = d.w("constraints")
     for k in range(int(rng.integers(0, 6))):
         cons[f"c{k}"] = Constraint(
-            id=f"c{k}", type=("sync", "mutex", "spatial", "order", "preference", "keepout")[int(rng.integers(6))],
+            id=f"c{k}",
+            type=("sync", "mutex", "spatial", "order", "preference", "keepout")[int(rng.integers(6))],
             status=list(ConstraintStatus)[int(rng.integers(6))],
-            scope=ConstraintScope(nodes=tuple(ids[int(i)] for i in rng.integers(len(ids), size=int(rng.integers(1, 3))))),
+            scope=ConstraintScope(
+                nodes=tuple(ids[int(i)] for i in rng.integers(len(ids), size=int(rng.integers(1, 3))))
+            ),
             safety_critical=bool(rng.random() < 0.2),
         )
     return d.freeze()
@@ -191,8 +218,12 @@ def _rewrite_scope(state: State, scope_nodes: frozenset[str], rng: np.random.Gen
     states = list(NodeState)
     for v in sorted(scope_nodes):
         node = nodes[v]
-        nodes[v] = replace(node, state=states[int(rng.integers(len(states)))], preds=(),
-                           contract=Contract(summary="rewritten by repair"))
+        nodes[v] = replace(
+            node,
+            state=states[int(rng.integers(len(states)))],
+            preds=(),
+            contract=Contract(summary="rewritten by repair"),
+        )
         if v in tasks:
             tasks[v] = replace(tasks[v], owner=("r00",), start=1, end=2, diagnostics=("repaired",))
     locks = d.w("locks")
@@ -212,16 +243,30 @@ def _rewrite_scope(state: State, scope_nodes: frozenset[str], rng: np.random.Gen
         robots[rid] = replace(robots[rid], trace=trace)
     cons = d.w("constraints")
     for cid, c in sorted(cons.items()):
-        if (c.status is not ConstraintStatus.PROTECTIVE and not c.safety_critical and c.scope.nodes
-                and set(c.scope.nodes) <= scope_nodes):
+        if (
+            c.status is not ConstraintStatus.PROTECTIVE
+            and not c.safety_critical
+            and c.scope.nodes
+            and set(c.scope.nodes) <= scope_nodes
+        ):
             cons[cid] = replace(c, status=ConstraintStatus.EXPIRED)
-    cons["new"] = Constraint(id="new", type="order", scope=ConstraintScope(nodes=(some,)),
-                             status=ConstraintStatus.VERIFIED_HARD)
+    cons["new"] = Constraint(
+        id="new", type="order", scope=ConstraintScope(nodes=(some,)), status=ConstraintStatus.VERIFIED_HARD
+    )
     parents = sorted(v for v in scope_nodes if not nodes[v].executable)
     if parents:
         p = parents[0]
-        nodes["repair-probe"] = Node(id="repair-probe", parent=p, tree="", executable=True, preds=(),
-                                     contract=Contract(), attrs=None, expandable=False, state=NodeState.OPEN)
+        nodes["repair-probe"] = Node(
+            id="repair-probe",
+            parent=p,
+            tree="",
+            executable=True,
+            preds=(),
+            contract=Contract(),
+            attrs=None,
+            expandable=False,
+            state=NodeState.OPEN,
+        )
         nodes[p] = replace(nodes[p], children=nodes[p].children + ("repair-probe",))
         tasks["repair-probe"] = TaskRecord(node="repair-probe")
     return d.freeze()
@@ -260,6 +305,8 @@ def test_any_kind_of_outside_record_changes_the_bytes() -> None:
         _with(s, locks={"ws1": (replace(s.locks["ws1"][0], end=12),)}),
         _with(s, robots={"r0": replace(r0, trace=())}),
         _with(s, constraints={"h1": replace(s.constraints["h1"], status=ConstraintStatus.EXPIRED)}),
-        _with(s, constraints={"c": Constraint(id="c", type="sync", scope=ConstraintScope(nodes=("q1", "p2")))}),
+        _with(
+            s, constraints={"c": Constraint(id="c", type="sync", scope=ConstraintScope(nodes=("q1", "p2")))}
+        ),
     ):
         assert outside_scope_bytes(changed, sc) != before
