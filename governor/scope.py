@@ -14,7 +14,8 @@ The boundary context C^bd names, as sorted typed ids, what the repair must treat
 - `anchor:v` temporal anchors: scope nodes with a contract anchor T_v, and active predecessors outside F^aff (fixed
              external segments whose end t_ext + τ_ext bounds an internal start);
 - `down:v`   downstream interfaces: nodes outside F^aff with a predecessor inside it, or consuming a token
-             produced inside it;
+             produced inside it (the closure follows pre/flow downstream, so every unit below such a node is in
+             scope already: what remains outside is a spine composite, whose own record the repair must keep);
 - `hold:c`   safety-critical holds: every live protective constraint and every live safety-critical constraint
              (holds are few and never bypassed, so all of them are listed, not only those touching the scope);
 - `safety:v` scope nodes whose contract is safety-critical;

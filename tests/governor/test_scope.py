@@ -125,15 +125,26 @@ def test_a_disturbed_branch_reaches_every_unit_below_it() -> None:
     assert "commit:p1" not in sc.boundary and "lock:ws1/p1" not in sc.boundary
 
 
-def test_downstream_interfaces_and_done_predecessors_are_boundary() -> None:
+def test_done_predecessors_are_boundary_and_downstream_work_is_absorbed() -> None:
     s = _yard()
     d = Draft(s)
     d.w("nodes")["q1"] = replace(s.nodes["q1"], state=NodeState.COMPLETED)
     s = d.freeze()
     sc = affected_scope(s, derive_ect(s), ["q2"])
-    assert "done:q1" in sc.boundary and "down:s1" not in sc.boundary  # S is hard-coupled: inside
-    assert "S" in sc.units
-    assert "down:r2" not in sc.boundary and "r2" in sc.units
+    assert "done:q1" in sc.boundary and {"S", "r2"} <= set(sc.units)  # successors and consumers are in scope
+    assert not any(b.startswith("down:") for b in sc.boundary)
+
+
+def test_a_branch_waiting_on_the_scope_is_a_downstream_interface() -> None:
+    s = _yard()
+    d = Draft(s)  # branch R waits on p2, and its r1 is blocked, so R is opened (spine), not a unit
+    d.w("nodes")["R"] = replace(s.nodes["R"], preds=("p2",))
+    d.w("nodes")["r1"] = replace(s.nodes["r1"], state=NodeState.BLOCKED)
+    s = d.freeze()
+    ect = derive_ect(s)
+    assert "R" in ect.spine
+    sc = affected_scope(s, ect, ["p2"])
+    assert {"r1", "r2"} <= set(sc.units) and "R" not in sc.scope and "down:R" in sc.boundary
 
 
 def test_a_stale_ect_or_an_unknown_node_is_refused() -> None:
