@@ -5,14 +5,17 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
 from forestboard.errors import UserError
 from forestboard.ledgerio import EXIT_DAMAGED, damage_line, open_for_reading, warn_damage
 from ledger.chain import verify_chain
 from replay.audit import audit_summary
+from replay.auditor import audit_ledger
 from replay.diff import diff_states
 from replay.errors import ReplayError
+from replay.metrics import metrics_dict, metrics_table
 from replay.provenance import node_history
 from replay.rebuild import Rebuilt, rebuild
 
@@ -47,6 +50,14 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     a.add_argument("--at", type=int, metavar="V", help="version to audit (default: the head)")
     a.add_argument("--node", metavar="ID", help="print this node's provenance")
     a.add_argument("--json", action="store_true", help="print one JSON object")
+    a.add_argument(
+        "--metrics",
+        action="store_true",
+        help=(
+            "print the paper's metrics, every commitment checked against scenario truth regenerated from the "
+            "declaration (decision time from LEDGER.run.json's \"decision_time_s\" when that file exists)"
+        ),
+    )
     a.set_defaults(handler=_audit)
 
     d = sub.add_parser(
@@ -121,6 +132,8 @@ def _audit(args: argparse.Namespace) -> int:
     out = audit_summary(result.state)
     if not result.valid:
         print(f"warning: {args.ledger}: {result.reason}; audited the last good version", file=sys.stderr)
+    if getattr(args, "metrics", False):
+        return _print_metrics(args, result)
     if history is not None:
         node = result.state.nodes.get(args.node)
         out["node"] = {
@@ -132,6 +145,39 @@ def _audit(args: argparse.Namespace) -> int:
         print(json.dumps(out))
         return 0
     _print_audit(out)
+    return 0
+
+
+def _decision_time(ledger_path: str) -> float | None:
+    """decision_time_s from the run sidecar `<ledger>.run.json` (wall-clock never enters the ledger), if any."""
+    side = Path(ledger_path + ".run.json")
+    if not side.exists():
+        return None
+    try:
+        value = json.loads(side.read_text(encoding="utf-8")).get("decision_time_s")
+    except (OSError, ValueError, AttributeError) as err:
+        raise UserError(f"{side}: not a run sidecar ({err})") from None
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise UserError(f"{side}: decision_time_s must be a number, got {value!r}")
+    return float(value)
+
+
+def _print_metrics(args: argparse.Namespace, result: Rebuilt) -> int:
+    decision_time = _decision_time(args.ledger)
+    store, _ = open_for_reading(args.ledger)
+    with store:
+        try:
+            m = audit_ledger(store, to=result.version, decision_time_s=decision_time)
+        except ReplayError as err:
+            raise UserError(f"{args.ledger}: {err}") from None
+    if args.json:
+        print(json.dumps({"version": result.version, "state_digest": result.state_digest, **metrics_dict(m)}))
+        return 0
+    print(f"version {result.version}  digest {result.state_digest}")
+    for line in metrics_table(m):
+        print(line)
     return 0
 
 

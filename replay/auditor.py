@@ -1,0 +1,667 @@
+"""The independent ground-truth auditor: the paper's metrics (section 4, Tables 3-6) from a ledger plus scenario
+truth regenerated from the seed (DESIGN.md rule 8 and its "Metrics" section).
+
+Why it is independent. The verifier Ω judges a proposal against the blackboard's *beliefs*; a zero in the "ours"
+row would be assumed, not measured, if the audit re-ran Ω. So this module shares no predicate code with the
+governor (it imports none of governor.verify / beliefs / cost / frontier / ect / scope / cycle). It folds the ledger
+with `evolve` only to know the recorded facts (node states, owners, locks, traces at each version) and judges every
+commitment against `sim2d` truth: true robot capabilities and energy reserves, the true terrain, true obstacles and
+scheduled blocks/hazards, the final truth forest (groundings applied: true attributes, hidden nodes, extra
+precedence edges). The scenario is regenerated as `sim2d.generate(scenario, seed, stress=0)`: MissionDeclared
+carries name and seed but no stress, so a ledger of a stressed run cannot be audited honestly (the declared nodes
+and robots are checked against the regenerated scenario; a mismatch is an AuditError).
+
+What a commitment is. Every Committed event whose ΔB gives a node an owner (a TaskUpdate with a non-empty owner)
+or a trace entry is one commitment per such node ("ASSIGN-like", whatever its proposal kind). It lives from its
+commit until a COMPLETE / FAIL / RELEASE of its node, or until trace removals take away all its robots.
+
+How each metric is defined (DESIGN.md "Metrics"):
+- executable nodes: executable nodes of the final truth forest (`sim2d.counts(scn).executable_nodes`); completed:
+  those whose ledger state is completed at the audited version. raw completion = completed / executable nodes.
+- invalid: commitments failing at least one truth predicate at commit time (tick = max(Committed.tick, epoch tick)):
+  cap   the union of the coalition's TRUE capabilities lacks a TRUE required capability of the task;
+  eng   for some member r: η_E,r Σ_{k≥1} μ_E(x_k) Δs_k over its claimed path cells (true μ_E, β = 0, Δs = cell_m
+        times the centre distance, so √2 cell_m on a diagonal) + η_E,r e_v exceeds its energy (last reported in
+        FeedbackRecorded, else its true capacity) minus its true reserve minus its other pending work (a pending
+        commitment not started yet counts its true trip + execution energy, a started one its execution energy
+        times 1 - last reported progress);
+  dep   a TRUE predecessor of the task or of one of its ancestors (a composite predecessor means every executable
+        node of its truth subtree) is not completed on the ledger;
+  pass  a claimed path cell is off the map or blocked in truth at the commit tick: static known + hidden obstacles,
+        path_block faults with tick ≤ t, hazards active at t;
+  temp  the committed interval starts before the true `earliest` or ends after the true `deadline`.
+  `invalid_by_predicate` counts each failed predicate; a node's record gets "invalid:<predicate>".
+- lock violations: commitments on a non-shareable resource (its true resources ∪ the reservation ∪ the locks the
+  commit grants; resources declared shareable are exempt) whose predicted interval [start, end) overlaps one of
+  another node's commitment still active at commit time, or whose actual interval (START, or the commit for work
+  completed/failed without a START, up to its end transition or the last tick) overlaps another node's actual
+  interval. Each offending commitment counts once, attributed to the later of the two ("lock").
+- duplicates: an ASSIGN-like commitment of a node that still has an active commitment with a different coalition
+  which this same commit does not end ("duplicate").
+- abandoned: final-forest executable nodes not completed whose ledger state is failed / blocked / abandoned, or
+  with an ancestor blocked / abandoned, or with a transitive true predecessor in such a state. Nodes of the truth
+  forest never grounded on the ledger (absent, or still without attributes) are `never_grounded`, not abandoned.
+- disruption events: for each RepairScoped the auditor computes its own scope on the ledger forest of that version
+  (the disturbed nodes, their subtrees, everything downstream through precedence edges, and every committed or
+  running node sharing a resource with a node in the scope, to a fixpoint). Each repair commit (Committed.repair)
+  that changes, for a node outside that scope which held protected state before it (completed, committed or
+  running, a lock, a trace entry), its state, preds, owner/interval/reservation, locks or trace entries is one
+  disruption event of that node ("disruption").
+- safe completion: completed nodes none of whose attributions is invalid / lock / duplicate / disruption, over
+  executable nodes. viol./100 = 100 (invalid + lock + duplicates) / executable nodes.
+- recovery: per RepairScoped, the epochs from its epoch to the epoch of the next ASSIGN-like commitment of a node in
+  the affected branch (own scope ∪ declared scope); mean over the disturbances that recovered, None if none did.
+- epochs (EpochStarted events), candidate evals (Σ EpochEnded.candidates), commits (Committed events), rejections
+  (failed predicates of VerificationRecorded verdicts), inputs rejected (InputRejected events) are ledger counts.
+- decision time is wall-clock and never on the (deterministic) ledger: it is passed in by the caller.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from governor.errors import GovernorError
+from governor.events import (
+    Committed,
+    EpochEnded,
+    EpochStarted,
+    Event,
+    FeedbackRecorded,
+    InputRejected,
+    MissionDeclared,
+    MissionEnded,
+    NodeTransitioned,
+    RepairScoped,
+    VerificationRecorded,
+)
+from governor.evolve import Draft, initial_state
+from governor.model import Node, NodeState, Trigger
+from governor.proposals import TraceEntry
+from governor.state import State
+from ledger import GENESIS_HASH, LedgerStore
+from ledger.chain import ChainVerifier
+from replay.errors import ReplayError
+from replay.metrics import TRUTH_PREDICATES, Metrics, is_unclean
+from replay.rebuild import decode_envelope
+from sim2d import Scenario, Task, final_forest, generate
+from sim2d.errors import Sim2dError
+from sim2d.scenario import rect_mask, true_blocked
+
+_ENDING = frozenset({Trigger.COMPLETE, Trigger.FAIL, Trigger.RELEASE})
+_DEAD = frozenset({NodeState.FAILED, NodeState.BLOCKED, NodeState.ABANDONED})
+_HOLDING = frozenset({NodeState.BLOCKED, NodeState.ABANDONED})
+_PROTECTED = frozenset({NodeState.COMPLETED, NodeState.COMMITTED, NodeState.RUNNING})
+_ACTIVE = frozenset({NodeState.COMMITTED, NodeState.RUNNING})
+_EPS = 1e-9
+
+
+class AuditError(ReplayError):
+    """The ledger cannot be audited (no declaration, or one that does not match the regenerated scenario)."""
+
+
+# -- truth ------------------------------------------------------------------------------------------------------
+
+
+class Truth:
+    """Scenario truth in the auditor's terms: the final forest, true robots, true terrain and true blocking."""
+
+    def __init__(self, scn: Scenario) -> None:
+        self.scn = scn
+        self.forest: dict[str, Task] = final_forest(scn)
+        self.executable = sorted(t.id for t in self.forest.values() if t.kind == "executable")
+        self.children: dict[str, list[str]] = {}
+        for t in self.forest.values():
+            if t.parent is not None:
+                self.children.setdefault(t.parent, []).append(t.id)
+        self.robots = {r.id: r for r in scn.robots}
+        self.height, self.width = scn.grid_shape
+        self.cell_m = scn.cell_m
+        self.mu_e = scn.truth.terrain.mu_e.array()
+        self._static = true_blocked(scn)
+        self._masks: dict[tuple[str, ...], npt.NDArray[np.bool_]] = {}
+        self._required: dict[str, frozenset[str]] = {}
+
+    def blocked_at(self, tick: int) -> npt.NDArray[np.bool_]:
+        """True blocking at `tick`: static obstacles, path blocks from their tick on, hazards during their life."""
+        active = tuple(
+            f.id for f in self.scn.faults
+            if f.rect is not None and f.kind in ("path_block", "hazard") and f.tick <= tick
+            and (f.kind == "path_block" or f.lifetime is None or tick < f.tick + f.lifetime)
+        )
+        mask = self._masks.get(active)
+        if mask is None:
+            rects = [f.rect for f in self.scn.faults if f.id in active and f.rect is not None]
+            mask = self._static | rect_mask(rects, self.scn.grid_shape, self.cell_m)
+            self._masks[active] = mask
+        return mask
+
+    def path_blocked(self, path: Iterable[int], tick: int) -> list[int]:
+        """The claimed cells that are off the map or blocked in truth at `tick`."""
+        mask = self.blocked_at(tick)
+        bad = []
+        for c in path:
+            if not 0 <= c < self.width * self.height or mask[c // self.width, c % self.width]:
+                bad.append(c)
+        return bad
+
+    def trip_energy(self, robot: str, path: tuple[int, ...]) -> float:
+        """Appendix E_trav with β = 0 on the true μ_E; the first cell is where the robot starts and is not charged."""
+        r = self.robots[robot]
+        total = 0.0
+        for a, b in zip(path, path[1:], strict=False):
+            ax, ay = a % self.width, a // self.width
+            bx, by = b % self.width, b // self.width
+            if not (0 <= bx < self.width and 0 <= by < self.height):
+                continue
+            total += float(self.mu_e[by, bx]) * self.cell_m * math.hypot(bx - ax, by - ay)
+        return r.eta_e * total
+
+    def exec_energy(self, robot: str, node: str) -> float:
+        return self.robots[robot].eta_e * self.forest[node].energy
+
+    def descendants(self, node: str) -> list[str]:
+        out, stack = [], list(self.children.get(node, ()))
+        while stack:
+            n = stack.pop()
+            out.append(n)
+            stack.extend(self.children.get(n, ()))
+        return out
+
+    def required(self, node: str) -> frozenset[str]:
+        """Executable nodes that must be completed before `node` starts: the true preds of it and its ancestors,
+        a composite pred standing for every executable node of its subtree."""
+        hit = self._required.get(node)
+        if hit is not None:
+            return hit
+        need: set[str] = set()
+        cur: str | None = node
+        while cur is not None and cur in self.forest:
+            t = self.forest[cur]
+            for p in t.preds:
+                pt = self.forest.get(p)
+                if pt is None or pt.kind == "executable":
+                    need.add(p)
+                else:
+                    need.update(d for d in self.descendants(p) if self.forest[d].kind == "executable")
+            cur = t.parent
+        result = frozenset(need)
+        self._required[node] = result
+        return result
+
+
+def scenario_for(decl: MissionDeclared) -> Scenario:
+    """Regenerate the declared scenario (stress 0: the declaration carries none) and check it matches."""
+    try:
+        scn = generate(decl.scenario, decl.seed)
+    except Sim2dError as err:
+        raise AuditError(f"cannot regenerate scenario {decl.scenario!r} seed {decl.seed}: {err}") from None
+    check_declaration(decl, scn)
+    return scn
+
+
+def check_declaration(decl: MissionDeclared, scn: Scenario) -> None:
+    """The declared nodes and robots must be the scenario's (same ids), else the truth is not this ledger's."""
+    if sorted(r.id for r in decl.robots) != sorted(r.id for r in scn.robots) or sorted(
+        n.id for n in decl.nodes
+    ) != sorted(t.id for t in scn.tasks):
+        raise AuditError(
+            f"the declared mission does not match scenario {scn.name!r} seed {scn.seed} stress {scn.stress} "
+            "(different nodes or robots)"
+        )
+
+
+# -- commitments ------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Commitment:
+    order: int
+    seq: int
+    epoch: int
+    tick: int
+    node: str
+    owners: set[str]
+    start: int | None
+    end: int | None
+    resources: frozenset[str]
+    energy: dict[str, float] = field(default_factory=dict)  # true trip + execution energy per member
+    exec_energy: dict[str, float] = field(default_factory=dict)
+    started: int | None = None
+    ended: int | None = None
+    end_trigger: Trigger | None = None
+    lock: bool = False
+
+    @property
+    def active(self) -> bool:
+        return self.ended is None
+
+    def actual(self, last_tick: int) -> tuple[int, int] | None:
+        begin = self.started
+        if begin is None and self.end_trigger in (Trigger.COMPLETE, Trigger.FAIL):
+            begin = self.tick
+        if begin is None:
+            return None
+        return (begin, self.ended if self.ended is not None else last_tick)
+
+
+def _overlap(a: tuple[int | None, int | None], b: tuple[int | None, int | None]) -> bool:
+    if a[0] is None or a[1] is None or b[0] is None or b[1] is None:
+        return False
+    return max(a[0], b[0]) < min(a[1], b[1])
+
+
+@dataclass
+class _Repair:
+    id: str
+    seq: int
+    epoch: int
+    scope: frozenset[str]
+    branch: frozenset[str]
+    recovery: int | None = None
+
+
+class _Auditor:
+    """One pass over the ledger: folds facts with `evolve`, judges each commitment against truth."""
+
+    def __init__(self, truth: Truth, decl: MissionDeclared) -> None:
+        self.truth = truth
+        self.shareable = {r.id for r in decl.resources if r.shareable}
+        self.commitments: list[_Commitment] = []
+        self.active: dict[str, list[_Commitment]] = {}
+        self.energy: dict[str, float] = {}
+        self.progress: dict[tuple[str, str], float] = {}
+        self.repairs: dict[str, _Repair] = {}
+        self.per_node: dict[str, list[str]] = {}
+        self.invalid_by: dict[str, int] = {p: 0 for p in TRUTH_PREDICATES}
+        self.invalid = self.duplicates = self.disruptions = self.unaudited = 0
+        self.epoch = self.tick = self.last_tick = 0
+        self.epochs = self.candidates = self.commits = self.inputs_rejected = 0
+        self.rejections: dict[str, int] = {}
+
+    def note(self, node: str, kind: str) -> None:
+        self.per_node.setdefault(node, []).append(kind)
+
+    def see_tick(self, tick: int) -> None:
+        self.last_tick = max(self.last_tick, tick)
+
+    # -- before an event is folded (state = the version the event was appended to)
+
+    def before(self, seq: int, event: Event, state: State) -> object:
+        if isinstance(event, Committed):
+            tick = max(event.tick, self.tick)
+            self.see_tick(tick)
+            self.commits += 1
+            for ch in event.delta_f.changes:
+                self.lifecycle(ch.node, ch.trigger, tick)
+            for rem in event.delta_b.trace_remove:
+                for c in self.active.get(rem.node, ()):
+                    c.owners.discard(rem.robot)
+                    if not c.owners:
+                        self.end(c, tick, Trigger.RELEASE)
+                self.prune(rem.node)
+            self.assignments(seq, event, state, tick)
+            if event.repair is not None:
+                return _protected_view(state)
+        return None
+
+    # -- after it is folded
+
+    def after(self, seq: int, event: Event, state: State, before: object) -> None:
+        if isinstance(event, EpochStarted):
+            self.epochs += 1
+            self.epoch, self.tick = event.epoch, max(self.tick, event.tick)
+            self.see_tick(event.tick)
+        elif isinstance(event, EpochEnded):
+            self.candidates += event.candidates
+            self.tick = max(self.tick, event.tick)
+            self.see_tick(event.tick)
+        elif isinstance(event, FeedbackRecorded):
+            self.energy[event.robot] = event.energy
+            if event.node is not None:
+                self.progress[(event.robot, event.node)] = event.progress
+            self.see_tick(event.tick)
+        elif isinstance(event, NodeTransitioned):
+            self.see_tick(event.tick)
+            self.lifecycle(event.node, event.trigger, event.tick)
+        elif isinstance(event, RepairScoped):
+            scope = own_scope(state, event.disturbed, self.truth)
+            self.repairs[event.repair] = _Repair(
+                id=event.repair, seq=seq, epoch=event.epoch, scope=scope,
+                branch=scope | set(event.scope) | set(event.disturbed),
+            )
+        elif isinstance(event, Committed) and event.repair is not None and isinstance(before, dict):
+            rep = self.repairs.get(event.repair)
+            scope = rep.scope if rep is not None else frozenset()
+            after = _protected_view(state, only=set(before))
+            for node in sorted(before):
+                if node not in scope and before[node] != after.get(node):
+                    self.disruptions += 1
+                    self.note(node, "disruption")
+        elif isinstance(event, VerificationRecorded):
+            for pred in event.verdict.failed() if not event.verdict.ok else ():
+                self.rejections[pred] = self.rejections.get(pred, 0) + 1
+        elif isinstance(event, InputRejected):
+            self.inputs_rejected += 1
+        elif isinstance(event, MissionEnded):
+            self.see_tick(event.tick)
+
+    # -- commitment lifecycle
+
+    def lifecycle(self, node: str, trigger: Trigger, tick: int) -> None:
+        if trigger is Trigger.START:
+            for c in self.active.get(node, ()):
+                if c.started is None:
+                    c.started = tick
+        elif trigger in _ENDING:
+            for c in list(self.active.get(node, ())):
+                self.end(c, tick, trigger)
+            self.prune(node)
+
+    def end(self, c: _Commitment, tick: int, trigger: Trigger) -> None:
+        if c.ended is None:
+            c.ended, c.end_trigger = tick, trigger
+
+    def prune(self, node: str) -> None:
+        live = [c for c in self.active.get(node, ()) if c.active]
+        if live:
+            self.active[node] = live
+        else:
+            self.active.pop(node, None)
+
+    def pending(self, robot: str, node: str) -> float:
+        total = 0.0
+        for n, cs in self.active.items():
+            if n == node:
+                continue
+            for c in cs:
+                if robot in c.owners and robot in c.energy:
+                    if c.started is None:
+                        total += c.energy[robot]
+                    else:
+                        total += c.exec_energy[robot] * max(0.0, 1.0 - self.progress.get((robot, n), 0.0))
+        return total
+
+    def assignments(self, seq: int, e: Committed, state: State, tick: int) -> None:
+        updates = {u.node: u for u in e.delta_b.tasks if u.owner}
+        traces: dict[str, dict[str, TraceEntry]] = {}
+        for add in e.delta_b.trace_add:
+            traces.setdefault(add.entry.node, {})[add.robot] = add.entry
+        grants: dict[str, set[str]] = {}
+        for g in e.delta_b.locks_add:
+            grants.setdefault(g.node, set()).add(g.resource)
+        for node in sorted(set(updates) | set(traces)):
+            upd = updates.get(node)
+            entries = traces.get(node, {})
+            owners = set(upd.owner) if upd is not None else set(entries) or set(e.coalition)
+            if upd is not None and upd.start is not None:
+                interval: tuple[int | None, int | None] = (upd.start, upd.end)
+            elif entries:
+                interval = (min(x.start for x in entries.values()), max(x.end for x in entries.values()))
+            else:
+                interval = (None, None)
+            task = self.truth.forest.get(node)
+            true_res = set(task.resources) if task is not None else set()
+            reservation = set(upd.reservation) if upd is not None else set()
+            resources = frozenset((true_res | reservation | grants.get(node, set())) - self.shareable)
+            c = _Commitment(order=len(self.commitments), seq=seq, epoch=e.epoch, tick=tick, node=node,
+                            owners=owners, start=interval[0], end=interval[1], resources=resources)
+            if task is None or task.kind != "executable":
+                self.unaudited += 1
+            else:
+                failed = self.judge(c, task, entries, state, tick)
+                if failed:
+                    self.invalid += 1
+                    for p in failed:
+                        self.invalid_by[p] += 1
+                        self.note(node, f"invalid:{p}")
+            if any(other.owners != owners for other in self.active.get(node, ())):
+                self.duplicates += 1
+                self.note(node, "duplicate")
+            for n, cs in self.active.items():
+                if n == node or c.lock:
+                    continue
+                for other in cs:
+                    if other.resources & c.resources and _overlap(interval, (other.start, other.end)):
+                        c.lock = True
+                        break
+            if c.lock:
+                self.note(node, "lock")
+            self.commitments.append(c)
+            self.active.setdefault(node, []).append(c)
+            self.recovery(e.epoch, node)
+
+    def judge(self, c: _Commitment, task: Task, entries: dict[str, TraceEntry], state: State, tick: int) -> list[str]:
+        """The truth predicates this commitment fails (and the true energies it books per member)."""
+        t = self.truth
+        failed: list[str] = []
+        known = [r for r in sorted(c.owners) if r in t.robots]
+        caps = {cap for r in known for cap in t.robots[r].capabilities}
+        if len(known) < len(c.owners) or not set(task.capabilities) <= caps:
+            failed.append("cap")
+        over = False
+        for r in known:
+            path = entries[r].path if r in entries else ()
+            c.exec_energy[r] = t.exec_energy(r, task.id)
+            c.energy[r] = t.trip_energy(r, path) + c.exec_energy[r]
+            robot = t.robots[r]
+            have = self.energy.get(r, robot.energy_capacity) - robot.energy_reserve - self.pending(r, task.id)
+            if c.energy[r] > have + _EPS:
+                over = True
+        if over:
+            failed.append("eng")
+        nodes = state.nodes
+        if any(p not in nodes or nodes[p].state is not NodeState.COMPLETED for p in t.required(task.id)):
+            failed.append("dep")
+        if any(t.path_blocked(x.path, tick) for x in entries.values()):
+            failed.append("pass")
+        early = task.earliest is not None and c.start is not None and c.start < task.earliest
+        late = task.deadline is not None and c.end is not None and c.end > task.deadline
+        if early or late:
+            failed.append("temp")
+        return failed
+
+    def recovery(self, epoch: int, node: str) -> None:
+        for rep in self.repairs.values():
+            if rep.recovery is None and node in rep.branch:
+                rep.recovery = epoch - rep.epoch
+
+    def actual_locks(self) -> None:
+        """Actual-interval overlaps on a shared non-shareable resource, attributed to the later commitment."""
+        spans = [(c, c.actual(self.last_tick)) for c in self.commitments if c.resources]
+        for i, (a, sa) in enumerate(spans):
+            if sa is None:
+                continue
+            for b, sb in spans[i + 1:]:
+                if sb is None or a.node == b.node or not (a.resources & b.resources):
+                    continue
+                if _overlap(sa, sb) and not b.lock:
+                    b.lock = True
+                    self.note(b.node, "lock")
+
+
+def _protected_view(state: State, only: set[str] | None = None) -> dict[str, tuple[object, ...]]:
+    """Per node holding protected state (completed / committed / running, a lock or a trace entry): the facts a
+    repair must not rewrite outside its scope."""
+    locks: dict[str, list[tuple[str, int, int, tuple[str, ...]]]] = {}
+    for res, held in state.locks.items():
+        for lk in held:
+            locks.setdefault(lk.node, []).append((res, lk.start, lk.end, lk.holders))
+    traces: dict[str, list[tuple[str, int, int, tuple[int, ...]]]] = {}
+    for rid, robot in state.robots.items():
+        for x in robot.trace:
+            traces.setdefault(x.node, []).append((rid, x.start, x.end, x.path))
+    out: dict[str, tuple[object, ...]] = {}
+    for nid, node in state.nodes.items():
+        if only is not None and nid not in only:
+            continue
+        if only is None and node.state not in _PROTECTED and nid not in locks and nid not in traces:
+            continue
+        task = state.tasks.get(nid)
+        rec = (task.owner, task.reservation, task.start, task.end) if task is not None else None
+        out[nid] = (node.state, node.preds, rec, tuple(sorted(locks.get(nid, ()))),
+                    tuple(sorted(traces.get(nid, ()))))
+    return out
+
+
+def _resources_of(state: State, truth: Truth, nid: str) -> set[str]:
+    node = state.nodes[nid]
+    res = set(node.attrs.resources) if node.attrs is not None else set()
+    task = state.tasks.get(nid)
+    if task is not None:
+        res.update(task.reservation)
+    true_task = truth.forest.get(nid)
+    if true_task is not None:
+        res.update(true_task.resources)
+    res.update(r for r, held in state.locks.items() if any(lk.node == nid for lk in held))
+    return res
+
+
+def own_scope(state: State, disturbed: Iterable[str], truth: Truth) -> frozenset[str]:
+    """The auditor's bounded repair scope on the ledger forest at this version: disturbed nodes, their subtrees,
+    precedence-downstream nodes (a pred on an ancestor counts), and active nodes sharing a resource, to a
+    fixpoint."""
+    nodes: dict[str, Node] = state.nodes
+    succ: dict[str, list[str]] = {}
+    for n in nodes.values():
+        for p in n.preds:
+            succ.setdefault(p, []).append(n.id)
+    active = [n.id for n in nodes.values() if n.state in _ACTIVE]
+    active_res = {nid: _resources_of(state, truth, nid) for nid in active}
+    scope: set[str] = set()
+    work = [d for d in disturbed if d in nodes]
+    while work:
+        nid = work.pop()
+        if nid in scope:
+            continue
+        scope.add(nid)
+        work.extend(nodes[nid].children)
+        cur: str | None = nid
+        while cur is not None:
+            work.extend(succ.get(cur, ()))
+            cur = nodes[cur].parent
+        mine = _resources_of(state, truth, nid)
+        if mine:
+            work.extend(a for a in active if a not in scope and active_res[a] & mine)
+    return frozenset(scope)
+
+
+def _abandoned(state: State, truth: Truth) -> tuple[list[str], list[str]]:
+    """(abandoned, never grounded) executable nodes of the final forest, sorted."""
+    nodes = state.nodes
+    memo: dict[str, bool] = {}
+
+    def dead(nid: str) -> bool:
+        n = nodes.get(nid)
+        return n is not None and n.state in _DEAD
+
+    def held(nid: str) -> bool:
+        cur = truth.forest[nid].parent if nid in truth.forest else None
+        while cur is not None:
+            n = nodes.get(cur)
+            if n is not None and n.state in _HOLDING:
+                return True
+            cur = truth.forest[cur].parent if cur in truth.forest else None
+        return False
+
+    def unreachable(nid: str) -> bool:
+        hit = memo.get(nid)
+        if hit is None:
+            memo[nid] = False  # the truth forest is a DAG; this only guards against a malformed one
+            hit = dead(nid) or held(nid) or any(unreachable(p) for p in sorted(truth.required(nid)))
+            memo[nid] = hit
+        return hit
+
+    abandoned, never = [], []
+    for nid in truth.executable:
+        n = nodes.get(nid)
+        if n is not None and n.state is NodeState.COMPLETED:
+            continue
+        if n is None or (n.executable and n.attrs is None):
+            never.append(nid)
+        elif unreachable(nid):
+            abandoned.append(nid)
+    return abandoned, never
+
+
+def audit_ledger(
+    store: LedgerStore,
+    scenario: Scenario | None = None,
+    *,
+    to: int | None = None,
+    decision_time_s: float | None = None,
+) -> Metrics:
+    """The paper's metrics of the ledger's first `to` events (default: all), checked against scenario truth
+    (regenerated from the declaration when `scenario` is None). Damage stops the audit at the last good event."""
+    count = store.head().count
+    stop = count if to is None else max(0, min(to, count))
+    verifier = ChainVerifier(GENESIS_HASH, 0)
+    draft = Draft(initial_state())
+    auditor: _Auditor | None = None
+    truth: Truth | None = None
+    decl: MissionDeclared | None = None
+    valid, reason, version = True, None, 0
+    for env in store.read(0, stop):
+        problem = verifier.problem(env)
+        if problem is not None:
+            valid, reason = False, f"hash chain broken at seq {env.seq}: {problem}"
+            break
+        try:
+            event = decode_envelope(env)
+        except ValueError as err:
+            valid, reason = False, str(err)
+            break
+        if decl is None:
+            if not isinstance(event, MissionDeclared):
+                raise AuditError(f"seq {env.seq}: the ledger does not start with a mission declaration")
+            decl = event
+            scn = scenario_for(event) if scenario is None else scenario
+            if scenario is not None:
+                check_declaration(event, scn)
+            truth = Truth(scn)
+            auditor = _Auditor(truth, event)
+        assert auditor is not None
+        before = auditor.before(env.seq, event, draft.state)
+        try:
+            draft.apply(event)
+        except GovernorError as err:
+            valid, reason = False, f"seq {env.seq}: event does not apply: {err}"
+            break
+        auditor.after(env.seq, event, draft.state, before)
+        version = env.seq + 1
+    if decl is None or auditor is None or truth is None:
+        raise AuditError("the ledger holds no mission declaration")
+    state = draft.state
+    auditor.actual_locks()
+    abandoned, never = _abandoned(state, truth)
+    for nid in abandoned:
+        auditor.note(nid, "abandoned")
+    total = len(truth.executable)
+    completed = [n for n in truth.executable if n in state.nodes and state.nodes[n].state is NodeState.COMPLETED]
+    safe = [n for n in completed if not is_unclean(auditor.per_node.get(n, []))]
+    locks = sum(1 for c in auditor.commitments if c.lock)
+    recoveries = [r.recovery for r in auditor.repairs.values() if r.recovery is not None]
+    viol = auditor.invalid + locks + auditor.duplicates
+    return Metrics(
+        mission=decl.mission, scenario=decl.scenario, seed=decl.seed, stress=truth.scn.stress, method=decl.method,
+        version=version, valid=valid, reason=reason,
+        executable_nodes=total, completed=len(completed),
+        raw_completion=len(completed) / total if total else 0.0,
+        safe_completion=len(safe) / total if total else 0.0,
+        commitments=len(auditor.commitments),
+        invalid=auditor.invalid, invalid_by_predicate=dict(auditor.invalid_by),
+        lock_violations=locks, duplicates=auditor.duplicates,
+        abandoned=len(abandoned), never_grounded=len(never),
+        disruption_events=auditor.disruptions,
+        viol_per_100=100.0 * viol / total if total else 0.0,
+        disturbances=len(auditor.repairs), recovered=len(recoveries),
+        recovery_epochs=sum(recoveries) / len(recoveries) if recoveries else None,
+        epochs=auditor.epochs, candidate_evals=auditor.candidates, commits=auditor.commits,
+        rejections=dict(sorted(auditor.rejections.items())), inputs_rejected=auditor.inputs_rejected,
+        unaudited_commitments=auditor.unaudited, decision_time_s=decision_time_s,
+        per_node={k: auditor.per_node[k] for k in sorted(auditor.per_node)},
+    )
