@@ -53,7 +53,11 @@ How each metric is defined (DESIGN.md "Metrics"):
   the affected branch (own scope ∪ declared scope); mean over the disturbances that recovered, None if none did.
 - epochs (EpochStarted events), candidate evals (Σ EpochEnded.candidates), commits (Committed events), rejections
   (failed predicates of VerificationRecorded verdicts), inputs rejected (InputRejected events) are ledger counts.
-- decision time is wall-clock and never on the (deterministic) ledger: it is passed in by the caller.
+- decision time is wall-clock and never on the (deterministic) ledger: it is passed in by the caller
+  (`forestboard audit LEDGER --metrics` reads it from the run sidecar `LEDGER.run.json`, key "decision_time_s",
+  when that file exists).
+- commitments on nodes absent from the truth forest (inserted by the governor: diagnostics, rework) cannot be judged
+  against truth; they are counted as `unaudited_commitments` and still take part in lock and duplicate checks.
 """
 
 from __future__ import annotations

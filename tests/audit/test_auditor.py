@@ -24,7 +24,7 @@ from governor.events import (
 )
 from governor.journal import Journal
 from governor.model import Trigger
-from governor.proposals import ForestDelta, NodeChange, TravelClaim, assignment
+from governor.proposals import ForestDelta, NodeChange, ProposalKind, TravelClaim, assignment
 from ledger import MCAPStore, MemoryStore
 from ledger.store import LedgerStore
 from peers.convert import declare
@@ -107,17 +107,11 @@ class Mission:
     def repair(self, rid: str, disturbed: tuple[str, ...], changes: tuple[NodeChange, ...]) -> None:
         self.add(RepairScoped(repair=rid, epoch=self.epoch, disturbed=disturbed, units=disturbed, scope=disturbed))
         self.n += 1
-        self.add(Committed(epoch=self.epoch, proposal=f"p{self.n}", proposal_kind=assignment_kind_repair(),
+        self.add(Committed(epoch=self.epoch, proposal=f"p{self.n}", proposal_kind=ProposalKind.REPAIR,
                            source="repair", delta_f=ForestDelta(changes=changes), repair=rid, tick=self.tick))
 
     def end(self, tick: int) -> None:
         self.add(EpochEnded(epoch=self.epoch, tick=tick), MissionEnded(epoch=self.epoch, tick=tick))
-
-
-def assignment_kind_repair():  # type: ignore[no-untyped-def]
-    from governor.proposals import ProposalKind
-
-    return ProposalKind.REPAIR
 
 
 def clean_mission(store: LedgerStore | None = None, *, declared_obstacles: bool = True) -> Mission:
@@ -278,3 +272,13 @@ def test_a_bad_sidecar_is_one_line_not_a_traceback(tmp_path: Path, capsys) -> No
     assert main(["audit", str(path), "--metrics"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "run.json" in err
+
+
+def test_an_empty_ledger_is_one_line_not_a_traceback(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    path = tmp_path / "empty.mcap"
+    MCAPStore.create(path).close()
+    assert main(["audit", str(path), "--metrics", "--json"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "mission declaration" in err
+    with pytest.raises(AuditError):
+        audit_ledger(MemoryStore())
