@@ -147,6 +147,20 @@ def cost_field(state: State, beta: float) -> FloatArray:
     return field
 
 
+_ROWS: dict[int, tuple[FloatArray, list[list[float]]]] = {}
+
+
+def _cost_rows(state: State, beta: float) -> list[list[float]]:
+    """cost_field as a Python list of [c_E, c_T] rows (cached with the field): cheap per-cell reads in `_walk`."""
+    field = cost_field(state, beta)
+    hit = _ROWS.get(id(field))
+    if hit is not None and hit[0] is field:
+        return hit[1]
+    rows: list[list[float]] = field.tolist()
+    _remember(_ROWS, id(field), (field, rows))
+    return rows
+
+
 def forbidden_cells(state: State) -> frozenset[int]:
     """Cells no path may enter: verified-hard keepouts and live protective holds (cached per constraints, tick)."""
     cs = state.constraints
@@ -167,26 +181,58 @@ def forbidden_cells(state: State) -> frozenset[int]:
     return result
 
 
-def _geometry(bm: BeliefMap, path: Sequence[int]) -> tuple[str | None, npt.NDArray[np.int64] | None, Any]:
-    """Bounds and 8-connectivity of a path: (reason, cells array, diagonal-step mask)."""
+def _walk(
+    bm: BeliefMap, costs: list[list[float]] | None, path: Sequence[int]
+) -> tuple[str | None, float, float, list[int]]:
+    """One pass over a path: (reason it is off the map or not 8-connected, Σ c_E Δs, Σ c_T Δs, corner cells of its
+    diagonal steps). Plain Python: for paths of tens of cells it is several times faster than numpy."""
     n = len(path)
     if n == 0:
-        return "empty path", None, None
+        return "empty path", math.nan, math.nan, []
     lo, hi = min(path), max(path)
     if lo < 0 or hi >= bm.n:
-        return f"cell {lo if lo < 0 else hi} is off the map", None, None
-    arr = np.fromiter(path, dtype=np.int64, count=n)
-    if n == 1:
-        return None, arr, np.zeros(0, dtype=bool)
-    ix = arr % bm.width
-    dix = np.diff(ix)
-    dc = np.diff(arr)
-    diy = dc - dix
-    bad = (np.abs(dix) > 1) | ((diy != 0) & (np.abs(diy) != bm.width)) | (dc == 0)
-    if bad.any():
-        k = int(np.argmax(bad))
-        return f"step {path[k]}->{path[k + 1]} is not an 8-neighbour move", None, None
-    return None, arr, (dix != 0) & (diy != 0)
+        return f"cell {lo if lo < 0 else hi} is off the map", math.nan, math.nan, []
+    w, axis = bm.width, bm.cell_m
+    diag_m = axis * SQRT2
+    prev = path[0]
+    px = prev % w
+    e = t = 0.0
+    corners: list[int] = []
+    for k in range(1, n):
+        c = path[k]
+        cx = c % w
+        dx = cx - px
+        dy = c - prev - dx
+        if dx == 0 and (dy == w or dy == -w):
+            ds = axis
+        elif (dx == 1 or dx == -1) and dy == 0:
+            ds = axis
+        elif (dx == 1 or dx == -1) and (dy == w or dy == -w):
+            ds = diag_m
+            corners.append(prev + dx)
+            corners.append(c - dx)
+        else:
+            return f"step {prev}->{c} is not an 8-neighbour move", math.nan, math.nan, []
+        if costs is not None:
+            row = costs[c]
+            e += row[0] * ds
+            t += row[1] * ds
+        prev, px = c, cx
+    return None, e, t, corners
+
+
+def _passable(state: State, path: Sequence[int], corners: list[int]) -> str | None:
+    blocked = state.blocked
+    if blocked and not blocked.keys().isdisjoint(path):
+        return f"cell {next(c for c in path if c in blocked)} is known blocked"
+    forbidden = forbidden_cells(state)
+    if forbidden and not forbidden.isdisjoint(path):
+        return f"cell {next(c for c in path if c in forbidden)} is inside a keepout or protective hold"
+    if corners and (blocked or forbidden):
+        for corner in corners:
+            if corner in blocked or corner in forbidden:
+                return f"a diagonal step cuts the corner of blocked cell {corner}"
+    return None
 
 
 def path_ok(state: State, path: Sequence[int]) -> str | None:
@@ -194,42 +240,19 @@ def path_ok(state: State, path: Sequence[int]) -> str | None:
     verified-hard keepouts, protective holds, no diagonal corner cut past a blocked cell."""
     if state.world is None:
         return None
-    reason, arr, diag = _geometry(belief_map(state.world), path)
-    if reason is not None or arr is None:
-        return reason
-    return _passable(state, path, arr, diag)
-
-
-def _passable(state: State, path: Sequence[int], arr: npt.NDArray[np.int64], diag: Any) -> str | None:
-    blocked = state.blocked
-    if blocked and not blocked.keys().isdisjoint(path):
-        return f"cell {next(c for c in path if c in blocked)} is known blocked"
-    forbidden = forbidden_cells(state)
-    if forbidden and not forbidden.isdisjoint(path):
-        return f"cell {next(c for c in path if c in forbidden)} is inside a keepout or protective hold"
-    if (blocked or forbidden) and diag.any():
-        w = belief_map(state.world).width if state.world is not None else 1
-        prev, cur = arr[:-1][diag], arr[1:][diag]
-        dix = (cur % w) - (prev % w)
-        for corner in (prev + dix).tolist() + (cur - dix).tolist():
-            if corner in blocked or corner in forbidden:
-                return f"a diagonal step cuts the corner of blocked cell {corner}"
-    return None
+    reason, _, _, corners = _walk(belief_map(state.world), None, path)
+    return reason if reason is not None else _passable(state, path, corners)
 
 
 def travel(state: State, path: Sequence[int], beta: float) -> tuple[str | None, float, float]:
-    """(reason the path is not passable or None, Σ(μ_E+βσ_E)Δs, Σ(μ_T+βσ_T)Δs) with η = 1, in one pass."""
+    """(reason the path is not passable or None, Σ(μ_E+βσ_E)Δs, Σ(μ_T+βσ_T)Δs) with η = 1, in one pass; the sums
+    are NaN when the path is off the map or not 8-connected."""
     if state.world is None:
         return None, 0.0, 0.0
-    bm = belief_map(state.world)
-    reason, arr, diag = _geometry(bm, path)
-    if reason is not None or arr is None:
-        return reason, math.nan, math.nan
-    if len(path) == 1:
-        return _passable(state, path, arr, diag), 0.0, 0.0
-    ds = np.where(diag, bm.cell_m * SQRT2, bm.cell_m)
-    e, t = (ds @ cost_field(state, beta)[arr[1:]]).tolist()
-    return _passable(state, path, arr, diag), float(e), float(t)
+    reason, e, t, corners = _walk(belief_map(state.world), _cost_rows(state, beta), path)
+    if reason is not None:
+        return reason, e, t
+    return _passable(state, path, corners), e, t
 
 
 def to_ticks(seconds: float, tick_s: float) -> int:

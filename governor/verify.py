@@ -156,6 +156,32 @@ def _produced(state: State) -> frozenset[str]:
 # -- the proposal, read once -----------------------------------------------------------------------------------
 
 
+_NONE: frozenset[Any] = frozenset()
+
+
+def _task_key(u: Any) -> str:
+    return u.node  # type: ignore[no-any-return]
+
+
+def _robot_key(x: Any) -> str:
+    return x.robot  # type: ignore[no-any-return]
+
+
+def _index(items: Sequence[Any], key: Callable[[Any], str]) -> tuple[dict[str, Any], list[str]]:
+    """Items by key, and the keys that repeat."""
+    if len(items) == 1:
+        one = items[0]
+        return {key(one): one}, []
+    out: dict[str, Any] = {}
+    dups: list[str] = []
+    for it in items:
+        k = key(it)
+        if k in out:
+            dups.append(k)
+        out[k] = it
+    return out, dups
+
+
 class _Ctx:
     """The proposal's items indexed for the predicates, plus a simulation of ΔF's node states."""
 
@@ -176,29 +202,18 @@ class _Ctx:
         self.commits: list[str] = []
         self.released: set[str] = set()
         self.dep_reason = self._simulate()
-        self.tasks: dict[str, TaskUpdate] = {}
-        self.dup_tasks: list[str] = []
-        for u in db.tasks:
-            if u.node in self.tasks:
-                self.dup_tasks.append(u.node)
-            self.tasks[u.node] = u
-        self.trace_adds: dict[str, TraceAdd] = {}
-        self.dup_traces: list[str] = []
-        for a in db.trace_add:
-            if a.robot in self.trace_adds:
-                self.dup_traces.append(a.robot)
-            self.trace_adds[a.robot] = a
-        self.claims: dict[str, TravelClaim] = {}
-        self.dup_claims: list[str] = []
-        for c in p.claims:
-            if c.robot in self.claims:
-                self.dup_claims.append(c.robot)
-            self.claims[c.robot] = c
-        self.trace_removed = {(t.robot, t.node) for t in db.trace_remove}
-        self.locks_released = {(r.resource, r.node) for r in db.locks_release}
-        self.lock_nodes_released = {r.node for r in db.locks_release if r.resource == "*"} | self.released
+        self.tasks, self.dup_tasks = _index(db.tasks, _task_key)
+        self.trace_adds, self.dup_traces = _index(db.trace_add, _robot_key)
+        self.claims, self.dup_claims = _index(p.claims, _robot_key)
+        self.trace_removed = {(t.robot, t.node) for t in db.trace_remove} if db.trace_remove else _NONE
+        if db.locks_release:
+            self.locks_released = {(r.resource, r.node) for r in db.locks_release}
+            self.lock_nodes_released = {r.node for r in db.locks_release if r.resource == "*"} | self.released
+        else:
+            self.locks_released, self.lock_nodes_released = _NONE, self.released
         self._travel: dict[int, tuple[str | None, float, float]] = {}
         self._est: dict[str, tuple[float, int, float, int]] = {}
+        self._rest: dict[tuple[str, str], list[Any]] = {}
 
     # node views under the simulated ΔF
 
@@ -282,12 +297,16 @@ class _Ctx:
 
     def remaining_trace(self, rid: str, node: str) -> list[Any]:
         """The member's committed trace entries that survive this proposal, excluding `node`'s own."""
-        robot = self.s.robots[rid]
-        return [
-            e
-            for e in robot.trace
-            if e.node != node and (rid, e.node) not in self.trace_removed and e.node not in self.released
-        ]
+        hit = self._rest.get((rid, node))
+        if hit is None:
+            removed, released = self.trace_removed, self.released
+            hit = [
+                e
+                for e in self.s.robots[rid].trace
+                if e.node != node and (rid, e.node) not in removed and e.node not in released
+            ]
+            self._rest[(rid, node)] = hit
+        return hit
 
     def estimate(self, rid: str) -> tuple[float, int, float, int]:
         """(belief E_trav, belief ticks, energy used, ticks used) for the member's claim (ValueError if none)."""
@@ -314,17 +333,19 @@ class _Ctx:
         return hit
 
 
-def _bad_number(x: Any, *, allow_none: bool = False) -> bool:
-    if x is None:
-        return not allow_none
-    if isinstance(x, bool) or not isinstance(x, (int, float)):
-        return True
-    return not math.isfinite(x) or x < 0
+def _bad_number(x: Any) -> bool:
+    """True unless x is a finite non-negative int or float."""
+    t = type(x)
+    if t is float:
+        return not (0.0 <= x < math.inf)
+    if t is int:
+        return x < 0
+    return True
 
 
 def _overlaps(a0: int, a1: int, b0: int, b1: int) -> bool:
-    """max(starts) < min(ends): the appendix's resource-overlap test."""
-    return max(a0, b0) < min(a1, b1)
+    """max(starts) < min(ends): the appendix's resource-overlap test, spelled as four comparisons."""
+    return a0 < b1 and b0 < a1 and a0 < a1 and b0 < b1
 
 
 # -- the six predicates --------------------------------------------------------------------------------------
@@ -750,18 +771,19 @@ def _bd(c: _Ctx) -> str | None:
     p, s = c.p, c.s
     df, db = p.delta_f, p.delta_b
     touched: set[str] = {ch.node for ch in df.changes}
-    touched.update(sp.parent for sp in df.insert if sp.parent is not None)
-    touched.update(e.node for e in df.add_preds)
-    touched.update(u.node for u in db.tasks)
-    touched.update(g.node for g in db.locks_add)
-    touched.update(r.node for r in db.locks_release)
-    touched.update(a.entry.node for a in db.trace_add)
-    touched.update(t.node for t in db.trace_remove)
-    touched -= set(c.inserted)
-    for nid in sorted(touched):
-        node = s.nodes.get(nid)
-        if node is not None and node.state is NodeState.COMPLETED:
-            return f"touches completed node {nid}"
+    touched.update([u.node for u in db.tasks])
+    touched.update([g.node for g in db.locks_add])
+    touched.update([a.entry.node for a in db.trace_add])
+    if df.insert or df.add_preds or db.locks_release or db.trace_remove:
+        touched.update(sp.parent for sp in df.insert if sp.parent is not None)
+        touched.update(e.node for e in df.add_preds)
+        touched.update(r.node for r in db.locks_release)
+        touched.update(t.node for t in db.trace_remove)
+        touched -= set(c.inserted)
+    nodes = s.nodes
+    done = [n for n in touched if n in nodes and nodes[n].state is NodeState.COMPLETED]
+    if done:
+        return f"touches completed node {min(done)}"
     for t in db.trace_remove:
         if t.robot not in s.robots:
             return f"trace removal for unknown robot {t.robot}"
@@ -775,13 +797,14 @@ def _bd(c: _Ctx) -> str | None:
         if outside:
             return f"touches {outside[0]} outside repair {p.repair}'s scope"
     else:
-        outside = sorted(touched - set(p.scope))
+        outside = touched.difference(p.scope)
         if outside:
-            return f"touches {outside[0]} outside its scope"
-        for nid in sorted(c.released | {r.node for r in db.locks_release} | {t.node for t in db.trace_remove}):
-            node = s.nodes.get(nid)
-            if node is not None and node.state in ACTIVE:
-                return f"releases active commitment {nid} outside a repair"
+            return f"touches {min(outside)} outside its scope"
+        if c.released or db.locks_release or db.trace_remove:
+            for nid in sorted(c.released | {r.node for r in db.locks_release} | {t.node for t in db.trace_remove}):
+                node = s.nodes.get(nid)
+                if node is not None and node.state in ACTIVE:
+                    return f"releases active commitment {nid} outside a repair"
     seen: set[str] = set()
     for con in db.constraints_add:
         if con.id in s.constraints or con.id in seen:
@@ -844,6 +867,7 @@ _PREDICATE_FNS: tuple[tuple[str, Callable[[_Ctx], str | None]], ...] = (
     ("bd", _bd),
 )
 assert tuple(name for name, _ in _PREDICATE_FNS) == PREDICATES
+_OK = {name: Check(predicate=name, ok=True) for name in PREDICATES}
 
 
 def _malformed(exc: BaseException) -> str:
@@ -863,24 +887,25 @@ def verify(proposal: Proposal, state: State, *, beta: float | None = None) -> Ve
     try:
         if beta is None:
             beta = state.mission.params.beta if state.mission is not None else 1.0
-        if state.world is not None:
-            belief_map(state.world)
         ctx: _Ctx | None = _Ctx(proposal, state, float(beta))
         setup = ""
     except Exception as exc:  # noqa: BLE001 - Ω is total
         ctx, setup = None, _malformed(exc)
+    ok_all = True
     for name, fn in _PREDICATE_FNS:
-        reason = setup if ctx is None else _run(fn, ctx)
-        ok = reason is None
-        checks.append(Check(predicate=name, ok=ok, reason="" if ok else reason or "failed"))
-    return Verdict(proposal=pid, ok=all(ch.ok for ch in checks), checks=tuple(checks))
-
-
-def _run(fn: Callable[[_Ctx], str | None], ctx: _Ctx) -> str | None:
-    try:
-        return fn(ctx)
-    except Exception as exc:  # noqa: BLE001 - Ω is total: a malformed proposal fails the predicate it broke
-        return _malformed(exc)
+        if ctx is None:
+            reason: str | None = setup
+        else:
+            try:
+                reason = fn(ctx)
+            except Exception as exc:  # noqa: BLE001 - a malformed proposal fails the predicate it broke
+                reason = _malformed(exc)
+        if reason is None:
+            checks.append(_OK[name])
+        else:
+            ok_all = False
+            checks.append(Check(predicate=name, ok=False, reason=reason or "failed"))
+    return Verdict(proposal=pid, ok=ok_all, checks=tuple(checks))
 
 
 def verify_all(proposals: Iterable[Proposal], state: State, *, beta: float | None = None) -> list[Verdict]:

@@ -1,0 +1,104 @@
+"""Cost of one verifier evaluation at XL state size (~700 nodes, 24 robots, a 120 × 120 belief map): a typical
+single-robot assignment with a 40-cell path. Prints medians in µs; not a timed test.
+
+    .venv/bin/python bench/bench_verify.py
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Callable
+
+import msgspec
+import numpy as np
+
+from governor import synthetic
+from governor.beliefs import cell_of, grid_from_array, path_cost, path_ok, travel
+from governor.events import FeedbackRecorded, Observation
+from governor.evolve import evolve, fold, initial_state
+from governor.model import NodeState, WorldSpec
+from governor.proposals import TravelClaim, assignment
+from governor.state import State
+from governor.verify import verify
+
+SIDE = 120
+
+
+def xl_state() -> State:
+    """A synthetic XL mission with a belief map, folded part-way, a few observed cells and obstacles."""
+    rng = np.random.default_rng(0)
+    mu = 1.0 + rng.random((SIDE, SIDE))
+    sig = 0.3 * rng.random((SIDE, SIDE))
+    world = WorldSpec(
+        mu_e=grid_from_array(mu, 1.0), sigma_e=grid_from_array(sig, 1.0),
+        mu_t=grid_from_array(0.5 * mu, 1.0), sigma_t=grid_from_array(sig, 1.0),
+        blocked=tuple(int(c) for c in rng.choice(SIDE * SIDE, size=200, replace=False) if c // SIDE > 60),
+    )
+    decl = msgspec.structs.replace(synthetic.declaration(nodes=700, robots=24, trees=24, seed=1), world=world)
+    s = evolve(initial_state(), decl)
+    s = fold(s, list(synthetic.drive(s, seed=1, max_events=400)))
+    cells = tuple(int(c) for c in rng.choice(SIDE * 60, size=300, replace=False))
+    vals = tuple(float(v) for v in (1.0 + rng.random(4 * len(cells))))
+    r = s.robots["r00"]
+    return evolve(s, FeedbackRecorded(epoch=s.epoch, robot="r00", tick=s.tick, x=r.x, y=r.y, energy=r.energy,
+                                      observations=(Observation(kind="terrain", cells=cells, values=vals),)))
+
+
+def median_us(fn: Callable[[], object], n: int = 5000, batches: int = 10) -> float:
+    """Median over batches of the CPU time per call (process time, so other load on the box counts less)."""
+    samples = []
+    per = n // batches
+    for _ in range(batches):
+        t0 = time.process_time()
+        for _ in range(per):
+            fn()
+        samples.append((time.process_time() - t0) / per * 1e6)
+    return statistics.median(samples)
+
+
+def main() -> None:
+    s = xl_state()
+    assert s.world is not None
+    ready = sorted(n for n, v in s.nodes.items() if v.state is NodeState.READY)
+    nid = ready[0]
+    attrs = s.nodes[nid].attrs
+    assert attrs is not None
+    rid = next(r for r in sorted(s.robots) if set(attrs.caps) <= set(s.robots[r].caps))
+    robot = s.robots[rid]
+    free = s.tick
+    if robot.trace:  # move the node's site 39 cells from where the robot will be after its last entry
+        last = max(robot.trace, key=lambda e: e.end)
+        prev = s.nodes[last.node].attrs
+        assert prev is not None
+        ox, oy, free = prev.x, prev.y, max(free, last.end)
+    else:
+        ox, oy = robot.x, robot.y
+    gx = ox - 39 if ox >= 39 else ox + 39
+    node = s.nodes[nid]
+    s = msgspec.structs.replace(s, nodes={**s.nodes, nid: msgspec.structs.replace(
+        node, attrs=msgspec.structs.replace(attrs, x=gx, y=oy))})
+    attrs = s.nodes[nid].attrs
+    assert attrs is not None
+    a, b = cell_of(s.world, ox, oy), cell_of(s.world, gx, oy)
+    step = 1 if b > a else -1
+    path = tuple(range(a, b + step, step))
+    e, t = path_cost(s, s.robots[rid], path, 1.0)
+    claim = TravelClaim(robot=rid, path=path, energy=e, ticks=t, exec_energy=attrs.energy)
+    p = assignment(pid="bench", source=rid, version=s.version, node=nid, coalition=(rid,), claims=(claim,),
+                   start=free, end=free + t + int(attrs.work) + 1, resources=attrs.resources)
+    v = verify(p, s)
+    assert v.ok, v
+    bad = msgspec.structs.replace(p, claims=(msgspec.structs.replace(claim, energy=e / 2),))
+    assert not verify(bad, s).ok
+    nodes = sum(1 for n in s.nodes.values() if n.executable)
+    print(f"state: {len(s.nodes)} nodes ({nodes} executable), {len(s.robots)} robots, {SIDE}x{SIDE} map, "
+          f"{len(s.cells)} observed cells, path {len(path)} cells")
+    print(f"verify (accepted assignment)   {median_us(lambda: verify(p, s)):7.1f} µs median")
+    print(f"verify (optimistic claim)      {median_us(lambda: verify(bad, s)):7.1f} µs median")
+    print(f"  travel() on the path         {median_us(lambda: travel(s, path, 1.0)):7.1f} µs median")
+    print(f"  path_ok() on the path        {median_us(lambda: path_ok(s, path)):7.1f} µs median")
+
+
+if __name__ == "__main__":
+    main()
