@@ -228,7 +228,11 @@ class _Ctx:
 
     def preds_of(self, nid: str) -> tuple[str, ...]:
         node = self.s.nodes.get(nid)
-        base: tuple[str, ...] = node.preds if node is not None else ()
+        if node is not None:
+            base: tuple[str, ...] = node.preds
+        else:
+            sp = self.inserted.get(nid)
+            base = sp.preds if sp is not None else ()
         extra = self.new_preds.get(nid)
         return base + tuple(extra) if extra else base
 
@@ -520,6 +524,14 @@ def _eng(c: _Ctx) -> str | None:
             )
             if not kept:
                 return f"no trace entry for {rid} on {u.node}"
+    for t in p.delta_b.trace_remove:
+        if t.robot in c.trace_adds or not c.active_after(t.node) or t.node in c.released:
+            continue
+        u = c.tasks.get(t.node)
+        task = s.tasks.get(t.node)
+        owners = u.owner if u is not None else (task.owner if task is not None else ())
+        if t.robot in owners:
+            return f"{t.robot} would own active {t.node} without a trace entry"
     for rid, add in c.trace_adds.items():
         robot = s.robots.get(rid)
         if robot is None:
@@ -531,6 +543,8 @@ def _eng(c: _Ctx) -> str | None:
         node = s.nodes.get(entry.node)
         if node is None or node.attrs is None:
             return f"{entry.node} is not grounded"
+        if any(e.node == entry.node for e in robot.trace) and (rid, entry.node) not in c.trace_removed:
+            return f"{rid} already has a trace entry for {entry.node}"
         claim = c.claims.get(rid)
         if claim is None:
             return f"no travel claim from {rid}"
@@ -726,6 +740,14 @@ def _res(c: _Ctx) -> str | None:
         for (r2, n2), g2 in grants.items():
             if r2 == g.resource and n2 != g.node and _overlaps(g.start, g.end, g2.start, g2.end):
                 return f"{g.resource} is granted to both {n2} and {g.node}"
+    for rel in p.delta_b.locks_release:
+        if rel.node in c.tasks or not c.active_after(rel.node):
+            continue
+        node = s.nodes.get(rel.node)
+        needs = node.attrs.resources if node is not None and node.attrs is not None else ()
+        for r in needs:
+            if (rel.resource == "*" or rel.resource == r) and (r, rel.node) not in grants:
+                return f"releases {r} from active {rel.node}, which still needs it"
     idx = _constraint_index(s)
     for u in p.delta_b.tasks:
         if not u.owner:

@@ -340,3 +340,53 @@ def test_verify_never_raises_and_counts_its_evaluations() -> None:
     verdicts = verify_all(bad, s)
     assert verify_mod.evaluations() == 2
     assert all(not v.ok and len(v.checks) == 6 for v in verdicts)
+
+
+def test_a_repair_may_release_work_inside_its_scope_but_an_ordinary_proposal_may_not() -> None:
+    from governor.events import RepairScoped
+
+    s = commit(mission(), assign(mission(), "a", {"r1": line(0, 3)}))
+    release = Proposal(
+        id="rel", kind=ProposalKind.REPAIR, source="repairer", version=s.version, scope=("a",),
+        delta_f=ForestDelta(changes=(NodeChange(node="a", trigger=Trigger.RELEASE),)),
+    )
+    assert "releases active commitment a outside a repair" in failing(s, release)["bd"]
+    s = evolve(s, RepairScoped(repair="rep-1", epoch=0, disturbed=("a",), units=("T",), scope=("a", "e")))
+    as_repair = replace(release, repair="rep-1", version=s.version)
+    assert failing(s, as_repair) == {}
+    after = commit(s, as_repair)
+    assert after.nodes["a"].state.value == "ready" and not after.locks and not after.robots["r1"].trace
+    wide = replace(as_repair, delta_f=ForestDelta(changes=(
+        NodeChange(node="a", trigger=Trigger.RELEASE), NodeChange(node="f", trigger=Trigger.FREEZE))))
+    assert "touches f outside repair rep-1's scope" in failing(s, wide)["bd"]
+
+
+def test_verified_hard_order_and_mutex_constraints_bind_the_interval() -> None:
+    order = Constraint(id="o1", type="order", scope=ConstraintScope(nodes=("a", "f")),
+                       status=ConstraintStatus.VERIFIED_HARD)
+    mutex = Constraint(id="m1", type="mutex", scope=ConstraintScope(nodes=("d", "c")),
+                       status=ConstraintStatus.VERIFIED_HARD)
+    s = mission(constraints=(order, mutex))
+    assert "order o1: f must start after a ends" in failing(s, assign(s, "f", {"r1": line(0, 65)}))["temp"]
+    s2 = commit(s, assign(s, "a", {"r1": line(0, 3)}))
+    assert failing(s2, assign(s2, "f", {"r1": line(3, 65)}, start=20, pid="p2")) == {}
+    s3 = commit(s, assign(s, "c", {"r1": line(0, 7), "r2": line(9, 7)}, length=30))
+    s3 = replace(s3, robots={**s3.robots, "r2": replace(s3.robots["r2"], caps=("lift",), trace=())})
+    clash = assign(s3, "d", {"r2": line(9, 2)}, length=12, pid="p3")
+    assert "mutex m1: d overlaps c" in failing(s3, clash)["res"]
+
+
+def test_inserted_branches_must_name_live_parents_and_stay_acyclic() -> None:
+    s = mission()
+    probe = NodeSpec(id="probe", parent="T", tree="T", preds=("probe2",))
+    probe2 = NodeSpec(id="probe2", parent="T", tree="T", preds=("probe",))
+    p = Proposal(id="ins", kind=ProposalKind.DIAGNOSE, source="x", version=s.version, scope=("T",),
+                 delta_f=ForestDelta(insert=(probe, probe2)))
+    assert "cycle" in failing(s, p)["dep"]
+    dup = replace(p, delta_f=ForestDelta(insert=(replace(probe, preds=()), replace(probe, preds=()))))
+    assert "repeats" in failing(s, dup)["dep"]
+    under_task = replace(p, delta_f=ForestDelta(insert=(replace(probe, parent="a", preds=()),)), scope=("a",))
+    assert "parent a is executable" in failing(s, under_task)["dep"]
+    fine = replace(p, delta_f=ForestDelta(insert=(replace(probe, preds=("a",)),)))
+    assert failing(s, fine) == {}
+    assert "probe" in commit(s, fine).nodes
