@@ -42,6 +42,7 @@ from governor.events import (
     MissionEnded,
     NodeGrounded,
     NodeTransitioned,
+    Observation,
     ProposalReceived,
     RepairScoped,
     RobotLost,
@@ -51,7 +52,10 @@ from governor.evolve import Draft
 from governor.model import (
     ACTIVE,
     LIVE_CONSTRAINT,
+    Attributes,
     Constraint,
+    Contract,
+    NodeSpec,
     ConstraintScope,
     ConstraintStatus,
     NodeState,
@@ -72,6 +76,7 @@ class Policy(msgspec.Struct, frozen=True, kw_only=True):
     forest: str = "evolving"  # evolving | static
     blackboard: str = "governed"  # governed | flat
     stall_epochs: int = 40  # end the mission after this many epochs without any progress
+    surveys_per_epoch: int = 2  # bounded diagnostic branches inserted per epoch for ungrounded work
 
 
 class Report(msgspec.Struct, frozen=True, kw_only=True):
@@ -281,7 +286,7 @@ class DecisionCycle:
             disturbed |= self._active_of(ep.draft.state, rid)
         for ob in fb.observations:
             if ob.kind == "site":
-                self._ground(ep, rid, ob.node, ob.attrs, ob.expansion, fb.tick)
+                self._ground(ep, rid, ob, fb.tick)
             elif ob.kind == "hazard":
                 self._admit_hazard(ep, rid, ob.cells, ob.until, ob.node)
         return disturbed
@@ -294,18 +299,37 @@ class DecisionCycle:
         task = s.tasks.get(nid)
         return task is not None and rid in task.owner
 
-    def _ground(self, ep: _Epoch, rid: str, nid: str | None, attrs, expansion, tick: int) -> None:  # type: ignore[no-untyped-def]
+    def _ground(self, ep: _Epoch, rid: str, ob: Observation, tick: int) -> None:
+        """Verified delayed grounding: an ungrounded, open node learns its attributes (and descendants)."""
         if self.policy.forest == "static":
             return
         s = ep.draft.state
-        if nid is None or attrs is None or nid not in s.nodes or s.nodes[nid].attrs is not None:
+        nid = ob.node
+        if nid is None:
+            return
+        if nid not in s.nodes:
+            if ob.attrs is None and ob.expansion and not any(c.id in s.nodes for c in ob.expansion):
+                self._apply_grounding(ep, rid, NodeGrounded(node=nid, expansion=ob.expansion, add_preds=ob.add_preds,
+                                                            source=rid, tick=tick))
+            return
+        if s.nodes[nid].attrs is not None or not s.nodes[nid].executable:
+            return
+        attrs = ob.attrs
+        if attrs is None:
+            if ob.expansion:
+                self._apply_grounding(ep, rid, NodeGrounded(node=nid, expansion=ob.expansion, add_preds=ob.add_preds,
+                                                            source=rid, tick=tick))
             return
         if not all(math.isfinite(v) for v in (attrs.x, attrs.y, attrs.work, attrs.energy)) or attrs.work < 0:
             self._reject(ep, rid, "feedback", f"malformed: grounding of {nid!r} has non-finite attributes")
             return
-        err = self._try(ep, NodeGrounded(node=nid, attrs=attrs, expansion=tuple(expansion), source=rid, tick=tick))
+        self._apply_grounding(ep, rid, NodeGrounded(node=nid, attrs=attrs, expansion=ob.expansion,
+                                                    add_preds=ob.add_preds, source=rid, tick=tick))
+
+    def _apply_grounding(self, ep: _Epoch, rid: str, event: NodeGrounded) -> None:
+        err = self._try(ep, event)
         if err is not None:
-            self._reject(ep, rid, "feedback", f"malformed: grounding of {nid!r}: {err}")
+            self._reject(ep, rid, "feedback", f"malformed: grounding of {event.node!r}: {err}")
 
     def _admit_hazard(self, ep: _Epoch, rid: str, cells: tuple[int, ...], until: int | None, node: str | None) -> None:
         """A hazard becomes a candidate keepout; its check (the reporter's sensor covers the cells) verifies it hard,
@@ -447,6 +471,8 @@ class DecisionCycle:
         if front:
             for src in self.allocators:
                 proposals += src.propose(ep.draft.state, front)
+        if self.policy.forest == "evolving":
+            proposals += _survey_proposals(ep.draft.state, self.policy.surveys_per_epoch)
         if proposals:
             self._select_and_commit(ep, proposals)
 
@@ -522,6 +548,57 @@ def _finite(x: float) -> float:
 def _nodes_of(p: Proposal) -> tuple[str, ...]:
     nodes = set(p.scope) | {c.node for c in p.delta_f.changes} | {t.node for t in p.delta_b.tasks}
     return tuple(sorted(nodes))
+
+
+SURVEY_RING_M = 4.0  # spacing of the search pattern around a site hint
+SURVEY_ATTEMPTS = 25
+
+
+def survey_point(hint: tuple[float, float], k: int) -> tuple[float, float]:
+    """The k-th point of the search pattern: the hint itself, then rings of 8 points every SURVEY_RING_M metres."""
+    if k == 0:
+        return hint
+    ring, slot = (k - 1) // 8 + 1, (k - 1) % 8
+    angle = slot * math.pi / 4 + (ring % 2) * math.pi / 8
+    return (hint[0] + ring * SURVEY_RING_M * math.cos(angle), hint[1] + ring * SURVEY_RING_M * math.sin(angle))
+
+
+def _survey_proposals(s: State, limit: int) -> list[Proposal]:
+    """Bounded diagnostic branches (kind DIAGNOSE): an ungrounded executable node whose predecessors are all done
+    cannot become ready until something observes its site, so insert one survey node near its expected site; the
+    robot that drives there senses the site and the observation grounds the node. A survey that ends without
+    grounding it is followed by the next point of a deterministic search pattern (at most SURVEY_ATTEMPTS)."""
+    from governor.evolve import Draft
+
+    if limit <= 0:
+        return []
+    view = Draft(s)
+    world = s.world
+    out: list[Proposal] = []
+    for nid in sorted(s.nodes):
+        node = s.nodes[nid]
+        if not node.executable or node.attrs is not None or node.state is not NodeState.OPEN:
+            continue
+        hint = node.contract.site_hint
+        if hint is None or node.parent is None or not view.preds_done(node):
+            continue
+        tried = [c for c in s.nodes[node.parent].children if c.startswith(f"diag.{nid}.")]
+        if len(tried) >= SURVEY_ATTEMPTS or any(s.nodes[c].state is not NodeState.COMPLETED for c in tried):
+            continue
+        x, y = survey_point(hint, len(tried))
+        if world is not None:
+            x = min(max(x, 0.0), world.mu_e.width * world.mu_e.cell_m - 1e-6)
+            y = min(max(y, 0.0), world.mu_e.height * world.mu_e.cell_m - 1e-6)
+        diag = f"diag.{nid}.{len(tried)}"
+        spec = NodeSpec(id=diag, parent=node.parent, tree=node.tree, executable=True,
+                        contract=Contract(summary=f"diagnostic survey of {nid}"),
+                        attrs=Attributes(x=x, y=y, caps=(), work=1.0, energy=0.0))
+        out.append(Proposal(id=f"survey-{diag}", kind=ProposalKind.DIAGNOSE, source="governor", version=s.version,
+                            scope=tuple(sorted((diag, nid, node.parent))), delta_f=ForestDelta(insert=(spec,)),
+                            cost=0.0, rationale=f"observe the site of ungrounded {nid}"))
+        if len(out) >= limit:
+            break
+    return out
 
 
 def _defer_proposal(s: State, nodes: list[str], repair: str, epoch: int) -> Proposal:

@@ -347,6 +347,14 @@ def _node_transitioned(d: Draft, e: NodeTransitioned) -> None:
 
 
 def _node_grounded(d: Draft, e: NodeGrounded) -> None:
+    if e.node not in d.state.nodes and e.attrs is None:
+        # an outcome revealed new work that no placeholder stood for: `node` names the revelation
+        if not e.expansion:
+            raise NotApplicable("node-grounded", f"unknown node {e.node!r} and nothing revealed")
+        d.insert(e.expansion, "node-grounded", under=e.node)
+        if e.add_preds:
+            apply_forest_delta(d, ForestDelta(add_preds=e.add_preds), "node-grounded")
+        return
     node = d.node(e.node, "node-grounded")
     if node.attrs is not None or not node.executable:
         raise NotApplicable("node-grounded", f"node {e.node!r} is already grounded")

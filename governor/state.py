@@ -13,9 +13,11 @@ dict with its input (copy-on-write per dict, records are frozen). The ECT is not
 
 from __future__ import annotations
 
+import hashlib
+
 import msgspec
 
-from governor.codec import canonical, digest
+from governor.codec import canonical_state
 from governor.events import Params
 from governor.model import CellBelief, Constraint, Node, NodeState, ResourceSpec, WorldSpec
 from governor.proposals import Proposal, TraceEntry, Verdict
@@ -116,12 +118,12 @@ class State(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
 
 def state_bytes(state: State) -> bytes:
     """Canonical encoding of a state (the snapshot format)."""
-    return canonical(state)
+    return canonical_state(state)
 
 
 def state_digest(state: State) -> str:
     """sha256 of the canonical encoding."""
-    return digest(state)
+    return hashlib.sha256(canonical_state(state)).hexdigest()
 
 
 _STATE_DECODER = msgspec.json.Decoder(State)

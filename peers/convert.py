@@ -1,0 +1,108 @@
+"""From the world's vocabulary (sim2d) to the governor's (events, node specs, observations), id-preserving: a node,
+robot or resource keeps its sim2d id on the ledger, so an auditor can match ledger records to scenario truth.
+
+Cells: the governor numbers a cell (cx, cy) as cy * width + cx; sim2d uses (cx, cy) tuples. Ungrounded tasks are
+declared without attributes (the governor must not see the prior guess as fact) but with their expected site as a
+`site_hint`, so a survey can be sent there. A task's zone becomes one of its contract zones."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+from governor.events import MissionDeclared, Observation, Params
+from governor.model import Anchor, Attributes, Contract, Grid, NodeSpec, ResourceSpec, RobotSpec, WorldSpec
+from governor.proposals import PredEdge
+from sim2d import Grounding, Scenario, Task, known_blocked
+
+
+def mission_id(scenario: str, seed: int, method: str) -> str:
+    return f"{scenario}-{seed}-{method}".replace(".", "_")
+
+
+def cell_index(width: int, cell: tuple[int, int]) -> int:
+    return cell[1] * width + cell[0]
+
+
+def cell_pair(width: int, index: int) -> tuple[int, int]:
+    return (index % width, index // width)
+
+
+def _grid(g: object) -> Grid:
+    return Grid(width=g.width, height=g.height, cell_m=g.cell_m, data=g.data)  # type: ignore[attr-defined]
+
+
+def attributes(task: Task) -> Attributes:
+    site = task.site or (0.0, 0.0)
+    return Attributes(x=float(site[0]), y=float(site[1]), caps=tuple(sorted(task.capabilities)), work=float(task.work),
+                      energy=float(task.energy), resources=tuple(sorted(task.resources)))
+
+
+def node_spec(task: Task, *, grounded: bool) -> NodeSpec:
+    """The governor's view of a task: attributes only if grounded."""
+    anchor = None
+    if task.earliest is not None or task.deadline is not None:
+        anchor = Anchor(earliest=task.earliest or 0, deadline=task.deadline)
+    contract = Contract(
+        candidates=tuple(sorted(task.candidates)),
+        anchor=anchor,
+        zones=(task.zone,) if task.zone else (),
+        summary=task.label,
+        site_hint=None if grounded or task.site is None else (float(task.site[0]), float(task.site[1])),
+    )
+    executable = task.kind == "executable"
+    return NodeSpec(
+        id=task.id,
+        parent=task.parent,
+        tree=task.tree,
+        executable=executable,
+        preds=tuple(task.preds),
+        contract=contract,
+        attrs=attributes(task) if executable and grounded else None,
+        expandable=executable and not grounded,
+    )
+
+
+def declare(scn: Scenario, method: str, *, beta: float = 1.0, gamma: float = 1.0, epoch_ticks: int = 20,
+            max_epochs: int = 1500) -> MissionDeclared:
+    """The mission declaration of a scenario: initial forest, team, resources, prior belief, known obstacles."""
+    width = scn.prior.mu_e.width
+    blocked = known_blocked(scn)
+    cells = tuple(int(cy * width + cx) for cy, cx in zip(*blocked.nonzero(), strict=True))
+    world = WorldSpec(mu_e=_grid(scn.prior.mu_e), sigma_e=_grid(scn.prior.sigma_e), mu_t=_grid(scn.prior.mu_t),
+                      sigma_t=_grid(scn.prior.sigma_t), blocked=cells)
+    robots = tuple(
+        RobotSpec(id=r.id, caps=tuple(sorted(r.capabilities)), power=r.power, capacity=r.energy_capacity,
+                  reserve=r.energy_reserve, eta_e=r.eta_e, eta_t=r.eta_t, x=float(r.start[0]), y=float(r.start[1]),
+                  sensor_radius=r.sensor_radius)
+        for r in scn.robots
+    )
+    zones = {z.id: z for z in scn.zones}
+    resources = tuple(
+        ResourceSpec(id=res, kind=next((z.kind for z in zones.values() if z.resource == res), "resource"),
+                     zone=next((z.id for z in zones.values() if z.resource == res), None))
+        for res in scn.resources
+    )
+    nodes = tuple(node_spec(t, grounded=t.grounded_at_start) for t in scn.tasks)
+    params = Params(beta=beta, gamma=gamma, epoch_ticks=epoch_ticks, tick_s=scn.tick_s, max_epochs=max_epochs)
+    return MissionDeclared(mission=mission_id(scn.name, scn.seed, method), scenario=scn.name, seed=scn.seed,
+                           method=method, params=params, nodes=nodes, robots=robots, resources=resources, world=world)
+
+
+def site_observation(g: Grounding) -> Observation:
+    """A grounding the world revealed, as the observation a robot reports."""
+    attrs = None
+    if g.attrs is not None and g.attrs.kind == "executable":
+        attrs = attributes(g.attrs)
+    children = tuple(node_spec(t, grounded=True) for t in g.children)
+    return Observation(kind="site", node=g.node, attrs=attrs, expansion=children,
+                       add_preds=tuple(PredEdge(node=n, pred=p) for n, p in g.add_preds))
+
+
+def exec_energy(eta_e: float, base: float) -> float:
+    """The execution energy a robot claims: e_v^(r) = η_E·e_v, never below the declared e_v (the verifier charges
+    max(claim, θ_v.e), so a claim under it would be refused as optimistic)."""
+    return max(eta_e * base, base)
+
+
+def cells_of(indices: Iterable[int], width: int) -> list[tuple[int, int]]:
+    return [cell_pair(width, i) for i in indices]

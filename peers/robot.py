@@ -1,0 +1,383 @@
+"""A robot peer's logic, sans-I/O: it learns the mission from the ledger, simulates only its own body in the true
+static map (a one-robot sim2d World regenerated from the declared scenario and seed), executes its committed
+trace, senses, and answers each epoch with one report: feedback (pose, energy, status, progress, started /
+completed / failed nodes, observations) and bids.
+
+Its view of the mission comes only from ledger events (DESIGN rule 10: it never reads the governor's state):
+node attributes from the declaration and groundings, its own and the other robots' committed work from commits
+and transitions, other robots' poses and the obstacles anyone reported from recorded feedback, hard keepouts
+from constraint events. Bids (appendix): for frontier nodes it can serve — alone, or with the cheapest idle
+partner that covers the missing capabilities — it plans on its BELIEF map (prior μ + βσ, known obstacles,
+hard keepouts) and proposes the assignment with cost B(C, v) = Σ E_trav + γ τ_v^C and its travel claims.
+
+Answers are kept per epoch, so a repeated epoch event (a restarted governor asking again) gets the same answer
+and never a second physics step. Randomness, if any, comes from a numpy Generator seeded from (seed, robot id)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from governor.events import (
+    BranchBlocked,
+    Committed,
+    ConstraintAdmitted,
+    ConstraintChanged,
+    EpochStarted,
+    Event,
+    FeedbackRecorded,
+    MissionDeclared,
+    MissionEnded,
+    NodeGrounded,
+    NodeTransitioned,
+    Observation,
+    RobotLost,
+)
+from governor.messages import Report
+from governor.model import Attributes, ConstraintStatus, Trigger
+from governor.proposals import Proposal, TraceEntry, TravelClaim, assignment
+from peers.convert import cell_index, exec_energy, site_observation
+from sim2d import NoPath, Scenario
+from sim2d.planner import CostGrid
+from sim2d.scenario import rect_mask
+from sim2d.world import Event as WorldEvent
+from sim2d.world import Observation as WorldObservation
+from sim2d.world import World
+
+_ENDS = (Trigger.COMPLETE, Trigger.FAIL, Trigger.RELEASE)
+
+
+@dataclass
+class _Job:
+    """One committed action of this robot: go along `path`, then work on `node` with the coalition's power."""
+
+    node: str
+    start: int
+    path: tuple[int, ...]
+    power: float
+    begun: bool = False
+    arrived: bool = False
+
+
+@dataclass
+class _Other:
+    x: float
+    y: float
+    busy: set[str]
+    lost: bool = False
+    broken: bool = False
+
+
+class RobotPeer:
+    """The logic of one robot peer (feed it ledger events; ask it for epoch answers)."""
+
+    def __init__(self, robot_id: str, decl: MissionDeclared, scn: Scenario, *, bids_per_epoch: int = 3) -> None:
+        self.id = robot_id
+        self.decl = decl
+        self.scn = scn
+        self.params = decl.params
+        self.spec = next(r for r in decl.robots if r.id == robot_id)
+        self.specs = {r.id: r for r in decl.robots}
+        self.world = World(scn, [robot_id])
+        self.width = scn.prior.mu_e.width
+        self.attrs: dict[str, Attributes | None] = {n.id: n.attrs for n in decl.nodes}
+        self.candidates: dict[str, tuple[str, ...]] = {n.id: n.contract.candidates for n in decl.nodes}
+        self.earliest: dict[str, int] = {n.id: n.contract.anchor.earliest for n in decl.nodes if n.contract.anchor}
+        self.others = {r.id: _Other(r.x, r.y, set()) for r in decl.robots}
+        self.blocked = set(decl.world.blocked) if decl.world else set()
+        self.keepouts: dict[str, tuple[int, ...]] = {}
+        self._pending_keepouts: dict[str, tuple[int, ...]] = {}
+        self.jobs: list[_Job] = []
+        self.answers: dict[int, Report] = {}
+        self.bids_per_epoch = bids_per_epoch
+        self.rng = np.random.default_rng([decl.seed, int.from_bytes(robot_id.encode(), "little") % (2**32)])
+        self.ended = False
+        self.lost = False
+        self._grid: CostGrid | None = None
+        self._grid_key: tuple[int, int] | None = None
+        self._reported_sites: set[str] = set()
+        self._prior = (scn.prior.mu_e.array(), scn.prior.sigma_e.array(), scn.prior.mu_t.array(),
+                       scn.prior.sigma_t.array())
+        self._epoch_seq: dict[int, int] = {}
+        self._pending_obs: list[Observation] = []
+        self._done: list[str] = []
+        self._failed: list[str] = []
+        self._started: list[str] = []
+
+    # -- the ledger ------------------------------------------------------------------------------------------
+
+    def on_event(self, event: Event, seq: int) -> None:
+        """Update this robot's view from one ledger event (at ledger position `seq`)."""
+        match event:
+            case EpochStarted():
+                self._epoch_seq[event.epoch] = seq
+            case Committed():
+                self._on_commit(event)
+            case NodeTransitioned():
+                if event.trigger in _ENDS:
+                    self._drop(event.node)
+            case NodeGrounded():
+                if event.node in self.attrs:
+                    self.attrs[event.node] = event.attrs
+                for spec in event.expansion:
+                    self.attrs[spec.id] = spec.attrs
+                    self.candidates[spec.id] = spec.contract.candidates
+                    if spec.contract.anchor is not None:
+                        self.earliest[spec.id] = spec.contract.anchor.earliest
+            case FeedbackRecorded():
+                o = self.others.get(event.robot)
+                if o is not None:
+                    o.x, o.y, o.broken = event.x, event.y, event.status == "broken"
+                for ob in event.observations:
+                    if ob.kind == "obstacle":
+                        self.blocked.update(ob.cells)
+            case ConstraintAdmitted():
+                if event.constraint.type == "keepout":
+                    self._pending_keepouts[event.constraint.id] = event.constraint.scope.cells
+            case ConstraintChanged():
+                cells = self._pending_keepouts.get(event.id)
+                if event.status is ConstraintStatus.VERIFIED_HARD and cells is not None:
+                    self.keepouts[event.id] = cells
+                elif event.status in (ConstraintStatus.EXPIRED, ConstraintStatus.REJECTED):
+                    self.keepouts.pop(event.id, None)
+            case RobotLost():
+                if event.robot in self.others:
+                    self.others[event.robot].lost = True
+                if event.robot == self.id:
+                    self.lost = True
+            case BranchBlocked():
+                for n in event.nodes:
+                    self._drop(n)
+            case MissionEnded():
+                self.ended = True
+
+    def _on_commit(self, c: Committed) -> None:
+        for spec in c.delta_f.insert:
+            self.attrs[spec.id] = spec.attrs
+            self.candidates[spec.id] = spec.contract.candidates
+        for ch in c.delta_f.changes:
+            if ch.trigger in (Trigger.RELEASE, Trigger.RETRY, Trigger.BLOCK, Trigger.ABANDON):
+                self._drop(ch.node)
+        for rem in c.delta_b.trace_remove:
+            if rem.robot == self.id:
+                self._drop_mine(rem.node)
+            elif rem.robot in self.others:
+                self.others[rem.robot].busy.discard(rem.node)
+        power = sum(self.specs[r].power for r in c.coalition if r in self.specs)
+        for add in c.delta_b.trace_add:
+            if add.robot == self.id:
+                self._add_job(add.entry, power)
+            elif add.robot in self.others:
+                self.others[add.robot].busy.add(add.entry.node)
+
+    def _add_job(self, entry: TraceEntry, power: float) -> None:
+        self.jobs.append(_Job(node=entry.node, start=entry.start, path=entry.path, power=power or self.spec.power))
+        self.jobs.sort(key=lambda j: (j.start, j.node))
+
+    def _drop(self, node: str) -> None:
+        self._drop_mine(node)
+        for o in self.others.values():
+            o.busy.discard(node)
+
+    def _drop_mine(self, node: str) -> None:
+        for j in list(self.jobs):
+            if j.node == node:
+                if j.begun:
+                    self.world.stop(self.id)
+                self.jobs.remove(j)
+
+    # -- the epoch ---------------------------------------------------------------------------------------------
+
+    def answer(self, epoch: int, tick: int, frontier: tuple[str, ...]) -> Report:
+        """This robot's report for `epoch` (computed once; repeated asks get the same report)."""
+        if epoch in self.answers:
+            return self.answers[epoch]
+        status = self._simulate_to(tick)
+        x, y = self.world.pose(self.id)
+        current = next((j for j in self.jobs if j.begun), None)
+        fb = FeedbackRecorded(
+            epoch=epoch,
+            robot=self.id,
+            tick=tick,
+            x=round(x, 6),
+            y=round(y, 6),
+            energy=round(self.world.energy(self.id), 6),
+            status=status,
+            node=current.node if current else None,
+            progress=0.0,
+            started=tuple(sorted(set(self._started))),
+            completed=tuple(sorted(set(self._done))),
+            failed=tuple(sorted(set(self._failed))),
+            observations=tuple(self._pending_obs),
+        )
+        self._started, self._done, self._failed, self._pending_obs = [], [], [], []
+        bids = () if status == "broken" or self.lost else self._bids(epoch, tick, frontier, (x, y))
+        report = Report(epoch=epoch, feedback=fb, bids=bids)
+        self.answers[epoch] = report
+        return report
+
+    def _simulate_to(self, tick: int) -> str:
+        rid = self.id
+        while self.world.tick < tick:
+            self._start_next()
+            for item in self.world.step():
+                self._handle(item)
+        if self.world.is_down(rid):
+            return "broken"
+        job = next((j for j in self.jobs if j.begun), None)
+        if job is None:
+            return "idle"
+        return "working" if job.arrived else "moving"
+
+    def _start_next(self) -> None:
+        if self.world.is_down(self.id) or any(j.begun for j in self.jobs) or not self.jobs:
+            return
+        job = self.jobs[0]
+        if job.start > self.world.tick:
+            return
+        job.begun = True
+        self._started.append(job.node)
+        cells = [(c % self.width, c // self.width) for c in job.path]
+        here = self._cell(*self.world.pose(self.id))
+        if len(cells) > 1 and cells[0] == (here % self.width, here // self.width):
+            self.world.drive(self.id, cells[1:])
+        elif cells and cells[-1] != (here % self.width, here // self.width):
+            self.world.drive(self.id, cells)
+        else:
+            self._arrive(job)
+
+    def _arrive(self, job: _Job) -> None:
+        """At the site: work on a scenario task; a governor-inserted node (a survey) is done on arrival."""
+        job.arrived = True
+        if job.node in self.world.forest:
+            self.world.execute(self.id, job.node, job.power)
+        else:
+            self._done.append(job.node)
+            self.jobs.remove(job)
+
+    def _handle(self, item: WorldObservation | WorldEvent) -> None:
+        job = next((j for j in self.jobs if j.begun), None)
+        if isinstance(item, WorldEvent):
+            if item.kind == "arrived" and job is not None and not job.arrived:
+                self._arrive(job)
+            elif item.kind in ("task_done", "task_failed") and job is not None and item.task == job.node:
+                revealed = item.kind == "task_failed" and any(
+                    g.trigger_node == job.node and g.outcome == "fail" for g in self.scn.truth.groundings)
+                (self._done if item.kind == "task_done" or revealed else self._failed).append(job.node)
+                self.jobs.remove(job)
+            elif item.kind == "blocked" and job is not None:
+                job.arrived = False
+            return
+        if item.kind in ("site", "outcome") and item.grounding is not None:
+            if item.id not in self._reported_sites:
+                self._reported_sites.add(item.id)
+                self._pending_obs.append(site_observation(item.grounding))
+        elif item.kind in ("obstacle", "path_block", "hazard") and item.rect is not None:
+            mask = rect_mask([item.rect], self.scn.grid_shape, self.scn.cell_m)
+            cells = tuple(int(cy * self.width + cx) for cy, cx in zip(*mask.nonzero(), strict=True))
+            if not cells:
+                return
+            if item.kind == "hazard":
+                fault = next((f for f in self.scn.faults if f.id == item.id), None)
+                until = item.tick + fault.lifetime if fault is not None and fault.lifetime is not None else None
+                self._pending_obs.append(Observation(kind="hazard", cells=cells, until=until))
+            else:
+                self.blocked.update(cells)
+                self._pending_obs.append(Observation(kind="obstacle", cells=cells))
+
+    # -- bids --------------------------------------------------------------------------------------------------
+
+    def _cell(self, x: float, y: float) -> int:
+        cm = self.scn.cell_m
+        h, w = self.scn.grid_shape
+        return min(h - 1, max(0, int(y // cm))) * w + min(w - 1, max(0, int(x // cm)))
+
+    def _cost_grid(self) -> CostGrid:
+        hard = set().union(*self.keepouts.values()) if self.keepouts else set()
+        key = (len(self.blocked), hash(tuple(sorted(hard))))
+        if self._grid is None or self._grid_key != key:
+            mask = np.zeros(self.scn.grid_shape, dtype=bool)
+            cells = np.fromiter(self.blocked | hard, dtype=np.int64)
+            if cells.size:
+                mask.flat[cells] = True
+            self._grid = CostGrid(*self._prior, mask, self.scn.cell_m, self.params.beta)
+            self._grid_key = key
+        return self._grid
+
+    def _idle(self) -> bool:
+        return not self.jobs and not self.lost and not self.world.is_down(self.id)
+
+    def _bids(self, epoch: int, tick: int, frontier: tuple[str, ...], pose: tuple[float, float]) -> tuple[Proposal, ...]:
+        if not self._idle() or not frontier:
+            return ()
+        version = self._epoch_seq.get(epoch, -1) + 1
+        my_caps = set(self.spec.caps)
+        scored: list[tuple[float, Proposal]] = []
+        for nid in frontier:
+            attrs = self.attrs.get(nid)
+            if attrs is None:
+                continue
+            cands = self.candidates.get(nid, ())
+            if cands and self.id not in cands:
+                continue
+            need = set(attrs.caps)
+            if not need & my_caps and need:
+                continue
+            coalition = [self.id]
+            if not need <= my_caps:
+                partner = self._partner(need - my_caps, attrs, cands)
+                if partner is None:
+                    continue
+                coalition.append(partner)
+            prop = self._proposal(epoch, tick, version, nid, attrs, tuple(sorted(coalition)), pose)
+            if prop is not None:
+                scored.append((prop.cost, prop))
+        scored.sort(key=lambda cp: (cp[0], cp[1].id))
+        return tuple(p for _, p in scored[: self.bids_per_epoch])
+
+    def _partner(self, missing: set[str], attrs: Attributes, cands: tuple[str, ...]) -> str | None:
+        best: tuple[float, str] | None = None
+        for rid, o in sorted(self.others.items()):
+            if rid == self.id or o.lost or o.broken or o.busy or (cands and rid not in cands):
+                continue
+            if not missing <= set(self.specs[rid].caps):
+                continue
+            d = math.hypot(o.x - attrs.x, o.y - attrs.y)
+            if best is None or d < best[0]:
+                best = (d, rid)
+        return None if best is None else best[1]
+
+    def _proposal(self, epoch: int, tick: int, version: int, nid: str, attrs: Attributes,
+                  coalition: tuple[str, ...], pose: tuple[float, float]) -> Proposal | None:
+        grid = self._cost_grid()
+        goal = self._cell(attrs.x, attrs.y)
+        gcell = (goal % self.width, goal // self.width)
+        claims = []
+        travel_ticks = 0
+        energy = 0.0
+        tick_s = self.params.tick_s
+        for rid in coalition:
+            spec = self.specs[rid]
+            x, y = pose if rid == self.id else (self.others[rid].x, self.others[rid].y)
+            start = self._cell(x, y)
+            try:
+                plan = grid.plan((start % self.width, start // self.width), gcell, spec.eta_e, spec.eta_t)
+            except NoPath:
+                return None
+            ticks = int(math.ceil(plan.time_s / tick_s - 1e-9))
+            path = tuple(cell_index(self.width, c) for c in plan.cells)
+            claims.append(TravelClaim(robot=rid, path=path, energy=plan.energy, ticks=ticks,
+                                      exec_energy=exec_energy(spec.eta_e, attrs.energy)))
+            travel_ticks = max(travel_ticks, ticks)
+            energy += plan.energy
+        power = sum(self.specs[r].power for r in coalition)
+        exec_s = attrs.work / power if power > 0 else math.inf
+        exec_ticks = int(math.ceil(exec_s / tick_s - 1e-9))
+        cost = energy + self.params.gamma * exec_s
+        start = max(tick, self.earliest.get(nid, 0))
+        end = start + travel_ticks + exec_ticks + 1
+        return assignment(pid=f"{self.id}-e{epoch}-{nid}" + ("" if len(coalition) == 1 else "+" + "+".join(coalition)),
+                          source=self.id, version=version, node=nid, coalition=coalition, claims=tuple(claims),
+                          start=start, end=end, resources=attrs.resources, cost=round(cost, 6))
