@@ -10,14 +10,17 @@ from hypothesis import strategies as st
 
 from governor import synthetic
 from governor.beliefs import grid_from_array
-from governor.events import Committed, FeedbackRecorded, MissionDeclared, NodeTransitioned, Params
+from governor.events import Committed, FeedbackRecorded, MissionDeclared, NodeTransitioned, Params, RepairScoped
 from governor.evolve import evolve, fold, initial_state
 from governor.model import Attributes, NodeSpec, NodeState, ResourceSpec, RobotSpec, Trigger, WorldSpec
 from governor.proposals import (
+    BlackboardDelta,
     ForestDelta,
+    LockRelease,
     NodeChange,
     Proposal,
     ProposalKind,
+    TraceRemove,
     TravelClaim,
     assignment,
 )
@@ -107,12 +110,8 @@ def random_proposal(s: State, rng: np.random.Generator, k: int) -> Proposal:
     ready = [n for n in nodes if s.nodes[n].state is NodeState.READY]
     pick = ready if ready and rng.random() < 0.7 else nodes
     node = pick[int(rng.integers(len(pick)))]
-    if rng.random() < 0.15:
-        trig = list(Trigger)[int(rng.integers(len(Trigger)))]
-        return Proposal(
-            id=f"q{k}", kind=ProposalKind.DEFER, source="fuzz", version=s.version, scope=(node,),
-            delta_f=ForestDelta(changes=(NodeChange(node=node, trigger=trig),)),
-        )
+    if rng.random() < 0.25:
+        return random_repair(s, rng, k, node)
     attrs = s.nodes[node].attrs
     size = 1 + int(rng.integers(min(3, len(robots))))
     coalition = tuple(str(r) for r in rng.choice(robots, size=size, replace=False))
@@ -137,6 +136,30 @@ def random_proposal(s: State, rng: np.random.Generator, k: int) -> Proposal:
     )
 
 
+def random_repair(s: State, rng: np.random.Generator, k: int, node: str) -> Proposal:
+    """A random forest trigger, lock release or trace removal, as a repair of an open scope or on its own."""
+    trig = list(Trigger)[int(rng.integers(len(Trigger)))]
+    open_repairs = sorted(r for r, rec in s.repairs.items() if rec.status == "open")
+    repair = open_repairs[0] if open_repairs and rng.random() < 0.7 else None
+    if repair is not None:
+        scope = s.repairs[repair].scope
+        node = scope[int(rng.integers(len(scope)))]
+    robots = sorted(s.robots)
+    rid = robots[int(rng.integers(len(robots)))]
+    task = s.tasks.get(node)
+    if task is not None and task.owner and rng.random() < 0.7:
+        rid = task.owner[0]
+    delta_b = BlackboardDelta(
+        locks_release=(LockRelease(resource="*", node=node),) if rng.random() < 0.3 else (),
+        trace_remove=(TraceRemove(robot=rid, node=node),) if rng.random() < 0.3 else (),
+    )
+    return Proposal(
+        id=f"q{k}", kind=ProposalKind.REPAIR if repair else ProposalKind.DEFER, source="fuzz", version=s.version,
+        scope=(node,), delta_f=ForestDelta(changes=(NodeChange(node=node, trigger=trig),)), delta_b=delta_b,
+        repair=repair,
+    )
+
+
 @settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 10_000), cut=st.integers(0, 250))
 def test_verified_commits_preserve_the_invariant_on_synthetic_missions(seed: int, cut: int) -> None:
@@ -145,6 +168,11 @@ def test_verified_commits_preserve_the_invariant_on_synthetic_missions(seed: int
     rng = np.random.default_rng(seed)
     accepted = 0
     for k in range(40):
+        if rng.random() < 0.1:  # a disturbance opens a bounded repair over a few nodes
+            active = sorted(n for n, v in s.nodes.items() if v.state in ACTIVE)
+            picks = [str(n) for n in rng.choice(sorted(s.nodes), size=3)] + active[:2]
+            scope = tuple(sorted(set(picks)))
+            s = evolve(s, RepairScoped(repair=f"rep{k}", epoch=s.epoch, disturbed=scope[:1], units=scope, scope=scope))
         p = random_proposal(s, rng, k)
         if not verify(p, s).ok:
             continue
