@@ -13,7 +13,7 @@ from collections.abc import Iterable, Sequence
 
 import msgspec
 
-from .codec import Body, canonical_bytes, encode_canonical, validate_json
+from .codec import Body, encode_canonical, validate_json
 from .envelope import GENESIS_HASH, Envelope, PendingEvent
 from .errors import InvalidEvent
 
@@ -99,31 +99,46 @@ class Recovery(msgspec.Struct):
 
 
 class ChainVerifier:
-    """Checks envelopes one at a time against a running head."""
+    """Checks envelopes against a running head (count, hash); a failed run leaves the head where it was."""
 
-    __slots__ = ("count", "head")
+    __slots__ = ("count", "head", "_prev")
 
     def __init__(self, start_hash: str = GENESIS_HASH, start_seq: int = 0) -> None:
         self.count = start_seq
         self.head = start_hash
-
-    def problem(self, env: Envelope) -> str | None:
-        """Why ``env`` does not extend the chain, or None (and then the head advances)."""
-        if env.seq != self.count:
-            return f"expected seq {self.count}, found {env.seq}"
-        if env.prev_hash != self.head:
-            return f"prev_hash {env.prev_hash[:12]}… does not match head {self.head[:12]}…"
         try:
-            prev = bytes.fromhex(self.head)
+            self._prev: bytes | None = bytes.fromhex(start_hash)
         except ValueError:
-            return "head is not a hex hash"
-        body = canonical_bytes(env.seq, env.kind, env.log_time, env.payload)
-        digest = hashlib.sha256(prev + body).hexdigest()
-        if digest != env.hash:
-            return f"hash mismatch: recorded {env.hash[:12]}…, computed {digest[:12]}…"
-        self.count += 1
-        self.head = digest
-        return None
+            self._prev = None
+
+    def extend(self, envelopes: Iterable[Envelope]) -> str | None:
+        """Advance over ``envelopes``; on the first bad one stop and say why (``count`` is then its seq)."""
+        count, head, prev = self.count, self.head, self._prev
+        if prev is None:
+            return "start hash is not a hex sha256"
+        sha256, encode = hashlib.sha256, encode_canonical
+        reason: str | None = None
+        for env in envelopes:
+            if env.seq != count:
+                reason = f"expected seq {count}, found {env.seq}"
+                break
+            if env.prev_hash != head:
+                reason = f"prev_hash {env.prev_hash[:12]}… does not match head {head[:12]}…"
+                break
+            h = sha256(prev)
+            h.update(encode(Body(count, env.kind, env.log_time, env.payload)))
+            digest = h.digest()
+            hexed = digest.hex()
+            if hexed != env.hash:
+                reason = f"hash mismatch: recorded {env.hash[:12]}…, computed {hexed[:12]}…"
+                break
+            count, head, prev = count + 1, hexed, digest
+        self.count, self.head, self._prev = count, head, prev
+        return reason
+
+    def reset(self, count: int, head: str) -> None:
+        """Move the head back (to undo a partly verified batch)."""
+        self.count, self.head, self._prev = count, head, bytes.fromhex(head)
 
 
 def verify_chain(
@@ -131,8 +146,7 @@ def verify_chain(
 ) -> ChainCheck:
     """Check that ``envelopes`` continue the chain from (``start_seq``, ``start_hash``); stops at the first bad one."""
     verifier = ChainVerifier(start_hash, start_seq)
-    for env in envelopes:
-        reason = verifier.problem(env)
-        if reason is not None:
-            return ChainCheck(verifier.count - start_seq, verifier.head, verifier.count, reason)
+    reason = verifier.extend(envelopes)
+    if reason is not None:
+        return ChainCheck(verifier.count - start_seq, verifier.head, verifier.count, reason)
     return ChainCheck(verifier.count - start_seq, verifier.head)

@@ -344,13 +344,11 @@ class _Scan:
             return False
         reason = _frame_problem(rec, envs, first)
         if reason is None:
-            for env in envs:
-                reason = v.problem(env)
-                if reason is not None:
-                    reason = f"seq {v.count}: {reason}"
-                    break
+            reason = v.extend(envs)
+            if reason is not None:
+                reason = f"seq {v.count}: {reason}"
         if reason is not None:
-            v.count, v.head = first, head
+            v.reset(first, head)
             self._damage(start, f"batch at byte {start} fails the chain check ({reason})")
             return False
         self.index.add_batch(first, len(envs), start, v.head, envs[0].log_time, end)
