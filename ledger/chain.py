@@ -33,8 +33,10 @@ def seal_batch(events: Sequence[PendingEvent], count: int, head_hash: str) -> li
 def seal_framed(events: Sequence[PendingEvent], count: int, head_hash: str) -> tuple[list[Envelope], bytes]:
     """``seal_batch`` plus the batch's ledger-channel message, built from the canonical bytes already made.
 
-    An envelope's JSON is its canonical body with the two hashes appended before the closing brace, which is
-    exactly what msgspec encodes for ``Envelope`` (same field order, no whitespace; a test holds them equal).
+    The canonical body is formatted directly (ints in decimal, the kind as msgspec encodes it), which is byte for
+    byte the codec's encoding; ``ChainVerifier`` recomputes it through msgspec, so any divergence fails every
+    chain check. An envelope's JSON is that body with the two hashes appended before the closing brace, exactly
+    what msgspec encodes for ``Envelope`` (same field order, no whitespace; a test holds them equal).
     """
     sealed: list[Envelope] = []
     framed: list[bytes] = []
@@ -48,16 +50,25 @@ def seal_framed(events: Sequence[PendingEvent], count: int, head_hash: str) -> t
         except msgspec.DecodeError:
             raise InvalidEvent(seq, _why_invalid(kind, log_time)) from None
         raw = msgspec.Raw(payload)
-        body = encode_canonical(Body(seq, kind, log_time, raw))
-        h = hashlib.sha256(prev)
-        h.update(body)
-        prev = h.digest()
+        kind_json = _kind_json.get(kind) or _remember_kind(kind)
+        body = b'{"seq":%d,"kind":%b,"log_time":%d,"payload":%b}' % (seq, kind_json, log_time, payload)
+        prev = hashlib.sha256(prev + body).digest()
         digest = prev.hex()
         sealed.append(Envelope(seq=seq, kind=kind, log_time=log_time, payload=raw, prev_hash=prev_hex, hash=digest))
         framed.append(b"%s,\"prev_hash\":\"%s\",\"hash\":\"%s\"}" % (body[:-1], prev_hex.encode(), digest.encode()))
         prev_hex = digest
         seq += 1
     return sealed, b'{"events":[' + b",".join(framed) + b"]}"
+
+
+_kind_json: dict[str, bytes] = {}
+
+
+def _remember_kind(kind: str) -> bytes:
+    encoded = encode_canonical(kind)
+    if len(_kind_json) < 4096:
+        _kind_json[kind] = encoded
+    return encoded
 
 
 def _why_invalid(kind: str, log_time: int) -> str:
