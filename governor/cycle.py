@@ -384,14 +384,15 @@ class DecisionCycle:
 
         s = ep.draft.state
         bad = forbidden_cells(s)
+        blocked = s.blocked
         out: set[str] = set()
         for rid in sorted(s.robots):
             r = s.robots[rid]
             if r.status == "lost" or not r.trace:
                 continue
             pending = [e for e in r.trace if s.nodes[e.node].state is NodeState.COMMITTED]
-            for e in pending:
-                if bad and any(c in bad for c in e.path):
+            for e in r.trace:
+                if s.nodes[e.node].state in ACTIVE and any(c in bad or c in blocked for c in e.path):
                     out.add(e.node)
             if pending and sum(e.energy for e in pending) + r.reserve > r.energy + 1e-9:
                 out |= {e.node for e in pending}

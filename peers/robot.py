@@ -268,7 +268,11 @@ class RobotPeer:
                 (self._done if item.kind == "task_done" or revealed else self._failed).append(job.node)
                 self.jobs.remove(job)
             elif item.kind == "blocked" and job is not None:
-                job.arrived = False
+                job.arrived = False  # stopped in front of a blocked cell: report it, the governor repairs
+                if item.cell is not None:
+                    c = int(item.cell[1] * self.width + item.cell[0])
+                    self.blocked.add(c)
+                    self._pending_obs.append(Observation(kind="obstacle", cells=(c,)))
             return
         if item.kind in ("site", "outcome") and item.grounding is not None:
             if item.id not in self._reported_sites:
@@ -372,6 +376,9 @@ class RobotPeer:
                                       exec_energy=exec_energy(spec.eta_e, attrs.energy)))
             travel_ticks = max(travel_ticks, ticks)
             energy += plan.energy
+        mine = next(c for c in claims if c.robot == self.id)
+        if mine.energy + mine.exec_energy + self.spec.reserve > self.world.energy(self.id):
+            return None  # a rational bidder does not offer work it cannot afford
         power = sum(self.specs[r].power for r in coalition)
         exec_s = attrs.work / power if power > 0 else math.inf
         exec_ticks = int(math.ceil(exec_s / tick_s - 1e-9))

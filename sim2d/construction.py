@@ -65,12 +65,14 @@ CONFIGS: dict[str, Config] = {
     "xl": Config(24, 704, 0.70, 20, 120, 40, 16, 14, 5, 3, 16000),
 }
 
+# Capacities are sized so that a mission's total travel and execution demand fits the team above its reserves:
+# no recharging is modelled, so the energy predicate bounds each commitment, not the mission as a whole.
 FLEET: dict[str, FleetKind] = {
-    "surveyor": (("survey", "inspect"), (5, 8), (250e3, 320e3), 0.10, (0.7, 0.9), (0.7, 0.9), (14.0, 18.0)),
-    "excavator": (("excavate", "haul"), (14, 20), (500e3, 650e3), 0.12, (1.2, 1.5), (1.2, 1.4), (8.0, 10.0)),
-    "hauler": (("haul", "lift"), (10, 14), (450e3, 600e3), 0.12, (1.0, 1.3), (0.9, 1.1), (8.0, 10.0)),
-    "builder": (("build", "weld", "lift"), (12, 16), (400e3, 520e3), 0.12, (1.0, 1.2), (1.0, 1.2), (8.0, 10.0)),
-    "lifter": (("lift", "build", "inspect"), (10, 14), (420e3, 560e3), 0.12, (1.1, 1.3), (1.0, 1.2), (9.0, 11.0)),
+    "surveyor": (("survey", "inspect"), (5, 8), (750e3, 960e3), 0.10, (0.7, 0.9), (0.7, 0.9), (14.0, 18.0)),
+    "excavator": (("excavate", "haul"), (14, 20), (1500e3, 1950e3), 0.12, (1.2, 1.5), (1.2, 1.4), (8.0, 10.0)),
+    "hauler": (("haul", "lift"), (10, 14), (1350e3, 1800e3), 0.12, (1.0, 1.3), (0.9, 1.1), (8.0, 10.0)),
+    "builder": (("build", "weld", "lift"), (12, 16), (1200e3, 1560e3), 0.12, (1.0, 1.2), (1.0, 1.2), (8.0, 10.0)),
+    "lifter": (("lift", "build", "inspect"), (10, 14), (1260e3, 1680e3), 0.12, (1.1, 1.3), (1.0, 1.2), (9.0, 11.0)),
 }
 PATTERN = ("surveyor", "excavator", "hauler", "builder", "lifter", "hauler")
 
