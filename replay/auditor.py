@@ -610,7 +610,7 @@ def audit_ledger(
     decl: MissionDeclared | None = None
     valid, reason, version = True, None, 0
     for env in store.read(0, stop):
-        problem = verifier.problem(env)
+        problem = verifier.extend((env,))
         if problem is not None:
             valid, reason = False, f"hash chain broken at seq {env.seq}: {problem}"
             break

@@ -103,7 +103,7 @@ def _fold_range(
     draft = Draft(state)
     bad: tuple[int, str] | None = None
     for env in store.read(start, stop):
-        problem = verifier.problem(env)
+        problem = verifier.extend((env,))
         if problem is not None:
             bad = (env.seq, f"hash chain broken at seq {env.seq}: {problem}")
             break
