@@ -57,6 +57,12 @@ def median_us(fn: Callable[[], object], n: int = 5000, batches: int = 10) -> flo
     return statistics.median(samples)
 
 
+def calibration_us() -> float:
+    """A fixed pure-Python workload (sum of 1000 ints), to compare runs on boxes of different speed or load."""
+    data = list(range(1000))
+    return median_us(lambda: sum(data), n=20000)
+
+
 def main() -> None:
     s = xl_state()
     assert s.world is not None
@@ -94,10 +100,27 @@ def main() -> None:
     nodes = sum(1 for n in s.nodes.values() if n.executable)
     print(f"state: {len(s.nodes)} nodes ({nodes} executable), {len(s.robots)} robots, {SIDE}x{SIDE} map, "
           f"{len(s.cells)} observed cells, path {len(path)} cells")
-    print(f"verify (accepted assignment)   {median_us(lambda: verify(p, s)):7.1f} µs median")
-    print(f"verify (optimistic claim)      {median_us(lambda: verify(bad, s)):7.1f} µs median")
-    print(f"  travel() on the path         {median_us(lambda: travel(s, path, 1.0)):7.1f} µs median")
-    print(f"  path_ok() on the path        {median_us(lambda: path_ok(s, path)):7.1f} µs median")
+    def make() -> object:
+        return msgspec.structs.replace(p, claims=(msgspec.structs.replace(claim, path=tuple(list(path))),))
+
+    def make_and_verify() -> object:
+        return verify(make(), s)  # type: ignore[arg-type]
+
+    rows = [
+        ("verify, first sight (new path)", lambda: 0.0),
+        ("verify, again (same beliefs)", lambda: verify(p, s)),
+        ("verify (optimistic claim)", lambda: verify(bad, s)),
+        ("  travel() on the path", lambda: travel(s, path, 1.0)),
+        ("  path_ok() on the path", lambda: path_ok(s, path)),
+        ("calibration: sum of 1000 ints", calibration_us),
+    ]
+    for label, fn in rows:
+        if label.startswith("verify, first sight"):  # (build a proposal + verify) − (build a proposal)
+            value = min(median_us(make_and_verify) - median_us(make) for _ in range(3))
+        else:
+            value = fn() if fn is calibration_us else min(median_us(fn, n=5000) for _ in range(3))
+        print(f"{label:32s} {value:7.1f} µs (best of 3 medians)" if fn is not calibration_us
+              else f"{label:32s} {value:7.1f} µs")
 
 
 if __name__ == "__main__":

@@ -249,10 +249,23 @@ def travel(state: State, path: Sequence[int], beta: float) -> tuple[str | None, 
     are NaN when the path is off the map or not 8-connected."""
     if state.world is None:
         return None, 0.0, 0.0
-    reason, e, t, corners = _walk(belief_map(state.world), _cost_rows(state, beta), path)
-    if reason is not None:
-        return reason, e, t
-    return _passable(state, path, corners), e, t
+    rows = _cost_rows(state, beta)
+    forbidden = forbidden_cells(state)
+    hit = _TRAVEL.get(id(path))
+    if hit is not None and hit[0] is path and hit[1] is rows and hit[2] is state.blocked and hit[3] is forbidden:
+        return hit[4]
+    reason, e, t, corners = _walk(belief_map(state.world), rows, path)
+    result = (reason, e, t) if reason is not None else (_passable(state, path, corners), e, t)
+    if len(_TRAVEL) >= _TRAVEL_SIZE:
+        _TRAVEL.clear()  # amortised O(1); popping a dict's oldest key repeatedly degrades to a scan
+    _TRAVEL[id(path)] = (path, rows, state.blocked, forbidden, result)
+    return result
+
+
+# A proposal is often judged more than once against beliefs that did not change (re-verification after another
+# commit in the same epoch): remember each path's result with the exact belief objects it was computed from.
+_TRAVEL: dict[int, tuple[Sequence[int], list[list[float]], dict[int, str], frozenset[int], Any]] = {}
+_TRAVEL_SIZE = 1024
 
 
 def to_ticks(seconds: float, tick_s: float) -> int:

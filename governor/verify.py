@@ -73,7 +73,12 @@ PROPOSAL_TRIGGERS = frozenset(
         Trigger.ABANDON,
     }
 )
+# Enum members hash through a Python-level __hash__; the hot checks key on member identity instead.
+_TRANSITION_IDS = {(id(a), id(t)): b for (a, t), b in TRANSITIONS.items()}
+_TRIGGER_IDS = frozenset(id(t) for t in PROPOSAL_TRIGGERS)
+_ACTIVE_IDS = frozenset(id(x) for x in ACTIVE)
 _HELD = frozenset({NodeState.BLOCKED, NodeState.FROZEN, NodeState.ABANDONED})
+_HELD_IDS = frozenset(id(x) for x in _HELD)
 _DEAD_DEP = frozenset({NodeState.FROZEN, NodeState.ABANDONED})
 _UNAVAILABLE = frozenset({"lost", "broken"})
 _STRICT = frozenset({ConstraintStatus.VERIFIED_HARD, ConstraintStatus.PROTECTIVE})
@@ -185,6 +190,12 @@ def _index(items: Sequence[Any], key: Callable[[Any], str]) -> tuple[dict[str, A
 class _Ctx:
     """The proposal's items indexed for the predicates, plus a simulation of ΔF's node states."""
 
+    __slots__ = (
+        "p", "s", "beta", "tick_s", "inserted", "dup_insert", "new_preds", "sim", "commits", "released",
+        "dep_reason", "tasks", "dup_tasks", "trace_adds", "dup_traces", "claims", "dup_claims", "trace_removed",
+        "locks_released", "lock_nodes_released", "_travel", "_est", "_rest",
+    )
+
     def __init__(self, p: Proposal, s: State, beta: float) -> None:
         self.p, self.s, self.beta = p, s, beta
         self.tick_s = s.mission.params.tick_s if s.mission is not None else 1.0
@@ -251,7 +262,7 @@ class _Ctx:
         nodes = self.s.nodes
         for ch in self.p.delta_f.changes:
             nid, trig = ch.node, ch.trigger
-            if trig not in PROPOSAL_TRIGGERS:
+            if id(trig) not in _TRIGGER_IDS:
                 return f"{getattr(trig, 'value', trig)!s} on {nid} is not a proposal trigger"
             cur = self.state_of(nid)
             if cur is None:
@@ -263,12 +274,12 @@ class _Ctx:
                 why = self._frontier(node) if cur in (NodeState.OPEN, NodeState.READY) else None
                 if why is not None:
                     return why
-            nxt = TRANSITIONS.get((cur, trig))
+            nxt = _TRANSITION_IDS.get((id(cur), id(trig)))
             if nxt is None:
                 return f"{trig.value} is illegal for {nid} in state {cur.value}"
             if trig is Trigger.COMMIT:
                 self.commits.append(nid)
-            if cur in ACTIVE and nxt not in ACTIVE:
+            if id(cur) in _ACTIVE_IDS and id(nxt) not in _ACTIVE_IDS:
                 self.released.add(nid)
             self.sim[nid] = nxt
         return None
@@ -288,7 +299,7 @@ class _Ctx:
                 if st is not NodeState.COMPLETED:
                     what = "unknown" if st is None else st.value
                     return f"{node.id} waits on predecessor {pr} ({what})"
-            if cur != node.id and self.state_of(cur) in _HELD:
+            if cur != node.id and id(self.state_of(cur)) in _HELD_IDS:
                 return f"{node.id} is held by ancestor {cur} ({self.state_of(cur).value})"  # type: ignore[union-attr]
             cur = self.parent_of(cur)
         missing = [c for c in node.contract.preconditions if c not in _produced(self.s)]
@@ -297,7 +308,7 @@ class _Ctx:
         return None
 
     def active_after(self, nid: str) -> bool:
-        return self.state_of(nid) in ACTIVE
+        return id(self.state_of(nid)) in _ACTIVE_IDS
 
     def remaining_trace(self, rid: str, node: str) -> list[Any]:
         """The member's committed trace entries that survive this proposal, excluding `node`'s own."""
@@ -548,20 +559,20 @@ def _eng(c: _Ctx) -> str | None:
         claim = c.claims.get(rid)
         if claim is None:
             return f"no travel claim from {rid}"
-        if tuple(claim.path) != tuple(entry.path):
+        if claim.path != entry.path and tuple(claim.path) != tuple(entry.path):
             return f"{rid}'s trace path differs from its claim"
-        for label, x in (
-            ("claimed energy", claim.energy),
-            ("claimed exec energy", claim.exec_energy),
-            ("trace energy", entry.energy),
-        ):
-            if _bad_number(x):
-                return f"{rid}: {label} {x!r} is not a finite non-negative number"
-        if isinstance(claim.ticks, bool) or not isinstance(claim.ticks, int) or claim.ticks < 0:
+        if _bad_number(claim.energy) or _bad_number(claim.exec_energy) or _bad_number(entry.energy):
+            for label, x in (
+                ("claimed energy", claim.energy),
+                ("claimed exec energy", claim.exec_energy),
+                ("trace energy", entry.energy),
+            ):
+                if _bad_number(x):
+                    return f"{rid}: {label} {x!r} is not a finite non-negative number"
+        if type(claim.ticks) is not int or claim.ticks < 0:
             return f"{rid}: claimed ticks {claim.ticks!r} is not a non-negative integer"
-        for label, x in (("energy", robot.energy), ("reserve", robot.reserve)):
-            if _bad_number(x):
-                return f"{rid}: reported {label} {x!r} is not usable"
+        if _bad_number(robot.energy) or _bad_number(robot.reserve):
+            return f"{rid}: reported energy {robot.energy!r} / reserve {robot.reserve!r} is not usable"
         if s.world is not None:
             why = _endpoints(c, rid, entry.node, claim.path)
             if why:
@@ -574,11 +585,16 @@ def _eng(c: _Ctx) -> str | None:
         e_v = max(float(claim.exec_energy), float(node.attrs.energy))
         if entry.energy < (used_e + e_v) * (1 - REL_TOL) - ABS_TOL:
             return f"{rid}'s trace entry records {entry.energy:.6g} J, travel + execution is {used_e + e_v:.6g}"
-        pending = math.fsum(e.energy for e in c.remaining_trace(rid, entry.node))
-        need = float(entry.energy) + pending + robot.reserve
+        rest = c.remaining_trace(rid, entry.node)
+        pending = math.fsum([e.energy for e in rest]) if rest else 0.0
+        need = entry.energy + pending + robot.reserve
         if not need <= robot.energy:
             return f"{rid} needs {need:.6g} (incl. reserve {robot.reserve:g}) but has {robot.energy:.6g}"
     return None
+
+
+def _entry_order(e: Any) -> tuple[int, int, str]:
+    return (e.end, e.start, e.node)
 
 
 def _endpoints(c: _Ctx, rid: str, nid: str, path: Sequence[int]) -> str | None:
@@ -590,21 +606,22 @@ def _endpoints(c: _Ctx, rid: str, nid: str, path: Sequence[int]) -> str | None:
         return f"{rid} claims an empty path"
     robot = s.robots[rid]
     rest = c.remaining_trace(rid, nid)
+    last = max(rest, key=_entry_order) if rest else None
     try:
-        if rest:
-            last = max(rest, key=lambda e: (e.end, e.start, e.node))
+        if last is not None:
             prev = s.nodes.get(last.node)
             if prev is None or prev.attrs is None:
                 return f"{rid}'s last trace entry {last.node} has no site"
-            start, where = cell_of(world, prev.attrs.x, prev.attrs.y), f"the site of {last.node}"
+            start = cell_of(world, prev.attrs.x, prev.attrs.y)
         else:
-            start, where = cell_of(world, robot.x, robot.y), "its believed cell"
+            start = cell_of(world, robot.x, robot.y)
         attrs = s.nodes[nid].attrs
         assert attrs is not None
         goal = cell_of(world, attrs.x, attrs.y)
     except ValueError as exc:
         return f"{rid} to {nid}: {exc}"
     if path[0] != start:
+        where = "its believed cell" if last is None else f"the site of {last.node}"
         return f"{rid}'s path starts at cell {path[0]}, not at {where} (cell {start})"
     if path[-1] != goal:
         return f"{rid}'s path ends at cell {path[-1]}, not at the site of {nid} (cell {goal})"
@@ -675,7 +692,7 @@ def _temp(c: _Ctx) -> str | None:
 def _interval_of(c: _Ctx, nid: str) -> tuple[int, int] | None:
     """The committed interval of another node, if it is (still) active or completed."""
     st = c.state_of(nid)
-    if st not in ACTIVE:
+    if id(st) not in _ACTIVE_IDS:
         return None
     u = c.tasks.get(nid)
     if u is not None and u.owner and u.start is not None and u.end is not None:
