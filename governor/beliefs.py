@@ -6,7 +6,8 @@ object identity (the mission's WorldSpec lives for the whole mission); the risk-
 (μ_E + βσ_E, μ_T + βσ_T) merged with the observed cell overrides in `state.cells` is cached per (world, cells dict,
 β) — `evolve` replaces a dict whenever it writes to it, so identity is a sound version key and one field serves
 every candidate of an epoch. Forbidden cells (verified-hard keepouts, live protective holds) are cached the same
-way per constraints dict and tick.
+way per constraints dict and tick, and a path's travel result is remembered with the exact belief objects it was
+computed from, so re-verifying a proposal after another commit of the same epoch does not walk its path again.
 
 Travel model (appendix, E_trav and Δt_trav), the same convention as the sim2d planner:
     E = η_E Σ_{k=1..n} (μ_E(x_k) + β σ_E(x_k)) Δs_k,   Δt = η_T Σ_{k=1..n} (μ_T(x_k) + β σ_T(x_k)) Δs_k

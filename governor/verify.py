@@ -1,12 +1,15 @@
-"""The verifier Ω (Eq. 7, appendix table of verification predicates): Ω = Ω_dep ∧ Ω_cap ∧ Ω_eng ∧ Ω_temp ∧ Ω_res ∧ Ω_bd.
+"""The verifier Ω of §3.4 (the conjunction labelled eq:proposal_verification in the paper, and the appendix table of
+verification predicates): Ω = Ω_dep ∧ Ω_cap ∧ Ω_eng ∧ Ω_temp ∧ Ω_res ∧ Ω_bd.
 
 Why it is shaped like this. A proposal spells out exactly what a commit would write (ΔF, ΔB) and what its
 proposer claims about travel (path, energy, ticks). Ω judges that claim against the blackboard's *beliefs*
 (Assumption 1: completed/running states current, energies lower bounds, locks complete, beliefs not optimistic),
 so Proposition 1 follows: if every predicate holds on (F_t, B_t), the atomic commit leaves the invariant I intact.
-Ω never searches (DESIGN rule 11): each evaluation is a bounded walk over the proposal's own items, the nodes they
-name (and their ancestors), the members' traces and the locks of the named resources — O(|proposal| + path
-length), never the whole forest. Anything per-state (produced outputs, constraint indexes, belief cost fields) is
+Ω never searches (DESIGN rule 11): an assignment costs O(|proposal| + path length + depth of its node) — the items
+it names, their ancestors, the members' traces and the locks of the named resources; only structural edits (new
+precedence edges, inserted nodes) walk the ancestors or subtree they touch. The ECT is not consulted: its hard
+edges come from the same sources Ω reads directly (forest precedence and flow preconditions, verified-hard
+order/sync/mutex/keepout constraints), and a repair's hard closure is already its `scope`. Anything per-state (produced outputs, constraint indexes, belief cost fields) is
 cached by the identity of the dict it is derived from, which copy-on-write `evolve` replaces on every write.
 
 Ω is total: `verify` returns a Verdict with one Check per predicate in PREDICATES order for any input, and a
@@ -33,7 +36,7 @@ import math
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
-from governor.beliefs import belief_map, cell_of, to_ticks, travel
+from governor.beliefs import cell_of, to_ticks, travel
 from governor.cost import exec_ticks
 from governor.model import (
     ACTIVE,
@@ -51,9 +54,6 @@ from governor.proposals import (
     LockGrant,
     Proposal,
     ProposalKind,
-    TaskUpdate,
-    TraceAdd,
-    TravelClaim,
     Verdict,
 )
 from governor.state import State
@@ -285,7 +285,7 @@ class _Ctx:
         return None
 
     def _frontier(self, node: Node) -> str | None:
-        """Why `node` is not in the executable frontier (Eq. 3) under the simulated ΔF, or None."""
+        """Why `node` is not in the executable frontier (eq:executable_frontier) under the simulated ΔF, or None."""
         if not node.executable:
             return f"{node.id} is a composite; only executable nodes are committed"
         if node.attrs is None:

@@ -12,7 +12,7 @@ import pytest
 from governor import verify as verify_mod
 from governor.beliefs import cell_center, cell_of, grid_from_array, path_cost, path_ok
 from governor.cost import assignment_cost, exec_ticks
-from governor.events import Committed, FeedbackRecorded, MissionDeclared, NodeTransitioned, Params
+from governor.events import Committed, FeedbackRecorded, MissionDeclared, NodeTransitioned, Observation, Params
 from governor.evolve import evolve, initial_state
 from governor.model import (
     Anchor,
@@ -194,8 +194,7 @@ def test_observed_terrain_overrides_the_prior() -> None:
         s,
         FeedbackRecorded(
             epoch=0, robot="r1", tick=0, x=0.5, y=0.5, energy=100.0,
-            observations=(__import__("governor.events", fromlist=["Observation"]).Observation(
-                kind="terrain", cells=(1,), values=(3.0, 0.0, 2.0, 0.0)),),
+            observations=(Observation(kind="terrain", cells=(1,), values=(3.0, 0.0, 2.0, 0.0)),),
         ),
     )
     assert path_cost(s, s.robots["r1"], (0, 1, 2), 1.0) == (4.5, 3)
