@@ -332,7 +332,9 @@ class _Ctx:
         robot = self.s.robots[rid]
         reason, e, t = self.travel(claim.path)
         if math.isnan(e) or math.isnan(t):
-            raise ValueError(f"{rid}'s path cannot be priced: {reason}")
+            raise ValueError(f"{rid}'s path cannot be priced: {reason or 'beliefs along it are not numbers'}")
+        if not (math.isfinite(e) and math.isfinite(t)):
+            raise ValueError(f"beliefs along {rid}'s path are not finite")
         energy = robot.eta_e * e
         ticks = to_ticks(robot.eta_t * t, self.tick_s)
         out = (energy, ticks, max(float(claim.energy), energy), max(int(claim.ticks), ticks))
@@ -577,7 +579,10 @@ def _eng(c: _Ctx) -> str | None:
             why = _endpoints(c, rid, entry.node, claim.path)
             if why:
                 return why
-        est_e, est_t, used_e, _ = c.estimate(rid)
+        try:
+            est_e, est_t, used_e, _ = c.estimate(rid)
+        except ValueError as exc:
+            return str(exc)
         if claim.energy < est_e * (1 - REL_TOL) - ABS_TOL:
             return f"{rid} claims E_trav {claim.energy:.6g}, beliefs give {est_e:.6g}"
         if claim.ticks < est_t:

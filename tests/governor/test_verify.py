@@ -389,3 +389,13 @@ def test_inserted_branches_must_name_live_parents_and_stay_acyclic() -> None:
     fine = replace(p, delta_f=ForestDelta(insert=(replace(probe, preds=("a",)),)))
     assert failing(s, fine) == {}
     assert "probe" in commit(s, fine).nodes
+
+
+def test_beliefs_that_are_not_numbers_never_make_a_claim_pass() -> None:
+    s = mission()
+    assert s.world is not None
+    bad = np.ones((H, W))
+    bad[0, 2] = np.nan
+    s = replace(s, world=replace(s.world, mu_e=grid_from_array(bad, 1.0)))
+    p = assign(mission(), "a", {"r1": line(0, 3)})
+    assert "not numbers" in failing(s, p)["eng"]
