@@ -13,6 +13,7 @@ from forestboard.errors import UserError
 
 COMMAND_MODULES: tuple[str, ...] = (
     "forestboard.cmd_scenario",
+    "forestboard.cmd_run",
     "forestboard.cmd_replay",
 )
 

@@ -168,8 +168,6 @@ class DecisionCycle:
         self.repairer = repairer
         self.clock = clock
         self.stats = Stats()
-        self._idle_epochs = 0
-        self._last_progress: tuple[int, int] = (-1, -1)
 
     # -- epoch halves ----------------------------------------------------------------------------------------
 
@@ -532,12 +530,10 @@ class DecisionCycle:
         if all(n.state in (NodeState.COMPLETED, NodeState.ABANDONED) for n in execs):
             self._emit(ep, MissionEnded(epoch=ep.epoch, tick=tick, reason="all executable nodes completed"))
             return
-        progress = (sum(1 for n in execs if n.state is NodeState.COMPLETED), s.commits)
-        self._idle_epochs = 0 if progress != self._last_progress else self._idle_epochs + 1
-        self._last_progress = progress
+        idle = ep.epoch - s.progress_epoch
         active = any(n.state in ACTIVE for n in execs)
-        if not active and self._idle_epochs >= self.policy.stall_epochs:
-            self._emit(ep, MissionEnded(epoch=ep.epoch, tick=tick, reason=f"stalled: no progress for {self._idle_epochs} epochs"))
+        if not active and idle >= self.policy.stall_epochs:
+            self._emit(ep, MissionEnded(epoch=ep.epoch, tick=tick, reason=f"stalled: no progress for {idle} epochs"))
         elif s.mission is not None and ep.epoch >= s.mission.params.max_epochs:
             self._emit(ep, MissionEnded(epoch=ep.epoch, tick=tick, reason="epoch limit reached"))
 

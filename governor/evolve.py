@@ -99,6 +99,7 @@ class Draft:
         if node.state in ACTIVE and new not in ACTIVE:
             self._release(node_id, clear_owner=new is not NodeState.COMPLETED, reason=reason)
         if new is NodeState.COMPLETED:
+            self.state.progress_epoch = self.state.epoch
             self._after_completion(node)
         elif new in (NodeState.OPEN, NodeState.READY):
             self.refresh_ready()
@@ -406,6 +407,7 @@ def _committed(d: Draft, e: Committed) -> None:
             raise NotApplicable("commit", f"unknown repair {e.repair!r}")
         d.w("repairs")[e.repair] = replace(rep, status="repaired")
     d.state.commits += 1
+    d.state.progress_epoch = d.state.epoch
 
 
 def apply_forest_delta(d: Draft, delta: ForestDelta, kind: str) -> None:

@@ -114,6 +114,7 @@ class State(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     inputs_rejected: dict[str, int] = {}
     epochs: int = 0
     commits: int = 0
+    progress_epoch: int = 0  # the last epoch in which something was committed or completed
 
 
 def state_bytes(state: State) -> bytes:

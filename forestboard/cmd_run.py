@@ -1,0 +1,199 @@
+"""`forestboard run` (the main job), and the parts to run by hand or on several machines: `governor`, `peer`,
+`router`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+from forestboard.errors import UserError
+from forestboard.methods import METHODS
+from governor.service import Progress
+from sim2d import NAMES
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    r = sub.add_parser(
+        "run",
+        help="run a mission: the governor plus one robot peer per robot, then audit the ledger",
+        description=(
+            "Run SCENARIO with METHOD: the governor and one robot peer per robot (separate OS processes talking "
+            "over Zenoh on loopback by default, or threads over an in-memory bus with --peers inproc), lockstep "
+            "epochs by default. The ledger is written under runs/ (never overwritten); the independent auditor "
+            "then checks every commitment against the scenario's truth. Progress goes to stderr; the summary (or "
+            "one JSON object with --json) to stdout."
+        ),
+    )
+    r.add_argument("scenario", nargs="?", default="factory", metavar="SCENARIO", help=f"one of {', '.join(NAMES)} (default factory)")
+    r.add_argument("--seed", type=int, default=42, help="scenario seed, a non-negative integer (default 42)")
+    r.add_argument("--method", default="ours", help=f"one of {', '.join(sorted(METHODS))} (default ours)")
+    r.add_argument("--peers", choices=("processes", "inproc"), default="processes",
+                   help="robot peers as OS processes over Zenoh (default) or threads over an in-memory bus")
+    r.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
+                   help="lockstep: each epoch waits for every live robot (deterministic ledger); realtime: takes "
+                        "what has arrived")
+    r.add_argument("--ledger", metavar="PATH", help="ledger file to write (default runs/<scenario>-s<seed>-<method>.mcap)")
+    r.add_argument("--json", action="store_true", help="print one JSON object at the end")
+    r.add_argument("--quiet", action="store_true", help="no progress lines")
+    r.set_defaults(handler=_run)
+
+    p = sub.add_parser(
+        "peer",
+        help="run one robot peer (joins a governor over Zenoh)",
+        description=(
+            "Run robot ROBOT as a peer: it connects to the governor (or a router) at EP, learns its mission from "
+            "the ledger (catching up through the governor's range queryable), simulates its own body, executes "
+            "its committed trace, reports and bids each epoch, and exits 0 when the mission ends."
+        ),
+    )
+    p.add_argument("--robot", required=True, metavar="ID", help="robot id, e.g. r01")
+    p.add_argument("--connect", default="tcp/127.0.0.1:7447", metavar="EP", help="Zenoh endpoint (default tcp/127.0.0.1:7447)")
+    p.add_argument("--mission", metavar="M", help="mission id (default: the one mission whose governor answers)")
+    p.add_argument("--client", action="store_true", help="connect in client mode (through a router)")
+    p.add_argument("--timeout", type=float, default=None, help="give up after this many seconds")
+    p.set_defaults(handler=_peer)
+
+    g = sub.add_parser(
+        "governor",
+        help="run the governor service alone (peers join with `forestboard peer`)",
+        description=(
+            "Run the governor for SCENARIO/--seed/--method, writing LEDGER, listening on EP (or connecting to a "
+            "router). With --resume, rebuild the state from an existing LEDGER and continue where it stopped; "
+            "peers re-sync from the range queryable."
+        ),
+    )
+    g.add_argument("scenario", metavar="SCENARIO", help=f"one of {', '.join(NAMES)}")
+    g.add_argument("--seed", type=int, default=42)
+    g.add_argument("--method", default="ours")
+    g.add_argument("--ledger", required=True, metavar="PATH")
+    g.add_argument("--listen", metavar="EP", help="listen endpoint (default tcp/127.0.0.1:7447)")
+    g.add_argument("--connect", metavar="EP", help="connect to a router instead of listening")
+    g.add_argument("--resume", action="store_true", help="continue an existing ledger")
+    g.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    g.add_argument("--quiet", action="store_true")
+    g.set_defaults(handler=_governor)
+
+    ro = sub.add_parser("router", help="run a Zenoh router for multi-host missions",
+                        description="Run a Zenoh router listening on EP; governor and peers connect to it as clients.")
+    ro.add_argument("--listen", default="tcp/0.0.0.0:7447", metavar="EP")
+    ro.set_defaults(handler=_router)
+
+
+def _progress_printer(quiet: bool) -> object:
+    last = [0.0]
+
+    def show(p: Progress) -> None:
+        now = time.monotonic()
+        if quiet or now - last[0] < 0.5:
+            return
+        last[0] = now
+        lost = f"  lost {','.join(p.lost)}" if p.lost else ""
+        print(f"epoch {p.epoch:5d}  completed {p.completed:4d}/{p.executable:<4d}  commits {p.commits:5d}  "
+              f"rejections {p.rejections:5d}{lost}", file=sys.stderr, flush=True)
+
+    return show
+
+
+def _run(args: argparse.Namespace) -> int:
+    from forestboard.session import run_mission
+
+    if args.seed < 0:
+        raise UserError(f"--seed must be a non-negative integer, not {args.seed}")
+    t0 = time.monotonic()
+    result = run_mission(args.scenario, args.seed, args.method, peers=args.peers, mode=args.mode,
+                         ledger=args.ledger, on_progress=_progress_printer(args.quiet))  # type: ignore[arg-type]
+    summary = result.summary()
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    m = summary["metrics"]
+    rows = [
+        ("scenario", f"{result.scenario} (seed {result.seed})"), ("method", result.method),
+        ("peers", f"{result.peers}, {result.processes} OS process(es), {result.mode}"), ("ledger", result.ledger),
+        ("events", result.events), ("head hash", result.head_hash), ("state digest", result.state_digest),
+        ("raw completion", f"{m['raw_completion']:.3f}"), ("safe completion", f"{m['safe_completion']:.3f}"),
+        ("invalid", m["invalid"]), ("lock violations", m["lock_violations"]), ("duplicates", m["duplicates"]),
+        ("abandoned", m["abandoned"]), ("disruption events", m["disruption_events"]), ("epochs", m["epochs"]),
+        ("candidate evals", m["candidate_evals"]), ("decision time", f"{m['decision_time_s']:.3f} s"),
+        ("wall time", f"{time.monotonic() - t0:.1f} s"),
+    ]
+    for k, v in rows:
+        print(f"{k:<18} {v}")
+    return 0
+
+
+def _peer(args: argparse.Namespace) -> int:
+    from peers.bus_zenoh import ZenohBus, zenoh_config
+    from peers.runner import PeerError, PeerRunner, discover_mission
+
+    conf = zenoh_config(mode="client" if args.client else "peer", connect=[args.connect], lease_ms=1000)
+    bus = ZenohBus(conf)
+    try:
+        mission = args.mission or discover_mission(bus)
+        return PeerRunner(bus, mission, args.robot, log=lambda m: print(f"peer {args.robot}: {m}", file=sys.stderr)).run(args.timeout)
+    except PeerError as err:
+        raise UserError(str(err)) from None
+    finally:
+        bus.close()
+
+
+def _governor(args: argparse.Namespace) -> int:
+    from forestboard.ledgerio import open_for_reading
+    from forestboard.session import method_or_error, scenario_or_error
+    from governor.journal import Journal
+    from governor.service import GovernorService
+    from ledger import MCAPStore
+    from peers.bus_zenoh import ZenohBus, zenoh_config
+    from peers.convert import declare
+    from replay.rebuild import rebuild
+    from pathlib import Path
+
+    scn = scenario_or_error(args.scenario, args.seed)
+    meth = method_or_error(args.method)
+    path = Path(args.ledger)
+    if args.resume:
+        if not path.exists():
+            raise UserError(f"{path}: no ledger to resume")
+        probe, _rec = open_for_reading(str(path), full_scan=True)
+        with probe:
+            result = rebuild(probe)
+        store = MCAPStore.open(path, "a")
+        state = rebuild(store).state if store.head().count != result.version else result.state
+        journal = Journal(store, state, snapshot_every=1000)
+        if state.mission is None or state.mission.scenario != args.scenario or state.mission.seed != args.seed:
+            raise UserError(f"{path}: the ledger is not a {args.scenario}/seed {args.seed} mission")
+    else:
+        if path.exists():
+            raise UserError(f"{path}: exists; use --resume to continue it")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        store = MCAPStore.create(path)
+        journal = Journal(store, snapshot_every=1000)
+        journal.append([declare(scn, args.method, beta=meth.beta)], 0)
+    conf = zenoh_config(mode="client", connect=[args.connect]) if args.connect else zenoh_config(
+        mode="peer", listen=[args.listen or "tcp/127.0.0.1:7447"])
+    bus = ZenohBus(conf)
+    cycle = meth.cycle(args.seed)
+    service = GovernorService(bus, journal, cycle, mode=args.mode, on_progress=_progress_printer(args.quiet))  # type: ignore[arg-type]
+    try:
+        service.start()
+        service.run()
+    finally:
+        service.close()
+        bus.close()
+        store.close()
+    print(json.dumps({"ledger": str(path), "events": journal.state.version, "head_hash": journal.head}))
+    return 0
+
+
+def _router(args: argparse.Namespace) -> int:
+    from peers.bus_zenoh import run_router
+
+    bus = run_router([args.listen])
+    print(f"router listening on {args.listen} (Ctrl-C to stop)", file=sys.stderr)
+    try:
+        while True:
+            time.sleep(3600)
+    finally:
+        bus.close()

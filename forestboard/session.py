@@ -1,0 +1,190 @@
+"""Running one mission end to end: the composition root wires scenario → declaration → ledger → governor
+service → robot peers (threads over the in-memory bus, or OS processes over Zenoh) → independent audit.
+
+The ledger is written through the journal to an MCAP file (snapshots every 1,000 events); decision wall-clock
+time, which never enters the ledger, goes to a sidecar `<ledger>.run.json` that `forestboard audit --metrics`
+reads. Processes mode starts the governor in this process, listening on a free loopback port, and one
+`forestboard peer` process per robot; every child is ended by its pid when the run ends or fails."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import msgspec
+
+from forestboard.errors import UserError
+from forestboard.methods import Method, method
+from governor.journal import Journal
+from governor.service import GovernorService, Progress
+from governor.state import state_digest
+from ledger import MCAPStore
+from peers.bus_memory import MemoryNetwork
+from peers.convert import declare
+from peers.runner import PeerRunner
+from replay.auditor import audit_ledger
+from replay.metrics import Metrics
+from sim2d import NAMES, Scenario, Sim2dError, generate
+
+
+@dataclass
+class RunResult:
+    scenario: str
+    seed: int
+    method: str
+    peers: str
+    mode: str
+    ledger: str
+    events: int
+    version: int
+    head_hash: str
+    state_digest: str
+    processes: int
+    metrics: Metrics
+    stats: dict[str, Any]
+
+    def summary(self) -> dict[str, Any]:
+        m = self.metrics
+        return {
+            "scenario": self.scenario, "seed": self.seed, "method": self.method, "peers": self.peers,
+            "mode": self.mode, "ledger": self.ledger, "events": self.events, "version": self.version,
+            "head_hash": self.head_hash, "state_digest": self.state_digest, "processes": self.processes,
+            "metrics": {
+                "raw_completion": m.raw_completion, "safe_completion": m.safe_completion, "invalid": m.invalid,
+                "lock_violations": m.lock_violations, "duplicates": m.duplicates, "abandoned": m.abandoned,
+                "disruption_events": m.disruption_events, "decision_time_s": m.decision_time_s,
+                "epochs": m.epochs, "candidate_evals": m.candidate_evals,
+            },
+        }
+
+
+def scenario_or_error(name: str, seed: int) -> Scenario:
+    try:
+        return generate(name, seed)
+    except Sim2dError as err:
+        raise UserError(f"{err} (valid scenarios: {', '.join(NAMES)})") from None
+
+
+def method_or_error(name: str) -> Method:
+    try:
+        return method(name)
+    except KeyError as err:
+        raise UserError(str(err.args[0])) from None
+
+
+def default_ledger(scenario: str, seed: int, meth: str, directory: str = "runs") -> Path:
+    """runs/<scenario>-s<seed>-<method>.mcap, with -2, -3... when taken (a run never overwrites a ledger)."""
+    base = Path(directory) / f"{scenario}-s{seed}-{meth}"
+    path, k = base.with_suffix(".mcap"), 1
+    while path.exists():
+        k += 1
+        path = Path(f"{base}-{k}.mcap")
+    return path
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def run_mission(
+    scenario: str,
+    seed: int,
+    method_name: str,
+    *,
+    peers: str = "inproc",
+    mode: str = "lockstep",
+    ledger: str | os.PathLike[str] | None = None,
+    on_progress: Callable[[Progress], None] | None = None,
+    answer_timeout: float = 60.0,
+) -> RunResult:
+    """Run one mission and audit it."""
+    scn = scenario_or_error(scenario, seed)
+    meth = method_or_error(method_name)
+    if peers not in ("inproc", "processes"):
+        raise UserError(f"--peers must be inproc or processes, not {peers!r}")
+    if mode not in ("lockstep", "realtime"):
+        raise UserError(f"--mode must be lockstep or realtime, not {mode!r}")
+    path = Path(ledger) if ledger is not None else default_ledger(scenario, seed, method_name)
+    if path.exists():
+        raise UserError(f"{path}: exists; a run never overwrites a ledger (choose another --ledger)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    decl = declare(scn, method_name, beta=meth.beta)
+    cycle = meth.cycle(seed)
+    store = MCAPStore.create(path)
+    processes = 1
+    children: list[subprocess.Popen[bytes]] = []
+    threads: list[threading.Thread] = []
+    bus: Any = None
+    try:
+        journal = Journal(store, snapshot_every=1000)
+        journal.append([decl], 0)
+        if peers == "inproc":
+            net = MemoryNetwork()
+            bus = net.bus()
+            for r in decl.robots:
+                runner = PeerRunner(net.bus(), decl.mission, r.id)
+                t = threading.Thread(target=runner.run, name=f"peer-{r.id}", daemon=True)
+                threads.append(t)
+        else:
+            from peers.bus_zenoh import ZenohBus, zenoh_config
+
+            endpoint = f"tcp/127.0.0.1:{free_port()}"
+            bus = ZenohBus(zenoh_config(mode="peer", listen=[endpoint]))
+        service = GovernorService(bus, journal, cycle, mode=mode, on_progress=on_progress,
+                                  answer_timeout=answer_timeout)
+        service.start()
+        if peers == "inproc":
+            for t in threads:
+                t.start()
+        else:
+            for r in decl.robots:
+                children.append(subprocess.Popen(
+                    [sys.executable, "-m", "forestboard", "peer", "--robot", r.id, "--connect", endpoint,
+                     "--mission", decl.mission],
+                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
+            processes += len(children)
+        service.run()
+        for t in threads:
+            t.join(timeout=30)
+        for c in children:
+            try:
+                c.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                c.kill()
+        service.close()
+        stats = dict(vars(cycle.stats))
+        final = journal.state
+        head = store.head()
+    finally:
+        for c in children:
+            if c.poll() is None:
+                c.kill()
+                c.wait(timeout=10)
+        if bus is not None:
+            bus.close()
+        store.close()
+    Path(f"{path}.run.json").write_text(json.dumps({"decision_time_s": stats["t_decide"], "stats": stats,
+                                                    "peers": peers, "mode": mode, "processes": processes}))
+    with MCAPStore.open(path, "r") as reread:
+        metrics = audit_ledger(reread, scn, decision_time_s=stats["t_decide"])
+    return RunResult(scenario=scenario, seed=seed, method=method_name, peers=peers, mode=mode, ledger=str(path),
+                     events=head.count, version=final.version, head_hash=head.hash, state_digest=state_digest(final),
+                     processes=processes, metrics=metrics, stats=stats)
+
+
+def to_json(obj: Any) -> str:
+    return json.dumps(msgspec.to_builtins(obj))
+
+
+_ = time

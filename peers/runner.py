@@ -1,0 +1,166 @@
+"""A robot peer as a participant on the bus: it keeps its own verified replica of the ledger, feeds the events
+to its sans-I/O `RobotPeer`, answers each epoch on its feedback key, and announces itself with a liveliness
+token. The same runner drives a peer in a thread (in-process runs, in-memory bus) or in its own OS process
+(Zenoh).
+
+Catch-up: on start, and whenever a publication skips ahead of the replica's head, it asks the governor's range
+queryable for the missing envelopes. Every envelope must extend the replica's hash chain; one that does not is
+refused (the replica never holds a broken chain) and the range is asked again. An EpochStarted that arrives
+again (a restarted governor re-announcing its open epoch) is answered again with the stored answer."""
+
+from __future__ import annotations
+
+import queue
+import time
+from collections.abc import Callable
+from typing import Any
+
+import msgspec
+
+from governor import keys, messages
+from governor.events import EpochEnded, EpochStarted, MissionDeclared, MissionEnded, decode_event
+from ledger import GENESIS_HASH, Envelope
+from ledger.chain import ChainVerifier
+from peers.bus import Bus
+from peers.robot import RobotPeer
+from sim2d import generate
+
+
+class PeerError(Exception):
+    """A peer cannot take part (no mission found, a broken ledger it cannot repair, ...)."""
+
+
+def discover_mission(bus: Bus, timeout: float = 30.0) -> str:
+    """The id of the one mission whose governor answers on the bus."""
+    deadline = time.monotonic() + timeout
+    req = messages.encode(messages.RangeRequest(start=0, stop=1))
+    while time.monotonic() < deadline:
+        for raw in bus.query("fb/*/ledger/range", req, timeout=1.0):
+            try:
+                reply = messages.RANGE_REPLY.decode(raw)
+                event = decode_event(bytes(reply.events[0].payload))
+            except (msgspec.DecodeError, msgspec.ValidationError, IndexError):
+                continue
+            if isinstance(event, MissionDeclared):
+                return event.mission
+        time.sleep(0.2)
+    raise PeerError(f"no governor answered on the bus within {timeout:.0f} s")
+
+
+class PeerRunner:
+    """One robot on the bus, until the mission ends."""
+
+    def __init__(self, bus: Bus, mission: str, robot_id: str, *, log: Callable[[str], None] | None = None) -> None:
+        if not keys.valid_id(robot_id):
+            raise PeerError(f"invalid robot id {robot_id!r}")
+        self.bus, self.mission, self.robot_id = bus, mission, robot_id
+        self.log = log or (lambda _msg: None)
+        self._q: queue.Queue[bytes] = queue.Queue()
+        self.verifier = ChainVerifier(GENESIS_HASH, 0)
+        self.peer: RobotPeer | None = None
+        self.replica: list[Envelope] = []
+        self._handles: list[Any] = []
+        self.answered = 0
+        self._open_epoch: tuple[EpochStarted, int] | None = None
+
+    @property
+    def head(self) -> tuple[int, str]:
+        return self.verifier.count, self.verifier.head
+
+    def run(self, timeout: float | None = None) -> int:
+        """Take part until MissionEnded (0), or until `timeout` seconds pass (1)."""
+        self._handles.append(self.bus.subscribe(keys.ledger_key(self.mission), lambda _k, p: self._q.put(p)))
+        deadline = None if timeout is None else time.monotonic() + timeout
+        self._catch_up(None)
+        if self.peer is None:
+            raise PeerError(f"mission {self.mission!r}: no mission declaration received")
+        if self.robot_id not in self.peer.specs:
+            raise PeerError(f"robot {self.robot_id!r} is not part of mission {self.mission!r}")
+        self._handles.append(self.bus.declare_alive(keys.alive_key(self.mission, self.robot_id)))
+        try:
+            while not self.peer.ended:
+                if deadline is not None and time.monotonic() > deadline:
+                    return 1
+                try:
+                    raw = self._q.get(timeout=0.2)
+                except queue.Empty:
+                    continue
+                self._on_batch(raw)
+            return 0
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        for h in reversed(self._handles):
+            h.close()
+        self._handles.clear()
+
+    def _on_batch(self, raw: bytes) -> None:
+        try:
+            batch = messages.BATCH.decode(raw)
+        except (msgspec.DecodeError, msgspec.ValidationError):
+            self.log("ignored an undecodable ledger publication")
+            return
+        if not batch.events:
+            return
+        first = batch.events[0].seq
+        if first > self.verifier.count:
+            self._catch_up(first)
+        reannounced = [e for e in batch.events if e.seq < self.verifier.count]
+        fresh = [e for e in batch.events if e.seq >= self.verifier.count]
+        for env in reannounced:
+            if env.kind == "epoch-started" and env.seq < len(self.replica) and self.replica[env.seq].hash == env.hash:
+                self._answer(decode_event(bytes(env.payload)), env.seq)
+        self._apply(fresh)
+
+    def _catch_up(self, stop: int | None) -> None:
+        """Fetch [head, stop) (stop None: to the governor's head) from the range queryable."""
+        for _attempt in range(50):
+            req = messages.encode(messages.RangeRequest(start=self.verifier.count, stop=stop))
+            replies = self.bus.query(keys.range_key(self.mission), req, timeout=5.0)
+            for raw in replies:
+                try:
+                    reply = messages.RANGE_REPLY.decode(raw)
+                except (msgspec.DecodeError, msgspec.ValidationError):
+                    continue
+                self._apply(list(reply.events), publish=False)
+                if self._open_epoch is not None:
+                    self._answer(*self._open_epoch)
+                return
+            time.sleep(0.1)
+        raise PeerError(f"mission {self.mission!r}: the governor's range queryable did not answer")
+
+    def _apply(self, envelopes: list[Envelope], publish: bool = True) -> None:
+        """Extend the replica; while catching up, epochs are stepped (the world re-runs from t0) but only the
+        epoch still open at the end is answered on the bus."""
+        for env in envelopes:
+            if env.seq != self.verifier.count:
+                continue
+            problem = self.verifier.extend((env,))
+            if problem is not None:
+                self.log(f"refused envelope {env.seq}: {problem}")
+                return
+            self.replica.append(env)
+            event = decode_event(bytes(env.payload))
+            if isinstance(event, MissionDeclared):
+                self.peer = RobotPeer(self.robot_id, event, generate(event.scenario, event.seed))
+            elif self.peer is not None:
+                self.peer.on_event(event, env.seq)
+                if isinstance(event, EpochStarted):
+                    self._open_epoch = (event, env.seq)
+                    if publish:
+                        self._answer(event, env.seq)
+                    else:
+                        self.peer.answer(event.epoch, event.tick, event.frontier)
+                elif isinstance(event, EpochEnded):
+                    self._open_epoch = None
+                elif isinstance(event, MissionEnded):
+                    self.peer.ended = True
+
+    def _answer(self, event: Any, seq: int) -> None:
+        assert self.peer is not None
+        if self.peer.lost or self.peer.ended:
+            return
+        report = self.peer.answer(event.epoch, event.tick, event.frontier)
+        self.bus.publish(keys.inbound_key(self.mission, self.robot_id, "feedback"), messages.encode(report))
+        self.answered += 1
