@@ -12,11 +12,13 @@ from .errors import (
     LedgerFileMissing,
     NotALedger,
 )
-from .mcap_store import MCAPStore, open_ledger
+from .mcap_store import LEDGER_TOPIC, SNAPSHOT_TOPIC, MCAPStore, open_ledger
 from .store import LedgerStore, MemoryStore
 
 __all__ = [
     "GENESIS_HASH",
+    "LEDGER_TOPIC",
+    "SNAPSHOT_TOPIC",
     "ChainBroken",
     "ChainCheck",
     "CorruptLedger",

@@ -31,7 +31,7 @@ import os
 import shutil
 import struct
 import zlib
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from types import TracebackType
 from typing import BinaryIO, Literal, Self
 
@@ -398,6 +398,8 @@ def _size(path: str) -> int:
         raise LedgerFileMissing(path) from None
     except OSError as e:
         raise NotALedger(path, str(e)) from None
+    if not os.path.isfile(path):
+        raise NotALedger(path, "not a regular file")
     if size == 0:
         raise NotALedger(path, "empty file")
     return size
@@ -472,7 +474,7 @@ class MCAPStore:
 
         In mode "r" a damaged file raises CorruptLedger (use ``open_ledger`` to read its valid prefix).
         """
-        store = cls._open(os.fspath(path), mode, fsync, full_scan=False)
+        store = _guarded(cls._open, os.fspath(path), mode, fsync, False)
         if mode == "r" and store.recovery.first_bad_seq is not None:
             store.close()
             raise CorruptLedger(store.path, store.recovery)
@@ -657,5 +659,13 @@ def _fsync_dir(path: str) -> None:
 
 def open_ledger(path: str | os.PathLike[str], mode: Mode = "r", fsync: bool = False) -> tuple[MCAPStore, Recovery]:
     """Open a ledger file after a full verifying scan; a damaged file yields its valid prefix and the report."""
-    store = MCAPStore._open(os.fspath(path), mode, fsync, full_scan=True)
+    store = _guarded(MCAPStore._open, os.fspath(path), mode, fsync, True)
     return store, store.recovery
+
+
+def _guarded(opener: Callable[[str, Mode, bool, bool], MCAPStore], p: str, mode: Mode, fsync: bool,
+             full_scan: bool) -> MCAPStore:
+    try:
+        return opener(p, mode, fsync, full_scan)
+    except OSError as e:
+        raise LedgerError(f"{p}: cannot open ledger ({e.strerror or e})") from None

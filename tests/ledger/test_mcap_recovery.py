@@ -184,6 +184,8 @@ def test_a_file_that_is_not_mcap_is_reported_in_one_line(tmp_path: Path) -> None
     path.write_bytes(b"")
     with pytest.raises(NotALedger):
         open_ledger(path)
+    with pytest.raises(NotALedger, match="not a regular file"):
+        open_ledger(tmp_path)
 
 
 def test_an_mcap_that_is_not_a_ledger_is_reported_in_one_line(tmp_path: Path) -> None:
