@@ -135,6 +135,12 @@ def main() -> None:
         with MCAPStore.open(single) as store:
             print(f"  opened through the summary index: {store.recovery.index_used}; "
                   f"file {os.path.getsize(single) / 1e6:.0f} MB (single), {os.path.getsize(batched) / 1e6:.0f} MB (batched)")
+        t0 = time.perf_counter()
+        store, recovery = open_ledger(single, "a")
+        store.close()
+        assert recovery.reason is None and recovery.intact_events == n
+        print(f"reopen for append (full verifying scan, as open_ledger does), 1 per append: "
+              f"{time.perf_counter() - t0:.2f} s for {n:,} events")
         crashed = tmp / "crashed.mcap"
         with open(batched, "rb") as src, open(crashed, "wb") as dst:
             dst.write(src.read(os.path.getsize(batched) // 2))

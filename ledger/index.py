@@ -3,7 +3,8 @@
 A cold audit at version v must not scan the file: it needs the offset of the snapshot at or before v and of the
 record holding seq v. Every batch that contains a multiple of ``BLOCK`` (and the first) gets an entry, so a read
 starting anywhere streams at most about one block plus one batch before reaching its first event. The writer
-keeps this in memory and stores it in one Metadata record at close; a scan rebuilds it.
+keeps this in memory and stores it in one Metadata record at close; a scan rebuilds it. The batch after each
+snapshot starts a block too, so an audit's tail read begins at the snapshot's version.
 """
 
 from __future__ import annotations
@@ -40,10 +41,12 @@ class Index:
         self.snap_offsets: list[int] = []
         self.snap_digests: list[str] = []
         self.data_end = 0
+        self._block_next = True
 
     def add_batch(self, first: int, n: int, offset: int, head: str, log_time: int, end: int) -> None:
         """Record a batch of ``n`` events from seq ``first`` written at ``offset``..``end``."""
-        if first == 0 or first % BLOCK == 0 or first // BLOCK != (first + n - 1) // BLOCK:
+        if self._block_next or first % BLOCK == 0 or first // BLOCK != (first + n - 1) // BLOCK:
+            self._block_next = False
             self.block_seqs.append(first)
             self.block_offsets.append(offset)
         self.count = first + n
@@ -52,7 +55,11 @@ class Index:
         self.data_end = end
 
     def add_snapshot(self, version: int, offset: int, digest: str, end: int) -> None:
-        """Record a snapshot message at ``offset``..``end``; a later one at the same version replaces it."""
+        """Record a snapshot message at ``offset``..``end``; a later one at the same version replaces it.
+
+        The batch after a snapshot always starts a block, so a tail read from the snapshot starts right there.
+        """
+        self._block_next = True
         i = bisect.bisect_left(self.snap_versions, version)
         if i < len(self.snap_versions) and self.snap_versions[i] == version:
             self.snap_offsets[i], self.snap_digests[i] = offset, digest
