@@ -835,7 +835,7 @@ def _bd(c: _Ctx) -> str | None:
         rep = s.repairs.get(p.repair)
         if rep is None:
             return f"unknown repair {p.repair}"
-        if rep.status != "open":
+        if rep.status == "blocked" or (rep.status == "repaired" and rep.epoch != s.epoch):
             return f"repair {p.repair} is {rep.status}"
         outside = sorted(touched - set(rep.scope))
         if outside:
