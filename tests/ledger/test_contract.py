@@ -31,6 +31,7 @@ def _fill(store: LedgerStore, n: int, batch: int = 1) -> None:
 
 
 def test_an_empty_ledger_starts_at_genesis(store: LedgerStore) -> None:
+    assert isinstance(store, LedgerStore)
     assert store.head().count == 0
     assert store.head().hash == GENESIS_HASH
     assert list(store.read()) == []
