@@ -757,6 +757,10 @@ def _res(c: _Ctx) -> str | None:
         for lk in s.locks.get(g.resource, ()):
             if (g.resource, lk.node) in c.locks_released or lk.node in c.lock_nodes_released:
                 continue
+            holder = s.nodes.get(lk.node)
+            if holder is not None and holder.state in ACTIVE:
+                # Assumption 1: a lock holds until its holder is done — an overrunning holder keeps it
+                return f"{g.resource} is locked by {lk.node} (predicted [{lk.start}, {lk.end}), held until done)"
             if _overlaps(g.start, g.end, lk.start, lk.end):
                 return f"{g.resource} is locked by {lk.node} over [{lk.start}, {lk.end})"
         for (r2, n2), g2 in grants.items():

@@ -283,8 +283,11 @@ def test_res_rejects_a_lock_conflict_a_missing_lock_and_a_blocked_path() -> None
     rival = evolve(s2, FeedbackRecorded(epoch=0, robot="r2", tick=0, x=4.5, y=0.5, energy=100.0))
     rival = replace(rival, robots={**rival.robots, "r2": replace(rival.robots["r2"], caps=("lift", "weld"))})
     conflict = assign(rival, "e", {"r2": (4,)}, pid="p2")
-    assert "ws is locked by a over [0, 20)" in failing(rival, conflict)["res"]
-    assert failing(rival, assign(rival, "e", {"r2": (4,)}, start=20, pid="p3")) == {}
+    assert "ws is locked by a (predicted [0, 20), held until done)" in failing(rival, conflict)["res"]
+    later = assign(rival, "e", {"r2": (4,)}, start=20, pid="p3")
+    assert "held until done" in failing(rival, later)["res"]  # an active holder may overrun its prediction
+    done = evolve(rival, NodeTransitioned(node="a", trigger=Trigger.COMPLETE, tick=20))
+    assert failing(done, replace(later, version=done.version)) == {}
     p = assign(s, "a", {"r1": line(0, 3)})
     nolock = replace(p, delta_b=replace(p.delta_b, locks_add=()))
     assert "has no lock on ws" in failing(s, nolock)["res"]
