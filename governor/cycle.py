@@ -148,6 +148,7 @@ class _Epoch:
     candidates: int = 0
     commits: int = 0
     rejections: int = 0
+    refused: set[str] = field(default_factory=set)  # robots whose report was rejected (their bids go with it)
 
 
 class DecisionCycle:
@@ -195,7 +196,7 @@ class DecisionCycle:
             disturbed |= self._record_report(ep, rid, inputs.reports[rid])
         self._constraint_lifecycle(ep)
         disturbed |= self._path_and_energy_disturbances(ep)
-        proposals = [b for rid in sorted(inputs.reports) for b in inputs.reports[rid].bids]
+        proposals = [b for rid in sorted(inputs.reports) if rid not in ep.refused for b in inputs.reports[rid].bids]
         proposals += list(inputs.proposals)
         if disturbed and self.policy.repair != "none":
             self._repair(ep, sorted(disturbed))
@@ -244,27 +245,12 @@ class DecisionCycle:
         return {t.node for t in s.tasks.values() if rid in t.owner and s.nodes[t.node].state in ACTIVE}
 
     def _record_report(self, ep: _Epoch, rid: str, rep: Report) -> set[str]:
-        s = ep.draft.state
+        why = self._refuse(ep, rid, rep)
+        if why is not None:
+            ep.refused.add(rid)
+            self._reject(ep, rid, "feedback", why)
+            return set()
         fb = rep.feedback
-        if fb.robot != rid:
-            self._reject(ep, rid, "feedback", f"spoofed: report names robot {fb.robot!r}")
-            return set()
-        if rid not in s.robots:
-            self._reject(ep, rid, "feedback", "unknown robot")
-            return set()
-        if s.robots[rid].status == "lost":
-            self._reject(ep, rid, "feedback", "robot was declared lost")
-            return set()
-        if rep.epoch != ep.epoch or fb.epoch != ep.epoch:
-            self._reject(ep, rid, "feedback", f"stale: report for epoch {fb.epoch}, open epoch is {ep.epoch}")
-            return set()
-        if not all(math.isfinite(v) for v in (fb.x, fb.y, fb.energy, fb.progress)) or fb.energy < 0:
-            self._reject(ep, rid, "feedback", "malformed: non-finite or negative pose/energy/progress")
-            return set()
-        err = self._try(ep, fb)
-        if err is not None:
-            self._reject(ep, rid, "feedback", f"malformed: {err}")
-            return set()
         disturbed: set[str] = set()
         for nodes, trigger in ((fb.started, Trigger.START), (fb.completed, Trigger.COMPLETE), (fb.failed, Trigger.FAIL)):
             for nid in sorted(set(nodes)):
@@ -288,6 +274,23 @@ class DecisionCycle:
             elif ob.kind == "hazard":
                 self._admit_hazard(ep, rid, ob.cells, ob.until, ob.node)
         return disturbed
+
+    def _refuse(self, ep: _Epoch, rid: str, rep: Report) -> str | None:
+        """Why a report (feedback and bids) is refused as a whole, or None; a refused report applies nothing."""
+        s = ep.draft.state
+        fb = rep.feedback
+        if fb.robot != rid:
+            return f"spoofed: report names robot {fb.robot!r}"
+        if rid not in s.robots:
+            return "unknown robot"
+        if s.robots[rid].status == "lost":
+            return "robot was declared lost"
+        if rep.epoch != ep.epoch or fb.epoch != ep.epoch:
+            return f"stale: report for epoch {fb.epoch}, open epoch is {ep.epoch}"
+        if not all(math.isfinite(v) for v in (fb.x, fb.y, fb.energy, fb.progress)) or fb.energy < 0:
+            return "malformed: non-finite or negative pose/energy/progress"
+        err = self._try(ep, fb)
+        return None if err is None else f"malformed: {err}"
 
     def _owned(self, s: State, nid: str, rid: str) -> bool:
         if nid not in s.nodes:

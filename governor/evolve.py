@@ -9,7 +9,9 @@ GovernorError and the Draft must be discarded; `evolve` and `fold` therefore nev
 
 Derived transitions happen inside the event that causes them, deterministically: an executable node becomes ready
 when it is grounded and every predecessor (its own and its ancestors') is completed; a composite closes when all
-its children are completed; a node leaving an active state releases its locks and its entries in robot traces."""
+its children are completed; a composite that is blocked, frozen or abandoned takes readiness from every node below
+it (and gives it back when it resumes); a node leaving an active state releases its locks and its entries in robot
+traces."""
 
 from __future__ import annotations
 
@@ -101,8 +103,8 @@ class Draft:
         if new is NodeState.COMPLETED:
             self.state.progress_epoch = self.state.epoch
             self._after_completion(node)
-        elif new in (NodeState.OPEN, NodeState.READY):
-            self.refresh_ready()
+        elif new in (NodeState.OPEN, NodeState.READY) or not node.executable:
+            self.refresh_ready()  # a composite halting or resuming takes or gives readiness to its subtree
 
     def _release(self, node_id: str, clear_owner: bool, reason: str) -> None:
         task = self.state.tasks.get(node_id)
