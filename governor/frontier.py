@@ -23,7 +23,7 @@ cost is linear in the forest (well under a millisecond for an XL mission)."""
 
 from __future__ import annotations
 
-from governor.model import ConstraintStatus, Node, NodeState
+from governor.model import ACTIVE, ConstraintStatus, Node, NodeState
 from governor.state import State
 
 _HALTED = frozenset({NodeState.BLOCKED, NodeState.FROZEN, NodeState.ABANDONED})
@@ -44,15 +44,18 @@ def protective_holds(state: State) -> tuple[frozenset[str], frozenset[str], froz
 
 
 def busy_resources(state: State) -> dict[str, frozenset[str]]:
-    """Non-shareable resource -> nodes holding a lock on it whose interval has not ended at `state.tick`."""
+    """Non-shareable resource -> nodes holding a lock on it that has not ended at `state.tick`, or whose holder
+    is still active (an overrunning holder keeps its lock until it is done, as the verifier's Ω_res holds)."""
     tick = state.tick
     declared = state.resources
+    nodes = state.nodes
     out: dict[str, frozenset[str]] = {}
     for rid, held in state.locks.items():
         spec = declared.get(rid)
         if spec is not None and spec.shareable:
             continue
-        holders = frozenset(lk.node for lk in held if lk.end > tick)
+        holders = frozenset(lk.node for lk in held
+                            if lk.end > tick or (lk.node in nodes and nodes[lk.node].state in ACTIVE))
         if holders:
             out[rid] = holders
     return out

@@ -168,7 +168,10 @@ def oracle(s: State) -> tuple[str, ...]:
             spec = s.resources.get(r)
             if spec is not None and spec.shareable:
                 continue
-            taken = taken or any(lk.node != v.id and lk.end > s.tick for lk in s.locks.get(r, ()))
+            taken = taken or any(
+                lk.node != v.id and (lk.end > s.tick or s.nodes[lk.node].state in (NodeState.COMMITTED, NodeState.RUNNING))
+                for lk in s.locks.get(r, ())
+            )
         if not taken:
             out.append(v.id)
     return tuple(sorted(out))
