@@ -15,6 +15,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "forestboard.cmd_scenario",
     "forestboard.cmd_run",
     "forestboard.cmd_replay",
+    "forestboard.cmd_bench",
 )
 
 

@@ -1,0 +1,284 @@
+"""The evaluation harness behind `forestboard bench`: a grid of (scenario, method, seed) jobs, each one mission run
+in-process with its own ledger, audited by the independent auditor, and turned into one flat row.
+
+Theory of operation. A job is independent of every other job: it writes `OUT/ledgers/<key>.mcap` and, once the
+audit is done, `OUT/rows/<key>.json`. The row file is written last and atomically, so "ledger + row exist" means
+the job finished and a re-run of the same command skips it (resume). A job that raises becomes a row with
+`status = "failed"` and its one-line error; the grid goes on. The tables and the summary take means over the ok
+rows of each (scenario, method) cell; which tables appear depends only on which cells the grid holds."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import statistics
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import msgspec
+
+from forestboard.errors import UserError
+from replay.metrics import Metrics
+
+SCALE_ORDER: tuple[str, ...] = ("small", "medium", "large", "xl")
+PAPER_BASELINES: tuple[str, ...] = ("ours", "dart-dag", "lip-lp", "greedy", "random", "flat-bb", "global-repair")
+ABLATION_SET: tuple[str, ...] = (
+    "ours", "static-graph", "flat-bb", "no-verifier", "global-repair", "no-structural-repair", "no-risk-cost",
+)
+# the paper's row order; methods not listed follow, sorted
+METHOD_ORDER: tuple[str, ...] = (
+    "ours", "static-graph", "flat-bb", "global-repair", "dart-dag", "lip-lp", "greedy", "random", "no-verifier",
+    "no-structural-repair", "no-risk-cost", "noisy-agent",
+)
+DISPLAY: dict[str, str] = {
+    "ours": "Ours", "static-graph": "Static graph", "flat-bb": "Flat-BB var.", "global-repair": "Global-rep. var.",
+    "dart-dag": "DART-DAG", "lip-lp": "LiP-LP", "greedy": "Greedy", "random": "Random", "no-verifier": "No verifier",
+    "no-structural-repair": "No structural repair", "no-risk-cost": "No risk cost", "noisy-agent": "Noisy agent",
+    "factory": "Factory", "small": "Small", "medium": "Medium", "large": "Large", "xl": "XL",
+}
+
+# metric columns that hold dicts (CSV carries them as compact JSON)
+_SKIP_METRICS = ("per_node",)
+_STAT_KEYS = ("t_verify", "t_ect", "t_repair", "t_decide")
+
+
+def display(name: str) -> str:
+    """The paper's label for a method or scenario."""
+    return DISPLAY.get(name, name)
+
+
+def method_sort_key(name: str) -> tuple[int, str]:
+    return (METHOD_ORDER.index(name), "") if name in METHOD_ORDER else (len(METHOD_ORDER), name)
+
+
+def scenario_sort_key(name: str) -> tuple[int, str]:
+    order = ("factory",) + SCALE_ORDER
+    return (order.index(name), "") if name in order else (len(order), name)
+
+
+@dataclass(frozen=True, order=True)
+class Job:
+    scenario: str
+    method: str
+    seed: int
+
+    @property
+    def key(self) -> str:
+        return f"{self.scenario}-s{self.seed}-{self.method}"
+
+
+def parse_seeds(text: str) -> list[int]:
+    """'42-71', '42,43' or a mix ('42-44,50') as a sorted list of distinct non-negative seeds."""
+    seeds: set[int] = set()
+    for part in text.split(","):
+        part = part.strip()
+        try:
+            if "-" in part:
+                lo_s, hi_s = part.split("-", 1)
+                lo, hi = int(lo_s), int(hi_s)
+                if lo > hi:
+                    raise UserError(f"--seeds: range {part!r} runs backwards (write {hi}-{lo})")
+                seeds.update(range(lo, hi + 1))
+            else:
+                seeds.add(int(part))
+        except ValueError:
+            raise UserError(f"--seeds: {part!r} is not a seed or a range like 42-71") from None
+    if any(s < 0 for s in seeds):
+        raise UserError("--seeds: seeds are non-negative integers")
+    return sorted(seeds)
+
+
+def preset_grid(name: str, known_methods: Iterable[str]) -> tuple[list[Job], list[str]]:
+    """The jobs of preset `name` restricted to the registered methods, and the methods it wanted but lacks."""
+    known = set(known_methods)
+    blocks: list[tuple[Sequence[str], Sequence[str], Sequence[int]]]
+    if name == "paper":
+        s5, s30 = range(42, 47), range(42, 72)
+        blocks = [
+            (("factory",), sorted(known, key=method_sort_key), s5),
+            (("medium", "large"), PAPER_BASELINES, s30),
+            (("medium",), ABLATION_SET, s30),
+            (("small", "medium", "large"), ("ours",), s30),
+            (("xl",), ("ours",), (42,)),
+        ]
+    elif name == "ci":
+        others = [m for m in ("greedy", "dart-dag", "random", "lip-lp", "flat-bb") if m in known][:2]
+        blocks = [(("factory", "small"), ["ours", *others], (42, 43))]
+    else:
+        raise UserError(f"--preset: unknown preset {name!r} (known: {', '.join(PRESETS)})")
+    jobs: set[Job] = set()
+    missing: set[str] = set()
+    for scenarios, methods, seeds in blocks:
+        for m in methods:
+            if m not in known:
+                missing.add(m)
+                continue
+            jobs.update(Job(s, m, seed) for s in scenarios for seed in seeds)
+    return order_jobs(jobs), sorted(missing, key=method_sort_key)
+
+
+PRESETS: tuple[str, ...] = ("paper", "ci")
+
+
+def order_jobs(jobs: Iterable[Job]) -> list[Job]:
+    """Small scenarios first (quick feedback), then by method and seed."""
+    return sorted(jobs, key=lambda j: (scenario_sort_key(j.scenario), method_sort_key(j.method), j.seed))
+
+
+# ----------------------------------------------------------------------------------------------------- one job
+
+
+def ledger_path(out: Path, job: Job) -> Path:
+    return out / "ledgers" / f"{job.key}.mcap"
+
+
+def row_path(out: Path, job: Job) -> Path:
+    return out / "rows" / f"{job.key}.json"
+
+
+def load_done_row(out: Path, job: Job) -> dict[str, Any] | None:
+    """The finished row of `job` in `out` (ledger + ok row present), or None."""
+    rp, lp = row_path(out, job), ledger_path(out, job)
+    if not (rp.exists() and lp.exists()):
+        return None
+    try:
+        row: dict[str, Any] = json.loads(rp.read_text())
+    except (OSError, ValueError):
+        return None
+    return row if row.get("status") == "ok" else None
+
+
+def _clear(out: Path, job: Job) -> None:
+    lp = ledger_path(out, job)
+    for p in (lp, Path(f"{lp}.run.json"), row_path(out, job)):
+        if p.exists():
+            p.unlink()
+
+
+def metrics_row(m: Metrics) -> dict[str, Any]:
+    d = msgspec.to_builtins(m)
+    return {k: v for k, v in d.items() if k not in _SKIP_METRICS}
+
+
+def run_job(job: Job, out_dir: str) -> dict[str, Any]:
+    """Run one mission of the grid (in a worker process) and write its row; never raises."""
+    from forestboard.session import run_mission
+
+    out = Path(out_dir)
+    _clear(out, job)
+    row: dict[str, Any] = {"scenario": job.scenario, "seed": job.seed, "method": job.method}
+    t0 = time.monotonic()
+    try:
+        ledger_path(out, job).parent.mkdir(parents=True, exist_ok=True)
+        result = run_mission(job.scenario, job.seed, job.method, peers="inproc", ledger=ledger_path(out, job))
+        row["status"], row["error"] = "ok", ""
+        for k, v in metrics_row(result.metrics).items():
+            row.setdefault(k, v)
+        for k, v in result.stats.items():
+            row[k if k not in row else f"stats_{k}"] = v
+        row.update(events=result.events, head_hash=result.head_hash, state_digest=result.state_digest)
+    except BaseException as err:  # noqa: BLE001 - a failed job is a row, never a lost grid
+        if isinstance(err, KeyboardInterrupt):
+            raise
+        msg = " ".join(str(err).split()) or type(err).__name__
+        row["status"], row["error"] = "failed", f"{type(err).__name__}: {msg}"[:300]
+    row["wall_s"] = round(time.monotonic() - t0, 3)
+    write_row(out, job, row)
+    return row
+
+
+def write_row(out: Path, job: Job, row: dict[str, Any]) -> None:
+    rp = row_path(out, job)
+    rp.parent.mkdir(parents=True, exist_ok=True)
+    tmp = rp.with_suffix(".tmp")
+    tmp.write_text(json.dumps(row, sort_keys=True))
+    os.replace(tmp, rp)
+
+
+# ------------------------------------------------------------------------------------------------ aggregation
+
+BASE_COLUMNS: tuple[str, ...] = ("scenario", "seed", "method", "status", "error")
+SUMMARY_KEYS: tuple[str, ...] = (
+    "raw_completion", "safe_completion", "invalid", "lock_violations", "duplicates", "abandoned",
+    "disruption_events", "viol_per_100", "recovery_epochs", "executable_nodes", "epochs", "candidate_evals",
+    "decision_time_s", "t_verify", "t_ect", "t_repair", "t_decide", "wall_s",
+)
+
+
+def columns(rows: Sequence[dict[str, Any]]) -> list[str]:
+    cols = list(BASE_COLUMNS)
+    for r in rows:
+        for k in r:
+            if k not in cols:
+                cols.append(k)
+    tail = [c for c in ("head_hash", "state_digest", "wall_s") if c in cols]
+    return [c for c in cols if c not in tail] + tail
+
+
+def cells(rows: Iterable[dict[str, Any]]) -> dict[str, dict[str, list[dict[str, Any]]]]:
+    """ok rows grouped scenario -> method (both in the paper's order)."""
+    grouped: dict[str, dict[str, list[dict[str, Any]]]] = {}
+    for r in rows:
+        if r.get("status") == "ok":
+            grouped.setdefault(r["scenario"], {}).setdefault(r["method"], []).append(r)
+    return {s: {m: grouped[s][m] for m in sorted(grouped[s], key=method_sort_key)}
+            for s in sorted(grouped, key=scenario_sort_key)}
+
+
+def values(rows: Sequence[dict[str, Any]], key: str) -> list[float]:
+    out = []
+    for r in rows:
+        v = r.get(key)
+        if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
+            out.append(float(v))
+    return out
+
+
+def mean(xs: Sequence[float]) -> float | None:
+    return statistics.fmean(xs) if xs else None
+
+
+def std(xs: Sequence[float]) -> float | None:
+    """Sample standard deviation (0 for one value), as in the paper's mean ± std."""
+    if not xs:
+        return None
+    return statistics.stdev(xs) if len(xs) > 1 else 0.0
+
+
+def summary(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, dict[str, Any]]]:
+    """scenario -> method -> {n, failed, <metric>: mean} for the `--json` output."""
+    failed: dict[tuple[str, str], int] = {}
+    for r in rows:
+        if r.get("status") != "ok":
+            failed[(r["scenario"], r["method"])] = failed.get((r["scenario"], r["method"]), 0) + 1
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    grouped = cells(rows)
+    keys = {(r["scenario"], r["method"]) for r in rows}
+    for s, m in sorted(keys, key=lambda k: (scenario_sort_key(k[0]), method_sort_key(k[1]))):
+        ok = grouped.get(s, {}).get(m, [])
+        entry: dict[str, Any] = {"n": len(ok), "failed": failed.get((s, m), 0)}
+        for k in SUMMARY_KEYS:
+            mu = mean(values(ok, k))
+            entry[k] = None if mu is None else round(mu, 6)
+        out.setdefault(s, {})[m] = entry
+    return out
+
+
+def write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:
+    import csv
+
+    cols = columns(rows)
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: json.dumps(v, sort_keys=True) if isinstance(v, (dict, list)) else ("" if v is None else v)
+                        for k, v in r.items()})
+
+
+def write_json(path: Path, rows: Sequence[dict[str, Any]]) -> None:
+    path.write_text(json.dumps(rows, indent=1, sort_keys=False) + "\n")

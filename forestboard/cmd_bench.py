@@ -1,0 +1,217 @@
+"""`forestboard bench`: run a grid of missions (scenario × method × seed) in parallel worker processes, audit each
+ledger, and write runs.csv, runs.json, the paper's tables (tables.md) and plots (*.png) into one output folder."""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import json
+import multiprocessing
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from forestboard import bench
+from forestboard.errors import UserError
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    b = sub.add_parser(
+        "bench",
+        help="run an evaluation grid and write the paper's tables and plots",
+        description=(
+            "Run every (scenario, method, seed) of the grid as one mission with in-process peers, each in a worker "
+            "process with its own ledger under OUT/ledgers/, audit it, and write OUT/runs.csv, OUT/runs.json, "
+            "OUT/tables.md (the paper's Tables 3-6 for the cells present) and OUT/*.png. A job whose ledger and row "
+            "already exist in OUT is not run again, so re-running the same command resumes an interrupted grid. "
+            "A job that fails is recorded as a failed row with its error; the others go on."
+        ),
+    )
+    b.add_argument("--scenarios", metavar="LIST", help="comma-separated scenarios (default factory)")
+    b.add_argument("--methods", metavar="LIST", help="comma-separated methods (default: every registered method)")
+    b.add_argument("--seeds", metavar="SEEDS", help="a range 42-71, a list 42,43, or both (default 42)")
+    b.add_argument("--peers", choices=("inproc", "processes"), default="inproc",
+                   help="robot peers as threads in the job's process (default); processes is not supported by bench")
+    b.add_argument("--jobs", type=int, default=None, metavar="N", help="worker processes (default: the CPU count)")
+    b.add_argument("--out", default="bench-out", metavar="DIR", help="output folder (default bench-out)")
+    b.add_argument("--preset", metavar="NAME", help=f"a named grid: {', '.join(bench.PRESETS)} (replaces "
+                                                    "--scenarios/--methods/--seeds)")
+    b.add_argument("--json", action="store_true", help="print a summary (scenario -> method -> means, n) as JSON")
+    b.add_argument("--results", metavar="FILE", help="also write a results page (Markdown) comparing to the paper; "
+                                                     "its plots are copied to img/results/ beside FILE")
+    b.add_argument("--quiet", action="store_true", help="no progress lines")
+    b.set_defaults(handler=_bench)
+
+
+def _split(text: str, flag: str) -> list[str]:
+    items = [x.strip() for x in text.split(",") if x.strip()]
+    if not items:
+        raise UserError(f"{flag}: empty list")
+    return list(dict.fromkeys(items))
+
+
+def grid_from_args(args: argparse.Namespace, known_methods: list[str], known_scenarios: tuple[str, ...]) -> list[bench.Job]:
+    if args.preset:
+        if args.scenarios or args.methods or args.seeds:
+            raise UserError("--preset replaces --scenarios, --methods and --seeds; give one or the other")
+        jobs, missing = bench.preset_grid(args.preset, known_methods)
+        if missing:
+            print(f"bench: preset {args.preset}: methods not registered, left out: {', '.join(missing)}",
+                  file=sys.stderr)
+        return jobs
+    scenarios = _split(args.scenarios or "factory", "--scenarios")
+    for s in scenarios:
+        if s not in known_scenarios:
+            raise UserError(f"--scenarios: unknown scenario {s!r} (known: {', '.join(known_scenarios)})")
+    methods = _split(args.methods, "--methods") if args.methods else sorted(known_methods, key=bench.method_sort_key)
+    for m in methods:
+        if m not in known_methods:
+            raise UserError(f"--methods: unknown method {m!r} (known: {', '.join(sorted(known_methods))})")
+    seeds = bench.parse_seeds(args.seeds or "42")
+    return bench.order_jobs(bench.Job(s, m, seed) for s in scenarios for m in methods for seed in seeds)
+
+
+def _prepare_out(out: Path) -> None:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "ledgers").mkdir(exist_ok=True)
+        (out / "rows").mkdir(exist_ok=True)
+        probe = out / ".bench-write-probe"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise UserError(f"--out {out}: not writable ({err.strerror or err})") from None
+
+
+def _fmt_s(s: float) -> str:
+    s = int(round(s))
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
+
+
+def _row_brief(r: dict[str, Any]) -> str:
+    head = f"{r['scenario']} s{r['seed']} {r['method']}"
+    if r.get("status") != "ok":
+        return f"{head}: FAILED {r.get('error', '')}"
+    dt = r.get("decision_time_s") or 0.0
+    return (f"{head}: raw {r.get('raw_completion', 0):.3f} safe {r.get('safe_completion', 0):.3f} "
+            f"inv {r.get('invalid', 0)} lock {r.get('lock_violations', 0)} dup {r.get('duplicates', 0)} "
+            f"decide {dt:.2f}s wall {r.get('wall_s', 0):.1f}s")
+
+
+def run_grid(jobs: list[bench.Job], out: Path, workers: int, quiet: bool = False) -> list[dict[str, Any]]:
+    """Run the jobs not already done in `out`; return one row per job, in grid order."""
+    rows: dict[bench.Job, dict[str, Any]] = {}
+    todo: list[bench.Job] = []
+    for j in jobs:
+        done = bench.load_done_row(out, j)
+        if done is not None:
+            rows[j] = done
+        else:
+            todo.append(j)
+    total = len(jobs)
+    if rows:
+        print(f"bench: {len(rows)} of {total} jobs already done in {out}, skipping them (resume)", file=sys.stderr)
+    t0 = time.monotonic()
+    finished = 0
+    attempts: dict[bench.Job, int] = {}
+    ctx = multiprocessing.get_context("spawn")
+    pending = list(todo)
+    while pending:
+        with cf.ProcessPoolExecutor(max_workers=max(1, min(workers, len(pending))), mp_context=ctx) as pool:
+            futures = {pool.submit(bench.run_job, j, str(out)): j for j in pending}
+            pending = []
+            broken = False
+            for fut in cf.as_completed(futures):
+                j = futures[fut]
+                try:
+                    row = fut.result()
+                except cf.process.BrokenProcessPool:
+                    broken = True
+                    attempts[j] = attempts.get(j, 0) + 1
+                    if attempts[j] >= 2:
+                        row = {"scenario": j.scenario, "seed": j.seed, "method": j.method, "status": "failed",
+                               "error": "worker process died while running this job"}
+                        bench.write_row(out, j, row)
+                    else:
+                        pending.append(j)
+                        continue
+                except Exception as err:  # noqa: BLE001
+                    row = {"scenario": j.scenario, "seed": j.seed, "method": j.method, "status": "failed",
+                           "error": f"{type(err).__name__}: {' '.join(str(err).split())}"[:300]}
+                    bench.write_row(out, j, row)
+                rows[j] = row
+                finished += 1
+                if not quiet:
+                    el = time.monotonic() - t0
+                    eta = el / finished * (len(todo) - finished)
+                    print(f"[{len(rows):4d}/{total}] {_fmt_s(el)} elapsed, ETA {_fmt_s(eta)}  {_row_brief(row)}",
+                          file=sys.stderr, flush=True)
+            if broken and not quiet:
+                print(f"bench: a worker process died; re-running {len(pending)} unfinished job(s)", file=sys.stderr)
+    if todo and not quiet:
+        print(f"bench: ran {len(todo)} job(s) in {_fmt_s(time.monotonic() - t0)} with {workers} worker(s)",
+              file=sys.stderr)
+    return [rows[j] for j in jobs]
+
+
+def write_outputs(rows: list[dict[str, Any]], out: Path) -> list[Path]:
+    from forestboard import plots
+    from forestboard.bench_tables import tables_markdown
+
+    bench.write_csv(out / "runs.csv", rows)
+    bench.write_json(out / "runs.json", rows)
+    (out / "tables.md").write_text(tables_markdown(rows))
+    return plots.write_plots(rows, out)
+
+
+def _command(args: argparse.Namespace) -> str:
+    """The command line that regenerates this grid (paths as given)."""
+    parts = ["forestboard", "bench"]
+    if args.preset:
+        parts += ["--preset", args.preset]
+    for flag in ("scenarios", "methods", "seeds"):
+        if getattr(args, flag):
+            parts += [f"--{flag}", getattr(args, flag)]
+    if args.jobs:
+        parts += ["--jobs", str(args.jobs)]
+    parts += ["--out", args.out]
+    if args.results:
+        parts += ["--results", args.results]
+    return " ".join(parts)
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from forestboard.methods import METHODS
+    from sim2d import NAMES
+
+    if args.peers != "inproc":
+        raise UserError("--peers processes is not supported by bench (each job runs its peers in-process)")
+    if args.jobs is not None and args.jobs < 1:
+        raise UserError(f"--jobs must be at least 1, not {args.jobs}")
+    jobs = grid_from_args(args, list(METHODS), tuple(NAMES))
+    if not jobs:
+        raise UserError("the grid is empty")
+    out = Path(args.out)
+    _prepare_out(out)
+    if args.results:
+        results = Path(args.results)
+        if results.parent and not results.parent.exists():
+            raise UserError(f"--results {results}: folder {results.parent} does not exist")
+    workers = args.jobs or os.cpu_count() or 1
+    t0 = time.monotonic()
+    rows = run_grid(jobs, out, workers, quiet=args.quiet)
+    pngs = write_outputs(rows, out)
+    if args.results:
+        from forestboard.bench_results import write_results_page
+
+        write_results_page(Path(args.results), rows, pngs, command=_command(args), workers=workers,
+                           wall_s=time.monotonic() - t0)
+    failed = sum(1 for r in rows if r.get("status") != "ok")
+    if args.json:
+        print(json.dumps(bench.summary(rows), indent=1))
+    elif not args.quiet:
+        print(f"bench: {len(rows) - failed} ok, {failed} failed; wrote {out}/runs.csv, runs.json, tables.md and "
+              f"{len(pngs)} plot(s)", file=sys.stderr)
+    return 1 if failed else 0
