@@ -13,6 +13,7 @@ import os
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable
@@ -126,6 +127,7 @@ def run_mission(
     children: list[subprocess.Popen[bytes]] = []
     threads: list[threading.Thread] = []
     bus: Any = None
+    peer_log = tempfile.TemporaryFile()  # the children's stderr: a file, never an unread pipe that fills up
     try:
         journal = Journal(store, snapshot_every=1000)
         journal.append([decl], 0)
@@ -152,7 +154,7 @@ def run_mission(
                 children.append(subprocess.Popen(
                     [sys.executable, "-m", "forestboard", "peer", "--robot", r.id, "--connect", endpoint,
                      "--mission", decl.mission],
-                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
+                    stdout=subprocess.DEVNULL, stderr=peer_log))
             processes += len(children)
         service.run()
         for t in threads:
@@ -171,6 +173,7 @@ def run_mission(
             if c.poll() is None:
                 c.kill()
                 c.wait(timeout=10)
+        peer_log.close()
         if bus is not None:
             bus.close()
         store.close()
