@@ -1,6 +1,20 @@
 """Methods are configurations, not forks (DESIGN rule 9): a method names its proposal sources, its gate, its
 repair policy, its forest mode and its blackboard mode. `ours` is the paper's full method: robot bids + full Ω +
-bounded repair + evolving forest + governed blackboard."""
+bounded repair + evolving forest + governed blackboard.
+
+The other rows of the evaluation (paper §4, Table "Baseline capability protocol", Tables 3–5):
+
+- baselines `dart-dag`, `lip-lp`, `greedy`, `random`: their allocator (peers.allocators) is the only proposal
+  source (robots' bids are dropped before the cycle sees them), the shared coarse gate (governor.coarse) replaces
+  Ω, and there is no ECT repair and no structural repair (repair "none": a lost or failed robot's active work goes
+  back to the frontier through the cycle's local release). They receive the same initial forest and feedback
+  stream, so delayed grounding and the governor's survey branches still refresh the forest for them.
+- ablations of ours, one part swapped each: `static-graph` (forest "static": no delayed-grounding refresh, no
+  surveys), `flat-bb` (see `flat_gate`), `global-repair` (repair over every non-frozen node), `no-verifier`
+  (every proposal passes; evolve still refuses what cannot be applied), `no-structural-repair` (repair "none"),
+  `no-risk-cost` (β = 0 in the declaration, so robots, repairer and Ω all price μ only).
+- `noisy-agent`: ours plus an unreliable language-model-like proposer (peers.noisy) whose wrong proposals Ω must
+  reject."""
 
 from __future__ import annotations
 
@@ -8,9 +22,35 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from governor.cycle import DecisionCycle, Gate, Policy, ProposalSource, RepairSource
+import msgspec
+
+from governor.coarse import accept_all, coarse_gate
+from governor.cycle import DecisionCycle, EpochInputs, Gate, Policy, ProposalSource, RepairSource
+from governor.proposals import Proposal, Verdict
+from governor.state import State
 from governor.verify import verify
+from peers.allocators import DartDag, Greedy, LipLp, RandomAllocator
+from peers.noisy import NoisyAgent
 from peers.repairer import ScopedRepairer
+
+
+class BidFreeCycle(DecisionCycle):
+    """A decision cycle that ignores robots' bids: for methods whose allocator is the only planner. Feedback is
+    recorded as for every method; only the bids inside each report are dropped before the epoch is decided."""
+
+    def close_epoch(self, state: State, inputs: EpochInputs) -> tuple[list[Any], State]:
+        reports = {rid: msgspec.structs.replace(rep, bids=()) for rid, rep in inputs.reports.items()}
+        stripped = EpochInputs(reports=reports, lost=inputs.lost, rejected=inputs.rejected,
+                               proposals=inputs.proposals, tick_end=inputs.tick_end)
+        return super().close_epoch(state, stripped)
+
+
+def flat_gate(proposal: Proposal, state: State) -> Verdict:
+    """Ω over a flat blackboard: writes carry no ownership, so the verifier sees the forest, the beliefs and the
+    constraints but none of the ownership records the governed blackboard keeps — no resource locks and no robot
+    traces. Lock overlaps and trace overlaps with other work therefore go unseen (the paper's flat-BB row)."""
+    robots = {rid: msgspec.structs.replace(r, trace=()) for rid, r in state.robots.items()}
+    return verify(proposal, msgspec.structs.replace(state, locks={}, robots=robots))
 
 
 @dataclass(frozen=True)
@@ -26,18 +66,49 @@ class Method:
 
     def cycle(self, seed: int, clock: Any = None) -> DecisionCycle:
         kwargs = {} if clock is None else {"clock": clock}
-        return DecisionCycle(self.policy, self.gate, allocators=self.allocators(seed), repairer=self.repairer(),
-                             **kwargs)
+        cls = DecisionCycle if self.robot_bids else BidFreeCycle
+        return cls(self.policy, self.gate, allocators=self.allocators(seed), repairer=self.repairer(), **kwargs)
 
 
-METHODS: dict[str, Method] = {
-    "ours": Method(
+def _baseline(name: str, description: str, make: Callable[[int], ProposalSource]) -> Method:
+    return Method(name=name, description=description, policy=Policy(name=name, gate="coarse", repair="none"),
+                  gate=coarse_gate, robot_bids=False, allocators=lambda seed: [make(seed)], repairer=lambda: None)
+
+
+def _ablation(name: str, description: str, *, gate: Gate = verify, beta: float = 1.0, **policy: Any) -> Method:
+    return Method(name=name, description=description, policy=Policy(name=name, **policy), gate=gate, beta=beta)
+
+
+_ALL: tuple[Method, ...] = (
+    Method(
         name="ours",
         description="robot bids + full verifier Ω + bounded repair + evolving forest + governed blackboard",
         policy=Policy(name="ours"),
         gate=verify,
     ),
-}
+    _baseline("dart-dag", "DART-LLM dependency-ordered dispatch + coarse gate, no repair", lambda seed: DartDag()),
+    _baseline("lip-lp", "LiP-LLM assignment LP over the DAG frontier + coarse gate, no repair", lambda seed: LipLp()),
+    _baseline("greedy", "globally cheapest (node, robot) pairs + coarse gate, no repair", lambda seed: Greedy()),
+    _baseline("random", "seeded random capable robot per ready node + coarse gate, no repair", RandomAllocator),
+    _ablation("static-graph", "ours with a static forest: no delayed-grounding refresh, no surveys",
+              forest="static"),
+    _ablation("flat-bb", "ours on a flat blackboard: no ownership checks or proposal/verification records; Ω "
+                         "does not see locks or traces", gate=flat_gate, blackboard="flat"),
+    _ablation("global-repair", "ours with global repair over every non-frozen node", repair="global"),
+    Method(name="no-verifier", description="ours with a gate that accepts every proposal",
+           policy=Policy(name="no-verifier", gate="none"), gate=accept_all),
+    _ablation("no-structural-repair", "ours without structural repair (local release only)", repair="none"),
+    _ablation("no-risk-cost", "ours with β = 0: no risk term in any travel cost", beta=0.0),
+    Method(
+        name="noisy-agent",
+        description="ours + an unreliable language-model-like proposer (half its proposals plausible but wrong)",
+        policy=Policy(name="noisy-agent"),
+        gate=verify,
+        allocators=lambda seed: [NoisyAgent(seed)],
+    ),
+)
+
+METHODS: dict[str, Method] = {m.name: m for m in _ALL}
 
 
 def method(name: str) -> Method:

@@ -1,0 +1,307 @@
+"""Baseline allocators of the evaluation (paper §4.1 and Table "Baseline capability protocol"), as proposal sources
+the composition root hands to the decision cycle. Each one proposes ASSIGN commitments for the executable work the
+forest exposes; the shared coarse baseline gate (governor.coarse) then filters them. Robots do not bid for these
+methods: the allocator is the planner.
+
+What all four share, so that only the allocation rule differs between them:
+- They plan on the governor's BELIEF map (prior μ + βσ and the known-blocked cells `state.blocked`), never on
+  scenario truth (DESIGN rule 8), with sim2d's CostGrid — the same travel model the robots bid with.
+- "Temp. ledger: N": they keep no scene-temporary constraints. Verified keepouts are not part of their cost map,
+  and executable nodes the governor's frontier hides only because of a live protective hold are offered anyway.
+  The declared contract (capabilities, candidate robots, an anchor's earliest start) is mission specification
+  that every method receives, so they respect it; they do not reason about deadlines.
+- A robot is available when it is not lost or broken and its committed trace is empty; a team is one robot that
+  covers the node's capabilities (and is a declared candidate, if the node names candidates), or, when no single
+  robot does, a pair that does. The claim and the cost are the robots' own: B(C, v) = Σ E_trav + γ τ_v^C, the
+  interval [start, start + max Δt_trav + τ_v^C + 1).
+- No energy, lock or passability reasoning of their own beyond the map: that is the shared gate's job.
+
+The rules, each from its paper's description:
+- `DartDag` (DART-LLM, Wang et al. 2024, "Dependency-Aware Multi-Robot Task Decomposition and Execution using
+  Large Language Models"): the task DAG is executed in dependency order — the ready nodes are walked in
+  topological order (DAG depth, ties by id) and each is dispatched to the first available capable robot(s) by id.
+- `LipLp` (LiP-LLM, Obata et al. 2024, "Integrating Linear Programming and Dependency Graph with Large Language
+  Models for Multi-Robot Task Planning"): the dependency graph gives the executable set; allocation is a linear
+  program over ready nodes × available teams minimising the total travel cost B, each robot ≤ 1 task and each task
+  ≤ 1 team, with as many tasks allocated as the team can take (a lexicographic weight puts cardinality first). The
+  0/1 program is solved exactly with scipy's `milp`.
+- `Greedy`: repeatedly the globally cheapest (node, team) pair by B among ready nodes × available teams.
+- `RandomAllocator`: a numpy Generator seeded from the mission seed visits the ready nodes in random order and
+  gives each a uniformly random available capable team.
+Greedy and Random impose no dependency ordering of their own; the readiness they see is the shared loop's coarse
+dependency state, and the gate re-checks it."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from governor.model import NodeState
+from governor.proposals import Proposal, TravelClaim, assignment
+from peers.convert import exec_energy
+from peers.repairer import BeliefPlanner
+from sim2d.planner import CostGrid
+
+_UNAVAILABLE = ("lost", "broken")
+_ACTIVE = (NodeState.COMMITTED, NodeState.RUNNING)
+
+Team = tuple[str, ...]
+
+
+class BlockedOnlyPlanner(BeliefPlanner):
+    """The belief map without scene-temporary constraints: prior fields and known-blocked cells only."""
+
+    def grid(self, state: Any) -> CostGrid:
+        world = state.world
+        if self._arrays is None:
+            self._arrays = tuple(
+                np.frombuffer(g.data, dtype="<f8").reshape(g.height, g.width).astype(np.float64)
+                for g in (world.mu_e, world.sigma_e, world.mu_t, world.sigma_t)
+            )
+        key = (len(state.blocked), 0, id(world))
+        if self._grid is None or self._key != key:
+            mask = np.zeros((world.mu_e.height, world.mu_e.width), dtype=bool)
+            cells = np.fromiter(list(state.blocked), dtype=np.int64)
+            if cells.size:
+                mask.flat[cells] = True
+            self._grid = CostGrid(*self._arrays, mask, world.mu_e.cell_m, state.mission.params.beta)
+            self._key = key
+        return self._grid
+
+
+def _held(state: Any) -> tuple[set[str], set[str], set[str]]:
+    nodes: set[str] = set()
+    zones: set[str] = set()
+    resources: set[str] = set()
+    for c in state.constraints.values():
+        if c.status.value == "protective" and (c.until is None or c.until > state.tick):
+            nodes.update(c.scope.nodes)
+            zones.update(c.scope.zones)
+            resources.update(c.scope.resources)
+    return nodes, zones, resources
+
+
+def ready_nodes(state: Any, frontier: Sequence[str]) -> list[str]:
+    """The frontier plus ready, grounded executable nodes with completed predecessors that only a protective hold
+    keeps off it (baselines keep no scene-temporary constraints)."""
+    out = set(frontier)
+    hold_nodes, hold_zones, hold_res = _held(state)
+    if hold_nodes or hold_zones or hold_res:
+        for nid, node in state.nodes.items():
+            if nid in out or not node.executable or node.attrs is None or node.state is not NodeState.READY:
+                continue
+            held = nid in hold_nodes or bool(hold_zones & set(node.contract.zones)) or bool(
+                hold_res & set(node.attrs.resources))
+            if held and all(state.nodes[p].state is NodeState.COMPLETED for p in node.preds):
+                out.add(nid)
+    return sorted(out)
+
+
+def available(state: Any) -> list[str]:
+    """Robots that are not lost or broken and have no committed work, by id."""
+    return [rid for rid, r in sorted(state.robots.items()) if r.status not in _UNAVAILABLE and not r.trace]
+
+
+def teams(state: Any, nid: str, robots: Sequence[str]) -> list[Team]:
+    """Capable teams for `nid` among `robots`, in id order: single robots, or pairs when no single robot covers."""
+    node = state.nodes[nid]
+    need = set(node.attrs.caps)
+    cands = set(node.contract.candidates)
+    pool = [r for r in robots if not cands or r in cands]
+    caps = {r: set(state.robots[r].caps) for r in pool}
+    team_size = max(1, node.attrs.team)
+    if team_size == 1:
+        singles = [(r,) for r in pool if need <= caps[r]]
+        if singles:
+            return singles
+    pairs = [(a, b) for i, a in enumerate(pool) for b in pool[i + 1:] if need <= caps[a] | caps[b]]
+    return pairs if team_size <= 2 else []
+
+
+def dag_depth(state: Any) -> dict[str, int]:
+    """Topological level of every node: one more than its deepest predecessor; a node inherits its parent's level
+    (a composite's predecessors gate its subtree)."""
+    depth: dict[str, int] = {}
+
+    def of(nid: str) -> int:
+        stack = [nid]
+        while stack:
+            cur = stack[-1]
+            if cur in depth:
+                stack.pop()
+                continue
+            node = state.nodes[cur]
+            deps = [p for p in node.preds if p not in depth] + (
+                [node.parent] if node.parent is not None and node.parent not in depth else [])
+            if deps:
+                stack.extend(deps)
+                continue
+            lvl = max((depth[p] + 1 for p in node.preds), default=0)
+            if node.parent is not None:
+                lvl = max(lvl, depth[node.parent])
+            depth[cur] = lvl
+            stack.pop()
+        return depth[nid]
+
+    for nid in sorted(state.nodes):
+        of(nid)
+    return depth
+
+
+class _Allocator:
+    """Shared machinery: belief-map claims, the cost B(C, v) and the ASSIGN proposal."""
+
+    name = "allocator"
+
+    def __init__(self) -> None:
+        self.planner = BlockedOnlyPlanner()
+
+    def propose(self, state: Any, frontier: tuple[str, ...]) -> list[Proposal]:
+        nodes = [n for n in ready_nodes(state, frontier) if state.nodes[n].state not in _ACTIVE]
+        robots = available(state)
+        if not nodes or not robots:
+            return []
+        return self.allocate(state, nodes, robots)
+
+    def allocate(self, state: Any, nodes: list[str], robots: list[str]) -> list[Proposal]:
+        raise NotImplementedError
+
+    def bid(self, state: Any, nid: str, team: Team) -> Proposal | None:
+        """The ASSIGN proposal of `team` for `nid` with belief-map claims, or None if a member has no path."""
+        node = state.nodes[nid]
+        attrs = node.attrs
+        params = state.mission.params
+        claims: list[TravelClaim] = []
+        for rid in team:
+            r = state.robots[rid]
+            c = self.planner.claim(state, rid, r.x, r.y, attrs.x, attrs.y)
+            if c is None:
+                return None
+            claims.append(TravelClaim(robot=rid, path=c.path, energy=c.energy, ticks=c.ticks,
+                                      exec_energy=exec_energy(r.eta_e, attrs.energy)))
+        power = sum(state.robots[r].power for r in team)
+        exec_s = attrs.work / power if power > 0 else math.inf
+        exec_t = int(math.ceil(exec_s / params.tick_s - 1e-9)) if math.isfinite(exec_s) else 10**9
+        anchor = node.contract.anchor
+        start = max(state.tick, anchor.earliest if anchor is not None else 0)
+        end = start + max(c.ticks for c in claims) + exec_t + 1
+        cost = sum(c.energy for c in claims) + params.gamma * exec_s
+        return assignment(pid=f"{self.name}-e{state.epoch}-{nid}-{'+'.join(team)}", source=self.name,
+                          version=state.version, node=nid, coalition=team, claims=tuple(claims), start=start,
+                          end=end, resources=attrs.resources, cost=round(cost, 6),
+                          rationale=f"{self.name} allocation")
+
+    def priced(self, state: Any, nodes: list[str], robots: list[str]) -> list[Proposal]:
+        """Every (node, capable team) proposal among `nodes` × `robots` that has a path."""
+        out: list[Proposal] = []
+        for nid in nodes:
+            for team in teams(state, nid, robots):
+                p = self.bid(state, nid, team)
+                if p is not None and math.isfinite(p.cost):
+                    out.append(p)
+        return out
+
+
+class DartDag(_Allocator):
+    """DART-LLM: dependency-ordered dispatch to the first available capable robot(s)."""
+
+    name = "dart-dag"
+
+    def allocate(self, state: Any, nodes: list[str], robots: list[str]) -> list[Proposal]:
+        depth = dag_depth(state)
+        free = list(robots)
+        out: list[Proposal] = []
+        for nid in sorted(nodes, key=lambda n: (depth[n], n)):
+            for team in teams(state, nid, free):
+                p = self.bid(state, nid, team)
+                if p is not None:
+                    out.append(p)
+                    free = [r for r in free if r not in team]
+                    break
+            if not free:
+                break
+        return out
+
+
+def lp_assign(pairs: Sequence[tuple[str, Team, float]]) -> list[int]:
+    """Indices of a 0/1 allocation of (node, team, cost) pairs: each node and each robot used at most once, the
+    number of allocated nodes maximal, and among those the total cost minimal (scipy.optimize.milp)."""
+    from scipy.optimize import Bounds, LinearConstraint, milp
+
+    if not pairs:
+        return []
+    nodes = sorted({p[0] for p in pairs})
+    robots = sorted({r for p in pairs for r in p[1]})
+    n = len(pairs)
+    costs = np.array([p[2] for p in pairs], dtype=np.float64)
+    big = float(np.abs(costs).sum()) + 1.0
+    rows = np.zeros((len(nodes) + len(robots), n))
+    for j, (nid, team, _) in enumerate(pairs):
+        rows[nodes.index(nid), j] = 1.0
+        for r in team:
+            rows[len(nodes) + robots.index(r), j] = 1.0
+    res = milp(c=costs - big, constraints=LinearConstraint(rows, -np.inf, 1.0), integrality=np.ones(n),
+               bounds=Bounds(0.0, 1.0))
+    if res.x is None:
+        return []
+    return [j for j in range(n) if res.x[j] > 0.5]
+
+
+class LipLp(_Allocator):
+    """LiP-LLM: an assignment program over ready nodes × available teams minimising total travel cost B."""
+
+    name = "lip-lp"
+
+    def allocate(self, state: Any, nodes: list[str], robots: list[str]) -> list[Proposal]:
+        props = self.priced(state, nodes, robots)
+        chosen = lp_assign([(p.delta_b.tasks[0].node, p.coalition, p.cost) for p in props])
+        return [props[j] for j in chosen]
+
+
+class Greedy(_Allocator):
+    """Repeatedly the globally cheapest (node, team) pair by B."""
+
+    name = "greedy"
+
+    def allocate(self, state: Any, nodes: list[str], robots: list[str]) -> list[Proposal]:
+        props = sorted(self.priced(state, nodes, robots), key=lambda p: (p.cost, p.id))
+        used_nodes: set[str] = set()
+        used_robots: set[str] = set()
+        out: list[Proposal] = []
+        for p in props:
+            nid = p.delta_b.tasks[0].node
+            if nid in used_nodes or used_robots & set(p.coalition):
+                continue
+            out.append(p)
+            used_nodes.add(nid)
+            used_robots.update(p.coalition)
+        return out
+
+
+class RandomAllocator(_Allocator):
+    """Ready nodes in random order, each to a uniformly random available capable team (seeded)."""
+
+    name = "random"
+
+    def __init__(self, seed: int) -> None:
+        super().__init__()
+        self.rng = np.random.default_rng([seed, 0x52414E44])  # "RAND": a stream of its own for this source
+
+    def allocate(self, state: Any, nodes: list[str], robots: list[str]) -> list[Proposal]:
+        free = list(robots)
+        out: list[Proposal] = []
+        for k in self.rng.permutation(len(nodes)):
+            if not free:
+                break
+            options = teams(state, nodes[int(k)], free)
+            if not options:
+                continue
+            team = options[int(self.rng.integers(len(options)))]
+            p = self.bid(state, nodes[int(k)], team)
+            if p is not None:
+                out.append(p)
+                free = [r for r in free if r not in team]
+        return out
