@@ -1,1 +1,188 @@
-"""The results page (docs/results.md): placeholder until the paper comparison is written."""
+"""The results page (`forestboard bench --results FILE`): the grid's tables and plots, the command and the machine,
+and the measured numbers printed beside the paper's (forestboard.paper_numbers), cell by cell.
+
+The page is regenerated as a whole except for the text between the NOTES markers, which is written by a person
+after reading the numbers and is carried over from the existing FILE."""
+
+from __future__ import annotations
+
+import os
+import platform
+import shutil
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from forestboard import paper_numbers as paper
+from forestboard.bench import cells, display, mean, std, values
+from forestboard.bench_tables import NOTES, median_iqr, pm, tables
+
+NOTES_BEGIN = "<!-- notes:begin (hand-written; kept when the page is regenerated) -->"
+NOTES_END = "<!-- notes:end -->"
+FRACTIONS = {"raw_completion", "safe_completion"}
+TIMES = {"decision_time_s", "t_verify"}
+DIGITS = {"raw_completion": 3, "safe_completion": 3, "decision_time_s": 2, "t_verify": 2, "cand_per_epoch": 2}
+HEADERS = {
+    "raw_completion": "Raw compl.", "safe_completion": "Safe compl.", "invalid": "Invalid",
+    "lock_violations": "Lock", "duplicates": "Dup.", "abandoned": "Aband.", "disruption_events": "Disr. ev.",
+    "viol_per_100": "Viol./100", "recovery_epochs": "Recovery", "decision_time_s": "Time (s)",
+    "executable_nodes": "Task nodes", "epochs": "Decision epochs", "candidate_evals": "Cand. evals",
+    "cand_per_epoch": "Cand./epoch", "t_verify": "Verify (s)",
+}
+
+
+def machine() -> list[str]:
+    """Cores, CPU model, Python and platform (no file-system paths)."""
+    model = ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return [f"- cores: {os.cpu_count()}" + (f" ({model})" if model else ""),
+            f"- Python {platform.python_version()} ({platform.python_implementation()})",
+            f"- platform: {platform.platform()}"]
+
+
+def agrees(col: str, measured: float | None, ref: paper.Pair) -> str:
+    """'yes', 'no', or '' for columns not judged (times: another implementation on another machine)."""
+    if col in TIMES or measured is None:
+        return ""
+    mu, sd = (0.0, 0.0) if ref is None else ref
+    tol = max(sd, 0.02 if col in FRACTIONS else 1.0)
+    return "yes" if abs(measured - mu) <= tol else "no"
+
+
+def _ref(pair: paper.Pair, col: str) -> str:
+    if pair is None:
+        return "—"
+    d = DIGITS.get(col, 1)
+    return f"{pair[0]:.{d}f} ± {pair[1]:.{d}f}"
+
+
+def _side_by_side(title: str, cols: Sequence[str], keyed: list[tuple[str, list[dict[str, Any]], dict[str, paper.Pair]]]
+                  ) -> tuple[list[str], int, int]:
+    lines = [f"### {title}", "", "| Row | Seeds | " + " | ".join(HEADERS[c] for c in cols) + " |",
+             "|---|--:|" + "--:|" * len(cols)]
+    yes = judged = 0
+    for label, rows, ref in keyed:
+        out = []
+        for c in cols:
+            xs = values(rows, c)
+            verdict = agrees(c, mean(xs), ref.get(c))
+            judged += verdict != ""
+            yes += verdict == "yes"
+            mark = {"yes": " ✓", "no": " ✗", "": ""}[verdict]
+            out.append(f"{pm(xs, DIGITS.get(c, 1))}<br>paper {_ref(ref.get(c), c)}{mark}")
+        lines.append(f"| {label} | {len(rows)} | " + " | ".join(out) + " |")
+    return lines, yes, judged
+
+
+def comparison(rows: list[dict[str, Any]]) -> list[str]:
+    grid = cells(rows)
+    parts: list[str] = [
+        "Each cell: measured mean ± std, then the paper's value. ✓ = the means differ by at most one paper standard "
+        "deviation (or by 0.02 for completion fractions, 1.0 for counts); ✗ = they differ by more. A paper dash (—) "
+        "is an all-zero channel and compares as 0. Times are not judged: they are another implementation on "
+        "another machine.", ""]
+    summary: list[str] = []
+    blocks = []
+    fac = grid.get("factory", {})
+    keyed = [(display(m), fac[m], paper.TABLE3[m]) for m in fac if m in paper.TABLE3]
+    if keyed:
+        blocks.append(("Table 3 — factory", paper.TABLE3_COLUMNS, keyed))
+    keyed = [(f"{display(s)} {display(m)}", grid[s][m], paper.TABLE4[(s, m)])
+             for s in ("medium", "large") for m in grid.get(s, {}) if (s, m) in paper.TABLE4]
+    if keyed:
+        blocks.append(("Table 4 — Medium/Large", paper.TABLE4_COLUMNS, keyed))
+    med = grid.get("medium", {})
+    keyed = [(display(m), med[m], paper.TABLE5[m]) for m in med if m in paper.TABLE5]
+    if keyed:
+        blocks.append(("Table 5 — Medium ablation", paper.TABLE5_COLUMNS, keyed))
+    for title, cols, keyed in blocks:
+        lines, yes, judged = _side_by_side(title, cols, keyed)
+        parts += [*lines, ""]
+        summary.append(f"- {title}: {yes} of {judged} judged cells agree")
+    rt = [s for s in ("small", "medium", "large", "xl") if "ours" in grid.get(s, {})]
+    if rt:
+        parts += ["### Table 6 — runtime (ours)", "",
+                  "| Scenario | Seeds | Task nodes | Decision epochs | Cand. evals | Cand./epoch | Verify (s) | Total (s) |",
+                  "|---|--:|--:|--:|--:|--:|--:|--:|"]
+        for s in rt:
+            rs, ref = grid[s]["ours"], paper.TABLE6[s]
+            cpe = [r["candidate_evals"] / r["epochs"] for r in rs if r.get("epochs")]
+
+            def p(t: tuple[float, ...], d: int = 1) -> str:
+                return " ± ".join(f"{x:.{d}f}" for x in t)
+
+            def q(t: tuple[float, ...]) -> str:
+                return f"{t[0]:.1f} [{t[1]:.1f},{t[2]:.1f}]" if len(t) == 3 else f"{t[0]:.1f}"
+
+            parts.append(
+                f"| {display(s)} | {len(rs)} (paper {int(ref['seeds'][0])}) "
+                f"| {pm(values(rs, 'executable_nodes'), 1)}<br>paper {p(ref['executable_nodes'])} "
+                f"| {median_iqr(values(rs, 'epochs'))}<br>paper {q(ref['epochs'])} "
+                f"| {median_iqr(values(rs, 'candidate_evals'))}<br>paper {q(ref['candidate_evals'])} "
+                f"| {pm(cpe, 2)}<br>paper {p(ref['cand_per_epoch'], 2)} "
+                f"| {pm(values(rs, 't_verify'), 2)}<br>paper {p(ref['t_verify'], 2)} "
+                f"| {pm(values(rs, 'decision_time_s'), 2)}<br>paper {p(ref['decision_time_s'], 2)} |")
+        parts.append("")
+    if summary:
+        parts = ["Agreement, counted mechanically:", "", *summary, "", *parts]
+    return parts
+
+
+def _kept_notes(path: Path) -> list[str]:
+    if not path.exists():
+        return [NOTES_BEGIN, "", "(to be written after reading the numbers above)", "", NOTES_END]
+    text = path.read_text()
+    if NOTES_BEGIN in text and NOTES_END in text:
+        inner = text.split(NOTES_BEGIN, 1)[1].split(NOTES_END, 1)[0]
+        return [NOTES_BEGIN + inner + NOTES_END]
+    return [NOTES_BEGIN, "", "(to be written after reading the numbers above)", "", NOTES_END]
+
+
+def _grid_facts(rows: list[dict[str, Any]], workers: int, wall_s: float) -> list[str]:
+    ok = [r for r in rows if r.get("status") == "ok"]
+    failed = [r for r in rows if r.get("status") != "ok"]
+    by_scn: dict[str, list[float]] = {}
+    for r in ok:
+        by_scn.setdefault(r["scenario"], []).append(float(r.get("wall_s", 0.0)))
+    lines = [f"- {len(rows)} runs ({len(ok)} ok, {len(failed)} failed), {workers} worker process(es); this "
+             f"invocation took {wall_s / 60:.1f} min (a resumed invocation counts only the jobs it ran)"]
+    for s, xs in by_scn.items():
+        lines.append(f"- {display(s)}: {len(xs)} runs, {sum(xs) / 60:.1f} min of job wall-clock "
+                     f"({mean(xs) or 0:.1f} ± {std(xs) or 0:.1f} s per run, peers and physics included)")
+    for r in failed[:10]:
+        lines.append(f"- failed: {r['scenario']} seed {r['seed']} {r['method']}: {r.get('error', '')}")
+    return lines
+
+
+def write_results_page(path: Path, rows: list[dict[str, Any]], pngs: Sequence[Path], *, command: str,
+                       workers: int, wall_s: float) -> None:
+    """Write the results page to `path`, copying the plots to img/results/ beside it."""
+    img = path.parent / "img" / "results"
+    img.mkdir(parents=True, exist_ok=True)
+    links = []
+    for p in pngs:
+        shutil.copyfile(p, img / p.name)
+        links.append(f"![{p.stem.replace('_', ' ')}](img/results/{p.name})")
+    notes = _kept_notes(path)
+    parts = [
+        "# Results: the paper's evaluation, re-run", "",
+        "This page is generated by `forestboard bench` (the tables, plots, machine and side-by-side numbers) "
+        "except for the section *Reading the comparison*, which is written by hand from these numbers.", "",
+        "## Command", "", "```", command, "```", "",
+        "## Machine", "", *machine(), "",
+        "## Grid", "", *_grid_facts(rows, workers, wall_s), "",
+        "## Tables", "", NOTES, "",
+    ]
+    for lines in tables(rows).values():
+        parts += [*lines, ""]
+    parts += ["## Plots", ""]
+    for link in links:
+        parts += [link, ""]
+    parts += ["## Against the paper", "", *comparison(rows), "## Reading the comparison", "", *notes, ""]
+    path.write_text("\n".join(parts))

@@ -7,7 +7,7 @@ import statistics
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from forestboard.bench import ABLATION_SET, SCALE_ORDER, cells, display, mean, std, values
+from forestboard.bench import ABLATION_SET, PAPER_BASELINES, SCALE_ORDER, cells, display, mean, std, values
 
 Rows = list[dict[str, Any]]
 
@@ -88,6 +88,11 @@ def _failed_note(rows: Rows, keys: set[tuple[str, str]]) -> list[str]:
     return lines
 
 
+def in_table4(method: str) -> bool:
+    """Table 4 holds the baselines and internal variants; the ablation-only variants go to Table 5."""
+    return method in PAPER_BASELINES or method not in ABLATION_SET
+
+
 def tables(rows: Rows) -> dict[str, list[str]]:
     """Table name -> its Markdown lines (only the tables whose cells the rows hold)."""
     grid = cells(rows)
@@ -100,7 +105,7 @@ def tables(rows: Rows) -> dict[str, list[str]]:
     main = [s for s in ("medium", "large") if s in grid]
     if main:
         body = [[display(s), display(m), *(f(rs) for _, f in MAIN_COLUMNS)]
-                for s in main for m, rs in grid[s].items()]
+                for s in main for m, rs in grid[s].items() if in_table4(m)]
         out["table4"] = ["### Table 4 — Medium/Large audited comparison", "",
                          *_md(["Scenario", "Method", *(h for h, _ in MAIN_COLUMNS)], body),
                          *_failed_note(rows, {(s, m) for s in main for m in grid[s]})]

@@ -166,8 +166,8 @@ def write_outputs(rows: list[dict[str, Any]], out: Path) -> list[Path]:
     return plots.write_plots(rows, out)
 
 
-def _command(args: argparse.Namespace) -> str:
-    """The command line that regenerates this grid (paths as given)."""
+def _command(args: argparse.Namespace, out: str | None = None) -> str:
+    """The command line that regenerates this grid (`out` stands in for the --out folder when given)."""
     parts = ["forestboard", "bench"]
     if args.preset:
         parts += ["--preset", args.preset]
@@ -176,10 +176,21 @@ def _command(args: argparse.Namespace) -> str:
             parts += [f"--{flag}", getattr(args, flag)]
     if args.jobs:
         parts += ["--jobs", str(args.jobs)]
-    parts += ["--out", args.out]
+    parts += ["--out", out or args.out]
     if args.results:
-        parts += ["--results", args.results]
+        parts += ["--results", _relative(args.results)]
     return " ".join(parts)
+
+
+def _relative(path: str) -> str:
+    """`path` as a relative path when it is under the working folder, else a placeholder (no machine paths)."""
+    p = Path(path)
+    if not p.is_absolute():
+        return path
+    try:
+        return str(p.relative_to(Path.cwd()))
+    except ValueError:
+        return "<file>"
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -206,7 +217,7 @@ def _bench(args: argparse.Namespace) -> int:
     if args.results:
         from forestboard.bench_results import write_results_page
 
-        write_results_page(Path(args.results), rows, pngs, command=_command(args), workers=workers,
+        write_results_page(Path(args.results), rows, pngs, command=_command(args, out="<dir>"), workers=workers,
                            wall_s=time.monotonic() - t0)
     failed = sum(1 for r in rows if r.get("status") != "ok")
     if args.json:

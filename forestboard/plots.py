@@ -38,11 +38,19 @@ def _panels(n: int, width: float = 5.2, height: float = 3.8) -> tuple[Any, list[
     return fig, list(axes[0])
 
 
+def _stacked(n: int, widest: int, per_method: float) -> tuple[Any, list[Any]]:
+    """One panel per scenario, stacked vertically, all with room for `widest` methods."""
+    fig, axes = plt.subplots(n, 1, figsize=(max(5.0, per_method * widest + 2.0), 3.6 * n), squeeze=False)
+    for ax in axes[:, 0]:
+        ax.set_xlim(-0.6, widest - 0.4)
+    return fig, list(axes[:, 0])
+
+
 def completion(grid: dict[str, dict[str, Rows]], path: Path) -> Path | None:
     scenarios = [s for s in grid if len(grid[s]) >= 1]
     if not scenarios:
         return None
-    fig, axes = _panels(len(scenarios), width=max(4.0, 0.55 * max(len(grid[s]) for s in scenarios) + 1.5))
+    fig, axes = _stacked(len(scenarios), max(len(grid[s]) for s in scenarios), 0.75)
     for ax, s in zip(axes, scenarios):
         methods = list(grid[s])
         xs = range(len(methods))
@@ -54,10 +62,11 @@ def completion(grid: dict[str, dict[str, Rows]], path: Path) -> Path | None:
         ax.set_xticks(list(xs), [display(m) for m in methods], rotation=40, ha="right")
         ax.set_ylim(0, 1.08)
         ax.set_ylabel("completion (fraction of executable nodes)")
-        n = max(len(r) for r in grid[s].values())
-        ax.set_title(f"{display(s)}: raw vs safe completion (n≤{n})")
+        n = sorted({len(r) for r in grid[s].values()})
+        seeds = f"{n[0]} seed(s)" if len(n) == 1 else f"{n[0]}-{n[-1]} seeds"
+        ax.set_title(f"{display(s)}: raw vs safe completion, {seeds} per method")
         ax.grid(axis="y", alpha=0.3)
-    axes[0].legend(loc="lower left", fontsize=8)
+    axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     fig.tight_layout()
     return _save(fig, path)
 
@@ -66,7 +75,7 @@ def diagnostics(grid: dict[str, dict[str, Rows]], path: Path) -> Path | None:
     scenarios = list(grid)
     if not scenarios:
         return None
-    fig, axes = _panels(len(scenarios), width=max(4.5, 0.75 * max(len(grid[s]) for s in scenarios) + 1.5))
+    fig, axes = _stacked(len(scenarios), max(len(grid[s]) for s in scenarios), 0.85)
     colors = ("#d62728", "#ff7f0e", "#9467bd", "#8c564b", "#2ca02c")
     for ax, s in zip(axes, scenarios):
         methods = list(grid[s])
@@ -81,7 +90,7 @@ def diagnostics(grid: dict[str, dict[str, Rows]], path: Path) -> Path | None:
         ax.set_ylabel("events per run (mean, symlog)")
         ax.set_title(f"{display(s)}: raw diagnostics")
         ax.grid(axis="y", alpha=0.3)
-    axes[-1].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     fig.tight_layout()
     return _save(fig, path)
 

@@ -102,3 +102,21 @@ def test_an_unwritable_out_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest
     assert main(["bench", "--out", str(blocker / "sub"), "--methods", "ours"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "not writable" in err, err
+
+
+def test_the_results_page_sets_the_grid_beside_the_paper(grid: Path, tmp_path: Path) -> None:
+    page = tmp_path / "docs" / "results.md"
+    page.parent.mkdir()
+    assert main(["bench", "--scenarios", "factory", "--methods", ",".join(METHODS_UNDER_TEST), "--seeds", "42",
+                 "--out", str(grid), "--results", str(page), "--quiet"]) == 0
+    text = page.read_text()
+    for needle in ("## Command", "## Machine", "cores:", "### Table 3 — factory validation", "## Against the paper",
+                   "paper 1.000 ± 0.000", "img/results/completion_raw_vs_safe.png", "<!-- notes:begin"):
+        assert needle in text, needle
+    assert str(grid) not in text and str(tmp_path) not in text
+    assert (page.parent / "img" / "results" / "diagnostics.png").exists()
+    # hand-written notes survive regeneration
+    page.write_text(text.replace("(to be written after reading the numbers above)", "Hand-written reading."))
+    assert main(["bench", "--scenarios", "factory", "--methods", ",".join(METHODS_UNDER_TEST), "--seeds", "42",
+                 "--out", str(grid), "--results", str(page), "--quiet"]) == 0
+    assert "Hand-written reading." in page.read_text()
