@@ -125,8 +125,9 @@ PRESETS: tuple[str, ...] = ("paper", "ci")
 
 
 def order_jobs(jobs: Iterable[Job]) -> list[Job]:
-    """Small scenarios first (quick feedback), then by method and seed."""
-    return sorted(jobs, key=lambda j: (scenario_sort_key(j.scenario), method_sort_key(j.method), j.seed))
+    """Small scenarios first (quick feedback), then seed by seed across the methods, so a grid stopped early
+    leaves every method of a scenario with about the same number of seeds."""
+    return sorted(jobs, key=lambda j: (scenario_sort_key(j.scenario), j.seed, method_sort_key(j.method)))
 
 
 # ----------------------------------------------------------------------------------------------------- one job

@@ -144,6 +144,18 @@ def _kept_notes(path: Path) -> list[str]:
     return [NOTES_BEGIN, "", "(to be written after reading the numbers above)", "", NOTES_END]
 
 
+def _not_run(jobs: Sequence[Any]) -> list[str]:
+    if not jobs:
+        return []
+    per: dict[tuple[str, str], list[int]] = {}
+    for j in jobs:
+        per.setdefault((j.scenario, j.method), []).append(j.seed)
+    lines = [f"- **not run**: {len(jobs)} job(s) of the grid were not done when this page was written:"]
+    for (s, m), seeds in per.items():
+        lines.append(f"  - {display(s)} {display(m)}: {len(seeds)} seed(s) ({min(seeds)}-{max(seeds)})")
+    return lines
+
+
 def _grid_facts(rows: list[dict[str, Any]], workers: int, wall_s: float) -> list[str]:
     ok = [r for r in rows if r.get("status") == "ok"]
     failed = [r for r in rows if r.get("status") != "ok"]
@@ -161,7 +173,7 @@ def _grid_facts(rows: list[dict[str, Any]], workers: int, wall_s: float) -> list
 
 
 def write_results_page(path: Path, rows: list[dict[str, Any]], pngs: Sequence[Path], *, command: str,
-                       workers: int, wall_s: float) -> None:
+                       workers: int, wall_s: float, not_run: Sequence[Any] = ()) -> None:
     """Write the results page to `path`, copying the plots to img/results/ beside it."""
     img = path.parent / "img" / "results"
     img.mkdir(parents=True, exist_ok=True)
@@ -176,7 +188,7 @@ def write_results_page(path: Path, rows: list[dict[str, Any]], pngs: Sequence[Pa
         "except for the section *Reading the comparison*, which is written by hand from these numbers.", "",
         "## Command", "", "```", command, "```", "",
         "## Machine", "", *machine(), "",
-        "## Grid", "", *_grid_facts(rows, workers, wall_s), "",
+        "## Grid", "", *_grid_facts(rows, workers, wall_s), *_not_run(not_run), "",
         "## Tables", "", NOTES, "",
     ]
     for lines in tables(rows).values():

@@ -41,6 +41,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     b.add_argument("--json", action="store_true", help="print a summary (scenario -> method -> means, n) as JSON")
     b.add_argument("--results", metavar="FILE", help="also write a results page (Markdown) comparing to the paper; "
                                                      "its plots are copied to img/results/ beside FILE")
+    b.add_argument("--no-run", action="store_true",
+                   help="run nothing: write the outputs from the jobs of the grid already done in OUT (the rest are "
+                        "listed as not run)")
     b.add_argument("--quiet", action="store_true", help="no progress lines")
     b.set_defaults(handler=_bench)
 
@@ -179,6 +182,8 @@ def _command(args: argparse.Namespace, out: str | None = None) -> str:
     parts += ["--out", out or args.out]
     if args.results:
         parts += ["--results", _relative(args.results)]
+    if args.no_run:
+        parts.append("--no-run")
     return " ".join(parts)
 
 
@@ -212,12 +217,22 @@ def _bench(args: argparse.Namespace) -> int:
             raise UserError(f"--results {results}: folder {results.parent} does not exist")
     workers = args.jobs or os.cpu_count() or 1
     t0 = time.monotonic()
-    rows = run_grid(jobs, out, workers, quiet=args.quiet)
+    if args.no_run:
+        done = {j: bench.load_done_row(out, j) for j in jobs}
+        rows = [r for r in done.values() if r is not None]
+        not_run = [j for j, r in done.items() if r is None]
+        if not rows:
+            raise UserError(f"--no-run: no job of the grid is done in {out}")
+        if not_run:
+            print(f"bench: --no-run: {len(not_run)} of {len(jobs)} jobs of the grid are not done and left out",
+                  file=sys.stderr)
+    else:
+        rows, not_run = run_grid(jobs, out, workers, quiet=args.quiet), []
     pngs = write_outputs(rows, out)
     if args.results:
         from forestboard.bench_results import write_results_page
 
-        write_results_page(Path(args.results), rows, pngs, command=_command(args, out="<dir>"), workers=workers,
+        write_results_page(Path(args.results), rows, pngs, command=_command(args, out="<dir>"), workers=workers, not_run=not_run,
                            wall_s=time.monotonic() - t0)
     failed = sum(1 for r in rows if r.get("status") != "ok")
     if args.json:

@@ -120,3 +120,12 @@ def test_the_results_page_sets_the_grid_beside_the_paper(grid: Path, tmp_path: P
     assert main(["bench", "--scenarios", "factory", "--methods", ",".join(METHODS_UNDER_TEST), "--seeds", "42",
                  "--out", str(grid), "--results", str(page), "--quiet"]) == 0
     assert "Hand-written reading." in page.read_text()
+
+
+def test_no_run_writes_the_outputs_from_the_done_jobs_only(grid: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["bench", "--scenarios", "factory", "--methods", "ours", "--seeds", "42,99", "--out", str(grid),
+                 "--no-run", "--json"]) == 0
+    captured = capsys.readouterr()
+    assert "1 of 2 jobs of the grid are not done" in captured.err
+    assert json.loads(captured.out)["factory"]["ours"]["n"] == 1
+    assert not (grid / "ledgers" / "factory-s99-ours.mcap").exists()
