@@ -10,7 +10,8 @@ The other rows of the evaluation (paper §4, Table "Baseline capability protocol
   back to the frontier through the cycle's local release). They receive the same initial forest and feedback
   stream, so delayed grounding and the governor's survey branches still refresh the forest for them.
 - ablations of ours, one part swapped each: `static-graph` (forest "static": no delayed-grounding refresh, no
-  surveys), `flat-bb` (see `flat_gate`), `global-repair` (repair over every non-frozen node), `no-verifier`
+  surveys), `flat-bb` (see `flat_gate`), `global-repair` (repair scope = every non-frozen node, and peers.replanner
+  re-optimises the not-started commitments in it), `no-verifier`
   (every proposal passes; evolve still refuses what cannot be applied), `no-structural-repair` (repair "none"),
   `no-risk-cost` (β = 0 in the declaration, so robots, repairer and Ω all price μ only).
 - `noisy-agent`: ours plus an unreliable language-model-like proposer (peers.noisy) whose wrong proposals Ω must
@@ -32,6 +33,7 @@ from governor.verify import verify
 from peers.allocators import DartDag, Greedy, LipLp, RandomAllocator
 from peers.noisy import NoisyAgent
 from peers.repairer import ScopedRepairer
+from peers.replanner import GlobalReplanner
 
 
 class BidFreeCycle(DecisionCycle):
@@ -94,7 +96,9 @@ _ALL: tuple[Method, ...] = (
               forest="static"),
     _ablation("flat-bb", "ours on a flat blackboard: no ownership checks or proposal/verification records; Ω "
                          "does not see locks or traces", gate=flat_gate, blackboard="flat"),
-    _ablation("global-repair", "ours with global repair over every non-frozen node", repair="global"),
+    Method(name="global-repair", description="ours with global repair: every non-frozen node in scope, not-started "
+           "commitments re-optimised", policy=Policy(name="global-repair", repair="global"), gate=verify,
+           repairer=lambda: GlobalReplanner()),
     Method(name="no-verifier", description="ours with a gate that accepts every proposal",
            policy=Policy(name="no-verifier", gate="none"), gate=accept_all),
     _ablation("no-structural-repair", "ours without structural repair (local release only)", repair="none"),

@@ -16,7 +16,15 @@ import pytest
 from forestboard.methods import METHODS
 from forestboard.session import RunResult, run_mission
 from governor.coarse import NOT_CHECKED, coarse_gate
-from governor.events import Committed, ConstraintAdmitted, EpochStarted, MissionEnded, VerificationRecorded
+from governor.events import (
+    Committed,
+    ConstraintAdmitted,
+    EpochStarted,
+    MissionDeclared,
+    MissionEnded,
+    ProposalReceived,
+    VerificationRecorded,
+)
 from governor.evolve import fold, initial_state
 from governor.frontier import frontier
 from governor.model import Anchor, Constraint, ConstraintScope, ConstraintStatus, NodeState
@@ -61,6 +69,20 @@ def test_every_method_runs_a_factory_mission_to_its_end(name: str, runs_dir: Pat
     assert len(ended) == 1
     assert result.metrics.valid
     assert result.events == result.version > 0
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("name", ["dart-dag", "lip-lp", "greedy", "random"])
+def test_baselines_hear_no_robot_bids_only_their_allocator_and_the_governor(name: str, runs_dir: Path) -> None:
+    sources = {e.proposal.source for e in events_of(mission(name, runs_dir)) if isinstance(e, ProposalReceived)}
+    assert sources <= {name, "governor"} and name in sources
+
+
+@pytest.mark.timeout(120)
+def test_no_risk_cost_declares_beta_zero_for_every_planner_and_the_verifier(runs_dir: Path) -> None:
+    decl = next(e for e in events_of(mission("no-risk-cost", runs_dir)) if isinstance(e, MissionDeclared))
+    assert decl.params.beta == 0.0
+    assert METHODS["ours"].beta == 1.0
 
 
 @pytest.mark.timeout(120)
@@ -267,3 +289,10 @@ def test_allocators_give_each_available_robot_at_most_one_task() -> None:
         assert props and len(robots) == len(set(robots)) and set(robots) <= set(available(s))
         for p in props:
             assert p.coalition in teams(s, node_of(p), available(s))
+
+
+@pytest.mark.timeout(120)
+def test_global_repair_rewrites_committed_work_outside_the_disturbance(tmp_path: Path) -> None:
+    result = run_mission("medium", 42, "global-repair", peers="inproc", ledger=tmp_path / "medium-global.mcap")
+    moved = [e for e in events_of(result) if isinstance(e, Committed) and e.source == "replanner"]
+    assert moved and all(e.repair is not None for e in moved)
