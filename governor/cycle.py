@@ -52,6 +52,8 @@ from governor.evolve import Draft
 from governor.model import (
     ACTIVE,
     LIVE_CONSTRAINT,
+    TRANSITIONS,
+    Anchor,
     Attributes,
     Constraint,
     Contract,
@@ -242,7 +244,9 @@ class DecisionCycle:
 
     @staticmethod
     def _active_of(s: State, rid: str) -> set[str]:
-        return {t.node for t in s.tasks.values() if rid in t.owner and s.nodes[t.node].state in ACTIVE}
+        nodes, committed, running = s.nodes, NodeState.COMMITTED, NodeState.RUNNING
+        return {t.node for t in s.tasks.values()
+                if t.owner and rid in t.owner and ((st := nodes[t.node].state) is committed or st is running)}
 
     def _record_report(self, ep: _Epoch, rid: str, rep: Report) -> set[str]:
         why = self._refuse(ep, rid, rep)
@@ -260,10 +264,10 @@ class DecisionCycle:
                 node = ep.draft.state.nodes[nid]
                 if trigger is Trigger.START and node.state is not NodeState.COMMITTED:
                     continue
-                event = NodeTransitioned(node=nid, trigger=trigger, tick=fb.tick, robot=rid)
-                if self._try(ep, event) is not None:
+                if (node.state, trigger) not in TRANSITIONS:
                     self._reject(ep, rid, "feedback", f"illegal: {trigger.value} of {nid!r} in {node.state.value}")
                     continue
+                self._emit(ep, NodeTransitioned(node=nid, trigger=trigger, tick=fb.tick, robot=rid))
                 if trigger is Trigger.FAIL:
                     disturbed.add(nid)
         if fb.status == "broken":
@@ -289,8 +293,11 @@ class DecisionCycle:
             return f"stale: report for epoch {fb.epoch}, open epoch is {ep.epoch}"
         if not all(math.isfinite(v) for v in (fb.x, fb.y, fb.energy, fb.progress)) or fb.energy < 0:
             return "malformed: non-finite or negative pose/energy/progress"
-        err = self._try(ep, fb)
-        return None if err is None else f"malformed: {err}"
+        for ob in fb.observations:
+            if ob.kind == "terrain" and len(ob.values) != 4 * len(ob.cells):
+                return "malformed: terrain observation needs four values per cell"
+        self._emit(ep, fb)  # nothing else in recording feedback can fail, so no fork is needed
+        return None
 
     def _owned(self, s: State, nid: str, rid: str) -> bool:
         if nid not in s.nodes:
@@ -343,7 +350,8 @@ class DecisionCycle:
             return
         scope = ConstraintScope(cells=tuple(sorted(set(cells))))
         cand = Constraint(id=base, type="keepout", scope=scope, guard="while-unresolved", check="sensor-covers",
-                          source=rid, status=ConstraintStatus.CANDIDATE, evidence=(f"{rid}@{s.tick}",), until=until)
+                          source=rid, status=ConstraintStatus.CANDIDATE, evidence=(f"{rid}@{s.tick}",), until=until,
+                          safety_critical=True)
         if self._try(ep, ConstraintAdmitted(constraint=cand)) is not None:
             return
         ok = self._sensor_covers(ep.draft.state, rid, cells)
@@ -444,7 +452,7 @@ class DecisionCycle:
             unique.setdefault(p.id, p)
         if self.policy.blackboard == "governed":
             for p in unique.values():
-                self._try(ep, ProposalReceived(epoch=ep.epoch, proposal=p))
+                self._emit(ep, ProposalReceived(epoch=ep.epoch, proposal=p))
         valid: list[Proposal] = []
         for p in unique.values():
             verdict = self._verify(ep, p)
@@ -453,8 +461,11 @@ class DecisionCycle:
                 valid.append(p)
         valid.sort(key=lambda p: (_finite(p.cost), p.id))
         committed: list[Proposal] = []
+        settled: set[str] = set()
         dirty = False
         for p in valid:
+            if p.kind is ProposalKind.REPAIR and settled & set(_nodes_of(p)):
+                continue  # another repair of the same node won this round (Eq. 8: one p* per node)
             if dirty:
                 verdict = self._verify(ep, p)
                 if not verdict.ok:
@@ -462,6 +473,8 @@ class DecisionCycle:
                     continue
             if self._commit(ep, p):
                 committed.append(p)
+                if p.kind is ProposalKind.REPAIR:
+                    settled.update(c.node for c in p.delta_f.changes)
                 dirty = True
         return committed
 
@@ -529,12 +542,21 @@ class DecisionCycle:
 
     def _maybe_end(self, ep: _Epoch, tick: int) -> None:
         s = ep.draft.state
-        execs = [n for n in s.nodes.values() if n.executable]
-        if all(n.state in (NodeState.COMPLETED, NodeState.ABANDONED) for n in execs):
+        completed, abandoned = NodeState.COMPLETED, NodeState.ABANDONED
+        committed, running = NodeState.COMMITTED, NodeState.RUNNING
+        finished, active = True, False
+        for n in s.nodes.values():
+            st = n.state
+            if st is completed or st is abandoned or not n.executable:
+                continue
+            finished = False
+            if st is committed or st is running:
+                active = True
+                break
+        if finished:
             self._emit(ep, MissionEnded(epoch=ep.epoch, tick=tick, reason="all executable nodes completed"))
             return
         idle = ep.epoch - s.progress_epoch
-        active = any(n.state in ACTIVE for n in execs)
         if not active and idle >= self.policy.stall_epochs:
             self._emit(ep, MissionEnded(epoch=ep.epoch, tick=tick, reason=f"stalled: no progress for {idle} epochs"))
         elif s.mission is not None and ep.epoch >= s.mission.params.max_epochs:
@@ -552,6 +574,7 @@ def _nodes_of(p: Proposal) -> tuple[str, ...]:
 
 SURVEY_RING_M = 4.0  # spacing of the search pattern around a site hint
 SURVEY_ATTEMPTS = 25
+SURVEY_STALE_EPOCHS = 10  # a survey nobody could take for this long is abandoned for the next search point
 
 
 def survey_point(hint: tuple[float, float], k: int) -> tuple[float, float]:
@@ -582,19 +605,39 @@ def _survey_proposals(s: State, limit: int) -> list[Proposal]:
         hint = node.contract.site_hint
         if hint is None or node.parent is None or not view.preds_done(node):
             continue
-        tried = [c for c in s.nodes[node.parent].children if c.startswith(f"diag.{nid}.")]
-        if len(tried) >= SURVEY_ATTEMPTS or any(s.nodes[c].state is not NodeState.COMPLETED for c in tried):
+        prefix = f"diag.{nid}."
+        tried = sorted((c for c in s.nodes[node.parent].children if c.startswith(prefix)),
+                       key=lambda c: int(c[len(prefix):]))
+        last = s.nodes[tried[-1]] if tried else None
+        changes: tuple[NodeChange, ...] = ()
+        if last is not None and last.state is not NodeState.COMPLETED:
+            anchor = last.contract.anchor
+            stale = last.state is NodeState.READY and anchor is not None and s.mission is not None and (
+                s.tick - anchor.earliest >= SURVEY_STALE_EPOCHS * s.mission.params.epoch_ticks)
+            if not stale:
+                continue
+            changes = (NodeChange(node=last.id, trigger=Trigger.ABANDON),)  # nobody could reach it: move on
+        k = int(tried[-1][len(prefix):]) + 1 if tried else 0
+        point = None
+        while k < SURVEY_ATTEMPTS and point is None:
+            x, y = survey_point(hint, k)
+            if world is not None:
+                x = min(max(x, 0.0), world.mu_e.width * world.mu_e.cell_m - 1e-6)
+                y = min(max(y, 0.0), world.mu_e.height * world.mu_e.cell_m - 1e-6)
+                cell = int(y // world.mu_e.cell_m) * world.mu_e.width + int(x // world.mu_e.cell_m)
+                if cell in s.blocked:
+                    k += 1
+                    continue
+            point = (x, y)
+        if point is None:
             continue
-        x, y = survey_point(hint, len(tried))
-        if world is not None:
-            x = min(max(x, 0.0), world.mu_e.width * world.mu_e.cell_m - 1e-6)
-            y = min(max(y, 0.0), world.mu_e.height * world.mu_e.cell_m - 1e-6)
-        diag = f"diag.{nid}.{len(tried)}"
+        diag = f"{prefix}{k}"
         spec = NodeSpec(id=diag, parent=node.parent, tree=node.tree, executable=True,
-                        contract=Contract(summary=f"diagnostic survey of {nid}"),
-                        attrs=Attributes(x=x, y=y, caps=(), work=1.0, energy=0.0))
+                        contract=Contract(summary=f"diagnostic survey of {nid}", anchor=Anchor(earliest=s.tick)),
+                        attrs=Attributes(x=point[0], y=point[1], caps=(), work=1.0, energy=0.0))
+        scope = {diag, nid, node.parent} | {c.node for c in changes}
         out.append(Proposal(id=f"survey-{diag}", kind=ProposalKind.DIAGNOSE, source="governor", version=s.version,
-                            scope=tuple(sorted((diag, nid, node.parent))), delta_f=ForestDelta(insert=(spec,)),
+                            scope=tuple(sorted(scope)), delta_f=ForestDelta(changes=changes, insert=(spec,)),
                             cost=0.0, rationale=f"observe the site of ungrounded {nid}"))
         if len(out) >= limit:
             break

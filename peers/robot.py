@@ -286,7 +286,9 @@ class RobotPeer:
             if item.kind == "hazard":
                 fault = next((f for f in self.scn.faults if f.id == item.id), None)
                 until = item.tick + fault.lifetime if fault is not None and fault.lifetime is not None else None
-                self._pending_obs.append(Observation(kind="hazard", cells=cells, until=until))
+                inside = set(cells)
+                at = sorted(n for n, a in self.attrs.items() if a is not None and self._cell(a.x, a.y) in inside)
+                self._pending_obs.append(Observation(kind="hazard", cells=cells, until=until, node=at[0] if at else None))
             else:
                 self.blocked.update(cells)
                 self._pending_obs.append(Observation(kind="obstacle", cells=cells))
