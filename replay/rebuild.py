@@ -9,6 +9,9 @@ makes the ledger invalid from that seq on, exactly like a broken hash."""
 
 from __future__ import annotations
 
+import hashlib
+from collections.abc import Iterable, Iterator
+
 import msgspec
 
 from governor.errors import GovernorError
@@ -76,15 +79,18 @@ def rebuild(store: LedgerStore, to: int | None = None, *, use_snapshots: bool = 
 
 
 def _trust(snap: Snapshot) -> tuple[State | None, str]:
+    """A snapshot's state if its bytes hash to the digest it records and decode to the version it claims.
+    Snapshot bytes are the canonical encoding, so hashing them is the digest check (no re-encoding)."""
+    raw = bytes(snap.state)
+    actual = hashlib.sha256(raw).hexdigest()
+    if actual != snap.state_digest:
+        return None, f"digest {actual[:12]}… disagrees with recorded {snap.state_digest[:12]}…"
     try:
-        state = decode_state(bytes(snap.state))
+        state = decode_state(raw)
     except (msgspec.DecodeError, msgspec.ValidationError) as err:
         return None, f"state does not decode ({err})"
     if state.version != snap.version:
         return None, f"state is at version {state.version}, snapshot claims {snap.version}"
-    actual = state_digest(state)
-    if actual != snap.state_digest:
-        return None, f"digest {actual[:12]}… disagrees with recorded {snap.state_digest[:12]}…"
     return state, ""
 
 
@@ -102,20 +108,23 @@ def _fold_range(
     verifier = ChainVerifier(start_hash, start)
     draft = Draft(state)
     bad: tuple[int, str] | None = None
-    for env in store.read(start, stop):
-        problem = verifier.extend((env,))
-        if problem is not None:
-            bad = (env.seq, f"hash chain broken at seq {env.seq}: {problem}")
-            break
-        try:
-            event = decode_envelope(env)
-        except ValueError as err:
-            bad = (env.seq, str(err))
-            break
-        try:
-            draft.apply(event)
-        except GovernorError as err:
-            bad = (env.seq, f"seq {env.seq}: event does not apply: {err}")
+    for chunk in _chunks(store.read(start, stop), 4096):
+        problem = verifier.extend(chunk)
+        good = chunk if problem is None else chunk[: verifier.count - chunk[0].seq]
+        for env in good:
+            try:
+                event = decode_envelope(env)
+            except ValueError as err:
+                bad = (env.seq, str(err))
+                break
+            try:
+                draft.apply(event)
+            except GovernorError as err:
+                bad = (env.seq, f"seq {env.seq}: event does not apply: {err}")
+                break
+        if bad is None and problem is not None:
+            bad = (verifier.count, f"hash chain broken at seq {verifier.count}: {problem}")
+        if bad is not None:
             break
     if bad is not None and not final:
         return None
@@ -147,6 +156,17 @@ def _fold_range(
         reason=reason,
         snapshots_ignored=ignored,
     )
+
+
+def _chunks(items: Iterable[Envelope], size: int) -> Iterator[list[Envelope]]:
+    chunk: list[Envelope] = []
+    for item in items:
+        chunk.append(item)
+        if len(chunk) == size:
+            yield chunk
+            chunk = []
+    if chunk:
+        yield chunk
 
 
 def make_snapshot(state: State, head_hash: str) -> Snapshot:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+
 import msgspec
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -59,8 +61,9 @@ def test_a_snapshot_whose_state_does_not_decode_is_ignored(memory_mission) -> No
     v = store.snapshots()[0][0]
     snap = store.snapshot_at_or_before(v)
     assert snap is not None
-    store.put_snapshot(Snapshot(version=v, head_hash=snap.head_hash, state_digest=snap.state_digest,
-                                state=msgspec.Raw(b'{"version": "nonsense"}')))
+    bogus = b'{"version": "nonsense"}'
+    store.put_snapshot(Snapshot(version=v, head_hash=snap.head_hash, state_digest=hashlib.sha256(bogus).hexdigest(),
+                                state=msgspec.Raw(bogus)))
     result = rebuild(store, v)
     assert result.valid and result.snapshot_used is None
     assert result.state_digest == rebuild(store, v, use_snapshots=False).state_digest
