@@ -80,6 +80,7 @@ class Observation(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fiel
     until: int | None = None
     attrs: Attributes | None = None
     expansion: tuple[NodeSpec, ...] = ()
+    add_preds: tuple[PredEdge, ...] = ()
 
 
 class FeedbackRecorded(Event, tag="feedback", kw_only=True):

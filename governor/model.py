@@ -125,6 +125,7 @@ class Contract(Record, kw_only=True):
     zones: tuple[str, ...] = ()
     summary: str = ""
     safety_critical: bool = False
+    site_hint: tuple[float, float] | None = None  # where an ungrounded node is expected (for a survey)
 
 
 class NodeSpec(Record, kw_only=True):
