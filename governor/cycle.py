@@ -401,7 +401,9 @@ class DecisionCycle:
                 continue
             pending = [e for e in r.trace if s.nodes[e.node].state is NodeState.COMMITTED]
             for e in r.trace:
-                if s.nodes[e.node].state in ACTIVE and any(c in bad or c in blocked for c in e.path):
+                if s.nodes[e.node].state in ACTIVE and (
+                    not bad.isdisjoint(e.path) or not blocked.keys().isdisjoint(e.path)
+                ):
                     out.add(e.node)
             if pending and sum(e.energy for e in pending) + r.reserve > r.energy + 1e-9:
                 out |= {e.node for e in pending}

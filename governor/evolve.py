@@ -139,6 +139,7 @@ class Draft:
             self.w("tasks")[node.id] = replace(task, progress=1.0)
         parent = node.parent
         nodes = self.state.nodes
+        done = {node.id}
         while parent is not None:
             p = nodes[parent]
             if p.state is not NodeState.OPEN or not all(
@@ -146,8 +147,21 @@ class Draft:
             ):
                 break
             self.w("nodes")[parent] = replace(p, state=NodeState.COMPLETED)
+            done.add(parent)
             parent = p.parent
-        self.refresh_ready()
+        self.refresh_after(done)
+
+    def refresh_after(self, done: set[str]) -> None:
+        """refresh_ready after the nodes `done` completed: only their successors (and the subtrees of successor
+        composites) can gain readiness, and nothing loses it, so only those are refreshed."""
+        nodes = self.state.nodes
+        succ = [n for n in nodes.values() if n.preds and not done.isdisjoint(n.preds)]
+        if not succ:
+            return
+        if any(not n.executable for n in succ):
+            self.refresh_ready()
+            return
+        self.refresh_ready(succ)
 
     def preds_done(self, node: Node) -> bool:
         """Pred(v, t): every precedence predecessor of v and of its ancestors is completed."""
@@ -160,32 +174,61 @@ class Draft:
             cur = nodes[cur.parent] if cur.parent is not None else None
         return True
 
-    def refresh_ready(self) -> None:
-        """Move open, grounded executable nodes whose predecessors are done to ready (and back, if not)."""
+    def refresh_ready(self, only: Iterable[Node] | None = None) -> None:
+        """Move open, grounded executable nodes whose predecessors are done to ready (and back, if not); `only`
+        restricts the pass to the given nodes.
+
+        One pass over the forest; each ancestor's own verdict (not halted, predecessors completed) is memoised for
+        the pass, so the cost is linear in nodes + precedence edges."""
         nodes = self.state.nodes
+        clear: dict[str, bool] = {}
+        completed, open_, ready = NodeState.COMPLETED, NodeState.OPEN, NodeState.READY
+        blocked, frozen, abandoned = NodeState.BLOCKED, NodeState.FROZEN, NodeState.ABANDONED
+
+        def ancestry_clear(pid: str | None) -> bool:
+            chain: list[str] = []
+            ok = True
+            while pid is not None:
+                known = clear.get(pid)
+                if known is not None:
+                    ok = known
+                    break
+                p = nodes[pid]
+                chain.append(pid)
+                pst = p.state
+                if pst is blocked or pst is frozen or pst is abandoned or any(
+                    nodes[q].state is not completed for q in p.preds
+                ):
+                    ok = False
+                    break
+                pid = p.parent
+            for c in chain:
+                clear[c] = ok
+            return ok
+
         changes: list[Node] = []
-        for node in nodes.values():
-            if not node.executable or node.state not in (NodeState.OPEN, NodeState.READY):
+        for node in nodes.values() if only is None else only:
+            st = node.state
+            if (st is not open_ and st is not ready) or not node.executable:
                 continue
-            ok = node.attrs is not None and self.preds_done(node) and not self._held_by_ancestor(node)
-            if ok and node.state is NodeState.OPEN:
-                changes.append(replace(node, state=NodeState.READY))
-            elif not ok and node.state is NodeState.READY:
-                changes.append(replace(node, state=NodeState.OPEN))
+            ok = node.attrs is not None
+            if ok:
+                for q in node.preds:
+                    if nodes[q].state is not completed:
+                        ok = False
+                        break
+                if ok and node.parent is not None:
+                    known = clear.get(node.parent)
+                    ok = ancestry_clear(node.parent) if known is None else known
+            if ok:
+                if st is open_:
+                    changes.append(replace(node, state=ready))
+            elif st is ready:
+                changes.append(replace(node, state=open_))
         if changes:
             wn = self.w("nodes")
             for n in changes:
                 wn[n.id] = n
-
-    def _held_by_ancestor(self, node: Node) -> bool:
-        nodes = self.state.nodes
-        parent = node.parent
-        while parent is not None:
-            p = nodes[parent]
-            if p.state in (NodeState.BLOCKED, NodeState.FROZEN, NodeState.ABANDONED):
-                return True
-            parent = p.parent
-        return False
 
     def insert(self, specs: Iterable[NodeSpec], kind: str, under: str | None = None) -> None:
         """Insert new nodes (an expansion, a diagnostic branch, rework) below existing or new parents."""
@@ -226,7 +269,8 @@ class Draft:
             for pred in sp.preds:
                 if pred not in wn:
                     raise NotApplicable(kind, f"node {sp.id!r}: unknown predecessor {pred!r}")
-        _check_acyclic(wn, kind)
+        # No existing node can name a new one as predecessor or parent, so a new cycle lies among the new nodes.
+        _check_acyclic({i: wn[i] for i in new_ids}, kind)
         self.refresh_ready()
 
     def freeze(self) -> State:
@@ -235,14 +279,16 @@ class Draft:
 
 
 def _check_acyclic(nodes: dict[str, Node], kind: str) -> None:
-    """Precedence plus decomposition must stay a DAG (Kahn's algorithm over sorted ids)."""
+    """Precedence plus decomposition must stay a DAG (Kahn's algorithm over sorted ids; edges from nodes outside
+    `nodes` are ignored, so a subgraph can be checked on its own)."""
     indeg: dict[str, int] = {n: 0 for n in nodes}
     out: dict[str, list[str]] = {n: [] for n in nodes}
     for n in nodes.values():
         for p in n.preds:
-            out[p].append(n.id)
-            indeg[n.id] += 1
-        if n.parent is not None:
+            if p in out:
+                out[p].append(n.id)
+                indeg[n.id] += 1
+        if n.parent is not None and n.parent in out:
             out[n.parent].append(n.id)
             indeg[n.id] += 1
     stack = sorted(n for n, d in indeg.items() if d == 0)

@@ -26,7 +26,6 @@ from __future__ import annotations
 from governor.model import ACTIVE, ConstraintStatus, Node, NodeState
 from governor.state import State
 
-_HALTED = frozenset({NodeState.BLOCKED, NodeState.FROZEN, NodeState.ABANDONED})
 
 
 def protective_holds(state: State) -> tuple[frozenset[str], frozenset[str], frozenset[str]]:
@@ -88,13 +87,14 @@ def frontier(state: State) -> tuple[str, ...]:
         return ok
 
     out: list[str] = []
+    ready, completed = NodeState.READY, NodeState.COMPLETED
     for node in nodes.values():
-        if node.state is not NodeState.READY or not node.executable:
+        if node.state is not ready or not node.executable:
             continue
         attrs = node.attrs
         if attrs is None or node.id in hold_nodes:
             continue
-        if any(nodes[p].state is not NodeState.COMPLETED for p in node.preds):
+        if node.preds and not all(nodes[p].state is completed for p in node.preds):
             continue
         if hold_zones and not hold_zones.isdisjoint(node.contract.zones):
             continue
@@ -103,8 +103,10 @@ def frontier(state: State) -> tuple[str, ...]:
             or any(busy.get(r, frozenset({node.id})) - {node.id} for r in attrs.resources)
         ):
             continue
-        if not ancestry_clear(node.parent):
-            continue
+        if node.parent is not None:
+            known = clear.get(node.parent)
+            if not (ancestry_clear(node.parent) if known is None else known):
+                continue
         out.append(node.id)
     out.sort()
     return tuple(out)
@@ -112,6 +114,7 @@ def frontier(state: State) -> tuple[str, ...]:
 
 def _own_clear(node: Node, nodes: dict[str, Node], hold_nodes: frozenset[str]) -> bool:
     """A composite ancestor's own part of the frontier test: not halted, not held, predecessors completed."""
-    if node.state in _HALTED or node.id in hold_nodes:
+    st = node.state
+    if st is NodeState.BLOCKED or st is NodeState.FROZEN or st is NodeState.ABANDONED or node.id in hold_nodes:
         return False
     return all(nodes[p].state is NodeState.COMPLETED for p in node.preds)

@@ -222,7 +222,7 @@ class _Ctx:
             self.lock_nodes_released = {r.node for r in db.locks_release if r.resource == "*"} | self.released
         else:
             self.locks_released, self.lock_nodes_released = _NONE, self.released
-        self._travel: dict[int, tuple[str | None, float, float]] = {}
+        self._travel: dict[tuple[int, ...], tuple[str | None, float, float]] = {}
         self._est: dict[str, tuple[float, int, float, int]] = {}
         self._rest: dict[tuple[str, str], list[Any]] = {}
 
@@ -342,11 +342,11 @@ class _Ctx:
         return out
 
     def travel(self, path: tuple[int, ...]) -> tuple[str | None, float, float]:
-        key = id(path)
-        hit = self._travel.get(key)
+        """beliefs.travel, once per distinct path (a claim's path and its trace entry's are equal, rarely one object)."""
+        hit = self._travel.get(path)
         if hit is None:
             hit = travel(self.s, path, self.beta)
-            self._travel[key] = hit
+            self._travel[path] = hit
         return hit
 
 

@@ -637,3 +637,16 @@ def test_freezing_or_blocking_a_composite_takes_readiness_from_its_children_and_
         assert held.nodes["c"].state is NodeState.READY
         back = evolve(held, NodeTransitioned(node="A", trigger=resume, tick=0))
         assert back.nodes["a"].state is NodeState.READY and back.nodes["b"].state is NodeState.READY
+
+
+def test_readiness_kept_by_each_event_equals_a_full_refresh() -> None:
+    """The narrowed refreshes of evolve (after a completion only successors are looked at) leave nothing that a
+    full readiness pass would still change, at every step of a synthetic drive with grounding and completions."""
+    for seed in (0, 1, 2):
+        s = evolve(initial_state(), synthetic.declaration(nodes=60, robots=5, seed=seed))
+        d = Draft(s)
+        for e in synthetic.drive(s, seed=seed, max_events=600):
+            d.apply(e)
+            check = Draft(d.state)
+            check.refresh_ready()
+            assert check.state.nodes == d.state.nodes, e
