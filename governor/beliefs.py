@@ -252,21 +252,24 @@ def travel(state: State, path: Sequence[int], beta: float) -> tuple[str | None, 
         return None, 0.0, 0.0
     rows = _cost_rows(state, beta)
     forbidden = forbidden_cells(state)
-    hit = _TRAVEL.get(id(path))
-    if hit is not None and hit[0] is path and hit[1] is rows and hit[2] is state.blocked and hit[3] is forbidden:
-        return hit[4]
+    key = path if type(path) is tuple else tuple(path)
+    hit = _TRAVEL.get(key)
+    if hit is not None and hit[0] is rows and hit[1] is state.blocked and (hit[2] is forbidden or hit[2] == forbidden):
+        return hit[3]
     reason, e, t, corners = _walk(belief_map(state.world), rows, path)
     result = (reason, e, t) if reason is not None else (_passable(state, path, corners), e, t)
     if len(_TRAVEL) >= _TRAVEL_SIZE:
         _TRAVEL.clear()  # amortised O(1); popping a dict's oldest key repeatedly degrades to a scan
-    _TRAVEL[id(path)] = (path, rows, state.blocked, forbidden, result)
+    _TRAVEL[key] = (rows, state.blocked, forbidden, result)
     return result
 
 
-# A proposal is often judged more than once against beliefs that did not change (re-verification after another
-# commit in the same epoch): remember each path's result with the exact belief objects it was computed from.
-_TRAVEL: dict[int, tuple[Sequence[int], list[list[float]], dict[int, str], frozenset[int], Any]] = {}
-_TRAVEL_SIZE = 1024
+# A path is often judged more than once against beliefs that did not change: re-verification after another commit
+# in the same epoch, and an idle robot bidding the same path again next epoch. Remember each path's result (by
+# value) with the belief objects it was computed from: the cost rows and the known-blocked dict by identity
+# (copy-on-write `evolve` replaces them when they change), the forbidden cells by value (a new set every tick).
+_TRAVEL: dict[tuple[int, ...], tuple[list[list[float]], dict[int, str], frozenset[int], Any]] = {}
+_TRAVEL_SIZE = 4096
 
 
 def to_ticks(seconds: float, tick_s: float) -> int:

@@ -155,7 +155,11 @@ class Draft:
         """refresh_ready after the nodes `done` completed: only their successors (and the subtrees of successor
         composites) can gain readiness, and nothing loses it, so only those are refreshed."""
         nodes = self.state.nodes
-        succ = [n for n in nodes.values() if n.preds and not done.isdisjoint(n.preds)]
+        if len(done) == 1:
+            (x,) = done
+            succ = [n for n in nodes.values() if x in n.preds]
+        else:
+            succ = [n for n in nodes.values() if n.preds and not done.isdisjoint(n.preds)]
         if not succ:
             return
         if any(not n.executable for n in succ):
