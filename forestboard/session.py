@@ -107,7 +107,7 @@ def run_mission(
     mode: str = "lockstep",
     ledger: str | os.PathLike[str] | None = None,
     on_progress: Callable[[Progress], None] | None = None,
-    answer_timeout: float = 60.0,
+    answer_timeout: float = 600.0,
 ) -> RunResult:
     """Run one mission and audit it."""
     scn = scenario_or_error(scenario, seed)

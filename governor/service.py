@@ -2,7 +2,9 @@
 
 Lockstep (default): each decision epoch is a barrier. The service appends and publishes EpochStarted, waits
 until every live robot has answered for that epoch (a robot whose liveliness token has been gone longer than the
-grace period is lost, so a router restart is not a mass death), then hands the answers to the decision cycle in
+grace period is lost, so a router restart is not a mass death; a robot that is alive but slow is waited for — up
+to `answer_timeout`, a hard cap against a peer that holds its token but never answers — so machine load never
+changes a lockstep ledger), then hands the answers to the decision cycle in
 canonical order, appends its events as one batch and publishes them. The ledger is then a pure function of
 (scenario, seed, method), whether peers run in threads or processes. Realtime: the service waits a fixed wall
 time per epoch and takes whatever arrived; its ledger still replays exactly, because the ledger is the record.
@@ -71,10 +73,10 @@ class GovernorService:
         cycle: DecisionCycle,
         *,
         mode: str = "lockstep",
-        answer_timeout: float = 60.0,
+        answer_timeout: float = 600.0,
         grace: float = 2.0,
         realtime_epoch_s: float = 0.05,
-        join_timeout: float = 60.0,
+        join_timeout: float = 120.0,
         on_progress: Callable[[Progress], None] | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
@@ -177,9 +179,15 @@ class GovernorService:
         return s.epoch
 
     def _await_robots(self) -> None:
-        """Wait (bounded) until every robot of the mission has announced itself."""
+        """Wait (bounded) until every robot of the mission has announced itself. A robot not seen yet counts as
+        gone since now, so one that never comes (died while a resumed governor was down) is lost after the grace
+        period instead of being waited for, epoch after epoch."""
         robots = {rid for rid, r in self.journal.state.robots.items() if r.status != "lost"}
-        deadline = self.clock() + self.join_timeout
+        now = self.clock()
+        for rid in robots:
+            if not self._alive.get(rid, False):
+                self._gone_since.setdefault(rid, now)
+        deadline = now + self.join_timeout
         while not robots <= {r for r, a in self._alive.items() if a} and self.clock() < deadline:
             self._drain(timeout=0.05)
 
@@ -262,6 +270,10 @@ class GovernorService:
                     self._reject(inbox, peer, channel, "conflicting: a second, different report for this epoch")
                 return
             inbox.raw[peer] = payload
+            spoofed = sorted({b.source for b in report.bids if b.source != peer})
+            if spoofed:
+                self._reject(inbox, peer, channel, f"spoofed: bids claim source {', '.join(map(repr, spoofed))}")
+                report = msgspec.structs.replace(report, bids=tuple(b for b in report.bids if b.source == peer))
             inbox.reports[peer] = report
         else:
             try:
