@@ -102,7 +102,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                       f"invalid {res['invalid']:.0f}, run {res['wall']:.1f} s", file=sys.stderr, flush=True)
     print(f"clock: {args.clock}; median [IQR] over seeds")
     head = ("Scenario", "Seeds", "Task nodes", "Epochs", "Cand. evals", "Cand./epoch", "Verify (s)", "Total (s)",
-            "µs/eval", "ECT (s)", "Repair (s)", "Paper verify", "Paper total", "Target total", "Met")
+            "µs/eval", "ECT (s)", "Repair (s)", "Paper verify", "Paper total", "Target total", "Total met",
+            "µs/eval ≤ 30")
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     for name in names:
@@ -112,13 +113,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         target = TARGET_TOTAL_S.get(name)
         total = statistics.median(col("total"))
         us = statistics.median(col("us_eval"))
-        met = "—" if target is None else ("yes" if total <= target and us <= TARGET_US_PER_EVAL else "no")
+        met = "—" if target is None else ("yes" if total <= target else "no")
+        us_met = "yes" if us <= TARGET_US_PER_EVAL else "no"
         print("| " + " | ".join((
             name, str(len(rs)), med_iqr(col("nodes"), ".0f"), med_iqr(col("epochs"), ".0f"),
             med_iqr(col("cands"), ".0f"), med_iqr(col("per_epoch"), ".2f"), med_iqr(col("verify"), ".3f"),
             med_iqr(col("total"), ".3f"), med_iqr(col("us_eval"), ".1f"), med_iqr(col("ect"), ".3f"),
             med_iqr(col("repair"), ".3f"), f"{paper[5]:.2f}" if paper else "—", f"{paper[6]:.2f}" if paper else "—",
-            f"≤ {target:.2f}" if target is not None else "—", met)) + " |")
+            f"≤ {target:.2f}" if target is not None else "—", met, us_met)) + " |")
     return 0
 
 

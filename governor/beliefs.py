@@ -254,7 +254,9 @@ def travel(state: State, path: Sequence[int], beta: float) -> tuple[str | None, 
     forbidden = forbidden_cells(state)
     key = path if type(path) is tuple else tuple(path)
     hit = _TRAVEL.get(key)
-    if hit is not None and hit[0] is rows and hit[1] is state.blocked and (hit[2] is forbidden or hit[2] == forbidden):
+    if hit is not None and hit[0] is rows and hit[1] is state.blocked and (
+        hit[2] is forbidden or hit[2] == forbidden
+    ):
         return hit[3]
     reason, e, t, corners = _walk(belief_map(state.world), rows, path)
     result = (reason, e, t) if reason is not None else (_passable(state, path, corners), e, t)

@@ -151,6 +151,7 @@ class _Epoch:
     commits: int = 0
     rejections: int = 0
     refused: set[str] = field(default_factory=set)  # robots whose report was rejected (their bids go with it)
+    owners: dict[str, set[str]] | None = None  # robot -> active nodes it owned when first asked (see _active_of)
 
 
 class DecisionCycle:
@@ -240,13 +241,23 @@ class DecisionCycle:
         if robot is None or robot.status == "lost":
             return set()
         self._emit(ep, RobotLost(robot=rid, epoch=ep.epoch, reason=reason))
-        return self._active_of(ep.draft.state, rid)
+        return self._active_of(ep, rid)
 
     @staticmethod
-    def _active_of(s: State, rid: str) -> set[str]:
-        nodes, committed, running = s.nodes, NodeState.COMMITTED, NodeState.RUNNING
-        return {t.node for t in s.tasks.values()
-                if t.owner and rid in t.owner and ((st := nodes[t.node].state) is committed or st is running)}
+    def _active_of(ep: _Epoch, rid: str) -> set[str]:
+        """The active nodes `rid` owns now. The owners of active work are indexed once per epoch: while inputs are
+        recorded work only leaves the active set (nothing is committed before the repair or assignment step), so
+        the index is a superset, filtered against the current state."""
+        s = ep.draft.state
+        nodes, tasks, committed, running = s.nodes, s.tasks, NodeState.COMMITTED, NodeState.RUNNING
+        if ep.owners is None:
+            ep.owners = {}
+            for t in tasks.values():
+                if t.owner and ((st := nodes[t.node].state) is committed or st is running):
+                    for o in t.owner:
+                        ep.owners.setdefault(o, set()).add(t.node)
+        return {n for n in ep.owners.get(rid, ())
+                if rid in tasks[n].owner and ((st := nodes[n].state) is committed or st is running)}
 
     def _record_report(self, ep: _Epoch, rid: str, rep: Report) -> set[str]:
         why = self._refuse(ep, rid, rep)
@@ -271,7 +282,7 @@ class DecisionCycle:
                 if trigger is Trigger.FAIL:
                     disturbed.add(nid)
         if fb.status == "broken":
-            disturbed |= self._active_of(ep.draft.state, rid)
+            disturbed |= self._active_of(ep, rid)
         for ob in fb.observations:
             if ob.kind == "site":
                 self._ground(ep, rid, ob, fb.tick)
@@ -600,10 +611,10 @@ def _survey_proposals(s: State, limit: int) -> list[Proposal]:
     view = Draft(s)
     world = s.world
     out: list[Proposal] = []
-    for nid in sorted(s.nodes):
+    open_ = NodeState.OPEN
+    waiting = sorted(n for n, v in s.nodes.items() if v.attrs is None and v.state is open_ and v.executable)
+    for nid in waiting:
         node = s.nodes[nid]
-        if not node.executable or node.attrs is not None or node.state is not NodeState.OPEN:
-            continue
         hint = node.contract.site_hint
         if hint is None or node.parent is None or not view.preds_done(node):
             continue

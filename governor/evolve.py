@@ -275,7 +275,7 @@ class Draft:
                     raise NotApplicable(kind, f"node {sp.id!r}: unknown predecessor {pred!r}")
         # No existing node can name a new one as predecessor or parent, so a new cycle lies among the new nodes.
         _check_acyclic({i: wn[i] for i in new_ids}, kind)
-        self.refresh_ready()
+        self.refresh_ready([wn[i] for i in new_ids])  # inserting changes no existing node's readiness
 
     def freeze(self) -> State:
         """The finished State (the Draft must not be used afterwards)."""
@@ -423,8 +423,9 @@ def _node_grounded(d: Draft, e: NodeGrounded) -> None:
     if e.expansion:
         d.insert(e.expansion, "node-grounded", under=e.node)
     if e.add_preds:
-        apply_forest_delta(d, ForestDelta(add_preds=e.add_preds), "node-grounded")
-    d.refresh_ready()
+        apply_forest_delta(d, ForestDelta(add_preds=e.add_preds), "node-grounded")  # refreshes every node
+    else:
+        d.refresh_ready([d.state.nodes[e.node]])  # grounding changes only the grounded node's own readiness
 
 
 def _proposal_received(d: Draft, e: ProposalReceived) -> None:

@@ -98,10 +98,7 @@ def frontier(state: State) -> tuple[str, ...]:
             continue
         if hold_zones and not hold_zones.isdisjoint(node.contract.zones):
             continue
-        if attrs.resources and (
-            not hold_res.isdisjoint(attrs.resources)
-            or any(busy.get(r, frozenset({node.id})) - {node.id} for r in attrs.resources)
-        ):
+        if attrs.resources and (not hold_res.isdisjoint(attrs.resources) or _taken(busy, attrs.resources, node.id)):
             continue
         if node.parent is not None:
             known = clear.get(node.parent)
@@ -110,6 +107,15 @@ def frontier(state: State) -> tuple[str, ...]:
         out.append(node.id)
     out.sort()
     return tuple(out)
+
+
+def _taken(busy: dict[str, frozenset[str]], resources: tuple[str, ...], nid: str) -> bool:
+    """Some resource of `nid` is busy with a holder other than `nid`."""
+    for r in resources:
+        holders = busy.get(r)
+        if holders is not None and (len(holders) > 1 or nid not in holders):
+            return True
+    return False
 
 
 def _own_clear(node: Node, nodes: dict[str, Node], hold_nodes: frozenset[str]) -> bool:

@@ -342,7 +342,7 @@ class _Ctx:
         return out
 
     def travel(self, path: tuple[int, ...]) -> tuple[str | None, float, float]:
-        """beliefs.travel, once per distinct path (a claim's path and its trace entry's are equal, rarely one object)."""
+        """beliefs.travel once per distinct path (a claim's path and its trace entry's: equal, rarely one object)."""
         hit = self._travel.get(path)
         if hit is None:
             hit = travel(self.s, path, self.beta)
