@@ -7,11 +7,20 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 from forestboard.errors import UserError
 from forestboard.methods import METHODS
 from governor.service import Progress
 from sim2d import NAMES
+
+# Liveliness lease of a robot peer's session: a killed peer's token vanishes at once (its socket closes); a frozen
+# one after ~0.95 x lease. 5 s keeps a peer starved by a loaded machine from looking dead.
+PEER_LEASE_MS = 5000
+
+if TYPE_CHECKING:
+    from ledger import MCAPStore
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -72,6 +81,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     g.add_argument("--connect", metavar="EP", help="connect to a router instead of listening")
     g.add_argument("--resume", action="store_true", help="continue an existing ledger")
     g.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    g.add_argument("--join-timeout", type=float, default=60.0, metavar="S",
+                   help="wait at most S seconds for every robot to announce itself (default 60)")
+    g.add_argument("--grace", type=float, default=2.0, metavar="S",
+                   help="a robot whose liveliness token is gone for S seconds is lost (default 2)")
     g.add_argument("--quiet", action="store_true")
     g.set_defaults(handler=_governor)
 
@@ -128,7 +141,7 @@ def _peer(args: argparse.Namespace) -> int:
     from peers.bus_zenoh import ZenohBus, zenoh_config
     from peers.runner import PeerError, PeerRunner, discover_mission
 
-    conf = zenoh_config(mode="client" if args.client else "peer", connect=[args.connect], lease_ms=1000)
+    conf = zenoh_config(mode="client" if args.client else "peer", connect=[args.connect], lease_ms=PEER_LEASE_MS)
     bus = ZenohBus(conf)
     try:
         mission = args.mission or discover_mission(bus)
@@ -140,7 +153,6 @@ def _peer(args: argparse.Namespace) -> int:
 
 
 def _governor(args: argparse.Namespace) -> int:
-    from forestboard.ledgerio import open_for_reading
     from forestboard.session import method_or_error, scenario_or_error
     from governor.journal import Journal
     from governor.service import GovernorService
@@ -148,25 +160,26 @@ def _governor(args: argparse.Namespace) -> int:
     from peers.bus_zenoh import ZenohBus, zenoh_config
     from peers.convert import declare
     from replay.rebuild import rebuild
-    from pathlib import Path
 
     scn = scenario_or_error(args.scenario, args.seed)
     meth = method_or_error(args.method)
     path = Path(args.ledger)
-    if args.resume:
-        if not path.exists():
-            raise UserError(f"{path}: no ledger to resume")
-        probe, _rec = open_for_reading(str(path), full_scan=True)
-        with probe:
-            result = rebuild(probe)
-        store = MCAPStore.open(path, "a")
-        state = rebuild(store).state if store.head().count != result.version else result.state
+    store = _open_to_resume(path) if args.resume else None
+    if store is not None:
+        result = rebuild(store)  # the store was cut back to its intact prefix; the state after all of it
+        state = result.state
+        if not result.valid or state.version != store.head().count:
+            store.close()
+            raise UserError(f"{path}: cannot resume: {result.reason or 'the ledger does not fold to its head'}")
+        m = state.mission
+        if m is None or (m.scenario, m.seed, m.method) != (args.scenario, args.seed, args.method):
+            store.close()
+            raise UserError(f"{path}: the ledger is not a {args.scenario}/seed {args.seed}/{args.method} mission")
         journal = Journal(store, state, snapshot_every=1000)
-        if state.mission is None or state.mission.scenario != args.scenario or state.mission.seed != args.seed:
-            raise UserError(f"{path}: the ledger is not a {args.scenario}/seed {args.seed} mission")
     else:
-        if path.exists():
+        if path.exists() and not args.resume:
             raise UserError(f"{path}: exists; use --resume to continue it")
+        path.unlink(missing_ok=True)  # with --resume: a ledger that holds no event (a crash before the first)
         path.parent.mkdir(parents=True, exist_ok=True)
         store = MCAPStore.create(path)
         journal = Journal(store, snapshot_every=1000)
@@ -175,7 +188,10 @@ def _governor(args: argparse.Namespace) -> int:
         mode="peer", listen=[args.listen or "tcp/127.0.0.1:7447"])
     bus = ZenohBus(conf)
     cycle = meth.cycle(args.seed)
-    service = GovernorService(bus, journal, cycle, mode=args.mode, on_progress=_progress_printer(args.quiet))  # type: ignore[arg-type]
+    if args.join_timeout < 0 or args.grace < 0:
+        raise UserError("--join-timeout and --grace must be non-negative")
+    service = GovernorService(bus, journal, cycle, mode=args.mode, join_timeout=args.join_timeout, grace=args.grace,
+                              on_progress=_progress_printer(args.quiet))  # type: ignore[arg-type]
     try:
         service.start()
         service.run()
@@ -185,6 +201,31 @@ def _governor(args: argparse.Namespace) -> int:
         store.close()
     print(json.dumps({"ledger": str(path), "events": journal.state.version, "head_hash": journal.head}))
     return 0
+
+
+def _open_to_resume(path: Path) -> MCAPStore | None:
+    """The ledger at `path` opened for appending, recovered to its intact prefix; None when it holds no event at
+    all (a governor killed before its first append: there is nothing to continue, and nothing to lose)."""
+    from ledger import CorruptLedger, LedgerError, MCAPStore, NotALedger
+
+    if not path.exists():
+        raise UserError(f"{path}: no ledger to resume")
+    try:
+        store = MCAPStore.open(path, "a")
+    except NotALedger as err:
+        if path.stat().st_size == 0:
+            return None
+        raise UserError(f"{path}: not a forestboard ledger ({err.reason})") from None
+    except CorruptLedger as err:
+        if err.recovery.intact_events == 0:
+            return None  # torn inside the file header
+        raise UserError(str(err)) from None
+    except LedgerError as err:
+        raise UserError(str(err)) from None
+    if store.head().count == 0:
+        store.close()
+        return None
+    return store
 
 
 def _router(args: argparse.Namespace) -> int:

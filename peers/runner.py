@@ -50,11 +50,13 @@ def discover_mission(bus: Bus, timeout: float = 30.0) -> str:
 class PeerRunner:
     """One robot on the bus, until the mission ends."""
 
-    def __init__(self, bus: Bus, mission: str, robot_id: str, *, log: Callable[[str], None] | None = None) -> None:
+    def __init__(self, bus: Bus, mission: str, robot_id: str, *, log: Callable[[str], None] | None = None,
+                 catch_up_timeout: float = 120.0) -> None:
         if not keys.valid_id(robot_id):
             raise PeerError(f"invalid robot id {robot_id!r}")
         self.bus, self.mission, self.robot_id = bus, mission, robot_id
         self.log = log or (lambda _msg: None)
+        self.catch_up_timeout = catch_up_timeout
         self._q: queue.Queue[bytes] = queue.Queue()
         self.verifier = ChainVerifier(GENESIS_HASH, 0)
         self.peer: RobotPeer | None = None
@@ -114,8 +116,11 @@ class PeerRunner:
         self._apply(fresh)
 
     def _catch_up(self, stop: int | None) -> None:
-        """Fetch [head, stop) (stop None: to the governor's head) from the range queryable."""
-        for _attempt in range(50):
+        """Fetch [head, stop) (stop None: to the governor's head) from the range queryable, asking again (with
+        backoff) while no governor answers — it may be restarting — for up to `catch_up_timeout` seconds."""
+        deadline = time.monotonic() + self.catch_up_timeout
+        pause = 0.05
+        while True:
             req = messages.encode(messages.RangeRequest(start=self.verifier.count, stop=stop))
             replies = self.bus.query(keys.range_key(self.mission), req, timeout=5.0)
             for raw in replies:
@@ -124,11 +129,16 @@ class PeerRunner:
                 except (msgspec.DecodeError, msgspec.ValidationError):
                     continue
                 self._apply(list(reply.events), publish=False)
+                if self.peer is None:
+                    break  # a governor whose ledger does not hold the declaration yet: ask again
                 if self._open_epoch is not None:
                     self._answer(*self._open_epoch)
                 return
-            time.sleep(0.1)
-        raise PeerError(f"mission {self.mission!r}: the governor's range queryable did not answer")
+            if time.monotonic() + pause > deadline:
+                raise PeerError(f"mission {self.mission!r}: the governor's range queryable did not answer within "
+                                f"{self.catch_up_timeout:.0f} s")
+            time.sleep(pause)
+            pause = min(1.0, pause * 2)
 
     def _apply(self, envelopes: list[Envelope], publish: bool = True) -> None:
         """Extend the replica; while catching up, epochs are stepped (the world re-runs from t0) but only the
