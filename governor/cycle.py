@@ -391,11 +391,13 @@ class DecisionCycle:
 
     def _constraint_lifecycle(self, ep: _Epoch) -> None:
         s = ep.draft.state
-        for cid in sorted(s.constraints):
+        over, rejected, tick = ConstraintStatus.EXPIRED, ConstraintStatus.REJECTED, s.tick
+        due = sorted(cid for cid, c in s.constraints.items()
+                     if c.until is not None and c.until <= tick and c.status is not over and c.status is not rejected)
+        for cid in due:
             c = s.constraints[cid]
             if c.status in LIVE_CONSTRAINT or c.status is ConstraintStatus.CANDIDATE:
-                if c.until is not None and c.until <= s.tick:
-                    self._emit(ep, ConstraintChanged(id=cid, status=ConstraintStatus.EXPIRED, reason="lifetime over"))
+                self._emit(ep, ConstraintChanged(id=cid, status=ConstraintStatus.EXPIRED, reason="lifetime over"))
 
     def _path_and_energy_disturbances(self, ep: _Epoch) -> set[str]:
         """Committed work whose claimed path crosses a newly blocked cell or a hard keepout, or whose robot's

@@ -54,7 +54,6 @@ class Draft:
     def __init__(self, state: State) -> None:
         self.state = replace(state)
         self._copied: set[str] = set()
-        self._succ: dict[str, list[str]] | None = None  # pred -> nodes naming it, built on first need
 
     def w(self, name: str) -> dict[Any, Any]:
         """The named dict of the draft, copied on first write."""
@@ -156,8 +155,11 @@ class Draft:
         """refresh_ready after the nodes `done` completed: only their successors (and the subtrees of successor
         composites) can gain readiness, and nothing loses it, so only those are refreshed."""
         nodes = self.state.nodes
-        index = self._successors()
-        succ = [nodes[n] for x in sorted(done) for n in index.get(x, ())]
+        if len(done) == 1:
+            (x,) = done
+            succ = [n for n in nodes.values() if x in n.preds]
+        else:
+            succ = [n for n in nodes.values() if n.preds and not done.isdisjoint(n.preds)]
         if not succ:
             return
         if any(not n.executable for n in succ):
@@ -175,16 +177,6 @@ class Draft:
                     return False
             cur = nodes[cur.parent] if cur.parent is not None else None
         return True
-
-    def _successors(self) -> dict[str, list[str]]:
-        """pred -> the nodes that name it as a predecessor (kept up to date by insert; dropped by new edges)."""
-        if self._succ is None:
-            index: dict[str, list[str]] = {}
-            for n in self.state.nodes.values():
-                for p in n.preds:
-                    index.setdefault(p, []).append(n.id)
-            self._succ = index
-        return self._succ
 
     def refresh_ready(self, only: Iterable[Node] | None = None) -> None:
         """Move open, grounded executable nodes whose predecessors are done to ready (and back, if not); `only`
@@ -281,10 +273,6 @@ class Draft:
             for pred in sp.preds:
                 if pred not in wn:
                     raise NotApplicable(kind, f"node {sp.id!r}: unknown predecessor {pred!r}")
-        if self._succ is not None:
-            for sp in specs:
-                for pred in sp.preds:
-                    self._succ.setdefault(pred, []).append(sp.id)
         # No existing node can name a new one as predecessor or parent, so a new cycle lies among the new nodes.
         _check_acyclic({i: wn[i] for i in new_ids}, kind)
         self.refresh_ready([wn[i] for i in new_ids])  # inserting changes no existing node's readiness
@@ -479,7 +467,6 @@ def apply_forest_delta(d: Draft, delta: ForestDelta, kind: str) -> None:
     if delta.insert:
         d.insert(delta.insert, kind)
     if delta.add_preds:
-        d._succ = None
         wn = d.w("nodes")
         for edge in delta.add_preds:
             node = d.node(edge.node, kind)
