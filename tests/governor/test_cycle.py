@@ -84,7 +84,7 @@ def mission(nodes: Sequence[NodeSpec], robots: Sequence[RobotSpec], *, world: Wo
 
 
 def two_trees(world: WorldSpec | None = None, **extra: Attributes) -> State:
-    """Tree A: a, b (b after a? no: independent), tree C: c; robots r1, r2 (lift) and r3 (lift, weld)."""
+    """Tree A with independent a and b, tree C with c; robots r1, r2 (lift) and r3 (lift, weld)."""
     attrs = {"a": site(2, 2), "b": site(6, 2), "c": site(2, 7), **extra}
     nodes = [NodeSpec(id="A", tree="A", executable=False), NodeSpec(id="C", tree="C", executable=False)]
     for nid, at in sorted(attrs.items()):
@@ -244,7 +244,7 @@ def test_a_resent_proposal_id_is_committed_at_most_once() -> None:
     ev = run.close(report(s, "r1", p), proposals=(p,))
     assert [c.proposal for c in commits(ev)] == ["once"]
     s = run.open()
-    again = msgspec.structs.replace(bid(s, "once", "b", "r2"))  # same id, fresh version, another node
+    again = bid(s, "once", "b", "r2")  # same id, fresh version, another node
     ev = run.close(report(s, "r2", again))
     assert commits(ev) == []
     verdict = verdicts_for(ev, "once")[-1].verdict
@@ -437,7 +437,7 @@ def test_a_hazard_in_sensor_range_becomes_a_hard_keepout_and_a_hold_on_the_site_
     assert run.state.constraints[keepout.id].status is ConstraintStatus.VERIFIED_HARD
     # while it lives: a is off the frontier, and a path across the keepout is rejected by Ω_res / Ω_bd
     s = run.open()
-    assert "a" not in s.nodes or "a" not in _frontier(s)
+    assert "a" not in _frontier(s) and "b" in _frontier(s)
     across = bid(s, "across", "b", "r1", path=line(cell_of(s.world, 1.5, 1.5), cell_of(s.world, 6.5, 2.5)))
     assert cell_of(s.world, 2.5, 2.5) in across.claims[0].path
     ev = run.close(report(s, "r1", across))
