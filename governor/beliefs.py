@@ -222,7 +222,40 @@ def _walk(
     return None, e, t, corners
 
 
+_SURVEYED: dict[int, tuple[WorldSpec, frozenset[int]]] = {}
+
+
+def surveyed_cells(world: WorldSpec) -> frozenset[int] | None:
+    """The cells surveyed at start (None: the declaration knows every cell), cached per world."""
+    if world.surveyed is None:
+        return None
+    hit = _SURVEYED.get(id(world))
+    if hit is not None and hit[0] is world:
+        return hit[1]
+    cells = frozenset(world.surveyed)
+    _remember(_SURVEYED, id(world), (world, cells))
+    return cells
+
+
+def unknown_cell(state: State, path: Sequence[int]) -> int | None:
+    """The first path cell whose passability nobody knows: neither surveyed nor sensed free (None if all known)."""
+    world = state.world
+    if world is None:
+        return None
+    surveyed = surveyed_cells(world)
+    if surveyed is None:
+        return None
+    sensed = state.sensed
+    for c in path:
+        if c not in surveyed and c not in sensed:
+            return c
+    return None
+
+
 def _passable(state: State, path: Sequence[int], corners: list[int]) -> str | None:
+    unknown = unknown_cell(state, path)
+    if unknown is not None:
+        return f"cell {unknown} has not been surveyed or sensed"
     blocked = state.blocked
     if blocked and not blocked.keys().isdisjoint(path):
         return f"cell {next(c for c in path if c in blocked)} is known blocked"
@@ -254,7 +287,7 @@ def travel(state: State, path: Sequence[int], beta: float) -> tuple[str | None, 
     forbidden = forbidden_cells(state)
     key = path if type(path) is tuple else tuple(path)
     hit = _TRAVEL.get(key)
-    if hit is not None and hit[0] is rows and hit[1] is state.blocked and (
+    if hit is not None and hit[0] is rows and hit[1] is state.blocked and hit[4] is state.sensed and (
         hit[2] is forbidden or hit[2] == forbidden
     ):
         return hit[3]
@@ -262,7 +295,7 @@ def travel(state: State, path: Sequence[int], beta: float) -> tuple[str | None, 
     result = (reason, e, t) if reason is not None else (_passable(state, path, corners), e, t)
     if len(_TRAVEL) >= _TRAVEL_SIZE:
         _TRAVEL.clear()  # amortised O(1); popping a dict's oldest key repeatedly degrades to a scan
-    _TRAVEL[key] = (rows, state.blocked, forbidden, result)
+    _TRAVEL[key] = (rows, state.blocked, forbidden, result, state.sensed)
     return result
 
 
@@ -270,7 +303,7 @@ def travel(state: State, path: Sequence[int], beta: float) -> tuple[str | None, 
 # in the same epoch, and an idle robot bidding the same path again next epoch. Remember each path's result (by
 # value) with the belief objects it was computed from: the cost rows and the known-blocked dict by identity
 # (copy-on-write `evolve` replaces them when they change), the forbidden cells by value (a new set every tick).
-_TRAVEL: dict[tuple[int, ...], tuple[list[list[float]], dict[int, str], frozenset[int], Any]] = {}
+_TRAVEL: dict[tuple[int, ...], tuple[list[list[float]], dict[int, str], frozenset[int], Any, dict[int, str]]] = {}
 _TRAVEL_SIZE = 4096
 
 

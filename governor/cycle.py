@@ -564,6 +564,8 @@ class DecisionCycle:
             st = n.state
             if st is completed or st is abandoned or not n.executable:
                 continue
+            if st is NodeState.READY and is_diagnostic(n.id):
+                continue  # an untaken survey or scout is not mission work
             finished = False
             if st is committed or st is running:
                 active = True
@@ -576,6 +578,14 @@ class DecisionCycle:
             self._emit(ep, MissionEnded(epoch=ep.epoch, tick=tick, reason=f"stalled: no progress for {idle} epochs"))
         elif s.mission is not None and ep.epoch >= s.mission.params.max_epochs:
             self._emit(ep, MissionEnded(epoch=ep.epoch, tick=tick, reason="epoch limit reached"))
+
+
+DIAGNOSTIC_PREFIXES = ("diag.", "scout.")
+
+
+def is_diagnostic(node: str) -> bool:
+    """Nodes inserted by DIAGNOSE proposals (surveys of ungrounded sites, scouts of unknown ground)."""
+    return node.startswith(DIAGNOSTIC_PREFIXES)
 
 
 def _finite(x: float) -> float:

@@ -69,7 +69,7 @@ class EpochEnded(Event, tag="epoch-ended", kw_only=True):
 
 
 class Observation(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
-    """What a robot sensed: `kind` is obstacle (cells now known blocked), clear (cells known free), terrain (cell
+    """What a robot sensed: `kind` is obstacle (cells now known blocked), clear (cells sensed free), terrain (cell
     estimates), hazard (a temporary spatial danger over cells until a tick) or site (an ungrounded node's site,
     with the attributes and any descendants the observation reveals)."""
 

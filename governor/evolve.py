@@ -383,9 +383,11 @@ def _feedback(d: Draft, e: FeedbackRecorded) -> None:
         if ob.kind == "obstacle":
             d.w("blocked").update({c: f"{e.robot}@{e.tick}" for c in ob.cells})
         elif ob.kind == "clear":
-            blocked = d.w("blocked")
-            for c in ob.cells:
-                blocked.pop(c, None)
+            if not d.state.blocked.keys().isdisjoint(ob.cells):
+                blocked = d.w("blocked")
+                for c in ob.cells:
+                    blocked.pop(c, None)
+            d.w("sensed").update({c: f"{e.robot}@{e.tick}" for c in ob.cells})
         elif ob.kind == "terrain":
             if len(ob.values) != 4 * len(ob.cells):
                 raise NotApplicable("feedback", "terrain observation needs four values per cell")

@@ -194,13 +194,17 @@ class Grid(Record, kw_only=True):
 
 
 class WorldSpec(Record, kw_only=True):
-    """The declared prior belief: terrain cost fields μ_E, σ_E, μ_T, σ_T and the obstacles known at start."""
+    """The declared prior belief: terrain cost fields μ_E, σ_E, μ_T, σ_T, the obstacles known at start and the
+    cells surveyed at start."""
 
     mu_e: Grid
     sigma_e: Grid
     mu_t: Grid
     sigma_t: Grid
     blocked: tuple[int, ...] = ()
+    # cells whose passability is known at start (surveyed); None: every cell is known. A path may cross only
+    # known cells — surveyed, or sensed free since (Assumption 1: beliefs are not optimistic about passability).
+    surveyed: tuple[int, ...] | None = None
 
 
 class CellBelief(Record, kw_only=True):

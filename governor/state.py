@@ -103,6 +103,7 @@ class State(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     world: WorldSpec | None = None
     cells: dict[int, CellBelief] = {}
     blocked: dict[int, str] = {}
+    sensed: dict[int, str] = {}  # cells a robot has observed free since the start (cell -> robot@tick)
     locks: dict[str, tuple[Lock, ...]] = {}
     proposals: dict[str, Proposal] = {}
     verifications: dict[str, Verdict] = {}

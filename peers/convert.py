@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
+import numpy as np
+
 from governor.events import MissionDeclared, Observation, Params
 from governor.model import Anchor, Attributes, Contract, Grid, NodeSpec, ResourceSpec, RobotSpec, WorldSpec
 from governor.proposals import PredEdge
@@ -68,8 +70,10 @@ def declare(scn: Scenario, method: str, *, beta: float = 1.0, gamma: float = 1.0
     width = scn.prior.mu_e.width
     blocked = known_blocked(scn)
     cells = tuple(int(cy * width + cx) for cy, cx in zip(*blocked.nonzero(), strict=True))
+    surveyed = np.frombuffer(scn.surveyed.data, dtype="<f8") > 0.5
     world = WorldSpec(mu_e=_grid(scn.prior.mu_e), sigma_e=_grid(scn.prior.sigma_e), mu_t=_grid(scn.prior.mu_t),
-                      sigma_t=_grid(scn.prior.sigma_t), blocked=cells)
+                      sigma_t=_grid(scn.prior.sigma_t), blocked=cells,
+                      surveyed=tuple(int(c) for c in np.flatnonzero(surveyed)))
     robots = tuple(
         RobotSpec(id=r.id, caps=tuple(sorted(r.capabilities)), power=r.power, capacity=r.energy_capacity,
                   reserve=r.energy_reserve, eta_e=r.eta_e, eta_t=r.eta_t, x=float(r.start[0]), y=float(r.start[1]),

@@ -59,7 +59,7 @@ class NoisyAgent:
         self.rng = np.random.default_rng([seed, 0x4E4F4953])  # "NOIS": a stream of its own for this source
         self.share = share
         self.per_epoch = per_epoch
-        self.planner = BeliefPlanner()
+        self.planner = BeliefPlanner(known_only=True)
 
     def propose(self, state: Any, frontier: tuple[str, ...]) -> list[Proposal]:
         """This epoch's proposals (some wrong, see the module docstring)."""

@@ -21,10 +21,13 @@ from sim2d.planner import CostGrid
 
 
 class BeliefPlanner:
-    """Plans on the governor's current belief map (prior fields, known-blocked cells, hard keepouts)."""
+    """Plans on the governor's current belief map (prior fields, known-blocked cells, hard keepouts). With
+    `known_only`, ground whose passability nobody knows (neither surveyed nor sensed) is avoided too — the plans a
+    verified method needs, since Ω refuses paths over unknown ground; the baselines' allocators plan without it."""
 
-    def __init__(self) -> None:
-        self._key: tuple[int, int, int] | None = None
+    def __init__(self, known_only: bool = False) -> None:
+        self.known_only = known_only
+        self._key: tuple[int, int, int, int] | None = None
         self._grid: CostGrid | None = None
         self._arrays: tuple[Any, ...] | None = None
 
@@ -37,9 +40,15 @@ class BeliefPlanner:
             )
         hard = sorted({c for con in state.constraints.values() if con.type == "keepout"
                        and con.status.value in ("verified-hard", "protective") for c in con.scope.cells})
-        key = (len(state.blocked), hash(tuple(hard)), id(world))
+        unknown_aware = self.known_only and world.surveyed is not None
+        key = (len(state.blocked), hash(tuple(hard)), id(world), len(state.sensed) if unknown_aware else -1)
         if self._grid is None or self._key != key:
             mask = np.zeros((world.mu_e.height, world.mu_e.width), dtype=bool)
+            if unknown_aware:
+                mask[:] = True
+                known = np.fromiter(list(world.surveyed) + list(state.sensed), dtype=np.int64)
+                if known.size:
+                    mask.flat[known] = False
             cells = np.fromiter(list(state.blocked) + hard, dtype=np.int64)
             if cells.size:
                 mask.flat[cells] = True
@@ -68,7 +77,7 @@ class ScopedRepairer:
     """The RepairSource of the full method: re-assign disturbed work inside the repair scope."""
 
     def __init__(self, nearest: int = 3) -> None:
-        self.planner = BeliefPlanner()
+        self.planner = BeliefPlanner(known_only=True)
         self.nearest = nearest
 
     def propose_repair(self, state: Any, scope: Any, repair: str) -> list[Proposal]:

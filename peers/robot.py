@@ -36,8 +36,8 @@ from governor.events import (
     RobotLost,
 )
 from governor.messages import Report
-from governor.model import Attributes, ConstraintStatus, Trigger
-from governor.proposals import Proposal, TraceEntry, TravelClaim, assignment
+from governor.model import Attributes, ConstraintStatus, Contract, NodeSpec, Trigger
+from governor.proposals import ForestDelta, Proposal, ProposalKind, TraceEntry, TravelClaim, assignment
 from peers.convert import cell_index, exec_energy, site_observation
 from sim2d import NoPath, Scenario
 from sim2d.planner import CostGrid
@@ -102,6 +102,12 @@ class RobotPeer:
                        scn.prior.sigma_t.array())
         self._epoch_seq: dict[int, int] = {}
         self._pending_obs: list[Observation] = []
+        surveyed = decl.world.surveyed if decl.world is not None else None
+        self.surveyed: set[int] | None = None if surveyed is None else set(surveyed)
+        self.sensed: set[int] = set()  # cells anyone (this robot included) reported sensed free
+        self._pending_clear: set[int] = set()
+        self.parents: dict[str, str | None] = {n.id: n.parent for n in decl.nodes}
+        self.scouting: dict[str, str] = {}  # scout node -> the node it scouts for
         self._done: list[str] = []
         self._failed: list[str] = []
         self._started: list[str] = []
@@ -122,6 +128,7 @@ class RobotPeer:
                 if event.node in self.attrs:
                     self.attrs[event.node] = event.attrs
                 for spec in event.expansion:
+                    self.parents[spec.id] = spec.parent
                     self.attrs[spec.id] = spec.attrs
                     self.candidates[spec.id] = spec.contract.candidates
                     if spec.contract.anchor is not None:
@@ -133,6 +140,8 @@ class RobotPeer:
                 for ob in event.observations:
                     if ob.kind == "obstacle":
                         self.blocked.update(ob.cells)
+                    elif ob.kind == "clear":
+                        self.sensed.update(ob.cells)
             case ConstraintAdmitted():
                 if event.constraint.type == "keepout":
                     self._pending_keepouts[event.constraint.id] = event.constraint.scope.cells
@@ -155,7 +164,10 @@ class RobotPeer:
 
     def _on_commit(self, c: Committed) -> None:
         for spec in c.delta_f.insert:
+            self.parents[spec.id] = spec.parent
             self.attrs[spec.id] = spec.attrs
+            if spec.id.startswith("scout."):
+                self.scouting[spec.id] = spec.id[len("scout."):].rsplit(".", 1)[0]
             self.candidates[spec.id] = spec.contract.candidates
         for ch in c.delta_f.changes:
             if ch.trigger in (Trigger.RELEASE, Trigger.RETRY, Trigger.BLOCK, Trigger.ABANDON):
@@ -177,6 +189,7 @@ class RobotPeer:
         self.jobs.sort(key=lambda j: (j.start, j.node))
 
     def _drop(self, node: str) -> None:
+        self.scouting.pop(node, None)
         self._drop_mine(node)
         for o in self.others.values():
             o.busy.discard(node)
@@ -210,9 +223,12 @@ class RobotPeer:
             started=tuple(sorted(set(self._started))),
             completed=tuple(sorted(set(self._done))),
             failed=tuple(sorted(set(self._failed))),
-            observations=tuple(self._pending_obs),
+            observations=tuple(self._pending_obs)
+            + ((Observation(kind="clear", cells=tuple(sorted(self._pending_clear))),) if self._pending_clear else ()),
         )
+        self.sensed |= self._pending_clear
         self._started, self._done, self._failed, self._pending_obs = [], [], [], []
+        self._pending_clear = set()
         bids = () if status == "broken" or self.lost else self._bids(epoch, tick, frontier, (x, y))
         report = Report(epoch=epoch, feedback=fb, bids=bids)
         self.answers[epoch] = report
@@ -220,16 +236,33 @@ class RobotPeer:
 
     def _simulate_to(self, tick: int) -> str:
         rid = self.id
+        if self.world.tick == 0:
+            self._sense_clear()
         while self.world.tick < tick:
             self._start_next()
             for item in self.world.step():
                 self._handle(item)
+            if self.world.tick % 2 == 0:
+                self._sense_clear()
         if self.world.is_down(rid):
             return "broken"
         job = next((j for j in self.jobs if j.begun), None)
         if job is None:
             return "idle"
         return "working" if job.arrived else "moving"
+
+    def _sense_clear(self) -> None:
+        """Cells within the sensor radius that are free now become known (reported once, as `clear`)."""
+        if self.surveyed is None:
+            return
+        ys, xs = self.world.terrain_patch(self.id)
+        free = ~self.world.blocked_now()[ys, xs]
+        for c in (ys[free] * self.width + xs[free]).tolist():
+            if c not in self.surveyed and c not in self.sensed:
+                self._pending_clear.add(c)
+
+    def _known(self, c: int) -> bool:
+        return self.surveyed is None or c in self.surveyed or c in self.sensed or c in self._pending_clear
 
     def _start_next(self) -> None:
         if self.world.is_down(self.id) or any(j.begun for j in self.jobs) or not self.jobs:
@@ -341,7 +374,27 @@ class RobotPeer:
             if prop is not None:
                 scored.append((prop.cost, prop))
         scored.sort(key=lambda cp: (cp[0], cp[1].id))
-        return tuple(p for _, p in scored[: self.bids_per_epoch])
+        bids = [p for _, p in scored if p.kind is not ProposalKind.DIAGNOSE][: self.bids_per_epoch]
+        scouts = [p for _, p in scored if p.kind is ProposalKind.DIAGNOSE]
+        return tuple(bids + scouts[:1])
+
+    def _scout(self, version: int, target: str, cell: int) -> Proposal | None:
+        """A DIAGNOSE proposal inserting a scout node at the last known cell on the way to `target`: the robot that
+        goes there senses the unknown ground ahead, so the next plan reaches further."""
+        parent = self.parents.get(target)
+        if parent is None or target in self.scouting.values() or target.startswith("scout."):
+            return None
+        sid = f"scout.{target}.{cell}"
+        if sid in self.attrs:
+            return None
+        cm = self.scn.cell_m
+        x, y = (cell % self.width + 0.5) * cm, (cell // self.width + 0.5) * cm
+        spec = NodeSpec(id=sid, parent=parent, tree=target.split(".")[0], executable=True,
+                        contract=Contract(summary=f"diagnostic scout towards {target}"),
+                        attrs=Attributes(x=x, y=y, caps=(), work=1.0, energy=0.0))
+        return Proposal(id=f"scout-{sid}", kind=ProposalKind.DIAGNOSE, source=self.id, version=version,
+                        scope=(parent, sid), delta_f=ForestDelta(insert=(spec,)), cost=0.0,
+                        rationale=f"sense the unknown ground between {self.id} and {target}")
 
     def _partner(self, missing: set[str], attrs: Attributes, cands: tuple[str, ...]) -> str | None:
         best: tuple[float, str] | None = None
@@ -374,6 +427,10 @@ class RobotPeer:
                 return None
             ticks = int(math.ceil(plan.time_s / tick_s - 1e-9))
             path = tuple(cell_index(self.width, c) for c in plan.cells)
+            unknown = next((i for i, c in enumerate(path) if not self._known(c)), None)
+            if unknown is not None:
+                # nobody knows whether that ground is passable: propose scouting up to it instead (own path only)
+                return self._scout(version, nid, path[unknown - 1]) if rid == self.id and unknown > 1 else None
             claims.append(TravelClaim(robot=rid, path=path, energy=plan.energy, ticks=ticks,
                                       exec_energy=exec_energy(spec.eta_e, attrs.energy)))
             travel_ticks = max(travel_ticks, ticks)

@@ -306,6 +306,8 @@ def generate_construction(name: str, seed: int, stress: float = 0.0) -> Scenario
     centers = [(c0[0] / CELL, c0[1] / CELL)] + [(r.center()[0] / CELL, r.center()[1] / CELL) for r in depots.values()]
     centers += [(rng.uniform(0, cfg.cells), rng.uniform(0, cfg.cells)) for _ in range(3)]
     surveyed = disc_mask(shape, centers[:1], 0.3 * cfg.cells) | disc_mask(shape, centers[1:], 0.12 * cfg.cells)
+    # a survey would have seen a hidden obstacle: surveyed cells exclude them and their neighbours
+    surveyed &= ~ndimage.binary_dilation(rect_mask([o.rect for o in hidden], shape, CELL))
 
     exec_ids = tuple(sorted(c.id for m in members.values() for c in m if len(m) == 1))
     sites = tuple(r.center() for r in site_rects)

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import msgspec
 import numpy as np
+from scipy import ndimage
 
 from sim2d import faults as fault_gen
 from sim2d.build import FleetKind, candidates, free_point, make_robot, r2
@@ -251,6 +252,8 @@ def generate_factory(seed: int, stress: float = 0.0) -> Scenario:
     )
     patches = [(rng.uniform(5, 55), rng.uniform(5, 35)) for _ in range(4)]
     surveyed = ~disc_mask(shape, patches, 4.0)
+    # a survey would have seen a hidden obstacle: surveyed cells exclude them and their neighbours
+    surveyed &= ~ndimage.binary_dilation(rect_mask([o.rect for o in hidden], shape, CELL))
     sites = tuple(t.site for t in tasks if t.site is not None)
     schedule = fault_gen.schedule(
         rng, n=int(round(3 + 17 * stress)), mix=(0.25, 0.15, 0.25, 0.15, 0.2), horizon=HORIZON,

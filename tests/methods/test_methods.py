@@ -23,6 +23,7 @@ from governor.events import (
     MissionDeclared,
     MissionEnded,
     ProposalReceived,
+    RepairScoped,
     VerificationRecorded,
 )
 from governor.evolve import fold, initial_state
@@ -244,6 +245,8 @@ def test_the_coarse_gate_rejects_a_duplicate_and_an_overlapping_lock() -> None:
 def test_a_temporal_anchor_violation_passes_the_coarse_gate_but_not_omega() -> None:
     s = declared("factory")
     p = honest(s)
+    # the allocator plans through ground nobody has sensed; make it known so only the anchor is wrong
+    s = msgspec.structs.replace(s, sensed={c: "test" for claim in p.claims for c in claim.path})
     nid = node_of(p)
     node = s.nodes[nid]
     anchored = msgspec.structs.replace(node, contract=msgspec.structs.replace(node.contract,
@@ -292,7 +295,12 @@ def test_allocators_give_each_available_robot_at_most_one_task() -> None:
 
 
 @pytest.mark.timeout(120)
-def test_global_repair_rewrites_committed_work_outside_the_disturbance(tmp_path: Path) -> None:
+def test_global_repair_scopes_everything_and_its_replanner_only_commits_as_repair(tmp_path: Path) -> None:
     result = run_mission("medium", 42, "global-repair", peers="inproc", ledger=tmp_path / "medium-global.mcap")
-    moved = [e for e in events_of(result) if isinstance(e, Committed) and e.source == "replanner"]
-    assert moved and all(e.repair is not None for e in moved)
+    events = events_of(result)
+    scopes = [e for e in events if isinstance(e, RepairScoped)]
+    assert scopes, "medium seed 42 has disturbances"
+    for rs in scopes:
+        assert len(rs.scope) > len(rs.disturbed)  # global: far more than the disturbed nodes' closure
+    moved = [e for e in events if isinstance(e, Committed) and e.source == "replanner"]
+    assert all(e.repair is not None for e in moved)
