@@ -81,8 +81,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     g.add_argument("--connect", metavar="EP", help="connect to a router instead of listening")
     g.add_argument("--resume", action="store_true", help="continue an existing ledger")
     g.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
-    g.add_argument("--join-timeout", type=float, default=60.0, metavar="S",
-                   help="wait at most S seconds for every robot to announce itself (default 60)")
+    g.add_argument("--join-timeout", type=float, default=120.0, metavar="S",
+                   help="wait at most S seconds for every robot to announce itself (default 120)")
     g.add_argument("--grace", type=float, default=2.0, metavar="S",
                    help="a robot whose liveliness token is gone for S seconds is lost (default 2)")
     g.add_argument("--quiet", action="store_true")

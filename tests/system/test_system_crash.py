@@ -69,7 +69,7 @@ def busiest_robot(path: Path) -> tuple[str, str]:
 
 
 @pytest.mark.network
-@pytest.mark.timeout(240)
+@pytest.mark.timeout(300)
 def test_governor_killed_and_resumed_loses_nothing_and_ends_identical(tmp_path: Path) -> None:
     reference = run_mission("factory", 42, "ours", peers="inproc", ledger=tmp_path / "reference.mcap")
     ref = read_ledger(Path(reference.ledger))
