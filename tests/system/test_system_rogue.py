@@ -122,7 +122,7 @@ class Rogue:
             self._propose(e, nan, "rogue", ("rogue", "proposal", "undecodable"))
             # decodable nonsense: negative travel energies, zero ticks, a path that jumps across the map
             odd = tuple(msgspec.structs.replace(c, energy=-1.0, exec_energy=-1.0, ticks=0, path=(0, 10**6))
-                        for c in bid.claims) or (TravelClaim(robot=bid.coalition[0], path=(0, 10**6), energy=-1.0,
+                        for c in bid.claims) or (TravelClaim(robot=(*bid.coalition, "r01")[0], path=(0, 10**6), energy=-1.0,
                                                              ticks=0, exec_energy=-1.0),)
             self._propose(e, msgspec.structs.replace(bid, id=f"rogue-odd-{e}-{k}", source="rogue", claims=odd),
                           "rogue", None)
