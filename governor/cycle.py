@@ -203,6 +203,12 @@ class DecisionCycle:
         proposals += list(inputs.proposals)
         if disturbed and self.policy.repair != "none":
             self._repair(ep, sorted(disturbed))
+            # Algorithm 1 makes no new assignment in a repair epoch; the bids are still recorded as received
+            # (they lapse when the next epoch opens and are made again against the repaired state)
+            if self.policy.blackboard == "governed":
+                for p in {q.id: q for q in proposals}.values():
+                    if p.id not in ep.draft.state.proposals:
+                        self._emit(ep, ProposalReceived(epoch=ep.epoch, proposal=p))
         else:
             if disturbed:
                 self._local_release(ep, sorted(disturbed))
