@@ -232,7 +232,8 @@ def generate_factory(seed: int, stress: float = 0.0) -> Scenario:
             capabilities=caps, candidates=candidates(caps, fleet), grounded_at_start=False,
         )
         in_tree = [p for p in t.preds if by_id[p].tree == t.tree]
-        if n % 2 == 1 and in_tree:
+        failing = {g.trigger_node for g in groundings if g.outcome == "fail"}
+        if n % 2 == 1 and in_tree and in_tree[0] not in failing:  # a failing inspection never ends "done"
             g = Grounding(node=t.id, trigger="outcome", trigger_node=in_tree[0], outcome="done", attrs=true)
         else:
             g = Grounding(node=t.id, trigger="sense", site=site, attrs=true)
