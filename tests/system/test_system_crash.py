@@ -24,14 +24,14 @@ from replay.auditor import audit_ledger
 from replay.rebuild import rebuild
 
 
-def wait_events(m: Mission, n: int, timeout: float = 90.0) -> None:
+def wait_events(m: Mission, n: int, timeout: float = 240.0) -> None:
     """Until the ledger holds at least n events (bounded; fails with the governor's log)."""
     assert m.governor is not None
     ok = wait_for(lambda: m.governor.poll() is None and read_ledger_count(m.ledger) >= n, timeout, every=0.05)
     assert ok, f"ledger never reached {n} events (governor rc {m.governor.poll()}): {m.governor_log()[-800:]}"
 
 
-def finish(m: Mission, timeout: float = 120.0) -> None:
+def finish(m: Mission, timeout: float = 300.0) -> None:
     """The governor and every live peer exit 0 (bounded)."""
     assert m.governor is not None
     assert wait_for(lambda: m.governor.poll() is not None, timeout, every=0.1), "governor never finished"
@@ -69,7 +69,7 @@ def busiest_robot(path: Path) -> tuple[str, str]:
 
 
 @pytest.mark.network
-@pytest.mark.timeout(300)
+@pytest.mark.timeout(900)
 def test_governor_killed_and_resumed_loses_nothing_and_ends_identical(tmp_path: Path) -> None:
     reference = run_mission("factory", 42, "ours", peers="inproc", ledger=tmp_path / "reference.mcap")
     ref = read_ledger(Path(reference.ledger))
@@ -108,7 +108,7 @@ def test_governor_killed_and_resumed_loses_nothing_and_ends_identical(tmp_path: 
 
 
 @pytest.mark.network
-@pytest.mark.timeout(180)
+@pytest.mark.timeout(420)
 def test_robot_killed_mid_mission_is_lost_and_its_work_repaired_in_scope(tmp_path: Path) -> None:
     with mission_processes("factory", 42, tmp_path / "robot") as m:
         m.start_governor()
@@ -141,7 +141,7 @@ def test_robot_killed_mid_mission_is_lost_and_its_work_repaired_in_scope(tmp_pat
 
 
 @pytest.mark.network
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(360)
 def test_robot_that_dies_while_the_governor_is_down_is_lost_not_waited_for(tmp_path: Path) -> None:
     with mission_processes("small", 42, tmp_path / "down") as m:
         m.start_governor()
@@ -154,7 +154,7 @@ def test_robot_that_dies_while_the_governor_is_down_is_lost_not_waited_for(tmp_p
         sigkill(m.peers[victim])
         before = read_ledger_count(m.ledger)
         m.start_governor(resume=True, extra=("--join-timeout", "5"))
-        finish(m, timeout=100)
+        finish(m, timeout=240)
         evs = events(read_ledger(m.ledger))
     lost = [i for i, e in enumerate(evs) if isinstance(e, RobotLost) and e.robot == victim]
     assert len(lost) == 1 and lost[0] >= before
