@@ -29,7 +29,7 @@ from typing import Any, Protocol
 import msgspec
 
 from governor import keys, messages
-from governor.cycle import DecisionCycle, EpochInputs, Report
+from governor.cycle import DecisionCycle, EpochInputs, Report, is_diagnostic
 from governor.events import EpochEnded, EpochStarted, InputRejected, decode_event
 from governor.journal import Journal
 from governor.proposals import Proposal
@@ -290,6 +290,6 @@ class GovernorService:
 
     def _progress(self, lost: tuple[str, ...]) -> Progress:
         s = self.journal.state
-        execs = [n for n in s.nodes.values() if n.executable]
+        execs = [n for n in s.nodes.values() if n.executable and not is_diagnostic(n.id)]
         return Progress(epoch=s.epoch, completed=sum(1 for n in execs if n.state.value == "completed"),
                         executable=len(execs), commits=s.commits, rejections=sum(s.rejections.values()), lost=lost)
