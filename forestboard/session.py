@@ -15,13 +15,11 @@ import subprocess
 import sys
 import tempfile
 import threading
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import msgspec
 
 from forestboard.errors import UserError
 from forestboard.methods import Method, method
@@ -184,10 +182,3 @@ def run_mission(
     return RunResult(scenario=scenario, seed=seed, method=method_name, peers=peers, mode=mode, ledger=str(path),
                      events=head.count, version=final.version, head_hash=head.hash, state_digest=state_digest(final),
                      processes=processes, metrics=metrics, stats=stats)
-
-
-def to_json(obj: Any) -> str:
-    return json.dumps(msgspec.to_builtins(obj))
-
-
-_ = time

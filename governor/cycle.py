@@ -30,8 +30,8 @@ import msgspec
 
 from governor.errors import GovernorError
 from governor.events import (
+    committed,
     BranchBlocked,
-    Committed,
     ConstraintAdmitted,
     ConstraintChanged,
     EpochEnded,
@@ -448,18 +448,7 @@ class DecisionCycle:
             self._emit(ep, VerificationRecorded(epoch=ep.epoch, verdict=verdict, nodes=_nodes_of(p), source=p.source))
 
     def _commit(self, ep: _Epoch, p: Proposal) -> bool:
-        event = Committed(
-            epoch=ep.epoch,
-            proposal=p.id,
-            proposal_kind=p.kind,
-            source=p.source,
-            coalition=p.coalition,
-            delta_f=p.delta_f,
-            delta_b=p.delta_b,
-            cost=p.cost,
-            repair=p.repair,
-            tick=ep.draft.state.tick,
-        )
+        event = committed(p, epoch=ep.epoch, tick=ep.draft.state.tick)
         if self._try(ep, event) is not None:
             return False
         ep.commits += 1

@@ -158,6 +158,12 @@ class Committed(Event, tag="commit", kw_only=True):
     tick: int = 0
 
 
+def committed(p: Proposal, *, epoch: int, tick: int) -> Committed:
+    """The commit event of a verified proposal: exactly its ΔF and ΔB, nothing else."""
+    return Committed(epoch=epoch, proposal=p.id, proposal_kind=p.kind, source=p.source, coalition=p.coalition,
+                     delta_f=p.delta_f, delta_b=p.delta_b, cost=p.cost, repair=p.repair, tick=tick)
+
+
 class ConstraintAdmitted(Event, tag="constraint-admitted", kw_only=True):
     constraint: Constraint
 

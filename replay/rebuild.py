@@ -17,7 +17,7 @@ import msgspec
 from governor.errors import GovernorError
 from governor.events import Event, decode_event, event_kind
 from governor.evolve import Draft, initial_state
-from governor.state import State, decode_state, state_bytes, state_digest
+from governor.state import State, decode_state, state_digest
 from ledger import GENESIS_HASH, Envelope, LedgerStore, Snapshot
 from ledger.chain import ChainVerifier
 from replay.errors import VersionOutOfRange
@@ -167,13 +167,3 @@ def _chunks(items: Iterable[Envelope], size: int) -> Iterator[list[Envelope]]:
             chunk = []
     if chunk:
         yield chunk
-
-
-def make_snapshot(state: State, head_hash: str) -> Snapshot:
-    """A snapshot of `state` (its version, the chain hash after it, its digest, its canonical bytes)."""
-    return Snapshot(
-        version=state.version,
-        head_hash=head_hash,
-        state_digest=state_digest(state),
-        state=msgspec.Raw(state_bytes(state)),
-    )

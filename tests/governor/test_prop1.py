@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from governor import synthetic
 from governor.beliefs import grid_from_array
-from governor.events import Committed, FeedbackRecorded, MissionDeclared, NodeTransitioned, Params, RepairScoped
+from governor.events import committed, Committed, FeedbackRecorded, MissionDeclared, NodeTransitioned, Params, RepairScoped
 from governor.evolve import evolve, fold, initial_state
 from governor.model import Attributes, NodeSpec, NodeState, ResourceSpec, RobotSpec, Trigger, WorldSpec
 from governor.proposals import (
@@ -83,18 +83,7 @@ def violations(s: State, before: State | None = None) -> list[str]:
 
 
 def commit_event(s: State, p: Proposal) -> Committed:
-    return Committed(
-        epoch=s.epoch,
-        proposal=p.id,
-        proposal_kind=p.kind,
-        source=p.source,
-        coalition=p.coalition,
-        delta_f=p.delta_f,
-        delta_b=p.delta_b,
-        cost=p.cost,
-        repair=p.repair,
-        tick=s.tick,
-    )
+    return committed(p, epoch=s.epoch, tick=s.tick)
 
 
 def synthetic_state(seed: int, cut: int) -> State:

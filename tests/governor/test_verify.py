@@ -12,7 +12,7 @@ import pytest
 from governor import verify as verify_mod
 from governor.beliefs import cell_center, cell_of, grid_from_array, path_cost, path_ok
 from governor.cost import assignment_cost, exec_ticks
-from governor.events import Committed, FeedbackRecorded, MissionDeclared, NodeTransitioned, Observation, Params
+from governor.events import committed, FeedbackRecorded, MissionDeclared, NodeTransitioned, Observation, Params
 from governor.evolve import evolve, initial_state
 from governor.model import (
     Anchor,
@@ -147,18 +147,7 @@ def assign(
 def commit(s: State, p: Proposal) -> State:
     return evolve(
         s,
-        Committed(
-            epoch=s.epoch,
-            proposal=p.id,
-            proposal_kind=p.kind,
-            source=p.source,
-            coalition=p.coalition,
-            delta_f=p.delta_f,
-            delta_b=p.delta_b,
-            cost=p.cost,
-            repair=p.repair,
-            tick=s.tick,
-        ),
+        committed(p, epoch=s.epoch, tick=s.tick),
     )
 
 
