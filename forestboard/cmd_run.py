@@ -18,9 +18,13 @@ from sim2d import NAMES
 # Liveliness lease of a robot peer's session: a killed peer's token vanishes at once (its socket closes); a frozen
 # one after ~0.95 x lease. 5 s keeps a peer starved by a loaded machine from looking dead.
 PEER_LEASE_MS = 5000
+CONNECT_WAIT_S = 30.0  # how long a peer (or a --connect governor) keeps trying to reach its endpoint
 
 if TYPE_CHECKING:
+    from forestboard.methods import Method
+    from governor.journal import Journal
     from ledger import MCAPStore
+    from sim2d.scenario import Scenario
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -138,11 +142,14 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _peer(args: argparse.Namespace) -> int:
-    from peers.bus_zenoh import ZenohBus, zenoh_config
+    from peers.bus_zenoh import BusUnavailable, ZenohBus, zenoh_config
     from peers.runner import PeerError, PeerRunner, discover_mission
 
     conf = zenoh_config(mode="client" if args.client else "peer", connect=[args.connect], lease_ms=PEER_LEASE_MS)
-    bus = ZenohBus(conf)
+    try:  # the governor or router may not be listening yet: keep trying for a while
+        bus = ZenohBus(conf, wait=CONNECT_WAIT_S if args.timeout is None else min(args.timeout, CONNECT_WAIT_S))
+    except BusUnavailable as err:
+        raise UserError(str(err)) from None
     try:
         mission = args.mission or discover_mission(bus)
         return PeerRunner(bus, mission, args.robot, log=lambda m: print(f"peer {args.robot}: {m}", file=sys.stderr)).run(args.timeout)
@@ -154,42 +161,29 @@ def _peer(args: argparse.Namespace) -> int:
 
 def _governor(args: argparse.Namespace) -> int:
     from forestboard.session import method_or_error, scenario_or_error
-    from governor.journal import Journal
     from governor.service import GovernorService
-    from ledger import MCAPStore
-    from peers.bus_zenoh import ZenohBus, zenoh_config
-    from peers.convert import declare
-    from replay.rebuild import rebuild
+    from peers.bus_zenoh import BusUnavailable, ZenohBus, zenoh_config
 
     scn = scenario_or_error(args.scenario, args.seed)
     meth = method_or_error(args.method)
-    path = Path(args.ledger)
-    store = _open_to_resume(path) if args.resume else None
-    if store is not None:
-        result = rebuild(store)  # the store was cut back to its intact prefix; the state after all of it
-        state = result.state
-        if not result.valid or state.version != store.head().count:
-            store.close()
-            raise UserError(f"{path}: cannot resume: {result.reason or 'the ledger does not fold to its head'}")
-        m = state.mission
-        if m is None or (m.scenario, m.seed, m.method) != (args.scenario, args.seed, args.method):
-            store.close()
-            raise UserError(f"{path}: the ledger is not a {args.scenario}/seed {args.seed}/{args.method} mission")
-        journal = Journal(store, state, snapshot_every=1000)
-    else:
-        if path.exists() and not args.resume:
-            raise UserError(f"{path}: exists; use --resume to continue it")
-        path.unlink(missing_ok=True)  # with --resume: a ledger that holds no event (a crash before the first)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        store = MCAPStore.create(path)
-        journal = Journal(store, snapshot_every=1000)
-        journal.append([declare(scn, args.method, beta=meth.beta)], 0)
-    conf = zenoh_config(mode="client", connect=[args.connect]) if args.connect else zenoh_config(
-        mode="peer", listen=[args.listen or "tcp/127.0.0.1:7447"])
-    bus = ZenohBus(conf)
-    cycle = meth.cycle(args.seed)
     if args.join_timeout < 0 or args.grace < 0:
         raise UserError("--join-timeout and --grace must be non-negative")
+    path = Path(args.ledger)
+    if path.exists() and not args.resume:
+        raise UserError(f"{path}: exists; use --resume to continue it")
+    # The bus first: a taken port fails before any ledger is written; a ledger on disk means we are listening.
+    conf = zenoh_config(mode="client", connect=[args.connect]) if args.connect else zenoh_config(
+        mode="peer", listen=[args.listen or "tcp/127.0.0.1:7447"])
+    try:
+        bus = ZenohBus(conf, wait=CONNECT_WAIT_S if args.connect else 0.0)
+    except BusUnavailable as err:
+        raise UserError(str(err)) from None
+    try:
+        journal, store = _open_journal(args, path, scn, meth)
+    except BaseException:
+        bus.close()
+        raise
+    cycle = meth.cycle(args.seed)
     service = GovernorService(bus, journal, cycle, mode=args.mode, join_timeout=args.join_timeout, grace=args.grace,
                               on_progress=_progress_printer(args.quiet))  # type: ignore[arg-type]
     try:
@@ -202,6 +196,33 @@ def _governor(args: argparse.Namespace) -> int:
     print(json.dumps({"ledger": str(path), "events": journal.state.version, "head_hash": journal.head}))
     return 0
 
+
+
+def _open_journal(args: argparse.Namespace, path: Path, scn: Scenario, meth: Method) -> tuple[Journal, MCAPStore]:
+    """The governor's journal: a resumed ledger refolded to its intact head, or a new one holding the declaration."""
+    from governor.journal import Journal
+    from ledger import MCAPStore
+    from peers.convert import declare
+    from replay.rebuild import rebuild
+
+    store = _open_to_resume(path) if args.resume else None
+    if store is not None:
+        result = rebuild(store)  # the store was cut back to its intact prefix; the state after all of it
+        state = result.state
+        if not result.valid or state.version != store.head().count:
+            store.close()
+            raise UserError(f"{path}: cannot resume: {result.reason or 'the ledger does not fold to its head'}")
+        m = state.mission
+        if m is None or (m.scenario, m.seed, m.method) != (args.scenario, args.seed, args.method):
+            store.close()
+            raise UserError(f"{path}: the ledger is not a {args.scenario}/seed {args.seed}/{args.method} mission")
+        return Journal(store, state, snapshot_every=1000), store
+    path.unlink(missing_ok=True)  # with --resume: a ledger that holds no event (a crash before the first)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    store = MCAPStore.create(path)
+    journal = Journal(store, snapshot_every=1000)
+    journal.append([declare(scn, args.method, beta=meth.beta)], 0)
+    return journal, store
 
 def _open_to_resume(path: Path) -> MCAPStore | None:
     """The ledger at `path` opened for appending, recovered to its intact prefix; None when it holds no event at
@@ -229,9 +250,12 @@ def _open_to_resume(path: Path) -> MCAPStore | None:
 
 
 def _router(args: argparse.Namespace) -> int:
-    from peers.bus_zenoh import run_router
+    from peers.bus_zenoh import BusUnavailable, run_router
 
-    bus = run_router([args.listen])
+    try:
+        bus = run_router([args.listen])
+    except BusUnavailable as err:
+        raise UserError(str(err)) from None
     print(f"router listening on {args.listen} (Ctrl-C to stop)", file=sys.stderr)
     try:
         while True:

@@ -25,6 +25,9 @@ Why each choice (the FACTS.md traps it avoids):
   never read here; nor are zids, which can be spoofed.
 - `close` undeclares in reverse order, then closes the session; it is idempotent and swallows errors from
   entities already gone, so shutting down a half-broken bus never raises or hangs on our side.
+- Opening a session that cannot connect (client mode, nothing listening yet) or cannot listen (port taken) raises
+  `BusUnavailable` with one line naming the endpoints; `wait=` retries the open with backoff for that many seconds,
+  so a peer or a test may start before the governor or router it joins is listening.
 - Client mode through a Python router (`run_router`) is the multi-host layout; loopback peer-to-peer (governor
   listens, peers connect) needs no server to install.
 """
@@ -32,7 +35,9 @@ Why each choice (the FACTS.md traps it avoids):
 from __future__ import annotations
 
 import json
+import re
 import threading
+import time
 from collections.abc import Callable
 from typing import Any, Literal
 
@@ -43,6 +48,17 @@ Mode = Literal["peer", "client", "router"]
 
 class ConfigError(ValueError):
     """A config value did not read back as written (an ignored or rejected key)."""
+
+
+class BusUnavailable(ConnectionError):
+    """No session could be opened: nothing listening at a connect endpoint, or a listen endpoint already taken."""
+
+
+def _open_error(config: zenoh.Config, err: Exception) -> BusUnavailable:
+    ends = {k: json.loads(config.get_json(f"{k}/endpoints")) for k in ("connect", "listen")}
+    where = "; ".join(f"{k} {', '.join(v)}" for k, v in ends.items() if v) or "no endpoints"
+    reason = re.sub(r"\s+at \S+\.rs:\d+\.?", "", str(err)).strip()  # drop the Rust source location
+    return BusUnavailable(f"cannot open a Zenoh session ({where}): {reason}")
 
 
 def _set(config: zenoh.Config, key: str, value: Any) -> None:
@@ -98,8 +114,20 @@ class _Handle:
 class ZenohBus:
     """One participant: one Zenoh session. Implements `peers.bus.Bus`."""
 
-    def __init__(self, config: zenoh.Config) -> None:
-        self._session: zenoh.Session = zenoh.open(config)
+    def __init__(self, config: zenoh.Config, *, wait: float = 0.0) -> None:
+        """Open the session; on failure retry with backoff for up to `wait` seconds, then raise `BusUnavailable`."""
+        deadline = time.monotonic() + max(0.0, wait)
+        delay = 0.05
+        while True:
+            try:
+                self._session: zenoh.Session = zenoh.open(config)
+                break
+            except zenoh.ZError as err:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise _open_error(config, err) from None
+                time.sleep(min(delay, left))
+                delay = min(delay * 2, 1.0)
         self._lock = threading.Lock()
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._handles: list[_Handle] = []

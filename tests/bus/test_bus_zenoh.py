@@ -20,7 +20,7 @@ import pytest
 import zenoh  # allowed here: tests are not project source (DESIGN rule 10 governs the packages)
 from bus_support import Collector, free_endpoint, sync_routes, wait_for
 
-from peers.bus_zenoh import ConfigError, ZenohBus, _set, run_router, zenoh_config
+from peers.bus_zenoh import BusUnavailable, ConfigError, ZenohBus, _set, run_router, zenoh_config
 
 ROOT = Path(__file__).resolve().parents[2]
 PYTHON = str(ROOT / ".venv" / "bin" / "python") if (ROOT / ".venv" / "bin" / "python").exists() else sys.executable
@@ -57,6 +57,45 @@ def test_a_silently_ignored_key_is_caught_by_read_back() -> None:
     assert "bogus" not in _read(c, "connect/retry")  # type: ignore[operator]
     with pytest.raises(ConfigError):
         _set(c, "connect/retry", {"bogus": 1})
+
+
+@pytest.mark.network
+@pytest.mark.timeout(30)
+def test_nothing_listening_is_one_line_naming_the_endpoint() -> None:
+    ep = free_endpoint()
+    with pytest.raises(BusUnavailable) as info:
+        ZenohBus(zenoh_config(mode="client", connect=[ep]))
+    msg = str(info.value)
+    assert ep in msg and "\n" not in msg and ".rs:" not in msg
+
+
+@pytest.mark.network
+@pytest.mark.timeout(30)
+def test_a_taken_listen_port_is_one_line() -> None:
+    ep = free_endpoint()
+    first = ZenohBus(zenoh_config(mode="peer", listen=[ep]))
+    try:
+        with pytest.raises(BusUnavailable, match="listen " + ep):
+            ZenohBus(zenoh_config(mode="peer", listen=[ep]))
+    finally:
+        first.close()
+
+
+@pytest.mark.network
+@pytest.mark.timeout(30)
+def test_wait_connects_once_the_listener_appears() -> None:
+    ep = free_endpoint()
+    opened: list[ZenohBus] = []
+    late = threading.Timer(0.5, lambda: opened.append(ZenohBus(zenoh_config(mode="peer", listen=[ep]))))
+    late.start()
+    try:
+        client = ZenohBus(zenoh_config(mode="client", connect=[ep]), wait=20)
+        client.close()
+    finally:
+        late.join()
+        for b in opened:
+            b.close()
+    assert opened
 
 
 @pytest.fixture

@@ -277,7 +277,7 @@ def test_rogue_over_zenoh_against_peer_processes(tmp_path: Path) -> None:
                                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
         gov = procs[0]
         assert wait_for(lambda: ledger.exists() and ledger.stat().st_size > 0 or gov.poll() is not None, 60)
-        rogue_bus = ZenohBus(zenoh_config(mode="client", connect=[endpoint]))
+        rogue_bus = ZenohBus(zenoh_config(mode="client", connect=[endpoint]), wait=30)
         rogue = Rogue(rogue_bus, mission)
         rogue.start()
         for rid in robots:
