@@ -52,6 +52,7 @@ from governor.evolve import Draft
 from governor.model import (
     ACTIVE,
     LIVE_CONSTRAINT,
+    TERMINAL,
     TRANSITIONS,
     Anchor,
     Attributes,
@@ -404,6 +405,44 @@ class DecisionCycle:
             c = s.constraints[cid]
             if c.status in LIVE_CONSTRAINT or c.status is ConstraintStatus.CANDIDATE:
                 self._emit(ep, ConstraintChanged(id=cid, status=ConstraintStatus.EXPIRED, reason="lifetime over"))
+        s = ep.draft.state
+        opening = sorted(cid for cid, c in s.constraints.items()
+                         if c.status is ConstraintStatus.CANDIDATE and c.guard == "window" and c.since is not None
+                         and c.since <= tick and (c.until is None or tick < c.until))
+        for cid in opening:
+            self._open_window(ep, s.constraints[cid])
+
+    def _open_window(self, ep: _Epoch, c: Constraint) -> None:
+        """A declared site-operations window opens: its check (the keepout is on the declared schedule, over map
+        cells) verifies it hard, and it holds (protective) every unfinished node whose site lies inside it."""
+        s = ep.draft.state
+        cells = c.scope.cells
+        world = s.world
+        ok = (c.check == "site-notice" and c.source == "site-ops" and bool(cells) and world is not None
+              and all(0 <= x < world.mu_e.width * world.mu_e.height for x in cells))
+        status = ConstraintStatus.VERIFIED_HARD if ok else ConstraintStatus.REJECTED
+        self._emit(ep, ConstraintChanged(id=c.id, status=status,
+                                         reason="site-notice: window open" if ok else "site-notice: not a map keepout"))
+        if not ok or world is None:
+            return
+        from governor.beliefs import cell_of
+
+        inside = set(cells)
+
+        def site_inside(a: Attributes) -> bool:
+            try:
+                return cell_of(world, a.x, a.y) in inside
+            except ValueError:  # a site off the map is no site under the window
+                return False
+
+        held = sorted(nid for nid, n in s.nodes.items()
+                      if n.executable and n.attrs is not None and n.state not in TERMINAL and site_inside(n.attrs))
+        if held:
+            hold = Constraint(id=c.id + "-hold", type="keepout", scope=ConstraintScope(nodes=tuple(held), cells=cells),
+                              guard="window", check="hazard-at-site", source=c.source,
+                              status=ConstraintStatus.PROTECTIVE, evidence=(c.id,), until=c.until, since=c.since,
+                              safety_critical=True)
+            self._try(ep, ConstraintAdmitted(constraint=hold))
 
     def _path_and_energy_disturbances(self, ep: _Epoch) -> set[str]:
         """Committed work whose claimed path crosses a newly blocked cell or a hard keepout, or whose robot's

@@ -246,8 +246,9 @@ class Constraint(Record, kw_only=True):
     `type` τ is one of: keepout (no path may cross scope.cells), mutex (scope.nodes never overlap in time),
     order (scope.nodes[0] ends before scope.nodes[1] starts), sync (scope.nodes start together), spatial
     (scope.nodes share space and are coupled), preference (soft: ranking only). `guard` g names when it is active
-    ("always" or "while-unresolved"), `check` φ the deterministic check that decides it, `until` λ the tick at
-    which it expires (None: until an event resolves it)."""
+    ("always", "while-unresolved", or "window": from tick `since` until `until`, a site-operations exclusion window
+    declared with the mission), `check` φ the deterministic check that decides it, `until` λ the tick at which it
+    expires (None: until an event resolves it)."""
 
     id: str
     type: str
@@ -259,3 +260,4 @@ class Constraint(Record, kw_only=True):
     evidence: tuple[str, ...] = ()
     until: int | None = None
     safety_critical: bool = False
+    since: int | None = None

@@ -12,9 +12,22 @@ from collections.abc import Iterable
 import numpy as np
 
 from governor.events import MissionDeclared, Observation, Params
-from governor.model import Anchor, Attributes, Contract, Grid, NodeSpec, ResourceSpec, RobotSpec, WorldSpec
+from governor.model import (
+    Anchor,
+    Attributes,
+    Constraint,
+    ConstraintScope,
+    ConstraintStatus,
+    Contract,
+    Grid,
+    NodeSpec,
+    ResourceSpec,
+    RobotSpec,
+    WorldSpec,
+)
 from governor.proposals import PredEdge
 from sim2d import Grounding, Scenario, Task, known_blocked
+from sim2d.scenario import rect_mask
 
 
 def mission_id(scenario: str, seed: int, method: str) -> str:
@@ -89,7 +102,29 @@ def declare(scn: Scenario, method: str, *, beta: float = 1.0, gamma: float = 1.0
     nodes = tuple(node_spec(t, grounded=t.grounded_at_start) for t in scn.tasks)
     params = Params(beta=beta, gamma=gamma, epoch_ticks=epoch_ticks, tick_s=scn.tick_s, max_epochs=max_epochs)
     return MissionDeclared(mission=mission_id(scn.name, scn.seed, method), scenario=scn.name, seed=scn.seed,
-                           method=method, params=params, nodes=nodes, robots=robots, resources=resources, world=world)
+                           method=method, params=params, nodes=nodes, robots=robots, resources=resources, world=world,
+                           constraints=site_notices(scn))
+
+
+def site_notices(scn: Scenario) -> tuple[Constraint, ...]:
+    """The site's exclusion schedule, declared with the mission: every scheduled hazard (a blasting or lift window on
+    the construction site, a spill or maintenance cordon in the factory) is a keepout candidate with guard "window"
+    over [tick, tick + lifetime). The governor admits each as verified-hard when its window opens, never before;
+    robots still sense and report the hazard itself. Unscheduled disturbances (path blocks, breakdowns, hidden
+    obstacles) are not announced."""
+    width = scn.prior.mu_e.width
+    out = []
+    for f in scn.faults:
+        if f.kind != "hazard" or f.rect is None or f.lifetime is None:
+            continue
+        mask = rect_mask([f.rect], scn.grid_shape, scn.cell_m)
+        cells = tuple(sorted(int(cy * width + cx) for cy, cx in zip(*mask.nonzero(), strict=True)))
+        if cells:
+            out.append(Constraint(id=f"notice-{f.id}", type="keepout", scope=ConstraintScope(cells=cells),
+                                  guard="window", since=f.tick, until=f.tick + f.lifetime, check="site-notice",
+                                  source="site-ops", status=ConstraintStatus.CANDIDATE,
+                                  evidence=(f"site schedule: {f.id}",), safety_critical=True))
+    return tuple(out)
 
 
 def site_observation(g: Grounding) -> Observation:

@@ -88,7 +88,8 @@ class RobotPeer:
         self.others = {r.id: _Other(r.x, r.y, set()) for r in decl.robots}
         self.blocked = set(decl.world.blocked) if decl.world else set()
         self.keepouts: dict[str, tuple[int, ...]] = {}
-        self._pending_keepouts: dict[str, tuple[int, ...]] = {}
+        self._pending_keepouts: dict[str, tuple[int, ...]] = {  # declared windows: hard once the governor opens them
+            c.id: c.scope.cells for c in decl.constraints if c.type == "keepout"}
         self.jobs: list[_Job] = []
         self.answers: dict[int, Report] = {}
         self.bids_per_epoch = bids_per_epoch

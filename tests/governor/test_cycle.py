@@ -41,6 +41,8 @@ from governor.events import (
 from governor.evolve import Draft, evolve, fold, initial_state
 from governor.model import (
     Attributes,
+    Constraint,
+    ConstraintScope,
     ConstraintStatus,
     Contract,
     NodeSpec,
@@ -449,6 +451,61 @@ def test_a_hazard_in_sensor_range_becomes_a_hard_keepout_and_a_hold_on_the_site_
     expired = {e.id for e in of(ev, ConstraintChanged) if e.status is ConstraintStatus.EXPIRED}
     assert expired == {keepout.id, hold.id}
     assert "a" in _frontier(run.open())
+
+
+def _with_window(since: int, until: int) -> State:
+    """two_trees plus a declared site-operations window over a's site (2, 2) from `since` to `until`."""
+    base = two_trees()
+    cells = (cell_of(base.world, 2.5, 2.5),)
+    window = Constraint(id="notice-f1", type="keepout", scope=ConstraintScope(cells=cells), guard="window",
+                        since=since, until=until, check="site-notice", source="site-ops",
+                        status=ConstraintStatus.CANDIDATE, safety_critical=True)
+    decl = MissionDeclared(mission="m", scenario="hand", seed=0, method="ours", params=Params(),
+                           nodes=tuple(NodeSpec(id=n.id, parent=n.parent, tree=n.tree, executable=n.executable,
+                                                attrs=n.attrs) for n in (base.nodes[k] for k in ("A", "C", "a", "b", "c"))),
+                           robots=tuple(robot(*r) for r in (("r1", 1, 1), ("r2", 8, 1), ("r3", 1, 8, ("lift", "weld")))),
+                           resources=(ResourceSpec(id="ws"),), world=base.world, constraints=(window,))
+    return evolve(initial_state(), decl)
+
+
+def test_a_declared_window_is_hard_only_while_open_and_holds_the_site_under_it() -> None:
+    run = Run(_with_window(since=25, until=45))
+    s = run.open()  # tick 10: not open yet — a path across is fine as far as the window goes
+    assert s.constraints["notice-f1"].status is ConstraintStatus.CANDIDATE and "a" in _frontier(s)
+    early = bid(s, "early", "b", "r1", path=line(cell_of(s.world, 1.5, 1.5), cell_of(s.world, 6.5, 2.5)))
+    ev = run.close(report(s, "r1", early))
+    assert [c.proposal for c in commits(ev)] == ["early"]
+    run.open()
+    run.close()  # tick 20: still closed
+    assert run.state.constraints["notice-f1"].status is ConstraintStatus.CANDIDATE
+    s = run.open()  # tick 30: the window is open
+    ev = run.close()
+    changed = [(e.id, e.status, e.reason) for e in of(ev, ConstraintChanged)]
+    assert ("notice-f1", ConstraintStatus.VERIFIED_HARD, "site-notice: window open") in changed
+    (hold,) = [e.constraint for e in of(ev, ConstraintAdmitted)]
+    assert hold.status is ConstraintStatus.PROTECTIVE and hold.scope.nodes == ("a",) and hold.until == 45
+    s = run.open()  # tick 40: a is held off the frontier and nothing may cross the window
+    assert "a" not in _frontier(s)
+    across = bid(s, "across", "c", "r3", path=line(cell_of(s.world, 1.5, 7.5), cell_of(s.world, 2.5, 2.5)))
+    ev = run.close(report(s, "r3", across))
+    assert commits(ev) == [] and verdicts_for(ev, "across")[-1].verdict.failed()
+    s = run.open()  # tick 50: over
+    ev = run.close()
+    expired = {e.id for e in of(ev, ConstraintChanged) if e.status is ConstraintStatus.EXPIRED}
+    assert expired == {"notice-f1", hold.id}
+    assert "a" in _frontier(run.open())
+
+
+def test_a_window_that_is_not_a_map_keepout_is_rejected_when_it_opens() -> None:
+    bad = _with_window(since=5, until=100)
+    con = bad.constraints["notice-f1"]
+    bad.constraints["notice-f1"] = msgspec.structs.replace(con, scope=ConstraintScope(cells=(10**6,)))
+    run = Run(bad)
+    run.open()
+    ev = run.close()
+    assert [(e.status, e.reason) for e in of(ev, ConstraintChanged)] == [
+        (ConstraintStatus.REJECTED, "site-notice: not a map keepout")]
+    assert not of(ev, ConstraintAdmitted)
 
 
 def _frontier(s: State) -> tuple[str, ...]:

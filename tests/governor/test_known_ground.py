@@ -46,3 +46,21 @@ def test_declared_missions_carry_the_survey_and_hidden_obstacles_lie_outside_it(
         surveyed[list(decl.world.surveyed)] = True
         hidden = rect_mask([o.rect for o in scn.truth.hidden_obstacles], scn.grid_shape, scn.cell_m).ravel()
         assert hidden.any() and not (hidden & surveyed).any(), name
+
+
+def test_declared_missions_carry_every_scheduled_hazard_as_a_closed_window_and_nothing_else() -> None:
+    for name, seed in (("factory", 44), ("large", 42)):
+        scn = sim2d.generate(name, seed)
+        hazards = [f for f in scn.faults if f.kind == "hazard"]
+        assert hazards, (name, seed)
+        decl = declare(scn, "ours")
+        windows = {c.id: c for c in decl.constraints}
+        assert set(windows) == {f"notice-{f.id}" for f in hazards}
+        for f in hazards:
+            c = windows[f"notice-{f.id}"]
+            assert f.rect is not None and f.lifetime is not None
+            truth = np.flatnonzero(rect_mask([f.rect], scn.grid_shape, scn.cell_m).ravel())
+            assert c.scope.cells == tuple(int(x) for x in truth)
+            assert (c.type, c.guard, c.since, c.until, c.source) == ("keepout", "window", f.tick,
+                                                                       f.tick + f.lifetime, "site-ops")
+            assert c.status.value == "candidate"  # hard only once the governor opens it at its tick
