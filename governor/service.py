@@ -10,7 +10,9 @@ canonical order, appends its events as one batch and publishes them. The ledger 
 time per epoch and takes whatever arrived; its ledger still replays exactly, because the ledger is the record.
 
 Inputs are bytes from outside: identity comes from the key they arrived on; anything undecodable, spoofed, stale
-or conflicting becomes an InputRejected event (with its reason), never a crash and never a silent drop. Bus
+or conflicting becomes an InputRejected event (with its reason), never a crash and never a silent drop. A flood is
+bounded: per epoch, the first `REJECTS_RECORDED` rejections of one (source, channel) are recorded one by one and the
+rest as one InputRejected that says how many more there were, so a rogue cannot grow the ledger without limit. Bus
 callbacks only enqueue; all state changes happen on the service thread.
 
 Resume: a service built on a journal whose ledger ends inside an epoch (EpochStarted without EpochEnded)
@@ -61,6 +63,18 @@ class _Inbox:
     raw: dict[str, bytes] = field(default_factory=dict)
     proposals: list[Proposal] = field(default_factory=list)
     rejected: list[InputRejected] = field(default_factory=list)
+    per_source: dict[tuple[str, str], int] = field(default_factory=dict)  # rejections seen this epoch
+    epoch: int = 0
+
+    def all_rejected(self) -> tuple[InputRejected, ...]:
+        """The recorded rejections, then one summary per (source, channel) whose rejections were over the cap."""
+        over = [InputRejected(epoch=self.epoch, source=src, channel=ch,
+                              reason=f"flood: {n - REJECTS_RECORDED} more rejected inputs this epoch, not recorded one by one")
+                for (src, ch), n in sorted(self.per_source.items()) if n > REJECTS_RECORDED]
+        return (*self.rejected, *over)
+
+
+REJECTS_RECORDED = 16  # per (source, channel) and epoch; the rest are counted in one event
 
 
 class GovernorService:
@@ -147,7 +161,7 @@ class GovernorService:
             inputs = EpochInputs(
                 reports=inbox.reports,
                 lost=lost,
-                rejected=tuple(inbox.rejected),
+                rejected=inbox.all_rejected(),
                 proposals=tuple(sorted(inbox.proposals, key=lambda p: p.id)),
                 tick_end=s.tick + s.mission.params.epoch_ticks - 1,  # type: ignore[union-attr]
             )
@@ -200,7 +214,7 @@ class GovernorService:
     def _collect(self) -> _Inbox:
         s = self.journal.state
         epoch = s.epoch
-        inbox = _Inbox()
+        inbox = _Inbox(epoch=epoch)
         start = self.clock()
         while True:
             expected = {rid for rid, r in s.robots.items() if r.status != "lost"} - self._lost_now()
@@ -247,7 +261,10 @@ class GovernorService:
 
     def _reject(self, inbox: _Inbox, source: str, channel: str, reason: str) -> None:
         self.rejected_inputs += 1
-        inbox.rejected.append(InputRejected(epoch=self.journal.state.epoch, source=source, channel=channel, reason=reason))
+        inbox.epoch = self.journal.state.epoch
+        n = inbox.per_source[(source, channel)] = inbox.per_source.get((source, channel), 0) + 1
+        if n <= REJECTS_RECORDED:
+            inbox.rejected.append(InputRejected(epoch=inbox.epoch, source=source, channel=channel, reason=reason))
 
     def _on_input(self, inbox: _Inbox, epoch: int, key: str, payload: bytes) -> None:
         parsed = keys.parse_inbound(self.mission, key)

@@ -242,6 +242,36 @@ def test_rogue_matrix_over_memory_bus_is_rejected_recorded_and_never_committed()
 
 
 @pytest.mark.timeout(120)
+def test_a_flood_is_counted_in_full_but_recorded_at_most_cap_plus_one_events_per_epoch() -> None:
+    from governor.service import REJECTS_RECORDED
+
+    flood = 200
+
+    def wire(net: MemoryNetwork, mission: str) -> None:
+        bus = net.bus()
+
+        def on_ledger(_key: str, payload: bytes) -> None:
+            for env in messages.BATCH.decode(payload).events:
+                ev = decode_event(bytes(env.payload))
+                if isinstance(ev, EpochStarted) and ev.epoch == 3:
+                    for i in range(flood):
+                        bus.publish(f"fb/{mission}/in/rogue9/feedback", b"\xff garbage %d" % i)
+
+        bus.subscribe(keys.ledger_key(mission), on_ledger)
+
+    evs = run_inproc("factory", 42, wire)
+    assert isinstance(evs[-1], MissionEnded)
+    mine = [ev for ev in evs if isinstance(ev, InputRejected) and ev.source == "rogue9"]
+    per_epoch = Counter(ev.epoch for ev in mine)
+    assert per_epoch and max(per_epoch.values()) <= REJECTS_RECORDED + 1
+    summaries = [ev for ev in mine if ev.reason.startswith("flood: ")]
+    assert summaries
+    accounted = sum(1 for ev in mine if not ev.reason.startswith("flood: ")) + sum(
+        int(ev.reason.split()[1]) for ev in summaries)
+    assert accounted == flood  # nothing dropped silently: every rejected input is in the ledger or in a count
+
+
+@pytest.mark.timeout(120)
 def test_bids_in_another_robots_name_are_rejected_and_the_rest_of_the_report_counts() -> None:
     forged: set[str] = set()
 
