@@ -107,6 +107,7 @@ class RobotPeer:
         self.surveyed: set[int] | None = None if surveyed is None else set(surveyed)
         self.sensed: set[int] = set()  # cells anyone (this robot included) reported sensed free
         self._pending_clear: set[int] = set()
+        self._sense_key: tuple[int, int] | None = None  # (cell, blocking version) of the last sensing
         self.parents: dict[str, str | None] = {n.id: n.parent for n in decl.nodes}
         self.scouting: dict[str, str] = {}  # scout node -> the node it scouts for
         self._done: list[str] = []
@@ -253,20 +254,28 @@ class RobotPeer:
         return "working" if job.arrived else "moving"
 
     def _sense_clear(self) -> None:
-        """Cells within the sensor radius that are free now become known (reported once, as `clear`)."""
+        """Cells within the sensor radius that are free now become known (reported once, as `clear`).
+
+        The sensed disc is centred on the centre of the robot's current cell, not on its exact pose
+        (`World.free_cells_near`), so what it returns depends only on that cell and on the world's dynamic blocking:
+        while both are unchanged since the last call, every cell it would return is already known (pending, sensed
+        or surveyed), and the call is skipped. Each cell reported is truly free at the tick it was sensed."""
         if self.surveyed is None:
             return
-        ys, xs = self.world.terrain_patch(self.id)
-        free = ~self.world.blocked_now()[ys, xs]
-        for c in (ys[free] * self.width + xs[free]).tolist():
-            if c not in self.surveyed and c not in self.sensed:
-                self._pending_clear.add(c)
+        key = (self.world.cell_index(self.id), self.world.blocking_version)
+        if key == self._sense_key:
+            return
+        self._sense_key = key
+        new = set(self.world.free_cells_near(self.id))
+        new -= self.surveyed
+        new -= self.sensed
+        self._pending_clear |= new
 
     def _known(self, c: int) -> bool:
         return self.surveyed is None or c in self.surveyed or c in self.sensed or c in self._pending_clear
 
     def _start_next(self) -> None:
-        if self.world.is_down(self.id) or any(j.begun for j in self.jobs) or not self.jobs:
+        if not self.jobs or self.world.is_down(self.id) or any(j.begun for j in self.jobs):
             return
         job = self.jobs[0]
         if job.start > self.world.tick:

@@ -4,7 +4,8 @@ Theory of operation. The static map (walls, racks, rocks) is static pymunk geome
 path blocks and hazards are *sensor* shapes in a category robots never collide with, used only for sensing
 queries; robots are kinematic circles (no robot-robot contact: shared space is governed at mission level) whose pose and
 velocity are set at each segment start and integrated by the space step in between; the authoritative pose is the
-world's own path integrator (reading 24 body poses back every tick would cost more than the whole step). A robot
+world's own path integrator (reading 24 body poses back every tick would cost more than the whole step), and a
+tick on which every body is at rest skips the space step (it would change nothing). A robot
 follows a commanded cell path segment by segment: segment k (to the centre of cell x_k, length ds_k) takes
 eta_r^T mu_T(x_k) ds_k seconds and drains eta_r^E mu_E(x_k) ds_k joules of the TRUE terrain, pro rata within a
 tick and exactly at the segment's end, so a completed trip drains precisely the appendix E_trav with beta = 0 on
@@ -17,7 +18,8 @@ by (sum of P_r) * dt work per tick until W_v; its energy eta_r^E e_v drains pro 
 
 All state is floats updated in a fixed order from the scenario and the commands, so the same commands give
 bit-identical trajectories and energy on a re-run from t0 (resuming a copied space would not be exact; see
-FACTS.md). A World can hold one robot (a robot peer's own body) or several.
+FACTS.md). A World can hold one robot (a robot peer's own body) or several. `blocking_version` counts the changes
+of the dynamic blocking (path blocks and hazards coming and going), so callers can cache truth queries on it.
 """
 
 from __future__ import annotations
@@ -86,8 +88,8 @@ class _Item(msgspec.Struct, kw_only=True):
 class _Bot:
     """Mutable state of one simulated robot."""
 
-    __slots__ = ("robot", "x", "y", "energy", "body", "path", "seg", "seg_t", "seg_e", "seg_te", "seg_done_e",
-                 "sx", "sy", "ex", "ey", "task", "work_left", "exec_power", "exec_e", "down_until", "bucket",
+    __slots__ = ("robot", "x", "y", "energy", "body", "moving", "path", "seg", "seg_t", "seg_e", "seg_te",
+                 "seg_done_e", "sx", "sy", "ex", "ey", "task", "work_left", "exec_power", "exec_e", "down_until", "bucket",
                  "cands", "seen", "hazard_seen", "history", "sensed_at")
 
     def __init__(self, robot: Robot, body: pymunk.Body) -> None:
@@ -95,6 +97,7 @@ class _Bot:
         self.x, self.y = robot.start
         self.energy = robot.energy_capacity
         self.body = body
+        self.moving = False  # whether body.velocity was last set nonzero
         self.path: list[Cell] = []
         self.seg = 0
         self.seg_t = 0.0  # time already spent on the current segment
@@ -130,6 +133,10 @@ class World:
         self.mu_t = truth.mu_t.array()
         self._static_blocked = true_blocked(scn)
         self._dyn_blocked = np.zeros(self.shape, dtype=bool)
+        self._dyn_cells: frozenset[int] = frozenset()  # flat indices of the cells _dyn_blocked marks
+        self.blocking_version = 0  # incremented whenever the dynamic blocking (path blocks, hazards) changes
+        self._disc: dict[float, tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]] = {}
+        self._free_near: dict[tuple[float, int], tuple[int, ...]] = {}
         self.forest = final_forest(scn)
         self.space = pymunk.Space()
         self._build_static()
@@ -150,6 +157,7 @@ class World:
         self._buckets = self._index(self._items)
         self._faults = sorted(scn.faults, key=lambda f: (f.tick, f.id))
         self._fault_i = 0
+        self._faults_due: float = -math.inf  # the first tick at which _apply_faults may have anything to do
         self._failing: dict[str, int] = {}
         self._active: dict[str, Fault] = {}
         self._hazard_version = 0
@@ -221,7 +229,7 @@ class World:
         if task is None or task.kind != "executable":
             raise Sim2dError(f"{task_id!r} is not an executable node of this scenario")
         b.path = []
-        b.body.velocity = (0.0, 0.0)
+        _halt(b)
         b.task = task
         b.work_left = task.work
         b.exec_power = b.robot.power if power is None else float(power)
@@ -232,7 +240,7 @@ class World:
         b = self._bot(robot_id)
         b.path = []
         b.task = None
-        b.body.velocity = (0.0, 0.0)
+        _halt(b)
 
     # ---- queries ------------------------------------------------------------------------------------------
     def pose(self, robot_id: str) -> Point:
@@ -289,6 +297,49 @@ class World:
         near = ((xx + 0.5) * c - b.x) ** 2 + ((yy + 0.5) * c - b.y) ** 2 <= r * r
         return yy[near].astype(np.int64), xx[near].astype(np.int64)
 
+    def cell_index(self, robot_id: str) -> int:
+        """Flat index (cy * width + cx) of the cell holding the robot (clamped to the grid)."""
+        b = self._bot(robot_id)
+        h, w = self.shape
+        c = self.cell_m
+        return min(h - 1, max(0, int(b.y // c))) * w + min(w - 1, max(0, int(b.x // c)))
+
+    def free_cells_near(self, robot_id: str) -> tuple[int, ...]:
+        """Flat indices, ascending, of the cells truly free at the current tick (static truth, active path blocks
+        and hazards) whose centre lies within the robot's sensor radius of the centre of the cell holding the robot.
+
+        The disc is centred on the robot's cell centre, not on its exact pose (so the answer depends only on the
+        cell and the dynamic blocking: callers may key on `(cell_index, blocking_version)`); a cell within the
+        radius of the cell centre may thus lie up to half a cell diagonal further than the radius from the pose."""
+        b = self._bot(robot_id)
+        r = b.robot.sensor_radius
+        here = self.cell_index(robot_id)
+        key = (r, here)
+        cells = self._free_near.get(key)
+        if cells is None:
+            cells = self._static_free_near(r, here)
+            self._free_near[key] = cells
+        dyn = self._dyn_cells
+        if dyn:
+            return tuple(c for c in cells if c not in dyn)
+        return cells
+
+    def _static_free_near(self, r: float, here: int) -> tuple[int, ...]:
+        disc = self._disc.get(r)
+        if disc is None:
+            c = self.cell_m
+            k = int(r // c) + 1
+            dy, dx = np.mgrid[-k : k + 1, -k : k + 1]
+            near = (dx * c) ** 2 + (dy * c) ** 2 <= r * r
+            disc = (dy[near].astype(np.int64), dx[near].astype(np.int64))
+            self._disc[r] = disc
+        h, w = self.shape
+        ys, xs = disc[0] + here // w, disc[1] + here % w
+        inside = (ys >= 0) & (ys < h) & (xs >= 0) & (xs < w)
+        ys, xs = ys[inside], xs[inside]
+        free = ~self._static_blocked[ys, xs]
+        return tuple(sorted((ys[free] * w + xs[free]).tolist()))
+
     # ---- stepping -----------------------------------------------------------------------------------------
     def run(self, ticks: int) -> list[Observation | Event]:
         """Step `ticks` times; all records in order."""
@@ -322,7 +373,9 @@ class World:
                 out.append(Event(tick=tick, robot=rid, kind="depleted"))
             if self.record:
                 b.history.append((tick, b.x, b.y, b.energy))
-        self.space.step(dt)
+        if any(b.moving for b in self.bots.values()):
+            # only kinematic robot bodies move in this space, so a step with all of them at rest changes nothing
+            self.space.step(dt)
         self.tick = tick
         return out
 
@@ -331,7 +384,7 @@ class World:
         b.body.position = (b.x, b.y)
         if b.seg >= len(b.path):
             b.path = []
-            b.body.velocity = (0.0, 0.0)
+            _halt(b)
             return
         cx, cy = b.path[b.seg]
         c = self.cell_m
@@ -343,7 +396,9 @@ class World:
         b.seg_t = 0.0
         b.seg_done_e = 0.0
         if b.seg_te > 0.0:
-            b.body.velocity = ((b.ex - b.sx) / b.seg_te, (b.ey - b.sy) / b.seg_te)
+            v = ((b.ex - b.sx) / b.seg_te, (b.ey - b.sy) / b.seg_te)
+            b.body.velocity = v
+            b.moving = v != (0.0, 0.0)
 
     def _advance(self, b: _Bot, tick: int, dt: float, out: list[Observation | Event]) -> None:
         budget = dt
@@ -353,7 +408,7 @@ class World:
             cx, cy = b.path[b.seg]
             if b.seg_t == 0.0 and (blocked[cy, cx] or dyn[cy, cx]) and b.seg_te > 0.0:
                 b.path = []
-                b.body.velocity = (0.0, 0.0)
+                _halt(b)
                 out.append(Event(tick=tick, robot=b.robot.id, kind="blocked", cell=(cx, cy)))
                 return
             left = b.seg_te - b.seg_t
@@ -465,6 +520,8 @@ class World:
             b.hazard_seen[it.id] = active
 
     def _apply_faults(self, tick: int, out: list[Observation | Event]) -> None:
+        if tick < self._faults_due:
+            return  # no scheduled fault starts and no active one expires before `_faults_due`
         changed = False
         for fid in [f for f, fault in self._active.items() if fault.lifetime is not None
                     and tick >= fault.tick + fault.lifetime]:
@@ -484,16 +541,26 @@ class World:
                     b.down_until = None if f.lifetime is None else tick + f.lifetime
                     b.path = []
                     b.task = None
-                    b.body.velocity = (0.0, 0.0)
+                    _halt(b)
                     out.append(Event(tick=tick, robot=f.robot, kind="breakdown", value=float(f.lifetime or -1)))
                 elif f.kind == "energy_anomaly":
                     loss = f.magnitude * b.robot.energy_capacity
                     b.energy -= loss
                     out.append(Event(tick=tick, robot=f.robot, kind="energy_anomaly", value=loss))
+        due = [self._faults[self._fault_i].tick] if self._fault_i < len(self._faults) else []
+        due += [f.tick + f.lifetime for f in self._active.values() if f.lifetime is not None]
+        self._faults_due = min(due, default=math.inf)
         if changed:
             self._hazard_version += 1
             rects = [f.rect for f in self._active.values() if f.rect is not None]
             self._dyn_blocked = rect_mask(rects, self.shape, self.cell_m)
+            self._dyn_cells = frozenset(np.flatnonzero(self._dyn_blocked).tolist())
+            self.blocking_version += 1
+
+
+def _halt(b: _Bot) -> None:
+    b.body.velocity = (0.0, 0.0)
+    b.moving = False
 
 
 def _active_at(f: Fault, tick: int) -> bool:
