@@ -6,6 +6,8 @@ draw must come from the scenario's seeded Generator in a fixed order for the spe
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 
@@ -17,8 +19,14 @@ FleetKind = tuple[tuple[str, ...], tuple[float, float], tuple[float, float], flo
 
 
 def r2(x: float) -> float:
-    """Round to 2 decimals (keeps the JSON short and readable; values stay exact after rounding)."""
-    return float(np.round(x, 2))
+    """Round to 2 decimals (keeps the JSON short and readable; values stay exact after rounding).
+
+    Bit for bit what `float(np.round(x, 2))` gives (numpy scales by 100, rounds half to even and divides back; the
+    sign is kept so that -0.004 gives -0.0), in pure Python because the generators call it thousands of times."""
+    y = float(x) * 100.0
+    if not math.isfinite(y):
+        return y / 100.0
+    return math.copysign(round(y), y) / 100.0
 
 
 def make_robot(rng: np.random.Generator, rid: str, kind: str, spec: FleetKind, start: Point) -> Robot:

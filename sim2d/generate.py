@@ -2,10 +2,14 @@
 
 Why: an auditor regenerates scenario truth from `(name, seed, stress)` alone, so generation is a pure function of
 those three values; each generator draws only from `numpy.random.default_rng` seeded with the seed and a
-per-generator constant, never from `hash()` or set order.
+per-generator constant, never from `hash()` or set order. Being pure, it is memoised per process (a mission's
+governor and every in-process peer ask for the same scenario): a Scenario is a frozen msgspec Struct of tuples,
+scalars and bytes (grids hand out fresh copies from `Grid.array()`), so a shared instance cannot be mutated.
 """
 
 from __future__ import annotations
+
+from functools import lru_cache
 
 from sim2d.construction import CONFIGS, generate_construction
 from sim2d.errors import BadParameter, UnknownScenario
@@ -23,7 +27,12 @@ def generate(name: str, seed: int, stress: float = 0.0) -> Scenario:
         raise BadParameter("seed", seed, "a non-negative integer")
     if not 0.0 <= float(stress) <= 1.0:
         raise BadParameter("stress", stress, "a number in [0, 1]")
+    return _generate(name, int(seed), float(stress))
+
+
+@lru_cache(maxsize=4)
+def _generate(name: str, seed: int, stress: float) -> Scenario:
     if name == "factory":
-        return generate_factory(seed, float(stress))
+        return generate_factory(seed, stress)
     assert name in CONFIGS
-    return generate_construction(name, seed, float(stress))
+    return generate_construction(name, seed, stress)
