@@ -9,6 +9,7 @@ callbacks report (key, alive) for tokens that exist when the watch starts and fo
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import lru_cache
 from typing import Protocol
 
 
@@ -48,8 +49,11 @@ class Bus(Protocol):
         ...
 
 
+@lru_cache(maxsize=4096)
 def key_matches(expr: str, key: str) -> bool:
     """Zenoh-style matching of a key against an expression with `*` (one chunk) and `**` (any chunks)."""
+    if "*" not in expr:
+        return expr == key  # chunk by chunk equality of the same split is string equality
     e, k = expr.split("/"), key.split("/")
 
     def go(i: int, j: int) -> bool:

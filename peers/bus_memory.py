@@ -1,5 +1,8 @@
 """The in-memory bus: every participant of one `MemoryNetwork` sees the others' publications, queryables and
-tokens, synchronously and in order. Same semantics as the Zenoh bus, for tests and fast in-process runs."""
+tokens, synchronously and in order. Same semantics as the Zenoh bus, for tests and fast in-process runs.
+
+The subscribers a published key reaches are cached per key (in subscription order) and the cache is dropped
+whenever a subscription is added or removed, so a publish matches key expressions only after such a change."""
 
 from __future__ import annotations
 
@@ -8,6 +11,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from peers.bus import key_matches
+
+_MAX_ROUTES = 4096
 
 
 @dataclass
@@ -30,6 +35,17 @@ class MemoryNetwork:
     tokens: dict[str, object] = field(default_factory=dict)
     watchers: list[tuple[str, Callable[[str, bool], None]]] = field(default_factory=list)
     lock: threading.RLock = field(default_factory=threading.RLock)
+    routes: dict[str, list[Callable[[str, bytes], None]]] = field(default_factory=dict)  # key -> matching callbacks
+
+    def targets(self, key: str) -> list[Callable[[str, bytes], None]]:
+        """The callbacks of the subscriptions matching `key`, in subscription order (hold `lock`)."""
+        cbs = self.routes.get(key)
+        if cbs is None:
+            if len(self.routes) >= _MAX_ROUTES:
+                self.routes.clear()
+            cbs = [cb for expr, cb, _ in self.subs if key_matches(expr, key)]
+            self.routes[key] = cbs
+        return cbs
 
     def bus(self) -> MemoryBus:
         return MemoryBus(self)
@@ -44,7 +60,7 @@ class MemoryBus:
 
     def publish(self, key: str, payload: bytes) -> None:
         with self.net.lock:
-            targets = [cb for expr, cb, _ in self.net.subs if key_matches(expr, key)]
+            targets = self.net.targets(key)
         for cb in targets:
             cb(key, payload)
 
@@ -52,6 +68,7 @@ class MemoryBus:
         entry = (key_expr, callback, object())
         with self.net.lock:
             self.net.subs.append(entry)
+            self.net.routes.clear()
         return self._keep(lambda: self._remove(self.net.subs, entry))
 
     def serve(self, key: str, handler: Callable[[bytes], bytes]) -> _Handle:
@@ -106,3 +123,4 @@ class MemoryBus:
         with self.net.lock:
             if entry in items:
                 items.remove(entry)
+                self.net.routes.clear()
