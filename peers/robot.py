@@ -242,6 +242,12 @@ class RobotPeer:
             self._sense_clear()
         while self.world.tick < tick:
             self._start_next()
+            wake = tick if not self.jobs or self.jobs[0].begun else min(tick, max(self.jobs[0].start, self.world.tick))
+            quiet = self.world.quiet_until(wake)
+            if quiet > self.world.tick:  # nothing moves, works, senses anew or breaks until then: jump
+                self._sense_clear()  # what the skipped even ticks would have sensed (the same cells, all quiet)
+                self.world.skip_to(quiet)
+                continue
             for item in self.world.step():
                 self._handle(item)
             if self.world.tick % 2 == 0:

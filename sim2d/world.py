@@ -348,6 +348,29 @@ class World:
             out.extend(self.step())
         return out
 
+    def quiet_until(self, limit: int) -> int:
+        """The last tick ≤ `limit` up to which stepping would change nothing but the tick and record nothing: every
+        robot at rest (no path, no task, not due back from a breakdown, energy left) with its last sensing still
+        current, and no fault starting or ending. `self.tick` when the next step may matter."""
+        if self.record or limit <= self.tick:
+            return self.tick
+        last = min(limit, self._faults_due - 1) if self._faults_due != math.inf else limit
+        for b in self.bots.values():
+            if b.down_until is None:
+                continue  # down for good: step skips it
+            if b.down_until != -1:
+                last = min(last, b.down_until - 1)
+                continue
+            if b.path or b.task is not None or b.energy <= 0.0 or b.sensed_at != (b.x, b.y, self._hazard_version):
+                return self.tick
+        return max(self.tick, int(last))
+
+    def skip_to(self, tick: int) -> None:
+        """Jump to `tick` without stepping; only valid up to `quiet_until` (which is what makes it exact)."""
+        if tick > self.quiet_until(tick):
+            raise ValueError(f"cannot skip to tick {tick}: something happens before it")
+        self.tick = tick
+
     def step(self) -> list[Observation | Event]:
         """Advance one tick: apply due faults, move/execute every robot, sense. Returns the records."""
         out: list[Observation | Event] = []

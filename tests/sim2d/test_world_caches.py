@@ -79,6 +79,33 @@ def test_a_skipped_space_step_changes_no_body() -> None:
     assert a.pose(rid) == b.pose(rid)
 
 
+def _fingerprint(w: World) -> list[object]:
+    return [w.tick, w.blocking_version] + [(b.x, b.y, b.energy, b.down_until, len(b.path), b.task is not None)
+                                            for b in w.bots.values()]
+
+
+@pytest.mark.parametrize("name", ["factory", "medium"])
+def test_skipping_quiet_ticks_is_exactly_stepping_them(name: str) -> None:
+    scn = generate(name, 44)
+    stepped, rid = _driven(scn)
+    jumped, _ = _driven(scn)
+    skips = 0
+    for _ in range(6000):
+        quiet = jumped.quiet_until(jumped.tick + 200)
+        if quiet > jumped.tick:
+            for _ in range(quiet - stepped.tick):
+                assert stepped.step() == []  # every skipped tick was really silent
+            jumped.skip_to(quiet)
+            skips += 1
+        else:
+            assert stepped.step() == jumped.step()
+        assert _fingerprint(stepped) == _fingerprint(jumped)
+    assert skips > 0 and any(f.kind in ("hazard", "path_block") for f in scn.faults)
+    with pytest.raises(ValueError):
+        moving, _ = _driven(scn)
+        moving.skip_to(moving.tick + 5)  # it is driving: the ticks are not quiet
+
+
 def _assert_immutable(value: object, path: str) -> None:
     if isinstance(value, msgspec.Struct):
         assert type(value).__struct_config__.frozen, path
