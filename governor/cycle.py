@@ -32,6 +32,7 @@ from governor.errors import GovernorError
 from governor.events import (
     committed,
     BranchBlocked,
+    Committed,
     ConstraintAdmitted,
     ConstraintChanged,
     EpochEnded,
@@ -65,7 +66,7 @@ from governor.model import (
     Trigger,
 )
 from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind, Verdict
-from governor.state import State
+from governor.state import State, TaskRecord
 
 Gate = Callable[[Proposal, State], Verdict]
 
@@ -173,6 +174,8 @@ class DecisionCycle:
         self.repairer = repairer
         self.clock = clock
         self.stats = Stats()
+        # the owners index of the last epoch that built one, carried to the next (see _carry_owners)
+        self._owners: tuple[dict[str, TaskRecord], dict[str, Node], dict[str, set[str]]] | None = None
 
     # -- epoch halves ----------------------------------------------------------------------------------------
 
@@ -191,6 +194,9 @@ class DecisionCycle:
         """Record the epoch's inputs, repair or assign, close the epoch (and the mission when it is over)."""
         t0 = self.clock()
         ep = _Epoch(draft=Draft(state), events=[], epoch=state.epoch, tick=state.tick)
+        carried, self._owners = self._owners, None
+        if carried is not None and carried[0] is state.tasks and carried[1] is state.nodes:
+            ep.owners = carried[2]
         disturbed: set[str] = set()
         for rej in inputs.rejected:
             self._emit(ep, rej)
@@ -218,6 +224,7 @@ class DecisionCycle:
         self._emit(ep, EpochEnded(epoch=ep.epoch, tick=tick_end, candidates=ep.candidates, commits=ep.commits,
                                   rejections=ep.rejections))
         self._maybe_end(ep, tick_end)
+        self._carry_owners(ep)
         self.stats.epochs += 1
         self.stats.t_decide += self.clock() - t0
         return ep.events, ep.draft.freeze()
@@ -252,9 +259,9 @@ class DecisionCycle:
 
     @staticmethod
     def _active_of(ep: _Epoch, rid: str) -> set[str]:
-        """The active nodes `rid` owns now. The owners of active work are indexed once per epoch: while inputs are
-        recorded work only leaves the active set (nothing is committed before the repair or assignment step), so
-        the index is a superset, filtered against the current state."""
+        """The active nodes `rid` owns now. The owners of active work are indexed once (and carried from epoch to
+        epoch, see _carry_owners): while inputs are recorded work only leaves the active set (nothing is committed
+        before the repair or assignment step), so the index is a superset, filtered against the current state."""
         s = ep.draft.state
         nodes, tasks, committed, running = s.nodes, s.tasks, NodeState.COMMITTED, NodeState.RUNNING
         if ep.owners is None:
@@ -263,8 +270,33 @@ class DecisionCycle:
                 if t.owner and ((st := nodes[t.node].state) is committed or st is running):
                     for o in t.owner:
                         ep.owners.setdefault(o, set()).add(t.node)
-        return {n for n in ep.owners.get(rid, ())
-                if rid in tasks[n].owner and ((st := nodes[n].state) is committed or st is running)}
+        mine = {n for n in ep.owners.get(rid, ())
+                if (t := tasks.get(n)) is not None and rid in t.owner
+                and ((st := nodes[n].state) is committed or st is running)}
+        ep.owners[rid] = set(mine)  # exact now, and work only leaves the active set until the assignment step
+        return mine
+
+    def _carry_owners(self, ep: _Epoch) -> None:
+        """Keep this epoch's owners index for the next one. It stays a superset of the active work each robot
+        owns: a node enters the active set, and a task record gains owners, only through a commit (COMMIT is the
+        one trigger into COMMITTED, START only moves COMMITTED to RUNNING, and owners are written only by a commit's
+        task updates), so adding the owners of every node this epoch's commits touched covers all new ownership.
+        It is used only if the next epoch starts from exactly the task and forest dicts this epoch ended with."""
+        owners = ep.owners
+        if owners is None:
+            return
+        final = ep.draft.state
+        tasks = final.tasks
+        for ev in ep.events:
+            if type(ev) is Committed:
+                touched = {u.node for u in ev.delta_b.tasks}
+                touched.update([c.node for c in ev.delta_f.changes])
+                for n in touched:
+                    t = tasks.get(n)
+                    if t is not None:
+                        for o in t.owner:
+                            owners.setdefault(o, set()).add(n)
+        self._owners = (tasks, final.nodes, owners)
 
     def _record_report(self, ep: _Epoch, rid: str, rep: Report) -> set[str]:
         why = self._refuse(ep, rid, rep)

@@ -23,9 +23,10 @@ cost is linear in the forest (well under a millisecond for an XL mission)."""
 
 from __future__ import annotations
 
+from typing import Any
+
 from governor.model import ACTIVE, ConstraintStatus, Node, NodeState
 from governor.state import State
-
 
 
 def protective_holds(state: State) -> tuple[frozenset[str], frozenset[str], frozenset[str]]:
@@ -60,8 +61,50 @@ def busy_resources(state: State) -> dict[str, frozenset[str]]:
     return out
 
 
+# The last frontier computed, with what it was computed from: the forest, the locks, the constraints and the declared
+# resources by identity (copy-on-write `evolve` replaces a dict when it writes to it) and the tick. The frontier
+# depends on the tick only through `lock end > tick` and `protective until > tick`, so it also holds at another
+# tick when no lock end and no protective expiry lies between the two. Each epoch asks twice (at open, and at
+# assignment after the reports are recorded); when the reports changed neither the forest nor the locks, the
+# second answer is the first. A tuple replaced whole, so a reader in another thread sees one consistent entry.
+_LAST: tuple[dict[str, Node], dict[str, Any], dict[str, Any], dict[str, Any], int, tuple[str, ...]] | None = None
+
+
+def _same_at(state: State, tick: int) -> bool:
+    """Every tick comparison the frontier makes comes out the same at `tick` as at `state.tick`."""
+    now = state.tick
+    if now == tick:
+        return True
+    lo, hi = (tick, now) if tick < now else (now, tick)
+    for held in state.locks.values():
+        for lk in held:
+            if lo < lk.end <= hi:
+                return False
+    for c in state.constraints.values():
+        if c.status is ConstraintStatus.PROTECTIVE and c.until is not None and lo < c.until <= hi:
+            return False
+    return True
+
+
 def frontier(state: State) -> tuple[str, ...]:
     """Sorted ids of the executable nodes on the frontier V^front_t (Eq. 4)."""
+    global _LAST
+    last = _LAST
+    if (
+        last is not None
+        and last[0] is state.nodes
+        and last[1] is state.locks
+        and last[2] is state.constraints
+        and last[3] is state.resources
+        and _same_at(state, last[4])
+    ):
+        return last[5]
+    out = _frontier(state)
+    _LAST = (state.nodes, state.locks, state.constraints, state.resources, state.tick, out)
+    return out
+
+
+def _frontier(state: State) -> tuple[str, ...]:
     nodes = state.nodes
     hold_nodes, hold_zones, hold_res = protective_holds(state)
     busy = busy_resources(state)
