@@ -29,6 +29,7 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import forestboard.methods as methods  # noqa: E402
+from forestboard.runtime import tune_gc  # noqa: E402
 from forestboard.session import run_mission  # noqa: E402
 
 # The paper's Table "Full-method runtime instrumentation": seeds, task nodes, epochs, candidate evaluations,
@@ -88,6 +89,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--scenarios", default="small,medium,large,xl")
     ap.add_argument("--clock", choices=sorted(CLOCKS), default="cpu")
     args = ap.parse_args(argv)
+    tune_gc()  # what every forestboard process does (forestboard/runtime.py)
     _with_clock(CLOCKS[args.clock])
     names = [n for n in args.scenarios.split(",") if n]
     rows: dict[str, list[dict[str, float]]] = {}

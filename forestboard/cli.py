@@ -10,6 +10,7 @@ import sys
 from collections.abc import Sequence
 
 from forestboard.errors import UserError
+from forestboard.runtime import tune_gc
 
 COMMAND_MODULES: tuple[str, ...] = (
     "forestboard.cmd_scenario",
@@ -38,6 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    tune_gc()
     try:
         code: int = args.handler(args)
     except UserError as err:

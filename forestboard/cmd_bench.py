@@ -15,6 +15,7 @@ from typing import Any
 
 from forestboard import bench
 from forestboard.errors import UserError
+from forestboard.runtime import tune_gc
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -122,7 +123,8 @@ def run_grid(jobs: list[bench.Job], out: Path, workers: int, quiet: bool = False
     ctx = multiprocessing.get_context("spawn")
     pending = list(todo)
     while pending:
-        with cf.ProcessPoolExecutor(max_workers=max(1, min(workers, len(pending))), mp_context=ctx) as pool:
+        with cf.ProcessPoolExecutor(max_workers=max(1, min(workers, len(pending))), mp_context=ctx,
+                                    initializer=tune_gc) as pool:
             futures = {pool.submit(bench.run_job, j, str(out)): j for j in pending}
             pending = []
             broken = False
