@@ -5,11 +5,15 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures as cf
+import contextlib
 import json
 import multiprocessing
 import os
+import signal
 import sys
+import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -124,7 +128,7 @@ def run_grid(jobs: list[bench.Job], out: Path, workers: int, quiet: bool = False
     pending = list(todo)
     while pending:
         with cf.ProcessPoolExecutor(max_workers=max(1, min(workers, len(pending))), mp_context=ctx,
-                                    initializer=tune_gc) as pool:
+                                    initializer=tune_gc) as pool, _workers_end_with(pool):
             futures = {pool.submit(bench.run_job, j, str(out)): j for j in pending}
             pending = []
             broken = False
@@ -159,6 +163,29 @@ def run_grid(jobs: list[bench.Job], out: Path, workers: int, quiet: bool = False
         print(f"bench: ran {len(todo)} job(s) in {_fmt_s(time.monotonic() - t0)} with {workers} worker(s)",
               file=sys.stderr)
     return [rows[j] for j in jobs]
+
+
+@contextlib.contextmanager
+def _workers_end_with(pool: cf.ProcessPoolExecutor) -> Iterator[None]:
+    """Ctrl-C or SIGTERM ends the grid at once: the workers are terminated (not left running jobs nobody will
+    collect), and the jobs they were running are re-run by the next invocation (their partial ledgers are cleared)."""
+    previous = signal.getsignal(signal.SIGTERM)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        yield
+    except KeyboardInterrupt:
+        for proc in list(getattr(pool, "_processes", {}).values()):  # the executor has no public way to kill
+            proc.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    finally:
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _interrupt(_signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 def write_outputs(rows: list[dict[str, Any]], out: Path) -> list[Path]:
