@@ -526,6 +526,8 @@ class World:
                                    distance=math.hypot(it.pos[0] - p[0], it.pos[1] - p[1]), grounding=it.grounding))
             return
         assert it.shape is not None
+        if it.fault is not None and b.hazard_seen.get(it.id, False) == (it.id in self._active):
+            return  # a fault this robot already sees as it is: nothing to report, so no query needed
         d = max(0.0, it.shape.point_query(p).distance)
         if d > b.robot.sensor_radius:
             return
