@@ -3,6 +3,7 @@ still found to own exactly the active work it owns, including work a commit or a
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Iterator
 
 import pytest
@@ -17,9 +18,9 @@ from test_cycle import Run, _synthetic, bid, commits, of, report, two_trees
 _ORIGINAL = DecisionCycle.__dict__["_active_of"].__func__
 
 
-@pytest.fixture
-def checked() -> Iterator[list[int]]:
-    """Every _active_of answer is compared with a scan of the task records."""
+@contextlib.contextmanager
+def _checking() -> Iterator[list[int]]:
+    """While inside, every _active_of answer is compared with a scan of the task records; yields the call count."""
     calls = [0]
 
     def active_of(ep, rid):  # type: ignore[no-untyped-def]
@@ -36,6 +37,12 @@ def checked() -> Iterator[list[int]]:
         yield calls
     finally:
         DecisionCycle._active_of = staticmethod(_ORIGINAL)  # type: ignore[method-assign]
+
+
+@pytest.fixture
+def checked() -> Iterator[list[int]]:
+    with _checking() as calls:
+        yield calls
 
 
 def test_work_committed_after_the_index_was_built_is_found_when_its_owner_breaks(checked: list[int]) -> None:
@@ -55,19 +62,7 @@ def test_work_committed_after_the_index_was_built_is_found_when_its_owner_breaks
 @given(seed=st.integers(0, 500), cut=st.integers(40, 160), picks=st.lists(st.integers(0, 1000), min_size=2,
                                                                             max_size=5))
 def test_owners_stay_exact_across_epochs_of_breakdowns_and_repairs(seed: int, cut: int, picks: list[int]) -> None:
-    calls = [0]
-
-    def active_of(ep, rid):  # type: ignore[no-untyped-def]
-        s = ep.draft.state
-        truth = {t.node for t in s.tasks.values()
-                 if rid in t.owner and s.nodes[t.node].state in (NodeState.COMMITTED, NodeState.RUNNING)}
-        got = _ORIGINAL(ep, rid)
-        assert got == truth
-        calls[0] += 1
-        return got
-
-    DecisionCycle._active_of = staticmethod(active_of)  # type: ignore[method-assign]
-    try:
+    with _checking() as calls:
         s0 = _synthetic(seed, cut)
         run = Run(s0)
         run.tick = s0.tick
@@ -84,5 +79,3 @@ def test_owners_stay_exact_across_epochs_of_breakdowns_and_repairs(seed: int, cu
                 continue
             run.close(report(s, rid, status="broken"))
         assert calls[0] >= 1
-    finally:
-        DecisionCycle._active_of = staticmethod(_ORIGINAL)  # type: ignore[method-assign]
