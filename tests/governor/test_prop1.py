@@ -1,6 +1,9 @@
 """Proposition 1 (verified commitment invariance): from any state satisfying I, committing a proposal that passes
 Ω leaves I satisfied. I is checked here by an independent checker that shares no code with governor.verify: it
-reads the committed state only (owners, locks, traces, node states, energies)."""
+reads the committed state only (owners, locks, traces, node states, energies).
+
+Each example must commit at least one verified proposal to count (`assume(accepted >= 1)`): in a probe, about one
+generated example in twenty accepted nothing (every random proposal failed Ω), and such an example checks nothing."""
 
 from __future__ import annotations
 
@@ -169,7 +172,9 @@ def test_verified_commits_preserve_the_invariant_on_synthetic_missions(seed: int
         s = evolve(s, commit_event(s, p))
         accepted += 1
         assert violations(s, before) == [], (p, violations(s, before))
-    assert accepted <= 40
+    # an example that committed nothing tested nothing: it does not count, and if examples stop committing
+    # altogether hypothesis fails the test as unsatisfiable instead of passing it vacuously
+    assume(accepted >= 1)
 
 
 # -- the same story on a belief map, where travel claims are priced --------------------------------------------
@@ -273,4 +278,4 @@ def test_verified_commits_preserve_the_invariant_with_priced_travel(seed: int) -
         s = evolve(s, commit_event(s, p))
         accepted += 1
         assert violations(s, before) == []
-    assert accepted <= 40
+    assume(accepted >= 1)  # as above: a floor of one verified commit per counted example
