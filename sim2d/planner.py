@@ -10,7 +10,9 @@ the optimal path is shared by every robot and only the reported numbers are scal
 Why this structure is fast: the grid's 8-neighbour graph is built once per `CostGrid` (one grid version) as a
 sparse matrix of the *reversed* edges; a single `scipy.sparse.csgraph.dijkstra` from a goal then gives every
 cell's cost-to-goal and next hop, cached per goal, so the 24 robots bidding for the same task in an epoch share one
-search (about 2 ms over the 120 x 120 XL map) and each path is read off in microseconds. The planner takes any
+search (about 2 ms over the 120 x 120 XL map) and each path is read off in microseconds; a path and its cost are
+memoised per (start, goal), since idle robots bid from the same cell for the same goals epoch after epoch. The
+planner takes any
 grid — truth or a robot's belief — so peers plan on what they believe.
 """
 
@@ -65,6 +67,7 @@ class CostGrid:
         self._graph = self._reversed_graph()
         self._cache: OrderedDict[int, tuple[npt.NDArray[np.float64], npt.NDArray[np.int32]]] = OrderedDict()
         self._cache_size = cache_size
+        self._paths: dict[tuple[int, int], tuple[tuple[Cell, ...], float, float, float]] = {}
 
     @classmethod
     def from_terrain(cls, terrain: Terrain, blocked: npt.NDArray[np.bool_], beta: float = 0.0) -> CostGrid:
@@ -120,8 +123,18 @@ class CostGrid:
         if self.blocked[sy, sx] or self.blocked[gy, gx]:
             raise NoPath(start, goal)
         g = gy * w + gx
-        dist, pred = self._search(g)
         s = sy * w + sx
+        known = self._paths.get((s, g))
+        if known is None:
+            known = self._walk(s, g, start, goal)
+        cells, e, t, length = known
+        return Plan(cells=cells, energy=eta_e * e, time_s=eta_t * t, length_m=length)
+
+    def _walk(self, s: int, g: int, start: Cell, goal: Cell) -> tuple[tuple[Cell, ...], float, float, float]:
+        """The cells from cell index `s` to `g` along the goal's search tree and their unscaled (E, T, length),
+        memoised per (start, goal): a grid is one version of the map, so the answer never changes."""
+        w = self.shape[1]
+        dist, pred = self._search(g)
         if not math.isfinite(dist[s]):
             raise NoPath(start, goal)
         path = [s]
@@ -130,8 +143,11 @@ class CostGrid:
             node = int(pred[node])
             path.append(node)
         cells = tuple((n % w, n // w) for n in path)
-        e, t, length = self.path_cost(cells)
-        return Plan(cells=cells, energy=eta_e * e, time_s=eta_t * t, length_m=length)
+        out = (cells, *self.path_cost(cells))
+        if len(self._paths) >= 64 * self._cache_size:
+            self._paths.clear()
+        self._paths[(s, g)] = out
+        return out
 
     def path_cost(self, cells: Sequence[Cell]) -> tuple[float, float, float]:
         """(E, T, length) of a given cell path with eta = 1 under this grid's costs."""
