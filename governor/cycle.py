@@ -55,11 +55,8 @@ from governor.model import (
     LIVE_CONSTRAINT,
     TERMINAL,
     TRANSITIONS,
-    Anchor,
     Attributes,
     Constraint,
-    Contract,
-    NodeSpec,
     ConstraintScope,
     ConstraintStatus,
     NodeState,
@@ -67,6 +64,7 @@ from governor.model import (
 )
 from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind, Verdict
 from governor.state import State, TaskRecord
+from governor.surveys import DIAGNOSTIC_PREFIXES, SurveySource, is_diagnostic, survey_point
 
 Gate = Callable[[Proposal, State], Verdict]
 
@@ -174,6 +172,7 @@ class DecisionCycle:
         self.repairer = repairer
         self.clock = clock
         self.stats = Stats()
+        self.surveys = SurveySource(policy.surveys_per_epoch) if policy.forest == "evolving" else None
         # the owners index of the last epoch that built one, carried to the next (see _carry_owners)
         self._owners: tuple[dict[str, TaskRecord], dict[str, Node], dict[str, set[str]]] | None = None
 
@@ -567,8 +566,8 @@ class DecisionCycle:
         if front:
             for src in self.allocators:
                 proposals += src.propose(ep.draft.state, front)
-        if self.policy.forest == "evolving":
-            proposals += _survey_proposals(ep.draft.state, self.policy.surveys_per_epoch)
+        if self.surveys is not None:
+            proposals += self.surveys.propose(ep.draft.state, front)
         if proposals:
             self._select_and_commit(ep, proposals)
 
@@ -646,14 +645,6 @@ class DecisionCycle:
             self._emit(ep, MissionEnded(epoch=ep.epoch, tick=tick, reason="epoch limit reached"))
 
 
-DIAGNOSTIC_PREFIXES = ("diag.", "scout.")
-
-
-def is_diagnostic(node: str) -> bool:
-    """Nodes inserted by DIAGNOSE proposals (surveys of ungrounded sites, scouts of unknown ground)."""
-    return node.startswith(DIAGNOSTIC_PREFIXES)
-
-
 def _finite(x: float) -> float:
     return x if math.isfinite(x) else math.inf
 
@@ -661,78 +652,6 @@ def _finite(x: float) -> float:
 def _nodes_of(p: Proposal) -> tuple[str, ...]:
     nodes = set(p.scope) | {c.node for c in p.delta_f.changes} | {t.node for t in p.delta_b.tasks}
     return tuple(sorted(nodes))
-
-
-SURVEY_RING_M = 4.0  # spacing of the search pattern around a site hint
-SURVEY_ATTEMPTS = 25
-SURVEY_STALE_EPOCHS = 10  # a survey nobody could take for this long is abandoned for the next search point
-
-
-def survey_point(hint: tuple[float, float], k: int) -> tuple[float, float]:
-    """The k-th point of the search pattern: the hint itself, then rings of 8 points every SURVEY_RING_M metres."""
-    if k == 0:
-        return hint
-    ring, slot = (k - 1) // 8 + 1, (k - 1) % 8
-    angle = slot * math.pi / 4 + (ring % 2) * math.pi / 8
-    return (hint[0] + ring * SURVEY_RING_M * math.cos(angle), hint[1] + ring * SURVEY_RING_M * math.sin(angle))
-
-
-def _survey_proposals(s: State, limit: int) -> list[Proposal]:
-    """Bounded diagnostic branches (kind DIAGNOSE): an ungrounded executable node whose predecessors are all done
-    cannot become ready until something observes its site, so insert one survey node near its expected site; the
-    robot that drives there senses the site and the observation grounds the node. A survey that ends without
-    grounding it is followed by the next point of a deterministic search pattern (at most SURVEY_ATTEMPTS)."""
-    from governor.evolve import Draft
-
-    if limit <= 0:
-        return []
-    view = Draft(s)
-    world = s.world
-    out: list[Proposal] = []
-    open_ = NodeState.OPEN
-    waiting = sorted(n for n, v in s.nodes.items() if v.attrs is None and v.state is open_ and v.executable)
-    for nid in waiting:
-        node = s.nodes[nid]
-        hint = node.contract.site_hint
-        if hint is None or node.parent is None or not view.preds_done(node):
-            continue
-        prefix = f"diag.{nid}."
-        tried = sorted((c for c in s.nodes[node.parent].children if c.startswith(prefix)),
-                       key=lambda c: int(c[len(prefix):]))
-        last = s.nodes[tried[-1]] if tried else None
-        changes: tuple[NodeChange, ...] = ()
-        if last is not None and last.state is not NodeState.COMPLETED:
-            anchor = last.contract.anchor
-            stale = last.state is NodeState.READY and anchor is not None and s.mission is not None and (
-                s.tick - anchor.earliest >= SURVEY_STALE_EPOCHS * s.mission.params.epoch_ticks)
-            if not stale:
-                continue
-            changes = (NodeChange(node=last.id, trigger=Trigger.ABANDON),)  # nobody could reach it: move on
-        k = int(tried[-1][len(prefix):]) + 1 if tried else 0
-        point = None
-        while k < SURVEY_ATTEMPTS and point is None:
-            x, y = survey_point(hint, k)
-            if world is not None:
-                x = min(max(x, 0.0), world.mu_e.width * world.mu_e.cell_m - 1e-6)
-                y = min(max(y, 0.0), world.mu_e.height * world.mu_e.cell_m - 1e-6)
-                cell = int(y // world.mu_e.cell_m) * world.mu_e.width + int(x // world.mu_e.cell_m)
-                if cell in s.blocked:
-                    k += 1
-                    continue
-            point = (x, y)
-        if point is None:
-            continue
-        diag = f"{prefix}{k}"
-        spec = NodeSpec(id=diag, parent=node.parent, tree=node.tree, executable=True,
-                        contract=Contract(summary=f"diagnostic survey of {nid}", anchor=Anchor(earliest=s.tick)),
-                        attrs=Attributes(x=point[0], y=point[1], caps=(), work=1.0, energy=0.0))
-        scope = {diag, nid, node.parent} | {c.node for c in changes}
-        out.append(Proposal(id=f"survey-{diag}", kind=ProposalKind.DIAGNOSE, source="governor", version=s.version,
-                            scope=tuple(sorted(scope)), delta_f=ForestDelta(changes=changes, insert=(spec,)),
-                            cost=0.0, rationale=f"observe the site of ungrounded {nid}"))
-        if len(out) >= limit:
-            break
-    return out
 
 
 def _defer_proposal(s: State, nodes: list[str], repair: str, epoch: int) -> Proposal:
