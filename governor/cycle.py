@@ -63,6 +63,7 @@ from governor.model import (
     Trigger,
 )
 from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind, Verdict
+from governor.scope import RepairScope, affected_scope, global_scope
 from governor.state import State, TaskRecord
 from governor.surveys import DIAGNOSTIC_PREFIXES, SurveySource, is_diagnostic, survey_point
 
@@ -110,16 +111,9 @@ class ProposalSource(Protocol):
 class RepairSource(Protocol):
     """Proposes repairs inside a scope, and the deterministic fallback optimisation in the same scope."""
 
-    def propose_repair(self, state: State, scope: RepairScopeLike, repair: str) -> list[Proposal]: ...
+    def propose_repair(self, state: State, scope: RepairScope, repair: str) -> list[Proposal]: ...
 
-    def fallback(self, state: State, scope: RepairScopeLike, repair: str) -> list[Proposal]: ...
-
-
-class RepairScopeLike(Protocol):
-    disturbed: tuple[str, ...]
-    units: tuple[str, ...]
-    scope: tuple[str, ...]
-    boundary: tuple[str, ...]
+    def fallback(self, state: State, scope: RepairScope, repair: str) -> list[Proposal]: ...
 
 
 @dataclass
@@ -577,17 +571,13 @@ class DecisionCycle:
         """Bounded repair (Eq. 10): scope by hard closure, repair proposals in scope, else fallback in the same
         scope, else defer (release to the frontier), else block the branch."""
         from governor.ect import derive_ect
-        from governor.scope import affected_scope
 
         t0 = self.clock()
         s = ep.draft.state
         t1 = self.clock()
         ect = derive_ect(s)
         self.stats.t_ect += self.clock() - t1
-        if self.policy.repair == "global":
-            scope = _global_scope(s, disturbed)
-        else:
-            scope = affected_scope(s, ect, disturbed)
+        scope = (global_scope if self.policy.repair == "global" else affected_scope)(s, ect, disturbed)
         rid = f"R{ep.epoch}"
         self._emit(ep, RepairScoped(repair=rid, epoch=ep.epoch, disturbed=tuple(disturbed), units=scope.units,
                                     scope=scope.scope, boundary=scope.boundary, reason="disturbance"))
@@ -671,17 +661,3 @@ def _defer_proposal(s: State, nodes: list[str], repair: str, epoch: int) -> Prop
         repair=repair,
         rationale="release disturbed work to the frontier",
     )
-
-
-class _Scope(msgspec.Struct, frozen=True, kw_only=True):
-    disturbed: tuple[str, ...]
-    units: tuple[str, ...]
-    scope: tuple[str, ...]
-    boundary: tuple[str, ...] = ()
-
-
-def _global_scope(s: State, disturbed: list[str]) -> _Scope:
-    """Global repair: every node that is not completed or frozen is in scope."""
-    nodes = tuple(sorted(n for n, v in s.nodes.items() if v.state not in (NodeState.COMPLETED, NodeState.FROZEN)))
-    return _Scope(disturbed=tuple(disturbed), units=nodes, scope=nodes)
-

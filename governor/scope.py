@@ -47,7 +47,9 @@ _CONTEXT = (*_LIVE, ConstraintStatus.CANDIDATE)
 
 
 class RepairScope(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
-    """Bounded repair scope at `version`: V^dist, U^dist, U^aff anchors, F^aff node ids and C^bd typed ids."""
+    """Repair scope at `version`: V^dist, U^dist, U^aff anchors, F^aff node ids and C^bd typed ids. The one scope
+    type: bounded repair (`affected_scope`) and global repair (`global_scope`) both make one, the decision cycle
+    records it as a RepairScoped event (folded into the state's RepairRecord), and repair sources read it."""
 
     version: int
     disturbed: tuple[str, ...]
@@ -101,6 +103,16 @@ def affected_scope(state: State, ect: ECT, disturbed: Iterable[str]) -> RepairSc
         scope=tuple(sorted(inside)),
         boundary=_boundary(state, ect, units, inside),
     )
+
+
+def global_scope(state: State, ect: ECT, disturbed: Iterable[str]) -> RepairScope:
+    """The scope of global repair (the ablation): every node that is not completed or frozen, no boundary. Its
+    `units` lists those nodes too (a global replan treats each node as its own unit), and so does RepairScoped."""
+    dist = tuple(sorted(set(disturbed)))
+    nodes = tuple(sorted(n for n, v in state.nodes.items() if v.state not in (NodeState.COMPLETED, NodeState.FROZEN)))
+    seeds = tuple(sorted({a for v in dist for a in ect.cover(v)}))
+    return RepairScope(version=state.version, disturbed=dist, disturbed_units=seeds, units=nodes, scope=nodes,
+                       boundary=())
 
 
 def _boundary(state: State, ect: ECT, units: frozenset[str], inside: set[str]) -> tuple[str, ...]:

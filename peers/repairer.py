@@ -15,6 +15,7 @@ import numpy as np
 
 from governor.model import NodeState, Trigger
 from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind, TravelClaim, assignment
+from governor.scope import RepairScope
 from peers.convert import exec_energy
 from sim2d import NoPath
 from sim2d.planner import CostGrid
@@ -80,13 +81,13 @@ class ScopedRepairer:
         self.planner = BeliefPlanner(known_only=True)
         self.nearest = nearest
 
-    def propose_repair(self, state: Any, scope: Any, repair: str) -> list[Proposal]:
+    def propose_repair(self, state: Any, scope: RepairScope, repair: str) -> list[Proposal]:
         return self._proposals(state, scope, repair, limit=self.nearest, coalitions=False)
 
-    def fallback(self, state: Any, scope: Any, repair: str) -> list[Proposal]:
+    def fallback(self, state: Any, scope: RepairScope, repair: str) -> list[Proposal]:
         return self._proposals(state, scope, repair, limit=None, coalitions=True)
 
-    def _proposals(self, state: Any, scope: Any, repair: str, *, limit: int | None, coalitions: bool) -> list[Proposal]:
+    def _proposals(self, state: Any, scope: RepairScope, repair: str, *, limit: int | None, coalitions: bool) -> list[Proposal]:
         out: list[Proposal] = []
         in_scope = set(scope.scope)
         for nid in scope.disturbed:

@@ -18,6 +18,7 @@ from typing import Any
 
 from governor.model import NodeState, Trigger
 from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind, TravelClaim, assignment
+from governor.scope import RepairScope
 from peers.convert import exec_energy
 from peers.repairer import ScopedRepairer
 
@@ -25,7 +26,7 @@ from peers.repairer import ScopedRepairer
 class GlobalReplanner(ScopedRepairer):
     """ScopedRepairer plus re-optimisation of every commitment inside the repair scope whose work has not begun."""
 
-    def propose_repair(self, state: Any, scope: Any, repair: str) -> list[Proposal]:
+    def propose_repair(self, state: Any, scope: RepairScope, repair: str) -> list[Proposal]:
         return super().propose_repair(state, scope, repair) + self._replan(state, scope, repair)
 
     def _cost(self, state: Any, rid: str, node: Any) -> tuple[float, TravelClaim] | None:
@@ -38,7 +39,7 @@ class GlobalReplanner(ScopedRepairer):
                             exec_energy=exec_energy(r.eta_e, attrs.energy))
         return c.energy + state.mission.params.gamma * attrs.work / r.power, claim
 
-    def _replan(self, state: Any, scope: Any, repair: str) -> list[Proposal]:
+    def _replan(self, state: Any, scope: RepairScope, repair: str) -> list[Proposal]:
         in_scope = set(scope.scope)
         disturbed = set(scope.disturbed)
         idle = [rid for rid, r in sorted(state.robots.items()) if r.status not in ("lost", "broken") and not r.trace]

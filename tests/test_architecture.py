@@ -25,6 +25,7 @@ ALLOWED: dict[str, tuple[str, ...]] = {
         "governor.messages",
         "governor.codec",
         "governor.proposals",
+        "governor.scope",  # the repair scope a repair source reads
     ),
     "forestboard": PROJECT,
 }

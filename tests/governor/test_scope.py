@@ -28,7 +28,7 @@ from governor.model import (
     Trigger,
 )
 from governor.proposals import TraceEntry
-from governor.scope import affected_scope, in_scope, outside_scope_bytes, project
+from governor.scope import RepairScope, affected_scope, global_scope, in_scope, outside_scope_bytes, project
 from governor.state import Lock, State, TaskRecord
 
 replace = msgspec.structs.replace
@@ -98,6 +98,17 @@ def test_a_disturbance_with_no_hard_coupling_stays_in_its_own_unit() -> None:
     assert sc.units == ("p2",) and sc.scope == ("p2",)
     assert "anchor:p1" in sc.boundary and "commit:p1" in sc.boundary and "lock:ws1/p1" in sc.boundary
     assert "unit:p1" in sc.boundary and "hold:h1" in sc.boundary
+
+
+def test_a_global_repair_scope_is_every_unfinished_node_and_keeps_no_boundary() -> None:
+    s = _yard()
+    d = Draft(s)
+    d.w("nodes")["q1"] = replace(s.nodes["q1"], state=NodeState.COMPLETED)
+    s = d.freeze()
+    sc = global_scope(s, derive_ect(s), ["p2", "p2"])
+    assert isinstance(sc, RepairScope) and sc.version == s.version and sc.disturbed == ("p2",)
+    assert "q1" not in sc.scope and sc.scope == tuple(sorted(set(s.nodes) - {"q1"}))
+    assert sc.units == sc.scope and sc.boundary == ()
 
 
 def test_hard_coupling_pulls_in_mutex_partners_and_downstream_units_but_not_soft_or_upstream() -> None:
