@@ -62,7 +62,7 @@ from governor.model import (
     NodeState,
     Trigger,
 )
-from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind, Verdict
+from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind, Verdict, nodes_of, written_nodes
 from governor.scope import RepairScope, affected_scope, global_scope
 from governor.state import State, TaskRecord
 from governor.surveys import DIAGNOSTIC_PREFIXES, SurveySource, is_diagnostic, survey_point
@@ -282,9 +282,7 @@ class DecisionCycle:
         tasks = final.tasks
         for ev in ep.events:
             if type(ev) is Committed:
-                touched = {u.node for u in ev.delta_b.tasks}
-                touched.update([c.node for c in ev.delta_f.changes])
-                for n in touched:
+                for n in written_nodes(ev.delta_f, ev.delta_b):
                     t = tasks.get(n)
                     if t is not None:
                         for o in t.owner:
@@ -509,7 +507,7 @@ class DecisionCycle:
 
     def _record_verdict(self, ep: _Epoch, p: Proposal, verdict: Verdict) -> None:
         if self.policy.blackboard == "governed":
-            self._emit(ep, VerificationRecorded(epoch=ep.epoch, verdict=verdict, nodes=_nodes_of(p), source=p.source))
+            self._emit(ep, VerificationRecorded(epoch=ep.epoch, verdict=verdict, nodes=nodes_of(p), source=p.source))
 
     def _commit(self, ep: _Epoch, p: Proposal) -> bool:
         event = committed(p, epoch=ep.epoch, tick=ep.draft.state.tick)
@@ -538,7 +536,7 @@ class DecisionCycle:
         settled: set[str] = set()
         dirty = False
         for p in valid:
-            if p.kind is ProposalKind.REPAIR and settled & set(_nodes_of(p)):
+            if p.kind is ProposalKind.REPAIR and settled & set(nodes_of(p)):
                 continue  # another repair of the same node won this round (Eq. 8: one p* per node)
             if dirty:
                 verdict = self._verify(ep, p)
@@ -589,7 +587,7 @@ class DecisionCycle:
                     break
                 done = self._select_and_commit(ep, stage(ep.draft.state, scope, rid))
                 for p in done:
-                    pending -= set(_nodes_of(p))
+                    pending -= set(nodes_of(p))
         needs = sorted(n for n in pending if ep.draft.state.nodes[n].state in (NodeState.COMMITTED, NodeState.RUNNING, NodeState.FAILED))
         if needs:
             defer = _defer_proposal(ep.draft.state, needs, rid, ep.epoch)
@@ -637,11 +635,6 @@ class DecisionCycle:
 
 def _finite(x: float) -> float:
     return x if math.isfinite(x) else math.inf
-
-
-def _nodes_of(p: Proposal) -> tuple[str, ...]:
-    nodes = set(p.scope) | {c.node for c in p.delta_f.changes} | {t.node for t in p.delta_b.tasks}
-    return tuple(sorted(nodes))
 
 
 def _defer_proposal(s: State, nodes: list[str], repair: str, epoch: int) -> Proposal:

@@ -7,7 +7,15 @@ written, and the commit writes exactly what was judged. The claims carry what th
 (the path it will drive, its energy and time) so that verification evaluates a claim instead of searching.
 
 A proposal id makes re-sending idempotent: the blackboard remembers committed ids and Ω_dep rejects a repeat.
-`version` is the ledger version the proposal was made against (stale proposals are fenced by the verifier)."""
+`version` is the ledger version the proposal was made against (stale proposals are fenced by the verifier).
+
+"The nodes a proposal touches" lives here, in the three senses the code needs (each a superset of the one before):
+`written_nodes` — the nodes whose state (ΔF changes) or task record (ΔB tasks) the deltas write, which is where
+ownership can change; `nodes_of` — those plus the proposal's scope S, the nodes a verdict is recorded against;
+`delta_nodes` — every node any ΔF or ΔB item names (inserted nodes, new edges, locks, trace entries), the nodes whose
+history the proposal belongs to. The verifier's Ω_bd keeps its own touched set on purpose: it adds locks granted and
+traces added, counts the parent of an inserted node but not the inserted node itself (new nodes cannot touch
+completed work), and is judged against the repair scope, so it is not any of these three."""
 
 from __future__ import annotations
 
@@ -140,6 +148,24 @@ class Proposal(Record, kw_only=True):
     claims: tuple[TravelClaim, ...] = ()
     repair: str | None = None  # the repair scope this proposal answers, if any
     rationale: str = ""
+
+
+def written_nodes(delta_f: ForestDelta, delta_b: BlackboardDelta) -> set[str]:
+    """The nodes whose state (ΔF changes) or task record (ΔB tasks) the deltas write."""
+    return {c.node for c in delta_f.changes} | {t.node for t in delta_b.tasks}
+
+
+def nodes_of(p: Proposal) -> tuple[str, ...]:
+    """The nodes a proposal is about, sorted: its scope S and the nodes it writes (`written_nodes`)."""
+    return tuple(sorted(set(p.scope) | written_nodes(p.delta_f, p.delta_b)))
+
+
+def delta_nodes(delta_f: ForestDelta, delta_b: BlackboardDelta) -> set[str]:
+    """Every node any ΔF or ΔB item names: changes, inserts, new edges, task records, locks, trace entries."""
+    nodes = written_nodes(delta_f, delta_b) | {n.id for n in delta_f.insert} | {e.node for e in delta_f.add_preds}
+    nodes |= {g.node for g in delta_b.locks_add} | {r.node for r in delta_b.locks_release}
+    nodes |= {t.entry.node for t in delta_b.trace_add} | {t.node for t in delta_b.trace_remove}
+    return nodes
 
 
 PREDICATES = ("dep", "cap", "eng", "temp", "res", "bd")

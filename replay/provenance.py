@@ -18,7 +18,7 @@ from governor.events import (
     RepairScoped,
     VerificationRecorded,
 )
-from governor.proposals import BlackboardDelta, ForestDelta
+from governor.proposals import delta_nodes
 from ledger import LedgerStore
 from replay.rebuild import decode_envelope
 
@@ -27,13 +27,6 @@ class HistoryItem(msgspec.Struct, kw_only=True):
     seq: int
     kind: str
     summary: str
-
-
-def _delta_nodes(df: ForestDelta, db: BlackboardDelta) -> set[str]:
-    nodes = {c.node for c in df.changes} | {n.id for n in df.insert} | {e.node for e in df.add_preds}
-    nodes |= {t.node for t in db.tasks} | {g.node for g in db.locks_add} | {r.node for r in db.locks_release}
-    nodes |= {t.entry.node for t in db.trace_add} | {t.node for t in db.trace_remove}
-    return nodes
 
 
 def touched_nodes(event: Event) -> set[str]:
@@ -47,11 +40,11 @@ def touched_nodes(event: Event) -> set[str]:
             return {event.node} | {n.id for n in event.expansion}
         case ProposalReceived():
             p = event.proposal
-            return set(p.scope) | _delta_nodes(p.delta_f, p.delta_b)
+            return set(p.scope) | delta_nodes(p.delta_f, p.delta_b)
         case VerificationRecorded():
             return set(event.nodes)
         case Committed():
-            return _delta_nodes(event.delta_f, event.delta_b)
+            return delta_nodes(event.delta_f, event.delta_b)
         case RepairScoped():
             return set(event.scope) | set(event.disturbed)
         case BranchBlocked():

@@ -707,3 +707,16 @@ def test_readiness_kept_by_each_event_equals_a_full_refresh() -> None:
             check = Draft(d.state)
             check.refresh_ready()
             assert check.state.nodes == d.state.nodes, e
+
+
+def test_the_three_node_sets_of_a_proposal_nest_written_inside_subject_inside_named() -> None:
+    from governor.proposals import ForestDelta, PredEdge, delta_nodes, nodes_of, written_nodes
+
+    p = assignment(pid="x", source="r0", version=0, node="a", coalition=("r0",), start=0, end=5,
+                   claims=(TravelClaim(robot="r0", path=(1,), energy=1.0, ticks=1, exec_energy=1.0),),
+                   resources=("ws",), scope=("a", "A"))
+    p = msgspec.structs.replace(p, delta_f=ForestDelta(changes=p.delta_f.changes,
+                                                       add_preds=(PredEdge(node="b", pred="a"),)))
+    assert written_nodes(p.delta_f, p.delta_b) == {"a"}
+    assert nodes_of(p) == ("A", "a")
+    assert delta_nodes(p.delta_f, p.delta_b) == {"a", "b"}
