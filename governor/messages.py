@@ -6,9 +6,17 @@ from __future__ import annotations
 
 import msgspec
 
-from governor.cycle import Report
+from governor.events import FeedbackRecorded
 from governor.proposals import Proposal
 from ledger import Envelope
+
+
+class Report(msgspec.Struct, frozen=True, kw_only=True):
+    """What one robot sends on fb/<m>/in/<robot>/feedback for one epoch: its feedback and its bids."""
+
+    epoch: int
+    feedback: FeedbackRecorded
+    bids: tuple[Proposal, ...] = ()
 
 
 class LedgerBatch(msgspec.Struct, frozen=True, kw_only=True):

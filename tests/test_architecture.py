@@ -81,3 +81,19 @@ def test_imports_respect_the_layering(path: Path) -> None:
             assert any(rel == p or (p.endswith("/") and rel.startswith(p)) for p in EDGE_ONLY[top]), (
                 f"{rel} imports {top}; only {EDGE_ONLY[top]} may"
             )
+
+
+# modules held to the size rule (≲400 lines, functions ≲60 lines); extend as modules are brought under it
+SIZED = ("governor/cycle/", "governor/surveys.py")
+
+
+@pytest.mark.parametrize("path", [p for p in _sources() if any(
+    p.relative_to(ROOT).as_posix() == s or (s.endswith("/") and p.relative_to(ROOT).as_posix().startswith(s))
+    for s in SIZED)], ids=lambda p: str(p.relative_to(ROOT)))
+def test_modules_and_functions_stay_small(path: Path) -> None:
+    text = path.read_text(encoding="utf-8")
+    assert text.count("\n") <= 400, f"{path.name} has {text.count(chr(10))} lines"
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            length = (node.end_lineno or node.lineno) - node.lineno + 1
+            assert length <= 60, f"{path.name}: {node.name} has {length} lines"

@@ -720,3 +720,17 @@ def test_the_three_node_sets_of_a_proposal_nest_written_inside_subject_inside_na
     assert written_nodes(p.delta_f, p.delta_b) == {"a"}
     assert nodes_of(p) == ("A", "a")
     assert delta_nodes(p.delta_f, p.delta_b) == {"a", "b"}
+
+
+def test_a_policy_takes_its_modes_by_value_and_encodes_them_as_the_same_strings() -> None:
+    import pytest
+
+    from governor.cycle import BlackboardMode, RepairMode
+
+    p = Policy(name="flat-bb", repair="global", blackboard="flat")  # type: ignore[arg-type]
+    assert p.repair is RepairMode.GLOBAL and p.blackboard is BlackboardMode.FLAT
+    assert msgspec.json.decode(msgspec.json.encode(p)) == {
+        "name": "flat-bb", "gate": "full", "repair": "global", "forest": "evolving", "blackboard": "flat",
+        "stall_epochs": 40, "surveys_per_epoch": 2}
+    with pytest.raises(ValueError):
+        Policy(repair="globl")  # type: ignore[arg-type]

@@ -10,33 +10,32 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from governor.cycle import DecisionCycle
+from governor.cycle.owners import OwnerIndex
 from governor.events import RepairScoped
 from governor.model import NodeState
 from test_cycle import Run, _synthetic, bid, commits, of, report, two_trees
 
-_ORIGINAL = DecisionCycle.__dict__["_active_of"].__func__
+_ORIGINAL = OwnerIndex.active_of
 
 
 @contextlib.contextmanager
 def _checking() -> Iterator[list[int]]:
-    """While inside, every _active_of answer is compared with a scan of the task records; yields the call count."""
+    """While inside, every active_of answer is compared with a scan of the task records; yields the call count."""
     calls = [0]
 
-    def active_of(ep, rid):  # type: ignore[no-untyped-def]
-        s = ep.draft.state
+    def active_of(index, s, rid):  # type: ignore[no-untyped-def]
         truth = {t.node for t in s.tasks.values()
                  if rid in t.owner and s.nodes[t.node].state in (NodeState.COMMITTED, NodeState.RUNNING)}
-        got = _ORIGINAL(ep, rid)
+        got = _ORIGINAL(index, s, rid)
         assert got == truth
         calls[0] += 1
         return got
 
-    DecisionCycle._active_of = staticmethod(active_of)  # type: ignore[method-assign]
+    OwnerIndex.active_of = active_of  # type: ignore[method-assign]
     try:
         yield calls
     finally:
-        DecisionCycle._active_of = staticmethod(_ORIGINAL)  # type: ignore[method-assign]
+        OwnerIndex.active_of = _ORIGINAL  # type: ignore[method-assign]
 
 
 @pytest.fixture
@@ -50,7 +49,7 @@ def test_work_committed_after_the_index_was_built_is_found_when_its_owner_breaks
     s = run.open()
     ev = run.close(report(s, "r3", status="broken"), report(s, "r1", bid(s, "a-r1", "a", "r1")))
     assert [c.proposal for c in commits(ev)] == ["a-r1"]
-    assert run.cycle._owners is not None  # built this epoch (r3 broke), carried to the next
+    assert run.cycle.owners.carried is not None  # built this epoch (r3 broke), carried to the next
     s = run.open()
     ev = run.close(report(s, "r1", status="broken"))
     (scoped,) = of(ev, RepairScoped)

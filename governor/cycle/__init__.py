@@ -1,0 +1,26 @@
+"""The decision cycle (Algorithm 1): `algorithm` runs the named steps, one module per step (see its docstring)."""
+
+from governor.cycle.algorithm import DecisionCycle
+from governor.cycle.epoch import EpochInputs, Stats
+from governor.cycle.policy import BlackboardMode, ForestMode, GateMode, Policy, RepairMode
+from governor.cycle.sources import Gate, ProposalSource, RepairSource
+from governor.messages import Report
+from governor.surveys import DIAGNOSTIC_PREFIXES, is_diagnostic, survey_point
+
+__all__ = [
+    "DIAGNOSTIC_PREFIXES",
+    "BlackboardMode",
+    "DecisionCycle",
+    "EpochInputs",
+    "ForestMode",
+    "Gate",
+    "GateMode",
+    "Policy",
+    "ProposalSource",
+    "RepairMode",
+    "RepairSource",
+    "Report",
+    "Stats",
+    "is_diagnostic",
+    "survey_point",
+]

@@ -1,0 +1,138 @@
+"""Intake: recording what robots reported for the epoch, in canonical order (robot id).
+
+A report is refused as a whole when it names another robot, comes from an unknown or lost robot, is for another
+epoch, or carries non-finite or malformed numbers: a refused report applies nothing, and its bids go with it.
+An accepted report is recorded as its FeedbackRecorded event, then turned into the node transitions it implies —
+only for nodes the reporter owns (on a governed blackboard) and only when the transition table allows them; a
+START of work that is already running is a repeat, not an error. What the robot observed follows: a site
+observation grounds (or expands) an ungrounded node through the verified NodeGrounded event, a hazard goes to the
+constraint lifecycle. Every refusal is an InputRejected record with its reason, never a silent drop.
+
+The step returns the nodes the reports disturb: failed work, and the active work of a robot that reports itself
+broken or is found lost."""
+
+from __future__ import annotations
+
+import math
+
+from governor.cycle.constraints import admit_hazard
+from governor.cycle.epoch import Epoch
+from governor.cycle.owners import OwnerIndex
+from governor.cycle.policy import BlackboardMode, ForestMode, Policy
+from governor.events import FeedbackRecorded, NodeGrounded, NodeTransitioned, Observation, RobotLost
+from governor.messages import Report
+from governor.model import TRANSITIONS, NodeState, Trigger
+from governor.state import State
+
+
+def record_lost(ep: Epoch, owners: OwnerIndex, rid: str, reason: str) -> set[str]:
+    """RobotLost for a known robot not lost yet; its active work is disturbed."""
+    robot = ep.state.robots.get(rid)
+    if robot is None or robot.status == "lost":
+        return set()
+    ep.emit(RobotLost(robot=rid, epoch=ep.epoch, reason=reason))
+    return owners.active_of(ep.state, rid)
+
+
+def record_report(ep: Epoch, policy: Policy, owners: OwnerIndex, rid: str, rep: Report) -> set[str]:
+    """Record one robot's report (or refuse it whole); the nodes it disturbs."""
+    why = refusal(ep.state, ep.epoch, rid, rep)
+    if why is not None:
+        ep.refused.add(rid)
+        ep.reject(rid, "feedback", why)
+        return set()
+    fb = rep.feedback
+    ep.emit(fb)  # nothing else in recording feedback can fail, so no fork is needed
+    disturbed = _transitions(ep, policy, rid, fb)
+    if fb.status == "broken":
+        disturbed |= owners.active_of(ep.state, rid)
+    for ob in fb.observations:
+        if ob.kind == "site":
+            _ground(ep, policy, rid, ob, fb.tick)
+        elif ob.kind == "hazard":
+            admit_hazard(ep, rid, ob.cells, ob.until, ob.node)
+    return disturbed
+
+
+def refusal(s: State, epoch: int, rid: str, rep: Report) -> str | None:
+    """Why a report (feedback and bids) is refused as a whole, or None."""
+    fb = rep.feedback
+    if fb.robot != rid:
+        return f"spoofed: report names robot {fb.robot!r}"
+    if rid not in s.robots:
+        return "unknown robot"
+    if s.robots[rid].status == "lost":
+        return "robot was declared lost"
+    if rep.epoch != epoch or fb.epoch != epoch:
+        return f"stale: report for epoch {fb.epoch}, open epoch is {epoch}"
+    if not all(math.isfinite(v) for v in (fb.x, fb.y, fb.energy, fb.progress)) or fb.energy < 0:
+        return "malformed: non-finite or negative pose/energy/progress"
+    for ob in fb.observations:
+        if ob.kind == "terrain" and len(ob.values) != 4 * len(ob.cells):
+            return "malformed: terrain observation needs four values per cell"
+    return None
+
+
+def _transitions(ep: Epoch, policy: Policy, rid: str, fb: FeedbackRecorded) -> set[str]:
+    """The START, COMPLETE and FAIL transitions a feedback implies; the nodes that failed."""
+    failed: set[str] = set()
+    for nodes, trigger in ((fb.started, Trigger.START), (fb.completed, Trigger.COMPLETE), (fb.failed, Trigger.FAIL)):
+        for nid in sorted(set(nodes)):
+            if not _owned(policy, ep.state, nid, rid):
+                ep.reject(rid, "feedback", f"not owner: {trigger.value} of {nid!r}")
+                continue
+            node = ep.state.nodes[nid]
+            if trigger is Trigger.START and node.state is not NodeState.COMMITTED:
+                continue
+            if (node.state, trigger) not in TRANSITIONS:
+                ep.reject(rid, "feedback", f"illegal: {trigger.value} of {nid!r} in {node.state.value}")
+                continue
+            ep.emit(NodeTransitioned(node=nid, trigger=trigger, tick=fb.tick, robot=rid))
+            if trigger is Trigger.FAIL:
+                failed.add(nid)
+    return failed
+
+
+def _owned(policy: Policy, s: State, nid: str, rid: str) -> bool:
+    """Whether `rid` may report on `nid` (a flat blackboard keeps no owners, so any robot may)."""
+    if nid not in s.nodes:
+        return False
+    if policy.blackboard is BlackboardMode.FLAT:
+        return True
+    task = s.tasks.get(nid)
+    return task is not None and rid in task.owner
+
+
+def _ground(ep: Epoch, policy: Policy, rid: str, ob: Observation, tick: int) -> None:
+    """Verified delayed grounding: an ungrounded, open node learns its attributes (and descendants)."""
+    if policy.forest is ForestMode.STATIC:
+        return
+    s = ep.state
+    nid = ob.node
+    if nid is None:
+        return
+    if nid not in s.nodes:
+        if ob.attrs is None and ob.expansion and not any(c.id in s.nodes for c in ob.expansion):
+            _apply_grounding(ep, rid, NodeGrounded(node=nid, expansion=ob.expansion, add_preds=ob.add_preds,
+                                                   source=rid, tick=tick))
+        return
+    if s.nodes[nid].attrs is not None or not s.nodes[nid].executable:
+        return
+    attrs = ob.attrs
+    if attrs is None:
+        if ob.expansion:
+            _apply_grounding(ep, rid, NodeGrounded(node=nid, expansion=ob.expansion, add_preds=ob.add_preds,
+                                                   source=rid, tick=tick))
+        return
+    if not all(math.isfinite(v) for v in (attrs.x, attrs.y, attrs.work, attrs.energy)) or attrs.work < 0:
+        ep.reject(rid, "feedback", f"malformed: grounding of {nid!r} has non-finite attributes")
+        return
+    _apply_grounding(ep, rid, NodeGrounded(node=nid, attrs=attrs, expansion=ob.expansion,
+                                           add_preds=ob.add_preds, source=rid, tick=tick))
+
+
+def _apply_grounding(ep: Epoch, rid: str, event: NodeGrounded) -> None:
+    """Ground on a fork; a grounding that does not apply is a recorded rejection."""
+    err = ep.attempt(event)
+    if err is not None:
+        ep.reject(rid, "feedback", f"malformed: grounding of {event.node!r}: {err}")

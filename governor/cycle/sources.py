@@ -1,0 +1,29 @@
+"""What the composition root hands the decision cycle (DESIGN rule 11): a gate, proposal sources and a repair
+source. The cycle knows them only by these shapes; planning lives in the sources, judging in the gate."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol
+
+from governor.proposals import Proposal, Verdict
+from governor.scope import RepairScope
+from governor.state import State
+
+Gate = Callable[[Proposal, State], Verdict]
+
+
+class ProposalSource(Protocol):
+    """Anything that proposes assignments for the frontier (an allocator, an agentic planner, the surveys)."""
+
+    name: str
+
+    def propose(self, state: State, frontier: tuple[str, ...]) -> list[Proposal]: ...
+
+
+class RepairSource(Protocol):
+    """Proposes repairs inside a scope, and the deterministic fallback optimisation in the same scope."""
+
+    def propose_repair(self, state: State, scope: RepairScope, repair: str) -> list[Proposal]: ...
+
+    def fallback(self, state: State, scope: RepairScope, repair: str) -> list[Proposal]: ...
