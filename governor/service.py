@@ -9,8 +9,10 @@ canonical order, appends its events as one batch and publishes them. The ledger 
 (scenario, seed, method), whether peers run in threads or processes. Realtime: the service waits a fixed wall
 time per epoch and takes whatever arrived; its ledger still replays exactly, because the ledger is the record.
 
-Inputs are bytes from outside: identity comes from the key they arrived on; anything undecodable, spoofed, stale
-or conflicting becomes an InputRejected event (with its reason), never a crash and never a silent drop. A flood is
+Inputs are bytes from outside: identity comes from the key they arrived on; anything undecodable or conflicting
+here, or spoofed or stale by the arrival checks of the one intake (governor.cycle.intake, which makes the rest
+of its checks when the cycle records the epoch), becomes an InputRejected event (with its reason), never a crash
+and never a silent drop. A flood is
 bounded: per epoch, the first `REJECTS_RECORDED` rejections of one (source, channel) are recorded one by one and the
 rest as one InputRejected that says how many more there were, so a rogue cannot grow the ledger without limit. Bus
 callbacks only enqueue; all state changes happen on the service thread.
@@ -26,23 +28,17 @@ import queue
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import msgspec
 
 from governor import keys, messages
-from governor.cycle import DecisionCycle, EpochInputs, Report, is_diagnostic
+from governor.bus import Bus
+from governor.cycle import DecisionCycle, EpochInputs, Report, intake, is_diagnostic
 from governor.events import EpochEnded, EpochStarted, InputRejected, decode_event
 from governor.journal import Journal
 from governor.proposals import Proposal
 from ledger import Envelope
-
-
-class BusLike(Protocol):
-    def publish(self, key: str, payload: bytes) -> None: ...
-    def subscribe(self, key_expr: str, callback: Callable[[str, bytes], None]) -> Any: ...
-    def serve(self, key: str, handler: Callable[[bytes], bytes]) -> Any: ...
-    def watch_alive(self, key_expr: str, callback: Callable[[str, bool], None]) -> Any: ...
 
 
 @dataclass
@@ -82,7 +78,7 @@ class GovernorService:
 
     def __init__(
         self,
-        bus: BusLike,
+        bus: Bus,
         journal: Journal,
         cycle: DecisionCycle,
         *,
@@ -278,19 +274,19 @@ class GovernorService:
             except (msgspec.DecodeError, msgspec.ValidationError) as err:
                 self._reject(inbox, peer, channel, f"undecodable: {str(err)[:120]}")
                 return
-            if report.epoch != epoch:
-                if report.epoch > epoch or peer not in inbox.raw:
-                    self._reject(inbox, peer, channel, f"stale: report for epoch {report.epoch}, open epoch is {epoch}")
+            stale = intake.stale_report(report, epoch)
+            if stale is not None:
+                if report.epoch > epoch or peer not in inbox.raw:  # a late copy of an answered epoch is a repeat
+                    self._reject(inbox, peer, channel, stale)
                 return
             if peer in inbox.raw:
                 if inbox.raw[peer] != payload:
                     self._reject(inbox, peer, channel, "conflicting: a second, different report for this epoch")
                 return
             inbox.raw[peer] = payload
-            spoofed = sorted({b.source for b in report.bids if b.source != peer})
-            if spoofed:
-                self._reject(inbox, peer, channel, f"spoofed: bids claim source {', '.join(map(repr, spoofed))}")
-                report = msgspec.structs.replace(report, bids=tuple(b for b in report.bids if b.source == peer))
+            report, spoofed = intake.forged_bids(peer, report)
+            if spoofed is not None:
+                self._reject(inbox, peer, channel, spoofed)
             inbox.reports[peer] = report
         else:
             try:
@@ -298,10 +294,9 @@ class GovernorService:
             except (msgspec.DecodeError, msgspec.ValidationError) as err:
                 self._reject(inbox, peer, channel, f"undecodable: {str(err)[:120]}")
                 return
-            if msg.proposal.source != peer:
-                self._reject(inbox, peer, channel, f"spoofed: proposal claims source {msg.proposal.source!r}")
-            elif msg.epoch != epoch:
-                self._reject(inbox, peer, channel, f"stale: proposal for epoch {msg.epoch}, open epoch is {epoch}")
+            why = intake.proposal_refusal(peer, msg, epoch)
+            if why is not None:
+                self._reject(inbox, peer, channel, why)
             else:
                 inbox.proposals.append(msg.proposal)
 

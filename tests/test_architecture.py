@@ -19,6 +19,7 @@ ALLOWED: dict[str, tuple[str, ...]] = {
     "peers": (
         "ledger",
         "sim2d",
+        "governor.bus",  # the bus protocol the governor service and the peers share
         "governor.events",
         "governor.model",
         "governor.keys",

@@ -22,7 +22,8 @@ from governor.state import State
 
 
 class EpochInputs(msgspec.Struct, kw_only=True):
-    """Everything the governor received for the open epoch."""
+    """Everything the governor received for the open epoch: reports by the robot whose key they came on (already
+    past the intake's arrival checks), robots found lost, the rejections already made, other sources' proposals."""
 
     reports: Mapping[str, Report] = {}
     lost: tuple[str, ...] = ()

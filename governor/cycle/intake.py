@@ -1,28 +1,62 @@
-"""Intake: recording what robots reported for the epoch, in canonical order (robot id).
+"""Intake: every identity, staleness and ownership check on what peers send, each made once, at the one moment
+it can be made.
 
-A report is refused as a whole when it names another robot, comes from an unknown or lost robot, is for another
-epoch, or carries non-finite or malformed numbers: a refused report applies nothing, and its bids go with it.
-An accepted report is recorded as its FeedbackRecorded event, then turned into the node transitions it implies —
-only for nodes the reporter owns (on a governed blackboard) and only when the transition table allows them; a
-START of work that is already running is a repeat, not an error. What the robot observed follows: a site
-observation grounds (or expands) an ungrounded node through the verified NodeGrounded event, a hazard goes to the
-constraint lifecycle. Every refusal is an InputRejected record with its reason, never a silent drop.
+On arrival (the governor service calls these as bytes come off the bus, before the lockstep barrier counts an
+answer): the key names the sender, so a bid or proposal claiming another source is spoofed (`forged_bids`,
+`proposal_refusal`), and a report or proposal for another epoch than the open one is stale (`stale_report`,
+`proposal_refusal`). Such refusals are recorded first in the epoch, and a refused report is no answer.
 
-The step returns the nodes the reports disturb: failed work, and the active work of a robot that reports itself
-broken or is found lost."""
+On recording (the decision cycle, in canonical order, robot id): a report is refused as a whole when its feedback
+names another robot, comes from an unknown or lost robot, is about another epoch than the report, or carries
+non-finite or malformed numbers (`refusal`); a refused report applies nothing, and its bids go with it. An accepted
+report is recorded as its FeedbackRecorded event, then turned into the node transitions it implies — only for
+nodes the reporter owns (on a governed blackboard) and only when the transition table allows them; a START of work
+that is already running is a repeat, not an error. What the robot observed follows: a site observation grounds
+(or expands) an ungrounded node through the verified NodeGrounded event, a hazard goes to the constraint
+lifecycle. Every refusal is an InputRejected record with its reason, never a silent drop.
+
+`record_report` and `record_lost` return the nodes they disturb: failed work, and the active work of a robot that
+reports itself broken or is found lost."""
 
 from __future__ import annotations
 
 import math
+
+import msgspec
 
 from governor.cycle.constraints import admit_hazard
 from governor.cycle.epoch import Epoch
 from governor.cycle.owners import OwnerIndex
 from governor.cycle.policy import BlackboardMode, ForestMode, Policy
 from governor.events import FeedbackRecorded, NodeGrounded, NodeTransitioned, Observation, RobotLost
-from governor.messages import Report
+from governor.messages import ProposalMessage, Report
 from governor.model import TRANSITIONS, NodeState, Trigger
 from governor.state import State
+
+
+def stale_report(report: Report, epoch: int) -> str | None:
+    """On arrival: why a report is not for the open epoch, or None."""
+    if report.epoch == epoch:
+        return None
+    return f"stale: report for epoch {report.epoch}, open epoch is {epoch}"
+
+
+def forged_bids(peer: str, report: Report) -> tuple[Report, str | None]:
+    """On arrival: the report without bids in another source's name, and why any were dropped."""
+    spoofed = sorted({b.source for b in report.bids if b.source != peer})
+    if not spoofed:
+        return report, None
+    kept = msgspec.structs.replace(report, bids=tuple(b for b in report.bids if b.source == peer))
+    return kept, f"spoofed: bids claim source {', '.join(map(repr, spoofed))}"
+
+
+def proposal_refusal(peer: str, msg: ProposalMessage, epoch: int) -> str | None:
+    """On arrival: why a proposal from `peer` is refused (another source's name, another epoch), or None."""
+    if msg.proposal.source != peer:
+        return f"spoofed: proposal claims source {msg.proposal.source!r}"
+    if msg.epoch != epoch:
+        return f"stale: proposal for epoch {msg.epoch}, open epoch is {epoch}"
+    return None
 
 
 def record_lost(ep: Epoch, owners: OwnerIndex, rid: str, reason: str) -> set[str]:
@@ -55,7 +89,8 @@ def record_report(ep: Epoch, policy: Policy, owners: OwnerIndex, rid: str, rep: 
 
 
 def refusal(s: State, epoch: int, rid: str, rep: Report) -> str | None:
-    """Why a report (feedback and bids) is refused as a whole, or None."""
+    """On recording: why a report (feedback and bids) is refused as a whole, or None. That the report is for the
+    open epoch was checked on arrival; here its feedback must be about that epoch too."""
     fb = rep.feedback
     if fb.robot != rid:
         return f"spoofed: report names robot {fb.robot!r}"
@@ -63,7 +98,7 @@ def refusal(s: State, epoch: int, rid: str, rep: Report) -> str | None:
         return "unknown robot"
     if s.robots[rid].status == "lost":
         return "robot was declared lost"
-    if rep.epoch != epoch or fb.epoch != epoch:
+    if fb.epoch != epoch:
         return f"stale: report for epoch {fb.epoch}, open epoch is {epoch}"
     if not all(math.isfinite(v) for v in (fb.x, fb.y, fb.energy, fb.progress)) or fb.energy < 0:
         return "malformed: non-finite or negative pose/energy/progress"

@@ -734,3 +734,30 @@ def test_a_policy_takes_its_modes_by_value_and_encodes_them_as_the_same_strings(
         "stall_epochs": 40, "surveys_per_epoch": 2}
     with pytest.raises(ValueError):
         Policy(repair="globl")  # type: ignore[arg-type]
+
+
+def test_the_arrival_checks_refuse_a_forged_source_and_another_epoch_once() -> None:
+    from governor.cycle import intake
+    from governor.messages import ProposalMessage
+
+    run = Run(two_trees())
+    s = run.open()
+    rep = Report(epoch=s.epoch, feedback=feedback(s, "r1"), bids=(bid(s, "x", "a", "r1"), bid(s, "y", "a", "r2")))
+    assert intake.stale_report(rep, s.epoch) is None
+    assert intake.stale_report(rep, s.epoch + 1) == f"stale: report for epoch {s.epoch}, open epoch is {s.epoch + 1}"
+    kept, why = intake.forged_bids("r1", rep)
+    assert [b.id for b in kept.bids] == ["x"] and why == "spoofed: bids claim source 'r2'"
+    assert intake.forged_bids("r1", kept) == (kept, None)
+    msg = ProposalMessage(epoch=s.epoch, proposal=bid(s, "y", "a", "r2"))
+    assert intake.proposal_refusal("r2", msg, s.epoch) is None
+    assert intake.proposal_refusal("r1", msg, s.epoch) == "spoofed: proposal claims source 'r2'"
+    assert intake.proposal_refusal("r2", msg, s.epoch + 1).startswith("stale: proposal for epoch")
+
+
+def test_a_report_whose_feedback_is_about_another_epoch_is_refused_when_recorded() -> None:
+    run = Run(two_trees())
+    run.epoch()
+    s = run.open()
+    odd = Report(epoch=s.epoch, feedback=feedback(s, "r1", epoch=s.epoch - 1, energy=50.0),
+                 bids=(bid(s, "x", "a", "r1"),))
+    _rejected_nothing_applied(run, EpochInputs(reports={"r1": odd}), "stale")
