@@ -276,7 +276,7 @@ class GovernorService:
                 return
             stale = intake.stale_report(report, epoch)
             if stale is not None:
-                if report.epoch > epoch or peer not in inbox.raw:  # a late copy of an answered epoch is a repeat
+                if report.epoch > epoch or peer not in inbox.raw:
                     self._reject(inbox, peer, channel, stale)
                 return
             if peer in inbox.raw:

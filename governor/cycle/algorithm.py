@@ -112,7 +112,8 @@ class DecisionCycle:
     @staticmethod
     def _candidates(ep: Epoch, inputs: EpochInputs) -> list[Proposal]:
         """The bids of accepted reports (robot order), then the other sources' proposals."""
-        proposals = [b for rid in sorted(inputs.reports) if rid not in ep.refused for b in inputs.reports[rid].bids]
+        reports = inputs.reports
+        proposals = [b for rid in sorted(reports) if rid not in ep.refused for b in reports[rid].bids]
         proposals += list(inputs.proposals)
         return proposals
 

@@ -8,8 +8,8 @@
   whose site lies under it.
 - A constraint whose `until` has come expires (candidates and live constraints; rejected and expired ones stay).
 
-The sensor geometry here (reach = sensor radius + 1.5 cells from the robot's reported position to each cell
-centre) is the reporter-side twin of the belief grid's cell geometry in governor.beliefs."""
+`sensor_covers` (reach = sensor radius + 1.5 cells, from the robot's reported position to each cell centre) is
+grid geometry; its natural home is next to the belief grid's cell geometry (`governor.beliefs.cell_of`)."""
 
 from __future__ import annotations
 

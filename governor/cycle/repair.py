@@ -26,6 +26,9 @@ from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind, 
 from governor.scope import affected_scope, global_scope
 from governor.state import State
 
+_DEFERRABLE = (NodeState.COMMITTED, NodeState.RUNNING, NodeState.FAILED)  # released or retried by a DEFER
+_BLOCKABLE = (NodeState.OPEN, NodeState.READY, NodeState.FAILED)  # left for BranchBlocked
+
 
 def path_and_energy_disturbances(ep: Epoch) -> set[str]:
     """Committed work whose claimed path crosses a newly blocked cell or a hard keepout, or whose robot's
@@ -88,12 +91,12 @@ class Repair:
     def _defer_or_block(self, ep: Epoch, pending: set[str], rid: str) -> None:
         """Release or retry disturbed work nobody took; block the branch of what is left."""
         nodes = ep.state.nodes
-        needs = sorted(n for n in pending if nodes[n].state in (NodeState.COMMITTED, NodeState.RUNNING, NodeState.FAILED))
+        needs = sorted(n for n in pending if nodes[n].state in _DEFERRABLE)
         if needs:
             if self.selection.select_and_commit(ep, [defer_proposal(ep.state, needs, rid)]):
                 pending -= set(needs)
         nodes = ep.state.nodes
-        blockable = sorted(n for n in pending if nodes[n].state in (NodeState.OPEN, NodeState.READY, NodeState.FAILED))
+        blockable = sorted(n for n in pending if nodes[n].state in _BLOCKABLE)
         if blockable:
             blocked = BranchBlocked(repair=rid, nodes=tuple(blockable), reason="no verified repair", tick=ep.tick)
             if ep.attempt(blocked) is None:
