@@ -9,13 +9,12 @@ canonical order, appends its events as one batch and publishes them. The ledger 
 (scenario, seed, method), whether peers run in threads or processes. Realtime: the service waits a fixed wall
 time per epoch and takes whatever arrived; its ledger still replays exactly, because the ledger is the record.
 
-Inputs are bytes from outside: identity comes from the key they arrived on; anything undecodable or conflicting
-here, or spoofed or stale by the arrival checks of the one intake (governor.cycle.intake, which makes the rest
-of its checks when the cycle records the epoch), becomes an InputRejected event (with its reason), never a crash
-and never a silent drop. A flood is
-bounded: per epoch, the first `REJECTS_RECORDED` rejections of one (source, channel) are recorded one by one and the
-rest as one InputRejected that says how many more there were, so a rogue cannot grow the ledger without limit. Bus
-callbacks only enqueue; all state changes happen on the service thread.
+Inputs are bytes from outside: identity comes from the key they arrived on. Anything undecodable or conflicting,
+or spoofed or stale by the arrival checks of the one intake (governor.cycle.intake, which makes the rest of its
+checks when the cycle records the epoch), becomes an InputRejected event (with its reason), never a crash and
+never a silent drop. A flood is bounded: per epoch, the first `REJECTS_RECORDED` rejections of one (source,
+channel) are recorded one by one and the rest as one InputRejected that says how many more there were, so a rogue
+cannot grow the ledger without limit. Bus callbacks only enqueue; all state changes happen on the service thread.
 
 Resume: a service built on a journal whose ledger ends inside an epoch (EpochStarted without EpochEnded)
 re-announces that epoch by publishing the envelopes from its EpochStarted to the head; peers answer an epoch
