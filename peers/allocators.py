@@ -39,14 +39,15 @@ from typing import Any
 
 import numpy as np
 
+from governor.cost import exec_energy, quote
 from governor.model import NodeState
 from governor.proposals import Proposal, TravelClaim, assignment
-from peers.convert import exec_energy
 from peers.repairer import BeliefPlanner
 from sim2d.planner import CostGrid
 
 _UNAVAILABLE = ("lost", "broken")
 _ACTIVE = (NodeState.COMMITTED, NodeState.RUNNING)
+_UNPOWERED_TICKS = 10**9  # a team without power still gets a (useless) interval; the gate and B = +∞ weed it out
 
 Team = tuple[str, ...]
 
@@ -173,7 +174,6 @@ class _Allocator:
         """The ASSIGN proposal of `team` for `nid` with belief-map claims, or None if a member has no path."""
         node = state.nodes[nid]
         attrs = node.attrs
-        params = state.mission.params
         claims: list[TravelClaim] = []
         for rid in team:
             r = state.robots[rid]
@@ -182,16 +182,11 @@ class _Allocator:
                 return None
             claims.append(TravelClaim(robot=rid, path=c.path, energy=c.energy, ticks=c.ticks,
                                       exec_energy=exec_energy(r.eta_e, attrs.energy)))
-        power = sum(state.robots[r].power for r in team)
-        exec_s = attrs.work / power if power > 0 else math.inf
-        exec_t = int(math.ceil(exec_s / params.tick_s - 1e-9)) if math.isfinite(exec_s) else 10**9
-        anchor = node.contract.anchor
-        start = max(state.tick, anchor.earliest if anchor is not None else 0)
-        end = start + max(c.ticks for c in claims) + exec_t + 1
-        cost = sum(c.energy for c in claims) + params.gamma * exec_s
+        q = quote(state.tick, node.contract.anchor, attrs.work, [state.robots[r].power for r in team], claims,
+                  state.mission.params, unpowered_ticks=_UNPOWERED_TICKS)
         return assignment(pid=f"{self.name}-e{state.epoch}-{nid}-{'+'.join(team)}", source=self.name,
-                          version=state.version, node=nid, coalition=team, claims=tuple(claims), start=start,
-                          end=end, resources=attrs.resources, cost=round(cost, 6),
+                          version=state.version, node=nid, coalition=team, claims=tuple(claims), start=q.start,
+                          end=q.end, resources=attrs.resources, cost=q.cost,
                           rationale=f"{self.name} allocation")
 
     def priced(self, state: Any, nodes: list[str], robots: list[str]) -> list[Proposal]:

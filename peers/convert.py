@@ -137,11 +137,5 @@ def site_observation(g: Grounding) -> Observation:
                        add_preds=tuple(PredEdge(node=n, pred=p) for n, p in g.add_preds))
 
 
-def exec_energy(eta_e: float, base: float) -> float:
-    """The execution energy a robot claims: e_v^(r) = η_E·e_v, never below the declared e_v (the verifier charges
-    max(claim, θ_v.e), so a claim under it would be refused as optimistic)."""
-    return max(eta_e * base, base)
-
-
 def cells_of(indices: Iterable[int], width: int) -> list[tuple[int, int]]:
     return [cell_pair(width, i) for i in indices]

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from governor.cost import Unpriceable, exec_energy, quote
 from governor.model import ConstraintStatus, NodeState, Trigger
 from governor.proposals import (
     BlackboardDelta,
@@ -42,7 +43,6 @@ from governor.proposals import (
     TravelClaim,
     assignment,
 )
-from peers.convert import exec_energy
 from peers.repairer import BeliefPlanner
 
 WRONG_KINDS = ("cap", "eng", "lock", "scope", "relax")
@@ -131,17 +131,13 @@ class NoisyAgent:
             return None
         claim = TravelClaim(robot=rid, path=c.path, energy=c.energy * (0.5 if optimistic else 1.0), ticks=c.ticks,
                             exec_energy=exec_energy(r.eta_e, attrs.energy))
-        params = state.mission.params
-        exec_s = attrs.work / r.power if r.power > 0 else math.inf
-        if not math.isfinite(exec_s):
+        try:
+            q = quote(state.tick, node.contract.anchor, attrs.work, [r.power], [claim], state.mission.params)
+        except Unpriceable:
             return None
-        anchor = node.contract.anchor
-        start = max(state.tick, anchor.earliest if anchor is not None else 0)
-        end = start + c.ticks + int(math.ceil(exec_s / params.tick_s - 1e-9)) + 1
-        cost = claim.energy + params.gamma * exec_s
         return assignment(pid=pid, source=self.name, version=state.version, node=nid, coalition=(rid,),
-                          claims=(claim,), start=start, end=end, resources=tuple(attrs.resources) + extra,
-                          cost=round(cost, 6), rationale=rationale)
+                          claims=(claim,), start=q.start, end=q.end, resources=tuple(attrs.resources) + extra,
+                          cost=q.cost, rationale=rationale)
 
     def _reasonable(self, state: Any, frontier: tuple[str, ...], k: int) -> Proposal | None:
         nodes = [n for n in frontier if self._capable(state, n)]

@@ -13,9 +13,9 @@ from typing import Any
 
 import numpy as np
 
+from governor.cost import exec_energy, quote, to_ticks
 from governor.model import NodeState, Trigger
 from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind, TravelClaim, assignment
-from peers.convert import exec_energy
 from sim2d import NoPath
 from sim2d.planner import CostGrid
 
@@ -68,7 +68,7 @@ class BeliefPlanner:
             plan = self.grid(state).plan(cell(x, y), cell(gx, gy), robot.eta_e, robot.eta_t)
         except NoPath:
             return None
-        ticks = int(math.ceil(plan.time_s / state.mission.params.tick_s - 1e-9))
+        ticks = to_ticks(plan.time_s, state.mission.params.tick_s)
         return TravelClaim(robot=rid, path=tuple(c[1] * w + c[0] for c in plan.cells), energy=plan.energy,
                            ticks=ticks, exec_energy=0.0)
 
@@ -132,16 +132,11 @@ class ScopedRepairer:
                 claims.append(TravelClaim(robot=rid, path=c.path, energy=c.energy, ticks=c.ticks,
                                           exec_energy=exec_energy(r.eta_e, attrs.energy)))
             else:
-                power = sum(state.robots[r].power for r in team)
-                exec_s = attrs.work / power if power > 0 else math.inf
-                anchor = node.contract.anchor
-                start = max(state.tick, anchor.earliest if anchor else 0)
-                end = start + max(c.ticks for c in claims) + int(math.ceil(exec_s / params.tick_s - 1e-9)) + 1
-                cost = sum(c.energy for c in claims) + params.gamma * exec_s
+                q = quote(state.tick, node.contract.anchor, attrs.work, [state.robots[r].power for r in team], claims,
+                          params)
                 base = assignment(pid=f"{repair}-{node.id}-{'+'.join(team)}", source="repairer",
                                   version=state.version, node=node.id, coalition=team, claims=tuple(claims),
-                                  start=start, end=end, resources=attrs.resources, cost=round(cost, 6),
-                                  scope=scope, repair=repair)
+                                  start=q.start, end=q.end, resources=attrs.resources, cost=q.cost, scope=scope, repair=repair)
                 delta_f = ForestDelta(changes=tuple(pre) + base.delta_f.changes)
                 out.append(Proposal(id=base.id, kind=ProposalKind.REPAIR, source=base.source, version=base.version,
                                     scope=base.scope, coalition=base.coalition, delta_f=delta_f,

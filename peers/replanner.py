@@ -13,12 +13,11 @@ still an Ω-verified REPAIR."""
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
+from governor.cost import bid_price, exec_energy, quote
 from governor.model import NodeState, Trigger
 from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind, TravelClaim, assignment
-from peers.convert import exec_energy
 from peers.repairer import ScopedRepairer
 
 
@@ -36,7 +35,8 @@ class GlobalReplanner(ScopedRepairer):
             return None
         claim = TravelClaim(robot=rid, path=c.path, energy=c.energy, ticks=c.ticks,
                             exec_energy=exec_energy(r.eta_e, attrs.energy))
-        return c.energy + state.mission.params.gamma * attrs.work / r.power, claim
+        price = bid_price([c.energy], attrs.work, [r.power], state.mission.params.gamma, weight_work_first=True)
+        return price, claim
 
     def _replan(self, state: Any, scope: Any, repair: str) -> list[Proposal]:
         in_scope = set(scope.scope)
@@ -64,14 +64,12 @@ class GlobalReplanner(ScopedRepairer):
                     best = (priced[0], rid, priced[1])
             if best is None or (old is not None and best[0] >= old[0]):
                 continue
-            cost, rid, claim = best
-            anchor = node.contract.anchor
-            start = max(state.tick, anchor.earliest if anchor else 0)
-            power = state.robots[rid].power
-            end = start + claim.ticks + int(math.ceil(node.attrs.work / power / params.tick_s - 1e-9)) + 1
+            _, rid, claim = best
+            q = quote(state.tick, node.contract.anchor, node.attrs.work, [state.robots[rid].power], [claim], params,
+                      weight_work_first=True)
             base = assignment(pid=f"{repair}-replan-{nid}-{rid}", source="replanner", version=state.version,
-                              node=nid, coalition=(rid,), claims=(claim,), start=start, end=end,
-                              resources=node.attrs.resources, cost=round(cost, 6), scope=tuple(sorted(in_scope)),
+                              node=nid, coalition=(rid,), claims=(claim,), start=q.start, end=q.end,
+                              resources=node.attrs.resources, cost=q.cost, scope=tuple(sorted(in_scope)),
                               repair=repair)
             changes = (NodeChange(node=nid, trigger=Trigger.RELEASE),) + base.delta_f.changes
             out.append(Proposal(id=base.id, kind=ProposalKind.REPAIR, source=base.source, version=base.version,

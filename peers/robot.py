@@ -8,7 +8,8 @@ node attributes from the declaration and groundings, its own and the other robot
 and transitions, other robots' poses and the obstacles anyone reported from recorded feedback, hard keepouts
 from constraint events. Bids (appendix): for frontier nodes it can serve — alone, or with the cheapest idle
 partner that covers the missing capabilities — it plans on its BELIEF map (prior μ + βσ, known obstacles,
-hard keepouts) and proposes the assignment with cost B(C, v) = Σ E_trav + γ τ_v^C and its travel claims.
+hard keepouts) and proposes the assignment with its travel claims, priced and timed by governor.cost (B(C, v) =
+Σ E_trav + γ τ_v^C over the predicted interval), the same rule every other proposal source uses.
 
 Answers are kept per epoch, so a repeated epoch event (a restarted governor asking again) gets the same answer
 and never a second physics step. Randomness, if any, comes from a numpy Generator seeded from (seed, robot id)."""
@@ -35,10 +36,11 @@ from governor.events import (
     Observation,
     RobotLost,
 )
+from governor.cost import exec_energy, quote, to_ticks
 from governor.messages import Report
-from governor.model import Attributes, ConstraintStatus, Contract, NodeSpec, Trigger
+from governor.model import Anchor, Attributes, ConstraintStatus, Contract, NodeSpec, Trigger
 from governor.proposals import ForestDelta, Proposal, ProposalKind, TraceEntry, TravelClaim, assignment
-from peers.convert import cell_index, exec_energy, site_observation
+from peers.convert import cell_index, site_observation
 from sim2d import NoPath, Scenario
 from sim2d.planner import CostGrid
 from sim2d.scenario import rect_mask
@@ -84,7 +86,7 @@ class RobotPeer:
         self.width = scn.prior.mu_e.width
         self.attrs: dict[str, Attributes | None] = {n.id: n.attrs for n in decl.nodes}
         self.candidates: dict[str, tuple[str, ...]] = {n.id: n.contract.candidates for n in decl.nodes}
-        self.earliest: dict[str, int] = {n.id: n.contract.anchor.earliest for n in decl.nodes if n.contract.anchor}
+        self.anchors: dict[str, Anchor] = {n.id: n.contract.anchor for n in decl.nodes if n.contract.anchor}
         self.others = {r.id: _Other(r.x, r.y, set()) for r in decl.robots}
         self.blocked = set(decl.world.blocked) if decl.world else set()
         self.keepouts: dict[str, tuple[int, ...]] = {}
@@ -134,7 +136,7 @@ class RobotPeer:
                     self.attrs[spec.id] = spec.attrs
                     self.candidates[spec.id] = spec.contract.candidates
                     if spec.contract.anchor is not None:
-                        self.earliest[spec.id] = spec.contract.anchor.earliest
+                        self.anchors[spec.id] = spec.contract.anchor
             case FeedbackRecorded():
                 o = self.others.get(event.robot)
                 if o is not None:
@@ -430,9 +432,6 @@ class RobotPeer:
         goal = self._cell(attrs.x, attrs.y)
         gcell = (goal % self.width, goal // self.width)
         claims = []
-        travel_ticks = 0
-        energy = 0.0
-        tick_s = self.params.tick_s
         for rid in coalition:
             spec = self.specs[rid]
             x, y = pose if rid == self.id else (self.others[rid].x, self.others[rid].y)
@@ -441,7 +440,7 @@ class RobotPeer:
                 plan = grid.plan((start % self.width, start // self.width), gcell, spec.eta_e, spec.eta_t)
             except NoPath:
                 return None
-            ticks = int(math.ceil(plan.time_s / tick_s - 1e-9))
+            ticks = to_ticks(plan.time_s, self.params.tick_s)
             path = tuple(cell_index(self.width, c) for c in plan.cells)
             unknown = next((i for i, c in enumerate(path) if not self._known(c)), None)
             if unknown is not None:
@@ -449,17 +448,11 @@ class RobotPeer:
                 return self._scout(version, nid, path[unknown - 1]) if rid == self.id and unknown > 1 else None
             claims.append(TravelClaim(robot=rid, path=path, energy=plan.energy, ticks=ticks,
                                       exec_energy=exec_energy(spec.eta_e, attrs.energy)))
-            travel_ticks = max(travel_ticks, ticks)
-            energy += plan.energy
         mine = next(c for c in claims if c.robot == self.id)
         if mine.energy + mine.exec_energy + self.spec.reserve > self.world.energy(self.id):
             return None  # a rational bidder does not offer work it cannot afford
-        power = sum(self.specs[r].power for r in coalition)
-        exec_s = attrs.work / power if power > 0 else math.inf
-        exec_ticks = int(math.ceil(exec_s / tick_s - 1e-9))
-        cost = energy + self.params.gamma * exec_s
-        start = max(tick, self.earliest.get(nid, 0))
-        end = start + travel_ticks + exec_ticks + 1
+        q = quote(tick, self.anchors.get(nid), attrs.work, [self.specs[r].power for r in coalition], claims,
+                  self.params)
         return assignment(pid=f"{self.id}-e{epoch}-{nid}" + ("" if len(coalition) == 1 else "+" + "+".join(coalition)),
                           source=self.id, version=version, node=nid, coalition=coalition, claims=tuple(claims),
-                          start=start, end=end, resources=attrs.resources, cost=round(cost, 6))
+                          start=q.start, end=q.end, resources=attrs.resources, cost=q.cost)

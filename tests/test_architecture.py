@@ -25,6 +25,8 @@ ALLOWED: dict[str, tuple[str, ...]] = {
         "governor.messages",
         "governor.codec",
         "governor.proposals",
+        "governor.cost",  # the one pricing rule (B(C, v), interval, ticks) every proposal source shares
+        "governor.state",  # the State the decision cycle hands a proposal source; never a robot's (see below)
     ),
     "forestboard": PROJECT,
 }
@@ -80,3 +82,14 @@ def test_imports_respect_the_layering(path: Path) -> None:
             assert any(rel == p or (p.endswith("/") and rel.startswith(p)) for p in EDGE_ONLY[top]), (
                 f"{rel} imports {top}; only {EDGE_ONLY[top]} may"
             )
+
+
+# The robot peer and its process runner know the mission only from ledger events (DESIGN rule 10), never the
+# governor's State: only the proposal sources the decision cycle calls in-process are typed against it.
+_ROBOT_SIDE = ("peers/robot.py", "peers/runner.py", "peers/convert.py")
+
+
+@pytest.mark.parametrize("rel", _ROBOT_SIDE)
+def test_the_robot_side_of_peers_never_imports_the_governors_state(rel: str) -> None:
+    names = _imports(ROOT / rel)
+    assert not [n for n in names if n == "governor.state" or n.startswith("governor.state.")], rel
