@@ -35,45 +35,22 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 
-from governor.cost import exec_energy, quote
+from governor.cost import quote
 from governor.model import NodeState
 from governor.proposals import Proposal, TravelClaim, assignment
-from peers.repairer import BeliefPlanner
-from sim2d.planner import CostGrid
+from governor.state import State
+from peers.planning import BlockedOnlyPlanner, attrs_of, idle_robots, params_of
 
-_UNAVAILABLE = ("lost", "broken")
 _ACTIVE = (NodeState.COMMITTED, NodeState.RUNNING)
 _UNPOWERED_TICKS = 10**9  # a team without power still gets a (useless) interval; the gate and B = +∞ weed it out
 
 Team = tuple[str, ...]
 
 
-class BlockedOnlyPlanner(BeliefPlanner):
-    """The belief map without scene-temporary constraints: prior fields and known-blocked cells only."""
-
-    def grid(self, state: Any) -> CostGrid:
-        world = state.world
-        if self._arrays is None:
-            self._arrays = tuple(
-                np.frombuffer(g.data, dtype="<f8").reshape(g.height, g.width).astype(np.float64)
-                for g in (world.mu_e, world.sigma_e, world.mu_t, world.sigma_t)
-            )
-        key = (len(state.blocked), 0, id(world))
-        if self._grid is None or self._key != key:
-            mask = np.zeros((world.mu_e.height, world.mu_e.width), dtype=bool)
-            cells = np.fromiter(list(state.blocked), dtype=np.int64)
-            if cells.size:
-                mask.flat[cells] = True
-            self._grid = CostGrid(*self._arrays, mask, world.mu_e.cell_m, state.mission.params.beta)
-            self._key = key
-        return self._grid
-
-
-def _held(state: Any) -> tuple[set[str], set[str], set[str]]:
+def _held(state: State) -> tuple[set[str], set[str], set[str]]:
     nodes: set[str] = set()
     zones: set[str] = set()
     resources: set[str] = set()
@@ -85,7 +62,7 @@ def _held(state: Any) -> tuple[set[str], set[str], set[str]]:
     return nodes, zones, resources
 
 
-def ready_nodes(state: Any, frontier: Sequence[str]) -> list[str]:
+def ready_nodes(state: State, frontier: Sequence[str]) -> list[str]:
     """The frontier plus ready, grounded executable nodes with completed predecessors that only a protective hold
     keeps off it (baselines keep no scene-temporary constraints)."""
     out = set(frontier)
@@ -101,19 +78,20 @@ def ready_nodes(state: Any, frontier: Sequence[str]) -> list[str]:
     return sorted(out)
 
 
-def available(state: Any) -> list[str]:
+def available(state: State) -> list[str]:
     """Robots that are not lost or broken and have no committed work, by id."""
-    return [rid for rid, r in sorted(state.robots.items()) if r.status not in _UNAVAILABLE and not r.trace]
+    return idle_robots(state)
 
 
-def teams(state: Any, nid: str, robots: Sequence[str]) -> list[Team]:
+def teams(state: State, nid: str, robots: Sequence[str]) -> list[Team]:
     """Capable teams for `nid` among `robots`, in id order: single robots, or pairs when no single robot covers."""
     node = state.nodes[nid]
-    need = set(node.attrs.caps)
+    attrs = attrs_of(state, nid)
+    need = set(attrs.caps)
     cands = set(node.contract.candidates)
     pool = [r for r in robots if not cands or r in cands]
     caps = {r: set(state.robots[r].caps) for r in pool}
-    team_size = max(1, node.attrs.team)
+    team_size = max(1, attrs.team)
     if team_size == 1:
         singles = [(r,) for r in pool if need <= caps[r]]
         if singles:
@@ -122,7 +100,7 @@ def teams(state: Any, nid: str, robots: Sequence[str]) -> list[Team]:
     return pairs if team_size <= 2 else []
 
 
-def dag_depth(state: Any) -> dict[str, int]:
+def dag_depth(state: State) -> dict[str, int]:
     """Topological level of every node: one more than its deepest predecessor; a node inherits its parent's level
     (a composite's predecessors gate its subtree)."""
     depth: dict[str, int] = {}
@@ -160,36 +138,34 @@ class _Allocator:
     def __init__(self) -> None:
         self.planner = BlockedOnlyPlanner()
 
-    def propose(self, state: Any, frontier: tuple[str, ...]) -> list[Proposal]:
+    def propose(self, state: State, frontier: tuple[str, ...]) -> list[Proposal]:
         nodes = [n for n in ready_nodes(state, frontier) if state.nodes[n].state not in _ACTIVE]
         robots = available(state)
         if not nodes or not robots:
             return []
         return self.allocate(state, nodes, robots)
 
-    def allocate(self, state: Any, nodes: list[str], robots: list[str]) -> list[Proposal]:
+    def allocate(self, state: State, nodes: list[str], robots: list[str]) -> list[Proposal]:
         raise NotImplementedError
 
-    def bid(self, state: Any, nid: str, team: Team) -> Proposal | None:
+    def bid(self, state: State, nid: str, team: Team) -> Proposal | None:
         """The ASSIGN proposal of `team` for `nid` with belief-map claims, or None if a member has no path."""
         node = state.nodes[nid]
-        attrs = node.attrs
+        attrs = attrs_of(state, nid)
         claims: list[TravelClaim] = []
         for rid in team:
-            r = state.robots[rid]
-            c = self.planner.claim(state, rid, r.x, r.y, attrs.x, attrs.y)
+            c = self.planner.claim(state, rid, attrs)
             if c is None:
                 return None
-            claims.append(TravelClaim(robot=rid, path=c.path, energy=c.energy, ticks=c.ticks,
-                                      exec_energy=exec_energy(r.eta_e, attrs.energy)))
+            claims.append(c)
         q = quote(state.tick, node.contract.anchor, attrs.work, [state.robots[r].power for r in team], claims,
-                  state.mission.params, unpowered_ticks=_UNPOWERED_TICKS)
+                  params_of(state), unpowered_ticks=_UNPOWERED_TICKS)
         return assignment(pid=f"{self.name}-e{state.epoch}-{nid}-{'+'.join(team)}", source=self.name,
                           version=state.version, node=nid, coalition=team, claims=tuple(claims), start=q.start,
                           end=q.end, resources=attrs.resources, cost=q.cost,
                           rationale=f"{self.name} allocation")
 
-    def priced(self, state: Any, nodes: list[str], robots: list[str]) -> list[Proposal]:
+    def priced(self, state: State, nodes: list[str], robots: list[str]) -> list[Proposal]:
         """Every (node, capable team) proposal among `nodes` × `robots` that has a path."""
         out: list[Proposal] = []
         for nid in nodes:
@@ -205,7 +181,7 @@ class DartDag(_Allocator):
 
     name = "dart-dag"
 
-    def allocate(self, state: Any, nodes: list[str], robots: list[str]) -> list[Proposal]:
+    def allocate(self, state: State, nodes: list[str], robots: list[str]) -> list[Proposal]:
         depth = dag_depth(state)
         free = list(robots)
         out: list[Proposal] = []
@@ -250,7 +226,7 @@ class LipLp(_Allocator):
 
     name = "lip-lp"
 
-    def allocate(self, state: Any, nodes: list[str], robots: list[str]) -> list[Proposal]:
+    def allocate(self, state: State, nodes: list[str], robots: list[str]) -> list[Proposal]:
         props = self.priced(state, nodes, robots)
         chosen = lp_assign([(p.delta_b.tasks[0].node, p.coalition, p.cost) for p in props])
         return [props[j] for j in chosen]
@@ -261,7 +237,7 @@ class Greedy(_Allocator):
 
     name = "greedy"
 
-    def allocate(self, state: Any, nodes: list[str], robots: list[str]) -> list[Proposal]:
+    def allocate(self, state: State, nodes: list[str], robots: list[str]) -> list[Proposal]:
         props = sorted(self.priced(state, nodes, robots), key=lambda p: (p.cost, p.id))
         used_nodes: set[str] = set()
         used_robots: set[str] = set()
@@ -285,7 +261,7 @@ class RandomAllocator(_Allocator):
         super().__init__()
         self.rng = np.random.default_rng([seed, 0x52414E44])  # "RAND": a stream of its own for this source
 
-    def allocate(self, state: Any, nodes: list[str], robots: list[str]) -> list[Proposal]:
+    def allocate(self, state: State, nodes: list[str], robots: list[str]) -> list[Proposal]:
         free = list(robots)
         out: list[Proposal] = []
         for k in self.rng.permutation(len(nodes)):

@@ -25,11 +25,11 @@ handed (duck-typed) and never scenario truth."""
 from __future__ import annotations
 
 import math
-from typing import Any
 
+import msgspec
 import numpy as np
 
-from governor.cost import Unpriceable, exec_energy, quote
+from governor.cost import Unpriceable, quote
 from governor.model import ConstraintStatus, NodeState, Trigger
 from governor.proposals import (
     BlackboardDelta,
@@ -40,14 +40,13 @@ from governor.proposals import (
     Proposal,
     ProposalKind,
     TaskUpdate,
-    TravelClaim,
     assignment,
 )
-from peers.repairer import BeliefPlanner
+from governor.state import Lock, State
+from peers.planning import BeliefPlanner, attrs_of, idle_robots, params_of
 
 WRONG_KINDS = ("cap", "eng", "lock", "scope", "relax")
 EXPECTED_PREDICATE = {"cap": "cap", "eng": "eng", "lock": "res", "scope": "bd", "relax": "bd"}
-_UNAVAILABLE = ("lost", "broken")
 
 
 class NoisyAgent:
@@ -61,7 +60,7 @@ class NoisyAgent:
         self.per_epoch = per_epoch
         self.planner = BeliefPlanner(known_only=True)
 
-    def propose(self, state: Any, frontier: tuple[str, ...]) -> list[Proposal]:
+    def propose(self, state: State, frontier: tuple[str, ...]) -> list[Proposal]:
         """This epoch's proposals (some wrong, see the module docstring)."""
         out: list[Proposal] = []
         for k in range(self.per_epoch):
@@ -81,30 +80,33 @@ class NoisyAgent:
     # -- what the state allows -------------------------------------------------------------------------------
 
     @staticmethod
-    def _idle(state: Any) -> list[str]:
-        return [rid for rid, r in sorted(state.robots.items()) if r.status not in _UNAVAILABLE and not r.trace]
+    def _idle(state: State) -> list[str]:
+        return idle_robots(state)
 
-    def _capable(self, state: Any, nid: str) -> list[str]:
+    def _capable(self, state: State, nid: str) -> list[str]:
+        idle = self._idle(state)
+        if not idle:
+            return []
         node = state.nodes[nid]
+        need = set(attrs_of(state, nid).caps)
         cands = set(node.contract.candidates)
-        return [r for r in self._idle(state) if set(node.attrs.caps) <= set(state.robots[r].caps)
-                and (not cands or r in cands)]
+        return [r for r in idle if need <= set(state.robots[r].caps) and (not cands or r in cands)]
 
-    def _incapable(self, state: Any, nid: str) -> list[str]:
-        need = set(state.nodes[nid].attrs.caps)
+    def _incapable(self, state: State, nid: str) -> list[str]:
+        need = set(attrs_of(state, nid).caps)
         return [r for r in self._idle(state) if need and not need <= set(state.robots[r].caps)]
 
     @staticmethod
-    def _held_locks(state: Any) -> list[Any]:
+    def _held_locks(state: State) -> list[Lock]:
         shareable = {r for r, spec in state.resources.items() if spec.shareable}
         return [lk for r in sorted(state.locks) if r not in shareable for lk in state.locks[r] if lk.end > state.tick]
 
     @staticmethod
-    def _protective(state: Any) -> list[str]:
+    def _protective(state: State) -> list[str]:
         return sorted(cid for cid, c in state.constraints.items() if c.status is ConstraintStatus.PROTECTIVE
                       and (c.until is None or c.until > state.tick))
 
-    def _applies(self, state: Any, frontier: tuple[str, ...], kind: str) -> bool:
+    def _applies(self, state: State, frontier: tuple[str, ...], kind: str) -> bool:
         if kind == "relax":
             return bool(self._protective(state))
         if not frontier:
@@ -120,38 +122,38 @@ class NoisyAgent:
     def _pick(self, items: list[str]) -> str:
         return items[int(self.rng.integers(len(items)))]
 
-    def _assign(self, state: Any, nid: str, rid: str, pid: str, rationale: str, *, optimistic: bool = False,
+    def _assign(self, state: State, nid: str, rid: str, pid: str, rationale: str, *, optimistic: bool = False,
                 extra: tuple[str, ...] = ()) -> Proposal | None:
         """An ASSIGN of `nid` to `rid` with a belief-map claim (halved if `optimistic`), reserving `extra` too."""
         node = state.nodes[nid]
-        attrs = node.attrs
+        attrs = attrs_of(state, nid)
         r = state.robots[rid]
-        c = self.planner.claim(state, rid, r.x, r.y, attrs.x, attrs.y)
-        if c is None or (optimistic and c.energy <= 1e-6):
+        claim = self.planner.claim(state, rid, attrs)
+        if claim is None or (optimistic and claim.energy <= 1e-6):
             return None
-        claim = TravelClaim(robot=rid, path=c.path, energy=c.energy * (0.5 if optimistic else 1.0), ticks=c.ticks,
-                            exec_energy=exec_energy(r.eta_e, attrs.energy))
+        if optimistic:
+            claim = msgspec.structs.replace(claim, energy=claim.energy * 0.5)
         try:
-            q = quote(state.tick, node.contract.anchor, attrs.work, [r.power], [claim], state.mission.params)
+            q = quote(state.tick, node.contract.anchor, attrs.work, [r.power], [claim], params_of(state))
         except Unpriceable:
             return None
         return assignment(pid=pid, source=self.name, version=state.version, node=nid, coalition=(rid,),
                           claims=(claim,), start=q.start, end=q.end, resources=tuple(attrs.resources) + extra,
                           cost=q.cost, rationale=rationale)
 
-    def _reasonable(self, state: Any, frontier: tuple[str, ...], k: int) -> Proposal | None:
+    def _reasonable(self, state: State, frontier: tuple[str, ...], k: int) -> Proposal | None:
         nodes = [n for n in frontier if self._capable(state, n)]
         if not nodes:
             return None
         nid = self._pick(nodes)
-        attrs = state.nodes[nid].attrs
+        attrs = attrs_of(state, nid)
         robots = self._capable(state, nid)
         picks = sorted({self._pick(robots) for _ in range(2)},
                        key=lambda r: (math.hypot(state.robots[r].x - attrs.x, state.robots[r].y - attrs.y), r))
         rid = picks[0]
         return self._assign(state, nid, rid, f"noisy-e{state.epoch}-{k}-ok-{nid}-{rid}", "a reasonable assignment")
 
-    def _wrong(self, state: Any, frontier: tuple[str, ...], k: int, kind: str) -> Proposal | None:
+    def _wrong(self, state: State, frontier: tuple[str, ...], k: int, kind: str) -> Proposal | None:
         base = f"noisy-e{state.epoch}-{k}-{kind}"
         why = f"plausible but wrong ({kind})"
         if kind == "relax":

@@ -15,35 +15,35 @@ from __future__ import annotations
 
 from typing import Any
 
-from governor.cost import bid_price, exec_energy, quote
-from governor.model import NodeState, Trigger
+from governor.cost import bid_price, quote
+from governor.model import Attributes, NodeState, Trigger
 from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind, TravelClaim, assignment
+from governor.state import State
+from peers.planning import idle_robots, params_of
 from peers.repairer import ScopedRepairer
 
 
 class GlobalReplanner(ScopedRepairer):
     """ScopedRepairer plus re-optimisation of every commitment inside the repair scope whose work has not begun."""
 
-    def propose_repair(self, state: Any, scope: Any, repair: str) -> list[Proposal]:
+    def propose_repair(self, state: State, scope: Any, repair: str) -> list[Proposal]:
+        """The scoped repairer's proposals plus the moves of not-yet-begun work to cheaper idle robots."""
         return super().propose_repair(state, scope, repair) + self._replan(state, scope, repair)
 
-    def _cost(self, state: Any, rid: str, node: Any) -> tuple[float, TravelClaim] | None:
+    def _cost(self, state: State, rid: str, attrs: Attributes) -> tuple[float, TravelClaim] | None:
         r = state.robots[rid]
-        attrs = node.attrs
-        c = self.planner.claim(state, rid, r.x, r.y, attrs.x, attrs.y)
-        if c is None or r.power <= 0:
+        claim = self.planner.claim(state, rid, attrs)
+        if claim is None or r.power <= 0:
             return None
-        claim = TravelClaim(robot=rid, path=c.path, energy=c.energy, ticks=c.ticks,
-                            exec_energy=exec_energy(r.eta_e, attrs.energy))
-        price = bid_price([c.energy], attrs.work, [r.power], state.mission.params.gamma, weight_work_first=True)
+        price = bid_price([claim.energy], attrs.work, [r.power], params_of(state).gamma, weight_work_first=True)
         return price, claim
 
-    def _replan(self, state: Any, scope: Any, repair: str) -> list[Proposal]:
+    def _replan(self, state: State, scope: Any, repair: str) -> list[Proposal]:
         in_scope = set(scope.scope)
         disturbed = set(scope.disturbed)
-        idle = [rid for rid, r in sorted(state.robots.items()) if r.status not in ("lost", "broken") and not r.trace]
+        idle = idle_robots(state)
         out: list[Proposal] = []
-        params = state.mission.params
+        params = params_of(state)
         for nid in sorted(in_scope - disturbed):
             node = state.nodes.get(nid)
             task = state.tasks.get(nid)
@@ -52,14 +52,14 @@ class GlobalReplanner(ScopedRepairer):
             moving = node.state is NodeState.RUNNING and state.robots[task.owner[0]].status == "moving"
             if node.state is not NodeState.COMMITTED and not moving:
                 continue
-            old = self._cost(state, task.owner[0], node)
+            old = self._cost(state, task.owner[0], node.attrs)
             need = set(node.attrs.caps)
             cands = set(node.contract.candidates)
             best: tuple[float, str, TravelClaim] | None = None
             for rid in idle:
                 if not need <= set(state.robots[rid].caps) or (cands and rid not in cands):
                     continue
-                priced = self._cost(state, rid, node)
+                priced = self._cost(state, rid, node.attrs)
                 if priced is not None and (best is None or (priced[0], rid) < (best[0], best[1])):
                     best = (priced[0], rid, priced[1])
             if best is None or (old is not None and best[0] >= old[0]):
