@@ -12,8 +12,8 @@ What all four share, so that only the allocation rule differs between them:
   that every method receives, so they respect it; they do not reason about deadlines.
 - A robot is available when it is not lost or broken and its committed trace is empty; a team is one robot that
   covers the node's capabilities (and is a declared candidate, if the node names candidates), or, when no single
-  robot does, a pair that does. The claim and the cost are the robots' own: B(C, v) = Σ E_trav + γ τ_v^C, the
-  interval [start, start + max Δt_trav + τ_v^C + 1).
+  robot does, a pair that does. The claim, the cost B(C, v) = Σ E_trav + γ τ_v^C and the interval
+  [start, start + max Δt_trav + τ_v^C + 1) are quoted by governor.cost, the rule the robots bid with.
 - No energy, lock or passability reasoning of their own beyond the map: that is the shared gate's job.
 
 The rules, each from its paper's description:
@@ -45,7 +45,7 @@ from governor.state import State
 from peers.planning import BlockedOnlyPlanner, attrs_of, idle_robots, params_of
 
 _ACTIVE = (NodeState.COMMITTED, NodeState.RUNNING)
-_UNPOWERED_TICKS = 10**9  # a team without power still gets a (useless) interval; the gate and B = +∞ weed it out
+_UNPOWERED_TICKS = 10**9  # a team without power is quoted this many work ticks and B = +∞ (`priced` drops it)
 
 Team = tuple[str, ...]
 
