@@ -4,8 +4,11 @@ from the `State` the decision cycle hands a source. Pricing — B(C, v), the pre
 governor.cost, the rule the robots bid with too; the sources never restate it.
 
 A planner keeps one sim2d CostGrid and rebuilds it only when the belief it was built from changed: the prior
-fields are decoded once, and the cache key names the known-blocked cells, the hard keepouts, the world and (for a
-known-ground planner) the sensed cells. The planner is an explicit object owned by its source, never module state.
+fields are decoded once; the known-blocked cells are compared by content (the dict the grid was built from is held,
+so an unchanged dict is recognised by identity and a replaced one by its cells — a count would miss one cell
+clearing while another blocks); the hard keepouts by value, the world by identity and, for a known-ground planner,
+the sensed cells by count (`evolve` only ever adds to them). The planner is an explicit object owned by its
+source, never module state.
 
 A travel claim is the robot's belief-map path from the cell it stands in to the node's site, with E_trav and
 Δt_trav of that path and the execution energy e_v^(r) the robot will claim (DESIGN rule 11: the claim is what Ω
@@ -63,7 +66,8 @@ class BeliefPlanner:
 
     def __init__(self, known_only: bool = False) -> None:
         self.known_only = known_only
-        self._key: tuple[int, int, int, int] | None = None
+        self._key: tuple[tuple[int, ...], int, int] | None = None
+        self._blocked: dict[int, str] | None = None
         self._grid: CostGrid | None = None
         self._arrays: tuple[FloatGrid, FloatGrid, FloatGrid, FloatGrid] | None = None
 
@@ -77,6 +81,16 @@ class BeliefPlanner:
             self._arrays = (mu_e, sigma_e, mu_t, sigma_t)
         return self._arrays
 
+    def _fresh(self, state: State, key: tuple[tuple[int, ...], int, int]) -> bool:
+        """Whether the cached grid was built from `key` and from the known-blocked cells `state` holds now."""
+        if self._grid is None or self._key != key or self._blocked is None:
+            return False
+        return self._blocked is state.blocked or self._blocked.keys() == state.blocked.keys()
+
+    def _remember(self, state: State, key: tuple[tuple[int, ...], int, int], grid: CostGrid) -> CostGrid:
+        self._grid, self._key, self._blocked = grid, key, state.blocked
+        return grid
+
     def grid(self, state: State) -> CostGrid:
         """The cost grid of the current beliefs (rebuilt when they changed)."""
         world = world_of(state)
@@ -84,20 +98,19 @@ class BeliefPlanner:
         hard = sorted({c for con in state.constraints.values() if con.type == "keepout"
                        and con.status.value in ("verified-hard", "protective") for c in con.scope.cells})
         unknown_aware = self.known_only and world.surveyed is not None
-        key = (len(state.blocked), hash(tuple(hard)), id(world), len(state.sensed) if unknown_aware else -1)
-        if self._grid is None or self._key != key:
-            mask = np.zeros((world.mu_e.height, world.mu_e.width), dtype=bool)
-            if unknown_aware:
-                mask[:] = True
-                known = np.fromiter(list(world.surveyed or ()) + list(state.sensed), dtype=np.int64)
-                if known.size:
-                    mask.flat[known] = False
-            cells = np.fromiter(list(state.blocked) + hard, dtype=np.int64)
-            if cells.size:
-                mask.flat[cells] = True
-            self._grid = CostGrid(*arrays, mask, world.mu_e.cell_m, params_of(state).beta)
-            self._key = key
-        return self._grid
+        key = (tuple(hard), id(world), len(state.sensed) if unknown_aware else -1)
+        if self._grid is not None and self._fresh(state, key):
+            return self._grid
+        mask = np.zeros((world.mu_e.height, world.mu_e.width), dtype=bool)
+        if unknown_aware:
+            mask[:] = True
+            known = np.fromiter(list(world.surveyed or ()) + list(state.sensed), dtype=np.int64)
+            if known.size:
+                mask.flat[known] = False
+        cells = np.fromiter(list(state.blocked) + hard, dtype=np.int64)
+        if cells.size:
+            mask.flat[cells] = True
+        return self._remember(state, key, CostGrid(*arrays, mask, world.mu_e.cell_m, params_of(state).beta))
 
     def claim(self, state: State, rid: str, attrs: Attributes) -> TravelClaim | None:
         """Robot `rid`'s travel claim from where it stands to the site of `attrs`, or None if it has no path."""
@@ -124,12 +137,11 @@ class BlockedOnlyPlanner(BeliefPlanner):
         """The cost grid of the prior and the known-blocked cells (rebuilt when they changed)."""
         world = world_of(state)
         arrays = self.prior(world)
-        key = (len(state.blocked), 0, id(world), 0)
-        if self._grid is None or self._key != key:
-            mask = np.zeros((world.mu_e.height, world.mu_e.width), dtype=bool)
-            cells = np.fromiter(list(state.blocked), dtype=np.int64)
-            if cells.size:
-                mask.flat[cells] = True
-            self._grid = CostGrid(*arrays, mask, world.mu_e.cell_m, params_of(state).beta)
-            self._key = key
-        return self._grid
+        key: tuple[tuple[int, ...], int, int] = ((), id(world), -1)
+        if self._grid is not None and self._fresh(state, key):
+            return self._grid
+        mask = np.zeros((world.mu_e.height, world.mu_e.width), dtype=bool)
+        cells = np.fromiter(list(state.blocked), dtype=np.int64)
+        if cells.size:
+            mask.flat[cells] = True
+        return self._remember(state, key, CostGrid(*arrays, mask, world.mu_e.cell_m, params_of(state).beta))
