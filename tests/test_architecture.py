@@ -27,6 +27,8 @@ ALLOWED: dict[str, tuple[str, ...]] = {
         "governor.codec",
         "governor.proposals",
         "governor.scope",  # the repair scope a repair source reads
+        "governor.cost",  # the one pricing rule (B(C, v), interval, ticks) every proposal source shares
+        "governor.state",  # the State the decision cycle hands a proposal source; never a robot's (see below)
     ),
     "forestboard": PROJECT,
 }
@@ -98,3 +100,14 @@ def test_modules_and_functions_stay_small(path: Path) -> None:
         if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
             length = (node.end_lineno or node.lineno) - node.lineno + 1
             assert length <= 60, f"{path.name}: {node.name} has {length} lines"
+
+
+# The robot peer and its process runner know the mission only from ledger events (DESIGN rule 10), never the
+# governor's State: only the proposal sources the decision cycle calls in-process are typed against it.
+_ROBOT_SIDE = ("peers/robot.py", "peers/runner.py", "peers/convert.py")
+
+
+@pytest.mark.parametrize("rel", _ROBOT_SIDE)
+def test_the_robot_side_of_peers_never_imports_the_governors_state(rel: str) -> None:
+    names = _imports(ROOT / rel)
+    assert not [n for n in names if n == "governor.state" or n.startswith("governor.state.")], rel
