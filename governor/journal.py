@@ -16,7 +16,7 @@ from governor.codec import canonical
 from governor.events import Event, event_kind
 from governor.evolve import Draft, initial_state
 from governor.state import State, state_bytes, state_digest
-from ledger import Envelope, LedgerStore, PendingEvent, Snapshot
+from ledger import LedgerBatch, LedgerStore, PendingEvent, Snapshot
 
 
 class Journal:
@@ -30,21 +30,22 @@ class Journal:
         if self.state.version != store.head().count:
             raise ValueError(f"state is at version {self.state.version}, the store holds {store.head().count}")
 
-    def append(self, events: Sequence[Event], log_time: int) -> list[Envelope]:
+    def append(self, events: Sequence[Event], log_time: int) -> LedgerBatch:
         """Fold, then durably append `events` as one batch; the live state advances only once they are stored."""
         draft = Draft(self.state)
         for e in events:
             draft.apply(e)
         return self.commit(events, draft.freeze(), log_time)
 
-    def commit(self, events: Sequence[Event], state_after: State, log_time: int) -> list[Envelope]:
+    def commit(self, events: Sequence[Event], state_after: State, log_time: int) -> LedgerBatch:
         """Append events the caller already folded (the decision cycle's Draft): `state_after` must be
-        fold(self.state, events); its version is checked, its contents are trusted."""
+        fold(self.state, events); its version is checked, its contents are trusted. Returns the sealed batch with
+        the bytes the store framed, which is what the governor publishes."""
         if state_after.version != self.state.version + len(events):
             raise ValueError(f"state_after is at version {state_after.version}, expected "
                              f"{self.state.version + len(events)}")
         if not events:
-            return []
+            return LedgerBatch(())
         pending = [PendingEvent(event_kind(e), canonical(e), log_time) for e in events]
         sealed = self.store.append(pending, self.head)
         self.head = sealed[-1].hash

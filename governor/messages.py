@@ -1,6 +1,7 @@
 """Wire messages between the governor and peers (msgspec JSON). Events travel inside ledger envelopes exactly as
-stored, so a peer verifies the hash chain of what it receives; reports and proposals travel as typed messages
-whose sender is known only from the key they arrived on."""
+stored, so a peer verifies the hash chain of what it receives: a publication on fb/<m>/ledger is the very
+ledger-channel message the store framed (`ledger.LedgerBatch`, read with `ledger.decode_batch`). Reports and
+proposals travel as typed messages whose sender is known only from the key they arrived on."""
 
 from __future__ import annotations
 
@@ -9,12 +10,6 @@ import msgspec
 from governor.cycle import Report
 from governor.proposals import Proposal
 from ledger import Envelope
-
-
-class LedgerBatch(msgspec.Struct, frozen=True, kw_only=True):
-    """Consecutive envelopes published on fb/<m>/ledger."""
-
-    events: tuple[Envelope, ...]
 
 
 class RangeRequest(msgspec.Struct, frozen=True, kw_only=True):
@@ -36,7 +31,6 @@ class ProposalMessage(msgspec.Struct, frozen=True, kw_only=True):
 
 
 _ENC = msgspec.json.Encoder()
-BATCH = msgspec.json.Decoder(LedgerBatch)
 RANGE_REQUEST = msgspec.json.Decoder(RangeRequest)
 RANGE_REPLY = msgspec.json.Decoder(RangeReply)
 REPORT = msgspec.json.Decoder(Report)

@@ -35,7 +35,7 @@ from governor.cycle import DecisionCycle, EpochInputs, Report, is_diagnostic
 from governor.events import EpochEnded, EpochStarted, InputRejected, decode_event
 from governor.journal import Journal
 from governor.proposals import Proposal
-from ledger import Envelope
+from ledger import Envelope, encode_batch
 
 
 class BusLike(Protocol):
@@ -139,7 +139,7 @@ class GovernorService:
 
     def _publish(self, envelopes: list[Envelope]) -> None:
         if envelopes:
-            self.bus.publish(keys.ledger_key(self.mission), messages.encode(messages.LedgerBatch(events=tuple(envelopes))))
+            self.bus.publish(keys.ledger_key(self.mission), encode_batch(envelopes))
 
     # -- the loop --------------------------------------------------------------------------------------------
 

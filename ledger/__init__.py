@@ -1,7 +1,7 @@
 """Append-only, hash-chained event ledger: envelopes, canonical codec, stores (memory, MCAP). Imports nothing of the project."""
 
 from .chain import ChainCheck, Recovery, seal, verify_chain
-from .codec import canonical_bytes
+from .codec import LedgerBatch, canonical_bytes, decode_batch, encode_batch
 from .envelope import GENESIS_HASH, Envelope, Head, PendingEvent, Snapshot
 from .errors import (
     ChainBroken,
@@ -26,6 +26,7 @@ __all__ = [
     "Head",
     "HeadMismatch",
     "InvalidEvent",
+    "LedgerBatch",
     "LedgerError",
     "LedgerFileMissing",
     "LedgerStore",
@@ -36,6 +37,8 @@ __all__ = [
     "Recovery",
     "Snapshot",
     "canonical_bytes",
+    "decode_batch",
+    "encode_batch",
     "open_ledger",
     "seal",
     "verify_chain",

@@ -13,7 +13,7 @@ from collections.abc import Iterable, Sequence
 
 import msgspec
 
-from .codec import Body, encode_canonical, validate_json
+from .codec import Body, LedgerBatch, encode_canonical, validate_json
 from .envelope import GENESIS_HASH, Envelope, PendingEvent
 from .errors import InvalidEvent
 
@@ -25,15 +25,10 @@ def seal(seq: int, kind: str, log_time: int, payload: bytes, prev_hash: str) -> 
     return seal_batch([PendingEvent(kind, payload, log_time)], seq, prev_hash)[0]
 
 
-def seal_batch(events: Sequence[PendingEvent], count: int, head_hash: str) -> list[Envelope]:
-    """Seal ``events`` one after another onto the head (``count``, ``head_hash``); InvalidEvent on bad input."""
-    return seal_framed(events, count, head_hash)[0]
+def seal_batch(events: Sequence[PendingEvent], count: int, head_hash: str) -> LedgerBatch:
+    """Seal ``events`` one after another onto the head (``count``, ``head_hash``), framed; InvalidEvent on bad input.
 
-
-def seal_framed(events: Sequence[PendingEvent], count: int, head_hash: str) -> tuple[list[Envelope], bytes]:
-    """``seal_batch`` plus the batch's ledger-channel message, built from the canonical bytes already made.
-
-    The canonical body is formatted directly (ints in decimal, the kind as msgspec encodes it), which is byte for
+    The batch's ledger-channel message is built from the canonical bytes already made for hashing: the canonical body is formatted directly (ints in decimal, the kind as msgspec encodes it), which is byte for
     byte the codec's encoding; ``ChainVerifier`` recomputes it through msgspec, so any divergence fails every
     chain check. An envelope's JSON is that body with the two hashes appended before the closing brace, exactly
     what msgspec encodes for ``Envelope`` (same field order, no whitespace; a test holds them equal).
@@ -58,7 +53,7 @@ def seal_framed(events: Sequence[PendingEvent], count: int, head_hash: str) -> t
         framed.append(b"%s,\"prev_hash\":\"%s\",\"hash\":\"%s\"}" % (body[:-1], prev_hex.encode(), digest.encode()))
         prev_hex = digest
         seq += 1
-    return sealed, b'{"events":[' + b",".join(framed) + b"]}"
+    return LedgerBatch(sealed, b'{"events":[' + b",".join(framed) + b"]}")
 
 
 _kind_json: dict[str, bytes] = {}

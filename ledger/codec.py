@@ -10,9 +10,17 @@ verbatim as ``msgspec.Raw``. So the canonical bytes of an event are exactly::
 with no whitespace. A ledger message on the MCAP channel is ``{"events":[<envelope>, ...]}`` where each envelope
 is ``{"seq","kind","log_time","payload","prev_hash","hash"}`` with the payload again embedded verbatim as a JSON
 object, so any JSON tool reads every event; decoding it back yields the payload's exact bytes for re-hashing.
+
+That message is also what the governor publishes on the bus, so a batch is framed once: ``LedgerBatch`` holds the
+envelopes together with the exact bytes that frame them — the bytes the store wrote when it sealed them, or the
+bytes a reader received — and the bus carries those bytes unchanged. Only envelopes read back one by one (a
+re-announced epoch) are framed again, by the same encoder.
 """
 
 from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from typing import overload
 
 import msgspec
 
@@ -33,10 +41,45 @@ class Body(msgspec.Struct):
     payload: msgspec.Raw
 
 
-class LedgerBatch(msgspec.Struct, frozen=True):
-    """One MCAP message on the ledger channel: the events of one append call, in seq order."""
+class _Frame(msgspec.Struct, frozen=True):
+    """The wire shape of a ledger-channel message (see BATCH_SCHEMA)."""
 
     events: list[Envelope]
+
+
+class LedgerBatch(Sequence[Envelope]):
+    """The envelopes of one append call, in seq order, with the exact bytes of their ledger-channel message."""
+
+    __slots__ = ("events", "frame")
+
+    def __init__(self, events: Sequence[Envelope], frame: bytes | None = None) -> None:
+        self.events: tuple[Envelope, ...] = tuple(events)
+        self.frame: bytes = frame if frame is not None else _batch_encoder.encode(_Frame(list(self.events)))
+
+    def __len__(self) -> int:
+        return len(self.events)
+
+    @overload
+    def __getitem__(self, index: int) -> Envelope: ...
+    @overload
+    def __getitem__(self, index: slice) -> Sequence[Envelope]: ...
+    def __getitem__(self, index: int | slice) -> Envelope | Sequence[Envelope]:
+        return self.events[index]
+
+    def __iter__(self) -> Iterator[Envelope]:
+        return iter(self.events)
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, LedgerBatch):
+            return self.events == other.events
+        if isinstance(other, (list, tuple)):
+            return list(self.events) == list(other)
+        return NotImplemented
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        return f"LedgerBatch({len(self.events)} events)"
 
 
 def canonical_bytes(seq: int, kind: str, log_time: int, payload: msgspec.Raw) -> bytes:
@@ -65,18 +108,20 @@ def is_json(data: bytes) -> bool:
 
 
 _batch_encoder = msgspec.json.Encoder()
-_batch_decoder = msgspec.json.Decoder(LedgerBatch)
+_batch_decoder = msgspec.json.Decoder(_Frame)
 _snapshot_decoder = msgspec.json.Decoder(Snapshot)
 
 
-def encode_batch(envelopes: list[Envelope]) -> bytes:
-    """The ledger-channel message for one batch."""
-    return _batch_encoder.encode(LedgerBatch(envelopes))
+def encode_batch(envelopes: Sequence[Envelope]) -> bytes:
+    """The ledger-channel message for ``envelopes``: the frame they were sealed or received with, else encoded."""
+    if isinstance(envelopes, LedgerBatch):
+        return envelopes.frame
+    return _batch_encoder.encode(_Frame(list(envelopes)))
 
 
-def decode_batch(data: bytes) -> list[Envelope]:
-    """Envelopes of one ledger-channel message; raises ``msgspec.DecodeError`` (or ValidationError) if malformed."""
-    return _batch_decoder.decode(data).events
+def decode_batch(data: bytes) -> LedgerBatch:
+    """The batch of one ledger-channel message; raises ``msgspec.DecodeError`` (or ValidationError) if malformed."""
+    return LedgerBatch(_batch_decoder.decode(data).events, bytes(data))
 
 
 def encode_snapshot(snapshot: Snapshot) -> bytes:

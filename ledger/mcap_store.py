@@ -54,8 +54,8 @@ from mcap.records import (
 )
 from mcap.stream_reader import StreamReader
 
-from .chain import ChainVerifier, Recovery, seal_framed
-from .codec import BATCH_SCHEMA, SNAPSHOT_SCHEMA, decode_batch, decode_snapshot, encode_snapshot
+from .chain import ChainVerifier, Recovery, seal_batch
+from .codec import BATCH_SCHEMA, SNAPSHOT_SCHEMA, LedgerBatch, decode_batch, decode_snapshot, encode_snapshot
 from .envelope import GENESIS_HASH, Envelope, Head, PendingEvent, Snapshot
 from .errors import ChainBroken, CorruptLedger, HeadMismatch, LedgerError, LedgerFileMissing, NotALedger
 from .index import Index, Stats
@@ -383,7 +383,7 @@ class _Scan:
             self._index_ok = False
 
 
-def _frame_problem(rec: Message, envs: list[Envelope], first: int) -> str | None:
+def _frame_problem(rec: Message, envs: LedgerBatch, first: int) -> str | None:
     if not envs:
         return "empty batch"
     if rec.sequence != first & _SEQ_MASK or rec.log_time != envs[0].log_time or rec.publish_time != rec.log_time:
@@ -508,15 +508,15 @@ class MCAPStore:
         """Count of events and the hash of the last one."""
         return Head(self._index.count, self._index.head)
 
-    def append(self, events: Sequence[PendingEvent], expected_head: str) -> list[Envelope]:
+    def append(self, events: Sequence[PendingEvent], expected_head: str) -> LedgerBatch:
         """Seal ``events`` and write them as one flushed MCAP message if the head is ``expected_head``."""
         w = self._writer if not self._closed and self._writer is not None else self._writable()
         idx = self._index
         if expected_head != idx.head:
             raise HeadMismatch(expected_head, idx.head)
-        sealed, message = seal_framed(events, idx.count, idx.head)
+        sealed = seal_batch(events, idx.count, idx.head)
         if sealed:
-            w.batch(idx.count, len(sealed), sealed[-1].hash, sealed[0].log_time, message)
+            w.batch(idx.count, len(sealed), sealed[-1].hash, sealed[0].log_time, sealed.frame)
         return sealed
 
     def read(self, start: int = 0, stop: int | None = None) -> Iterator[Envelope]:

@@ -14,7 +14,7 @@ from types import TracebackType
 from typing import Protocol, Self, runtime_checkable
 
 from .chain import seal_batch
-from .codec import is_json
+from .codec import LedgerBatch, is_json
 from .envelope import GENESIS_HASH, Envelope, Head, PendingEvent, Snapshot
 from .errors import HeadMismatch, LedgerError
 
@@ -27,8 +27,10 @@ class LedgerStore(Protocol):
         """Count of events and the hash of the last one (GENESIS_HASH when empty)."""
         ...
 
-    def append(self, events: Sequence[PendingEvent], expected_head: str) -> list[Envelope]:
-        """Seal and durably write ``events`` as one batch if the head is ``expected_head``; else HeadMismatch."""
+    def append(self, events: Sequence[PendingEvent], expected_head: str) -> LedgerBatch:
+        """Seal and durably write ``events`` as one batch if the head is ``expected_head``; else HeadMismatch.
+
+        The batch returned carries the exact ledger-channel bytes of what was written."""
         ...
 
     def read(self, start: int = 0, stop: int | None = None) -> Iterator[Envelope]:
@@ -89,7 +91,7 @@ class MemoryStore:
         """Count of events and the hash of the last one."""
         return Head(len(self._events), self._events[-1].hash if self._events else GENESIS_HASH)
 
-    def append(self, events: Sequence[PendingEvent], expected_head: str) -> list[Envelope]:
+    def append(self, events: Sequence[PendingEvent], expected_head: str) -> LedgerBatch:
         """Seal and keep ``events`` as one batch if the head is ``expected_head``."""
         self._check_open()
         head = self.head()

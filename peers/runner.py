@@ -19,7 +19,7 @@ import msgspec
 
 from governor import keys, messages
 from governor.events import EpochEnded, EpochStarted, MissionDeclared, MissionEnded, decode_event
-from ledger import GENESIS_HASH, Envelope
+from ledger import GENESIS_HASH, Envelope, decode_batch
 from ledger.chain import ChainVerifier
 from peers.bus import Bus
 from peers.robot import RobotPeer
@@ -99,7 +99,7 @@ class PeerRunner:
 
     def _on_batch(self, raw: bytes) -> None:
         try:
-            batch = messages.BATCH.decode(raw)
+            batch = decode_batch(raw)
         except (msgspec.DecodeError, msgspec.ValidationError):
             self.log("ignored an undecodable ledger publication")
             return

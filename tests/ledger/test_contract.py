@@ -18,6 +18,8 @@ from ledger import (
     MCAPStore,
     MemoryStore,
     PendingEvent,
+    decode_batch,
+    encode_batch,
     Snapshot,
     verify_chain,
 )
@@ -38,7 +40,7 @@ def test_an_empty_ledger_starts_at_genesis(store: LedgerStore) -> None:
 
 
 def test_appended_events_read_back_in_seq_order_with_a_valid_chain(store: LedgerStore) -> None:
-    sealed = store.append(events(0, 3), GENESIS_HASH)
+    sealed = [*store.append(events(0, 3), GENESIS_HASH)]
     sealed += store.append(events(3, 2), sealed[-1].hash)
     assert [e.seq for e in sealed] == [0, 1, 2, 3, 4]
     back = list(store.read())
@@ -179,14 +181,21 @@ def test_identical_inputs_write_byte_identical_files(tmp_path: Path) -> None:
 
 
 def test_the_framed_batch_is_exactly_what_msgspec_encodes() -> None:
-    from ledger.chain import seal_framed
-    from ledger.codec import encode_batch
+    from ledger.chain import seal_batch
 
     tricky = [PendingEvent('k"\\u00e9\n', b'{"a":"\\"}","b":[1,{"c":null}]}', 0), *events(1, 3),
               PendingEvent("x", b"{}", 2**64 - 1)]
-    sealed, framed = seal_framed(tricky, 41, "ab" * 32)
-    assert framed == encode_batch(sealed)
+    sealed = seal_batch(tricky, 41, "ab" * 32)
+    assert sealed.frame == encode_batch(list(sealed))
     assert [e.seq for e in sealed] == [41, 42, 43, 44, 45]
+    received = decode_batch(sealed.frame)
+    assert received == sealed and encode_batch(received) is received.frame
+
+
+def test_an_append_returns_the_bytes_the_store_framed(store: LedgerStore) -> None:
+    first = store.append(events(0, 3), GENESIS_HASH)
+    assert encode_batch(first) == encode_batch(list(store.read(0, 3)))
+    assert list(decode_batch(encode_batch(first))) == list(store.read())
 
 
 def test_a_file_ledger_has_one_writer_at_a_time(tmp_path: Path) -> None:

@@ -24,7 +24,7 @@ from ledger_samples import events
 
 def _small_ledger(path: Path) -> list[Envelope]:
     with MCAPStore.create(path) as s:
-        sealed = s.append(events(0, 3), GENESIS_HASH)
+        sealed = [*s.append(events(0, 3), GENESIS_HASH)]
         for i in range(3, 10):
             sealed += s.append(events(i, 1), s.head().hash)
             if i == 5:

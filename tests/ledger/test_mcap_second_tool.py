@@ -16,7 +16,7 @@ from ledger_samples import events
 def test_the_plain_mcap_reader_and_jsonschema_accept_every_message(tmp_path: Path) -> None:
     path = tmp_path / "l.mcap"
     with MCAPStore.create(path) as s:
-        sealed = s.append(events(0, 4), GENESIS_HASH)
+        sealed = [*s.append(events(0, 4), GENESIS_HASH)]
         sealed += s.append(events(4, 1), s.head().hash)
         h = s.head()
         s.put_snapshot(Snapshot(version=5, head_hash=h.hash, state_digest="abc", state=msgspec.Raw(b'{"n":[1]}')))

@@ -30,7 +30,7 @@ from governor.events import (
 from governor.journal import Journal
 from governor.proposals import Proposal, TravelClaim
 from governor.service import GovernorService
-from ledger import MemoryStore
+from ledger import MemoryStore, decode_batch
 from peers.bus_memory import MemoryBus, MemoryNetwork
 from peers.convert import declare
 from peers.runner import PeerRunner
@@ -70,7 +70,7 @@ class Rogue:
 
     def _on_ledger(self, _key: str, payload: bytes) -> None:
         try:
-            batch = messages.BATCH.decode(payload)
+            batch = decode_batch(payload)
         except msgspec.DecodeError:
             return
         for env in batch.events:
@@ -251,7 +251,7 @@ def test_a_flood_is_counted_in_full_but_recorded_at_most_cap_plus_one_events_per
         bus = net.bus()
 
         def on_ledger(_key: str, payload: bytes) -> None:
-            for env in messages.BATCH.decode(payload).events:
+            for env in decode_batch(payload).events:
                 ev = decode_event(bytes(env.payload))
                 if isinstance(ev, EpochStarted) and ev.epoch == 3:
                     for i in range(flood):
