@@ -1,7 +1,7 @@
 """Benchmark: cold audit of a 1,000,000-event ledger of real governor events — open the file, rebuild the state
 at a random version from the newest trusted snapshot (every 1,000 events) plus a chain-checked fold of the tail.
 
-The ledger is a synthetic mission (governor.synthetic: 200 nodes, 12 robots) driven to completion, then kept
+The ledger is a synthetic mission (the tests' synthetic fixture: 200 nodes, 12 robots) driven to completion, then kept
 running with epochs of robot feedback until it holds N events, written through the journal in batches of one
 epoch. Prints the write rate, the full replay rate (chain check + fold of every event) and the median / p90 / max
 cold audit latency over random versions. A script, not a test: run it on a quiet machine and read medians.
@@ -15,15 +15,19 @@ import argparse
 import os
 import statistics
 import tempfile
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from governor import synthetic
-from governor.events import EpochEnded, EpochStarted, FeedbackRecorded
-from governor.journal import Journal
-from ledger import MCAPStore
-from replay.rebuild import rebuild
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "fixtures"))
+
+import synthetic  # noqa: E402  (the synthetic-mission fixture the tests use)
+from governor.events import EpochEnded, EpochStarted, FeedbackRecorded  # noqa: E402
+from governor.journal import Journal  # noqa: E402
+from ledger import MCAPStore  # noqa: E402
+from replay.rebuild import rebuild  # noqa: E402
 
 
 def write(path: str, n: int) -> float:

@@ -7,20 +7,24 @@ single-robot assignment with a 40-cell path. Prints medians in µs; not a timed 
 from __future__ import annotations
 
 import statistics
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import msgspec
 import numpy as np
 
-from governor import synthetic
-from governor.beliefs import cell_of, grid_from_array, path_cost, path_ok, travel
-from governor.events import FeedbackRecorded, Observation
-from governor.evolve import evolve, fold, initial_state
-from governor.model import NodeState, WorldSpec
-from governor.proposals import TravelClaim, assignment
-from governor.state import State
-from governor.verify import verify
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "fixtures"))
+
+import synthetic  # noqa: E402  (the synthetic-mission fixture the tests use)
+from governor.beliefs import cell_of, grid_from_array, path_cost, path_ok, travel  # noqa: E402
+from governor.events import FeedbackRecorded, Observation  # noqa: E402
+from governor.evolve import evolve, fold, initial_state  # noqa: E402
+from governor.model import NodeState, WorldSpec  # noqa: E402
+from governor.proposals import TravelClaim, assignment  # noqa: E402
+from governor.state import State  # noqa: E402
+from governor.verify import verify  # noqa: E402
 
 SIDE = 120
 

@@ -17,8 +17,8 @@ coarse bucket index keeps the per-tick work to the few nearby items not yet seen
 by (sum of P_r) * dt work per tick until W_v; its energy eta_r^E e_v drains pro rata. Faults apply at their tick.
 
 All state is floats updated in a fixed order from the scenario and the commands, so the same commands give
-bit-identical trajectories and energy on a re-run from t0 (resuming a copied space would not be exact; see
-FACTS.md). A World can hold one robot (a robot peer's own body) or several. `blocking_version` counts the changes
+bit-identical trajectories and energy on a re-run from t0 (resuming a copied or pickled pymunk space drifts by
+about 1e-9, and rebuilding one from positions and velocities drifts more, so replay re-runs from t0). A World can hold one robot (a robot peer's own body) or several. `blocking_version` counts the changes
 of the dynamic blocking (path blocks and hazards coming and going), so callers can cache truth queries on it.
 """
 

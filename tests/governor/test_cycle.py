@@ -14,7 +14,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from governor import synthetic
+import synthetic
 from governor.beliefs import cell_of, grid_from_array, path_cost
 from governor.cost import exec_ticks
 from governor.cycle import DecisionCycle, EpochInputs, Policy, Report

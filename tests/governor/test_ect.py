@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from governor import synthetic
+import synthetic
 from governor.codec import canonical
 from governor.ect import ECT, EDGE_TYPES, EXPOSED, HARD_TYPES, derive_ect, ect_summary, hard_closure
 from governor.events import MissionDeclared

@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from governor import synthetic
+import synthetic
 from governor.events import MissionDeclared, NodeTransitioned
 from governor.evolve import Draft, evolve, fold, initial_state
 from governor.frontier import frontier

@@ -11,7 +11,7 @@ from typing import Any
 import msgspec
 import numpy as np
 
-from governor import synthetic
+import synthetic
 from governor.beliefs import cell_of, path_cost
 from governor.errors import GovernorError
 from governor.evolve import evolve, fold, initial_state

@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from governor import synthetic
+import synthetic
 from governor.beliefs import grid_from_array
 from governor.events import committed, Committed, FeedbackRecorded, MissionDeclared, NodeTransitioned, Params, RepairScoped
 from governor.evolve import evolve, fold, initial_state

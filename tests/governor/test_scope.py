@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from governor import synthetic
+import synthetic
 from governor.ect import HARD_TYPES, derive_ect
 from governor.errors import NotApplicable
 from governor.events import MissionDeclared, NodeTransitioned

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from governor import synthetic
+import synthetic
 from governor.codec import canonical
 from governor.errors import GovernorError, IllegalTransition, NotApplicable, UndeclaredMission
 from governor.events import (

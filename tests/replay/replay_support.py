@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from governor import synthetic
+import synthetic
 from governor.journal import Journal
 
 
