@@ -143,7 +143,8 @@ def _run(args: argparse.Namespace) -> int:
 
 def _peer(args: argparse.Namespace) -> int:
     from peers.bus_zenoh import BusUnavailable, ZenohBus, zenoh_config
-    from peers.runner import PeerError, PeerRunner, discover_mission
+    from peers.errors import PeerError
+    from peers.runner import PeerRunner, discover_mission
 
     conf = zenoh_config(mode="client" if args.client else "peer", connect=[args.connect], lease_ms=PEER_LEASE_MS)
     try:  # the governor or router may not be listening yet: keep trying for a while

@@ -1,4 +1,9 @@
-"""Errors of the governor core. One root; each subclass carries what a caller needs to report it."""
+"""Errors of the governor core. One root; each subclass carries what a caller needs to report it.
+
+Not every failure inside the core is one of these: the belief and pricing helpers (`beliefs`, `cost`) raise
+`ValueError` for a claim that cannot be priced, and the verifier and the coarse gate record a malformed proposal
+as "malformed proposal: <exception class>: <text>" on the ledger — so those keep raising `ValueError`, whose
+name is part of recorded verdicts."""
 
 from __future__ import annotations
 
@@ -25,3 +30,19 @@ class NotApplicable(GovernorError):
 
 class UndeclaredMission(NotApplicable):
     """An event folded before the mission was declared (or a second declaration)."""
+
+
+class VersionMismatch(GovernorError):
+    """A state handed to the journal is not at the version its store or its events say it must be."""
+
+    def __init__(self, what: str, expected: int, actual: int) -> None:
+        super().__init__(f"{what} is at version {actual}, expected {expected}")
+        self.what, self.expected, self.actual = what, expected, actual
+
+
+class InvalidKey(GovernorError):
+    """A mission id, peer id or channel that cannot be part of a bus key."""
+
+    def __init__(self, what: str, name: str, reason: str) -> None:
+        super().__init__(f"invalid {what} {name!r}: {reason}")
+        self.what, self.name, self.reason = what, name, reason

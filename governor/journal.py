@@ -13,6 +13,7 @@ from collections.abc import Sequence
 import msgspec
 
 from governor.codec import canonical
+from governor.errors import VersionMismatch
 from governor.events import Event, event_kind
 from governor.evolve import Draft, initial_state
 from governor.state import State, state_bytes, state_digest
@@ -28,7 +29,7 @@ class Journal:
         self.head = store.head().hash
         self.snapshot_every = snapshot_every
         if self.state.version != store.head().count:
-            raise ValueError(f"state is at version {self.state.version}, the store holds {store.head().count}")
+            raise VersionMismatch("state", store.head().count, self.state.version)
 
     def append(self, events: Sequence[Event], log_time: int) -> LedgerBatch:
         """Fold, then durably append `events` as one batch; the live state advances only once they are stored."""
@@ -42,8 +43,7 @@ class Journal:
         fold(self.state, events); its version is checked, its contents are trusted. Returns the sealed batch with
         the bytes the store framed, which is what the governor publishes."""
         if state_after.version != self.state.version + len(events):
-            raise ValueError(f"state_after is at version {state_after.version}, expected "
-                             f"{self.state.version + len(events)}")
+            raise VersionMismatch("state_after", self.state.version + len(events), state_after.version)
         if not events:
             return LedgerBatch(())
         pending = [PendingEvent(event_kind(e), canonical(e), log_time) for e in events]

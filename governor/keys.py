@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import re
 
+from governor.errors import InvalidKey
+
 _ID = re.compile(r"^[A-Za-z0-9_\-]{1,64}$")
 CHANNELS = ("feedback", "proposal")
 
@@ -24,7 +26,7 @@ def valid_id(name: str) -> bool:
 
 def _check(name: str, what: str) -> str:
     if not valid_id(name):
-        raise ValueError(f"invalid {what} id {name!r}: use 1-64 letters, digits, '_' or '-'")
+        raise InvalidKey(f"{what} id", name, "use 1-64 letters, digits, '_' or '-'")
     return name
 
 
@@ -38,7 +40,7 @@ def range_key(mission: str) -> str:
 
 def inbound_key(mission: str, peer: str, channel: str) -> str:
     if channel not in CHANNELS:
-        raise ValueError(f"unknown channel {channel!r}")
+        raise InvalidKey("channel", channel, f"one of {', '.join(CHANNELS)}")
     return f"fb/{_check(mission, 'mission')}/in/{_check(peer, 'peer')}/{channel}"
 
 

@@ -43,15 +43,9 @@ from typing import Any, Literal
 
 import zenoh
 
+from peers.errors import BusUnavailable, ConfigError
+
 Mode = Literal["peer", "client", "router"]
-
-
-class ConfigError(ValueError):
-    """A config value did not read back as written (an ignored or rejected key)."""
-
-
-class BusUnavailable(ConnectionError):
-    """No session could be opened: nothing listening at a connect endpoint, or a listen endpoint already taken."""
 
 
 def _open_error(config: zenoh.Config, err: Exception) -> BusUnavailable:

@@ -22,12 +22,9 @@ from governor.events import EpochEnded, EpochStarted, MissionDeclared, MissionEn
 from ledger import GENESIS_HASH, Envelope, decode_batch
 from ledger.chain import ChainVerifier
 from peers.bus import Bus
+from peers.errors import PeerError
 from peers.robot import RobotPeer
 from sim2d import generate
-
-
-class PeerError(Exception):
-    """A peer cannot take part (no mission found, a broken ledger it cannot repair, ...)."""
 
 
 def discover_mission(bus: Bus, timeout: float = 30.0) -> str:

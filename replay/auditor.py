@@ -89,7 +89,7 @@ from governor.proposals import TraceEntry
 from governor.state import State
 from ledger import GENESIS_HASH, LedgerStore
 from ledger.chain import ChainVerifier
-from replay.errors import ReplayError
+from replay.errors import AuditError
 from replay.metrics import TRUTH_PREDICATES, Metrics, is_unclean
 from replay.rebuild import decode_envelope
 from sim2d import Scenario, Task, final_forest, generate
@@ -102,10 +102,6 @@ _HOLDING = frozenset({NodeState.BLOCKED, NodeState.ABANDONED})
 _PROTECTED = frozenset({NodeState.COMPLETED, NodeState.COMMITTED, NodeState.RUNNING})
 _ACTIVE = frozenset({NodeState.COMMITTED, NodeState.RUNNING})
 _EPS = 1e-9
-
-
-class AuditError(ReplayError):
-    """The ledger cannot be audited (no declaration, or one that does not match the regenerated scenario)."""
 
 
 # -- truth ------------------------------------------------------------------------------------------------------
