@@ -46,3 +46,11 @@ class InvalidKey(GovernorError):
     def __init__(self, what: str, name: str, reason: str) -> None:
         super().__init__(f"invalid {what} {name!r}: {reason}")
         self.what, self.name, self.reason = what, name, reason
+
+
+class BadEnvelope(GovernorError):
+    """A ledger envelope whose payload is not the event its kind names."""
+
+    def __init__(self, seq: int, reason: str) -> None:
+        super().__init__(reason)
+        self.seq, self.reason = seq, reason

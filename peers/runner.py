@@ -4,8 +4,9 @@ token. The same runner drives a peer in a thread (in-process runs, in-memory bus
 (Zenoh).
 
 Catch-up: on start, and whenever a publication skips ahead of the replica's head, it asks the governor's range
-queryable for the missing envelopes. Every envelope must extend the replica's hash chain; one that does not is
-refused (the replica never holds a broken chain) and the range is asked again. An EpochStarted that arrives
+queryable for the missing envelopes. Every envelope must extend the replica's hash chain and decode into the event
+it names (governor.ledger_fold, the loop replay reads with too); one that does not is refused (the replica never
+holds a broken chain) and the range is asked again. An EpochStarted that arrives
 again (a restarted governor re-announcing its open epoch) is answered again with the stored answer."""
 
 from __future__ import annotations
@@ -19,8 +20,8 @@ import msgspec
 
 from governor import keys, messages
 from governor.events import EpochEnded, EpochStarted, MissionDeclared, MissionEnded, decode_event
-from ledger import GENESIS_HASH, Envelope, decode_batch
-from ledger.chain import ChainVerifier
+from governor.ledger_fold import EnvelopeReader
+from ledger import Envelope, decode_batch
 from peers.bus import Bus
 from peers.errors import PeerError
 from peers.robot import RobotPeer
@@ -55,7 +56,7 @@ class PeerRunner:
         self.log = log or (lambda _msg: None)
         self.catch_up_timeout = catch_up_timeout
         self._q: queue.Queue[bytes] = queue.Queue()
-        self.verifier = ChainVerifier(GENESIS_HASH, 0)
+        self.reader = EnvelopeReader()
         self.peer: RobotPeer | None = None
         self.replica: list[Envelope] = []
         self._handles: list[Any] = []
@@ -64,7 +65,7 @@ class PeerRunner:
 
     @property
     def head(self) -> tuple[int, str]:
-        return self.verifier.count, self.verifier.head
+        return self.reader.count, self.reader.head
 
     def run(self, timeout: float | None = None) -> int:
         """Take part until MissionEnded (0), or until `timeout` seconds pass (1)."""
@@ -103,10 +104,10 @@ class PeerRunner:
         if not batch.events:
             return
         first = batch.events[0].seq
-        if first > self.verifier.count:
+        if first > self.reader.count:
             self._catch_up(first)
-        reannounced = [e for e in batch.events if e.seq < self.verifier.count]
-        fresh = [e for e in batch.events if e.seq >= self.verifier.count]
+        reannounced = [e for e in batch.events if e.seq < self.reader.count]
+        fresh = [e for e in batch.events if e.seq >= self.reader.count]
         for env in reannounced:
             if env.kind == "epoch-started" and env.seq < len(self.replica) and self.replica[env.seq].hash == env.hash:
                 self._answer(decode_event(bytes(env.payload)), env.seq)
@@ -118,7 +119,7 @@ class PeerRunner:
         deadline = time.monotonic() + self.catch_up_timeout
         pause = 0.05
         while True:
-            req = messages.encode(messages.RangeRequest(start=self.verifier.count, stop=stop))
+            req = messages.encode(messages.RangeRequest(start=self.reader.count, stop=stop))
             replies = self.bus.query(keys.range_key(self.mission), req, timeout=5.0)
             for raw in replies:
                 try:
@@ -140,15 +141,9 @@ class PeerRunner:
     def _apply(self, envelopes: list[Envelope], publish: bool = True) -> None:
         """Extend the replica; while catching up, epochs are stepped (the world re-runs from t0) but only the
         epoch still open at the end is answered on the bus."""
-        for env in envelopes:
-            if env.seq != self.verifier.count:
-                continue
-            problem = self.verifier.extend((env,))
-            if problem is not None:
-                self.log(f"refused envelope {env.seq}: {problem}")
-                return
+        reader = self.reader
+        for env, event in reader.events((e for e in envelopes if e.seq == reader.count), chunk=1):
             self.replica.append(env)
-            event = decode_event(bytes(env.payload))
             if isinstance(event, MissionDeclared):
                 self.peer = RobotPeer(self.robot_id, event, generate(event.scenario, event.seed))
             elif self.peer is not None:
@@ -163,6 +158,8 @@ class PeerRunner:
                     self._open_epoch = None
                 elif isinstance(event, MissionEnded):
                     self.peer.ended = True
+        if reader.failure is not None:
+            self.log(f"refused envelope {reader.failure[0]}: {reader.failure[1]}")
 
     def _answer(self, event: Any, seq: int) -> None:
         assert self.peer is not None

@@ -69,7 +69,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from governor.errors import GovernorError
 from governor.events import (
     Committed,
     EpochEnded,
@@ -83,15 +82,14 @@ from governor.events import (
     RepairScoped,
     VerificationRecorded,
 )
-from governor.evolve import Draft, initial_state
+from governor.evolve import initial_state
+from governor.ledger_fold import LedgerFold
 from governor.model import Node, NodeState, Trigger
 from governor.proposals import TraceEntry
 from governor.state import State
-from ledger import GENESIS_HASH, LedgerStore
-from ledger.chain import ChainVerifier
+from ledger import LedgerStore
 from replay.errors import AuditError
 from replay.metrics import TRUTH_PREDICATES, Metrics, is_unclean
-from replay.rebuild import decode_envelope
 from sim2d import Scenario, Task, final_forest, generate
 from sim2d.errors import Sim2dError
 from sim2d.scenario import rect_mask, true_blocked
@@ -588,6 +586,33 @@ def _abandoned(state: State, truth: Truth) -> tuple[list[str], list[str]]:
     return abandoned, never
 
 
+class _AuditRun:
+    """The fold's observer: the first event must declare the mission; every later one is judged by an _Auditor."""
+
+    def __init__(self, scenario: Scenario | None) -> None:
+        self.scenario = scenario
+        self.decl: MissionDeclared | None = None
+        self.truth: Truth | None = None
+        self.auditor: _Auditor | None = None
+
+    def before(self, seq: int, event: Event, state: State) -> object:
+        """Start the audit at the declaration, then let the auditor look at the state before `event`."""
+        if self.auditor is None:
+            if not isinstance(event, MissionDeclared):
+                raise AuditError(f"seq {seq}: the ledger does not start with a mission declaration")
+            scn = scenario_for(event) if self.scenario is None else self.scenario
+            if self.scenario is not None:
+                check_declaration(event, scn)
+            self.decl, self.truth = event, Truth(scn)
+            self.auditor = _Auditor(self.truth, event)
+        return self.auditor.before(seq, event, state)
+
+    def after(self, seq: int, event: Event, state: State, before: object) -> None:
+        """Let the auditor judge `event` on the state it produced."""
+        assert self.auditor is not None
+        self.auditor.after(seq, event, state, before)
+
+
 def audit_ledger(
     store: LedgerStore,
     scenario: Scenario | None = None,
@@ -599,43 +624,15 @@ def audit_ledger(
     (regenerated from the declaration when `scenario` is None). Damage stops the audit at the last good event."""
     count = store.head().count
     stop = count if to is None else max(0, min(to, count))
-    verifier = ChainVerifier(GENESIS_HASH, 0)
-    draft = Draft(initial_state())
-    auditor: _Auditor | None = None
-    truth: Truth | None = None
-    decl: MissionDeclared | None = None
-    valid, reason, version = True, None, 0
-    for env in store.read(0, stop):
-        problem = verifier.extend((env,))
-        if problem is not None:
-            valid, reason = False, f"hash chain broken at seq {env.seq}: {problem}"
-            break
-        try:
-            event = decode_envelope(env)
-        except ValueError as err:
-            valid, reason = False, str(err)
-            break
-        if decl is None:
-            if not isinstance(event, MissionDeclared):
-                raise AuditError(f"seq {env.seq}: the ledger does not start with a mission declaration")
-            decl = event
-            scn = scenario_for(event) if scenario is None else scenario
-            if scenario is not None:
-                check_declaration(event, scn)
-            truth = Truth(scn)
-            auditor = _Auditor(truth, event)
-        assert auditor is not None
-        before = auditor.before(env.seq, event, draft.state)
-        try:
-            draft.apply(event)
-        except GovernorError as err:
-            valid, reason = False, f"seq {env.seq}: event does not apply: {err}"
-            break
-        auditor.after(env.seq, event, draft.state, before)
-        version = env.seq + 1
+    run = _AuditRun(scenario)
+    fold = LedgerFold(initial_state())
+    valid = fold.run(store.read(0, stop), run)
+    reason = fold.failure[1] if fold.failure is not None else None
+    version = fold.version
+    decl, auditor, truth = run.decl, run.auditor, run.truth
     if decl is None or auditor is None or truth is None:
         raise AuditError("the ledger holds no mission declaration")
-    state = draft.state
+    state = fold.draft.state
     auditor.actual_locks()
     abandoned, never = _abandoned(state, truth)
     for nid in abandoned:

@@ -18,9 +18,9 @@ from governor.events import (
     RepairScoped,
     VerificationRecorded,
 )
+from governor.ledger_fold import EnvelopeReader
 from governor.proposals import BlackboardDelta, ForestDelta
 from ledger import LedgerStore
-from replay.rebuild import decode_envelope
 
 
 class HistoryItem(msgspec.Struct, kw_only=True):
@@ -91,13 +91,10 @@ def _summary(event: Event, node: str) -> str:
 
 
 def node_history(store: LedgerStore, node: str, to: int | None = None) -> list[HistoryItem]:
-    """Every event up to version `to` that touched `node` (stops quietly at the first undecodable event)."""
-    items: list[HistoryItem] = []
-    for env in store.read(0, to):
-        try:
-            event = decode_envelope(env)
-        except ValueError:
-            break
-        if node in touched_nodes(event):
-            items.append(HistoryItem(seq=env.seq, kind=env.kind, summary=_summary(event, node)))
-    return items
+    """Every event up to version `to` that touched `node` (stops quietly at the first envelope that is not a good
+    link of the chain or does not decode)."""
+    return [
+        HistoryItem(seq=env.seq, kind=env.kind, summary=_summary(event, node))
+        for env, event in EnvelopeReader().events(store.read(0, to))
+        if node in touched_nodes(event)
+    ]

@@ -5,21 +5,19 @@ Snapshots are caches, never trusted: one is used only if its state decodes, its 
 names, its version matches, and the chain from its head hash verifies up to v. Anything else is ignored and
 reported, and the rebuild falls back to an earlier snapshot or to the full fold. An event that does not decode into
 the event union, carries a kind that disagrees with its payload, or does not apply to the state (evolve refuses it)
-makes the ledger invalid from that seq on, exactly like a broken hash."""
+makes the ledger invalid from that seq on, exactly like a broken hash. The fold is `governor.ledger_fold`'s, the one
+loop every reader of a ledger runs."""
 
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Iterable, Iterator
 
 import msgspec
 
-from governor.errors import GovernorError
-from governor.events import Event, decode_event, event_kind
-from governor.evolve import Draft, initial_state
+from governor.evolve import initial_state
+from governor.ledger_fold import LedgerFold
 from governor.state import State, decode_state, state_digest
-from ledger import GENESIS_HASH, Envelope, LedgerStore, Snapshot
-from ledger.chain import ChainVerifier
+from ledger import GENESIS_HASH, LedgerStore, Snapshot
 from replay.errors import VersionOutOfRange
 
 
@@ -35,17 +33,6 @@ class Rebuilt(msgspec.Struct, kw_only=True):
     reason: str | None = None
     snapshot_used: int | None = None
     snapshots_ignored: list[str] = []
-
-
-def decode_envelope(env: Envelope) -> Event:
-    """The event in an envelope; GovernorError-free: raises ValueError with a one-line reason on bad payloads."""
-    try:
-        event = decode_event(bytes(env.payload))
-    except (msgspec.DecodeError, msgspec.ValidationError) as err:
-        raise ValueError(f"seq {env.seq}: payload is not a known event ({err})") from None
-    if event_kind(event) != env.kind:
-        raise ValueError(f"seq {env.seq}: envelope kind {env.kind!r} disagrees with payload {event_kind(event)!r}")
-    return event
 
 
 def rebuild(store: LedgerStore, to: int | None = None, *, use_snapshots: bool = True) -> Rebuilt:
@@ -105,40 +92,21 @@ def _fold_range(
 ) -> Rebuilt | None:
     """Fold [start, stop) onto `state`. When the range is damaged: None for a snapshot path (caller falls back),
     an invalid Rebuilt at the last good version for the full fold."""
-    verifier = ChainVerifier(start_hash, start)
-    draft = Draft(state)
-    bad: tuple[int, str] | None = None
-    for chunk in _chunks(store.read(start, stop), 4096):
-        problem = verifier.extend(chunk)
-        good = chunk if problem is None else chunk[: verifier.count - chunk[0].seq]
-        for env in good:
-            try:
-                event = decode_envelope(env)
-            except ValueError as err:
-                bad = (env.seq, str(err))
-                break
-            try:
-                draft.apply(event)
-            except GovernorError as err:
-                bad = (env.seq, f"seq {env.seq}: event does not apply: {err}")
-                break
-        if bad is None and problem is not None:
-            bad = (verifier.count, f"hash chain broken at seq {verifier.count}: {problem}")
-        if bad is not None:
-            break
+    fold = LedgerFold(state, start_hash)
+    fold.run(store.read(start, stop))
+    bad = fold.failure
     if bad is not None and not final:
         return None
     if bad is not None:
         # the refused event may be half-applied in the draft: fold the good prefix again
-        draft = Draft(state)
-        for env in store.read(start, bad[0]):
-            draft.apply(decode_envelope(env))
-    reached = draft.freeze()
+        fold = LedgerFold(state, start_hash)
+        fold.run(store.read(start, bad[0]))
+    reached = fold.state()
     if bad is None and reached.version == stop:
         return Rebuilt(
             state=reached,
             version=stop,
-            head_hash=verifier.head,
+            head_hash=fold.reader.head,
             state_digest=state_digest(reached),
             valid=True,
             snapshots_ignored=ignored,
@@ -149,21 +117,10 @@ def _fold_range(
     return Rebuilt(
         state=reached,
         version=reached.version,
-        head_hash=verifier.head,
+        head_hash=fold.reader.head,
         state_digest=state_digest(reached),
         valid=False,
         first_bad_seq=seq,
         reason=reason,
         snapshots_ignored=ignored,
     )
-
-
-def _chunks(items: Iterable[Envelope], size: int) -> Iterator[list[Envelope]]:
-    chunk: list[Envelope] = []
-    for item in items:
-        chunk.append(item)
-        if len(chunk) == size:
-            yield chunk
-            chunk = []
-    if chunk:
-        yield chunk

@@ -22,6 +22,7 @@ ALLOWED: dict[str, tuple[str, ...]] = {
         "governor.events",
         "governor.model",
         "governor.keys",
+        "governor.ledger_fold",
         "governor.messages",
         "governor.codec",
         "governor.proposals",

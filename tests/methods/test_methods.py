@@ -28,6 +28,7 @@ from governor.events import (
 )
 from governor.evolve import fold, initial_state
 from governor.frontier import frontier
+from governor.ledger_fold import decode_envelope
 from governor.model import Anchor, Constraint, ConstraintScope, ConstraintStatus, NodeState
 from governor.proposals import LockGrant, Proposal, TaskUpdate, TravelClaim
 from governor.state import State
@@ -36,7 +37,6 @@ from ledger import MCAPStore
 from peers.allocators import DartDag, Greedy, LipLp, available, lp_assign, teams
 from peers.convert import declare
 from peers.noisy import EXPECTED_PREDICATE, NoisyAgent
-from replay.rebuild import decode_envelope
 from sim2d import generate
 
 _RUNS: dict[str, RunResult] = {}

@@ -9,12 +9,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from governor.evolve import fold, initial_state
+from governor.ledger_fold import decode_envelope
 from governor.state import state_digest
 from ledger import MemoryStore, Snapshot
 from replay.diff import diff_states
 from replay.errors import VersionOutOfRange
 from replay.provenance import node_history
-from replay.rebuild import decode_envelope, rebuild
+from replay.rebuild import rebuild
 
 from replay_support import write_mission
 

@@ -1,0 +1,148 @@
+"""Reading a ledger: the one loop every reader runs, from envelopes to events to state.
+
+Every reader of a ledger walks it the same way — the replay layer (rebuild at a version, the independent
+auditor, a node's provenance) and each robot peer keeping its verified replica: an envelope must extend the hash
+chain from the reader's head, then decode into the event union under the kind its envelope names. The first
+envelope that fails either ends the walk; the reader keeps its seq and the reason, and its head stays at the last
+good envelope. `EnvelopeReader` is that walk. `LedgerFold` adds the step replay needs: each event is applied with
+`evolve` (through one Draft), and an event that does not apply ends the fold the same way. An observer sees the
+state just before and just after each event (the auditor judges commitments there). A robot peer does not fold
+with `evolve`; it feeds the events to its own projection (peers/robot.py).
+
+The loop lives in the governor, not in replay, because the peers read the ledger too and may import the governor
+but not the replay layer (DESIGN.md's layout). The chain is checked a chunk of envelopes at a time (one
+`ChainVerifier.extend` per chunk keeps a full replay fast); a reader that decides per envelope whether to pass
+the next one on (a peer skipping what it already holds) reads with ``chunk=1``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from typing import Protocol
+
+import msgspec
+
+from governor.errors import BadEnvelope, GovernorError
+from governor.events import Event, decode_event, event_kind
+from governor.evolve import Draft
+from governor.state import State
+from ledger import GENESIS_HASH, Envelope
+from ledger.chain import ChainVerifier
+
+CHUNK = 4096
+
+
+def decode_envelope(env: Envelope) -> Event:
+    """The event in an envelope; BadEnvelope with a one-line reason when the payload is not the event it names."""
+    try:
+        event = decode_event(bytes(env.payload))
+    except (msgspec.DecodeError, msgspec.ValidationError) as err:
+        raise BadEnvelope(env.seq, f"seq {env.seq}: payload is not a known event ({err})") from None
+    if event_kind(event) != env.kind:
+        raise BadEnvelope(
+            env.seq, f"seq {env.seq}: envelope kind {env.kind!r} disagrees with payload {event_kind(event)!r}"
+        )
+    return event
+
+
+class EnvelopeReader:
+    """Chain-checked decoding of consecutive envelopes from a head; stops at the first bad one."""
+
+    __slots__ = ("verifier", "failure")
+
+    def __init__(self, start_hash: str = GENESIS_HASH, start_seq: int = 0) -> None:
+        self.verifier = ChainVerifier(start_hash, start_seq)
+        self.failure: tuple[int, str] | None = None
+
+    @property
+    def count(self) -> int:
+        """Envelopes read so far, counted from genesis (the seq of the next one)."""
+        return self.verifier.count
+
+    @property
+    def head(self) -> str:
+        """Hash of the last good envelope."""
+        return self.verifier.head
+
+    def events(self, envelopes: Iterable[Envelope], chunk: int = CHUNK) -> Iterator[tuple[Envelope, Event]]:
+        """(envelope, event) for each good envelope; at the first bad one set `failure` and stop."""
+        verifier = self.verifier
+        self.failure = None
+        blocks = ([env] for env in envelopes) if chunk == 1 else _chunks(envelopes, chunk)
+        for block in blocks:
+            problem = verifier.extend(block)
+            good = block if problem is None else block[: verifier.count - block[0].seq]
+            for env in good:
+                try:
+                    event = decode_envelope(env)
+                except BadEnvelope as err:
+                    self.refuse(env, str(err))
+                    return
+                yield env, event
+            if problem is not None:
+                self.failure = (verifier.count, f"hash chain broken at seq {verifier.count}: {problem}")
+                return
+
+    def refuse(self, env: Envelope, reason: str) -> None:
+        """Record `env` as the first bad envelope and move the head back to just before it."""
+        self.failure = (env.seq, reason)
+        self.verifier.reset(env.seq, env.prev_hash)
+
+
+class FoldObserver(Protocol):
+    """Sees the state just before and just after each event of a fold."""
+
+    def before(self, seq: int, event: Event, state: State) -> object: ...
+
+    def after(self, seq: int, event: Event, state: State, before: object) -> None: ...
+
+
+class LedgerFold:
+    """Envelopes → events → `evolve`, from a state at its head; stops at the first envelope that fails."""
+
+    __slots__ = ("reader", "draft")
+
+    def __init__(self, state: State, start_hash: str = GENESIS_HASH) -> None:
+        self.reader = EnvelopeReader(start_hash, state.version)
+        self.draft = Draft(state)
+
+    @property
+    def failure(self) -> tuple[int, str] | None:
+        """(seq, reason) of the first envelope that failed, if any."""
+        return self.reader.failure
+
+    @property
+    def version(self) -> int:
+        """Events folded so far, counted from genesis."""
+        return self.reader.count
+
+    def run(self, envelopes: Iterable[Envelope], observer: FoldObserver | None = None) -> bool:
+        """Fold `envelopes` on; False once an envelope failed (see `failure`)."""
+        reader, draft = self.reader, self.draft
+        if reader.failure is not None:
+            return False  # the fold ended at a bad envelope; nothing after it folds
+        for env, event in reader.events(envelopes):
+            mark = observer.before(env.seq, event, draft.state) if observer is not None else None
+            try:
+                draft.apply(event)
+            except GovernorError as err:
+                reader.refuse(env, f"seq {env.seq}: event does not apply: {err}")
+                return False
+            if observer is not None:
+                observer.after(env.seq, event, draft.state, mark)
+        return reader.failure is None
+
+    def state(self) -> State:
+        """The folded state (after a failed apply the refused event may be half-applied: fold the prefix again)."""
+        return self.draft.freeze()
+
+
+def _chunks(items: Iterable[Envelope], size: int) -> Iterator[list[Envelope]]:
+    chunk: list[Envelope] = []
+    for item in items:
+        chunk.append(item)
+        if len(chunk) == size:
+            yield chunk
+            chunk = []
+    if chunk:
+        yield chunk
