@@ -1,6 +1,11 @@
 """`forestboard`: one command, a subcommand per job. Each subcommand lives in its own `cmd_*` module that
 exposes `register(subparsers)`; the handler returns the process exit code. Bad input is reported as one line on
-stderr with a non-zero exit, never a traceback (UserError carries the message and the code)."""
+stderr with a non-zero exit, never a traceback (UserError carries the message and the code).
+
+Start-up: a run imports only the module of the command it names (`COMMANDS`), and those modules import the
+heavy parts (scenario generators, scipy, the peers) inside the handlers that need them, so `forestboard replay`
+and `audit` start in a fraction of a second. Help, or a command that is not in the table, registers every module
+so the listing and argparse's own errors are complete."""
 
 from __future__ import annotations
 
@@ -12,15 +17,22 @@ from collections.abc import Sequence
 from forestboard.errors import UserError
 from forestboard.runtime import tune_gc
 
-COMMAND_MODULES: tuple[str, ...] = (
-    "forestboard.cmd_scenario",
-    "forestboard.cmd_run",
-    "forestboard.cmd_replay",
-    "forestboard.cmd_bench",
-)
+COMMANDS: dict[str, str] = {
+    "scenario": "forestboard.cmd_scenario",
+    "run": "forestboard.cmd_run",
+    "peer": "forestboard.cmd_run",
+    "governor": "forestboard.cmd_run",
+    "router": "forestboard.cmd_run",
+    "replay": "forestboard.cmd_replay",
+    "audit": "forestboard.cmd_replay",
+    "diff": "forestboard.cmd_replay",
+    "bench": "forestboard.cmd_bench",
+}
+COMMAND_MODULES: tuple[str, ...] = tuple(dict.fromkeys(COMMANDS.values()))
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(modules: Sequence[str] = COMMAND_MODULES) -> argparse.ArgumentParser:
+    """The parser with the subcommands of `modules` (default: all)."""
     parser = argparse.ArgumentParser(
         prog="forestboard",
         description=(
@@ -31,13 +43,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in COMMAND_MODULES:
+    for name in modules:
         importlib.import_module(name).register(sub)
     return parser
 
 
+def modules_for(argv: Sequence[str]) -> tuple[str, ...]:
+    """The command modules a run with `argv` needs: the named command's alone, else all of them."""
+    module = COMMANDS.get(argv[0]) if argv else None
+    return (module,) if module is not None else COMMAND_MODULES
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(modules_for(argv))
     args = parser.parse_args(argv)
     tune_gc()
     try:

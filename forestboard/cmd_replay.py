@@ -1,4 +1,7 @@
-"""`forestboard replay`, `audit` and `diff`: verify a ledger, rebuild state at a version, inspect and compare."""
+"""`forestboard replay`, `audit` and `diff`: verify a ledger, rebuild state at a version, inspect and compare.
+
+The replay layer is imported inside the handlers, and the auditor (which regenerates scenario truth with the
+scenario generators and scipy) only for `audit --metrics`, so the commands that only read a ledger start fast."""
 
 from __future__ import annotations
 
@@ -6,18 +9,13 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from forestboard.errors import UserError
 from forestboard.ledgerio import EXIT_DAMAGED, damage_line, open_for_reading, warn_damage
-from ledger.chain import verify_chain
-from replay.audit import audit_summary
-from replay.auditor import audit_ledger
-from replay.diff import diff_states
-from replay.errors import ReplayError
-from replay.metrics import metrics_dict, metrics_table
-from replay.provenance import node_history
-from replay.rebuild import Rebuilt, rebuild
+
+if TYPE_CHECKING:
+    from replay.rebuild import Rebuilt
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -73,6 +71,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def _rebuild(store: Any, to: int | None, use_snapshots: bool = True) -> Rebuilt:
+    from replay.errors import ReplayError
+    from replay.rebuild import rebuild
+
     try:
         return rebuild(store, to, use_snapshots=use_snapshots)
     except ReplayError as err:
@@ -80,6 +81,8 @@ def _rebuild(store: Any, to: int | None, use_snapshots: bool = True) -> Rebuilt:
 
 
 def _replay(args: argparse.Namespace) -> int:
+    from ledger.chain import verify_chain
+
     store, rec = open_for_reading(args.ledger, full_scan=True)
     with store:
         check = verify_chain(store.read())
@@ -122,6 +125,9 @@ def _replay(args: argparse.Namespace) -> int:
 
 
 def _audit(args: argparse.Namespace) -> int:
+    from replay.audit import audit_summary
+    from replay.provenance import node_history
+
     store, rec = open_for_reading(args.ledger)
     warn_damage(args.ledger, rec)
     with store:
@@ -165,6 +171,10 @@ def _decision_time(ledger_path: str) -> float | None:
 
 
 def _print_metrics(args: argparse.Namespace, result: Rebuilt) -> int:
+    from replay.auditor import audit_ledger
+    from replay.errors import ReplayError
+    from replay.metrics import metrics_dict, metrics_table
+
     decision_time = _decision_time(args.ledger)
     store, _ = open_for_reading(args.ledger)
     with store:
@@ -208,6 +218,8 @@ def _print_audit(out: dict[str, Any]) -> None:
 
 
 def _diff(args: argparse.Namespace) -> int:
+    from replay.diff import diff_states
+
     store, rec = open_for_reading(args.ledger)
     warn_damage(args.ledger, rec)
     with store:
