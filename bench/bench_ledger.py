@@ -5,15 +5,16 @@ runs for each number next to its target. A ledger of ``--events`` small syntheti
 payloads) is written with one event per append and again with 1,000 per append, with a snapshot every 1,000
 events; replay is ``verify_chain(store.read())`` on a fresh open; a cold audit opens the file fresh, finds the
 snapshot at or before a random version v, reads the tail and chain-checks it from the snapshot's head hash.
-It also measures the raw mcap numbers FACTS.md plans with, a reopen for append (full verifying scan) and a cold
-open of a never-closed copy (no summary, so a full scan).
+It also measures the raw mcap write and read rates the ledger is planned against (about 300k unchunked messages
+written and 190-260k records read per second on a quiet machine), a reopen for append (full verifying scan) and
+a cold open of a never-closed copy (no summary, so a full scan).
 
 Where the time goes (profiled): sealing costs ~1.7 us an event in Python (sha256 ~0.5, JSON validation of the
 payload ~0.2, formatting the canonical body and the envelope JSON, building the Envelope); a single append adds
 the MCAP record write and a flush (~1 us). Replay is StreamReader (~3-4 us a record, so one-event messages are
 the slow case), a typed decode (~0.5 us an event) and the hash check (~1 us an event). The batched numbers sit
 close to their 400k/s targets on this 2-core VM: they move by +-25% with whatever else runs on the machine, so
-read the medians next to the FACTS.md check line, which shows how fast the machine was during the run.
+read the medians next to the raw mcap check line, which shows how fast the machine was during the run.
 """
 
 from __future__ import annotations
@@ -160,8 +161,8 @@ def main() -> None:
         print(f"cold open of a never-closed (torn) batched copy: no summary -> full scan, "
               f"{(time.perf_counter() - t0) * 1e3:.0f} ms for {store.head().count:,} events")
         w, r = raw_mcap(tmp / "raw.mcap", min(n, 200_000))
-        print(f"FACTS.md check: raw mcap unchunked write+flush {w:,.0f} msgs/s, StreamReader {r:,.0f} records/s "
-              f"(FACTS: ~300k written, ~190-260k read)")
+        print(f"raw mcap check: unchunked write+flush {w:,.0f} msgs/s, StreamReader {r:,.0f} records/s "
+              f"(planned: ~300k written, ~190-260k read)")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

@@ -1,7 +1,7 @@
 """The Zenoh bus: the same `Bus` semantics as `MemoryBus`, over Zenoh sessions. The only module that imports zenoh
 (DESIGN rule 10), so every Zenoh decision is made — and explained — here.
 
-Why each choice (the FACTS.md traps it avoids):
+Why each choice (each avoids a Zenoh trap that was reproduced):
 
 - One function, `zenoh_config`, builds every config. Multicast scouting is OFF (on loopback it finds unrelated
   sessions and stalls tests) and endpoints are explicit `tcp/127.0.0.1:PORT`. Gossip scouting is OFF too: a peer

@@ -51,7 +51,7 @@ def test_default_lease_is_left_alone_and_bad_mode_is_refused() -> None:
 
 
 def test_a_silently_ignored_key_is_caught_by_read_back() -> None:
-    # FACTS.md: zenoh accepts {"bogus": 1} under connect/retry and drops it without a word
+    # zenoh accepts {"bogus": 1} under connect/retry and drops it without a word
     c = zenoh_config()
     c.insert_json5("connect/retry", json.dumps({"bogus": 1}))
     assert "bogus" not in _read(c, "connect/retry")  # type: ignore[operator]
