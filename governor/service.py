@@ -37,7 +37,7 @@ from governor.cycle import DecisionCycle, EpochInputs, Report, intake, is_diagno
 from governor.events import EpochEnded, EpochStarted, InputRejected, decode_event
 from governor.journal import Journal
 from governor.proposals import Proposal
-from ledger import Envelope
+from ledger import Envelope, encode_batch
 
 
 @dataclass
@@ -134,7 +134,7 @@ class GovernorService:
 
     def _publish(self, envelopes: list[Envelope]) -> None:
         if envelopes:
-            self.bus.publish(keys.ledger_key(self.mission), messages.encode(messages.LedgerBatch(events=tuple(envelopes))))
+            self.bus.publish(keys.ledger_key(self.mission), encode_batch(envelopes))
 
     # -- the loop --------------------------------------------------------------------------------------------
 
