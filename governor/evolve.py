@@ -41,6 +41,7 @@ from governor.events import (
     VerificationRecorded,
     event_kind,
 )
+from governor.forest import Readiness, preds_done
 from governor.model import ACTIVE, CellBelief, Node, NodeSpec, NodeState, Trigger, next_state
 from governor.proposals import BlackboardDelta, ForestDelta
 from governor.state import Lock, Mission, RepairRecord, RobotRecord, State, TaskRecord
@@ -169,62 +170,20 @@ class Draft:
 
     def preds_done(self, node: Node) -> bool:
         """Pred(v, t): every precedence predecessor of v and of its ancestors is completed."""
-        nodes = self.state.nodes
-        cur: Node | None = node
-        while cur is not None:
-            for p in cur.preds:
-                if nodes[p].state is not NodeState.COMPLETED:
-                    return False
-            cur = nodes[cur.parent] if cur.parent is not None else None
-        return True
+        return preds_done(self.state.nodes, node)
 
     def refresh_ready(self, only: Iterable[Node] | None = None) -> None:
         """Move open, grounded executable nodes whose predecessors are done to ready (and back, if not); `only`
-        restricts the pass to the given nodes.
-
-        One pass over the forest; each ancestor's own verdict (not halted, predecessors completed) is memoised for
-        the pass, so the cost is linear in nodes + precedence edges."""
+        restricts the pass to the given nodes. One pass, linear in nodes + precedence edges (forest.Readiness)."""
         nodes = self.state.nodes
-        clear: dict[str, bool] = {}
-        completed, open_, ready = NodeState.COMPLETED, NodeState.OPEN, NodeState.READY
-        blocked, frozen, abandoned = NodeState.BLOCKED, NodeState.FROZEN, NodeState.ABANDONED
-
-        def ancestry_clear(pid: str | None) -> bool:
-            chain: list[str] = []
-            ok = True
-            while pid is not None:
-                known = clear.get(pid)
-                if known is not None:
-                    ok = known
-                    break
-                p = nodes[pid]
-                chain.append(pid)
-                pst = p.state
-                if pst is blocked or pst is frozen or pst is abandoned or any(
-                    nodes[q].state is not completed for q in p.preds
-                ):
-                    ok = False
-                    break
-                pid = p.parent
-            for c in chain:
-                clear[c] = ok
-            return ok
-
+        query = Readiness(nodes)
+        open_, ready = NodeState.OPEN, NodeState.READY
         changes: list[Node] = []
         for node in nodes.values() if only is None else only:
             st = node.state
             if (st is not open_ and st is not ready) or not node.executable:
                 continue
-            ok = node.attrs is not None
-            if ok:
-                for q in node.preds:
-                    if nodes[q].state is not completed:
-                        ok = False
-                        break
-                if ok and node.parent is not None:
-                    known = clear.get(node.parent)
-                    ok = ancestry_clear(node.parent) if known is None else known
-            if ok:
+            if node.attrs is not None and query.ready(node):
                 if st is open_:
                     changes.append(replace(node, state=ready))
             elif st is ready:

@@ -15,7 +15,7 @@ A node v is on the frontier when all of these hold at `state.tick`:
 - no live protective hold covers v: a PROTECTIVE constraint that has not expired (`until` is None or
   `until > tick`) whose scope names v, one of v's ancestors, one of v's contract zones or one of v's resources
   (protective holds are verifier guards, never ECT edges, but they keep risky work off the frontier);
-- no ancestor of v is blocked, frozen or abandoned.
+- no ancestor of v is blocked, frozen or abandoned (Pred and the ancestor hold are `governor.forest.Readiness`).
 
 `evolve` keeps χ_v = ready consistent with grounding and Pred, so most of the conditions are re-checked here to make
 the frontier safe against any state, not to second-guess the fold. Ancestor results are memoised per call, so the
@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from governor.forest import Readiness
 from governor.model import ACTIVE, ConstraintStatus, Node, NodeState
 from governor.state import State
 
@@ -108,46 +109,21 @@ def _frontier(state: State) -> tuple[str, ...]:
     nodes = state.nodes
     hold_nodes, hold_zones, hold_res = protective_holds(state)
     busy = busy_resources(state)
-    clear: dict[str, bool] = {}
-
-    def ancestry_clear(pid: str | None) -> bool:
-        """Every ancestor from `pid` up is not halted, not held and has its predecessors completed."""
-        chain: list[str] = []
-        ok = True
-        while pid is not None:
-            known = clear.get(pid)
-            if known is not None:
-                ok = known
-                break
-            p = nodes[pid]
-            chain.append(pid)
-            if not _own_clear(p, nodes, hold_nodes):
-                ok = False
-                break
-            pid = p.parent
-        for cid in chain:
-            clear[cid] = ok
-        return ok
-
+    query = Readiness(nodes, hold_nodes)
     out: list[str] = []
-    ready, completed = NodeState.READY, NodeState.COMPLETED
+    ready = NodeState.READY
     for node in nodes.values():
         if node.state is not ready or not node.executable:
             continue
         attrs = node.attrs
         if attrs is None or node.id in hold_nodes:
             continue
-        if node.preds and not all(nodes[p].state is completed for p in node.preds):
-            continue
         if hold_zones and not hold_zones.isdisjoint(node.contract.zones):
             continue
         if attrs.resources and (not hold_res.isdisjoint(attrs.resources) or _taken(busy, attrs.resources, node.id)):
             continue
-        if node.parent is not None:
-            known = clear.get(node.parent)
-            if not (ancestry_clear(node.parent) if known is None else known):
-                continue
-        out.append(node.id)
+        if query.ready(node):
+            out.append(node.id)
     out.sort()
     return tuple(out)
 
@@ -159,11 +135,3 @@ def _taken(busy: dict[str, frozenset[str]], resources: tuple[str, ...], nid: str
         if holders is not None and (len(holders) > 1 or nid not in holders):
             return True
     return False
-
-
-def _own_clear(node: Node, nodes: dict[str, Node], hold_nodes: frozenset[str]) -> bool:
-    """A composite ancestor's own part of the frontier test: not halted, not held, predecessors completed."""
-    st = node.state
-    if st is NodeState.BLOCKED or st is NodeState.FROZEN or st is NodeState.ABANDONED or node.id in hold_nodes:
-        return False
-    return all(nodes[p].state is NodeState.COMPLETED for p in node.preds)

@@ -38,6 +38,7 @@ from typing import Any
 
 from governor.beliefs import cell_of, to_ticks, travel
 from governor.cost import exec_ticks
+from governor.forest import blocker
 from governor.model import (
     ACTIVE,
     TRANSITIONS,
@@ -77,8 +78,6 @@ PROPOSAL_TRIGGERS = frozenset(
 _TRANSITION_IDS = {(id(a), id(t)): b for (a, t), b in TRANSITIONS.items()}
 _TRIGGER_IDS = frozenset(id(t) for t in PROPOSAL_TRIGGERS)
 _ACTIVE_IDS = frozenset(id(x) for x in ACTIVE)
-_HELD = frozenset({NodeState.BLOCKED, NodeState.FROZEN, NodeState.ABANDONED})
-_HELD_IDS = frozenset(id(x) for x in _HELD)
 _DEAD_DEP = frozenset({NodeState.FROZEN, NodeState.ABANDONED})
 _UNAVAILABLE = frozenset({"lost", "broken"})
 _STRICT = frozenset({ConstraintStatus.VERIFIED_HARD, ConstraintStatus.PROTECTIVE})
@@ -290,18 +289,12 @@ class _Ctx:
             return f"{node.id} is a composite; only executable nodes are committed"
         if node.attrs is None:
             return f"{node.id} is not grounded"
-        cur: str | None = node.id
-        guard = 0
-        while cur is not None and guard <= len(self.s.nodes) + len(self.inserted):
-            guard += 1
-            for pr in self.preds_of(cur):
-                st = self.state_of(pr)
-                if st is not NodeState.COMPLETED:
-                    what = "unknown" if st is None else st.value
-                    return f"{node.id} waits on predecessor {pr} ({what})"
-            if cur != node.id and id(self.state_of(cur)) in _HELD_IDS:
-                return f"{node.id} is held by ancestor {cur} ({self.state_of(cur).value})"  # type: ignore[union-attr]
-            cur = self.parent_of(cur)
+        why = blocker(node.id, self, len(self.s.nodes) + len(self.inserted))
+        if why is not None:
+            kind, who, st = why
+            if kind == "pred":
+                return f"{node.id} waits on predecessor {who} ({'unknown' if st is None else st.value})"
+            return f"{node.id} is held by ancestor {who} ({st.value})"  # type: ignore[union-attr]
         missing = [c for c in node.contract.preconditions if c not in _produced(self.s)]
         if missing:
             return f"{node.id} precondition {missing[0]!r} is not produced by a completed node"
