@@ -26,7 +26,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from governor.model import CellBelief, ConstraintStatus, Grid, WorldSpec
+from governor.blackboard import ConstraintIndex
+from governor.model import CellBelief, Grid, WorldSpec
 from governor.state import RobotRecord, State
 
 SQRT2 = math.sqrt(2.0)
@@ -169,15 +170,7 @@ def forbidden_cells(state: State) -> frozenset[int]:
     hit = _FORBIDDEN.get(key)
     if hit is not None and hit[0] is cs:
         return hit[1]
-    out: set[int] = set()
-    for c in cs.values():
-        if c.until is not None and c.until <= state.tick:
-            continue
-        if c.status is ConstraintStatus.PROTECTIVE or (
-            c.status is ConstraintStatus.VERIFIED_HARD and c.type == "keepout"
-        ):
-            out.update(c.scope.cells)
-    result = frozenset(out)
+    result = ConstraintIndex(cs, state.tick).forbidden
     _remember(_FORBIDDEN, key, (cs, result))
     return result
 

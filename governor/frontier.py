@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from governor.blackboard import ConstraintIndex
 from governor.forest import Readiness
 from governor.model import ACTIVE, ConstraintStatus, Node, NodeState
 from governor.state import State
@@ -32,16 +33,7 @@ from governor.state import State
 
 def protective_holds(state: State) -> tuple[frozenset[str], frozenset[str], frozenset[str]]:
     """The (nodes, zones, resources) named by live protective constraints at `state.tick`."""
-    nodes: set[str] = set()
-    zones: set[str] = set()
-    resources: set[str] = set()
-    tick = state.tick
-    for c in state.constraints.values():
-        if c.status is ConstraintStatus.PROTECTIVE and (c.until is None or c.until > tick):
-            nodes.update(c.scope.nodes)
-            zones.update(c.scope.zones)
-            resources.update(c.scope.resources)
-    return frozenset(nodes), frozenset(zones), frozenset(resources)
+    return ConstraintIndex(state.constraints, state.tick).holds()
 
 
 def busy_resources(state: State) -> dict[str, frozenset[str]]:

@@ -9,6 +9,7 @@ latest verdict per node, and `rejections` counting failed predicates), and scene
 
 A State is treated as immutable: `evolve` never edits one, it returns a new State that shares every untouched
 dict with its input (copy-on-write per dict, records are frozen). The ECT is not here: it is derived (ect.py).
+The blackboard's record types and its constraint index live in `governor.blackboard`; they are re-exported here.
 `digest(state)` is sha256 of the canonical encoding, so two replicas, runs or versions compare in one line."""
 
 from __future__ import annotations
@@ -17,63 +18,24 @@ import hashlib
 
 import msgspec
 
+from governor.blackboard import Lock, RepairRecord, RobotRecord, TaskRecord
 from governor.codec import canonical_state
 from governor.events import Params
 from governor.model import CellBelief, Constraint, Node, NodeState, ResourceSpec, WorldSpec
-from governor.proposals import Proposal, TraceEntry, Verdict
+from governor.proposals import Proposal, Verdict
 
-
-class TaskRecord(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
-    """b_v: owner, reservation, predicted interval, diagnostics, active constraints, the commit that made it."""
-
-    node: str
-    owner: tuple[str, ...] = ()
-    reservation: tuple[str, ...] = ()
-    start: int | None = None
-    end: int | None = None
-    diagnostics: tuple[str, ...] = ()
-    constraints: tuple[str, ...] = ()
-    proposal: str | None = None
-    progress: float = 0.0
-
-
-class RobotRecord(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
-    """A robot as the blackboard believes it: model, last reported pose and energy, status, trace Γ_r."""
-
-    id: str
-    caps: tuple[str, ...]
-    power: float
-    capacity: float
-    reserve: float
-    eta_e: float
-    eta_t: float
-    sensor_radius: float
-    x: float
-    y: float
-    energy: float
-    status: str = "idle"  # idle | moving | working | broken | lost
-    tick: int = 0
-    trace: tuple[TraceEntry, ...] = ()
-
-
-class Lock(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
-    """A resource lock: `node` holds `resource` for `holders` over [start, end) ticks."""
-
-    resource: str
-    node: str
-    holders: tuple[str, ...]
-    start: int
-    end: int
-
-
-class RepairRecord(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
-    id: str
-    epoch: int
-    disturbed: tuple[str, ...]
-    units: tuple[str, ...]
-    scope: tuple[str, ...]
-    boundary: tuple[str, ...] = ()
-    status: str = "open"  # open | repaired | blocked
+__all__ = [
+    "Lock",
+    "Mission",
+    "RepairRecord",
+    "RobotRecord",
+    "State",
+    "TaskRecord",
+    "decode_state",
+    "node_counts",
+    "state_bytes",
+    "state_digest",
+]
 
 
 class Mission(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):

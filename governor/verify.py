@@ -37,6 +37,7 @@ from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 from governor.beliefs import cell_of, to_ticks, travel
+from governor.blackboard import ConstraintIndex
 from governor.cost import exec_ticks
 from governor.forest import blocker
 from governor.model import (
@@ -99,48 +100,15 @@ def reset_evaluations() -> None:
 # -- per-state indexes, cached by identity of the dict they derive from -----------------------------------------
 
 
-class _ConstraintIndex:
-    """Live constraints arranged for Ω: protective holds by what they cover, verified-hard couplings by node."""
-
-    __slots__ = ("hold_nodes", "hold_robots", "hold_resources", "hold_zones", "hold_cells", "hard_by_node")
-
-    def __init__(self, constraints: dict[str, Constraint], tick: int) -> None:
-        self.hold_nodes: dict[str, str] = {}
-        self.hold_robots: dict[str, str] = {}
-        self.hold_resources: dict[str, str] = {}
-        self.hold_zones: dict[str, str] = {}
-        self.hold_cells: dict[int, str] = {}
-        self.hard_by_node: dict[str, list[Constraint]] = {}
-        for cid in sorted(constraints):
-            c = constraints[cid]
-            if c.until is not None and c.until <= tick:
-                continue
-            if c.status is ConstraintStatus.PROTECTIVE:
-                sc = c.scope
-                for table, keys in (
-                    (self.hold_nodes, sc.nodes),
-                    (self.hold_robots, sc.robots),
-                    (self.hold_resources, sc.resources),
-                    (self.hold_zones, sc.zones),
-                ):
-                    for k in keys:
-                        table.setdefault(k, cid)
-                for cell in sc.cells:
-                    self.hold_cells.setdefault(cell, cid)
-            elif c.status is ConstraintStatus.VERIFIED_HARD and c.type in ("order", "sync", "mutex"):
-                for n in c.scope.nodes:
-                    self.hard_by_node.setdefault(n, []).append(c)
-
-
-_CIDX: list[tuple[dict[str, Constraint], int, _ConstraintIndex]] = []
+_CIDX: list[tuple[dict[str, Constraint], int, ConstraintIndex]] = []
 _OUTPUTS: list[tuple[dict[str, Node], frozenset[str]]] = []
 
 
-def _constraint_index(state: State) -> _ConstraintIndex:
+def _constraint_index(state: State) -> ConstraintIndex:
     for cs, tick, idx in _CIDX:
         if cs is state.constraints and tick == state.tick:
             return idx
-    idx = _ConstraintIndex(state.constraints, state.tick)
+    idx = ConstraintIndex(state.constraints, state.tick)
     _CIDX.insert(0, (state.constraints, state.tick, idx))
     del _CIDX[4:]
     return idx
