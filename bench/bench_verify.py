@@ -15,6 +15,7 @@ import numpy as np
 
 from governor import synthetic
 from governor.beliefs import cell_of, grid_from_array, path_cost, path_ok, travel
+from governor.cache import Derived
 from governor.events import FeedbackRecorded, Observation
 from governor.evolve import evolve, fold, initial_state
 from governor.model import NodeState, WorldSpec
@@ -93,10 +94,11 @@ def main() -> None:
     claim = TravelClaim(robot=rid, path=path, energy=e, ticks=t, exec_energy=attrs.energy)
     p = assignment(pid="bench", source=rid, version=s.version, node=nid, coalition=(rid,), claims=(claim,),
                    start=free, end=free + t + int(attrs.work) + 1, resources=attrs.resources)
-    v = verify(p, s)
+    cache = Derived()  # one per governor, as the decision cycle holds it
+    v = verify(p, s, cache=cache)
     assert v.ok, v
     bad = msgspec.structs.replace(p, claims=(msgspec.structs.replace(claim, energy=e / 2),))
-    assert not verify(bad, s).ok
+    assert not verify(bad, s, cache=cache).ok
     nodes = sum(1 for n in s.nodes.values() if n.executable)
     print(f"state: {len(s.nodes)} nodes ({nodes} executable), {len(s.robots)} robots, {SIDE}x{SIDE} map, "
           f"{len(s.cells)} observed cells, path {len(path)} cells")
@@ -104,14 +106,14 @@ def main() -> None:
         return msgspec.structs.replace(p, claims=(msgspec.structs.replace(claim, path=tuple(list(path))),))
 
     def make_and_verify() -> object:
-        return verify(make(), s)  # type: ignore[arg-type]
+        return verify(make(), s, cache=cache)  # type: ignore[arg-type]
 
     rows = [
         ("verify, first sight (new path)", lambda: 0.0),
-        ("verify, again (same beliefs)", lambda: verify(p, s)),
-        ("verify (optimistic claim)", lambda: verify(bad, s)),
-        ("  travel() on the path", lambda: travel(s, path, 1.0)),
-        ("  path_ok() on the path", lambda: path_ok(s, path)),
+        ("verify, again (same beliefs)", lambda: verify(p, s, cache=cache)),
+        ("verify (optimistic claim)", lambda: verify(bad, s, cache=cache)),
+        ("  travel() on the path", lambda: travel(s, path, 1.0, cache)),
+        ("  path_ok() on the path", lambda: path_ok(s, path, cache)),
         ("calibration: sum of 1000 ints", calibration_us),
     ]
     for label, fn in rows:

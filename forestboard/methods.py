@@ -25,6 +25,7 @@ from typing import Any
 
 import msgspec
 
+from governor.cache import Derived
 from governor.coarse import accept_all, coarse_gate
 from governor.cycle import DecisionCycle, EpochInputs, Gate, Policy, ProposalSource, RepairSource
 from governor.proposals import Proposal, Verdict
@@ -47,12 +48,12 @@ class BidFreeCycle(DecisionCycle):
         return super().close_epoch(state, stripped)
 
 
-def flat_gate(proposal: Proposal, state: State) -> Verdict:
+def flat_gate(proposal: Proposal, state: State, *, cache: Derived | None = None) -> Verdict:
     """Ω over a flat blackboard: writes carry no ownership, so the verifier sees the forest, the beliefs and the
     constraints but none of the ownership records the governed blackboard keeps — no resource locks and no robot
     traces. Lock overlaps and trace overlaps with other work therefore go unseen (the paper's flat-BB row)."""
     robots = {rid: msgspec.structs.replace(r, trace=()) for rid, r in state.robots.items()}
-    return verify(proposal, msgspec.structs.replace(state, locks={}, robots=robots))
+    return verify(proposal, msgspec.structs.replace(state, locks={}, robots=robots), cache=cache)
 
 
 @dataclass(frozen=True)

@@ -1,13 +1,14 @@
 """The verifier's view of the world belief B^world: the declared prior grids plus what peers reported since.
 
 Ω evaluates a proposal's travel claim against *beliefs*, never truth (DESIGN rule 8, Assumption 1), so this module
-is the only place that reads terrain. A `Grid` is decoded from its row-major float64 LE bytes once and cached by
-object identity (the mission's WorldSpec lives for the whole mission); the risk-aware per-cell cost field
-(μ_E + βσ_E, μ_T + βσ_T) merged with the observed cell overrides in `state.cells` is cached per (world, cells dict,
-β) — `evolve` replaces a dict whenever it writes to it, so identity is a sound version key and one field serves
-every candidate of an epoch. Forbidden cells (verified-hard keepouts, live protective holds) are cached the same
-way per constraints dict and tick, and a path's travel result is remembered with the exact belief objects it was
-computed from, so re-verifying a proposal after another commit of the same epoch does not walk its path again.
+is the only place that reads terrain. A `Grid` is decoded from its row-major float64 LE bytes once per world; the
+risk-aware per-cell cost field (μ_E + βσ_E, μ_T + βσ_T) merged with the observed cell overrides in `state.cells`
+once per (world, cells dict, β) — `evolve` replaces a dict whenever it writes to it, so identity is a sound version
+key and one field serves every candidate of an epoch. Forbidden cells (verified-hard keepouts, live protective
+holds) are derived once per constraints dict and tick, and a path's travel result is remembered with the exact
+belief objects it was computed from, so re-verifying a proposal after another commit of the same epoch does not walk
+its path again. All of it lives in the caller's `governor.cache.Derived` (each function takes `cache`; None
+computes afresh): this module keeps no state of its own.
 
 Travel model (appendix, E_trav and Δt_trav), the same convention as the sim2d planner:
     E = η_E Σ_{k=1..n} (μ_E(x_k) + β σ_E(x_k)) Δs_k,   Δt = η_T Σ_{k=1..n} (μ_T(x_k) + β σ_T(x_k)) Δs_k
@@ -21,12 +22,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from governor.blackboard import ConstraintIndex
+from governor.cache import TRAVEL_SIZE, Derived, constraint_index, remember
 from governor.model import CellBelief, Grid, WorldSpec
 from governor.state import RobotRecord, State
 
@@ -62,23 +62,11 @@ def grid_from_array(values: npt.ArrayLike, cell_m: float) -> Grid:
     return Grid(width=int(arr.shape[1]), height=int(arr.shape[0]), cell_m=float(cell_m), data=arr.tobytes())
 
 
-_MAPS: dict[int, tuple[WorldSpec, BeliefMap]] = {}
-_FIELDS: dict[tuple[int, int, float], tuple[WorldSpec, dict[int, CellBelief], FloatArray]] = {}
-_FORBIDDEN: dict[tuple[int, int], tuple[dict[str, Any], frozenset[int]]] = {}
-_CACHE_SIZE = 8
-
-
-def _remember(cache: dict[Any, Any], key: Any, value: Any) -> None:
-    if len(cache) >= _CACHE_SIZE:
-        cache.pop(next(iter(cache)))
-    cache[key] = value
-
-
-def belief_map(world: WorldSpec) -> BeliefMap:
-    """The decoded prior of `world` (cached by identity)."""
-    hit = _MAPS.get(id(world))
+def belief_map(world: WorldSpec, cache: Derived | None = None) -> BeliefMap:
+    """The decoded prior of `world` (remembered in `cache` by identity)."""
+    hit = cache.maps.get(id(world)) if cache is not None else None
     if hit is not None and hit[0] is world:
-        return hit[1]
+        return hit[1]  # type: ignore[no-any-return]
     grids = (world.mu_e, world.sigma_e, world.mu_t, world.sigma_t)
     ref = world.mu_e
     for g in grids:
@@ -87,13 +75,14 @@ def belief_map(world: WorldSpec) -> BeliefMap:
     prior = np.stack([grid_array(g) for g in grids], axis=1)
     prior.setflags(write=False)
     bm = BeliefMap(ref.width, ref.height, float(ref.cell_m), prior)
-    _remember(_MAPS, id(world), (world, bm))
+    if cache is not None:
+        remember(cache.maps, id(world), (world, bm))
     return bm
 
 
-def cell_of(world: WorldSpec, x: float, y: float) -> int:
+def cell_of(world: WorldSpec, x: float, y: float, cache: Derived | None = None) -> int:
     """The cell containing (x, y) metres: iy·width + ix with ix = ⌊x / cell_m⌋ (ValueError off the map)."""
-    bm = belief_map(world)
+    bm = belief_map(world, cache)
     if not (math.isfinite(x) and math.isfinite(y)):
         raise ValueError(f"position ({x}, {y}) is not finite")
     ix, iy = math.floor(x / bm.cell_m), math.floor(y / bm.cell_m)
@@ -102,40 +91,40 @@ def cell_of(world: WorldSpec, x: float, y: float) -> int:
     return iy * bm.width + ix
 
 
-def cell_center(world: WorldSpec, cell: int) -> tuple[float, float]:
+def cell_center(world: WorldSpec, cell: int, cache: Derived | None = None) -> tuple[float, float]:
     """The centre of `cell` in metres (ValueError off the map)."""
-    bm = belief_map(world)
+    bm = belief_map(world, cache)
     if not 0 <= cell < bm.n:
         raise ValueError(f"cell {cell} is off the map")
     iy, ix = divmod(cell, bm.width)
     return ((ix + 0.5) * bm.cell_m, (iy + 0.5) * bm.cell_m)
 
 
-def belief(state: State, cell: int) -> CellBelief:
+def belief(state: State, cell: int, cache: Derived | None = None) -> CellBelief:
     """The believed terrain of `cell`: the observed override if any, else the prior."""
     if state.world is None:
         raise ValueError("the mission declares no world")
     override = state.cells.get(cell)
     if override is not None:
         return override
-    bm = belief_map(state.world)
+    bm = belief_map(state.world, cache)
     if not 0 <= cell < bm.n:
         raise ValueError(f"cell {cell} is off the map")
     me, se, mt, st = (float(v) for v in bm.prior[cell])
     return CellBelief(mu_e=me, sigma_e=se, mu_t=mt, sigma_t=st)
 
 
-def cost_field(state: State, beta: float) -> FloatArray:
+def cost_field(state: State, beta: float, cache: Derived | None = None) -> FloatArray:
     """Per-cell risk-aware costs (cells, 2): [μ_E + βσ_E, μ_T + βσ_T] with observed overrides (cached)."""
     world = state.world
     if world is None:
         raise ValueError("the mission declares no world")
     cells = state.cells
     key = (id(world), id(cells), beta)
-    hit = _FIELDS.get(key)
+    hit = cache.fields.get(key) if cache is not None else None
     if hit is not None and hit[0] is world and hit[1] is cells:
-        return hit[2]
-    bm = belief_map(world)
+        return hit[2]  # type: ignore[no-any-return]
+    bm = belief_map(world, cache)
     prior = bm.prior
     field = np.empty((bm.n, 2), dtype=np.float64)
     field[:, 0] = prior[:, 0] + beta * prior[:, 1]
@@ -145,33 +134,33 @@ def cost_field(state: State, beta: float) -> FloatArray:
             field[c, 0] = b.mu_e + beta * b.sigma_e
             field[c, 1] = b.mu_t + beta * b.sigma_t
     field.setflags(write=False)
-    _remember(_FIELDS, key, (world, cells, field))
+    if cache is not None:
+        remember(cache.fields, key, (world, cells, field))
     return field
 
 
-_ROWS: dict[int, tuple[FloatArray, list[list[float]]]] = {}
-
-
-def _cost_rows(state: State, beta: float) -> list[list[float]]:
+def _cost_rows(state: State, beta: float, cache: Derived | None) -> list[list[float]]:
     """cost_field as a Python list of [c_E, c_T] rows (cached with the field): cheap per-cell reads in `_walk`."""
-    field = cost_field(state, beta)
-    hit = _ROWS.get(id(field))
+    field = cost_field(state, beta, cache)
+    hit = cache.rows.get(id(field)) if cache is not None else None
     if hit is not None and hit[0] is field:
-        return hit[1]
+        return hit[1]  # type: ignore[no-any-return]
     rows: list[list[float]] = field.tolist()
-    _remember(_ROWS, id(field), (field, rows))
+    if cache is not None:
+        remember(cache.rows, id(field), (field, rows))
     return rows
 
 
-def forbidden_cells(state: State) -> frozenset[int]:
+def forbidden_cells(state: State, cache: Derived | None = None) -> frozenset[int]:
     """Cells no path may enter: verified-hard keepouts and live protective holds (cached per constraints, tick)."""
     cs = state.constraints
     key = (id(cs), state.tick)
-    hit = _FORBIDDEN.get(key)
+    hit = cache.forbidden.get(key) if cache is not None else None
     if hit is not None and hit[0] is cs:
-        return hit[1]
-    result = ConstraintIndex(cs, state.tick).forbidden
-    _remember(_FORBIDDEN, key, (cs, result))
+        return hit[1]  # type: ignore[no-any-return]
+    result = constraint_index(cs, state.tick, cache).forbidden
+    if cache is not None:
+        remember(cache.forbidden, key, (cs, result))
     return result
 
 
@@ -215,27 +204,25 @@ def _walk(
     return None, e, t, corners
 
 
-_SURVEYED: dict[int, tuple[WorldSpec, frozenset[int]]] = {}
-
-
-def surveyed_cells(world: WorldSpec) -> frozenset[int] | None:
+def surveyed_cells(world: WorldSpec, cache: Derived | None = None) -> frozenset[int] | None:
     """The cells surveyed at start (None: the declaration knows every cell), cached per world."""
     if world.surveyed is None:
         return None
-    hit = _SURVEYED.get(id(world))
+    hit = cache.surveyed.get(id(world)) if cache is not None else None
     if hit is not None and hit[0] is world:
-        return hit[1]
+        return hit[1]  # type: ignore[no-any-return]
     cells = frozenset(world.surveyed)
-    _remember(_SURVEYED, id(world), (world, cells))
+    if cache is not None:
+        remember(cache.surveyed, id(world), (world, cells))
     return cells
 
 
-def unknown_cell(state: State, path: Sequence[int]) -> int | None:
+def unknown_cell(state: State, path: Sequence[int], cache: Derived | None = None) -> int | None:
     """The first path cell whose passability nobody knows: neither surveyed nor sensed free (None if all known)."""
     world = state.world
     if world is None:
         return None
-    surveyed = surveyed_cells(world)
+    surveyed = surveyed_cells(world, cache)
     if surveyed is None:
         return None
     sensed = state.sensed
@@ -245,14 +232,14 @@ def unknown_cell(state: State, path: Sequence[int]) -> int | None:
     return None
 
 
-def _passable(state: State, path: Sequence[int], corners: list[int]) -> str | None:
-    unknown = unknown_cell(state, path)
+def _passable(state: State, path: Sequence[int], corners: list[int], cache: Derived | None) -> str | None:
+    unknown = unknown_cell(state, path, cache)
     if unknown is not None:
         return f"cell {unknown} has not been surveyed or sensed"
     blocked = state.blocked
     if blocked and not blocked.keys().isdisjoint(path):
         return f"cell {next(c for c in path if c in blocked)} is known blocked"
-    forbidden = forbidden_cells(state)
+    forbidden = forbidden_cells(state, cache)
     if forbidden and not forbidden.isdisjoint(path):
         return f"cell {next(c for c in path if c in forbidden)} is inside a keepout or protective hold"
     if corners and (blocked or forbidden):
@@ -262,42 +249,42 @@ def _passable(state: State, path: Sequence[int], corners: list[int]) -> str | No
     return None
 
 
-def path_ok(state: State, path: Sequence[int]) -> str | None:
+def path_ok(state: State, path: Sequence[int], cache: Derived | None = None) -> str | None:
     """Why `path` is not passable on the belief map (None if it is): bounds, 8-connected steps, known obstacles,
     verified-hard keepouts, protective holds, no diagonal corner cut past a blocked cell."""
     if state.world is None:
         return None
-    reason, _, _, corners = _walk(belief_map(state.world), None, path)
-    return reason if reason is not None else _passable(state, path, corners)
+    reason, _, _, corners = _walk(belief_map(state.world, cache), None, path)
+    return reason if reason is not None else _passable(state, path, corners, cache)
 
 
-def travel(state: State, path: Sequence[int], beta: float) -> tuple[str | None, float, float]:
+def travel(
+    state: State, path: Sequence[int], beta: float, cache: Derived | None = None
+) -> tuple[str | None, float, float]:
     """(reason the path is not passable or None, Σ(μ_E+βσ_E)Δs, Σ(μ_T+βσ_T)Δs) with η = 1, in one pass; the sums
     are NaN when the path is off the map or not 8-connected."""
     if state.world is None:
         return None, 0.0, 0.0
-    rows = _cost_rows(state, beta)
-    forbidden = forbidden_cells(state)
+    rows = _cost_rows(state, beta, cache)
+    forbidden = forbidden_cells(state, cache)
     key = path if type(path) is tuple else tuple(path)
-    hit = _TRAVEL.get(key)
+    known = cache.travel if cache is not None else None
+    hit = known.get(key) if known is not None else None
     if hit is not None and hit[0] is rows and hit[1] is state.blocked and hit[4] is state.sensed and (
         hit[2] is forbidden or hit[2] == forbidden
     ):
         return hit[3]
-    reason, e, t, corners = _walk(belief_map(state.world), rows, path)
-    result = (reason, e, t) if reason is not None else (_passable(state, path, corners), e, t)
-    if len(_TRAVEL) >= _TRAVEL_SIZE:
-        _TRAVEL.clear()  # amortised O(1); popping a dict's oldest key repeatedly degrades to a scan
-    _TRAVEL[key] = (rows, state.blocked, forbidden, result, state.sensed)
+    reason, e, t, corners = _walk(belief_map(state.world, cache), rows, path)
+    result = (reason, e, t) if reason is not None else (_passable(state, path, corners, cache), e, t)
+    if known is not None:
+        # A path is often judged more than once against beliefs that did not change: re-verification after another
+        # commit in the same epoch, an idle robot bidding the same path next epoch. Its result is remembered (by
+        # path value) with the belief objects it came from: cost rows and known-blocked cells by identity, the
+        # forbidden cells by value (a new set every tick). Emptied whole when full: amortised O(1).
+        if len(known) >= TRAVEL_SIZE:
+            known.clear()
+        known[key] = (rows, state.blocked, forbidden, result, state.sensed)
     return result
-
-
-# A path is often judged more than once against beliefs that did not change: re-verification after another commit
-# in the same epoch, and an idle robot bidding the same path again next epoch. Remember each path's result (by
-# value) with the belief objects it was computed from: the cost rows and the known-blocked dict by identity
-# (copy-on-write `evolve` replaces them when they change), the forbidden cells by value (a new set every tick).
-_TRAVEL: dict[tuple[int, ...], tuple[list[list[float]], dict[int, str], frozenset[int], Any, dict[int, str]]] = {}
-_TRAVEL_SIZE = 4096
 
 
 def to_ticks(seconds: float, tick_s: float) -> int:
@@ -307,10 +294,12 @@ def to_ticks(seconds: float, tick_s: float) -> int:
     return max(0, math.ceil(seconds / tick_s - _EPS_TICKS))
 
 
-def path_cost(state: State, robot: RobotRecord, path: Sequence[int], beta: float) -> tuple[float, int]:
+def path_cost(
+    state: State, robot: RobotRecord, path: Sequence[int], beta: float, cache: Derived | None = None
+) -> tuple[float, int]:
     """(E_trav, Δt_trav in ticks) of `robot` driving `path` on the belief map; passability is path_ok's question
     (ValueError only if the path is off the map or not 8-connected)."""
-    reason, e, t = travel(state, path, beta)
+    reason, e, t = travel(state, path, beta, cache)
     if reason is not None and math.isnan(e):
         raise ValueError(reason)
     tick_s = state.mission.params.tick_s if state.mission is not None else 1.0

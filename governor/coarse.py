@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+from governor.cache import Derived
 from governor.model import ACTIVE, TRANSITIONS, NodeState, Trigger
 from governor.proposals import PREDICATES, Check, Proposal, Verdict
 from governor.state import State
@@ -157,7 +158,7 @@ def _res(p: Proposal, s: State) -> str | None:
 _CHECKS: dict[str, Callable[[Proposal, State], str | None]] = {"dep": _dep, "cap": _cap, "eng": _eng, "res": _res}
 
 
-def coarse_gate(proposal: Proposal, state: State) -> Verdict:
+def coarse_gate(proposal: Proposal, state: State, *, cache: Derived | None = None) -> Verdict:
     """The shared baseline gate: one Check per predicate in PREDICATES order; never raises."""
     checks: list[Check] = []
     for name in PREDICATES:
@@ -177,7 +178,7 @@ def coarse_gate(proposal: Proposal, state: State) -> Verdict:
     return Verdict(proposal=pid, ok=all(c.ok for c in checks), checks=tuple(checks))
 
 
-def accept_all(proposal: Proposal, state: State) -> Verdict:
+def accept_all(proposal: Proposal, state: State, *, cache: Derived | None = None) -> Verdict:
     """The no-verifier ablation's gate: every proposal passes (each predicate reported as not checked)."""
     checks = tuple(Check(predicate=name, ok=True, reason="no verifier") for name in PREDICATES)
     return Verdict(proposal=str(proposal.id), ok=True, checks=checks)

@@ -28,6 +28,7 @@ from typing import Protocol
 
 import msgspec
 
+from governor.cache import Derived
 from governor.errors import GovernorError
 from governor.events import (
     committed,
@@ -68,7 +69,10 @@ from governor.model import (
 from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind, Verdict
 from governor.state import State, TaskRecord
 
-Gate = Callable[[Proposal, State], Verdict]
+class Gate(Protocol):
+    """A verifier: one Verdict per proposal against a state; `cache` is the cycle's Derived (it may ignore it)."""
+
+    def __call__(self, proposal: Proposal, state: State, *, cache: Derived | None = None) -> Verdict: ...
 
 
 class Policy(msgspec.Struct, frozen=True, kw_only=True):
@@ -174,6 +178,7 @@ class DecisionCycle:
         self.repairer = repairer
         self.clock = clock
         self.stats = Stats()
+        self.derived = Derived()  # per-state values shared by this cycle's frontier, gate and belief queries
         # the owners index of the last epoch that built one, carried to the next (see _carry_owners)
         self._owners: tuple[dict[str, TaskRecord], dict[str, Node], dict[str, set[str]]] | None = None
 
@@ -184,7 +189,7 @@ class DecisionCycle:
         from governor.frontier import frontier
 
         t0 = self.clock()
-        event = EpochStarted(epoch=state.epoch + 1, tick=tick, frontier=frontier(state))
+        event = EpochStarted(epoch=state.epoch + 1, tick=tick, frontier=frontier(state, self.derived))
         d = Draft(state)
         d.apply(event)
         self.stats.t_decide += self.clock() - t0
@@ -463,7 +468,7 @@ class DecisionCycle:
 
         def site_inside(a: Attributes) -> bool:
             try:
-                return cell_of(world, a.x, a.y) in inside
+                return cell_of(world, a.x, a.y, self.derived) in inside
             except ValueError:  # a site off the map is no site under the window
                 return False
 
@@ -482,7 +487,7 @@ class DecisionCycle:
         from governor.beliefs import forbidden_cells
 
         s = ep.draft.state
-        bad = forbidden_cells(s)
+        bad = forbidden_cells(s, self.derived)
         blocked = s.blocked
         out: set[str] = set()
         for rid in sorted(s.robots):
@@ -503,7 +508,7 @@ class DecisionCycle:
 
     def _verify(self, ep: _Epoch, p: Proposal) -> Verdict:
         t0 = self.clock()
-        verdict = self.gate(p, ep.draft.state)
+        verdict = self.gate(p, ep.draft.state, cache=self.derived)
         self.stats.t_verify += self.clock() - t0
         self.stats.candidates += 1
         ep.candidates += 1
@@ -562,7 +567,7 @@ class DecisionCycle:
     def _assign(self, ep: _Epoch, bids: list[Proposal]) -> None:
         from governor.frontier import frontier
 
-        front = frontier(ep.draft.state)
+        front = frontier(ep.draft.state, self.derived)
         proposals = list(bids)
         if front:
             for src in self.allocators:

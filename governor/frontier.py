@@ -19,21 +19,29 @@ A node v is on the frontier when all of these hold at `state.tick`:
 
 `evolve` keeps χ_v = ready consistent with grounding and Pred, so most of the conditions are re-checked here to make
 the frontier safe against any state, not to second-guess the fold. Ancestor results are memoised per call, so the
-cost is linear in the forest (well under a millisecond for an XL mission)."""
+cost is linear in the forest (well under a millisecond for an XL mission).
+
+Each epoch asks twice (at open, and at assignment after the reports are recorded). A `Derived` cache remembers
+the last answer with what it was computed from: the forest, the locks, the constraints and the declared resources
+by identity (copy-on-write `evolve` replaces a dict when it writes to it) and the tick. The frontier depends on the
+tick only through `lock end > tick` and `protective until > tick`, so it also holds at another tick when no lock
+end and no protective expiry lies between the two; when the reports changed neither the forest nor the locks, the
+second answer is the first."""
 
 from __future__ import annotations
 
-from typing import Any
 
-from governor.blackboard import ConstraintIndex
+from governor.cache import Derived, constraint_index
 from governor.forest import Readiness
-from governor.model import ACTIVE, ConstraintStatus, Node, NodeState
+from governor.model import ACTIVE, ConstraintStatus, NodeState
 from governor.state import State
 
 
-def protective_holds(state: State) -> tuple[frozenset[str], frozenset[str], frozenset[str]]:
-    """The (nodes, zones, resources) named by live protective constraints at `state.tick`."""
-    return ConstraintIndex(state.constraints, state.tick).holds()
+def protective_holds(
+    state: State, cache: Derived | None = None
+) -> tuple[frozenset[str], frozenset[str], frozenset[str]]:
+    """The (nodes, zones, resources) named by live protective constraints at `state.tick` (governor.blackboard)."""
+    return constraint_index(state.constraints, state.tick, cache).holds()
 
 
 def busy_resources(state: State) -> dict[str, frozenset[str]]:
@@ -54,15 +62,6 @@ def busy_resources(state: State) -> dict[str, frozenset[str]]:
     return out
 
 
-# The last frontier computed, with what it was computed from: the forest, the locks, the constraints and the declared
-# resources by identity (copy-on-write `evolve` replaces a dict when it writes to it) and the tick. The frontier
-# depends on the tick only through `lock end > tick` and `protective until > tick`, so it also holds at another
-# tick when no lock end and no protective expiry lies between the two. Each epoch asks twice (at open, and at
-# assignment after the reports are recorded); when the reports changed neither the forest nor the locks, the
-# second answer is the first. A tuple replaced whole, so a reader in another thread sees one consistent entry.
-_LAST: tuple[dict[str, Node], dict[str, Any], dict[str, Any], dict[str, Any], int, tuple[str, ...]] | None = None
-
-
 def _same_at(state: State, tick: int) -> bool:
     """Every tick comparison the frontier makes comes out the same at `tick` as at `state.tick`."""
     now = state.tick
@@ -79,10 +78,11 @@ def _same_at(state: State, tick: int) -> bool:
     return True
 
 
-def frontier(state: State) -> tuple[str, ...]:
-    """Sorted ids of the executable nodes on the frontier V^front_t (Eq. 4)."""
-    global _LAST
-    last = _LAST
+def frontier(state: State, cache: Derived | None = None) -> tuple[str, ...]:
+    """Sorted ids of the executable nodes on the frontier V^front_t (Eq. 4); `cache` remembers the last answer."""
+    if cache is None:
+        return _frontier(state, None)
+    last = cache.frontier
     if (
         last is not None
         and last[0] is state.nodes
@@ -91,15 +91,15 @@ def frontier(state: State) -> tuple[str, ...]:
         and last[3] is state.resources
         and _same_at(state, last[4])
     ):
-        return last[5]
-    out = _frontier(state)
-    _LAST = (state.nodes, state.locks, state.constraints, state.resources, state.tick, out)
+        return last[5]  # type: ignore[no-any-return]
+    out = _frontier(state, cache)
+    cache.frontier = (state.nodes, state.locks, state.constraints, state.resources, state.tick, out)
     return out
 
 
-def _frontier(state: State) -> tuple[str, ...]:
+def _frontier(state: State, cache: Derived | None) -> tuple[str, ...]:
     nodes = state.nodes
-    hold_nodes, hold_zones, hold_res = protective_holds(state)
+    hold_nodes, hold_zones, hold_res = protective_holds(state, cache)
     busy = busy_resources(state)
     query = Readiness(nodes, hold_nodes)
     out: list[str] = []

@@ -9,8 +9,9 @@ so Proposition 1 follows: if every predicate holds on (F_t, B_t), the atomic com
 it names, their ancestors, the members' traces and the locks of the named resources; only structural edits (new
 precedence edges, inserted nodes) walk the ancestors or subtree they touch. The ECT is not consulted: its hard
 edges come from the same sources Ω reads directly (forest precedence and flow preconditions, verified-hard
-order/sync/mutex/keepout constraints), and a repair's hard closure is already its `scope`. Anything per-state (produced outputs, constraint indexes, belief cost fields) is
-cached by the identity of the dict it is derived from, which copy-on-write `evolve` replaces on every write.
+order/sync/mutex/keepout constraints), and a repair's hard closure is already its `scope`. Anything per-state (produced outputs, the constraint index, belief cost fields) is
+shared through the caller's `governor.cache.Derived`, keyed by the identity of the dict it is derived from, which
+copy-on-write `evolve` replaces on every write.
 
 Ω is total: `verify` returns a Verdict with one Check per predicate in PREDICATES order for any input, and a
 malformed proposal (unknown names, NaN, cycles, duplicates, wrong kinds) fails the predicate it offends with a
@@ -37,7 +38,7 @@ from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 from governor.beliefs import cell_of, to_ticks, travel
-from governor.blackboard import ConstraintIndex
+from governor.cache import Derived, constraint_index
 from governor.cost import exec_ticks
 from governor.forest import blocker
 from governor.model import (
@@ -83,45 +84,20 @@ _DEAD_DEP = frozenset({NodeState.FROZEN, NodeState.ABANDONED})
 _UNAVAILABLE = frozenset({"lost", "broken"})
 _STRICT = frozenset({ConstraintStatus.VERIFIED_HARD, ConstraintStatus.PROTECTIVE})
 
-_EVALUATIONS = 0
+# -- per-state values, shared through the caller's Derived cache ---------------------------------------------
 
 
-def evaluations() -> int:
-    """How many proposals `verify` has evaluated in this process."""
-    return _EVALUATIONS
-
-
-def reset_evaluations() -> None:
-    """Set the evaluation counter back to zero."""
-    global _EVALUATIONS
-    _EVALUATIONS = 0
-
-
-# -- per-state indexes, cached by identity of the dict they derive from -----------------------------------------
-
-
-_CIDX: list[tuple[dict[str, Constraint], int, ConstraintIndex]] = []
-_OUTPUTS: list[tuple[dict[str, Node], frozenset[str]]] = []
-
-
-def _constraint_index(state: State) -> ConstraintIndex:
-    for cs, tick, idx in _CIDX:
-        if cs is state.constraints and tick == state.tick:
-            return idx
-    idx = ConstraintIndex(state.constraints, state.tick)
-    _CIDX.insert(0, (state.constraints, state.tick, idx))
-    del _CIDX[4:]
-    return idx
-
-
-def _produced(state: State) -> frozenset[str]:
+def _produced(state: State, cache: Derived | None) -> frozenset[str]:
     """Outputs O_v of every completed node (the flow preconditions they satisfy)."""
-    for nodes, out in _OUTPUTS:
-        if nodes is state.nodes:
-            return out
+    known = cache.outputs if cache is not None else None
+    if known is not None:
+        for nodes, out in known:
+            if nodes is state.nodes:
+                return out
     result = frozenset(o for n in state.nodes.values() if n.state is NodeState.COMPLETED for o in n.contract.outputs)
-    _OUTPUTS.insert(0, (state.nodes, result))
-    del _OUTPUTS[4:]
+    if known is not None:
+        known.insert(0, (state.nodes, result))
+        del known[4:]
     return result
 
 
@@ -160,11 +136,12 @@ class _Ctx:
     __slots__ = (
         "p", "s", "beta", "tick_s", "inserted", "dup_insert", "new_preds", "sim", "commits", "released",
         "dep_reason", "tasks", "dup_tasks", "trace_adds", "dup_traces", "claims", "dup_claims", "trace_removed",
-        "locks_released", "lock_nodes_released", "_travel", "_est", "_rest",
+        "locks_released", "lock_nodes_released", "_travel", "_est", "_rest", "cache", "idx",
     )
 
-    def __init__(self, p: Proposal, s: State, beta: float) -> None:
-        self.p, self.s, self.beta = p, s, beta
+    def __init__(self, p: Proposal, s: State, beta: float, cache: Derived | None) -> None:
+        self.p, self.s, self.beta, self.cache = p, s, beta, cache
+        self.idx = constraint_index(s.constraints, s.tick, cache)
         self.tick_s = s.mission.params.tick_s if s.mission is not None else 1.0
         df, db = p.delta_f, p.delta_b
         self.inserted: dict[str, NodeSpec] = {}
@@ -263,7 +240,7 @@ class _Ctx:
             if kind == "pred":
                 return f"{node.id} waits on predecessor {who} ({'unknown' if st is None else st.value})"
             return f"{node.id} is held by ancestor {who} ({st.value})"  # type: ignore[union-attr]
-        missing = [c for c in node.contract.preconditions if c not in _produced(self.s)]
+        missing = [c for c in node.contract.preconditions if c not in _produced(self.s, self.cache)]
         if missing:
             return f"{node.id} precondition {missing[0]!r} is not produced by a completed node"
         return None
@@ -306,7 +283,7 @@ class _Ctx:
         """beliefs.travel once per distinct path (a claim's path and its trace entry's: equal, rarely one object)."""
         hit = self._travel.get(path)
         if hit is None:
-            hit = travel(self.s, path, self.beta)
+            hit = travel(self.s, path, self.beta, self.cache)
             self._travel[path] = hit
         return hit
 
@@ -578,12 +555,12 @@ def _endpoints(c: _Ctx, rid: str, nid: str, path: Sequence[int]) -> str | None:
             prev = s.nodes.get(last.node)
             if prev is None or prev.attrs is None:
                 return f"{rid}'s last trace entry {last.node} has no site"
-            start = cell_of(world, prev.attrs.x, prev.attrs.y)
+            start = cell_of(world, prev.attrs.x, prev.attrs.y, c.cache)
         else:
-            start = cell_of(world, robot.x, robot.y)
+            start = cell_of(world, robot.x, robot.y, c.cache)
         attrs = s.nodes[nid].attrs
         assert attrs is not None
-        goal = cell_of(world, attrs.x, attrs.y)
+        goal = cell_of(world, attrs.x, attrs.y, c.cache)
     except ValueError as exc:
         return f"{rid} to {nid}: {exc}"
     if path[0] != start:
@@ -597,7 +574,7 @@ def _endpoints(c: _Ctx, rid: str, nid: str, path: Sequence[int]) -> str | None:
 def _temp(c: _Ctx) -> str | None:
     """Ω_temp: anchors, now, travel + execution fit the interval, traces stay ordered, hard order/sync hold."""
     p, s = c.p, c.s
-    idx = _constraint_index(s)
+    idx = c.idx
     for u in p.delta_b.tasks:
         if not u.owner:
             continue
@@ -735,7 +712,7 @@ def _res(c: _Ctx) -> str | None:
         for r in needs:
             if (rel.resource == "*" or rel.resource == r) and (r, rel.node) not in grants:
                 return f"releases {r} from active {rel.node}, which still needs it"
-    idx = _constraint_index(s)
+    idx = c.idx
     for u in p.delta_b.tasks:
         if not u.owner:
             continue
@@ -827,7 +804,7 @@ def _bd(c: _Ctx) -> str | None:
         if protected and ch.status not in _STRICT:
             what = "safety-critical" if old.safety_critical else "protective"
             return f"may not weaken {what} constraint {ch.id} to {getattr(ch.status, 'value', ch.status)}"
-    idx = _constraint_index(s)
+    idx = c.idx
     if idx.hold_nodes:
         for nid in sorted(touched | set(p.scope)):
             cid = idx.hold_nodes.get(nid)
@@ -884,10 +861,11 @@ def _malformed(exc: BaseException) -> str:
     return text if len(text) <= 200 else text[:197] + "..."
 
 
-def verify(proposal: Proposal, state: State, *, beta: float | None = None) -> Verdict:
-    """Ω(p, F_t, B_t): one Check per predicate in PREDICATES order; never raises."""
-    global _EVALUATIONS
-    _EVALUATIONS += 1
+def verify(
+    proposal: Proposal, state: State, *, beta: float | None = None, cache: Derived | None = None
+) -> Verdict:
+    """Ω(p, F_t, B_t): one Check per predicate in PREDICATES order; never raises. `cache` shares per-state values
+    (beliefs, constraint index, produced outputs) between calls; None computes them afresh."""
     try:
         pid = proposal.id if isinstance(proposal.id, str) else repr(proposal.id)
     except Exception:  # noqa: BLE001 - Ω is total
@@ -896,7 +874,7 @@ def verify(proposal: Proposal, state: State, *, beta: float | None = None) -> Ve
     try:
         if beta is None:
             beta = state.mission.params.beta if state.mission is not None else 1.0
-        ctx: _Ctx | None = _Ctx(proposal, state, float(beta))
+        ctx: _Ctx | None = _Ctx(proposal, state, float(beta), cache)
         setup = ""
     except Exception as exc:  # noqa: BLE001 - Ω is total
         ctx, setup = None, _malformed(exc)
@@ -917,6 +895,9 @@ def verify(proposal: Proposal, state: State, *, beta: float | None = None) -> Ve
     return Verdict(proposal=pid, ok=ok_all, checks=tuple(checks))
 
 
-def verify_all(proposals: Iterable[Proposal], state: State, *, beta: float | None = None) -> list[Verdict]:
-    """Ω for each proposal against the same state, in order."""
-    return [verify(p, state, beta=beta) for p in proposals]
+def verify_all(
+    proposals: Iterable[Proposal], state: State, *, beta: float | None = None, cache: Derived | None = None
+) -> list[Verdict]:
+    """Ω for each proposal against the same state, in order, sharing one cache (a fresh one when None)."""
+    shared = Derived() if cache is None else cache
+    return [verify(p, state, beta=beta, cache=shared) for p in proposals]

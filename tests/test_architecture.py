@@ -25,6 +25,8 @@ ALLOWED: dict[str, tuple[str, ...]] = {
         "governor.messages",
         "governor.codec",
         "governor.proposals",
+        "governor.forest",
+        "governor.blackboard",
     ),
     "forestboard": PROJECT,
 }
@@ -80,3 +82,77 @@ def test_imports_respect_the_layering(path: Path) -> None:
             assert any(rel == p or (p.endswith("/") and rel.startswith(p)) for p in EDGE_ONLY[top]), (
                 f"{rel} imports {top}; only {EDGE_ONLY[top]} may"
             )
+
+
+_MUTATORS = frozenset({
+    "append", "extend", "insert", "pop", "popitem", "clear", "update", "setdefault", "add", "remove", "discard",
+    "sort", "reverse", "__setitem__", "__delitem__",
+})
+_READERS = frozenset({"len", "sorted", "tuple", "frozenset", "list", "dict", "set", "iter", "any", "all", "min", "max",
+                      "sum", "MappingProxyType"})
+_CONTAINERS = (ast.Dict, ast.List, ast.Set, ast.DictComp, ast.ListComp, ast.SetComp)
+
+
+def _module_containers(tree: ast.Module) -> set[str]:
+    """Names a module binds at top level to a dict, list or set (a literal, a comprehension or a constructor)."""
+    out: set[str] = set()
+    for stmt in tree.body:
+        targets: list[ast.expr] = []
+        value: ast.expr | None = None
+        if isinstance(stmt, ast.Assign):
+            targets, value = list(stmt.targets), stmt.value
+        elif isinstance(stmt, ast.AnnAssign) and stmt.value is not None:
+            targets, value = [stmt.target], stmt.value
+        mutable = isinstance(value, _CONTAINERS) or (
+            isinstance(value, ast.Call) and isinstance(value.func, ast.Name)
+            and value.func.id in ("dict", "list", "set", "defaultdict", "OrderedDict", "Counter", "deque")
+        )
+        if mutable:
+            out.update(t.id for t in targets if isinstance(t, ast.Name))
+    return out
+
+
+def _mutations(tree: ast.Module, names: set[str]) -> list[str]:
+    """Where a module rebinds a name with `global` or mutates one of `names` in place."""
+    found: list[str] = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Global):
+            found.append(f"line {node.lineno}: global {', '.join(node.names)}")
+        elif isinstance(node, (ast.Assign, ast.AugAssign, ast.AnnAssign, ast.Delete)):
+            targets = node.targets if isinstance(node, (ast.Assign, ast.Delete)) else [node.target]
+            for t in targets:
+                base = t.value if isinstance(t, (ast.Subscript, ast.Attribute)) else t
+                if isinstance(node, ast.AugAssign) and isinstance(t, ast.Name) and t.id in names:
+                    found.append(f"line {node.lineno}: {t.id} updated in place")
+                elif t is not base and isinstance(base, ast.Name) and base.id in names:
+                    found.append(f"line {node.lineno}: {base.id}[...] written")
+        elif isinstance(node, ast.Call):
+            func = node.func
+            if isinstance(func, ast.Attribute):
+                owner = func.value
+                if isinstance(owner, ast.Name) and owner.id in names and func.attr in _MUTATORS:
+                    found.append(f"line {node.lineno}: {owner.id}.{func.attr}(...)")
+            if not (isinstance(func, ast.Name) and func.id in _READERS):
+                handed = [a.id for a in node.args if isinstance(a, ast.Name) and a.id in names]
+                found.extend(f"line {node.lineno}: {n} handed to a call" for n in handed)
+    return found
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "governor").rglob("*.py")), ids=lambda p: str(p.relative_to(ROOT)))
+def test_the_core_keeps_no_module_level_mutable_state(path: Path) -> None:
+    """DESIGN rule 14: a cache is an explicit object the caller passes in (governor.cache.Derived), never a
+    module-level dict, list or set that the module writes to, and never a `global` rebinding."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    assert _mutations(tree, _module_containers(tree)) == []
+
+
+def test_the_mutable_state_scan_catches_a_module_cache() -> None:
+    src = (
+        "_SEEN = {}\n_N = 0\n"
+        "def f(k):\n    global _N\n    _N += 1\n    _SEEN[k] = 1\n    _SEEN.pop(k)\n"
+        "    remember(_SEEN, k)\n    return len(_SEEN)\n"
+    )
+    tree = ast.parse(src)
+    assert _mutations(tree, _module_containers(tree)) == [
+        "line 4: global _N", "line 6: _SEEN[...] written", "line 7: _SEEN.pop(...)", "line 8: _SEEN handed to a call",
+    ]

@@ -1,6 +1,6 @@
 """The frontier is reused when it is asked again for the same forest, locks, constraints and resources at a tick
 where no lock end and no protective expiry changes a comparison; otherwise it is recomputed. Either way the answer
-is the one a fresh computation gives."""
+is the one a fresh computation gives (no cache)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from governor import frontier as fr
+from governor.cache import Derived
 from governor.events import MissionDeclared
 from governor.evolve import evolve, initial_state
 from governor.model import (
@@ -55,38 +56,47 @@ def _site() -> State:
     return replace(s, locks=locks, constraints={"h": hold})
 
 
+def fresh(s: State) -> tuple[str, ...]:
+    """The frontier computed without a cache."""
+    return fr.frontier(s)
+
+
 def test_a_tick_that_crosses_no_threshold_reuses_the_answer() -> None:
+    cache = Derived()
     s = _site()
-    first = fr.frontier(replace(s, tick=1))
+    first = fr.frontier(replace(s, tick=1), cache)
     again = replace(s, tick=11)  # same dicts; the first lock ends at 12, the hold at 20
-    assert fr.frontier(again) is first
-    assert first == fr._frontier(again) == ("d",)
+    assert fr.frontier(again, cache) is first
+    assert first == fresh(again) == ("d",)
 
 
 def test_crossing_a_lock_end_or_a_protective_expiry_recomputes() -> None:
+    cache = Derived()
     s = _site()
-    before = fr.frontier(replace(s, tick=11))
-    after_lock = fr.frontier(replace(s, tick=12))  # ws0's lock has ended: c (and a1) are free
+    before = fr.frontier(replace(s, tick=11), cache)
+    after_lock = fr.frontier(replace(s, tick=12), cache)  # ws0's lock has ended: c (and a1) are free
     assert before == ("d",)
-    assert after_lock == fr._frontier(replace(s, tick=12)) == ("a1", "c", "d")
-    assert fr.frontier(replace(s, tick=25)) == ("a1", "c", "d")  # the hold on z1 expired, ws1 still locked
-    assert fr.frontier(replace(s, tick=30)) == ("a1", "a2", "c", "d")  # ws1's lock has ended too
-    assert fr.frontier(replace(s, tick=19)) == ("a1", "c", "d")  # and back: the hold is live again
+    assert after_lock == fresh(replace(s, tick=12)) == ("a1", "c", "d")
+    assert fr.frontier(replace(s, tick=25), cache) == ("a1", "c", "d")  # the hold on z1 expired, ws1 still locked
+    assert fr.frontier(replace(s, tick=30), cache) == ("a1", "a2", "c", "d")  # ws1's lock has ended too
+    assert fr.frontier(replace(s, tick=19), cache) == ("a1", "c", "d")  # and back: the hold is live again
 
 
 def test_another_dict_is_never_mistaken_for_the_cached_one() -> None:
+    cache = Derived()
     s = replace(_site(), tick=1)
-    fr.frontier(s)
+    fr.frontier(s, cache)
     unlocked = replace(s, locks={})
-    assert fr.frontier(unlocked) == fr._frontier(unlocked)
+    assert fr.frontier(unlocked, cache) == fresh(unlocked)
     unheld = replace(s, constraints={})
-    assert fr.frontier(unheld) == fr._frontier(unheld)
+    assert fr.frontier(unheld, cache) == fresh(unheld)
 
 
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.integers(min_value=0, max_value=40), min_size=1, max_size=12))
 def test_any_sequence_of_ticks_gives_the_fresh_answer(ticks: list[int]) -> None:
+    cache = Derived()
     s = _site()
     for t in ticks:
         at = replace(s, tick=t)
-        assert fr.frontier(at) == fr._frontier(at)
+        assert fr.frontier(at, cache) == fresh(at)

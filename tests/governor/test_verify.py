@@ -9,7 +9,6 @@ import msgspec
 import numpy as np
 import pytest
 
-from governor import verify as verify_mod
 from governor.beliefs import cell_center, cell_of, grid_from_array, path_cost, path_ok
 from governor.cost import assignment_cost, exec_ticks
 from governor.events import committed, FeedbackRecorded, MissionDeclared, NodeTransitioned, Observation, Params
@@ -323,14 +322,24 @@ def test_a_protective_hold_on_cells_fences_the_path_and_a_repair_must_stay_in_sc
     assert "unknown repair rep-9" in failing(s, unknown)["bd"]
 
 
-def test_verify_never_raises_and_counts_its_evaluations() -> None:
+def test_verify_never_raises_and_gives_one_verdict_per_proposal() -> None:
     s = mission()
-    verify_mod.reset_evaluations()
     odd = Proposal(id="z", kind=ProposalKind.ASSIGN, source="?", version=-1, coalition=("ghost",))
     bad = [odd, replace(odd, claims=(TravelClaim(robot="ghost", path=(10**30,), energy=-1, ticks=-1, exec_energy=0),))]
     verdicts = verify_all(bad, s)
-    assert verify_mod.evaluations() == 2
+    assert [v.proposal for v in verdicts] == ["z", "z"]
     assert all(not v.ok and len(v.checks) == 6 for v in verdicts)
+
+
+def test_a_shared_cache_changes_no_verdict() -> None:
+    from governor.cache import Derived
+
+    s = mission()
+    good = assign(s, "a", {"r1": line(0, 3)})
+    cache = Derived()
+    for p in (good, replace(good, version=-1), good):
+        assert verify(p, s, cache=cache) == verify(p, s)
+    assert cache.indexes and cache.maps
 
 
 def test_a_repair_may_release_work_inside_its_scope_but_an_ordinary_proposal_may_not() -> None:
