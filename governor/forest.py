@@ -8,8 +8,8 @@ and Ω_dep asks them under the simulated ΔF of a proposal.
 
 Three entry points, one definition:
 
-- `Readiness(nodes, held).ready(node)` answers over a plain forest dict, memoising each ancestor's verdict ("not halted, not
-  in `held`, predecessors completed") for the life of the object, so one pass over the forest costs
+- `Readiness(nodes, held).ready(node)` answers over a plain forest dict, memoising each ancestor's verdict ("not
+  halted, not in `held`, predecessors completed") for the life of the object, so one pass over the forest costs
   O(nodes + precedence edges). Build one per pass over one `nodes` dict and throw it away; `held` lets the frontier
   fold its protective holds on ancestors into the same memo (evolve passes none).
 - `preds_done(nodes, node)` is Pred(v, t) alone, without the ancestor hold (a survey asks it of ungrounded work);
@@ -63,14 +63,6 @@ class Readiness:
         self.held = held
         self._clear: dict[str, bool] = {}
 
-    def preds_done(self, node: Node) -> bool:
-        """Every precedence predecessor of `node` itself is completed."""
-        nodes, completed = self.nodes, NodeState.COMPLETED
-        for q in node.preds:
-            if nodes[q].state is not completed:
-                return False
-        return True
-
     def ancestry_clear(self, pid: str | None) -> bool:
         """Every ancestor from `pid` up is not halted, not held and has its predecessors completed."""
         clear, nodes, held = self._clear, self.nodes, self.held
@@ -98,8 +90,10 @@ class Readiness:
 
     def ready(self, node: Node) -> bool:
         """Pred(v, t) holds for `node` and no ancestor holds it."""
-        if not self.preds_done(node):
-            return False
+        nodes, completed = self.nodes, NodeState.COMPLETED
+        for q in node.preds:
+            if nodes[q].state is not completed:
+                return False
         parent = node.parent
         if parent is None:
             return True
