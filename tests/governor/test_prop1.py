@@ -149,11 +149,16 @@ def random_repair(s: State, rng: np.random.Generator, k: int, node: str) -> Prop
     )
 
 
-@settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 10_000), cut=st.integers(0, 250))
-def test_verified_commits_preserve_the_invariant_on_synthetic_missions(seed: int, cut: int) -> None:
+# Floors on committed proposals over the fixed seeds below (measured: 34 synthetic, 55 priced, every story > 0):
+# a change that makes Ω reject everything fails here instead of passing the property vacuously.
+FLOOR_SYNTHETIC = 24
+FLOOR_PRICED = 36
+
+
+def synthetic_story(seed: int, cut: int) -> int:
+    """Forty random proposals (and a few repairs) against a synthetic mission; every verified one is committed and
+    I is checked after it. Returns how many were committed."""
     s = synthetic_state(seed, cut)
-    assume(not violations(s))
     rng = np.random.default_rng(seed)
     accepted = 0
     for k in range(40):
@@ -169,7 +174,20 @@ def test_verified_commits_preserve_the_invariant_on_synthetic_missions(seed: int
         s = evolve(s, commit_event(s, p))
         accepted += 1
         assert violations(s, before) == [], (p, violations(s, before))
-    assert accepted <= 40
+    return accepted
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), cut=st.integers(0, 250))
+def test_verified_commits_preserve_the_invariant_on_synthetic_missions(seed: int, cut: int) -> None:
+    assume(not violations(synthetic_state(seed, cut)))
+    assert 0 <= synthetic_story(seed, cut) <= 40
+
+
+def test_the_synthetic_stories_commit_work() -> None:
+    """The property above is only as strong as the commits it checks: over fixed seeds most stories commit."""
+    counts = [synthetic_story(seed, cut) for seed, cut in zip(range(12), range(0, 240, 20), strict=True)]
+    assert sum(1 for n in counts if n > 0) >= 10 and sum(counts) >= FLOOR_SYNTHETIC, counts
 
 
 # -- the same story on a belief map, where travel claims are priced --------------------------------------------
@@ -221,9 +239,9 @@ def walk(rng: np.random.Generator, a: int, b: int) -> tuple[int, ...]:
     return tuple(cells)
 
 
-@settings(max_examples=30, deadline=None)
-@given(seed=st.integers(0, 10_000))
-def test_verified_commits_preserve_the_invariant_with_priced_travel(seed: int) -> None:
+def priced_story(seed: int) -> int:
+    """Forty random assignments with priced travel claims on a belief map; every verified one is committed and I is
+    checked after it. Returns how many were committed."""
     from governor.beliefs import cell_of, path_cost
 
     rng = np.random.default_rng(seed)
@@ -273,4 +291,16 @@ def test_verified_commits_preserve_the_invariant_with_priced_travel(seed: int) -
         s = evolve(s, commit_event(s, p))
         accepted += 1
         assert violations(s, before) == []
-    assert accepted <= 40
+    return accepted
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000))
+def test_verified_commits_preserve_the_invariant_with_priced_travel(seed: int) -> None:
+    assert 0 <= priced_story(seed) <= 40
+
+
+def test_the_priced_stories_commit_work() -> None:
+    """Over fixed seeds most priced stories commit, so the property above checks real commits."""
+    counts = [priced_story(seed) for seed in range(12)]
+    assert sum(1 for n in counts if n > 0) >= 10 and sum(counts) >= FLOOR_PRICED, counts
