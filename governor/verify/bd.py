@@ -26,7 +26,9 @@ def check(c: Ctx) -> str | None:
     for t in c.p.delta_b.trace_remove:
         if t.robot not in s.robots:
             return f"trace removal for unknown robot {t.robot}"
-    return _scope(c, touched) or _constraints(c) or _holds(c, touched)
+    db = c.p.delta_b
+    why = _scope(c, touched) or (_constraints(c) if db.constraints_add or db.constraints_change else None)
+    return why or _holds(c, touched)
 
 
 def _touched(c: Ctx) -> set[str]:

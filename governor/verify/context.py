@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from types import MappingProxyType
 from typing import Any
 
 from governor.beliefs import to_ticks, travel
@@ -45,7 +44,7 @@ PROPOSAL_TRIGGERS = frozenset(
     }
 )
 # Enum members hash through a Python-level __hash__; the hot checks key on member identity instead.
-_TRANSITION_IDS = MappingProxyType({(id(a), id(t)): b for (a, t), b in TRANSITIONS.items()})
+_TRANSITION_IDS = {(id(a), id(t)): b for (a, t), b in TRANSITIONS.items()}
 _TRIGGER_IDS = frozenset(id(t) for t in PROPOSAL_TRIGGERS)
 _ACTIVE_IDS = frozenset(id(x) for x in ACTIVE)
 

@@ -25,7 +25,7 @@ def check(c: Ctx) -> str | None:
         return f"robot {c.dup_traces[0]} gets two trace entries"
     if c.dup_claims:
         return f"robot {c.dup_claims[0]} has two travel claims"
-    why = _owners_have_entries(c) or _removals_leave_no_owner(c)
+    why = _owners_have_entries(c) or (_removals_leave_no_owner(c) if c.p.delta_b.trace_remove else None)
     if why:
         return why
     for rid, add in c.trace_adds.items():

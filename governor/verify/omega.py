@@ -7,11 +7,12 @@ proposer claims about travel (path, energy, ticks). Ω judges that claim against
 so Proposition 1 follows: if every predicate holds on (F_t, B_t), the atomic commit leaves the invariant I intact.
 Ω never searches (DESIGN rule 11): an assignment costs O(|proposal| + path length + depth of its node) — the items
 it names, their ancestors, the members' traces and the locks of the named resources; only structural edits (new
-precedence edges, inserted nodes) walk the ancestors or subtree they touch. The ECT is not consulted: its hard
-edges come from the same sources Ω reads directly (forest precedence and flow preconditions, verified-hard
-order/sync/mutex/keepout constraints), and a repair's hard closure is already its `scope`. Anything per-state (produced outputs, the constraint index, belief cost fields) is
-shared through the caller's `governor.cache.Derived`, keyed by the identity of the dict it is derived from, which
-copy-on-write `evolve` replaces on every write.
+precedence edges, inserted nodes) walk the ancestors or subtree they touch. The ECT is not consulted: its hard edges
+come from the same sources Ω reads directly (forest precedence and flow preconditions, verified-hard
+order/sync/mutex/keepout constraints), and a repair's hard closure is already its `scope`. Anything per-state
+(produced outputs, the constraint index, belief cost fields) is shared through the caller's
+`governor.cache.Derived`, keyed by the identity of the dict it is derived from, which copy-on-write `evolve`
+replaces on every write.
 
 Ω is total: `verify` returns a Verdict with one Check per predicate in PREDICATES order for any input, and a
 malformed proposal (unknown names, NaN, cycles, duplicates, wrong kinds) fails the predicate it offends with a
@@ -24,7 +25,6 @@ values), and this module, which runs them in PREDICATES order."""
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from types import MappingProxyType
 
 from governor.cache import Derived
 from governor.proposals import PREDICATES, Check, Proposal, Verdict
@@ -41,7 +41,7 @@ _PREDICATE_FNS: tuple[tuple[str, Callable[[Ctx], str | None]], ...] = (
     ("bd", bd.check),
 )
 assert tuple(name for name, _ in _PREDICATE_FNS) == PREDICATES
-_OK = MappingProxyType({name: Check(predicate=name, ok=True) for name in PREDICATES})
+_OK = {name: Check(predicate=name, ok=True) for name in PREDICATES}
 
 
 def _malformed(exc: BaseException) -> str:

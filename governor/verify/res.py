@@ -23,9 +23,10 @@ def check(c: Ctx) -> str | None:
         why = _grant(c, g, grants, coalition)
         if why:
             return why
-    why = _releases(c, grants)
-    if why:
-        return why
+    if c.p.delta_b.locks_release:
+        why = _releases(c, grants)
+        if why:
+            return why
     s = c.s
     for u in c.p.delta_b.tasks:
         if not u.owner:
@@ -34,7 +35,7 @@ def check(c: Ctx) -> str | None:
         attrs = node.attrs if node is not None else None
         if attrs is None:
             continue  # Ω_cap names it
-        why = _locked(c, u, attrs.resources, grants) or _mutex(c, u)
+        why = _locked(c, u, attrs.resources, grants) or (_mutex(c, u) if c.idx.hard_by_node else None)
         if why:
             return why
     for rid, add in c.trace_adds.items():
