@@ -18,21 +18,6 @@ _STRICT = frozenset({ConstraintStatus.VERIFIED_HARD, ConstraintStatus.PROTECTIVE
 def check(c: Ctx) -> str | None:
     """Ω_bd: completed work untouched, repairs stay in their scope, protected commitments and safety holds kept."""
     s = c.s
-    touched = _touched(c)
-    nodes = s.nodes
-    done = [n for n in touched if n in nodes and nodes[n].state is NodeState.COMPLETED]
-    if done:
-        return f"touches completed node {min(done)}"
-    for t in c.p.delta_b.trace_remove:
-        if t.robot not in s.robots:
-            return f"trace removal for unknown robot {t.robot}"
-    db = c.p.delta_b
-    why = _scope(c, touched) or (_constraints(c) if db.constraints_add or db.constraints_change else None)
-    return why or _holds(c, touched)
-
-
-def _touched(c: Ctx) -> set[str]:
-    """The existing nodes the proposal writes to."""
     df, db = c.p.delta_f, c.p.delta_b
     touched: set[str] = {ch.node for ch in df.changes}
     touched.update([u.node for u in db.tasks])
@@ -44,7 +29,15 @@ def _touched(c: Ctx) -> set[str]:
         touched.update(r.node for r in db.locks_release)
         touched.update(t.node for t in db.trace_remove)
         touched -= set(c.inserted)
-    return touched
+    nodes = s.nodes
+    done = [n for n in touched if n in nodes and nodes[n].state is NodeState.COMPLETED]
+    if done:
+        return f"touches completed node {min(done)}"
+    for t in db.trace_remove:
+        if t.robot not in s.robots:
+            return f"trace removal for unknown robot {t.robot}"
+    why = _scope(c, touched) or (_constraints(c) if db.constraints_add or db.constraints_change else None)
+    return why or _holds(c, touched)
 
 
 def _scope(c: Ctx, touched: set[str]) -> str | None:

@@ -69,7 +69,7 @@ def _removals_leave_no_owner(c: Ctx) -> str | None:
 
 
 def _member(c: Ctx, rid: str, entry: Any) -> str | None:
-    """One member's new trace entry: well-formed, matching its claim, and affordable."""
+    """One member's new trace entry: well-formed, matching its claim, with usable numbers, and affordable."""
     s = c.s
     robot = s.robots.get(rid)
     if robot is None:
@@ -87,18 +87,6 @@ def _member(c: Ctx, rid: str, entry: Any) -> str | None:
         return f"no travel claim from {rid}"
     if claim.path != entry.path and tuple(claim.path) != tuple(entry.path):
         return f"{rid}'s trace path differs from its claim"
-    why = _numbers(rid, robot, claim, entry)
-    if why:
-        return why
-    if s.world is not None:
-        why = _endpoints(c, rid, entry.node, claim.path)
-        if why:
-            return why
-    return _affordable(c, rid, robot, node, claim, entry)
-
-
-def _numbers(rid: str, robot: RobotRecord, claim: Any, entry: Any) -> str | None:
-    """The claim's, the entry's and the robot's energies and ticks are usable numbers."""
     if bad_number(claim.energy) or bad_number(claim.exec_energy) or bad_number(entry.energy):
         for label, x in (
             ("claimed energy", claim.energy),
@@ -111,7 +99,11 @@ def _numbers(rid: str, robot: RobotRecord, claim: Any, entry: Any) -> str | None
         return f"{rid}: claimed ticks {claim.ticks!r} is not a non-negative integer"
     if bad_number(robot.energy) or bad_number(robot.reserve):
         return f"{rid}: reported energy {robot.energy!r} / reserve {robot.reserve!r} is not usable"
-    return None
+    if s.world is not None:
+        why = _endpoints(c, rid, entry.node, claim.path)
+        if why:
+            return why
+    return _affordable(c, rid, robot, node, claim, entry)
 
 
 def _affordable(c: Ctx, rid: str, robot: RobotRecord, node: Node, claim: Any, entry: Any) -> str | None:

@@ -35,7 +35,23 @@ def check(c: Ctx) -> str | None:
         attrs = node.attrs if node is not None else None
         if attrs is None:
             continue  # Ω_cap names it
-        why = _locked(c, u, attrs.resources, grants) or (_mutex(c, u) if c.idx.hard_by_node else None)
+        for r in attrs.resources:
+            if r not in s.resources:
+                return f"{u.node} needs unknown resource {r}"
+            if r not in u.reservation:
+                return f"{u.node} does not reserve {r}"
+            g = grants.get((r, u.node))
+            if g is None:
+                held = [
+                    lk
+                    for lk in s.locks.get(r, ())
+                    if lk.node == u.node and lk.start <= (u.start or 0) and lk.end >= (u.end or 0)
+                ]
+                if not held or u.node in c.lock_nodes_released or (r, u.node) in c.locks_released:
+                    return f"{u.node} has no lock on {r}"
+            elif not (g.start <= (u.start or 0) and g.end >= (u.end or 0)):
+                return f"lock on {r} [{g.start}, {g.end}) does not cover {u.node}'s interval"
+        why = _mutex(c, u) if c.idx.hard_by_node else None
         if why:
             return why
     for rid, add in c.trace_adds.items():
@@ -93,28 +109,6 @@ def _releases(c: Ctx, grants: dict[tuple[str, str], LockGrant]) -> str | None:
         for r in needs:
             if (rel.resource == "*" or rel.resource == r) and (r, rel.node) not in grants:
                 return f"releases {r} from active {rel.node}, which still needs it"
-    return None
-
-
-def _locked(c: Ctx, u: Any, resources: tuple[str, ...], grants: dict[tuple[str, str], LockGrant]) -> str | None:
-    """The task reserves each resource it needs and a granted or surviving lock covers its interval."""
-    s = c.s
-    for r in resources:
-        if r not in s.resources:
-            return f"{u.node} needs unknown resource {r}"
-        if r not in u.reservation:
-            return f"{u.node} does not reserve {r}"
-        g = grants.get((r, u.node))
-        if g is None:
-            held = [
-                lk
-                for lk in s.locks.get(r, ())
-                if lk.node == u.node and lk.start <= (u.start or 0) and lk.end >= (u.end or 0)
-            ]
-            if not held or u.node in c.lock_nodes_released or (r, u.node) in c.locks_released:
-                return f"{u.node} has no lock on {r}"
-        elif not (g.start <= (u.start or 0) and g.end >= (u.end or 0)):
-            return f"lock on {r} [{g.start}, {g.end}) does not cover {u.node}'s interval"
     return None
 
 

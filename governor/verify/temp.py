@@ -29,7 +29,8 @@ def check(c: Ctx) -> str | None:
 
 
 def _task(c: Ctx, u: Any, node: Node, attrs: Attributes) -> str | None:
-    """One owned task update against the clock, its anchor, its members' traces and its hard couplings."""
+    """One owned task update against the clock, its anchor, travel + τ_v, its members' traces (each surviving entry
+    ends by its start) and its hard couplings."""
     s = c.s
     a, b = u.start, u.end
     if not isinstance(a, int) or not isinstance(b, int) or isinstance(a, bool) or isinstance(b, bool):
@@ -44,27 +45,10 @@ def _task(c: Ctx, u: Any, node: Node, attrs: Attributes) -> str | None:
             return f"{u.node} starts at {a}, before its anchor {anchor.earliest}"
         if anchor.deadline is not None and b > anchor.deadline:
             return f"{u.node} ends at {b}, after its deadline {anchor.deadline}"
-    why = _fits(c, u, attrs, a, b)
-    if why:
-        return why
-    task = s.tasks.get(u.node)
-    if task is not None and u.node not in c.commits and u.node not in c.released:
-        for rid in task.owner:
-            if rid not in u.owner and (rid, u.node) not in c.trace_removed:
-                return f"{rid} leaves {u.node} but keeps its trace entry"
-    for con in c.idx.hard_by_node.get(u.node, ()):
-        why = _hard_temporal(c, con, u.node, a, b)
-        if why:
-            return why
-    return None
-
-
-def _fits(c: Ctx, u: Any, attrs: Attributes, a: int, b: int) -> str | None:
-    """Travel + τ_v fit [a, b), and [a, b) comes after every member's surviving trace entries."""
     travel_ticks = 0
     powers: list[float] = []
     for rid in u.owner:
-        robot = c.s.robots[rid]
+        robot = s.robots[rid]
         powers.append(robot.power)
         add = c.trace_adds.get(rid)
         if add is None:
@@ -86,6 +70,15 @@ def _fits(c: Ctx, u: Any, attrs: Attributes, a: int, b: int) -> str | None:
         return f"{u.node}: {exc}"
     if b - a < travel_ticks + tau:
         return f"{u.node} needs {travel_ticks} travel + {tau} work ticks, interval gives {b - a}"
+    task = s.tasks.get(u.node)
+    if task is not None and u.node not in c.commits and u.node not in c.released:
+        for rid in task.owner:
+            if rid not in u.owner and (rid, u.node) not in c.trace_removed:
+                return f"{rid} leaves {u.node} but keeps its trace entry"
+    for con in c.idx.hard_by_node.get(u.node, ()):
+        why = _hard_temporal(c, con, u.node, a, b)
+        if why:
+            return why
     return None
 
 
