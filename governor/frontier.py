@@ -15,32 +15,33 @@ A node v is on the frontier when all of these hold at `state.tick`:
 - no live protective hold covers v: a PROTECTIVE constraint that has not expired (`until` is None or
   `until > tick`) whose scope names v, one of v's ancestors, one of v's contract zones or one of v's resources
   (protective holds are verifier guards, never ECT edges, but they keep risky work off the frontier);
-- no ancestor of v is blocked, frozen or abandoned.
+- no ancestor of v is blocked, frozen or abandoned (Pred and the ancestor hold are `governor.forest.Readiness`).
 
 `evolve` keeps χ_v = ready consistent with grounding and Pred, so most of the conditions are re-checked here to make
 the frontier safe against any state, not to second-guess the fold. Ancestor results are memoised per call, so the
-cost is linear in the forest (well under a millisecond for an XL mission)."""
+cost is linear in the forest (well under a millisecond for an XL mission).
+
+Each epoch asks twice (at open, and at assignment after the reports are recorded). A `Derived` cache remembers
+the last answer with what it was computed from: the forest, the locks, the constraints and the declared resources
+by identity (copy-on-write `evolve` replaces a dict when it writes to it) and the tick. The frontier depends on the
+tick only through `lock end > tick` and `protective until > tick`, so it also holds at another tick when no lock
+end and no protective expiry lies between the two; when the reports changed neither the forest nor the locks, the
+second answer is the first."""
 
 from __future__ import annotations
 
-from typing import Any
 
-from governor.model import ACTIVE, ConstraintStatus, Node, NodeState
+from governor.cache import Derived, constraint_index
+from governor.forest import Readiness
+from governor.model import ACTIVE, ConstraintStatus, NodeState
 from governor.state import State
 
 
-def protective_holds(state: State) -> tuple[frozenset[str], frozenset[str], frozenset[str]]:
-    """The (nodes, zones, resources) named by live protective constraints at `state.tick`."""
-    nodes: set[str] = set()
-    zones: set[str] = set()
-    resources: set[str] = set()
-    tick = state.tick
-    for c in state.constraints.values():
-        if c.status is ConstraintStatus.PROTECTIVE and (c.until is None or c.until > tick):
-            nodes.update(c.scope.nodes)
-            zones.update(c.scope.zones)
-            resources.update(c.scope.resources)
-    return frozenset(nodes), frozenset(zones), frozenset(resources)
+def protective_holds(
+    state: State, cache: Derived | None = None
+) -> tuple[frozenset[str], frozenset[str], frozenset[str]]:
+    """The (nodes, zones, resources) named by live protective constraints at `state.tick` (governor.blackboard)."""
+    return constraint_index(state.constraints, state.tick, cache).holds()
 
 
 def busy_resources(state: State) -> dict[str, frozenset[str]]:
@@ -61,15 +62,6 @@ def busy_resources(state: State) -> dict[str, frozenset[str]]:
     return out
 
 
-# The last frontier computed, with what it was computed from: the forest, the locks, the constraints and the declared
-# resources by identity (copy-on-write `evolve` replaces a dict when it writes to it) and the tick. The frontier
-# depends on the tick only through `lock end > tick` and `protective until > tick`, so it also holds at another
-# tick when no lock end and no protective expiry lies between the two. Each epoch asks twice (at open, and at
-# assignment after the reports are recorded); when the reports changed neither the forest nor the locks, the
-# second answer is the first. A tuple replaced whole, so a reader in another thread sees one consistent entry.
-_LAST: tuple[dict[str, Node], dict[str, Any], dict[str, Any], dict[str, Any], int, tuple[str, ...]] | None = None
-
-
 def _same_at(state: State, tick: int) -> bool:
     """Every tick comparison the frontier makes comes out the same at `tick` as at `state.tick`."""
     now = state.tick
@@ -86,10 +78,11 @@ def _same_at(state: State, tick: int) -> bool:
     return True
 
 
-def frontier(state: State) -> tuple[str, ...]:
-    """Sorted ids of the executable nodes on the frontier V^front_t (Eq. 4)."""
-    global _LAST
-    last = _LAST
+def frontier(state: State, cache: Derived | None = None) -> tuple[str, ...]:
+    """Sorted ids of the executable nodes on the frontier V^front_t (Eq. 4); `cache` remembers the last answer."""
+    if cache is None:
+        return _frontier(state, None)
+    last = cache.frontier
     if (
         last is not None
         and last[0] is state.nodes
@@ -98,56 +91,31 @@ def frontier(state: State) -> tuple[str, ...]:
         and last[3] is state.resources
         and _same_at(state, last[4])
     ):
-        return last[5]
-    out = _frontier(state)
-    _LAST = (state.nodes, state.locks, state.constraints, state.resources, state.tick, out)
+        return last[5]  # type: ignore[no-any-return]
+    out = _frontier(state, cache)
+    cache.frontier = (state.nodes, state.locks, state.constraints, state.resources, state.tick, out)
     return out
 
 
-def _frontier(state: State) -> tuple[str, ...]:
+def _frontier(state: State, cache: Derived | None) -> tuple[str, ...]:
     nodes = state.nodes
-    hold_nodes, hold_zones, hold_res = protective_holds(state)
+    hold_nodes, hold_zones, hold_res = protective_holds(state, cache)
     busy = busy_resources(state)
-    clear: dict[str, bool] = {}
-
-    def ancestry_clear(pid: str | None) -> bool:
-        """Every ancestor from `pid` up is not halted, not held and has its predecessors completed."""
-        chain: list[str] = []
-        ok = True
-        while pid is not None:
-            known = clear.get(pid)
-            if known is not None:
-                ok = known
-                break
-            p = nodes[pid]
-            chain.append(pid)
-            if not _own_clear(p, nodes, hold_nodes):
-                ok = False
-                break
-            pid = p.parent
-        for cid in chain:
-            clear[cid] = ok
-        return ok
-
+    query = Readiness(nodes, hold_nodes)
     out: list[str] = []
-    ready, completed = NodeState.READY, NodeState.COMPLETED
+    ready = NodeState.READY
     for node in nodes.values():
         if node.state is not ready or not node.executable:
             continue
         attrs = node.attrs
         if attrs is None or node.id in hold_nodes:
             continue
-        if node.preds and not all(nodes[p].state is completed for p in node.preds):
-            continue
         if hold_zones and not hold_zones.isdisjoint(node.contract.zones):
             continue
         if attrs.resources and (not hold_res.isdisjoint(attrs.resources) or _taken(busy, attrs.resources, node.id)):
             continue
-        if node.parent is not None:
-            known = clear.get(node.parent)
-            if not (ancestry_clear(node.parent) if known is None else known):
-                continue
-        out.append(node.id)
+        if query.ready(node):
+            out.append(node.id)
     out.sort()
     return tuple(out)
 
@@ -159,11 +127,3 @@ def _taken(busy: dict[str, frozenset[str]], resources: tuple[str, ...], nid: str
         if holders is not None and (len(holders) > 1 or nid not in holders):
             return True
     return False
-
-
-def _own_clear(node: Node, nodes: dict[str, Node], hold_nodes: frozenset[str]) -> bool:
-    """A composite ancestor's own part of the frontier test: not halted, not held, predecessors completed."""
-    st = node.state
-    if st is NodeState.BLOCKED or st is NodeState.FROZEN or st is NodeState.ABANDONED or node.id in hold_nodes:
-        return False
-    return all(nodes[p].state is NodeState.COMPLETED for p in node.preds)

@@ -25,6 +25,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 
+from governor.cache import Derived
 from governor.cycle import constraints, intake
 from governor.cycle.epoch import Epoch, EpochInputs, Stats
 from governor.cycle.owners import OwnerIndex
@@ -60,7 +61,9 @@ class DecisionCycle:
         self.stats = Stats()
         self.surveys = SurveySource(policy.surveys_per_epoch) if policy.forest is ForestMode.EVOLVING else None
         self.owners = OwnerIndex()
-        self.selection = Selection(gate, policy.blackboard is BlackboardMode.GOVERNED, clock, self.stats)
+        self.derived = Derived()  # per-state values shared by this cycle's frontier, gate and belief queries
+        self.selection = Selection(gate, policy.blackboard is BlackboardMode.GOVERNED, clock, self.stats,
+                                   self.derived)
         self.repair = Repair(policy.repair, repairer, self.selection, clock, self.stats)
 
     def open_epoch(self, state: State, tick: int) -> tuple[list[Event], State]:
@@ -68,7 +71,7 @@ class DecisionCycle:
         from governor.frontier import frontier
 
         t0 = self.clock()
-        event = EpochStarted(epoch=state.epoch + 1, tick=tick, frontier=frontier(state))
+        event = EpochStarted(epoch=state.epoch + 1, tick=tick, frontier=frontier(state, self.derived))
         d = Draft(state)
         d.apply(event)
         self.stats.t_decide += self.clock() - t0
@@ -77,7 +80,7 @@ class DecisionCycle:
     def close_epoch(self, state: State, inputs: EpochInputs) -> tuple[list[Event], State]:
         """Record the epoch's inputs, repair or assign, close the epoch (and the mission when it is over)."""
         t0 = self.clock()
-        ep = Epoch.of(state)
+        ep = Epoch.of(state, self.derived)
         self.owners.begin(state)
         disturbed = self._intake(ep, inputs)
         constraints.run_lifecycle(ep)

@@ -99,7 +99,7 @@ def _open_window(ep: Epoch, c: Constraint) -> None:
 
     def site_inside(a: Attributes) -> bool:
         try:
-            return cell_of(world, a.x, a.y) in inside
+            return cell_of(world, a.x, a.y, ep.derived) in inside
         except ValueError:  # a site off the map is no site under the window
             return False
 

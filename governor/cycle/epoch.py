@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import msgspec
 
+from governor.cache import Derived
 from governor.errors import GovernorError
 from governor.events import Event, InputRejected
 from governor.evolve import Draft
@@ -61,11 +62,12 @@ class Epoch:
     commits: int = 0
     rejections: int = 0
     refused: set[str] = field(default_factory=set)  # robots whose report was rejected (their bids go with it)
+    derived: Derived | None = None  # the cycle's cache of values derived from states (governor.cache)
 
     @classmethod
-    def of(cls, state: State) -> Epoch:
+    def of(cls, state: State, derived: Derived | None = None) -> Epoch:
         """The working set for closing the epoch `state` is in."""
-        return cls(draft=Draft(state), events=[], epoch=state.epoch, tick=state.tick)
+        return cls(draft=Draft(state), events=[], epoch=state.epoch, tick=state.tick, derived=derived)
 
     @property
     def state(self) -> State:

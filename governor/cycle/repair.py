@@ -36,7 +36,7 @@ def path_and_energy_disturbances(ep: Epoch) -> set[str]:
     from governor.beliefs import forbidden_cells
 
     s = ep.state
-    bad = forbidden_cells(s)
+    bad = forbidden_cells(s, ep.derived)
     blocked = s.blocked
     out: set[str] = set()
     for rid in sorted(s.robots):

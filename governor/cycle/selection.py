@@ -13,6 +13,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+from governor.cache import Derived
 from governor.cycle.epoch import Epoch, Stats
 from governor.cycle.sources import Gate, ProposalSource
 from governor.events import ProposalReceived, VerificationRecorded, committed
@@ -27,13 +28,14 @@ class Selection:
     governed: bool
     clock: Callable[[], float]
     stats: Stats
+    derived: Derived | None = None
 
     def assign(self, ep: Epoch, bids: Sequence[Proposal], sources: Sequence[ProposalSource],
                surveys: ProposalSource | None) -> None:
         """Select among the bids, the sources' proposals for the frontier and the surveys."""
         from governor.frontier import frontier
 
-        front = frontier(ep.state)
+        front = frontier(ep.state, self.derived)
         proposals = list(bids)
         if front:
             for src in sources:
@@ -85,7 +87,7 @@ class Selection:
 
     def _verify(self, ep: Epoch, p: Proposal) -> Verdict:
         t0 = self.clock()
-        verdict = self.gate(p, ep.state)
+        verdict = self.gate(p, ep.state, cache=self.derived)
         self.stats.t_verify += self.clock() - t0
         self.stats.candidates += 1
         ep.candidates += 1

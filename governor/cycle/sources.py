@@ -3,14 +3,17 @@ source. The cycle knows them only by these shapes; planning lives in the sources
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Protocol
 
+from governor.cache import Derived
 from governor.proposals import Proposal, Verdict
 from governor.scope import RepairScope
 from governor.state import State
 
-Gate = Callable[[Proposal, State], Verdict]
+class Gate(Protocol):
+    """A verifier: one Verdict per proposal against a state; `cache` is the cycle's Derived (it may ignore it)."""
+
+    def __call__(self, proposal: Proposal, state: State, *, cache: Derived | None = None) -> Verdict: ...
 
 
 class ProposalSource(Protocol):

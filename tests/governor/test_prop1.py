@@ -1,9 +1,6 @@
 """Proposition 1 (verified commitment invariance): from any state satisfying I, committing a proposal that passes
 Ω leaves I satisfied. I is checked here by an independent checker that shares no code with governor.verify: it
-reads the committed state only (owners, locks, traces, node states, energies).
-
-Each example must commit at least one verified proposal to count (`assume(accepted >= 1)`): in a probe, about one
-generated example in twenty accepted nothing (every random proposal failed Ω), and such an example checks nothing."""
+reads the committed state only (owners, locks, traces, node states, energies)."""
 
 from __future__ import annotations
 
@@ -152,11 +149,16 @@ def random_repair(s: State, rng: np.random.Generator, k: int, node: str) -> Prop
     )
 
 
-@settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 10_000), cut=st.integers(0, 250))
-def test_verified_commits_preserve_the_invariant_on_synthetic_missions(seed: int, cut: int) -> None:
+# Floors on committed proposals over the fixed seeds below (measured: 34 synthetic, 55 priced, every story > 0):
+# a change that makes Ω reject everything fails here instead of passing the property vacuously.
+FLOOR_SYNTHETIC = 24
+FLOOR_PRICED = 36
+
+
+def synthetic_story(seed: int, cut: int) -> int:
+    """Forty random proposals (and a few repairs) against a synthetic mission; every verified one is committed and
+    I is checked after it. Returns how many were committed."""
     s = synthetic_state(seed, cut)
-    assume(not violations(s))
     rng = np.random.default_rng(seed)
     accepted = 0
     for k in range(40):
@@ -172,9 +174,22 @@ def test_verified_commits_preserve_the_invariant_on_synthetic_missions(seed: int
         s = evolve(s, commit_event(s, p))
         accepted += 1
         assert violations(s, before) == [], (p, violations(s, before))
-    # an example that committed nothing tested nothing: it does not count, and if examples stop committing
-    # altogether hypothesis fails the test as unsatisfiable instead of passing it vacuously
-    assume(accepted >= 1)
+    return accepted
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), cut=st.integers(0, 250))
+def test_verified_commits_preserve_the_invariant_on_synthetic_missions(seed: int, cut: int) -> None:
+    assume(not violations(synthetic_state(seed, cut)))
+    # an example that committed nothing tested nothing: it does not count (and if examples stopped committing
+    # altogether, hypothesis would fail the test as unsatisfiable instead of passing it vacuously)
+    assume(synthetic_story(seed, cut) >= 1)
+
+
+def test_the_synthetic_stories_commit_work() -> None:
+    """The property above is only as strong as the commits it checks: over fixed seeds most stories commit."""
+    counts = [synthetic_story(seed, cut) for seed, cut in zip(range(12), range(0, 240, 20), strict=True)]
+    assert sum(1 for n in counts if n > 0) >= 10 and sum(counts) >= FLOOR_SYNTHETIC, counts
 
 
 # -- the same story on a belief map, where travel claims are priced --------------------------------------------
@@ -226,9 +241,9 @@ def walk(rng: np.random.Generator, a: int, b: int) -> tuple[int, ...]:
     return tuple(cells)
 
 
-@settings(max_examples=30, deadline=None)
-@given(seed=st.integers(0, 10_000))
-def test_verified_commits_preserve_the_invariant_with_priced_travel(seed: int) -> None:
+def priced_story(seed: int) -> int:
+    """Forty random assignments with priced travel claims on a belief map; every verified one is committed and I is
+    checked after it. Returns how many were committed."""
     from governor.beliefs import cell_of, path_cost
 
     rng = np.random.default_rng(seed)
@@ -278,4 +293,16 @@ def test_verified_commits_preserve_the_invariant_with_priced_travel(seed: int) -
         s = evolve(s, commit_event(s, p))
         accepted += 1
         assert violations(s, before) == []
-    assume(accepted >= 1)  # as above: a floor of one verified commit per counted example
+    return accepted
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000))
+def test_verified_commits_preserve_the_invariant_with_priced_travel(seed: int) -> None:
+    assume(priced_story(seed) >= 1)  # as above: a floor of one verified commit per counted example
+
+
+def test_the_priced_stories_commit_work() -> None:
+    """Over fixed seeds most priced stories commit, so the property above checks real commits."""
+    counts = [priced_story(seed) for seed in range(12)]
+    assert sum(1 for n in counts if n > 0) >= 10 and sum(counts) >= FLOOR_PRICED, counts
