@@ -38,7 +38,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from governor.blackboard import ConstraintIndex
 from governor.cost import quote
+from governor.forest import Readiness
 from governor.model import NodeState
 from governor.proposals import Proposal, TravelClaim, assignment
 from governor.state import State
@@ -50,30 +52,19 @@ _UNPOWERED_TICKS = 10**9  # a team without power is quoted this many work ticks 
 Team = tuple[str, ...]
 
 
-def _held(state: State) -> tuple[set[str], set[str], set[str]]:
-    nodes: set[str] = set()
-    zones: set[str] = set()
-    resources: set[str] = set()
-    for c in state.constraints.values():
-        if c.status.value == "protective" and (c.until is None or c.until > state.tick):
-            nodes.update(c.scope.nodes)
-            zones.update(c.scope.zones)
-            resources.update(c.scope.resources)
-    return nodes, zones, resources
-
-
 def ready_nodes(state: State, frontier: Sequence[str]) -> list[str]:
     """The frontier plus ready, grounded executable nodes with completed predecessors that only a protective hold
     keeps off it (baselines keep no scene-temporary constraints)."""
     out = set(frontier)
-    hold_nodes, hold_zones, hold_res = _held(state)
+    hold_nodes, hold_zones, hold_res = ConstraintIndex(state.constraints, state.tick).holds()
     if hold_nodes or hold_zones or hold_res:
+        readiness = Readiness(state.nodes)
         for nid, node in state.nodes.items():
             if nid in out or not node.executable or node.attrs is None or node.state is not NodeState.READY:
                 continue
             held = nid in hold_nodes or bool(hold_zones & set(node.contract.zones)) or bool(
                 hold_res & set(node.attrs.resources))
-            if held and all(state.nodes[p].state is NodeState.COMPLETED for p in node.preds):
+            if held and readiness.ready(node):
                 out.add(nid)
     return sorted(out)
 

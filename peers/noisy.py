@@ -29,6 +29,7 @@ import math
 import msgspec
 import numpy as np
 
+from governor.blackboard import ConstraintIndex
 from governor.cost import Unpriceable, quote
 from governor.model import ConstraintStatus, NodeState, Trigger
 from governor.proposals import (
@@ -103,8 +104,7 @@ class NoisyAgent:
 
     @staticmethod
     def _protective(state: State) -> list[str]:
-        return sorted(cid for cid, c in state.constraints.items() if c.status is ConstraintStatus.PROTECTIVE
-                      and (c.until is None or c.until > state.tick))
+        return list(ConstraintIndex(state.constraints, state.tick).protective)
 
     def _applies(self, state: State, frontier: tuple[str, ...], kind: str) -> bool:
         if kind == "relax":
