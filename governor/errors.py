@@ -32,6 +32,10 @@ class UndeclaredMission(NotApplicable):
     """An event folded before the mission was declared (or a second declaration)."""
 
 
+class BadConfiguration(GovernorError, ValueError):
+    """A governor service asked to run with settings it cannot run with (an unknown mode, an empty journal)."""
+
+
 class VersionMismatch(GovernorError):
     """A state handed to the journal is not at the version its store or its events say it must be."""
 

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import queue
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -34,6 +34,7 @@ import msgspec
 from governor import keys, messages
 from governor.bus import Bus
 from governor.cycle import DecisionCycle, EpochInputs, Report, intake, is_diagnostic
+from governor.errors import BadConfiguration
 from governor.events import EpochEnded, EpochStarted, InputRejected, decode_event
 from governor.journal import Journal
 from governor.proposals import Proposal
@@ -90,10 +91,10 @@ class GovernorService:
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         if mode not in ("lockstep", "realtime"):
-            raise ValueError(f"mode must be lockstep or realtime, not {mode!r}")
+            raise BadConfiguration(f"mode must be lockstep or realtime, not {mode!r}")
         state = journal.state
         if state.mission is None:
-            raise ValueError("the journal holds no declared mission")
+            raise BadConfiguration("the journal holds no declared mission")
         self.bus, self.journal, self.cycle = bus, journal, cycle
         self.mission = state.mission.mission
         self.mode = mode
@@ -132,7 +133,7 @@ class GovernorService:
         events = tuple(self.journal.store.read(start, stop))
         return messages.encode(messages.RangeReply(events=events, head_count=head.count, head_hash=head.hash))
 
-    def _publish(self, envelopes: list[Envelope]) -> None:
+    def _publish(self, envelopes: Sequence[Envelope]) -> None:
         if envelopes:
             self.bus.publish(keys.ledger_key(self.mission), encode_batch(envelopes))
 
