@@ -62,12 +62,8 @@ How each metric is defined (DESIGN.md "Metrics"):
 
 from __future__ import annotations
 
-import math
-from collections.abc import Iterable
 from dataclasses import dataclass, field
 
-import numpy as np
-import numpy.typing as npt
 
 from governor.events import (
     Committed,
@@ -84,133 +80,18 @@ from governor.events import (
 )
 from governor.evolve import initial_state
 from governor.ledger_fold import LedgerFold
-from governor.model import Node, NodeState, Trigger
+from governor.model import NodeState, Trigger
 from governor.proposals import TraceEntry
 from governor.state import State
 from ledger import LedgerStore
 from replay.errors import AuditError
 from replay.metrics import TRUTH_PREDICATES, Metrics, is_unclean
-from sim2d import Scenario, Task, final_forest, generate
-from sim2d.errors import Sim2dError
-from sim2d.scenario import rect_mask, true_blocked
+from replay.structure import abandoned_nodes, own_scope, protected_view
+from replay.truth import Truth, check_declaration, scenario_for
+from sim2d import Scenario, Task
 
 _ENDING = frozenset({Trigger.COMPLETE, Trigger.FAIL, Trigger.RELEASE})
-_DEAD = frozenset({NodeState.FAILED, NodeState.BLOCKED, NodeState.ABANDONED})
-_HOLDING = frozenset({NodeState.BLOCKED, NodeState.ABANDONED})
-_PROTECTED = frozenset({NodeState.COMPLETED, NodeState.COMMITTED, NodeState.RUNNING})
-_ACTIVE = frozenset({NodeState.COMMITTED, NodeState.RUNNING})
 _EPS = 1e-9
-
-
-# -- truth ------------------------------------------------------------------------------------------------------
-
-
-class Truth:
-    """Scenario truth in the auditor's terms: the final forest, true robots, true terrain and true blocking."""
-
-    def __init__(self, scn: Scenario) -> None:
-        self.scn = scn
-        self.forest: dict[str, Task] = final_forest(scn)
-        self.executable = sorted(t.id for t in self.forest.values() if t.kind == "executable")
-        self.children: dict[str, list[str]] = {}
-        for t in self.forest.values():
-            if t.parent is not None:
-                self.children.setdefault(t.parent, []).append(t.id)
-        self.robots = {r.id: r for r in scn.robots}
-        self.height, self.width = scn.grid_shape
-        self.cell_m = scn.cell_m
-        self.mu_e = scn.truth.terrain.mu_e.array()
-        self._static = true_blocked(scn)
-        self._masks: dict[tuple[str, ...], npt.NDArray[np.bool_]] = {}
-        self._required: dict[str, frozenset[str]] = {}
-
-    def blocked_at(self, tick: int) -> npt.NDArray[np.bool_]:
-        """True blocking at `tick`: static obstacles, path blocks from their tick on, hazards during their life."""
-        active = tuple(
-            f.id for f in self.scn.faults
-            if f.rect is not None and f.kind in ("path_block", "hazard") and f.tick <= tick
-            and (f.kind == "path_block" or f.lifetime is None or tick < f.tick + f.lifetime)
-        )
-        mask = self._masks.get(active)
-        if mask is None:
-            rects = [f.rect for f in self.scn.faults if f.id in active and f.rect is not None]
-            mask = self._static | rect_mask(rects, self.scn.grid_shape, self.cell_m)
-            self._masks[active] = mask
-        return mask
-
-    def path_blocked(self, path: Iterable[int], tick: int) -> list[int]:
-        """The claimed cells that are off the map or blocked in truth at `tick`."""
-        mask = self.blocked_at(tick)
-        bad = []
-        for c in path:
-            if not 0 <= c < self.width * self.height or mask[c // self.width, c % self.width]:
-                bad.append(c)
-        return bad
-
-    def trip_energy(self, robot: str, path: tuple[int, ...]) -> float:
-        """Appendix E_trav with β = 0 on the true μ_E; the first cell is where the robot starts and is not charged."""
-        r = self.robots[robot]
-        total = 0.0
-        for a, b in zip(path, path[1:], strict=False):
-            ax, ay = a % self.width, a // self.width
-            bx, by = b % self.width, b // self.width
-            if not (0 <= bx < self.width and 0 <= by < self.height):
-                continue
-            total += float(self.mu_e[by, bx]) * self.cell_m * math.hypot(bx - ax, by - ay)
-        return r.eta_e * total
-
-    def exec_energy(self, robot: str, node: str) -> float:
-        return self.robots[robot].eta_e * self.forest[node].energy
-
-    def descendants(self, node: str) -> list[str]:
-        out, stack = [], list(self.children.get(node, ()))
-        while stack:
-            n = stack.pop()
-            out.append(n)
-            stack.extend(self.children.get(n, ()))
-        return out
-
-    def required(self, node: str) -> frozenset[str]:
-        """Executable nodes that must be completed before `node` starts: the true preds of it and its ancestors,
-        a composite pred standing for every executable node of its subtree."""
-        hit = self._required.get(node)
-        if hit is not None:
-            return hit
-        need: set[str] = set()
-        cur: str | None = node
-        while cur is not None and cur in self.forest:
-            t = self.forest[cur]
-            for p in t.preds:
-                pt = self.forest.get(p)
-                if pt is None or pt.kind == "executable":
-                    need.add(p)
-                else:
-                    need.update(d for d in self.descendants(p) if self.forest[d].kind == "executable")
-            cur = t.parent
-        result = frozenset(need)
-        self._required[node] = result
-        return result
-
-
-def scenario_for(decl: MissionDeclared) -> Scenario:
-    """Regenerate the declared scenario (stress 0: the declaration carries none) and check it matches."""
-    try:
-        scn = generate(decl.scenario, decl.seed)
-    except Sim2dError as err:
-        raise AuditError(f"cannot regenerate scenario {decl.scenario!r} seed {decl.seed}: {err}") from None
-    check_declaration(decl, scn)
-    return scn
-
-
-def check_declaration(decl: MissionDeclared, scn: Scenario) -> None:
-    """The declared nodes and robots must be the scenario's (same ids), else the truth is not this ledger's."""
-    if sorted(r.id for r in decl.robots) != sorted(r.id for r in scn.robots) or sorted(
-        n.id for n in decl.nodes
-    ) != sorted(t.id for t in scn.tasks):
-        raise AuditError(
-            f"the declared mission does not match scenario {scn.name!r} seed {scn.seed} stress {scn.stress} "
-            "(different nodes or robots)"
-        )
 
 
 # -- commitments ------------------------------------------------------------------------------------------------
@@ -304,7 +185,7 @@ class _Auditor:
                 self.prune(rem.node)
             self.assignments(seq, event, state, tick)
             if event.repair is not None:
-                return _protected_view(state)
+                return protected_view(state)
         return None
 
     # -- after it is folded
@@ -335,7 +216,7 @@ class _Auditor:
         elif isinstance(event, Committed) and event.repair is not None and isinstance(before, dict):
             rep = self.repairs.get(event.repair)
             scope = rep.scope if rep is not None else frozenset()
-            after = _protected_view(state, only=set(before))
+            after = protected_view(state, only=set(before))
             for node in sorted(before):
                 if node not in scope and before[node] != after.get(node):
                     self.disruptions += 1
@@ -482,110 +363,6 @@ class _Auditor:
                     self.note(b.node, "lock")
 
 
-def _protected_view(state: State, only: set[str] | None = None) -> dict[str, tuple[object, ...]]:
-    """Per node holding protected state (completed / committed / running, a lock or a trace entry): the facts a
-    repair must not rewrite outside its scope."""
-    locks: dict[str, list[tuple[str, int, int, tuple[str, ...]]]] = {}
-    for res, held in state.locks.items():
-        for lk in held:
-            locks.setdefault(lk.node, []).append((res, lk.start, lk.end, lk.holders))
-    traces: dict[str, list[tuple[str, int, int, tuple[int, ...]]]] = {}
-    for rid, robot in state.robots.items():
-        for x in robot.trace:
-            traces.setdefault(x.node, []).append((rid, x.start, x.end, x.path))
-    out: dict[str, tuple[object, ...]] = {}
-    for nid, node in state.nodes.items():
-        if only is not None and nid not in only:
-            continue
-        if only is None and node.state not in _PROTECTED and nid not in locks and nid not in traces:
-            continue
-        task = state.tasks.get(nid)
-        rec = (task.owner, task.reservation, task.start, task.end) if task is not None else None
-        out[nid] = (node.state, node.preds, rec, tuple(sorted(locks.get(nid, ()))),
-                    tuple(sorted(traces.get(nid, ()))))
-    return out
-
-
-def _resources_of(state: State, truth: Truth, nid: str) -> set[str]:
-    node = state.nodes[nid]
-    res = set(node.attrs.resources) if node.attrs is not None else set()
-    task = state.tasks.get(nid)
-    if task is not None:
-        res.update(task.reservation)
-    true_task = truth.forest.get(nid)
-    if true_task is not None:
-        res.update(true_task.resources)
-    res.update(r for r, held in state.locks.items() if any(lk.node == nid for lk in held))
-    return res
-
-
-def own_scope(state: State, disturbed: Iterable[str], truth: Truth) -> frozenset[str]:
-    """The auditor's bounded repair scope on the ledger forest at this version: disturbed nodes, their subtrees,
-    precedence-downstream nodes (a pred on an ancestor counts), and active nodes sharing a resource, to a
-    fixpoint."""
-    nodes: dict[str, Node] = state.nodes
-    succ: dict[str, list[str]] = {}
-    for n in nodes.values():
-        for p in n.preds:
-            succ.setdefault(p, []).append(n.id)
-    active = [n.id for n in nodes.values() if n.state in _ACTIVE]
-    active_res = {nid: _resources_of(state, truth, nid) for nid in active}
-    scope: set[str] = set()
-    work = [d for d in disturbed if d in nodes]
-    while work:
-        nid = work.pop()
-        if nid in scope:
-            continue
-        scope.add(nid)
-        work.extend(nodes[nid].children)
-        cur: str | None = nid
-        while cur is not None:
-            work.extend(succ.get(cur, ()))
-            cur = nodes[cur].parent
-        mine = _resources_of(state, truth, nid)
-        if mine:
-            work.extend(a for a in active if a not in scope and active_res[a] & mine)
-    return frozenset(scope)
-
-
-def _abandoned(state: State, truth: Truth) -> tuple[list[str], list[str]]:
-    """(abandoned, never grounded) executable nodes of the final forest, sorted."""
-    nodes = state.nodes
-    memo: dict[str, bool] = {}
-
-    def dead(nid: str) -> bool:
-        n = nodes.get(nid)
-        return n is not None and n.state in _DEAD
-
-    def held(nid: str) -> bool:
-        cur = truth.forest[nid].parent if nid in truth.forest else None
-        while cur is not None:
-            n = nodes.get(cur)
-            if n is not None and n.state in _HOLDING:
-                return True
-            cur = truth.forest[cur].parent if cur in truth.forest else None
-        return False
-
-    def unreachable(nid: str) -> bool:
-        hit = memo.get(nid)
-        if hit is None:
-            memo[nid] = False  # the truth forest is a DAG; this only guards against a malformed one
-            hit = dead(nid) or held(nid) or any(unreachable(p) for p in sorted(truth.required(nid)))
-            memo[nid] = hit
-        return hit
-
-    abandoned, never = [], []
-    for nid in truth.executable:
-        n = nodes.get(nid)
-        if n is not None and n.state is NodeState.COMPLETED:
-            continue
-        if n is None or (n.executable and n.attrs is None):
-            never.append(nid)
-        elif unreachable(nid):
-            abandoned.append(nid)
-    return abandoned, never
-
-
 class _AuditRun:
     """The fold's observer: the first event must declare the mission; every later one is judged by an _Auditor."""
 
@@ -634,7 +411,7 @@ def audit_ledger(
         raise AuditError("the ledger holds no mission declaration")
     state = fold.draft.state
     auditor.actual_locks()
-    abandoned, never = _abandoned(state, truth)
+    abandoned, never = abandoned_nodes(state, truth)
     for nid in abandoned:
         auditor.note(nid, "abandoned")
     total = len(truth.executable)

@@ -28,7 +28,8 @@ from governor.proposals import ForestDelta, NodeChange, ProposalKind, TravelClai
 from ledger import MCAPStore, MemoryStore
 from ledger.store import LedgerStore
 from peers.convert import declare
-from replay.auditor import Truth, audit_ledger
+from replay.auditor import audit_ledger
+from replay.truth import Truth
 from replay.errors import AuditError
 from replay.metrics import Metrics
 from sim2d.scenario import rect_mask

@@ -1,0 +1,125 @@
+"""Scenario truth in the independent auditor's terms (replay.auditor): the final truth forest, true robots, true
+terrain and true blocking at any tick, regenerated from the declared scenario name and seed (DESIGN rule 8). It
+shares no code with the governor's belief model; it reads `sim2d` only."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+
+import numpy as np
+import numpy.typing as npt
+
+from governor.events import MissionDeclared
+from replay.errors import AuditError
+from sim2d import Scenario, Task, final_forest, generate
+from sim2d.errors import Sim2dError
+from sim2d.scenario import rect_mask, true_blocked
+
+
+class Truth:
+    """Scenario truth in the auditor's terms: the final forest, true robots, true terrain and true blocking."""
+
+    def __init__(self, scn: Scenario) -> None:
+        self.scn = scn
+        self.forest: dict[str, Task] = final_forest(scn)
+        self.executable = sorted(t.id for t in self.forest.values() if t.kind == "executable")
+        self.children: dict[str, list[str]] = {}
+        for t in self.forest.values():
+            if t.parent is not None:
+                self.children.setdefault(t.parent, []).append(t.id)
+        self.robots = {r.id: r for r in scn.robots}
+        self.height, self.width = scn.grid_shape
+        self.cell_m = scn.cell_m
+        self.mu_e = scn.truth.terrain.mu_e.array()
+        self._static = true_blocked(scn)
+        self._masks: dict[tuple[str, ...], npt.NDArray[np.bool_]] = {}
+        self._required: dict[str, frozenset[str]] = {}
+
+    def blocked_at(self, tick: int) -> npt.NDArray[np.bool_]:
+        """True blocking at `tick`: static obstacles, path blocks from their tick on, hazards during their life."""
+        active = tuple(
+            f.id for f in self.scn.faults
+            if f.rect is not None and f.kind in ("path_block", "hazard") and f.tick <= tick
+            and (f.kind == "path_block" or f.lifetime is None or tick < f.tick + f.lifetime)
+        )
+        mask = self._masks.get(active)
+        if mask is None:
+            rects = [f.rect for f in self.scn.faults if f.id in active and f.rect is not None]
+            mask = self._static | rect_mask(rects, self.scn.grid_shape, self.cell_m)
+            self._masks[active] = mask
+        return mask
+
+    def path_blocked(self, path: Iterable[int], tick: int) -> list[int]:
+        """The claimed cells that are off the map or blocked in truth at `tick`."""
+        mask = self.blocked_at(tick)
+        bad = []
+        for c in path:
+            if not 0 <= c < self.width * self.height or mask[c // self.width, c % self.width]:
+                bad.append(c)
+        return bad
+
+    def trip_energy(self, robot: str, path: tuple[int, ...]) -> float:
+        """Appendix E_trav with β = 0 on the true μ_E; the first cell is where the robot starts and is not charged."""
+        r = self.robots[robot]
+        total = 0.0
+        for a, b in zip(path, path[1:], strict=False):
+            ax, ay = a % self.width, a // self.width
+            bx, by = b % self.width, b // self.width
+            if not (0 <= bx < self.width and 0 <= by < self.height):
+                continue
+            total += float(self.mu_e[by, bx]) * self.cell_m * math.hypot(bx - ax, by - ay)
+        return r.eta_e * total
+
+    def exec_energy(self, robot: str, node: str) -> float:
+        return self.robots[robot].eta_e * self.forest[node].energy
+
+    def descendants(self, node: str) -> list[str]:
+        out, stack = [], list(self.children.get(node, ()))
+        while stack:
+            n = stack.pop()
+            out.append(n)
+            stack.extend(self.children.get(n, ()))
+        return out
+
+    def required(self, node: str) -> frozenset[str]:
+        """Executable nodes that must be completed before `node` starts: the true preds of it and its ancestors,
+        a composite pred standing for every executable node of its subtree."""
+        hit = self._required.get(node)
+        if hit is not None:
+            return hit
+        need: set[str] = set()
+        cur: str | None = node
+        while cur is not None and cur in self.forest:
+            t = self.forest[cur]
+            for p in t.preds:
+                pt = self.forest.get(p)
+                if pt is None or pt.kind == "executable":
+                    need.add(p)
+                else:
+                    need.update(d for d in self.descendants(p) if self.forest[d].kind == "executable")
+            cur = t.parent
+        result = frozenset(need)
+        self._required[node] = result
+        return result
+
+
+def scenario_for(decl: MissionDeclared) -> Scenario:
+    """Regenerate the declared scenario (stress 0: the declaration carries none) and check it matches."""
+    try:
+        scn = generate(decl.scenario, decl.seed)
+    except Sim2dError as err:
+        raise AuditError(f"cannot regenerate scenario {decl.scenario!r} seed {decl.seed}: {err}") from None
+    check_declaration(decl, scn)
+    return scn
+
+
+def check_declaration(decl: MissionDeclared, scn: Scenario) -> None:
+    """The declared nodes and robots must be the scenario's (same ids), else the truth is not this ledger's."""
+    if sorted(r.id for r in decl.robots) != sorted(r.id for r in scn.robots) or sorted(
+        n.id for n in decl.nodes
+    ) != sorted(t.id for t in scn.tasks):
+        raise AuditError(
+            f"the declared mission does not match scenario {scn.name!r} seed {scn.seed} stress {scn.stress} "
+            "(different nodes or robots)"
+        )
