@@ -3,7 +3,8 @@ service → robot peers (threads over the in-memory bus, or OS processes over Ze
 
 The ledger is written through the journal to an MCAP file (snapshots every 1,000 events); decision wall-clock
 time, which never enters the ledger, goes to a sidecar `<ledger>.run.json` that `forestboard audit --metrics`
-reads. Processes mode starts the governor in this process, listening on a free loopback port, and one
+reads. In-process peers share one cost-grid cache (robots holding the same belief plan on the same grid; see
+sim2d.planner). Processes mode starts the governor in this process, listening on a free loopback port, and one
 `forestboard peer` process per robot; every child is ended by its pid when the run ends or fails."""
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from peers.runner import PeerRunner
 from replay.auditor import audit_ledger
 from replay.metrics import Metrics
 from sim2d import NAMES, Scenario, Sim2dError, generate
+from sim2d.planner import GridCache
 
 
 @dataclass
@@ -132,8 +134,9 @@ def run_mission(
         if peers == "inproc":
             net = MemoryNetwork()
             bus = net.bus()
+            grids = GridCache(size=4)
             for r in decl.robots:
-                runner = PeerRunner(net.bus(), decl.mission, r.id)
+                runner = PeerRunner(net.bus(), decl.mission, r.id, grids=grids)
                 t = threading.Thread(target=runner.run, name=f"peer-{r.id}", daemon=True)
                 threads.append(t)
         else:

@@ -11,6 +11,9 @@ partner that covers the missing capabilities — it plans on its BELIEF map (pri
 hard keepouts) and proposes the assignment with its travel claims, priced and timed by governor.cost (B(C, v) =
 Σ E_trav + γ τ_v^C over the predicted interval), the same rule every other proposal source uses.
 
+The belief-map cost grid comes from a sim2d GridCache: the robot's own by default, or one shared with the other
+robots of an in-process mission (the same belief gives the same grid, so each search is made once for all).
+
 Answers are kept per epoch, so a repeated epoch event (a restarted governor asking again) gets the same answer
 and never a second physics step. Randomness, if any, comes from a numpy Generator seeded from (seed, robot id)."""
 
@@ -42,7 +45,7 @@ from governor.model import Anchor, Attributes, ConstraintStatus, Contract, NodeS
 from governor.proposals import ForestDelta, Proposal, ProposalKind, TraceEntry, TravelClaim, assignment
 from peers.convert import cell_index, site_observation
 from sim2d import NoPath, Scenario
-from sim2d.planner import CostGrid
+from sim2d.planner import CostGrid, GridCache
 from sim2d.scenario import rect_mask
 from sim2d.world import Event as WorldEvent
 from sim2d.world import Observation as WorldObservation
@@ -75,7 +78,8 @@ class _Other:
 class RobotPeer:
     """The logic of one robot peer (feed it ledger events; ask it for epoch answers)."""
 
-    def __init__(self, robot_id: str, decl: MissionDeclared, scn: Scenario, *, bids_per_epoch: int = 3) -> None:
+    def __init__(self, robot_id: str, decl: MissionDeclared, scn: Scenario, *, bids_per_epoch: int = 3,
+                 grids: GridCache | None = None) -> None:
         self.id = robot_id
         self.decl = decl
         self.scn = scn
@@ -98,6 +102,7 @@ class RobotPeer:
         self.rng = np.random.default_rng([decl.seed, int.from_bytes(robot_id.encode(), "little") % (2**32)])
         self.ended = False
         self.lost = False
+        self._grids = grids if grids is not None else GridCache(size=1)
         self._grid: CostGrid | None = None
         self._grid_key: tuple[int, int] | None = None
         self._reported_sites: set[str] = set()
@@ -359,7 +364,7 @@ class RobotPeer:
             cells = np.fromiter(self.blocked | hard, dtype=np.int64)
             if cells.size:
                 mask.flat[cells] = True
-            self._grid = CostGrid(*self._prior, mask, self.scn.cell_m, self.params.beta)
+            self._grid = self._grids.grid(*self._prior, mask, self.scn.cell_m, self.params.beta)
             self._grid_key = key
         return self._grid
 

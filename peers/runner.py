@@ -24,8 +24,10 @@ from governor.ledger_fold import EnvelopeReader
 from ledger import Envelope, decode_batch
 from peers.bus import Bus
 from peers.errors import PeerError
+from peers.replica import Replica
 from peers.robot import RobotPeer
 from sim2d import generate
+from sim2d.planner import GridCache
 
 
 def discover_mission(bus: Bus, timeout: float = 30.0) -> str:
@@ -49,16 +51,17 @@ class PeerRunner:
     """One robot on the bus, until the mission ends."""
 
     def __init__(self, bus: Bus, mission: str, robot_id: str, *, log: Callable[[str], None] | None = None,
-                 catch_up_timeout: float = 120.0) -> None:
+                 catch_up_timeout: float = 120.0, grids: GridCache | None = None) -> None:
         if not keys.valid_id(robot_id):
             raise PeerError(f"invalid robot id {robot_id!r}")
         self.bus, self.mission, self.robot_id = bus, mission, robot_id
         self.log = log or (lambda _msg: None)
         self.catch_up_timeout = catch_up_timeout
+        self.grids = grids
         self._q: queue.Queue[bytes] = queue.Queue()
         self.reader = EnvelopeReader()
         self.peer: RobotPeer | None = None
-        self.replica: list[Envelope] = []
+        self.replica = Replica()
         self._handles: list[Any] = []
         self.answered = 0
         self._open_epoch: tuple[EpochStarted, int] | None = None
@@ -109,9 +112,9 @@ class PeerRunner:
         reannounced = [e for e in batch.events if e.seq < self.reader.count]
         fresh = [e for e in batch.events if e.seq >= self.reader.count]
         for env in reannounced:
-            if env.kind == "epoch-started" and env.seq < len(self.replica) and self.replica[env.seq].hash == env.hash:
+            if env.kind == "epoch-started" and self.replica.holds(env):
                 self._answer(decode_event(bytes(env.payload)), env.seq)
-        self._apply(fresh)
+        self._apply(fresh, raw)
 
     def _catch_up(self, stop: int | None) -> None:
         """Fetch [head, stop) (stop None: to the governor's head) from the range queryable, asking again (with
@@ -126,7 +129,7 @@ class PeerRunner:
                     reply = messages.RANGE_REPLY.decode(raw)
                 except (msgspec.DecodeError, msgspec.ValidationError):
                     continue
-                self._apply(list(reply.events), publish=False)
+                self._apply(list(reply.events), raw, publish=False)
                 if self.peer is None:
                     break  # a governor whose ledger does not hold the declaration yet: ask again
                 if self._open_epoch is not None:
@@ -138,14 +141,14 @@ class PeerRunner:
             time.sleep(pause)
             pause = min(1.0, pause * 2)
 
-    def _apply(self, envelopes: list[Envelope], publish: bool = True) -> None:
+    def _apply(self, envelopes: list[Envelope], frame: bytes, publish: bool = True) -> None:
         """Extend the replica; while catching up, epochs are stepped (the world re-runs from t0) but only the
         epoch still open at the end is answered on the bus."""
         reader = self.reader
         for env, event in reader.events((e for e in envelopes if e.seq == reader.count), chunk=1):
-            self.replica.append(env)
+            self.replica.append(env, frame)
             if isinstance(event, MissionDeclared):
-                self.peer = RobotPeer(self.robot_id, event, generate(event.scenario, event.seed))
+                self.peer = RobotPeer(self.robot_id, event, generate(event.scenario, event.seed), grids=self.grids)
             elif self.peer is not None:
                 self.peer.on_event(event, env.seq)
                 if isinstance(event, EpochStarted):

@@ -12,13 +12,20 @@ sparse matrix of the *reversed* edges; a single `scipy.sparse.csgraph.dijkstra` 
 cell's cost-to-goal and next hop, cached per goal, so the 24 robots bidding for the same task in an epoch share one
 search (about 2 ms over the 120 x 120 XL map) and each path is read off in microseconds; a path and its cost are
 memoised per (start, goal), since idle robots bid from the same cell for the same goals epoch after epoch. The
-planner takes any
-grid — truth or a robot's belief — so peers plan on what they believe.
+planner takes any grid — truth or a robot's belief — so peers plan on what they believe.
+
+Planners that often hold the same belief (the robot peers of one in-process mission: every robot learns the
+same reported obstacles from the ledger) can share their grids through one `GridCache`, keyed by the grid's
+content (prior fields, blocked mask, cell size, beta): a plan depends on nothing else, so sharing changes no
+answer, while the graph, the per-goal searches and the path memo are built once instead of once per robot. A
+grid guards its caches with a lock, since such planners may run in threads.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
+import threading
 from collections import OrderedDict
 from collections.abc import Sequence
 
@@ -68,6 +75,7 @@ class CostGrid:
         self._cache: OrderedDict[int, tuple[npt.NDArray[np.float64], npt.NDArray[np.int32]]] = OrderedDict()
         self._cache_size = cache_size
         self._paths: dict[tuple[int, int], tuple[tuple[Cell, ...], float, float, float]] = {}
+        self._lock = threading.RLock()
 
     @classmethod
     def from_terrain(cls, terrain: Terrain, blocked: npt.NDArray[np.bool_], beta: float = 0.0) -> CostGrid:
@@ -96,16 +104,17 @@ class CostGrid:
         return csr_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
 
     def _search(self, goal: int) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int32]]:
-        hit = self._cache.get(goal)
-        if hit is not None:
-            self._cache.move_to_end(goal)
-            return hit
-        dist, pred = dijkstra(self._graph, directed=True, indices=goal, return_predecessors=True)
-        out = (np.asarray(dist), np.asarray(pred, dtype=np.int32))
-        self._cache[goal] = out
-        if len(self._cache) > self._cache_size:
-            self._cache.popitem(last=False)
-        return out
+        with self._lock:
+            hit = self._cache.get(goal)
+            if hit is not None:
+                self._cache.move_to_end(goal)
+                return hit
+            dist, pred = dijkstra(self._graph, directed=True, indices=goal, return_predecessors=True)
+            out = (np.asarray(dist), np.asarray(pred, dtype=np.int32))
+            self._cache[goal] = out
+            if len(self._cache) > self._cache_size:
+                self._cache.popitem(last=False)
+            return out
 
     def cost_to_goal(self, goal: Cell) -> FloatGrid:
         """Cost-to-`goal` (eta = 1) of every cell, inf where unreachable; shape (height, width)."""
@@ -126,7 +135,8 @@ class CostGrid:
         s = sy * w + sx
         known = self._paths.get((s, g))
         if known is None:
-            known = self._walk(s, g, start, goal)
+            with self._lock:
+                known = self._walk(s, g, start, goal)
         cells, e, t, length = known
         return Plan(cells=cells, energy=eta_e * e, time_s=eta_t * t, length_m=length)
 
@@ -162,6 +172,35 @@ class CostGrid:
     def passable(self, cells: Sequence[Cell]) -> bool:
         """True if the path stays on the map, avoids blocked cells, moves 8-connected and cuts no blocked corner."""
         return path_is_passable(cells, self.blocked)
+
+
+class GridCache:
+    """Cost grids by content, shared by the planners handed this cache (the most recently used `size` kept)."""
+
+    def __init__(self, size: int = 8) -> None:
+        self._size = size
+        self._grids: OrderedDict[bytes, CostGrid] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def grid(self, mu_e: FloatGrid, sigma_e: FloatGrid, mu_t: FloatGrid, sigma_t: FloatGrid,
+             blocked: npt.NDArray[np.bool_], cell_m: float, beta: float = 0.0) -> CostGrid:
+        """The CostGrid of these fields and blocked mask: the cached one when the content is the same."""
+        mask = np.asarray(blocked, dtype=bool)
+        digest = hashlib.blake2b(repr((mask.shape, float(cell_m), float(beta))).encode(), digest_size=32)
+        for part in (mu_e, sigma_e, mu_t, sigma_t):
+            digest.update(np.ascontiguousarray(part, dtype=np.float64).tobytes())
+        digest.update(np.packbits(mask).tobytes())
+        key = digest.digest()
+        with self._lock:
+            grid = self._grids.get(key)
+            if grid is None:
+                grid = CostGrid(mu_e, sigma_e, mu_t, sigma_t, mask, cell_m, beta)
+                self._grids[key] = grid
+                if len(self._grids) > self._size:
+                    self._grids.popitem(last=False)
+            else:
+                self._grids.move_to_end(key)
+            return grid
 
 
 def path_is_passable(cells: Sequence[Cell], blocked: npt.NDArray[np.bool_]) -> bool:

@@ -1,0 +1,72 @@
+"""A robot peer's verified replica of the ledger, stored compactly.
+
+A peer checks every envelope it takes into its replica (governor.ledger_fold's EnvelopeReader: chain and event
+decoding), but after that it reads an envelope again only rarely — to tell a re-announced EpochStarted from a
+rewritten one, to serve or debug. So the replica keeps what it was handed rather than decoded objects: the ledger
+frames it received (the exact bytes of each publication or range reply; on the in-memory bus every subscriber
+is handed the same bytes object, so in-process peers share them, while a peer process holds its own) and, per
+seq, the 32-byte hash of the verified envelope in one bytearray. An envelope is decoded from its frame when it is
+asked for. A frame is kept only while it holds an envelope the replica took in.
+"""
+
+from __future__ import annotations
+
+from array import array
+from bisect import bisect_right
+
+import msgspec
+
+from ledger import Envelope
+
+
+class _Frame(msgspec.Struct):
+    """What a ledger publication and a range reply have in common: their envelopes."""
+
+    events: list[Envelope]
+
+
+_frame_decoder = msgspec.json.Decoder(_Frame)
+
+
+class Replica:
+    """The envelopes [0, len) a peer verified: their frames and one hash per seq."""
+
+    __slots__ = ("_frames", "_firsts", "_hashes")
+
+    def __init__(self) -> None:
+        self._frames: list[bytes] = []
+        self._firsts = array("q")  # seq of the first envelope each kept frame contributed
+        self._hashes = bytearray()
+
+    def __len__(self) -> int:
+        return len(self._hashes) // 32
+
+    def append(self, env: Envelope, frame: bytes) -> None:
+        """Take in verified envelope `env` (the next seq), which arrived in `frame`."""
+        if env.seq != len(self):
+            raise ValueError(f"replica holds {len(self)} envelopes; cannot append seq {env.seq}")
+        if not self._frames or self._frames[-1] is not frame:
+            self._frames.append(frame)
+            self._firsts.append(env.seq)
+        self._hashes += bytes.fromhex(env.hash)
+
+    def hash(self, seq: int) -> str:
+        """The hex hash of envelope `seq` (IndexError past the head)."""
+        if not 0 <= seq < len(self):
+            raise IndexError(seq)
+        return self._hashes[32 * seq: 32 * seq + 32].hex()
+
+    def holds(self, env: Envelope) -> bool:
+        """Whether `env` is the envelope the replica holds at its seq (same hash)."""
+        return 0 <= env.seq < len(self) and self._hashes[32 * env.seq: 32 * env.seq + 32] == bytes.fromhex(env.hash)
+
+    def envelope(self, seq: int) -> Envelope:
+        """Envelope `seq`, decoded again from the frame it arrived in (IndexError past the head)."""
+        if not 0 <= seq < len(self):
+            raise IndexError(seq)
+        frame = self._frames[bisect_right(self._firsts, seq) - 1]
+        return next(e for e in _frame_decoder.decode(frame).events if e.seq == seq)
+
+    def frame_bytes(self) -> int:
+        """Bytes of the frames held (shared frames counted once per replica)."""
+        return sum(len(f) for f in self._frames)
