@@ -9,8 +9,9 @@ the optimal path is shared by every robot and only the reported numbers are scal
 
 Why this structure is fast: the grid's 8-neighbour graph is built once per `CostGrid` (one grid version) as a
 sparse matrix of the *reversed* edges; a single `scipy.sparse.csgraph.dijkstra` from a goal then gives every
-cell's cost-to-goal and next hop, cached per goal, so the 24 robots bidding for the same task in an epoch share one
-search (about 2 ms over the 120 x 120 XL map) and each path is read off in microseconds; a path and its cost are
+cell's next hop towards it (only the hops are kept), cached per goal, so the robots bidding for the same task in
+an epoch share one search (about 2 ms over the 120 x 120 XL map) and each path is read off in microseconds; a path
+and its cost are
 memoised per (start, goal), since idle robots bid from the same cell for the same goals epoch after epoch. The
 planner takes any grid — truth or a robot's belief — so peers plan on what they believe.
 
@@ -72,7 +73,8 @@ class CostGrid:
         self.cost_t: FloatGrid = np.maximum(np.asarray(mu_t + beta * sigma_t, dtype=np.float64), 1e-9)
         self.blocked = np.asarray(blocked, dtype=bool)
         self._graph = self._reversed_graph()
-        self._cache: OrderedDict[int, tuple[npt.NDArray[np.float64], npt.NDArray[np.int32]]] = OrderedDict()
+        self._cache: OrderedDict[int, npt.NDArray[np.signedinteger]] = OrderedDict()
+        self._index_type = np.int16 if self.shape[0] * self.shape[1] <= np.iinfo(np.int16).max else np.int32
         self._cache_size = cache_size
         self._paths: dict[tuple[int, int], tuple[tuple[Cell, ...], float, float, float]] = {}
         self._lock = threading.RLock()
@@ -103,14 +105,19 @@ class CostGrid:
         n = h * w
         return csr_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
 
-    def _search(self, goal: int) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int32]]:
+    def _search(self, goal: int) -> npt.NDArray[np.signedinteger]:
+        """The next hop towards `goal` of every cell (negative where there is none), searched once per goal.
+
+        Only the predecessors are kept (a cell reaches the goal iff it has a next hop, or is the goal), in the
+        smallest integer type that holds a cell index: a cached search costs 2 bytes a cell on maps up to 32,767
+        cells instead of 12."""
         with self._lock:
             hit = self._cache.get(goal)
             if hit is not None:
                 self._cache.move_to_end(goal)
                 return hit
-            dist, pred = dijkstra(self._graph, directed=True, indices=goal, return_predecessors=True)
-            out = (np.asarray(dist), np.asarray(pred, dtype=np.int32))
+            pred = dijkstra(self._graph, directed=True, indices=goal, return_predecessors=True)[1]
+            out = np.asarray(pred, dtype=self._index_type)
             self._cache[goal] = out
             if len(self._cache) > self._cache_size:
                 self._cache.popitem(last=False)
@@ -119,8 +126,8 @@ class CostGrid:
     def cost_to_goal(self, goal: Cell) -> FloatGrid:
         """Cost-to-`goal` (eta = 1) of every cell, inf where unreachable; shape (height, width)."""
         gx, gy = goal
-        dist, _ = self._search(gy * self.shape[1] + gx)
-        return dist.reshape(self.shape)
+        dist = dijkstra(self._graph, directed=True, indices=gy * self.shape[1] + gx)
+        return np.asarray(dist, dtype=np.float64).reshape(self.shape)
 
     def plan(self, start: Cell, goal: Cell, eta_e: float = 1.0, eta_t: float = 1.0) -> Plan:
         """The minimum-energy path from `start` to `goal` (cells as (cx, cy)); raises NoPath."""
@@ -144,13 +151,14 @@ class CostGrid:
         """The cells from cell index `s` to `g` along the goal's search tree and their unscaled (E, T, length),
         memoised per (start, goal): a grid is one version of the map, so the answer never changes."""
         w = self.shape[1]
-        dist, pred = self._search(g)
-        if not math.isfinite(dist[s]):
+        pred = self._search(g)
+        if s != g and pred[s] < 0:
             raise NoPath(start, goal)
+        hops = memoryview(pred)  # indexing a memoryview gives ints, several times faster than numpy scalars
         path = [s]
         node = s
         while node != g:
-            node = int(pred[node])
+            node = hops[node]
             path.append(node)
         cells = tuple((n % w, n // w) for n in path)
         out = (cells, *self.path_cost(cells))
