@@ -145,7 +145,7 @@ class PeerRunner:
         """Extend the replica; while catching up, epochs are stepped (the world re-runs from t0) but only the
         epoch still open at the end is answered on the bus."""
         reader = self.reader
-        for env, event in reader.events((e for e in envelopes if e.seq == reader.count), chunk=1):
+        for env, event in reader.events(_next_run(envelopes, reader.count)):
             self.replica.append(env, frame)
             if isinstance(event, MissionDeclared):
                 self.peer = RobotPeer(self.robot_id, event, generate(event.scenario, event.seed), grids=self.grids)
@@ -171,3 +171,13 @@ class PeerRunner:
         report = self.peer.answer(event.epoch, event.tick, event.frontier)
         self.bus.publish(keys.inbound_key(self.mission, self.robot_id, "feedback"), messages.encode(report))
         self.answered += 1
+
+
+def _next_run(envelopes: list[Envelope], head: int) -> list[Envelope]:
+    """The envelopes that continue the replica from `head`, one seq after another (the chain is then checked as
+    one run); any other is one the replica already holds or cannot place yet."""
+    run: list[Envelope] = []
+    for env in envelopes:
+        if env.seq == head + len(run):
+            run.append(env)
+    return run
