@@ -4,7 +4,8 @@ service → robot peers (threads over the in-memory bus, or OS processes over Ze
 The ledger is written through the journal to an MCAP file (snapshots every 1,000 events); decision wall-clock
 time, which never enters the ledger, goes to a sidecar `<ledger>.run.json` that `forestboard audit --metrics`
 reads. In-process peers share one cost-grid cache (robots holding the same belief plan on the same grid; see
-sim2d.planner). Processes mode starts the governor in this process, listening on a free loopback port, and one
+sim2d.planner) and the decoding of the ledger frames they are all handed (each still checks the chain itself;
+see peers.replica). Processes mode starts the governor in this process, listening on a free loopback port, and one
 `forestboard peer` process per robot; every child is ended by its pid when the run ends or fails."""
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from governor.state import state_digest
 from ledger import MCAPStore
 from peers.bus_memory import MemoryNetwork
 from peers.convert import declare
+from peers.replica import DecodedFrames
 from peers.runner import PeerRunner
 from replay.auditor import audit_ledger
 from replay.metrics import Metrics
@@ -134,9 +136,9 @@ def run_mission(
         if peers == "inproc":
             net = MemoryNetwork()
             bus = net.bus()
-            grids = GridCache(size=4)
+            grids, frames = GridCache(size=4), DecodedFrames()
             for r in decl.robots:
-                runner = PeerRunner(net.bus(), decl.mission, r.id, grids=grids)
+                runner = PeerRunner(net.bus(), decl.mission, r.id, grids=grids, frames=frames)
                 t = threading.Thread(target=runner.run, name=f"peer-{r.id}", daemon=True)
                 threads.append(t)
         else:

@@ -17,7 +17,7 @@ as one run); a reader that decides per envelope whether to pass the next one on 
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from typing import Protocol
 
 import msgspec
@@ -64,8 +64,10 @@ class EnvelopeReader:
         """Hash of the last good envelope."""
         return self.verifier.head
 
-    def events(self, envelopes: Iterable[Envelope], chunk: int = CHUNK) -> Iterator[tuple[Envelope, Event]]:
-        """(envelope, event) for each good envelope; at the first bad one set `failure` and stop."""
+    def events(self, envelopes: Iterable[Envelope], chunk: int = CHUNK,
+               decode: Callable[[Envelope], Event] = decode_envelope) -> Iterator[tuple[Envelope, Event]]:
+        """(envelope, event) for each good envelope (`decode` must act as decode_envelope); at the first bad one set
+        `failure` and stop."""
         verifier = self.verifier
         self.failure = None
         blocks = ([env] for env in envelopes) if chunk == 1 else _chunks(envelopes, chunk)
@@ -74,7 +76,7 @@ class EnvelopeReader:
             good = block if problem is None else block[: verifier.count - block[0].seq]
             for env in good:
                 try:
-                    event = decode_envelope(env)
+                    event = decode(env)
                 except BadEnvelope as err:
                     self.refuse(env, str(err))
                     return

@@ -7,16 +7,25 @@ frames it received (the exact bytes of each publication or range reply; on the i
 is handed the same bytes object, so in-process peers share them, while a peer process holds its own) and, per
 seq, the 32-byte hash of the verified envelope in one bytearray. An envelope is decoded from its frame when it is
 asked for. A frame is kept only while it holds an envelope the replica took in.
+
+In-process peers are handed the very same frame bytes, so they may also share the decoding of a frame
+(`DecodedFrames`): the envelopes and the events in them are decoded once for all, while each peer still checks
+the hash chain of every envelope itself. Decoding is a pure function of the bytes, so a shared result is the one
+each peer would have made; an envelope that does not decode is never cached, and each peer refuses it itself.
 """
 
 from __future__ import annotations
 
+import threading
 from array import array
 from bisect import bisect_right
+from collections import OrderedDict
 
 import msgspec
 
-from ledger import Envelope
+from governor.events import Event
+from governor.ledger_fold import decode_envelope
+from ledger import Envelope, LedgerBatch, decode_batch
 
 
 class _Frame(msgspec.Struct):
@@ -70,3 +79,38 @@ class Replica:
     def frame_bytes(self) -> int:
         """Bytes of the frames held (shared frames counted once per replica)."""
         return sum(len(f) for f in self._frames)
+
+
+class DecodedFrames:
+    """Ledger frames decoded once for every peer handed the same bytes object (the `size` most recent kept)."""
+
+    def __init__(self, size: int = 64) -> None:
+        self._size = size
+        self._frames: OrderedDict[int, tuple[bytes, LedgerBatch, dict[int, Event]]] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def batch(self, frame: bytes) -> LedgerBatch:
+        """The batch in `frame` (msgspec.DecodeError or ValidationError if it is none)."""
+        with self._lock:
+            hit = self._frames.get(id(frame))
+            if hit is not None and hit[0] is frame:
+                return hit[1]
+        batch = decode_batch(frame)
+        with self._lock:
+            self._frames[id(frame)] = (frame, batch, {})
+            while len(self._frames) > self._size:
+                self._frames.popitem(last=False)
+        return batch
+
+    def event(self, frame: bytes, env: Envelope) -> Event:
+        """The event in `env`, an envelope of `frame` (BadEnvelope if it is not the event it names)."""
+        with self._lock:
+            hit = self._frames.get(id(frame))
+            events = hit[2] if hit is not None and hit[0] is frame else None
+            event = events.get(env.seq) if events is not None else None
+        if event is None:
+            event = decode_envelope(env)
+            if events is not None:
+                with self._lock:
+                    events[env.seq] = event
+        return event

@@ -21,10 +21,10 @@ import msgspec
 from governor import keys, messages
 from governor.events import EpochEnded, EpochStarted, MissionDeclared, MissionEnded, decode_event
 from governor.ledger_fold import EnvelopeReader
-from ledger import Envelope, decode_batch
+from ledger import Envelope
 from peers.bus import Bus
 from peers.errors import PeerError
-from peers.replica import Replica
+from peers.replica import DecodedFrames, Replica
 from peers.robot import RobotPeer
 from sim2d import generate
 from sim2d.planner import GridCache
@@ -51,13 +51,15 @@ class PeerRunner:
     """One robot on the bus, until the mission ends."""
 
     def __init__(self, bus: Bus, mission: str, robot_id: str, *, log: Callable[[str], None] | None = None,
-                 catch_up_timeout: float = 120.0, grids: GridCache | None = None) -> None:
+                 catch_up_timeout: float = 120.0, grids: GridCache | None = None,
+                 frames: DecodedFrames | None = None) -> None:
         if not keys.valid_id(robot_id):
             raise PeerError(f"invalid robot id {robot_id!r}")
         self.bus, self.mission, self.robot_id = bus, mission, robot_id
         self.log = log or (lambda _msg: None)
         self.catch_up_timeout = catch_up_timeout
         self.grids = grids
+        self.frames = frames if frames is not None else DecodedFrames(size=1)
         self._q: queue.Queue[bytes] = queue.Queue()
         self.reader = EnvelopeReader()
         self.peer: RobotPeer | None = None
@@ -100,7 +102,7 @@ class PeerRunner:
 
     def _on_batch(self, raw: bytes) -> None:
         try:
-            batch = decode_batch(raw)
+            batch = self.frames.batch(raw)
         except (msgspec.DecodeError, msgspec.ValidationError):
             self.log("ignored an undecodable ledger publication")
             return
@@ -145,7 +147,8 @@ class PeerRunner:
         """Extend the replica; while catching up, epochs are stepped (the world re-runs from t0) but only the
         epoch still open at the end is answered on the bus."""
         reader = self.reader
-        for env, event in reader.events(_next_run(envelopes, reader.count)):
+        frames = self.frames
+        for env, event in reader.events(_next_run(envelopes, reader.count), decode=lambda e: frames.event(frame, e)):
             self.replica.append(env, frame)
             if isinstance(event, MissionDeclared):
                 self.peer = RobotPeer(self.robot_id, event, generate(event.scenario, event.seed), grids=self.grids)

@@ -12,7 +12,7 @@ from governor.journal import Journal
 from ledger import Envelope, LedgerBatch, MemoryStore
 from peers.bus_memory import MemoryNetwork
 from peers.convert import declare
-from peers.replica import Replica
+from peers.replica import DecodedFrames, Replica
 from peers.runner import PeerRunner
 from sim2d import generate
 
@@ -87,3 +87,21 @@ def test_replica_appends_only_the_next_seq() -> None:
     env = Envelope(seq=1, kind="x", log_time=0, payload=msgspec.Raw(b"{}"), prev_hash="0" * 64, hash="1" * 64)
     with pytest.raises(ValueError):
         replica.append(env, b"")
+
+
+def test_peers_sharing_the_decoding_of_a_frame_still_each_check_the_chain() -> None:
+    journal, mission, rid = _mission()
+    net = MemoryNetwork()
+    frames = DecodedFrames()
+    a, b = _runner(net, journal, mission, rid), _runner(net, journal, mission, rid)
+    a.frames = b.frames = frames
+    good = journal.append([EpochStarted(epoch=1, tick=0)], 1)
+    forged = LedgerBatch([msgspec.structs.replace(good[0], hash="f" * 64)]).frame
+    a._on_batch(forged)
+    b._on_batch(forged)
+    assert len(a.replica) == len(b.replica) == 1
+    assert a.reader.failure is not None and b.reader.failure is not None
+    a._on_batch(good.frame)
+    b._on_batch(good.frame)
+    assert frames.batch(good.frame) is frames.batch(good.frame)
+    assert len(a.replica) == len(b.replica) == 2 and a.answered == b.answered == 1
