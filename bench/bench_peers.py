@@ -2,7 +2,8 @@
 in-memory bus), optionally side by side with another checkout of the project.
 
 Run: ``.venv/bin/python bench/bench_peers.py [--scenario medium] [--seed 42] [--method ours] [--repeat 3]
-[--against OTHER_TREE]``.
+[--against OTHER_TREE]``, or ``.venv/bin/python bench/bench_peers.py --fold LEDGER.mcap`` for what a peer's reading of
+a ledger costs (chain check and decoding, plus its own projection, or plus an `evolve` fold instead).
 
 Each run is ``forestboard.session.run_mission(..., peers="inproc")`` in a fresh interpreter (so peak RSS is that
 mission's alone), timed from just before the call to just after it returns: interpreter start-up and imports are
@@ -44,6 +45,53 @@ def run_once(tree: Path, scenario: str, seed: int, method: str, ledger: Path) ->
     return result
 
 
+def fold_cost(path: Path, robots: int = 24) -> None:
+    """CPU seconds a peer spends reading the ledger at `path`: chain+decode, + own projection, + evolve fold."""
+    import time
+
+    from governor.events import MissionDeclared
+    from governor.evolve import initial_state
+    from governor.ledger_fold import EnvelopeReader, LedgerFold
+    from ledger import MCAPStore
+    from peers.robot import RobotPeer
+    from sim2d import generate
+
+    with MCAPStore.open(path, "r") as store:
+        envs = list(store.read(0, store.head().count))
+
+    def read() -> None:
+        for _ in EnvelopeReader().events(envs):
+            pass
+
+    def project() -> None:
+        peer: RobotPeer | None = None
+        for env, event in EnvelopeReader().events(envs):
+            if isinstance(event, MissionDeclared):
+                peer = RobotPeer(event.robots[0].id, event, generate(event.scenario, event.seed))
+            elif peer is not None:
+                peer.on_event(event, env.seq)
+
+    def fold() -> None:
+        LedgerFold(initial_state()).run(envs)
+
+    def best(fn: object) -> float:
+        times = []
+        for _ in range(3):
+            t0 = time.process_time()
+            fn()  # type: ignore[operator]
+            times.append(time.process_time() - t0)
+        return min(times)
+
+    base, own, evolve = best(read), best(project), best(fold)
+    n = len(envs)
+    print(f"{path}: {n} events, best of 3, CPU seconds for one peer (x{robots} peers)")
+    print(f"  chain check + decoding      {base:6.3f} s  {n / base:>9,.0f} events/s")
+    print(f"  + own projection            {own:6.3f} s  projection alone {own - base:.3f} s (x{robots}: "
+          f"{robots * (own - base):.1f} s)")
+    print(f"  + evolve fold instead       {evolve:6.3f} s  evolve alone {evolve - base:.3f} s (x{robots}: "
+          f"{robots * (evolve - base):.1f} s)")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="medium")
@@ -51,7 +99,11 @@ def main() -> int:
     ap.add_argument("--method", default="ours")
     ap.add_argument("--repeat", type=int, default=3, help="runs per tree (medians are printed)")
     ap.add_argument("--against", type=Path, default=None, help="another checkout to run alternately")
+    ap.add_argument("--fold", type=Path, default=None, help="measure a peer's reading of this ledger instead")
     args = ap.parse_args()
+    if args.fold is not None:
+        fold_cost(args.fold)
+        return 0
     trees = [ROOT] + ([args.against.resolve()] if args.against is not None else [])
     rows: dict[Path, list[dict[str, float | str]]] = {t: [] for t in trees}
     with tempfile.TemporaryDirectory(prefix="bench-peers-") as tmp:

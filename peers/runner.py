@@ -7,7 +7,18 @@ Catch-up: on start, and whenever a publication skips ahead of the replica's head
 queryable for the missing envelopes. Every envelope must extend the replica's hash chain and decode into the event
 it names (governor.ledger_fold, the loop replay reads with too); one that does not is refused (the replica never
 holds a broken chain) and the range is asked again. An EpochStarted that arrives
-again (a restarted governor re-announcing its open epoch) is answered again with the stored answer."""
+again (a restarted governor re-announcing its open epoch) is answered again with the stored answer.
+
+The replica is stored compactly (peers/replica.py: the frames received plus one hash per seq), which keeps each
+robot's own verified copy while an in-process XL mission's 24 copies share the frame bytes.
+
+Own projection, not an `evolve` fold of the replica. The robot needs a narrow view (its jobs, the others' poses
+and work, known obstacles, hard keepouts, node attributes), which `RobotPeer.on_event` keeps in place. Measured on
+the XL seed-42 ledger (32,868 events, one core, `bench/bench_peers.py --fold`): chain check and decoding alone
+0.12 s; the projection adds 0.05 s (1.1–1.3 s of CPU for 24 peers per mission); an `evolve` fold instead adds
+0.17–0.26 s (4–6 s of CPU for 24 peers, four to five times the projection, and a ~4 MB State per robot) — and the
+robot would still have to derive its view from that State every epoch. So each peer folds only what it reads; the governor and replay fold with
+`evolve`."""
 
 from __future__ import annotations
 
