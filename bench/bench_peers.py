@@ -37,7 +37,7 @@ print(json.dumps({"wall_s": wall, "cpu_s": cpu, "rss_mb": rss, "head_hash": r.he
 
 def run_once(tree: Path, scenario: str, seed: int, method: str, ledger: Path) -> dict[str, float | str]:
     """One mission in a fresh interpreter with `tree` first on the path."""
-    done = subprocess.run([sys.executable, "-c", _CHILD, scenario, str(seed), method, str(ledger)],
+    done = subprocess.run([sys.executable, "-c", _CHILD, scenario, str(seed), method, str(ledger)], check=False,
                           capture_output=True, text=True, cwd=tree, env={"PYTHONPATH": str(tree)}, timeout=3600)
     if done.returncode != 0:
         raise SystemExit(f"{tree}: run failed ({done.returncode}): {done.stderr[-2000:]}")
@@ -114,10 +114,10 @@ def main() -> int:
     for tree, rs in rows.items():
         med = {key: statistics.median(float(r[key]) for r in rs) for key in ("wall_s", "cpu_s", "rss_mb")}
         walls = " ".join(f"{float(r['wall_s']):.2f}" for r in rs)
-        print(f"  {str(tree):<28} wall {med['wall_s']:7.2f} s ({walls})   cpu {med['cpu_s']:7.2f} s   "
+        print(f"  {tree!s:<28} wall {med['wall_s']:7.2f} s ({walls})   cpu {med['cpu_s']:7.2f} s   "
               f"peak RSS {med['rss_mb']:7.0f} MB   events {rs[0]['events']}")
     heads = {str(r["head_hash"]) for rs in rows.values() for r in rs}
-    print(f"  head hashes agree: {len(heads) == 1} ({sorted(heads)[0][:16]}...)")
+    print(f"  head hashes agree: {len(heads) == 1} ({min(heads)[:16]}...)")
     return 0 if len(heads) == 1 else 1
 
 

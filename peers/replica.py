@@ -40,7 +40,7 @@ _frame_decoder = msgspec.json.Decoder(_Frame)
 class Replica:
     """The envelopes [0, len) a peer verified: their frames and one hash per seq."""
 
-    __slots__ = ("_frames", "_firsts", "_hashes")
+    __slots__ = ("_firsts", "_frames", "_hashes")
 
     def __init__(self) -> None:
         self._frames: list[bytes] = []

@@ -17,8 +17,8 @@ and work, known obstacles, hard keepouts, node attributes), which `RobotPeer.on_
 the XL seed-42 ledger (32,868 events, one core, `bench/bench_peers.py --fold`): chain check and decoding alone
 0.12 s; the projection adds 0.05 s (1.1–1.3 s of CPU for 24 peers per mission); an `evolve` fold instead adds
 0.17–0.26 s (4–6 s of CPU for 24 peers, four to five times the projection, and a ~4 MB State per robot) — and the
-robot would still have to derive its view from that State every epoch. So each peer folds only what it reads; the governor and replay fold with
-`evolve`."""
+robot would still have to derive its view from that State every epoch. So each peer folds only what it reads;
+the governor and replay fold with `evolve`."""
 
 from __future__ import annotations
 
