@@ -7,7 +7,18 @@ Catch-up: on start, and whenever a publication skips ahead of the replica's head
 queryable for the missing envelopes. Every envelope must extend the replica's hash chain and decode into the event
 it names (governor.ledger_fold, the loop replay reads with too); one that does not is refused (the replica never
 holds a broken chain) and the range is asked again. An EpochStarted that arrives
-again (a restarted governor re-announcing its open epoch) is answered again with the stored answer."""
+again (a restarted governor re-announcing its open epoch) is answered again with the stored answer.
+
+The replica is stored compactly (peers/replica.py: the frames received plus one hash per seq), which keeps each
+robot's own verified copy while an in-process XL mission's 24 copies share the frame bytes.
+
+Own projection, not an `evolve` fold of the replica. The robot needs a narrow view (its jobs, the others' poses
+and work, known obstacles, hard keepouts, node attributes), which `RobotPeer.on_event` keeps in place. Measured on
+the XL seed-42 ledger (32,868 events, one core, `bench/bench_peers.py --fold`): chain check and decoding alone
+0.12 s; the projection adds 0.05 s (1.1–1.3 s of CPU for 24 peers per mission); an `evolve` fold instead adds
+0.17–0.26 s (4–6 s of CPU for 24 peers, four to five times the projection, and a ~4 MB State per robot) — and the
+robot would still have to derive its view from that State every epoch. So each peer folds only what it reads;
+the governor and replay fold with `evolve`."""
 
 from __future__ import annotations
 
@@ -21,11 +32,13 @@ import msgspec
 from governor import keys, messages
 from governor.events import EpochEnded, EpochStarted, MissionDeclared, MissionEnded, decode_event
 from governor.ledger_fold import EnvelopeReader
-from ledger import Envelope, decode_batch
+from ledger import Envelope
 from peers.bus import Bus
 from peers.errors import PeerError
+from peers.replica import DecodedFrames, Replica
 from peers.robot import RobotPeer
 from sim2d import generate
+from sim2d.planner import GridCache
 
 
 def discover_mission(bus: Bus, timeout: float = 30.0) -> str:
@@ -49,16 +62,19 @@ class PeerRunner:
     """One robot on the bus, until the mission ends."""
 
     def __init__(self, bus: Bus, mission: str, robot_id: str, *, log: Callable[[str], None] | None = None,
-                 catch_up_timeout: float = 120.0) -> None:
+                 catch_up_timeout: float = 120.0, grids: GridCache | None = None,
+                 frames: DecodedFrames | None = None) -> None:
         if not keys.valid_id(robot_id):
             raise PeerError(f"invalid robot id {robot_id!r}")
         self.bus, self.mission, self.robot_id = bus, mission, robot_id
         self.log = log or (lambda _msg: None)
         self.catch_up_timeout = catch_up_timeout
+        self.grids = grids
+        self.frames = frames if frames is not None else DecodedFrames(size=1)
         self._q: queue.Queue[bytes] = queue.Queue()
         self.reader = EnvelopeReader()
         self.peer: RobotPeer | None = None
-        self.replica: list[Envelope] = []
+        self.replica = Replica()
         self._handles: list[Any] = []
         self.answered = 0
         self._open_epoch: tuple[EpochStarted, int] | None = None
@@ -97,7 +113,7 @@ class PeerRunner:
 
     def _on_batch(self, raw: bytes) -> None:
         try:
-            batch = decode_batch(raw)
+            batch = self.frames.batch(raw)
         except (msgspec.DecodeError, msgspec.ValidationError):
             self.log("ignored an undecodable ledger publication")
             return
@@ -109,9 +125,9 @@ class PeerRunner:
         reannounced = [e for e in batch.events if e.seq < self.reader.count]
         fresh = [e for e in batch.events if e.seq >= self.reader.count]
         for env in reannounced:
-            if env.kind == "epoch-started" and env.seq < len(self.replica) and self.replica[env.seq].hash == env.hash:
+            if env.kind == "epoch-started" and self.replica.holds(env):
                 self._answer(decode_event(bytes(env.payload)), env.seq)
-        self._apply(fresh)
+        self._apply(fresh, raw)
 
     def _catch_up(self, stop: int | None) -> None:
         """Fetch [head, stop) (stop None: to the governor's head) from the range queryable, asking again (with
@@ -126,7 +142,7 @@ class PeerRunner:
                     reply = messages.RANGE_REPLY.decode(raw)
                 except (msgspec.DecodeError, msgspec.ValidationError):
                     continue
-                self._apply(list(reply.events), publish=False)
+                self._apply(list(reply.events), raw, publish=False)
                 if self.peer is None:
                     break  # a governor whose ledger does not hold the declaration yet: ask again
                 if self._open_epoch is not None:
@@ -138,14 +154,15 @@ class PeerRunner:
             time.sleep(pause)
             pause = min(1.0, pause * 2)
 
-    def _apply(self, envelopes: list[Envelope], publish: bool = True) -> None:
+    def _apply(self, envelopes: list[Envelope], frame: bytes, publish: bool = True) -> None:
         """Extend the replica; while catching up, epochs are stepped (the world re-runs from t0) but only the
         epoch still open at the end is answered on the bus."""
         reader = self.reader
-        for env, event in reader.events((e for e in envelopes if e.seq == reader.count), chunk=1):
-            self.replica.append(env)
+        frames = self.frames
+        for env, event in reader.events(_next_run(envelopes, reader.count), decode=lambda e: frames.event(frame, e)):
+            self.replica.append(env, frame)
             if isinstance(event, MissionDeclared):
-                self.peer = RobotPeer(self.robot_id, event, generate(event.scenario, event.seed))
+                self.peer = RobotPeer(self.robot_id, event, generate(event.scenario, event.seed), grids=self.grids)
             elif self.peer is not None:
                 self.peer.on_event(event, env.seq)
                 if isinstance(event, EpochStarted):
@@ -168,3 +185,13 @@ class PeerRunner:
         report = self.peer.answer(event.epoch, event.tick, event.frontier)
         self.bus.publish(keys.inbound_key(self.mission, self.robot_id, "feedback"), messages.encode(report))
         self.answered += 1
+
+
+def _next_run(envelopes: list[Envelope], head: int) -> list[Envelope]:
+    """The envelopes that continue the replica from `head`, one seq after another (the chain is then checked as
+    one run); any other is one the replica already holds or cannot place yet."""
+    run: list[Envelope] = []
+    for env in envelopes:
+        if env.seq == head + len(run):
+            run.append(env)
+    return run

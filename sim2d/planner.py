@@ -9,16 +9,24 @@ the optimal path is shared by every robot and only the reported numbers are scal
 
 Why this structure is fast: the grid's 8-neighbour graph is built once per `CostGrid` (one grid version) as a
 sparse matrix of the *reversed* edges; a single `scipy.sparse.csgraph.dijkstra` from a goal then gives every
-cell's cost-to-goal and next hop, cached per goal, so the 24 robots bidding for the same task in an epoch share one
-search (about 2 ms over the 120 x 120 XL map) and each path is read off in microseconds; a path and its cost are
+cell's next hop towards it (only the hops are kept), cached per goal, so the robots bidding for the same task in
+an epoch share one search (about 2 ms over the 120 x 120 XL map) and each path is read off in microseconds; a path
+and its cost are
 memoised per (start, goal), since idle robots bid from the same cell for the same goals epoch after epoch. The
-planner takes any
-grid — truth or a robot's belief — so peers plan on what they believe.
+planner takes any grid — truth or a robot's belief — so peers plan on what they believe.
+
+Planners that often hold the same belief (the robot peers of one in-process mission: every robot learns the
+same reported obstacles from the ledger) can share their grids through one `GridCache`, keyed by the grid's
+content (prior fields, blocked mask, cell size, beta): a plan depends on nothing else, so sharing changes no
+answer, while the graph, the per-goal searches and the path memo are built once instead of once per robot. A
+grid guards its caches with a lock, since such planners may run in threads.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
+import threading
 from collections import OrderedDict
 from collections.abc import Sequence
 
@@ -65,9 +73,11 @@ class CostGrid:
         self.cost_t: FloatGrid = np.maximum(np.asarray(mu_t + beta * sigma_t, dtype=np.float64), 1e-9)
         self.blocked = np.asarray(blocked, dtype=bool)
         self._graph = self._reversed_graph()
-        self._cache: OrderedDict[int, tuple[npt.NDArray[np.float64], npt.NDArray[np.int32]]] = OrderedDict()
+        self._cache: OrderedDict[int, npt.NDArray[np.signedinteger]] = OrderedDict()
+        self._index_type = np.int16 if self.shape[0] * self.shape[1] <= np.iinfo(np.int16).max else np.int32
         self._cache_size = cache_size
         self._paths: dict[tuple[int, int], tuple[tuple[Cell, ...], float, float, float]] = {}
+        self._lock = threading.RLock()
 
     @classmethod
     def from_terrain(cls, terrain: Terrain, blocked: npt.NDArray[np.bool_], beta: float = 0.0) -> CostGrid:
@@ -95,23 +105,29 @@ class CostGrid:
         n = h * w
         return csr_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
 
-    def _search(self, goal: int) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int32]]:
-        hit = self._cache.get(goal)
-        if hit is not None:
-            self._cache.move_to_end(goal)
-            return hit
-        dist, pred = dijkstra(self._graph, directed=True, indices=goal, return_predecessors=True)
-        out = (np.asarray(dist), np.asarray(pred, dtype=np.int32))
-        self._cache[goal] = out
-        if len(self._cache) > self._cache_size:
-            self._cache.popitem(last=False)
-        return out
+    def _search(self, goal: int) -> npt.NDArray[np.signedinteger]:
+        """The next hop towards `goal` of every cell (negative where there is none), searched once per goal.
+
+        Only the predecessors are kept (a cell reaches the goal iff it has a next hop, or is the goal), in the
+        smallest integer type that holds a cell index: a cached search costs 2 bytes a cell on maps up to 32,767
+        cells instead of 12."""
+        with self._lock:
+            hit = self._cache.get(goal)
+            if hit is not None:
+                self._cache.move_to_end(goal)
+                return hit
+            pred = dijkstra(self._graph, directed=True, indices=goal, return_predecessors=True)[1]
+            out = np.asarray(pred, dtype=self._index_type)
+            self._cache[goal] = out
+            if len(self._cache) > self._cache_size:
+                self._cache.popitem(last=False)
+            return out
 
     def cost_to_goal(self, goal: Cell) -> FloatGrid:
         """Cost-to-`goal` (eta = 1) of every cell, inf where unreachable; shape (height, width)."""
         gx, gy = goal
-        dist, _ = self._search(gy * self.shape[1] + gx)
-        return dist.reshape(self.shape)
+        dist = dijkstra(self._graph, directed=True, indices=gy * self.shape[1] + gx)
+        return np.asarray(dist, dtype=np.float64).reshape(self.shape)
 
     def plan(self, start: Cell, goal: Cell, eta_e: float = 1.0, eta_t: float = 1.0) -> Plan:
         """The minimum-energy path from `start` to `goal` (cells as (cx, cy)); raises NoPath."""
@@ -126,7 +142,8 @@ class CostGrid:
         s = sy * w + sx
         known = self._paths.get((s, g))
         if known is None:
-            known = self._walk(s, g, start, goal)
+            with self._lock:
+                known = self._walk(s, g, start, goal)
         cells, e, t, length = known
         return Plan(cells=cells, energy=eta_e * e, time_s=eta_t * t, length_m=length)
 
@@ -134,13 +151,14 @@ class CostGrid:
         """The cells from cell index `s` to `g` along the goal's search tree and their unscaled (E, T, length),
         memoised per (start, goal): a grid is one version of the map, so the answer never changes."""
         w = self.shape[1]
-        dist, pred = self._search(g)
-        if not math.isfinite(dist[s]):
+        pred = self._search(g)
+        if s != g and pred[s] < 0:
             raise NoPath(start, goal)
+        hops = memoryview(pred)  # indexing a memoryview gives ints, several times faster than numpy scalars
         path = [s]
         node = s
         while node != g:
-            node = int(pred[node])
+            node = hops[node]
             path.append(node)
         cells = tuple((n % w, n // w) for n in path)
         out = (cells, *self.path_cost(cells))
@@ -162,6 +180,35 @@ class CostGrid:
     def passable(self, cells: Sequence[Cell]) -> bool:
         """True if the path stays on the map, avoids blocked cells, moves 8-connected and cuts no blocked corner."""
         return path_is_passable(cells, self.blocked)
+
+
+class GridCache:
+    """Cost grids by content, shared by the planners handed this cache (the most recently used `size` kept)."""
+
+    def __init__(self, size: int = 8) -> None:
+        self._size = size
+        self._grids: OrderedDict[bytes, CostGrid] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def grid(self, mu_e: FloatGrid, sigma_e: FloatGrid, mu_t: FloatGrid, sigma_t: FloatGrid,
+             blocked: npt.NDArray[np.bool_], cell_m: float, beta: float = 0.0) -> CostGrid:
+        """The CostGrid of these fields and blocked mask: the cached one when the content is the same."""
+        mask = np.asarray(blocked, dtype=bool)
+        digest = hashlib.blake2b(repr((mask.shape, float(cell_m), float(beta))).encode(), digest_size=32)
+        for part in (mu_e, sigma_e, mu_t, sigma_t):
+            digest.update(np.ascontiguousarray(part, dtype=np.float64).tobytes())
+        digest.update(np.packbits(mask).tobytes())
+        key = digest.digest()
+        with self._lock:
+            grid = self._grids.get(key)
+            if grid is None:
+                grid = CostGrid(mu_e, sigma_e, mu_t, sigma_t, mask, cell_m, beta)
+                self._grids[key] = grid
+                if len(self._grids) > self._size:
+                    self._grids.popitem(last=False)
+            else:
+                self._grids.move_to_end(key)
+            return grid
 
 
 def path_is_passable(cells: Sequence[Cell], blocked: npt.NDArray[np.bool_]) -> bool:
