@@ -82,7 +82,11 @@ def belief_map(world: WorldSpec, cache: Derived | None = None) -> BeliefMap:
 
 def cell_of(world: WorldSpec, x: float, y: float, cache: Derived | None = None) -> int:
     """The cell containing (x, y) metres: iy·width + ix with ix = ⌊x / cell_m⌋ (ValueError off the map)."""
-    bm = belief_map(world, cache)
+    return cell_in(belief_map(world, cache), x, y)
+
+
+def cell_in(bm: BeliefMap, x: float, y: float) -> int:
+    """cell_of on a decoded map."""
     if not (math.isfinite(x) and math.isfinite(y)):
         raise ValueError(f"position ({x}, {y}) is not finite")
     ix, iy = math.floor(x / bm.cell_m), math.floor(y / bm.cell_m)
@@ -139,13 +143,13 @@ def cost_field(state: State, beta: float, cache: Derived | None = None) -> Float
     return field
 
 
-def _cost_rows(state: State, beta: float, cache: Derived | None) -> list[list[float]]:
-    """cost_field as a Python list of [c_E, c_T] rows (cached with the field): cheap per-cell reads in `_walk`."""
+def _cost_rows(state: State, beta: float, cache: Derived | None) -> tuple[list[float], list[float]]:
+    """cost_field as two Python lists, c_E and c_T per cell (cached with the field): cheap reads in `_walk`."""
     field = cost_field(state, beta, cache)
     hit = cache.rows.get(id(field)) if cache is not None else None
     if hit is not None and hit[0] is field:
         return hit[1]  # type: ignore[no-any-return]
-    rows: list[list[float]] = field.tolist()
+    rows: tuple[list[float], list[float]] = (field[:, 0].tolist(), field[:, 1].tolist())
     if cache is not None:
         remember(cache.rows, id(field), (field, rows))
     return rows
@@ -165,7 +169,7 @@ def forbidden_cells(state: State, cache: Derived | None = None) -> frozenset[int
 
 
 def _walk(
-    bm: BeliefMap, costs: list[list[float]] | None, path: Sequence[int]
+    bm: BeliefMap, costs: tuple[list[float], list[float]] | None, path: Sequence[int]
 ) -> tuple[str | None, float, float, list[int]]:
     """One pass over a path: (reason it is off the map or not 8-connected, Σ c_E Δs, Σ c_T Δs, corner cells of its
     diagonal steps). Plain Python: for paths of tens of cells it is several times faster than numpy."""
@@ -177,6 +181,7 @@ def _walk(
         return f"cell {lo if lo < 0 else hi} is off the map", math.nan, math.nan, []
     w, axis = bm.width, bm.cell_m
     diag_m = axis * SQRT2
+    ce, ct = costs if costs is not None else (None, None)
     prev = path[0]
     px = prev % w
     e = t = 0.0
@@ -186,20 +191,22 @@ def _walk(
         cx = c % w
         dx = cx - px
         dy = c - prev - dx
-        if dx == 0 and (dy == w or dy == -w):
+        if dy == w or dy == -w:
+            if dx == 0:
+                ds = axis
+            elif dx == 1 or dx == -1:
+                ds = diag_m
+                corners.append(prev + dx)
+                corners.append(c - dx)
+            else:
+                return f"step {prev}->{c} is not an 8-neighbour move", math.nan, math.nan, []
+        elif dy == 0 and (dx == 1 or dx == -1):
             ds = axis
-        elif (dx == 1 or dx == -1) and dy == 0:
-            ds = axis
-        elif (dx == 1 or dx == -1) and (dy == w or dy == -w):
-            ds = diag_m
-            corners.append(prev + dx)
-            corners.append(c - dx)
         else:
             return f"step {prev}->{c} is not an 8-neighbour move", math.nan, math.nan, []
-        if costs is not None:
-            row = costs[c]
-            e += row[0] * ds
-            t += row[1] * ds
+        if ce is not None:
+            e += ce[c] * ds
+            t += ct[c] * ds  # type: ignore[index]
         prev, px = c, cx
     return None, e, t, corners
 
@@ -223,23 +230,71 @@ def unknown_cell(state: State, path: Sequence[int], cache: Derived | None = None
     if world is None:
         return None
     surveyed = surveyed_cells(world, cache)
-    if surveyed is None:
-        return None
-    sensed = state.sensed
+    return None if surveyed is None else _first_unknown(surveyed, state.sensed, path)
+
+
+def _first_unknown(surveyed: frozenset[int], sensed: dict[int, str], path: Sequence[int]) -> int | None:
     for c in path:
         if c not in surveyed and c not in sensed:
             return c
     return None
 
 
+class BeliefView:
+    """What a path is judged against in one state: the map, the cost rows, the known-blocked, sensed, surveyed and
+    forbidden cells. Built once per state (`belief_view`), so a travel query reads them without lookups."""
+
+    __slots__ = ("world", "cells", "beta", "constraints", "tick", "bm", "rows", "blocked", "sensed", "surveyed",
+                 "forbidden")
+
+    def __init__(self, state: State, beta: float, cache: Derived | None) -> None:
+        world = state.world
+        assert world is not None
+        self.world, self.cells, self.beta = world, state.cells, beta
+        self.constraints, self.tick = state.constraints, state.tick
+        self.bm = belief_map(world, cache)
+        self.rows = _cost_rows(state, beta, cache)
+        self.blocked, self.sensed = state.blocked, state.sensed
+        self.surveyed = surveyed_cells(world, cache)
+        self.forbidden = forbidden_cells(state, cache)
+
+    def of(self, state: State, beta: float) -> bool:
+        """True if this view was built from exactly the belief inputs of `state` at `beta`."""
+        return (
+            self.world is state.world and self.cells is state.cells and self.sensed is state.sensed
+            and self.blocked is state.blocked and self.constraints is state.constraints and self.tick == state.tick
+            and self.beta == beta
+        )
+
+
+def belief_view(state: State, beta: float, cache: Derived | None = None) -> BeliefView:
+    """The BeliefView of `state` (the last one is remembered in `cache`); ValueError if it declares no world."""
+    if state.world is None:
+        raise ValueError("the mission declares no world")
+    hit = cache.view if cache is not None else None
+    if hit is not None and hit.of(state, beta):
+        return hit
+    view = BeliefView(state, beta, cache)
+    if cache is not None:
+        cache.view = view
+    return view
+
+
 def _passable(state: State, path: Sequence[int], corners: list[int], cache: Derived | None) -> str | None:
-    unknown = unknown_cell(state, path, cache)
+    world = state.world
+    surveyed = surveyed_cells(world, cache) if world is not None else None
+    return _passable_in(surveyed, state.sensed, state.blocked, forbidden_cells(state, cache), path, corners)
+
+
+def _passable_in(
+    surveyed: frozenset[int] | None, sensed: dict[int, str], blocked: dict[int, str], forbidden: frozenset[int],
+    path: Sequence[int], corners: list[int],
+) -> str | None:
+    unknown = _first_unknown(surveyed, sensed, path) if surveyed is not None else None
     if unknown is not None:
         return f"cell {unknown} has not been surveyed or sensed"
-    blocked = state.blocked
     if blocked and not blocked.keys().isdisjoint(path):
         return f"cell {next(c for c in path if c in blocked)} is known blocked"
-    forbidden = forbidden_cells(state, cache)
     if forbidden and not forbidden.isdisjoint(path):
         return f"cell {next(c for c in path if c in forbidden)} is inside a keepout or protective hold"
     if corners and (blocked or forbidden):
@@ -265,25 +320,34 @@ def travel(
     are NaN when the path is off the map or not 8-connected."""
     if state.world is None:
         return None, 0.0, 0.0
-    rows = _cost_rows(state, beta, cache)
-    forbidden = forbidden_cells(state, cache)
+    return travel_in(belief_view(state, beta, cache), path, cache)
+
+
+def travel_in(view: BeliefView, path: Sequence[int], cache: Derived | None) -> tuple[str | None, float, float]:
+    """travel on a state's BeliefView."""
+    rows = view.rows
     key = path if type(path) is tuple else tuple(path)
     known = cache.travel if cache is not None else None
     hit = known.get(key) if known is not None else None
-    if hit is not None and hit[0] is rows and hit[1] is state.blocked and hit[4] is state.sensed and (
-        hit[2] is forbidden or hit[2] == forbidden
-    ):
-        return hit[3]
-    reason, e, t, corners = _walk(belief_map(state.world, cache), rows, path)
-    result = (reason, e, t) if reason is not None else (_passable(state, path, corners, cache), e, t)
+    if hit is not None and hit[0] is rows:
+        if hit[1] is view:
+            return hit[2]  # type: ignore[no-any-return]
+        walked = hit[3]
+    else:
+        walked = _walk(view.bm, rows, path)
+    reason, e, t, corners = walked
+    if reason is None:
+        reason = _passable_in(view.surveyed, view.sensed, view.blocked, view.forbidden, path, corners)
+    result = (reason, e, t)
     if known is not None:
-        # A path is often judged more than once against beliefs that did not change: re-verification after another
-        # commit in the same epoch, an idle robot bidding the same path next epoch. Its result is remembered (by
-        # path value) with the belief objects it came from: cost rows and known-blocked cells by identity, the
-        # forbidden cells by value (a new set every tick). Emptied whole when full: amortised O(1).
+        # A path is often judged more than once: re-verification after another commit in the same epoch, an idle
+        # robot bidding the same path next epoch. Its walk (the sums and corner cells) is remembered by path value
+        # with the cost rows it came from (by identity), and its passability with the view it was judged in: when
+        # only the blocked, sensed or forbidden cells changed, the walk is reused and passability judged again.
+        # Emptied whole when full: amortised O(1).
         if len(known) >= TRAVEL_SIZE:
             known.clear()
-        known[key] = (rows, state.blocked, forbidden, result, state.sensed)
+        known[key] = (rows, view, result, walked)
     return result
 
 

@@ -28,7 +28,7 @@ _INDEXES = 4
 class Derived:
     """The derived values of one governor's states, each table keyed by what its value is computed from."""
 
-    __slots__ = ("maps", "fields", "rows", "forbidden", "surveyed", "travel", "indexes", "outputs", "frontier")
+    __slots__ = ("maps", "fields", "rows", "forbidden", "surveyed", "travel", "indexes", "outputs", "frontier", "view", "ready")
 
     def __init__(self) -> None:
         self.maps: dict[Any, Any] = {}
@@ -40,6 +40,8 @@ class Derived:
         self.indexes: list[tuple[dict[str, Constraint], int, ConstraintIndex]] = []
         self.outputs: list[tuple[Any, frozenset[str]]] = []
         self.frontier: tuple[Any, ...] | None = None
+        self.view: Any = None
+        self.ready: tuple[dict[str, Any], dict[str, str | None]] | None = None
 
 
 def remember(table: dict[Any, Any], key: Any, value: Any) -> None:

@@ -193,7 +193,24 @@ class Ctx:
         return None
 
     def _frontier(self, node: Node) -> str | None:
-        """Why `node` is not in the executable frontier (eq:executable_frontier) under the simulated ΔF, or None."""
+        """Why `node` is not in the executable frontier (eq:executable_frontier) under the simulated ΔF, or None.
+        Before any overlay (no simulated change, insert or new edge yet) the answer is a function of the forest
+        dict alone, so it is shared through the cache between every bid for the node against that dict."""
+        cache = self.cache
+        if cache is None or self.sim or self.inserted or self.new_preds:
+            return self._frontier_walk(node)
+        known = cache.ready
+        nodes = self.s.nodes
+        if known is None or known[0] is not nodes:
+            known = cache.ready = (nodes, {})
+        memo = known[1]
+        nid = node.id
+        if nid in memo:
+            return memo[nid]  # type: ignore[no-any-return]
+        why = memo[nid] = self._frontier_walk(node)
+        return why
+
+    def _frontier_walk(self, node: Node) -> str | None:
         if not node.executable:
             return f"{node.id} is a composite; only executable nodes are committed"
         if node.attrs is None:

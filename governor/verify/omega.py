@@ -42,6 +42,8 @@ _PREDICATE_FNS: tuple[tuple[str, Callable[[Ctx], str | None]], ...] = (
 )
 assert tuple(name for name, _ in _PREDICATE_FNS) == PREDICATES
 _OK = {name: Check(predicate=name, ok=True) for name in PREDICATES}
+_ALL_OK = tuple(_OK[name] for name in PREDICATES)
+_NO_REASONS: list[str | None] = [None] * len(PREDICATES)
 
 
 def _malformed(exc: BaseException) -> str:
@@ -58,29 +60,27 @@ def verify(
         pid = proposal.id if isinstance(proposal.id, str) else repr(proposal.id)
     except Exception:  # noqa: BLE001 - Ω is total
         pid = "?"
-    checks: list[Check] = []
     try:
         if beta is None:
             beta = state.mission.params.beta if state.mission is not None else 1.0
-        ctx: Ctx | None = Ctx(proposal, state, float(beta), cache)
-        setup = ""
+        ctx = Ctx(proposal, state, float(beta), cache)
     except Exception as exc:  # noqa: BLE001 - Ω is total
-        ctx, setup = None, _malformed(exc)
-    ok_all = True
-    for name, fn in _PREDICATE_FNS:
-        if ctx is None:
-            reason: str | None = setup
-        else:
-            try:
-                reason = fn(ctx)
-            except Exception as exc:  # noqa: BLE001 - a malformed proposal fails the predicate it broke
-                reason = _malformed(exc)
-        if reason is None:
-            checks.append(_OK[name])
-        else:
-            ok_all = False
-            checks.append(Check(predicate=name, ok=False, reason=reason or "failed"))
-    return Verdict(proposal=pid, ok=ok_all, checks=tuple(checks))
+        setup = _malformed(exc)
+        return Verdict(proposal=pid, ok=False,
+                       checks=tuple(Check(predicate=name, ok=False, reason=setup or "failed") for name in PREDICATES))
+    reasons: list[str | None] = []
+    for _, fn in _PREDICATE_FNS:
+        try:
+            reasons.append(fn(ctx))
+        except Exception as exc:  # noqa: BLE001 - a malformed proposal fails the predicate it broke
+            reasons.append(_malformed(exc))
+    if reasons == _NO_REASONS:
+        return Verdict(proposal=pid, ok=True, checks=_ALL_OK)
+    checks = tuple(
+        _OK[name] if reason is None else Check(predicate=name, ok=False, reason=reason or "failed")
+        for name, reason in zip(PREDICATES, reasons)
+    )
+    return Verdict(proposal=pid, ok=False, checks=checks)
 
 
 def verify_all(
