@@ -5,9 +5,10 @@ is the only place that reads terrain. A `Grid` is decoded from its row-major flo
 risk-aware per-cell cost field (μ_E + βσ_E, μ_T + βσ_T) merged with the observed cell overrides in `state.cells`
 once per (world, cells dict, β) — `evolve` replaces a dict whenever it writes to it, so identity is a sound version
 key and one field serves every candidate of an epoch. Forbidden cells (verified-hard keepouts, live protective
-holds) are derived once per constraints dict and tick, and a path's travel result is remembered with the exact
-belief objects it was computed from, so re-verifying a proposal after another commit of the same epoch does not walk
-its path again. All of it lives in the caller's `governor.cache.Derived` (each function takes `cache`; None
+holds) are derived once per constraints dict and tick. All a path is judged against is gathered once per state in a
+`BeliefView`; a path's walk is remembered with the cost rows it summed and its verdict with the view it was judged
+in, so re-verifying a proposal after another commit of the same epoch does not walk its path again, and a path bid
+again after only the sensed or blocked cells changed is judged again without being walked again. All of it lives in the caller's `governor.cache.Derived` (each function takes `cache`; None
 computes afresh): this module keeps no state of its own.
 
 Travel model (appendix, E_trav and Δt_trav), the same convention as the sim2d planner:
