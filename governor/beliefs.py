@@ -235,6 +235,8 @@ def unknown_cell(state: State, path: Sequence[int], cache: Derived | None = None
 
 
 def _first_unknown(surveyed: frozenset[int], sensed: dict[int, str], path: Sequence[int]) -> int | None:
+    if surveyed.issuperset(path):
+        return None
     for c in path:
         if c not in surveyed and c not in sensed:
             return c

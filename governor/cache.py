@@ -22,13 +22,14 @@ from governor.model import Constraint
 
 SIZE = 8
 TRAVEL_SIZE = 4096
+READ_SIZE = 1024
 _INDEXES = 4
 
 
 class Derived:
     """The derived values of one governor's states, each table keyed by what its value is computed from."""
 
-    __slots__ = ("maps", "fields", "rows", "forbidden", "surveyed", "travel", "indexes", "outputs", "frontier", "view", "ready")
+    __slots__ = ("maps", "fields", "rows", "forbidden", "surveyed", "travel", "indexes", "outputs", "frontier", "view", "ready", "read")
 
     def __init__(self) -> None:
         self.maps: dict[Any, Any] = {}
@@ -41,6 +42,7 @@ class Derived:
         self.outputs: list[tuple[Any, frozenset[str]]] = []
         self.frontier: tuple[Any, ...] | None = None
         self.view: Any = None
+        self.read: dict[int, Any] = {}
         self.ready: tuple[dict[str, Any], dict[str, str | None]] | None = None
 
 

@@ -53,10 +53,11 @@ class Selection:
         if self.governed:
             for p in unique.values():
                 ep.emit(ProposalReceived(epoch=ep.epoch, proposal=p))
+        about = {pid: nodes_of(p) for pid, p in unique.items()} if self.governed else {}
         valid: list[Proposal] = []
         for p in unique.values():
             verdict = self._verify(ep, p)
-            self._record_verdict(ep, p, verdict)
+            self._record_verdict(ep, p, verdict, about)
             if verdict.ok:
                 valid.append(p)
         valid.sort(key=lambda p: (_finite(p.cost), p.id))
@@ -69,7 +70,7 @@ class Selection:
             if dirty:
                 verdict = self._verify(ep, p)
                 if not verdict.ok:
-                    self._record_verdict(ep, p, verdict)
+                    self._record_verdict(ep, p, verdict, about)
                     continue
             if self._commit(ep, p):
                 done.append(p)
@@ -98,9 +99,10 @@ class Selection:
                 self.stats.rejected_by[pred] = self.stats.rejected_by.get(pred, 0) + 1
         return verdict
 
-    def _record_verdict(self, ep: Epoch, p: Proposal, verdict: Verdict) -> None:
+    def _record_verdict(self, ep: Epoch, p: Proposal, verdict: Verdict, about: dict[str, tuple[str, ...]]) -> None:
+        """VerificationRecorded for `p` on the nodes it is about (`about`, read once per proposal id)."""
         if self.governed:
-            ep.emit(VerificationRecorded(epoch=ep.epoch, verdict=verdict, nodes=nodes_of(p), source=p.source))
+            ep.emit(VerificationRecorded(epoch=ep.epoch, verdict=verdict, nodes=about[p.id], source=p.source))
 
     def _commit(self, ep: Epoch, p: Proposal) -> bool:
         if ep.attempt(committed(p, epoch=ep.epoch, tick=ep.state.tick)) is not None:

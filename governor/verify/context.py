@@ -22,7 +22,7 @@ from typing import Any
 
 from governor.beliefs import to_ticks, travel
 from governor.blackboard import ConstraintIndex
-from governor.cache import Derived, constraint_index
+from governor.cache import READ_SIZE, Derived, constraint_index
 from governor.forest import blocker
 from governor.model import ACTIVE, TRANSITIONS, Node, NodeSpec, NodeState, Trigger
 from governor.proposals import Proposal
@@ -94,6 +94,42 @@ def _index(items: Sequence[Any], key: Callable[[Any], str]) -> tuple[dict[str, A
     return out, dups
 
 
+def _read(p: Proposal, cache: Derived | None) -> tuple[Any, ...]:
+    """The proposal's items indexed by node or robot, with the keys that repeat (remembered per proposal object in
+    `cache`: a candidate re-verified after another commit is not read again)."""
+    known = cache.read if cache is not None else None
+    if known is not None:
+        hit = known.get(id(p))
+        if hit is not None and hit[0] is p:
+            return hit[1]  # type: ignore[no-any-return]
+    df, db = p.delta_f, p.delta_b
+    inserted: dict[str, NodeSpec] = {}
+    dup_insert: list[str] = []
+    for sp in df.insert:
+        if sp.id in inserted:
+            dup_insert.append(sp.id)
+        inserted[sp.id] = sp
+    new_preds: dict[str, list[str]] = {}
+    for e in df.add_preds:
+        new_preds.setdefault(e.node, []).append(e.pred)
+    tasks, dup_tasks = _index(db.tasks, _task_key)
+    trace_adds, dup_traces = _index(db.trace_add, _robot_key)
+    claims, dup_claims = _index(p.claims, _robot_key)
+    trace_removed = {(t.robot, t.node) for t in db.trace_remove} if db.trace_remove else _NONE
+    if db.locks_release:
+        locks_released: frozenset[Any] | set[Any] = {(r.resource, r.node) for r in db.locks_release}
+        star: set[str] | None = {r.node for r in db.locks_release if r.resource == "*"}
+    else:
+        locks_released, star = _NONE, None
+    out = (inserted, dup_insert, new_preds, tasks, dup_tasks, trace_adds, dup_traces, claims, dup_claims,
+           trace_removed, locks_released, star)
+    if known is not None:
+        if len(known) >= READ_SIZE:
+            known.clear()
+        known[id(p)] = (p, out)
+    return out
+
+
 class Ctx:
     """The proposal's items indexed for the predicates, plus a simulation of ΔF's node states."""
 
@@ -107,29 +143,15 @@ class Ctx:
         self.p, self.s, self.beta, self.cache = p, s, beta, cache
         self.idx: ConstraintIndex = constraint_index(s.constraints, s.tick, cache)
         self.tick_s = s.mission.params.tick_s if s.mission is not None else 1.0
-        df, db = p.delta_f, p.delta_b
-        self.inserted: dict[str, NodeSpec] = {}
-        self.dup_insert: list[str] = []
-        for sp in df.insert:
-            if sp.id in self.inserted:
-                self.dup_insert.append(sp.id)
-            self.inserted[sp.id] = sp
-        self.new_preds: dict[str, list[str]] = {}
-        for e in df.add_preds:
-            self.new_preds.setdefault(e.node, []).append(e.pred)
+        (
+            self.inserted, self.dup_insert, self.new_preds, self.tasks, self.dup_tasks, self.trace_adds,
+            self.dup_traces, self.claims, self.dup_claims, self.trace_removed, self.locks_released, star,
+        ) = _read(p, cache)
         self.sim: dict[str, NodeState] = {}
         self.commits: list[str] = []
         self.released: set[str] = set()
         self.dep_reason = self._simulate()
-        self.tasks, self.dup_tasks = _index(db.tasks, _task_key)
-        self.trace_adds, self.dup_traces = _index(db.trace_add, _robot_key)
-        self.claims, self.dup_claims = _index(p.claims, _robot_key)
-        self.trace_removed = {(t.robot, t.node) for t in db.trace_remove} if db.trace_remove else _NONE
-        if db.locks_release:
-            self.locks_released = {(r.resource, r.node) for r in db.locks_release}
-            self.lock_nodes_released = {r.node for r in db.locks_release if r.resource == "*"} | self.released
-        else:
-            self.locks_released, self.lock_nodes_released = _NONE, self.released
+        self.lock_nodes_released = star | self.released if star is not None else self.released
         self._travel: dict[tuple[int, ...], tuple[str | None, float, float]] = {}
         self._est: dict[str, tuple[float, int, float, int]] = {}
         self._rest: dict[tuple[str, str], list[Any]] = {}

@@ -13,7 +13,7 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from governor.beliefs import cell_of
+from governor.beliefs import belief_map, cell_in
 from governor.model import Node
 from governor.state import RobotRecord
 from governor.verify.context import ABS_TOL, REL_TOL, Ctx, bad_number
@@ -87,7 +87,11 @@ def _member(c: Ctx, rid: str, entry: Any) -> str | None:
         return f"no travel claim from {rid}"
     if claim.path != entry.path and tuple(claim.path) != tuple(entry.path):
         return f"{rid}'s trace path differs from its claim"
-    if bad_number(claim.energy) or bad_number(claim.exec_energy) or bad_number(entry.energy):
+    ce, cx, ee = claim.energy, claim.exec_energy, entry.energy
+    if not (
+        type(ce) is float and type(cx) is float and type(ee) is float
+        and 0.0 <= ce < math.inf and 0.0 <= cx < math.inf and 0.0 <= ee < math.inf
+    ) and (bad_number(ce) or bad_number(cx) or bad_number(ee)):
         for label, x in (
             ("claimed energy", claim.energy),
             ("claimed exec energy", claim.exec_energy),
@@ -143,16 +147,17 @@ def _endpoints(c: Ctx, rid: str, nid: str, path: Sequence[int]) -> str | None:
     rest = c.remaining_trace(rid, nid)
     last = max(rest, key=_entry_order) if rest else None
     try:
+        bm = belief_map(world, c.cache)
         if last is not None:
             prev = s.nodes.get(last.node)
             if prev is None or prev.attrs is None:
                 return f"{rid}'s last trace entry {last.node} has no site"
-            start = cell_of(world, prev.attrs.x, prev.attrs.y, c.cache)
+            start = cell_in(bm, prev.attrs.x, prev.attrs.y)
         else:
-            start = cell_of(world, robot.x, robot.y, c.cache)
+            start = cell_in(bm, robot.x, robot.y)
         attrs = s.nodes[nid].attrs
         assert attrs is not None
-        goal = cell_of(world, attrs.x, attrs.y, c.cache)
+        goal = cell_in(bm, attrs.x, attrs.y)
     except ValueError as exc:
         return f"{rid} to {nid}: {exc}"
     if path[0] != start:
