@@ -7,8 +7,10 @@ single-robot assignment with a 40-cell path. Prints medians in µs; not a timed 
 from __future__ import annotations
 
 import statistics
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import msgspec
 import numpy as np
