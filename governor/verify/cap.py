@@ -14,7 +14,8 @@ def check(c: Ctx) -> str | None:
     """Ω_cap: each assigned coalition exists, is available, covers κ_v, is large enough and allowed by ζ(v)."""
     p, s = c.p, c.s
     coalition = tuple(p.coalition)
-    if len(set(coalition)) != len(coalition):
+    members = set(coalition)
+    if len(members) != len(coalition):
         return "coalition lists a robot twice"
     if c.dup_tasks:
         return f"task update for {c.dup_tasks[0]} repeats"
@@ -24,9 +25,8 @@ def check(c: Ctx) -> str | None:
             return f"empty coalition for {nid}"
         if u is None or not u.owner:
             return f"no owners recorded for committed node {nid}"
-        if set(u.owner) != set(coalition) or len(u.owner) != len(coalition):
+        if set(u.owner) != members or len(u.owner) != len(coalition):
             return f"owners of {nid} {list(u.owner)} differ from the coalition {list(coalition)}"
-    members = set(coalition)
     for u in p.delta_b.tasks:
         node = s.nodes.get(u.node)
         if node is None or not node.executable:

@@ -33,7 +33,9 @@ def _task(c: Ctx, u: Any, node: Node, attrs: Attributes) -> str | None:
     ends by its start) and its hard couplings."""
     s = c.s
     a, b = u.start, u.end
-    if not isinstance(a, int) or not isinstance(b, int) or isinstance(a, bool) or isinstance(b, bool):
+    if not (type(a) is int and type(b) is int) and (
+        not isinstance(a, int) or not isinstance(b, int) or isinstance(a, bool) or isinstance(b, bool)
+    ):
         return f"{u.node} has no predicted interval"
     if a < s.tick:
         return f"{u.node} starts at {a}, before now ({s.tick})"
