@@ -8,8 +8,9 @@ key and one field serves every candidate of an epoch. Forbidden cells (verified-
 holds) are derived once per constraints dict and tick. All a path is judged against is gathered once per state in a
 `BeliefView`; a path's walk is remembered with the cost rows it summed and its verdict with the view it was judged
 in, so re-verifying a proposal after another commit of the same epoch does not walk its path again, and a path bid
-again after only the sensed or blocked cells changed is judged again without being walked again. All of it lives in the caller's `governor.cache.Derived` (each function takes `cache`; None
-computes afresh): this module keeps no state of its own.
+again after only the sensed or blocked cells changed is judged again without being walked again. All of it lives
+in the caller's `governor.cache.Derived` (each function takes `cache`; None computes afresh): this module keeps no
+state of its own.
 
 Travel model (appendix, E_trav and Δt_trav), the same convention as the sim2d planner:
     E = η_E Σ_{k=1..n} (μ_E(x_k) + β σ_E(x_k)) Δs_k,   Δt = η_T Σ_{k=1..n} (μ_T(x_k) + β σ_T(x_k)) Δs_k

@@ -2,16 +2,19 @@
 
 The core keeps no module-level mutable state (DESIGN rule 14). Everything the verifier, the frontier and the belief
 map derive from a State — the decoded prior grids, the risk-aware cost field and its rows, the surveyed and
-forbidden cells, a path's travel result, the constraint index, the produced outputs, the last frontier — is a pure
-function of a few of the State's dicts or records. Copy-on-write `evolve` replaces a dict whenever it writes to it,
-so the identity of those dicts (checked with `is`, never by `id()` alone) together with the tick is a sound version
-key: a hit can never return a value for different inputs, so a cache changes only speed, never a verdict.
+forbidden cells, the belief view a path is judged in, a path's walk and travel result, the constraint index, the
+produced outputs, a node's frontier test, the last frontier — is a pure function of a few of the State's dicts or
+records; a proposal's items indexed by node and robot are a pure function of the (frozen) proposal. Copy-on-write
+`evolve` replaces a dict whenever it writes to it, so the identity of those dicts (checked with `is`, never by
+`id()` alone) together with the tick is a sound version key: a hit can never return a value for different inputs,
+so a cache changes only speed, never a verdict.
 
 `Derived` is only storage; each reader keeps its own keying rule next to the computation it memoises
 (governor.beliefs, governor.blackboard via `constraint_index`, governor.frontier, governor.verify). The decision
 cycle owns one `Derived` for the mission and hands it to every `frontier`, `verify` and belief query of its
 thread; a caller that passes `None` gets every value computed afresh. Each table is small and bounded: a
-remembered entry is dropped oldest-first past `SIZE`, the path table is emptied whole past `TRAVEL_SIZE`."""
+remembered entry is dropped oldest-first past `SIZE`, the path and proposal tables are emptied whole past
+`TRAVEL_SIZE` and `READ_SIZE`; the belief view and the frontier tests keep only the latest state's."""
 
 from __future__ import annotations
 
@@ -29,7 +32,8 @@ _INDEXES = 4
 class Derived:
     """The derived values of one governor's states, each table keyed by what its value is computed from."""
 
-    __slots__ = ("maps", "fields", "rows", "forbidden", "surveyed", "travel", "indexes", "outputs", "frontier", "view", "ready", "read")
+    __slots__ = ("maps", "fields", "rows", "forbidden", "surveyed", "travel", "indexes", "outputs", "frontier",
+                 "view", "ready", "read")
 
     def __init__(self) -> None:
         self.maps: dict[Any, Any] = {}
