@@ -55,6 +55,7 @@ class Draft:
     def __init__(self, state: State) -> None:
         self.state = replace(state)
         self._copied: set[str] = set()
+        self._succ: dict[str, list[str]] | None = None
 
     def w(self, name: str) -> dict[Any, Any]:
         """The named dict of the draft, copied on first write."""
@@ -155,18 +156,30 @@ class Draft:
     def refresh_after(self, done: set[str]) -> None:
         """refresh_ready after the nodes `done` completed: only their successors (and the subtrees of successor
         composites) can gain readiness, and nothing loses it, so only those are refreshed."""
-        nodes = self.state.nodes
-        if len(done) == 1:
-            (x,) = done
-            succ = [n for n in nodes.values() if x in n.preds]
-        else:
-            succ = [n for n in nodes.values() if n.preds and not done.isdisjoint(n.preds)]
+        succ = self.successors(done)
         if not succ:
             return
         if any(not n.executable for n in succ):
             self.refresh_ready()
             return
         self.refresh_ready(succ)
+
+    def successors(self, done: set[str]) -> list[Node]:
+        """The nodes with a precedence predecessor in `done`, from an index built on first use and kept by insert
+        and add_preds for the life of the Draft."""
+        index = self._succ
+        if index is None:
+            index = self._succ = {}
+            for n in self.state.nodes.values():
+                for p in n.preds:
+                    index.setdefault(p, []).append(n.id)
+        nodes = self.state.nodes
+        return [nodes[i] for i in dict.fromkeys(i for x in done for i in index.get(x, ()))]
+
+    def add_successor(self, pred: str, node_id: str) -> None:
+        """Record the precedence edge pred -> node in the successor index (if it is built)."""
+        if self._succ is not None:
+            self._succ.setdefault(pred, []).append(node_id)
 
     def preds_done(self, node: Node) -> bool:
         """Pred(v, t): every precedence predecessor of v and of its ancestors is completed."""
@@ -232,6 +245,7 @@ class Draft:
             for pred in sp.preds:
                 if pred not in wn:
                     raise NotApplicable(kind, f"node {sp.id!r}: unknown predecessor {pred!r}")
+                self.add_successor(pred, sp.id)
         # No existing node can name a new one as predecessor or parent, so a new cycle lies among the new nodes.
         _check_acyclic({i: wn[i] for i in new_ids}, kind)
         self.refresh_ready([wn[i] for i in new_ids])  # inserting changes no existing node's readiness
@@ -297,7 +311,8 @@ def _declare(d: Draft, e: MissionDeclared) -> None:
     if e.world is not None:
         d.w("blocked").update({c: "declared" for c in e.world.blocked})
     # parents first, so that every child finds its parent
-    order = sorted(e.nodes, key=lambda sp: _depth(sp, {n.id: n for n in e.nodes}))
+    by_id = {n.id: n for n in e.nodes}
+    order = sorted(e.nodes, key=lambda sp: _depth(sp, by_id))
     d.insert(order, "mission-declared")
     cs = d.w("constraints")
     for c in e.constraints:
@@ -434,6 +449,7 @@ def apply_forest_delta(d: Draft, delta: ForestDelta, kind: str) -> None:
             d.node(edge.pred, kind)
             if edge.pred not in node.preds:
                 wn[edge.node] = replace(node, preds=node.preds + (edge.pred,))
+                d.add_successor(edge.pred, edge.node)
         _check_acyclic(wn, kind)
         d.refresh_ready()
     for ch in delta.changes:
