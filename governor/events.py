@@ -237,15 +237,18 @@ AnyEvent = Union[
 ]
 
 EVENT_TYPES: tuple[type[Event], ...] = AnyEvent.__args__  # type: ignore[attr-defined]
-EVENT_KINDS: frozenset[str] = frozenset(t.__struct_config__.tag for t in EVENT_TYPES)  # type: ignore[misc]
+EVENT_KIND_OF: dict[type[Event], str] = {t: t.__struct_config__.tag for t in EVENT_TYPES}  # type: ignore[misc]
+EVENT_KINDS: frozenset[str] = frozenset(EVENT_KIND_OF.values())
 
-_DECODER = msgspec.json.Decoder(AnyEvent)
+EVENT_DECODER = msgspec.json.Decoder(AnyEvent)  # the one decoder; a hot loop may call its .decode directly
 
 
-def decode_event(payload: bytes) -> Event:
-    """Decode canonical JSON into its event type; msgspec.ValidationError / DecodeError on bad input."""
-    return _DECODER.decode(payload)  # type: ignore[no-any-return]
+def decode_event(payload: bytes | msgspec.Raw) -> Event:
+    """Decode canonical JSON (bytes, or an envelope's Raw payload without copying) into its event type;
+    msgspec.ValidationError / DecodeError on bad input."""
+    return EVENT_DECODER.decode(payload)  # type: ignore[no-any-return]
 
 
 def event_kind(event: Event) -> str:
-    return event.__struct_config__.tag  # type: ignore[return-value]
+    """The tag of an event, which is its envelope's kind."""
+    return EVENT_KIND_OF[type(event)]

@@ -54,33 +54,33 @@ class Draft:
 
     def __init__(self, state: State) -> None:
         self.state = replace(state)
-        self._copied: set[str] = set()
+        self._copied: dict[str, dict[Any, Any]] = {}
         self._succ: dict[str, list[str]] | None = None
 
     def w(self, name: str) -> dict[Any, Any]:
         """The named dict of the draft, copied on first write."""
-        if name not in self._copied:
-            setattr(self.state, name, dict(getattr(self.state, name)))
-            self._copied.add(name)
-        result: dict[Any, Any] = getattr(self.state, name)
-        return result
+        copied = self._copied.get(name)
+        if copied is None:
+            copied = self._copied[name] = dict(getattr(self.state, name))
+            setattr(self.state, name, copied)
+        return copied
 
     def apply(self, event: Event) -> None:
         """Apply one event in place (raises GovernorError if it does not apply)."""
         s = self.state
-        if isinstance(event, MissionDeclared):
+        handler = _HANDLERS.get(type(event))
+        if handler is not None and s.mission is not None and not s.ended:
+            handler(self, event)
+        elif isinstance(event, MissionDeclared):
             if s.mission is not None:
                 raise UndeclaredMission("mission-declared", "the mission is already declared")
             _declare(self, event)
+        elif s.mission is None:
+            raise UndeclaredMission(event_kind(event), "no mission declared yet")
+        elif s.ended:
+            raise NotApplicable(event_kind(event), "the mission has ended")
         else:
-            if s.mission is None:
-                raise UndeclaredMission(event_kind(event), "no mission declared yet")
-            if s.ended:
-                raise NotApplicable(event_kind(event), "the mission has ended")
-            handler = _HANDLERS.get(type(event))
-            if handler is None:
-                raise NotApplicable(event_kind(event), "no transition for this event type")
-            handler(self, event)
+            raise NotApplicable(event_kind(event), "no transition for this event type")
         s.version += 1
 
     # -- forest helpers -------------------------------------------------------------------------------------
@@ -353,22 +353,30 @@ def _feedback(d: Draft, e: FeedbackRecorded) -> None:
         task = d.state.tasks.get(e.node)
         if task is not None and e.robot in task.owner:
             d.w("tasks")[e.node] = replace(task, progress=e.progress)
+    if e.observations:
+        _observe(d, e)
+
+
+def _observe(d: Draft, e: FeedbackRecorded) -> None:
+    """The observations of one feedback into the world belief (blocked, sensed and terrain cells)."""
+    seen = f"{e.robot}@{e.tick}"
     for ob in e.observations:
         if ob.kind == "obstacle":
-            d.w("blocked").update({c: f"{e.robot}@{e.tick}" for c in ob.cells})
+            d.w("blocked").update(dict.fromkeys(ob.cells, seen))
         elif ob.kind == "clear":
             if not d.state.blocked.keys().isdisjoint(ob.cells):
                 blocked = d.w("blocked")
                 for c in ob.cells:
                     blocked.pop(c, None)
-            d.w("sensed").update({c: f"{e.robot}@{e.tick}" for c in ob.cells})
+            d.w("sensed").update(dict.fromkeys(ob.cells, seen))
         elif ob.kind == "terrain":
-            if len(ob.values) != 4 * len(ob.cells):
+            v = ob.values
+            if len(v) != 4 * len(ob.cells):
                 raise NotApplicable("feedback", "terrain observation needs four values per cell")
             cells = d.w("cells")
             for i, c in enumerate(ob.cells):
-                v = ob.values[4 * i : 4 * i + 4]
-                cells[c] = CellBelief(mu_e=v[0], sigma_e=v[1], mu_t=v[2], sigma_t=v[3])
+                j = 4 * i
+                cells[c] = CellBelief(mu_e=v[j], sigma_e=v[j + 1], mu_t=v[j + 2], sigma_t=v[j + 3])
 
 
 def _node_transitioned(d: Draft, e: NodeTransitioned) -> None:

@@ -23,7 +23,7 @@ from typing import Protocol
 import msgspec
 
 from governor.errors import BadEnvelope, GovernorError
-from governor.events import Event, decode_event, event_kind
+from governor.events import EVENT_DECODER, EVENT_KIND_OF, Event, decode_event
 from governor.evolve import Draft
 from governor.state import State
 from ledger import GENESIS_HASH, Envelope
@@ -35,14 +35,21 @@ CHUNK = 4096
 def decode_envelope(env: Envelope) -> Event:
     """The event in an envelope; BadEnvelope with a one-line reason when the payload is not the event it names."""
     try:
-        event = decode_event(bytes(env.payload))
+        event = decode_event(env.payload)
     except (msgspec.DecodeError, msgspec.ValidationError) as err:
-        raise BadEnvelope(env.seq, f"seq {env.seq}: payload is not a known event ({err})") from None
-    if event_kind(event) != env.kind:
-        raise BadEnvelope(
-            env.seq, f"seq {env.seq}: envelope kind {env.kind!r} disagrees with payload {event_kind(event)!r}"
-        )
+        raise BadEnvelope(env.seq, _undecodable(env, err)) from None
+    kind = EVENT_KIND_OF[type(event)]
+    if kind != env.kind:
+        raise BadEnvelope(env.seq, _mislabelled(env, kind))
     return event
+
+
+def _undecodable(env: Envelope, err: Exception) -> str:
+    return f"seq {env.seq}: payload is not a known event ({err})"
+
+
+def _mislabelled(env: Envelope, kind: str) -> str:
+    return f"seq {env.seq}: envelope kind {env.kind!r} disagrees with payload {kind!r}"
 
 
 class EnvelopeReader:
@@ -66,7 +73,7 @@ class EnvelopeReader:
 
     def events(self, envelopes: Iterable[Envelope], chunk: int = CHUNK) -> Iterator[tuple[Envelope, Event]]:
         """(envelope, event) for each good envelope; at the first bad one set `failure` and stop."""
-        verifier = self.verifier
+        verifier, decode, kinds = self.verifier, EVENT_DECODER.decode, EVENT_KIND_OF
         self.failure = None
         blocks = ([env] for env in envelopes) if chunk == 1 else _chunks(envelopes, chunk)
         for block in blocks:
@@ -74,9 +81,13 @@ class EnvelopeReader:
             good = block if problem is None else block[: verifier.count - block[0].seq]
             for env in good:
                 try:
-                    event = decode_envelope(env)
-                except BadEnvelope as err:
-                    self.refuse(env, str(err))
+                    event = decode(env.payload)
+                except (msgspec.DecodeError, msgspec.ValidationError) as err:
+                    self.refuse(env, _undecodable(env, err))
+                    return
+                kind = kinds[type(event)]
+                if kind != env.kind:
+                    self.refuse(env, _mislabelled(env, kind))
                     return
                 yield env, event
             if problem is not None:

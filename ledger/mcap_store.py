@@ -13,9 +13,9 @@ summary, whose Metadata index points at it. Messages are written as records dire
 and cannot resume a file, which reopening a ledger for append needs.
 
 Reading: with an intact summary (its CRC checked), ``open`` reads only the footer, the summary and the index;
-``read`` seeks to the nearest indexed block and streams from there with ``StreamReader(skip_magic=True)`` in file
-order, checking seq order and hash linkage as it goes; recomputing each hash is ``verify_chain``'s job, which the
-replay layer runs (doing it in both places would halve replay speed). Without a trusted summary (a crash), the
+``read`` seeks to the nearest indexed block and streams the ledger channel's messages from there in file order
+(by opcode and length, seeking over snapshots), checking seq order and hash linkage as it goes; recomputing each
+hash is ``verify_chain``'s job, which the replay layer runs (doing it in both places would halve replay speed). Without a trusted summary (a crash), the
 file is scanned in full through ``StreamReader`` (the seeking reader returns nothing for a torn file), every batch
 is chain-verified, and the store holds the longest valid prefix of whole batches; ``recovery`` says where damage
 starts. An unchunked record has no CRC, so the chain is the check: a batch that fails it, and everything after,
@@ -76,6 +76,7 @@ _SEQ_MASK = 0xFFFFFFFF
 _MESSAGE_OVERHEAD = 9 + 22
 _pack_message_head = struct.Struct("<BQHIQQ").pack
 _OP_MESSAGE = int(Opcode.MESSAGE)
+_unpack_record_head = struct.Struct("<BQH").unpack
 LIBRARY = "forestboard.ledger/1"
 _SCHEMAS = (
     Schema(id=1, name=BATCH_SCHEMA_NAME, encoding="jsonschema", data=BATCH_SCHEMA),
@@ -383,6 +384,29 @@ class _Scan:
             self._index_ok = False
 
 
+def _channel_messages(f: BinaryIO, channel: int, limit: int) -> Iterator[bytes]:
+    """The data of each Message record on ``channel`` from the file's position on, in file order.
+
+    Within the summary-checked data section records are read by their opcode and length alone (what
+    ``StreamReader`` parses, without building a record object for each): every other record, snapshot messages
+    included, is seeked over unread. A record that is cut short or longer than ``limit`` raises McapError."""
+    read, seek = f.read, f.seek
+    while True:
+        head = read(11)
+        if len(head) < 11:
+            raise McapError(f"record cut short at byte {f.tell() - len(head)}")
+        opcode, length, channel_id = _unpack_record_head(head)
+        if length > limit:
+            raise McapError(f"record length {length} exceeds limit {limit}")
+        if opcode != _OP_MESSAGE or channel_id != channel:
+            seek(length - 2, 1)
+            continue
+        content = read(length - 2)
+        if len(content) < length - 2 or length < 22:
+            raise McapError(f"message record cut short at byte {f.tell() - len(content)}")
+        yield content[20:]
+
+
 def _frame_problem(rec: Message, envs: LedgerBatch, first: int) -> str | None:
     if not envs:
         return "empty batch"
@@ -533,15 +557,11 @@ class MCAPStore:
         prev: str | None = None
         with open(self.path, "rb") as f:
             f.seek(offset)
-            records = StreamReader(f, skip_magic=True, record_size_limit=idx.data_end).records
+            frames = _channel_messages(f, self._ledger_ch, idx.data_end)
             while True:
                 try:
-                    rec = next(records)
-                    if not isinstance(rec, Message) or rec.channel_id != self._ledger_ch:
-                        continue
-                    envs = decode_batch(rec.data)
-                except (McapError, struct.error, ValueError, UnicodeDecodeError, msgspec.DecodeError,
-                        StopIteration) as e:
+                    envs = decode_batch(next(frames))
+                except (McapError, ValueError, UnicodeDecodeError, msgspec.DecodeError, StopIteration) as e:
                     raise LedgerError(f"{self.path}: ledger unreadable near seq {expected} ({e})") from None
                 for env in envs:
                     if env.seq != expected:
