@@ -159,10 +159,18 @@ class Draft:
         succ = self.successors(done)
         if not succ:
             return
-        if any(not n.executable for n in succ):
-            self.refresh_ready()
-            return
-        self.refresh_ready(succ)
+        nodes = self.state.nodes
+        ids: list[str] = []
+        for n in succ:
+            if n.executable:
+                ids.append(n.id)
+                continue
+            stack = list(n.children)
+            while stack:
+                below = nodes[stack.pop()]
+                ids.append(below.id)
+                stack.extend(below.children)
+        self.refresh_ready([nodes[i] for i in dict.fromkeys(ids)])
 
     def successors(self, done: set[str]) -> list[Node]:
         """The nodes with a precedence predecessor in `done`, from an index built on first use and kept by insert

@@ -18,6 +18,7 @@ the next one on (a peer skipping what it already holds) reads with ``chunk=1``.
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
+from itertools import islice
 from typing import Protocol
 
 import msgspec
@@ -149,11 +150,6 @@ class LedgerFold:
 
 
 def _chunks(items: Iterable[Envelope], size: int) -> Iterator[list[Envelope]]:
-    chunk: list[Envelope] = []
-    for item in items:
-        chunk.append(item)
-        if len(chunk) == size:
-            yield chunk
-            chunk = []
-    if chunk:
-        yield chunk
+    it = iter(items)
+    while block := list(islice(it, size)):
+        yield block

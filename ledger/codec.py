@@ -32,7 +32,7 @@ _raw_decoder = msgspec.json.Decoder(msgspec.Raw)
 validate_json = _raw_decoder.decode
 
 
-class Body(msgspec.Struct):
+class Body(msgspec.Struct, gc=False):
     """What an event's hash commits to (everything but the hashes themselves)."""
 
     seq: int

@@ -19,7 +19,7 @@ class PendingEvent(msgspec.Struct, frozen=True):
     log_time: int
 
 
-class Envelope(msgspec.Struct, frozen=True, kw_only=True):
+class Envelope(msgspec.Struct, frozen=True, kw_only=True, gc=False):
     """A sealed event: its place in the chain (``seq``, ``prev_hash``) and its own hex sha256 ``hash``."""
 
     seq: int

@@ -19,7 +19,8 @@ from governor.events import (
     NodeTransitioned,
     decode_event,
 )
-from governor.evolve import evolve, fold, initial_state
+from governor.evolve import Draft, evolve, fold, initial_state
+from governor.forest import Readiness
 from governor.model import TRANSITIONS, NodeState, Trigger, next_state
 from governor.state import decode_state, state_bytes, state_digest
 
@@ -136,3 +137,27 @@ def test_every_event_round_trips_and_an_unknown_kind_is_refused() -> None:
         assert decode_event(canonical(e)) == e
     with pytest.raises(msgspec.ValidationError):
         decode_event(b'{"kind":"teleported","robot":"r01"}')
+
+
+def _ready_from_scratch(state) -> set[str]:
+    query = Readiness(state.nodes)
+    return {
+        n.id
+        for n in state.nodes.values()
+        if n.executable and n.attrs is not None and n.state in (NodeState.OPEN, NodeState.READY) and query.ready(n)
+    }
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_one_draft_keeps_exactly_the_nodes_with_done_predecessors_ready(seed: int) -> None:
+    """Folding through one Draft (its successor index kept across completions and inserts) leaves ready exactly
+    the nodes a from-scratch readiness pass finds."""
+    state = _mission(nodes=60, robots=5, seed=seed)
+    draft = Draft(state)
+    completions = 0
+    for event in _events(state, seed=seed):
+        draft.apply(event)
+        s = draft.state
+        completions += isinstance(event, NodeTransitioned) and event.trigger is Trigger.COMPLETE
+        assert {n.id for n in s.nodes.values() if n.state is NodeState.READY} == _ready_from_scratch(s)
+    assert completions >= 10
