@@ -54,32 +54,33 @@ class Draft:
 
     def __init__(self, state: State) -> None:
         self.state = replace(state)
-        self._copied: set[str] = set()
+        self._copied: dict[str, dict[Any, Any]] = {}
+        self._succ: dict[str, list[str]] | None = None
 
     def w(self, name: str) -> dict[Any, Any]:
         """The named dict of the draft, copied on first write."""
-        if name not in self._copied:
-            setattr(self.state, name, dict(getattr(self.state, name)))
-            self._copied.add(name)
-        result: dict[Any, Any] = getattr(self.state, name)
-        return result
+        copied = self._copied.get(name)
+        if copied is None:
+            copied = self._copied[name] = dict(getattr(self.state, name))
+            setattr(self.state, name, copied)
+        return copied
 
     def apply(self, event: Event) -> None:
         """Apply one event in place (raises GovernorError if it does not apply)."""
         s = self.state
-        if isinstance(event, MissionDeclared):
+        handler = _HANDLERS.get(type(event))
+        if handler is not None and s.mission is not None and not s.ended:
+            handler(self, event)
+        elif isinstance(event, MissionDeclared):
             if s.mission is not None:
                 raise UndeclaredMission("mission-declared", "the mission is already declared")
             _declare(self, event)
+        elif s.mission is None:
+            raise UndeclaredMission(event_kind(event), "no mission declared yet")
+        elif s.ended:
+            raise NotApplicable(event_kind(event), "the mission has ended")
         else:
-            if s.mission is None:
-                raise UndeclaredMission(event_kind(event), "no mission declared yet")
-            if s.ended:
-                raise NotApplicable(event_kind(event), "the mission has ended")
-            handler = _HANDLERS.get(type(event))
-            if handler is None:
-                raise NotApplicable(event_kind(event), "no transition for this event type")
-            handler(self, event)
+            raise NotApplicable(event_kind(event), "no transition for this event type")
         s.version += 1
 
     # -- forest helpers -------------------------------------------------------------------------------------
@@ -155,18 +156,38 @@ class Draft:
     def refresh_after(self, done: set[str]) -> None:
         """refresh_ready after the nodes `done` completed: only their successors (and the subtrees of successor
         composites) can gain readiness, and nothing loses it, so only those are refreshed."""
-        nodes = self.state.nodes
-        if len(done) == 1:
-            (x,) = done
-            succ = [n for n in nodes.values() if x in n.preds]
-        else:
-            succ = [n for n in nodes.values() if n.preds and not done.isdisjoint(n.preds)]
+        succ = self.successors(done)
         if not succ:
             return
-        if any(not n.executable for n in succ):
-            self.refresh_ready()
-            return
-        self.refresh_ready(succ)
+        nodes = self.state.nodes
+        ids: list[str] = []
+        for n in succ:
+            if n.executable:
+                ids.append(n.id)
+                continue
+            stack = list(n.children)
+            while stack:
+                below = nodes[stack.pop()]
+                ids.append(below.id)
+                stack.extend(below.children)
+        self.refresh_ready([nodes[i] for i in dict.fromkeys(ids)])
+
+    def successors(self, done: set[str]) -> list[Node]:
+        """The nodes with a precedence predecessor in `done`, from an index built on first use and kept by insert
+        and add_preds for the life of the Draft."""
+        index = self._succ
+        if index is None:
+            index = self._succ = {}
+            for n in self.state.nodes.values():
+                for p in n.preds:
+                    index.setdefault(p, []).append(n.id)
+        nodes = self.state.nodes
+        return [nodes[i] for i in dict.fromkeys(i for x in done for i in index.get(x, ()))]
+
+    def add_successor(self, pred: str, node_id: str) -> None:
+        """Record the precedence edge pred -> node in the successor index (if it is built)."""
+        if self._succ is not None:
+            self._succ.setdefault(pred, []).append(node_id)
 
     def preds_done(self, node: Node) -> bool:
         """Pred(v, t): every precedence predecessor of v and of its ancestors is completed."""
@@ -232,6 +253,7 @@ class Draft:
             for pred in sp.preds:
                 if pred not in wn:
                     raise NotApplicable(kind, f"node {sp.id!r}: unknown predecessor {pred!r}")
+                self.add_successor(pred, sp.id)
         # No existing node can name a new one as predecessor or parent, so a new cycle lies among the new nodes.
         _check_acyclic({i: wn[i] for i in new_ids}, kind)
         self.refresh_ready([wn[i] for i in new_ids])  # inserting changes no existing node's readiness
@@ -297,7 +319,8 @@ def _declare(d: Draft, e: MissionDeclared) -> None:
     if e.world is not None:
         d.w("blocked").update({c: "declared" for c in e.world.blocked})
     # parents first, so that every child finds its parent
-    order = sorted(e.nodes, key=lambda sp: _depth(sp, {n.id: n for n in e.nodes}))
+    by_id = {n.id: n for n in e.nodes}
+    order = sorted(e.nodes, key=lambda sp: _depth(sp, by_id))
     d.insert(order, "mission-declared")
     cs = d.w("constraints")
     for c in e.constraints:
@@ -338,22 +361,30 @@ def _feedback(d: Draft, e: FeedbackRecorded) -> None:
         task = d.state.tasks.get(e.node)
         if task is not None and e.robot in task.owner:
             d.w("tasks")[e.node] = replace(task, progress=e.progress)
+    if e.observations:
+        _observe(d, e)
+
+
+def _observe(d: Draft, e: FeedbackRecorded) -> None:
+    """The observations of one feedback into the world belief (blocked, sensed and terrain cells)."""
+    seen = f"{e.robot}@{e.tick}"
     for ob in e.observations:
         if ob.kind == "obstacle":
-            d.w("blocked").update({c: f"{e.robot}@{e.tick}" for c in ob.cells})
+            d.w("blocked").update(dict.fromkeys(ob.cells, seen))
         elif ob.kind == "clear":
             if not d.state.blocked.keys().isdisjoint(ob.cells):
                 blocked = d.w("blocked")
                 for c in ob.cells:
                     blocked.pop(c, None)
-            d.w("sensed").update({c: f"{e.robot}@{e.tick}" for c in ob.cells})
+            d.w("sensed").update(dict.fromkeys(ob.cells, seen))
         elif ob.kind == "terrain":
-            if len(ob.values) != 4 * len(ob.cells):
+            v = ob.values
+            if len(v) != 4 * len(ob.cells):
                 raise NotApplicable("feedback", "terrain observation needs four values per cell")
             cells = d.w("cells")
             for i, c in enumerate(ob.cells):
-                v = ob.values[4 * i : 4 * i + 4]
-                cells[c] = CellBelief(mu_e=v[0], sigma_e=v[1], mu_t=v[2], sigma_t=v[3])
+                j = 4 * i
+                cells[c] = CellBelief(mu_e=v[j], sigma_e=v[j + 1], mu_t=v[j + 2], sigma_t=v[j + 3])
 
 
 def _node_transitioned(d: Draft, e: NodeTransitioned) -> None:
@@ -434,6 +465,7 @@ def apply_forest_delta(d: Draft, delta: ForestDelta, kind: str) -> None:
             d.node(edge.pred, kind)
             if edge.pred not in node.preds:
                 wn[edge.node] = replace(node, preds=node.preds + (edge.pred,))
+                d.add_successor(edge.pred, edge.node)
         _check_acyclic(wn, kind)
         d.refresh_ready()
     for ch in delta.changes:

@@ -18,12 +18,13 @@ as one run); a reader that decides per envelope whether to pass the next one on 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator
+from itertools import islice
 from typing import Protocol
 
 import msgspec
 
 from governor.errors import BadEnvelope, GovernorError
-from governor.events import Event, decode_event, event_kind
+from governor.events import EVENT_DECODER, EVENT_KIND_OF, Event, decode_event
 from governor.evolve import Draft
 from governor.state import State
 from ledger import GENESIS_HASH, Envelope
@@ -35,14 +36,21 @@ CHUNK = 4096
 def decode_envelope(env: Envelope) -> Event:
     """The event in an envelope; BadEnvelope with a one-line reason when the payload is not the event it names."""
     try:
-        event = decode_event(bytes(env.payload))
+        event = decode_event(env.payload)
     except (msgspec.DecodeError, msgspec.ValidationError) as err:
-        raise BadEnvelope(env.seq, f"seq {env.seq}: payload is not a known event ({err})") from None
-    if event_kind(event) != env.kind:
-        raise BadEnvelope(
-            env.seq, f"seq {env.seq}: envelope kind {env.kind!r} disagrees with payload {event_kind(event)!r}"
-        )
+        raise BadEnvelope(env.seq, _undecodable(env, err)) from None
+    kind = EVENT_KIND_OF[type(event)]
+    if kind != env.kind:
+        raise BadEnvelope(env.seq, _mislabelled(env, kind))
     return event
+
+
+def _undecodable(env: Envelope, err: Exception) -> str:
+    return f"seq {env.seq}: payload is not a known event ({err})"
+
+
+def _mislabelled(env: Envelope, kind: str) -> str:
+    return f"seq {env.seq}: envelope kind {env.kind!r} disagrees with payload {kind!r}"
 
 
 class EnvelopeReader:
@@ -65,10 +73,10 @@ class EnvelopeReader:
         return self.verifier.head
 
     def events(self, envelopes: Iterable[Envelope], chunk: int = CHUNK,
-               decode: Callable[[Envelope], Event] = decode_envelope) -> Iterator[tuple[Envelope, Event]]:
-        """(envelope, event) for each good envelope (`decode` must act as decode_envelope); at the first bad one set
-        `failure` and stop."""
-        verifier = self.verifier
+               decode: Callable[[Envelope], Event] | None = None) -> Iterator[tuple[Envelope, Event]]:
+        """(envelope, event) for each good envelope; at the first bad one set `failure` and stop. `decode`, when
+        given, must act as decode_envelope (a peer's shared decoding of the frames it is handed)."""
+        verifier, fast, kinds = self.verifier, EVENT_DECODER.decode, EVENT_KIND_OF
         self.failure = None
         blocks = ([env] for env in envelopes) if chunk == 1 else _chunks(envelopes, chunk)
         for block in blocks:
@@ -76,9 +84,19 @@ class EnvelopeReader:
             good = block if problem is None else block[: verifier.count - block[0].seq]
             for env in good:
                 try:
-                    event = decode(env)
+                    if decode is not None:
+                        event = decode(env)
+                    else:
+                        event = fast(env.payload)
+                        kind = kinds[type(event)]
+                        if kind != env.kind:
+                            self.refuse(env, _mislabelled(env, kind))
+                            return
                 except BadEnvelope as err:
                     self.refuse(env, str(err))
+                    return
+                except (msgspec.DecodeError, msgspec.ValidationError) as err:
+                    self.refuse(env, _undecodable(env, err))
                     return
                 yield env, event
             if problem is not None:
@@ -140,11 +158,6 @@ class LedgerFold:
 
 
 def _chunks(items: Iterable[Envelope], size: int) -> Iterator[list[Envelope]]:
-    chunk: list[Envelope] = []
-    for item in items:
-        chunk.append(item)
-        if len(chunk) == size:
-            yield chunk
-            chunk = []
-    if chunk:
-        yield chunk
+    it = iter(items)
+    while block := list(islice(it, size)):
+        yield block
