@@ -144,7 +144,7 @@ class VerificationRecorded(Event, tag="verification", kw_only=True):
 
 
 class Committed(Event, tag="commit", kw_only=True):
-    """An atomic commit of a verified proposal: its ΔF and ΔB in one record (Eq. 8)."""
+    """An atomic commit of a verified proposal: its ΔF and ΔB in one record (the commit rule, Eq. 5)."""
 
     epoch: int
     proposal: str
@@ -175,7 +175,7 @@ class ConstraintChanged(Event, tag="constraint-changed", kw_only=True):
 
 
 class RepairScoped(Event, tag="repair-scoped", kw_only=True):
-    """Bounded repair opened (Eq. 10): disturbed nodes, affected units by hard closure, the subforest it may touch,
+    """Bounded repair opened (Eq. 12): disturbed nodes, affected units by hard closure, the subforest it may touch,
     and the boundary it must leave intact."""
 
     repair: str

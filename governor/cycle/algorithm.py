@@ -2,16 +2,16 @@
 
 Each epoch has two halves, so that lockstep peers can answer in between:
 
-- `open_epoch` emits EpochStarted with the executable frontier (Eq. 3) peers may bid on.
+- `open_epoch` emits EpochStarted with the executable frontier (Eq. 4) peers may bid on.
 - `close_epoch` runs the named steps of one decision, each in its own module:
   1. intake — record the rejections the bus already made, the robots found lost, then each robot's report in
      canonical order (robot id): feedback, the node transitions it implies, grounding, hazards (`intake`);
   2. constraint lifecycle — expire, open declared windows (`constraints`);
   3. disturbances — failed work, work of broken or lost robots, paths crossing new obstacles or keepouts, energy
      that no longer covers the trace (`intake`, `repair`);
-  4. decide — a disturbance with structural repair: repair (Eq. 10) and no new assignment this epoch, the bids
+  4. decide — a disturbance with structural repair: repair (Eq. 12) and no new assignment this epoch, the bids
      only recorded as received; otherwise release lost work locally and assign: every candidate verified by the
-     gate, the valid ones committed by (J, id) with re-verification (Eq. 8, `selection`);
+     gate, the valid ones committed by (J, id) with re-verification (Eqs. 10–11, `selection`);
   5. close — EpochEnded, and MissionEnded when all executable work is done, progress has stalled or the epoch
      limit is reached; the owner index is carried to the next epoch (`owners`).
 

@@ -1,7 +1,7 @@
 """A method's governance parts (DESIGN rule 9): methods are configurations of one decision cycle, not forks.
 
 Each swappable part is a mode: the gate (full Ω, the coarse baseline gate, none), the repair policy (bounded:
-Eq. 10 over the affected scope; global: every unfinished node in scope; none: local release only), the forest
+Eq. 12 over the affected scope; global: every unfinished node in scope; none: local release only), the forest
 mode (evolving; static: no delayed-grounding refresh and no surveys) and the blackboard mode (governed; flat: no
 ownership checks on reports and no proposal or verification records). The modes are string-valued enums, so a
 Policy encodes to the same bytes as the plain strings it was once written with, and it accepts those strings."""

@@ -4,7 +4,8 @@ Disturbances are the failed work and the active work of broken or lost robots th
 found here: committed work whose claimed path crosses a newly blocked cell or a hard keepout, or whose robot's
 reported energy no longer covers its pending trace plus reserve.
 
-With structural repair (Eq. 10) the cycle opens one repair `R<epoch>`: the scope is the hard closure of the
+With structural repair (Eq. 12, then the appendix's repair and fallback) the cycle opens one repair `R<epoch>`:
+the scope is the hard closure of the
 disturbance (bounded, `scope.affected_scope`) or every unfinished node (global, `scope.global_scope`), recorded as
 RepairScoped. The repair source's proposals inside that scope are selected like any candidates, then its fallback
 optimisation in the same scope; disturbed work still owned after both is deferred (released or retried back to the
@@ -65,7 +66,7 @@ class Repair:
     stats: Stats
 
     def repair(self, ep: Epoch, disturbed: list[str]) -> None:
-        """Scope, repair proposals in scope, else fallback in the same scope, else defer, else block (Eq. 10)."""
+        """Scope, repair proposals in scope, else fallback in the same scope, else defer, else block (Eq. 12)."""
         from governor.ect import derive_ect
 
         t0 = self.clock()

@@ -1,4 +1,5 @@
-"""Selection (Eq. 8): verify every candidate, commit the valid ones by (J, id), re-verifying after each commit.
+"""Selection (Eqs. 10–11: the valid set, p* = argmin J): verify every candidate, commit the valid ones by
+(J, id), re-verifying after each commit.
 
 Candidates are deduplicated by proposal id (the first copy wins) and, on a governed blackboard, each is recorded
 as received and its verdict recorded, so the ledger shows every request and why it was or was not taken. The valid
@@ -46,7 +47,7 @@ class Selection:
             self.select_and_commit(ep, proposals)
 
     def select_and_commit(self, ep: Epoch, proposals: Sequence[Proposal]) -> list[Proposal]:
-        """Verify every candidate, then commit valid ones by (J, id), re-verifying after each commit (Eq. 8)."""
+        """Verify every candidate, then commit valid ones by (J, id), re-verifying after each commit (Eq. 11)."""
         unique: dict[str, Proposal] = {}
         for p in proposals:
             unique.setdefault(p.id, p)
@@ -66,7 +67,7 @@ class Selection:
         dirty = False
         for p in valid:
             if p.kind is ProposalKind.REPAIR and settled & set(nodes_of(p)):
-                continue  # another repair of the same node won this round (Eq. 8: one p* per node)
+                continue  # another repair of the same node won this round (Eq. 11: one p* per node)
             if dirty:
                 verdict = self._verify(ep, p)
                 if not verdict.ok:

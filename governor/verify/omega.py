@@ -1,4 +1,4 @@
-"""The verifier Ω of §3.4 (the conjunction labelled eq:proposal_verification in the paper, and the appendix table of
+"""The verifier Ω of §3.4 (Eq. 9 of the paper, eq:proposal_verification, and the appendix table of
 verification predicates): Ω = Ω_dep ∧ Ω_cap ∧ Ω_eng ∧ Ω_temp ∧ Ω_res ∧ Ω_bd.
 
 Why it is shaped like this. A proposal spells out exactly what a commit would write (ΔF, ΔB) and what its
