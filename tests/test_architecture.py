@@ -89,20 +89,30 @@ def test_imports_respect_the_layering(path: Path) -> None:
             )
 
 
-# modules held to the size rule (≲400 lines, functions ≲60 lines); extend as modules are brought under it
-SIZED = ("governor/cycle/", "governor/surveys.py")
+# The size rule (≲400 lines a module, ≲60 lines a function) holds for every module of the project. The rooms
+# that still break it are listed with their size today: they may shrink, never grow, and leave the list once split.
+OVERSIZED_MODULES = {
+    "governor/evolve.py": 618, "ledger/mcap_store.py": 691, "peers/robot.py": 463, "replay/auditor.py": 441,
+    "sim2d/world.py": 602,
+}
+OVERSIZED_FUNCTIONS = {
+    "forestboard/cmd_run.py:register": 69, "forestboard/cmd_scenario.py:draw": 72,
+    "forestboard/session.py:run_mission": 87, "governor/ect.py:_edges": 75,
+    "sim2d/construction.py:generate_construction": 218, "sim2d/factory.py:generate_factory": 125,
+}
 
 
-@pytest.mark.parametrize("path", [p for p in _sources() if any(
-    p.relative_to(ROOT).as_posix() == s or (s.endswith("/") and p.relative_to(ROOT).as_posix().startswith(s))
-    for s in SIZED)], ids=lambda p: str(p.relative_to(ROOT)))
+@pytest.mark.parametrize("path", _sources(), ids=lambda p: str(p.relative_to(ROOT)))
 def test_modules_and_functions_stay_small(path: Path) -> None:
+    rel = path.relative_to(ROOT).as_posix()
     text = path.read_text(encoding="utf-8")
-    assert text.count("\n") <= 400, f"{path.name} has {text.count(chr(10))} lines"
+    lines = text.count("\n")
+    assert lines <= OVERSIZED_MODULES.get(rel, 400), f"{rel} has {lines} lines"
     for node in ast.walk(ast.parse(text)):
         if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
             length = (node.end_lineno or node.lineno) - node.lineno + 1
-            assert length <= 60, f"{path.name}: {node.name} has {length} lines"
+            limit = OVERSIZED_FUNCTIONS.get(f"{rel}:{node.name}", 60)
+            assert length <= limit, f"{rel}: {node.name} has {length} lines"
 
 
 # The robot peer and its process runner know the mission only from ledger events (DESIGN rule 10), never the
