@@ -36,6 +36,7 @@ class TaskRecord(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_field
     constraints: tuple[str, ...] = ()
     proposal: str | None = None
     progress: float = 0.0
+    failed_by: tuple[str, ...] = ()  # the owners when the node last failed (a repair does not hand it straight back)
 
 
 class RobotRecord(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):

@@ -101,14 +101,15 @@ class Draft:
         new = next_state(node_id, node.state, trigger)
         self.w("nodes")[node_id] = replace(node, state=new)
         if node.state in ACTIVE and new not in ACTIVE:
-            self._release(node_id, clear_owner=new is not NodeState.COMPLETED, reason=reason)
+            self._release(node_id, clear_owner=new is not NodeState.COMPLETED, reason=reason,
+                          failed=new is NodeState.FAILED)
         if new is NodeState.COMPLETED:
             self.state.progress_epoch = self.state.epoch
             self._after_completion(node)
         elif new in (NodeState.OPEN, NodeState.READY) or not node.executable:
             self.refresh_ready()  # a composite halting or resuming takes or gives readiness to its subtree
 
-    def _release(self, node_id: str, clear_owner: bool, reason: str) -> None:
+    def _release(self, node_id: str, clear_owner: bool, reason: str, failed: bool = False) -> None:
         task = self.state.tasks.get(node_id)
         owners = task.owner if task else ()
         self.release_locks(node_id)
@@ -120,7 +121,8 @@ class Draft:
         if task is not None and clear_owner:
             diag = task.diagnostics + ((reason,) if reason else ())
             self.w("tasks")[node_id] = replace(
-                task, owner=(), reservation=(), start=None, end=None, diagnostics=diag, proposal=None
+                task, owner=(), reservation=(), start=None, end=None, diagnostics=diag, proposal=None,
+                failed_by=owners if failed else task.failed_by,
             )
 
     def release_locks(self, node_id: str) -> None:

@@ -51,7 +51,9 @@ class ScopedRepairer:
         if attrs is None:
             return []
         need = set(attrs.caps)
-        old_owner = set(state.tasks[node.id].owner) if node.id in state.tasks else set()
+        task = state.tasks.get(node.id)
+        # neither the robots that hold it now nor those that just failed it: a repair is another robot's chance
+        old_owner = set(task.owner) | set(task.failed_by) if task is not None else set()
         free = [r for rid, r in sorted(state.robots.items())
                 if r.status not in UNAVAILABLE and not r.trace and rid not in old_owner
                 and (not node.contract.candidates or rid in node.contract.candidates)]

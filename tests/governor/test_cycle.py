@@ -383,6 +383,18 @@ def _broken_reassign(node: str, rid: str):  # type: ignore[no-untyped-def]
     return make
 
 
+def test_a_failed_node_is_not_handed_straight_back_to_the_robot_that_failed_it() -> None:
+    run = Run(two_trees())
+    commit_assignment(run, "a", "r1")
+    s = run.open()
+    ev = run.close(report(s, "r1", failed=("a",)))  # r1 stays healthy, idle and the nearest robot to a
+    assert run.state.robots["r1"].status != "broken" and not run.state.robots["r1"].trace
+    assert run.state.tasks["a"].failed_by == ("r1",)
+    (fix,) = commits(ev)
+    assert fix.proposal_kind is ProposalKind.REPAIR and "r1" not in fix.coalition
+    assert run.state.tasks["a"].owner == fix.coalition
+
+
 def test_when_repair_proposals_fail_the_fallback_in_the_same_scope_is_committed() -> None:
     rep = ScriptedRepairer(repair=_broken_reassign("a", "r2"), fallback=_reassign("a", "r2"))
     run = Run(two_trees(), DecisionCycle(Policy(), verify, repairer=rep))
