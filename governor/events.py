@@ -38,7 +38,8 @@ class Params(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=Tr
 
 
 class MissionDeclared(Event, tag="mission-declared", kw_only=True):
-    """The mission: initial forest, robots, resources, prior world belief, declared constraints."""
+    """The mission: initial forest, robots, resources, prior world belief, declared constraints, and the proposal
+    sources other than robots that take part in the lockstep barrier."""
 
     mission: str
     scenario: str
@@ -50,6 +51,10 @@ class MissionDeclared(Event, tag="mission-declared", kw_only=True):
     resources: tuple[ResourceSpec, ...] = ()
     world: WorldSpec | None = None
     constraints: tuple[Constraint, ...] = ()
+    # Declared proposal sources (participant ids, not robot ids) that answer every lockstep epoch. UNSET, not
+    # (), when there are none: an unset field is not encoded, so a declaration without sources keeps the bytes
+    # (and hashes) it had before the field existed. Read it as `tuple(decl.sources or ())`.
+    sources: tuple[str, ...] | msgspec.UnsetType = msgspec.UNSET
 
 
 class EpochStarted(Event, tag="epoch-started", kw_only=True):

@@ -1,7 +1,8 @@
 """Wire messages between the governor and peers (msgspec JSON). Events travel inside ledger envelopes exactly as
 stored, so a peer verifies the hash chain of what it receives: a publication on fb/<m>/ledger is the very
 ledger-channel message the store framed (`ledger.LedgerBatch`, read with `ledger.decode_batch`). Reports and
-proposals travel as typed messages whose sender is known only from the key they arrived on."""
+proposals travel as typed messages whose sender is known only from the key they arrived on: a robot's Report,
+a declared source's SourceAnswer, anyone else's ProposalMessage."""
 
 from __future__ import annotations
 
@@ -34,8 +35,19 @@ class RangeReply(msgspec.Struct, frozen=True, kw_only=True):
 
 
 class ProposalMessage(msgspec.Struct, frozen=True, kw_only=True):
+    """One extra proposal from a participant that is not a declared source (taken if it arrives in time)."""
+
     epoch: int
     proposal: Proposal
+
+
+class SourceAnswer(msgspec.Struct, frozen=True, kw_only=True):
+    """A declared proposal source's one answer to an epoch, on fb/<m>/in/<source>/proposal: its proposals for
+    that epoch, possibly none ("nothing this epoch"). In lockstep the governor waits for it like a robot's
+    report."""
+
+    epoch: int
+    proposals: tuple[Proposal, ...] = ()
 
 
 _ENC = msgspec.json.Encoder()
@@ -43,6 +55,7 @@ RANGE_REQUEST = msgspec.json.Decoder(RangeRequest)
 RANGE_REPLY = msgspec.json.Decoder(RangeReply)
 REPORT = msgspec.json.Decoder(Report)
 PROPOSAL = msgspec.json.Decoder(ProposalMessage)
+SOURCE_ANSWER = msgspec.json.Decoder(SourceAnswer)
 
 
 def encode(msg: msgspec.Struct) -> bytes:

@@ -1,32 +1,38 @@
 """The governor service: the single writer of the ledger, talking to peers only through a bus it is handed.
 
 Lockstep (default): each decision epoch is a barrier. The service appends and publishes EpochStarted, waits
-until every live robot has answered for that epoch (a robot whose liveliness token has been gone longer than the
-grace period is lost, so a router restart is not a mass death; a robot that is alive but slow is waited for — up
-to `answer_timeout`, a hard cap against a peer that holds its token but never answers — so machine load never
-changes a lockstep ledger), then hands the answers to the decision cycle in
-canonical order, appends its events as one batch and publishes them. The ledger is then a pure function of
-(scenario, seed, method), whether peers run in threads or processes. Realtime: the service waits a fixed wall
-time per epoch and takes whatever arrived; its ledger still replays exactly, because the ledger is the record.
+until every live robot has answered for that epoch, and every proposal source the mission declares
+(MissionDeclared.sources) too (a robot or source whose liveliness token has been gone longer than the grace
+period is lost, so a router restart is not a mass death; one that is alive but slow is waited for — up to
+`answer_timeout`, a hard cap against a peer that holds its token but never answers — so machine load never
+changes a lockstep ledger), then hands the answers to the decision cycle in canonical order (reports by robot id,
+proposals by id), appends its events as one batch and publishes them. The ledger is then a pure function of
+(scenario, seed, method), whether peers run in threads or processes. A declared source answers each epoch with
+one SourceAnswer on its proposal key, possibly empty; a source gone past the grace is not waited for, recorded
+once as an InputRejected ("missing: ...") until its token returns. Other participants' ProposalMessages are taken
+when they arrive in time. Realtime: the service waits a fixed wall time per epoch and takes whatever arrived; its
+ledger still replays exactly, because the ledger is the record.
 
 Inputs are bytes from outside: identity comes from the key they arrived on. Anything undecodable or conflicting,
 or spoofed or stale by the arrival checks of the one intake (governor.cycle.intake, which makes the rest of its
 checks when the cycle records the epoch), becomes an InputRejected event (with its reason), never a crash and
-never a silent drop. A flood is bounded: per epoch, the first `REJECTS_RECORDED` rejections of one (source,
-channel) are recorded one by one and the rest as one InputRejected that says how many more there were, so a rogue
-cannot grow the ledger without limit. Bus callbacks only enqueue; all state changes happen on the service thread.
+never a silent drop. Rejections are recorded sorted by (source, channel, reason), and a flood is bounded
+canonically: per epoch and (source, channel), the first `REJECTS_RECORDED` in that order one by one, the rest as one
+InputRejected that says how many more there were (governor.inbox). Bus callbacks only enqueue, at most
+`QUEUE_BOUND` inputs per source; what is dropped over the bound is counted on the ledger ("overflow: ..."). All
+state changes happen on the service thread.
 
 Resume: a service built on a journal whose ledger ends inside an epoch (EpochStarted without EpochEnded)
-re-announces that epoch by publishing the envelopes from its EpochStarted to the head; peers answer an epoch
-idempotently, so the answer is the one they gave before, and the close batch (appended atomically, or not at
-all) is written once."""
+re-announces that epoch by publishing the envelopes from its EpochStarted to the head; peers and sources answer
+an epoch idempotently, so the answer is the one they gave before, and the close batch (appended atomically, or
+not at all) is written once."""
 
 from __future__ import annotations
 
 import queue
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import msgspec
@@ -35,10 +41,12 @@ from governor import keys, messages
 from governor.bus import Bus
 from governor.cycle import DecisionCycle, EpochInputs, Report, intake, is_diagnostic
 from governor.errors import BadConfiguration
-from governor.events import EpochEnded, EpochStarted, InputRejected, decode_event
+from governor.events import EpochEnded, EpochStarted, MissionDeclared, decode_event
+from governor.inbox import QUEUE_BOUND, REJECTS_RECORDED, Inbox, InputQueue
 from governor.journal import Journal
-from governor.proposals import Proposal
 from ledger import Envelope, encode_batch
+
+__all__ = ["QUEUE_BOUND", "REJECTS_RECORDED", "GovernorService", "Progress"]
 
 
 @dataclass
@@ -51,26 +59,6 @@ class Progress:
     commits: int
     rejections: int
     lost: tuple[str, ...]
-
-
-@dataclass
-class _Inbox:
-    reports: dict[str, Report] = field(default_factory=dict)
-    raw: dict[str, bytes] = field(default_factory=dict)
-    proposals: list[Proposal] = field(default_factory=list)
-    rejected: list[InputRejected] = field(default_factory=list)
-    per_source: dict[tuple[str, str], int] = field(default_factory=dict)  # rejections seen this epoch
-    epoch: int = 0
-
-    def all_rejected(self) -> tuple[InputRejected, ...]:
-        """The recorded rejections, then one summary per (source, channel) whose rejections were over the cap."""
-        over = [InputRejected(epoch=self.epoch, source=src, channel=ch,
-                              reason=f"flood: {n - REJECTS_RECORDED} more rejected inputs this epoch, not recorded one by one")
-                for (src, ch), n in sorted(self.per_source.items()) if n > REJECTS_RECORDED]
-        return (*self.rejected, *over)
-
-
-REJECTS_RECORDED = 16  # per (source, channel) and epoch; the rest are counted in one event
 
 
 class GovernorService:
@@ -102,7 +90,10 @@ class GovernorService:
         self.join_timeout = join_timeout
         self.on_progress = on_progress
         self.clock = clock
-        self._q: queue.Queue[tuple[str, Any]] = queue.Queue()
+        self.sources = _declared_sources(journal, set(state.robots))
+        self._q = InputQueue(self.mission, (*state.robots, *self.sources))
+        self._held: list[tuple[tuple[str, bytes], str]] = []  # inputs that came before the first epoch opened
+        self._source_lost: set[str] = set()  # declared sources recorded as not waited for (until they return)
         self._alive: dict[str, bool] = {}
         self._gone_since: dict[str, float] = {}
         self._handles: list[Any] = []
@@ -114,8 +105,8 @@ class GovernorService:
         """Serve catch-up, listen to inputs and liveliness."""
         m = self.mission
         self._handles.append(self.bus.serve(keys.range_key(m), self._serve_range))
-        self._handles.append(self.bus.subscribe(keys.inbound_expr(m), lambda k, p: self._q.put(("in", (k, p)))))
-        self._handles.append(self.bus.watch_alive(keys.alive_expr(m), lambda k, a: self._q.put(("alive", (k, a)))))
+        self._handles.append(self.bus.subscribe(keys.inbound_expr(m), self._q.put_input))
+        self._handles.append(self.bus.watch_alive(keys.alive_expr(m), self._q.put_alive))
 
     def close(self) -> None:
         for h in reversed(self._handles):
@@ -158,7 +149,7 @@ class GovernorService:
                 reports=inbox.reports,
                 lost=lost,
                 rejected=inbox.all_rejected(),
-                proposals=tuple(sorted(inbox.proposals, key=lambda p: p.id)),
+                proposals=inbox.sorted_proposals(),
                 tick_end=s.tick + s.mission.params.epoch_ticks - 1,  # type: ignore[union-attr]
             )
             events, st = self.cycle.close_epoch(s, inputs)
@@ -189,59 +180,94 @@ class GovernorService:
         return s.epoch
 
     def _await_robots(self) -> None:
-        """Wait (bounded) until every robot of the mission has announced itself. A robot not seen yet counts as
-        gone since now, so one that never comes (died while a resumed governor was down) is lost after the grace
-        period instead of being waited for, epoch after epoch."""
+        """Wait (bounded) until every robot and declared source of the mission has announced itself. One not seen
+        yet counts as gone since now, so one that never comes (died while a resumed governor was down) is lost
+        after the grace period instead of being waited for, epoch after epoch."""
         robots = {rid for rid, r in self.journal.state.robots.items() if r.status != "lost"}
+        expected = robots | set(self.sources)
         now = self.clock()
-        for rid in robots:
-            if not self._alive.get(rid, False):
-                self._gone_since.setdefault(rid, now)
+        for pid in expected:
+            if not self._alive.get(pid, False):
+                self._gone_since.setdefault(pid, now)
         deadline = now + self.join_timeout
-        while not robots <= {r for r, a in self._alive.items() if a} and self.clock() < deadline:
+        while not expected <= {r for r, a in self._alive.items() if a} and self.clock() < deadline:
             self._drain(timeout=0.05)
+
+    def _gone(self, pid: str, now: float) -> bool:
+        since = self._gone_since.get(pid)
+        return since is not None and now - since >= self.grace
 
     def _lost_now(self) -> set[str]:
         now = self.clock()
         s = self.journal.state
-        return {r for r, since in self._gone_since.items()
-                if now - since >= self.grace and r in s.robots and s.robots[r].status != "lost"}
+        return {r for r in self._gone_since
+                if self._gone(r, now) and r in s.robots and s.robots[r].status != "lost"}
 
-    def _collect(self) -> _Inbox:
+    def _waited_sources(self) -> set[str]:
+        """The declared sources the barrier waits for: those whose token has not been gone past the grace."""
+        now = self.clock()
+        return {src for src in self.sources if not self._gone(src, now)}
+
+    def _collect(self) -> Inbox:
         s = self.journal.state
         epoch = s.epoch
-        inbox = _Inbox(epoch=epoch)
+        inbox = Inbox(epoch=epoch)
         start = self.clock()
         while True:
             expected = {rid for rid, r in s.robots.items() if r.status != "lost"} - self._lost_now()
+            sources = self._waited_sources()
             if self.mode == "lockstep":
-                if expected <= inbox.reports.keys():
+                if expected <= inbox.reports.keys() and sources <= inbox.answers.keys():
                     break
                 if self.clock() - start > self.answer_timeout:
                     for rid in sorted(expected - inbox.reports.keys()):
                         self._reject(inbox, rid, "feedback", "missing: no answer within the answer timeout")
+                    for src in sorted(sources - inbox.answers.keys()):
+                        self._reject(inbox, src, "proposal", "missing: no answer within the answer timeout")
                     break
             elif self.clock() - start >= self.realtime_epoch_s:
                 break
             self._drain(timeout=0.01, inbox=inbox, epoch=epoch)
         self._drain(timeout=0.0, inbox=inbox, epoch=epoch)
+        self._record_gone_sources(inbox)
+        for src, n in sorted(self._q.take_dropped().items()):
+            self._reject(inbox, src, "inbound", f"overflow: {n} inputs dropped, more than {self._q.bound} were "
+                                                f"queued from this source")
         return inbox
 
-    def _drain(self, *, timeout: float, inbox: _Inbox | None = None, epoch: int = -1) -> None:
+    def _record_gone_sources(self, inbox: Inbox) -> None:
+        """A declared source gone past the grace is not waited for: recorded once, until its token returns."""
+        waited = self._waited_sources()
+        for src in self.sources:
+            if src in waited:
+                self._source_lost.discard(src)
+            elif src not in self._source_lost and src not in inbox.answers:
+                self._source_lost.add(src)
+                self._reject(inbox, src, "proposal", "missing: liveliness token gone longer than the grace "
+                                                     "period; not waited for")
+
+    def _drain(self, *, timeout: float, inbox: Inbox | None = None, epoch: int = -1) -> None:
+        """Handle what is queued (waiting up to `timeout` for the first entry). Inputs that come before the first
+        epoch is open are held for it (still counted against their source's bound)."""
+        if inbox is not None and self._held:
+            held, self._held = self._held, []
+            for item, src in held:
+                self._q.release(src)
+                self._on_input(inbox, epoch, *item)
         try:
-            kind, item = self._q.get(timeout=timeout) if timeout > 0 else self._q.get_nowait()
+            kind, item, src = self._q.get(timeout)
         except queue.Empty:
             return
         while True:
             if kind == "alive":
                 self._on_alive(*item)
             elif inbox is not None:
+                self._q.release(src)
                 self._on_input(inbox, epoch, *item)
             else:
-                self._q.put((kind, item))  # inputs before the first epoch wait for it
-                return
+                self._held.append((item, src))
             try:
-                kind, item = self._q.get_nowait()
+                kind, item, src = self._q.get(0.0)
             except queue.Empty:
                 return
 
@@ -255,39 +281,20 @@ class GovernorService:
         else:
             self._gone_since.setdefault(peer, self.clock())
 
-    def _reject(self, inbox: _Inbox, source: str, channel: str, reason: str) -> None:
+    def _reject(self, inbox: Inbox, source: str, channel: str, reason: str) -> None:
         self.rejected_inputs += 1
-        inbox.epoch = self.journal.state.epoch
-        n = inbox.per_source[(source, channel)] = inbox.per_source.get((source, channel), 0) + 1
-        if n <= REJECTS_RECORDED:
-            inbox.rejected.append(InputRejected(epoch=inbox.epoch, source=source, channel=channel, reason=reason))
+        inbox.reject(source, channel, reason)
 
-    def _on_input(self, inbox: _Inbox, epoch: int, key: str, payload: bytes) -> None:
+    def _on_input(self, inbox: Inbox, epoch: int, key: str, payload: bytes) -> None:
         parsed = keys.parse_inbound(self.mission, key)
         if parsed is None:
             self._reject(inbox, "?", "unknown", f"malformed: not an input key: {key[:80]!r}")
             return
         peer, channel = parsed
         if channel == "feedback":
-            try:
-                report = messages.REPORT.decode(payload)
-            except (msgspec.DecodeError, msgspec.ValidationError) as err:
-                self._reject(inbox, peer, channel, f"undecodable: {str(err)[:120]}")
-                return
-            stale = intake.stale_report(report, epoch)
-            if stale is not None:
-                if report.epoch > epoch or peer not in inbox.raw:
-                    self._reject(inbox, peer, channel, stale)
-                return
-            if peer in inbox.raw:
-                if inbox.raw[peer] != payload:
-                    self._reject(inbox, peer, channel, "conflicting: a second, different report for this epoch")
-                return
-            inbox.raw[peer] = payload
-            report, spoofed = intake.forged_bids(peer, report)
-            if spoofed is not None:
-                self._reject(inbox, peer, channel, spoofed)
-            inbox.reports[peer] = report
+            self._on_report(inbox, epoch, peer, payload)
+        elif peer in self.sources:
+            self._on_answer(inbox, epoch, peer, payload)
         else:
             try:
                 msg = messages.PROPOSAL.decode(payload)
@@ -300,8 +307,61 @@ class GovernorService:
             else:
                 inbox.proposals.append(msg.proposal)
 
+    def _on_report(self, inbox: Inbox, epoch: int, peer: str, payload: bytes) -> None:
+        try:
+            report = messages.REPORT.decode(payload)
+        except (msgspec.DecodeError, msgspec.ValidationError) as err:
+            self._reject(inbox, peer, "feedback", f"undecodable: {str(err)[:120]}")
+            return
+        stale = intake.stale_report(report, epoch)
+        if stale is not None:
+            if report.epoch > epoch or peer not in inbox.raw:
+                self._reject(inbox, peer, "feedback", stale)
+            return
+        if peer in inbox.raw:
+            if inbox.raw[peer] != payload:
+                self._reject(inbox, peer, "feedback", "conflicting: a second, different report for this epoch")
+            return
+        inbox.raw[peer] = payload
+        report, spoofed = intake.forged_bids(peer, report)
+        if spoofed is not None:
+            self._reject(inbox, peer, "feedback", spoofed)
+        inbox.reports[peer] = report
+
+    def _on_answer(self, inbox: Inbox, epoch: int, source: str, payload: bytes) -> None:
+        """A declared source's answer: the first one for the open epoch counts (a repeat of it is no news)."""
+        try:
+            answer = messages.SOURCE_ANSWER.decode(payload)
+        except (msgspec.DecodeError, msgspec.ValidationError) as err:
+            self._reject(inbox, source, "proposal", f"undecodable: {str(err)[:120]}")
+            return
+        stale = intake.answer_refusal(source, answer, epoch)
+        if stale is not None:
+            if answer.epoch > epoch or source not in inbox.answers:
+                self._reject(inbox, source, "proposal", stale)
+            return
+        if source in inbox.answers:
+            if inbox.answers[source] != payload:
+                self._reject(inbox, source, "proposal", "conflicting: a second, different answer for this epoch")
+            return
+        inbox.answers[source] = payload
+        kept, refused = intake.answer_proposals(source, answer)
+        for why in refused:
+            self._reject(inbox, source, "proposal", why)
+        inbox.proposals += kept
+
     def _progress(self, lost: tuple[str, ...]) -> Progress:
         s = self.journal.state
         execs = [n for n in s.nodes.values() if n.executable and not is_diagnostic(n.id)]
         return Progress(epoch=s.epoch, completed=sum(1 for n in execs if n.state.value == "completed"),
                         executable=len(execs), commits=s.commits, rejections=sum(s.rejections.values()), lost=lost)
+
+
+def _declared_sources(journal: Journal, robots: set[str]) -> tuple[str, ...]:
+    """The proposal sources the mission declares (sorted), checked: participant ids that name no robot."""
+    decl = decode_event(bytes(next(iter(journal.store.read(0, 1))).payload))
+    sources = tuple(sorted(set(decl.sources or ()))) if isinstance(decl, MissionDeclared) else ()
+    bad = [src for src in sources if not keys.valid_id(src) or src in robots]
+    if bad:
+        raise BadConfiguration(f"declared proposal sources must be participant ids that name no robot: {bad}")
+    return sources

@@ -7,10 +7,12 @@ declared without attributes (the governor must not see the prior guess as fact) 
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
+import msgspec
 import numpy as np
 
+from governor import keys
 from governor.events import MissionDeclared, Observation, Params
 from governor.model import (
     Anchor,
@@ -78,8 +80,14 @@ def node_spec(task: Task, *, grounded: bool) -> NodeSpec:
 
 
 def declare(scn: Scenario, method: str, *, beta: float = 1.0, gamma: float = 1.0, epoch_ticks: int = 20,
-            max_epochs: int = 1500) -> MissionDeclared:
-    """The mission declaration of a scenario: initial forest, team, resources, prior belief, known obstacles."""
+            max_epochs: int = 1500, sources: Sequence[str] = ()) -> MissionDeclared:
+    """The mission declaration of a scenario: initial forest, team, resources, prior belief, known obstacles, and
+    the proposal sources (participant ids, none a robot's) that answer every lockstep epoch. ValueError for a
+    source id that is not a valid participant id or names a robot."""
+    bad = [s for s in sources if not keys.valid_id(s) or any(r.id == s for r in scn.robots)]
+    if bad:
+        raise ValueError(f"a proposal source must be a participant id (1-64 letters, digits, '_' or '-') that names "
+                         f"no robot: {', '.join(map(repr, bad))}")
     width = scn.prior.mu_e.width
     blocked = known_blocked(scn)
     cells = tuple(int(cy * width + cx) for cy, cx in zip(*blocked.nonzero(), strict=True))
@@ -103,7 +111,8 @@ def declare(scn: Scenario, method: str, *, beta: float = 1.0, gamma: float = 1.0
     params = Params(beta=beta, gamma=gamma, epoch_ticks=epoch_ticks, tick_s=scn.tick_s, max_epochs=max_epochs)
     return MissionDeclared(mission=mission_id(scn.name, scn.seed, method), scenario=scn.name, seed=scn.seed,
                            method=method, params=params, nodes=nodes, robots=robots, resources=resources, world=world,
-                           constraints=site_notices(scn))
+                           constraints=site_notices(scn),
+                           sources=tuple(sorted(set(sources))) or msgspec.UNSET)
 
 
 def site_notices(scn: Scenario) -> tuple[Constraint, ...]:

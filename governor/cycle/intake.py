@@ -3,8 +3,8 @@ it can be made.
 
 On arrival (the governor service calls these as bytes come off the bus, before the lockstep barrier counts an
 answer): the key names the sender, so a bid or proposal claiming another source is spoofed (`forged_bids`,
-`proposal_refusal`), and a report or proposal for another epoch than the open one is stale (`stale_report`,
-`proposal_refusal`). Such refusals are recorded first in the epoch, and a refused report is no answer.
+`proposal_refusal`, `answer_proposals`), and a report, proposal or declared source's answer for another epoch than
+the open one is stale (`stale_report`, `proposal_refusal`, `answer_refusal`). Such refusals are recorded first in the epoch, and a refused report is no answer.
 
 On recording (the decision cycle, in canonical order, robot id): a report is refused as a whole when its feedback
 names another robot, comes from an unknown or lost robot, is about another epoch than the report, or carries
@@ -29,7 +29,8 @@ from governor.cycle.epoch import Epoch
 from governor.cycle.owners import OwnerIndex
 from governor.cycle.policy import BlackboardMode, ForestMode, Policy
 from governor.events import FeedbackRecorded, NodeGrounded, NodeTransitioned, Observation, RobotLost
-from governor.messages import ProposalMessage, Report
+from governor.messages import ProposalMessage, Report, SourceAnswer
+from governor.proposals import Proposal
 from governor.model import TRANSITIONS, NodeState, Trigger
 from governor.state import State
 
@@ -57,6 +58,27 @@ def proposal_refusal(peer: str, msg: ProposalMessage, epoch: int) -> str | None:
     if msg.epoch != epoch:
         return f"stale: proposal for epoch {msg.epoch}, open epoch is {epoch}"
     return None
+
+
+def answer_refusal(source: str, answer: SourceAnswer, epoch: int) -> str | None:
+    """On arrival: why a declared source's answer as a whole is not for the open epoch, or None."""
+    if answer.epoch == epoch:
+        return None
+    return f"stale: answer for epoch {answer.epoch}, open epoch is {epoch}"
+
+
+def answer_proposals(source: str, answer: SourceAnswer) -> tuple[list[Proposal], list[str]]:
+    """On arrival: the proposals of an answer for the open epoch that the source may make, and why each other was
+    refused (a proposal in another source's name is spoofed, exactly as `proposal_refusal` judges it)."""
+    kept: list[Proposal] = []
+    refused: list[str] = []
+    for p in answer.proposals:
+        why = proposal_refusal(source, ProposalMessage(epoch=answer.epoch, proposal=p), answer.epoch)
+        if why is None:
+            kept.append(p)
+        else:
+            refused.append(why)
+    return kept, refused
 
 
 def record_lost(ep: Epoch, owners: OwnerIndex, rid: str, reason: str) -> set[str]:
