@@ -1,12 +1,7 @@
-"""A robot peer as a participant on the bus: it keeps its own verified replica of the ledger, feeds the events
-to its sans-I/O `RobotPeer`, answers each epoch on its feedback key, and announces itself with a liveliness
-token. The same runner drives a peer in a thread (in-process runs, in-memory bus) or in its own OS process
-(Zenoh).
-
-Catch-up: on start, and whenever a publication skips ahead of the replica's head, it asks the governor's range
-queryable for the missing envelopes. Every envelope must extend the replica's hash chain and decode into the event
-it names (governor.ledger_fold, the loop replay reads with too); one that does not is refused (the replica never
-holds a broken chain) and the range is asked again. An EpochStarted that arrives
+"""A robot peer as a participant on the bus: it keeps its own verified replica of the ledger (peers/follow.py:
+chain-checked, caught up through the governor's range queryable), feeds the events to its sans-I/O `RobotPeer`,
+answers each epoch on its feedback key, and announces itself with a liveliness token. The same runner drives a
+peer in a thread (in-process runs, in-memory bus) or in its own OS process (Zenoh). An EpochStarted that arrives
 again (a restarted governor re-announcing its open epoch) is answered again with the stored answer.
 
 The replica is stored compactly (peers/replica.py: the frames received plus one hash per seq), which keeps each
@@ -22,7 +17,6 @@ the governor and replay fold with `evolve`."""
 
 from __future__ import annotations
 
-import queue
 import time
 from collections.abc import Callable
 from typing import Any
@@ -30,12 +24,11 @@ from typing import Any
 import msgspec
 
 from governor import keys, messages
-from governor.events import EpochEnded, EpochStarted, MissionDeclared, MissionEnded, decode_event
-from governor.ledger_fold import EnvelopeReader
-from ledger import Envelope
+from governor.events import EpochStarted, Event, MissionDeclared, MissionEnded, decode_event
 from peers.bus import Bus
 from peers.errors import PeerError
-from peers.replica import DecodedFrames, Replica
+from peers.follow import LedgerFollower
+from peers.replica import DecodedFrames
 from peers.robot import RobotPeer
 from sim2d import generate
 from sim2d.planner import GridCache
@@ -68,26 +61,30 @@ class PeerRunner:
             raise PeerError(f"invalid robot id {robot_id!r}")
         self.bus, self.mission, self.robot_id = bus, mission, robot_id
         self.log = log or (lambda _msg: None)
-        self.catch_up_timeout = catch_up_timeout
         self.grids = grids
-        self.frames = frames if frames is not None else DecodedFrames(size=1)
-        self._q: queue.Queue[bytes] = queue.Queue()
-        self.reader = EnvelopeReader()
+        self.follower = LedgerFollower(bus, mission, self, log=self.log, catch_up_timeout=catch_up_timeout,
+                                       frames=frames)
         self.peer: RobotPeer | None = None
-        self.replica = Replica()
         self._handles: list[Any] = []
         self.answered = 0
-        self._open_epoch: tuple[EpochStarted, int] | None = None
 
     @property
     def head(self) -> tuple[int, str]:
-        return self.reader.count, self.reader.head
+        return self.follower.head
+
+    @property
+    def replica(self) -> Any:
+        return self.follower.replica
+
+    @property
+    def reader(self) -> Any:
+        return self.follower.reader
 
     def run(self, timeout: float | None = None) -> int:
         """Take part until MissionEnded (0), or until `timeout` seconds pass (1)."""
-        self._handles.append(self.bus.subscribe(keys.ledger_key(self.mission), lambda _k, p: self._q.put(p)))
+        self._handles.append(self.follower.subscribe())
         deadline = None if timeout is None else time.monotonic() + timeout
-        self._catch_up(None)
+        self.follower.catch_up(None)
         if self.peer is None:
             raise PeerError(f"mission {self.mission!r}: no mission declaration received")
         if self.robot_id not in self.peer.specs:
@@ -97,11 +94,7 @@ class PeerRunner:
             while not self.peer.ended:
                 if deadline is not None and time.monotonic() > deadline:
                     return 1
-                try:
-                    raw = self._q.get(timeout=0.2)
-                except queue.Empty:
-                    continue
-                self._on_batch(raw)
+                self.follower.step(0.2)
             return 0
         finally:
             self.close()
@@ -112,86 +105,29 @@ class PeerRunner:
         self._handles.clear()
 
     def _on_batch(self, raw: bytes) -> None:
-        try:
-            batch = self.frames.batch(raw)
-        except (msgspec.DecodeError, msgspec.ValidationError):
-            self.log("ignored an undecodable ledger publication")
-            return
-        if not batch.events:
-            return
-        first = batch.events[0].seq
-        if first > self.reader.count:
-            self._catch_up(first)
-        reannounced = [e for e in batch.events if e.seq < self.reader.count]
-        fresh = [e for e in batch.events if e.seq >= self.reader.count]
-        for env in reannounced:
-            if env.kind == "epoch-started" and self.replica.holds(env):
-                self._answer(decode_event(bytes(env.payload)), env.seq)
-        self._apply(fresh, raw)
+        self.follower.on_batch(raw)
 
     def _catch_up(self, stop: int | None) -> None:
-        """Fetch [head, stop) (stop None: to the governor's head) from the range queryable, asking again (with
-        backoff) while no governor answers — it may be restarting — for up to `catch_up_timeout` seconds."""
-        deadline = time.monotonic() + self.catch_up_timeout
-        pause = 0.05
-        while True:
-            req = messages.encode(messages.RangeRequest(start=self.reader.count, stop=stop))
-            replies = self.bus.query(keys.range_key(self.mission), req, timeout=5.0)
-            for raw in replies:
-                try:
-                    reply = messages.RANGE_REPLY.decode(raw)
-                except (msgspec.DecodeError, msgspec.ValidationError):
-                    continue
-                self._apply(list(reply.events), raw, publish=False)
-                if self.peer is None:
-                    break  # a governor whose ledger does not hold the declaration yet: ask again
-                if self._open_epoch is not None:
-                    self._answer(*self._open_epoch)
-                return
-            if time.monotonic() + pause > deadline:
-                raise PeerError(f"mission {self.mission!r}: the governor's range queryable did not answer within "
-                                f"{self.catch_up_timeout:.0f} s")
-            time.sleep(pause)
-            pause = min(1.0, pause * 2)
+        self.follower.catch_up(stop)
 
-    def _apply(self, envelopes: list[Envelope], frame: bytes, publish: bool = True) -> None:
-        """Extend the replica; while catching up, epochs are stepped (the world re-runs from t0) but only the
-        epoch still open at the end is answered on the bus."""
-        reader = self.reader
-        frames = self.frames
-        for env, event in reader.events(_next_run(envelopes, reader.count), decode=lambda e: frames.event(frame, e)):
-            self.replica.append(env, frame)
-            if isinstance(event, MissionDeclared):
-                self.peer = RobotPeer(self.robot_id, event, generate(event.scenario, event.seed), grids=self.grids)
-            elif self.peer is not None:
-                self.peer.on_event(event, env.seq)
-                if isinstance(event, EpochStarted):
-                    self._open_epoch = (event, env.seq)
-                    if publish:
-                        self._answer(event, env.seq)
-                    else:
-                        self.peer.answer(event.epoch, event.tick, event.frontier)
-                elif isinstance(event, EpochEnded):
-                    self._open_epoch = None
-                elif isinstance(event, MissionEnded):
-                    self.peer.ended = True
-        if reader.failure is not None:
-            self.log(f"refused envelope {reader.failure[0]}: {reader.failure[1]}")
+    def on_event(self, event: Event, seq: int, live: bool) -> None:
+        """The follower's verified events: the declaration makes the robot, the rest feed its projection; while
+        catching up, old epochs are stepped (the world re-runs from t0) but not answered."""
+        if isinstance(event, MissionDeclared):
+            self.peer = RobotPeer(self.robot_id, event, generate(event.scenario, event.seed), grids=self.grids)
+            return
+        if self.peer is None:
+            return
+        self.peer.on_event(event, seq)
+        if isinstance(event, EpochStarted) and not live:
+            self.peer.answer(event.epoch, event.tick, event.frontier)
+        elif isinstance(event, MissionEnded):
+            self.peer.ended = True
 
-    def _answer(self, event: Any, seq: int) -> None:
+    def answer(self, event: EpochStarted, seq: int) -> None:
         assert self.peer is not None
         if self.peer.lost or self.peer.ended:
             return
         report = self.peer.answer(event.epoch, event.tick, event.frontier)
         self.bus.publish(keys.inbound_key(self.mission, self.robot_id, "feedback"), messages.encode(report))
         self.answered += 1
-
-
-def _next_run(envelopes: list[Envelope], head: int) -> list[Envelope]:
-    """The envelopes that continue the replica from `head`, one seq after another (the chain is then checked as
-    one run); any other is one the replica already holds or cannot place yet."""
-    run: list[Envelope] = []
-    for env in envelopes:
-        if env.seq == head + len(run):
-            run.append(env)
-    return run

@@ -1,0 +1,147 @@
+"""Following the ledger: the verified replica every participant other than the governor keeps (a robot peer, a
+declared proposal source), kept current from the governor's publications and its range queryable.
+
+Catch-up: on start, and whenever a publication skips ahead of the replica's head, the follower asks the
+governor's range queryable for the missing envelopes, asking again with backoff while no governor answers (it may
+be restarting). Every envelope must extend the replica's hash chain and decode into the event it names
+(governor.ledger_fold, the loop replay reads with too); one that does not is refused (the replica never holds a
+broken chain) and the range is asked again. An EpochStarted that arrives again (a restarted governor
+re-announcing its open epoch) is answered again; the participant answers idempotently.
+
+What to do with the events is the participant's: the follower calls its `Participant` — `on_event` for every
+verified event in order (`live` False while catching up: the participant steps through old epochs without
+answering them), and `answer` for the epoch it should answer on the bus now (a live EpochStarted, the epoch
+still open when a catch-up ends, or a re-announced one)."""
+
+from __future__ import annotations
+
+import queue
+import time
+from collections.abc import Callable
+from typing import Protocol
+
+import msgspec
+
+from governor import keys, messages
+from governor.bus import Closeable
+from governor.events import EpochEnded, EpochStarted, Event, MissionDeclared, MissionEnded, decode_event
+from governor.ledger_fold import EnvelopeReader
+from ledger import Envelope
+from peers.bus import Bus
+from peers.errors import PeerError
+from peers.replica import DecodedFrames, Replica
+
+
+class Participant(Protocol):
+    def on_event(self, event: Event, seq: int, live: bool) -> None: ...
+
+    def answer(self, event: EpochStarted, seq: int) -> None: ...
+
+
+class LedgerFollower:
+    """A verified replica of one mission's ledger, fed to a participant."""
+
+    def __init__(self, bus: Bus, mission: str, participant: Participant, *,
+                 log: Callable[[str], None] | None = None, catch_up_timeout: float = 120.0,
+                 frames: DecodedFrames | None = None) -> None:
+        self.bus, self.mission, self.participant = bus, mission, participant
+        self.log = log or (lambda _msg: None)
+        self.catch_up_timeout = catch_up_timeout
+        self.frames = frames if frames is not None else DecodedFrames(size=1)
+        self.reader = EnvelopeReader()
+        self.replica = Replica()
+        self.declaration: MissionDeclared | None = None
+        self.open_epoch: tuple[EpochStarted, int] | None = None
+        self.ended = False
+        self._q: queue.Queue[bytes] = queue.Queue()
+
+    @property
+    def head(self) -> tuple[int, str]:
+        return self.reader.count, self.reader.head
+
+    def subscribe(self) -> Closeable:
+        """Listen to the ledger's publications (the caller closes the handle)."""
+        return self.bus.subscribe(keys.ledger_key(self.mission), lambda _k, p: self._q.put(p))
+
+    def step(self, timeout: float = 0.2) -> None:
+        """Take in the next publication, if one comes within `timeout`."""
+        try:
+            raw = self._q.get(timeout=timeout)
+        except queue.Empty:
+            return
+        self.on_batch(raw)
+
+    def on_batch(self, raw: bytes) -> None:
+        try:
+            batch = self.frames.batch(raw)
+        except (msgspec.DecodeError, msgspec.ValidationError):
+            self.log("ignored an undecodable ledger publication")
+            return
+        if not batch.events:
+            return
+        first = batch.events[0].seq
+        if first > self.reader.count:
+            self.catch_up(first)
+        reannounced = [e for e in batch.events if e.seq < self.reader.count]
+        fresh = [e for e in batch.events if e.seq >= self.reader.count]
+        for env in reannounced:
+            if env.kind == "epoch-started" and self.replica.holds(env):
+                self.participant.answer(decode_event(bytes(env.payload)), env.seq)  # type: ignore[arg-type]
+        self.apply(fresh, raw)
+
+    def catch_up(self, stop: int | None) -> None:
+        """Fetch [head, stop) (stop None: to the governor's head) from the range queryable, asking again (with
+        backoff) while no governor answers — it may be restarting — for up to `catch_up_timeout` seconds."""
+        deadline = time.monotonic() + self.catch_up_timeout
+        pause = 0.05
+        while True:
+            req = messages.encode(messages.RangeRequest(start=self.reader.count, stop=stop))
+            replies = self.bus.query(keys.range_key(self.mission), req, timeout=5.0)
+            for raw in replies:
+                try:
+                    reply = messages.RANGE_REPLY.decode(raw)
+                except (msgspec.DecodeError, msgspec.ValidationError):
+                    continue
+                self.apply(list(reply.events), raw, live=False)
+                if self.declaration is None:
+                    break  # a governor whose ledger does not hold the declaration yet: ask again
+                if self.open_epoch is not None:
+                    self.participant.answer(*self.open_epoch)
+                return
+            if time.monotonic() + pause > deadline:
+                raise PeerError(f"mission {self.mission!r}: the governor's range queryable did not answer within "
+                                f"{self.catch_up_timeout:.0f} s")
+            time.sleep(pause)
+            pause = min(1.0, pause * 2)
+
+    def apply(self, envelopes: list[Envelope], frame: bytes, live: bool = True) -> None:
+        """Extend the replica; while catching up (`live` False) only the epoch still open at the end is answered."""
+        reader = self.reader
+        frames = self.frames
+        for env, event in reader.events(_next_run(envelopes, reader.count), decode=lambda e: frames.event(frame, e)):
+            self.replica.append(env, frame)
+            if isinstance(event, MissionDeclared):
+                self.declaration = event
+            elif self.declaration is None:
+                continue
+            self.participant.on_event(event, env.seq, live)
+            if isinstance(event, EpochStarted):
+                self.open_epoch = (event, env.seq)
+                if live:
+                    self.participant.answer(event, env.seq)
+            elif isinstance(event, EpochEnded):
+                self.open_epoch = None
+            elif isinstance(event, MissionEnded):
+                self.ended = True
+        if reader.failure is not None:
+            self.log(f"refused envelope {reader.failure[0]}: {reader.failure[1]}")
+
+
+def _next_run(envelopes: list[Envelope], head: int) -> list[Envelope]:
+    """The envelopes that continue the replica from `head`, one seq after another (the chain is then checked as
+    one run); any other is one the replica already holds or cannot place yet."""
+    run: list[Envelope] = []
+    for env in envelopes:
+        if env.seq == head + len(run):
+            run.append(env)
+    return run
