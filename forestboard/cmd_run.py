@@ -89,6 +89,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="wait at most S seconds for every robot to announce itself (default 120)")
     g.add_argument("--grace", type=float, default=2.0, metavar="S",
                    help="a robot whose liveliness token is gone for S seconds is lost (default 2)")
+    g.add_argument("--sources", default="", metavar="A,B,...",
+                   help="declare these proposal sources (participant ids) in a new mission: lockstep waits for each "
+                        "one's answer every epoch")
     g.add_argument("--quiet", action="store_true")
     g.set_defaults(handler=_governor)
 
@@ -218,11 +221,15 @@ def _open_journal(args: argparse.Namespace, path: Path, scn: Scenario, meth: Met
             store.close()
             raise UserError(f"{path}: the ledger is not a {args.scenario}/seed {args.seed}/{args.method} mission")
         return Journal(store, state, snapshot_every=1000), store
+    try:
+        decl = declare(scn, args.method, beta=meth.beta, sources=[x for x in args.sources.split(",") if x])
+    except ValueError as err:
+        raise UserError(f"--sources: {err}") from None
     path.unlink(missing_ok=True)  # with --resume: a ledger that holds no event (a crash before the first)
     path.parent.mkdir(parents=True, exist_ok=True)
     store = MCAPStore.create(path)
     journal = Journal(store, snapshot_every=1000)
-    journal.append([declare(scn, args.method, beta=meth.beta)], 0)
+    journal.append([decl], 0)
     return journal, store
 
 def _open_to_resume(path: Path) -> MCAPStore | None:
