@@ -107,19 +107,47 @@ def test_governor_killed_and_resumed_loses_nothing_and_ends_identical(tmp_path: 
             assert "refused" not in m.peer_log(rid), m.peer_log(rid)[-800:]
 
 
+def active_at_loss(path: Path, robot: str) -> tuple[int, set[str]] | None:
+    """When the ledger records `robot` lost: (seq of its RobotLost, the nodes it still had committed or running
+    just before); None while it has not been found lost."""
+    envs = read_ledger(path)
+    at = next((i for i, e in enumerate(events(envs)) if isinstance(e, RobotLost) and e.robot == robot), None)
+    if at is None:
+        return None
+    store, _rec = open_ledger(path, "r")
+    with store:
+        state = rebuild(store, at).state
+    active = (NodeState.COMMITTED, NodeState.RUNNING)
+    return at, {n for n, t in state.tasks.items() if robot in t.owner and state.nodes[n].state in active}
+
+
 @pytest.mark.network
-@pytest.mark.timeout(420)
+@pytest.mark.timeout(600)
 def test_robot_killed_mid_mission_is_lost_and_its_work_repaired_in_scope(tmp_path: Path) -> None:
+    """The victim is picked with work far from done, and the ledger then says whether that work was still active
+    when the robot was found lost (a loaded machine may let it finish first): if not, another robot is picked,
+    so the test never rests on how fast the machine is."""
     with mission_processes("factory", 42, tmp_path / "robot") as m:
         m.start_governor()
         assert m.wait_listening()
         for rid in m.robots:
             m.start_peer(rid)
         wait_events(m, 300)
-        found: list[tuple[str, str]] = []
-        assert wait_for(lambda: bool(found.append(busiest_robot(m.ledger)) or found[-1][0]), 60, every=0.02)
-        victim, node = found[-1]
-        sigkill(m.peers[victim])
+        victim, node, tried = "", "", []
+        for _attempt in range(3):
+            found: list[tuple[str, str]] = []
+            assert wait_for(lambda: bool(found.append(busiest_robot(m.ledger)) or found[-1][0]), 120, every=0.02), \
+                "no robot had work left that runs two epochs past the current tick"
+            victim, node = found[-1]
+            sigkill(m.peers[victim])
+            seen: list[tuple[int, set[str]] | None] = []
+            assert wait_for(lambda: bool(seen.append(active_at_loss(m.ledger, victim)) or seen[-1]), 120, every=0.1), \
+                f"{victim} was killed but never recorded lost"
+            tried.append((victim, node))
+            if node in seen[-1][1]:  # type: ignore[index]
+                break
+        else:
+            pytest.fail(f"every victim finished its node before it was found lost: {tried}")
         finish(m)
         envs = read_ledger(m.ledger)
     evs = events(envs)
