@@ -1,15 +1,18 @@
 """Wire messages between the governor and peers (msgspec JSON). Events travel inside ledger envelopes exactly as
 stored, so a peer verifies the hash chain of what it receives: a publication on fb/<m>/ledger is the very
-ledger-channel message the store framed (`ledger.LedgerBatch`, read with `ledger.decode_batch`). Reports and
+ledger-channel message the store framed (`ledger.LedgerBatch`), plus the governor's seal when it signs. Reports and
 proposals travel as typed messages whose sender is known only from the key they arrived on."""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import msgspec
 
 from governor.events import FeedbackRecorded
 from governor.proposals import Proposal
-from ledger import Envelope
+from ledger import Envelope, encode_batch
+from ledger.trust import Seal
 
 
 class Report(msgspec.Struct, frozen=True, kw_only=True):
@@ -28,9 +31,12 @@ class RangeRequest(msgspec.Struct, frozen=True, kw_only=True):
 
 
 class RangeReply(msgspec.Struct, frozen=True, kw_only=True):
+    """Envelopes [start, stop) from the governor's ledger; `seal` covers the last of them in a signed mission."""
+
     events: tuple[Envelope, ...]
     head_count: int
     head_hash: str
+    seal: Seal | None = None
 
 
 class ProposalMessage(msgspec.Struct, frozen=True, kw_only=True):
@@ -47,3 +53,12 @@ PROPOSAL = msgspec.json.Decoder(ProposalMessage)
 
 def encode(msg: msgspec.Struct) -> bytes:
     return _ENC.encode(msg)
+
+
+def publication(envelopes: Sequence[Envelope], seal: Seal | None) -> bytes:
+    """What the governor publishes on fb/<m>/ledger: the ledger-channel frame the store wrote, unchanged, with the
+    seal over its last envelope appended as one more field (`{"events":[...],"seal":{...}}`) when it signs."""
+    frame = encode_batch(envelopes)
+    if seal is None:
+        return frame
+    return b"%b,\"seal\":%b}" % (frame[:-1], _ENC.encode(seal))

@@ -12,7 +12,9 @@ time per epoch and takes whatever arrived; its ledger still replays exactly, bec
 Inputs are bytes from outside: identity comes from the key they arrived on. Anything undecodable or conflicting,
 or spoofed or stale by the arrival checks of the one intake (governor.cycle.intake, which makes the rest of its
 checks when the cycle records the epoch), becomes an InputRejected event (with its reason), never a crash and
-never a silent drop. A flood is bounded: per epoch, the first `REJECTS_RECORDED` rejections of one (source,
+never a silent drop. Signed missions (`signer`): every publication and range reply carries the governor's Ed25519
+seal over its last envelope, and each seal is stored in the ledger file beside the events it covers, so peers
+refuse what the governor did not write and `replay --keys` proves authorship offline (ledger.trust). A flood is bounded: per epoch, the first `REJECTS_RECORDED` rejections of one (source,
 channel) are recorded one by one and the rest as one InputRejected that says how many more there were, so a rogue
 cannot grow the ledger without limit. Bus callbacks only enqueue; all state changes happen on the service thread.
 
@@ -38,7 +40,8 @@ from governor.errors import BadConfiguration
 from governor.events import EpochEnded, EpochStarted, InputRejected, decode_event
 from governor.journal import Journal
 from governor.proposals import Proposal
-from ledger import Envelope, encode_batch
+from ledger import Envelope
+from ledger.trust import Seal, Signer
 
 
 @dataclass
@@ -89,6 +92,7 @@ class GovernorService:
         join_timeout: float = 120.0,
         on_progress: Callable[[Progress], None] | None = None,
         clock: Callable[[], float] = time.monotonic,
+        signer: Signer | None = None,
     ) -> None:
         if mode not in ("lockstep", "realtime"):
             raise BadConfiguration(f"mode must be lockstep or realtime, not {mode!r}")
@@ -102,6 +106,7 @@ class GovernorService:
         self.join_timeout = join_timeout
         self.on_progress = on_progress
         self.clock = clock
+        self.signer = signer
         self._q: queue.Queue[tuple[str, Any]] = queue.Queue()
         self._alive: dict[str, bool] = {}
         self._gone_since: dict[str, float] = {}
@@ -111,8 +116,12 @@ class GovernorService:
     # -- wiring ----------------------------------------------------------------------------------------------
 
     def start(self) -> None:
-        """Serve catch-up, listen to inputs and liveliness."""
+        """Seal the head (a governor that crashed between an append and its seal leaves it unsealed), serve
+        catch-up, listen to inputs and liveliness."""
         m = self.mission
+        head = self.journal.store.head()
+        if head.count:
+            self._seal(head.count - 1, head.hash)
         self._handles.append(self.bus.serve(keys.range_key(m), self._serve_range))
         self._handles.append(self.bus.subscribe(keys.inbound_expr(m), lambda k, p: self._q.put(("in", (k, p)))))
         self._handles.append(self.bus.watch_alive(keys.alive_expr(m), lambda k, a: self._q.put(("alive", (k, a)))))
@@ -131,11 +140,23 @@ class GovernorService:
         start = max(0, req.start)
         stop = head.count if req.stop is None else max(start, min(req.stop, head.count))
         events = tuple(self.journal.store.read(start, stop))
-        return messages.encode(messages.RangeReply(events=events, head_count=head.count, head_hash=head.hash))
+        seal = self.signer.sign(events[-1].seq, events[-1].hash) if events and self.signer is not None else None
+        return messages.encode(messages.RangeReply(events=events, head_count=head.count, head_hash=head.hash,
+                                                   seal=seal))
 
     def _publish(self, envelopes: Sequence[Envelope]) -> None:
+        """Publish a batch; a signing governor seals its last envelope, stores the seal beside the events, then
+        sends it with them."""
         if envelopes:
-            self.bus.publish(keys.ledger_key(self.mission), encode_batch(envelopes))
+            seal = self._seal(envelopes[-1].seq, envelopes[-1].hash)
+            self.bus.publish(keys.ledger_key(self.mission), messages.publication(envelopes, seal))
+
+    def _seal(self, seq: int, hash_hex: str) -> Seal | None:
+        if self.signer is None:
+            return None
+        seal = self.signer.sign(seq, hash_hex)
+        self.journal.store.put_seal(seal, self.signer.public_key)
+        return seal
 
     # -- the loop --------------------------------------------------------------------------------------------
 

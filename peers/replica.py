@@ -25,13 +25,16 @@ import msgspec
 
 from governor.events import Event
 from governor.ledger_fold import decode_envelope
-from ledger import Envelope, LedgerBatch, decode_batch
+from ledger import Envelope, LedgerBatch
+from ledger.trust import Seal
 
 
 class _Frame(msgspec.Struct):
-    """What a ledger publication and a range reply have in common: their envelopes."""
+    """What a ledger publication and a range reply have in common: their envelopes, and the governor's seal over
+    the last of them when the mission is signed (ledger.trust)."""
 
     events: list[Envelope]
+    seal: Seal | None = None
 
 
 _frame_decoder = msgspec.json.Decoder(_Frame)
@@ -86,27 +89,29 @@ class DecodedFrames:
 
     def __init__(self, size: int = 64) -> None:
         self._size = size
-        self._frames: OrderedDict[int, tuple[bytes, LedgerBatch, dict[int, Event]]] = OrderedDict()
+        self._frames: OrderedDict[int, tuple[bytes, LedgerBatch, Seal | None, dict[int, Event]]] = OrderedDict()
         self._lock = threading.Lock()
 
-    def batch(self, frame: bytes) -> LedgerBatch:
-        """The batch in `frame` (msgspec.DecodeError or ValidationError if it is none)."""
+    def batch(self, frame: bytes) -> tuple[LedgerBatch, Seal | None]:
+        """The batch in `frame` and the seal it carries, if any (msgspec.DecodeError or ValidationError if the
+        frame is no ledger publication)."""
         with self._lock:
             hit = self._frames.get(id(frame))
             if hit is not None and hit[0] is frame:
-                return hit[1]
-        batch = decode_batch(frame)
+                return hit[1], hit[2]
+        decoded = _frame_decoder.decode(frame)
+        batch = LedgerBatch(decoded.events, frame)
         with self._lock:
-            self._frames[id(frame)] = (frame, batch, {})
+            self._frames[id(frame)] = (frame, batch, decoded.seal, {})
             while len(self._frames) > self._size:
                 self._frames.popitem(last=False)
-        return batch
+        return batch, decoded.seal
 
     def event(self, frame: bytes, env: Envelope) -> Event:
         """The event in `env`, an envelope of `frame` (BadEnvelope if it is not the event it names)."""
         with self._lock:
             hit = self._frames.get(id(frame))
-            events = hit[2] if hit is not None and hit[0] is frame else None
+            events = hit[3] if hit is not None and hit[0] is frame else None
             event = events.get(env.seq) if events is not None else None
         if event is None:
             event = decode_envelope(env)

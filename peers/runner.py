@@ -9,6 +9,12 @@ it names (governor.ledger_fold, the loop replay reads with too); one that does n
 holds a broken chain) and the range is asked again. An EpochStarted that arrives
 again (a restarted governor re-announcing its open epoch) is answered again with the stored answer.
 
+Authorship: a peer given the governor's public key (`verifier`, from `--keys`) takes an envelope only when a seal
+signed by that key comes with it and the chain from the replica's head reaches exactly the sealed (seq, hash); an
+unsigned or badly signed publication or range reply is refused whole — before it is applied, before it can even
+trigger a catch-up — logged, and counted in `refused`. Without a verifier (in-process runs, `--insecure`) only
+the chain is checked, which proves integrity but not who wrote it.
+
 The replica is stored compactly (peers/replica.py: the frames received plus one hash per seq), which keeps each
 robot's own verified copy while an in-process XL mission's 24 copies share the frame bytes.
 
@@ -33,6 +39,7 @@ from governor import keys, messages
 from governor.events import EpochEnded, EpochStarted, MissionDeclared, MissionEnded, decode_event
 from governor.ledger_fold import EnvelopeReader
 from ledger import Envelope
+from ledger.trust import Seal, SealVerifier
 from peers.bus import Bus
 from peers.errors import PeerError
 from peers.replica import DecodedFrames, Replica
@@ -63,7 +70,7 @@ class PeerRunner:
 
     def __init__(self, bus: Bus, mission: str, robot_id: str, *, log: Callable[[str], None] | None = None,
                  catch_up_timeout: float = 120.0, grids: GridCache | None = None,
-                 frames: DecodedFrames | None = None) -> None:
+                 frames: DecodedFrames | None = None, verifier: SealVerifier | None = None) -> None:
         if not keys.valid_id(robot_id):
             raise PeerError(f"invalid robot id {robot_id!r}")
         self.bus, self.mission, self.robot_id = bus, mission, robot_id
@@ -77,6 +84,8 @@ class PeerRunner:
         self.replica = Replica()
         self._handles: list[Any] = []
         self.answered = 0
+        self.verifier = verifier
+        self.refused = 0  # envelopes refused because no valid governor seal covered them
         self._open_epoch: tuple[EpochStarted, int] | None = None
 
     @property
@@ -113,21 +122,21 @@ class PeerRunner:
 
     def _on_batch(self, raw: bytes) -> None:
         try:
-            batch = self.frames.batch(raw)
+            batch, seal = self.frames.batch(raw)
         except (msgspec.DecodeError, msgspec.ValidationError):
             self.log("ignored an undecodable ledger publication")
             return
         if not batch.events:
             return
         first = batch.events[0].seq
-        if first > self.reader.count:
+        if first > self.reader.count and self._sealed(batch.events, seal):
             self._catch_up(first)
         reannounced = [e for e in batch.events if e.seq < self.reader.count]
         fresh = [e for e in batch.events if e.seq >= self.reader.count]
         for env in reannounced:
             if env.kind == "epoch-started" and self.replica.holds(env):
                 self._answer(decode_event(bytes(env.payload)), env.seq)
-        self._apply(fresh, raw)
+        self._apply(fresh, raw, seal=seal)
 
     def _catch_up(self, stop: int | None) -> None:
         """Fetch [head, stop) (stop None: to the governor's head) from the range queryable, asking again (with
@@ -142,7 +151,7 @@ class PeerRunner:
                     reply = messages.RANGE_REPLY.decode(raw)
                 except (msgspec.DecodeError, msgspec.ValidationError):
                     continue
-                self._apply(list(reply.events), raw, publish=False)
+                self._apply(list(reply.events), raw, publish=False, seal=reply.seal)
                 if self.peer is None:
                     break  # a governor whose ledger does not hold the declaration yet: ask again
                 if self._open_epoch is not None:
@@ -154,12 +163,50 @@ class PeerRunner:
             time.sleep(pause)
             pause = min(1.0, pause * 2)
 
-    def _apply(self, envelopes: list[Envelope], frame: bytes, publish: bool = True) -> None:
+    def _sealed(self, envelopes: list[Envelope], seal: Seal | None) -> bool:
+        """Whether a validly signed seal comes with `envelopes` (always true for a peer that checks no seals).
+        Checked before a publication may even trigger a catch-up, so an outsider cannot make peers query."""
+        if self.verifier is None:
+            return True
+        why = "unsigned (no governor seal)" if seal is None else self.verifier.check(seal)
+        if why is not None:
+            self._refuse(envelopes, why)
+            return False
+        return True
+
+    def _refuse(self, envelopes: list[Envelope], why: str) -> None:
+        self.refused += len(envelopes)
+        self.log(f"refused {len(envelopes)} envelope(s) from seq {envelopes[0].seq}: {why}")
+
+    def _verified_run(self, envelopes: list[Envelope], seal: Seal | None,
+                      frame: bytes) -> list[tuple[Envelope, Any]]:
+        """The (envelope, event) pairs that continue the replica, chain-checked and decoded — and, for a peer that
+        checks seals, all of them covered by the seal: the run is cut at the sealed seq and taken only if the chain
+        reaches exactly the sealed hash there; otherwise nothing is taken (the reader is rolled back)."""
+        reader, frames = self.reader, self.frames
+        run = _next_run(envelopes, reader.count)
+        if not run:
+            return []
+        if self.verifier is not None:
+            if not self._sealed(run, seal):
+                return []
+            assert seal is not None
+            run = [e for e in run if e.seq <= seal.seq]
+            if not run:
+                return []
+        start = (reader.head, reader.count)
+        pairs = list(reader.events(run, decode=lambda e: frames.event(frame, e)))
+        if self.verifier is not None and seal is not None and (reader.count, reader.head) != (seal.seq + 1, seal.hash):
+            failure = reader.failure
+            self.reader = EnvelopeReader(start[0], start[1])
+            self._refuse(run, failure[1] if failure else f"the chain does not reach the sealed hash at seq {seal.seq}")
+            return []
+        return pairs
+
+    def _apply(self, envelopes: list[Envelope], frame: bytes, publish: bool = True, seal: Seal | None = None) -> None:
         """Extend the replica; while catching up, epochs are stepped (the world re-runs from t0) but only the
         epoch still open at the end is answered on the bus."""
-        reader = self.reader
-        frames = self.frames
-        for env, event in reader.events(_next_run(envelopes, reader.count), decode=lambda e: frames.event(frame, e)):
+        for env, event in self._verified_run(envelopes, seal, frame):
             self.replica.append(env, frame)
             if isinstance(event, MissionDeclared):
                 self.peer = RobotPeer(self.robot_id, event, generate(event.scenario, event.seed), grids=self.grids)
@@ -175,8 +222,8 @@ class PeerRunner:
                     self._open_epoch = None
                 elif isinstance(event, MissionEnded):
                     self.peer.ended = True
-        if reader.failure is not None:
-            self.log(f"refused envelope {reader.failure[0]}: {reader.failure[1]}")
+        if self.reader.failure is not None:
+            self.log(f"refused envelope {self.reader.failure[0]}: {self.reader.failure[1]}")
 
     def _answer(self, event: Any, seq: int) -> None:
         assert self.peer is not None

@@ -103,5 +103,5 @@ def test_peers_sharing_the_decoding_of_a_frame_still_each_check_the_chain() -> N
     assert a.reader.failure is not None and b.reader.failure is not None
     a._on_batch(good.frame)
     b._on_batch(good.frame)
-    assert frames.batch(good.frame) is frames.batch(good.frame)
+    assert frames.batch(good.frame)[0] is frames.batch(good.frame)[0]
     assert len(a.replica) == len(b.replica) == 2 and a.answered == b.answered == 1
