@@ -89,9 +89,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="wait at most S seconds for every robot to announce itself (default 120)")
     g.add_argument("--grace", type=float, default=2.0, metavar="S",
                    help="a robot whose liveliness token is gone for S seconds is lost (default 2)")
-    g.add_argument("--sources", default="", metavar="A,B,...",
-                   help="declare these proposal sources (participant ids) in a new mission: lockstep waits for each "
-                        "one's answer every epoch")
+    g.add_argument("--sources", default="", metavar="A,B,...", help="declare proposal sources lockstep waits for")
     g.add_argument("--quiet", action="store_true")
     g.set_defaults(handler=_governor)
 

@@ -16,11 +16,13 @@ ledger still replays exactly, because the ledger is the record.
 Inputs are bytes from outside: identity comes from the key they arrived on. Anything undecodable or conflicting,
 or spoofed or stale by the arrival checks of the one intake (governor.cycle.intake, which makes the rest of its
 checks when the cycle records the epoch), becomes an InputRejected event (with its reason), never a crash and
-never a silent drop. Rejections are recorded sorted by (source, channel, reason), and a flood is bounded
-canonically: per epoch and (source, channel), the first `REJECTS_RECORDED` in that order one by one, the rest as one
-InputRejected that says how many more there were (governor.inbox). Bus callbacks only enqueue, at most
-`QUEUE_BOUND` inputs per source; what is dropped over the bound is counted on the ledger ("overflow: ..."). All
-state changes happen on the service thread.
+never a silent drop. Signed missions (`signer`): every publication and range reply carries the governor's Ed25519
+seal over its last envelope, and each seal is stored in the ledger file beside the events it covers, so peers
+refuse what the governor did not write and `replay --keys` proves authorship offline (ledger.trust). Rejections
+are recorded sorted by (source, channel, reason), and a flood is bounded canonically: per epoch and (source,
+channel), the first `REJECTS_RECORDED` in that order one by one, the rest as one InputRejected that says how many
+more there were (governor.inbox). Bus callbacks only enqueue, at most `QUEUE_BOUND` inputs per source; what is
+dropped over the bound is counted on the ledger ("overflow: ..."). All state changes happen on the service thread.
 
 Resume: a service built on a journal whose ledger ends inside an epoch (EpochStarted without EpochEnded)
 re-announces that epoch by publishing the envelopes from its EpochStarted to the head; peers and sources answer
@@ -44,7 +46,8 @@ from governor.errors import BadConfiguration
 from governor.events import EpochEnded, EpochStarted, MissionDeclared, decode_event
 from governor.inbox import QUEUE_BOUND, REJECTS_RECORDED, Inbox, InputQueue
 from governor.journal import Journal
-from ledger import Envelope, encode_batch
+from ledger import Envelope
+from ledger.trust import Seal, Signer
 
 __all__ = ["QUEUE_BOUND", "REJECTS_RECORDED", "GovernorService", "Progress"]
 
@@ -77,6 +80,7 @@ class GovernorService:
         join_timeout: float = 120.0,
         on_progress: Callable[[Progress], None] | None = None,
         clock: Callable[[], float] = time.monotonic,
+        signer: Signer | None = None,
     ) -> None:
         if mode not in ("lockstep", "realtime"):
             raise BadConfiguration(f"mode must be lockstep or realtime, not {mode!r}")
@@ -90,6 +94,7 @@ class GovernorService:
         self.join_timeout = join_timeout
         self.on_progress = on_progress
         self.clock = clock
+        self.signer = signer
         self.sources = _declared_sources(journal, set(state.robots))
         self._q = InputQueue(self.mission, (*state.robots, *self.sources))
         self._held: list[tuple[tuple[str, bytes], str]] = []  # inputs that came before the first epoch opened
@@ -102,8 +107,12 @@ class GovernorService:
     # -- wiring ----------------------------------------------------------------------------------------------
 
     def start(self) -> None:
-        """Serve catch-up, listen to inputs and liveliness."""
+        """Seal the head (a governor that crashed between an append and its seal leaves it unsealed), serve
+        catch-up, listen to inputs and liveliness."""
         m = self.mission
+        head = self.journal.store.head()
+        if head.count:
+            self._seal(head.count - 1, head.hash)
         self._handles.append(self.bus.serve(keys.range_key(m), self._serve_range))
         self._handles.append(self.bus.subscribe(keys.inbound_expr(m), self._q.put_input))
         self._handles.append(self.bus.watch_alive(keys.alive_expr(m), self._q.put_alive))
@@ -122,11 +131,23 @@ class GovernorService:
         start = max(0, req.start)
         stop = head.count if req.stop is None else max(start, min(req.stop, head.count))
         events = tuple(self.journal.store.read(start, stop))
-        return messages.encode(messages.RangeReply(events=events, head_count=head.count, head_hash=head.hash))
+        seal = self.signer.sign(events[-1].seq, events[-1].hash) if events and self.signer is not None else None
+        return messages.encode(messages.RangeReply(events=events, head_count=head.count, head_hash=head.hash,
+                                                   seal=seal))
 
     def _publish(self, envelopes: Sequence[Envelope]) -> None:
+        """Publish a batch; a signing governor seals its last envelope, stores the seal beside the events, then
+        sends it with them."""
         if envelopes:
-            self.bus.publish(keys.ledger_key(self.mission), encode_batch(envelopes))
+            seal = self._seal(envelopes[-1].seq, envelopes[-1].hash)
+            self.bus.publish(keys.ledger_key(self.mission), messages.publication(envelopes, seal))
+
+    def _seal(self, seq: int, hash_hex: str) -> Seal | None:
+        if self.signer is None:
+            return None
+        seal = self.signer.sign(seq, hash_hex)
+        self.journal.store.put_seal(seal, self.signer.public_key)
+        return seal
 
     # -- the loop --------------------------------------------------------------------------------------------
 

@@ -8,6 +8,12 @@ be restarting). Every envelope must extend the replica's hash chain and decode i
 broken chain) and the range is asked again. An EpochStarted that arrives again (a restarted governor
 re-announcing its open epoch) is answered again; the participant answers idempotently.
 
+Authorship: a follower given the governor's public key (`verifier`, from `--keys`) takes an envelope only when a
+seal signed by that key comes with it and the chain from the replica's head reaches exactly the sealed (seq,
+hash); an unsigned or badly signed publication or range reply is refused whole — before it is applied, before it
+can even trigger a catch-up — logged, and counted in `refused`. Without a verifier (in-process runs,
+`--insecure`) only the chain is checked, which proves integrity but not who wrote it.
+
 What to do with the events is the participant's: the follower calls its `Participant` — `on_event` for every
 verified event in order (`live` False while catching up: the participant steps through old epochs without
 answering them), and `answer` for the epoch it should answer on the bus now (a live EpochStarted, the epoch
@@ -27,6 +33,7 @@ from governor.bus import Closeable
 from governor.events import EpochEnded, EpochStarted, Event, MissionDeclared, MissionEnded, decode_event
 from governor.ledger_fold import EnvelopeReader
 from ledger import Envelope
+from ledger.trust import Seal, SealVerifier
 from peers.bus import Bus
 from peers.errors import PeerError
 from peers.replica import DecodedFrames, Replica
@@ -43,7 +50,7 @@ class LedgerFollower:
 
     def __init__(self, bus: Bus, mission: str, participant: Participant, *,
                  log: Callable[[str], None] | None = None, catch_up_timeout: float = 120.0,
-                 frames: DecodedFrames | None = None) -> None:
+                 frames: DecodedFrames | None = None, verifier: SealVerifier | None = None) -> None:
         self.bus, self.mission, self.participant = bus, mission, participant
         self.log = log or (lambda _msg: None)
         self.catch_up_timeout = catch_up_timeout
@@ -53,6 +60,8 @@ class LedgerFollower:
         self.declaration: MissionDeclared | None = None
         self.open_epoch: tuple[EpochStarted, int] | None = None
         self.ended = False
+        self.verifier = verifier
+        self.refused = 0  # envelopes refused because no valid governor seal covered them
         self._q: queue.Queue[bytes] = queue.Queue()
 
     @property
@@ -73,21 +82,21 @@ class LedgerFollower:
 
     def on_batch(self, raw: bytes) -> None:
         try:
-            batch = self.frames.batch(raw)
+            batch, seal = self.frames.batch(raw)
         except (msgspec.DecodeError, msgspec.ValidationError):
             self.log("ignored an undecodable ledger publication")
             return
         if not batch.events:
             return
         first = batch.events[0].seq
-        if first > self.reader.count:
+        if first > self.reader.count and self._sealed(batch.events, seal):
             self.catch_up(first)
         reannounced = [e for e in batch.events if e.seq < self.reader.count]
         fresh = [e for e in batch.events if e.seq >= self.reader.count]
         for env in reannounced:
             if env.kind == "epoch-started" and self.replica.holds(env):
                 self.participant.answer(decode_event(bytes(env.payload)), env.seq)  # type: ignore[arg-type]
-        self.apply(fresh, raw)
+        self.apply(fresh, raw, seal=seal)
 
     def catch_up(self, stop: int | None) -> None:
         """Fetch [head, stop) (stop None: to the governor's head) from the range queryable, asking again (with
@@ -102,7 +111,7 @@ class LedgerFollower:
                     reply = messages.RANGE_REPLY.decode(raw)
                 except (msgspec.DecodeError, msgspec.ValidationError):
                     continue
-                self.apply(list(reply.events), raw, live=False)
+                self.apply(list(reply.events), raw, live=False, seal=reply.seal)
                 if self.declaration is None:
                     break  # a governor whose ledger does not hold the declaration yet: ask again
                 if self.open_epoch is not None:
@@ -114,11 +123,48 @@ class LedgerFollower:
             time.sleep(pause)
             pause = min(1.0, pause * 2)
 
-    def apply(self, envelopes: list[Envelope], frame: bytes, live: bool = True) -> None:
+    def _sealed(self, envelopes: list[Envelope], seal: Seal | None) -> bool:
+        """Whether a validly signed seal comes with `envelopes` (always true for a follower that checks no seals).
+        Checked before a publication may even trigger a catch-up, so an outsider cannot make peers query."""
+        if self.verifier is None:
+            return True
+        why = "unsigned (no governor seal)" if seal is None else self.verifier.check(seal)
+        if why is not None:
+            self._refuse(envelopes, why)
+            return False
+        return True
+
+    def _refuse(self, envelopes: list[Envelope], why: str) -> None:
+        self.refused += len(envelopes)
+        self.log(f"refused {len(envelopes)} envelope(s) from seq {envelopes[0].seq}: {why}")
+
+    def _verified_run(self, envelopes: list[Envelope], seal: Seal | None, frame: bytes) -> list[tuple[Envelope, Event]]:
+        """The (envelope, event) pairs that continue the replica, chain-checked and decoded — and, for a follower
+        that checks seals, all of them covered by the seal: the run is cut at the sealed seq and taken only if the
+        chain reaches exactly the sealed hash there; otherwise nothing is taken (the reader is rolled back)."""
+        reader, frames = self.reader, self.frames
+        run = _next_run(envelopes, reader.count)
+        if not run:
+            return []
+        if self.verifier is not None:
+            if not self._sealed(run, seal):
+                return []
+            assert seal is not None
+            run = [e for e in run if e.seq <= seal.seq]
+            if not run:
+                return []
+        start = (reader.head, reader.count)
+        pairs = list(reader.events(run, decode=lambda e: frames.event(frame, e)))
+        if self.verifier is not None and seal is not None and (reader.count, reader.head) != (seal.seq + 1, seal.hash):
+            failure = reader.failure
+            self.reader = EnvelopeReader(start[0], start[1])
+            self._refuse(run, failure[1] if failure else f"the chain does not reach the sealed hash at seq {seal.seq}")
+            return []
+        return pairs
+
+    def apply(self, envelopes: list[Envelope], frame: bytes, live: bool = True, seal: Seal | None = None) -> None:
         """Extend the replica; while catching up (`live` False) only the epoch still open at the end is answered."""
-        reader = self.reader
-        frames = self.frames
-        for env, event in reader.events(_next_run(envelopes, reader.count), decode=lambda e: frames.event(frame, e)):
+        for env, event in self._verified_run(envelopes, seal, frame):
             self.replica.append(env, frame)
             if isinstance(event, MissionDeclared):
                 self.declaration = event
@@ -133,8 +179,8 @@ class LedgerFollower:
                 self.open_epoch = None
             elif isinstance(event, MissionEnded):
                 self.ended = True
-        if reader.failure is not None:
-            self.log(f"refused envelope {reader.failure[0]}: {reader.failure[1]}")
+        if self.reader.failure is not None:
+            self.log(f"refused envelope {self.reader.failure[0]}: {self.reader.failure[1]}")
 
 
 def _next_run(envelopes: list[Envelope], head: int) -> list[Envelope]:

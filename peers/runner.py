@@ -1,5 +1,6 @@
 """A robot peer as a participant on the bus: it keeps its own verified replica of the ledger (peers/follow.py:
-chain-checked, caught up through the governor's range queryable), feeds the events to its sans-I/O `RobotPeer`,
+chain-checked, caught up through the governor's range queryable, and — given the governor's public key — taking
+only what a valid governor seal covers), feeds the events to its sans-I/O `RobotPeer`,
 answers each epoch on its feedback key, and announces itself with a liveliness token. The same runner drives a
 peer in a thread (in-process runs, in-memory bus) or in its own OS process (Zenoh). An EpochStarted that arrives
 again (a restarted governor re-announcing its open epoch) is answered again with the stored answer.
@@ -25,6 +26,7 @@ import msgspec
 
 from governor import keys, messages
 from governor.events import EpochStarted, Event, MissionDeclared, MissionEnded, decode_event
+from ledger.trust import SealVerifier
 from peers.bus import Bus
 from peers.errors import PeerError
 from peers.follow import LedgerFollower
@@ -56,14 +58,14 @@ class PeerRunner:
 
     def __init__(self, bus: Bus, mission: str, robot_id: str, *, log: Callable[[str], None] | None = None,
                  catch_up_timeout: float = 120.0, grids: GridCache | None = None,
-                 frames: DecodedFrames | None = None) -> None:
+                 frames: DecodedFrames | None = None, verifier: SealVerifier | None = None) -> None:
         if not keys.valid_id(robot_id):
             raise PeerError(f"invalid robot id {robot_id!r}")
         self.bus, self.mission, self.robot_id = bus, mission, robot_id
         self.log = log or (lambda _msg: None)
         self.grids = grids
         self.follower = LedgerFollower(bus, mission, self, log=self.log, catch_up_timeout=catch_up_timeout,
-                                       frames=frames)
+                                       frames=frames, verifier=verifier)
         self.peer: RobotPeer | None = None
         self._handles: list[Any] = []
         self.answered = 0
@@ -79,6 +81,15 @@ class PeerRunner:
     @property
     def reader(self) -> Any:
         return self.follower.reader
+
+    @property
+    def verifier(self) -> SealVerifier | None:
+        return self.follower.verifier
+
+    @property
+    def refused(self) -> int:
+        """Envelopes refused because no valid governor seal covered them."""
+        return self.follower.refused
 
     def run(self, timeout: float | None = None) -> int:
         """Take part until MissionEnded (0), or until `timeout` seconds pass (1)."""

@@ -22,6 +22,7 @@ from typing import Any
 from governor import keys, messages
 from governor.events import EpochStarted, Event, MissionDeclared
 from governor.proposals import Proposal
+from ledger.trust import SealVerifier
 from peers.bus import Bus
 from peers.errors import PeerError
 from peers.follow import LedgerFollower
@@ -45,15 +46,17 @@ Propose = Callable[[SourceView], list[Proposal]]
 class SourceRunner:
     """One declared proposal source on the bus, until the mission ends."""
 
-    def __init__(self, bus: Bus, mission: str, source_id: str, propose: Propose, *, verifier: Any = None,
+    def __init__(self, bus: Bus, mission: str, source_id: str, propose: Propose, *,
+                 verifier: SealVerifier | None = None,
                  log: Callable[[str], None] | None = None, catch_up_timeout: float = 120.0,
                  keep_answers: int = 64) -> None:
         if not keys.valid_id(source_id):
             raise PeerError(f"invalid source id {source_id!r}")
         self.bus, self.mission, self.source_id, self.propose = bus, mission, source_id, propose
-        self.verifier = verifier  # the ledger.trust.SealVerifier of the governor's key, when the mission has keys
         self.log = log or (lambda _msg: None)
-        self.follower = LedgerFollower(bus, mission, self, log=self.log, catch_up_timeout=catch_up_timeout)
+        # with the governor's key (a mission with keys), only what a valid governor seal covers is taken in
+        self.follower = LedgerFollower(bus, mission, self, log=self.log, catch_up_timeout=catch_up_timeout,
+                                       verifier=verifier)
         self.keep_answers = keep_answers
         self.answers: dict[int, bytes] = {}  # epoch -> the answer given (the last `keep_answers` epochs)
         self.answered = 0

@@ -71,7 +71,8 @@ def hashes(envs: list[Any]) -> list[str]:
     return [e.hash for e in envs]
 
 
-def defer_proposer(source: str, *, delay: Callable[[int], float] = lambda _e: 0.0) -> Callable[[SourceView], list[Proposal]]:
+def defer_proposer(source: str, *,
+                   delay: Callable[[int], float] = lambda _e: 0.0) -> Callable[[SourceView], list[Proposal]]:
     """A source that proposes to defer the first frontier node every third epoch, after `delay(epoch)` s."""
 
     def propose(view: SourceView) -> list[Proposal]:
