@@ -24,8 +24,10 @@ from governor.journal import Journal
 from governor.proposals import Proposal, ProposalKind
 from governor.service import GovernorService
 from ledger import MemoryStore, decode_batch
+from ledger.trust import Signer
 from peers.bus_memory import MemoryNetwork
 from peers.convert import declare
+from peers.errors import PeerError
 from peers.runner import PeerRunner
 from peers.source import SourceRunner, SourceView
 from sim2d import generate
@@ -33,27 +35,45 @@ from sim2d import generate
 Wire = Callable[[MemoryNetwork, str], None]
 
 
+class SealingStore(MemoryStore):
+    """A memory store that keeps the governor's seals (as a signing governor stores them beside the events)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.seals_put: list[tuple[Any, str]] = []
+
+    def put_seal(self, seal: Any, key: str) -> None:
+        self.seals_put.append((seal, key))
+
+
 def run_mission(*, sources: tuple[str, ...] = (), runners: dict[str, Callable[..., Any]] | None = None,
-                wire: Wire | None = None, grace: float = 2.0, answer_timeout: float = 60.0) -> list[Any]:
+                wire: Wire | None = None, grace: float = 2.0, answer_timeout: float = 60.0,
+                signer: Signer | None = None, join_timeout: float = 30.0) -> list[Any]:
     """One lockstep factory-42 mission over the in-memory bus; `runners` make the sources' runners from
     (bus, mission). The envelopes of the ledger."""
     scn = generate("factory", 42)
     meth = method("ours")
     decl = declare(scn, "ours", beta=meth.beta, sources=sources)
-    store = MemoryStore()
+    store = SealingStore()
     journal = Journal(store, snapshot_every=1000)
     journal.append([decl], 0)
     net = MemoryNetwork()
     service = GovernorService(net.bus(), journal, meth.cycle(42), answer_timeout=answer_timeout, grace=grace,
-                              join_timeout=30.0)
+                              join_timeout=join_timeout, signer=signer)
     service.start()
     if wire is not None:
         wire(net, decl.mission)
     threads = []
     targets = [PeerRunner(net.bus(), decl.mission, r.id).run for r in decl.robots]
     targets += [make(net.bus(), decl.mission).run for make in (runners or {}).values()]
+    def guarded(run: Callable[..., int]) -> None:
+        try:
+            run(timeout=120)
+        except PeerError:
+            pass  # a participant that could not join (a test makes one on purpose); the ledger says what happened
+
     for target in targets:
-        t = threading.Thread(target=target, kwargs={"timeout": 120}, daemon=True)
+        t = threading.Thread(target=guarded, args=(target,), daemon=True)
         t.start()
         threads.append(t)
     service.run()
@@ -108,6 +128,27 @@ def test_a_declared_sources_proposals_enter_the_epoch_and_a_slow_source_is_waite
     assert not [e for e in evs(prompt) if isinstance(e, InputRejected)]
     # a source that answers later than the grace period, holding its token, changes nothing
     assert hashes(slow) == hashes(prompt)
+
+
+def test_a_source_holding_the_governors_key_answers_a_signed_mission_and_refuses_another_key() -> None:
+    signer, stranger = Signer.generate(), Signer.generate()
+    runners: dict[str, SourceRunner] = {}
+
+    def make(name: str, key: Signer) -> Callable[..., Any]:
+        def build(bus: Any, m: str) -> SourceRunner:
+            runners[name] = SourceRunner(bus, m, name, defer_proposer(name), verifier=key.verifier(),
+                                         catch_up_timeout=3.0)
+            return runners[name]
+        return build
+
+    envs = run_mission(sources=("opt", "wrongkey"), signer=signer, grace=0.2, join_timeout=2.0,
+                       runners={"opt": make("opt", signer), "wrongkey": make("wrongkey", stranger)})
+    events = evs(envs)
+    assert [e for e in events if isinstance(e, ProposalReceived) and e.proposal.source == "opt"]
+    assert runners["opt"].follower.refused == 0 and runners["wrongkey"].follower.refused > 0
+    assert runners["wrongkey"].answered == 0  # it never took in an envelope, so it never answered
+    missing = [e for e in events if isinstance(e, InputRejected) and e.source == "wrongkey"]
+    assert len(missing) == 1 and missing[0].reason.startswith("missing")
 
 
 def test_a_gone_source_is_not_waited_for_and_is_recorded_once() -> None:
