@@ -1,4 +1,6 @@
-"""Append-only, hash-chained event ledger: envelopes, canonical codec, stores (memory, MCAP). Imports nothing of the project."""
+"""Append-only, hash-chained event ledger: envelopes, canonical codec, stores (memory, MCAP) with the governor's
+seals beside the chain, and the one module that signs (``ledger.trust``, imported on its own). Imports nothing of the
+project."""
 
 from .chain import ChainCheck, Recovery, seal, verify_chain
 from .codec import LedgerBatch, canonical_bytes, decode_batch, encode_batch
@@ -13,11 +15,13 @@ from .errors import (
     NotALedger,
 )
 from .mcap_store import LEDGER_TOPIC, SNAPSHOT_TOPIC, MCAPStore, open_ledger
+from .seal_channel import SEAL_TOPIC
 from .store import LedgerStore, MemoryStore
 
 __all__ = [
     "GENESIS_HASH",
     "LEDGER_TOPIC",
+    "SEAL_TOPIC",
     "SNAPSHOT_TOPIC",
     "ChainBroken",
     "ChainCheck",

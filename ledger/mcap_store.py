@@ -6,7 +6,10 @@ The preamble is the Header (profile ``forestboard``), two jsonschema Schemas, th
 (JSON) and a ``forestboard.ledger`` Metadata record that marks the file as ours. Each append call is one Message
 on ``/forestboard/ledger`` holding ``{"events":[...]}``; its ``sequence`` is the batch's first seq (mod 2**32,
 MCAP's field is 32 bits), its log and publish time the first event's log_time; the file is flushed after every
-append (``fsync=True`` adds an fsync). Snapshots are Messages on ``/forestboard/snapshot``. ``close()`` writes a
+append (``fsync=True`` adds an fsync). Snapshots are Messages on ``/forestboard/snapshot``. Seals (``put_seal``, the
+governor's signature after a batch) are flushed Messages on ``/forestboard/seal`` (``seal_channel``); that channel's
+Schema and Channel records come right before the first seal, so an unsigned ledger has the layout above and files
+written before seals existed open as they are (``seals()`` is empty). ``close()`` writes a
 ``forestboard.ledger_index`` Metadata record (seq blocks and snapshots -> byte offsets, head), DataEnd and the
 summary, whose Metadata index points at it. Messages are written as records directly rather than through
 ``Writer.add_message``: the Writer costs ~3 us a message (the single-append target leaves ~6 us for everything)
@@ -19,21 +22,20 @@ hash is ``verify_chain``'s job, which the replay layer runs (doing it in both pl
 file is scanned in full through ``StreamReader`` (the seeking reader returns nothing for a torn file), every batch
 is chain-verified, and the store holds the longest valid prefix of whole batches; ``recovery`` says where damage
 starts. An unchunked record has no CRC, so the chain is the check: a batch that fails it, and everything after,
-is never returned. ``open_ledger`` always does the full verifying scan. Mode ``"a"`` scans, cuts the file back to
-its verified prefix (damaged bytes are kept beside it as ``<name>.damaged-<offset>``) and appends in place.
+is never returned; a seal that does not decode or seals no event before it is damage too (``scan``).
+``open_ledger`` always does the full verifying scan. Mode ``"a"`` scans, cuts the file back to its verified
+prefix (damaged bytes are kept beside it as ``<name>.damaged-<offset>``) and appends in place.
 """
 from __future__ import annotations
 
 import bisect
-import fcntl
 import io
 import os
-import shutil
 import struct
 import zlib
 from collections.abc import Callable, Iterator, Sequence
 from types import TracebackType
-from typing import BinaryIO, Literal, Self
+from typing import TYPE_CHECKING, BinaryIO, Literal, Self
 
 import msgspec
 from mcap.data_stream import RecordBuilder
@@ -54,12 +56,20 @@ from mcap.records import (
 )
 from mcap.stream_reader import StreamReader
 
-from .chain import ChainVerifier, Recovery, seal_batch
+from .chain import Recovery, seal_batch
 from .codec import BATCH_SCHEMA, SNAPSHOT_SCHEMA, LedgerBatch, decode_batch, decode_snapshot, encode_snapshot
 from .envelope import GENESIS_HASH, Envelope, Head, PendingEvent, Snapshot
-from .errors import ChainBroken, CorruptLedger, HeadMismatch, LedgerError, LedgerFileMissing, NotALedger
+from .errors import ChainBroken, CorruptLedger, HeadMismatch, LedgerError, NotALedger
+from .files import fsync_dir, keep_damaged, ledger_size, locked
 from .index import Index, Stats
+from .scan import SEQ_MASK as _SEQ_MASK
+from .scan import ScanTally
+from .seal_channel import SEAL_SCHEMA, SEAL_SCHEMA_NAME, SEAL_TOPIC, SealRecord, as_seals, decode_seal, encode_seal
+from .seal_channel import seal_record
 from .store import check_range, check_snapshot
+
+if TYPE_CHECKING:
+    from .trust import Seal
 
 LEDGER_TOPIC = "/forestboard/ledger"
 SNAPSHOT_TOPIC = "/forestboard/snapshot"
@@ -72,7 +82,6 @@ MARK = {"format": "forestboard.ledger", "format_version": "1", "ledger_topic": L
         "snapshot_topic": SNAPSHOT_TOPIC, "hash": "sha256(prev_hash || canonical body)"}
 _MAGIC = b"\x89MCAP0\r\n"
 _FOOTER_LEN = 9 + 20
-_SEQ_MASK = 0xFFFFFFFF
 _MESSAGE_OVERHEAD = 9 + 22
 _pack_message_head = struct.Struct("<BQHIQQ").pack
 _OP_MESSAGE = int(Opcode.MESSAGE)
@@ -87,6 +96,8 @@ _CHANNELS = (
     Channel(id=2, topic=SNAPSHOT_TOPIC, message_encoding="json", metadata={}, schema_id=2),
 )
 _LEDGER_CH = _CHANNELS[0].id
+_SEAL_SCHEMA = Schema(id=3, name=SEAL_SCHEMA_NAME, encoding="jsonschema", data=SEAL_SCHEMA)
+_SEAL_CHANNEL = Channel(id=3, topic=SEAL_TOPIC, message_encoding="json", metadata={}, schema_id=3)
 
 Mode = Literal["r", "a"]
 
@@ -103,6 +114,7 @@ class _FileWriter:
         self.f = f
         self.fsync = fsync
         self.ledger_ch, self.snap_ch = _CHANNELS[0].id, _CHANNELS[1].id
+        self.sealed = resume is not None and resume.seal_ch is not None  # the seal channel is in the file
         if resume is None:
             self.index = Index()
             self.stats = Stats()
@@ -142,6 +154,16 @@ class _FileWriter:
         self._message(self.snap_ch, snapshot.version & _SEQ_MASK, self.index.last_log_time, data)
         self.index.add_snapshot(snapshot.version, offset, snapshot.state_digest, self.pos)
 
+    def seal(self, seq: int, data: bytes) -> None:
+        """A seal message; the seal channel's Schema and Channel records go right before the file's first."""
+        if not self.sealed:
+            self.sealed = True
+            head = _record_bytes(_SEAL_SCHEMA) + _record_bytes(_SEAL_CHANNEL)
+            self.f.write(head)
+            self.pos += len(head)
+        self._message(_SEAL_CHANNEL.id, seq & _SEQ_MASK, self.index.last_log_time, data)
+        self.index.data_end = self.pos
+
     def _message(self, channel: int, sequence: int, log_time: int, data: bytes) -> None:
         self.f.write(_pack_message_head(_OP_MESSAGE, 22 + len(data), channel, sequence, log_time, log_time))
         self.f.write(data)
@@ -165,13 +187,15 @@ class _FileWriter:
             offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
                                          group_length=rb.count - start))
 
-        group(Opcode.SCHEMA, _SCHEMAS)
-        group(Opcode.CHANNEL, _CHANNELS)
+        schemas, channels = ((*_SCHEMAS, _SEAL_SCHEMA), (*_CHANNELS, _SEAL_CHANNEL)) if self.sealed else (
+            _SCHEMAS, _CHANNELS)
+        group(Opcode.SCHEMA, schemas)
+        group(Opcode.CHANNEL, channels)
         st = self.stats
         group(Opcode.STATISTICS, [Statistics(
-            attachment_count=0, channel_count=len(_CHANNELS), channel_message_counts=dict(st.per_channel),
+            attachment_count=0, channel_count=len(channels), channel_message_counts=dict(st.per_channel),
             chunk_count=0, message_count=st.messages, message_end_time=st.end_time,
-            message_start_time=st.start_time, metadata_count=len(metadata_indexes), schema_count=len(_SCHEMAS))])
+            message_start_time=st.start_time, metadata_count=len(metadata_indexes), schema_count=len(schemas))])
         group(Opcode.CHUNK_INDEX, [])
         group(Opcode.ATTACHMENT_INDEX, [])
         group(Opcode.METADATA_INDEX, metadata_indexes)
@@ -199,24 +223,20 @@ def _record_bytes(record: McapRecord) -> bytes:
     return bytes(rb.end())
 
 
-class _Scan:
-    """A full verifying pass over a ledger file through StreamReader."""
+class _Scan(ScanTally):
+    """A full verifying pass over a ledger file through StreamReader (what each record means: ``ScanTally``)."""
 
     def __init__(self, path: str) -> None:
-        self.path = path
-        self.index = Index()
-        self.recovery = Recovery(0)
-        self.stats = Stats()
+        super().__init__(path)
         self.mark_index: MetadataIndex | None = None
         self.ledger_ch: int | None = None
         self.snap_ch: int | None = None
-        self._verifier = ChainVerifier()
+        self.seal_ch: int | None = None
         self._marked = False
         self._index_ok = False
-        self._data_ended = False
 
     def run(self) -> Self:
-        size = _size(self.path)
+        size = ledger_size(self.path)
         with open(self.path, "rb") as f:
             lead = f.read(8)
             if lead != _MAGIC[: len(lead)]:
@@ -250,21 +270,6 @@ class _Scan:
                          bad_seq=False)
         return self
 
-    def _damage(self, offset: int, reason: str, bad_seq: bool = True) -> None:
-        if self.recovery.reason is None:
-            self.recovery.damage_offset = offset
-            self.recovery.reason = reason
-            self.recovery.first_bad_seq = self._verifier.count if bad_seq else None
-
-    def _torn(self, start: int, size: int, detail: str) -> None:
-        if self._data_ended:
-            self._damage(self.index.data_end, f"summary section damaged ({detail})", bad_seq=False)
-        elif start >= size:
-            self._damage(start, "ledger was not closed (file ends after a whole record); recovered by a full scan",
-                         bad_seq=False)
-        else:
-            self._damage(start, f"torn or unreadable record at byte {start} ({detail})")
-
     def _take(self, rec: object, start: int, end: int, f: io.BufferedReader) -> bool:
         if self._data_ended:
             if isinstance(rec, Footer):
@@ -274,12 +279,13 @@ class _Scan:
             if rec.profile != PROFILE:
                 raise NotALedger(self.path, f"an MCAP file with profile {rec.profile!r}, not {PROFILE!r}")
         elif isinstance(rec, Schema):
-            expected = {BATCH_SCHEMA_NAME: BATCH_SCHEMA, SNAPSHOT_SCHEMA_NAME: SNAPSHOT_SCHEMA}.get(rec.name)
+            expected = {BATCH_SCHEMA_NAME: BATCH_SCHEMA, SNAPSHOT_SCHEMA_NAME: SNAPSHOT_SCHEMA,
+                        SEAL_SCHEMA_NAME: SEAL_SCHEMA}.get(rec.name)
             if expected is not None and (rec.data != expected or rec.encoding != "jsonschema"):
                 self._damage(start, f"schema {rec.name} damaged")
                 return False
         elif isinstance(rec, Channel):
-            return self._take_channel(rec, start)
+            return self._take_channel(rec, start, end)
         elif isinstance(rec, Metadata):
             return self._take_metadata(rec, start, end)
         elif isinstance(rec, Message):
@@ -288,8 +294,8 @@ class _Scan:
             self._data_ended = True
         return True
 
-    def _take_channel(self, rec: Channel, start: int) -> bool:
-        expected = {c.topic: c for c in _CHANNELS}.get(rec.topic)
+    def _take_channel(self, rec: Channel, start: int, end: int) -> bool:
+        expected = {c.topic: c for c in (*_CHANNELS, _SEAL_CHANNEL)}.get(rec.topic)
         if expected is None:
             return True
         if rec != expected:
@@ -297,8 +303,11 @@ class _Scan:
             return False
         if rec.topic == LEDGER_TOPIC:
             self.ledger_ch = rec.id
-        else:
+        elif rec.topic == SNAPSHOT_TOPIC:
             self.snap_ch = rec.id
+        else:
+            self.seal_ch = rec.id
+            self.index.data_end = max(self.index.data_end, end)  # written just before the first seal
         return True
 
     def _take_metadata(self, rec: Metadata, start: int, end: int) -> bool:
@@ -332,43 +341,10 @@ class _Scan:
         if rec.channel_id == self.snap_ch:
             self._take_snapshot(rec, start, end)
             return True
+        if rec.channel_id == self.seal_ch:
+            return self._take_seal(rec, start, end)
         self._damage(start, f"message on unknown channel {rec.channel_id}")
         return False
-
-    def _take_batch(self, rec: Message, start: int, end: int) -> bool:
-        v = self._verifier
-        first, head = v.count, v.head
-        try:
-            envs = decode_batch(rec.data)
-        except (msgspec.DecodeError, msgspec.ValidationError) as e:
-            self._damage(start, f"batch at byte {start} does not decode ({e})")
-            return False
-        reason = _frame_problem(rec, envs, first)
-        if reason is None:
-            reason = v.extend(envs)
-            if reason is not None:
-                reason = f"seq {v.count}: {reason}"
-        if reason is not None:
-            v.reset(first, head)
-            self._damage(start, f"batch at byte {start} fails the chain check ({reason})")
-            return False
-        self.index.add_batch(first, len(envs), start, v.head, envs[0].log_time, end)
-        self.stats.add(rec.channel_id, rec.log_time)
-        return True
-
-    def _take_snapshot(self, rec: Message, start: int, end: int) -> None:
-        self.stats.add(rec.channel_id, rec.log_time)
-        try:
-            snap = decode_snapshot(rec.data)
-            if snap.version > self._verifier.count or rec.sequence != snap.version & _SEQ_MASK:
-                raise ValueError(f"version {snap.version} does not fit the ledger at this point")
-            if snap.version == self._verifier.count and snap.head_hash != self._verifier.head:
-                raise ValueError(f"head_hash does not match the chain at version {snap.version}")
-        except (msgspec.DecodeError, msgspec.ValidationError, ValueError) as e:
-            self.recovery.snapshots_ignored.append(f"snapshot at byte {start}: {e}")
-            self.index.data_end = end
-            return
-        self.index.add_snapshot(snap.version, start, snap.state_digest, end)
 
     def _check_summary(self, footer: Footer, start: int, f: io.BufferedReader) -> None:
         if not self.index.data_end < footer.summary_start < start:
@@ -407,30 +383,27 @@ def _channel_messages(f: BinaryIO, channel: int, limit: int) -> Iterator[bytes]:
         yield content[20:]
 
 
-def _frame_problem(rec: Message, envs: LedgerBatch, first: int) -> str | None:
-    if not envs:
-        return "empty batch"
-    if rec.sequence != first & _SEQ_MASK or rec.log_time != envs[0].log_time or rec.publish_time != rec.log_time:
-        return "message header disagrees with its events"
-    return None
+def _seal_messages(f: BinaryIO, channel: int, end: int) -> Iterator[tuple[int, bytes]]:
+    """(sequence, data) of each Message on ``channel`` from the file's position up to byte ``end``, by opcode
+    and length as ``_channel_messages`` reads them."""
+    pos = f.tell()
+    while pos < end:
+        head = f.read(11)
+        if len(head) < 11:
+            raise McapError(f"record cut short at byte {pos}")
+        opcode, length, channel_id = _unpack_record_head(head)
+        if pos + 9 + length > end or length < 2:
+            raise McapError(f"record at byte {pos} runs past the data")
+        if opcode == _OP_MESSAGE and channel_id == channel and length >= 22:
+            content = f.read(length - 2)
+            yield struct.unpack_from("<I", content)[0], content[20:]
+        else:
+            f.seek(length - 2, 1)
+        pos += 9 + length
 
 
-def _size(path: str) -> int:
-    try:
-        size = os.path.getsize(path)
-    except FileNotFoundError:
-        raise LedgerFileMissing(path) from None
-    except OSError as e:
-        raise NotALedger(path, str(e)) from None
-    if not os.path.isfile(path):
-        raise NotALedger(path, "not a regular file")
-    if size == 0:
-        raise NotALedger(path, "empty file")
-    return size
-
-
-def _read_indexed(path: str, size: int) -> tuple[Index, int] | None:
-    """Index and ledger channel id from an intact summary, or None if the file has none we trust."""
+def _read_indexed(path: str, size: int) -> tuple[Index, int, int | None] | None:
+    """Index, ledger and seal channel ids from an intact summary, or None if the file has none we trust."""
     if size < 8 + _FOOTER_LEN + 8:
         return None
     try:
@@ -447,12 +420,13 @@ def _read_indexed(path: str, size: int) -> tuple[Index, int] | None:
             if crc and zlib.crc32(summary[: len(summary) - 12]) != crc:
                 return None
             entries: dict[str, MetadataIndex] = {}
-            ledger_ch: int | None = None
+            channels: dict[str, int] = {}
             for rec in StreamReader(io.BytesIO(summary), skip_magic=True, record_size_limit=len(summary)).records:
                 if isinstance(rec, MetadataIndex):
                     entries[rec.name] = rec
-                elif isinstance(rec, Channel) and rec.topic == LEDGER_TOPIC:
-                    ledger_ch = rec.id
+                elif isinstance(rec, Channel):
+                    channels[rec.topic] = rec.id
+            ledger_ch = channels.get(LEDGER_TOPIC)
             where = entries.get(INDEX_NAME)
             if where is None or MARK_NAME not in entries or ledger_ch is None:
                 return None
@@ -461,7 +435,7 @@ def _read_indexed(path: str, size: int) -> tuple[Index, int] | None:
             rec = next(iter(StreamReader(io.BytesIO(blob), skip_magic=True).records))
             if not isinstance(rec, Metadata) or rec.name != INDEX_NAME:
                 return None
-            return Index.decode(rec.metadata["index"], where.offset), ledger_ch
+            return Index.decode(rec.metadata["index"], where.offset), ledger_ch, channels.get(SEAL_TOPIC)
     except (McapError, struct.error, ValueError, KeyError, UnicodeDecodeError, msgspec.DecodeError,
             StopIteration, MemoryError, OSError):
         return None
@@ -470,12 +444,13 @@ def _read_indexed(path: str, size: int) -> tuple[Index, int] | None:
 class MCAPStore:
     """A LedgerStore backed by one MCAP file (see the module docstring for layout and recovery)."""
 
-    def __init__(self, path: str, index: Index, ledger_ch: int, recovery: Recovery,
-                 writer: _FileWriter | None = None) -> None:
+    def __init__(self, path: str, index: Index, channels: tuple[int, int | None], recovery: Recovery,
+                 writer: _FileWriter | None = None, seals: list[SealRecord] | None = None) -> None:
         self.path = path
         self.recovery = recovery
         self._index = writer.index if writer is not None else index
-        self._ledger_ch = writer.ledger_ch if writer is not None else ledger_ch
+        self._ledger_ch, self._seal_ch = channels
+        self._seals = seals  # None: not read yet (a file opened through its index reads them on demand)
         self._writer = writer
         self._closed = False
 
@@ -484,13 +459,13 @@ class MCAPStore:
         """A new, empty ledger file at ``path``; refuses to overwrite an existing file."""
         p = os.fspath(path)
         try:
-            f = _locked(open(p, "xb"), p)
+            f = locked(open(p, "xb"), p)
         except FileExistsError:
             raise LedgerError(f"{p}: file exists; open it instead of creating it") from None
         w = _FileWriter(f, fsync)
         if fsync:
-            _fsync_dir(p)
-        return cls(p, w.index, w.ledger_ch, Recovery(0), w)
+            fsync_dir(p)
+        return cls(p, w.index, (w.ledger_ch, None), Recovery(0), w, [])
 
     @classmethod
     def open(cls, path: str | os.PathLike[str], mode: Mode = "r", fsync: bool = False) -> MCAPStore:
@@ -508,17 +483,17 @@ class MCAPStore:
     def _open(cls, p: str, mode: Mode, fsync: bool, full_scan: bool) -> MCAPStore:
         if mode not in ("r", "a"):
             raise LedgerError(f"mode must be 'r' or 'a', not {mode!r}")
-        size = _size(p)
+        size = ledger_size(p)
         if mode == "r" and not full_scan:
             found = _read_indexed(p, size)
             if found is not None:
-                index, ch = found
-                return cls(p, index, ch, Recovery(index.count, index_used=True))
+                index, ch, seal_ch = found
+                return cls(p, index, (ch, seal_ch), Recovery(index.count, index_used=True))
         if mode == "r":
             scan = _Scan(p).run()
             assert scan.ledger_ch is not None
-            return cls(p, scan.index, scan.ledger_ch, scan.recovery)
-        f = _locked(open(p, "r+b"), p)
+            return cls(p, scan.index, (scan.ledger_ch, scan.seal_ch), scan.recovery, seals=scan.seals)
+        f = locked(open(p, "r+b"), p)
         try:
             scan = _Scan(p).run()
             writer = _resume(scan, f, fsync)
@@ -526,7 +501,7 @@ class MCAPStore:
             f.close()
             raise
         assert scan.ledger_ch is not None
-        return cls(p, scan.index, scan.ledger_ch, scan.recovery, writer)
+        return cls(p, scan.index, (scan.ledger_ch, scan.seal_ch), scan.recovery, writer, scan.seals)
 
     def head(self) -> Head:
         """Count of events and the hash of the last one."""
@@ -621,6 +596,33 @@ class MCAPStore:
         """(version, state_digest) of every indexed snapshot."""
         return list(zip(self._index.snap_versions, self._index.snap_digests))
 
+    def put_seal(self, seal: Seal, key: str) -> None:
+        """Write `seal` (made by public key `key`) as one flushed message on the seal channel."""
+        w = self._writable()
+        rec = seal_record(seal, key, self._index.count)
+        w.seal(rec.seq, encode_seal(rec))
+        assert self._seals is not None
+        self._seals.append(rec)
+
+    def seals(self) -> list[tuple[Seal, str]]:
+        """(seal, key) of every seal in file order (a file without the seal channel has none)."""
+        if self._seals is None:
+            self._seals = self._read_seals()
+        return as_seals(self._seals)
+
+    def _read_seals(self) -> list[SealRecord]:
+        idx, out = self._index, []
+        if self._seal_ch is None or not idx.block_offsets:
+            return out
+        with open(self.path, "rb") as f:
+            f.seek(idx.block_offsets[0])  # the first batch: every seal follows it
+            try:
+                for sequence, data in _seal_messages(f, self._seal_ch, idx.data_end):
+                    out.append(decode_seal(data, sequence, idx.count))
+            except (McapError, ValueError) as e:
+                raise LedgerError(f"{self.path}: seal unreadable ({e})") from None
+        return out
+
     def close(self) -> None:
         """Write the index and MCAP summary (when writing) and close the file."""
         if self._closed:
@@ -649,32 +651,10 @@ def _resume(scan: _Scan, f: BinaryIO, fsync: bool) -> _FileWriter:
     """Cut the file back to its verified prefix (keeping damaged bytes beside it) and continue writing there."""
     end = scan.index.data_end
     if scan.recovery.first_bad_seq is not None:
-        kept = f"{scan.path}.damaged-{end}"
-        with open(scan.path, "rb") as src, open(kept, "wb") as dst:
-            src.seek(end)
-            shutil.copyfileobj(src, dst)
-        scan.recovery.reason = f"{scan.recovery.reason}; damaged bytes kept in {os.path.basename(kept)}"
+        scan.recovery.reason = f"{scan.recovery.reason}; damaged bytes kept in {keep_damaged(scan.path, end)}"
     f.truncate(end)
     f.seek(end)
     return _FileWriter(f, fsync, resume=scan)
-
-
-def _locked(f: BinaryIO, path: str) -> BinaryIO:
-    """``f`` with an exclusive advisory lock: a ledger has one writer, across processes too."""
-    try:
-        fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        f.close()
-        raise LedgerError(f"{path}: ledger is open for writing elsewhere") from None
-    return f
-
-
-def _fsync_dir(path: str) -> None:
-    fd = os.open(os.path.dirname(os.path.abspath(path)), os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def open_ledger(path: str | os.PathLike[str], mode: Mode = "r", fsync: bool = False) -> tuple[MCAPStore, Recovery]:

@@ -3,7 +3,8 @@
 A store is append-only and has a single writer: ``append`` is conditional on the head the writer last saw, so a
 second writer (or a writer working from a stale view) is refused with ``HeadMismatch`` and nothing is written.
 One call is one atomic batch. Snapshots sit beside the chain as caches: the store keeps and returns them but never
-interprets their state. ``MemoryStore`` is the behaviour the MCAP store is tested against.
+interprets their state. Seals (the governor's signatures, see ``seal_channel``) sit beside the chain too, in the
+order they were put, checked only for shape and place. ``MemoryStore`` is the behaviour the MCAP store is tested against.
 """
 
 from __future__ import annotations
@@ -11,12 +12,16 @@ from __future__ import annotations
 import bisect
 from collections.abc import Iterator, Sequence
 from types import TracebackType
-from typing import Protocol, Self, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, Self, runtime_checkable
 
 from .chain import seal_batch
 from .codec import LedgerBatch, is_json
 from .envelope import GENESIS_HASH, Envelope, Head, PendingEvent, Snapshot
 from .errors import HeadMismatch, LedgerError
+from .seal_channel import SealRecord, as_seals, seal_record
+
+if TYPE_CHECKING:
+    from .trust import Seal
 
 
 @runtime_checkable
@@ -49,6 +54,14 @@ class LedgerStore(Protocol):
         """(version, state_digest) of every stored snapshot, by version."""
         ...
 
+    def put_seal(self, seal: Seal, key: str) -> None:
+        """Durably store the governor's `seal` (made by public key `key`, hex) on an event already stored."""
+        ...
+
+    def seals(self) -> list[tuple[Seal, str]]:
+        """(seal, key) of every stored seal, in the order they were stored."""
+        ...
+
     def close(self) -> None:
         """Release the store; a file store writes its index."""
         ...
@@ -79,10 +92,11 @@ def check_range(start: int, stop: int | None, count: int) -> int:
 
 
 class MemoryStore:
-    """The reference LedgerStore: a list of envelopes and a sorted list of snapshots."""
+    """The reference LedgerStore: a list of envelopes, a sorted list of snapshots and a list of seals."""
 
     def __init__(self) -> None:
         self._events: list[Envelope] = []
+        self._seals: list[SealRecord] = []
         self._snap_versions: list[int] = []
         self._snaps: list[Snapshot] = []
         self._closed = False
@@ -127,6 +141,15 @@ class MemoryStore:
     def snapshots(self) -> list[tuple[int, str]]:
         """(version, state_digest) of every snapshot."""
         return [(s.version, s.state_digest) for s in self._snaps]
+
+    def put_seal(self, seal: Seal, key: str) -> None:
+        """Keep `seal` (by public key `key`) after the seals before it."""
+        self._check_open()
+        self._seals.append(seal_record(seal, key, len(self._events)))
+
+    def seals(self) -> list[tuple[Seal, str]]:
+        """(seal, key) of every seal, in the order they were put."""
+        return as_seals(self._seals)
 
     def close(self) -> None:
         """Refuse further writes."""
