@@ -15,6 +15,8 @@ from forestboard.errors import UserError
 from forestboard.ledgerio import EXIT_DAMAGED, damage_line, open_for_reading, warn_damage
 
 if TYPE_CHECKING:
+    from ledger.trust import Seal, SealVerifier
+    from replay.authorship import Authorship, SealWalk
     from replay.rebuild import Rebuilt
 
 
@@ -25,7 +27,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         description=(
             "Verify every event of LEDGER (hash chain, decodable events that apply in order) and rebuild the task "
             "forest and blackboard at version V (default: the head) from the newest trusted snapshot plus a fold "
-            f"of the tail. Exit 0 when the ledger is valid, {EXIT_DAMAGED} when it is damaged (one line says where), "
+            "of the tail. With --keys or --pubkey, also prove authorship: every event must be covered by a valid "
+            "seal of the governor's key stored in the ledger. "
+            f"Exit 0 when the ledger is valid (and, with a key, every event is signed), {EXIT_DAMAGED} when it is "
+            "damaged or an event's authorship is not proven (one line says where: the first seq not covered), "
             "2 for bad input."
         ),
     )
@@ -33,6 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--to", type=int, metavar="V", help="rebuild the state after V events (default: all)")
     p.add_argument("--no-snapshots", action="store_true", help="fold every event from the start")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    trust = p.add_mutually_exclusive_group()
+    trust.add_argument("--keys", metavar="DIR", help="key directory (forestboard keys): trust its governor-signing.pub")
+    trust.add_argument("--pubkey", metavar="FILE", help="trust this governor public key (PEM)")
     p.set_defaults(handler=_replay)
 
     a = sub.add_parser(
@@ -83,10 +91,14 @@ def _rebuild(store: Any, to: int | None, use_snapshots: bool = True) -> Rebuilt:
 def _replay(args: argparse.Namespace) -> int:
     from ledger.chain import verify_chain
 
+    verifier = _trusted_key(args)
     store, rec = open_for_reading(args.ledger, full_scan=True)
     with store:
-        check = verify_chain(store.read())
+        seals = store.seals()
+        walk = _seal_walk(seals, verifier)
+        check = verify_chain(walk.watch(store.read()) if walk is not None else store.read())
         result = _rebuild(store, args.to, not args.no_snapshots)
+    authorship = walk.result(check.valid_count) if walk is not None else None
     first_bad = rec.first_bad_seq if rec.first_bad_seq is not None else check.first_bad_seq
     if first_bad is None and not result.valid:
         first_bad = result.first_bad_seq
@@ -98,6 +110,7 @@ def _replay(args: argparse.Namespace) -> int:
         "state_digest": result.state_digest,
         "valid": valid,
         "first_bad_seq": first_bad,
+        "authorship": authorship.as_dict() if authorship is not None else _unchecked(seals),
     }
     for note in result.snapshots_ignored:
         print(f"warning: {note} (ignored)", file=sys.stderr)
@@ -110,6 +123,9 @@ def _replay(args: argparse.Namespace) -> int:
         print(f"state digest {out['state_digest']}")
         print(f"snapshot     {result.snapshot_used if result.snapshot_used is not None else 'none (full fold)'}")
         print(f"valid        {'yes' if valid else 'NO'}")
+        print(_authorship_line(authorship, seals))
+    if authorship is not None and not authorship.proven:
+        print(f"forestboard replay: {args.ledger}: authorship not proven: {authorship.reason}", file=sys.stderr)
     if not valid:
         if rec.first_bad_seq is not None:
             print(f"forestboard replay: {damage_line(args.ledger, rec)}", file=sys.stderr)
@@ -121,7 +137,51 @@ def _replay(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
         return EXIT_DAMAGED
-    return 0
+    return 0 if authorship is None or authorship.proven else EXIT_DAMAGED
+
+
+def _trusted_key(args: argparse.Namespace) -> SealVerifier | None:
+    """The governor key given with --keys/--pubkey, read before the ledger (a bad key is one line and exit 2
+    whatever the ledger holds); None when no key was given."""
+    if args.keys is None and args.pubkey is None:
+        return None
+    from ledger.trust import KeyDir, SealVerifier, TrustError
+
+    try:
+        return KeyDir(args.keys).verifier() if args.keys is not None else SealVerifier.load(args.pubkey)
+    except TrustError as err:
+        raise UserError(str(err)) from None
+
+
+def _seal_walk(seals: list[tuple[Seal, str]], verifier: SealVerifier | None) -> SealWalk | None:
+    if verifier is None:
+        return None
+    from replay.authorship import SealWalk
+
+    return SealWalk(seals, verifier)
+
+
+def _keys_held(seals: list[tuple[Seal, str]]) -> list[str]:
+    return sorted({key for _, key in seals})
+
+
+def _unchecked(seals: list[tuple[Seal, str]]) -> dict[str, Any]:
+    return {"checked": False, "seals": len(seals), "keys": _keys_held(seals)}
+
+
+def _authorship_line(authorship: Authorship | None, seals: list[tuple[Seal, str]]) -> str:
+    if authorship is None:
+        keys = _keys_held(seals)
+        held = (f"{len(seals)} seals by key{'s' if len(keys) > 1 else ''} " + ", ".join(f"{k[:16]}…" for k in keys)
+                if seals else "no seals")
+        return f"authorship: not checked (no --keys/--pubkey given); the ledger holds {held}"
+    if not authorship.proven:
+        return f"authorship: NOT proven from seq {authorship.first_uncovered} on (see below)"
+    if authorship.events == 0:
+        return "authorship: the ledger holds no events to sign"
+    note = f" ({authorship.bad_seals} other seals ignored: {authorship.first_bad_seal})" if authorship.bad_seals else ""
+    return (f"authorship: every event 0..{authorship.events - 1} is signed by the governor key "
+            f"{authorship.key[:16]}…{note}")
 
 
 def _audit(args: argparse.Namespace) -> int:
