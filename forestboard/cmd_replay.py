@@ -15,7 +15,8 @@ from forestboard.errors import UserError
 from forestboard.ledgerio import EXIT_DAMAGED, damage_line, open_for_reading, warn_damage
 
 if TYPE_CHECKING:
-    from ledger.trust import Seal, SealVerifier
+    from ledger import MCAPStore
+    from ledger.trust import SealVerifier
     from replay.authorship import Authorship, SealWalk
     from replay.rebuild import Rebuilt
 
@@ -94,8 +95,8 @@ def _replay(args: argparse.Namespace) -> int:
     verifier = _trusted_key(args)
     store, rec = open_for_reading(args.ledger, full_scan=True)
     with store:
-        seals = store.seals()
-        walk = _seal_walk(seals, verifier)
+        held = store.seal_keys()
+        walk = _seal_walk(store, verifier)
         check = verify_chain(walk.watch(store.read()) if walk is not None else store.read())
         result = _rebuild(store, args.to, not args.no_snapshots)
     authorship = walk.result(check.valid_count) if walk is not None else None
@@ -110,7 +111,7 @@ def _replay(args: argparse.Namespace) -> int:
         "state_digest": result.state_digest,
         "valid": valid,
         "first_bad_seq": first_bad,
-        "authorship": authorship.as_dict() if authorship is not None else _unchecked(seals),
+        "authorship": authorship.as_dict() if authorship is not None else _unchecked(held),
     }
     for note in result.snapshots_ignored:
         print(f"warning: {note} (ignored)", file=sys.stderr)
@@ -123,7 +124,7 @@ def _replay(args: argparse.Namespace) -> int:
         print(f"state digest {out['state_digest']}")
         print(f"snapshot     {result.snapshot_used if result.snapshot_used is not None else 'none (full fold)'}")
         print(f"valid        {'yes' if valid else 'NO'}")
-        print(_authorship_line(authorship, seals))
+        print(_authorship_line(authorship, held))
     if authorship is not None and not authorship.proven:
         print(f"forestboard replay: {args.ledger}: authorship not proven: {authorship.reason}", file=sys.stderr)
     if not valid:
@@ -153,28 +154,24 @@ def _trusted_key(args: argparse.Namespace) -> SealVerifier | None:
         raise UserError(str(err)) from None
 
 
-def _seal_walk(seals: list[tuple[Seal, str]], verifier: SealVerifier | None) -> SealWalk | None:
+def _seal_walk(store: MCAPStore, verifier: SealVerifier | None) -> SealWalk | None:
     if verifier is None:
-        return None
+        return None  # the seals are not even decoded into signatures: no signing library is loaded
     from replay.authorship import SealWalk
 
-    return SealWalk(seals, verifier)
+    return SealWalk(store.seals(), verifier)
 
 
-def _keys_held(seals: list[tuple[Seal, str]]) -> list[str]:
-    return sorted({key for _, key in seals})
+def _unchecked(held: dict[str, int]) -> dict[str, Any]:
+    return {"checked": False, "seals": sum(held.values()), "keys": sorted(held)}
 
 
-def _unchecked(seals: list[tuple[Seal, str]]) -> dict[str, Any]:
-    return {"checked": False, "seals": len(seals), "keys": _keys_held(seals)}
-
-
-def _authorship_line(authorship: Authorship | None, seals: list[tuple[Seal, str]]) -> str:
+def _authorship_line(authorship: Authorship | None, held: dict[str, int]) -> str:
     if authorship is None:
-        keys = _keys_held(seals)
-        held = (f"{len(seals)} seals by key{'s' if len(keys) > 1 else ''} " + ", ".join(f"{k[:16]}…" for k in keys)
-                if seals else "no seals")
-        return f"authorship: not checked (no --keys/--pubkey given); the ledger holds {held}"
+        n = sum(held.values())
+        by = (f"{n} seals by key{'s' if len(held) > 1 else ''} " + ", ".join(f"{k[:16]}…" for k in sorted(held))
+              if n else "no seals")
+        return f"authorship: not checked (no --keys/--pubkey given); the ledger holds {by}"
     if not authorship.proven:
         return f"authorship: NOT proven from seq {authorship.first_uncovered} on (see below)"
     if authorship.events == 0:

@@ -65,7 +65,7 @@ from .index import Index, Stats
 from .scan import SEQ_MASK as _SEQ_MASK
 from .scan import ScanTally
 from .seal_channel import SEAL_SCHEMA, SEAL_SCHEMA_NAME, SEAL_TOPIC, SealRecord, as_seals, decode_seal, encode_seal
-from .seal_channel import seal_record
+from .seal_channel import keys_of, seal_record
 from .store import check_range, check_snapshot
 
 if TYPE_CHECKING:
@@ -606,9 +606,16 @@ class MCAPStore:
 
     def seals(self) -> list[tuple[Seal, str]]:
         """(seal, key) of every seal in file order (a file without the seal channel has none)."""
+        return as_seals(self._seal_records())
+
+    def seal_keys(self) -> dict[str, int]:
+        """How many seals each public key made."""
+        return keys_of(self._seal_records())
+
+    def _seal_records(self) -> list[SealRecord]:
         if self._seals is None:
             self._seals = self._read_seals()
-        return as_seals(self._seals)
+        return self._seals
 
     def _read_seals(self) -> list[SealRecord]:
         idx, out = self._index, []

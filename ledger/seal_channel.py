@@ -92,6 +92,16 @@ def decode_seal(data: bytes | memoryview, sequence: int, count: int) -> SealReco
 
 def as_seals(records: list[SealRecord]) -> list[tuple[Seal, str]]:
     """(Seal, key) pairs of stored records, in file order."""
+    if not records:
+        return []
     from .trust import Seal
 
     return [(Seal(seq=r.seq, hash=r.hash, sig=r.sig), r.key) for r in records]
+
+
+def keys_of(records: list[SealRecord]) -> dict[str, int]:
+    """How many of `records` each public key made, by key."""
+    out: dict[str, int] = {}
+    for r in records:
+        out[r.key] = out.get(r.key, 0) + 1
+    return dict(sorted(out.items()))

@@ -18,7 +18,7 @@ from .chain import seal_batch
 from .codec import LedgerBatch, is_json
 from .envelope import GENESIS_HASH, Envelope, Head, PendingEvent, Snapshot
 from .errors import HeadMismatch, LedgerError
-from .seal_channel import SealRecord, as_seals, seal_record
+from .seal_channel import SealRecord, as_seals, keys_of, seal_record
 
 if TYPE_CHECKING:
     from .trust import Seal
@@ -60,6 +60,10 @@ class LedgerStore(Protocol):
 
     def seals(self) -> list[tuple[Seal, str]]:
         """(seal, key) of every stored seal, in the order they were stored."""
+        ...
+
+    def seal_keys(self) -> dict[str, int]:
+        """How many stored seals each public key made (a summary that does not load the signing library)."""
         ...
 
     def close(self) -> None:
@@ -150,6 +154,10 @@ class MemoryStore:
     def seals(self) -> list[tuple[Seal, str]]:
         """(seal, key) of every seal, in the order they were put."""
         return as_seals(self._seals)
+
+    def seal_keys(self) -> dict[str, int]:
+        """How many seals each public key made."""
+        return keys_of(self._seals)
 
     def close(self) -> None:
         """Refuse further writes."""

@@ -48,6 +48,9 @@ def test_a_store_keeps_seals_in_order_with_their_key(store: LedgerStore) -> None
     seals = _sealed_batches(store)
     assert store.seals() == [(s, SIGNER.public_key) for s in seals]
     assert [s.seq for s, _ in store.seals()] == [2, 3, 7, 9]
+    other = Signer.generate()
+    store.put_seal(other.sign(9, seals[-1].hash), other.public_key)
+    assert store.seal_keys() == dict(sorted({SIGNER.public_key: 4, other.public_key: 1}.items()))
 
 
 @pytest.mark.parametrize("bad", ["past-the-head", "negative", "short-hash", "upper-hex", "sig", "key"])

@@ -5,6 +5,9 @@ else, seals by another key, no seals at all). Without a key, replay says it did 
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import msgspec
@@ -224,6 +227,18 @@ def test_a_bad_key_is_one_line_and_exit_2(signed, tmp_path: Path, case: str, cap
         return
     code, out, err = _run(capsys, "replay", str(path), *argv)
     assert code == 2 and out == "" and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_replay_without_a_key_never_loads_the_signing_library(signed, tmp_path: Path) -> None:
+    path, _, _ = signed
+    code = ("import sys\nfrom forestboard.cli import main\n"
+            f"assert main(['replay', {str(path)!r}]) == 0\n"
+            "assert 'ledger.trust' not in sys.modules and 'cryptography' not in sys.modules\n")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}  # this tree, not an installed one
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, env=env,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "seals by key" in done.stdout
 
 
 def test_the_help_documents_exit_3_for_authorship(capsys) -> None:
