@@ -148,6 +148,8 @@ def _trusted_key(args: argparse.Namespace) -> SealVerifier | None:
         return None
     from ledger.trust import KeyDir, SealVerifier, TrustError
 
+    if args.keys is not None and not Path(args.keys).is_dir():
+        raise UserError(f"{args.keys}: no such key directory (make one with `forestboard keys`)")
     try:
         return KeyDir(args.keys).verifier() if args.keys is not None else SealVerifier.load(args.pubkey)
     except TrustError as err:
@@ -173,7 +175,7 @@ def _authorship_line(authorship: Authorship | None, held: dict[str, int]) -> str
               if n else "no seals")
         return f"authorship: not checked (no --keys/--pubkey given); the ledger holds {by}"
     if not authorship.proven:
-        return f"authorship: NOT proven from seq {authorship.first_uncovered} on (see below)"
+        return f"authorship: NOT proven from seq {authorship.first_uncovered} on"
     if authorship.events == 0:
         return "authorship: the ledger holds no events to sign"
     note = f" ({authorship.bad_seals} other seals ignored: {authorship.first_bad_seal})" if authorship.bad_seals else ""

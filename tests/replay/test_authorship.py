@@ -209,11 +209,14 @@ def test_a_ledger_written_before_seals_existed_is_not_covered(governor: Signer) 
     assert (got.events, got.first_uncovered, got.seals_checked) == (7, 0, 0)
 
 
-@pytest.mark.parametrize("case", ["no-dir", "not-a-key", "both"])
+@pytest.mark.parametrize("case", ["no-dir", "empty-dir", "not-a-key", "both"])
 def test_a_bad_key_is_one_line_and_exit_2(signed, tmp_path: Path, case: str, capsys) -> None:
     path, keys, _ = signed
     if case == "no-dir":
         argv = ["--keys", str(tmp_path / "nowhere")]
+    elif case == "empty-dir":
+        (tmp_path / "empty").mkdir()
+        argv = ["--keys", str(tmp_path / "empty")]
     elif case == "not-a-key":
         junk = tmp_path / "junk.pub"
         junk.write_text("not a key\n")
@@ -227,6 +230,7 @@ def test_a_bad_key_is_one_line_and_exit_2(signed, tmp_path: Path, case: str, cap
         return
     code, out, err = _run(capsys, "replay", str(path), *argv)
     assert code == 2 and out == "" and err.count("\n") == 1 and "Traceback" not in err
+    assert ("no such key directory" in err) == (case == "no-dir")
 
 
 def test_replay_without_a_key_never_loads_the_signing_library(signed, tmp_path: Path) -> None:
