@@ -35,26 +35,18 @@ from sim2d import generate
 Wire = Callable[[MemoryNetwork, str], None]
 
 
-class SealingStore(MemoryStore):
-    """A memory store that keeps the governor's seals (as a signing governor stores them beside the events)."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.seals_put: list[tuple[Any, str]] = []
-
-    def put_seal(self, seal: Any, key: str) -> None:
-        self.seals_put.append((seal, key))
-
-
 def run_mission(*, sources: tuple[str, ...] = (), runners: dict[str, Callable[..., Any]] | None = None,
                 wire: Wire | None = None, grace: float = 2.0, answer_timeout: float = 60.0,
-                signer: Signer | None = None, join_timeout: float = 30.0) -> list[Any]:
+                signer: Signer | None = None, join_timeout: float = 30.0,
+                keep: list[MemoryStore] | None = None) -> list[Any]:
     """One lockstep factory-42 mission over the in-memory bus; `runners` make the sources' runners from
     (bus, mission). The envelopes of the ledger."""
     scn = generate("factory", 42)
     meth = method("ours")
     decl = declare(scn, "ours", beta=meth.beta, sources=sources)
-    store = SealingStore()
+    store = MemoryStore()
+    if keep is not None:
+        keep.append(store)
     journal = Journal(store, snapshot_every=1000)
     journal.append([decl], 0)
     net = MemoryNetwork()
@@ -290,3 +282,15 @@ def test_queue_overflow_is_recorded_on_the_ledger() -> None:
     assert len(overflow) == 1 and overflow[0].source == "?" and overflow[0].epoch == 2
     assert overflow[0].reason.startswith("overflow: 44 inputs dropped")
     assert isinstance(events[-1], MissionEnded)
+
+
+def test_a_signing_governor_leaves_every_event_covered_by_its_seals_and_the_same_head() -> None:
+    from replay.authorship import check_authorship
+
+    signer, kept = Signer.generate(), []
+    signed = run_mission(signer=signer, keep=kept)
+    plain = run_mission()
+    assert hashes(signed) == hashes(plain)  # seals live beside the chain, never in it
+    result = check_authorship(kept[0], signer.verifier())
+    assert result.first_uncovered is None and result.bad_seals == 0 and result.seals_checked > 0
+    assert check_authorship(kept[0], Signer.generate().verifier()).first_uncovered == 0
