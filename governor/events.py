@@ -216,6 +216,27 @@ class InputRejected(Event, tag="input-rejected", kw_only=True):
     reason: str
 
 
+RESPONSE_CAP = 8192  # characters of a model's response text an AgentAnswered records (the rest is cut, `truncated`)
+OUTCOME_CAP = 40  # characters of an outcome, and 10 times this of its detail
+
+
+class AgentAnswered(Event, tag="agent-answered", kw_only=True):
+    """What a declared source's model said for an epoch, as its answer carried it: the digest of the view the
+    source was handed, the response text (at most RESPONSE_CAP characters), how the source read it (`outcome`,
+    `detail`) and the ids of the proposals its answer brought to the epoch (their verdicts follow as
+    VerificationRecorded events). Recorded after the epoch's rejections, sorted by source; it changes no state:
+    replay reads what the model said here and never asks the model again."""
+
+    epoch: int
+    source: str
+    view_digest: str
+    outcome: str
+    response: str = ""
+    truncated: bool = False
+    detail: str = ""
+    proposals: tuple[str, ...] = ()
+
+
 class MissionEnded(Event, tag="mission-ended", kw_only=True):
     epoch: int
     tick: int
@@ -239,6 +260,7 @@ AnyEvent = Union[
     RobotLost,
     InputRejected,
     MissionEnded,
+    AgentAnswered,
 ]
 
 EVENT_TYPES: tuple[type[Event], ...] = AnyEvent.__args__  # type: ignore[attr-defined]

@@ -22,6 +22,7 @@ import msgspec
 
 from governor.errors import NotApplicable, UndeclaredMission
 from governor.events import (
+    AgentAnswered,
     BranchBlocked,
     Committed,
     ConstraintAdmitted,
@@ -598,6 +599,7 @@ _HANDLERS: dict[type, Any] = {
     RobotLost: _robot_lost,
     InputRejected: _input_rejected,
     MissionEnded: _mission_ended,
+    AgentAnswered: lambda _d, _e: None,  # a record of what a source's model said: it changes no state
 }
 
 

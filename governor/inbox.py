@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from governor import keys
-from governor.events import InputRejected
+from governor.events import AgentAnswered, InputRejected
 from governor.messages import Report
 from governor.proposals import Proposal
 
@@ -74,6 +74,11 @@ class Inbox:
     answers: dict[str, bytes] = field(default_factory=dict)  # the answer bytes taken, by declared source
     proposals: list[Proposal] = field(default_factory=list)
     rejections: Rejections = field(default_factory=Rejections)
+    said: dict[str, AgentAnswered] = field(default_factory=dict)  # what a source's model said, by source
+
+    def agent_answers(self) -> tuple[AgentAnswered, ...]:
+        """The records of what the sources' models said, sorted by source."""
+        return tuple(self.said[src] for src in sorted(self.said))
 
     def reject(self, source: str, channel: str, reason: str) -> None:
         self.rejections.add(source, channel, reason)

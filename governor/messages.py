@@ -47,13 +47,27 @@ class ProposalMessage(msgspec.Struct, frozen=True, kw_only=True):
     proposal: Proposal
 
 
+class AgentSaid(msgspec.Struct, frozen=True, kw_only=True):
+    """What a model-backed source was told and said for an epoch: the digest of the view it was handed, the raw
+    response text (the governor records at most `events.RESPONSE_CAP` characters of it) and how the source's
+    client read it (`outcome`: "ok", "not-json", "schema", "oversize", "http-error", "timeout", "error";
+    `detail`: one line on why)."""
+
+    view_digest: str
+    response: str = ""
+    outcome: str = "ok"
+    detail: str = ""
+
+
 class SourceAnswer(msgspec.Struct, frozen=True, kw_only=True):
     """A declared proposal source's one answer to an epoch, on fb/<m>/in/<source>/proposal: its proposals for
     that epoch, possibly none ("nothing this epoch"). In lockstep the governor waits for it like a robot's
-    report."""
+    report. An agent adds what its model said (`said`, recorded on the ledger as an AgentAnswered event); unset,
+    it is not encoded, so a source without a model sends the bytes it always did."""
 
     epoch: int
     proposals: tuple[Proposal, ...] = ()
+    said: AgentSaid | msgspec.UnsetType = msgspec.UNSET
 
 
 _ENC = msgspec.json.Encoder()

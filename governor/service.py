@@ -9,7 +9,9 @@ changes a lockstep ledger), then hands the answers to the decision cycle in cano
 proposals by id), appends its events as one batch and publishes them. The ledger is then a pure function of
 (scenario, seed, method), whether peers run in threads or processes. A declared source answers each epoch with
 one SourceAnswer on its proposal key, possibly empty; a source gone past the grace is not waited for, recorded
-once as an InputRejected ("missing: ...") until its token returns. Other participants' ProposalMessages are taken
+once as an InputRejected ("missing: ...") until its token returns. An agent's answer also carries what its
+model said; that is recorded as an AgentAnswered event (response cut to its cap), after the epoch's rejections,
+sorted by source. Other participants' ProposalMessages are taken
 when they arrive in time. Realtime: the service waits a fixed wall time per epoch and takes whatever arrived; its
 ledger still replays exactly, because the ledger is the record.
 
@@ -170,6 +172,7 @@ class GovernorService:
                 reports=inbox.reports,
                 lost=lost,
                 rejected=inbox.all_rejected(),
+                answered=inbox.agent_answers(),
                 proposals=inbox.sorted_proposals(),
                 tick_end=s.tick + s.mission.params.epoch_ticks - 1,  # type: ignore[union-attr]
             )
@@ -370,6 +373,8 @@ class GovernorService:
         for why in refused:
             self._reject(inbox, source, "proposal", why)
         inbox.proposals += kept
+        if answer.said is not msgspec.UNSET:
+            inbox.said[source] = intake.agent_answered(source, epoch, answer.said, kept)
 
     def _progress(self, lost: tuple[str, ...]) -> Progress:
         s = self.journal.state

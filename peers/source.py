@@ -9,8 +9,10 @@ the very same answer, never a second call to `propose`; epochs passed while catc
 
 `propose` is the author's: it is handed a `SourceView` (the declaration, the epoch, its tick and frontier, the
 ledger version the epoch opened at, and the events since the previous epoch opened) and returns the proposals;
-each must name this source as its `source` (the governor refuses any other as spoofed). An exception raised by
-`propose` is logged and answered as "nothing", so the epoch goes on."""
+each must name this source as its `source` (the governor refuses any other as spoofed). It may instead return
+an `Answer`, the proposals with what a model said for them (an agent: peers/agent.py), which the governor
+records on the ledger. An exception raised by `propose` is logged and answered as "nothing", so the epoch goes
+on."""
 
 from __future__ import annotations
 
@@ -18,6 +20,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
+
+import msgspec
 
 from governor import keys, messages
 from governor.events import EpochStarted, Event, MissionDeclared
@@ -40,7 +44,15 @@ class SourceView:
     recent: tuple[Event, ...]  # the events after the previous EpochStarted, up to and including this one
 
 
-Propose = Callable[[SourceView], list[Proposal]]
+@dataclass(frozen=True)
+class Answer:
+    """Proposals with the record of what the source's model said for them (messages.AgentSaid)."""
+
+    proposals: tuple[Proposal, ...]
+    said: messages.AgentSaid | None = None
+
+
+Propose = Callable[[SourceView], "list[Proposal] | Answer"]
 
 
 class SourceRunner:
@@ -103,20 +115,22 @@ class SourceRunner:
             return
         payload = self.answers.get(event.epoch)
         if payload is None:
-            payload = messages.encode(messages.SourceAnswer(epoch=event.epoch,
-                                                            proposals=tuple(self._proposals(decl, event, seq))))
+            got = self._proposals(decl, event, seq)
+            said = got.said if got.said is not None else msgspec.UNSET
+            payload = messages.encode(messages.SourceAnswer(epoch=event.epoch, proposals=got.proposals, said=said))
             self.answers[event.epoch] = payload
             for old in [e for e in self.answers if e <= event.epoch - self.keep_answers]:
                 del self.answers[old]
         self.bus.publish(keys.inbound_key(self.mission, self.source_id, "proposal"), payload)
         self.answered += 1
 
-    def _proposals(self, decl: MissionDeclared, event: EpochStarted, seq: int) -> list[Proposal]:
+    def _proposals(self, decl: MissionDeclared, event: EpochStarted, seq: int) -> Answer:
         recent = self._view_events.get(seq, (event,))
         view = SourceView(declaration=decl, epoch=event.epoch, tick=event.tick, frontier=event.frontier,
                           version=seq + 1, recent=recent)
         try:
-            return list(self.propose(view))
+            got = self.propose(view)
+            return got if isinstance(got, Answer) else Answer(proposals=tuple(got))
         except Exception as err:  # the author's code: its failure is "nothing this epoch", never a dead source
             self.log(f"propose failed for epoch {event.epoch}: {type(err).__name__}: {err}")
-            return []
+            return Answer(proposals=())

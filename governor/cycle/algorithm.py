@@ -4,8 +4,8 @@ Each epoch has two halves, so that lockstep peers can answer in between:
 
 - `open_epoch` emits EpochStarted with the executable frontier (Eq. 4) peers may bid on.
 - `close_epoch` runs the named steps of one decision, each in its own module:
-  1. intake — record the rejections the bus already made, the robots found lost, then each robot's report in
-     canonical order (robot id): feedback, the node transitions it implies, grounding, hazards (`intake`);
+  1. intake — record the rejections the bus already made, what the declared sources' models said (source
+     order), the robots found lost, then each robot's report in canonical order (robot id): feedback, the node transitions it implies, grounding, hazards (`intake`);
   2. constraint lifecycle — expire, open declared windows (`constraints`);
   3. disturbances — failed work, work of broken or lost robots, paths crossing new obstacles or keepouts, energy
      that no longer covers the trace (`intake`, `repair`);
@@ -106,6 +106,8 @@ class DecisionCycle:
         disturbed: set[str] = set()
         for rej in inputs.rejected:
             ep.emit(rej)
+        for said in sorted(inputs.answered, key=lambda a: a.source):
+            ep.emit(said)
         for rid in sorted(set(inputs.lost)):
             disturbed |= intake.record_lost(ep, self.owners, rid, "liveliness lost")
         for rid in sorted(inputs.reports):

@@ -15,7 +15,7 @@ import msgspec
 
 from governor.cache import Derived
 from governor.errors import GovernorError
-from governor.events import Event, InputRejected
+from governor.events import AgentAnswered, Event, InputRejected
 from governor.evolve import Draft
 from governor.messages import Report
 from governor.proposals import Proposal
@@ -24,11 +24,13 @@ from governor.state import State
 
 class EpochInputs(msgspec.Struct, kw_only=True):
     """Everything the governor received for the open epoch: reports by the robot whose key they came on (already
-    past the intake's arrival checks), robots found lost, the rejections already made, other sources' proposals."""
+    past the intake's arrival checks), robots found lost, the rejections already made, what the sources' models
+    said (by source), other sources' proposals."""
 
     reports: Mapping[str, Report] = {}
     lost: tuple[str, ...] = ()
     rejected: tuple[InputRejected, ...] = ()
+    answered: tuple[AgentAnswered, ...] = ()
     proposals: tuple[Proposal, ...] = ()
     tick_end: int | None = None
 

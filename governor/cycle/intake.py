@@ -28,8 +28,17 @@ from governor.cycle.constraints import admit_hazard
 from governor.cycle.epoch import Epoch
 from governor.cycle.owners import OwnerIndex
 from governor.cycle.policy import BlackboardMode, ForestMode, Policy
-from governor.events import FeedbackRecorded, NodeGrounded, NodeTransitioned, Observation, RobotLost
-from governor.messages import ProposalMessage, Report, SourceAnswer
+from governor.events import (
+    OUTCOME_CAP,
+    RESPONSE_CAP,
+    AgentAnswered,
+    FeedbackRecorded,
+    NodeGrounded,
+    NodeTransitioned,
+    Observation,
+    RobotLost,
+)
+from governor.messages import AgentSaid, ProposalMessage, Report, SourceAnswer
 from governor.proposals import Proposal
 from governor.model import TRANSITIONS, NodeState, Trigger
 from governor.state import State
@@ -79,6 +88,15 @@ def answer_proposals(source: str, answer: SourceAnswer) -> tuple[list[Proposal],
         else:
             refused.append(why)
     return kept, refused
+
+
+def agent_answered(source: str, epoch: int, said: AgentSaid, proposals: list[Proposal]) -> AgentAnswered:
+    """On arrival: the record of what a source's model said, cut to the documented caps (a longer response is
+    recorded `truncated`), with the ids of the proposals the answer brought to the epoch."""
+    return AgentAnswered(epoch=epoch, source=source, view_digest=said.view_digest[:64],
+                         outcome=said.outcome[:OUTCOME_CAP], response=said.response[:RESPONSE_CAP],
+                         truncated=len(said.response) > RESPONSE_CAP, detail=said.detail[:10 * OUTCOME_CAP],
+                         proposals=tuple(p.id for p in proposals))
 
 
 def record_lost(ep: Epoch, owners: OwnerIndex, rid: str, reason: str) -> set[str]:
