@@ -22,8 +22,9 @@ MakeSource = Callable[[Any, str], Any]
 
 
 def run_mission(sources: dict[str, MakeSource], *, scenario: str = "factory", seed: int = 42,
-                answer_timeout: float = 60.0, max_epochs: int | None = None) -> list[Any]:
-    """One lockstep mission; `sources` make each declared source's runner from (bus, mission)."""
+                answer_timeout: float = 60.0, max_epochs: int | None = None, store: Any = None) -> list[Any]:
+    """One lockstep mission; `sources` make each declared source's runner from (bus, mission); the ledger goes
+    to `store` (default: a memory store)."""
     scn = generate(scenario, seed)
     meth = method("ours")
     decl = declare(scn, "ours", beta=meth.beta, sources=tuple(sources))
@@ -31,7 +32,7 @@ def run_mission(sources: dict[str, MakeSource], *, scenario: str = "factory", se
         import msgspec
 
         decl = msgspec.structs.replace(decl, params=msgspec.structs.replace(decl.params, max_epochs=max_epochs))
-    store = MemoryStore()
+    store = MemoryStore() if store is None else store
     journal = Journal(store, snapshot_every=1000)
     journal.append([decl], 0)
     net = MemoryNetwork()
