@@ -27,6 +27,7 @@ COMMANDS: dict[str, str] = {
     "audit": "forestboard.cmd_replay",
     "diff": "forestboard.cmd_replay",
     "bench": "forestboard.cmd_bench",
+    "agent": "forestboard.cmd_agent",
 }
 COMMAND_MODULES: tuple[str, ...] = tuple(dict.fromkeys(COMMANDS.values()))
 

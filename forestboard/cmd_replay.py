@@ -56,6 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     a.add_argument("ledger", metavar="LEDGER")
     a.add_argument("--at", type=int, metavar="V", help="version to audit (default: the head)")
     a.add_argument("--node", metavar="ID", help="print this node's provenance")
+    a.add_argument("--proposal", metavar="ID", help="explain one proposal: claims, verdicts, what won instead")
     a.add_argument("--json", action="store_true", help="print one JSON object")
     a.add_argument(
         "--metrics",
@@ -186,15 +187,21 @@ def _authorship_line(authorship: Authorship | None, held: dict[str, int]) -> str
 def _audit(args: argparse.Namespace) -> int:
     from replay.audit import audit_summary
     from replay.provenance import node_history
+    from replay.sources import accounts
 
     store, rec = open_for_reading(args.ledger)
     warn_damage(args.ledger, rec)
     with store:
         result = _rebuild(store, args.at)
         history = node_history(store, args.node, result.version) if args.node else None
+        events = _events(store, result.version) if args.json or args.proposal else None
     if args.node and args.node not in result.state.nodes and not history:
         raise UserError(f"no node {args.node!r} at version {result.version}")
+    if args.proposal:
+        return _print_proposal(args, events or [])
     out = audit_summary(result.state)
+    if events is not None:
+        out["sources"] = accounts(events)
     if not result.valid:
         print(f"warning: {args.ledger}: {result.reason}; audited the last good version", file=sys.stderr)
     if getattr(args, "metrics", False):
@@ -247,6 +254,22 @@ def _print_metrics(args: argparse.Namespace, result: Rebuilt) -> int:
     print(f"version {result.version}  digest {result.state_digest}")
     for line in metrics_table(m):
         print(line)
+    return 0
+
+
+def _events(store: Any, stop: int) -> list[Any]:
+    from governor.events import decode_event
+
+    return [decode_event(env.payload) for env in store.read(0, stop)]
+
+
+def _print_proposal(args: argparse.Namespace, events: list[Any]) -> int:
+    from replay.sources import explain, explain_lines
+
+    story = explain(events, args.proposal)
+    if story is None:
+        raise UserError(f"no proposal {args.proposal!r} in the ledger")
+    print(json.dumps(story) if args.json else "\n".join(explain_lines(story)))
     return 0
 
 

@@ -50,14 +50,15 @@ class ScriptedBackend:
 
     name = "scripted"
 
-    def __init__(self, seed: int, *, share: float = 0.3, per_epoch: int = 3) -> None:
-        self.seed, self.share, self.per_epoch = seed, share, per_epoch
+    def __init__(self, seed: int | None = None, *, share: float = 0.3, per_epoch: int = 3) -> None:
+        self.seed, self.share, self.per_epoch = seed, share, per_epoch  # seed None: the mission's
 
     def ask(self, prompt: Prompt) -> Reply:
         s = prompt.state
         frontier = tuple(n["id"] for n in prompt.view["frontier"])
-        rng = np.random.default_rng([self.seed, zlib.crc32(prompt.source.encode()), prompt.epoch])
-        agent = NoisyAgent(self.seed, share=self.share, per_epoch=1)
+        seed = self.seed if self.seed is not None else (s.mission.seed if s.mission is not None else 0)
+        rng = np.random.default_rng([seed, zlib.crc32(prompt.source.encode()), prompt.epoch])
+        agent = NoisyAgent(seed, share=self.share, per_epoch=1)
         agent.name, agent.rng = prompt.source, rng
         out: list[Proposal] = []
         for k in range(self.per_epoch):
