@@ -2,7 +2,7 @@
 
 - `ScriptedBackend`: a deterministic planner (seeded from (seed, source, epoch), so an agent that joins late or
   is asked again answers the same) that writes its reply as a model would, as JSON text. Each epoch it makes
-  `per_epoch` proposals: assignments, diagnostic branches (a `diag.` node inserted near a frontier node's site),
+  `per_epoch` slots, each filled by a kind drawn (left empty when that kind does not apply): assignments (70 %), diagnostic branches (a `diag.` node inserted near a frontier node's site),
   repairs inside an open repair scope, and constraint updates (a soft preference between two frontier nodes);
   with probability `share` one is plausibly wrong instead — each of peers/noisy.py's mistakes (missing
   capability, optimistic energy, ignored lock, repair outside scope, relaxed safety hold), a hallucinated node or
@@ -41,7 +41,7 @@ from governor.state import State
 from peers.agent import Prompt, Reply, reply_schema
 from peers.noisy import WRONG_KINDS, NoisyAgent
 
-GOOD_KINDS = ("assign", "assign", "assign", "diagnose", "repair", "constraint")
+GOOD_KINDS = ("assign",) * 7 + ("diagnose", "repair", "constraint")  # drawn uniformly: 70 % assignments
 SCRIPTED_WRONG = (*WRONG_KINDS, "ghost", "stale")
 
 
@@ -62,11 +62,10 @@ class ScriptedBackend:
         agent.name, agent.rng = prompt.source, rng
         out: list[Proposal] = []
         for k in range(self.per_epoch):
-            wrong = rng.random() < self.share
-            kinds = [kd for kd in (SCRIPTED_WRONG if wrong else GOOD_KINDS) if self._applies(agent, s, frontier, kd)]
-            if not kinds:
-                continue
+            kinds = SCRIPTED_WRONG if rng.random() < self.share else GOOD_KINDS
             kind = kinds[int(rng.integers(len(kinds)))]
+            if not self._applies(agent, s, frontier, kind):
+                continue  # the slot stays empty: what was drawn does not apply to this state
             p = self._make(agent, s, frontier, k, kind, rng)
             if p is not None:
                 out.append(p)

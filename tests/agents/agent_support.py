@@ -3,6 +3,7 @@ in threads (the governor on the test's thread), its ledger as envelopes."""
 
 from __future__ import annotations
 
+import socket
 import threading
 from collections.abc import Callable
 from typing import Any
@@ -62,3 +63,18 @@ def run_mission(sources: dict[str, MakeSource], *, scenario: str = "factory", se
 
 def events(envs: list[Any]) -> list[Any]:
     return [decode_event(bytes(e.payload)) for e in envs]
+
+
+def free_endpoint() -> str:
+    """`tcp/127.0.0.1:PORT` with a port the kernel just handed out."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def read_ledger(path: Any) -> list[Any]:
+    """Every envelope of a finished ledger file."""
+    from ledger import MCAPStore
+
+    with MCAPStore.open(path, "r") as store:
+        return list(store.read(0, store.head().count))
