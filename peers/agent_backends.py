@@ -88,7 +88,9 @@ class ScriptedBackend:
               rng: np.random.Generator) -> Proposal | None:
         if kind in WRONG_KINDS:
             p = agent._wrong(s, frontier, k, kind)
-            return None if p is None else _renamed(p, f"wrong-{kind}")
+            if p is None or (kind == "lock" and not _overlaps_a_held_lock(s, p)):
+                return None  # a lock held over another interval is no mistake: the slot stays empty
+            return _renamed(p, f"wrong-{kind}")
         if kind == "assign":
             p = agent._reasonable(s, frontier, k)
             return None if p is None else _renamed(p, f"assign-{p.scope[0]}-{p.coalition[0]}")
@@ -119,6 +121,12 @@ class ScriptedBackend:
 
 def _ready_in(s: State, nodes: Any) -> list[str]:
     return sorted(n for n in nodes if n in s.nodes and s.nodes[n].state is NodeState.READY)
+
+
+def _overlaps_a_held_lock(s: State, p: Proposal) -> bool:
+    """Whether a lock the proposal grants overlaps another node's lock on the same resource."""
+    return any(g.start < lk.end and lk.start < g.end and lk.node != g.node
+               for g in p.delta_b.locks_add for lk in s.locks.get(g.resource, ()))
 
 
 def _renamed(p: Proposal, pid: str) -> Proposal:

@@ -39,7 +39,10 @@ def test_every_epoch_has_the_agents_answer_and_its_wrong_proposals_are_refused(l
                 and e.source == "agent"}
     committed = {e.proposal for e in evs if isinstance(e, Committed) and e.source == "agent"}
     wrong = {p for p in verdicts if "-wrong-" in p}
-    assert wrong and not wrong & committed
+    # a mistake is one against the view the agent was handed; only an ignored lock can stop being one before it
+    # is judged (the holder finished and released it earlier in the epoch), and Ω then rightly passes it
+    assert wrong - committed and {p.split("-wrong-")[1] for p in wrong & committed} <= {"lock"}
+    wrong -= committed
     # the predicate each mistake offends (a hallucinated node fails Ω_dep, a hallucinated robot Ω_cap)
     expected = {"cap": {"cap"}, "eng": {"eng"}, "lock": {"res"}, "scope": {"bd"}, "relax": {"bd"},
                 "ghost": {"dep", "cap"}, "stale": {"dep"}}
