@@ -99,3 +99,18 @@ def test_an_agent_on_a_chat_endpoint_every_reply_recorded_nothing_bad_committed_
     with contextlib.redirect_stdout(out):
         assert main(["replay", str(path), "--json"]) == 0
     assert json.loads(out.getvalue())["head_hash"] == envs[-1].hash
+    # audit: per-source accounting and one proposal explained, from the file alone
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["audit", str(path), "--json"]) == 0
+    llm = json.loads(out.getvalue())["sources"]["llm"]
+    assert llm["committed"] == len(committed) and llm["rejected"]["dep"] >= len(bad)
+    assert llm["answers"] == {o: sum(1 for r in said.values() if r.outcome == o) for o in set(EXPECTED.values())
+                              if any(r.outcome == o for r in said.values())}
+    ghost = sorted(bad)[0]
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["audit", str(path), "--proposal", ghost]) == 0
+    text = out.getvalue()
+    assert "not committed" in text and "unknown node weld.tower.9" in text and "the model said" in text
+    assert main(["audit", str(path), "--proposal", "no-such-id"]) == 2
