@@ -27,6 +27,7 @@ COMMANDS: dict[str, str] = {
     "audit": "forestboard.cmd_replay",
     "diff": "forestboard.cmd_replay",
     "bench": "forestboard.cmd_bench",
+    "keys": "forestboard.cmd_keys",
 }
 COMMAND_MODULES: tuple[str, ...] = tuple(dict.fromkeys(COMMANDS.values()))
 

@@ -30,6 +30,13 @@ Why each choice (each avoids a Zenoh trap that was reproduced):
   so a peer or a test may start before the governor or router it joins is listening.
 - Client mode through a Python router (`run_router`) is the multi-host layout; loopback peer-to-peer (governor
   listens, peers connect) needs no server to install.
+- With keys (`forestboard keys DIR`), a participant's config is the file `DIR/<id>.json5` (`keyed_config`): mutual
+  TLS with the site CA and, on the router and the governor, the access-control rules of `peers.bus_acl`. Only
+  endpoints, mode and lease may be overridden, each read back like above; a file Zenoh refuses is a `ConfigError`
+  in one line. Access control is enforced by the session that holds the rules against the sessions connected to
+  it: a router's against its clients, and a governor's own (peer mode, listening) against the robots connected
+  to it in client mode — measured, tests/bus/test_bus_tls_acl.py. A robot's own session still delivers its own
+  forgeries to itself; nobody else receives them.
 """
 
 from __future__ import annotations
@@ -39,6 +46,7 @@ import re
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, Literal
 
 import zenoh
@@ -82,6 +90,52 @@ def zenoh_config(
     if lease_ms is not None:
         _set(config, "transport/link/tx/lease", int(lease_ms))
     return config
+
+
+def keyed_config(
+    path: str | Path,
+    *,
+    mode: Mode | None = None,
+    connect: list[str] | None = None,
+    listen: list[str] | None = None,
+    lease_ms: int | None = None,
+) -> zenoh.Config:
+    """The config file `path` (written by `forestboard keys`), with optional overrides read back."""
+    try:
+        config = zenoh.Config.from_file(str(path))
+    except zenoh.ZError as err:
+        reason = re.sub(r"\s+at \S+\.rs:\d+\.?", "", str(err)).strip()
+        raise ConfigError(f"{path}: not a usable Zenoh config: {reason}") from None
+    if mode is not None:
+        _set(config, "mode", mode)
+    if connect is not None:
+        _set(config, "connect/endpoints", list(connect))
+    if listen is not None:
+        _set(config, "listen/endpoints", list(listen))
+    if lease_ms is not None:
+        _set(config, "transport/link/tx/lease", int(lease_ms))
+    return config
+
+
+def keyed_bus(
+    keydir: str | Path,
+    pid: str,
+    *,
+    connect: str | None = None,
+    listen: str | None = None,
+    mode: Mode | None = None,
+    lease_ms: int | None = None,
+    wait: float = 0.0,
+) -> ZenohBus:
+    """A bus for participant `pid` from the key directory `keydir` (e.g. a proposal source's client), optionally
+    connecting to (or listening on) another endpoint than the config's. TrustError when `keydir` holds no
+    identity for `pid`; ConfigError or BusUnavailable in one line otherwise."""
+    from ledger.trust import KeyDir
+
+    path = KeyDir(keydir).require(pid)
+    config = keyed_config(path, mode=mode, connect=None if connect is None else [connect],
+                          listen=None if listen is None else [listen], lease_ms=lease_ms)
+    return ZenohBus(config, wait=wait)
 
 
 class _Handle:
