@@ -171,3 +171,52 @@ def read_manifest(directory: str | Path) -> dict[str, Any]:
     if not isinstance(data, dict) or not isinstance(data.get("participants"), dict) or "mission" not in data:
         raise UserError(f"{path}: not a forestboard key manifest")
     return data
+
+
+# -- what `--keys DIR` participants share ------------------------------------------------------------------------
+
+
+def keyed_bus_or_error(directory: str, pid: str, *, mode: str | None = None, connect: list[str] | None = None,
+                       listen: list[str] | None = None, lease_ms: int | None = None, wait: float = 0.0) -> Any:
+    """Participant `pid`'s bus from key directory `directory`; every failure as one line (UserError)."""
+    from ledger.trust import TrustError
+    from peers.bus_zenoh import keyed_bus
+    from peers.errors import PeerError
+
+    try:
+        return keyed_bus(directory, pid, mode=mode, connect=connect, listen=listen,  # type: ignore[arg-type]
+                         lease_ms=lease_ms, wait=wait)
+    except (TrustError, PeerError) as err:
+        raise UserError(str(err)) from None
+
+
+def check_mission(manifest: dict[str, Any], scenario: str, seed: int, method: str) -> None:
+    """UserError unless the key directory was made for this mission (its rules would deny everything else)."""
+    want = (manifest.get("scenario"), manifest.get("seed"))
+    if want != (scenario, seed) or manifest.get("method") not in (None, method):
+        made = f"{want[0]}/seed {want[1]}" + (f"/{manifest['method']}" if manifest.get("method") else "")
+        raise UserError(f"the key directory was made for {made}, not {scenario}/seed {seed}/{method}")
+
+
+def mission_or_discovery(manifest: dict[str, Any]) -> tuple[str | None, str]:
+    """(the mission id if the manifest names one, the range key expression a peer may query to discover it)."""
+    m = str(manifest["mission"])
+    return (None if "$" in m or "*" in m else m), f"fb/{m}/ledger/range"
+
+
+def signer_or_error(directory: str) -> Any:
+    from ledger.trust import KeyDir, TrustError
+
+    try:
+        return KeyDir(directory).signer()
+    except TrustError as err:
+        raise UserError(str(err)) from None
+
+
+def verifier_or_error(directory: str) -> Any:
+    from ledger.trust import KeyDir, TrustError
+
+    try:
+        return KeyDir(directory).verifier()
+    except TrustError as err:
+        raise UserError(str(err)) from None

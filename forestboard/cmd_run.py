@@ -8,7 +8,7 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from forestboard.errors import UserError
 from forestboard.methods import METHODS
@@ -18,6 +18,7 @@ from sim2d import NAMES
 # Liveliness lease of a robot peer's session: a killed peer's token vanishes at once (its socket closes); a frozen
 # one after ~0.95 x lease. 5 s keeps a peer starved by a loaded machine from looking dead.
 PEER_LEASE_MS = 5000
+DEFAULT_EP = "tcp/127.0.0.1:7447"
 CONNECT_WAIT_S = 30.0  # how long a peer (or a --connect governor) keeps trying to reach its endpoint
 
 if TYPE_CHECKING:
@@ -28,22 +29,41 @@ if TYPE_CHECKING:
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    _register_run(sub)
+    _register_peer(sub)
+    _register_governor(sub)
+    ro = sub.add_parser("router", help="run a Zenoh router for multi-host missions",
+                        description="Run a Zenoh router listening on EP; governor and peers connect to it as clients. "
+                                    "With --keys DIR: mutual TLS and the mission's access control (default deny).")
+    ro.add_argument("--listen", default=None, metavar="EP",
+                    help="listen endpoint (default tcp/0.0.0.0:7447, or the one in DIR/router.json5 with --keys)")
+    ro.add_argument("--keys", metavar="DIR", help="key directory made by `forestboard keys`")
+    ro.set_defaults(handler=_router)
+
+
+def _register_run(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     r = sub.add_parser(
         "run",
         help="run a mission: the governor plus one robot peer per robot, then audit the ledger",
         description=(
             "Run SCENARIO with METHOD: the governor and one robot peer per robot (separate OS processes talking "
             "over Zenoh on loopback by default, or threads over an in-memory bus with --peers inproc), lockstep "
-            "epochs by default. The ledger is written under runs/ (never overwritten); the independent auditor "
-            "then checks every commitment against the scenario's truth. Progress goes to stderr; the summary (or "
-            "one JSON object with --json) to stdout."
+            "epochs by default. Processes are secure by default: keys are made next to the ledger "
+            "(<ledger>.keys/), links are mutual TLS under access control and the ledger is signed; --insecure "
+            "keeps plain TCP without signatures. --peers inproc has no network and needs no keys. The ledger is "
+            "written under runs/ (never overwritten); the independent auditor then checks every commitment "
+            "against the scenario's truth. Progress goes to stderr; the summary (or one JSON object with --json) "
+            "to stdout."
         ),
     )
     r.add_argument("scenario", nargs="?", default="factory", metavar="SCENARIO", help=f"one of {', '.join(NAMES)} (default factory)")
     r.add_argument("--seed", type=int, default=42, help="scenario seed, a non-negative integer (default 42)")
     r.add_argument("--method", default="ours", help=f"one of {', '.join(sorted(METHODS))} (default ours)")
     r.add_argument("--peers", choices=("processes", "inproc"), default="processes",
-                   help="robot peers as OS processes over Zenoh (default) or threads over an in-memory bus")
+                   help="robot peers as OS processes over Zenoh (default) or threads over an in-memory bus (no "
+                        "network, no keys needed)")
+    r.add_argument("--insecure", action="store_true",
+                   help="processes over plain loopback TCP: no keys, no TLS, no access control, no signatures")
     r.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
                    help="lockstep: each epoch waits for every live robot (deterministic ledger); realtime: takes "
                         "what has arrived")
@@ -52,29 +72,39 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     r.add_argument("--quiet", action="store_true", help="no progress lines")
     r.set_defaults(handler=_run)
 
+
+def _register_peer(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
         "peer",
         help="run one robot peer (joins a governor over Zenoh)",
         description=(
             "Run robot ROBOT as a peer: it connects to the governor (or a router) at EP, learns its mission from "
             "the ledger (catching up through the governor's range queryable), simulates its own body, executes "
-            "its committed trace, reports and bids each epoch, and exits 0 when the mission ends."
+            "its committed trace, reports and bids each epoch, and exits 0 when the mission ends. With --keys "
+            "DIR: client mode over mutual TLS as ROBOT, and only envelopes the governor signed are applied."
         ),
     )
     p.add_argument("--robot", required=True, metavar="ID", help="robot id, e.g. r01")
-    p.add_argument("--connect", default="tcp/127.0.0.1:7447", metavar="EP", help="Zenoh endpoint (default tcp/127.0.0.1:7447)")
-    p.add_argument("--mission", metavar="M", help="mission id (default: the one mission whose governor answers)")
-    p.add_argument("--client", action="store_true", help="connect in client mode (through a router)")
+    p.add_argument("--connect", default=None, metavar="EP",
+                   help="Zenoh endpoint (default tcp/127.0.0.1:7447, or the one in DIR/ID.json5 with --keys)")
+    p.add_argument("--mission", metavar="M", help="mission id (default: from DIR's manifest with --keys, else the "
+                                                  "one mission whose governor answers)")
+    p.add_argument("--client", action="store_true", help="connect in client mode (through a router; always with --keys)")
+    p.add_argument("--keys", metavar="DIR", help="key directory made by `forestboard keys`")
     p.add_argument("--timeout", type=float, default=None, help="give up after this many seconds")
     p.set_defaults(handler=_peer)
 
+
+def _register_governor(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     g = sub.add_parser(
         "governor",
         help="run the governor service alone (peers join with `forestboard peer`)",
         description=(
             "Run the governor for SCENARIO/--seed/--method, writing LEDGER, listening on EP (or connecting to a "
             "router). With --resume, rebuild the state from an existing LEDGER and continue where it stopped; "
-            "peers re-sync from the range queryable."
+            "peers re-sync from the range queryable. With --keys DIR: mutual TLS, the access-control rules on "
+            "its own session too, and every publication signed with DIR's signing key; by default it then "
+            "connects to the router of DIR/governor.json5 (--listen EP to be the one that listens instead)."
         ),
     )
     g.add_argument("scenario", metavar="SCENARIO", help=f"one of {', '.join(NAMES)}")
@@ -83,6 +113,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     g.add_argument("--ledger", required=True, metavar="PATH")
     g.add_argument("--listen", metavar="EP", help="listen endpoint (default tcp/127.0.0.1:7447)")
     g.add_argument("--connect", metavar="EP", help="connect to a router instead of listening")
+    g.add_argument("--keys", metavar="DIR", help="key directory made by `forestboard keys`")
     g.add_argument("--resume", action="store_true", help="continue an existing ledger")
     g.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     g.add_argument("--join-timeout", type=float, default=120.0, metavar="S",
@@ -91,11 +122,6 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="a robot whose liveliness token is gone for S seconds is lost (default 2)")
     g.add_argument("--quiet", action="store_true")
     g.set_defaults(handler=_governor)
-
-    ro = sub.add_parser("router", help="run a Zenoh router for multi-host missions",
-                        description="Run a Zenoh router listening on EP; governor and peers connect to it as clients.")
-    ro.add_argument("--listen", default="tcp/0.0.0.0:7447", metavar="EP")
-    ro.set_defaults(handler=_router)
 
 
 def _progress_printer(quiet: bool) -> object:
@@ -119,8 +145,12 @@ def _run(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise UserError(f"--seed must be a non-negative integer, not {args.seed}")
     t0 = time.monotonic()
+    if args.insecure and args.peers == "processes":
+        print("forestboard run: --insecure: plain TCP on loopback, no TLS, no access control, unsigned ledger",
+              file=sys.stderr)
     result = run_mission(args.scenario, args.seed, args.method, peers=args.peers, mode=args.mode,
-                         ledger=args.ledger, on_progress=_progress_printer(args.quiet))  # type: ignore[arg-type]
+                         ledger=args.ledger, on_progress=_progress_printer(args.quiet),  # type: ignore[arg-type]
+                         secure=not args.insecure)
     summary = result.summary()
     if args.json:
         print(json.dumps(summary))
@@ -128,7 +158,8 @@ def _run(args: argparse.Namespace) -> int:
     m = summary["metrics"]
     rows = [
         ("scenario", f"{result.scenario} (seed {result.seed})"), ("method", result.method),
-        ("peers", f"{result.peers}, {result.processes} OS process(es), {result.mode}"), ("ledger", result.ledger),
+        ("peers", f"{result.peers}, {result.processes} OS process(es), {result.mode}"),
+        ("security", result.security), ("ledger", result.ledger),
         ("events", result.events), ("head hash", result.head_hash), ("state digest", result.state_digest),
         ("raw completion", f"{m['raw_completion']:.3f}"), ("safe completion", f"{m['safe_completion']:.3f}"),
         ("invalid", m["invalid"]), ("lock violations", m["lock_violations"]), ("duplicates", m["duplicates"]),
@@ -142,50 +173,81 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _peer(args: argparse.Namespace) -> int:
-    from peers.bus_zenoh import BusUnavailable, ZenohBus, zenoh_config
     from peers.errors import PeerError
     from peers.runner import PeerRunner, discover_mission
 
-    conf = zenoh_config(mode="client" if args.client else "peer", connect=[args.connect], lease_ms=PEER_LEASE_MS)
-    try:  # the governor or router may not be listening yet: keep trying for a while
-        bus = ZenohBus(conf, wait=CONNECT_WAIT_S if args.timeout is None else min(args.timeout, CONNECT_WAIT_S))
-    except BusUnavailable as err:
-        raise UserError(str(err)) from None
+    wait = CONNECT_WAIT_S if args.timeout is None else min(args.timeout, CONNECT_WAIT_S)
+    mission, expr, verifier = args.mission, "fb/*/ledger/range", None
+    if args.keys:  # the governor or router may not be listening yet: keep trying for a while
+        from forestboard.cmd_keys import keyed_bus_or_error, mission_or_discovery, read_manifest, verifier_or_error
+
+        named, expr = mission_or_discovery(read_manifest(args.keys))
+        mission, verifier = mission or named, verifier_or_error(args.keys)
+        bus = keyed_bus_or_error(args.keys, args.robot, mode="client", lease_ms=PEER_LEASE_MS, wait=wait,
+                                 connect=[args.connect] if args.connect else None)
+    else:
+        from peers.bus_zenoh import BusUnavailable, ZenohBus, zenoh_config
+
+        conf = zenoh_config(mode="client" if args.client else "peer", connect=[args.connect or DEFAULT_EP],
+                            lease_ms=PEER_LEASE_MS)
+        try:
+            bus = ZenohBus(conf, wait=wait)
+        except BusUnavailable as err:
+            raise UserError(str(err)) from None
     try:
-        mission = args.mission or discover_mission(bus)
-        return PeerRunner(bus, mission, args.robot, log=lambda m: print(f"peer {args.robot}: {m}", file=sys.stderr)).run(args.timeout)
+        mission = mission or discover_mission(bus, key_expr=expr)
+        return PeerRunner(bus, mission, args.robot, verifier=verifier,
+                          log=lambda m: print(f"peer {args.robot}: {m}", file=sys.stderr)).run(args.timeout)
     except PeerError as err:
         raise UserError(str(err)) from None
     finally:
         bus.close()
 
 
+def _governor_bus(args: argparse.Namespace) -> tuple[Any, Any]:
+    """The governor's bus (and its signer with --keys). The bus first: a taken port fails before any ledger is
+    written; a ledger on disk means we are listening."""
+    if args.keys:
+        from forestboard.cmd_keys import check_mission, keyed_bus_or_error, read_manifest, signer_or_error
+
+        check_mission(read_manifest(args.keys), args.scenario, args.seed, args.method)
+        signer = signer_or_error(args.keys)
+        if args.listen:
+            return keyed_bus_or_error(args.keys, "governor", mode="peer", listen=[args.listen], connect=[]), signer
+        return keyed_bus_or_error(args.keys, "governor", mode="client", wait=CONNECT_WAIT_S,
+                                  connect=[args.connect] if args.connect else None), signer
+    from peers.bus_zenoh import BusUnavailable, ZenohBus, zenoh_config
+
+    conf = zenoh_config(mode="client", connect=[args.connect]) if args.connect else zenoh_config(
+        mode="peer", listen=[args.listen or DEFAULT_EP])
+    try:
+        return ZenohBus(conf, wait=CONNECT_WAIT_S if args.connect else 0.0), None
+    except BusUnavailable as err:
+        raise UserError(str(err)) from None
+
+
 def _governor(args: argparse.Namespace) -> int:
     from forestboard.session import method_or_error, scenario_or_error
     from governor.service import GovernorService
-    from peers.bus_zenoh import BusUnavailable, ZenohBus, zenoh_config
 
     scn = scenario_or_error(args.scenario, args.seed)
     meth = method_or_error(args.method)
     if args.join_timeout < 0 or args.grace < 0:
         raise UserError("--join-timeout and --grace must be non-negative")
+    if args.listen and args.connect:
+        raise UserError("--listen and --connect exclude each other")
     path = Path(args.ledger)
     if path.exists() and not args.resume:
         raise UserError(f"{path}: exists; use --resume to continue it")
-    # The bus first: a taken port fails before any ledger is written; a ledger on disk means we are listening.
-    conf = zenoh_config(mode="client", connect=[args.connect]) if args.connect else zenoh_config(
-        mode="peer", listen=[args.listen or "tcp/127.0.0.1:7447"])
-    try:
-        bus = ZenohBus(conf, wait=CONNECT_WAIT_S if args.connect else 0.0)
-    except BusUnavailable as err:
-        raise UserError(str(err)) from None
+    bus, signer = _governor_bus(args)
     try:
         journal, store = _open_journal(args, path, scn, meth)
     except BaseException:
         bus.close()
         raise
     cycle = meth.cycle(args.seed)
-    service = GovernorService(bus, journal, cycle, mode=args.mode, join_timeout=args.join_timeout, grace=args.grace,
+    service = GovernorService(bus, journal, cycle, mode=args.mode, join_timeout=args.join_timeout,
+                              grace=args.grace, signer=signer,
                               on_progress=_progress_printer(args.quiet))  # type: ignore[arg-type]
     try:
         service.start()
@@ -196,7 +258,6 @@ def _governor(args: argparse.Namespace) -> int:
         store.close()
     print(json.dumps({"ledger": str(path), "events": journal.state.version, "head_hash": journal.head}))
     return 0
-
 
 
 def _open_journal(args: argparse.Namespace, path: Path, scn: Scenario, meth: Method) -> tuple[Journal, MCAPStore]:
@@ -253,11 +314,20 @@ def _open_to_resume(path: Path) -> MCAPStore | None:
 def _router(args: argparse.Namespace) -> int:
     from peers.bus_zenoh import BusUnavailable, run_router
 
-    try:
-        bus = run_router([args.listen])
-    except BusUnavailable as err:
-        raise UserError(str(err)) from None
-    print(f"router listening on {args.listen} (Ctrl-C to stop)", file=sys.stderr)
+    if args.keys:
+        from forestboard.cmd_keys import keyed_bus_or_error, read_manifest
+
+        read_manifest(args.keys)
+        bus = keyed_bus_or_error(args.keys, "router", mode="router", listen=[args.listen] if args.listen else None)
+        where = args.listen or read_manifest(args.keys).get("endpoint", "its configured endpoint")
+    else:
+        try:
+            bus = run_router([args.listen or "tcp/0.0.0.0:7447"])
+        except BusUnavailable as err:
+            raise UserError(str(err)) from None
+        where = args.listen or "tcp/0.0.0.0:7447"
+    mode = "mutual TLS, access control on" if args.keys else "plain TCP, no access control"
+    print(f"router listening on {where} ({mode}; Ctrl-C to stop)", file=sys.stderr)
     try:
         while True:
             time.sleep(3600)

@@ -6,7 +6,13 @@ time, which never enters the ledger, goes to a sidecar `<ledger>.run.json` that 
 reads. In-process peers share one cost-grid cache (robots holding the same belief plan on the same grid; see
 sim2d.planner) and the decoding of the ledger frames they are all handed (each still checks the chain itself;
 see peers.replica). Processes mode starts the governor in this process, listening on a free loopback port, and one
-`forestboard peer` process per robot; every child is ended by its pid when the run ends or fails."""
+`forestboard peer` process per robot; every child is ended by its pid when the run ends or fails.
+
+Processes are secure by default: the run makes a key directory next to its ledger (`<ledger stem>.keys/`, see
+`forestboard keys`), the governor listens over mutual TLS with the access-control rules on its own session (it
+is the one the robots connect to, in client mode) and signs every publication; each robot process gets
+`--keys`, so it holds only its own identity and applies only signed envelopes. `secure=False` (`--insecure`)
+keeps plain loopback TCP without keys or signatures."""
 
 from __future__ import annotations
 
@@ -54,6 +60,7 @@ class RunResult:
     processes: int
     metrics: Metrics
     stats: dict[str, Any]
+    security: str = "in-process (no network)"
 
     def summary(self) -> dict[str, Any]:
         m = self.metrics
@@ -61,6 +68,7 @@ class RunResult:
             "scenario": self.scenario, "seed": self.seed, "method": self.method, "peers": self.peers,
             "mode": self.mode, "ledger": self.ledger, "events": self.events, "version": self.version,
             "head_hash": self.head_hash, "state_digest": self.state_digest, "processes": self.processes,
+            "security": self.security,
             "metrics": {
                 "raw_completion": m.raw_completion, "safe_completion": m.safe_completion, "invalid": m.invalid,
                 "lock_violations": m.lock_violations, "duplicates": m.duplicates, "abandoned": m.abandoned,
@@ -110,6 +118,7 @@ def run_mission(
     ledger: str | os.PathLike[str] | None = None,
     on_progress: Callable[[Progress], None] | None = None,
     answer_timeout: float = 600.0,
+    secure: bool = True,
 ) -> RunResult:
     """Run one mission and audit it."""
     scn = scenario_or_error(scenario, seed)
@@ -129,6 +138,7 @@ def run_mission(
     children: list[subprocess.Popen[bytes]] = []
     threads: list[threading.Thread] = []
     bus: Any = None
+    security, signer, peer_args = "in-process (no network)", None, []
     peer_log = tempfile.TemporaryFile()  # the children's stderr: a file, never an unread pipe that fills up
     try:
         journal = Journal(store, snapshot_every=1000)
@@ -142,12 +152,9 @@ def run_mission(
                 t = threading.Thread(target=runner.run, name=f"peer-{r.id}", daemon=True)
                 threads.append(t)
         else:
-            from peers.bus_zenoh import ZenohBus, zenoh_config
-
-            endpoint = f"tcp/127.0.0.1:{free_port()}"
-            bus = ZenohBus(zenoh_config(mode="peer", listen=[endpoint]))
+            bus, signer, peer_args, security = _zenoh_governor(path, scenario, seed, method_name, secure)
         service = GovernorService(bus, journal, cycle, mode=mode, on_progress=on_progress,
-                                  answer_timeout=answer_timeout)
+                                  answer_timeout=answer_timeout, signer=signer)
         service.start()
         if peers == "inproc":
             for t in threads:
@@ -155,9 +162,8 @@ def run_mission(
         else:
             for r in decl.robots:
                 children.append(subprocess.Popen(
-                    [sys.executable, "-m", "forestboard", "peer", "--robot", r.id, "--connect", endpoint,
-                     "--mission", decl.mission],
-                    stdout=subprocess.DEVNULL, stderr=peer_log))
+                    [sys.executable, "-m", "forestboard", "peer", "--robot", r.id, "--mission", decl.mission,
+                     *peer_args], stdout=subprocess.DEVNULL, stderr=peer_log))
             processes += len(children)
         service.run()
         for t in threads:
@@ -181,9 +187,43 @@ def run_mission(
             bus.close()
         store.close()
     Path(f"{path}.run.json").write_text(json.dumps({"decision_time_s": stats["t_decide"], "stats": stats,
-                                                    "peers": peers, "mode": mode, "processes": processes}))
+                                                    "peers": peers, "mode": mode, "processes": processes,
+                                                    "security": security}))
     with MCAPStore.open(path, "r") as reread:
         metrics = audit_ledger(reread, scn, decision_time_s=stats["t_decide"])
     return RunResult(scenario=scenario, seed=seed, method=method_name, peers=peers, mode=mode, ledger=str(path),
                      events=head.count, version=final.version, head_hash=head.hash, state_digest=state_digest(final),
-                     processes=processes, metrics=metrics, stats=stats)
+                     processes=processes, metrics=metrics, stats=stats, security=security)
+
+
+def keys_dir_for(ledger: Path) -> Path:
+    """Where a secure processes run keeps its keys: `<ledger stem>.keys/` next to the ledger."""
+    return ledger.with_suffix(".keys")
+
+
+def _zenoh_governor(path: Path, scenario: str, seed: int, method_name: str,
+                    secure: bool) -> tuple[Any, Any, list[str], str]:
+    """The governor's listening bus, its signer (or None), the robot processes' bus arguments, and what the
+    run's security is, in words."""
+    from peers.bus_zenoh import ZenohBus, zenoh_config
+
+    port = free_port()
+    if not secure:
+        endpoint = f"tcp/127.0.0.1:{port}"
+        return (ZenohBus(zenoh_config(mode="peer", listen=[endpoint])), None, ["--connect", endpoint],
+                "INSECURE: plain TCP on loopback, no access control, unsigned ledger (--insecure)")
+    from forestboard.cmd_keys import keyed_bus_or_error, participants, signer_or_error, write_keys
+    from peers.bus_acl import DEFAULT_HOSTS
+    from peers.convert import mission_id
+
+    keys = keys_dir_for(path)
+    if keys.exists():
+        raise UserError(f"{keys}: exists; a run makes its own keys (remove it or choose another --ledger)")
+    endpoint = f"tls/127.0.0.1:{port}"
+    write_keys(keys, {"version": 1, "scenario": scenario, "seed": seed, "method": method_name,
+                      "mission": mission_id(scenario, seed, method_name),
+                      "participants": participants(scenario, seed, []), "sources": [],
+                      "hosts": list(DEFAULT_HOSTS), "endpoint": endpoint})
+    bus = keyed_bus_or_error(str(keys), "governor", mode="peer", listen=[endpoint], connect=[])
+    return (bus, signer_or_error(str(keys)), ["--connect", endpoint, "--keys", str(keys)],
+            f"mutual TLS, access control, signed ledger (keys in {keys})")

@@ -80,10 +80,14 @@ def _rule(rid: str, flow: str, messages: Sequence[str], key_exprs: Sequence[str]
 
 
 def _everyone_rules(m: str) -> list[dict[str, Any]]:
+    """Reading the ledger; and being told that the governor listens to inputs and serves the range — a client's
+    publisher sends only once it has been told of a matching subscriber (without this rule a robot's feedback
+    publisher stays silent)."""
     ledger, rng = f"fb/{m}/ledger", f"fb/{m}/ledger/range"
     return [
         _rule("read-ledger-in", "ingress", ["declare_subscriber", "query"], [ledger, rng]),
         _rule("read-ledger-out", "egress", ["put", "reply"], [ledger, rng]),
+        _rule("told-of-governor", "egress", ["declare_subscriber", "declare_queryable"], [f"fb/{m}/in/**", rng]),
     ]
 
 
@@ -134,7 +138,7 @@ def access_control(m: str, participants: dict[str, str]) -> dict[str, Any]:
     rules = _everyone_rules(m) + _governor_rules(m) + _router_rules(m)
     everyone = sorted(participants)
     subjects = [{"id": "everyone", "cert_common_names": everyone}]
-    policies = [{"rules": ["read-ledger-in", "read-ledger-out"], "subjects": ["everyone"]}]
+    policies = [{"rules": ["read-ledger-in", "read-ledger-out", "told-of-governor"], "subjects": ["everyone"]}]
     for pid, role in sorted(participants.items()):
         if role == "robot":
             own = _robot_rules(m, pid)

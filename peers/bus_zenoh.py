@@ -121,8 +121,8 @@ def keyed_bus(
     keydir: str | Path,
     pid: str,
     *,
-    connect: str | None = None,
-    listen: str | None = None,
+    connect: list[str] | None = None,
+    listen: list[str] | None = None,
     mode: Mode | None = None,
     lease_ms: int | None = None,
     wait: float = 0.0,
@@ -133,8 +133,7 @@ def keyed_bus(
     from ledger.trust import KeyDir
 
     path = KeyDir(keydir).require(pid)
-    config = keyed_config(path, mode=mode, connect=None if connect is None else [connect],
-                          listen=None if listen is None else [listen], lease_ms=lease_ms)
+    config = keyed_config(path, mode=mode, connect=connect, listen=listen, lease_ms=lease_ms)
     return ZenohBus(config, wait=wait)
 
 

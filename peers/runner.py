@@ -48,12 +48,13 @@ from sim2d import generate
 from sim2d.planner import GridCache
 
 
-def discover_mission(bus: Bus, timeout: float = 30.0) -> str:
-    """The id of the one mission whose governor answers on the bus."""
+def discover_mission(bus: Bus, timeout: float = 30.0, key_expr: str = "fb/*/ledger/range") -> str:
+    """The id of the one mission whose governor answers on the bus at `key_expr` (under access control, a range
+    key expression the participant may query, e.g. `fb/<scenario>-<seed>-$*/ledger/range`)."""
     deadline = time.monotonic() + timeout
     req = messages.encode(messages.RangeRequest(start=0, stop=1))
     while time.monotonic() < deadline:
-        for raw in bus.query("fb/*/ledger/range", req, timeout=1.0):
+        for raw in bus.query(key_expr, req, timeout=1.0):
             try:
                 reply = messages.RANGE_REPLY.decode(raw)
                 event = decode_event(bytes(reply.events[0].payload))
