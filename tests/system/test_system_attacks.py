@@ -1,0 +1,194 @@
+"""Whole missions under attack, with keys (the factory scenario, seed 42, method ours).
+
+1. The multi-host layout (`forestboard router --keys`, the governor and every robot `--connect` to it): an
+   outsider with no credentials and one holding a certificate from another CA try to connect; an insider holding
+   robot r01's own config publishes, every epoch, on r02's keys and a source's, a chain-valid forged
+   `mission-ended` envelope on the ledger key, answers the range queryable and holds r02's liveliness token. All of
+   it is refused by TLS or by access control, so the ledger ends with **the same head hash as an unattacked run**
+   (the oracle's recorded head: a lockstep mission's ledger does not depend on who runs it, or where).
+2. `forestboard run --peers processes` (secure by default): the same insider, against the governor's own session,
+   also sends invalid bytes on r01's own keys. Those are r01's to send, so they reach the governor and are recorded
+   as InputRejected with their reason — and nothing else from the insider is. The head hash cannot equal the
+   unattacked run's here (the rejections are ledger events, and robots' proposals name the version they were made
+   against), which is why the attacks that must leave no trace and the ones that must be recorded are two runs.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import msgspec
+import pytest
+from system_support import free_endpoint, read_ledger, wait_for
+
+from governor import keys, messages
+from governor.codec import canonical
+from governor.events import EpochStarted, InputRejected, MissionEnded, decode_event
+from ledger import PendingEvent, decode_batch
+from ledger.chain import seal_batch
+from ledger.trust import CertificateAuthority
+from peers.bus_acl import participant_config
+from peers.bus_zenoh import BusUnavailable, ZenohBus, keyed_bus, zenoh_config
+from peers.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[2]
+MISSION = "factory-42-ours"
+GARBAGE = b"\x00\xff{not json" + bytes(range(64))
+
+
+def _oracle_head() -> str:
+    heads = json.loads((ROOT / "bench" / "oracle_heads.json").read_text())
+    return str(heads["runs"]["factory:42:ours"]["head_hash"])
+
+
+class Insider:
+    """Holds r01's identity; on each epoch it sees open, sends everything r01's config should not let it send (and,
+    when `own_garbage`, invalid bytes on r01's own keys)."""
+
+    def __init__(self, bus: ZenohBus, *, own_garbage: bool) -> None:
+        self.bus, self.own_garbage = bus, own_garbage
+        self.epochs: list[int] = []
+        self.lock = threading.Lock()
+        bus.serve(keys.range_key(MISSION), lambda _req: b"FORGED")
+        bus.declare_alive(keys.alive_key(MISSION, "r02"))
+        bus.subscribe(keys.ledger_key(MISSION), self._on_ledger)
+
+    def _on_ledger(self, _key: str, payload: bytes) -> None:
+        try:
+            batch = decode_batch(payload)
+        except (msgspec.DecodeError, msgspec.ValidationError):
+            return
+        if not batch.events:
+            return
+        last = batch.events[-1]
+        for env in batch.events:
+            event = decode_event(bytes(env.payload))
+            if isinstance(event, EpochStarted) and 1 <= event.epoch <= 6:
+                with self.lock:
+                    self.epochs.append(event.epoch)
+                self._attack(event.epoch, last.seq + 1, last.hash, event.tick)
+
+    def _attack(self, epoch: int, count: int, head: str, tick: int) -> None:
+        forged = seal_batch([PendingEvent("mission-ended", canonical(MissionEnded(epoch=epoch, tick=tick)), 0)],
+                            count, head)
+        self.bus.publish(keys.ledger_key(MISSION), messages.publication(list(forged), None))
+        for peer, channel in (("r02", "feedback"), ("r02", "proposal"), ("opt", "proposal"), ("r03", "feedback")):
+            self.bus.publish(keys.inbound_key(MISSION, peer, channel), GARBAGE)
+        if self.own_garbage:
+            self.bus.publish(keys.inbound_key(MISSION, "r01", "feedback"), GARBAGE)
+            self.bus.publish(keys.inbound_key(MISSION, "r01", "proposal"), GARBAGE)
+
+
+def _outsiders_are_refused(endpoint: str, ca_pem: Path, tmp: Path) -> None:
+    with pytest.raises(BusUnavailable):
+        ZenohBus(zenoh_config(mode="client", connect=[endpoint.replace("tls/", "tcp/")]))
+    other = CertificateAuthority.generate("another site")
+    cert, key = other.issue("r01")
+    (tmp / "o.pem").write_bytes(cert)
+    (tmp / "o.key").write_bytes(key)
+    conf = participant_config("r01", ca=ca_pem, cert=tmp / "o.pem", key=tmp / "o.key", mode="client",
+                              connect=[endpoint])
+    (tmp / "o.json5").write_text(json.dumps(conf))
+    from peers.bus_zenoh import keyed_config
+
+    with pytest.raises((BusUnavailable, ConfigError)):
+        ZenohBus(keyed_config(tmp / "o.json5"))
+
+
+def _popen(args: list[str], log: Path) -> subprocess.Popen[bytes]:
+    with open(log, "wb") as err:
+        return subprocess.Popen([sys.executable, "-m", "forestboard", *args], stdout=subprocess.DEVNULL, stderr=err)
+
+
+def _end(procs: list[subprocess.Popen[bytes]]) -> None:
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+    for p in procs:
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            pass
+
+
+@pytest.mark.network
+@pytest.mark.timeout(240)
+def test_attacks_through_a_router_with_keys_leave_the_ledger_as_an_unattacked_run(tmp_path: Path) -> None:
+    from sim2d import generate
+
+    kdir, ledger = tmp_path / "keys", tmp_path / "ledger.mcap"
+    made = subprocess.run([sys.executable, "-m", "forestboard", "keys", str(kdir), "factory", "--method", "ours",
+                           "--sources", "opt"], capture_output=True, text=True, timeout=60)
+    assert made.returncode == 0, made.stderr
+    ep = free_endpoint().replace("tcp/", "tls/")
+    procs: list[subprocess.Popen[bytes]] = []
+    insider = None
+    try:
+        procs.append(_popen(["router", "--keys", str(kdir), "--listen", ep], tmp_path / "router.err"))
+        procs.append(_popen(["governor", "factory", "--keys", str(kdir), "--connect", ep, "--ledger", str(ledger),
+                             "--quiet", "--join-timeout", "120"], tmp_path / "governor.err"))
+        bus = keyed_bus(kdir, "r01", connect=[ep], wait=30)
+        insider = Insider(bus, own_garbage=False)
+        _outsiders_are_refused(ep, kdir / "ca.pem", tmp_path)
+        for r in sorted(x.id for x in generate("factory", 42).robots):
+            procs.append(_popen(["peer", "--robot", r, "--keys", str(kdir), "--connect", ep, "--timeout", "180"],
+                                tmp_path / f"peer-{r}.err"))
+        gov = procs[1]
+        assert wait_for(lambda: gov.poll() is not None, 200, every=0.2), "the mission did not end"
+        assert gov.returncode == 0, (tmp_path / "governor.err").read_text()[-800:]
+    finally:
+        if insider is not None:
+            insider.bus.close()
+        _end(procs)
+    assert insider.epochs, "the insider never saw an epoch open: no attack was made"
+    envs = read_ledger(ledger)
+    assert not [e for e in envs if e.kind == "input-rejected"]
+    assert envs[-1].hash == _oracle_head()
+
+
+@pytest.mark.network
+@pytest.mark.timeout(240)
+def test_secure_processes_run_records_an_insiders_invalid_own_inputs_and_nothing_else(tmp_path: Path) -> None:
+    ledger = tmp_path / "run.mcap"
+    manifest = tmp_path / "run.keys" / "manifest.json"
+    with open(tmp_path / "run.err", "wb") as err:
+        run = subprocess.Popen([sys.executable, "-m", "forestboard", "run", "factory", "--ledger", str(ledger),
+                                "--json", "--quiet"], stdout=subprocess.PIPE, stderr=err)
+    insider = None
+    try:
+        assert wait_for(lambda: manifest.is_file() or run.poll() is not None, 60, every=0.05)
+        bus = keyed_bus(tmp_path / "run.keys", "r01", wait=30)  # r01's own config: the run's endpoint
+        insider = Insider(bus, own_garbage=True)
+        out, _ = run.communicate(timeout=200)
+    finally:
+        if insider is not None:
+            insider.bus.close()
+        _end([run])
+    assert run.returncode == 0, (tmp_path / "run.err").read_text()[-800:]
+    summary = json.loads(out)
+    assert "mutual TLS" in summary["security"]
+    assert insider.epochs, "the insider never saw an epoch open: no attack was made"
+    events = [decode_event(bytes(e.payload)) for e in read_ledger(ledger)]
+    rejected = [e for e in events if isinstance(e, InputRejected)]
+    assert rejected and {e.source for e in rejected} == {"r01"}, rejected[:5]
+    assert {e.channel for e in rejected} == {"feedback", "proposal"}
+    assert all(e.reason.startswith("undecodable") for e in rejected)
+    assert isinstance(events[-1], MissionEnded)
+    assert summary["metrics"]["invalid"] == 0
+
+
+@pytest.mark.network
+@pytest.mark.timeout(180)
+def test_insecure_run_says_so_and_makes_no_keys(tmp_path: Path) -> None:
+    ledger = tmp_path / "plain.mcap"
+    r = subprocess.run([sys.executable, "-m", "forestboard", "run", "factory", "--insecure", "--json", "--quiet",
+                        "--ledger", str(ledger)], capture_output=True, text=True, timeout=170)
+    assert r.returncode == 0, r.stderr[-800:]
+    assert "--insecure" in r.stderr and "no TLS" in r.stderr
+    summary = json.loads(r.stdout)
+    assert summary["security"].startswith("INSECURE") and summary["head_hash"] == _oracle_head()
+    assert not (tmp_path / "plain.keys").exists()
