@@ -28,6 +28,7 @@ COMMANDS: dict[str, str] = {
     "diff": "forestboard.cmd_replay",
     "bench": "forestboard.cmd_bench",
     "agent": "forestboard.cmd_agent",
+    "keys": "forestboard.cmd_keys",
 }
 COMMAND_MODULES: tuple[str, ...] = tuple(dict.fromkeys(COMMANDS.values()))
 
