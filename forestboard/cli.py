@@ -27,6 +27,9 @@ COMMANDS: dict[str, str] = {
     "audit": "forestboard.cmd_replay",
     "diff": "forestboard.cmd_replay",
     "bench": "forestboard.cmd_bench",
+    "view": "forestboard.cmd_view",
+    "export": "forestboard.cmd_view",
+    "render": "forestboard.cmd_view",
 }
 COMMAND_MODULES: tuple[str, ...] = tuple(dict.fromkeys(COMMANDS.values()))
 

@@ -41,6 +41,7 @@ EDGE_ONLY: dict[str, tuple[str, ...]] = {
     "zenoh": ("peers/bus_zenoh.py",),
     "mcap": ("ledger/mcap_store.py",),
     "pymunk": ("sim2d/",),
+    "foxglove": ("forestboard/foxglove_out.py",),
 }
 
 
