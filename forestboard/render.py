@@ -6,6 +6,7 @@ animates the mission frame by frame with the pillow writer."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import matplotlib
@@ -22,15 +23,24 @@ from replay.views import OUTCOMES, MissionView  # noqa: E402
 FLOOR = "#f6f5f0"
 
 
-def png(view: MissionView, out: str, dpi: int = 110) -> None:
-    """Draw the view at its last tick to `out`."""
+def png(view: MissionView, out: str, dpi: int = 110) -> Callable[[float, float], tuple[int, int]]:
+    """Draw the view at its last tick to `out`; returns where a map point (x, y metres) lies in the picture
+    (column, row in pixels), for a reader that checks what was drawn where."""
     fig, (ax_map, ax_gantt) = _figure(view)
     _draw_map(view, ax_map, view.end_tick)
     now = _draw_gantt(view, ax_gantt)
     now.set_xdata([_minutes(view, view.end_tick)] * 2)
     _title(view, fig, view.end_tick)
     fig.savefig(out, dpi=dpi)
+    scale, height = dpi / fig.dpi, fig.get_size_inches()[1] * dpi
+    to_data = ax_map.transData.frozen()
     plt.close(fig)
+
+    def pixel(x: float, y: float) -> tuple[int, int]:
+        px, py = to_data.transform((x, y))
+        return int(round(px * scale)), int(round(height - py * scale))
+
+    return pixel
 
 
 def gif(view: MissionView, out: str, frames: int = 60, fps: int = 8, dpi: int = 70) -> int:
