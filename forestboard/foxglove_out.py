@@ -352,7 +352,7 @@ def serve(view: MissionView, port: int, *, host: str = "127.0.0.1", ready: Calla
         server_listener=_Listener(player))  # type: ignore[arg-type]
     try:
         if ready is not None:
-            ready(server.port())
+            ready(server.port)
         while stop is None or not stop.is_set():
             player.step(server)
             time.sleep(0.02)  # playback pacing: 50 sends a second

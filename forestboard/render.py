@@ -14,7 +14,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
+from matplotlib.animation import PillowWriter  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
 from forestboard import palette  # noqa: E402
@@ -49,15 +50,14 @@ def gif(view: MissionView, out: str, frames: int = 60, fps: int = 8, dpi: int = 
     now = _draw_gantt(view, ax_gantt)
     ticks = sorted({int(round(t)) for t in np.linspace(0, view.end_tick, max(2, frames))})
 
-    def frame(k: int) -> list[Any]:
-        ax_map.clear()
-        _draw_map(view, ax_map, ticks[k])
-        now.set_xdata([_minutes(view, ticks[k])] * 2)
-        _title(view, fig, ticks[k])
-        return []
-
-    anim = FuncAnimation(fig, frame, frames=len(ticks), blit=False)
-    anim.save(out, writer=PillowWriter(fps=fps), dpi=dpi)
+    writer = PillowWriter(fps=fps)
+    with writer.saving(fig, out, dpi):
+        for tick in ticks:  # one draw per frame: redraw the map, move the Gantt's 'now' line
+            ax_map.clear()
+            _draw_map(view, ax_map, tick)
+            now.set_xdata([_minutes(view, tick)] * 2)
+            _title(view, fig, tick)
+            writer.grab_frame()
     plt.close(fig)
     return len(ticks)
 
@@ -179,18 +179,18 @@ def _draw_sites(view: MissionView, ax: Any, tick: int) -> None:
 def _draw_gantt(view: MissionView, ax: Any) -> Any:
     """The commitments, one row per robot; returns the 'now' line for the caller to move."""
     rows = {r: i for i, r in enumerate(view.robots)}
+    bars: dict[tuple[int, bool], list[tuple[tuple[float, float], str]]] = {}
+    locks: list[list[tuple[float, float]]] = []
     for cm in view.commitments:
         x0, x1 = _minutes(view, cm.start), _minutes(view, max(cm.end, cm.start + 1))
-        for r in cm.robots:
-            y = rows.get(r)
-            if y is None:
-                continue
-            ax.barh(y, x1 - x0, left=x0, height=0.62, color=palette.OUTCOME_COLOURS[cm.outcome],
-                    edgecolor="black" if cm.repair else "white", linewidth=0.6 if cm.repair else 0.4,
-                    hatch="////" if cm.repair else None)
-            for _, s, e in cm.locks:
-                ax.plot([_minutes(view, s), _minutes(view, e)], [y + 0.39] * 2, color="#222222", lw=1.4,
-                        solid_capstyle="butt")
+        for y in (rows[r] for r in cm.robots if r in rows):
+            bars.setdefault((y, bool(cm.repair)), []).append(((x0, x1 - x0), palette.OUTCOME_COLOURS[cm.outcome]))
+            locks += [[(_minutes(view, s), y + 0.39), (_minutes(view, e), y + 0.39)] for _, s, e in cm.locks]
+    for (y, repair), spans in bars.items():
+        ax.broken_barh([x for x, _ in spans], (y - 0.31, 0.62), facecolors=[c for _, c in spans],
+                       edgecolors="black" if repair else "white", linewidths=0.6 if repair else 0.4,
+                       hatch="////" if repair else None)
+    ax.add_collection(LineCollection(locks, colors="#222222", linewidths=1.4, capstyle="butt"))
     repairs = [line.tick for line in view.logs if line.kind == "repair"]
     for t in repairs:
         ax.axvline(_minutes(view, t), color=palette.KEEPOUT, ls="--", lw=1.0)

@@ -1,0 +1,98 @@
+"""`forestboard export`/`render`/`view` at the edges: outputs checked up front (one line, exit 2), a damaged
+ledger is one line and exit 3 (never a traceback, never a picture over a corrupt middle), a version below the
+damage may still be drawn, and every flag has help."""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from forestboard.cli import build_parser
+from ledger import open_ledger
+
+pytestmark = pytest.mark.timeout(120)
+
+
+def fb(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "forestboard", *args], capture_output=True, text=True, timeout=90)
+
+
+def _one_line(done: subprocess.CompletedProcess[str], code: int) -> str:
+    assert done.returncode == code, (done.returncode, done.stderr)
+    assert "Traceback" not in done.stderr
+    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, done.stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize("cmd, flag, bad, why", [
+    ("render", "--png", "{tmp}/missing/x.png", "does not exist"),
+    ("render", "--png", "{tmp}/x.txt", "must end in .png"),
+    ("render", "--png", "{tmp}", "is a folder"),
+    ("export", "--foxglove", "{tmp}/x.png", "must end in .mcap"),
+    ("export", "--foxglove", "{tmp}/nope/x.mcap", "does not exist"),
+    ("export", "--foxglove", "{ledger}", "is the ledger itself"),
+])
+def test_bad_outputs_are_one_line_and_exit_2(factory_ledger: Path, tmp_path: Path, cmd: str, flag: str, bad: str,
+                                              why: str) -> None:
+    out = bad.format(tmp=tmp_path, ledger=factory_ledger)
+    assert why in _one_line(fb(cmd, str(factory_ledger), flag, out), 2)
+    assert not (tmp_path / "x.png").exists() and not (tmp_path / "x.txt").exists()
+
+
+def test_a_gif_with_a_wrong_name_is_refused_before_drawing(factory_ledger: Path, tmp_path: Path) -> None:
+    done = fb("render", str(factory_ledger), "--png", str(tmp_path / "a.png"), "--gif", str(tmp_path / "a.png"))
+    assert "must end in .gif" in _one_line(done, 2)
+    assert not (tmp_path / "a.png").exists()
+
+
+def test_versions_and_epochs_out_of_range_are_exit_2(factory_ledger: Path, tmp_path: Path) -> None:
+    png = str(tmp_path / "a.png")
+    assert "out of range" in _one_line(fb("render", str(factory_ledger), "--png", png, "--at", "10000000"), 2)
+    assert "does not end" in _one_line(fb("render", str(factory_ledger), "--png", png, "--epoch", "100000"), 2)
+
+
+def _damaged_copies(ledger: Path, tmp_path: Path) -> dict[str, Path]:
+    data = ledger.read_bytes()
+    store, _ = open_ledger(ledger, "r")
+    with store:
+        count = store.head().count
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    flipped = bytearray(data)
+    at = data.index(b'"energy":', len(data) // 3) + len(b'"energy":') + 1  # a digit of a reported energy
+    flipped[at] = ord("7") if flipped[at] != ord("7") else ord("3")  # still valid JSON: only the chain can tell
+    flip = tmp_path / "flip.mcap"
+    flip.write_bytes(bytes(flipped))
+    assert count > 100
+    return {"cut": cut, "flip": flip}
+
+
+def test_a_damaged_ledger_is_one_line_and_exit_3(factory_ledger: Path, tmp_path: Path) -> None:
+    for name, bad in _damaged_copies(factory_ledger, tmp_path).items():
+        for args in (("export", str(bad), "--foxglove", str(tmp_path / f"{name}.view.mcap")),
+                     ("render", str(bad), "--png", str(tmp_path / f"{name}.png")),
+                     ("view", str(bad), "--port", "0")):
+            line = _one_line(fb(*args), 3)
+            assert "damaged" in line, (name, args[0], line)
+        assert not (tmp_path / f"{name}.png").exists() and not (tmp_path / f"{name}.view.mcap").exists()
+
+
+def test_a_version_before_the_damage_is_drawn_with_a_warning(factory_ledger: Path, tmp_path: Path) -> None:
+    cut = _damaged_copies(factory_ledger, tmp_path)["cut"]
+    done = fb("render", str(cut), "--png", str(tmp_path / "early.png"), "--at", "50")
+    assert done.returncode == 0, done.stderr
+    assert "damaged" in done.stderr and "before the damage" in done.stderr
+    assert (tmp_path / "early.png").stat().st_size > 10_000
+
+
+def test_every_flag_has_help() -> None:
+    parser = build_parser(("forestboard.cmd_view",))
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name in ("view", "export", "render"):
+        for action in sub.choices[name]._actions:
+            assert action.help, f"{name} {action.option_strings or action.dest} has no help"
