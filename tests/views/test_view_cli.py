@@ -5,20 +5,32 @@ damage may still be drawn, and every flag has help."""
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import subprocess
-import sys
+import traceback
 from pathlib import Path
 
 import pytest
 
-from forestboard.cli import build_parser
+from forestboard.cli import build_parser, main
 from ledger import open_ledger
 
 pytestmark = pytest.mark.timeout(120)
 
 
 def fb(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "forestboard", *args], capture_output=True, text=True, timeout=90)
+    """Run one command in this process (as `forestboard ARGS` would), capturing its exit code and output."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(args))
+        except SystemExit as exc:  # argparse's own errors
+            code = int(exc.code or 0)
+        except Exception:  # a traceback is what these tests rule out: show it as one
+            traceback.print_exc(file=err)
+            code = -1
+    return subprocess.CompletedProcess(["forestboard", *args], code, out.getvalue(), err.getvalue())
 
 
 def _one_line(done: subprocess.CompletedProcess[str], code: int) -> str:
