@@ -365,7 +365,8 @@ class _Collector:
 
     def finish(self, version: int, head: str) -> MissionView:
         view = self.view
-        assert view is not None
+        assert view is not None and self.state is not None
+        self._sample(self.state, self.tick)  # a view that stops mid-epoch shows the states at its last event
         for start, c in self.cons.values():
             view.constraints.append(_span(c, start, c.until))
         view.constraints.sort(key=lambda s: (s.start, s.id))

@@ -71,3 +71,17 @@ def test_a_broken_chain_is_an_error_not_a_partial_view(factory_ledger: Path) -> 
 def test_a_ledger_without_a_declaration_is_an_error() -> None:
     with pytest.raises(ViewError, match="declares no mission"):
         build_view(MemoryStore().read())
+
+
+def test_a_view_cut_mid_epoch_shows_the_states_at_its_last_event(factory_ledger: Path,
+                                                                 factory_events: list) -> None:
+    from governor.events import NodeTransitioned
+    from governor.model import Trigger
+
+    seq = next(i for i, (_, ev) in enumerate(factory_events)
+               if isinstance(ev, NodeTransitioned) and ev.trigger is Trigger.START)
+    store, _ = open_ledger(factory_ledger, "r")
+    with store:
+        view = build_view(store.read(0, seq + 1))
+    assert view.version == seq + 1
+    assert view.node_states(view.end_tick)[factory_events[seq][1].node] == "running"
