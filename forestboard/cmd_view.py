@@ -61,8 +61,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                       help="draw the mission after its first V events (V ≥ 1: event 1 declares the mission)")
     when.add_argument("--epoch", type=_count, metavar="E", help="draw the mission at the end of epoch E")
     r.add_argument("--gif", metavar="OUT.gif", help="also animate the mission (up to --at/--epoch) to this GIF")
-    r.add_argument("--frames", type=_frames, default=60, metavar="N",
-                   help="frames in the GIF, spread evenly over the mission (default 60, 2..600)")
+    r.add_argument("--frames", type=_frames, default=40, metavar="N",
+                   help="frames in the GIF, spread evenly over the mission (default 40, 2..600)")
     r.set_defaults(handler=_render)
 
 

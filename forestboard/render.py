@@ -44,7 +44,7 @@ def png(view: MissionView, out: str, dpi: int = 110) -> Callable[[float, float],
     return pixel
 
 
-def gif(view: MissionView, out: str, frames: int = 60, fps: int = 8, dpi: int = 70) -> int:
+def gif(view: MissionView, out: str, frames: int = 40, fps: int = 8, dpi: int = 70) -> int:
     """Animate the mission to `out` (GIF, pillow writer); returns the frames drawn."""
     fig, (ax_map, ax_gantt) = _figure(view)
     now = _draw_gantt(view, ax_gantt)
