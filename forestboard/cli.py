@@ -29,6 +29,9 @@ COMMANDS: dict[str, str] = {
     "bench": "forestboard.cmd_bench",
     "agent": "forestboard.cmd_agent",
     "keys": "forestboard.cmd_keys",
+    "view": "forestboard.cmd_view",
+    "export": "forestboard.cmd_view",
+    "render": "forestboard.cmd_view",
 }
 COMMAND_MODULES: tuple[str, ...] = tuple(dict.fromkeys(COMMANDS.values()))
 
