@@ -14,6 +14,14 @@ guess). Printed: one-way per (batch, peer); "reaches all peers" = per batch, the
 the number the targets (median ≤ 2 ms, p99 ≤ 10 ms) are about; and the publisher-side round trip to the last ack,
 for reference. Everything is in milliseconds.
 
+`--secure` runs the same stream as a signed mission over mutual TLS under access control: a key directory is made
+for the XL mission (24 robots) with `forestboard keys`' own code, the governor session listens on `tls/127.0.0.1`
+with the access-control rules on its own session, each peer connects in client mode as robot rNN with its own
+certificate, the keys are the project's (`fb/<m>/ledger`, acks on `fb/<m>/in/rNN/feedback`, tokens
+`fb/<m>/alive/rNN`), every batch carries a seal (Ed25519 over seq and the batch's sha256, `ledger.trust`) and a peer
+stamps a batch only after checking its hash and seal — so "reaches all peers" is commit to verified at every peer.
+Without `--secure` the same keys are used over plain TCP with no seal.
+
 `--ack-every K` makes each peer send one ack message per K batches (carrying the K receive stamps). With K = 1
 (the default) the bench also carries N acks per batch, 12,000 ack messages per second at the defaults, and on a
 2-core machine that load on 25 Python processes is what dominates the latency; with K = 25 (an ack per epoch-sized
@@ -37,23 +45,50 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from peers.bus_zenoh import ZenohBus, zenoh_config  # noqa: E402
+import hashlib  # noqa: E402
+
+import msgspec  # noqa: E402
+
+from peers.bus_zenoh import ZenohBus, keyed_bus, zenoh_config  # noqa: E402
 
 HEADER = 12  # seq (4 bytes) + publish monotonic_ns (8 bytes)
+MISSION = "xl-42-ours"  # the key space of the XL mission (24 robots), whose keys --secure makes
+SEAL_SEP = b"\n#seal#"
 
 
-def peer_main(index: int, endpoint: str, run: str, ack_every: int) -> None:
+def robot(index: int) -> str:
+    return f"r{index + 1:02d}"
+
+
+def peer_main(index: int, endpoint: str, run: str, ack_every: int, keydir: str) -> None:
     """One peer process: ack ledger batches with (seq, publish stamp, receive stamp) records, `ack_every` batches
-    per ack message (1 = an ack per batch)."""
+    per ack message (1 = an ack per batch). With a key directory: a TLS client as robot rNN that stamps a batch
+    only once its seal is checked."""
+    from ledger.trust import KeyDir, Seal, SealVerifier
+
     inbox: queue.SimpleQueue[tuple[bytes, int]] = queue.SimpleQueue()
-    bus = ZenohBus(zenoh_config(mode="peer", connect=[endpoint]))
-    bus.subscribe(f"bench/{run}/ledger", lambda _k, p: inbox.put((p[:HEADER], time.monotonic_ns())))
-    bus.declare_alive(f"bench/{run}/alive/{index}")
-    ack_key = f"bench/{run}/ack/{index}"
+    rid = robot(index)
+    verifier: SealVerifier | None = None
+    if keydir:
+        bus = keyed_bus(keydir, rid, mode="client", connect=[endpoint], wait=30)
+        verifier = KeyDir(keydir).verifier()
+    else:
+        bus = ZenohBus(zenoh_config(mode="peer", connect=[endpoint]))
+    seal_decoder = msgspec.json.Decoder(Seal)
+    bus.subscribe(f"fb/{MISSION}/ledger", lambda _k, p: inbox.put((p, time.monotonic_ns())))
+    bus.declare_alive(f"fb/{MISSION}/alive/{rid}")
+    ack_key = f"fb/{MISSION}/in/{rid}/feedback"
     print("ready", flush=True)
     pending: list[bytes] = []
     while True:
-        head, received = inbox.get()
+        payload, received = inbox.get()
+        head = payload[:HEADER]
+        if verifier is not None:
+            body, _, raw = payload.partition(SEAL_SEP)
+            seal = seal_decoder.decode(raw)
+            if seal.hash != hashlib.sha256(body).hexdigest() or verifier.check(seal) is not None:
+                continue  # never stamped: the bench then reports the batch as not acked by all peers
+            received = time.monotonic_ns()
         pending.append(head + received.to_bytes(8, "big"))
         seq = int.from_bytes(head[:4], "big")
         if len(pending) >= ack_every or seq >= 0xFFFF0000 or seq % ack_every == ack_every - 1:
@@ -71,13 +106,37 @@ def _line(name: str, xs: list[float], target: str = "") -> str:
             f"  (n={len(xs)}){'  ' + target if target else ''}")
 
 
-def main(peers: int, batches: int, size: int, gap_ms: float, ack_every: int) -> None:
+def _keys(tmp: str) -> str:
+    """A key directory for the XL mission, made by `forestboard keys`' own code."""
+    from forestboard.cmd_keys import participants, write_keys
+
+    parts = participants("xl", 42, [])
+    d = Path(tmp) / "keys"
+    write_keys(d, {"version": 1, "scenario": "xl", "seed": 42, "method": "ours", "mission": MISSION,
+                   "participants": parts, "sources": [], "hosts": ["localhost", "127.0.0.1"],
+                   "endpoint": "tls/127.0.0.1:7447"})
+    return str(d)
+
+
+def main(peers: int, batches: int, size: int, gap_ms: float, ack_every: int, secure: bool) -> None:
+    import tempfile
+
     sys.path.insert(0, str(ROOT / "tests" / "bus"))
     from bus_support import free_endpoint, wait_for
 
     run = uuid.uuid4().hex[:8]
+    tmp = tempfile.TemporaryDirectory(prefix="bench-bus-")
+    keydir, signer = "", None
     endpoint = free_endpoint()
-    gov = ZenohBus(zenoh_config(mode="peer", listen=[endpoint]))
+    if secure:
+        from ledger.trust import KeyDir
+
+        keydir = _keys(tmp.name)
+        signer = KeyDir(keydir).signer()
+        endpoint = endpoint.replace("tcp/", "tls/")
+        gov = keyed_bus(keydir, "governor", mode="peer", listen=[endpoint], connect=[])
+    else:
+        gov = ZenohBus(zenoh_config(mode="peer", listen=[endpoint]))
     acks: list[tuple[str, bytes, int]] = []
     lock = threading.Lock()
 
@@ -87,15 +146,15 @@ def main(peers: int, batches: int, size: int, gap_ms: float, ack_every: int) -> 
             acks.append((key, payload, now))
 
     alive: set[str] = set()
-    gov.subscribe(f"bench/{run}/ack/*", on_ack)
-    gov.watch_alive(f"bench/{run}/alive/*", lambda k, up: alive.add(k) if up else alive.discard(k))
+    gov.subscribe(f"fb/{MISSION}/in/**", on_ack)
+    gov.watch_alive(f"fb/{MISSION}/alive/*", lambda k, up: alive.add(k) if up else alive.discard(k))
     procs: list[subprocess.Popen[str]] = []
     try:
         t_spawn = time.monotonic()
         for i in range(peers):
             procs.append(subprocess.Popen(
                 [sys.executable, __file__, "--peer", str(i), "--endpoint", endpoint, "--run", run,
-                 "--ack-every", str(ack_every)],
+                 "--ack-every", str(ack_every), "--keydir", keydir],
                 cwd=ROOT, stdout=subprocess.PIPE, text=True))
         for p in procs:
             assert p.stdout is not None
@@ -103,10 +162,18 @@ def main(peers: int, batches: int, size: int, gap_ms: float, ack_every: int) -> 
             assert ok and p.stdout.readline().strip() == "ready", "a peer did not start"
         assert wait_for(lambda: len(alive) == peers, timeout=30), f"only {len(alive)} peers alive"
         # warm-up: publish until every peer's subscription is routed and its ack comes back
-        ledger = f"bench/{run}/ledger"
+        ledger = f"fb/{MISSION}/ledger"
+
+        def sealed(body: bytes, seq: int) -> bytes:
+            if signer is None:
+                return body
+            seal = signer.sign(seq, hashlib.sha256(body).hexdigest())
+            return body + SEAL_SEP + msgspec.json.encode(seal)
+
         warm = 0
         while True:
-            gov.publish(ledger, (0xFFFFFFFF - warm).to_bytes(4, "big") + time.monotonic_ns().to_bytes(8, "big"))
+            gov.publish(ledger, sealed((0xFFFFFFFF - warm).to_bytes(4, "big") + time.monotonic_ns().to_bytes(8, "big"),
+                                       0xFFFFFFFF - warm))
             warm += 1
             time.sleep(0.01)
             with lock:
@@ -114,7 +181,8 @@ def main(peers: int, batches: int, size: int, gap_ms: float, ack_every: int) -> 
                     break
             assert time.monotonic() - t_spawn < 90, "peers never all acknowledged"
         print(f"{peers} peer processes up and routed in {time.monotonic() - t_spawn:.1f} s; "
-              f"{batches} batches of {size} B, {gap_ms} ms apart, an ack per {ack_every} batch(es) per peer",
+              f"{batches} batches of {size} B, {gap_ms} ms apart, an ack per {ack_every} batch(es) per peer; "
+              f"{'mutual TLS, access control, signed and verified' if secure else 'plain TCP, unsigned'}",
               flush=True)
         time.sleep(0.2)
         with lock:
@@ -127,7 +195,7 @@ def main(peers: int, batches: int, size: int, gap_ms: float, ack_every: int) -> 
             while (now := time.monotonic_ns()) < next_at:
                 if next_at - now > 300_000:
                     time.sleep((next_at - now - 200_000) / 1e9)
-            gov.publish(ledger, seq.to_bytes(4, "big") + time.monotonic_ns().to_bytes(8, "big") + pad)
+            gov.publish(ledger, sealed(seq.to_bytes(4, "big") + time.monotonic_ns().to_bytes(8, "big") + pad, seq))
             next_at += gap_ns
         expected = peers * -(-batches // ack_every)
         wait_for(lambda: len(acks) >= expected, timeout=30)
@@ -141,6 +209,7 @@ def main(peers: int, batches: int, size: int, gap_ms: float, ack_every: int) -> 
             if p.stdout is not None:
                 p.stdout.close()
         gov.close()
+        tmp.cleanup()
 
     one_way: list[float] = []
     reach_all: dict[int, float] = {}
@@ -174,12 +243,14 @@ if __name__ == "__main__":
     ap.add_argument("--size", type=int, default=2048)
     ap.add_argument("--gap-ms", type=float, default=2.0)
     ap.add_argument("--ack-every", type=int, default=1, help="batches per ack message from each peer")
+    ap.add_argument("--secure", action="store_true", help="mutual TLS + access control + a seal on every batch")
+    ap.add_argument("--keydir", default="", help=argparse.SUPPRESS)
     ap.add_argument("--peer", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--endpoint", default="", help=argparse.SUPPRESS)
     ap.add_argument("--run", default="", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.peer is not None:
-        peer_main(a.peer, a.endpoint, a.run, a.ack_every)
+        peer_main(a.peer, a.endpoint, a.run, a.ack_every, a.keydir)
     else:
         print(f"cores: {os.cpu_count()}")
-        main(a.peers, a.batches, a.size, a.gap_ms, a.ack_every)
+        main(a.peers, a.batches, a.size, a.gap_ms, a.ack_every, a.secure)

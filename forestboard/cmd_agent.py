@@ -14,9 +14,6 @@ from typing import Any
 
 from forestboard.errors import UserError
 
-PEER_LEASE_MS = 5000
-CONNECT_WAIT_S = 30.0
-
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
@@ -38,9 +35,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--seed", type=int, metavar="N", help="scripted agent's seed (default: the mission's)")
     p.add_argument("--share", type=float, default=0.3, metavar="P",
                    help="scripted agent's share of plausibly wrong proposals (default 0.3)")
-    p.add_argument("--connect", default="tcp/127.0.0.1:7447", metavar="EP", help="Zenoh endpoint")
+    p.add_argument("--connect", default=None, metavar="EP",
+                   help="Zenoh endpoint (default: the one in DIR's config with --keys, else tcp/127.0.0.1:7447)")
     p.add_argument("--client", action="store_true", help="connect in client mode (through a router)")
-    p.add_argument("--keys", metavar="DIR", help="key directory (forestboard keys): take only sealed envelopes")
+    p.add_argument("--keys", metavar="DIR", help="key directory (forestboard keys): join over mutual TLS as the "
+                   "source's own identity and take only envelopes the governor sealed")
     p.add_argument("--mission", metavar="M", help="mission id (default: the one mission on the bus)")
     p.add_argument("--timeout", type=float, metavar="S", help="give up after S seconds (exit 1)")
     p.set_defaults(handler=_agent)
@@ -64,36 +63,20 @@ def backend_of(args: argparse.Namespace) -> Any:
         raise UserError("--backend openai needs the openai package: pip install 'forestboard[agent]'") from None
 
 
-def verifier_of(keys: str | None) -> Any:
-    """The governor's public key from a key directory (None without one)."""
-    if keys is None:
-        return None
-    from ledger.trust import KeyDir, TrustError
-
-    try:
-        return KeyDir(keys).verifier()
-    except (TrustError, OSError) as err:
-        raise UserError(f"--keys {keys}: {err}") from None
-
-
 def _agent(args: argparse.Namespace) -> int:
     from governor import keys
     from peers.agent import AgentClient
-    from peers.bus_zenoh import BusUnavailable, ZenohBus, zenoh_config
+    from forestboard.cmd_run import join_bus
     from peers.errors import PeerError
     from peers.runner import discover_mission
 
     if not keys.valid_id(args.source):
         raise UserError(f"--source {args.source!r} is not a participant id")
     backend = backend_of(args)
-    verifier = verifier_of(args.keys)
-    conf = zenoh_config(mode="client" if args.client else "peer", connect=[args.connect], lease_ms=PEER_LEASE_MS)
+    bus, mission, expr, verifier = join_bus(args.source, keys=args.keys, connect=args.connect, client=args.client,
+                                            timeout=args.timeout, mission=args.mission)
     try:
-        bus = ZenohBus(conf, wait=CONNECT_WAIT_S if args.timeout is None else min(args.timeout, CONNECT_WAIT_S))
-    except BusUnavailable as err:
-        raise UserError(str(err)) from None
-    try:
-        mission = args.mission or discover_mission(bus)
+        mission = mission or discover_mission(bus, key_expr=expr)
         client = AgentClient(bus, mission, args.source, backend, verifier=verifier,
                              log=lambda m: print(f"agent {args.source}: {m}", file=sys.stderr))
         return client.run(args.timeout)

@@ -173,28 +173,35 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def join_bus(pid: str, *, keys: str | None, connect: str | None, client: bool, timeout: float | None,
+             mission: str | None) -> tuple[Any, str | None, str, Any]:
+    """A robot's or a source's way onto the bus: (bus, mission id or None, the range key to discover it on, the
+    governor's seal verifier or None). With a key directory: mutual TLS as `pid`, client mode, the mission from
+    the manifest, seals checked. Without: plain TCP. Every failure is one line (UserError)."""
+    wait = CONNECT_WAIT_S if timeout is None else min(timeout, CONNECT_WAIT_S)
+    if keys:  # the governor or router may not be listening yet: keep trying for a while
+        from forestboard.cmd_keys import keyed_bus_or_error, mission_or_discovery, read_manifest, verifier_or_error
+
+        named, expr = mission_or_discovery(read_manifest(keys))
+        verifier = verifier_or_error(keys)
+        bus = keyed_bus_or_error(keys, pid, mode="client", lease_ms=PEER_LEASE_MS, wait=wait,
+                                 connect=[connect] if connect else None)
+        return bus, mission or named, expr, verifier
+    from peers.bus_zenoh import BusUnavailable, ZenohBus, zenoh_config
+
+    conf = zenoh_config(mode="client" if client else "peer", connect=[connect or DEFAULT_EP], lease_ms=PEER_LEASE_MS)
+    try:
+        return ZenohBus(conf, wait=wait), mission, "fb/*/ledger/range", None
+    except BusUnavailable as err:
+        raise UserError(str(err)) from None
+
+
 def _peer(args: argparse.Namespace) -> int:
     from peers.errors import PeerError
     from peers.runner import PeerRunner, discover_mission
 
-    wait = CONNECT_WAIT_S if args.timeout is None else min(args.timeout, CONNECT_WAIT_S)
-    mission, expr, verifier = args.mission, "fb/*/ledger/range", None
-    if args.keys:  # the governor or router may not be listening yet: keep trying for a while
-        from forestboard.cmd_keys import keyed_bus_or_error, mission_or_discovery, read_manifest, verifier_or_error
-
-        named, expr = mission_or_discovery(read_manifest(args.keys))
-        mission, verifier = mission or named, verifier_or_error(args.keys)
-        bus = keyed_bus_or_error(args.keys, args.robot, mode="client", lease_ms=PEER_LEASE_MS, wait=wait,
-                                 connect=[args.connect] if args.connect else None)
-    else:
-        from peers.bus_zenoh import BusUnavailable, ZenohBus, zenoh_config
-
-        conf = zenoh_config(mode="client" if args.client else "peer", connect=[args.connect or DEFAULT_EP],
-                            lease_ms=PEER_LEASE_MS)
-        try:
-            bus = ZenohBus(conf, wait=wait)
-        except BusUnavailable as err:
-            raise UserError(str(err)) from None
+    bus, mission, expr, verifier = join_bus(args.robot, keys=args.keys, connect=args.connect, client=args.client,
+                                            timeout=args.timeout, mission=args.mission)
     try:
         mission = mission or discover_mission(bus, key_expr=expr)
         return PeerRunner(bus, mission, args.robot, verifier=verifier,
@@ -231,8 +238,6 @@ def _governor(args: argparse.Namespace) -> int:
     from forestboard.session import method_or_error, scenario_or_error
     from governor.service import GovernorService
 
-    scn = scenario_or_error(args.scenario, args.seed)
-    meth = method_or_error(args.method)
     if args.join_timeout < 0 or args.grace < 0:
         raise UserError("--join-timeout and --grace must be non-negative")
     if args.listen and args.connect:
@@ -240,8 +245,12 @@ def _governor(args: argparse.Namespace) -> int:
     path = Path(args.ledger)
     if path.exists() and not args.resume:
         raise UserError(f"{path}: exists; use --resume to continue it")
+    # The bus before the scenario is generated (the slow part of start-up): a restarted governor is listening
+    # again at once, and its waiting robots reconnect while it rebuilds; they ask for the range until it serves.
     bus, signer = _governor_bus(args)
     try:
+        scn = scenario_or_error(args.scenario, args.seed)
+        meth = method_or_error(args.method)
         journal, store = _open_journal(args, path, scn, meth)
     except BaseException:
         bus.close()
