@@ -12,10 +12,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from forestboard.errors import UserError
-from forestboard.ledgerio import EXIT_DAMAGED, damage_line, open_for_reading, warn_damage
+from forestboard.ledgerio import EXIT_DAMAGED, answerable, damage_line, damaged, open_for_reading
 
 if TYPE_CHECKING:
-    from ledger import MCAPStore
+    from ledger import MCAPStore, Recovery
     from ledger.trust import SealVerifier
     from replay.authorship import Authorship, SealWalk
     from replay.rebuild import Rebuilt
@@ -50,12 +50,18 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         description=(
             "Rebuild the state of LEDGER at version V and print node-state counts, robots (pose, energy, trace), "
             "locks, constraints with their status, repairs and the derived ECT; with --node, that node's "
-            "provenance (every event, proposal and verdict that touched it)."
+            "provenance (every event, proposal and verdict that touched it). The whole file is verified first: "
+            f"a version the intact chain does not cover is one line naming the first bad seq and exit {EXIT_DAMAGED} "
+            "(a version below the damage is answered, with a warning that the ledger is damaged after it); "
+            "2 for bad input."
         ),
     )
-    a.add_argument("ledger", metavar="LEDGER")
-    a.add_argument("--at", type=int, metavar="V", help="version to audit (default: the head)")
+    a.add_argument("ledger", metavar="LEDGER", help="ledger file (.mcap)")
+    when = a.add_mutually_exclusive_group()
+    when.add_argument("--at", type=int, metavar="V", help="version to audit: the state after V events (default: the head)")
+    when.add_argument("--epoch", type=int, metavar="E", help="audit the state at the end of epoch E")
     a.add_argument("--node", metavar="ID", help="print this node's provenance")
+    a.add_argument("--nodes", action="store_true", help="list every node id with its state and owner")
     a.add_argument("--json", action="store_true", help="print one JSON object")
     a.add_argument(
         "--metrics",
@@ -70,35 +76,56 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     d = sub.add_parser(
         "diff",
         help="what changed between two versions",
-        description="Rebuild LEDGER at versions V1 and V2 and list what changed, record group by record group.",
+        description=(
+            "Rebuild LEDGER at versions V1 and V2 and list what changed, record group by record group: + added, "
+            f"- removed, ~ changed (only the fields that changed). Exit {EXIT_DAMAGED} when the intact chain does "
+            "not cover both versions, 2 for bad input."
+        ),
     )
-    d.add_argument("ledger", metavar="LEDGER")
-    d.add_argument("v1", type=int, metavar="V1")
-    d.add_argument("v2", type=int, metavar="V2")
+    d.add_argument("ledger", metavar="LEDGER", help="ledger file (.mcap)")
+    d.add_argument("v1", type=int, metavar="V1", help="the version to compare from")
+    d.add_argument("v2", type=int, metavar="V2", help="the version to compare to")
     d.add_argument("--json", action="store_true", help="print one JSON object")
     d.set_defaults(handler=_diff)
 
 
-def _rebuild(store: Any, to: int | None, use_snapshots: bool = True) -> Rebuilt:
-    from replay.errors import ReplayError
+def _rebuild(path: str, rec: Recovery, store: Any, to: int | None, use_snapshots: bool = True) -> Rebuilt:
+    """The state at `to`; a version past the intact prefix of a damaged file is the damage line (exit 3)."""
+    from replay.errors import ReplayError, VersionOutOfRange
     from replay.rebuild import rebuild
 
     try:
         return rebuild(store, to, use_snapshots=use_snapshots)
+    except VersionOutOfRange as err:
+        if rec.first_bad_seq is not None and err.version > rec.intact_events:
+            raise UserError(damage_line(path, rec), EXIT_DAMAGED) from None
+        raise UserError(str(err)) from None
     except ReplayError as err:
         raise UserError(str(err)) from None
+
+
+def _valid_state(path: str, rec: Recovery, store: Any, to: int | None) -> Rebuilt:
+    """The state at `to` (None: the head) when the verified chain covers it and every event up to it applies;
+    else one line naming the first bad seq (exit 3)."""
+    if to is None or to >= 0:  # a negative version is bad input, said by the rebuild
+        answerable(path, rec, to)
+    result = _rebuild(path, rec, store, to)
+    if not result.valid:
+        assert result.first_bad_seq is not None
+        raise damaged(path, result.first_bad_seq, result.reason)
+    return result
 
 
 def _replay(args: argparse.Namespace) -> int:
     from ledger.chain import verify_chain
 
     verifier = _trusted_key(args)
-    store, rec = open_for_reading(args.ledger, full_scan=True)
+    store, rec = open_for_reading(args.ledger)
     with store:
         held = store.seal_keys()
         walk = _seal_walk(store, verifier)
         check = verify_chain(walk.watch(store.read()) if walk is not None else store.read())
-        result = _rebuild(store, args.to, not args.no_snapshots)
+        result = _rebuild(args.ledger, rec, store, args.to, not args.no_snapshots)
     authorship = walk.result(check.valid_count) if walk is not None else None
     first_bad = rec.first_bad_seq if rec.first_bad_seq is not None else check.first_bad_seq
     if first_bad is None and not result.valid:
@@ -184,21 +211,20 @@ def _authorship_line(authorship: Authorship | None, held: dict[str, int]) -> str
 
 
 def _audit(args: argparse.Namespace) -> int:
-    from replay.audit import audit_summary
+    from replay.audit import audit_summary, node_list
     from replay.provenance import node_history
 
     store, rec = open_for_reading(args.ledger)
-    warn_damage(args.ledger, rec)
     with store:
-        result = _rebuild(store, args.at)
+        result = _valid_state(args.ledger, rec, store, _audit_version(args, store, rec))
+        if getattr(args, "metrics", False):
+            return _print_metrics(args, store, result)
         history = node_history(store, args.node, result.version) if args.node else None
     if args.node and args.node not in result.state.nodes and not history:
-        raise UserError(f"no node {args.node!r} at version {result.version}")
+        raise UserError(f"no node {args.node!r} at version {result.version} (list them with --nodes)")
     out = audit_summary(result.state)
-    if not result.valid:
-        print(f"warning: {args.ledger}: {result.reason}; audited the last good version", file=sys.stderr)
-    if getattr(args, "metrics", False):
-        return _print_metrics(args, result)
+    if args.nodes:
+        out["node_list"] = node_list(result.state)
     if history is not None:
         node = result.state.nodes.get(args.node)
         out["node"] = {
@@ -211,6 +237,20 @@ def _audit(args: argparse.Namespace) -> int:
         return 0
     _print_audit(out)
     return 0
+
+
+def _audit_version(args: argparse.Namespace, store: MCAPStore, rec: Recovery) -> int | None:
+    """The version `--at` or `--epoch` names (None: the head)."""
+    if args.epoch is None:
+        return args.at  # type: ignore[no-any-return]
+    from replay.facts import epoch_end_version
+
+    version = epoch_end_version(store, args.epoch)
+    if version is not None:
+        return version
+    if rec.first_bad_seq is not None:
+        raise UserError(damage_line(args.ledger, rec), EXIT_DAMAGED)
+    raise UserError(f"epoch {args.epoch} never ended in this ledger")
 
 
 def _decision_time(ledger_path: str) -> float | None:
@@ -229,18 +269,18 @@ def _decision_time(ledger_path: str) -> float | None:
     return float(value)
 
 
-def _print_metrics(args: argparse.Namespace, result: Rebuilt) -> int:
+def _print_metrics(args: argparse.Namespace, store: MCAPStore, result: Rebuilt) -> int:
     from replay.auditor import audit_ledger
     from replay.errors import ReplayError
     from replay.metrics import metrics_dict, metrics_table
 
     decision_time = _decision_time(args.ledger)
-    store, _ = open_for_reading(args.ledger)
-    with store:
-        try:
-            m = audit_ledger(store, to=result.version, decision_time_s=decision_time)
-        except ReplayError as err:
-            raise UserError(f"{args.ledger}: {err}") from None
+    try:
+        m = audit_ledger(store, to=result.version, decision_time_s=decision_time)
+    except ReplayError as err:
+        raise UserError(f"{args.ledger}: {err}") from None
+    if not m.valid:
+        raise damaged(args.ledger, m.version, m.reason)
     if args.json:
         print(json.dumps({"version": result.version, "state_digest": result.state_digest, **metrics_dict(m)}))
         return 0
@@ -264,8 +304,11 @@ def _print_audit(out: dict[str, Any]) -> None:
         print(f"lock  {res}: " + ", ".join(f"{h['node']} [{h['start']},{h['end']})" for h in held))
     for cid, c in out["constraints"].items():
         print(f"constraint {cid}: {c['type']} {c['status']} from {c['source']}")
-    if out["rejections"]:
-        print("rejections " + "  ".join(f"{k} {v}" for k, v in out["rejections"].items()))
+    if out["failed_checks"]:
+        print("failed checks " + "  ".join(f"{k} {v}" for k, v in out["failed_checks"].items()))
+    for nid, n in out.get("node_list", {}).items():
+        print(f"node  {nid:<28} {n['state']:<10} " + (",".join(n["owner"]) or "-") + ("" if n["executable"] else
+                                                                                          "  (composite)"))
     if out["ect"]:
         e = out["ect"]
         print(f"ect   units {e['units']}  " + "  ".join(f"{k} {v}" for k, v in e["edges"].items()))
@@ -277,28 +320,17 @@ def _print_audit(out: dict[str, Any]) -> None:
 
 
 def _diff(args: argparse.Namespace) -> int:
-    from replay.diff import diff_states
+    from replay.diff import diff_lines, diff_states
 
     store, rec = open_for_reading(args.ledger)
-    warn_damage(args.ledger, rec)
     with store:
-        a = _rebuild(store, args.v1).state
-        b = _rebuild(store, args.v2).state
-    out = diff_states(a, b)
+        hi = _valid_state(args.ledger, rec, store, max(args.v1, args.v2))
+        lo = _rebuild(args.ledger, rec, store, min(args.v1, args.v2))
+    a, b = (lo, hi) if args.v1 <= args.v2 else (hi, lo)
+    out = diff_states(a.state, b.state)
     if args.json:
         print(json.dumps(out, default=str))
         return 0
-    print(f"versions {out['from']} -> {out['to']}")
-    for name, (old, new) in out["scalars"].items():
-        print(f"  {name}: {old} -> {new}")
-    for group, change in out.items():
-        if group in ("from", "to", "scalars"):
-            continue
-        print(f"{group}:")
-        for k, v in change["added"].items():
-            print(f"  + {k}: {v}")
-        for k in change["removed"]:
-            print(f"  - {k}")
-        for k, (old, new) in change["changed"].items():
-            print(f"  ~ {k}: {old} -> {new}")
+    for line in diff_lines(out):
+        print(line)
     return 0

@@ -1,4 +1,10 @@
-"""Opening ledger files for the CLI: every ledger problem becomes a UserError with one clear line."""
+"""Opening ledger files for the CLI: every ledger problem becomes a UserError with one clear line.
+
+Every command that reads a ledger opens it with the full verifying scan (`open_ledger`: each batch decoded and
+its hashes recomputed, the file's records checked), so damage anywhere in the file is known before anything is
+answered. A command then asks `answerable` for the version it needs: a version the verified chain covers is
+answered (with one warning line when the file is damaged later on); a version beyond the first bad seq is one
+line naming that seq and exit 3. Never a clean answer over a corrupt middle."""
 
 from __future__ import annotations
 
@@ -11,20 +17,16 @@ from ledger.errors import CorruptLedger, LedgerFileMissing, NotALedger
 EXIT_DAMAGED = 3
 
 
-def open_for_reading(path: str, *, full_scan: bool = False) -> tuple[MCAPStore, Recovery]:
-    """Open `path` read-only: through its index when intact (fast), else its verified prefix."""
+def open_for_reading(path: str) -> tuple[MCAPStore, Recovery]:
+    """Open `path` read-only after a full verifying scan: the store holds the file's verified prefix."""
     try:
-        if full_scan:
-            return open_ledger(path, "r")
-        try:
-            store = MCAPStore.open(path, "r")
-            return store, store.recovery
-        except CorruptLedger:
-            return open_ledger(path, "r")
+        return open_ledger(path, "r")
     except LedgerFileMissing:
         raise UserError(f"{path}: no such file") from None
     except NotALedger as err:
         raise UserError(f"{path}: not a forestboard ledger ({err.reason})") from None
+    except CorruptLedger as err:
+        raise UserError(damage_line(path, err.recovery), EXIT_DAMAGED) from None
     except LedgerError as err:
         raise UserError(f"{path}: {err}") from None
     except IsADirectoryError:
@@ -40,6 +42,20 @@ def damage_line(path: str, rec: Recovery) -> str:
     return f"{path}: ledger damaged at {where}{at}: {rec.reason}; {rec.intact_events} events intact"
 
 
-def warn_damage(path: str, rec: Recovery) -> None:
-    if rec.first_bad_seq is not None:
-        print(f"warning: {damage_line(path, rec)}; reading the intact prefix", file=sys.stderr)
+def damaged(path: str, seq: int, reason: str | None) -> UserError:
+    """The one-line error (exit 3) for a ledger whose chain is not valid from `seq` on."""
+    return UserError(f"{path}: ledger damaged at seq {seq}: {reason}; {seq} events intact", EXIT_DAMAGED)
+
+
+def answerable(path: str, rec: Recovery, version: int | None) -> None:
+    """Raise (exit 3, one line) unless the verified chain covers `version` (None: the head of the file).
+    When it does but the file is damaged after it, or was not closed, say so in one warning line."""
+    bad = rec.first_bad_seq
+    if bad is not None and (version is None or version > bad):
+        raise UserError(damage_line(path, rec), EXIT_DAMAGED)
+    if bad is not None:
+        print(f"warning: {path}: ledger damaged from seq {bad} on ({rec.reason}); version {version} is verified",
+              file=sys.stderr)
+    elif rec.reason is not None:
+        print(f"warning: {path}: {rec.reason}", file=sys.stderr)
+

@@ -1,5 +1,6 @@
 """A readable summary of the mission state at one version: node-state counts, robots (pose, energy, trace),
-locks, constraints with their status, repairs, rejections, and the derived ECT's size."""
+locks, constraints with their status, repairs, failed verifier checks per predicate (`failed_checks`: one
+rejected proposal may fail several), and the derived ECT's size; `node_list` lists every node."""
 
 from __future__ import annotations
 
@@ -48,7 +49,17 @@ def audit_summary(state: State) -> dict[str, Any]:
         },
         "repairs": {rid: {"status": r.status, "scope": len(r.scope)} for rid, r in sorted(state.repairs.items())},
         "commits": state.commits,
-        "rejections": dict(sorted(state.rejections.items())),
+        "failed_checks": dict(sorted(state.rejections.items())),
         "inputs_rejected": dict(sorted(state.inputs_rejected.items())),
         "ect": ect_summary_of(state),
     }
+
+
+def node_list(state: State) -> dict[str, dict[str, Any]]:
+    """Every node id (sorted) with its state, whether it is executable, and its owner."""
+    out: dict[str, dict[str, Any]] = {}
+    for nid in sorted(state.nodes):
+        node, task = state.nodes[nid], state.tasks.get(nid)
+        out[nid] = {"state": node.state.value, "executable": node.executable,
+                    "owner": list(task.owner) if task is not None else []}
+    return out

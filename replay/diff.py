@@ -39,6 +39,12 @@ def _brief(group: str, value: Any) -> Any:
         return value.status.value
     if group == "tasks":
         return {"owner": list(value.owner), "start": value.start, "end": value.end, "progress": value.progress}
+    if group == "verifications":
+        return {"proposal": value.proposal, "verdict": "accepted" if value.ok else
+                "rejected (failed " + ", ".join(value.failed()) + ")"}
+    if group == "proposals":
+        return {"kind": value.kind.value, "source": value.source, "coalition": list(value.coalition),
+                "cost": value.cost}
     return msgspec.to_builtins(value)
 
 
@@ -62,3 +68,42 @@ def diff_states(a: State, b: State) -> dict[str, Any]:
         if added or removed or changed:
             out[group] = {"added": added, "removed": removed, "changed": changed}
     return out
+
+
+def _text(value: Any) -> str:
+    """A value as a person reads it: `key value` pairs, lists in brackets, floats without noise."""
+    if isinstance(value, dict):
+        return ", ".join(f"{k} {_text(v)}" for k, v in value.items()) or "{}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_text(v) for v in value) + "]"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if value is None:
+        return "-"
+    return str(value)
+
+
+def _change(old: Any, new: Any) -> str:
+    """old -> new; for two records, only the fields that differ."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        keys = [k for k in (*old, *(k for k in new if k not in old)) if old.get(k) != new.get(k)]
+        return "; ".join(f"{k} {_text(old.get(k))} -> {_text(new.get(k))}" for k in keys)
+    return f"{_text(old)} -> {_text(new)}"
+
+
+def diff_lines(out: dict[str, Any]) -> list[str]:
+    """`diff_states`' result as text lines: + added, - removed, ~ changed (only what changed)."""
+    lines = [f"versions {out['from']} -> {out['to']}"]
+    lines += [f"  {name}: {_text(old)} -> {_text(new)}" for name, (old, new) in out["scalars"].items()]
+    for group in GROUPS:
+        change = out.get(group)
+        if change is None:
+            continue
+        n = len(change["added"]), len(change["removed"]), len(change["changed"])
+        lines.append(f"{group}: {n[0]} added, {n[1]} removed, {n[2]} changed")
+        lines += [f"  + {k}: {_text(v)}" for k, v in change["added"].items()]
+        lines += [f"  - {k}" for k in change["removed"]]
+        lines += [f"  ~ {k}: {_change(old, new)}" for k, (old, new) in change["changed"].items()]
+    if len(lines) == 1 + len(out["scalars"]) and not out["scalars"]:
+        lines.append("  no change")
+    return lines

@@ -1,0 +1,77 @@
+"""Facts read straight off a ledger's envelopes, without folding it: events per kind, the simulated time span, the
+version at which an epoch ended, and the proposals received and rejected. `forestboard info` and `audit --epoch`
+use them; the chain itself is verified by whoever opened the store (the CLI opens with the full verifying scan)."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import msgspec
+
+from ledger import LedgerStore
+
+
+class _EpochMark(msgspec.Struct):
+    epoch: int
+    commits: int = 0
+    rejections: int = 0
+
+
+class _Verdict(msgspec.Struct):
+    ok: bool
+
+
+class _Verification(msgspec.Struct):
+    verdict: _Verdict
+
+
+_EPOCH = msgspec.json.Decoder(_EpochMark)
+_VERIFICATION = msgspec.json.Decoder(_Verification)
+
+
+class LedgerFacts(msgspec.Struct, kw_only=True):
+    """What one pass over the envelopes of a store finds."""
+
+    events: int = 0
+    kinds: dict[str, int] = {}
+    first_log_time: int | None = None
+    last_log_time: int | None = None
+    epochs_ended: int = 0
+    verdicts: int = 0
+    proposals_rejected: int = 0
+
+
+def ledger_facts(store: LedgerStore, to: int | None = None) -> LedgerFacts:
+    """Events per kind, first and last log time, epochs ended and verdicts (accepted / rejected) up to `to`."""
+    kinds: Counter[str] = Counter()
+    facts = LedgerFacts()
+    for env in store.read(0, to):
+        kinds[env.kind] += 1
+        if facts.first_log_time is None:
+            facts.first_log_time = env.log_time
+        facts.last_log_time = env.log_time
+        if env.kind == "verification":
+            facts.verdicts += 1
+            try:
+                facts.proposals_rejected += not _VERIFICATION.decode(env.payload).verdict.ok
+            except (msgspec.DecodeError, msgspec.ValidationError):
+                pass
+    facts.events = sum(kinds.values())
+    facts.kinds = dict(sorted(kinds.items()))
+    facts.epochs_ended = kinds.get("epoch-ended", 0)
+    return facts
+
+
+def epoch_end_version(store: LedgerStore, epoch: int) -> int | None:
+    """The version just after the event that ended epoch `epoch` (the state at the end of that epoch); None when
+    the ledger holds no such event."""
+    for env in store.read():
+        if env.kind != "epoch-ended":
+            continue
+        try:
+            mark = _EPOCH.decode(env.payload)
+        except (msgspec.DecodeError, msgspec.ValidationError):
+            continue
+        if mark.epoch == epoch:
+            return env.seq + 1
+    return None
