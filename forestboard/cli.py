@@ -26,6 +26,7 @@ COMMANDS: dict[str, str] = {
     "replay": "forestboard.cmd_replay",
     "audit": "forestboard.cmd_replay",
     "diff": "forestboard.cmd_replay",
+    "info": "forestboard.cmd_info",
     "bench": "forestboard.cmd_bench",
 }
 COMMAND_MODULES: tuple[str, ...] = tuple(dict.fromkeys(COMMANDS.values()))
@@ -41,11 +42,28 @@ def build_parser(modules: Sequence[str] = COMMAND_MODULES) -> argparse.ArgumentP
             "replaying the ledger."
         ),
     )
+    parser.add_argument("--version", action=_Version, help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in modules:
         importlib.import_module(name).register(sub)
     return parser
+
+
+class _Version(argparse.Action):
+    """--version: the installed package's version, looked up only when asked (start-up stays lean)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, help: str | None = None) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, help=help)
+
+    def __call__(self, parser: argparse.ArgumentParser, *_: object) -> None:
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            found = version("forestboard")
+        except PackageNotFoundError:
+            found = "unknown (not installed)"
+        parser.exit(message=f"forestboard {found}\n")
 
 
 def modules_for(argv: Sequence[str]) -> tuple[str, ...]:

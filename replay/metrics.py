@@ -91,7 +91,7 @@ def metrics_table(m: Metrics) -> list[str]:
         f"epochs             {m.epochs}",
         f"candidate evals    {m.candidate_evals}",
         f"commits            {m.commits}",
-        f"rejections         {rej}",
+        f"failed checks      {rej}",
         f"inputs rejected    {m.inputs_rejected}",
         f"decision time (s)  {dt}",
     ]
