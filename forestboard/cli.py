@@ -63,7 +63,8 @@ class _Version(argparse.Action):
             found = version("forestboard")
         except PackageNotFoundError:
             found = "unknown (not installed)"
-        parser.exit(message=f"forestboard {found}\n")
+        print(f"forestboard {found}")
+        parser.exit()
 
 
 def modules_for(argv: Sequence[str]) -> tuple[str, ...]:
@@ -74,6 +75,8 @@ def modules_for(argv: Sequence[str]) -> tuple[str, ...]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
+    if argv == ["--version"]:  # answered without registering (importing) every command module
+        _Version(["--version"], "version")(argparse.ArgumentParser(prog="forestboard"))
     parser = build_parser(modules_for(argv))
     args = parser.parse_args(argv)
     tune_gc()

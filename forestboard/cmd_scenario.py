@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+from pathlib import Path
 from typing import Any
 
 from forestboard.errors import UserError
@@ -18,7 +20,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=42, help="non-negative integer seed (default 42)")
     p.add_argument("--stress", type=float, default=0.0, help="disturbance/contention knob in [0, 1] (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
-    p.add_argument("--png", metavar="FILE", help="draw the map to FILE")
+    p.add_argument("--png", metavar="FILE", help="draw the map to FILE (a .png name in an existing folder)")
     p.set_defaults(handler=run)
 
 
@@ -28,6 +30,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"unknown scenario {args.name!r}; valid names: {', '.join(NAMES)}")
     if args.seed < 0:
         raise UserError(f"--seed must be a non-negative integer, got {args.seed}")
+    if args.png:
+        check_png_path(args.png)
     try:
         scn = generate(args.name, args.seed, args.stress)
     except Sim2dError as err:
@@ -62,6 +66,20 @@ def run(args: argparse.Namespace) -> int:
     if args.png:
         draw(scn, args.png)
     return 0
+
+
+def check_png_path(path: str) -> None:
+    """A path a PNG can be written to, checked before any work: a .png file name in an existing folder."""
+    target = Path(path)
+    if target.is_dir():
+        raise UserError(f"--png {path}: is a folder; give a file name such as {target / 'map.png'}")
+    if target.suffix.lower() != ".png":
+        raise UserError(f"--png {path}: the file name must end in .png")
+    folder = target.parent
+    if not folder.is_dir():
+        raise UserError(f"--png {path}: no such folder {str(folder)!r}")
+    if not os.access(folder, os.W_OK):
+        raise UserError(f"--png {path}: folder {str(folder)!r} is not writable")
 
 
 def draw(scn: Scenario, path: str) -> None:

@@ -40,7 +40,7 @@ def tiny_ledger(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-@pytest.mark.parametrize("command", [["replay"], ["audit"], ["audit", "--json"]])
+@pytest.mark.parametrize("command", [["replay"], ["audit"], ["audit", "--json"], ["info"], ["audit", "--nodes"]])
 def test_a_read_only_command_imports_no_generator_solver_or_peer(tiny_ledger: Path, command: list[str]) -> None:
     probe = (
         "import contextlib, io, json, sys\n"
