@@ -22,6 +22,12 @@ if TYPE_CHECKING:
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    _register_replay(sub)
+    _register_audit(sub)
+    _register_diff(sub)
+
+
+def _register_replay(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
         "replay",
         help="verify a ledger's hash chain and rebuild the mission state",
@@ -44,6 +50,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     trust.add_argument("--pubkey", metavar="FILE", help="trust this governor public key (PEM)")
     p.set_defaults(handler=_replay)
 
+
+def _register_audit(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     a = sub.add_parser(
         "audit",
         help="the mission state at one version: nodes, robots, locks, constraints, ECT",
@@ -73,6 +81,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     )
     a.set_defaults(handler=_audit)
 
+
+def _register_diff(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     d = sub.add_parser(
         "diff",
         help="what changed between two versions",
