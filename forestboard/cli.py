@@ -28,6 +28,11 @@ COMMANDS: dict[str, str] = {
     "diff": "forestboard.cmd_replay",
     "info": "forestboard.cmd_info",
     "bench": "forestboard.cmd_bench",
+    "agent": "forestboard.cmd_agent",
+    "keys": "forestboard.cmd_keys",
+    "view": "forestboard.cmd_view",
+    "export": "forestboard.cmd_view",
+    "render": "forestboard.cmd_view",
 }
 COMMAND_MODULES: tuple[str, ...] = tuple(dict.fromkeys(COMMANDS.values()))
 

@@ -70,6 +70,7 @@ def _register_audit(sub: argparse._SubParsersAction) -> None:  # type: ignore[ty
     when.add_argument("--epoch", type=int, metavar="E", help="audit the state at the end of epoch E")
     a.add_argument("--node", metavar="ID", help="print this node's provenance")
     a.add_argument("--nodes", action="store_true", help="list every node id with its state and owner")
+    a.add_argument("--proposal", metavar="ID", help="explain one proposal: claims, verdicts, what won instead")
     a.add_argument("--json", action="store_true", help="print one JSON object")
     a.add_argument(
         "--metrics",
@@ -223,6 +224,7 @@ def _authorship_line(authorship: Authorship | None, held: dict[str, int]) -> str
 def _audit(args: argparse.Namespace) -> int:
     from replay.audit import audit_summary, node_list
     from replay.provenance import node_history
+    from replay.sources import accounts
 
     store, rec = open_for_reading(args.ledger)
     with store:
@@ -230,11 +232,16 @@ def _audit(args: argparse.Namespace) -> int:
         if getattr(args, "metrics", False):
             return _print_metrics(args, store, result)
         history = node_history(store, args.node, result.version) if args.node else None
+        events = _events(store, result.version) if args.json or args.proposal else None
     if args.node and args.node not in result.state.nodes and not history:
         raise UserError(f"no node {args.node!r} at version {result.version} (list them with --nodes)")
+    if args.proposal:
+        return _print_proposal(args, events or [])
     out = audit_summary(result.state)
     if args.nodes:
         out["node_list"] = node_list(result.state)
+    if events is not None:
+        out["sources"] = accounts(events)
     if history is not None:
         node = result.state.nodes.get(args.node)
         out["node"] = {
@@ -297,6 +304,22 @@ def _print_metrics(args: argparse.Namespace, store: MCAPStore, result: Rebuilt) 
     print(f"version {result.version}  digest {result.state_digest}")
     for line in metrics_table(m):
         print(line)
+    return 0
+
+
+def _events(store: Any, stop: int) -> list[Any]:
+    from governor.events import decode_event
+
+    return [decode_event(env.payload) for env in store.read(0, stop)]
+
+
+def _print_proposal(args: argparse.Namespace, events: list[Any]) -> int:
+    from replay.sources import explain, explain_lines
+
+    story = explain(events, args.proposal)
+    if story is None:
+        raise UserError(f"no proposal {args.proposal!r} in the ledger")
+    print(json.dumps(story) if args.json else "\n".join(explain_lines(story)))
     return 0
 
 
