@@ -26,6 +26,7 @@ COMMANDS: dict[str, str] = {
     "replay": "forestboard.cmd_replay",
     "audit": "forestboard.cmd_replay",
     "diff": "forestboard.cmd_replay",
+    "info": "forestboard.cmd_info",
     "bench": "forestboard.cmd_bench",
     "agent": "forestboard.cmd_agent",
     "keys": "forestboard.cmd_keys",
@@ -46,11 +47,29 @@ def build_parser(modules: Sequence[str] = COMMAND_MODULES) -> argparse.ArgumentP
             "replaying the ledger."
         ),
     )
+    parser.add_argument("--version", action=_Version, help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in modules:
         importlib.import_module(name).register(sub)
     return parser
+
+
+class _Version(argparse.Action):
+    """--version: the installed package's version, looked up only when asked (start-up stays lean)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, help: str | None = None) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, help=help)
+
+    def __call__(self, parser: argparse.ArgumentParser, *_: object) -> None:
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            found = version("forestboard")
+        except PackageNotFoundError:
+            found = "unknown (not installed)"
+        print(f"forestboard {found}")
+        parser.exit()
 
 
 def modules_for(argv: Sequence[str]) -> tuple[str, ...]:
@@ -61,6 +80,8 @@ def modules_for(argv: Sequence[str]) -> tuple[str, ...]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
+    if argv == ["--version"]:  # answered without registering (importing) every command module
+        _Version(["--version"], "version")(argparse.ArgumentParser(prog="forestboard"))
     parser = build_parser(modules_for(argv))
     args = parser.parse_args(argv)
     tune_gc()
