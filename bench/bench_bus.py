@@ -20,7 +20,9 @@ with the access-control rules on its own session, each peer connects in client m
 certificate, the keys are the project's (`fb/<m>/ledger`, acks on `fb/<m>/in/rNN/feedback`, tokens
 `fb/<m>/alive/rNN`), every batch carries a seal (Ed25519 over seq and the batch's sha256, `ledger.trust`) and a peer
 stamps a batch only after checking its hash and seal — so "reaches all peers" is commit to verified at every peer.
-Without `--secure` the same keys are used over plain TCP with no seal.
+Without `--secure` the same keys are used over plain TCP with no seal; `--secure --no-seal` is TLS and access control
+without seals (what the links cost, apart from the signatures). Printed in secure mode: "reaches all peers" (the
+latest callback stamp) and "verified at all peers" (the latest stamp after the seal check).
 
 `--ack-every K` makes each peer send one ack message per K batches (carrying the K receive stamps). With K = 1
 (the default) the bench also carries N acks per batch, 12,000 ack messages per second at the defaults, and on a
@@ -52,6 +54,7 @@ import msgspec  # noqa: E402
 from peers.bus_zenoh import ZenohBus, keyed_bus, zenoh_config  # noqa: E402
 
 HEADER = 12  # seq (4 bytes) + publish monotonic_ns (8 bytes)
+REC = HEADER + 16  # an ack record: the header, the callback's stamp, the stamp once the seal is checked
 MISSION = "xl-42-ours"  # the key space of the XL mission (24 robots), whose keys --secure makes
 SEAL_SEP = b"\n#seal#"
 
@@ -60,7 +63,7 @@ def robot(index: int) -> str:
     return f"r{index + 1:02d}"
 
 
-def peer_main(index: int, endpoint: str, run: str, ack_every: int, keydir: str) -> None:
+def peer_main(index: int, endpoint: str, run: str, ack_every: int, keydir: str, seal: bool = True) -> None:
     """One peer process: ack ledger batches with (seq, publish stamp, receive stamp) records, `ack_every` batches
     per ack message (1 = an ack per batch). With a key directory: a TLS client as robot rNN that stamps a batch
     only once its seal is checked."""
@@ -71,7 +74,7 @@ def peer_main(index: int, endpoint: str, run: str, ack_every: int, keydir: str) 
     verifier: SealVerifier | None = None
     if keydir:
         bus = keyed_bus(keydir, rid, mode="client", connect=[endpoint], wait=30)
-        verifier = KeyDir(keydir).verifier()
+        verifier = KeyDir(keydir).verifier() if seal else None
     else:
         bus = ZenohBus(zenoh_config(mode="peer", connect=[endpoint]))
     seal_decoder = msgspec.json.Decoder(Seal)
@@ -88,8 +91,8 @@ def peer_main(index: int, endpoint: str, run: str, ack_every: int, keydir: str) 
             seal = seal_decoder.decode(raw)
             if seal.hash != hashlib.sha256(body).hexdigest() or verifier.check(seal) is not None:
                 continue  # never stamped: the bench then reports the batch as not acked by all peers
-            received = time.monotonic_ns()
-        pending.append(head + received.to_bytes(8, "big"))
+        verified = time.monotonic_ns()
+        pending.append(head + received.to_bytes(8, "big") + verified.to_bytes(8, "big"))
         seq = int.from_bytes(head[:4], "big")
         if len(pending) >= ack_every or seq >= 0xFFFF0000 or seq % ack_every == ack_every - 1:
             bus.publish(ack_key, b"".join(pending))
@@ -118,7 +121,8 @@ def _keys(tmp: str) -> str:
     return str(d)
 
 
-def main(peers: int, batches: int, size: int, gap_ms: float, ack_every: int, secure: bool) -> None:
+def main(peers: int, batches: int, size: int, gap_ms: float, ack_every: int, secure: bool,
+         seal: bool = True) -> None:
     import tempfile
 
     sys.path.insert(0, str(ROOT / "tests" / "bus"))
@@ -132,7 +136,7 @@ def main(peers: int, batches: int, size: int, gap_ms: float, ack_every: int, sec
         from ledger.trust import KeyDir
 
         keydir = _keys(tmp.name)
-        signer = KeyDir(keydir).signer()
+        signer = KeyDir(keydir).signer() if seal else None
         endpoint = endpoint.replace("tcp/", "tls/")
         gov = keyed_bus(keydir, "governor", mode="peer", listen=[endpoint], connect=[])
     else:
@@ -154,7 +158,7 @@ def main(peers: int, batches: int, size: int, gap_ms: float, ack_every: int, sec
         for i in range(peers):
             procs.append(subprocess.Popen(
                 [sys.executable, __file__, "--peer", str(i), "--endpoint", endpoint, "--run", run,
-                 "--ack-every", str(ack_every), "--keydir", keydir],
+                 "--ack-every", str(ack_every), "--keydir", keydir, *([] if seal else ["--no-seal"])],
                 cwd=ROOT, stdout=subprocess.PIPE, text=True))
         for p in procs:
             assert p.stdout is not None
@@ -182,7 +186,7 @@ def main(peers: int, batches: int, size: int, gap_ms: float, ack_every: int, sec
             assert time.monotonic() - t_spawn < 90, "peers never all acknowledged"
         print(f"{peers} peer processes up and routed in {time.monotonic() - t_spawn:.1f} s; "
               f"{batches} batches of {size} B, {gap_ms} ms apart, an ack per {ack_every} batch(es) per peer; "
-              f"{'mutual TLS, access control, signed and verified' if secure else 'plain TCP, unsigned'}",
+              f"{('mutual TLS, access control, ' + ('signed and verified' if seal else 'no seals')) if secure else 'plain TCP, unsigned'}",
               flush=True)
         time.sleep(0.2)
         with lock:
@@ -215,13 +219,16 @@ def main(peers: int, batches: int, size: int, gap_ms: float, ack_every: int, sec
     reach_all: dict[int, float] = {}
     rtt_all: dict[int, float] = {}
     per_batch: dict[int, int] = {}
-    records = [(payload[o:o + 20], t_ack) for _k, payload, t_ack in got for o in range(0, len(payload), 20)]
+    records = [(payload[o:o + REC], t_ack) for _k, payload, t_ack in got for o in range(0, len(payload), REC)]
+    checked: dict[int, float] = {}
     for payload, t_ack in records:
         seq = int.from_bytes(payload[:4], "big")
         if seq >= batches:
             continue  # a late warm-up ack
         t_pub = int.from_bytes(payload[4:12], "big")
         t_recv = int.from_bytes(payload[12:20], "big")
+        t_checked = int.from_bytes(payload[20:28], "big")
+        checked[seq] = max(checked.get(seq, 0.0), (t_checked - t_pub) / 1e6)
         ow = (t_recv - t_pub) / 1e6
         one_way.append(ow)
         reach_all[seq] = max(reach_all.get(seq, 0.0), ow)
@@ -232,6 +239,9 @@ def main(peers: int, batches: int, size: int, gap_ms: float, ack_every: int, sec
     print(_line("one-way publish -> a peer (ms)", one_way))
     print(_line("commit reaches all peers (ms)", [reach_all[s] for s in complete],
                 "target: median <= 2, p99 <= 10"))
+    if secure and seal:
+        print(_line("commit verified at all peers (ms)", [checked[s] for s in complete],
+                    "target: median <= 2.5, p99 <= 10"))
     if ack_every == 1:  # with grouped acks the ack also waits for its group: no round trip to speak of
         print(_line("round trip to the last ack (ms)", [rtt_all[s] for s in complete]))
 
@@ -244,13 +254,14 @@ if __name__ == "__main__":
     ap.add_argument("--gap-ms", type=float, default=2.0)
     ap.add_argument("--ack-every", type=int, default=1, help="batches per ack message from each peer")
     ap.add_argument("--secure", action="store_true", help="mutual TLS + access control + a seal on every batch")
+    ap.add_argument("--no-seal", action="store_true", help="with --secure: TLS and access control, no seals")
     ap.add_argument("--keydir", default="", help=argparse.SUPPRESS)
     ap.add_argument("--peer", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--endpoint", default="", help=argparse.SUPPRESS)
     ap.add_argument("--run", default="", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.peer is not None:
-        peer_main(a.peer, a.endpoint, a.run, a.ack_every, a.keydir)
+        peer_main(a.peer, a.endpoint, a.run, a.ack_every, a.keydir, not a.no_seal)
     else:
         print(f"cores: {os.cpu_count()}")
-        main(a.peers, a.batches, a.size, a.gap_ms, a.ack_every, a.secure)
+        main(a.peers, a.batches, a.size, a.gap_ms, a.ack_every, a.secure, not a.no_seal)
