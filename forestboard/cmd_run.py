@@ -70,7 +70,19 @@ def _register_run(sub: argparse._SubParsersAction) -> None:  # type: ignore[type
     r.add_argument("--ledger", metavar="PATH", help="ledger file to write (default runs/<scenario>-s<seed>-<method>.mcap)")
     r.add_argument("--json", action="store_true", help="print one JSON object at the end")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
+    _register_agent_flags(r)
     r.set_defaults(handler=_run)
+
+
+def _register_agent_flags(r: argparse.ArgumentParser) -> None:
+    a = r.add_argument_group("agent", "add an agent to the mission as a declared proposal source (lockstep waits "
+                                      "for its answer every epoch; what it said is recorded on the ledger)")
+    a.add_argument("--agent", choices=("scripted", "openai"), metavar="BACKEND",
+                   help="scripted (deterministic, seeded with the mission's seed) or openai (any OpenAI-compatible "
+                        "chat-completions endpoint at --agent-url)")
+    a.add_argument("--agent-url", metavar="URL", help="chat-completions base URL, e.g. http://127.0.0.1:8000/v1")
+    a.add_argument("--agent-model", default="default", metavar="M", help="model name sent to the endpoint")
+    a.add_argument("--agent-source", default="agent", metavar="NAME", help="the agent's source id (default agent)")
 
 
 def _register_peer(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -151,7 +163,7 @@ def _run(args: argparse.Namespace) -> int:
               file=sys.stderr)
     result = run_mission(args.scenario, args.seed, args.method, peers=args.peers, mode=args.mode,
                          ledger=args.ledger, on_progress=_progress_printer(args.quiet),  # type: ignore[arg-type]
-                         secure=not args.insecure)
+                         secure=not args.insecure, agent=_agent_spec(args))
     summary = result.summary()
     if args.json:
         print(json.dumps(summary))
@@ -171,6 +183,18 @@ def _run(args: argparse.Namespace) -> int:
     for k, v in rows:
         print(f"{k:<18} {v}")
     return 0
+
+
+def _agent_spec(args: argparse.Namespace) -> Any:
+    from forestboard.session import AgentSpec
+
+    if args.agent is None:
+        if args.agent_url is not None or args.agent_source != "agent" or args.agent_model != "default":
+            raise UserError("--agent-url, --agent-model and --agent-source need --agent scripted|openai")
+        return None
+    if args.agent == "scripted" and args.agent_url is not None:
+        raise UserError("--agent-url is for --agent openai")
+    return AgentSpec(backend=args.agent, source=args.agent_source, url=args.agent_url, model=args.agent_model)
 
 
 def join_bus(pid: str, *, keys: str | None, connect: str | None, client: bool, timeout: float | None,

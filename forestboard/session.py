@@ -12,7 +12,12 @@ Processes are secure by default: the run makes a key directory next to its ledge
 `forestboard keys`), the governor listens over mutual TLS with the access-control rules on its own session (it
 is the one the robots connect to, in client mode) and signs every publication; each robot process gets
 `--keys`, so it holds only its own identity and applies only signed envelopes. `secure=False` (`--insecure`)
-keeps plain loopback TCP without keys or signatures."""
+keeps plain loopback TCP without keys or signatures.
+
+With an agent (`AgentSpec`, `run --agent`), the mission declares its source id, so lockstep waits for its answer
+every epoch: in-process it is an `AgentClient` thread over the memory bus; with processes, the run's keys hold
+the source as a participant and a `forestboard agent` child joins with them (or over plain TCP with
+`secure=False`), ended by its pid like the robots."""
 
 from __future__ import annotations
 
@@ -31,6 +36,7 @@ from typing import Any
 
 from forestboard.errors import UserError
 from forestboard.methods import Method, method
+from governor.keys import valid_id
 from governor.journal import Journal
 from governor.service import GovernorService, Progress
 from governor.state import state_digest
@@ -108,6 +114,31 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+@dataclass(frozen=True)
+class AgentSpec:
+    """An agent added to a run as a declared proposal source (`run --agent`): its backend (scripted or openai),
+    source id, and for openai the endpoint's base URL and model."""
+
+    backend: str = "scripted"
+    source: str = "agent"
+    url: str | None = None
+    model: str = "default"
+
+    def cli_args(self) -> list[str]:
+        """The `forestboard agent` arguments that name this agent's backend."""
+        extra = ["--url", self.url, "--model", self.model] if self.backend == "openai" and self.url else []
+        return ["--source", self.source, "--backend", self.backend, *extra]
+
+    def backend_object(self) -> Any:
+        """The backend itself, as `forestboard agent` would build it (UserError for a bad combination)."""
+        from argparse import Namespace
+
+        from forestboard.cmd_agent import backend_of
+
+        return backend_of(Namespace(backend=self.backend, url=self.url, model=self.model, seed=None, share=0.3,
+                                    request_timeout=60.0, no_structured=False))
+
+
 def run_mission(
     scenario: str,
     seed: int,
@@ -119,81 +150,129 @@ def run_mission(
     on_progress: Callable[[Progress], None] | None = None,
     answer_timeout: float = 600.0,
     secure: bool = True,
+    agent: AgentSpec | None = None,
 ) -> RunResult:
-    """Run one mission and audit it."""
+    """Run one mission (with `agent` as a declared proposal source when given) and audit it."""
+    scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent)
+    decl = declare(scn, method_name, beta=meth.beta, sources=(agent.source,) if agent else ())
+    cycle = meth.cycle(seed)
+    store = MCAPStore.create(path)
+    launch = _Launch(peers, agent)
+    try:
+        journal = Journal(store, snapshot_every=1000)
+        journal.append([decl], 0)
+        if peers == "inproc":
+            bus, signer = launch.threads_over_memory(decl)
+        else:
+            bus, signer, launch.child_args, launch.security = _zenoh_governor(path, scenario, seed, method_name,
+                                                                              secure, agent)
+        launch.bus = bus
+        service = GovernorService(bus, journal, cycle, mode=mode, on_progress=on_progress,
+                                  answer_timeout=answer_timeout, signer=signer)
+        service.start()
+        launch.start(decl)
+        service.run()
+        launch.wait()
+        service.close()
+        stats = dict(vars(cycle.stats))
+        final = journal.state
+        head = store.head()
+    finally:
+        launch.close()
+        store.close()
+    Path(f"{path}.run.json").write_text(json.dumps({"decision_time_s": stats["t_decide"], "stats": stats,
+                                                    "peers": peers, "mode": mode, "processes": launch.processes,
+                                                    "security": launch.security}))
+    with MCAPStore.open(path, "r") as reread:
+        metrics = audit_ledger(reread, scn, decision_time_s=stats["t_decide"])
+    return RunResult(scenario=scenario, seed=seed, method=method_name, peers=peers, mode=mode, ledger=str(path),
+                     events=head.count, version=final.version, head_hash=head.hash, state_digest=state_digest(final),
+                     processes=launch.processes, metrics=metrics, stats=stats, security=launch.security)
+
+
+def _checked(scenario: str, seed: int, method_name: str, peers: str, mode: str,
+             ledger: str | os.PathLike[str] | None, agent: AgentSpec | None) -> tuple[Scenario, Method, Path]:
+    """The scenario, the method and the ledger path of a run, every argument checked (UserError) before any
+    file is made."""
     scn = scenario_or_error(scenario, seed)
     meth = method_or_error(method_name)
     if peers not in ("inproc", "processes"):
         raise UserError(f"--peers must be inproc or processes, not {peers!r}")
     if mode not in ("lockstep", "realtime"):
         raise UserError(f"--mode must be lockstep or realtime, not {mode!r}")
+    if agent is not None:
+        if not valid_id(agent.source):
+            raise UserError(f"--agent-source {agent.source!r} is not a valid id (1-64 letters, digits, '_' or '-')")
+        if agent.source in {r.id for r in scn.robots} | {"governor", "router"}:
+            raise UserError(f"--agent-source {agent.source!r} is already a participant of the mission")
+        agent.backend_object()  # a bad combination (openai without a URL) fails before any file is made
     path = Path(ledger) if ledger is not None else default_ledger(scenario, seed, method_name)
     if path.exists():
         raise UserError(f"{path}: exists; a run never overwrites a ledger (choose another --ledger)")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    decl = declare(scn, method_name, beta=meth.beta)
-    cycle = meth.cycle(seed)
-    store = MCAPStore.create(path)
-    processes = 1
-    children: list[subprocess.Popen[bytes]] = []
-    threads: list[threading.Thread] = []
-    bus: Any = None
-    security, signer, peer_args = "in-process (no network)", None, []
-    peer_log = tempfile.TemporaryFile()  # the children's stderr: a file, never an unread pipe that fills up
-    try:
-        journal = Journal(store, snapshot_every=1000)
-        journal.append([decl], 0)
-        if peers == "inproc":
-            net = MemoryNetwork()
-            bus = net.bus()
-            grids, frames = GridCache(size=4), DecodedFrames()
-            for r in decl.robots:
-                runner = PeerRunner(net.bus(), decl.mission, r.id, grids=grids, frames=frames)
-                t = threading.Thread(target=runner.run, name=f"peer-{r.id}", daemon=True)
-                threads.append(t)
-        else:
-            bus, signer, peer_args, security = _zenoh_governor(path, scenario, seed, method_name, secure)
-        service = GovernorService(bus, journal, cycle, mode=mode, on_progress=on_progress,
-                                  answer_timeout=answer_timeout, signer=signer)
-        service.start()
-        if peers == "inproc":
-            for t in threads:
-                t.start()
-        else:
-            for r in decl.robots:
-                children.append(subprocess.Popen(
-                    [sys.executable, "-m", "forestboard", "peer", "--robot", r.id, "--mission", decl.mission,
-                     *peer_args], stdout=subprocess.DEVNULL, stderr=peer_log))
-            processes += len(children)
-        service.run()
-        for t in threads:
+    if ledger is None:
+        path.parent.mkdir(parents=True, exist_ok=True)  # the default runs/ folder is made; no other
+    elif not path.parent.is_dir():
+        raise UserError(f"{path.parent}: no such folder for --ledger (create it first)")
+    return scn, meth, path
+
+
+class _Launch:
+    """The robot peers and the agent of one run: threads over an in-memory bus, or child processes ended by
+    their pid when the run ends or fails."""
+
+    def __init__(self, peers: str, agent: AgentSpec | None) -> None:
+        self.peers, self.agent = peers, agent
+        self.threads: list[threading.Thread] = []
+        self.children: list[subprocess.Popen[bytes]] = []
+        self.child_args: list[str] = []
+        self.bus: Any = None
+        self.processes = 1
+        self.security = "in-process (no network)"
+        self.log = tempfile.TemporaryFile()  # the children's stderr: a file, never an unread pipe that fills up
+
+    def threads_over_memory(self, decl: Any) -> tuple[Any, None]:
+        net = MemoryNetwork()
+        bus = net.bus()  # the governor's, made first
+        grids, frames = GridCache(size=4), DecodedFrames()
+        runs = [PeerRunner(net.bus(), decl.mission, r.id, grids=grids, frames=frames).run for r in decl.robots]
+        if self.agent is not None:
+            from peers.agent import AgentClient
+
+            runs.append(AgentClient(net.bus(), decl.mission, self.agent.source, self.agent.backend_object()).run)
+        self.threads = [threading.Thread(target=run, name=f"run-{k}", daemon=True) for k, run in enumerate(runs)]
+        return bus, None
+
+    def start(self, decl: Any) -> None:
+        for t in self.threads:
+            t.start()
+        if self.peers != "processes":
+            return
+        cmds = [["peer", "--robot", r.id] for r in decl.robots]
+        if self.agent is not None:
+            cmds.append(["agent", *self.agent.cli_args()])
+        for cmd in cmds:
+            self.children.append(subprocess.Popen(
+                [sys.executable, "-m", "forestboard", *cmd, "--mission", decl.mission, *self.child_args],
+                stdout=subprocess.DEVNULL, stderr=self.log))
+        self.processes += len(self.children)
+
+    def wait(self) -> None:
+        for t in self.threads:
             t.join(timeout=30)
-        for c in children:
+        for c in self.children:
             try:
                 c.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 c.kill()
-        service.close()
-        stats = dict(vars(cycle.stats))
-        final = journal.state
-        head = store.head()
-    finally:
-        for c in children:
+
+    def close(self) -> None:
+        for c in self.children:
             if c.poll() is None:
                 c.kill()
                 c.wait(timeout=10)
-        peer_log.close()
-        if bus is not None:
-            bus.close()
-        store.close()
-    Path(f"{path}.run.json").write_text(json.dumps({"decision_time_s": stats["t_decide"], "stats": stats,
-                                                    "peers": peers, "mode": mode, "processes": processes,
-                                                    "security": security}))
-    with MCAPStore.open(path, "r") as reread:
-        metrics = audit_ledger(reread, scn, decision_time_s=stats["t_decide"])
-    return RunResult(scenario=scenario, seed=seed, method=method_name, peers=peers, mode=mode, ledger=str(path),
-                     events=head.count, version=final.version, head_hash=head.hash, state_digest=state_digest(final),
-                     processes=processes, metrics=metrics, stats=stats, security=security)
+        self.log.close()
+        if self.bus is not None:
+            self.bus.close()
 
 
 def keys_dir_for(ledger: Path) -> Path:
@@ -201,8 +280,8 @@ def keys_dir_for(ledger: Path) -> Path:
     return ledger.with_suffix(".keys")
 
 
-def _zenoh_governor(path: Path, scenario: str, seed: int, method_name: str,
-                    secure: bool) -> tuple[Any, Any, list[str], str]:
+def _zenoh_governor(path: Path, scenario: str, seed: int, method_name: str, secure: bool,
+                    agent: AgentSpec | None = None) -> tuple[Any, Any, list[str], str]:
     """The governor's listening bus, its signer (or None), the robot processes' bus arguments, and what the
     run's security is, in words."""
     from peers.bus_zenoh import ZenohBus, zenoh_config
@@ -217,12 +296,13 @@ def _zenoh_governor(path: Path, scenario: str, seed: int, method_name: str,
     from peers.convert import mission_id
 
     keys = keys_dir_for(path)
+    sources = [agent.source] if agent is not None else []
     if keys.exists():
         raise UserError(f"{keys}: exists; a run makes its own keys (remove it or choose another --ledger)")
     endpoint = f"tls/127.0.0.1:{port}"
     write_keys(keys, {"version": 1, "scenario": scenario, "seed": seed, "method": method_name,
                       "mission": mission_id(scenario, seed, method_name),
-                      "participants": participants(scenario, seed, []), "sources": [],
+                      "participants": participants(scenario, seed, sources), "sources": sources,
                       "hosts": list(DEFAULT_HOSTS), "endpoint": endpoint})
     bus = keyed_bus_or_error(str(keys), "governor", mode="peer", listen=[endpoint], connect=[])
     return (bus, signer_or_error(str(keys)), ["--connect", endpoint, "--keys", str(keys)],

@@ -99,7 +99,7 @@ OVERSIZED_MODULES = {
 }
 OVERSIZED_FUNCTIONS = {
     "forestboard/cmd_run.py:register": 70, "forestboard/cmd_scenario.py:draw": 72,
-    "forestboard/session.py:run_mission": 87, "governor/ect.py:_edges": 75,
+    "governor/ect.py:_edges": 75,
     "sim2d/construction.py:generate_construction": 218, "sim2d/factory.py:generate_factory": 125,
 }
 
