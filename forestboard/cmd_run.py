@@ -70,6 +70,9 @@ def _register_run(sub: argparse._SubParsersAction) -> None:  # type: ignore[type
     r.add_argument("--ledger", metavar="PATH", help="ledger file to write (default runs/<scenario>-s<seed>-<method>.mcap)")
     r.add_argument("--json", action="store_true", help="print one JSON object at the end")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
+    r.add_argument("--foxglove", nargs="?", const=8765, type=_port, metavar="PORT",
+                   help="stream the mission live to the Foxglove app at ws://127.0.0.1:PORT while it runs "
+                        "(default port 8765; 0 picks a free one); `forestboard view` plays a finished ledger")
     _register_agent_flags(r)
     r.set_defaults(handler=_run)
 
@@ -163,7 +166,8 @@ def _run(args: argparse.Namespace) -> int:
               file=sys.stderr)
     result = run_mission(args.scenario, args.seed, args.method, peers=args.peers, mode=args.mode,
                          ledger=args.ledger, on_progress=_progress_printer(args.quiet),  # type: ignore[arg-type]
-                         secure=not args.insecure, agent=_agent_spec(args))
+                         secure=not args.insecure, agent=_agent_spec(args), foxglove=args.foxglove,
+                         on_live=_live_line)
     summary = result.summary()
     if args.json:
         print(json.dumps(summary))
@@ -183,6 +187,21 @@ def _run(args: argparse.Namespace) -> int:
     for k, v in rows:
         print(f"{k:<18} {v}")
     return 0
+
+
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"a port is 0-65535, not {port}")
+    return port
+
+
+def _live_line(port: int) -> None:
+    print(f"forestboard run: streaming live to the Foxglove app at ws://127.0.0.1:{port} (open a Foxglove "
+          f"WebSocket connection there)", file=sys.stderr, flush=True)
 
 
 def _agent_spec(args: argparse.Namespace) -> Any:

@@ -360,6 +360,18 @@ def serve(view: MissionView, port: int, *, host: str = "127.0.0.1", ready: Calla
         server.stop()
 
 
+def live_server(view: MissionView, port: int, *, host: str = "127.0.0.1",
+                listener: Any = None) -> tuple[Any, Callable[[int, str, Any], None]]:
+    """A server for a mission as it runs (forestboard/live.py): `view`'s channels (the declaration's view is
+    enough) and the server's time; returns the server (`port`, `broadcast_time`, `stop`) and log(ns, topic, msg)."""
+    ctx = foxglove.Context()
+    chans = _channels(view, ctx)
+    server = foxglove.start_server(name=f"forestboard {view.mission} (live)", host=host, port=port, context=ctx,
+                                   capabilities=[Capability.Time], server_listener=listener)
+    keep = (ctx, chans)  # the context and channels live as long as `log` does (a dropped context closes them)
+    return server, lambda t, topic, msg: keep[1][topic].log(msg, log_time=t)
+
+
 def stream_counts(view: MissionView) -> Iterator[tuple[str, int]]:
     """(topic, messages) of the view's stream, for a summary line."""
     counts: dict[str, int] = defaultdict(int)

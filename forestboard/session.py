@@ -151,16 +151,23 @@ def run_mission(
     answer_timeout: float = 600.0,
     secure: bool = True,
     agent: AgentSpec | None = None,
+    foxglove: int | None = None,
+    on_live: Callable[[int], None] | None = None,
 ) -> RunResult:
-    """Run one mission (with `agent` as a declared proposal source when given) and audit it."""
+    """Run one mission (with `agent` as a declared proposal source when given) and audit it. With `foxglove`
+    (a port, 0 for a free one), the mission is streamed live to the Foxglove app; `on_live` is told the port."""
     scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent)
     decl = declare(scn, method_name, beta=meth.beta, sources=(agent.source,) if agent else ())
     cycle = meth.cycle(seed)
     store = MCAPStore.create(path)
     launch = _Launch(peers, agent)
+    live = None
     try:
         journal = Journal(store, snapshot_every=1000)
         journal.append([decl], 0)
+        if foxglove is not None:
+            live = _live(store, foxglove, on_live)
+            on_progress = _feeding(live, on_progress)
         if peers == "inproc":
             bus, signer = launch.threads_over_memory(decl)
         else:
@@ -179,6 +186,8 @@ def run_mission(
         head = store.head()
     finally:
         launch.close()
+        if live is not None:
+            live.close()
         store.close()
     Path(f"{path}.run.json").write_text(json.dumps({"decision_time_s": stats["t_decide"], "stats": stats,
                                                     "peers": peers, "mode": mode, "processes": launch.processes,
@@ -188,6 +197,28 @@ def run_mission(
     return RunResult(scenario=scenario, seed=seed, method=method_name, peers=peers, mode=mode, ledger=str(path),
                      events=head.count, version=final.version, head_hash=head.hash, state_digest=state_digest(final),
                      processes=launch.processes, metrics=metrics, stats=stats, security=launch.security)
+
+
+def _live(store: MCAPStore, port: int, on_live: Callable[[int], None] | None) -> Any:
+    from forestboard.live import LiveStream
+
+    try:
+        live = LiveStream(store, port)
+    except RuntimeError as err:  # the server could not bind its port
+        raise UserError(f"--foxglove {port}: {err}") from None
+    if on_live is not None:
+        on_live(live.port)
+    return live
+
+
+def _feeding(live: Any, then: Callable[[Progress], None] | None) -> Callable[[Progress], None]:
+    """The progress hook that first hands the live stream what the epoch appended."""
+    def hook(p: Progress) -> None:
+        live.feed()
+        if then is not None:
+            then(p)
+
+    return hook
 
 
 def _checked(scenario: str, seed: int, method_name: str, peers: str, mode: str,
