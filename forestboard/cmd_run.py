@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import time
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from forestboard.errors import UserError
 from forestboard.methods import METHODS
@@ -21,11 +21,7 @@ PEER_LEASE_MS = 5000
 DEFAULT_EP = "tcp/127.0.0.1:7447"
 CONNECT_WAIT_S = 30.0  # how long a peer (or a --connect governor) keeps trying to reach its endpoint
 
-if TYPE_CHECKING:
-    from forestboard.methods import Method
-    from governor.journal import Journal
-    from ledger import MCAPStore
-    from sim2d.scenario import Scenario
+_ENDPOINT = re.compile(r"(tcp|tls)/(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9][A-Za-z0-9.-]*):([0-9]{1,5})")
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -106,7 +102,9 @@ def _register_peer(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
                                                   "one mission whose governor answers)")
     p.add_argument("--client", action="store_true", help="connect in client mode (through a router; always with --keys)")
     p.add_argument("--keys", metavar="DIR", help="key directory made by `forestboard keys`")
-    p.add_argument("--timeout", type=float, default=None, help="give up after this many seconds")
+    p.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="give up after S seconds in all: connecting, finding the mission, catching up and taking "
+                        "part (exit 1 once it takes part, else one line and exit 2)")
     p.set_defaults(handler=_peer)
 
 
@@ -123,20 +121,24 @@ def _register_governor(sub: argparse._SubParsersAction) -> None:  # type: ignore
         ),
     )
     g.add_argument("scenario", metavar="SCENARIO", help=f"one of {', '.join(NAMES)}")
-    g.add_argument("--seed", type=int, default=42)
-    g.add_argument("--method", default="ours")
-    g.add_argument("--ledger", required=True, metavar="PATH")
+    g.add_argument("--seed", type=int, default=42, help="scenario seed, a non-negative integer (default 42)")
+    g.add_argument("--method", default="ours", help=f"one of {', '.join(sorted(METHODS))} (default ours)")
+    g.add_argument("--ledger", required=True, metavar="PATH",
+                   help="ledger file to write (its folder must exist; never overwritten without --resume)")
     g.add_argument("--listen", metavar="EP", help="listen endpoint (default tcp/127.0.0.1:7447)")
     g.add_argument("--connect", metavar="EP", help="connect to a router instead of listening")
     g.add_argument("--keys", metavar="DIR", help="key directory made by `forestboard keys`")
     g.add_argument("--resume", action="store_true", help="continue an existing ledger")
-    g.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    g.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
+                   help="lockstep: each epoch waits for every live robot and declared source (deterministic "
+                        "ledger); realtime: takes what has arrived")
     g.add_argument("--join-timeout", type=float, default=120.0, metavar="S",
-                   help="wait at most S seconds for every robot to announce itself (default 120)")
+                   help="wait at most S seconds for every robot to announce itself (default 120); when no robot "
+                        "at all has joined by then, exit 1 without running the mission")
     g.add_argument("--grace", type=float, default=2.0, metavar="S",
                    help="a robot whose liveliness token is gone for S seconds is lost (default 2)")
     g.add_argument("--sources", default="", metavar="A,B,...", help="declare proposal sources lockstep waits for")
-    g.add_argument("--quiet", action="store_true")
+    g.add_argument("--quiet", action="store_true", help="no progress lines")
     g.set_defaults(handler=_governor)
 
 
@@ -150,7 +152,7 @@ def _progress_printer(quiet: bool) -> object:
         last[0] = now
         lost = f"  lost {','.join(p.lost)}" if p.lost else ""
         print(f"epoch {p.epoch:5d}  completed {p.completed:4d}/{p.executable:<4d}  commits {p.commits:5d}  "
-              f"rejections {p.rejections:5d}{lost}", file=sys.stderr, flush=True)
+              f"failed checks {p.rejections:5d}{lost}", file=sys.stderr, flush=True)
 
     return show
 
@@ -216,11 +218,25 @@ def _agent_spec(args: argparse.Namespace) -> Any:
     return AgentSpec(backend=args.agent, source=args.agent_source, url=args.agent_url, model=args.agent_model)
 
 
+def check_endpoint(endpoint: str | None, flag: str) -> None:
+    """A Zenoh endpoint given on the command line is `tcp/HOST:PORT` or `tls/HOST:PORT`, port 1-65535 (UserError
+    otherwise, before any session is opened)."""
+    if endpoint is None:
+        return
+    m = _ENDPOINT.fullmatch(endpoint)
+    if m is None or not 1 <= int(m.group(3)) <= 65535:
+        raise UserError(f"{flag} {endpoint!r}: not an endpoint; expected tcp/HOST:PORT or tls/HOST:PORT "
+                        f"(port 1-65535), e.g. tcp/127.0.0.1:7447")
+
+
 def join_bus(pid: str, *, keys: str | None, connect: str | None, client: bool, timeout: float | None,
              mission: str | None) -> tuple[Any, str | None, str, Any]:
     """A robot's or a source's way onto the bus: (bus, mission id or None, the range key to discover it on, the
     governor's seal verifier or None). With a key directory: mutual TLS as `pid`, client mode, the mission from
     the manifest, seals checked. Without: plain TCP. Every failure is one line (UserError)."""
+    check_endpoint(connect, "--connect")
+    if timeout is not None and timeout <= 0:
+        raise UserError(f"--timeout must be positive, not {timeout:g}")
     wait = CONNECT_WAIT_S if timeout is None else min(timeout, CONNECT_WAIT_S)
     if keys:  # the governor or router may not be listening yet: keep trying for a while
         from forestboard.cmd_keys import keyed_bus_or_error, mission_or_discovery, read_manifest, verifier_or_error
@@ -230,12 +246,13 @@ def join_bus(pid: str, *, keys: str | None, connect: str | None, client: bool, t
         bus = keyed_bus_or_error(keys, pid, mode="client", lease_ms=PEER_LEASE_MS, wait=wait,
                                  connect=[connect] if connect else None)
         return bus, mission or named, expr, verifier
-    from peers.bus_zenoh import BusUnavailable, ZenohBus, zenoh_config
+    from peers.bus_zenoh import ConfigError, BusUnavailable, ZenohBus, zenoh_config
 
-    conf = zenoh_config(mode="client" if client else "peer", connect=[connect or DEFAULT_EP], lease_ms=PEER_LEASE_MS)
     try:
+        conf = zenoh_config(mode="client" if client else "peer", connect=[connect or DEFAULT_EP],
+                            lease_ms=PEER_LEASE_MS)
         return ZenohBus(conf, wait=wait), mission, "fb/*/ledger/range", None
-    except BusUnavailable as err:
+    except (BusUnavailable, ConfigError) as err:
         raise UserError(str(err)) from None
 
 
@@ -243,134 +260,34 @@ def _peer(args: argparse.Namespace) -> int:
     from peers.errors import PeerError
     from peers.runner import PeerRunner, discover_mission
 
+    deadline = None if args.timeout is None else time.monotonic() + args.timeout
     bus, mission, expr, verifier = join_bus(args.robot, keys=args.keys, connect=args.connect, client=args.client,
                                             timeout=args.timeout, mission=args.mission)
+
+    def left(default: float) -> float:  # what is left of --timeout (every wait shares it)
+        return default if deadline is None else max(0.0, deadline - time.monotonic())
+
     try:
-        mission = mission or discover_mission(bus, key_expr=expr)
-        return PeerRunner(bus, mission, args.robot, verifier=verifier,
-                          log=lambda m: print(f"peer {args.robot}: {m}", file=sys.stderr)).run(args.timeout)
+        mission = mission or discover_mission(bus, timeout=left(30.0), key_expr=expr)
+        runner = PeerRunner(bus, mission, args.robot, verifier=verifier, catch_up_timeout=left(120.0),
+                            log=lambda m: print(f"peer {args.robot}: {m}", file=sys.stderr))
+        return runner.run(None if deadline is None else left(0.0))
     except PeerError as err:
         raise UserError(str(err)) from None
     finally:
         bus.close()
 
 
-def _governor_bus(args: argparse.Namespace) -> tuple[Any, Any]:
-    """The governor's bus (and its signer with --keys). The bus first: a taken port fails before any ledger is
-    written; a ledger on disk means we are listening."""
-    if args.keys:
-        from forestboard.cmd_keys import check_mission, keyed_bus_or_error, read_manifest, signer_or_error
-
-        check_mission(read_manifest(args.keys), args.scenario, args.seed, args.method)
-        signer = signer_or_error(args.keys)
-        if args.listen:
-            return keyed_bus_or_error(args.keys, "governor", mode="peer", listen=[args.listen], connect=[]), signer
-        return keyed_bus_or_error(args.keys, "governor", mode="client", wait=CONNECT_WAIT_S,
-                                  connect=[args.connect] if args.connect else None), signer
-    from peers.bus_zenoh import BusUnavailable, ZenohBus, zenoh_config
-
-    conf = zenoh_config(mode="client", connect=[args.connect]) if args.connect else zenoh_config(
-        mode="peer", listen=[args.listen or DEFAULT_EP])
-    try:
-        return ZenohBus(conf, wait=CONNECT_WAIT_S if args.connect else 0.0), None
-    except BusUnavailable as err:
-        raise UserError(str(err)) from None
-
-
 def _governor(args: argparse.Namespace) -> int:
-    from forestboard.session import method_or_error, scenario_or_error
-    from governor.service import GovernorService
+    from forestboard.governor_proc import run_governor
 
-    if args.join_timeout < 0 or args.grace < 0:
-        raise UserError("--join-timeout and --grace must be non-negative")
-    if args.listen and args.connect:
-        raise UserError("--listen and --connect exclude each other")
-    path = Path(args.ledger)
-    if path.exists() and not args.resume:
-        raise UserError(f"{path}: exists; use --resume to continue it")
-    # The bus before the scenario is generated (the slow part of start-up): a restarted governor is listening
-    # again at once, and its waiting robots reconnect while it rebuilds; they ask for the range until it serves.
-    bus, signer = _governor_bus(args)
-    try:
-        scn = scenario_or_error(args.scenario, args.seed)
-        meth = method_or_error(args.method)
-        journal, store = _open_journal(args, path, scn, meth)
-    except BaseException:
-        bus.close()
-        raise
-    cycle = meth.cycle(args.seed)
-    service = GovernorService(bus, journal, cycle, mode=args.mode, join_timeout=args.join_timeout,
-                              grace=args.grace, signer=signer,
-                              on_progress=_progress_printer(args.quiet))  # type: ignore[arg-type]
-    try:
-        service.start()
-        service.run()
-    finally:
-        service.close()
-        bus.close()
-        store.close()
-    print(json.dumps({"ledger": str(path), "events": journal.state.version, "head_hash": journal.head}))
-    return 0
-
-
-def _open_journal(args: argparse.Namespace, path: Path, scn: Scenario, meth: Method) -> tuple[Journal, MCAPStore]:
-    """The governor's journal: a resumed ledger refolded to its intact head, or a new one holding the declaration."""
-    from governor.journal import Journal
-    from ledger import MCAPStore
-    from peers.convert import declare
-    from replay.rebuild import rebuild
-
-    store = _open_to_resume(path) if args.resume else None
-    if store is not None:
-        result = rebuild(store)  # the store was cut back to its intact prefix; the state after all of it
-        state = result.state
-        if not result.valid or state.version != store.head().count:
-            store.close()
-            raise UserError(f"{path}: cannot resume: {result.reason or 'the ledger does not fold to its head'}")
-        m = state.mission
-        if m is None or (m.scenario, m.seed, m.method) != (args.scenario, args.seed, args.method):
-            store.close()
-            raise UserError(f"{path}: the ledger is not a {args.scenario}/seed {args.seed}/{args.method} mission")
-        return Journal(store, state, snapshot_every=1000), store
-    try:
-        decl = declare(scn, args.method, beta=meth.beta, sources=[x for x in args.sources.split(",") if x])
-    except ValueError as err:
-        raise UserError(f"--sources: {err}") from None
-    path.unlink(missing_ok=True)  # with --resume: a ledger that holds no event (a crash before the first)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    store = MCAPStore.create(path)
-    journal = Journal(store, snapshot_every=1000)
-    journal.append([decl], 0)
-    return journal, store
-
-def _open_to_resume(path: Path) -> MCAPStore | None:
-    """The ledger at `path` opened for appending, recovered to its intact prefix; None when it holds no event at
-    all (a governor killed before its first append: there is nothing to continue, and nothing to lose)."""
-    from ledger import CorruptLedger, LedgerError, MCAPStore, NotALedger
-
-    if not path.exists():
-        raise UserError(f"{path}: no ledger to resume")
-    try:
-        store = MCAPStore.open(path, "a")
-    except NotALedger as err:
-        if path.stat().st_size == 0:
-            return None
-        raise UserError(f"{path}: not a forestboard ledger ({err.reason})") from None
-    except CorruptLedger as err:
-        if err.recovery.intact_events == 0:
-            return None  # torn inside the file header
-        raise UserError(str(err)) from None
-    except LedgerError as err:
-        raise UserError(str(err)) from None
-    if store.head().count == 0:
-        store.close()
-        return None
-    return store
+    return run_governor(args)
 
 
 def _router(args: argparse.Namespace) -> int:
-    from peers.bus_zenoh import BusUnavailable, run_router
+    from peers.bus_zenoh import ConfigError, BusUnavailable, run_router
 
+    check_endpoint(args.listen, "--listen")
     if args.keys:
         from forestboard.cmd_keys import keyed_bus_or_error, read_manifest
 
@@ -380,7 +297,7 @@ def _router(args: argparse.Namespace) -> int:
     else:
         try:
             bus = run_router([args.listen or "tcp/0.0.0.0:7447"])
-        except BusUnavailable as err:
+        except (BusUnavailable, ConfigError) as err:
             raise UserError(str(err)) from None
         where = args.listen or "tcp/0.0.0.0:7447"
     mode = "mutual TLS, access control on" if args.keys else "plain TCP, no access control"

@@ -88,7 +88,9 @@ def scenario_or_error(name: str, seed: int) -> Scenario:
     try:
         return generate(name, seed)
     except Sim2dError as err:
-        raise UserError(f"{err} (valid scenarios: {', '.join(NAMES)})") from None
+        text = str(err)
+        raise UserError(text if all(n in text for n in NAMES) else f"{text} (valid scenarios: {', '.join(NAMES)})") \
+            from None
 
 
 def method_or_error(name: str) -> Method:

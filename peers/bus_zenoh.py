@@ -63,9 +63,19 @@ def _open_error(config: zenoh.Config, err: Exception) -> BusUnavailable:
     return BusUnavailable(f"cannot open a Zenoh session ({where}): {reason}")
 
 
+def _zenoh_reason(err: Exception) -> str:
+    """A Zenoh error in one plain line: the message inside a Rust-formatted error, no source locations."""
+    text = str(err)
+    inner = re.search(r'msg: "((?:[^"\\]|\\.)*)"', text)
+    return re.sub(r"\s+at \S+\.rs:\d+\.?", "", inner.group(1) if inner else text).strip()
+
+
 def _set(config: zenoh.Config, key: str, value: Any) -> None:
     """Insert `value` at `key` and prove Zenoh kept it: unknown keys can be silently ignored."""
-    config.insert_json5(key, json.dumps(value))
+    try:
+        config.insert_json5(key, json.dumps(value))
+    except zenoh.ZError as err:
+        raise ConfigError(f"zenoh config {key}: {_zenoh_reason(err)}") from None
     back = json.loads(config.get_json(key))
     if back != value:
         raise ConfigError(f"zenoh config {key!r}: wrote {value!r}, read back {back!r}")
