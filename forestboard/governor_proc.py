@@ -116,42 +116,6 @@ def _governor_bus(args: argparse.Namespace) -> tuple[Any, Any]:
         raise UserError(str(err)) from None
 
 
-def _governor(args: argparse.Namespace) -> int:
-    from forestboard.session import method_or_error, scenario_or_error
-    from governor.service import GovernorService
-
-    if args.join_timeout < 0 or args.grace < 0:
-        raise UserError("--join-timeout and --grace must be non-negative")
-    if args.listen and args.connect:
-        raise UserError("--listen and --connect exclude each other")
-    path = Path(args.ledger)
-    if path.exists() and not args.resume:
-        raise UserError(f"{path}: exists; use --resume to continue it")
-    # The bus before the scenario is generated (the slow part of start-up): a restarted governor is listening
-    # again at once, and its waiting robots reconnect while it rebuilds; they ask for the range until it serves.
-    bus, signer = _governor_bus(args)
-    try:
-        scn = scenario_or_error(args.scenario, args.seed)
-        meth = method_or_error(args.method)
-        journal, store = _open_journal(args, path, scn, meth)
-    except BaseException:
-        bus.close()
-        raise
-    cycle = meth.cycle(args.seed)
-    service = GovernorService(bus, journal, cycle, mode=args.mode, join_timeout=args.join_timeout,
-                              grace=args.grace, signer=signer,
-                              on_progress=_progress_printer(args.quiet))  # type: ignore[arg-type]
-    try:
-        service.start()
-        service.run()
-    finally:
-        service.close()
-        bus.close()
-        store.close()
-    print(json.dumps({"ledger": str(path), "events": journal.state.version, "head_hash": journal.head}))
-    return 0
-
-
 def _open_journal(args: argparse.Namespace, path: Path, scn: Scenario, meth: Method) -> tuple[Journal, MCAPStore]:
     """The governor's journal: a resumed ledger refolded to its intact head, or a new one holding the declaration."""
     from governor.journal import Journal
