@@ -26,7 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         ),
     )
     p.add_argument("--source", required=True, metavar="NAME", help="the declared source id")
-    p.add_argument("--backend", choices=("scripted", "openai"), default="scripted")
+    p.add_argument("--backend", choices=("scripted", "openai"), default="scripted",
+                   help="scripted: a deterministic seeded agent (tests, demos); openai: any OpenAI-compatible "
+                        "chat-completions endpoint (--url, --model); default scripted")
     p.add_argument("--url", metavar="URL", help="chat-completions base URL, e.g. http://127.0.0.1:8000/v1 (openai)")
     p.add_argument("--model", default="default", metavar="M", help="model name sent to the endpoint (openai)")
     p.add_argument("--request-timeout", type=float, default=60.0, metavar="S",

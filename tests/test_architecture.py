@@ -98,7 +98,7 @@ OVERSIZED_MODULES = {
     "sim2d/world.py": 602,
 }
 OVERSIZED_FUNCTIONS = {
-    "forestboard/cmd_run.py:register": 70, "forestboard/cmd_scenario.py:draw": 72,
+    "forestboard/cmd_scenario.py:draw": 72,
     "governor/ect.py:_edges": 75,
     "sim2d/construction.py:generate_construction": 218, "sim2d/factory.py:generate_factory": 125,
 }
