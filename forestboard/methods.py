@@ -7,7 +7,9 @@ The other rows of the evaluation (paper §4, Table "Baseline capability protocol
 - baselines `dart-dag`, `lip-lp`, `greedy`, `random`: their allocator (peers.allocators) is the only proposal
   source (robots' bids are dropped before the cycle sees them), the shared coarse gate (governor.coarse) replaces
   Ω, and there is no ECT repair and no structural repair (repair "none": a lost or failed robot's active work goes
-  back to the frontier through the cycle's local release). They receive the same initial forest and feedback
+  back to the frontier through the cycle's local release). Each computes its own candidates (DESIGN rule 14);
+  DART-DAG and LiP-LP get the gate with its coarse dependency check, Greedy and Random ("Dep: N") the gate without
+  it (governor.coarse.coarse_gate_no_dep). They receive the same initial forest and feedback
   stream, so delayed grounding and the governor's survey branches still refresh the forest for them.
 - ablations of ours, one part swapped each: `static-graph` (forest "static": no delayed-grounding refresh, no
   surveys), `flat-bb` (see `flat_gate`), `global-repair` (repair scope = every non-frozen node, and peers.replanner
@@ -15,7 +17,8 @@ The other rows of the evaluation (paper §4, Table "Baseline capability protocol
   (every proposal passes; evolve still refuses what cannot be applied), `no-structural-repair` (repair "none"),
   `no-risk-cost` (β = 0 in the declaration, so robots, repairer and Ω all price μ only).
 - `noisy-agent`: ours plus an unreliable language-model-like proposer (peers.noisy) whose wrong proposals Ω must
-  reject."""
+  reject; `noisy-agent-unverified` is the same method with the gate removed (every proposal accepted), so the
+  two together show what Ω stops."""
 
 from __future__ import annotations
 
@@ -26,7 +29,7 @@ from typing import Any
 import msgspec
 
 from governor.cache import Derived
-from governor.coarse import accept_all, coarse_gate
+from governor.coarse import accept_all, coarse_gate, coarse_gate_no_dep
 from governor.cycle import DecisionCycle, EpochInputs, Gate, Policy, ProposalSource, RepairSource
 from governor.proposals import Proposal, Verdict
 from governor.state import State
@@ -73,9 +76,10 @@ class Method:
         return cls(self.policy, self.gate, allocators=self.allocators(seed), repairer=self.repairer(), **kwargs)
 
 
-def _baseline(name: str, description: str, make: Callable[[int], ProposalSource]) -> Method:
+def _baseline(name: str, description: str, make: Callable[[int], ProposalSource], *, gate: Gate = coarse_gate
+              ) -> Method:
     return Method(name=name, description=description, policy=Policy(name=name, gate="coarse", repair="none"),
-                  gate=coarse_gate, robot_bids=False, allocators=lambda seed: [make(seed)], repairer=lambda: None)
+                  gate=gate, robot_bids=False, allocators=lambda seed: [make(seed)], repairer=lambda: None)
 
 
 def _ablation(name: str, description: str, *, gate: Gate = verify, beta: float = 1.0, **policy: Any) -> Method:
@@ -91,8 +95,10 @@ _ALL: tuple[Method, ...] = (
     ),
     _baseline("dart-dag", "DART-LLM dependency-ordered dispatch + coarse gate, no repair", lambda seed: DartDag()),
     _baseline("lip-lp", "LiP-LLM assignment LP over the DAG frontier + coarse gate, no repair", lambda seed: LipLp()),
-    _baseline("greedy", "globally cheapest (node, robot) pairs + coarse gate, no repair", lambda seed: Greedy()),
-    _baseline("random", "seeded random capable robot per ready node + coarse gate, no repair", RandomAllocator),
+    _baseline("greedy", "globally cheapest (node, robot) pairs over all open work + coarse gate without dependency "
+              "check, no repair", lambda seed: Greedy(), gate=coarse_gate_no_dep),
+    _baseline("random", "seeded random capable robot per open node + coarse gate without dependency check, no "
+              "repair", RandomAllocator, gate=coarse_gate_no_dep),
     _ablation("static-graph", "ours with a static forest: no delayed-grounding refresh, no surveys",
               forest="static"),
     _ablation("flat-bb", "ours on a flat blackboard: no ownership checks or proposal/verification records; Ω "
@@ -109,6 +115,13 @@ _ALL: tuple[Method, ...] = (
         description="ours + an unreliable language-model-like proposer (half its proposals plausible but wrong)",
         policy=Policy(name="noisy-agent"),
         gate=verify,
+        allocators=lambda seed: [NoisyAgent(seed)],
+    ),
+    Method(
+        name="noisy-agent-unverified",
+        description="noisy-agent with the gate removed: the same proposals, every one accepted (no Ω)",
+        policy=Policy(name="noisy-agent-unverified", gate="none"),
+        gate=accept_all,
         allocators=lambda seed: [NoisyAgent(seed)],
     ),
 )

@@ -5,11 +5,16 @@ checks". This is that loop's gate, and nothing more.
 Why a separate module, written apart from `governor.verify`. The comparison in Tables 3–5 is only meaningful if
 the baselines get the checks a careful conventional dispatcher would run, and *not* the full verifier Ω; sharing
 predicate code with Ω would blur exactly the line being measured. So this gate reads the blackboard directly and
-judges only what the protocol table lists:
+judges only what the protocol table lists. The gate is the baselines' only protection: they compute their own
+candidates and never read the governed frontier, locks or ECT (DESIGN rule 14), so whatever reaches the ledger
+got past these checks alone.
 
-- coarse dependency (`dep`): every committed node exists, is READY with all its own predecessors completed, and the
-  proposal's node triggers are legal moves of the transition table; an already committed proposal id fails;
-- duplicate (`dep`): a node already committed or running (to anyone) is not committed again;
+- coarse dependency (`dep`, DAG methods only — `coarse_gate`, used by dart-dag and lip-lp): every committed node
+  exists, is READY with all its own predecessors completed, and the proposal's node triggers are legal moves of the
+  transition table. Greedy and Random ("Dep: N" in the protocol table) use `coarse_gate_no_dep`, which skips
+  readiness, predecessors and transition legality; a commit the forest cannot apply is then dropped by the cycle;
+- duplicate (`dep`, every baseline): an already committed proposal id fails; a node already committed or running
+  (to anyone) is not committed again; a node committed twice in one proposal, or given to other owners, fails;
 - capability (`cap`): the owners are known, not lost or broken robots whose capabilities cover the node's;
 - energy (`eng`): for each member, its CLAIMED travel energy + claimed execution energy + reserve ≤ its last
   reported energy. The claim is taken at face value: no belief recomputation, no other pending work;
@@ -44,8 +49,8 @@ def _commits(p: Proposal) -> list[str]:
     return [ch.node for ch in p.delta_f.changes if ch.trigger is Trigger.COMMIT]
 
 
-def _dep(p: Proposal, s: State) -> str | None:
-    """Coarse dependency and duplicate checks."""
+def _dep(p: Proposal, s: State, dependency: bool = True) -> str | None:
+    """Coarse dependency (when `dependency`) and duplicate checks."""
     if p.id in s.committed:
         return f"duplicate: proposal {p.id} is already committed"
     inserted = {sp.id for sp in p.delta_f.insert}
@@ -62,9 +67,11 @@ def _dep(p: Proposal, s: State) -> str | None:
         if node is None:
             return f"dependency: unknown node {ch.node}"
         cur = seen.get(ch.node, node.state)
+        if ch.trigger is Trigger.COMMIT and cur in ACTIVE:
+            return f"duplicate: {ch.node} is already {cur.value}"
+        if not dependency:
+            continue
         if ch.trigger is Trigger.COMMIT:
-            if cur in ACTIVE:
-                return f"duplicate: {ch.node} is already {cur.value}"
             if cur is not NodeState.READY:
                 return f"dependency: {ch.node} is {cur.value}, not ready"
             waiting = [pr for pr in node.preds if s.nodes[pr].state is not NodeState.COMPLETED]
@@ -158,11 +165,28 @@ def _res(p: Proposal, s: State) -> str | None:
 _CHECKS: dict[str, Callable[[Proposal, State], str | None]] = {"dep": _dep, "cap": _cap, "eng": _eng, "res": _res}
 
 
+def _no_dep(p: Proposal, s: State) -> str | None:
+    return _dep(p, s, dependency=False)
+
+
+_CHECKS_NO_DEP = {**_CHECKS, "dep": _no_dep}
+
+
 def coarse_gate(proposal: Proposal, state: State, *, cache: Derived | None = None) -> Verdict:
-    """The shared baseline gate: one Check per predicate in PREDICATES order; never raises."""
+    """The shared baseline gate of the DAG methods: one Check per predicate in PREDICATES order; never raises."""
+    return _gate(proposal, state, _CHECKS)
+
+
+def coarse_gate_no_dep(proposal: Proposal, state: State, *, cache: Derived | None = None) -> Verdict:
+    """The shared baseline gate without its coarse dependency check (Greedy, Random: "Dep: N"); duplicates,
+    capability, energy, passability and locks are checked as in `coarse_gate`."""
+    return _gate(proposal, state, _CHECKS_NO_DEP)
+
+
+def _gate(proposal: Proposal, state: State, table: dict[str, Callable[[Proposal, State], str | None]]) -> Verdict:
     checks: list[Check] = []
     for name in PREDICATES:
-        fn = _CHECKS.get(name)
+        fn = table.get(name)
         if fn is None:
             checks.append(Check(predicate=name, ok=True, reason=NOT_CHECKED))
             continue

@@ -6,8 +6,11 @@ methods: the allocator is the planner.
 What all four share, so that only the allocation rule differs between them:
 - They plan on the governor's BELIEF map (prior μ + βσ and the known-blocked cells `state.blocked`), never on
   scenario truth (DESIGN rule 8), with sim2d's CostGrid — the same travel model the robots bid with.
+- They compute their own candidates from what they are given (DESIGN rule 14): the forest's structure, each node's
+  grounding and the completion states the shared feedback stream produces. They never read the governed frontier
+  (the cycle hands it to every source; they ignore it), the resource locks, the constraints or the ECT.
 - "Temp. ledger: N": they keep no scene-temporary constraints. Verified keepouts are not part of their cost map,
-  and executable nodes the governor's frontier hides only because of a live protective hold are offered anyway.
+  and protective holds do not hide work from them.
   The declared contract (capabilities, candidate robots, an anchor's earliest start) is mission specification
   that every method receives, so they respect it; they do not reason about deadlines.
 - A robot is available when it is not lost or broken and its committed trace is empty; a team is one robot that
@@ -28,8 +31,12 @@ The rules, each from its paper's description:
 - `Greedy`: repeatedly the globally cheapest (node, team) pair by B among ready nodes × available teams.
 - `RandomAllocator`: a numpy Generator seeded from the mission seed visits the ready nodes in random order and
   gives each a uniformly random available capable team.
-Greedy and Random impose no dependency ordering of their own; the readiness they see is the shared loop's coarse
-dependency state, and the gate re-checks it."""
+Candidates. DART-DAG and LiP-LP ("Dep: Y") take the executable set of the dependency DAG: unfinished grounded
+executable work whose predecessors, and its ancestors' predecessors, are all completed (`dag_ready`). Greedy and
+Random ("Dep: N") take all unfinished grounded executable work (`open_work`), predecessors or not; their gate has no
+dependency check (governor.coarse.coarse_gate_no_dep), so only the forest itself (a node still waiting on its
+predecessors cannot be committed) stands between them and out-of-order work. All four skip the work that is
+already under way (committed or running): a dispatcher knows what it dispatched."""
 
 from __future__ import annotations
 
@@ -38,9 +45,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from governor.blackboard import ConstraintIndex
 from governor.cost import quote
-from governor.forest import Readiness
 from governor.model import NodeState
 from governor.proposals import Proposal, TravelClaim, assignment
 from governor.state import State
@@ -52,21 +57,33 @@ _UNPOWERED_TICKS = 10**9  # a team without power is quoted this many work ticks 
 Team = tuple[str, ...]
 
 
-def ready_nodes(state: State, frontier: Sequence[str]) -> list[str]:
-    """The frontier plus ready, grounded executable nodes with completed predecessors that only a protective hold
-    keeps off it (baselines keep no scene-temporary constraints)."""
-    out = set(frontier)
-    hold_nodes, hold_zones, hold_res = ConstraintIndex(state.constraints, state.tick).holds()
-    if hold_nodes or hold_zones or hold_res:
-        readiness = Readiness(state.nodes)
-        for nid, node in state.nodes.items():
-            if nid in out or not node.executable or node.attrs is None or node.state is not NodeState.READY:
-                continue
-            held = nid in hold_nodes or bool(hold_zones & set(node.contract.zones)) or bool(
-                hold_res & set(node.attrs.resources))
-            if held and readiness.ready(node):
-                out.add(nid)
-    return sorted(out)
+_FINISHED = (NodeState.COMPLETED, NodeState.ABANDONED)
+
+
+def waiting(state: State, nid: str) -> bool:
+    """Some precedence predecessor of `nid` or of one of its ancestors is not completed (the dependency DAG as
+    given: node predecessors, a composite's predecessors gating its subtree)."""
+    nodes = state.nodes
+    cur: str | None = nid
+    while cur is not None:
+        node = nodes[cur]
+        if any(nodes[p].state is not NodeState.COMPLETED for p in node.preds if p in nodes):
+            return True
+        cur = node.parent
+    return False
+
+
+def open_work(state: State) -> list[str]:
+    """Every unfinished, grounded executable node the allocator has not already got under way, by id: the
+    candidate set of a method without dependency awareness (Dep: N)."""
+    return sorted(nid for nid, node in state.nodes.items()
+                  if node.executable and node.attrs is not None and node.state not in _FINISHED + _ACTIVE)
+
+
+def dag_ready(state: State) -> list[str]:
+    """The executable set of the dependency DAG: the unfinished work whose predecessors (and its ancestors'
+    predecessors) are all completed, by id."""
+    return [nid for nid in open_work(state) if not waiting(state, nid)]
 
 
 def available(state: State) -> list[str]:
@@ -129,8 +146,17 @@ class _Allocator:
     def __init__(self) -> None:
         self.planner = BlockedOnlyPlanner()
 
-    def propose(self, state: State, frontier: tuple[str, ...]) -> list[Proposal]:
-        nodes = [n for n in ready_nodes(state, frontier) if state.nodes[n].state not in _ACTIVE]
+    dependency_aware = True  # the DAG methods; Greedy and Random are not (Dep: N)
+
+    def candidates(self, state: State) -> list[str]:
+        """The nodes this allocator considers, from the forest's structure and the feedback-derived completion
+        states alone (never the governed frontier, locks, holds or ECT)."""
+        return dag_ready(state) if self.dependency_aware else open_work(state)
+
+    def propose(self, state: State, frontier: tuple[str, ...] = ()) -> list[Proposal]:
+        """This epoch's allocation; `frontier` (the governed frontier the cycle offers) is deliberately unused."""
+        del frontier
+        nodes = self.candidates(state)
         robots = available(state)
         if not nodes or not robots:
             return []
@@ -227,6 +253,7 @@ class Greedy(_Allocator):
     """Repeatedly the globally cheapest (node, team) pair by B."""
 
     name = "greedy"
+    dependency_aware = False
 
     def allocate(self, state: State, nodes: list[str], robots: list[str]) -> list[Proposal]:
         props = sorted(self.priced(state, nodes, robots), key=lambda p: (p.cost, p.id))
@@ -247,6 +274,7 @@ class RandomAllocator(_Allocator):
     """Ready nodes in random order, each to a uniformly random available capable team (seeded)."""
 
     name = "random"
+    dependency_aware = False
 
     def __init__(self, seed: int) -> None:
         super().__init__()

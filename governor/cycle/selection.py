@@ -38,9 +38,8 @@ class Selection:
 
         front = frontier(ep.state, self.derived)
         proposals = list(bids)
-        if front:
-            for src in sources:
-                proposals += src.propose(ep.state, front)
+        for src in sources:  # asked even when the frontier is empty: a baseline computes its own candidates
+            proposals += src.propose(ep.state, front)
         if surveys is not None:
             proposals += surveys.propose(ep.state, front)
         if proposals:
