@@ -1,0 +1,117 @@
+"""Baselines compute their own candidates (DESIGN rule 14): DART-DAG and LiP-LP from the dependency DAG, Greedy
+and Random from all open work; none reads the governed frontier, the locks, the constraints or the ECT. Two
+guards: a poisoned governed state (every resource locked, every node under a protective hold, a bogus frontier)
+changes nothing they propose, and a state that raises on reading those fields is never read there."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import msgspec
+import pytest
+
+from forestboard.methods import METHODS
+from governor.coarse import coarse_gate, coarse_gate_no_dep
+from governor.events import EpochStarted
+from governor.evolve import fold, initial_state
+from governor.frontier import frontier
+from governor.model import Constraint, ConstraintScope, ConstraintStatus, NodeState
+from governor.state import Lock, State
+from peers.allocators import DartDag, Greedy, LipLp, RandomAllocator, dag_ready, open_work, waiting
+from peers.convert import declare
+from sim2d import generate
+
+_GOVERNED = frozenset({"locks", "constraints", "ect", "frontier"})
+
+
+def declared(scenario: str = "factory") -> State:
+    decl = declare(generate(scenario, 42), "test")
+    return fold(initial_state(), [decl, EpochStarted(epoch=1, tick=0, frontier=())])
+
+
+def allocators() -> list[Any]:
+    return [DartDag(), LipLp(), Greedy(), RandomAllocator(5)]
+
+
+def poisoned(s: State) -> State:
+    """Every declared resource locked by a phantom node for ever, every node under a live protective hold."""
+    locks = {r: (Lock(resource=r, node="phantom", holders=("nobody",), start=0, end=10**9),) for r in s.resources}
+    hold = Constraint(id="poison-hold", type="keepout", scope=ConstraintScope(nodes=tuple(sorted(s.nodes))),
+                      guard="while-unresolved", check="hazard-at-site", source="r01",
+                      status=ConstraintStatus.PROTECTIVE, safety_critical=True)
+    return msgspec.structs.replace(s, locks=locks, constraints={"poison-hold": hold})
+
+
+class Guarded:
+    """A read-only view of a State that fails the test on any read of governed-only state."""
+
+    def __init__(self, s: State) -> None:
+        object.__setattr__(self, "_s", s)
+
+    def __getattr__(self, name: str) -> Any:
+        if name in _GOVERNED:
+            raise AssertionError(f"a baseline read governed state: state.{name}")
+        return getattr(object.__getattribute__(self, "_s"), name)
+
+
+def ids(props: list[Any]) -> list[tuple[str, tuple[str, ...], int | None, int | None]]:
+    return [(p.id, p.coalition, p.delta_b.tasks[0].start, p.delta_b.tasks[0].end) for p in props]
+
+
+@pytest.mark.parametrize("k", range(4))
+def test_a_poisoned_frontier_locks_and_holds_change_nothing_a_baseline_proposes(k: int) -> None:
+    s = declared()
+    clean = ids(allocators()[k].propose(s, frontier(s)))
+    assert clean
+    bad = poisoned(s)
+    assert frontier(bad) == ()  # the governed frontier is empty: every node is held, every resource taken
+    assert ids(allocators()[k].propose(bad, ("no-such-node",))) == clean
+    assert ids(allocators()[k].propose(bad, ())) == clean
+
+
+@pytest.mark.parametrize("k", range(4))
+def test_a_baseline_never_reads_locks_constraints_or_the_frontier(k: int) -> None:
+    s = declared()
+    want = ids(allocators()[k].propose(s, frontier(s)))
+    assert ids(allocators()[k].propose(Guarded(s), ())) == want  # type: ignore[arg-type]
+
+
+def test_the_guard_catches_a_reader_of_governed_state() -> None:
+    with pytest.raises(AssertionError, match="read governed state"):
+        frontier(Guarded(declared()))  # type: ignore[arg-type]
+
+
+def test_dag_methods_take_the_dag_frontier_and_dep_n_methods_all_open_work() -> None:
+    s = declared()
+    dag, open_ = dag_ready(s), open_work(s)
+    assert set(dag) < set(open_)
+    assert all(waiting(s, n) for n in set(open_) - set(dag))
+    assert set(dag) == {n for n in open_ if s.nodes[n].state is NodeState.READY}
+    assert any(waiting(s, n) for n in open_)
+    for p in Greedy().propose(s, ()) + RandomAllocator(5).propose(s, ()):
+        assert p.delta_b.tasks[0].node in open_
+    for p in DartDag().propose(s, ()) + LipLp().propose(s, ()):
+        assert p.delta_b.tasks[0].node in dag
+
+
+def test_only_the_dag_methods_gate_checks_dependency() -> None:
+    s = declared()
+    early = [p for p in RandomAllocator(1).propose(s, ()) + Greedy().propose(s, ())
+             if waiting(s, p.delta_b.tasks[0].node)]
+    assert early
+    for p in early:
+        assert "dep" in coarse_gate(p, s).failed()
+        assert "dep" not in coarse_gate_no_dep(p, s).failed()
+    assert METHODS["dart-dag"].gate is coarse_gate and METHODS["lip-lp"].gate is coarse_gate
+    assert METHODS["greedy"].gate is coarse_gate_no_dep and METHODS["random"].gate is coarse_gate_no_dep
+
+
+def test_old_style_candidates_would_fail_the_poison_guard() -> None:
+    """The guard can fail: a source that offers the governed frontier proposes nothing on the poisoned state."""
+
+    class FrontierReader(DartDag):
+        def candidates(self, state: State) -> list[str]:
+            return list(frontier(state))
+
+    s = declared()
+    assert ids(FrontierReader().propose(s, ())) != ids(FrontierReader().propose(poisoned(s), ()))
