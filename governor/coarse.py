@@ -165,33 +165,26 @@ def _res(p: Proposal, s: State) -> str | None:
 _CHECKS: dict[str, Callable[[Proposal, State], str | None]] = {"dep": _dep, "cap": _cap, "eng": _eng, "res": _res}
 
 
-def _no_dep(p: Proposal, s: State) -> str | None:
-    return _dep(p, s, dependency=False)
-
-
-_CHECKS_NO_DEP = {**_CHECKS, "dep": _no_dep}
-
-
 def coarse_gate(proposal: Proposal, state: State, *, cache: Derived | None = None) -> Verdict:
     """The shared baseline gate of the DAG methods: one Check per predicate in PREDICATES order; never raises."""
-    return _gate(proposal, state, _CHECKS)
+    return _gate(proposal, state, dependency=True)
 
 
 def coarse_gate_no_dep(proposal: Proposal, state: State, *, cache: Derived | None = None) -> Verdict:
     """The shared baseline gate without its coarse dependency check (Greedy, Random: "Dep: N"); duplicates,
     capability, energy, passability and locks are checked as in `coarse_gate`."""
-    return _gate(proposal, state, _CHECKS_NO_DEP)
+    return _gate(proposal, state, dependency=False)
 
 
-def _gate(proposal: Proposal, state: State, table: dict[str, Callable[[Proposal, State], str | None]]) -> Verdict:
+def _gate(proposal: Proposal, state: State, *, dependency: bool) -> Verdict:
     checks: list[Check] = []
     for name in PREDICATES:
-        fn = table.get(name)
+        fn = _CHECKS.get(name)
         if fn is None:
             checks.append(Check(predicate=name, ok=True, reason=NOT_CHECKED))
             continue
         try:
-            reason = fn(proposal, state)
+            reason = _dep(proposal, state, dependency) if name == "dep" else fn(proposal, state)
         except Exception as exc:  # noqa: BLE001 - the gate is total
             reason = f"malformed proposal: {type(exc).__name__}: {exc}"[:200]
         checks.append(Check(predicate=name, ok=reason is None, reason=reason or ""))

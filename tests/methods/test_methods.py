@@ -225,7 +225,7 @@ def reserving(p: Proposal, resource: str) -> Proposal:
 
 def test_the_coarse_gate_rejects_a_duplicate_and_an_overlapping_lock() -> None:
     s = declared("factory")
-    first, second = Greedy().propose(s, frontier(s))[:2]
+    first, second = LipLp().propose(s, frontier(s))[:2]
     resource = sorted(s.resources)[0]
     locked = reserving(first, resource)
     assert coarse_gate(locked, s).ok
