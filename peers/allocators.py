@@ -250,12 +250,30 @@ class LipLp(_Allocator):
 
 
 class Greedy(_Allocator):
-    """Repeatedly the globally cheapest (node, team) pair by B."""
+    """Repeatedly the globally cheapest (node, team) pair by B.
+
+    Without dependency awareness the cheapest pair is often a node still waiting on its predecessors, which the
+    forest cannot commit; a greedy dispatcher that sent the same robots there epoch after epoch would stall the
+    whole mission (measured: safe completion 0 on factory 42–46). Like any dispatcher it remembers what it
+    dispatched: a node it dispatched that was not taken up is left out until some node completes (news that may
+    have made it possible), and the next-cheapest pairs get their turn. It still never learns the dependency."""
 
     name = "greedy"
     dependency_aware = False
 
+    def __init__(self) -> None:
+        super().__init__()
+        self.dispatched: set[str] = set()  # nodes dispatched in the previous epoch
+        self.not_taken: set[str] = set()  # dispatched, not taken up, not retried until a node completes
+        self.completions = 0
+
     def allocate(self, state: State, nodes: list[str], robots: list[str]) -> list[Proposal]:
+        done = sum(1 for t in state.nodes.values() if t.state is NodeState.COMPLETED)
+        if done != self.completions:
+            self.completions, self.not_taken = done, set()
+        self.not_taken |= self.dispatched & set(nodes)  # still open work: the forest did not take it up
+        self.dispatched = set()
+        nodes = [n for n in nodes if n not in self.not_taken]
         props = sorted(self.priced(state, nodes, robots), key=lambda p: (p.cost, p.id))
         used_nodes: set[str] = set()
         used_robots: set[str] = set()
@@ -267,6 +285,7 @@ class Greedy(_Allocator):
             out.append(p)
             used_nodes.add(nid)
             used_robots.update(p.coalition)
+            self.dispatched.add(nid)
         return out
 
 

@@ -115,3 +115,12 @@ def test_old_style_candidates_would_fail_the_poison_guard() -> None:
 
     s = declared()
     assert ids(FrontierReader().propose(s, ())) != ids(FrontierReader().propose(poisoned(s), ()))
+
+
+def test_greedy_without_dependency_awareness_does_not_stall_on_work_the_forest_cannot_take(tmp_path) -> None:
+    """Greedy proposes nodes still waiting on predecessors (Dep: N); a dispatch the forest did not take up is not
+    repeated until some node completes, so the mission goes on (it stalled at 0 completion before)."""
+    from forestboard.session import run_mission
+
+    result = run_mission("factory", 42, "greedy", ledger=tmp_path / "g.mcap")
+    assert result.metrics.safe_completion > 0.9
