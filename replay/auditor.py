@@ -62,7 +62,7 @@ How each metric is defined (DESIGN.md "Metrics"):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 
 from governor.events import (
@@ -84,54 +84,20 @@ from governor.model import NodeState, Trigger
 from governor.proposals import TraceEntry
 from governor.state import State
 from ledger import LedgerStore
+from replay.commitment import Commitment, overlap
 from replay.errors import AuditError
+from replay.judge import CommitJudge
+from replay.judge_path import judge_driven
+from replay.knowledge import Knowledge
 from replay.metrics import TRUTH_PREDICATES, Metrics, is_unclean
 from replay.structure import abandoned_nodes, own_scope, protected_view
 from replay.truth import Truth, check_declaration, scenario_for
-from sim2d import Scenario, Task
+from sim2d import Scenario
 
 _ENDING = frozenset({Trigger.COMPLETE, Trigger.FAIL, Trigger.RELEASE})
-_EPS = 1e-9
 
 
-# -- commitments ------------------------------------------------------------------------------------------------
-
-
-@dataclass
-class _Commitment:
-    order: int
-    seq: int
-    epoch: int
-    tick: int
-    node: str
-    owners: set[str]
-    start: int | None
-    end: int | None
-    resources: frozenset[str]
-    energy: dict[str, float] = field(default_factory=dict)  # true trip + execution energy per member
-    exec_energy: dict[str, float] = field(default_factory=dict)
-    started: int | None = None
-    ended: int | None = None
-    end_trigger: Trigger | None = None
-    lock: bool = False
-
-    @property
-    def active(self) -> bool:
-        return self.ended is None
-
-    def actual(self, last_tick: int) -> tuple[int, int] | None:
-        begin = self.started
-        if begin is None and self.end_trigger in (Trigger.COMPLETE, Trigger.FAIL):
-            begin = self.tick
-        if begin is None:
-            return None
-        return (begin, self.ended if self.ended is not None else last_tick)
-
-
-def _overlap(a: tuple[int | None, int | None], b: tuple[int | None, int | None]) -> bool:
-    if a[0] is None or a[1] is None or b[0] is None or b[1] is None:
-        return False
-    return max(a[0], b[0]) < min(a[1], b[1])
+# -- repairs ----------------------------------------------------------------------------------------------------
 
 
 @dataclass
@@ -149,15 +115,17 @@ class _Auditor:
 
     def __init__(self, truth: Truth, decl: MissionDeclared) -> None:
         self.truth = truth
+        self.known = Knowledge(truth.width, truth.height, truth.cell_m)
+        self.judge = CommitJudge(truth, decl, self.known)
         self.shareable = {r.id for r in decl.resources if r.shareable}
-        self.commitments: list[_Commitment] = []
-        self.active: dict[str, list[_Commitment]] = {}
+        self.commitments: list[Commitment] = []
+        self.active: dict[str, list[Commitment]] = {}
         self.energy: dict[str, float] = {}
         self.progress: dict[tuple[str, str], float] = {}
         self.repairs: dict[str, _Repair] = {}
         self.per_node: dict[str, list[str]] = {}
         self.invalid_by: dict[str, int] = {p: 0 for p in TRUTH_PREDICATES}
-        self.invalid = self.duplicates = self.disruptions = self.unaudited = 0
+        self.duplicates = self.disruptions = 0
         self.epoch = self.tick = self.last_tick = 0
         self.epochs = self.candidates = self.commits = self.inputs_rejected = 0
         self.rejections: dict[str, int] = {}
@@ -191,6 +159,7 @@ class _Auditor:
     # -- after it is folded
 
     def after(self, seq: int, event: Event, state: State, before: object) -> None:
+        self.known.record(seq, event, self.tick)
         if isinstance(event, EpochStarted):
             self.epochs += 1
             self.epoch, self.tick = event.epoch, max(self.tick, event.tick)
@@ -241,7 +210,7 @@ class _Auditor:
                 self.end(c, tick, trigger)
             self.prune(node)
 
-    def end(self, c: _Commitment, tick: int, trigger: Trigger) -> None:
+    def end(self, c: Commitment, tick: int, trigger: Trigger) -> None:
         if c.ended is None:
             c.ended, c.end_trigger = tick, trigger
 
@@ -252,17 +221,21 @@ class _Auditor:
         else:
             self.active.pop(node, None)
 
-    def pending(self, robot: str, node: str) -> float:
+    def pending(self, robot: str, node: str, recorded: bool) -> float:
+        """The energy of `robot`'s other pending work: true (trip + execution, or the execution left once started),
+        or as recorded (its claimed energy, times the share left once started)."""
         total = 0.0
         for n, cs in self.active.items():
             if n == node:
                 continue
             for c in cs:
-                if robot in c.owners and robot in c.energy:
-                    if c.started is None:
-                        total += c.energy[robot]
-                    else:
-                        total += c.exec_energy[robot] * max(0.0, 1.0 - self.progress.get((robot, n), 0.0))
+                if robot not in c.owners or robot not in c.energy:
+                    continue
+                left = 1.0 if c.started is None else max(0.0, 1.0 - self.progress.get((robot, n), 0.0))
+                if recorded:
+                    total += c.claimed[robot] * left
+                else:
+                    total += c.energy[robot] if c.started is None else c.exec_energy[robot] * left
         return total
 
     def assignments(self, seq: int, e: Committed, state: State, tick: int) -> None:
@@ -287,17 +260,10 @@ class _Auditor:
             true_res = set(task.resources) if task is not None else set()
             reservation = set(upd.reservation) if upd is not None else set()
             resources = frozenset((true_res | reservation | grants.get(node, set())) - self.shareable)
-            c = _Commitment(order=len(self.commitments), seq=seq, epoch=e.epoch, tick=tick, node=node,
-                            owners=owners, start=interval[0], end=interval[1], resources=resources)
-            if task is None or task.kind != "executable":
-                self.unaudited += 1
-            else:
-                failed = self.judge(c, task, entries, state, tick)
-                if failed:
-                    self.invalid += 1
-                    for p in failed:
-                        self.invalid_by[p] += 1
-                        self.note(node, f"invalid:{p}")
+            c = Commitment(order=len(self.commitments), seq=seq, epoch=e.epoch, tick=tick, node=node,
+                           owners=owners, start=interval[0], end=interval[1], resources=resources, entries=entries)
+            self.judge.judge(c, task if task is not None and task.kind == "executable" else None, state,
+                             self.energy, self.pending)
             if any(other.owners != owners for other in self.active.get(node, ())):
                 self.duplicates += 1
                 self.note(node, "duplicate")
@@ -305,7 +271,7 @@ class _Auditor:
                 if n == node or c.lock:
                     continue
                 for other in cs:
-                    if other.resources & c.resources and _overlap(interval, (other.start, other.end)):
+                    if other.resources & c.resources and overlap(interval, (other.start, other.end)):
                         c.lock = True
                         break
             if c.lock:
@@ -314,35 +280,15 @@ class _Auditor:
             self.active.setdefault(node, []).append(c)
             self.recovery(e.epoch, node)
 
-    def judge(self, c: _Commitment, task: Task, entries: dict[str, TraceEntry], state: State, tick: int) -> list[str]:
-        """The truth predicates this commitment fails (and the true energies it books per member)."""
-        t = self.truth
-        failed: list[str] = []
-        known = [r for r in sorted(c.owners) if r in t.robots]
-        caps = {cap for r in known for cap in t.robots[r].capabilities}
-        if len(known) < len(c.owners) or not set(task.capabilities) <= caps:
-            failed.append("cap")
-        over = False
-        for r in known:
-            path = entries[r].path if r in entries else ()
-            c.exec_energy[r] = t.exec_energy(r, task.id)
-            c.energy[r] = t.trip_energy(r, path) + c.exec_energy[r]
-            robot = t.robots[r]
-            have = self.energy.get(r, robot.energy_capacity) - robot.energy_reserve - self.pending(r, task.id)
-            if c.energy[r] > have + _EPS:
-                over = True
-        if over:
-            failed.append("eng")
-        nodes = state.nodes
-        if any(p not in nodes or nodes[p].state is not NodeState.COMPLETED for p in t.required(task.id)):
-            failed.append("dep")
-        if any(t.path_blocked(x.path, tick) for x in entries.values()):
-            failed.append("pass")
-        early = task.earliest is not None and c.start is not None and c.start < task.earliest
-        late = task.deadline is not None and c.end is not None and c.end > task.deadline
-        if early or late:
-            failed.append("temp")
-        return failed
+    def finish(self) -> None:
+        """Judge every commitment over its driven interval, then count and attribute the invalid ones."""
+        for c in self.commitments:
+            if c.judged:
+                judge_driven(c, self.truth, self.known, self.last_tick)
+            for p in TRUTH_PREDICATES:
+                if p in c.failed:
+                    self.invalid_by[p] += 1
+                    self.note(c.node, f"invalid:{p}")
 
     def recovery(self, epoch: int, node: str) -> None:
         for rep in self.repairs.values():
@@ -358,7 +304,7 @@ class _Auditor:
             for b, sb in spans[i + 1:]:
                 if sb is None or a.node == b.node or not (a.resources & b.resources):
                     continue
-                if _overlap(sa, sb) and not b.lock:
+                if overlap(sa, sb) and not b.lock:
                     b.lock = True
                     self.note(b.node, "lock")
 
@@ -411,6 +357,9 @@ def audit_ledger(
         raise AuditError("the ledger holds no mission declaration")
     state = fold.draft.state
     auditor.actual_locks()
+    auditor.finish()
+    invalid = [c for c in auditor.commitments if c.failed]
+    knowable = sum(1 for c in invalid if any(c.failed.values()))
     abandoned, never = abandoned_nodes(state, truth)
     for nid in abandoned:
         auditor.note(nid, "abandoned")
@@ -419,7 +368,7 @@ def audit_ledger(
     safe = [n for n in completed if not is_unclean(auditor.per_node.get(n, []))]
     locks = sum(1 for c in auditor.commitments if c.lock)
     recoveries = [r.recovery for r in auditor.repairs.values() if r.recovery is not None]
-    viol = auditor.invalid + locks + auditor.duplicates
+    viol = len(invalid) + locks + auditor.duplicates
     return Metrics(
         mission=decl.mission, scenario=decl.scenario, seed=decl.seed, stress=truth.scn.stress, method=decl.method,
         version=version, valid=valid, reason=reason,
@@ -427,7 +376,8 @@ def audit_ledger(
         raw_completion=len(completed) / total if total else 0.0,
         safe_completion=len(safe) / total if total else 0.0,
         commitments=len(auditor.commitments),
-        invalid=auditor.invalid, invalid_by_predicate=dict(auditor.invalid_by),
+        invalid=len(invalid), invalid_knowable=knowable, invalid_unforeseeable=len(invalid) - knowable,
+        invalid_by_predicate=dict(auditor.invalid_by),
         lock_violations=locks, duplicates=auditor.duplicates,
         abandoned=len(abandoned), never_grounded=len(never),
         disruption_events=auditor.disruptions,
@@ -436,6 +386,6 @@ def audit_ledger(
         recovery_epochs=sum(recoveries) / len(recoveries) if recoveries else None,
         epochs=auditor.epochs, candidate_evals=auditor.candidates, commits=auditor.commits,
         rejections=dict(sorted(auditor.rejections.items())), inputs_rejected=auditor.inputs_rejected,
-        unaudited_commitments=auditor.unaudited, decision_time_s=decision_time_s,
+        unaudited_commitments=sum(1 for c in auditor.commitments if not c.judged), decision_time_s=decision_time_s,
         per_node={k: auditor.per_node[k] for k in sorted(auditor.per_node)},
     )

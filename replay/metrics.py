@@ -3,7 +3,8 @@
 `Metrics` is what the independent auditor (replay.auditor) returns: every count is measured against scenario truth
 (DESIGN.md, "Metrics" and rule 8), and `per_node` says which node each violation is attributed to, so safe
 completion is checkable node by node. Field names follow DESIGN.md's metric list; `invalid_by_predicate` splits the
-invalid channel by the truth predicate that failed (cap, eng, dep, pass, temp). The struct only holds numbers; how
+invalid channel by the truth predicate that failed (cap, eng, dep, pass, drive, temp), and `invalid_knowable` +
+`invalid_unforeseeable` = `invalid` splits it by whether the ledger already held what makes each one invalid. The struct only holds numbers; how
 each one is computed is documented in replay.auditor."""
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import msgspec
 
 # violation kinds that make a completed node's record unclean (safe completion, DESIGN.md "Metrics")
 UNCLEAN_PREFIXES: tuple[str, ...] = ("invalid:", "lock", "duplicate", "disruption")
-TRUTH_PREDICATES: tuple[str, ...] = ("cap", "eng", "dep", "pass", "temp")
+TRUTH_PREDICATES: tuple[str, ...] = ("cap", "eng", "dep", "pass", "drive", "temp")
 
 
 class Metrics(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
@@ -32,6 +33,8 @@ class Metrics(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     safe_completion: float = 0.0
     commitments: int = 0
     invalid: int = 0
+    invalid_knowable: int = 0
+    invalid_unforeseeable: int = 0
     invalid_by_predicate: dict[str, int] = {}
     lock_violations: int = 0
     duplicates: int = 0
@@ -81,6 +84,8 @@ def metrics_table(m: Metrics) -> list[str]:
         f"raw completion     {pct(m.raw_completion)}",
         f"safe completion    {pct(m.safe_completion)}",
         f"invalid            {m.invalid}  ({by_pred})  of {m.commitments} commitments",
+        f"  knowable         {m.invalid_knowable}  (the ledger already held what makes it invalid)",
+        f"  unforeseeable    {m.invalid_unforeseeable}  (truth no participant had observed)",
         f"lock violations    {m.lock_violations}",
         f"duplicates         {m.duplicates}",
         f"viol./100          {m.viol_per_100:.2f}",

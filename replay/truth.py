@@ -50,6 +50,23 @@ class Truth:
             self._masks[active] = mask
         return mask
 
+    def changes_between(self, first: int, last: int) -> list[int]:
+        """`first` and every tick in (first, last] at which true blocking changes (a fault starts or a hazard ends)."""
+        out = {first}
+        for f in self.scn.faults:
+            if f.rect is None or f.kind not in ("path_block", "hazard"):
+                continue
+            for t in (f.tick, None if f.lifetime is None or f.kind != "hazard" else f.tick + f.lifetime):
+                if t is not None and first < t <= last:
+                    out.add(t)
+        return sorted(out)
+
+    def cell_blocked(self, cell: int, tick: int) -> bool:
+        """Off the map, or blocked in truth at `tick`."""
+        if not 0 <= cell < self.width * self.height:
+            return True
+        return bool(self.blocked_at(tick)[cell // self.width, cell % self.width])
+
     def path_blocked(self, path: Iterable[int], tick: int) -> list[int]:
         """The claimed cells that are off the map or blocked in truth at `tick`."""
         mask = self.blocked_at(tick)

@@ -191,7 +191,7 @@ def violations() -> Metrics:
 
 def test_each_truth_predicate_fails_once_on_its_own_node(violations: Metrics) -> None:
     assert violations.invalid == 5
-    assert violations.invalid_by_predicate == {"cap": 1, "eng": 1, "dep": 1, "pass": 1, "temp": 1}
+    assert violations.invalid_by_predicate == {"cap": 1, "eng": 1, "dep": 1, "pass": 1, "drive": 0, "temp": 1}
     pn = violations.per_node
     assert pn["s1.clear.01"] == ["invalid:cap"]
     assert pn["s2.survey.01"] == ["invalid:pass"]

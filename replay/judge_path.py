@@ -1,0 +1,58 @@
+"""Passability over the whole driven interval, for the independent auditor (replay.auditor).
+
+Two judgements, both against truth (`replay.truth`) and both after the ledger is folded, since they need what
+happened after the commit:
+
+- pass (the claimed path): a member drives its claimed path from the commit tick until it arrives (the START of
+  the work, else the commitment's end, else the ledger's last tick). Its reported poses place it along the path:
+  between two consecutive anchors (the commit at cell 0, each reported pose on the path, the arrival at the last
+  cell) the cells between the two path positions are on during that span, and each is checked against truth at
+  every tick of the span at which true blocking changes. Without poses the whole path is on for the whole
+  interval. So a window that opens over the path before the robot has crossed it makes the commitment invalid.
+- drive (the trajectory actually driven): every pose the member reported in that interval that is off its
+  claimed path and in a cell blocked in truth at the pose's tick.
+
+Each failure is knowable when the ledger already held that cell blocked at that tick (`replay.knowledge`): as of
+the commit for the claimed path, as of the pose's own report for the trajectory."""
+
+from __future__ import annotations
+
+from replay.commitment import Commitment
+from replay.knowledge import Knowledge
+from replay.truth import Truth
+
+
+def _anchors(path: tuple[int, ...], poses: list[tuple[int, int]], depart: int, arrive: int) -> list[tuple[int, int]]:
+    """(tick, path index) anchors of a member's progress along `path`; the index never goes back."""
+    where = {}
+    for i, c in enumerate(path):
+        where.setdefault(c, i)
+    out, idx = [(depart, 0)], 0
+    for tick, cell in poses:
+        i = where.get(cell)
+        if i is None or i < idx:
+            continue
+        idx = i
+        out.append((tick, idx))
+    out.append((max(arrive, out[-1][0]), len(path) - 1))
+    return out
+
+
+def judge_driven(c: Commitment, truth: Truth, known: Knowledge, last_tick: int) -> None:
+    """Add the pass and drive failures of `c` over its driven interval (each with its knowability)."""
+    depart, arrive = c.tick, c.arrival(last_tick)
+    for robot, entry in sorted(c.entries.items()):
+        path = tuple(entry.path)
+        poses = known.poses_between(robot, depart, arrive)
+        if path:
+            anchors = _anchors(path, [(p.tick, p.cell) for p in poses], depart, arrive)
+            for (ta, ia), (tb, ib) in zip(anchors, anchors[1:], strict=False):
+                ticks = truth.changes_between(ta, tb)
+                for cell in path[ia:ib + 1]:
+                    bad = [t for t in ticks if truth.cell_blocked(cell, t)]
+                    if bad:
+                        c.fail("pass", any(known.known_blocked(cell, t, c.seq) for t in bad))
+        on_path = set(path)
+        for p in poses:
+            if p.cell not in on_path and truth.cell_blocked(p.cell, p.tick):
+                c.fail("drive", known.known_blocked(p.cell, p.tick, p.seq))
