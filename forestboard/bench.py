@@ -204,7 +204,7 @@ def write_row(out: Path, job: Job, row: dict[str, Any]) -> None:
 
 BASE_COLUMNS: tuple[str, ...] = ("scenario", "seed", "method", "status", "error")
 SUMMARY_KEYS: tuple[str, ...] = (
-    "raw_completion", "safe_completion", "invalid", "lock_violations", "duplicates", "abandoned",
+    "raw_completion", "safe_completion", "invalid", "invalid_knowable", "invalid_unforeseeable", "lock_violations", "duplicates", "abandoned",
     "disruption_events", "viol_per_100", "recovery_epochs", "executable_nodes", "epochs", "candidate_evals",
     "decision_time_s", "t_verify", "t_ect", "t_repair", "t_decide", "wall_s",
 )

@@ -71,6 +71,7 @@ class RunResult:
             "security": self.security,
             "metrics": {
                 "raw_completion": m.raw_completion, "safe_completion": m.safe_completion, "invalid": m.invalid,
+                "invalid_knowable": m.invalid_knowable, "invalid_unforeseeable": m.invalid_unforeseeable,
                 "lock_violations": m.lock_violations, "duplicates": m.duplicates, "abandoned": m.abandoned,
                 "disruption_events": m.disruption_events, "decision_time_s": m.decision_time_s,
                 "epochs": m.epochs, "candidate_evals": m.candidate_evals,

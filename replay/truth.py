@@ -11,6 +11,7 @@ import numpy as np
 import numpy.typing as npt
 
 from governor.events import MissionDeclared
+from replay.declaration import check_declaration
 from replay.errors import AuditError
 from sim2d import Scenario, Task, final_forest, generate
 from sim2d.errors import Sim2dError
@@ -122,21 +123,12 @@ class Truth:
 
 
 def scenario_for(decl: MissionDeclared) -> Scenario:
-    """Regenerate the declared scenario (stress 0: the declaration carries none) and check it matches."""
+    """Regenerate the declared scenario (at the declared stress, 0 when the declaration carries none) and check
+    that the whole declaration is that scenario's."""
+    stress = float(getattr(decl, "stress", None) or 0.0)
     try:
-        scn = generate(decl.scenario, decl.seed)
+        scn = generate(decl.scenario, decl.seed, stress)
     except Sim2dError as err:
         raise AuditError(f"cannot regenerate scenario {decl.scenario!r} seed {decl.seed}: {err}") from None
     check_declaration(decl, scn)
     return scn
-
-
-def check_declaration(decl: MissionDeclared, scn: Scenario) -> None:
-    """The declared nodes and robots must be the scenario's (same ids), else the truth is not this ledger's."""
-    if sorted(r.id for r in decl.robots) != sorted(r.id for r in scn.robots) or sorted(
-        n.id for n in decl.nodes
-    ) != sorted(t.id for t in scn.tasks):
-        raise AuditError(
-            f"the declared mission does not match scenario {scn.name!r} seed {scn.seed} stress {scn.stress} "
-            "(different nodes or robots)"
-        )

@@ -254,9 +254,7 @@ def test_a_ledger_of_another_scenario_is_refused() -> None:
 def test_forestboard_audit_metrics_prints_json_with_the_state_digest(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     path = tmp_path / "mission.mcap"
     with MCAPStore.create(path) as store:
-        # the state digest cannot encode int-keyed `blocked` yet, so these ledgers declare no obstacle cells; the
-        # auditor reads obstacles from truth, never from the declaration
-        clean_mission(store, declared_obstacles=False)
+        clean_mission(store)
     (tmp_path / "mission.mcap.run.json").write_text(json.dumps({"decision_time_s": 0.25}))
     assert main(["audit", str(path), "--metrics", "--json"]) == 0
     got = json.loads(capsys.readouterr().out)
@@ -269,7 +267,7 @@ def test_forestboard_audit_metrics_prints_json_with_the_state_digest(tmp_path: P
 def test_a_bad_sidecar_is_one_line_not_a_traceback(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     path = tmp_path / "mission.mcap"
     with MCAPStore.create(path) as store:
-        clean_mission(store, declared_obstacles=False)
+        clean_mission(store)
     (tmp_path / "mission.mcap.run.json").write_text("{not json")
     assert main(["audit", str(path), "--metrics"]) == 2
     err = capsys.readouterr().err
