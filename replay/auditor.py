@@ -7,9 +7,9 @@ governor (it imports none of governor.verify / beliefs / cost / frontier / ect /
 with `evolve` only to know the recorded facts (node states, owners, locks, traces at each version) and judges every
 commitment against `sim2d` truth: true robot capabilities and energy reserves, the true terrain, true obstacles and
 scheduled blocks/hazards, the final truth forest (groundings applied: true attributes, hidden nodes, extra
-precedence edges). The scenario is regenerated as `sim2d.generate(scenario, seed, stress=0)`: MissionDeclared
-carries name and seed but no stress, so a ledger of a stressed run cannot be audited honestly (the declared nodes
-and robots are checked against the regenerated scenario; a mismatch is an AuditError).
+precedence edges). The scenario is regenerated as `sim2d.generate(scenario, seed, stress)` (stress 0 when the
+declaration carries none), and the whole declaration must be that scenario's (replay.declaration): a ledger of
+another seed, stress level or parameter is refused with its differences, never audited against the wrong truth.
 
 What a commitment is. Every Committed event whose ΔB gives a node an owner (a TaskUpdate with a non-empty owner)
 or a trace entry is one commitment per such node ("ASSIGN-like", whatever its proposal kind). It lives from its
@@ -27,10 +27,15 @@ How each metric is defined (DESIGN.md "Metrics"):
         times 1 - last reported progress);
   dep   a TRUE predecessor of the task or of one of its ancestors (a composite predecessor means every executable
         node of its truth subtree) is not completed on the ledger;
-  pass  a claimed path cell is off the map or blocked in truth at the commit tick: static known + hidden obstacles,
-        path_block faults with tick ≤ t, hazards active at t;
+  pass  a claimed path cell is off the map or blocked in truth at the commit tick, or at any tick a member is on
+        it while driving it (replay.judge_path): static known + hidden obstacles, path_block faults from their
+        tick, hazards during their life;
+  drive a pose a member reported while driving, off its claimed path, in a cell blocked in truth at that tick;
   temp  the committed interval starts before the true `earliest` or ends after the true `deadline`.
-  `invalid_by_predicate` counts each failed predicate; a node's record gets "invalid:<predicate>".
+  `invalid_by_predicate` counts each failed predicate; a node's record gets "invalid:<predicate>". Surveys and
+  scouts (nodes the ledger inserted with attributes) are judged on cap, eng, pass and drive (replay.judge). An
+  invalid commitment is knowable when one of its failures was already on the ledger at commit time (replay.judge,
+  replay.knowledge), else unforeseeable: `invalid = invalid_knowable + invalid_unforeseeable`.
 - lock violations: commitments on a non-shareable resource (its true resources ∪ the reservation ∪ the locks the
   commit grants; resources declared shareable are exempt) whose predicted interval [start, end) overlaps one of
   another node's commitment still active at commit time, or whose actual interval (START, or the commit for work
@@ -56,8 +61,8 @@ How each metric is defined (DESIGN.md "Metrics"):
 - decision time is wall-clock and never on the (deterministic) ledger: it is passed in by the caller
   (`forestboard audit LEDGER --metrics` reads it from the run sidecar `LEDGER.run.json`, key "decision_time_s",
   when that file exists).
-- commitments on nodes absent from the truth forest (inserted by the governor: diagnostics, rework) cannot be judged
-  against truth; they are counted as `unaudited_commitments` and still take part in lock and duplicate checks.
+- commitments on nodes neither the truth forest nor the ledger gives attributes cannot be judged; they are counted
+  as `unaudited_commitments` and still take part in lock and duplicate checks.
 """
 
 from __future__ import annotations
