@@ -11,6 +11,7 @@ import numpy as np
 import numpy.typing as npt
 
 from governor.events import MissionDeclared
+from replay.declaration import check_declaration
 from replay.errors import AuditError
 from sim2d import Scenario, Task, final_forest, generate
 from sim2d.errors import Sim2dError
@@ -49,6 +50,23 @@ class Truth:
             mask = self._static | rect_mask(rects, self.scn.grid_shape, self.cell_m)
             self._masks[active] = mask
         return mask
+
+    def changes_between(self, first: int, last: int) -> list[int]:
+        """`first` and every tick in (first, last] at which true blocking changes (a fault starts or a hazard ends)."""
+        out = {first}
+        for f in self.scn.faults:
+            if f.rect is None or f.kind not in ("path_block", "hazard"):
+                continue
+            for t in (f.tick, None if f.lifetime is None or f.kind != "hazard" else f.tick + f.lifetime):
+                if t is not None and first < t <= last:
+                    out.add(t)
+        return sorted(out)
+
+    def cell_blocked(self, cell: int, tick: int) -> bool:
+        """Off the map, or blocked in truth at `tick`."""
+        if not 0 <= cell < self.width * self.height:
+            return True
+        return bool(self.blocked_at(tick)[cell // self.width, cell % self.width])
 
     def path_blocked(self, path: Iterable[int], tick: int) -> list[int]:
         """The claimed cells that are off the map or blocked in truth at `tick`."""
@@ -105,21 +123,12 @@ class Truth:
 
 
 def scenario_for(decl: MissionDeclared) -> Scenario:
-    """Regenerate the declared scenario (stress 0: the declaration carries none) and check it matches."""
+    """Regenerate the declared scenario (at the declared stress, 0 when the declaration carries none) and check
+    that the whole declaration is that scenario's."""
+    stress = float(getattr(decl, "stress", None) or 0.0)
     try:
-        scn = generate(decl.scenario, decl.seed)
+        scn = generate(decl.scenario, decl.seed, stress)
     except Sim2dError as err:
         raise AuditError(f"cannot regenerate scenario {decl.scenario!r} seed {decl.seed}: {err}") from None
     check_declaration(decl, scn)
     return scn
-
-
-def check_declaration(decl: MissionDeclared, scn: Scenario) -> None:
-    """The declared nodes and robots must be the scenario's (same ids), else the truth is not this ledger's."""
-    if sorted(r.id for r in decl.robots) != sorted(r.id for r in scn.robots) or sorted(
-        n.id for n in decl.nodes
-    ) != sorted(t.id for t in scn.tasks):
-        raise AuditError(
-            f"the declared mission does not match scenario {scn.name!r} seed {scn.seed} stress {scn.stress} "
-            "(different nodes or robots)"
-        )

@@ -191,7 +191,7 @@ def violations() -> Metrics:
 
 def test_each_truth_predicate_fails_once_on_its_own_node(violations: Metrics) -> None:
     assert violations.invalid == 5
-    assert violations.invalid_by_predicate == {"cap": 1, "eng": 1, "dep": 1, "pass": 1, "temp": 1}
+    assert violations.invalid_by_predicate == {"cap": 1, "eng": 1, "dep": 1, "pass": 1, "drive": 0, "temp": 1}
     pn = violations.per_node
     assert pn["s1.clear.01"] == ["invalid:cap"]
     assert pn["s2.survey.01"] == ["invalid:pass"]
@@ -254,9 +254,7 @@ def test_a_ledger_of_another_scenario_is_refused() -> None:
 def test_forestboard_audit_metrics_prints_json_with_the_state_digest(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     path = tmp_path / "mission.mcap"
     with MCAPStore.create(path) as store:
-        # the state digest cannot encode int-keyed `blocked` yet, so these ledgers declare no obstacle cells; the
-        # auditor reads obstacles from truth, never from the declaration
-        clean_mission(store, declared_obstacles=False)
+        clean_mission(store)
     (tmp_path / "mission.mcap.run.json").write_text(json.dumps({"decision_time_s": 0.25}))
     assert main(["audit", str(path), "--metrics", "--json"]) == 0
     got = json.loads(capsys.readouterr().out)
@@ -269,7 +267,7 @@ def test_forestboard_audit_metrics_prints_json_with_the_state_digest(tmp_path: P
 def test_a_bad_sidecar_is_one_line_not_a_traceback(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     path = tmp_path / "mission.mcap"
     with MCAPStore.create(path) as store:
-        clean_mission(store, declared_obstacles=False)
+        clean_mission(store)
     (tmp_path / "mission.mcap.run.json").write_text("{not json")
     assert main(["audit", str(path), "--metrics"]) == 2
     err = capsys.readouterr().err
