@@ -39,7 +39,8 @@ ALLOWED: dict[str, tuple[str, ...]] = {
 # third-party module -> the only places allowed to import it
 EDGE_ONLY: dict[str, tuple[str, ...]] = {
     "zenoh": ("peers/bus_zenoh.py",),
-    "mcap": ("ledger/mcap_store.py",),
+    # the MCAP edge: writer and reader, and the verifying scan (split from it to keep both readable)
+    "mcap": ("ledger/mcap_store.py", "ledger/mcap_scan.py"),
     "pymunk": ("sim2d/",),
 }
 
@@ -92,7 +93,7 @@ def test_imports_respect_the_layering(path: Path) -> None:
 # The size rule (≲400 lines a module, ≲60 lines a function) holds for every module of the project. The rooms
 # that still break it are listed with their size today: they may shrink, never grow, and leave the list once split.
 OVERSIZED_MODULES = {
-    "governor/evolve.py": 620, "ledger/mcap_store.py": 678, "peers/robot.py": 463, "replay/auditor.py": 441,
+    "governor/evolve.py": 620, "ledger/mcap_store.py": 485, "peers/robot.py": 463, "replay/auditor.py": 441,
     "sim2d/world.py": 602,
 }
 OVERSIZED_FUNCTIONS = {

@@ -1,13 +1,14 @@
-"""The ledger file is a plain unchunked MCAP: byte for byte what mcap's own Writer writes for the same records."""
+"""The ledger file is a chunked, indexed MCAP: one chunk per append (zstd when big enough), which mcap's own readers
+index, decompress and CRC-check."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import msgspec
-from mcap.records import Header, Message, Metadata, Schema
+from layout_check import check_chunked_layout
+from mcap.records import Chunk
 from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, Writer
 
 from ledger import GENESIS_HASH, MCAPStore, Snapshot, open_ledger
 from ledger_samples import events
@@ -27,27 +28,24 @@ def _write(path: Path, split: bool) -> None:
     s.close()
 
 
-def test_the_file_is_what_the_mcap_writer_would_write(tmp_path: Path) -> None:
-    ours, theirs = tmp_path / "ours.mcap", tmp_path / "theirs.mcap"
-    _write(ours, split=False)
-    with open(ours, "rb") as f:
-        records = list(StreamReader(f).records)
-    records = records[: next(i for i, r in enumerate(records) if type(r).__name__ == "DataEnd")]
-    header = next(r for r in records if isinstance(r, Header))
-    with open(theirs, "wb") as out:
-        w = Writer(out, use_chunking=False, compression=CompressionType.NONE)
-        w.start(profile=header.profile, library=header.library)
-        for schema in (r for r in records if isinstance(r, Schema)):
-            w.register_schema(schema.name, schema.encoding, schema.data)
-        w.register_channel("/forestboard/ledger", "json", 1)
-        w.register_channel("/forestboard/snapshot", "json", 2)
-        for r in records:
-            if isinstance(r, Metadata):
-                w.add_metadata(r.name, r.metadata)
-            elif isinstance(r, Message):
-                w.add_message(r.channel_id, r.log_time, r.data, r.publish_time, r.sequence)
-        w.finish()
-    assert ours.read_bytes() == theirs.read_bytes()
+def test_every_append_is_one_chunk_that_mcap_readers_index_and_decompress(tmp_path: Path) -> None:
+    path = tmp_path / "l.mcap"
+    _write(path, split=False)
+    messages = check_chunked_layout(path)
+    assert [m.channel_id for m in messages] == [2, 1, 1, 2, 1]
+    with open(path, "rb") as f:
+        kinds = [r.compression for r in StreamReader(f, emit_chunks=True).records if isinstance(r, Chunk)]
+    assert kinds == ["", "", "", "", "zstd"]  # the five-event batch is big enough to compress
+
+
+def test_a_big_batch_is_stored_compressed_and_reads_back(tmp_path: Path) -> None:
+    path = tmp_path / "big.mcap"
+    with MCAPStore.create(path) as s:
+        sealed = s.append(events(0, 500), GENESIS_HASH)
+    assert path.stat().st_size < len(sealed.frame) / 3
+    with MCAPStore.open(path) as s:
+        assert list(s.read()) == list(sealed) and s.recovery.index_used
+    check_chunked_layout(path)
 
 
 def test_reopening_to_append_resumes_in_place_with_the_same_bytes(tmp_path: Path) -> None:
@@ -60,10 +58,13 @@ def test_a_torn_tail_cut_by_an_append_reopen_is_kept_beside_the_ledger(tmp_path:
     path = tmp_path / "l.mcap"
     _write(path, split=False)
     data = path.read_bytes()
-    path.write_bytes(data[: data.index(b'"n6"')])
+    with open(path, "rb") as f:
+        last_chunk = [r for r in StreamReader(f, emit_chunks=True).records if isinstance(r, Chunk)][-1]
+    cut = data.index(last_chunk.data) + len(last_chunk.data) // 2  # inside the five-event batch from seq 4
+    path.write_bytes(data[:cut])
     store, rec = open_ledger(path, "a")
     with store:
         assert rec.first_bad_seq == 4 and rec.reason is not None and "damaged bytes kept" in rec.reason
         assert store.head().count == 4
     kept = list(tmp_path.glob("l.mcap.damaged-*"))
-    assert len(kept) == 1 and kept[0].read_bytes() == data[rec.damage_offset : data.index(b'"n6"')]
+    assert len(kept) == 1 and kept[0].read_bytes() == data[rec.damage_offset : cut]

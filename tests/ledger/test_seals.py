@@ -12,9 +12,6 @@ import jsonschema
 import msgspec
 import pytest
 from mcap.reader import make_reader
-from mcap.records import Channel, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, Writer
 
 from ledger import (
     GENESIS_HASH,
@@ -27,6 +24,7 @@ from ledger import (
     open_ledger,
 )
 from ledger.trust import Seal, Signer
+from layout_check import check_chunked_layout
 from ledger_samples import events
 
 FIXTURE = Path(__file__).parent / "data" / "pre-seal.mcap"  # written before the seal channel existed
@@ -184,7 +182,8 @@ def test_a_seal_that_does_not_decode_is_damage_not_a_seal(tmp_path: Path) -> Non
     path.write_bytes(data[:at] + b'{"seq":"3' + data[at + 8:])
     store, rec = open_ledger(path)
     with store:
-        assert rec.reason is not None and "seal at byte" in rec.reason and "does not decode" in rec.reason
+        assert rec.reason is not None and "byte" in rec.reason
+        assert "does not decode" in rec.reason or "CRC" in rec.reason  # the chunk's CRC sees it first
         assert store.head().count == 4 and [x for x, _ in store.seals()] == seals[:1]
 
 
@@ -215,26 +214,11 @@ def test_the_summary_counts_the_seal_channel_and_other_tools_validate_it(tmp_pat
     assert docs == [{"seq": x.seq, "hash": x.hash, "sig": x.sig, "key": SIGNER.public_key} for x in seals]
 
 
-def test_a_sealed_file_is_what_the_mcap_writer_would_write(tmp_path: Path) -> None:
-    ours, theirs = tmp_path / "ours.mcap", tmp_path / "theirs.mcap"
-    with MCAPStore.create(ours) as s:
+def test_a_sealed_file_keeps_the_chunked_layout_across_a_reopen(tmp_path: Path) -> None:
+    path = tmp_path / "l.mcap"
+    with MCAPStore.create(path) as s:
         _sealed_batches(s)
-    with MCAPStore.open(ours, "a") as s:
+    with MCAPStore.open(path, "a") as s:
         _sealed_batches(s, (1,))
-    with open(ours, "rb") as f:
-        records = list(StreamReader(f).records)
-    records = records[: next(i for i, r in enumerate(records) if type(r).__name__ == "DataEnd")]
-    with open(theirs, "wb") as out:
-        w = Writer(out, use_chunking=False, compression=CompressionType.NONE)
-        w.start(profile="forestboard", library=records[0].library)  # type: ignore[attr-defined]
-        for r in records:  # the records in file order: the seal channel is registered where it appears
-            if isinstance(r, Schema):
-                w.register_schema(r.name, r.encoding, r.data)
-            elif isinstance(r, Channel):
-                w.register_channel(r.topic, r.message_encoding, r.schema_id)
-            elif isinstance(r, Metadata):
-                w.add_metadata(r.name, r.metadata)
-            elif isinstance(r, Message):
-                w.add_message(r.channel_id, r.log_time, r.data, r.publish_time, r.sequence)
-        w.finish()
-    assert ours.read_bytes() == theirs.read_bytes()
+    messages = check_chunked_layout(path)
+    assert [m.channel_id for m in messages] == [1, 3] * 5
