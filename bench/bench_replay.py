@@ -25,14 +25,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "fixtu
 
 import synthetic  # noqa: E402  (the synthetic-mission fixture the tests use)
 from governor.events import EpochEnded, EpochStarted, FeedbackRecorded  # noqa: E402
-from governor.journal import Journal  # noqa: E402
+from governor.journal import Journal, ledger_schema  # noqa: E402
 from ledger import MCAPStore  # noqa: E402
 from replay.rebuild import rebuild  # noqa: E402
 
 
 def write(path: str, n: int) -> float:
     t0 = time.perf_counter()
-    with MCAPStore.create(path) as store:
+    with MCAPStore.create(path, batch_schema=ledger_schema()) as store:
         j = Journal(store, snapshot_every=1000)
         j.append([synthetic.declaration(nodes=200, robots=12, seed=1)], 0)
         batch: list = []

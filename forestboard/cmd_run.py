@@ -202,7 +202,7 @@ def _governor(args: argparse.Namespace) -> int:
 
 def _open_journal(args: argparse.Namespace, path: Path, scn: Scenario, meth: Method) -> tuple[Journal, MCAPStore]:
     """The governor's journal: a resumed ledger refolded to its intact head, or a new one holding the declaration."""
-    from governor.journal import Journal
+    from governor.journal import Journal, ledger_schema
     from ledger import MCAPStore
     from peers.convert import declare
     from replay.rebuild import rebuild
@@ -225,7 +225,7 @@ def _open_journal(args: argparse.Namespace, path: Path, scn: Scenario, meth: Met
         raise UserError(f"--sources: {err}") from None
     path.unlink(missing_ok=True)  # with --resume: a ledger that holds no event (a crash before the first)
     path.parent.mkdir(parents=True, exist_ok=True)
-    store = MCAPStore.create(path)
+    store = MCAPStore.create(path, batch_schema=ledger_schema())
     journal = Journal(store, snapshot_every=1000)
     journal.append([decl], 0)
     return journal, store

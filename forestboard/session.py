@@ -25,7 +25,7 @@ from typing import Any
 
 from forestboard.errors import UserError
 from forestboard.methods import Method, method
-from governor.journal import Journal
+from governor.journal import Journal, ledger_schema
 from governor.service import GovernorService, Progress
 from governor.state import state_digest
 from ledger import MCAPStore
@@ -124,7 +124,7 @@ def run_mission(
     path.parent.mkdir(parents=True, exist_ok=True)
     decl = declare(scn, method_name, beta=meth.beta)
     cycle = meth.cycle(seed)
-    store = MCAPStore.create(path)
+    store = MCAPStore.create(path, batch_schema=ledger_schema())
     processes = 1
     children: list[subprocess.Popen[bytes]] = []
     threads: list[threading.Thread] = []

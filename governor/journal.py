@@ -4,7 +4,11 @@ writer last saw, fold into the live state with the same `evolve` replay uses, an
 An event is folded *before* it is appended, so an event that does not apply never reaches the ledger; it is
 appended before the live state advances, so a crash between the two loses nothing that was acknowledged. The
 store is handed in (memory or MCAP file): the governor core never opens a file or reads a clock itself;
-`log_time` comes from simulation ticks, which keeps ledgers byte-identical across runs."""
+`log_time` comes from simulation ticks, which keeps ledgers byte-identical across runs.
+
+`ledger_schema()` is the JSON schema a ledger file's event channel carries so other tools see every event kind's
+real fields: generated from the event Structs by `msgspec.json.schema`, handed to the store when the file is created
+(`MCAPStore.create(path, batch_schema=ledger_schema())`)."""
 
 from __future__ import annotations
 
@@ -14,10 +18,10 @@ import msgspec
 
 from governor.codec import canonical
 from governor.errors import VersionMismatch
-from governor.events import Event, event_kind
+from governor.events import AnyEvent, Event, event_kind
 from governor.evolve import Draft, initial_state
 from governor.state import State, state_bytes, state_digest
-from ledger import LedgerBatch, LedgerStore, PendingEvent, Snapshot
+from ledger import LedgerBatch, LedgerStore, PendingEvent, Snapshot, batch_schema
 
 
 class Journal:
@@ -66,3 +70,11 @@ class Journal:
         )
         self.store.put_snapshot(snap)
         return snap
+
+
+def ledger_schema() -> bytes:
+    """The ledger channel's JSON schema (draft 2020-12): each event's payload is one of the event kinds, as
+    `msgspec.json.schema` describes the event Structs (its OpenAPI-only `discriminator` left out: `kind` is
+    already an `enum` in each kind's schema)."""
+    generated = msgspec.json.schema(AnyEvent)
+    return batch_schema({"anyOf": generated["anyOf"]}, generated["$defs"])

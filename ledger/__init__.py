@@ -3,7 +3,7 @@ seals beside the chain, and the one module that signs (``ledger.trust``, importe
 project."""
 
 from .chain import ChainCheck, Recovery, seal, verify_chain
-from .codec import LedgerBatch, canonical_bytes, decode_batch, encode_batch
+from .codec import LedgerBatch, batch_schema, canonical_bytes, decode_batch, encode_batch
 from .envelope import GENESIS_HASH, Envelope, Head, PendingEvent, Snapshot
 from .errors import (
     ChainBroken,
@@ -14,11 +14,13 @@ from .errors import (
     LedgerFileMissing,
     NotALedger,
 )
+from .mcap_scan import BATCH_SCHEMA_NAME
 from .mcap_store import LEDGER_TOPIC, SNAPSHOT_TOPIC, MCAPStore, open_ledger
 from .seal_channel import SEAL_TOPIC
 from .store import LedgerStore, MemoryStore
 
 __all__ = [
+    "BATCH_SCHEMA_NAME",
     "GENESIS_HASH",
     "LEDGER_TOPIC",
     "SEAL_TOPIC",
@@ -40,6 +42,7 @@ __all__ = [
     "PendingEvent",
     "Recovery",
     "Snapshot",
+    "batch_schema",
     "canonical_bytes",
     "decode_batch",
     "encode_batch",

@@ -135,30 +135,39 @@ def decode_snapshot(data: bytes) -> Snapshot:
 
 
 _HEX64 = {"type": "string", "pattern": "^[0-9a-f]{64}$"}
-_ENVELOPE_SCHEMA: dict[str, object] = {
-    "type": "object",
-    "required": ["seq", "kind", "log_time", "payload", "prev_hash", "hash"],
-    "properties": {
-        "seq": {"type": "integer", "minimum": 0},
-        "kind": {"type": "string", "minLength": 1},
-        "log_time": {"type": "integer", "minimum": 0},
-        "payload": {"type": "object"},
-        "prev_hash": _HEX64,
-        "hash": _HEX64,
-    },
-    "additionalProperties": False,
-}
-BATCH_SCHEMA: bytes = _canonical.encode(
-    {
+
+
+def batch_schema(payload: dict[str, object] | None = None, defs: dict[str, object] | None = None) -> bytes:
+    """The ledger channel's JSON schema (draft 2020-12): the batch frame, each envelope's ``payload`` described by
+    ``payload`` (any object by default) with ``defs`` as the root's ``$defs`` for its references."""
+    envelope = {
+        "type": "object",
+        "required": ["seq", "kind", "log_time", "payload", "prev_hash", "hash"],
+        "properties": {
+            "seq": {"type": "integer", "minimum": 0},
+            "kind": {"type": "string", "minLength": 1},
+            "log_time": {"type": "integer", "minimum": 0},
+            "payload": payload if payload is not None else {"type": "object"},
+            "prev_hash": _HEX64,
+            "hash": _HEX64,
+        },
+        "additionalProperties": False,
+    }
+    schema: dict[str, object] = {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "title": "forestboard.LedgerBatch",
         "description": "Events of one ledger append, hash-chained: hash = sha256(prev_hash || canonical body).",
         "type": "object",
         "required": ["events"],
-        "properties": {"events": {"type": "array", "minItems": 1, "items": _ENVELOPE_SCHEMA}},
+        "properties": {"events": {"type": "array", "minItems": 1, "items": envelope}},
         "additionalProperties": False,
     }
-)
+    if defs:
+        schema["$defs"] = defs
+    return _canonical.encode(schema)
+
+
+BATCH_SCHEMA: bytes = batch_schema()
 SNAPSHOT_SCHEMA: bytes = _canonical.encode(
     {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
