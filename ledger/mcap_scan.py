@@ -27,6 +27,7 @@ from .files import ledger_size
 from .index import Index
 from .scan import ScanTally
 from .seal_channel import SEAL_SCHEMA, SEAL_SCHEMA_NAME, SEAL_TOPIC
+from .snapshot_delta import DELTA_SCHEMA, DELTA_SCHEMA_NAME, DELTA_TOPIC
 
 LEDGER_TOPIC = "/forestboard/ledger"
 SNAPSHOT_TOPIC = "/forestboard/snapshot"
@@ -50,6 +51,9 @@ CHANNELS = (
 LEDGER_CH = CHANNELS[0].id
 SEAL_SCHEMA_RECORD = Schema(id=3, name=SEAL_SCHEMA_NAME, encoding="jsonschema", data=SEAL_SCHEMA)
 SEAL_CHANNEL = Channel(id=3, topic=SEAL_TOPIC, message_encoding="json", metadata={}, schema_id=3)
+DELTA_SCHEMA_RECORD = Schema(id=4, name=DELTA_SCHEMA_NAME, encoding="jsonschema", data=DELTA_SCHEMA)
+DELTA_CHANNEL = Channel(id=4, topic=DELTA_TOPIC, message_encoding="json", metadata={}, schema_id=4)
+LAZY = {SEAL_CHANNEL.id: (SEAL_SCHEMA_RECORD, SEAL_CHANNEL), DELTA_CHANNEL.id: (DELTA_SCHEMA_RECORD, DELTA_CHANNEL)}
 
 
 def schema_records(batch_schema: bytes) -> tuple[Schema, Schema]:
@@ -74,6 +78,7 @@ class Scan(ScanTally):
         self.ledger_ch: int | None = None
         self.snap_ch: int | None = None
         self.seal_ch: int | None = None
+        self.delta_ch: int | None = None
         self.chunks: list[ChunkEntry] = []
         self.plain = False  # an unchunked message was read: a resumed writer keeps that framing
         self.batch_schema = BATCH_SCHEMA
@@ -131,7 +136,7 @@ class Scan(ScanTally):
             if rec.name == BATCH_SCHEMA_NAME and rec.encoding == "jsonschema":
                 self.batch_schema = rec.data  # checked against the mark's digest
             expected = {BATCH_SCHEMA_NAME: self.batch_schema, SNAPSHOT_SCHEMA_NAME: SNAPSHOT_SCHEMA,
-                        SEAL_SCHEMA_NAME: SEAL_SCHEMA}.get(rec.name)
+                        SEAL_SCHEMA_NAME: SEAL_SCHEMA, DELTA_SCHEMA_NAME: DELTA_SCHEMA}.get(rec.name)
             if expected is not None and (rec.data != expected or rec.encoding != "jsonschema"):
                 self._damage(start, f"schema {rec.name} damaged")
                 return False
@@ -156,7 +161,7 @@ class Scan(ScanTally):
         return True
 
     def _take_channel(self, rec: Channel, start: int, end: int) -> bool:
-        expected = {c.topic: c for c in (*CHANNELS, SEAL_CHANNEL)}.get(rec.topic)
+        expected = {c.topic: c for c in (*CHANNELS, SEAL_CHANNEL, DELTA_CHANNEL)}.get(rec.topic)
         if expected is None:
             return True
         if rec != expected:
@@ -167,8 +172,11 @@ class Scan(ScanTally):
         elif rec.topic == SNAPSHOT_TOPIC:
             self.snap_ch = rec.id
         else:
-            self.seal_ch = rec.id
-            self.index.data_end = max(self.index.data_end, end)  # written just before the first seal
+            if rec.topic == SEAL_TOPIC:
+                self.seal_ch = rec.id
+            else:
+                self.delta_ch = rec.id
+            self.index.data_end = max(self.index.data_end, end)  # written just before the channel's first message
         return True
 
     def _take_metadata(self, rec: Metadata, start: int, end: int) -> bool:
@@ -206,7 +214,7 @@ class Scan(ScanTally):
                 raise FrameError("chunk does not hold exactly one message at its own time")
         except (FrameError, ValueError) as e:
             here = f.tell()
-            lost_snapshot = index_channel(f, end) == self.snap_ch is not None
+            lost_snapshot = index_channel(f, end) in {self.snap_ch, self.delta_ch} - {None}
             f.seek(here)
             if not lost_snapshot or not self._marked:
                 self._damage(start, f"chunk at byte {start} unreadable ({e})")
@@ -237,6 +245,9 @@ class Scan(ScanTally):
             return True
         if rec.channel_id == self.seal_ch:
             return self._take_seal(rec, start, end)
+        if rec.channel_id == self.delta_ch:
+            self._take_delta(rec, start, end)
+            return True
         self._damage(start, f"message on unknown channel {rec.channel_id}")
         return False
 

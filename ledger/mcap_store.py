@@ -64,9 +64,10 @@ from .files import fsync_dir, keep_damaged, ledger_size, locked
 from .index import Index, Stats
 from .mcap_scan import CHANNELS, FOOTER_LEN, INDEX_NAME, LEDGER_CH, LEDGER_TOPIC, LIBRARY, MAGIC, MARK_NAME, PROFILE
 from .mcap_scan import SNAPSHOT_TOPIC as SNAPSHOT_TOPIC  # re-exported
-from .mcap_scan import SEAL_CHANNEL, SEAL_SCHEMA_RECORD, Scan, mark_for, schema_records
+from .mcap_scan import DELTA_CHANNEL, LAZY, SEAL_CHANNEL, Scan, mark_for, schema_records
 from .scan import SEQ_MASK as _SEQ_MASK
 from .seal_channel import SEAL_TOPIC, SealRecord, as_seals, decode_seal, encode_seal, keys_of, seal_record
+from .snapshot_delta import DeltaWriter, decode_delta, expand
 from .store import check_range, check_snapshot
 
 if TYPE_CHECKING:
@@ -86,7 +87,9 @@ class _FileWriter:
                  batch_schema: bytes = BATCH_SCHEMA) -> None:
         self.f, self.fsync, self.chunker = f, fsync, Chunker()
         self.ledger_ch, self.snap_ch = CHANNELS[0].id, CHANNELS[1].id
-        self.sealed = resume is not None and resume.seal_ch is not None  # the seal channel is in the file
+        self.deltas = DeltaWriter(None if resume is None else resume.last_key)
+        # the seal and delta channels' records go right before each one's first message
+        self.lazy = [] if resume is None else [c for c in (resume.seal_ch, resume.delta_ch) if c is not None]
         if resume is None:
             self.index, self.stats, self.chunks, self.chunked = Index(), Stats(), [], True
             self.schemas = schema_records(batch_schema)
@@ -112,19 +115,30 @@ class _FileWriter:
         self.index.add_batch(first, n, offset, head, log_time, self.pos)
 
     def snapshot(self, snapshot: Snapshot, data: bytes) -> None:
-        offset = self.pos
-        self._message(self.snap_ch, snapshot.version & _SEQ_MASK, self.index.last_log_time, data)
-        self.index.add_snapshot(snapshot.version, offset, snapshot.state_digest, self.pos)
+        """A key snapshot, or (chunked files) a delta against the last key (``snapshot_delta``)."""
+        delta = self.deltas.delta(snapshot, data) if self.chunked else None
+        if delta is not None:
+            self._register(DELTA_CHANNEL.id)
+        offset, v = self.pos, snapshot.version
+        if delta is None:
+            self._message(self.snap_ch, v & _SEQ_MASK, self.index.last_log_time, data)
+            self.deltas.keyed(offset, data)
+        else:
+            self._message(DELTA_CHANNEL.id, v & _SEQ_MASK, self.index.last_log_time, delta)
+        self.index.add_snapshot(v, offset, snapshot.state_digest, self.pos)
 
     def seal(self, seq: int, data: bytes) -> None:
-        """A seal message; the seal channel's Schema and Channel records go right before the file's first."""
-        if not self.sealed:
-            self.sealed = True
-            head = _record_bytes(SEAL_SCHEMA_RECORD) + _record_bytes(SEAL_CHANNEL)
-            self.f.write(head)
-            self.pos += len(head)
+        """A seal message, never compressed."""
+        self._register(SEAL_CHANNEL.id)
         self._message(SEAL_CHANNEL.id, seq & _SEQ_MASK, self.index.last_log_time, data, compress=False)
         self.index.data_end = self.pos
+
+    def _register(self, channel: int) -> None:
+        if channel not in self.lazy:
+            self.lazy.append(channel)
+            head = b"".join(_record_bytes(r) for r in LAZY[channel])
+            self.f.write(head)
+            self.pos += len(head)
 
     def _message(self, channel: int, sequence: int, log_time: int, data: bytes, compress: bool = True) -> None:
         if self.chunked:
@@ -153,8 +167,8 @@ class _FileWriter:
             offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
                                          group_length=rb.count - start))
 
-        schemas, channels = ((*self.schemas, SEAL_SCHEMA_RECORD), (*CHANNELS, SEAL_CHANNEL)) if self.sealed else (
-            self.schemas, CHANNELS)
+        lazy = [LAZY[c] for c in sorted(self.lazy)]
+        schemas, channels = (*self.schemas, *(s for s, _ in lazy)), (*CHANNELS, *(c for _, c in lazy))
         group(Opcode.SCHEMA, schemas)
         group(Opcode.CHANNEL, channels)
         st = self.stats
@@ -395,9 +409,19 @@ class MCAPStore:
         try:
             with open(self.path, "rb") as f:
                 channel, _, data = first_message(f, offset, self._index.data_end)
-            return decode_snapshot(data) if channel != self._ledger_ch else None
+                if channel == DELTA_CHANNEL.id:
+                    data = expand(decode_delta(data), lambda at: self._key_message(f, at))
+                elif channel == self._ledger_ch:
+                    return None
+            return decode_snapshot(data)
         except (ValueError, UnicodeDecodeError, msgspec.DecodeError, OSError):
             return None
+
+    def _key_message(self, f: BinaryIO, offset: int) -> bytes:
+        channel, _, data = first_message(f, offset, self._index.data_end)
+        if channel != CHANNELS[1].id:  # the snapshot channel
+            raise ValueError(f"no key snapshot at byte {offset}")
+        return data
 
     def snapshots(self) -> list[tuple[int, str]]:
         """(version, state_digest) of every indexed snapshot."""

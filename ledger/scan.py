@@ -16,6 +16,7 @@ from .chain import ChainVerifier, Recovery
 from .codec import LedgerBatch, decode_batch, decode_snapshot
 from .index import Index, Stats
 from .seal_channel import SealRecord, decode_seal
+from .snapshot_delta import decode_delta
 
 SEQ_MASK = 0xFFFFFFFF  # a message's ``sequence`` is 32 bits: the seq it starts at, mod 2**32
 
@@ -37,6 +38,8 @@ class ScanTally:
         self.recovery = Recovery(0)
         self.stats = Stats()
         self.seals: list[SealRecord] = []
+        self.key_offsets: set[int] = set()  # snapshots a delta may be based on
+        self.last_key: tuple[int, bytes, int] | None = None  # offset, message, deltas since: a writer resumes it
         self._verifier = ChainVerifier()
         self._data_ended = False
 
@@ -90,15 +93,37 @@ class ScanTally:
         self.stats.add(rec.channel_id, rec.log_time)
         try:
             snap = decode_snapshot(rec.data)
-            if snap.version > self._verifier.count or rec.sequence != snap.version & SEQ_MASK:
-                raise ValueError(f"version {snap.version} does not fit the ledger at this point")
-            if snap.version == self._verifier.count and snap.head_hash != self._verifier.head:
-                raise ValueError(f"head_hash does not match the chain at version {snap.version}")
+            self._fits(rec, snap.version, snap.head_hash)
         except (msgspec.DecodeError, msgspec.ValidationError, ValueError) as e:
             self.recovery.snapshots_ignored.append(f"snapshot at byte {start}: {e}")
             self.index.data_end = end
             return
+        self.key_offsets.add(start)
+        self.last_key = (start, bytes(rec.data), 0)
         self.index.add_snapshot(snap.version, start, snap.state_digest, end)
+
+    def _take_delta(self, rec: MessageLike, start: int, end: int) -> None:
+        """A snapshot stored as a delta: its fields must fit the chain and its key be a snapshot already read
+        (the delta itself is expanded, and checked by its frame checksum, when it is read)."""
+        self.stats.add(rec.channel_id, rec.log_time)
+        try:
+            delta = decode_delta(rec.data)
+            self._fits(rec, delta.version, delta.head_hash)
+            if delta.base not in self.key_offsets:
+                raise ValueError(f"its key (byte {delta.base}) is no snapshot read before it")
+        except (msgspec.DecodeError, msgspec.ValidationError, ValueError) as e:
+            self.recovery.snapshots_ignored.append(f"snapshot delta at byte {start}: {e}")
+            self.index.data_end = end
+            return
+        if self.last_key is not None and self.last_key[0] == delta.base:
+            self.last_key = (delta.base, self.last_key[1], self.last_key[2] + 1)
+        self.index.add_snapshot(delta.version, start, delta.state_digest, end)
+
+    def _fits(self, rec: MessageLike, version: int, head_hash: str) -> None:
+        if version > self._verifier.count or rec.sequence != version & SEQ_MASK:
+            raise ValueError(f"version {version} does not fit the ledger at this point")
+        if version == self._verifier.count and head_hash != self._verifier.head:
+            raise ValueError(f"head_hash does not match the chain at version {version}")
 
 
 def _frame_problem(rec: MessageLike, envs: LedgerBatch, first: int) -> str | None:
