@@ -11,8 +11,10 @@ a cold open of a never-closed copy (no summary, so a full scan).
 
 Where the time goes (profiled): sealing costs ~1.7 us an event in Python (sha256 ~0.5, JSON validation of the
 payload ~0.2, formatting the canonical body and the envelope JSON, building the Envelope); a single append adds
-the MCAP record write and a flush (~1 us). Replay is StreamReader (~3-4 us a record, so one-event messages are
-the slow case), a typed decode (~0.5 us an event) and the hash check (~1 us an event). The batched numbers sit
+framing its chunk and a flush (~1-2 us; a one-event chunk is below the compression threshold, a 1,000-event one
+is zstd-compressed, ~10 us). Replay is the store's own record walk (opening each chunk, so one-event messages
+are the slow case), a typed decode (~0.5 us an event) and the hash check (~1 us an event). The last lines give
+the file sizes (bytes an event) and the XL-style check of what the chunk compression does to a batched file. The batched numbers sit
 close to their 400k/s targets on this 2-core VM: they move by +-25% with whatever else runs on the machine, so
 read the medians next to the raw mcap check line, which shows how fast the machine was during the run.
 """
@@ -142,8 +144,9 @@ def main() -> None:
             print(f"cold audit at random v, {label:<15} median {statistics.median(times) * 1e3:6.2f} ms, "
                   f"max {max(times) * 1e3:6.2f} ms   (target <= 15 ms)")
         with MCAPStore.open(single) as store:
-            print(f"  opened through the summary index: {store.recovery.index_used}; "
-                  f"file {os.path.getsize(single) / 1e6:.0f} MB (single), {os.path.getsize(batched) / 1e6:.0f} MB (batched)")
+            s_size, b_size = os.path.getsize(single), os.path.getsize(batched)
+            print(f"  opened through the summary index: {store.recovery.index_used}; file {s_size / 1e6:.1f} MB "
+                  f"({s_size / n:.0f} B/event) single, {b_size / 1e6:.1f} MB ({b_size / n:.0f} B/event) batched")
         t0 = time.perf_counter()
         store, recovery = open_ledger(single, "a")
         store.close()

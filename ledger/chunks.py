@@ -26,13 +26,16 @@ import zstandard
 OP_MESSAGE = 0x05
 OP_CHUNK = 0x06
 OP_MESSAGE_INDEX = 0x07
+OP_CHUNK_INDEX = 0x08
 COMPRESS_MIN = 1024
 MESSAGE_OVERHEAD = 9 + 22  # opcode, length; channel, sequence, log_time, publish_time
 _pack_message_head = struct.Struct("<BQHIQQ").pack
 _pack_chunk_head = struct.Struct("<BQQQQI").pack  # opcode, length; start, end, uncompressed size, crc
 _unpack_chunk_head = struct.Struct("<QQQII").unpack_from  # start, end, size, crc, compression length
 _pack_index = struct.Struct("<BQHIQQ").pack  # MessageIndex: opcode, length, channel, array bytes, (time, offset)
-_unpack_record_head = struct.Struct("<BQH").unpack
+_unpack_head = struct.Struct("<BQ").unpack
+_unpack_channel = struct.Struct("<H").unpack_from
+_unpack_clen = struct.Struct("<I").unpack_from
 _CHUNK_FIXED = 8 + 8 + 8 + 4 + 4  # the chunk's fields before the compression string
 _INDEX_LEN = 2 + 4 + 16
 
@@ -54,6 +57,20 @@ class ChunkEntry(NamedTuple):
     compression: str
     compressed_size: int
     uncompressed_size: int
+
+
+def chunk_index_records(entries: list[ChunkEntry]) -> bytes:
+    """The summary's ChunkIndex records for ``entries`` (the layout mcap's ``ChunkIndex.write`` produces; packed
+    here because building a million of them through mcap's RecordBuilder costs seconds)."""
+    out = []
+    for c in entries:
+        kind = c.compression.encode()
+        offsets = struct.pack("<IHQ", 10, c.channel, c.index_offset) if c.index_length else b"\0\0\0\0"
+        body = b"".join((struct.pack("<QQQQ", c.start_time, c.end_time, c.offset, c.length), offsets,
+                         struct.pack("<QI", c.index_length, len(kind)), kind,
+                         struct.pack("<QQ", c.compressed_size, c.uncompressed_size)))
+        out.append(struct.pack("<BQ", OP_CHUNK_INDEX, len(body)) + body)
+    return b"".join(out)
 
 
 class Chunker:
@@ -80,9 +97,9 @@ class Chunker:
         return chunk + index, entry
 
 
-def chunk_length(compression: str, body_len: int) -> int:
-    """The length a Chunk record with this compression and body has in the file (no padding)."""
-    return 9 + _CHUNK_FIXED + len(compression.encode()) + 8 + body_len
+def decompressor() -> zstandard.ZstdDecompressor:
+    """A zstd decompressor for one reader to reuse across chunks (not to be shared between threads)."""
+    return zstandard.ZstdDecompressor()
 
 
 def index_channel(f: BinaryIO, offset: int) -> int | None:
@@ -99,7 +116,53 @@ def message_record(channel: int, sequence: int, log_time: int, data: bytes) -> b
     return _pack_message_head(OP_MESSAGE, 22 + len(data), channel, sequence, log_time, log_time) + data
 
 
-def chunk_records(content: bytes | memoryview, check_crc: bool) -> tuple[int, int, bytes]:
+class RawChunk(NamedTuple):
+    """A Chunk record's fields, its body still compressed."""
+
+    start_time: int
+    end_time: int
+    size: int
+    crc: int
+    compression: str
+    body: bytes
+
+
+def parse_chunk(content: bytes) -> RawChunk:
+    """The fields of a Chunk record's content; FrameError if they do not fill it exactly."""
+    try:
+        start, end, size, crc, clen = _unpack_chunk_head(content)
+        kind = content[_CHUNK_FIXED : _CHUNK_FIXED + clen].decode()
+        (blen,) = struct.unpack_from("<Q", content, _CHUNK_FIXED + clen)
+    except (struct.error, UnicodeDecodeError) as e:
+        raise FrameError(f"chunk header unreadable ({e})") from None
+    if _CHUNK_FIXED + clen + 8 + blen != len(content):
+        raise FrameError("chunk length disagrees with its record")
+    return RawChunk(start, end, size, crc, kind, content[_CHUNK_FIXED + clen + 8 :])
+
+
+def walk(f: BinaryIO, pos: int, size: int) -> Iterator[tuple[int, int, bytes]]:
+    """(opcode, start offset, content) of each record from ``pos`` to the end of the file (``size`` bytes), each
+    read whole by its length field; FrameError for a record cut short."""
+    f.seek(pos)
+    read = f.read
+    while True:
+        head = read(9)
+        if not head:
+            return
+        if len(head) < 9:
+            raise FrameError("file ends inside a record header")
+        opcode, length = _unpack_head(head)
+        if length > size - pos - 9:
+            raise FrameError(f"record length {length} runs past the end of the file")
+        content = read(length)
+        if len(content) < length:
+            raise FrameError("file ends inside a record")
+        yield opcode, pos, content
+        pos += 9 + length
+
+
+def chunk_records(content: bytes | memoryview, check_crc: bool, unzstd: zstandard.ZstdDecompressor | None = None
+                  ) -> tuple[int, int, bytes]:
     """(message_start_time, message_end_time, uncompressed records) of a Chunk record's content (after its
     opcode and length); FrameError if it does not open or, with ``check_crc``, fails its CRC."""
     try:
@@ -111,14 +174,16 @@ def chunk_records(content: bytes | memoryview, check_crc: bool) -> tuple[int, in
         raise FrameError(f"chunk header cut short ({e})") from None
     if blen != len(body):
         raise FrameError("chunk length disagrees with its record")
-    return start, end, open_chunk(kind.decode(errors="replace"), body, size, crc, check_crc)
+    return start, end, open_chunk(kind.decode(errors="replace"), body, size, crc, check_crc, unzstd)
 
 
-def open_chunk(compression: str, body: bytes | memoryview, size: int, crc: int, check_crc: bool) -> bytes:
-    """A chunk's uncompressed records; FrameError if they do not open or, with ``check_crc``, fail the CRC."""
+def open_chunk(compression: str, body: bytes | memoryview, size: int, crc: int, check_crc: bool,
+               unzstd: zstandard.ZstdDecompressor | None = None) -> bytes:
+    """A chunk's uncompressed records; FrameError if they do not open or, with ``check_crc``, fail the CRC.
+    ``unzstd``: a decompressor to reuse (making one costs ~10 us, more than opening a small chunk)."""
     if compression == "zstd":
         try:
-            records = zstandard.ZstdDecompressor().decompress(body, max_output_size=size)
+            records = (unzstd or zstandard.ZstdDecompressor()).decompress(body, max_output_size=size)
         except zstandard.ZstdError as e:
             raise FrameError(f"chunk does not decompress ({e})") from None
     elif compression == "":
@@ -154,32 +219,45 @@ def channel_messages(f: BinaryIO, channel: int, limit: int, skip: frozenset[int]
     Records are read by opcode and length alone; other records, and chunks starting at an offset in ``skip``
     (snapshots), are seeked over unread, and a chunk that does not open is passed over (the caller checks seq
     continuity). A record cut short or longer than ``limit`` raises FrameError."""
-    read, seek, tell = f.read, f.seek, f.tell
+    read, seek = f.read, f.seek
+    unzstd = decompressor()
+    pos = f.tell()
     while True:
-        pos = tell()
-        head = read(11)
-        if len(head) < 11:
+        head = read(9)
+        if len(head) < 9:
             raise FrameError(f"record cut short at byte {pos}")
-        opcode, length, channel_id = _unpack_record_head(head)
+        opcode, length = _unpack_head(head)
         if length > limit:
             raise FrameError(f"record length {length} exceeds limit {limit}")
-        if opcode == OP_MESSAGE and channel_id == channel:
-            content = read(length - 2)
-            if len(content) < length - 2 or length < 22:
-                raise FrameError(f"message record cut short at byte {pos}")
-            yield content[20:]
-        elif opcode == OP_CHUNK and pos not in skip:
-            content = head[9:] + read(length - 2)
+        at, pos = pos, pos + 9 + length
+        if opcode == OP_MESSAGE or (opcode == OP_CHUNK and at not in skip):
+            content = read(length)
             if len(content) < length:
-                raise FrameError(f"chunk record cut short at byte {pos}")
+                raise FrameError(f"record cut short at byte {at}")
+            if opcode == OP_MESSAGE:
+                if length >= 22 and _unpack_channel(content)[0] == channel:
+                    yield content[22:]
+                continue
             try:
-                found = [data for ch, _, _, _, data in inner_messages(chunk_records(content, False)[2])
-                         if ch == channel]
+                found = _chunk_messages(content, channel, unzstd)
             except FrameError:
                 continue  # an unreadable snapshot; a lost batch is a seq gap the caller's chain check sees
             yield from found
         else:
-            seek(length - 2, 1)
+            seek(length, 1)
+
+
+def _chunk_messages(content: bytes, channel: int, unzstd: zstandard.ZstdDecompressor) -> list[bytes]:
+    """The data of the messages on ``channel`` in a chunk record's content (an uncompressed one-message chunk,
+    the usual small append, is read without copying its records twice)."""
+    if len(content) < _CHUNK_FIXED:
+        raise FrameError("chunk header cut short")
+    if _unpack_clen(content, _CHUNK_FIXED - 4)[0] == 0 and len(content) >= _CHUNK_FIXED + 8 + MESSAGE_OVERHEAD:
+        records = memoryview(content)[_CHUNK_FIXED + 8 :]
+        opcode, length = _unpack_head(records[:9])
+        if opcode == OP_MESSAGE and 9 + length == len(records) and length >= 22:
+            return [bytes(records[31:])] if _unpack_channel(records, 9)[0] == channel else []
+    return [data for ch, _, _, _, data in inner_messages(chunk_records(content, False, unzstd)[2]) if ch == channel]
 
 
 def messages_until(f: BinaryIO, channel: int, end: int) -> Iterator[tuple[int, bytes]]:

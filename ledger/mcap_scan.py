@@ -17,10 +17,11 @@ from typing import Self
 
 import msgspec
 from mcap.exceptions import McapError
-from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, MessageIndex, Metadata, MetadataIndex, Schema
+from mcap.records import Channel, DataEnd, Header, Message, Metadata, MetadataIndex, Schema
 from mcap.stream_reader import StreamReader
 
-from .chunks import ChunkEntry, FrameError, chunk_length, index_channel, inner_messages, open_chunk
+from .chunks import OP_CHUNK, OP_MESSAGE_INDEX, ChunkEntry, FrameError, RawChunk, decompressor, index_channel
+from .chunks import inner_messages, open_chunk, parse_chunk, walk
 from .codec import BATCH_SCHEMA, SNAPSHOT_SCHEMA
 from .errors import CorruptLedger, NotALedger
 from .files import ledger_size
@@ -65,8 +66,10 @@ def mark_for(batch_schema: bytes) -> dict[str, str]:
     return {**MARK, SCHEMA_DIGEST_KEY: hashlib.sha256(batch_schema).hexdigest()}
 
 
-def _declared_length(f: io.BufferedReader, start: int) -> int:
-    return int(struct.unpack("<Q", os.pread(f.fileno(), 8, start + 1))[0])
+def _parse(opcode: int, content: bytes) -> object:
+    """A record other than a chunk or message index, parsed by mcap's record classes."""
+    blob = struct.pack("<BQ", opcode, len(content)) + content
+    return next(iter(StreamReader(io.BytesIO(blob), skip_magic=True, record_size_limit=len(blob)).records), None)
 
 
 class Scan(ScanTally):
@@ -83,6 +86,7 @@ class Scan(ScanTally):
         self.plain = False  # an unchunked message was read: a resumed writer keeps that framing
         self.batch_schema = BATCH_SCHEMA
         self._chunk_end = -1
+        self._unzstd = decompressor()
         self._marked = False
         self._index_ok = False
 
@@ -95,22 +99,30 @@ class Scan(ScanTally):
             if len(lead) < 8:
                 self._damage(len(lead), "file ends inside the MCAP magic")
                 raise CorruptLedger(self.path, self.recovery)
-            f.seek(0)
-            records = StreamReader(f, record_size_limit=size, emit_chunks=True).records
-            start = 8
+            records, start = walk(f, 8, size), 8
             while True:
                 try:
-                    rec = next(records)
+                    opcode, start, content = next(records)
+                    end = start + 9 + len(content)
+                    if opcode == OP_CHUNK:
+                        ok = self._take_chunk(parse_chunk(content), start, end, f)
+                    elif opcode == OP_MESSAGE_INDEX:
+                        ok = self._take_index(content, start, end)
+                    else:
+                        ok = self._take(_parse(opcode, content), start, end)
                 except StopIteration:
                     break
-                except (McapError, struct.error, ValueError, UnicodeDecodeError, MemoryError, OverflowError) as e:
-                    self._torn(start, size, f"{type(e).__name__}: {e}")
+                except (FrameError, McapError, struct.error, ValueError, UnicodeDecodeError, MemoryError,
+                        OverflowError) as e:
+                    if isinstance(e, FrameError) and str(e).startswith("chunk"):
+                        self._damage(start, f"chunk at byte {start} unreadable ({e})")
+                    else:
+                        self._torn(start, size, f"{type(e).__name__}: {e}")
                     break
-                end = f.tell()
-                if not self._data_ended and 9 + _declared_length(f, start) != end - start:
-                    self._damage(start, f"record at byte {start} is longer than its length field says")
+                if not ok:
                     break
-                if not self._take(rec, start, end, f):
+                if self._data_ended:
+                    self._check_summary(f, size, end)  # by its CRC, without parsing every chunk index
                     break
                 start = end
         self.index.count, self.index.head = self._verifier.count, self._verifier.head
@@ -124,11 +136,7 @@ class Scan(ScanTally):
                          bad_seq=False)
         return self
 
-    def _take(self, rec: object, start: int, end: int, f: io.BufferedReader) -> bool:
-        if self._data_ended:
-            if isinstance(rec, Footer):
-                self._check_summary(rec, start, f)
-            return True
+    def _take(self, rec: object, start: int, end: int) -> bool:
         if isinstance(rec, Header):
             if rec.profile != PROFILE:
                 raise NotALedger(self.path, f"an MCAP file with profile {rec.profile!r}, not {PROFILE!r}")
@@ -147,15 +155,6 @@ class Scan(ScanTally):
         elif isinstance(rec, Message):
             self.plain = True
             return self._take_message(rec, start, end, end - start == MESSAGE_OVERHEAD + len(rec.data))
-        elif isinstance(rec, Chunk):
-            return self._take_chunk(rec, start, end, f)
-        elif isinstance(rec, MessageIndex):
-            last = self.chunks[-1] if self.chunks and start == self._chunk_end else None
-            if last is None or rec.channel_id != last.channel or end - start != MESSAGE_OVERHEAD:
-                self._damage(start, f"message index at byte {start} does not follow its chunk")
-                return False
-            self.chunks[-1] = last._replace(index_offset=start, index_length=end - start)
-            self.index.data_end = end
         elif isinstance(rec, DataEnd):
             self._data_ended = True
         return True
@@ -201,16 +200,24 @@ class Scan(ScanTally):
             self._index_ok = (written.count, written.head) == (v.count, v.head) and start == self.index.data_end
         return True
 
-    def _take_chunk(self, rec: Chunk, start: int, end: int, f: io.BufferedReader) -> bool:
+    def _take_index(self, content: bytes, start: int, end: int) -> bool:
+        """A MessageIndex must follow its chunk and index its one message."""
+        last = self.chunks[-1] if self.chunks and start == self._chunk_end else None
+        if last is None or content != struct.pack("<HIQQ", last.channel, 16, last.start_time, 0):
+            self._damage(start, f"message index at byte {start} does not follow its chunk")
+            return False
+        self.chunks[-1] = last._replace(index_offset=start, index_length=end - start)
+        self.index.data_end = end
+        return True
+
+    def _take_chunk(self, rec: RawChunk, start: int, end: int, f: io.BufferedReader) -> bool:
         """A chunk holds exactly one message, whose times it repeats, and passes its CRC; a snapshot chunk that
         does not (its MessageIndex names the channel) is a cache lost, anything else is damage."""
         try:
-            if end - start != chunk_length(rec.compression, len(rec.data)):
-                raise FrameError("unexpected bytes in the chunk record")
-            records = open_chunk(rec.compression, rec.data, rec.uncompressed_size, rec.uncompressed_crc, True)
+            records = open_chunk(rec.compression, rec.body, rec.size, rec.crc, True, self._unzstd)
             (msg, *more) = [Message(channel_id=c, sequence=q, log_time=t, publish_time=p, data=d)
                             for c, q, t, p, d in inner_messages(records)]
-            if more or not rec.message_start_time == rec.message_end_time == msg.log_time:
+            if more or not rec.start_time == rec.end_time == msg.log_time:
                 raise FrameError("chunk does not hold exactly one message at its own time")
         except (FrameError, ValueError) as e:
             here = f.tell()
@@ -225,8 +232,8 @@ class Scan(ScanTally):
             if not self._take_message(msg, start, end, True):
                 return False
             channel = msg.channel_id
-        self.chunks.append(ChunkEntry(rec.message_start_time, rec.message_end_time, start, end - start, channel,
-                                      0, 0, rec.compression, len(rec.data), rec.uncompressed_size))
+        self.chunks.append(ChunkEntry(rec.start_time, rec.end_time, start, end - start, channel, 0, 0,
+                                      rec.compression, len(rec.body), rec.size))
         self._chunk_end = end
         return True
 
@@ -251,15 +258,20 @@ class Scan(ScanTally):
         self._damage(start, f"message on unknown channel {rec.channel_id}")
         return False
 
-    def _check_summary(self, footer: Footer, start: int, f: io.BufferedReader) -> None:
-        if not self.index.data_end < footer.summary_start < start:
+    def _check_summary(self, f: io.BufferedReader, size: int, data_end: int) -> None:
+        """The footer at the end of the file must point at the summary after DataEnd, whose CRC must hold."""
+        footer = size - 8 - FOOTER_LEN
+        tail = os.pread(f.fileno(), FOOTER_LEN + 8, footer) if footer >= data_end else b""
+        if len(tail) < FOOTER_LEN + 8 or tail[-8:] != MAGIC or tail[:9] != struct.pack("<BQ", 0x02, 20):
+            self._damage(self.index.data_end, "summary section damaged (no footer at the end)", bad_seq=False)
+            self._index_ok = False
+            return
+        summary_start, _, crc = struct.unpack("<QQI", tail[9:29])
+        if not data_end <= summary_start < footer:
             self._damage(self.index.data_end, "footer does not point at the summary", bad_seq=False)
             self._index_ok = False
             return
-        here = f.tell()
-        f.seek(footer.summary_start)
-        blob = f.read(start + 9 + 16 - footer.summary_start)
-        f.seek(here)
-        if footer.summary_crc and zlib.crc32(blob) != footer.summary_crc:
+        blob = os.pread(f.fileno(), footer + 9 + 16 - summary_start, summary_start)
+        if crc and zlib.crc32(blob) != crc:
             self._damage(self.index.data_end, "summary section fails its CRC", bad_seq=False)
             self._index_ok = False

@@ -43,7 +43,6 @@ from mcap.exceptions import EndOfFile, McapError
 from mcap.opcode import Opcode
 from mcap.records import (
     Channel,
-    ChunkIndex,
     DataEnd,
     Footer,
     Header,
@@ -56,7 +55,7 @@ from mcap.records import (
 from mcap.stream_reader import StreamReader
 
 from .chain import Recovery, seal_batch
-from .chunks import ChunkEntry, Chunker, channel_messages, first_message, message_record, messages_until
+from .chunks import Chunker, channel_messages, chunk_index_records, first_message, message_record, messages_until
 from .codec import BATCH_SCHEMA, LedgerBatch, decode_batch, decode_snapshot, encode_snapshot
 from .envelope import GENESIS_HASH, Envelope, Head, PendingEvent, Snapshot
 from .errors import ChainBroken, CorruptLedger, HeadMismatch, LedgerError
@@ -160,10 +159,11 @@ class _FileWriter:
         rb = RecordBuilder()
         offsets: list[SummaryOffset] = []
 
-        def group(opcode: Opcode, records: Sequence[McapRecord]) -> None:
+        def group(opcode: Opcode, records: Sequence[McapRecord], packed: bytes = b"") -> None:
             start = rb.count
             for record in records:
                 record.write(rb)
+            rb.write(packed)
             offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
                                          group_length=rb.count - start))
 
@@ -176,7 +176,7 @@ class _FileWriter:
             attachment_count=0, channel_count=len(channels), channel_message_counts=dict(st.per_channel),
             chunk_count=len(self.chunks), message_count=st.messages, message_end_time=st.end_time,
             message_start_time=st.start_time, metadata_count=len(metadata_indexes), schema_count=len(schemas))])
-        group(Opcode.CHUNK_INDEX, [_chunk_index(c) for c in self.chunks])
+        group(Opcode.CHUNK_INDEX, [], chunk_index_records(self.chunks))
         group(Opcode.ATTACHMENT_INDEX, [])
         group(Opcode.METADATA_INDEX, metadata_indexes)
         summary_offset_start = summary_start + rb.count
@@ -195,14 +195,6 @@ class _FileWriter:
         self.f.flush()
         if self.fsync:
             os.fsync(self.f.fileno())
-
-
-def _chunk_index(c: ChunkEntry) -> ChunkIndex:
-    return ChunkIndex(
-        message_start_time=c.start_time, message_end_time=c.end_time, chunk_start_offset=c.offset,
-        chunk_length=c.length, message_index_offsets={c.channel: c.index_offset} if c.index_length else {},
-        message_index_length=c.index_length, compression=c.compression, compressed_size=c.compressed_size,
-        uncompressed_size=c.uncompressed_size)
 
 
 def _record_bytes(record: McapRecord) -> bytes:

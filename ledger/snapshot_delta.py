@@ -64,7 +64,7 @@ class DeltaWriter:
 
     def __init__(self, resume: tuple[int, bytes, int] | None = None) -> None:
         """``resume``: (offset, message, deltas written since) of the last key of a file reopened to append."""
-        self._key: tuple[int, zstandard.ZstdCompressionDict] | None = None
+        self._key: tuple[int, zstandard.ZstdCompressor] | None = None
         self._since_key = 0
         if resume is not None:
             self.keyed(resume[0], resume[1])
@@ -75,15 +75,15 @@ class DeltaWriter:
         it is to be stored as a key."""
         if self._key is None or self._since_key + 1 >= KEY_EVERY:
             return None
-        offset, base = self._key
-        frame = zstandard.ZstdCompressor(level=3, dict_data=base, write_checksum=True).compress(data)
+        offset, compressor = self._key
+        frame = compressor.compress(data)
         self._since_key += 1
         return _encoder.encode(DeltaRecord(snapshot.version, snapshot.head_hash, snapshot.state_digest, offset,
                                            frame))
 
     def keyed(self, offset: int, data: bytes) -> None:
         """A key snapshot message ``data`` was written at byte ``offset``."""
-        self._key = (offset, _as_dict(data))
+        self._key = (offset, zstandard.ZstdCompressor(level=3, dict_data=_as_dict(data), write_checksum=True))
         self._since_key = 0
 
 
