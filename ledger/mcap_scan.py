@@ -1,8 +1,10 @@
 """The verifying scan of a ledger file, and the layout constants the writer and the scan share.
 
-The scan reads every record through mcap's ``StreamReader`` (chunks emitted whole, opened here) and hands each
-ledger, snapshot or seal message to ``ScanTally``; what it accepts is the layout ``mcap_store`` writes (see its
-docstring). This is the second module allowed to import ``mcap``: the writer/reader and the scan are the two
+The scan walks the records itself, each read whole by its length field (``chunks.walk``): chunks and message
+indexes are parsed and checked here (a chunk's CRC, one message at the chunk's own time, its index right after it),
+other records by mcap's record classes; each ledger, snapshot, delta or seal message goes to ``ScanTally``. What it
+accepts is the layout ``mcap_store`` writes (see its docstring). After DataEnd the summary is checked by the footer
+and its CRC, not parsed (its chunk index group grows with the file). This is the second module allowed to import ``mcap``: the writer/reader and the scan are the two
 halves of the one MCAP edge, split only to keep each module readable.
 """
 
@@ -73,7 +75,7 @@ def _parse(opcode: int, content: bytes) -> object:
 
 
 class Scan(ScanTally):
-    """A full verifying pass over a ledger file through StreamReader (what each record means: ``ScanTally``)."""
+    """A full verifying pass over a ledger file (what each message means: ``ScanTally``)."""
 
     def __init__(self, path: str) -> None:
         super().__init__(path)

@@ -16,7 +16,8 @@ def main(path: str, limit: int) -> None:
     for _ in range(limit):
         head = store.head()
         n = 1 + head.count % 3
-        batch = [PendingEvent("tick", msgspec.json.encode({"i": head.count + k, "pad": "x" * 40}), head.count + k)
+        pad = 40 if head.count % 2 else 1500  # every other batch is big enough to be a zstd chunk
+        batch = [PendingEvent("tick", msgspec.json.encode({"i": head.count + k, "pad": "x" * pad}), head.count + k)
                  for k in range(n)]
         sealed = store.append(batch, head.hash)
         print(sealed[-1].seq, flush=True)

@@ -218,3 +218,56 @@ def test_create_refuses_to_overwrite(tmp_path: Path) -> None:
     MCAPStore.create(path).close()
     with pytest.raises(LedgerError):
         MCAPStore.create(path)
+
+
+def _compressed_ledger(path: Path) -> tuple[list[Envelope], list[Snapshot]]:
+    """Batches big enough to be zstd chunks, with snapshots stored as a key and deltas against it."""
+    sealed: list[Envelope] = []
+    snaps: list[Snapshot] = []
+    with MCAPStore.create(path) as s:
+        for i in range(5):
+            sealed += s.append(events(len(sealed), 12), s.head().hash)
+            h = s.head()
+            state = msgspec.json.encode({"grid": list(range(300)), "i": i})
+            snaps.append(Snapshot(version=h.count, head_hash=h.hash, state_digest=f"d{i}", state=msgspec.Raw(state)))
+            s.put_snapshot(snaps[-1])
+    return sealed, snaps
+
+
+def test_every_cut_of_a_compressed_ledger_with_snapshot_deltas_recovers_a_prefix(tmp_path: Path) -> None:
+    path = tmp_path / "z.mcap"
+    sealed, snaps = _compressed_ledger(path)
+    data = path.read_bytes()
+    cut_path = tmp_path / "cut.mcap"
+    seen = set()
+    for cut in range(0, len(data), 5):
+        result = _recover(cut_path, data[:cut])
+        if result is None:
+            continue
+        got, rec = result
+        _assert_valid_prefix(got, sealed)
+        assert rec.reason is not None  # type: ignore[attr-defined]
+        with open_ledger(cut_path)[0] as s:
+            snap = s.snapshot_at_or_before(len(got))
+            assert snap is None or snap in snaps
+        seen.add(len(got))
+    assert seen == {0, 12, 24, 36, 48, 60}
+
+
+def test_bit_flips_in_a_compressed_ledger_never_return_a_corrupt_event_or_snapshot(tmp_path: Path) -> None:
+    path = tmp_path / "z.mcap"
+    sealed, snaps = _compressed_ledger(path)
+    data = path.read_bytes()
+    flip_path = tmp_path / "flip.mcap"
+    for offset in range(0, len(data), 9):
+        flipped = bytearray(data)
+        flipped[offset] ^= 1 << (offset % 8)
+        result = _recover(flip_path, bytes(flipped))
+        if result is None:
+            continue
+        got, _ = result
+        _assert_valid_prefix(got, sealed)
+        with open_ledger(flip_path)[0] as s:
+            found = [s.snapshot_at_or_before(v) for v in range(len(got) + 1)]
+        assert all(x is None or x in snaps for x in found)
+        _assert_fast_path_never_vouches_for_corruption(flip_path, sealed)
