@@ -76,7 +76,7 @@ def chunk_index_records(entries: list[ChunkEntry]) -> bytes:
 class Chunker:
     """Frames one message as a Chunk record and its MessageIndex; owns the writer's zstd compressor."""
 
-    def __init__(self, level: int = 3) -> None:
+    def __init__(self, level: int = 1) -> None:
         self._zstd = zstandard.ZstdCompressor(level=level)
 
     def frame(self, offset: int, channel: int, sequence: int, log_time: int, data: bytes,
