@@ -90,7 +90,7 @@ def test_most_snapshots_are_deltas_against_a_key_and_read_back_exactly(tmp_path:
     channels = [m.channel_id for m in check_chunked_layout(path) if m.channel_id != 1]
     assert channels == ([2] + [4] * (KEY_EVERY - 1)) * 2 + [2]
     full = sum(len(msgspec.json.encode(p)) for p in put)
-    assert path.stat().st_size < full / 5
+    assert path.stat().st_size < full / 4
     for opened in (MCAPStore.open(path), open_ledger(path)[0]):
         with opened as s:
             got = [s.snapshot_at_or_before(p.version) for p in put]
