@@ -8,9 +8,12 @@ holding ``{"events":[...]}`` (its ``sequence`` the batch's first seq mod 2**32, 
 event's log_time), framed as its own Chunk record (``chunks``: zstd when big enough, with the CRC of its records)
 followed by its MessageIndex, and flushed (``fsync=True`` adds an fsync). Decision: one chunk per append, not
 mcap.Writer's buffered MiB chunks, because a buffered chunk holds accepted events in memory that a crash loses; a
-crash still loses at most the chunk being written. Measured: a one-epoch batch compresses about 7x, a snapshot
-about 6.5x. Snapshots are chunks on ``/forestboard/snapshot``; seals (``put_seal``) uncompressed chunks on
-``/forestboard/seal`` (``seal_channel``), whose Schema and Channel records come right before the first seal.
+crash still loses at most the chunk being written. Measured (XL seed 42): event batches compress 6.6x (27.1 ->
+4.1 MB), and a chunk costs ~160 bytes of framing and index, which a one-event append pays in full. Snapshots are
+chunks on ``/forestboard/snapshot`` (keys) or ``/forestboard/snapshot_delta`` (zstd deltas against a key,
+``snapshot_delta``: 58.9 MB of XL snapshots -> 4.0 MB); seals (``put_seal``) uncompressed chunks on
+``/forestboard/seal`` (``seal_channel``). The seal and delta channels' Schema and Channel records come right
+before each one's first message, so a file without seals or deltas has neither.
 ``close()`` writes a ``forestboard.ledger_index`` Metadata record (seq blocks and snapshots -> byte offsets, head),
 DataEnd and the summary (a ChunkIndex per chunk, so mcap's seeking readers find every message); its Metadata
 index points at our index. Records are written directly rather than through ``Writer``: the Writer costs ~3 us a
