@@ -13,11 +13,14 @@ import json
 import random
 import subprocess
 import sys
+from io import BytesIO
 from itertools import groupby
 from pathlib import Path
 from typing import Any
 
 import pytest
+from mcap.records import Chunk, Message
+from mcap.stream_reader import StreamReader, breakup_chunk
 
 import replay.truth
 from forestboard.cli import main
@@ -162,8 +165,8 @@ def test_in_a_real_process_a_damaged_ledger_is_one_line_and_exit_3(real_ledger: 
     if case == "cut":
         data = data[: len(data) // 2]
     else:
-        at = data.index(b'"seq":200,')
-        data[at + 40] ^= 0x01
+        at = _chunk_holding(bytes(data), 200)
+        data[at] ^= 0x01
     path = real_ledger["tmp"] / f"{case}.mcap"
     path.write_bytes(bytes(data))
     for argv in (["audit", str(path)], ["diff", str(path), "0", "500"], ["info", str(path)]):
@@ -172,3 +175,14 @@ def test_in_a_real_process_a_damaged_ledger_is_one_line_and_exit_3(real_ledger: 
         assert proc.returncode == 3, (argv, proc.stderr)
         assert "Traceback" not in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr
         assert "ledger damaged at seq" in proc.stderr
+
+
+def _chunk_holding(data: bytes, seq: int) -> int:
+    """A byte in the middle of the (compressed) body of the ledger chunk that holds event ``seq``."""
+    with BytesIO(data) as f:
+        for rec in StreamReader(f, emit_chunks=True).records:
+            if isinstance(rec, Chunk):
+                (msg,) = [m for m in breakup_chunk(rec) if isinstance(m, Message)]
+                if msg.channel_id == 1 and any(e["seq"] == seq for e in json.loads(msg.data)["events"]):
+                    return f.tell() - len(rec.data) // 2  # the body is the chunk record's last field
+    raise AssertionError(f"no chunk holds seq {seq}")

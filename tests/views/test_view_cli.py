@@ -9,9 +9,12 @@ import contextlib
 import io
 import subprocess
 import traceback
+from io import BytesIO
 from pathlib import Path
 
 import pytest
+from mcap.records import Chunk, Message
+from mcap.stream_reader import StreamReader, breakup_chunk
 
 from forestboard.cli import build_parser, main
 from ledger import open_ledger
@@ -68,6 +71,16 @@ def test_versions_and_epochs_out_of_range_are_exit_2(factory_ledger: Path, tmp_p
     assert "does not end" in _one_line(fb("render", str(factory_ledger), "--png", png, "--epoch", "100000"), 2)
 
 
+def _ledger_chunk_after(data: bytes, offset: int) -> int:
+    """A byte in the middle of the body of the first ledger-channel chunk after ``offset``."""
+    with BytesIO(data) as f:
+        for rec in StreamReader(f, emit_chunks=True).records:
+            if isinstance(rec, Chunk) and f.tell() > offset:
+                if any(isinstance(m, Message) and m.channel_id == 1 for m in breakup_chunk(rec)):
+                    return f.tell() - len(rec.data) // 2  # the body is the chunk record's last field
+    raise AssertionError("no ledger chunk after the offset")
+
+
 def _damaged_copies(ledger: Path, tmp_path: Path) -> dict[str, Path]:
     data = ledger.read_bytes()
     store, _ = open_ledger(ledger, "r")
@@ -76,8 +89,8 @@ def _damaged_copies(ledger: Path, tmp_path: Path) -> dict[str, Path]:
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: len(data) // 2])
     flipped = bytearray(data)
-    at = data.index(b'"energy":', len(data) // 3) + len(b'"energy":') + 1  # a digit of a reported energy
-    flipped[at] = ord("7") if flipped[at] != ord("7") else ord("3")  # still valid JSON: only the chain can tell
+    at = _ledger_chunk_after(data, len(data) // 3)
+    flipped[at] ^= 0x04  # a bit inside a batch's compressed events: the chunk's CRC and the chain tell
     flip = tmp_path / "flip.mcap"
     flip.write_bytes(bytes(flipped))
     assert count > 100
