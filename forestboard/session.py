@@ -37,7 +37,7 @@ from typing import Any
 from forestboard.errors import UserError
 from forestboard.methods import Method, method
 from governor.keys import valid_id
-from governor.journal import Journal
+from governor.journal import Journal, ledger_schema
 from governor.service import GovernorService, Progress
 from governor.state import state_digest
 from ledger import MCAPStore
@@ -162,7 +162,7 @@ def run_mission(
     scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent)
     decl = declare(scn, method_name, beta=meth.beta, sources=(agent.source,) if agent else ())
     cycle = meth.cycle(seed)
-    store = MCAPStore.create(path)
+    store = MCAPStore.create(path, batch_schema=ledger_schema())
     launch = _Launch(peers, agent)
     live = None
     try:
