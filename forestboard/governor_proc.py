@@ -21,7 +21,7 @@ from forestboard.errors import UserError
 
 if TYPE_CHECKING:
     from forestboard.methods import Method
-    from governor.journal import Journal, ledger_schema
+    from governor.journal import Journal
     from ledger import MCAPStore
     from sim2d.scenario import Scenario
 
