@@ -13,6 +13,7 @@ from governor.events import AgentAnswered, Committed, EpochEnded, VerificationRe
 from governor.messages import SourceAnswer, encode
 from peers.agent import AgentClient, read_reply, reply_schema
 from peers.agent_backends import ScriptedBackend
+from peers.noisy import EXPECTED_PREDICATE
 from replay.sources import accounts, explain, explain_lines
 
 
@@ -39,13 +40,13 @@ def test_every_epoch_has_the_agents_answer_and_its_wrong_proposals_are_refused(l
                 and e.source == "agent"}
     committed = {e.proposal for e in evs if isinstance(e, Committed) and e.source == "agent"}
     wrong = {p for p in verdicts if "-wrong-" in p}
-    # a mistake is one against the view the agent was handed; only an ignored lock can stop being one before it
-    # is judged (the holder finished and released it earlier in the epoch), and Ω then rightly passes it
-    assert wrong - committed and {p.split("-wrong-")[1] for p in wrong & committed} <= {"lock"}
+    # a mistake is one against the view the agent was handed; two kinds can stop being one before they are judged,
+    # and Ω then rightly passes them: an ignored lock (its holder finished and released it earlier in the epoch) and
+    # a node started too soon (its running predecessor completed in the epoch's feedback, so it is ready now)
+    assert wrong - committed and {p.split("-wrong-")[1] for p in wrong & committed} <= {"lock", "dep"}
     wrong -= committed
     # the predicate each mistake offends (a hallucinated node fails Ω_dep, a hallucinated robot Ω_cap)
-    expected = {"cap": {"cap"}, "eng": {"eng"}, "lock": {"res"}, "scope": {"bd"}, "relax": {"bd"},
-                "ghost": {"dep", "cap"}, "stale": {"dep"}}
+    expected = {kind: {pred} for kind, pred in EXPECTED_PREDICATE.items()} | {"ghost": {"dep", "cap"}}
     for pid in wrong:
         kind = pid.split("-wrong-")[1]
         assert expected[kind] & set(verdicts[pid].failed()), (pid, verdicts[pid])

@@ -186,3 +186,27 @@ def _chunk_holding(data: bytes, seq: int) -> int:
                 if msg.channel_id == 1 and any(e["seq"] == seq for e in json.loads(msg.data)["events"]):
                     return f.tell() - len(rec.data) // 2  # the body is the chunk record's last field
     raise AssertionError(f"no chunk holds seq {seq}")
+
+
+def test_export_and_render_are_honest_about_every_mutant(real_ledger: dict[str, Any], capsys) -> None:
+    """The view commands over the same 50 cuts and 50 flips: never a traceback, only the documented exit codes,
+    and a file written (exit 0) only when the chain the view used is intact — the mutant then replays cleanly."""
+    tmp = real_ledger["tmp"]
+    mutant, png, fox = tmp / "vmutant.mcap", tmp / "view.png", tmp / "view-fox.mcap"
+    seen: dict[int, int] = {0: 0, 2: 0, 3: 0}
+    for name, data in _mutants(real_ledger["data"]):
+        mutant.write_bytes(data)
+        for argv, out in ((["render", str(mutant), "--png", str(png)], png),
+                          (["export", str(mutant), "--foxglove", str(fox)], fox)):
+            out.unlink(missing_ok=True)
+            code, _text, err = _run(capsys, argv)
+            where = f"{name}: {argv[0]}"
+            assert code in EXIT_CODES and "Traceback" not in err, where
+            seen[code] += 1
+            if code == 0:
+                assert out.is_file() and out.stat().st_size > 0, where
+                replayed, _o, _e = _run(capsys, ["replay", str(mutant), "--json"])
+                assert replayed == 0, f"{where}: a view was written over a ledger replay calls damaged"
+            else:
+                assert err.strip(), where
+    assert seen[3] > 0 and seen[0] > 0

@@ -1,6 +1,6 @@
 """The recorded oracle heads (bench/oracle_heads.json) are what this tree produces, for a few cheap runs.
 
-bench/oracle.py re-runs all 131 recorded missions; this test re-runs three of them in CI so a change of behaviour
+bench/oracle.py re-runs all 141 recorded missions; this test re-runs three of them in CI so a change of behaviour
 that forgot to re-record the oracle (and to say which heads changed and why) fails here."""
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ def _oracle():  # type: ignore[no-untyped-def]
 def test_the_oracle_covers_the_fixed_set_of_runs() -> None:
     keys = [_oracle().key(r) for r in _oracle().runs()]
     assert keys == list(HEADS), "bench/oracle_heads.json does not list exactly the oracle's runs"
-    assert len(keys) == 131
+    assert len(keys) == 141
 
 
 @pytest.mark.timeout(120)
