@@ -337,20 +337,29 @@ class GovernorService:
         except (msgspec.DecodeError, msgspec.ValidationError) as err:
             self._reject(inbox, peer, "feedback", f"undecodable: {str(err)[:120]}")
             return
-        stale = intake.stale_report(report, epoch)
-        if stale is not None:
-            if report.epoch > epoch or peer not in inbox.raw:
-                self._reject(inbox, peer, "feedback", stale)
+        if not self._first_for_epoch(inbox, inbox.raw, peer, "feedback", payload,
+                                     intake.stale_report(report, epoch), report.epoch > epoch, "report"):
             return
-        if peer in inbox.raw:
-            if inbox.raw[peer] != payload:
-                self._reject(inbox, peer, "feedback", "conflicting: a second, different report for this epoch")
-            return
-        inbox.raw[peer] = payload
         report, spoofed = intake.forged_bids(peer, report)
         if spoofed is not None:
             self._reject(inbox, peer, "feedback", spoofed)
         inbox.reports[peer] = report
+
+    def _first_for_epoch(self, inbox: Inbox, held: dict[str, bytes], who: str, channel: str, payload: bytes,
+                         stale: str | None, ahead: bool, what: str) -> bool:
+        """Whether `payload` is `who`'s first `what` for the open epoch, kept in `held`. A stale one is rejected
+        unless it is an older epoch's after this epoch's answer came (late news, no harm); a repeat of the kept
+        one is no news; a different second one is rejected as conflicting."""
+        if stale is not None:
+            if ahead or who not in held:
+                self._reject(inbox, who, channel, stale)
+            return False
+        if who in held:
+            if held[who] != payload:
+                self._reject(inbox, who, channel, f"conflicting: a second, different {what} for this epoch")
+            return False
+        held[who] = payload
+        return True
 
     def _on_answer(self, inbox: Inbox, epoch: int, source: str, payload: bytes) -> None:
         """A declared source's answer: the first one for the open epoch counts (a repeat of it is no news)."""
@@ -359,16 +368,9 @@ class GovernorService:
         except (msgspec.DecodeError, msgspec.ValidationError) as err:
             self._reject(inbox, source, "proposal", f"undecodable: {str(err)[:120]}")
             return
-        stale = intake.answer_refusal(source, answer, epoch)
-        if stale is not None:
-            if answer.epoch > epoch or source not in inbox.answers:
-                self._reject(inbox, source, "proposal", stale)
+        if not self._first_for_epoch(inbox, inbox.answers, source, "proposal", payload,
+                                     intake.answer_refusal(source, answer, epoch), answer.epoch > epoch, "answer"):
             return
-        if source in inbox.answers:
-            if inbox.answers[source] != payload:
-                self._reject(inbox, source, "proposal", "conflicting: a second, different answer for this epoch")
-            return
-        inbox.answers[source] = payload
         kept, refused = intake.answer_proposals(source, answer)
         for why in refused:
             self._reject(inbox, source, "proposal", why)
