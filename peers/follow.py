@@ -72,6 +72,14 @@ class LedgerFollower:
         """Listen to the ledger's publications (the caller closes the handle)."""
         return self.bus.subscribe(keys.ledger_key(self.mission), lambda _k, p: self._q.put(p))
 
+    def take_part(self, done: Callable[[], bool], deadline: float | None) -> int:
+        """Apply publications until `done()` (0) or the monotonic `deadline` passes (1)."""
+        while not done():
+            if deadline is not None and time.monotonic() > deadline:
+                return 1
+            self.step(0.2)
+        return 0
+
     def step(self, timeout: float = 0.2) -> None:
         """Take in the next publication, if one comes within `timeout`."""
         try:

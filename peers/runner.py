@@ -103,11 +103,7 @@ class PeerRunner:
             raise PeerError(f"robot {self.robot_id!r} is not part of mission {self.mission!r}")
         self._handles.append(self.bus.declare_alive(keys.alive_key(self.mission, self.robot_id)))
         try:
-            while not self.peer.ended:
-                if deadline is not None and time.monotonic() > deadline:
-                    return 1
-                self.follower.step(0.2)
-            return 0
+            return self.follower.take_part(lambda: self.peer.ended, deadline)
         finally:
             self.close()
 

@@ -88,11 +88,7 @@ class SourceRunner:
             if self.source_id not in (decl.sources or ()):
                 raise PeerError(f"source {self.source_id!r} is not declared in mission {self.mission!r}")
             self._handles.append(self.bus.declare_alive(keys.alive_key(self.mission, self.source_id)))
-            while not self.follower.ended:
-                if deadline is not None and time.monotonic() > deadline:
-                    return 1
-                self.follower.step(0.2)
-            return 0
+            return self.follower.take_part(lambda: self.follower.ended, deadline)
         finally:
             self.close()
 
