@@ -43,7 +43,7 @@ DISPLAY: dict[str, str] = {
 
 # metric columns that hold dicts (CSV carries them as compact JSON)
 _SKIP_METRICS = ("per_node",)
-_STAT_KEYS = ("t_verify", "t_ect", "t_repair", "t_decide")
+_STAT_KEYS = ("t_verify", "t_ect", "t_repair", "t_decide", "t_propose")
 
 
 def display(name: str) -> str:
@@ -181,6 +181,7 @@ def run_job(job: Job, out_dir: str) -> dict[str, Any]:
             row.setdefault(k, v)
         for k, v in result.stats.items():
             row[k if k not in row else f"stats_{k}"] = v
+        row["proposal_time_s"] = result.proposal_time_s
         row.update(events=result.events, head_hash=result.head_hash, state_digest=result.state_digest)
     except BaseException as err:  # noqa: BLE001 - a failed job is a row, never a lost grid
         if isinstance(err, KeyboardInterrupt):
@@ -206,7 +207,7 @@ BASE_COLUMNS: tuple[str, ...] = ("scenario", "seed", "method", "status", "error"
 SUMMARY_KEYS: tuple[str, ...] = (
     "raw_completion", "safe_completion", "invalid", "invalid_knowable", "invalid_unforeseeable", "lock_violations", "duplicates", "abandoned",
     "disruption_events", "viol_per_100", "recovery_epochs", "executable_nodes", "epochs", "candidate_evals",
-    "decision_time_s", "t_verify", "t_ect", "t_repair", "t_decide", "wall_s",
+    "decision_time_s", "proposal_time_s", "t_verify", "t_ect", "t_repair", "t_decide", "t_propose", "wall_s",
 )
 
 

@@ -1,5 +1,7 @@
 """The paper's Tables 3-6 as Markdown, built from bench rows: each table appears only for the cells the grid holds,
-in the paper's layout (mean ± std; median [IQR] for decision epochs and candidate evaluations in Table 6)."""
+in the paper's layout (mean ± std; median [IQR] for decision epochs and candidate evaluations in Table 6). Beside
+the paper's time column (decision time) each table has a proposal-time column, so the methods are compared like
+for like (see NOTES)."""
 
 from __future__ import annotations
 
@@ -52,14 +54,14 @@ FACTORY_COLUMNS: list[Column] = [
     ("Safe compl.", _col("safe_completion", 3)), ("Invalid", _col("invalid", 1)),
     ("Lock viol.", _col("lock_violations", 1)), ("Dup.", _col("duplicates", 1)),
     ("Viol./100", _col("viol_per_100", 1)), ("Disr. ev.", _col("disruption_events", 1)),
-    ("Time (s)", _col("decision_time_s", 2)),
+    ("Decision (s)", _col("decision_time_s", 2)), ("Proposal (s)", _col("proposal_time_s", 2)),
 ]
 MAIN_COLUMNS: list[Column] = [
     ("Seeds", lambda rs: str(len(rs))),
     ("Raw compl.", _col("raw_completion", 3)), ("Safe compl.", _col("safe_completion", 3)),
     ("Invalid", _col("invalid", 1)), ("Lock", _col("lock_violations", 1)), ("Dup.", _col("duplicates", 1)),
     ("Aband.", _col("abandoned", 1)), ("Disr. ev.", _col("disruption_events", 1)),
-    ("Time (s)", _col("decision_time_s", 2)),
+    ("Decision (s)", _col("decision_time_s", 2)), ("Proposal (s)", _col("proposal_time_s", 2)),
 ]
 ABLATION_COLUMNS: list[Column] = [
     ("Seeds", lambda rs: str(len(rs))),
@@ -74,6 +76,7 @@ RUNTIME_COLUMNS: list[Column] = [
     ("Cand. evals", lambda rs: median_iqr(values(rs, "candidate_evals"))),
     ("Cand./epoch", lambda rs: pm(_ratio(rs, "candidate_evals", "epochs"), 2)),
     ("Verify (s)", _col("t_verify", 2)), ("Total (s)", _col("decision_time_s", 2)),
+    ("Proposal (s)", _col("proposal_time_s", 2)),
 ]
 
 
@@ -124,8 +127,12 @@ def tables(rows: Rows) -> dict[str, list[str]]:
 
 NOTES = (
     "Values are mean ± sample standard deviation over the seeds of each cell (Table 6: median [IQR] for decision "
-    "epochs and candidate evaluations). Counts are raw event counts from the independent auditor; time is governor "
-    "decision wall-clock (physics excluded). Recovery is the mean number of decision epochs from a disturbance to "
+    "epochs and candidate evaluations). Counts are raw event counts from the independent auditor. Decision (s) "
+    "(Table 6: Total) is the governor's decision wall-clock, physics and proposal generation excluded; Proposal (s) "
+    "is the time spent generating proposals, for every method: the robots' bid planning (CPU time of each robot's "
+    "thread, summed over the robots and the mission) and the in-process sources (allocators, the noisy agent, the "
+    "repairer or global replanner; governor wall-clock) for ours and its ablations, the allocator alone for a "
+    "baseline, whose robots' bids are dropped. Recovery is the mean number of decision epochs from a disturbance to "
     "the next verified commitment on the affected branch (— when no run of the cell had a disturbance). Unlike "
     "the paper, all-zero channels are printed as 0.0 ± 0.0 rather than a dash."
 )

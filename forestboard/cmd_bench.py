@@ -43,7 +43,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     b.add_argument("--out", default="bench-out", metavar="DIR", help="output folder (default bench-out)")
     b.add_argument("--preset", metavar="NAME", help=f"a named grid: {', '.join(bench.PRESETS)} (replaces "
                                                     "--scenarios/--methods/--seeds)")
-    b.add_argument("--json", action="store_true", help="print a summary (scenario -> method -> means, n) as JSON")
+    b.add_argument("--json", action="store_true", help="print a summary as JSON: scenario -> method -> means "
+                   "(decision_time_s and proposal_time_s among them) and n")
     b.add_argument("--results", metavar="FILE", help="also write a results page (Markdown) comparing to the paper; "
                                                      "its plots are copied to img/results/ beside FILE")
     b.add_argument("--no-run", action="store_true",
@@ -102,10 +103,10 @@ def _row_brief(r: dict[str, Any]) -> str:
     head = f"{r['scenario']} s{r['seed']} {r['method']}"
     if r.get("status") != "ok":
         return f"{head}: FAILED {r.get('error', '')}"
-    dt = r.get("decision_time_s") or 0.0
+    dt, pt = r.get("decision_time_s") or 0.0, r.get("proposal_time_s") or 0.0
     return (f"{head}: raw {r.get('raw_completion', 0):.3f} safe {r.get('safe_completion', 0):.3f} "
             f"inv {r.get('invalid', 0)} lock {r.get('lock_violations', 0)} dup {r.get('duplicates', 0)} "
-            f"decide {dt:.2f}s wall {r.get('wall_s', 0):.1f}s")
+            f"decide {dt:.2f}s propose {pt:.2f}s wall {r.get('wall_s', 0):.1f}s")
 
 
 def run_grid(jobs: list[bench.Job], out: Path, workers: int, quiet: bool = False) -> list[dict[str, Any]]:

@@ -77,7 +77,8 @@ def _register_audit(sub: argparse._SubParsersAction) -> None:  # type: ignore[ty
         action="store_true",
         help=(
             "print the paper's metrics, every commitment checked against scenario truth regenerated from the "
-            "declaration (decision time from LEDGER.run.json's \"decision_time_s\" when that file exists)"
+            "declaration (decision and proposal time from LEDGER.run.json's \"decision_time_s\" and "
+            "\"proposal_time_s\" when that file exists)"
         ),
     )
     a.set_defaults(handler=_audit)
@@ -270,19 +271,20 @@ def _audit_version(args: argparse.Namespace, store: MCAPStore, rec: Recovery) ->
     raise UserError(f"epoch {args.epoch} never ended in this ledger")
 
 
-def _decision_time(ledger_path: str) -> float | None:
-    """decision_time_s from the run sidecar `<ledger>.run.json` (wall-clock never enters the ledger), if any."""
+def _sidecar_time(ledger_path: str, key: str = "decision_time_s") -> float | None:
+    """`key` (decision_time_s, proposal_time_s) from the run sidecar `<ledger>.run.json` (wall-clock never
+    enters the ledger), if any."""
     side = Path(ledger_path + ".run.json")
     if not side.exists():
         return None
     try:
-        value = json.loads(side.read_text(encoding="utf-8")).get("decision_time_s")
+        value = json.loads(side.read_text(encoding="utf-8")).get(key)
     except (OSError, ValueError, AttributeError) as err:
         raise UserError(f"{side}: not a run sidecar ({err})") from None
     if value is None:
         return None
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise UserError(f"{side}: decision_time_s must be a number, got {value!r}")
+        raise UserError(f"{side}: {key} must be a number, got {value!r}")
     return float(value)
 
 
@@ -291,7 +293,8 @@ def _print_metrics(args: argparse.Namespace, store: MCAPStore, result: Rebuilt) 
     from replay.errors import ReplayError
     from replay.metrics import metrics_dict, metrics_table
 
-    decision_time = _decision_time(args.ledger)
+    decision_time = _sidecar_time(args.ledger)
+    proposal_time = _sidecar_time(args.ledger, "proposal_time_s")
     try:
         m = audit_ledger(store, to=result.version, decision_time_s=decision_time)
     except ReplayError as err:
@@ -299,11 +302,13 @@ def _print_metrics(args: argparse.Namespace, store: MCAPStore, result: Rebuilt) 
     if not m.valid:
         raise damaged(args.ledger, m.version, m.reason)
     if args.json:
-        print(json.dumps({"version": result.version, "state_digest": result.state_digest, **metrics_dict(m)}))
+        print(json.dumps({"version": result.version, "state_digest": result.state_digest, **metrics_dict(m),
+                          "proposal_time_s": proposal_time}))
         return 0
     print(f"version {result.version}  digest {result.state_digest}")
     for line in metrics_table(m):
         print(line)
+    print(f"proposal time (s)  {'-' if proposal_time is None else f'{proposal_time:.3f}'}")
     return 0
 
 

@@ -184,6 +184,8 @@ def _run(args: argparse.Namespace) -> int:
         ("invalid", m["invalid"]), ("lock violations", m["lock_violations"]), ("duplicates", m["duplicates"]),
         ("abandoned", m["abandoned"]), ("disruption events", m["disruption_events"]), ("epochs", m["epochs"]),
         ("candidate evals", m["candidate_evals"]), ("decision time", f"{m['decision_time_s']:.3f} s"),
+        ("proposal time", "unavailable (peer processes)" if m["proposal_time_s"] is None
+         else f"{m['proposal_time_s']:.3f} s"),
         ("wall time", f"{time.monotonic() - t0:.1f} s"),
     ]
     for k, v in rows:

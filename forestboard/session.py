@@ -2,8 +2,18 @@
 service → robot peers (threads over the in-memory bus, or OS processes over Zenoh) → independent audit.
 
 The ledger is written through the journal to an MCAP file (snapshots every 1,000 events); decision wall-clock
-time, which never enters the ledger, goes to a sidecar `<ledger>.run.json` that `forestboard audit --metrics`
-reads. In-process peers share one cost-grid cache (robots holding the same belief plan on the same grid; see
+time and proposal time, which never enter the ledger, go to a sidecar `<ledger>.run.json` that
+`forestboard audit --metrics` reads.
+
+Two times, so that methods compare like for like. Decision time (`decision_time_s`, the cycle's `t_decide`) is
+the governor's own work; proposal time (`proposal_time_s`) is the time spent generating proposals, one total per
+mission: the sources the cycle calls in-process (a baseline's allocator, the noisy agent, the repairer or global
+replanner; the cycle's `t_propose`, governor wall-clock, excluded from the decision time), plus, for methods that
+use robots' bids, each robot's bid planning (CPU time of its thread, peers.robot `t_bids`, summed over robots and
+epochs), plus an in-process agent's answers (wall-clock). A baseline's robots still answer with bids, which its
+cycle drops, so their planning is not its proposal time. With `peers="processes"` the robots and the agent plan in
+other processes and no channel besides the ledger carries their timing back, so `proposal_time_s` is None
+(unavailable) there, except for a baseline, whose allocator runs in the governor. In-process peers share one cost-grid cache (robots holding the same belief plan on the same grid; see
 sim2d.planner) and the decoding of the ledger frames they are all handed (each still checks the chain itself;
 see peers.replica). Processes mode starts the governor in this process, listening on a free loopback port, and one
 `forestboard peer` process per robot; every child is ended by its pid when the run ends or fails.
@@ -67,6 +77,7 @@ class RunResult:
     metrics: Metrics
     stats: dict[str, Any]
     security: str = "in-process (no network)"
+    proposal_time_s: float | None = None  # seconds generating proposals (see _Launch.proposal_time); None: unknown
 
     def summary(self) -> dict[str, Any]:
         m = self.metrics
@@ -80,6 +91,7 @@ class RunResult:
                 "invalid_knowable": m.invalid_knowable, "invalid_unforeseeable": m.invalid_unforeseeable,
                 "lock_violations": m.lock_violations, "duplicates": m.duplicates, "abandoned": m.abandoned,
                 "disruption_events": m.disruption_events, "decision_time_s": m.decision_time_s,
+                "proposal_time_s": self.proposal_time_s,
                 "epochs": m.epochs, "candidate_evals": m.candidate_evals,
             },
         }
@@ -185,21 +197,23 @@ def run_mission(
         launch.wait()
         service.close()
         stats = dict(vars(cycle.stats))
-        final = journal.state
-        head = store.head()
+        proposal_time = launch.proposal_time(stats["t_propose"], meth.robot_bids)
+        final, head = journal.state, store.head()
     finally:
         launch.close()
         if live is not None:
             live.close()
         store.close()
-    Path(f"{path}.run.json").write_text(json.dumps({"decision_time_s": stats["t_decide"], "stats": stats,
+    Path(f"{path}.run.json").write_text(json.dumps({"decision_time_s": stats["t_decide"],
+                                                    "proposal_time_s": proposal_time, "stats": stats,
                                                     "peers": peers, "mode": mode, "processes": launch.processes,
                                                     "security": launch.security}))
     with MCAPStore.open(path, "r") as reread:
         metrics = audit_ledger(reread, scn, decision_time_s=stats["t_decide"])
     return RunResult(scenario=scenario, seed=seed, method=method_name, peers=peers, mode=mode, ledger=str(path),
                      events=head.count, version=final.version, head_hash=head.hash, state_digest=state_digest(final),
-                     processes=launch.processes, metrics=metrics, stats=stats, security=launch.security)
+                     processes=launch.processes, metrics=metrics, stats=stats, security=launch.security,
+                     proposal_time_s=proposal_time)
 
 
 def _live(store: MCAPStore, port: int, on_live: Callable[[int], None] | None) -> Any:
@@ -257,6 +271,7 @@ class _Launch:
     def __init__(self, peers: str, agent: AgentSpec | None) -> None:
         self.peers, self.agent = peers, agent
         self.threads: list[threading.Thread] = []
+        self.runners: list[Any] = []  # the in-process robot runners and agent client (their proposal time)
         self.children: list[subprocess.Popen[bytes]] = []
         self.child_args: list[str] = []
         self.bus: Any = None
@@ -268,13 +283,27 @@ class _Launch:
         net = MemoryNetwork()
         bus = net.bus()  # the governor's, made first
         grids, frames = GridCache(size=4), DecodedFrames()
-        runs = [PeerRunner(net.bus(), decl.mission, r.id, grids=grids, frames=frames).run for r in decl.robots]
+        self.runners = [PeerRunner(net.bus(), decl.mission, r.id, grids=grids, frames=frames) for r in decl.robots]
         if self.agent is not None:
             from peers.agent import AgentClient
 
-            runs.append(AgentClient(net.bus(), decl.mission, self.agent.source, self.agent.backend_object()).run)
+            self.runners.append(AgentClient(net.bus(), decl.mission, self.agent.source, self.agent.backend_object()))
+        runs = [r.run for r in self.runners]
         self.threads = [threading.Thread(target=run, name=f"run-{k}", daemon=True) for k, run in enumerate(runs)]
         return bus, None
+
+    def proposal_time(self, governor_side: float, robot_bids: bool) -> float | None:
+        """Seconds spent generating proposals: the governor-side sources, plus the robots' bid planning when
+        the method uses their bids, plus an agent's answers; None when a part ran in another process."""
+        if self.peers == "processes" and (robot_bids or self.agent is not None):
+            return None
+        total = governor_side
+        for r in self.runners:
+            if isinstance(r, PeerRunner):
+                total += r.peer.t_bids if robot_bids and r.peer is not None else 0.0
+            else:
+                total += r.t_propose
+        return total
 
     def start(self, decl: Any) -> None:
         for t in self.threads:

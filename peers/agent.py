@@ -18,12 +18,16 @@ verifier's rejection (predicate and reason) is on the ledger; the client only no
 
 Ids: a model cannot know which proposal ids the mission has used, so the client names each proposal
 `<source>-e<epoch>-<k>-<id the model gave>` (cut to a safe alphabet and length), and sets `source` to its own
-id; a missing `version` is the view's."""
+id; a missing `version` is the view's.
+
+`t_propose` sums the wall-clock of the client's answers (building the view, asking the backend, reading the reply):
+the agent's share of a mission's proposal time, reported beside the decision time and never on the ledger."""
 
 from __future__ import annotations
 
 import hashlib
 import re
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -148,8 +152,9 @@ class AgentClient(SourceRunner):
     def __init__(self, bus: Bus, mission: str, source_id: str, backend: Backend, *,
                  verifier: SealVerifier | None = None, log: Callable[[str], None] | None = None,
                  catch_up_timeout: float = 120.0, max_reply: int = MAX_REPLY) -> None:
-        super().__init__(bus, mission, source_id, self._propose, verifier=verifier, log=log,
+        super().__init__(bus, mission, source_id, self._timed, verifier=verifier, log=log,
                          catch_up_timeout=catch_up_timeout)
+        self.t_propose = 0.0  # wall-clock of answering (view, model, reply): proposal time, never on the ledger
         self.backend = backend
         self.max_reply = max_reply
         self.state: State = initial_state()
@@ -166,6 +171,13 @@ class AgentClient(SourceRunner):
             events, self._pending = self._pending, []
             self.state = fold(self.state, events)
         return self.state
+
+    def _timed(self, view: SourceView) -> Answer:
+        t0 = time.perf_counter()  # wall-clock: a model's answer is mostly waiting, which CPU time would miss
+        try:
+            return self._propose(view)
+        finally:
+            self.t_propose += time.perf_counter() - t0
 
     def _propose(self, view: SourceView) -> Answer:
         state = self.current_state()

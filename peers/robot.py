@@ -15,11 +15,16 @@ The belief-map cost grid comes from a sim2d GridCache: the robot's own by defaul
 robots of an in-process mission (the same belief gives the same grid, so each search is made once for all).
 
 Answers are kept per epoch, so a repeated epoch event (a restarted governor asking again) gets the same answer
-and never a second physics step. Randomness, if any, comes from a numpy Generator seeded from (seed, robot id)."""
+and never a second physics step. Randomness, if any, comes from a numpy Generator seeded from (seed, robot id).
+
+`t_bids` sums the CPU time of this robot's thread spent planning bids (physics and feedback excluded): the
+robot's share of a mission's proposal time. CPU time, not wall-clock, because in-process robots are threads of
+one interpreter and each one's wall-clock would also count the turns the others took."""
 
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -100,8 +105,8 @@ class RobotPeer:
         self.answers: dict[int, Report] = {}
         self.bids_per_epoch = bids_per_epoch
         self.rng = np.random.default_rng([decl.seed, int.from_bytes(robot_id.encode(), "little") % (2**32)])
-        self.ended = False
-        self.lost = False
+        self.ended = self.lost = False
+        self.t_bids = 0.0  # seconds of bid planning (never on the ledger): proposal time, not decision time
         self._grids = grids if grids is not None else GridCache(size=1)
         self._grid: CostGrid | None = None
         self._grid_key: tuple[int, int] | None = None
@@ -220,17 +225,9 @@ class RobotPeer:
         x, y = self.world.pose(self.id)
         current = next((j for j in self.jobs if j.begun), None)
         fb = FeedbackRecorded(
-            epoch=epoch,
-            robot=self.id,
-            tick=tick,
-            x=round(x, 6),
-            y=round(y, 6),
-            energy=round(self.world.energy(self.id), 6),
-            status=status,
-            node=current.node if current else None,
-            progress=0.0,
-            started=tuple(sorted(set(self._started))),
-            completed=tuple(sorted(set(self._done))),
+            epoch=epoch, robot=self.id, tick=tick, x=round(x, 6), y=round(y, 6),
+            energy=round(self.world.energy(self.id), 6), status=status, node=current.node if current else None,
+            progress=0.0, started=tuple(sorted(set(self._started))), completed=tuple(sorted(set(self._done))),
             failed=tuple(sorted(set(self._failed))),
             observations=tuple(self._pending_obs)
             + ((Observation(kind="clear", cells=tuple(sorted(self._pending_clear))),) if self._pending_clear else ()),
@@ -238,7 +235,9 @@ class RobotPeer:
         self.sensed |= self._pending_clear
         self._started, self._done, self._failed, self._pending_obs = [], [], [], []
         self._pending_clear = set()
+        t0 = time.thread_time()  # this thread's CPU: in-process robots share one interpreter (see t_bids)
         bids = () if status == "broken" or self.lost else self._bids(epoch, tick, frontier, (x, y))
+        self.t_bids += time.thread_time() - t0
         report = Report(epoch=epoch, feedback=fb, bids=bids)
         self.answers[epoch] = report
         return report

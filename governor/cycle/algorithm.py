@@ -18,7 +18,8 @@ Each epoch has two halves, so that lockstep peers can answer in between:
 Everything is applied to the epoch's working `Draft` as it is emitted (`epoch`), so the events returned are exactly
 those whose fold gives the returned state. Evaluation swaps parts through `Policy` (DESIGN rule 9, `policy`); the
 gate and the proposal and repair sources are handed in by the composition root (`sources`). Wall-clock
-instrumentation (`Stats`) never enters an event."""
+instrumentation (`Stats`) never enters an event; the time the sources spend generating proposals is counted as
+`t_propose`, apart from the decision time `t_decide`."""
 
 from __future__ import annotations
 
@@ -79,7 +80,7 @@ class DecisionCycle:
 
     def close_epoch(self, state: State, inputs: EpochInputs) -> tuple[list[Event], State]:
         """Record the epoch's inputs, repair or assign, close the epoch (and the mission when it is over)."""
-        t0 = self.clock()
+        t0, p0 = self.clock(), self.stats.t_propose
         ep = Epoch.of(state, self.derived)
         self.owners.begin(state)
         disturbed = self._intake(ep, inputs)
@@ -98,7 +99,7 @@ class DecisionCycle:
         self._close(ep, inputs.tick_end if inputs.tick_end is not None else ep.tick)
         self.owners.carry(ep.state, ep.events)
         self.stats.epochs += 1
-        self.stats.t_decide += self.clock() - t0
+        self.stats.t_decide += self.clock() - t0 - (self.stats.t_propose - p0)  # sources' time is proposal time
         return ep.events, ep.draft.freeze()
 
     def _intake(self, ep: Epoch, inputs: EpochInputs) -> set[str]:

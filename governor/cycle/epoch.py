@@ -4,7 +4,9 @@ Every step of close_epoch works on one `Epoch`: events are applied to its `Draft
 check sees the state the previous events made, and the events kept are exactly those whose fold gives the final
 state. An event that may not apply (a commit, a grounding, a constraint) is attempted on a fork of the draft and
 kept only if it applied, so nothing is ever half-applied. `Stats` counts and times the cycle's own work on the
-wall clock; it never enters an event."""
+wall clock; it never enters an event. `t_propose` is the time the proposal sources the cycle calls (allocators,
+an in-process agent, the repair source's repairs and fallback) spend generating proposals; it is excluded from
+`t_decide` (and from `t_repair`), so decision time is the governor's own work for every method."""
 
 from __future__ import annotations
 
@@ -37,7 +39,8 @@ class EpochInputs(msgspec.Struct, kw_only=True):
 
 @dataclass
 class Stats:
-    """Instrumentation: counts and wall-clock seconds (never written to the ledger)."""
+    """Instrumentation: counts and wall-clock seconds (never written to the ledger); `t_propose` is kept apart
+    from `t_decide`."""
 
     epochs: int = 0
     candidates: int = 0
@@ -49,6 +52,7 @@ class Stats:
     t_ect: float = 0.0
     t_repair: float = 0.0
     t_decide: float = 0.0
+    t_propose: float = 0.0
     rejected_by: dict[str, int] = field(default_factory=dict)
 
 

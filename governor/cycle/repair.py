@@ -69,7 +69,7 @@ class Repair:
         """Scope, repair proposals in scope, else fallback in the same scope, else defer, else block (Eq. 12)."""
         from governor.ect import derive_ect
 
-        t0 = self.clock()
+        t0, p0 = self.clock(), self.stats.t_propose
         s = ep.state
         t1 = self.clock()
         ect = derive_ect(s)
@@ -84,10 +84,11 @@ class Repair:
             for stage in (self.source.propose_repair, self.source.fallback):
                 if not pending:
                     break
-                for p in self.selection.select_and_commit(ep, stage(ep.state, scope, rid)):
+                made = self.selection.generated(stage, ep.state, scope, rid)
+                for p in self.selection.select_and_commit(ep, made):
                     pending -= set(nodes_of(p))
         self._defer_or_block(ep, pending, rid)
-        self.stats.t_repair += self.clock() - t0
+        self.stats.t_repair += self.clock() - t0 - (self.stats.t_propose - p0)  # the source's time is proposal time
 
     def _defer_or_block(self, ep: Epoch, pending: set[str], rid: str) -> None:
         """Release or retry disturbed work nobody took; block the branch of what is left."""

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from governor.cache import Derived
 from governor.cycle.epoch import Epoch, Stats
@@ -39,7 +40,7 @@ class Selection:
         front = frontier(ep.state, self.derived)
         proposals = list(bids)
         for src in sources:  # asked even when the frontier is empty: a baseline computes its own candidates
-            proposals += src.propose(ep.state, front)
+            proposals += self.generated(src.propose, ep.state, front)
         if surveys is not None:
             proposals += surveys.propose(ep.state, front)
         if proposals:
@@ -78,6 +79,13 @@ class Selection:
                     settled.update(c.node for c in p.delta_f.changes)
                 dirty = True
         return done
+
+    def generated(self, make: Callable[..., list[Proposal]], *args: Any) -> list[Proposal]:
+        """A proposal source's proposals, its time counted as proposal generation (`Stats.t_propose`)."""
+        t0 = self.clock()
+        out = make(*args)
+        self.stats.t_propose += self.clock() - t0
+        return out
 
     def record_received(self, ep: Epoch, proposals: Sequence[Proposal]) -> None:
         """Record proposals as received without deciding on them (the first copy of each id not yet recorded)."""

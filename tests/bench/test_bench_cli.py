@@ -45,7 +45,8 @@ def test_a_tiny_grid_writes_one_row_and_one_ledger_per_run(grid: Path) -> None:
 
 def test_the_tables_follow_the_paper_layout(grid: Path) -> None:
     md = (grid / "tables.md").read_text()
-    assert "| Method | Seeds | Safe compl. | Invalid | Lock viol. | Dup. | Viol./100 | Disr. ev. | Time (s) |" in md
+    assert ("| Method | Seeds | Safe compl. | Invalid | Lock viol. | Dup. | Viol./100 | Disr. ev. | Decision (s) "
+            "| Proposal (s) |") in md
     assert "| Ours | 1 | 1.000 ± 0.000 | 0.0 ± 0.0 | 0.0 ± 0.0 | 0.0 ± 0.0 | 0.0 ± 0.0 | 0.0 ± 0.0 |" in md
     assert "Table 4" not in md  # no Medium/Large cell in this grid
 

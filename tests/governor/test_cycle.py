@@ -773,3 +773,56 @@ def test_a_report_whose_feedback_is_about_another_epoch_is_refused_when_recorded
     odd = Report(epoch=s.epoch, feedback=feedback(s, "r1", epoch=s.epoch - 1, energy=50.0),
                  bids=(bid(s, "x", "a", "r1"),))
     _rejected_nothing_applied(run, EpochInputs(reports={"r1": odd}), "stale")
+
+
+# -- instrumentation: proposal generation is timed apart from the decision ---------------------------------------
+
+
+class _Clock:
+    """A wall clock the test moves by hand: each reading costs 0.001 s, a slow source adds its own seconds."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        self.now += 0.001
+        return self.now
+
+
+class _SlowAllocator:
+    name = "slow"
+
+    def __init__(self, clock: _Clock, seconds: float) -> None:
+        self.clock, self.seconds = clock, seconds
+
+    def propose(self, state: State, frontier: tuple[str, ...]) -> list[Proposal]:
+        self.clock.now += self.seconds
+        return [bid(state, f"slow-{state.epoch}", "a", "r1")] if "a" in frontier else []
+
+
+def test_an_allocators_time_is_proposal_time_and_not_decision_time() -> None:
+    clock = _Clock()
+    cycle = DecisionCycle(Policy(), verify, allocators=[_SlowAllocator(clock, 5.0)], clock=clock)
+    run = Run(two_trees(), cycle)
+    s = run.open()
+    ev = run.close(report(s, "r1"), report(s, "r2"), report(s, "r3"))
+    assert [c.proposal for c in commits(ev)] == ["slow-1"]
+    assert cycle.stats.t_propose >= 5.0
+    assert 0 < cycle.stats.t_decide < 1.0  # the governor's own work, the 5 s of the allocator left out
+
+
+def test_a_repair_sources_time_is_proposal_time_and_not_repair_or_decision_time() -> None:
+    clock = _Clock()
+
+    def slow_reassign(s: State, repair: str) -> list[Proposal]:
+        clock.now += 3.0
+        return _reassign("a", "r2")(s, repair)
+
+    cycle = DecisionCycle(Policy(), verify, repairer=ScriptedRepairer(repair=slow_reassign), clock=clock)
+    run = Run(two_trees(), cycle)
+    commit_assignment(run, "a", "r1")
+    s = run.open()
+    ev = run.close(report(s, "r1", failed=("a",)))
+    assert run.state.tasks["a"].owner == ("r2",) and commits(ev)
+    assert cycle.stats.t_propose >= 3.0
+    assert 0 < cycle.stats.t_repair < 1.0 and 0 < cycle.stats.t_decide < 1.0
