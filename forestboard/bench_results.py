@@ -1,5 +1,6 @@
 """The results page (`forestboard bench --results FILE`): the grid's tables and plots, the command and the machine,
-and the measured numbers printed beside the paper's (forestboard.paper_numbers), cell by cell.
+and the measured numbers printed beside the paper's (forestboard.paper_numbers), cell by cell, after the paper's
+claims checked one by one over the grid (forestboard.bench_claims: reproduced, not reproduced, not in this grid).
 
 The page is regenerated as a whole except for the text between the NOTES markers, which is written by a person
 after reading the numbers and is carried over from the existing FILE."""
@@ -15,17 +16,16 @@ from typing import Any
 
 from forestboard import paper_numbers as paper
 from forestboard.bench import cells, display, mean, std, values
+from forestboard.bench_claims import claims_markdown
 from forestboard.bench_tables import NOTES, median_iqr, pm, tables
 
 NOTES_BEGIN = "<!-- notes:begin (hand-written; kept when the page is regenerated) -->"
 NOTES_END = "<!-- notes:end -->"
-FRACTIONS = {"raw_completion", "safe_completion"}
-TIMES = {"decision_time_s", "t_verify"}
 DIGITS = {"raw_completion": 3, "safe_completion": 3, "decision_time_s": 2, "t_verify": 2, "cand_per_epoch": 2}
 HEADERS = {
     "raw_completion": "Raw compl.", "safe_completion": "Safe compl.", "invalid": "Invalid",
     "lock_violations": "Lock", "duplicates": "Dup.", "abandoned": "Aband.", "disruption_events": "Disr. ev.",
-    "viol_per_100": "Viol./100", "recovery_epochs": "Recovery", "decision_time_s": "Time (s)",
+    "viol_per_100": "Viol./100", "recovery_epochs": "Recovery", "decision_time_s": "Decision (s)",
     "executable_nodes": "Task nodes", "epochs": "Decision epochs", "candidate_evals": "Cand. evals",
     "cand_per_epoch": "Cand./epoch", "t_verify": "Verify (s)",
 }
@@ -46,15 +46,6 @@ def machine() -> list[str]:
             f"- platform: {platform.platform()}"]
 
 
-def agrees(col: str, measured: float | None, ref: paper.Pair) -> str:
-    """'yes', 'no', or '' for columns not judged (times: another implementation on another machine)."""
-    if col in TIMES or measured is None:
-        return ""
-    mu, sd = (0.0, 0.0) if ref is None else ref
-    tol = max(sd, 0.02 if col in FRACTIONS else 1.0)
-    return "yes" if abs(measured - mu) <= tol else "no"
-
-
 def _ref(pair: paper.Pair, col: str) -> str:
     if pair is None:
         return "—"
@@ -63,31 +54,21 @@ def _ref(pair: paper.Pair, col: str) -> str:
 
 
 def _side_by_side(title: str, cols: Sequence[str], keyed: list[tuple[str, list[dict[str, Any]], dict[str, paper.Pair]]]
-                  ) -> tuple[list[str], int, int]:
+                  ) -> list[str]:
     lines = [f"### {title}", "", "| Row | Seeds | " + " | ".join(HEADERS[c] for c in cols) + " |",
              "|---|--:|" + "--:|" * len(cols)]
-    yes = judged = 0
     for label, rows, ref in keyed:
-        out = []
-        for c in cols:
-            xs = values(rows, c)
-            verdict = agrees(c, mean(xs), ref.get(c))
-            judged += verdict != ""
-            yes += verdict == "yes"
-            mark = {"yes": " ✓", "no": " ✗", "": ""}[verdict]
-            out.append(f"{pm(xs, DIGITS.get(c, 1))}<br>paper {_ref(ref.get(c), c)}{mark}")
+        out = [f"{pm(values(rows, c), DIGITS.get(c, 1))}<br>paper {_ref(ref.get(c), c)}" for c in cols]
         lines.append(f"| {label} | {len(rows)} | " + " | ".join(out) + " |")
-    return lines, yes, judged
+    return lines
 
 
 def comparison(rows: list[dict[str, Any]]) -> list[str]:
     grid = cells(rows)
-    parts: list[str] = [
-        "Each cell: measured mean ± std, then the paper's value. ✓ = the means differ by at most one paper standard "
-        "deviation (or by 0.02 for completion fractions, 1.0 for counts); ✗ = they differ by more. A paper dash (—) "
-        "is an all-zero channel and compares as 0. Times are not judged: they are another implementation on "
-        "another machine.", ""]
-    summary: list[str] = []
+    parts: list[str] = [*claims_markdown(rows), "",
+                        "Each cell below: measured mean ± std, then the paper's value (a paper dash — is an all-zero "
+                        "channel). What is reproduced is judged by the claims above, not cell by cell; times are "
+                        "another implementation on another machine.", ""]
     blocks = []
     fac = grid.get("factory", {})
     keyed = [(display(m), fac[m], paper.TABLE3[m]) for m in fac if m in paper.TABLE3]
@@ -102,14 +83,12 @@ def comparison(rows: list[dict[str, Any]]) -> list[str]:
     if keyed:
         blocks.append(("Table 5 — Medium ablation", paper.TABLE5_COLUMNS, keyed))
     for title, cols, keyed in blocks:
-        lines, yes, judged = _side_by_side(title, cols, keyed)
-        parts += [*lines, ""]
-        summary.append(f"- {title}: {yes} of {judged} judged cells agree")
+        parts += [*_side_by_side(title, cols, keyed), ""]
     rt = [s for s in ("small", "medium", "large", "xl") if "ours" in grid.get(s, {})]
     if rt:
         parts += ["### Table 6 — runtime (ours)", "",
-                  "| Scenario | Seeds | Task nodes | Decision epochs | Cand. evals | Cand./epoch | Verify (s) | Total (s) |",
-                  "|---|--:|--:|--:|--:|--:|--:|--:|"]
+                  "| Scenario | Seeds | Task nodes | Decision epochs | Cand. evals | Cand./epoch | Verify (s) | Total (s) "
+                  "| Proposal (s) |", "|---|--:|--:|--:|--:|--:|--:|--:|--:|"]
         for s in rt:
             rs, ref = grid[s]["ours"], paper.TABLE6[s]
             cpe = [r["candidate_evals"] / r["epochs"] for r in rs if r.get("epochs")]
@@ -127,10 +106,9 @@ def comparison(rows: list[dict[str, Any]]) -> list[str]:
                 f"| {median_iqr(values(rs, 'candidate_evals'))}<br>paper {q(ref['candidate_evals'])} "
                 f"| {pm(cpe, 2)}<br>paper {p(ref['cand_per_epoch'], 2)} "
                 f"| {pm(values(rs, 't_verify'), 2)}<br>paper {p(ref['t_verify'], 2)} "
-                f"| {pm(values(rs, 'decision_time_s'), 2)}<br>paper {p(ref['decision_time_s'], 2)} |")
+                f"| {pm(values(rs, 'decision_time_s'), 2)}<br>paper {p(ref['decision_time_s'], 2)} "
+                f"| {pm(values(rs, 'proposal_time_s'), 2)}<br>paper — |")
         parts.append("")
-    if summary:
-        parts = ["Agreement, counted mechanically:", "", *summary, "", *parts]
     return parts
 
 

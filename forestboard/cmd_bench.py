@@ -1,5 +1,6 @@
 """`forestboard bench`: run a grid of missions (scenario × method × seed) in parallel worker processes, audit each
-ledger, and write runs.csv, runs.json, the paper's tables (tables.md) and plots (*.png) into one output folder."""
+ledger, and write runs.csv, runs.json, the paper's tables (tables.md) and plots (*.png) into one output folder.
+`--json` prints the per-cell means and the paper's claims checked over the grid (forestboard.bench_claims)."""
 
 from __future__ import annotations
 
@@ -44,7 +45,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     b.add_argument("--preset", metavar="NAME", help=f"a named grid: {', '.join(bench.PRESETS)} (replaces "
                                                     "--scenarios/--methods/--seeds)")
     b.add_argument("--json", action="store_true", help="print a summary as JSON: scenario -> method -> means "
-                   "(decision_time_s and proposal_time_s among them) and n")
+                   "(decision_time_s and proposal_time_s among them) and n, and under \"claims\" the paper's "
+                   "claims checked over the grid (id, claim, verdict, numbers)")
     b.add_argument("--results", metavar="FILE", help="also write a results page (Markdown) comparing to the paper; "
                                                      "its plots are copied to img/results/ beside FILE")
     b.add_argument("--no-run", action="store_true",
@@ -266,7 +268,9 @@ def _bench(args: argparse.Namespace) -> int:
                            wall_s=time.monotonic() - t0)
     failed = sum(1 for r in rows if r.get("status") != "ok")
     if args.json:
-        print(json.dumps(bench.summary(rows), indent=1))
+        from forestboard.bench_claims import claims
+
+        print(json.dumps({**bench.summary(rows), "claims": claims(rows)}, indent=1))
     elif not args.quiet:
         print(f"bench: {len(rows) - failed} ok, {failed} failed; wrote {out}/runs.csv, runs.json, tables.md and "
               f"{len(pngs)} plot(s)", file=sys.stderr)

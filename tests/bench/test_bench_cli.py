@@ -66,7 +66,8 @@ def test_a_rerun_resumes_and_the_summary_is_keyed_by_scenario_then_method(
     assert f"{len(METHODS_UNDER_TEST)} of {len(METHODS_UNDER_TEST)} jobs already done" in captured.err
     assert {p.name: p.stat().st_mtime_ns for p in (grid / "ledgers").glob("*.mcap")} == before
     summary = json.loads(captured.out)
-    assert list(summary) == ["factory"]
+    assert list(summary) == ["factory", "claims"]
+    assert {c["id"]: c["verdict"] for c in summary.pop("claims")}["ours-clean"] == "reproduced"
     assert sorted(summary["factory"]) == sorted(METHODS_UNDER_TEST)
     ours = summary["factory"]["ours"]
     assert ours["n"] == 1 and ours["failed"] == 0
@@ -112,7 +113,8 @@ def test_the_results_page_sets_the_grid_beside_the_paper(grid: Path, tmp_path: P
                  "--out", str(grid), "--results", str(page), "--quiet"]) == 0
     text = page.read_text()
     for needle in ("## Command", "## Machine", "cores:", "### Table 3 — factory validation", "## Against the paper",
-                   "paper 1.000 ± 0.000", "img/results/completion_raw_vs_safe.png", "<!-- notes:begin"):
+                   "### The paper's claims, one by one", "- **reproduced** — ours has zero knowable invalid",
+                   "- **not in this grid** — flat-BB shows duplicates", "paper 1.000 ± 0.000", "img/results/completion_raw_vs_safe.png", "<!-- notes:begin"):
         assert needle in text, needle
     assert str(grid) not in text and str(tmp_path) not in text
     assert (page.parent / "img" / "results" / "diagnostics.png").exists()
