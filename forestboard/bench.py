@@ -32,12 +32,13 @@ ABLATION_SET: tuple[str, ...] = (
 # the paper's row order; methods not listed follow, sorted
 METHOD_ORDER: tuple[str, ...] = (
     "ours", "static-graph", "flat-bb", "global-repair", "dart-dag", "lip-lp", "greedy", "random", "no-verifier",
-    "no-structural-repair", "no-risk-cost", "noisy-agent",
+    "no-structural-repair", "no-risk-cost", "noisy-agent", "noisy-agent-unverified",
 )
 DISPLAY: dict[str, str] = {
     "ours": "Ours", "static-graph": "Static graph", "flat-bb": "Flat-BB var.", "global-repair": "Global-rep. var.",
     "dart-dag": "DART-DAG", "lip-lp": "LiP-LP", "greedy": "Greedy", "random": "Random", "no-verifier": "No verifier",
     "no-structural-repair": "No structural repair", "no-risk-cost": "No risk cost", "noisy-agent": "Noisy agent",
+    "noisy-agent-unverified": "Noisy agent, unverified",
     "factory": "Factory", "small": "Small", "medium": "Medium", "large": "Large", "xl": "XL",
 }
 
