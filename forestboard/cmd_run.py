@@ -8,6 +8,7 @@ import json
 import re
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 from forestboard.errors import UserError
@@ -105,6 +106,10 @@ def _register_peer(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     p.add_argument("--timeout", type=float, default=None, metavar="S",
                    help="give up after S seconds in all: connecting, finding the mission, catching up and taking "
                         "part (exit 1 once it takes part, else one line and exit 2)")
+    p.add_argument("--timing-out", metavar="FILE",
+                   help="when the mission ends, write this robot's bid-planning time to FILE as JSON "
+                        "({\"robot\": ID, \"bid_time_s\": S}; wall-clock never enters the ledger, so `run` "
+                        "collects it this way; FILE's folder must exist)")
     p.set_defaults(handler=_peer)
 
 
@@ -184,7 +189,7 @@ def _run(args: argparse.Namespace) -> int:
         ("invalid", m["invalid"]), ("lock violations", m["lock_violations"]), ("duplicates", m["duplicates"]),
         ("abandoned", m["abandoned"]), ("disruption events", m["disruption_events"]), ("epochs", m["epochs"]),
         ("candidate evals", m["candidate_evals"]), ("decision time", f"{m['decision_time_s']:.3f} s"),
-        ("proposal time", "unavailable (peer processes)" if m["proposal_time_s"] is None
+        ("proposal time", "unavailable" if m["proposal_time_s"] is None
          else f"{m['proposal_time_s']:.3f} s"),
         ("wall time", f"{time.monotonic() - t0:.1f} s"),
     ]
@@ -263,6 +268,9 @@ def _peer(args: argparse.Namespace) -> int:
     from peers.runner import PeerRunner, discover_mission
 
     deadline = None if args.timeout is None else time.monotonic() + args.timeout
+    timing = Path(args.timing_out) if args.timing_out else None
+    if timing is not None and not timing.parent.is_dir():
+        raise UserError(f"--timing-out {timing}: no such folder {timing.parent}")
     bus, mission, expr, verifier = join_bus(args.robot, keys=args.keys, connect=args.connect, client=args.client,
                                             timeout=args.timeout, mission=args.mission)
 
@@ -273,7 +281,12 @@ def _peer(args: argparse.Namespace) -> int:
         mission = mission or discover_mission(bus, timeout=left(30.0), key_expr=expr)
         runner = PeerRunner(bus, mission, args.robot, verifier=verifier, catch_up_timeout=left(120.0),
                             log=lambda m: print(f"peer {args.robot}: {m}", file=sys.stderr))
-        return runner.run(None if deadline is None else left(0.0))
+        code = runner.run(None if deadline is None else left(0.0))
+        if timing is not None and runner.peer is not None:
+            tmp = timing.with_name(timing.name + ".tmp")
+            tmp.write_text(json.dumps({"robot": args.robot, "bid_time_s": runner.peer.t_bids}))
+            tmp.replace(timing)  # whole or absent: a reader never sees half a file
+        return code
     except PeerError as err:
         raise UserError(str(err)) from None
     finally:

@@ -11,9 +11,10 @@ mission: the sources the cycle calls in-process (a baseline's allocator, the noi
 replanner; the cycle's `t_propose`, governor wall-clock, excluded from the decision time), plus, for methods that
 use robots' bids, each robot's bid planning (CPU time of its thread, peers.robot `t_bids`, summed over robots and
 epochs), plus an in-process agent's answers (wall-clock). A baseline's robots still answer with bids, which its
-cycle drops, so their planning is not its proposal time. With `peers="processes"` the robots and the agent plan in
-other processes and no channel besides the ledger carries their timing back, so `proposal_time_s` is None
-(unavailable) there, except for a baseline, whose allocator runs in the governor. In-process peers share one cost-grid cache (robots holding the same belief plan on the same grid; see
+cycle drops, so their planning is not its proposal time. With `peers="processes"` each robot process writes its
+bid-planning time to a file of its own when the mission ends (`forestboard peer --timing-out`, a temporary folder
+of the run; never the ledger) and the run sums them; a robot that left no file (killed, crashed) makes the
+robots' share unknown and `proposal_time_s` None, and so does an agent process (its time is not collected). In-process peers share one cost-grid cache (robots holding the same belief plan on the same grid; see
 sim2d.planner) and the decoding of the ledger frames they are all handed (each still checks the chain itself;
 see peers.replica). Processes mode starts the governor in this process, listening on a free loopback port, and one
 `forestboard peer` process per robot; every child is ended by its pid when the run ends or fails.
@@ -278,6 +279,8 @@ class _Launch:
         self.processes = 1
         self.security = "in-process (no network)"
         self.log = tempfile.TemporaryFile()  # the children's stderr: a file, never an unread pipe that fills up
+        self.timing = tempfile.TemporaryDirectory(prefix="fb-timing-")  # robot processes' bid time (--timing-out)
+        self.robots: list[str] = []
 
     def threads_over_memory(self, decl: Any) -> tuple[Any, None]:
         net = MemoryNetwork()
@@ -295,8 +298,9 @@ class _Launch:
     def proposal_time(self, governor_side: float, robot_bids: bool) -> float | None:
         """Seconds spent generating proposals: the governor-side sources, plus the robots' bid planning when
         the method uses their bids, plus an agent's answers; None when a part ran in another process."""
-        if self.peers == "processes" and (robot_bids or self.agent is not None):
-            return None
+        if self.peers == "processes":
+            bids = self._bid_times() if robot_bids else 0.0
+            return None if bids is None or self.agent is not None else governor_side + bids
         total = governor_side
         for r in self.runners:
             if isinstance(r, PeerRunner):
@@ -305,12 +309,24 @@ class _Launch:
                 total += r.t_propose
         return total
 
+    def _bid_times(self) -> float | None:
+        """The robot processes' bid-planning seconds, summed (None when one of them left no timing file)."""
+        total = 0.0
+        for rid in self.robots:
+            try:
+                total += float(json.loads((Path(self.timing.name) / f"{rid}.json").read_text())["bid_time_s"])
+            except (OSError, ValueError, KeyError, TypeError):
+                return None
+        return total
+
     def start(self, decl: Any) -> None:
         for t in self.threads:
             t.start()
         if self.peers != "processes":
             return
-        cmds = [["peer", "--robot", r.id] for r in decl.robots]
+        self.robots = [r.id for r in decl.robots]
+        cmds = [["peer", "--robot", rid, "--timing-out", str(Path(self.timing.name) / f"{rid}.json")]
+                for rid in self.robots]
         if self.agent is not None:
             cmds.append(["agent", *self.agent.cli_args()])
         for cmd in cmds:
@@ -334,6 +350,7 @@ class _Launch:
                 c.kill()
                 c.wait(timeout=10)
         self.log.close()
+        self.timing.cleanup()
         if self.bus is not None:
             self.bus.close()
 

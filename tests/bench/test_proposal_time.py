@@ -1,7 +1,7 @@
 """Like-for-like time: `run --json` reports decision time and proposal time apart, for every method, and neither
 enters the ledger. A baseline's allocator runs in the governor and is proposal time, not decision time; ours'
-proposal time is the robots' bid planning (plus any in-process source). With robot processes the robots' part is
-not collected, so ours' proposal time is null there."""
+proposal time is the robots' bid planning (plus any in-process source). With robot processes each robot writes
+its bid time to a file of the run's (`peer --timing-out`) and the run sums them."""
 
 from __future__ import annotations
 
@@ -40,9 +40,17 @@ def test_run_json_reports_decision_and_proposal_time_apart(capsys: pytest.Captur
 
 @pytest.mark.network
 @pytest.mark.timeout(240)
-def test_with_robot_processes_ours_proposal_time_is_null_and_a_baselines_is_measured(
+def test_with_robot_processes_the_robots_bid_time_comes_back_beside_the_ledger(
         capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     ours = _run(capsys, tmp_path, "ours", "--peers", "processes", "--insecure")
     greedy = _run(capsys, tmp_path, "greedy", "--peers", "processes", "--insecure")
-    assert ours["metrics"]["proposal_time_s"] is None and ours["metrics"]["decision_time_s"] > 0
+    assert ours["processes"] > 1 and ours["metrics"]["decision_time_s"] > 0
+    assert ours["metrics"]["proposal_time_s"] > ours["sidecar"]["stats"]["t_propose"]
     assert greedy["metrics"]["proposal_time_s"] == greedy["sidecar"]["stats"]["t_propose"] > 0
+
+
+def test_a_peers_timing_file_in_a_missing_folder_is_one_line(capsys: pytest.CaptureFixture[str],
+                                                             tmp_path: Path) -> None:
+    assert main(["peer", "--robot", "r01", "--timing-out", str(tmp_path / "nope" / "t.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--timing-out" in err and "no such folder" in err, err
