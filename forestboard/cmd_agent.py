@@ -16,6 +16,8 @@ from forestboard.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    from forestboard.cmd_run import TIMING_HELP
+
     p = sub.add_parser(
         "agent",
         help="join a mission as a declared proposal source backed by a model (or the scripted agent)",
@@ -44,6 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    "source's own identity and take only envelopes the governor sealed")
     p.add_argument("--mission", metavar="M", help="mission id (default: the one mission on the bus)")
     p.add_argument("--timeout", type=float, metavar="S", help="give up after S seconds (exit 1)")
+    p.add_argument("--timing-out", metavar="FILE", help=TIMING_HELP.format(what="the time the agent spent answering"))
     p.set_defaults(handler=_agent)
 
 
@@ -68,20 +71,23 @@ def backend_of(args: argparse.Namespace) -> Any:
 def _agent(args: argparse.Namespace) -> int:
     from governor import keys
     from peers.agent import AgentClient
-    from forestboard.cmd_run import join_bus
+    from forestboard.cmd_run import join_bus, timing_path, write_timing
     from peers.errors import PeerError
     from peers.runner import discover_mission
 
     if not keys.valid_id(args.source):
         raise UserError(f"--source {args.source!r} is not a participant id")
     backend = backend_of(args)
+    timing = timing_path(args.timing_out)
     bus, mission, expr, verifier = join_bus(args.source, keys=args.keys, connect=args.connect, client=args.client,
                                             timeout=args.timeout, mission=args.mission)
     try:
         mission = mission or discover_mission(bus, key_expr=expr)
         client = AgentClient(bus, mission, args.source, backend, verifier=verifier,
                              log=lambda m: print(f"agent {args.source}: {m}", file=sys.stderr))
-        return client.run(args.timeout)
+        code = client.run(args.timeout)
+        write_timing(timing, args.source, client.t_propose)
+        return code
     except PeerError as err:
         raise UserError(str(err)) from None
     finally:

@@ -106,11 +106,31 @@ def _register_peer(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     p.add_argument("--timeout", type=float, default=None, metavar="S",
                    help="give up after S seconds in all: connecting, finding the mission, catching up and taking "
                         "part (exit 1 once it takes part, else one line and exit 2)")
-    p.add_argument("--timing-out", metavar="FILE",
-                   help="when the mission ends, write this robot's bid-planning time to FILE as JSON "
-                        "({\"robot\": ID, \"bid_time_s\": S}; wall-clock never enters the ledger, so `run` "
-                        "collects it this way; FILE's folder must exist)")
+    p.add_argument("--timing-out", metavar="FILE", help=TIMING_HELP.format(what="this robot's bid-planning time"))
     p.set_defaults(handler=_peer)
+
+
+TIMING_HELP = ("when the mission ends, write {what} to FILE as JSON ({{\"participant\": ID, \"proposal_time_s\": "
+               "S}}; wall-clock never enters the ledger, so `run` collects it this way; FILE's folder must exist)")
+
+
+def timing_path(text: str | None) -> Path | None:
+    """The --timing-out FILE, its folder checked (UserError) before the participant joins."""
+    if not text:
+        return None
+    path = Path(text)
+    if not path.parent.is_dir():
+        raise UserError(f"--timing-out {path}: no such folder {path.parent}")
+    return path
+
+
+def write_timing(path: Path | None, participant: str, seconds: float) -> None:
+    """Write the participant's proposal time to `path` whole (a reader never sees half a file)."""
+    if path is None:
+        return
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps({"participant": participant, "proposal_time_s": seconds}))
+    tmp.replace(path)
 
 
 def _register_governor(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -268,9 +288,7 @@ def _peer(args: argparse.Namespace) -> int:
     from peers.runner import PeerRunner, discover_mission
 
     deadline = None if args.timeout is None else time.monotonic() + args.timeout
-    timing = Path(args.timing_out) if args.timing_out else None
-    if timing is not None and not timing.parent.is_dir():
-        raise UserError(f"--timing-out {timing}: no such folder {timing.parent}")
+    timing = timing_path(args.timing_out)
     bus, mission, expr, verifier = join_bus(args.robot, keys=args.keys, connect=args.connect, client=args.client,
                                             timeout=args.timeout, mission=args.mission)
 
@@ -282,10 +300,8 @@ def _peer(args: argparse.Namespace) -> int:
         runner = PeerRunner(bus, mission, args.robot, verifier=verifier, catch_up_timeout=left(120.0),
                             log=lambda m: print(f"peer {args.robot}: {m}", file=sys.stderr))
         code = runner.run(None if deadline is None else left(0.0))
-        if timing is not None and runner.peer is not None:
-            tmp = timing.with_name(timing.name + ".tmp")
-            tmp.write_text(json.dumps({"robot": args.robot, "bid_time_s": runner.peer.t_bids}))
-            tmp.replace(timing)  # whole or absent: a reader never sees half a file
+        if runner.peer is not None:
+            write_timing(timing, args.robot, runner.peer.t_bids)
         return code
     except PeerError as err:
         raise UserError(str(err)) from None

@@ -13,8 +13,8 @@ use robots' bids, each robot's bid planning (CPU time of its thread, peers.robot
 epochs), plus an in-process agent's answers (wall-clock). A baseline's robots still answer with bids, which its
 cycle drops, so their planning is not its proposal time. With `peers="processes"` each robot process writes its
 bid-planning time to a file of its own when the mission ends (`forestboard peer --timing-out`, a temporary folder
-of the run; never the ledger) and the run sums them; a robot that left no file (killed, crashed) makes the
-robots' share unknown and `proposal_time_s` None, and so does an agent process (its time is not collected). In-process peers share one cost-grid cache (robots holding the same belief plan on the same grid; see
+of the run; never the ledger), and so does an agent process (`forestboard agent --timing-out`); the run sums
+them, and a child that left no file (killed, crashed) makes `proposal_time_s` None. In-process peers share one cost-grid cache (robots holding the same belief plan on the same grid; see
 sim2d.planner) and the decoding of the ledger frames they are all handed (each still checks the chain itself;
 see peers.replica). Processes mode starts the governor in this process, listening on a free loopback port, and one
 `forestboard peer` process per robot; every child is ended by its pid when the run ends or fails.
@@ -299,8 +299,9 @@ class _Launch:
         """Seconds spent generating proposals: the governor-side sources, plus the robots' bid planning when
         the method uses their bids, plus an agent's answers; None when a part ran in another process."""
         if self.peers == "processes":
-            bids = self._bid_times() if robot_bids else 0.0
-            return None if bids is None or self.agent is not None else governor_side + bids
+            names = (self.robots if robot_bids else []) + ([self.agent.source] if self.agent is not None else [])
+            others = self._timings(names)
+            return None if others is None else governor_side + others
         total = governor_side
         for r in self.runners:
             if isinstance(r, PeerRunner):
@@ -309,15 +310,19 @@ class _Launch:
                 total += r.t_propose
         return total
 
-    def _bid_times(self) -> float | None:
-        """The robot processes' bid-planning seconds, summed (None when one of them left no timing file)."""
+    def _timings(self, names: list[str]) -> float | None:
+        """The proposal seconds the child processes `names` wrote (--timing-out), summed; None when one of them
+        left no readable file."""
         total = 0.0
-        for rid in self.robots:
+        for name in names:
             try:
-                total += float(json.loads((Path(self.timing.name) / f"{rid}.json").read_text())["bid_time_s"])
+                total += float(json.loads((Path(self.timing.name) / f"{name}.json").read_text())["proposal_time_s"])
             except (OSError, ValueError, KeyError, TypeError):
                 return None
         return total
+
+    def _timing_args(self, name: str) -> list[str]:
+        return ["--timing-out", str(Path(self.timing.name) / f"{name}.json")]
 
     def start(self, decl: Any) -> None:
         for t in self.threads:
@@ -325,10 +330,9 @@ class _Launch:
         if self.peers != "processes":
             return
         self.robots = [r.id for r in decl.robots]
-        cmds = [["peer", "--robot", rid, "--timing-out", str(Path(self.timing.name) / f"{rid}.json")]
-                for rid in self.robots]
+        cmds = [["peer", "--robot", rid, *self._timing_args(rid)] for rid in self.robots]
         if self.agent is not None:
-            cmds.append(["agent", *self.agent.cli_args()])
+            cmds.append(["agent", *self.agent.cli_args(), *self._timing_args(self.agent.source)])
         for cmd in cmds:
             self.children.append(subprocess.Popen(
                 [sys.executable, "-m", "forestboard", *cmd, "--mission", decl.mission, *self.child_args],

@@ -42,11 +42,28 @@ def test_run_json_reports_decision_and_proposal_time_apart(capsys: pytest.Captur
 @pytest.mark.timeout(240)
 def test_with_robot_processes_the_robots_bid_time_comes_back_beside_the_ledger(
         capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    ours = _run(capsys, tmp_path, "ours", "--peers", "processes", "--insecure")
+    ours = _run(capsys, tmp_path, "ours", "--peers", "processes", "--insecure", "--agent", "scripted")
     greedy = _run(capsys, tmp_path, "greedy", "--peers", "processes", "--insecure")
-    assert ours["processes"] > 1 and ours["metrics"]["decision_time_s"] > 0
-    assert ours["metrics"]["proposal_time_s"] > ours["sidecar"]["stats"]["t_propose"]
+    assert ours["processes"] > 2 and ours["metrics"]["decision_time_s"] > 0
+    assert ours["metrics"]["proposal_time_s"] > ours["sidecar"]["stats"]["t_propose"]  # robots' and agent's files
     assert greedy["metrics"]["proposal_time_s"] == greedy["sidecar"]["stats"]["t_propose"] > 0
+
+
+def test_the_files_the_children_write_are_what_the_run_sums(tmp_path: Path) -> None:
+    from forestboard.cmd_run import write_timing
+    from forestboard.session import _Launch
+
+    launch = _Launch("processes", None)
+    try:
+        launch.robots = ["r01", "r02"]
+        folder = Path(launch.timing.name)
+        write_timing(folder / "r01.json", "r01", 0.25)
+        assert launch.proposal_time(1.0, robot_bids=True) is None  # r02 left no file: unknown, never a guess
+        assert launch.proposal_time(1.0, robot_bids=False) == 1.0  # a baseline's robots' bids are not its own
+        write_timing(folder / "r02.json", "r02", 0.5)
+        assert launch.proposal_time(1.0, robot_bids=True) == 1.75
+    finally:
+        launch.close()
 
 
 def test_a_peers_timing_file_in_a_missing_folder_is_one_line(capsys: pytest.CaptureFixture[str],
