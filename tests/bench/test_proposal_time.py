@@ -36,6 +36,11 @@ def test_run_json_reports_decision_and_proposal_time_apart(capsys: pytest.Captur
     assert greedy["metrics"]["proposal_time_s"] == greedy["sidecar"]["stats"]["t_propose"]
     # ours: the robots' bid planning on top of the in-process sources (the repairer)
     assert ours["metrics"]["proposal_time_s"] > ours["sidecar"]["stats"]["t_propose"]
+    # `audit --metrics` reads both back from the sidecar
+    assert main(["audit", ours["ledger"], "--metrics", "--json"]) == 0
+    audited = json.loads(capsys.readouterr().out)
+    assert (audited["decision_time_s"], audited["proposal_time_s"]) == (
+        ours["metrics"]["decision_time_s"], ours["metrics"]["proposal_time_s"])
 
 
 @pytest.mark.network
