@@ -15,34 +15,11 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
-from collections import Counter
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
-
-
-def kinds_of(ledger: str) -> dict[str, Counter[str]]:
-    """Per noisy kind: proposed, rejected (by its target predicate), committed — read from the ledger."""
-    from governor.events import Committed, ProposalReceived, VerificationRecorded
-    from governor.ledger_fold import decode_envelope
-    from ledger import MCAPStore
-    from peers.noisy import EXPECTED_PREDICATE
-
-    out: dict[str, Counter[str]] = {"proposed": Counter(), "rejected": Counter(), "committed": Counter()}
-    with MCAPStore.open(ledger, "r") as store:
-        for env in store.read():
-            e = decode_envelope(env)
-            if isinstance(e, ProposalReceived) and e.proposal.source == "noisy":
-                out["proposed"][e.proposal.id.split("-")[3]] += 1
-            elif isinstance(e, VerificationRecorded) and e.source == "noisy":
-                kind = e.verdict.proposal.split("-")[3]
-                if not e.verdict.ok and EXPECTED_PREDICATE.get(kind) in e.verdict.failed():
-                    out["rejected"][kind] += 1
-            elif isinstance(e, Committed) and e.source == "noisy":
-                out["committed"][e.proposal.split("-")[3]] += 1
-    return out
 
 
 def run(scenario: str, seed: int, method: str, tmp: str) -> tuple[object, str]:
@@ -59,15 +36,15 @@ def summary(m: object) -> str:
 
 
 def noisy(scenario: str, seed: int) -> None:
-    from peers.noisy import WRONG_KINDS
+    from forestboard.noisy_kinds import KINDS, ledger_kinds
 
     with tempfile.TemporaryDirectory(prefix="bench-noisy-") as tmp:
         m, ledger = run(scenario, seed, "noisy-agent", tmp)
-        counts = kinds_of(ledger)
+        counts = ledger_kinds(ledger)
         mu, _ = run(scenario, seed, "noisy-agent-unverified", tmp)
     print(f"{scenario} {seed}: noisy agent, per kind (proposed / rejected by its target predicate / committed)")
-    for kind in ("ok",) + WRONG_KINDS:
-        p, r, c = (counts[k][kind] for k in ("proposed", "rejected", "committed"))
+    for kind in KINDS:
+        p, r, c = (counts[kind][k] for k in ("proposed", "rejected", "committed"))
         print(f"  {kind:6s} {p:5d} {r:5d} {c:5d}")
     print(f"  noisy-agent             {summary(m)}")
     print(f"  noisy-agent-unverified  {summary(mu)}")

@@ -24,6 +24,7 @@ import msgspec
 from forestboard.errors import UserError
 from replay.metrics import Metrics
 
+NOISY_METHODS: tuple[str, ...] = ("noisy-agent", "noisy-agent-unverified")  # rows that carry per-kind counts
 SCALE_ORDER: tuple[str, ...] = ("small", "medium", "large", "xl")
 PAPER_BASELINES: tuple[str, ...] = ("ours", "dart-dag", "lip-lp", "greedy", "random", "flat-bb", "global-repair")
 ABLATION_SET: tuple[str, ...] = (
@@ -32,17 +33,18 @@ ABLATION_SET: tuple[str, ...] = (
 # the paper's row order; methods not listed follow, sorted
 METHOD_ORDER: tuple[str, ...] = (
     "ours", "static-graph", "flat-bb", "global-repair", "dart-dag", "lip-lp", "greedy", "random", "no-verifier",
-    "no-structural-repair", "no-risk-cost", "noisy-agent",
+    "no-structural-repair", "no-risk-cost", "noisy-agent", "noisy-agent-unverified",
 )
 DISPLAY: dict[str, str] = {
     "ours": "Ours", "static-graph": "Static graph", "flat-bb": "Flat-BB var.", "global-repair": "Global-rep. var.",
     "dart-dag": "DART-DAG", "lip-lp": "LiP-LP", "greedy": "Greedy", "random": "Random", "no-verifier": "No verifier",
     "no-structural-repair": "No structural repair", "no-risk-cost": "No risk cost", "noisy-agent": "Noisy agent",
+    "noisy-agent-unverified": "Noisy agent, no gate",
     "factory": "Factory", "small": "Small", "medium": "Medium", "large": "Large", "xl": "XL",
 }
 
 # metric columns that hold dicts (CSV carries them as compact JSON)
-_SKIP_METRICS = ("per_node",)
+_SKIP_METRICS = ("per_node",)  # noisy rows' "noisy_kinds" is a dict too
 _STAT_KEYS = ("t_verify", "t_ect", "t_repair", "t_decide")
 
 
@@ -182,6 +184,10 @@ def run_job(job: Job, out_dir: str) -> dict[str, Any]:
         for k, v in result.stats.items():
             row[k if k not in row else f"stats_{k}"] = v
         row.update(events=result.events, head_hash=result.head_hash, state_digest=result.state_digest)
+        if job.method in NOISY_METHODS:
+            from forestboard.noisy_kinds import ledger_kinds
+
+            row["noisy_kinds"] = ledger_kinds(str(ledger_path(out, job)))
     except BaseException as err:  # noqa: BLE001 - a failed job is a row, never a lost grid
         if isinstance(err, KeyboardInterrupt):
             raise

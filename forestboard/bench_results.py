@@ -15,6 +15,7 @@ from typing import Any
 
 from forestboard import paper_numbers as paper
 from forestboard.bench import cells, display, mean, std, values
+from forestboard.noisy_kinds import noisy_table
 from forestboard.bench_tables import NOTES, median_iqr, pm, tables
 
 NOTES_BEGIN = "<!-- notes:begin (hand-written; kept when the page is regenerated) -->"
@@ -196,5 +197,7 @@ def write_results_page(path: Path, rows: list[dict[str, Any]], pngs: Sequence[Pa
     parts += ["## Plots", ""]
     for link in links:
         parts += [link, ""]
+    stops = noisy_table(cells(rows)) or ["The grid ran no noisy method.", ""]
+    parts += ["## What the verifier stops (noisy agent)", "", *stops]
     parts += ["## Against the paper", "", *comparison(rows), "## Reading the comparison", "", *notes, ""]
     path.write_text("\n".join(parts))

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from forestboard.noisy_kinds import ledger_kinds
 from forestboard.session import run_mission
 from governor.events import Committed, ProposalReceived, VerificationRecorded
 from governor.ledger_fold import decode_envelope
@@ -38,5 +39,10 @@ def test_every_noisy_kind_occurs_on_medium_and_is_stopped_by_its_predicate(tmp_p
     for kind in WRONG_KINDS:
         assert proposed[kind] > 0 and caught[kind] > 0, (kind, proposed, caught)
     assert set(committed) == {"ok"}, committed
+    # the bench's per-kind table reads the same ledger to the same counts
+    table = ledger_kinds(str(res.ledger))
+    assert {k: c["proposed"] for k, c in table.items() if c["proposed"]} == dict(proposed)
+    assert {k: c["rejected"] for k, c in table.items() if c["rejected"]} == dict(caught)
+    assert {k: c["committed"] for k, c in table.items() if c["committed"]} == dict(committed)
     m = res.metrics
     assert (m.invalid, m.lock_violations, m.duplicates) == (0, 0, 0)
