@@ -24,6 +24,7 @@ import msgspec
 from forestboard.errors import UserError
 from replay.metrics import Metrics
 
+NOISY_METHODS: tuple[str, ...] = ("noisy-agent", "noisy-agent-unverified")  # rows that carry per-kind counts
 SCALE_ORDER: tuple[str, ...] = ("small", "medium", "large", "xl")
 PAPER_BASELINES: tuple[str, ...] = ("ours", "dart-dag", "lip-lp", "greedy", "random", "flat-bb", "global-repair")
 ABLATION_SET: tuple[str, ...] = (
@@ -43,7 +44,7 @@ DISPLAY: dict[str, str] = {
 }
 
 # metric columns that hold dicts (CSV carries them as compact JSON)
-_SKIP_METRICS = ("per_node",)
+_SKIP_METRICS = ("per_node",)  # noisy rows' "noisy_kinds" is a dict too
 _STAT_KEYS = ("t_verify", "t_ect", "t_repair", "t_decide", "t_propose")
 
 
@@ -184,6 +185,10 @@ def run_job(job: Job, out_dir: str) -> dict[str, Any]:
             row[k if k not in row else f"stats_{k}"] = v
         row["proposal_time_s"] = result.proposal_time_s
         row.update(events=result.events, head_hash=result.head_hash, state_digest=result.state_digest)
+        if job.method in NOISY_METHODS:
+            from forestboard.noisy_kinds import ledger_kinds
+
+            row["noisy_kinds"] = ledger_kinds(str(ledger_path(out, job)))
     except BaseException as err:  # noqa: BLE001 - a failed job is a row, never a lost grid
         if isinstance(err, KeyboardInterrupt):
             raise
