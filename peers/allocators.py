@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -55,6 +56,19 @@ _ACTIVE = (NodeState.COMMITTED, NodeState.RUNNING)
 _UNPOWERED_TICKS = 10**9  # a team without power is quoted this many work ticks and B = +∞ (`priced` drops it)
 
 Team = tuple[str, ...]
+ClaimMemo = dict[tuple[str, str], TravelClaim | None]
+
+
+class Priced(NamedTuple):
+    """A (node, team) pair with its claims and quote, before it is made a proposal."""
+
+    pid: str
+    node: str
+    team: Team
+    claims: tuple[TravelClaim, ...]
+    start: int
+    end: int
+    cost: float
 
 
 _FINISHED = (NodeState.COMPLETED, NodeState.ABANDONED)
@@ -165,32 +179,49 @@ class _Allocator:
     def allocate(self, state: State, nodes: list[str], robots: list[str]) -> list[Proposal]:
         raise NotImplementedError
 
-    def bid(self, state: State, nid: str, team: Team) -> Proposal | None:
+    def bid(self, state: State, nid: str, team: Team, memo: ClaimMemo | None = None) -> Proposal | None:
         """The ASSIGN proposal of `team` for `nid` with belief-map claims, or None if a member has no path."""
+        priced = self.quoted(state, nid, team, {} if memo is None else memo)
+        return None if priced is None else self.proposal(state, priced)
+
+    def quoted(self, state: State, nid: str, team: Team, memo: ClaimMemo) -> Priced | None:
+        """`team`'s claims and quote for `nid`, or None if a member has no path. `memo` keeps each robot's claim
+        for a node within one epoch's allocation (a pair shares its members' single claims)."""
         node = state.nodes[nid]
         attrs = attrs_of(state, nid)
         claims: list[TravelClaim] = []
         for rid in team:
-            c = self.planner.claim(state, rid, attrs)
+            if (rid, nid) not in memo:
+                memo[(rid, nid)] = self.planner.claim(state, rid, attrs)
+            c = memo[(rid, nid)]
             if c is None:
                 return None
             claims.append(c)
         q = quote(state.tick, node.contract.anchor, attrs.work, [state.robots[r].power for r in team], claims,
                   params_of(state), unpowered_ticks=_UNPOWERED_TICKS)
-        return assignment(pid=f"{self.name}-e{state.epoch}-{nid}-{'+'.join(team)}", source=self.name,
-                          version=state.version, node=nid, coalition=team, claims=tuple(claims), start=q.start,
-                          end=q.end, resources=attrs.resources, cost=q.cost,
-                          rationale=f"{self.name} allocation")
+        return Priced(pid=f"{self.name}-e{state.epoch}-{nid}-{'+'.join(team)}", node=nid, team=team,
+                      claims=tuple(claims), start=q.start, end=q.end, cost=q.cost)
 
-    def priced(self, state: State, nodes: list[str], robots: list[str]) -> list[Proposal]:
-        """Every (node, capable team) proposal among `nodes` × `robots` that has a path."""
-        out: list[Proposal] = []
+    def proposal(self, state: State, p: Priced) -> Proposal:
+        """The ASSIGN proposal of a priced pair."""
+        return assignment(pid=p.pid, source=self.name, version=state.version, node=p.node, coalition=p.team,
+                          claims=p.claims, start=p.start, end=p.end, resources=attrs_of(state, p.node).resources,
+                          cost=p.cost, rationale=f"{self.name} allocation")
+
+    def pairs(self, state: State, nodes: list[str], robots: list[str]) -> list[Priced]:
+        """Every (node, capable team) pair among `nodes` × `robots` that has a path and a finite cost."""
+        memo: ClaimMemo = {}
+        out: list[Priced] = []
         for nid in nodes:
             for team in teams(state, nid, robots):
-                p = self.bid(state, nid, team)
+                p = self.quoted(state, nid, team, memo)
                 if p is not None and math.isfinite(p.cost):
                     out.append(p)
         return out
+
+    def priced(self, state: State, nodes: list[str], robots: list[str]) -> list[Proposal]:
+        """Every (node, capable team) proposal among `nodes` × `robots` that has a path."""
+        return [self.proposal(state, p) for p in self.pairs(state, nodes, robots)]
 
 
 class DartDag(_Allocator):
@@ -244,9 +275,9 @@ class LipLp(_Allocator):
     name = "lip-lp"
 
     def allocate(self, state: State, nodes: list[str], robots: list[str]) -> list[Proposal]:
-        props = self.priced(state, nodes, robots)
-        chosen = lp_assign([(p.delta_b.tasks[0].node, p.coalition, p.cost) for p in props])
-        return [props[j] for j in chosen]
+        pairs = self.pairs(state, nodes, robots)
+        chosen = lp_assign([(p.node, p.team, p.cost) for p in pairs])
+        return [self.proposal(state, pairs[j]) for j in chosen]
 
 
 class Greedy(_Allocator):
@@ -274,18 +305,16 @@ class Greedy(_Allocator):
         self.not_taken |= self.dispatched & set(nodes)  # still open work: the forest did not take it up
         self.dispatched = set()
         nodes = [n for n in nodes if n not in self.not_taken]
-        props = sorted(self.priced(state, nodes, robots), key=lambda p: (p.cost, p.id))
         used_nodes: set[str] = set()
         used_robots: set[str] = set()
         out: list[Proposal] = []
-        for p in props:
-            nid = p.delta_b.tasks[0].node
-            if nid in used_nodes or used_robots & set(p.coalition):
+        for p in sorted(self.pairs(state, nodes, robots), key=lambda p: (p.cost, p.pid)):
+            if p.node in used_nodes or not used_robots.isdisjoint(p.team):
                 continue
-            out.append(p)
-            used_nodes.add(nid)
-            used_robots.update(p.coalition)
-            self.dispatched.add(nid)
+            out.append(self.proposal(state, p))
+            used_nodes.add(p.node)
+            used_robots.update(p.team)
+            self.dispatched.add(p.node)
         return out
 
 
