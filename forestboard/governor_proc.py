@@ -136,7 +136,8 @@ def _open_journal(args: argparse.Namespace, path: Path, scn: Scenario, meth: Met
             raise UserError(f"{path}: the ledger is not a {args.scenario}/seed {args.seed}/{args.method} mission")
         return Journal(store, state, snapshot_every=1000), store
     try:
-        decl = declare(scn, args.method, beta=meth.beta, sources=[x for x in args.sources.split(",") if x])
+        decl = declare(scn, args.method, beta=meth.beta, sources=[x for x in args.sources.split(",") if x],
+                       blackboard=meth.policy.blackboard)
     except ValueError as err:
         raise UserError(f"--sources: {err}") from None
     path.unlink(missing_ok=True)  # with --resume: a ledger that holds no event (a crash before the first)

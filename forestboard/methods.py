@@ -12,7 +12,12 @@ The other rows of the evaluation (paper §4, Table "Baseline capability protocol
   it (governor.coarse.coarse_gate_no_dep). They receive the same initial forest and feedback
   stream, so delayed grounding and the governor's survey branches still refresh the forest for them.
 - ablations of ours, one part swapped each: `static-graph` (forest "static": no delayed-grounding refresh, no
-  surveys), `flat-bb` (see `flat_gate`), `global-repair` (repair scope = every non-frozen node, and peers.replanner
+  surveys), `flat-bb` (blackboard "flat": no ownership or lock records anything checks — the frontier
+  keeps committed work that has not started open to bids and ignores locks, the gate `flat_gate` sees no locks,
+  traces or taken nodes, no proposal or verification is recorded, and a second assignment of committed or running
+  work is written beside the first, not refused: every robot written onto a node drives and executes, the node
+  completes on the first completion and the others' work is wasted; the auditor counts each such write as a
+  duplicate — governor.flatboard, governor.board_delta), `global-repair` (repair scope = every non-frozen node, and peers.replanner
   re-optimises the not-started commitments in it), `no-verifier`
   (every proposal passes; evolve still refuses what cannot be applied), `no-structural-repair` (repair "none"),
   `no-risk-cost` (β = 0 in the declaration, so robots, repairer and Ω all price μ only).
@@ -31,6 +36,8 @@ import msgspec
 from governor.cache import Derived
 from governor.coarse import accept_all, coarse_gate, coarse_gate_no_dep
 from governor.cycle import DecisionCycle, EpochInputs, Gate, Policy, ProposalSource, RepairSource
+from governor.board_delta import rewritten
+from governor.flatboard import board_view, untaken
 from governor.proposals import Proposal, Verdict
 from governor.state import State
 from governor.verify import verify
@@ -53,10 +60,13 @@ class BidFreeCycle(DecisionCycle):
 
 def flat_gate(proposal: Proposal, state: State, *, cache: Derived | None = None) -> Verdict:
     """Ω over a flat blackboard: writes carry no ownership, so the verifier sees the forest, the beliefs and the
-    constraints but none of the ownership records the governed blackboard keeps — no resource locks and no robot
-    traces. Lock overlaps and trace overlaps with other work therefore go unseen (the paper's flat-BB row)."""
-    robots = {rid: msgspec.structs.replace(r, trace=()) for rid, r in state.robots.items()}
-    return verify(proposal, msgspec.structs.replace(state, locks={}, robots=robots), cache=cache)
+    constraints but none of the ownership records the governed blackboard keeps — no resource locks, no robot
+    traces (`governor.flatboard.board_view`), and no node taken: committed or running work the proposal commits
+    again is shown ready (`untaken`). Lock overlaps, trace overlaps and second assignments of active work therefore
+    go unseen (the paper's flat-BB row); the fold writes a second assignment beside the first
+    (governor.board_delta) and the auditor counts it."""
+    view = board_view(state, cache)
+    return verify(proposal, untaken(view, rewritten(state, proposal.delta_f)), cache=cache)
 
 
 @dataclass(frozen=True)

@@ -160,7 +160,8 @@ def run_mission(
     """Run one mission (with `agent` as a declared proposal source when given) and audit it. With `foxglove`
     (a port, 0 for a free one), the mission is streamed live to the Foxglove app; `on_live` is told the port."""
     scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent)
-    decl = declare(scn, method_name, beta=meth.beta, sources=(agent.source,) if agent else ())
+    decl = declare(scn, method_name, beta=meth.beta, sources=(agent.source,) if agent else (),
+                   blackboard=meth.policy.blackboard)
     cycle = meth.cycle(seed)
     store = MCAPStore.create(path, batch_schema=ledger_schema())
     launch = _Launch(peers, agent)

@@ -3,7 +3,7 @@
 The core keeps no module-level mutable state (DESIGN rule 14). Everything the verifier, the frontier and the belief
 map derive from a State — the decoded prior grids, the risk-aware cost field and its rows, the surveyed and
 forbidden cells, the belief view a path is judged in, a path's walk and travel result, the constraint index, the
-produced outputs, a node's frontier test, the last frontier — is a pure function of a few of the State's dicts or
+produced outputs, a node's frontier test, the last frontier, the flat blackboard's view — is a pure function of a few of the State's dicts or
 records; a proposal's items indexed by node and robot are a pure function of the (frozen) proposal. Copy-on-write
 `evolve` replaces a dict whenever it writes to it, so the identity of those dicts (checked with `is`, never by
 `id()` alone) together with the tick is a sound version key: a hit can never return a value for different inputs,
@@ -33,7 +33,7 @@ class Derived:
     """The derived values of one governor's states, each table keyed by what its value is computed from."""
 
     __slots__ = ("maps", "fields", "rows", "forbidden", "surveyed", "travel", "indexes", "outputs", "frontier",
-                 "view", "ready", "read")
+                 "view", "ready", "read", "flat")
 
     def __init__(self) -> None:
         self.maps: dict[Any, Any] = {}
@@ -48,6 +48,7 @@ class Derived:
         self.view: Any = None
         self.read: dict[int, Any] = {}
         self.ready: tuple[dict[str, Any], dict[str, str | None]] | None = None
+        self.flat: dict[Any, Any] = {}  # governor.flatboard: the flat views of the latest node and robot dicts
 
 
 def remember(table: dict[Any, Any], key: Any, value: Any) -> None:

@@ -6,7 +6,7 @@ same tag. Schema evolution: new fields get defaults, a field never changes type,
 
 from __future__ import annotations
 
-from typing import Union
+from typing import Literal, Union
 
 import msgspec
 
@@ -55,6 +55,10 @@ class MissionDeclared(Event, tag="mission-declared", kw_only=True):
     # (), when there are none: an unset field is not encoded, so a declaration without sources keeps the bytes
     # (and hashes) it had before the field existed. Read it as `tuple(decl.sources or ())`.
     sources: tuple[str, ...] | msgspec.UnsetType = msgspec.UNSET
+    # The blackboard mode the mission is folded with: UNSET is the governed blackboard (and keeps the bytes a
+    # governed declaration had before the field existed); "flat" keeps no ownership: evolve writes a second
+    # assignment of active work instead of refusing it (governor.evolve_commit).
+    blackboard: Literal["governed", "flat"] | msgspec.UnsetType = msgspec.UNSET
 
 
 class EpochStarted(Event, tag="epoch-started", kw_only=True):

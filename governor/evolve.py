@@ -20,6 +20,7 @@ from typing import Any
 
 import msgspec
 
+from governor.board_delta import apply_blackboard_delta, change_constraint, rewritten
 from governor.errors import NotApplicable, UndeclaredMission
 from governor.events import (
     AgentAnswered,
@@ -44,8 +45,8 @@ from governor.events import (
 )
 from governor.forest import Readiness, preds_done
 from governor.model import ACTIVE, CellBelief, Node, NodeSpec, NodeState, Trigger, next_state
-from governor.proposals import BlackboardDelta, ForestDelta
-from governor.state import Lock, Mission, RepairRecord, RobotRecord, State, TaskRecord
+from governor.proposals import ForestDelta
+from governor.state import Mission, RepairRecord, RobotRecord, State, TaskRecord
 
 replace = msgspec.structs.replace
 
@@ -297,7 +298,8 @@ def _check_acyclic(nodes: dict[str, Node], kind: str) -> None:
 
 def _declare(d: Draft, e: MissionDeclared) -> None:
     s = d.state
-    s.mission = Mission(mission=e.mission, scenario=e.scenario, seed=e.seed, method=e.method, params=e.params)
+    s.mission = Mission(mission=e.mission, scenario=e.scenario, seed=e.seed, method=e.method, params=e.params,
+                        blackboard=e.blackboard)
     s.world = e.world
     robots = d.w("robots")
     for r in e.robots:
@@ -444,8 +446,9 @@ def _verification(d: Draft, e: VerificationRecorded) -> None:
 def _committed(d: Draft, e: Committed) -> None:
     if e.proposal in d.state.committed:
         raise NotApplicable("commit", f"proposal {e.proposal!r} is already committed")
-    apply_forest_delta(d, e.delta_f, "commit")
-    apply_blackboard_delta(d, e.delta_b, e.proposal, "commit")
+    again = rewritten(d.state, e.delta_f)  # a flat blackboard writes a second assignment of active work
+    apply_forest_delta(d, e.delta_f, "commit", again)
+    apply_blackboard_delta(d, e.delta_b, e.proposal, "commit", again)
     d.w("committed")[e.proposal] = d.state.version + 1
     if e.proposal in d.state.proposals:
         del d.w("proposals")[e.proposal]
@@ -458,7 +461,8 @@ def _committed(d: Draft, e: Committed) -> None:
     d.state.progress_epoch = d.state.epoch
 
 
-def apply_forest_delta(d: Draft, delta: ForestDelta, kind: str) -> None:
+def apply_forest_delta(d: Draft, delta: ForestDelta, kind: str, again: frozenset[str] = frozenset()) -> None:
+    """Insert, add edges, fire each change (a COMMIT of a node in `again` is not fired: it is already active)."""
     if delta.insert:
         d.insert(delta.insert, kind)
     if delta.add_preds:
@@ -472,68 +476,8 @@ def apply_forest_delta(d: Draft, delta: ForestDelta, kind: str) -> None:
         _check_acyclic(wn, kind)
         d.refresh_ready()
     for ch in delta.changes:
-        d.trigger(ch.node, ch.trigger, kind)
-
-
-def apply_blackboard_delta(d: Draft, delta: BlackboardDelta, proposal: str, kind: str) -> None:
-    s = d.state
-    for rel in delta.locks_release:
-        d.release_locks(rel.node) if rel.resource == "*" else _release_one(d, rel.resource, rel.node)
-    for rem in delta.trace_remove:
-        robot = s.robots.get(rem.robot)
-        if robot is None:
-            raise NotApplicable(kind, f"unknown robot {rem.robot!r}")
-        d.w("robots")[rem.robot] = replace(robot, trace=tuple(x for x in robot.trace if x.node != rem.node))
-    for upd in delta.tasks:
-        task = s.tasks.get(upd.node)
-        if task is None:
-            raise NotApplicable(kind, f"no task record for node {upd.node!r}")
-        d.w("tasks")[upd.node] = replace(
-            task,
-            owner=upd.owner,
-            reservation=upd.reservation,
-            start=upd.start,
-            end=upd.end,
-            diagnostics=task.diagnostics + upd.diagnostics,
-            proposal=proposal,
-        )
-    for g in delta.locks_add:
-        if g.resource not in s.resources:
-            raise NotApplicable(kind, f"unknown resource {g.resource!r}")
-        d.node(g.node, kind)
-        wl = d.w("locks")
-        lock = Lock(resource=g.resource, node=g.node, holders=g.holders, start=g.start, end=g.end)
-        wl[g.resource] = tuple(sorted(wl.get(g.resource, ()) + (lock,), key=lambda lk: (lk.start, lk.node)))
-    for add in delta.trace_add:
-        robot = s.robots.get(add.robot)
-        if robot is None:
-            raise NotApplicable(kind, f"unknown robot {add.robot!r}")
-        trace = tuple(sorted(robot.trace + (add.entry,), key=lambda x: (x.start, x.node)))
-        d.w("robots")[add.robot] = replace(robot, trace=trace)
-    for c in delta.constraints_add:
-        if c.id in s.constraints:
-            raise NotApplicable(kind, f"constraint {c.id!r} already exists")
-        d.w("constraints")[c.id] = c
-    for ch in delta.constraints_change:
-        _change_constraint(d, ch.id, ch.status, kind)
-
-
-def _release_one(d: Draft, resource: str, node: str) -> None:
-    held = d.state.locks.get(resource, ())
-    rest = tuple(lk for lk in held if lk.node != node)
-    if len(rest) != len(held):
-        wl = d.w("locks")
-        if rest:
-            wl[resource] = rest
-        else:
-            del wl[resource]
-
-
-def _change_constraint(d: Draft, cid: str, status: Any, kind: str) -> None:
-    c = d.state.constraints.get(cid)
-    if c is None:
-        raise NotApplicable(kind, f"unknown constraint {cid!r}")
-    d.w("constraints")[cid] = replace(c, status=status)
+        if not (ch.node in again and ch.trigger is Trigger.COMMIT):
+            d.trigger(ch.node, ch.trigger, kind)
 
 
 def _constraint_admitted(d: Draft, e: ConstraintAdmitted) -> None:
@@ -543,7 +487,7 @@ def _constraint_admitted(d: Draft, e: ConstraintAdmitted) -> None:
 
 
 def _constraint_changed(d: Draft, e: ConstraintChanged) -> None:
-    _change_constraint(d, e.id, e.status, "constraint-changed")
+    change_constraint(d, e.id, e.status, "constraint-changed")
 
 
 def _repair_scoped(d: Draft, e: RepairScoped) -> None:

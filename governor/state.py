@@ -44,6 +44,7 @@ class Mission(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=T
     seed: int
     method: str
     params: Params
+    blackboard: str | msgspec.UnsetType = msgspec.UNSET  # "flat" or UNSET (governed), from the declaration
 
 
 class State(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):

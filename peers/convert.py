@@ -80,14 +80,17 @@ def node_spec(task: Task, *, grounded: bool) -> NodeSpec:
 
 
 def declare(scn: Scenario, method: str, *, beta: float = 1.0, gamma: float = 1.0, epoch_ticks: int = 20,
-            max_epochs: int = 1500, sources: Sequence[str] = ()) -> MissionDeclared:
+            max_epochs: int = 1500, sources: Sequence[str] = (), blackboard: str = "governed") -> MissionDeclared:
     """The mission declaration of a scenario: initial forest, team, resources, prior belief, known obstacles, and
-    the proposal sources (participant ids, none a robot's) that answer every lockstep epoch. ValueError for a
-    source id that is not a valid participant id or names a robot."""
+    the proposal sources (participant ids, none a robot's) that answer every lockstep epoch, and the blackboard mode
+    it is folded with ("flat" is declared, "governed" left unset). ValueError for a source id that is not a valid
+    participant id or names a robot, or an unknown blackboard mode."""
     bad = [s for s in sources if not keys.valid_id(s) or any(r.id == s for r in scn.robots)]
     if bad:
         raise ValueError(f"a proposal source must be a participant id (1-64 letters, digits, '_' or '-') that names "
                          f"no robot: {', '.join(map(repr, bad))}")
+    if blackboard not in ("governed", "flat"):
+        raise ValueError(f"unknown blackboard mode {blackboard!r}; known: governed, flat")
     width = scn.prior.mu_e.width
     blocked = known_blocked(scn)
     cells = tuple(int(cy * width + cx) for cy, cx in zip(*blocked.nonzero(), strict=True))
@@ -112,7 +115,8 @@ def declare(scn: Scenario, method: str, *, beta: float = 1.0, gamma: float = 1.0
     return MissionDeclared(mission=mission_id(scn.name, scn.seed, method), scenario=scn.name, seed=scn.seed,
                            method=method, params=params, nodes=nodes, robots=robots, resources=resources, world=world,
                            constraints=site_notices(scn),
-                           sources=tuple(sorted(set(sources))) or msgspec.UNSET)
+                           sources=tuple(sorted(set(sources))) or msgspec.UNSET,
+                           blackboard="flat" if blackboard == "flat" else msgspec.UNSET)
 
 
 def site_notices(scn: Scenario) -> tuple[Constraint, ...]:

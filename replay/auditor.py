@@ -42,7 +42,9 @@ How each metric is defined (DESIGN.md "Metrics"):
   completed/failed without a START, up to its end transition or the last tick) overlaps another node's actual
   interval. Each offending commitment counts once, attributed to the later of the two ("lock").
 - duplicates: an ASSIGN-like commitment of a node that still has an active commitment with a different coalition
-  which this same commit does not end ("duplicate").
+  which this same commit does not end ("duplicate"), counted from the commitments themselves, never from the
+  governor's ownership records: on a flat blackboard (flat-BB) the fold writes a second assignment of committed or
+  running work beside the first, and each such write is one duplicate; a governed fold refuses it.
 - abandoned: final-forest executable nodes not completed whose ledger state is failed / blocked / abandoned, or
   with an ancestor blocked / abandoned, or with a transitive true predecessor in such a state. Nodes of the truth
   forest never grounded on the ledger (absent, or still without attributes) are `never_grounded`, not abandoned.

@@ -67,11 +67,9 @@ class DecisionCycle:
         self.repair = Repair(policy.repair, repairer, self.selection, clock, self.stats)
 
     def open_epoch(self, state: State, tick: int) -> tuple[list[Event], State]:
-        """EpochStarted with the frontier peers may bid on."""
-        from governor.frontier import frontier
-
+        """EpochStarted with the frontier peers may bid on (as the blackboard shows it, `Selection.frontier`)."""
         t0 = self.clock()
-        event = EpochStarted(epoch=state.epoch + 1, tick=tick, frontier=frontier(state, self.derived))
+        event = EpochStarted(epoch=state.epoch + 1, tick=tick, frontier=self.selection.frontier(state))
         d = Draft(state)
         d.apply(event)
         self.stats.t_decide += self.clock() - t0

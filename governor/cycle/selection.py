@@ -6,7 +6,9 @@ as received and its verdict recorded, so the ledger shows every request and why 
 ones are committed cheapest first; once one commit has changed the state, each later candidate is verified again
 against the state the previous commits produced, so parallel commits never conflict. Of several REPAIR proposals
 for one node only the first committed counts. A commit that does not apply is attempted on a fork and dropped.
-No valid proposal ⇒ no commitment."""
+No valid proposal ⇒ no commitment. On a flat blackboard the frontier is the one `governor.flatboard` shows (no
+locks, committed work not started still open), and nothing here checks ownership: two valid assignments of one
+node are both committed, and the fold writes the second (governor.board_delta)."""
 
 from __future__ import annotations
 
@@ -18,7 +20,9 @@ from governor.cache import Derived
 from governor.cycle.epoch import Epoch, Stats
 from governor.cycle.sources import Gate, ProposalSource
 from governor.events import ProposalReceived, VerificationRecorded, committed
+from governor.flatboard import open_to_bids
 from governor.proposals import Proposal, ProposalKind, Verdict, nodes_of
+from governor.state import State
 
 
 @dataclass
@@ -34,9 +38,7 @@ class Selection:
     def assign(self, ep: Epoch, bids: Sequence[Proposal], sources: Sequence[ProposalSource],
                surveys: ProposalSource | None) -> None:
         """Select among the bids, the sources' proposals for the frontier and the surveys."""
-        from governor.frontier import frontier
-
-        front = frontier(ep.state, self.derived)
+        front = self.frontier(ep.state)
         proposals = list(bids)
         for src in sources:  # asked even when the frontier is empty: a baseline computes its own candidates
             proposals += src.propose(ep.state, front)
@@ -44,6 +46,15 @@ class Selection:
             proposals += surveys.propose(ep.state, front)
         if proposals:
             self.select_and_commit(ep, proposals)
+
+    def frontier(self, state: State) -> tuple[str, ...]:
+        """The executable frontier (Eq. 4) as this blackboard shows it: on a flat one, over `open_to_bids` (no locks,
+        committed work that has not started still open to bids)."""
+        from governor.frontier import frontier
+
+        if self.governed:
+            return frontier(state, self.derived)
+        return frontier(open_to_bids(state, self.derived), self.derived)
 
     def select_and_commit(self, ep: Epoch, proposals: Sequence[Proposal]) -> list[Proposal]:
         """Verify every candidate, then commit valid ones by (J, id), re-verifying after each commit (Eq. 11)."""

@@ -22,6 +22,7 @@ from governor.events import (
     NodeTransitioned,
     RepairScoped,
 )
+from governor.errors import GovernorError
 from governor.journal import Journal
 from governor.model import Trigger
 from governor.proposals import ForestDelta, NodeChange, ProposalKind, TravelClaim, assignment
@@ -62,10 +63,11 @@ def hidden_cell() -> int:
 class Mission:
     """A ledger written event by event through the governor's journal."""
 
-    def __init__(self, store: LedgerStore | None = None, *, declared_obstacles: bool = True) -> None:
+    def __init__(self, store: LedgerStore | None = None, *, declared_obstacles: bool = True,
+                 blackboard: str = "governed") -> None:
         self.store = store if store is not None else MemoryStore()
         self.journal = Journal(self.store, snapshot_every=0)
-        decl = declare(SCN, "test")
+        decl = declare(SCN, "test", blackboard=blackboard)
         if not declared_obstacles and decl.world is not None:
             decl = msgspec.structs.replace(decl, world=msgspec.structs.replace(decl.world, blocked=()))
         self.journal.append([decl], 0)
@@ -205,6 +207,43 @@ def test_overlapping_locks_and_a_double_commit_are_counted_once(violations: Metr
     assert violations.duplicates == 1 and violations.per_node["s3.clear.04"] == ["duplicate"]
     assert "s3.clear.01" not in violations.per_node
     assert violations.viol_per_100 == pytest.approx(100 * 7 / 76)
+
+
+def flat_mission(blackboard: str = "flat") -> Mission:
+    """Second assignments of active work on a flat blackboard: one in the same epoch, one once the work is running;
+    and a reassignment after a release, which is not a duplicate."""
+    m = Mission(blackboard=blackboard)
+    m.open_epoch(0)
+    m.assign("s1.survey.01", ("r01",), 0, 100)
+    m.done("s1.survey.01", 10, 100)
+    m.open_epoch(100)
+    m.assign("s1.clear.01", ("r03",), 100, 200)
+    m.assign("s1.clear.01", ("r02",), 100, 200)  # a second robot on committed work, same epoch
+    m.assign("s1.clear.04", ("r02",), 300, 400)
+    m.go("s1.clear.01", Trigger.START, 110)
+    m.open_epoch(120)
+    m.assign("s1.clear.01", ("r06",), 120, 220)  # a third, on running work, a later epoch
+    m.go("s1.clear.01", Trigger.COMPLETE, 200)  # the first completion ends every owner's work
+    m.repair("rep1", ("s1.clear.04",), (NodeChange(node="s1.clear.04", trigger=Trigger.RELEASE),))
+    m.open_epoch(300)
+    m.assign("s1.clear.04", ("r02", "r03"), 300, 400)  # reassigned after the release: not a duplicate
+    m.done("s1.clear.04", 300, 400)
+    m.end(400)
+    return m
+
+
+def test_flat_second_assignments_are_written_and_each_counts_as_a_duplicate() -> None:
+    got = audit_ledger(flat_mission().store)
+    assert got.valid and got.commits == 7 and got.commitments == 6
+    assert got.duplicates == 2 and got.per_node == {"s1.clear.01": ["duplicate", "duplicate"]}
+    assert (got.invalid, got.lock_violations, got.disruption_events, got.abandoned) == (0, 0, 0, 0)
+    assert got.completed == 3 and got.safe_completion == pytest.approx(2 / 76)
+    assert got.viol_per_100 == pytest.approx(100 * 2 / 76)
+
+
+def test_the_governed_fold_refuses_the_second_assignment_the_flat_one_writes() -> None:
+    with pytest.raises(GovernorError, match="s1.clear.01"):
+        flat_mission("governed")
 
 
 def test_a_repair_that_preempts_running_work_outside_its_scope_is_a_disruption(violations: Metrics) -> None:

@@ -95,6 +95,25 @@ def test_ours_and_the_noisy_agent_keep_a_clean_record(name: str, runs_dir: Path)
 
 
 @pytest.mark.timeout(120)
+def test_flat_bb_writes_second_assignments_of_active_work_and_the_auditor_counts_them(runs_dir: Path) -> None:
+    events = events_of(mission("flat-bb", runs_dir))
+    decl = next(e for e in events if isinstance(e, MissionDeclared))
+    assert decl.blackboard == "flat"
+    ours = next(e for e in events_of(mission("ours", runs_dir)) if isinstance(e, MissionDeclared))
+    assert ours.blackboard is msgspec.UNSET
+    state, again = fold(initial_state(), [decl]), 0
+    for e in events[1:]:
+        if isinstance(e, Committed):
+            again += sum(1 for ch in e.delta_f.changes if ch.trigger.value == "commit"
+                         and state.nodes[ch.node].state in (NodeState.COMMITTED, NodeState.RUNNING))
+        state = fold(state, [e])
+    m = mission("flat-bb", runs_dir).metrics
+    assert again > 0 and m.duplicates == again  # every written second assignment, and nothing else
+    assert sum(kinds.count("duplicate") for kinds in m.per_node.values()) == again
+    assert not any(isinstance(e, (ProposalReceived, VerificationRecorded)) for e in events)  # a flat board
+
+
+@pytest.mark.timeout(120)
 def test_each_kind_of_noisy_mistake_is_rejected_by_the_predicate_it_offends(runs_dir: Path) -> None:
     result = mission("noisy-agent", runs_dir)
     caught: Counter[tuple[str, str]] = Counter()
