@@ -111,8 +111,9 @@ _ALL: tuple[Method, ...] = (
               "repair", RandomAllocator, gate=coarse_gate_no_dep),
     _ablation("static-graph", "ours with a static forest: no delayed-grounding refresh, no surveys",
               forest="static"),
-    _ablation("flat-bb", "ours on a flat blackboard: no ownership checks or proposal/verification records; Ω "
-                         "does not see locks or traces", gate=flat_gate, blackboard="flat"),
+    _ablation("flat-bb", "ours on a flat blackboard: no ownership or lock records, no proposal/verification "
+                         "records; a second assignment of active work is written, not refused", gate=flat_gate,
+              blackboard="flat"),
     Method(name="global-repair", description="ours with global repair: every non-frozen node in scope, not-started "
            "commitments re-optimised", policy=Policy(name="global-repair", repair="global"), gate=verify,
            repairer=lambda: GlobalReplanner()),

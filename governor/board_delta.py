@@ -9,7 +9,9 @@ written onto the node is working on it until the node ends, so a breakdown or lo
 its end releases every one's trace entry), its interval and reservation are the later write's, its lock grants and
 trace entries are added beside the earlier ones. Every robot written onto the node drives there and executes; the
 node completes on the first completion (which ends the work of every owner: their trace entries and locks go, and
-a robot peer drops its job when it sees the completion), so the other robots' work is wasted. The independent
+a robot peer drops its job when it sees the completion), so the other robots' work is wasted; another owner's START
+of running work is a repeat, and its COMPLETE of work already completed is refused as illegal (an InputRejected
+record, governor.cycle.intake). The independent
 auditor counts each such write as a duplicate from the commitments themselves (replay.auditor)."""
 
 from __future__ import annotations

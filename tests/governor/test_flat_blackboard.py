@@ -10,6 +10,7 @@ import pytest
 
 from forestboard.methods import METHODS, flat_gate
 from governor.cycle import EpochInputs
+from governor.cycle.owners import OwnerIndex
 from governor.errors import GovernorError
 from governor.events import (
     Committed,
@@ -108,6 +109,15 @@ def test_the_flat_fold_writes_a_second_assignment_and_the_governed_fold_refuses_
     assert flat.nodes[node].state is NodeState.COMPLETED  # the first completion ends it for every owner
     assert not any(e.node == node for r in flat.robots.values() for e in r.trace)
     assert not any(lk.node == node for held in flat.locks.values() for lk in held)
+
+
+def test_every_robot_written_onto_flat_work_owns_it_so_its_loss_disturbs_the_work() -> None:
+    flat = opened("flat")
+    first, second = two_bids(flat)
+    node = first.delta_b.tasks[0].node
+    flat = fold(flat, [committed(flat, first), committed(flat, second)])
+    for rid in first.coalition + second.coalition:
+        assert OwnerIndex().active_of(flat, rid) == {node}
 
 
 def test_the_flat_gate_takes_the_second_assignment_and_omega_refuses_it() -> None:
