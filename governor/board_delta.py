@@ -11,8 +11,8 @@ trace entries are added beside the earlier ones. Every robot written onto the no
 node completes on the first completion (which ends the work of every owner: their trace entries and locks go, and
 a robot peer drops its job when it sees the completion), so the other robots' work is wasted; another owner's START
 of running work is a repeat, and its COMPLETE of work already completed is refused as illegal (an InputRejected
-record, governor.cycle.intake). The independent
-auditor counts each such write as a duplicate from the commitments themselves (replay.auditor)."""
+record, governor.cycle.intake). The independent auditor counts each such write as a duplicate from the
+commitments themselves (replay.auditor)."""
 
 from __future__ import annotations
 
