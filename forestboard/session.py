@@ -47,6 +47,7 @@ from typing import Any
 
 from forestboard.errors import UserError
 from forestboard.methods import Method, method
+from governor.events import MissionDeclared
 from governor.keys import valid_id
 from governor.journal import Journal, ledger_schema
 from governor.service import GovernorService, Progress
@@ -155,6 +156,12 @@ class AgentSpec:
                                     request_timeout=60.0, no_structured=False))
 
 
+def _declaration(scn: Scenario, meth: Method, agent: AgentSpec | None) -> MissionDeclared:
+    """The mission declaration `meth` runs `scn` under (with the agent as a declared source)."""
+    return declare(scn, meth.name, beta=meth.beta, sources=(agent.source,) if agent else (),
+                   blackboard=meth.policy.blackboard)
+
+
 def run_mission(
     scenario: str,
     seed: int,
@@ -173,8 +180,7 @@ def run_mission(
     """Run one mission (with `agent` as a declared proposal source when given) and audit it. With `foxglove`
     (a port, 0 for a free one), the mission is streamed live to the Foxglove app; `on_live` is told the port."""
     scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent)
-    decl = declare(scn, method_name, beta=meth.beta, sources=(agent.source,) if agent else (),
-                   blackboard=meth.policy.blackboard)
+    decl = _declaration(scn, meth, agent)
     cycle = meth.cycle(seed)
     store = MCAPStore.create(path, batch_schema=ledger_schema())
     launch = _Launch(peers, agent)
