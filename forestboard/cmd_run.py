@@ -12,6 +12,7 @@ from typing import Any
 
 from forestboard.errors import UserError
 from forestboard.methods import METHODS
+from governor.events import HAZARD_MODES
 from governor.service import Progress
 from sim2d import NAMES
 
@@ -64,6 +65,7 @@ def _register_run(sub: argparse._SubParsersAction) -> None:  # type: ignore[type
                    help="lockstep: each epoch waits for every live robot (deterministic ledger); realtime: takes "
                         "what has arrived")
     r.add_argument("--ledger", metavar="PATH", help="ledger file to write (default runs/<scenario>-s<seed>-<method>.mcap)")
+    _register_mission_flags(r)
     r.add_argument("--json", action="store_true", help="print one JSON object at the end")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
     r.add_argument("--foxglove", nargs="?", const=8765, type=_port, metavar="PORT",
@@ -71,6 +73,28 @@ def _register_run(sub: argparse._SubParsersAction) -> None:  # type: ignore[type
                         "(default port 8765; 0 picks a free one); `forestboard view` plays a finished ledger")
     _register_agent_flags(r)
     r.set_defaults(handler=_run)
+
+
+def mission_flags(args: argparse.Namespace) -> tuple[float, str]:
+    """--stress and --hazards checked: (a number in [0, 1], a hazard mode); UserError (one line) otherwise."""
+    try:
+        stress = float(args.stress)
+    except ValueError:
+        raise UserError(f"--stress must be a number in [0, 1], not {args.stress!r}") from None
+    if not 0.0 <= stress <= 1.0:  # NaN fails too
+        raise UserError(f"--stress must be a number in [0, 1], not {args.stress}")
+    if args.hazards not in HAZARD_MODES:
+        raise UserError(f"--hazards must be one of {', '.join(HAZARD_MODES)}, not {args.hazards!r}")
+    return stress, args.hazards
+
+
+def _register_mission_flags(r: argparse.ArgumentParser) -> None:
+    """--stress and --hazards, shared by `run` and `governor` (both recorded in the mission declaration)."""
+    r.add_argument("--stress", default="0", metavar="X",
+                   help="the scenario's stress level in [0, 1]: more disturbances and contention (default 0)")
+    r.add_argument("--hazards", default="declared", metavar="MODE",
+                   help="declared or sensed. declared: the site's hazard schedule is declared with the mission (default); sensed: it is "
+                        "not, and a hazard is known only once a robot reports it")
 
 
 def _register_agent_flags(r: argparse.ArgumentParser) -> None:
@@ -129,6 +153,7 @@ def _register_governor(sub: argparse._SubParsersAction) -> None:  # type: ignore
     g.add_argument("--connect", metavar="EP", help="connect to a router instead of listening")
     g.add_argument("--keys", metavar="DIR", help="key directory made by `forestboard keys`")
     g.add_argument("--resume", action="store_true", help="continue an existing ledger")
+    _register_mission_flags(g)
     g.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
                    help="lockstep: each epoch waits for every live robot and declared source (deterministic "
                         "ledger); realtime: takes what has arrived")
@@ -162,6 +187,7 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.seed < 0:
         raise UserError(f"--seed must be a non-negative integer, not {args.seed}")
+    stress, hazards = mission_flags(args)
     t0 = time.monotonic()
     if args.insecure and args.peers == "processes":
         print("forestboard run: --insecure: plain TCP on loopback, no TLS, no access control, unsigned ledger",
@@ -169,14 +195,15 @@ def _run(args: argparse.Namespace) -> int:
     result = run_mission(args.scenario, args.seed, args.method, peers=args.peers, mode=args.mode,
                          ledger=args.ledger, on_progress=_progress_printer(args.quiet),  # type: ignore[arg-type]
                          secure=not args.insecure, agent=_agent_spec(args), foxglove=args.foxglove,
-                         on_live=_live_line)
+                         on_live=_live_line, stress=stress, hazards=hazards)
     summary = result.summary()
     if args.json:
         print(json.dumps(summary))
         return 0
     m = summary["metrics"]
     rows = [
-        ("scenario", f"{result.scenario} (seed {result.seed})"), ("method", result.method),
+        ("scenario", f"{result.scenario} (seed {result.seed}, stress {result.stress:g}, {result.hazards} hazards)"),
+        ("method", result.method),
         ("peers", f"{result.peers}, {result.processes} OS process(es), {result.mode}"),
         ("security", result.security), ("ledger", result.ledger),
         ("events", result.events), ("head hash", result.head_hash), ("state digest", result.state_digest),

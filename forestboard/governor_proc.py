@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from forestboard.cmd_run import CONNECT_WAIT_S, DEFAULT_EP, _progress_printer, check_endpoint
+from forestboard.cmd_run import CONNECT_WAIT_S, DEFAULT_EP, _progress_printer, check_endpoint, mission_flags
 from forestboard.errors import UserError
 
 if TYPE_CHECKING:
@@ -32,6 +32,7 @@ def run_governor(args: argparse.Namespace) -> int:
     from forestboard.session import method_or_error, scenario_or_error
     from governor.service import GovernorService
 
+    args.stress, args.hazards = mission_flags(args)
     if args.join_timeout < 0 or args.grace < 0:
         raise UserError("--join-timeout and --grace must be non-negative")
     if args.listen and args.connect:
@@ -47,7 +48,7 @@ def run_governor(args: argparse.Namespace) -> int:
     # again at once, and its waiting robots reconnect while it rebuilds; they ask for the range until it serves.
     bus, signer = _governor_bus(args)
     try:
-        scn = scenario_or_error(args.scenario, args.seed)
+        scn = scenario_or_error(args.scenario, args.seed, args.stress)
         meth = method_or_error(args.method)
         journal, store = _open_journal(args, path, scn, meth)
     except BaseException:
@@ -134,9 +135,11 @@ def _open_journal(args: argparse.Namespace, path: Path, scn: Scenario, meth: Met
         if m is None or (m.scenario, m.seed, m.method) != (args.scenario, args.seed, args.method):
             store.close()
             raise UserError(f"{path}: the ledger is not a {args.scenario}/seed {args.seed}/{args.method} mission")
+        _same_declaration(store, path, args)
         return Journal(store, state, snapshot_every=1000), store
     try:
-        decl = declare(scn, args.method, beta=meth.beta, sources=[x for x in args.sources.split(",") if x])
+        decl = declare(scn, args.method, beta=meth.beta, sources=[x for x in args.sources.split(",") if x],
+                       hazards=args.hazards)
     except ValueError as err:
         raise UserError(f"--sources: {err}") from None
     path.unlink(missing_ok=True)  # with --resume: a ledger that holds no event (a crash before the first)
@@ -145,6 +148,18 @@ def _open_journal(args: argparse.Namespace, path: Path, scn: Scenario, meth: Met
     journal = Journal(store, snapshot_every=1000)
     journal.append([decl], 0)
     return journal, store
+
+def _same_declaration(store: MCAPStore, path: Path, args: argparse.Namespace) -> None:
+    """A resumed ledger was declared at the --stress and --hazards given (UserError otherwise)."""
+    from governor.events import MissionDeclared, decode_event, hazards_of, stress_of
+
+    first = next(iter(store.read(0, 1)), None)
+    decl = decode_event(first.payload) if first is not None else None
+    if isinstance(decl, MissionDeclared) and (stress_of(decl), hazards_of(decl)) != (args.stress, args.hazards):
+        store.close()
+        raise UserError(f"{path}: the ledger was declared at stress {stress_of(decl):g} with {hazards_of(decl)} "
+                        f"hazards, not stress {args.stress:g} with {args.hazards} hazards")
+
 
 def _open_to_resume(path: Path) -> MCAPStore | None:
     """The ledger at `path` opened for appending, recovered to its intact prefix; None when it holds no event at

@@ -36,6 +36,7 @@ from typing import Any
 
 from forestboard.errors import UserError
 from forestboard.methods import Method, method
+from governor.events import HAZARD_MODES
 from governor.keys import valid_id
 from governor.journal import Journal, ledger_schema
 from governor.service import GovernorService, Progress
@@ -67,11 +68,14 @@ class RunResult:
     metrics: Metrics
     stats: dict[str, Any]
     security: str = "in-process (no network)"
+    stress: float = 0.0
+    hazards: str = "declared"
 
     def summary(self) -> dict[str, Any]:
         m = self.metrics
         return {
-            "scenario": self.scenario, "seed": self.seed, "method": self.method, "peers": self.peers,
+            "scenario": self.scenario, "seed": self.seed, "stress": self.stress, "hazards": self.hazards,
+            "method": self.method, "peers": self.peers,
             "mode": self.mode, "ledger": self.ledger, "events": self.events, "version": self.version,
             "head_hash": self.head_hash, "state_digest": self.state_digest, "processes": self.processes,
             "security": self.security,
@@ -85,9 +89,11 @@ class RunResult:
         }
 
 
-def scenario_or_error(name: str, seed: int) -> Scenario:
+def scenario_or_error(name: str, seed: int, stress: float = 0.0) -> Scenario:
+    if not 0.0 <= stress <= 1.0:  # NaN too
+        raise UserError(f"--stress must be a number in [0, 1], not {stress:g}")
     try:
-        return generate(name, seed)
+        return generate(name, seed, stress)
     except Sim2dError as err:
         text = str(err)
         raise UserError(text if all(n in text for n in NAMES) else f"{text} (valid scenarios: {', '.join(NAMES)})") \
@@ -156,11 +162,14 @@ def run_mission(
     agent: AgentSpec | None = None,
     foxglove: int | None = None,
     on_live: Callable[[int], None] | None = None,
+    stress: float = 0.0,
+    hazards: str = "declared",
 ) -> RunResult:
     """Run one mission (with `agent` as a declared proposal source when given) and audit it. With `foxglove`
-    (a port, 0 for a free one), the mission is streamed live to the Foxglove app; `on_live` is told the port."""
-    scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent)
-    decl = declare(scn, method_name, beta=meth.beta, sources=(agent.source,) if agent else ())
+    (a port, 0 for a free one), the mission is streamed live to the Foxglove app; `on_live` is told the port.
+    `stress` in [0, 1] and `hazards` ("declared" or "sensed", see peers.convert.declare) are declared."""
+    scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent, stress, hazards)
+    decl = declare(scn, method_name, beta=meth.beta, sources=(agent.source,) if agent else (), hazards=hazards)
     cycle = meth.cycle(seed)
     store = MCAPStore.create(path, batch_schema=ledger_schema())
     launch = _Launch(peers, agent)
@@ -192,14 +201,20 @@ def run_mission(
         if live is not None:
             live.close()
         store.close()
-    Path(f"{path}.run.json").write_text(json.dumps({"decision_time_s": stats["t_decide"], "stats": stats,
-                                                    "peers": peers, "mode": mode, "processes": launch.processes,
-                                                    "security": launch.security}))
+    _sidecar(path, stats, peers, mode, launch)
     with MCAPStore.open(path, "r") as reread:
         metrics = audit_ledger(reread, scn, decision_time_s=stats["t_decide"])
     return RunResult(scenario=scenario, seed=seed, method=method_name, peers=peers, mode=mode, ledger=str(path),
                      events=head.count, version=final.version, head_hash=head.hash, state_digest=state_digest(final),
-                     processes=launch.processes, metrics=metrics, stats=stats, security=launch.security)
+                     processes=launch.processes, metrics=metrics, stats=stats, security=launch.security,
+                     stress=float(scn.stress), hazards=hazards)
+
+
+def _sidecar(path: Path, stats: dict[str, Any], peers: str, mode: str, launch: _Launch) -> None:
+    """`<ledger>.run.json`: what never enters the ledger (decision wall-clock, how the peers ran)."""
+    Path(f"{path}.run.json").write_text(json.dumps({"decision_time_s": stats["t_decide"], "stats": stats,
+                                                    "peers": peers, "mode": mode, "processes": launch.processes,
+                                                    "security": launch.security}))
 
 
 def _live(store: MCAPStore, port: int, on_live: Callable[[int], None] | None) -> Any:
@@ -225,10 +240,13 @@ def _feeding(live: Any, then: Callable[[Progress], None] | None) -> Callable[[Pr
 
 
 def _checked(scenario: str, seed: int, method_name: str, peers: str, mode: str,
-             ledger: str | os.PathLike[str] | None, agent: AgentSpec | None) -> tuple[Scenario, Method, Path]:
+             ledger: str | os.PathLike[str] | None, agent: AgentSpec | None,
+             stress: float = 0.0, hazards: str = "declared") -> tuple[Scenario, Method, Path]:
     """The scenario, the method and the ledger path of a run, every argument checked (UserError) before any
     file is made."""
-    scn = scenario_or_error(scenario, seed)
+    if hazards not in HAZARD_MODES:
+        raise UserError(f"--hazards must be one of {', '.join(HAZARD_MODES)}, not {hazards!r}")
+    scn = scenario_or_error(scenario, seed, stress)
     meth = method_or_error(method_name)
     if peers not in ("inproc", "processes"):
         raise UserError(f"--peers must be inproc or processes, not {peers!r}")

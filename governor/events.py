@@ -55,6 +55,25 @@ class MissionDeclared(Event, tag="mission-declared", kw_only=True):
     # (), when there are none: an unset field is not encoded, so a declaration without sources keeps the bytes
     # (and hashes) it had before the field existed. Read it as `tuple(decl.sources or ())`.
     sources: tuple[str, ...] | msgspec.UnsetType = msgspec.UNSET
+    # The scenario's stress level in (0, 1] (disturbance and contention knob of `sim2d.generate`); UNSET for 0, so
+    # a declaration at stress 0 keeps its bytes. Read it as `float(decl.stress or 0.0)`.
+    stress: float | msgspec.UnsetType = msgspec.UNSET
+    # How the site's hazard schedule reaches the mission: UNSET ("declared", the schedule is in `constraints`) or
+    # "sensed" (no site notices are declared; the hazards are known only once a robot reports one).
+    hazards: str | msgspec.UnsetType = msgspec.UNSET
+
+
+HAZARD_MODES: tuple[str, ...] = ("declared", "sensed")
+
+
+def stress_of(decl: MissionDeclared) -> float:
+    """The declared stress level (0 when the declaration carries none)."""
+    return float(decl.stress) if isinstance(decl.stress, int | float) else 0.0
+
+
+def hazards_of(decl: MissionDeclared) -> str:
+    """The declared hazard mode: "declared" (the default) or "sensed"."""
+    return decl.hazards if isinstance(decl.hazards, str) else "declared"
 
 
 class EpochStarted(Event, tag="epoch-started", kw_only=True):

@@ -13,7 +13,7 @@ import msgspec
 import numpy as np
 
 from governor import keys
-from governor.events import MissionDeclared, Observation, Params
+from governor.events import HAZARD_MODES, MissionDeclared, Observation, Params
 from governor.model import (
     Anchor,
     Attributes,
@@ -80,10 +80,15 @@ def node_spec(task: Task, *, grounded: bool) -> NodeSpec:
 
 
 def declare(scn: Scenario, method: str, *, beta: float = 1.0, gamma: float = 1.0, epoch_ticks: int = 20,
-            max_epochs: int = 1500, sources: Sequence[str] = ()) -> MissionDeclared:
+            max_epochs: int = 1500, sources: Sequence[str] = (), hazards: str = "declared") -> MissionDeclared:
     """The mission declaration of a scenario: initial forest, team, resources, prior belief, known obstacles, and
-    the proposal sources (participant ids, none a robot's) that answer every lockstep epoch. ValueError for a
-    source id that is not a valid participant id or names a robot."""
+    the proposal sources (participant ids, none a robot's) that answer every lockstep epoch. The scenario's stress
+    level is declared with it (the field is left unset at stress 0). With `hazards="declared"` the site's hazard
+    schedule is declared (`site_notices`); with "sensed" it is not, and the mission learns of a hazard only when
+    a robot reports it. ValueError for a source id that is not a valid participant id or names a robot, or an
+    unknown hazard mode."""
+    if hazards not in HAZARD_MODES:
+        raise ValueError(f"hazards must be one of {', '.join(HAZARD_MODES)}, not {hazards!r}")
     bad = [s for s in sources if not keys.valid_id(s) or any(r.id == s for r in scn.robots)]
     if bad:
         raise ValueError(f"a proposal source must be a participant id (1-64 letters, digits, '_' or '-') that names "
@@ -111,8 +116,10 @@ def declare(scn: Scenario, method: str, *, beta: float = 1.0, gamma: float = 1.0
     params = Params(beta=beta, gamma=gamma, epoch_ticks=epoch_ticks, tick_s=scn.tick_s, max_epochs=max_epochs)
     return MissionDeclared(mission=mission_id(scn.name, scn.seed, method), scenario=scn.name, seed=scn.seed,
                            method=method, params=params, nodes=nodes, robots=robots, resources=resources, world=world,
-                           constraints=site_notices(scn),
-                           sources=tuple(sorted(set(sources))) or msgspec.UNSET)
+                           constraints=site_notices(scn) if hazards == "declared" else (),
+                           sources=tuple(sorted(set(sources))) or msgspec.UNSET,
+                           stress=float(scn.stress) if scn.stress else msgspec.UNSET,
+                           hazards=msgspec.UNSET if hazards == "declared" else hazards)
 
 
 def site_notices(scn: Scenario) -> tuple[Constraint, ...]:

@@ -25,7 +25,7 @@ from typing import Any
 import msgspec
 
 from governor import keys, messages
-from governor.events import EpochStarted, Event, MissionDeclared, MissionEnded, decode_event
+from governor.events import EpochStarted, Event, MissionDeclared, MissionEnded, decode_event, stress_of
 from ledger.trust import SealVerifier
 from peers.bus import Bus
 from peers.errors import PeerError
@@ -122,7 +122,8 @@ class PeerRunner:
         """The follower's verified events: the declaration makes the robot, the rest feed its projection; while
         catching up, old epochs are stepped (the world re-runs from t0) but not answered."""
         if isinstance(event, MissionDeclared):
-            self.peer = RobotPeer(self.robot_id, event, generate(event.scenario, event.seed), grids=self.grids)
+            self.peer = RobotPeer(self.robot_id, event, generate(event.scenario, event.seed, stress_of(event)),
+                                  grids=self.grids)
             return
         if self.peer is None:
             return

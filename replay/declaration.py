@@ -1,8 +1,9 @@
 """Is this ledger's declaration the regenerated scenario's? The independent auditor (replay.auditor) judges a
 ledger against truth regenerated from its declaration, so the whole declaration must be that scenario's: name,
-seed and stress (when the declaration carries one), the tick length, every robot's declared parameters, every node
+seed and stress (0 when the declaration carries none), the hazard mode, the tick length, every robot's declared parameters, every node
 (parent, tree, kind, predecessors, anchor and, when declared grounded, its attributes), the resources, the prior
-world (grids, known obstacles, surveyed cells) and the declared site schedule (every window's cells, start and end).
+world (grids, known obstacles, surveyed cells) and the declared site schedule (every window's cells, start and end:
+in "declared" hazard mode exactly the scenario's schedule, in "sensed" mode no window at all).
 A ledger of another scenario, seed or stress level differs in at least one of them and is refused with the first
 differences named, never audited against the wrong truth."""
 
@@ -12,7 +13,7 @@ import math
 
 import numpy as np
 
-from governor.events import MissionDeclared
+from governor.events import HAZARD_MODES, MissionDeclared, hazards_of, stress_of
 from governor.model import Attributes, NodeSpec, RobotSpec
 from replay.errors import AuditError
 from sim2d import Robot, Scenario, Task, known_blocked
@@ -97,7 +98,10 @@ def _world(out: list[str], decl: MissionDeclared, scn: Scenario) -> None:
 def _windows(out: list[str], decl: MissionDeclared, scn: Scenario) -> None:
     width = scn.prior.mu_e.width
     want = set()
-    for f in scn.faults:
+    mode = hazards_of(decl)
+    if mode not in HAZARD_MODES:
+        out.append(f"mission hazards {mode!r} (known: {', '.join(HAZARD_MODES)})")
+    for f in scn.faults if mode == "declared" else ():
         if f.kind == "hazard" and f.rect is not None and f.lifetime is not None:
             mask = rect_mask([f.rect], scn.grid_shape, scn.cell_m)
             cells = tuple(sorted(int(cy * width + cx) for cy, cx in zip(*mask.nonzero(), strict=True)))
@@ -106,18 +110,15 @@ def _windows(out: list[str], decl: MissionDeclared, scn: Scenario) -> None:
     got = {(tuple(sorted(c.scope.cells)), c.since, c.until) for c in decl.constraints
            if c.type == "keepout" and c.guard == "window"}
     if got != want:
-        out.append(f"site schedule: {len(got)} declared windows, {len(got - want)} not the scenario's "
-                   f"({len(want)} scheduled, {len(want - got)} not declared)")
+        out.append(f"site schedule ({mode} hazards): {len(got)} declared windows, {len(got - want)} not the "
+                   f"scenario's ({len(want)} to declare, {len(want - got)} not declared)")
 
 
 def declaration_differences(decl: MissionDeclared, scn: Scenario) -> list[str]:
     """Every way the declaration differs from the scenario (empty: it is the scenario's)."""
     out: list[str] = []
-    stress = getattr(decl, "stress", None)
     _fields(out, "mission", {"scenario": (decl.scenario, scn.name), "seed": (decl.seed, scn.seed),
-                             "tick_s": (decl.params.tick_s, scn.tick_s)})
-    if stress is not None:
-        _fields(out, "mission", {"stress": (float(stress), float(scn.stress))})
+                             "stress": (stress_of(decl), float(scn.stress)), "tick_s": (decl.params.tick_s, scn.tick_s)})
     if _ids(out, "robots", [r.id for r in decl.robots], [r.id for r in scn.robots]):
         robots = {r.id: r for r in scn.robots}
         for d in decl.robots:
@@ -138,6 +139,7 @@ def check_declaration(decl: MissionDeclared, scn: Scenario) -> None:
     if diff:
         more = f"; and {len(diff) - _SHOWN} more" if len(diff) > _SHOWN else ""
         raise AuditError(
-            f"the declared mission is not scenario {scn.name!r} seed {scn.seed} stress {scn.stress}: "
+            f"the declared mission is not scenario {scn.name!r} seed {scn.seed} stress {scn.stress:g} "
+            f"({hazards_of(decl)} hazards): "
             + "; ".join(diff[:_SHOWN]) + more
         )

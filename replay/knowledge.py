@@ -11,7 +11,12 @@ Blocking facts, each with the sequence number of the event that recorded it (kno
 - keepout constraints (declared with the mission, or admitted later): their cells over [since, until) for a
   "window" guard, else from the recording tick on until `until` (None: for ever);
 - reported observations: "obstacle" cells from their tick on, "hazard" cells from their tick until `until`.
-A later "clear" report does not erase an earlier fact: the auditor asks what was known, not what was believed."""
+A later "clear" report does not erase an earlier fact: the auditor asks what was known, not what was believed.
+
+Declared windows are knowable only because the declaration holds them. In "sensed" hazard mode
+(`MissionDeclared.hazards`) the declaration holds no site notice, so a scheduled hazard becomes knowable only
+from the first robot report of it (or the keepout admitted from that report) on; the scenario's schedule itself
+is truth, never read here."""
 
 from __future__ import annotations
 

@@ -10,7 +10,7 @@ from collections.abc import Iterable
 import numpy as np
 import numpy.typing as npt
 
-from governor.events import MissionDeclared
+from governor.events import MissionDeclared, stress_of
 from replay.declaration import check_declaration
 from replay.errors import AuditError
 from sim2d import Scenario, Task, final_forest, generate
@@ -125,7 +125,7 @@ class Truth:
 def scenario_for(decl: MissionDeclared) -> Scenario:
     """Regenerate the declared scenario (at the declared stress, 0 when the declaration carries none) and check
     that the whole declaration is that scenario's."""
-    stress = float(getattr(decl, "stress", None) or 0.0)
+    stress = stress_of(decl)
     try:
         scn = generate(decl.scenario, decl.seed, stress)
     except Sim2dError as err:

@@ -25,11 +25,11 @@ from sim2d.scenario import Scenario, rect_mask
 class Ledger:
     """A ledger of one scenario written event by event through the governor's journal."""
 
-    def __init__(self, scn: Scenario, decl_scn: Scenario | None = None) -> None:
+    def __init__(self, scn: Scenario, decl_scn: Scenario | None = None, hazards: str = "declared") -> None:
         self.scn, self.store = scn, MemoryStore()
         self.journal = Journal(self.store, snapshot_every=0)
         self.width = scn.grid_shape[1]
-        self.journal.append([declare(decl_scn or scn, "test")], 0)
+        self.journal.append([declare(decl_scn or scn, "test", hazards=hazards)], 0)
         self.epoch = self.tick = self.n = 0
 
     def add(self, *events: Event) -> None:
@@ -97,6 +97,35 @@ def test_a_commitment_driven_into_a_window_that_opens_mid_path_is_knowably_inval
     assert got.invalid == 1 and got.invalid_by_predicate["pass"] == 1
     assert got.per_node["s1.survey.01"] == ["invalid:pass"]
     assert (got.invalid_knowable, got.invalid_unforeseeable) == (1, 0)  # the window was declared
+
+
+def _drive_into_the_window(hazards: str, report: bool) -> tuple[int, int]:
+    """The mid-path window story in a hazard mode, a robot reporting the hazard before the crossing when `report`:
+    (invalid_knowable, invalid_unforeseeable)."""
+    from governor.events import Observation
+
+    fault, (ox, oy), (ix, iy) = _window()
+    m = Ledger(MEDIUM, hazards=hazards)
+    path = (m.cell(ox, oy), m.cell(ix, iy))
+    m.epoch_at(fault.tick + 1)  # the window is open
+    if report:
+        m.add(FeedbackRecorded(epoch=m.epoch, robot="r02", tick=fault.tick + 1, x=0.5, y=0.5, energy=1000.0,
+                               observations=(Observation(kind="hazard", cells=(path[1],),
+                                                         until=fault.tick + (fault.lifetime or 0)),)))
+    m.assign("s1.survey.01", "r01", path, fault.tick + 10, fault.tick + 50, forest=False)
+    m.pose("r01", path[0], fault.tick + 1)
+    m.epoch_at(fault.tick + 10)
+    m.pose("r01", path[1], fault.tick + 10)
+    m.end(fault.tick + 60)
+    got = audit_ledger(m.store)
+    assert got.invalid == 1 and got.per_node["s1.survey.01"] == ["invalid:pass"]
+    return got.invalid_knowable, got.invalid_unforeseeable
+
+
+def test_in_sensed_mode_a_scheduled_window_is_knowable_only_once_a_robot_reported_it() -> None:
+    assert _drive_into_the_window("declared", report=False) == (1, 0)
+    assert _drive_into_the_window("sensed", report=False) == (0, 1)  # nobody declared or reported it
+    assert _drive_into_the_window("sensed", report=True) == (1, 0)
 
 
 def test_a_path_crossed_before_the_window_opens_is_clean() -> None:
@@ -192,6 +221,42 @@ def test_a_declaration_of_another_stress_level_is_refused() -> None:
     m = Ledger(stressed)
     m.epoch_at(0)
     m.end(10)
-    with pytest.raises(AuditError, match="stress 0.0.*site schedule"):
-        audit_ledger(m.store)
+    # the declaration carries its stress: the auditor regenerates at it and the ledger is that scenario's
+    assert m.journal.state.version and audit_ledger(m.store).invalid == 0
     assert audit_ledger(m.store, stressed).invalid == 0
+    with pytest.raises(AuditError, match="mission stress 0.5 .scenario: 0.0."):
+        audit_ledger(m.store, MEDIUM)
+
+
+def test_a_declaration_that_differs_only_in_its_stress_field_is_refused_with_the_difference() -> None:
+    decl = declare(sim2d.generate("factory", 42, 0.5), "test")
+    assert decl.stress == 0.5
+    for forged in (msgspec.structs.replace(decl, stress=msgspec.UNSET), msgspec.structs.replace(decl, stress=1.0)):
+        store = MemoryStore()
+        Journal(store, snapshot_every=0).append([forged], 0)
+        with pytest.raises(AuditError, match="stress"):
+            audit_ledger(store)
+
+
+def test_stress_0_and_declared_hazards_leave_the_declaration_bytes_unchanged() -> None:
+    decl = declare(SMALL, "test")
+    assert decl.stress is msgspec.UNSET and decl.hazards is msgspec.UNSET
+    raw = msgspec.json.encode(decl)
+    assert b'"stress"' not in raw and b'"hazards"' not in raw
+
+
+def test_sensed_hazards_declare_no_window_and_the_auditor_checks_the_mode() -> None:
+    declared, sensed = declare(MEDIUM, "test"), declare(MEDIUM, "test", hazards="sensed")
+    assert any(c.guard == "window" for c in declared.constraints) and sensed.constraints == ()
+    assert sensed.hazards == "sensed"
+    for decl, ok in ((sensed, True), (declared, True), (msgspec.structs.replace(sensed, hazards=msgspec.UNSET), False),
+                     (msgspec.structs.replace(declared, hazards="sensed"), False)):
+        store = MemoryStore()
+        Journal(store, snapshot_every=0).append([decl], 0)
+        if ok:
+            assert audit_ledger(store).invalid == 0
+        else:
+            with pytest.raises(AuditError, match="site schedule"):
+                audit_ledger(store)
+    with pytest.raises(ValueError, match="hazards"):
+        declare(MEDIUM, "test", hazards="guessed")

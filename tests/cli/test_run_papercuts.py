@@ -140,3 +140,33 @@ def test_governor_exits_1_when_no_robot_joins(tmp_path: Path) -> None:
     with MCAPStore.open(ledger, "r") as store:
         assert store.head().count == 1  # the declaration alone: no empty mission was run
     assert done.stdout == ""
+
+
+@pytest.mark.parametrize("command", ["run", "governor"])
+@pytest.mark.parametrize("flags, says", [(("--stress", "2"), "--stress must be a number in [0, 1]"),
+                                         (("--stress", "abc"), "--stress must be a number in [0, 1]"),
+                                         (("--stress", "nan"), "--stress must be a number in [0, 1]"),
+                                         (("--hazards", "guessed"), "--hazards must be one of declared, sensed")])
+def test_bad_stress_or_hazards_is_one_line_and_writes_nothing(command: str, flags: tuple[str, ...], says: str,
+                                                              tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    extra = ["--peers", "inproc"] if command == "run" else ["--listen", "tcp/127.0.0.1:1"]
+    code, _, err = _run(capsys, command, "factory", "--ledger", str(tmp_path / "x.mcap"), *extra, *flags)
+    assert code == 2 and says in _one_line(err)
+    assert not (tmp_path / "x.mcap").exists()
+
+
+def test_run_json_reports_stress_and_hazards_and_the_ledger_declares_them(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from governor.events import MissionDeclared, decode_event
+    from ledger import MCAPStore
+
+    code, out, _ = _run(capsys, "run", "factory", "--peers", "inproc", "--quiet", "--json", "--stress", "0.5",
+                        "--hazards", "sensed", "--ledger", str(tmp_path / "s.mcap"))
+    summary = json.loads(out)
+    assert code == 0 and (summary["stress"], summary["hazards"]) == (0.5, "sensed")
+    with MCAPStore.open(tmp_path / "s.mcap", "r") as store:
+        decl = decode_event(next(iter(store.read(0, 1))).payload)
+    assert isinstance(decl, MissionDeclared) and (decl.stress, decl.hazards, decl.constraints) == (0.5, "sensed", ())
