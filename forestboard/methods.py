@@ -11,6 +11,13 @@ The other rows of the evaluation (paper §4, Table "Baseline capability protocol
   DART-DAG and LiP-LP get the gate with its coarse dependency check, Greedy and Random ("Dep: N") the gate without
   it (governor.coarse.coarse_gate_no_dep). They receive the same initial forest and feedback
   stream, so delayed grounding and the governor's survey branches still refresh the forest for them.
+- same information: the declared site schedule (the hazard windows of `MissionDeclared.constraints`, declared in
+  "declared" hazard mode) is mission specification every method receives. The baselines' planner
+  (peers.planning.BlockedOnlyPlanner) plans around the declared windows open at the planned start, and the coarse
+  gate's passability check refuses a claimed path through a declared window open at any tick of the proposal's
+  interval. What the baselines lack is the temporary-constraint ledger: sensed hazards admitted as keepouts,
+  protective holds over the nodes under a hazard, and admission of reported constraints. In "sensed" hazard mode
+  nothing is declared, so every method learns of a hazard only from the robots' reports.
 - ablations of ours, one part swapped each: `static-graph` (forest "static": no delayed-grounding refresh, no
   surveys), `flat-bb` (see `flat_gate`), `global-repair` (repair scope = every non-frozen node, and peers.replanner
   re-optimises the not-started commitments in it), `no-verifier`

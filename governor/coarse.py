@@ -18,12 +18,17 @@ got past these checks alone.
 - capability (`cap`): the owners are known, not lost or broken robots whose capabilities cover the node's;
 - energy (`eng`): for each member, its CLAIMED travel energy + claimed execution energy + reserve ≤ its last
   reported energy. The claim is taken at face value: no belief recomputation, no other pending work;
-- passability (`res`): no claimed or traced cell lies off the map or in the known-blocked set `state.blocked`;
+- passability (`res`): no claimed or traced cell lies off the map, in the known-blocked set `state.blocked`, or
+  in a window of the declared site schedule (`governor.model.site_notice`) that is open at any tick of the
+  proposal's interval (from the current tick to the latest predicted end). The declared schedule is mission
+  specification every method receives ("same information"); what the baselines lack is the temporary-constraint
+  ledger built from it and from the robots' reports (sensed hazards, protective holds, admission);
 - lock (`res`): no lock on one of the node's required (non-shareable) resources is held by another node over an
   interval overlapping the proposal's predicted interval.
 
 Not checked (each reported ok with reason "not checked by the coarse gate"): temporal anchors and trace overlaps
-(`temp`), the repair boundary, protective holds and scene-temporary keepouts (`bd`), and whether a claim is honest
+(`temp`), the repair boundary, protective holds and admitted scene-temporary keepouts (sensed hazards) (`bd`),
+and whether a claim is honest
 with respect to the beliefs. Like Ω, the gate is total: any input gives one Check per predicate in PREDICATES
 order, and an exception inside a check becomes that check's failure."""
 
@@ -33,7 +38,7 @@ import math
 from collections.abc import Callable
 
 from governor.cache import Derived
-from governor.model import ACTIVE, TRANSITIONS, NodeState, Trigger
+from governor.model import ACTIVE, TRANSITIONS, NodeState, Trigger, site_notice, window_open
 from governor.proposals import PREDICATES, Check, Proposal, Verdict
 from governor.state import State
 
@@ -133,17 +138,34 @@ def _eng(p: Proposal, s: State) -> str | None:
     return None
 
 
+def _windows(p: Proposal, s: State) -> dict[int, str]:
+    """Cell -> id of a declared site window open at some tick from now to the proposal's latest predicted end."""
+    ends = [u.end for u in p.delta_b.tasks if u.end is not None] + [t.entry.end for t in p.delta_b.trace_add]
+    last = max([s.tick, *ends])
+    out: dict[int, str] = {}
+    for cid in sorted(s.constraints):
+        c = s.constraints[cid]
+        if site_notice(c) and window_open(c, s.tick, last):
+            for cell in c.scope.cells:
+                out.setdefault(cell, cid)
+    return out
+
+
 def _res(p: Proposal, s: State) -> str | None:
-    """Passability against known-blocked cells, and lock overlap on the node's required resources."""
+    """Passability against known-blocked cells and declared windows, and lock overlap on the node's required
+    resources."""
     world = s.world
     size = world.mu_e.width * world.mu_e.height if world is not None else None
     paths = [(c.robot, c.path) for c in p.claims] + [(t.robot, t.entry.path) for t in p.delta_b.trace_add]
+    windows = _windows(p, s) if paths else {}
     for rid, path in paths:
         for cell in path:
             if size is not None and not 0 <= cell < size:
                 return f"passability: {rid}'s path leaves the map at cell {cell}"
             if cell in s.blocked:
                 return f"passability: {rid}'s path crosses known-blocked cell {cell}"
+            if cell in windows:
+                return f"passability: {rid}'s path crosses cell {cell} of declared window {windows[cell]}"
     for u in p.delta_b.tasks:
         node = s.nodes.get(u.node)
         if not u.owner or node is None:

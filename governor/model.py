@@ -261,3 +261,15 @@ class Constraint(Record, kw_only=True):
     until: int | None = None
     safety_critical: bool = False
     since: int | None = None
+
+
+def site_notice(c: Constraint) -> bool:
+    """Whether `c` is a window of the declared site schedule (a keepout from site-ops over [since, until), declared
+    with the mission): mission specification every method receives, whatever its status on the blackboard."""
+    return (c.type == "keepout" and c.guard == "window" and c.check == "site-notice" and c.source == "site-ops"
+            and c.since is not None)
+
+
+def window_open(c: Constraint, first: int, last: int) -> bool:
+    """Whether window `c` ([since, until)) is open at some tick of [first, last]."""
+    return c.since is not None and c.since <= last and (c.until is None or first < c.until)

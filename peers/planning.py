@@ -21,7 +21,7 @@ import numpy.typing as npt
 
 from governor.cost import exec_energy, to_ticks
 from governor.events import Params
-from governor.model import Attributes, WorldSpec
+from governor.model import Attributes, WorldSpec, site_notice, window_open
 from governor.proposals import TravelClaim
 from governor.state import State
 from sim2d import NoPath
@@ -131,17 +131,23 @@ class BeliefPlanner:
 
 
 class BlockedOnlyPlanner(BeliefPlanner):
-    """The belief map without scene-temporary constraints: prior fields and known-blocked cells only."""
+    """The baselines' map: prior fields, known-blocked cells and the declared site windows open at the planned
+    start (the current tick) — the mission specification every method receives — but none of the temporary
+    constraints the governed blackboard admits (sensed hazards, protective holds)."""
 
     def grid(self, state: State) -> CostGrid:
-        """The cost grid of the prior and the known-blocked cells (rebuilt when they changed)."""
+        """The cost grid of the prior, the known-blocked cells and the open declared windows (rebuilt when they
+        changed)."""
         world = world_of(state)
         arrays = self.prior(world)
-        key: tuple[tuple[int, ...], int, int] = ((), id(world), -1)
+        size = world.mu_e.width * world.mu_e.height
+        windows = sorted({c for con in state.constraints.values() if site_notice(con)
+                          and window_open(con, state.tick, state.tick) for c in con.scope.cells if 0 <= c < size})
+        key: tuple[tuple[int, ...], int, int] = (tuple(windows), id(world), -1)
         if self._grid is not None and self._fresh(state, key):
             return self._grid
         mask = np.zeros((world.mu_e.height, world.mu_e.width), dtype=bool)
-        cells = np.fromiter(list(state.blocked), dtype=np.int64)
+        cells = np.fromiter(list(state.blocked) + windows, dtype=np.int64)
         if cells.size:
             mask.flat[cells] = True
         return self._remember(state, key, CostGrid(*arrays, mask, world.mu_e.cell_m, params_of(state).beta))

@@ -1,7 +1,10 @@
 """Baselines compute their own candidates (DESIGN rule 14): DART-DAG and LiP-LP from the dependency DAG, Greedy
-and Random from all open work; none reads the governed frontier, the locks, the constraints or the ECT. Two
-guards: a poisoned governed state (every resource locked, every node under a protective hold, a bogus frontier)
-changes nothing they propose, and a state that raises on reading those fields is never read there."""
+and Random from all open work; none reads the governed frontier, the locks, the ECT or any admitted constraint.
+Of the constraint table they see only the declared site schedule (mission specification every method receives,
+see forestboard.methods). Two guards: a poisoned governed state (every resource locked, every node under a
+protective hold, a verified-hard sensed hazard over the map, a bogus frontier) changes nothing they propose, and a
+state that raises on reading those fields (and shows only the site notices of its constraints) is never read
+there."""
 
 from __future__ import annotations
 
@@ -15,13 +18,13 @@ from governor.coarse import coarse_gate, coarse_gate_no_dep
 from governor.events import EpochStarted
 from governor.evolve import fold, initial_state
 from governor.frontier import frontier
-from governor.model import Constraint, ConstraintScope, ConstraintStatus, NodeState
+from governor.model import Constraint, ConstraintScope, ConstraintStatus, NodeState, site_notice
 from governor.state import Lock, State
 from peers.allocators import DartDag, Greedy, LipLp, RandomAllocator, dag_ready, open_work, waiting
 from peers.convert import declare
 from sim2d import generate
 
-_GOVERNED = frozenset({"locks", "constraints", "ect", "frontier"})
+_GOVERNED = frozenset({"locks", "ect", "frontier"})
 
 
 def declared(scenario: str = "factory") -> State:
@@ -39,7 +42,12 @@ def poisoned(s: State) -> State:
     hold = Constraint(id="poison-hold", type="keepout", scope=ConstraintScope(nodes=tuple(sorted(s.nodes))),
                       guard="while-unresolved", check="hazard-at-site", source="r01",
                       status=ConstraintStatus.PROTECTIVE, safety_critical=True)
-    return msgspec.structs.replace(s, locks=locks, constraints={"poison-hold": hold})
+    hazard = Constraint(id="poison-hazard", type="keepout", scope=ConstraintScope(cells=tuple(range(0, 4000, 3))),
+                        guard="while-unresolved", check="sensor-covers", source="r01",
+                        status=ConstraintStatus.VERIFIED_HARD, safety_critical=True)
+    notices = {cid: c for cid, c in s.constraints.items() if site_notice(c)}
+    return msgspec.structs.replace(s, locks=locks, constraints={**notices, "poison-hold": hold,
+                                                                "poison-hazard": hazard})
 
 
 class Guarded:
@@ -51,7 +59,10 @@ class Guarded:
     def __getattr__(self, name: str) -> Any:
         if name in _GOVERNED:
             raise AssertionError(f"a baseline read governed state: state.{name}")
-        return getattr(object.__getattribute__(self, "_s"), name)
+        value = getattr(object.__getattribute__(self, "_s"), name)
+        if name == "constraints":  # the declared site schedule only: no admitted constraint is visible
+            return {cid: c for cid, c in value.items() if site_notice(c)}
+        return value
 
 
 def ids(props: list[Any]) -> list[tuple[str, tuple[str, ...], int | None, int | None]]:
