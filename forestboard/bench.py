@@ -5,7 +5,13 @@ Theory of operation. A job is independent of every other job: it writes `OUT/led
 audit is done, `OUT/rows/<key>.json`. The row file is written last and atomically, so "ledger + row exist" means
 the job finished and a re-run of the same command skips it (resume). A job that raises becomes a row with
 `status = "failed"` and its one-line error; the grid goes on. The tables and the summary take means over the ok
-rows of each (scenario, method) cell; which tables appear depends only on which cells the grid holds."""
+rows of each (cell, method); which tables appear depends only on which cells the grid holds.
+
+Stress and hazard mode. A job also names the scenario's stress level and hazard mode ("declared" or "sensed",
+see peers.convert.declare). Both are left out of the job key, the ledger and row names and the row itself when
+they are the defaults (stress 0, declared), so an output folder of an earlier grid still resumes. A cell is named
+after its scenario, then `@<stress>` when the stress is not 0, then `:sensed` in sensed mode ("factory",
+"factory@0.5", "medium:sensed", "medium@0.5:sensed"); tables, plots and `bench --json` group by cell name."""
 
 from __future__ import annotations
 
@@ -47,17 +53,40 @@ _STAT_KEYS = ("t_verify", "t_ect", "t_repair", "t_decide")
 
 
 def display(name: str) -> str:
-    """The paper's label for a method or scenario."""
-    return DISPLAY.get(name, name)
+    """The paper's label for a method, scenario or cell ("Medium @ 0.5, sensed")."""
+    if name in DISPLAY or ("@" not in name and ":" not in name):
+        return DISPLAY.get(name, name)
+    scenario, stress, hazards = split_cell(name)
+    return DISPLAY.get(scenario, scenario) + (f" @ {stress:g}" if stress else "") + (
+        f", {hazards}" if hazards != "declared" else "")
 
 
 def method_sort_key(name: str) -> tuple[int, str]:
     return (METHOD_ORDER.index(name), "") if name in METHOD_ORDER else (len(METHOD_ORDER), name)
 
 
-def scenario_sort_key(name: str) -> tuple[int, str]:
+def cell_name(scenario: str, stress: float = 0.0, hazards: str = "declared") -> str:
+    """'medium', 'factory@0.5', 'medium:sensed', 'medium@0.5:sensed'."""
+    return scenario + (f"@{stress:g}" if stress else "") + (f":{hazards}" if hazards != "declared" else "")
+
+
+def split_cell(cell: str) -> tuple[str, float, str]:
+    """(scenario, stress, hazards) of a cell name."""
+    rest, _, hazards = cell.partition(":")
+    scenario, _, stress = rest.partition("@")
+    return scenario, float(stress) if stress else 0.0, hazards or "declared"
+
+
+def row_cell(row: dict[str, Any]) -> str:
+    """The cell a row belongs to (rows of the defaults carry neither stress nor hazards)."""
+    return cell_name(row["scenario"], float(row.get("stress") or 0.0), row.get("hazards") or "declared")
+
+
+def scenario_sort_key(name: str) -> tuple[int, str, float, str]:
+    """Scenarios in the paper's order; a cell after its scenario, by stress, declared before sensed."""
     order = ("factory",) + SCALE_ORDER
-    return (order.index(name), "") if name in order else (len(order), name)
+    scenario, stress, hazards = split_cell(name)
+    return ((order.index(scenario), "") if scenario in order else (len(order), scenario)) + (stress, hazards)
 
 
 @dataclass(frozen=True, order=True)
@@ -65,10 +94,49 @@ class Job:
     scenario: str
     method: str
     seed: int
+    stress: float = 0.0
+    hazards: str = "declared"
 
     @property
     def key(self) -> str:
-        return f"{self.scenario}-s{self.seed}-{self.method}"
+        tail = (f"-x{self.stress:g}" if self.stress else "") + (f"-{self.hazards}" if self.hazards != "declared" else "")
+        return f"{self.scenario}-s{self.seed}-{self.method}{tail}"
+
+    @property
+    def cell(self) -> str:
+        return cell_name(self.scenario, self.stress, self.hazards)
+
+    def row(self) -> dict[str, Any]:
+        """The row's identifying columns (stress and hazards only when not the defaults)."""
+        out: dict[str, Any] = {"scenario": self.scenario, "seed": self.seed, "method": self.method}
+        if self.stress:
+            out["stress"] = self.stress
+        if self.hazards != "declared":
+            out["hazards"] = self.hazards
+        return out
+
+
+def parse_stresses(text: str) -> list[float]:
+    """'0,0.25,0.5' as a sorted list of distinct stress levels in [0, 1]."""
+    out: set[float] = set()
+    for part in text.split(","):
+        try:
+            x = float(part.strip())
+        except ValueError:
+            raise UserError(f"--stress: {part.strip()!r} is not a number") from None
+        if not 0.0 <= x <= 1.0:
+            raise UserError(f"--stress: {part.strip()} is not in [0, 1]")
+        out.add(x)
+    return sorted(out)
+
+
+def parse_hazards(text: str) -> list[str]:
+    """'declared,sensed' as a list of distinct hazard modes."""
+    modes = list(dict.fromkeys(x.strip() for x in text.split(",") if x.strip()))
+    bad = [m for m in modes if m not in ("declared", "sensed")]
+    if bad or not modes:
+        raise UserError(f"--hazards: {', '.join(map(repr, bad)) or 'empty list'}; the modes are declared, sensed")
+    return modes
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -92,42 +160,68 @@ def parse_seeds(text: str) -> list[int]:
     return sorted(seeds)
 
 
+Block = tuple[Sequence[str], Sequence[str], Sequence[int], Sequence[float], Sequence[str]]
+STRESS_LEVELS: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)
+BOTH_MODES: tuple[str, ...] = ("declared", "sensed")
+
+
+def _paper_blocks(known: set[str]) -> list[Block]:
+    """The paper preset: 521 jobs with the 13 registered methods, about 2,770 s of job time at the per-run costs
+    of ours (factory 0.9 s, medium 4.5 s, large 22 s; small ~1.5 s, xl ~60 s), i.e. ~23 min on 2 workers; several
+    baselines cost 2-5 times as much as ours on Medium (Greedy ~25 s), which brings it to about 45-60 min:
+    - Table 3: factory x every method x 5 seeds (65 jobs);
+    - Table 4 in both hazard modes: Medium x PAPER_BASELINES x 10 seeds and Large x PAPER_BASELINES x 5 seeds,
+      each declared and sensed (210 jobs);
+    - Table 5: the Medium ablations x 10 seeds, declared (40 jobs beyond Table 4's);
+    - Table 6 / task scale: ours on Small, Medium and Large x 10 seeds and XL seed 42 (16 jobs beyond the above);
+    - the stress sweep (Fig. 3(c-d)): factory x PAPER_BASELINES x stress 0, 0.25, 0.5, 0.75, 1 x 5 seeds, declared
+      (140 jobs beyond Table 3's), and ours and greedy over the same sweep in sensed mode (50 jobs).
+    A grid stopped early keeps every method of a cell at about the same seed count (see order_jobs)."""
+    s5, s10 = range(42, 47), range(42, 52)
+    declared = ("declared",)
+    return [
+        (("factory",), sorted(known, key=method_sort_key), s5, (0.0,), declared),
+        (("medium",), PAPER_BASELINES, s10, (0.0,), BOTH_MODES),
+        (("large",), PAPER_BASELINES, s5, (0.0,), BOTH_MODES),
+        (("medium",), ABLATION_SET, s10, (0.0,), declared),
+        (("small", "medium", "large"), ("ours",), s10, (0.0,), declared),
+        (("xl",), ("ours",), (42,), (0.0,), declared),
+        (("factory",), PAPER_BASELINES, s5, STRESS_LEVELS, declared),
+        (("factory",), ("ours", "greedy"), s5, STRESS_LEVELS, ("sensed",)),
+    ]
+
+
 def preset_grid(name: str, known_methods: Iterable[str]) -> tuple[list[Job], list[str]]:
     """The jobs of preset `name` restricted to the registered methods, and the methods it wanted but lacks."""
     known = set(known_methods)
-    blocks: list[tuple[Sequence[str], Sequence[str], Sequence[int]]]
+    blocks: list[Block]
     if name == "paper":
-        s5, s30 = range(42, 47), range(42, 72)
-        blocks = [
-            (("factory",), sorted(known, key=method_sort_key), s5),
-            (("medium", "large"), PAPER_BASELINES, s30),
-            (("medium",), ABLATION_SET, s30),
-            (("small", "medium", "large"), ("ours",), s30),
-            (("xl",), ("ours",), (42,)),
-        ]
+        blocks = _paper_blocks(known)
     elif name == "ci":
         others = [m for m in ("greedy", "dart-dag", "random", "lip-lp", "flat-bb") if m in known][:2]
-        blocks = [(("factory", "small"), ["ours", *others], (42, 43))]
+        blocks = [(("factory", "small"), ["ours", *others], (42, 43), (0.0,), ("declared",))]
+    elif name == "stress-quick":  # 60 factory jobs, about a minute on 2 workers
+        blocks = [(("factory",), ("ours", "greedy"), (42, 43, 44), STRESS_LEVELS, BOTH_MODES)]
     else:
         raise UserError(f"--preset: unknown preset {name!r} (known: {', '.join(PRESETS)})")
     jobs: set[Job] = set()
     missing: set[str] = set()
-    for scenarios, methods, seeds in blocks:
+    for scenarios, methods, seeds, stresses, modes in blocks:
         for m in methods:
             if m not in known:
                 missing.add(m)
                 continue
-            jobs.update(Job(s, m, seed) for s in scenarios for seed in seeds)
+            jobs.update(Job(s, m, seed, x, h) for s in scenarios for seed in seeds for x in stresses for h in modes)
     return order_jobs(jobs), sorted(missing, key=method_sort_key)
 
 
-PRESETS: tuple[str, ...] = ("paper", "ci")
+PRESETS: tuple[str, ...] = ("paper", "ci", "stress-quick")
 
 
 def order_jobs(jobs: Iterable[Job]) -> list[Job]:
     """Small scenarios first (quick feedback), then seed by seed across the methods, so a grid stopped early
     leaves every method of a scenario with about the same number of seeds."""
-    return sorted(jobs, key=lambda j: (scenario_sort_key(j.scenario), j.seed, method_sort_key(j.method)))
+    return sorted(jobs, key=lambda j: (scenario_sort_key(j.cell), j.seed, method_sort_key(j.method)))
 
 
 # ----------------------------------------------------------------------------------------------------- one job
@@ -171,11 +265,12 @@ def run_job(job: Job, out_dir: str) -> dict[str, Any]:
 
     out = Path(out_dir)
     _clear(out, job)
-    row: dict[str, Any] = {"scenario": job.scenario, "seed": job.seed, "method": job.method}
+    row = job.row()
     t0 = time.monotonic()
     try:
         ledger_path(out, job).parent.mkdir(parents=True, exist_ok=True)
-        result = run_mission(job.scenario, job.seed, job.method, peers="inproc", ledger=ledger_path(out, job))
+        result = run_mission(job.scenario, job.seed, job.method, peers="inproc", ledger=ledger_path(out, job),
+                             stress=job.stress, hazards=job.hazards)
         row["status"], row["error"] = "ok", ""
         for k, v in metrics_row(result.metrics).items():
             row.setdefault(k, v)
@@ -202,7 +297,7 @@ def write_row(out: Path, job: Job, row: dict[str, Any]) -> None:
 
 # ------------------------------------------------------------------------------------------------ aggregation
 
-BASE_COLUMNS: tuple[str, ...] = ("scenario", "seed", "method", "status", "error")
+BASE_COLUMNS: tuple[str, ...] = ("scenario", "seed", "method", "status", "error")  # then stress, hazards if any
 SUMMARY_KEYS: tuple[str, ...] = (
     "raw_completion", "safe_completion", "invalid", "invalid_knowable", "invalid_unforeseeable", "lock_violations", "duplicates", "abandoned",
     "disruption_events", "viol_per_100", "recovery_epochs", "executable_nodes", "epochs", "candidate_evals",
@@ -221,11 +316,11 @@ def columns(rows: Sequence[dict[str, Any]]) -> list[str]:
 
 
 def cells(rows: Iterable[dict[str, Any]]) -> dict[str, dict[str, list[dict[str, Any]]]]:
-    """ok rows grouped scenario -> method (both in the paper's order)."""
+    """ok rows grouped cell -> method (both in the paper's order; a cell is `row_cell`)."""
     grouped: dict[str, dict[str, list[dict[str, Any]]]] = {}
     for r in rows:
         if r.get("status") == "ok":
-            grouped.setdefault(r["scenario"], {}).setdefault(r["method"], []).append(r)
+            grouped.setdefault(row_cell(r), {}).setdefault(r["method"], []).append(r)
     return {s: {m: grouped[s][m] for m in sorted(grouped[s], key=method_sort_key)}
             for s in sorted(grouped, key=scenario_sort_key)}
 
@@ -251,14 +346,14 @@ def std(xs: Sequence[float]) -> float | None:
 
 
 def summary(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, dict[str, Any]]]:
-    """scenario -> method -> {n, failed, <metric>: mean} for the `--json` output."""
+    """cell -> method -> {n, failed, <metric>: mean} for the `--json` output."""
     failed: dict[tuple[str, str], int] = {}
     for r in rows:
         if r.get("status") != "ok":
-            failed[(r["scenario"], r["method"])] = failed.get((r["scenario"], r["method"]), 0) + 1
+            failed[(row_cell(r), r["method"])] = failed.get((row_cell(r), r["method"]), 0) + 1
     out: dict[str, dict[str, dict[str, Any]]] = {}
     grouped = cells(rows)
-    keys = {(r["scenario"], r["method"]) for r in rows}
+    keys = {(row_cell(r), r["method"]) for r in rows}
     for s, m in sorted(keys, key=lambda k: (scenario_sort_key(k[0]), method_sort_key(k[1]))):
         ok = grouped.get(s, {}).get(m, [])
         entry: dict[str, Any] = {"n": len(ok), "failed": failed.get((s, m), 0)}

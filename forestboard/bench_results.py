@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from forestboard import paper_numbers as paper
-from forestboard.bench import cells, display, mean, std, values
+from forestboard.bench import cells, display, mean, row_cell, std, values
 from forestboard.bench_tables import NOTES, median_iqr, pm, tables
 
 NOTES_BEGIN = "<!-- notes:begin (hand-written; kept when the page is regenerated) -->"
@@ -149,7 +149,7 @@ def _not_run(jobs: Sequence[Any]) -> list[str]:
         return []
     per: dict[tuple[str, str], list[int]] = {}
     for j in jobs:
-        per.setdefault((j.scenario, j.method), []).append(j.seed)
+        per.setdefault((j.cell, j.method), []).append(j.seed)
     lines = [f"- **not run**: {len(jobs)} job(s) of the grid were not done when this page was written:"]
     for (s, m), seeds in per.items():
         lines.append(f"  - {display(s)} {display(m)}: {len(seeds)} seed(s) ({min(seeds)}-{max(seeds)})")
@@ -168,7 +168,7 @@ def _grid_facts(rows: list[dict[str, Any]], workers: int, wall_s: float) -> list
         lines.append(f"- {display(s)}: {len(xs)} runs, {sum(xs) / 60:.1f} min of job wall-clock "
                      f"({mean(xs) or 0:.1f} ± {std(xs) or 0:.1f} s per run, peers and physics included)")
     for r in failed[:10]:
-        lines.append(f"- failed: {r['scenario']} seed {r['seed']} {r['method']}: {r.get('error', '')}")
+        lines.append(f"- failed: {row_cell(r)} seed {r['seed']} {r['method']}: {r.get('error', '')}")
     return lines
 
 

@@ -1,5 +1,8 @@
 """The paper's Tables 3-6 as Markdown, built from bench rows: each table appears only for the cells the grid holds,
-in the paper's layout (mean ± std; median [IQR] for decision epochs and candidate evaluations in Table 6)."""
+in the paper's layout (mean ± std; median [IQR] for decision epochs and candidate evaluations in Table 6).
+Table 3 holds every factory cell (a Cell column appears once there is more than the plain "factory": stress
+levels, sensed mode), Table 4 every Medium and Large cell (both hazard modes, any stress); Tables 5 and 6 keep to
+the plain cells (stress 0, declared hazards), as the paper's do."""
 
 from __future__ import annotations
 
@@ -7,7 +10,9 @@ import statistics
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from forestboard.bench import ABLATION_SET, PAPER_BASELINES, SCALE_ORDER, cells, display, mean, std, values
+from forestboard.bench import (
+    ABLATION_SET, PAPER_BASELINES, SCALE_ORDER, cells, display, mean, row_cell, split_cell, std, values,
+)
 
 Rows = list[dict[str, Any]]
 
@@ -78,11 +83,11 @@ RUNTIME_COLUMNS: list[Column] = [
 
 
 def _failed_note(rows: Rows, keys: set[tuple[str, str]]) -> list[str]:
-    bad = [r for r in rows if r.get("status") != "ok" and (r["scenario"], r["method"]) in keys]
+    bad = [r for r in rows if r.get("status") != "ok" and (row_cell(r), r["method"]) in keys]
     if not bad:
         return []
     lines = ["", f"{len(bad)} run(s) of these cells failed and are left out of the means:"]
-    lines += [f"- {r['scenario']} seed {r['seed']} {r['method']}: {r.get('error', '')}" for r in bad[:20]]
+    lines += [f"- {row_cell(r)} seed {r['seed']} {r['method']}: {r.get('error', '')}" for r in bad[:20]]
     if len(bad) > 20:
         lines.append(f"- ... and {len(bad) - 20} more (see runs.csv)")
     return lines
@@ -97,12 +102,15 @@ def tables(rows: Rows) -> dict[str, list[str]]:
     """Table name -> its Markdown lines (only the tables whose cells the rows hold)."""
     grid = cells(rows)
     out: dict[str, list[str]] = {}
-    if "factory" in grid:
-        body = [[display(m), *(f(rs) for _, f in FACTORY_COLUMNS)] for m, rs in grid["factory"].items()]
+    factory = [c for c in grid if split_cell(c)[0] == "factory"]
+    if factory:
+        lead = ["Cell"] if factory != ["factory"] else []
+        body = [[*([display(c)] if lead else []), display(m), *(f(rs) for _, f in FACTORY_COLUMNS)]
+                for c in factory for m, rs in grid[c].items()]
         out["table3"] = ["### Table 3 — factory validation", "",
-                         *_md(["Method", *(h for h, _ in FACTORY_COLUMNS)], body),
-                         *_failed_note(rows, {("factory", m) for m in grid["factory"]})]
-    main = [s for s in ("medium", "large") if s in grid]
+                         *_md([*lead, "Method", *(h for h, _ in FACTORY_COLUMNS)], body),
+                         *_failed_note(rows, {(c, m) for c in factory for m in grid[c]})]
+    main = [c for c in grid if split_cell(c)[0] in ("medium", "large")]
     if main:
         body = [[display(s), display(m), *(f(rs) for _, f in MAIN_COLUMNS)]
                 for s in main for m, rs in grid[s].items() if in_table4(m)]

@@ -37,12 +37,18 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     b.add_argument("--scenarios", metavar="LIST", help="comma-separated scenarios (default factory)")
     b.add_argument("--methods", metavar="LIST", help="comma-separated methods (default: every registered method)")
     b.add_argument("--seeds", metavar="SEEDS", help="a range 42-71, a list 42,43, or both (default 42)")
+    b.add_argument("--stress", metavar="LIST", help="comma-separated stress levels in [0, 1], e.g. 0,0.25,0.5,0.75,1 "
+                                                    "(default 0); a cell at stress s != 0 is named <scenario>@<s>")
+    b.add_argument("--hazards", metavar="LIST", help="comma-separated hazard modes: declared (the site schedule is "
+                                                     "declared with the mission, default) and/or sensed (robots "
+                                                     "report hazards; cells named <scenario>:sensed)")
     b.add_argument("--peers", choices=("inproc", "processes"), default="inproc",
                    help="robot peers as threads in the job's process (default); processes is not supported by bench")
     b.add_argument("--jobs", type=int, default=None, metavar="N", help="worker processes (default: the CPU count)")
     b.add_argument("--out", default="bench-out", metavar="DIR", help="output folder (default bench-out)")
     b.add_argument("--preset", metavar="NAME", help=f"a named grid: {', '.join(bench.PRESETS)} (replaces "
-                                                    "--scenarios/--methods/--seeds)")
+                                                    "--scenarios/--methods/--seeds/--stress/--hazards; "
+                                                    "stress-quick is a one-minute factory stress sweep)")
     b.add_argument("--json", action="store_true", help="print a summary (scenario -> method -> means, n) as JSON")
     b.add_argument("--results", metavar="FILE", help="also write a results page (Markdown) comparing to the paper; "
                                                      "its plots are copied to img/results/ beside FILE")
@@ -62,8 +68,9 @@ def _split(text: str, flag: str) -> list[str]:
 
 def grid_from_args(args: argparse.Namespace, known_methods: list[str], known_scenarios: tuple[str, ...]) -> list[bench.Job]:
     if args.preset:
-        if args.scenarios or args.methods or args.seeds:
-            raise UserError("--preset replaces --scenarios, --methods and --seeds; give one or the other")
+        if args.scenarios or args.methods or args.seeds or args.stress or args.hazards:
+            raise UserError("--preset replaces --scenarios, --methods, --seeds, --stress and --hazards; give one or "
+                            "the other")
         jobs, missing = bench.preset_grid(args.preset, known_methods)
         if missing:
             print(f"bench: preset {args.preset}: methods not registered, left out: {', '.join(missing)}",
@@ -78,7 +85,10 @@ def grid_from_args(args: argparse.Namespace, known_methods: list[str], known_sce
         if m not in known_methods:
             raise UserError(f"--methods: unknown method {m!r} (known: {', '.join(sorted(known_methods))})")
     seeds = bench.parse_seeds(args.seeds or "42")
-    return bench.order_jobs(bench.Job(s, m, seed) for s in scenarios for m in methods for seed in seeds)
+    stresses = bench.parse_stresses(args.stress or "0")
+    modes = bench.parse_hazards(args.hazards or "declared")
+    return bench.order_jobs(bench.Job(s, m, seed, x, h) for s in scenarios for m in methods for seed in seeds
+                            for x in stresses for h in modes)
 
 
 def _prepare_out(out: Path) -> None:
@@ -99,7 +109,7 @@ def _fmt_s(s: float) -> str:
 
 
 def _row_brief(r: dict[str, Any]) -> str:
-    head = f"{r['scenario']} s{r['seed']} {r['method']}"
+    head = f"{bench.row_cell(r)} s{r['seed']} {r['method']}"
     if r.get("status") != "ok":
         return f"{head}: FAILED {r.get('error', '')}"
     dt = r.get("decision_time_s") or 0.0
@@ -140,14 +150,13 @@ def run_grid(jobs: list[bench.Job], out: Path, workers: int, quiet: bool = False
                     broken = True
                     attempts[j] = attempts.get(j, 0) + 1
                     if attempts[j] >= 2:
-                        row = {"scenario": j.scenario, "seed": j.seed, "method": j.method, "status": "failed",
-                               "error": "worker process died while running this job"}
+                        row = {**j.row(), "status": "failed", "error": "worker process died while running this job"}
                         bench.write_row(out, j, row)
                     else:
                         pending.append(j)
                         continue
                 except Exception as err:  # noqa: BLE001
-                    row = {"scenario": j.scenario, "seed": j.seed, "method": j.method, "status": "failed",
+                    row = {**j.row(), "status": "failed",
                            "error": f"{type(err).__name__}: {' '.join(str(err).split())}"[:300]}
                     bench.write_row(out, j, row)
                 rows[j] = row
@@ -203,7 +212,7 @@ def _command(args: argparse.Namespace, out: str | None = None) -> str:
     parts = ["forestboard", "bench"]
     if args.preset:
         parts += ["--preset", args.preset]
-    for flag in ("scenarios", "methods", "seeds"):
+    for flag in ("scenarios", "methods", "seeds", "stress", "hazards"):
         if getattr(args, flag):
             parts += [f"--{flag}", getattr(args, flag)]
     if args.jobs:

@@ -1,6 +1,8 @@
 """PNG plots of a bench grid in the manner of the paper's figures (matplotlib, Agg backend): completion raw vs safe
-per method, raw diagnostics, Medium ablations, task-scale trend, and the runtime breakdown of the full method. A
-plot is drawn only when the grid holds its data."""
+per method, raw diagnostics, Medium ablations, task-scale trend, the runtime breakdown of the full method, and the
+stress sweep (safe completion and violations per 100 nodes against stress for every method, as the paper's
+Fig. 3(c-d); one row of panels per scenario and hazard mode that holds more than one stress level). A plot is
+drawn only when the grid holds its data."""
 
 from __future__ import annotations
 
@@ -13,7 +15,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from forestboard.bench import ABLATION_SET, SCALE_ORDER, cells, display, mean, std, values  # noqa: E402
+from forestboard.bench import (  # noqa: E402
+    ABLATION_SET, SCALE_ORDER, cells, display, method_sort_key, mean, split_cell, std, values,
+)
 
 Rows = list[dict[str, Any]]
 DIAGNOSTICS: tuple[tuple[str, str], ...] = (
@@ -169,8 +173,38 @@ def runtime(grid: dict[str, dict[str, Rows]], path: Path) -> Path | None:
     return _save(fig, path)
 
 
+def stress_sweep(grid: dict[str, dict[str, Rows]], path: Path) -> Path | None:
+    """Safe completion and violations per 100 against stress, per method, for every (scenario, hazard mode) whose
+    cells hold more than one stress level."""
+    groups: dict[tuple[str, str], dict[float, str]] = {}
+    for c in grid:
+        scenario, stress, hazards = split_cell(c)
+        groups.setdefault((scenario, hazards), {})[stress] = c
+    swept = [(k, dict(sorted(v.items()))) for k, v in groups.items() if len(v) > 1]
+    if not swept:
+        return None
+    fig, axes = plt.subplots(len(swept), 2, figsize=(10.4, 3.8 * len(swept)), squeeze=False)
+    for row, ((scenario, hazards), levels) in zip(axes, swept):
+        methods = sorted({m for c in levels.values() for m in grid[c]}, key=method_sort_key)
+        for ax, key, label in ((row[0], "safe_completion", "(c) safe completion"),
+                               (row[1], "viol_per_100", "(d) violations per 100 nodes")):
+            for m in methods:
+                pts = [(x, _ms(grid[c][m], key)) for x, c in levels.items() if m in grid[c]]
+                ax.errorbar([p[0] for p in pts], [p[1][0] for p in pts], yerr=[p[1][1] for p in pts], marker="o",
+                            capsize=2, label=display(m), linewidth=2.2 if m == "ours" else 1.2)
+            ax.set_xlabel("stress")
+            ax.set_title(f"{display(scenario)} ({hazards} hazards): {label}", fontsize=10)
+            ax.set_ylim(bottom=0)
+            ax.grid(alpha=0.3)
+        row[0].set_ylim(0, 1.05)
+        row[1].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 PLOTS = (("completion_raw_vs_safe.png", completion), ("diagnostics.png", diagnostics),
-         ("ablations.png", ablations), ("task_scale.png", task_scale), ("runtime_breakdown.png", runtime))
+         ("ablations.png", ablations), ("task_scale.png", task_scale), ("runtime_breakdown.png", runtime),
+         ("stress_sweep.png", stress_sweep))
 
 
 def write_plots(rows: Sequence[dict[str, Any]], out: Path) -> list[Path]:
