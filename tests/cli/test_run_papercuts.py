@@ -170,3 +170,16 @@ def test_run_json_reports_stress_and_hazards_and_the_ledger_declares_them(
     with MCAPStore.open(tmp_path / "s.mcap", "r") as store:
         decl = decode_event(next(iter(store.read(0, 1))).payload)
     assert isinstance(decl, MissionDeclared) and (decl.stress, decl.hazards, decl.constraints) == (0.5, "sensed", ())
+
+
+@pytest.mark.network
+@pytest.mark.timeout(120)
+def test_governor_resume_refuses_a_ledger_declared_at_another_stress_or_hazard_mode(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    ledger = tmp_path / "s.mcap"
+    assert main(["run", "factory", "--peers", "inproc", "--quiet", "--stress", "0.5", "--ledger", str(ledger)]) == 0
+    capsys.readouterr()
+    for flags in (["--stress", "0"], ["--stress", "0.5", "--hazards", "sensed"]):
+        code, _, err = _run(capsys, "governor", "factory", "--ledger", str(ledger), "--resume",
+                            "--listen", free_endpoint(), *flags)
+        assert code == 2 and "declared at stress 0.5 with declared hazards" in _one_line(err)
