@@ -183,3 +183,20 @@ def test_governor_resume_refuses_a_ledger_declared_at_another_stress_or_hazard_m
         code, _, err = _run(capsys, "governor", "factory", "--ledger", str(ledger), "--resume",
                             "--listen", free_endpoint(), *flags)
         assert code == 2 and "declared at stress 0.5 with declared hazards" in _one_line(err)
+
+
+@pytest.mark.network
+@pytest.mark.timeout(300)
+def test_a_stressed_sensed_mission_writes_the_same_ledger_with_robot_processes(tmp_path: Path) -> None:
+    """Robot processes learn the stress level from the declaration and simulate that world: the lockstep ledger
+    is byte-identical to the in-process one (at stress 0.5 the factory has another layout)."""
+    import json
+
+    heads = []
+    for peers in ("inproc", "processes"):
+        done, _ = _forestboard("run", "factory", "--stress", "0.5", "--hazards", "sensed", "--peers", peers,
+                               "--insecure", "--quiet", "--json", "--ledger", str(tmp_path / f"{peers}.mcap"),
+                               timeout=280)
+        assert done.returncode == 0, done.stderr
+        heads.append(json.loads(done.stdout)["head_hash"])
+    assert heads[0] == heads[1]
