@@ -35,10 +35,6 @@ from __future__ import annotations
 import json
 import os
 import socket
-import subprocess
-import sys
-import tempfile
-import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,21 +42,18 @@ from typing import Any
 
 
 from forestboard.errors import UserError
+from forestboard.launch import Launch
 from forestboard.methods import Method, method
-from governor.events import MissionDeclared
+from governor.events import HAZARD_MODES, MissionDeclared
 from governor.keys import valid_id
 from governor.journal import Journal, ledger_schema
 from governor.service import GovernorService, Progress
 from governor.state import state_digest
 from ledger import MCAPStore
-from peers.bus_memory import MemoryNetwork
 from peers.convert import declare
-from peers.replica import DecodedFrames
-from peers.runner import PeerRunner
 from replay.auditor import audit_ledger
 from replay.metrics import Metrics
 from sim2d import NAMES, Scenario, Sim2dError, generate
-from sim2d.planner import GridCache
 
 
 @dataclass
@@ -79,12 +72,15 @@ class RunResult:
     metrics: Metrics
     stats: dict[str, Any]
     security: str = "in-process (no network)"
-    proposal_time_s: float | None = None  # seconds generating proposals (see _Launch.proposal_time); None: unknown
+    proposal_time_s: float | None = None  # seconds generating proposals (see Launch.proposal_time); None: unknown
+    stress: float = 0.0
+    hazards: str = "declared"
 
     def summary(self) -> dict[str, Any]:
         m = self.metrics
         return {
-            "scenario": self.scenario, "seed": self.seed, "method": self.method, "peers": self.peers,
+            "scenario": self.scenario, "seed": self.seed, "stress": self.stress, "hazards": self.hazards,
+            "method": self.method, "peers": self.peers,
             "mode": self.mode, "ledger": self.ledger, "events": self.events, "version": self.version,
             "head_hash": self.head_hash, "state_digest": self.state_digest, "processes": self.processes,
             "security": self.security,
@@ -99,9 +95,11 @@ class RunResult:
         }
 
 
-def scenario_or_error(name: str, seed: int) -> Scenario:
+def scenario_or_error(name: str, seed: int, stress: float = 0.0) -> Scenario:
+    if not 0.0 <= stress <= 1.0:  # NaN too
+        raise UserError(f"--stress must be a number in [0, 1], not {stress:g}")
     try:
-        return generate(name, seed)
+        return generate(name, seed, stress)
     except Sim2dError as err:
         text = str(err)
         raise UserError(text if all(n in text for n in NAMES) else f"{text} (valid scenarios: {', '.join(NAMES)})") \
@@ -156,10 +154,10 @@ class AgentSpec:
                                     request_timeout=60.0, no_structured=False))
 
 
-def _declaration(scn: Scenario, meth: Method, agent: AgentSpec | None) -> MissionDeclared:
+def _declaration(scn: Scenario, meth: Method, agent: AgentSpec | None, hazards: str) -> MissionDeclared:
     """The mission declaration `meth` runs `scn` under (with the agent as a declared source)."""
     return declare(scn, meth.name, beta=meth.beta, sources=(agent.source,) if agent else (),
-                   blackboard=meth.policy.blackboard)
+                   blackboard=meth.policy.blackboard, hazards=hazards)
 
 
 def run_mission(
@@ -176,14 +174,17 @@ def run_mission(
     agent: AgentSpec | None = None,
     foxglove: int | None = None,
     on_live: Callable[[int], None] | None = None,
+    stress: float = 0.0,
+    hazards: str = "declared",
 ) -> RunResult:
     """Run one mission (with `agent` as a declared proposal source when given) and audit it. With `foxglove`
-    (a port, 0 for a free one), the mission is streamed live to the Foxglove app; `on_live` is told the port."""
-    scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent)
-    decl = _declaration(scn, meth, agent)
+    (a port, 0 for a free one), the mission is streamed live to the Foxglove app; `on_live` is told the port.
+    `stress` in [0, 1] and `hazards` ("declared" or "sensed", see peers.convert.declare) are declared."""
+    scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent, stress, hazards)
+    decl = _declaration(scn, meth, agent, hazards)
     cycle = meth.cycle(seed)
     store = MCAPStore.create(path, batch_schema=ledger_schema())
-    launch = _Launch(peers, agent)
+    launch = Launch(peers, agent)
     live = None
     try:
         journal = Journal(store, snapshot_every=1000)
@@ -212,16 +213,22 @@ def run_mission(
         if live is not None:
             live.close()
         store.close()
-    Path(f"{path}.run.json").write_text(json.dumps({"decision_time_s": stats["t_decide"],
-                                                    "proposal_time_s": proposal_time, "stats": stats,
-                                                    "peers": peers, "mode": mode, "processes": launch.processes,
-                                                    "security": launch.security}))
+    _sidecar(path, stats, peers, mode, launch, proposal_time)
     with MCAPStore.open(path, "r") as reread:
         metrics = audit_ledger(reread, scn, decision_time_s=stats["t_decide"])
     return RunResult(scenario=scenario, seed=seed, method=method_name, peers=peers, mode=mode, ledger=str(path),
                      events=head.count, version=final.version, head_hash=head.hash, state_digest=state_digest(final),
                      processes=launch.processes, metrics=metrics, stats=stats, security=launch.security,
-                     proposal_time_s=proposal_time)
+                     proposal_time_s=proposal_time, stress=float(scn.stress), hazards=hazards)
+
+
+def _sidecar(path: Path, stats: dict[str, Any], peers: str, mode: str, launch: Launch,
+             proposal_time: float | None) -> None:
+    """`<ledger>.run.json`: what never enters the ledger (decision and proposal wall-clock, how the peers ran)."""
+    Path(f"{path}.run.json").write_text(json.dumps({"decision_time_s": stats["t_decide"],
+                                                    "proposal_time_s": proposal_time, "stats": stats,
+                                                    "peers": peers, "mode": mode, "processes": launch.processes,
+                                                    "security": launch.security}))
 
 
 def _live(store: MCAPStore, port: int, on_live: Callable[[int], None] | None) -> Any:
@@ -247,10 +254,13 @@ def _feeding(live: Any, then: Callable[[Progress], None] | None) -> Callable[[Pr
 
 
 def _checked(scenario: str, seed: int, method_name: str, peers: str, mode: str,
-             ledger: str | os.PathLike[str] | None, agent: AgentSpec | None) -> tuple[Scenario, Method, Path]:
+             ledger: str | os.PathLike[str] | None, agent: AgentSpec | None,
+             stress: float = 0.0, hazards: str = "declared") -> tuple[Scenario, Method, Path]:
     """The scenario, the method and the ledger path of a run, every argument checked (UserError) before any
     file is made."""
-    scn = scenario_or_error(scenario, seed)
+    if hazards not in HAZARD_MODES:
+        raise UserError(f"--hazards must be one of {', '.join(HAZARD_MODES)}, not {hazards!r}")
+    scn = scenario_or_error(scenario, seed, stress)
     meth = method_or_error(method_name)
     if peers not in ("inproc", "processes"):
         raise UserError(f"--peers must be inproc or processes, not {peers!r}")
@@ -270,100 +280,6 @@ def _checked(scenario: str, seed: int, method_name: str, peers: str, mode: str,
     elif not path.parent.is_dir():
         raise UserError(f"{path.parent}: no such folder for --ledger (create it first)")
     return scn, meth, path
-
-
-class _Launch:
-    """The robot peers and the agent of one run: threads over an in-memory bus, or child processes ended by
-    their pid when the run ends or fails."""
-
-    def __init__(self, peers: str, agent: AgentSpec | None) -> None:
-        self.peers, self.agent = peers, agent
-        self.threads: list[threading.Thread] = []
-        self.runners: list[Any] = []  # the in-process robot runners and agent client (their proposal time)
-        self.children: list[subprocess.Popen[bytes]] = []
-        self.child_args: list[str] = []
-        self.bus: Any = None
-        self.processes = 1
-        self.security = "in-process (no network)"
-        self.log = tempfile.TemporaryFile()  # the children's stderr: a file, never an unread pipe that fills up
-        self.timing = tempfile.TemporaryDirectory(prefix="fb-timing-")  # robot processes' bid time (--timing-out)
-        self.robots: list[str] = []
-
-    def threads_over_memory(self, decl: Any) -> tuple[Any, None]:
-        net = MemoryNetwork()
-        bus = net.bus()  # the governor's, made first
-        grids, frames = GridCache(size=4), DecodedFrames()
-        self.runners = [PeerRunner(net.bus(), decl.mission, r.id, grids=grids, frames=frames) for r in decl.robots]
-        if self.agent is not None:
-            from peers.agent import AgentClient
-
-            self.runners.append(AgentClient(net.bus(), decl.mission, self.agent.source, self.agent.backend_object()))
-        runs = [r.run for r in self.runners]
-        self.threads = [threading.Thread(target=run, name=f"run-{k}", daemon=True) for k, run in enumerate(runs)]
-        return bus, None
-
-    def proposal_time(self, governor_side: float, robot_bids: bool) -> float | None:
-        """Seconds spent generating proposals: the governor-side sources, plus the robots' bid planning when
-        the method uses their bids, plus an agent's answers; None when a part ran in another process."""
-        if self.peers == "processes":
-            names = (self.robots if robot_bids else []) + ([self.agent.source] if self.agent is not None else [])
-            others = self._timings(names)
-            return None if others is None else governor_side + others
-        total = governor_side
-        for r in self.runners:
-            if isinstance(r, PeerRunner):
-                total += r.peer.t_bids if robot_bids and r.peer is not None else 0.0
-            else:
-                total += r.t_propose
-        return total
-
-    def _timings(self, names: list[str]) -> float | None:
-        """The proposal seconds the child processes `names` wrote (--timing-out), summed; None when one of them
-        left no readable file."""
-        total = 0.0
-        for name in names:
-            try:
-                total += float(json.loads((Path(self.timing.name) / f"{name}.json").read_text())["proposal_time_s"])
-            except (OSError, ValueError, KeyError, TypeError):
-                return None
-        return total
-
-    def _timing_args(self, name: str) -> list[str]:
-        return ["--timing-out", str(Path(self.timing.name) / f"{name}.json")]
-
-    def start(self, decl: Any) -> None:
-        for t in self.threads:
-            t.start()
-        if self.peers != "processes":
-            return
-        self.robots = [r.id for r in decl.robots]
-        cmds = [["peer", "--robot", rid, *self._timing_args(rid)] for rid in self.robots]
-        if self.agent is not None:
-            cmds.append(["agent", *self.agent.cli_args(), *self._timing_args(self.agent.source)])
-        for cmd in cmds:
-            self.children.append(subprocess.Popen(
-                [sys.executable, "-m", "forestboard", *cmd, "--mission", decl.mission, *self.child_args],
-                stdout=subprocess.DEVNULL, stderr=self.log))
-        self.processes += len(self.children)
-
-    def wait(self) -> None:
-        for t in self.threads:
-            t.join(timeout=30)
-        for c in self.children:
-            try:
-                c.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                c.kill()
-
-    def close(self) -> None:
-        for c in self.children:
-            if c.poll() is None:
-                c.kill()
-                c.wait(timeout=10)
-        self.log.close()
-        self.timing.cleanup()
-        if self.bus is not None:
-            self.bus.close()
 
 
 def keys_dir_for(ledger: Path) -> Path:

@@ -56,9 +56,9 @@ def test_with_robot_processes_the_robots_bid_time_comes_back_beside_the_ledger(
 
 def test_the_files_the_children_write_are_what_the_run_sums(tmp_path: Path) -> None:
     from forestboard.cmd_run import write_timing
-    from forestboard.session import _Launch
+    from forestboard.launch import Launch
 
-    launch = _Launch("processes", None)
+    launch = Launch("processes", None)
     try:
         launch.robots = ["r01", "r02"]
         folder = Path(launch.timing.name)

@@ -140,3 +140,63 @@ def test_governor_exits_1_when_no_robot_joins(tmp_path: Path) -> None:
     with MCAPStore.open(ledger, "r") as store:
         assert store.head().count == 1  # the declaration alone: no empty mission was run
     assert done.stdout == ""
+
+
+@pytest.mark.parametrize("command", ["run", "governor"])
+@pytest.mark.parametrize("flags, says", [(("--stress", "2"), "--stress must be a number in [0, 1]"),
+                                         (("--stress", "abc"), "--stress must be a number in [0, 1]"),
+                                         (("--stress", "nan"), "--stress must be a number in [0, 1]"),
+                                         (("--hazards", "guessed"), "--hazards must be one of declared, sensed")])
+def test_bad_stress_or_hazards_is_one_line_and_writes_nothing(command: str, flags: tuple[str, ...], says: str,
+                                                              tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    extra = ["--peers", "inproc"] if command == "run" else ["--listen", "tcp/127.0.0.1:1"]
+    code, _, err = _run(capsys, command, "factory", "--ledger", str(tmp_path / "x.mcap"), *extra, *flags)
+    assert code == 2 and says in _one_line(err)
+    assert not (tmp_path / "x.mcap").exists()
+
+
+def test_run_json_reports_stress_and_hazards_and_the_ledger_declares_them(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from governor.events import MissionDeclared, decode_event
+    from ledger import MCAPStore
+
+    code, out, _ = _run(capsys, "run", "factory", "--peers", "inproc", "--quiet", "--json", "--stress", "0.5",
+                        "--hazards", "sensed", "--ledger", str(tmp_path / "s.mcap"))
+    summary = json.loads(out)
+    assert code == 0 and (summary["stress"], summary["hazards"]) == (0.5, "sensed")
+    with MCAPStore.open(tmp_path / "s.mcap", "r") as store:
+        decl = decode_event(next(iter(store.read(0, 1))).payload)
+    assert isinstance(decl, MissionDeclared) and (decl.stress, decl.hazards, decl.constraints) == (0.5, "sensed", ())
+
+
+@pytest.mark.network
+@pytest.mark.timeout(120)
+def test_governor_resume_refuses_a_ledger_declared_at_another_stress_or_hazard_mode(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    ledger = tmp_path / "s.mcap"
+    assert main(["run", "factory", "--peers", "inproc", "--quiet", "--stress", "0.5", "--ledger", str(ledger)]) == 0
+    capsys.readouterr()
+    for flags in (["--stress", "0"], ["--stress", "0.5", "--hazards", "sensed"]):
+        code, _, err = _run(capsys, "governor", "factory", "--ledger", str(ledger), "--resume",
+                            "--listen", free_endpoint(), *flags)
+        assert code == 2 and "declared at stress 0.5 with declared hazards" in _one_line(err)
+
+
+@pytest.mark.network
+@pytest.mark.timeout(300)
+def test_a_stressed_sensed_mission_writes_the_same_ledger_with_robot_processes(tmp_path: Path) -> None:
+    """Robot processes learn the stress level from the declaration and simulate that world: the lockstep ledger
+    is byte-identical to the in-process one (at stress 0.5 the factory has another layout)."""
+    import json
+
+    heads = []
+    for peers in ("inproc", "processes"):
+        done, _ = _forestboard("run", "factory", "--stress", "0.5", "--hazards", "sensed", "--peers", peers,
+                               "--insecure", "--quiet", "--json", "--ledger", str(tmp_path / f"{peers}.mcap"),
+                               timeout=280)
+        assert done.returncode == 0, done.stderr
+        heads.append(json.loads(done.stdout)["head_hash"])
+    assert heads[0] == heads[1]
