@@ -168,7 +168,7 @@ BOTH_MODES: tuple[str, ...] = ("declared", "sensed")
 
 
 def _paper_blocks(known: set[str]) -> list[Block]:
-    """The paper preset: 521 jobs with the 13 registered methods, about 2,770 s of job time at the per-run costs
+    """The paper preset: 551 jobs with the 13 registered methods, about 2,770 s of job time at the per-run costs
     of ours (factory 0.9 s, medium 4.5 s, large 22 s; small ~1.5 s, xl ~60 s), i.e. ~23 min on 2 workers; several
     baselines cost 2-5 times as much as ours on Medium (Greedy ~25 s), which brings it to about 45-60 min:
     - Table 3: factory x every method x 5 seeds (65 jobs);
@@ -177,7 +177,9 @@ def _paper_blocks(known: set[str]) -> list[Block]:
     - Table 5: the Medium ablations x 10 seeds, declared (40 jobs beyond Table 4's);
     - Table 6 / task scale: ours on Small, Medium and Large x 10 seeds and XL seed 42 (16 jobs beyond the above);
     - the stress sweep (Fig. 3(c-d)): factory x PAPER_BASELINES x stress 0, 0.25, 0.5, 0.75, 1 x 5 seeds, declared
-      (140 jobs beyond Table 3's), and ours and greedy over the same sweep in sensed mode (50 jobs).
+      (140 jobs beyond Table 3's), and ours and greedy over the same sweep in sensed mode (50 jobs);
+    - what the verifier stops: noisy-agent and noisy-agent-unverified on Medium x 10 seeds and Large x 5 seeds
+      (30 jobs).
     A grid stopped early keeps every method of a cell at about the same seed count (see order_jobs)."""
     s5, s10 = range(42, 47), range(42, 52)
     declared = ("declared",)
@@ -190,6 +192,8 @@ def _paper_blocks(known: set[str]) -> list[Block]:
         (("xl",), ("ours",), (42,), (0.0,), declared),
         (("factory",), PAPER_BASELINES, s5, STRESS_LEVELS, declared),
         (("factory",), ("ours", "greedy"), s5, STRESS_LEVELS, ("sensed",)),
+        (("medium",), NOISY_METHODS, s10, (0.0,), declared),
+        (("large",), NOISY_METHODS, s5, (0.0,), declared),
     ]
 
 

@@ -87,6 +87,8 @@ def test_the_paper_preset_holds_both_modes_and_a_factory_stress_sweep() -> None:
             assert (c, m) in cells
         for x in ("factory", "factory@0.25", "factory@0.5", "factory@0.75", "factory@1"):
             assert (x, m) in cells
-    assert len(jobs) == 521  # the count written in forestboard.bench._paper_blocks
+    for m in bench.NOISY_METHODS:  # what the verifier stops, on Medium and Large
+        assert ("medium", m) in cells and ("large", m) in cells
+    assert len(jobs) == 551  # the count written in forestboard.bench._paper_blocks
     quick, _ = bench.preset_grid("stress-quick", list(METHODS))
     assert len(quick) == 60 and {j.scenario for j in quick} == {"factory"}
