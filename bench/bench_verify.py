@@ -39,12 +39,13 @@ def xl_state() -> State:
         mu_e=grid_from_array(mu, 1.0), sigma_e=grid_from_array(sig, 1.0),
         mu_t=grid_from_array(0.5 * mu, 1.0), sigma_t=grid_from_array(sig, 1.0),
         blocked=tuple(int(c) for c in rng.choice(SIDE * SIDE, size=200, replace=False) if c // SIDE > 60),
+        sensor_sigma_e=0.1, sensor_sigma_t=0.1,
     )
     decl = msgspec.structs.replace(synthetic.declaration(nodes=700, robots=24, trees=24, seed=1), world=world)
     s = evolve(initial_state(), decl)
     s = fold(s, list(synthetic.drive(s, seed=1, max_events=400)))
     cells = tuple(int(c) for c in rng.choice(SIDE * 60, size=300, replace=False))
-    vals = tuple(float(v) for v in (1.0 + rng.random(4 * len(cells))))
+    vals = tuple(float(v) for v in (1.0 + rng.random(2 * len(cells))))
     r = s.robots["r00"]
     return evolve(s, FeedbackRecorded(epoch=s.epoch, robot="r00", tick=s.tick, x=r.x, y=r.y, energy=r.energy,
                                       observations=(Observation(kind="terrain", cells=cells, values=vals),)))

@@ -74,13 +74,13 @@ class EpochEnded(Event, tag="epoch-ended", kw_only=True):
 
 
 class Observation(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
-    """What a robot sensed: `kind` is obstacle (cells now known blocked), clear (cells sensed free), terrain (cell
-    estimates), hazard (a temporary spatial danger over cells until a tick) or site (an ungrounded node's site,
-    with the attributes and any descendants the observation reveals)."""
+    """What a robot sensed: `kind` is obstacle (cells now known blocked), clear (cells sensed free), terrain
+    (measured cell costs, taken with the declared sensor noise), hazard (a temporary spatial danger over cells until
+    a tick) or site (an ungrounded node's site, with the attributes and any descendants the observation reveals)."""
 
     kind: str
     cells: tuple[int, ...] = ()
-    values: tuple[float, ...] = ()  # terrain: μ_E, σ_E, μ_T, σ_T per cell, flattened
+    values: tuple[float, ...] = ()  # terrain: measured μ_E, μ_T per cell, flattened (governor.sensing)
     node: str | None = None
     until: int | None = None
     attrs: Attributes | None = None

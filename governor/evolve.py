@@ -43,8 +43,9 @@ from governor.events import (
     event_kind,
 )
 from governor.forest import Readiness, preds_done
-from governor.model import ACTIVE, CellBelief, Node, NodeSpec, NodeState, Trigger, next_state
+from governor.model import ACTIVE, Node, NodeSpec, NodeState, Trigger, next_state
 from governor.proposals import BlackboardDelta, ForestDelta
+from governor.sensing import observe_terrain, terrain_problem
 from governor.state import Lock, Mission, RepairRecord, RobotRecord, State, TaskRecord
 
 replace = msgspec.structs.replace
@@ -380,14 +381,11 @@ def _observe(d: Draft, e: FeedbackRecorded) -> None:
                 for c in ob.cells:
                     blocked.pop(c, None)
             d.w("sensed").update(dict.fromkeys(ob.cells, seen))
-        elif ob.kind == "terrain":
-            v = ob.values
-            if len(v) != 4 * len(ob.cells):
-                raise NotApplicable("feedback", "terrain observation needs four values per cell")
-            cells = d.w("cells")
-            for i, c in enumerate(ob.cells):
-                j = 4 * i
-                cells[c] = CellBelief(mu_e=v[j], sigma_e=v[j + 1], mu_t=v[j + 2], sigma_t=v[j + 3])
+        elif ob.kind == "terrain":  # a measurement: the Kalman update of governor.sensing, from the prior
+            why = terrain_problem(d.state.world, ob)
+            if why is not None:
+                raise NotApplicable("feedback", why)
+            observe_terrain(d.state.world, d.w("cells"), ob)  # type: ignore[arg-type]
 
 
 def _node_transitioned(d: Draft, e: NodeTransitioned) -> None:

@@ -30,6 +30,7 @@ from governor.model import (
 from governor.proposals import PredEdge
 from sim2d import Grounding, Scenario, Task, known_blocked
 from sim2d.scenario import rect_mask
+from sim2d.terrain import sensor_noise
 
 
 def mission_id(scenario: str, seed: int, method: str) -> str:
@@ -81,9 +82,10 @@ def node_spec(task: Task, *, grounded: bool) -> NodeSpec:
 
 def declare(scn: Scenario, method: str, *, beta: float = 1.0, gamma: float = 1.0, epoch_ticks: int = 20,
             max_epochs: int = 1500, sources: Sequence[str] = ()) -> MissionDeclared:
-    """The mission declaration of a scenario: initial forest, team, resources, prior belief, known obstacles, and
-    the proposal sources (participant ids, none a robot's) that answer every lockstep epoch. ValueError for a
-    source id that is not a valid participant id or names a robot."""
+    """The mission declaration of a scenario: initial forest, team, resources, prior belief, known obstacles, the
+    robots' terrain sensor noise (sim2d.terrain.sensor_noise), and the proposal sources (participant ids, none a
+    robot's) that answer every lockstep epoch. ValueError for a source id that is not a valid participant id or
+    names a robot."""
     bad = [s for s in sources if not keys.valid_id(s) or any(r.id == s for r in scn.robots)]
     if bad:
         raise ValueError(f"a proposal source must be a participant id (1-64 letters, digits, '_' or '-') that names "
@@ -92,9 +94,11 @@ def declare(scn: Scenario, method: str, *, beta: float = 1.0, gamma: float = 1.0
     blocked = known_blocked(scn)
     cells = tuple(int(cy * width + cx) for cy, cx in zip(*blocked.nonzero(), strict=True))
     surveyed = np.frombuffer(scn.surveyed.data, dtype="<f8") > 0.5
+    noise = sensor_noise(scn.prior)
     world = WorldSpec(mu_e=_grid(scn.prior.mu_e), sigma_e=_grid(scn.prior.sigma_e), mu_t=_grid(scn.prior.mu_t),
                       sigma_t=_grid(scn.prior.sigma_t), blocked=cells,
-                      surveyed=tuple(int(c) for c in np.flatnonzero(surveyed)))
+                      surveyed=tuple(int(c) for c in np.flatnonzero(surveyed)), sensor_sigma_e=noise[0],
+                      sensor_sigma_t=noise[1])
     robots = tuple(
         RobotSpec(id=r.id, caps=tuple(sorted(r.capabilities)), power=r.power, capacity=r.energy_capacity,
                   reserve=r.energy_reserve, eta_e=r.eta_e, eta_t=r.eta_t, x=float(r.start[0]), y=float(r.start[1]),

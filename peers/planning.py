@@ -4,7 +4,9 @@ from the `State` the decision cycle hands a source. Pricing — B(C, v), the pre
 governor.cost, the rule the robots bid with too; the sources never restate it.
 
 A planner keeps one sim2d CostGrid and rebuilds it only when the belief it was built from changed: the prior
-fields are decoded once; the known-blocked cells are compared by content (the dict the grid was built from is held,
+fields are decoded once and the measured cells (`state.cells`, governor.sensing's updates) written over them
+whenever that dict changes (`evolve` replaces a dict when it writes to it, and the one the fields were built from
+is held, so identity is a sound version key) — every governor-side source prices on the beliefs Ω checks; the known-blocked cells are compared by content (the dict the grid was built from is held,
 so an unchanged dict is recognised by identity and a replaced one by its cells — a count would miss one cell
 clearing while another blocks); the hard keepouts by value, the world by identity and, for a known-ground planner,
 the sensed cells by count (`evolve` only ever adds to them). The planner is an explicit object owned by its
@@ -21,7 +23,7 @@ import numpy.typing as npt
 
 from governor.cost import exec_energy, to_ticks
 from governor.events import Params
-from governor.model import Attributes, WorldSpec
+from governor.model import Attributes, CellBelief, WorldSpec
 from governor.proposals import TravelClaim
 from governor.state import State
 from sim2d import NoPath
@@ -60,7 +62,8 @@ def idle_robots(state: State) -> list[str]:
 
 
 class BeliefPlanner:
-    """Plans on the governor's current belief map (prior fields, known-blocked cells, hard keepouts). With
+    """Plans on the governor's current belief map (prior fields updated by the measured cells, known-blocked
+    cells, hard keepouts). With
     `known_only`, ground whose passability nobody knows (neither surveyed nor sensed) is avoided too — the plans a
     verified method needs, since Ω refuses paths over unknown ground; the baselines' allocators plan without it."""
 
@@ -70,6 +73,8 @@ class BeliefPlanner:
         self._blocked: dict[int, str] | None = None
         self._grid: CostGrid | None = None
         self._arrays: tuple[FloatGrid, FloatGrid, FloatGrid, FloatGrid] | None = None
+        self._cells: dict[int, CellBelief] | None = None  # the measured cells the fields were built from
+        self._fields: tuple[FloatGrid, FloatGrid, FloatGrid, FloatGrid] | None = None
 
     def prior(self, world: WorldSpec) -> tuple[FloatGrid, FloatGrid, FloatGrid, FloatGrid]:
         """μ_E, σ_E, μ_T, σ_T of the declared prior as 2-D arrays (decoded once)."""
@@ -81,9 +86,24 @@ class BeliefPlanner:
             self._arrays = (mu_e, sigma_e, mu_t, sigma_t)
         return self._arrays
 
+    def fields(self, state: State) -> tuple[FloatGrid, FloatGrid, FloatGrid, FloatGrid]:
+        """μ_E, σ_E, μ_T, σ_T believed now: the prior with the measured cells of `state.cells` written over it."""
+        if self._fields is not None and self._cells is state.cells:
+            return self._fields
+        arrays = self.prior(world_of(state))
+        if state.cells:
+            cells = np.fromiter(state.cells, dtype=np.int64, count=len(state.cells))
+            vals = np.array([(b.mu_e, b.sigma_e, b.mu_t, b.sigma_t) for b in state.cells.values()], dtype=np.float64)
+            arrays = tuple(a.copy() for a in arrays)  # type: ignore[assignment]
+            for k, a in enumerate(arrays):
+                a.flat[cells] = vals[:, k]
+        self._fields, self._cells = arrays, state.cells
+        return arrays
+
     def _fresh(self, state: State, key: tuple[tuple[int, ...], int, int]) -> bool:
-        """Whether the cached grid was built from `key` and from the known-blocked cells `state` holds now."""
-        if self._grid is None or self._key != key or self._blocked is None:
+        """Whether the cached grid was built from `key`, from the measured cells and from the known-blocked cells
+        `state` holds now."""
+        if self._grid is None or self._key != key or self._blocked is None or self._cells is not state.cells:
             return False
         return self._blocked is state.blocked or self._blocked.keys() == state.blocked.keys()
 
@@ -94,7 +114,6 @@ class BeliefPlanner:
     def grid(self, state: State) -> CostGrid:
         """The cost grid of the current beliefs (rebuilt when they changed)."""
         world = world_of(state)
-        arrays = self.prior(world)
         hard = sorted({c for con in state.constraints.values() if con.type == "keepout"
                        and con.status.value in ("verified-hard", "protective") for c in con.scope.cells})
         unknown_aware = self.known_only and world.surveyed is not None
@@ -110,7 +129,8 @@ class BeliefPlanner:
         cells = np.fromiter(list(state.blocked) + hard, dtype=np.int64)
         if cells.size:
             mask.flat[cells] = True
-        return self._remember(state, key, CostGrid(*arrays, mask, world.mu_e.cell_m, params_of(state).beta))
+        beta = params_of(state).beta
+        return self._remember(state, key, CostGrid(*self.fields(state), mask, world.mu_e.cell_m, beta))
 
     def claim(self, state: State, rid: str, attrs: Attributes) -> TravelClaim | None:
         """Robot `rid`'s travel claim from where it stands to the site of `attrs`, or None if it has no path."""
@@ -131,12 +151,11 @@ class BeliefPlanner:
 
 
 class BlockedOnlyPlanner(BeliefPlanner):
-    """The belief map without scene-temporary constraints: prior fields and known-blocked cells only."""
+    """The belief map without scene-temporary constraints: the believed fields and known-blocked cells only."""
 
     def grid(self, state: State) -> CostGrid:
-        """The cost grid of the prior and the known-blocked cells (rebuilt when they changed)."""
+        """The cost grid of the believed fields and the known-blocked cells (rebuilt when they changed)."""
         world = world_of(state)
-        arrays = self.prior(world)
         key: tuple[tuple[int, ...], int, int] = ((), id(world), -1)
         if self._grid is not None and self._fresh(state, key):
             return self._grid
@@ -144,4 +163,5 @@ class BlockedOnlyPlanner(BeliefPlanner):
         cells = np.fromiter(list(state.blocked), dtype=np.int64)
         if cells.size:
             mask.flat[cells] = True
-        return self._remember(state, key, CostGrid(*arrays, mask, world.mu_e.cell_m, params_of(state).beta))
+        beta = params_of(state).beta
+        return self._remember(state, key, CostGrid(*self.fields(state), mask, world.mu_e.cell_m, beta))

@@ -7,9 +7,10 @@ Its view of the mission comes only from ledger events (DESIGN rule 10: it never 
 node attributes from the declaration and groundings, its own and the other robots' committed work from commits
 and transitions, other robots' poses and the obstacles anyone reported from recorded feedback, hard keepouts
 from constraint events. Bids (appendix): for frontier nodes it can serve — alone, or with the cheapest idle
-partner that covers the missing capabilities — it plans on its BELIEF map (prior μ + βσ, known obstacles,
-hard keepouts) and proposes the assignment with its travel claims, priced and timed by governor.cost (B(C, v) =
-Σ E_trav + γ τ_v^C over the predicted interval), the same rule every other proposal source uses.
+partner that covers the missing capabilities — it plans on its BELIEF map (μ + βσ of the prior updated by every
+recorded terrain measurement, known obstacles, hard keepouts) and proposes the assignment with its travel claims,
+priced and timed by governor.cost (B(C, v) = Σ E_trav + γ τ_v^C over the predicted interval), the same rule every
+other proposal source uses. It measures the terrain it senses and reports each cell once (peers/terrain_belief.py).
 
 The belief-map cost grid comes from a sim2d GridCache: the robot's own by default, or one shared with the other
 robots of an in-process mission (the same belief gives the same grid, so each search is made once for all).
@@ -24,26 +25,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from governor.events import (
-    BranchBlocked,
-    Committed,
-    ConstraintAdmitted,
-    ConstraintChanged,
-    EpochStarted,
-    Event,
-    FeedbackRecorded,
-    MissionDeclared,
-    MissionEnded,
-    NodeGrounded,
-    NodeTransitioned,
-    Observation,
-    RobotLost,
-)
+from governor.events import (BranchBlocked, Committed, ConstraintAdmitted, ConstraintChanged, EpochStarted, Event,
+                             FeedbackRecorded, MissionDeclared, MissionEnded, NodeGrounded, NodeTransitioned,
+                             Observation, RobotLost)
 from governor.cost import exec_energy, quote, to_ticks
 from governor.messages import Report
 from governor.model import Anchor, Attributes, ConstraintStatus, Contract, NodeSpec, Trigger
 from governor.proposals import ForestDelta, Proposal, ProposalKind, TraceEntry, TravelClaim, assignment
 from peers.convert import cell_index, site_observation
+from peers.terrain_belief import TerrainBelief
 from sim2d import NoPath, Scenario
 from sim2d.planner import CostGrid, GridCache
 from sim2d.scenario import rect_mask
@@ -104,10 +94,9 @@ class RobotPeer:
         self.lost = False
         self._grids = grids if grids is not None else GridCache(size=1)
         self._grid: CostGrid | None = None
-        self._grid_key: tuple[int, int] | None = None
+        self._grid_key: tuple[int, int, int] | None = None
         self._reported_sites: set[str] = set()
-        self._prior = (scn.prior.mu_e.array(), scn.prior.sigma_e.array(), scn.prior.mu_t.array(),
-                       scn.prior.sigma_t.array())
+        self.terrain = TerrainBelief(robot_id, decl, scn)  # what it measured and reports; the belief it bids on
         self._epoch_seq: dict[int, int] = {}
         self._pending_obs: list[Observation] = []
         surveyed = decl.world.surveyed if decl.world is not None else None
@@ -146,6 +135,7 @@ class RobotPeer:
                 o = self.others.get(event.robot)
                 if o is not None:
                     o.x, o.y, o.broken = event.x, event.y, event.status == "broken"
+                self.terrain.on_feedback(event)
                 for ob in event.observations:
                     if ob.kind == "obstacle":
                         self.blocked.update(ob.cells)
@@ -218,6 +208,7 @@ class RobotPeer:
             return self.answers[epoch]
         status = self._simulate_to(tick)
         x, y = self.world.pose(self.id)
+        terrain = self.terrain.take()
         current = next((j for j in self.jobs if j.begun), None)
         fb = FeedbackRecorded(
             epoch=epoch,
@@ -233,7 +224,8 @@ class RobotPeer:
             completed=tuple(sorted(set(self._done))),
             failed=tuple(sorted(set(self._failed))),
             observations=tuple(self._pending_obs)
-            + ((Observation(kind="clear", cells=tuple(sorted(self._pending_clear))),) if self._pending_clear else ()),
+            + ((Observation(kind="clear", cells=tuple(sorted(self._pending_clear))),) if self._pending_clear else ())
+            + ((terrain,) if terrain is not None else ()),
         )
         self.sensed |= self._pending_clear
         self._started, self._done, self._failed, self._pending_obs = [], [], [], []
@@ -267,19 +259,21 @@ class RobotPeer:
         return "working" if job.arrived else "moving"
 
     def _sense_clear(self) -> None:
-        """Cells within the sensor radius that are free now become known (reported once, as `clear`).
+        """Cells within the sensor radius that are free now become known (reported once, as `clear`) and are
+        measured (each reported once by this robot, as `terrain`: peers/terrain_belief.py).
 
         The sensed disc is centred on the centre of the robot's current cell, not on its exact pose
         (`World.free_cells_near`), so what it returns depends only on that cell and on the world's dynamic blocking:
         while both are unchanged since the last call, every cell it would return is already known (pending, sensed
-        or surveyed), and the call is skipped. Each cell reported is truly free at the tick it was sensed."""
-        if self.surveyed is None:
-            return
+        or surveyed) and measured, and the call is skipped. Each cell reported is truly free when it was sensed."""
         key = (self.world.cell_index(self.id), self.world.blocking_version)
         if key == self._sense_key:
             return
         self._sense_key = key
         new = set(self.world.free_cells_near(self.id))
+        self.terrain.sense(new)
+        if self.surveyed is None:
+            return
         new -= self.surveyed
         new -= self.sensed
         self._pending_clear |= new
@@ -358,13 +352,13 @@ class RobotPeer:
 
     def _cost_grid(self) -> CostGrid:
         hard = set().union(*self.keepouts.values()) if self.keepouts else set()
-        key = (len(self.blocked), hash(tuple(sorted(hard))))
+        key = (len(self.blocked), hash(tuple(sorted(hard))), self.terrain.version)
         if self._grid is None or self._grid_key != key:
             mask = np.zeros(self.scn.grid_shape, dtype=bool)
             cells = np.fromiter(self.blocked | hard, dtype=np.int64)
             if cells.size:
                 mask.flat[cells] = True
-            self._grid = self._grids.grid(*self._prior, mask, self.scn.cell_m, self.params.beta)
+            self._grid = self._grids.grid(*self.terrain.fields, mask, self.scn.cell_m, self.params.beta)
             self._grid_key = key
         return self._grid
 

@@ -5,9 +5,18 @@ structure (smooth variation, high-cost strips such as mud or sand bands) that a 
 belief can mislead. Fields are made by bilinear upsampling of a coarse random lattice (numpy only, seeded
 Generator), which is smooth, cheap and exactly reproducible. The prior equals the truth on surveyed cells; on
 unsurveyed cells it is the field mean with an inflated sigma, so the belief is wrong exactly where truth is hidden.
+
+The terrain sensor. A robot measures the true μ_E and μ_T of the cells it senses with Gaussian noise of standard
+deviation s = SENSOR_REL × the mean of the *prior* field (`sensor_noise`: a declared, not a secret, quantity), read
+to a resolution of 1e-3 J/m and 1e-4 s/m and never below zero (`measure`). The noise of a reading is a pure
+function of (seed, robot id, cell) — a SplitMix64 hash of the three gives two uniforms, Box–Muller two normals —
+so a re-run, an answer repeated after a restart, or the same robot in another process reads the same value, and
+no shared random stream makes it depend on timing or on the order in which robots sense.
 """
 
 from __future__ import annotations
+
+import hashlib
 
 import numpy as np
 import numpy.typing as npt
@@ -104,3 +113,42 @@ def disc_mask(shape: tuple[int, int], centers: list[tuple[float, float]], radius
     for cx, cy in centers:
         mask |= (xx + 0.5 - cx) ** 2 + (yy + 0.5 - cy) ** 2 <= radius_cells**2
     return mask
+
+
+SENSOR_REL = 0.05
+_GOLDEN, _M1, _M2 = np.uint64(0x9E3779B97F4A7C15), np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
+
+
+def sensor_noise(prior: Terrain) -> tuple[float, float]:
+    """(s_E, s_T): the terrain sensor's standard deviations, SENSOR_REL times the prior mean of μ_E and μ_T."""
+    return (round(SENSOR_REL * float(prior.mu_e.array().mean()), 6),
+            round(SENSOR_REL * float(prior.mu_t.array().mean()), 6))
+
+
+def _mix(x: npt.NDArray[np.uint64]) -> npt.NDArray[np.uint64]:
+    """SplitMix64's finaliser, elementwise (uint64 arithmetic wraps)."""
+    x = x + _GOLDEN
+    x = (x ^ (x >> np.uint64(30))) * _M1
+    x = (x ^ (x >> np.uint64(27))) * _M2
+    return np.asarray(x ^ (x >> np.uint64(31)), dtype=np.uint64)
+
+
+def sensor_normals(seed: int, robot_id: str, cells: npt.NDArray[np.int64]) -> tuple[FloatGrid, FloatGrid]:
+    """Two standard normals per cell, a pure function of (seed, robot id, cell)."""
+    rkey = int.from_bytes(hashlib.blake2b(robot_id.encode(), digest_size=8).digest(), "little")
+    with np.errstate(over="ignore"):
+        key = _mix(np.array([seed % 2**64], dtype=np.uint64)) ^ np.uint64(rkey)
+        base = _mix(key ^ (np.asarray(cells, dtype=np.uint64) * np.uint64(2)))
+        u1 = ((_mix(base) >> np.uint64(11)).astype(np.float64) + 1.0) * 2.0**-53  # (0, 1]
+        u2 = (_mix(base ^ np.uint64(1)) >> np.uint64(11)).astype(np.float64) * 2.0**-53  # [0, 1)
+    r = np.sqrt(-2.0 * np.log(u1))
+    return r * np.cos(2.0 * np.pi * u2), r * np.sin(2.0 * np.pi * u2)
+
+
+def measure(mu_e: FloatGrid, mu_t: FloatGrid, cells: npt.NDArray[np.int64], noise: tuple[float, float], seed: int,
+            robot_id: str) -> tuple[list[float], list[float]]:
+    """Robot `robot_id`'s readings (m_E, m_T) of the true fields at the flat `cells` (see the module docstring)."""
+    z_e, z_t = sensor_normals(seed, robot_id, cells)
+    m_e = np.maximum(mu_e.ravel()[cells] + noise[0] * z_e, 0.0).round(3)
+    m_t = np.maximum(mu_t.ravel()[cells] + noise[1] * z_t, 0.0).round(4)
+    return m_e.tolist(), m_t.tolist()

@@ -30,6 +30,7 @@ ALLOWED: dict[str, tuple[str, ...]] = {
         "governor.scope",  # the repair scope a repair source reads
         "governor.cost",  # the one pricing rule (B(C, v), interval, ticks) every proposal source shares
         "governor.state",  # the State the decision cycle hands a proposal source; never a robot's (see below)
+        "governor.sensing",  # the one terrain update rule: a robot folds the measurements it bids on
         "governor.evolve",  # an agent folds its verified replica into the State it reasons over (peers/agent.py)
         "governor.forest",
         "governor.blackboard",
@@ -95,7 +96,7 @@ def test_imports_respect_the_layering(path: Path) -> None:
 # The size rule (≲400 lines a module, ≲60 lines a function) holds for every module of the project. The rooms
 # that still break it are listed with their size today: they may shrink, never grow, and leave the list once split.
 OVERSIZED_MODULES = {
-    "governor/evolve.py": 622, "ledger/mcap_store.py": 504, "peers/robot.py": 463,
+    "governor/evolve.py": 620, "ledger/mcap_store.py": 504, "peers/robot.py": 457,
     "sim2d/world.py": 602,
 }
 OVERSIZED_FUNCTIONS = {

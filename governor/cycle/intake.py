@@ -40,6 +40,7 @@ from governor.events import (
 )
 from governor.messages import AgentSaid, ProposalMessage, Report, SourceAnswer
 from governor.proposals import Proposal
+from governor.sensing import terrain_problem
 from governor.model import TRANSITIONS, NodeState, Trigger
 from governor.state import State
 
@@ -143,8 +144,9 @@ def refusal(s: State, epoch: int, rid: str, rep: Report) -> str | None:
     if not all(math.isfinite(v) for v in (fb.x, fb.y, fb.energy, fb.progress)) or fb.energy < 0:
         return "malformed: non-finite or negative pose/energy/progress"
     for ob in fb.observations:
-        if ob.kind == "terrain" and len(ob.values) != 4 * len(ob.cells):
-            return "malformed: terrain observation needs four values per cell"
+        why = terrain_problem(s.world, ob) if ob.kind == "terrain" else None
+        if why is not None:
+            return why
     return None
 
 

@@ -176,16 +176,19 @@ def test_the_belief_map_prices_axis_and_diagonal_steps_and_skips_the_start_cell(
         cell_of(s.world, -1.0, 0.0)  # type: ignore[arg-type]
 
 
-def test_observed_terrain_overrides_the_prior() -> None:
+def test_measured_terrain_is_fused_with_the_prior() -> None:
     s = mission()
+    sensed = msgspec.structs.replace(s.world, sensor_sigma_e=0.5, sensor_sigma_t=0.5)
     s = evolve(
-        s,
+        msgspec.structs.replace(s, world=sensed),
         FeedbackRecorded(
             epoch=0, robot="r1", tick=0, x=0.5, y=0.5, energy=100.0,
-            observations=(Observation(kind="terrain", cells=(1,), values=(3.0, 0.0, 2.0, 0.0)),),
+            observations=(Observation(kind="terrain", cells=(1,), values=(3.0, 2.0)),),
         ),
     )
-    assert path_cost(s, s.robots["r1"], (0, 1, 2), 1.0) == (4.5, 3)
+    # μ_E: (1/0.25 + 3/0.25) / (1/0.25 + 1/0.25) = 2, σ_E = √(1/8); μ_T has σ_T = 0 (certain) and stays 1
+    e, ticks = path_cost(s, s.robots["r1"], (0, 1, 2), 1.0)
+    assert e == pytest.approx(2.0 + math.sqrt(1 / 8) + 1.5) and ticks == 2
 
 
 def test_assignment_cost_is_travel_energy_plus_weighted_execution_time() -> None:

@@ -1,0 +1,96 @@
+"""The one terrain update rule: how a measured cell moves the world belief B^world (sans-I/O, pure).
+
+A robot's `terrain` observation carries, for each cell it lists, a measurement (m_E, m_T) of the true per-cell
+costs μ_E (J/m) and μ_T (s/m), taken with the terrain sensor the mission declares: Gaussian noise of standard
+deviation s_E, s_T (`WorldSpec.sensor_sigma_e`, `WorldSpec.sensor_sigma_t`). Each field of a cell's belief (μ, σ)
+— the prior until the cell is first measured, then the last update — is fused with the measurement by the scalar
+Kalman (Gaussian product) update
+
+    μ' = (μ/σ² + m/s²) / (1/σ² + 1/s²),    σ'² = 1 / (1/σ² + 1/s²),
+
+so the mean moves toward the measurement by the share of the two precisions and σ only shrinks; n measurements
+of one cell leave σ ≤ s/√n. A belief with σ = 0 is certain and stays as it is. The operations are written once,
+in this order, for Python floats and numpy arrays alike (IEEE arithmetic, no fused operations), so the governor's
+fold (per cell, floats) and a robot folding the same ledger (numpy arrays) hold bit-identical beliefs, and so
+price a path alike.
+
+`terrain_problem` is what the intake refuses a terrain observation for (a recorded rejection, never a fold
+error): a mission whose world declares no sensor noise, values that are not two per cell, a cell off the map, a
+measurement that is not a finite non-negative number."""
+
+from __future__ import annotations
+
+import math
+import struct
+from typing import Any, TypeVar
+
+import msgspec
+import numpy as np
+
+from governor.model import CellBelief, WorldSpec
+
+T = TypeVar("T")
+
+_F64 = struct.Struct("<d")
+
+
+def fuse(mu: T, sigma: T, m: T, s: float) -> tuple[T, T]:
+    """(μ', σ') of a Gaussian belief (μ, σ) after a measurement m with noise s > 0 (floats or numpy arrays;
+    where σ = 0 use `fuse_cell`, which keeps a certain belief)."""
+    a = 1.0 / (sigma * sigma)  # type: ignore[operator]
+    b = 1.0 / (s * s)
+    total = a + b
+    mu2 = (mu * a + m * b) / total  # type: ignore[operator]
+    var = 1.0 / total
+    sd = math.sqrt(var) if isinstance(var, float) else np.sqrt(var)  # both correctly rounded (IEEE)
+    return mu2, sd  # type: ignore[return-value]
+
+
+def noise_of(world: WorldSpec | None) -> tuple[float, float] | None:
+    """The declared terrain sensor noise (s_E, s_T), or None when the mission declares none (or one that is not a
+    finite positive number: then no terrain report can be folded, and each is refused)."""
+    if world is None:
+        return None
+    se, st = world.sensor_sigma_e, world.sensor_sigma_t
+    if se is msgspec.UNSET or st is msgspec.UNSET:
+        return None
+    se, st = float(se), float(st)  # type: ignore[arg-type]
+    return (se, st) if all(math.isfinite(x) and x > 0 for x in (se, st)) else None
+
+
+def prior_cell(world: WorldSpec, cell: int) -> CellBelief:
+    """The declared prior of one cell, read from the grids' bytes (the caller checked the cell is on the map)."""
+    off = 8 * cell
+    me, se, mt, st = (_F64.unpack_from(g.data, off)[0] for g in (world.mu_e, world.sigma_e, world.mu_t, world.sigma_t))
+    return CellBelief(mu_e=me, sigma_e=se, mu_t=mt, sigma_t=st)
+
+
+def fuse_cell(b: CellBelief, m_e: float, m_t: float, noise: tuple[float, float]) -> CellBelief:
+    """A cell's belief after one measurement (m_E, m_T); a field with σ = 0 is kept as it is."""
+    me, se = (b.mu_e, b.sigma_e) if b.sigma_e == 0.0 else fuse(b.mu_e, b.sigma_e, m_e, noise[0])
+    mt, st = (b.mu_t, b.sigma_t) if b.sigma_t == 0.0 else fuse(b.mu_t, b.sigma_t, m_t, noise[1])
+    return CellBelief(mu_e=me, sigma_e=se, mu_t=mt, sigma_t=st)
+
+
+def observe_terrain(world: WorldSpec, cells: dict[int, CellBelief], ob: Any) -> None:
+    """Fold one (already checked) terrain observation into `cells`, the observed-cell beliefs being written."""
+    noise = noise_of(world)
+    assert noise is not None, "terrain observations are checked at intake"
+    v = ob.values
+    for i, c in enumerate(ob.cells):
+        b = cells.get(c)
+        cells[c] = fuse_cell(b if b is not None else prior_cell(world, c), v[2 * i], v[2 * i + 1], noise)
+
+
+def terrain_problem(world: WorldSpec | None, ob: Any) -> str | None:
+    """Why a terrain observation cannot be folded (None if it can)."""
+    if noise_of(world) is None or world is None:
+        return "malformed: the mission declares no terrain sensor"
+    if len(ob.values) != 2 * len(ob.cells):
+        return "malformed: terrain observation needs two values (measured μ_E, μ_T) per cell"
+    n = world.mu_e.width * world.mu_e.height
+    if any(type(c) is not int or not 0 <= c < n for c in ob.cells):
+        return "malformed: terrain observation names a cell off the map"
+    if not all(type(x) in (int, float) and math.isfinite(x) and x >= 0 for x in ob.values):
+        return "malformed: terrain measurement is not a finite non-negative number"
+    return None
