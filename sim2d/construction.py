@@ -34,7 +34,7 @@ from sim2d.build import FleetKind, candidates, free_point, make_robot, r2
 from sim2d.scenario import (
     Grounding, Obstacle, Rect, Robot, Scenario, Station, Task, Truth, Zone, grid_from_array, rect_mask,
 )
-from sim2d.terrain import disc_mask, make_prior, make_terrain
+from sim2d.terrain import disc_mask, make_prior, make_terrain, survey_suspects
 
 CELL = 2.0
 TICK_S = 0.5
@@ -306,8 +306,8 @@ def generate_construction(name: str, seed: int, stress: float = 0.0) -> Scenario
     centers = [(c0[0] / CELL, c0[1] / CELL)] + [(r.center()[0] / CELL, r.center()[1] / CELL) for r in depots.values()]
     centers += [(rng.uniform(0, cfg.cells), rng.uniform(0, cfg.cells)) for _ in range(3)]
     surveyed = disc_mask(shape, centers[:1], 0.3 * cfg.cells) | disc_mask(shape, centers[1:], 0.12 * cfg.cells)
-    # a survey would have seen a hidden obstacle: surveyed cells exclude them and their neighbours
-    surveyed &= ~ndimage.binary_dilation(rect_mask([o.rect for o in hidden], shape, CELL))
+    # a survey flags where hidden obstacles may lie, false alarms included: not surveyed, raised σ (sim2d.terrain)
+    surveyed &= ~(suspect := survey_suspects(seed, shape, [rect_mask([o.rect], shape, CELL) for o in hidden]))
 
     exec_ids = tuple(sorted(c.id for m in members.values() for c in m if len(m) == 1))
     sites = tuple(r.center() for r in site_rects)
@@ -326,7 +326,7 @@ def generate_construction(name: str, seed: int, stress: float = 0.0) -> Scenario
     return Scenario(
         name=name, seed=seed, stress=float(stress), tick_s=TICK_S, width_m=side, height_m=side, cell_m=CELL,
         robots=fleet, tasks=tuple(tasks), trees=trees, resources=resources, zones=tuple(zones),
-        stations=tuple(stations), obstacles=tuple(obstacles), prior=make_prior(truth_terrain, surveyed),
+        stations=tuple(stations), obstacles=tuple(obstacles), prior=make_prior(truth_terrain, surveyed, suspect),
         surveyed=grid_from_array(surveyed.astype(np.float64), CELL), faults=schedule,
         truth=Truth(terrain=truth_terrain, hidden_obstacles=tuple(hidden), groundings=tuple(groundings)),
     )

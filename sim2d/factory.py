@@ -27,12 +27,11 @@ from __future__ import annotations
 
 import msgspec
 import numpy as np
-from scipy import ndimage
 
 from sim2d import faults as fault_gen
 from sim2d.build import FleetKind, candidates, free_point, make_robot, r2
 from sim2d.scenario import Grounding, Obstacle, Rect, Robot, Scenario, Station, Task, Truth, Zone, grid_from_array, rect_mask
-from sim2d.terrain import disc_mask, make_prior, make_terrain
+from sim2d.terrain import disc_mask, make_prior, make_terrain, survey_suspects
 
 W_M, H_M, CELL = 60.0, 40.0, 1.0
 TICK_S = 0.5
@@ -253,8 +252,8 @@ def generate_factory(seed: int, stress: float = 0.0) -> Scenario:
     )
     patches = [(rng.uniform(5, 55), rng.uniform(5, 35)) for _ in range(4)]
     surveyed = ~disc_mask(shape, patches, 4.0)
-    # a survey would have seen a hidden obstacle: surveyed cells exclude them and their neighbours
-    surveyed &= ~ndimage.binary_dilation(rect_mask([o.rect for o in hidden], shape, CELL))
+    # a survey flags where hidden obstacles may lie, false alarms included: not surveyed, raised σ (sim2d.terrain)
+    surveyed &= ~(suspect := survey_suspects(seed, shape, [rect_mask([o.rect], shape, CELL) for o in hidden]))
     sites = tuple(t.site for t in tasks if t.site is not None)
     schedule = fault_gen.schedule(
         rng, n=int(round(3 + 17 * stress)), mix=(0.25, 0.15, 0.25, 0.15, 0.2), horizon=HORIZON,
@@ -265,7 +264,7 @@ def generate_factory(seed: int, stress: float = 0.0) -> Scenario:
     return Scenario(
         name="factory", seed=seed, stress=float(stress), tick_s=TICK_S, width_m=W_M, height_m=H_M, cell_m=CELL,
         robots=fleet, tasks=tuple(tasks), trees=TREES, resources=resources, zones=tuple(zones),
-        stations=tuple(stations), obstacles=tuple(obstacles), prior=make_prior(truth_terrain, surveyed),
+        stations=tuple(stations), obstacles=tuple(obstacles), prior=make_prior(truth_terrain, surveyed, suspect),
         surveyed=grid_from_array(surveyed.astype(np.float64), CELL), faults=schedule,
         truth=Truth(terrain=truth_terrain, hidden_obstacles=tuple(hidden), groundings=tuple(groundings)),
     )

@@ -6,6 +6,15 @@ belief can mislead. Fields are made by bilinear upsampling of a coarse random la
 Generator), which is smooth, cheap and exactly reproducible. The prior equals the truth on surveyed cells; on
 unsurveyed cells it is the field mean with an inflated sigma, so the belief is wrong exactly where truth is hidden.
 
+An honest survey. A survey cannot see a hidden obstacle, but it can say where one may lie: `survey_suspects`
+declares suspect discs — one around each hidden obstacle, centred off it by up to two cells and reaching one to
+three cells beyond the obstacle and its neighbours (so the disc, not the obstacle's shape, is what the
+declaration shows), plus false alarms (half as many, at random, where nothing is hidden). Suspect cells are not
+declared surveyed (nobody may drive there before sensing it), and the prior σ is raised by the field's spread on
+them and on a two-cell margin around them (`make_prior(..., suspect)`), surveyed or not, so a risk-aware price
+μ + βσ keeps clear of suspect ground where a β = 0 price does not. The suspects come from their own Generator
+(seeded from the scenario seed), so the rest of a scenario is drawn exactly as before, and the truth is unchanged.
+
 The terrain sensor. A robot measures the true μ_E and μ_T of the cells it senses with Gaussian noise of standard
 deviation s = SENSOR_REL × the mean of the *prior* field (`sensor_noise`: a declared, not a secret, quantity), read
 to a resolution of 1e-3 J/m and 1e-4 s/m and never below zero (`measure`). The noise of a reading is a pure
@@ -20,6 +29,7 @@ import hashlib
 
 import numpy as np
 import numpy.typing as npt
+from scipy import ndimage
 
 from sim2d.scenario import FloatGrid, Terrain, grid_from_array
 
@@ -84,15 +94,20 @@ def make_terrain(
     )
 
 
-def make_prior(truth: Terrain, surveyed: npt.NDArray[np.bool_]) -> Terrain:
-    """The governor's starting belief: truth on surveyed cells, mean with inflated sigma elsewhere."""
+def make_prior(truth: Terrain, surveyed: npt.NDArray[np.bool_],
+               suspect: npt.NDArray[np.bool_] | None = None) -> Terrain:
+    """The governor's starting belief: truth on surveyed cells, mean with inflated sigma elsewhere; sigma raised by
+    the field's spread on suspect cells and a two-cell margin around them."""
     cell_m = truth.mu_e.cell_m
+    risky = None if suspect is None or not suspect.any() else ndimage.binary_dilation(suspect, iterations=2)
 
     def belief(mu_g: FloatGrid, sg: FloatGrid) -> tuple[FloatGrid, FloatGrid]:
         mean = float(mu_g.mean())
         spread = float(mu_g.std())
         mu = np.where(surveyed, mu_g, mean)
         sigma = np.where(surveyed, sg, float(sg.mean()) + spread)
+        if risky is not None:
+            sigma = np.where(risky, sigma + spread, sigma)
         return mu, sigma
 
     me, se = belief(truth.mu_e.array(), truth.sigma_e.array())
@@ -152,3 +167,23 @@ def measure(mu_e: FloatGrid, mu_t: FloatGrid, cells: npt.NDArray[np.int64], nois
     m_e = np.maximum(mu_e.ravel()[cells] + noise[0] * z_e, 0.0).round(3)
     m_t = np.maximum(mu_t.ravel()[cells] + noise[1] * z_t, 0.0).round(4)
     return m_e.tolist(), m_t.tolist()
+
+
+def survey_suspects(seed: int, shape: tuple[int, int], hidden: list[npt.NDArray[np.bool_]]) -> npt.NDArray[np.bool_]:
+    """Suspect cells: a disc over each hidden obstacle's mask (dilated by one cell), jittered and widened, plus
+    len(hidden) // 2 false-alarm discs (see the module docstring)."""
+    rng = np.random.default_rng([seed, 5150])
+    h, w = shape
+    yy, xx = np.mgrid[0:h, 0:w]
+    out = np.zeros(shape, dtype=bool)
+    for mask in hidden:
+        ys, xs = np.nonzero(ndimage.binary_dilation(mask))
+        if ys.size == 0:
+            continue
+        cx, cy = xs.mean() + 0.5 + rng.uniform(-2.0, 2.0), ys.mean() + 0.5 + rng.uniform(-2.0, 2.0)
+        reach = float(np.sqrt(((xs + 0.5 - cx) ** 2 + (ys + 0.5 - cy) ** 2).max())) + rng.uniform(1.0, 3.0)
+        out |= (xx + 0.5 - cx) ** 2 + (yy + 0.5 - cy) ** 2 <= reach**2
+    for _ in range(len(hidden) // 2):
+        cx, cy, reach = rng.uniform(0, w), rng.uniform(0, h), rng.uniform(2.0, 5.0)
+        out |= (xx + 0.5 - cx) ** 2 + (yy + 0.5 - cy) ** 2 <= reach**2
+    return out

@@ -121,3 +121,22 @@ def test_bad_names_and_seeds_are_rejected_with_the_valid_names() -> None:
         generate("small", -1)
     with pytest.raises(BadParameter):
         generate("factory", 1, stress=1.5)
+
+
+@pytest.mark.parametrize("name", ["small", "medium", "factory"])
+def test_the_survey_declares_where_hidden_obstacles_may_lie_not_where_they_are(name: str) -> None:
+    from sim2d.scenario import rect_mask
+    from sim2d.terrain import make_prior, survey_suspects
+
+    scn = generate(name, 42)
+    shape = scn.grid_shape
+    surveyed = np.frombuffer(scn.surveyed.data, dtype="<f8").reshape(shape) > 0.5
+    hidden = [rect_mask([o.rect], shape, scn.cell_m) for o in scn.truth.hidden_obstacles]
+    suspect = survey_suspects(scn.seed, shape, hidden)
+    anywhere = np.logical_or.reduce(hidden)
+    assert not (anywhere & surveyed).any() and not (suspect & surveyed).any()
+    assert (suspect & ~anywhere).sum() > anywhere.sum()  # the declaration does not trace the obstacles' shapes
+    plain = make_prior(scn.truth.terrain, surveyed)
+    raised = scn.prior.sigma_e.array() - plain.sigma_e.array()
+    assert (raised[anywhere] > 0).all() and (raised[~suspect] >= 0).all()
+    assert np.array_equal(scn.prior.mu_e.array(), plain.mu_e.array())
