@@ -2,8 +2,8 @@
 
 Terrain beliefs learn: `state.cells` holds every cell a robot measured, its (μ, σ) per field fused by the fold
 from the prior with each reading m by the Gaussian (Kalman) update of governor.sensing,
-μ' = (μ/σ² + m/s²)/(1/σ² + 1/s²), σ'² = 1/(1/σ² + 1/s²), s the declared sensor noise. This module reads those
-cells over the prior, so Ω prices μ + βσ on what has been measured.
+μ' = (μ/σ² + m/s²)/(1/σ² + 1/s²), σ'² = 1/(1/σ² + 1/s²), s the declared sensor noise. This module reads
+those cells over the prior, so Ω prices μ + βσ on what has been measured.
 
 Ω evaluates a proposal's travel claim against *beliefs*, never truth (DESIGN rule 8, Assumption 1), so this module
 is the only place that reads terrain. A `Grid` is decoded from its row-major float64 LE bytes once per world; the
@@ -35,6 +35,7 @@ import numpy.typing as npt
 
 from governor.cache import TRAVEL_SIZE, Derived, constraint_index, remember
 from governor.model import CellBelief, Grid, WorldSpec
+from governor.sensing import changed_cells
 from governor.state import RobotRecord, State
 
 SQRT2 = math.sqrt(2.0)
@@ -126,7 +127,8 @@ def belief(state: State, cell: int, cache: Derived | None = None) -> CellBelief:
 
 
 def cost_field(state: State, beta: float, cache: Derived | None = None) -> FloatArray:
-    """Per-cell risk-aware costs (cells, 2): [μ_E + βσ_E, μ_T + βσ_T] with observed overrides (cached)."""
+    """Per-cell risk-aware costs (cells, 2): [μ_E + βσ_E, μ_T + βσ_T] with observed overrides (cached); a new
+    cells dict is laid over the last field of the same world and β, writing only the cells that changed."""
     world = state.world
     if world is None:
         raise ValueError("the mission declares no world")
@@ -136,18 +138,37 @@ def cost_field(state: State, beta: float, cache: Derived | None = None) -> Float
     if hit is not None and hit[0] is world and hit[1] is cells:
         return hit[2]  # type: ignore[no-any-return]
     bm = belief_map(world, cache)
-    prior = bm.prior
-    field = np.empty((bm.n, 2), dtype=np.float64)
-    field[:, 0] = prior[:, 0] + beta * prior[:, 1]
-    field[:, 1] = prior[:, 2] + beta * prior[:, 3]
-    for c, b in cells.items():
-        if 0 <= c < bm.n:
-            field[c, 0] = b.mu_e + beta * b.sigma_e
-            field[c, 1] = b.mu_t + beta * b.sigma_t
+    base = _last_field(cache, world, beta)
+    changed = changed_cells(base[0], cells) if base is not None else None
+    if base is not None and changed is not None:
+        field = base[1].copy()
+    else:
+        prior = bm.prior
+        field = np.empty((bm.n, 2), dtype=np.float64)
+        field[:, 0] = prior[:, 0] + beta * prior[:, 1]
+        field[:, 1] = prior[:, 2] + beta * prior[:, 3]
+        changed = list(cells.items())
+    live = [(c, b) for c, b in changed if 0 <= c < bm.n]
+    if live:
+        idx = np.fromiter((c for c, _ in live), dtype=np.int64, count=len(live))
+        vals = np.array([(b.mu_e, b.sigma_e, b.mu_t, b.sigma_t) for _, b in live], dtype=np.float64)
+        field[idx, 0] = vals[:, 0] + beta * vals[:, 1]
+        field[idx, 1] = vals[:, 2] + beta * vals[:, 3]
     field.setflags(write=False)
     if cache is not None:
         remember(cache.fields, key, (world, cells, field))
     return field
+
+
+def _last_field(cache: Derived | None, world: WorldSpec, beta: float
+                ) -> tuple[dict[int, CellBelief], FloatArray] | None:
+    """The most recently remembered (cells, field) of this world and β, if any."""
+    if cache is None:
+        return None
+    for (_, _, b), (w, cells, field) in reversed(cache.fields.items()):
+        if w is world and b == beta:
+            return cells, field
+    return None
 
 
 def _cost_rows(state: State, beta: float, cache: Derived | None) -> tuple[list[float], list[float]]:

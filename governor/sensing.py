@@ -82,6 +82,22 @@ def observe_terrain(world: WorldSpec, cells: dict[int, CellBelief], ob: Any) -> 
         cells[c] = fuse_cell(b if b is not None else prior_cell(world, c), v[2 * i], v[2 * i + 1], noise)
 
 
+def changed_cells(old: dict[int, CellBelief], new: dict[int, CellBelief]) -> list[tuple[int, CellBelief]] | None:
+    """The cells of `new` whose belief is not the very record `old` holds (records are frozen and replaced when
+    they change, so identity means unchanged); None if `new` lacks one of `old`'s cells."""
+    out: list[tuple[int, CellBelief]] = []
+    shared = 0
+    get = old.get
+    for c, b in new.items():
+        o = get(c)
+        if o is not None:
+            shared += 1
+            if o is b:
+                continue
+        out.append((c, b))
+    return out if shared == len(old) else None
+
+
 def terrain_problem(world: WorldSpec | None, ob: Any) -> str | None:
     """Why a terrain observation cannot be folded (None if it can)."""
     if noise_of(world) is None or world is None:

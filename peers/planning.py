@@ -6,9 +6,10 @@ governor.cost, the rule the robots bid with too; the sources never restate it.
 A planner keeps one sim2d CostGrid and rebuilds it only when the belief it was built from changed: the prior
 fields are decoded once and the measured cells (`state.cells`, governor.sensing's updates) written over them
 whenever that dict changes (`evolve` replaces a dict when it writes to it, and the one the fields were built from
-is held, so identity is a sound version key) — every governor-side source prices on the beliefs Ω checks; the known-blocked cells are compared by content (the dict the grid was built from is held,
-so an unchanged dict is recognised by identity and a replaced one by its cells — a count would miss one cell
-clearing while another blocks); the hard keepouts by value, the world by identity and, for a known-ground planner,
+is held, so identity is a sound version key) — every governor-side source prices on the beliefs Ω checks; the
+known-blocked cells are compared by content (the dict the grid was built from is held, so an unchanged dict is
+recognised by identity and a replaced one by its cells — a count would miss one cell clearing while another
+blocks); the hard keepouts by value, the world by identity and, for a known-ground planner,
 the sensed cells by count (`evolve` only ever adds to them). The planner is an explicit object owned by its
 source, never module state.
 

@@ -12,6 +12,7 @@ import pytest
 
 from forestboard.session import run_mission
 from governor.beliefs import belief, cost_field
+from governor.cache import Derived
 from governor.cycle.intake import refusal
 from governor.errors import NotApplicable
 from governor.events import EpochStarted, FeedbackRecorded, MissionDeclared, Observation
@@ -140,3 +141,19 @@ def test_small_42_is_deterministic_and_robots_hold_the_governors_beliefs(tmp_pat
     for c, cb in state.cells.items():
         assert (float(flat[0][c]), float(flat[1][c]), float(flat[2][c]), float(flat[3][c])) == (
             cb.mu_e, cb.sigma_e, cb.mu_t, cb.sigma_t)
+
+
+def test_the_cost_field_laid_over_the_last_one_equals_a_fresh_one() -> None:
+    decl, _ = _declared()
+    rid = decl.robots[0].id
+    s = fold(initial_state(), [decl, EpochStarted(epoch=1, tick=0)])
+    cache = Derived()
+    states = [s]
+    for k, cells in enumerate(((3, 4, 5), (5, 6), (100, 3))):
+        ob = Observation(kind="terrain", cells=cells, values=tuple(float(10 + k + j) for j in range(2 * len(cells))))
+        s = evolve(s, FeedbackRecorded(epoch=1, robot=rid, tick=0, x=1.0, y=1.0, energy=1.0, status="idle",
+                                       observations=(ob,)))
+        states.append(s)
+        assert np.array_equal(cost_field(s, 1.0, cache), cost_field(s, 1.0))
+    # an earlier state (fewer measured cells) after a later one: rebuilt, not laid over
+    assert np.array_equal(cost_field(states[1], 1.0, cache), cost_field(states[1], 1.0))
