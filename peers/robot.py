@@ -94,7 +94,7 @@ class RobotPeer:
         self.lost = False
         self._grids = grids if grids is not None else GridCache(size=1)
         self._grid: CostGrid | None = None
-        self._grid_key: tuple[int, int, int] | None = None
+        self._grid_key: tuple[int, int, tuple[int, int]] | None = None
         self._reported_sites: set[str] = set()
         self.terrain = TerrainBelief(robot_id, decl, scn)  # what it measured and reports; the belief it bids on
         self._epoch_seq: dict[int, int] = {}
@@ -352,13 +352,12 @@ class RobotPeer:
 
     def _cost_grid(self) -> CostGrid:
         hard = set().union(*self.keepouts.values()) if self.keepouts else set()
-        key = (len(self.blocked), hash(tuple(sorted(hard))), self.terrain.version)
+        terrain_key, fields = self.terrain.planning()
+        key = (len(self.blocked), hash(tuple(sorted(hard))), terrain_key)
         if self._grid is None or self._grid_key != key:
             mask = np.zeros(self.scn.grid_shape, dtype=bool)
-            cells = np.fromiter(self.blocked | hard, dtype=np.int64)
-            if cells.size:
-                mask.flat[cells] = True
-            self._grid = self._grids.grid(*self.terrain.fields, mask, self.scn.cell_m, self.params.beta)
+            mask.flat[np.fromiter(self.blocked | hard, dtype=np.int64)] = True
+            self._grid = self._grids.grid(*fields, mask, self.scn.cell_m, self.params.beta)
             self._grid_key = key
         return self._grid
 
