@@ -9,10 +9,11 @@ Kalman (Gaussian product) update
     μ' = (μ/σ² + m/s²) / (1/σ² + 1/s²),    σ'² = 1 / (1/σ² + 1/s²),
 
 so the mean moves toward the measurement by the share of the two precisions and σ only shrinks; n measurements
-of one cell leave σ ≤ s/√n. A belief with σ = 0 is certain and stays as it is. The operations are written once,
-in this order, for Python floats and numpy arrays alike (IEEE arithmetic, no fused operations), so the governor's
-fold (per cell, floats) and a robot folding the same ledger (numpy arrays) hold bit-identical beliefs, and so
-price a path alike.
+of one cell leave σ ≤ s/√n (up to the rounding below). A belief with σ = 0 is certain and stays as it is. A fused
+(μ', σ') is kept to six significant digits (`fuse_cell`: a correctly rounded decimal, the same on every machine):
+far finer than any sensor noise, and it keeps the measured cells — which come to cover most of the map — short
+in snapshots. The governor's fold and a robot folding the same ledger call the same `fuse_cell` on the same
+floats, so they hold bit-identical beliefs and price a path alike.
 
 `terrain_problem` is what the intake refuses a terrain observation for (a recorded rejection, never a fold
 error): a mission whose world declares no sensor noise, values that are not two per cell, a cell off the map, a
@@ -66,10 +67,14 @@ def prior_cell(world: WorldSpec, cell: int) -> CellBelief:
 
 
 def fuse_cell(b: CellBelief, m_e: float, m_t: float, noise: tuple[float, float]) -> CellBelief:
-    """A cell's belief after one measurement (m_E, m_T); a field with σ = 0 is kept as it is."""
-    me, se = (b.mu_e, b.sigma_e) if b.sigma_e == 0.0 else fuse(b.mu_e, b.sigma_e, m_e, noise[0])
-    mt, st = (b.mu_t, b.sigma_t) if b.sigma_t == 0.0 else fuse(b.mu_t, b.sigma_t, m_t, noise[1])
+    """A cell's belief after one measurement (m_E, m_T), to six significant digits; a field with σ = 0 is kept."""
+    me, se = (b.mu_e, b.sigma_e) if b.sigma_e == 0.0 else _digits(*fuse(b.mu_e, b.sigma_e, m_e, noise[0]))
+    mt, st = (b.mu_t, b.sigma_t) if b.sigma_t == 0.0 else _digits(*fuse(b.mu_t, b.sigma_t, m_t, noise[1]))
     return CellBelief(mu_e=me, sigma_e=se, mu_t=mt, sigma_t=st)
+
+
+def _digits(mu: float, sigma: float) -> tuple[float, float]:
+    return float(f"{mu:.6g}"), float(f"{sigma:.6g}")
 
 
 def observe_terrain(world: WorldSpec, cells: dict[int, CellBelief], ob: Any) -> None:

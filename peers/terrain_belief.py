@@ -26,7 +26,8 @@ import numpy as np
 import numpy.typing as npt
 
 from governor.events import FeedbackRecorded, MissionDeclared, Observation
-from governor.sensing import fuse, noise_of
+from governor.model import CellBelief
+from governor.sensing import fuse_cell, noise_of
 from sim2d import Scenario
 from sim2d.terrain import measure
 
@@ -94,17 +95,11 @@ class TerrainBelief:
 
     def _fold(self, cells: npt.NDArray[np.int64], values: FloatGrid,
               fields: tuple[FloatGrid, FloatGrid, FloatGrid, FloatGrid]) -> None:
+        """The governor's fold, cell by cell in observation order, with its `fuse_cell` on the same floats."""
         assert self.noise is not None
-        if np.unique(cells).size != cells.size:  # a cell listed twice is updated twice, as the governor's fold does
-            for k in range(cells.size):
-                self._fold(cells[k:k + 1], values[2 * k:2 * k + 2], fields)
-            return
-        mu_e, sigma_e, mu_t, sigma_t = fields
-        for mu, sigma, m, s in ((mu_e, sigma_e, values[0::2], self.noise[0]),
-                                (mu_t, sigma_t, values[1::2], self.noise[1])):
-            sd = sigma.flat[cells]
-            keep = sd != 0.0  # a certain belief stays as it is
-            with np.errstate(divide="ignore", invalid="ignore"):
-                mu2, sd2 = fuse(mu.flat[cells], sd, m, s)
-            mu.flat[cells[keep]] = mu2[keep]
-            sigma.flat[cells[keep]] = sd2[keep]
+        mu_e, sigma_e, mu_t, sigma_t = (f.reshape(-1) for f in fields)  # views: writes land in `fields`
+        for k, c in enumerate(cells.tolist()):
+            b = fuse_cell(CellBelief(mu_e=float(mu_e[c]), sigma_e=float(sigma_e[c]), mu_t=float(mu_t[c]),
+                                     sigma_t=float(sigma_t[c])), float(values[2 * k]), float(values[2 * k + 1]),
+                          self.noise)
+            mu_e[c], sigma_e[c], mu_t[c], sigma_t[c] = b.mu_e, b.sigma_e, b.mu_t, b.sigma_t
