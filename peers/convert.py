@@ -30,6 +30,7 @@ from governor.model import (
 from governor.proposals import PredEdge
 from sim2d import Grounding, Scenario, Task, known_blocked
 from sim2d.scenario import rect_mask
+from sim2d.terrain import sensor_noise
 
 
 def mission_id(scenario: str, seed: int, method: str) -> str:
@@ -82,8 +83,8 @@ def node_spec(task: Task, *, grounded: bool) -> NodeSpec:
 def declare(scn: Scenario, method: str, *, beta: float = 1.0, gamma: float = 1.0, epoch_ticks: int = 20,
             max_epochs: int = 1500, sources: Sequence[str] = (), blackboard: str = "governed",
             hazards: str = "declared") -> MissionDeclared:
-    """The mission declaration of a scenario: initial forest, team, resources, prior belief, known obstacles, and
-    the proposal sources (participant ids, none a robot's) that answer every lockstep epoch, and the blackboard mode
+    """The mission declaration of a scenario: initial forest, team, resources, prior belief, known obstacles, the
+    robots' terrain sensor noise (sim2d.terrain.sensor_noise), the proposal sources (participant ids, none a robot's) that answer every lockstep epoch, and the blackboard mode
     it is folded with ("flat" is declared, "governed" left unset). The scenario's stress level is declared with it
     (the field is left unset at stress 0). With `hazards="declared"` the site's hazard schedule is declared
     (`site_notices`); with "sensed" it is not, and the mission learns of a hazard only when a robot reports it.
@@ -101,9 +102,11 @@ def declare(scn: Scenario, method: str, *, beta: float = 1.0, gamma: float = 1.0
     blocked = known_blocked(scn)
     cells = tuple(int(cy * width + cx) for cy, cx in zip(*blocked.nonzero(), strict=True))
     surveyed = np.frombuffer(scn.surveyed.data, dtype="<f8") > 0.5
+    noise = sensor_noise(scn.prior)
     world = WorldSpec(mu_e=_grid(scn.prior.mu_e), sigma_e=_grid(scn.prior.sigma_e), mu_t=_grid(scn.prior.mu_t),
                       sigma_t=_grid(scn.prior.sigma_t), blocked=cells,
-                      surveyed=tuple(int(c) for c in np.flatnonzero(surveyed)))
+                      surveyed=tuple(int(c) for c in np.flatnonzero(surveyed)), sensor_sigma_e=noise[0],
+                      sensor_sigma_t=noise[1])
     robots = tuple(
         RobotSpec(id=r.id, caps=tuple(sorted(r.capabilities)), power=r.power, capacity=r.energy_capacity,
                   reserve=r.energy_reserve, eta_e=r.eta_e, eta_t=r.eta_t, x=float(r.start[0]), y=float(r.start[1]),

@@ -4,9 +4,12 @@ from the `State` the decision cycle hands a source. Pricing — B(C, v), the pre
 governor.cost, the rule the robots bid with too; the sources never restate it.
 
 A planner keeps one sim2d CostGrid and rebuilds it only when the belief it was built from changed: the prior
-fields are decoded once; the known-blocked cells are compared by content (the dict the grid was built from is held,
-so an unchanged dict is recognised by identity and a replaced one by its cells — a count would miss one cell
-clearing while another blocks); the hard keepouts by value, the world by identity and, for a known-ground planner,
+fields are decoded once and the measured cells (`state.cells`, governor.sensing's updates) written over them
+whenever that dict changes (`evolve` replaces a dict when it writes to it, and the one the fields were built from
+is held, so identity is a sound version key) — every governor-side source prices on the beliefs Ω checks; the
+known-blocked cells are compared by content (the dict the grid was built from is held, so an unchanged dict is
+recognised by identity and a replaced one by its cells — a count would miss one cell clearing while another
+blocks); the hard keepouts by value, the world by identity and, for a known-ground planner,
 the sensed cells by count (`evolve` only ever adds to them). The planner is an explicit object owned by its
 source, never module state.
 
@@ -21,7 +24,7 @@ import numpy.typing as npt
 
 from governor.cost import exec_energy, to_ticks
 from governor.events import Params
-from governor.model import Attributes, WorldSpec, site_notice, window_open
+from governor.model import Attributes, CellBelief, WorldSpec, site_notice, window_open
 from governor.proposals import TravelClaim
 from governor.state import State
 from sim2d import NoPath
@@ -60,7 +63,8 @@ def idle_robots(state: State) -> list[str]:
 
 
 class BeliefPlanner:
-    """Plans on the governor's current belief map (prior fields, known-blocked cells, hard keepouts). With
+    """Plans on the governor's current belief map (prior fields updated by the measured cells, known-blocked
+    cells, hard keepouts). With
     `known_only`, ground whose passability nobody knows (neither surveyed nor sensed) is avoided too — the plans a
     verified method needs, since Ω refuses paths over unknown ground; the baselines' allocators plan without it."""
 
@@ -70,6 +74,8 @@ class BeliefPlanner:
         self._blocked: dict[int, str] | None = None
         self._grid: CostGrid | None = None
         self._arrays: tuple[FloatGrid, FloatGrid, FloatGrid, FloatGrid] | None = None
+        self._cells: dict[int, CellBelief] | None = None  # the measured cells the fields were built from
+        self._fields: tuple[FloatGrid, FloatGrid, FloatGrid, FloatGrid] | None = None
 
     def prior(self, world: WorldSpec) -> tuple[FloatGrid, FloatGrid, FloatGrid, FloatGrid]:
         """μ_E, σ_E, μ_T, σ_T of the declared prior as 2-D arrays (decoded once)."""
@@ -81,9 +87,24 @@ class BeliefPlanner:
             self._arrays = (mu_e, sigma_e, mu_t, sigma_t)
         return self._arrays
 
+    def fields(self, state: State) -> tuple[FloatGrid, FloatGrid, FloatGrid, FloatGrid]:
+        """μ_E, σ_E, μ_T, σ_T believed now: the prior with the measured cells of `state.cells` written over it."""
+        if self._fields is not None and self._cells is state.cells:
+            return self._fields
+        arrays = self.prior(world_of(state))
+        if state.cells:
+            cells = np.fromiter(state.cells, dtype=np.int64, count=len(state.cells))
+            vals = np.array([(b.mu_e, b.sigma_e, b.mu_t, b.sigma_t) for b in state.cells.values()], dtype=np.float64)
+            arrays = tuple(a.copy() for a in arrays)  # type: ignore[assignment]
+            for k, a in enumerate(arrays):
+                a.flat[cells] = vals[:, k]
+        self._fields, self._cells = arrays, state.cells
+        return arrays
+
     def _fresh(self, state: State, key: tuple[tuple[int, ...], int, int]) -> bool:
-        """Whether the cached grid was built from `key` and from the known-blocked cells `state` holds now."""
-        if self._grid is None or self._key != key or self._blocked is None:
+        """Whether the cached grid was built from `key`, from the measured cells and from the known-blocked cells
+        `state` holds now."""
+        if self._grid is None or self._key != key or self._blocked is None or self._cells is not state.cells:
             return False
         return self._blocked is state.blocked or self._blocked.keys() == state.blocked.keys()
 
@@ -94,7 +115,6 @@ class BeliefPlanner:
     def grid(self, state: State) -> CostGrid:
         """The cost grid of the current beliefs (rebuilt when they changed)."""
         world = world_of(state)
-        arrays = self.prior(world)
         hard = sorted({c for con in state.constraints.values() if con.type == "keepout"
                        and con.status.value in ("verified-hard", "protective") for c in con.scope.cells})
         unknown_aware = self.known_only and world.surveyed is not None
@@ -110,7 +130,8 @@ class BeliefPlanner:
         cells = np.fromiter(list(state.blocked) + hard, dtype=np.int64)
         if cells.size:
             mask.flat[cells] = True
-        return self._remember(state, key, CostGrid(*arrays, mask, world.mu_e.cell_m, params_of(state).beta))
+        beta = params_of(state).beta
+        return self._remember(state, key, CostGrid(*self.fields(state), mask, world.mu_e.cell_m, beta))
 
     def claim(self, state: State, rid: str, attrs: Attributes) -> TravelClaim | None:
         """Robot `rid`'s travel claim from where it stands to the site of `attrs`, or None if it has no path."""
@@ -131,15 +152,14 @@ class BeliefPlanner:
 
 
 class BlockedOnlyPlanner(BeliefPlanner):
-    """The baselines' map: prior fields, known-blocked cells and the declared site windows open at the planned
-    start (the current tick) — the mission specification every method receives — but none of the temporary
-    constraints the governed blackboard admits (sensed hazards, protective holds)."""
+    """The baselines' map: the believed fields, known-blocked cells and the declared site windows open at the
+    planned start (the current tick) — the mission specification every method receives — but none of the
+    temporary constraints the governed blackboard admits (sensed hazards, protective holds)."""
 
     def grid(self, state: State) -> CostGrid:
-        """The cost grid of the prior, the known-blocked cells and the open declared windows (rebuilt when they
-        changed)."""
+        """The cost grid of the believed fields, the known-blocked cells and the open declared windows (rebuilt
+        when they changed)."""
         world = world_of(state)
-        arrays = self.prior(world)
         size = world.mu_e.width * world.mu_e.height
         windows = sorted({c for con in state.constraints.values() if site_notice(con)
                           and window_open(con, state.tick, state.tick) for c in con.scope.cells if 0 <= c < size})
@@ -150,4 +170,5 @@ class BlockedOnlyPlanner(BeliefPlanner):
         cells = np.fromiter(list(state.blocked) + windows, dtype=np.int64)
         if cells.size:
             mask.flat[cells] = True
-        return self._remember(state, key, CostGrid(*arrays, mask, world.mu_e.cell_m, params_of(state).beta))
+        beta = params_of(state).beta
+        return self._remember(state, key, CostGrid(*self.fields(state), mask, world.mu_e.cell_m, beta))
