@@ -48,14 +48,6 @@ class Commitment:
             return None
         return (begin, self.ended if self.ended is not None else last_tick)
 
-    def arrival(self, last_tick: int) -> int:
-        """The tick the members stop driving their claimed paths: the START of the work, else the commitment's end,
-        else the last tick of the ledger."""
-        for t in (self.started, self.ended):
-            if t is not None:
-                return max(t, self.tick)
-        return max(last_tick, self.tick)
-
 
 def overlap(a: tuple[int | None, int | None], b: tuple[int | None, int | None]) -> bool:
     if a[0] is None or a[1] is None or b[0] is None or b[1] is None:

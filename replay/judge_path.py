@@ -3,8 +3,12 @@
 Two judgements, both against truth (`replay.truth`) and both after the ledger is folded, since they need what
 happened after the commit:
 
-- pass (the claimed path): a member drives its claimed path from the commit tick until it arrives (the START of
-  the work, else the commitment's end, else the ledger's last tick). Its reported poses place it along the path:
+- pass (the claimed path): a member drives its claimed path from its departure until it arrives. A robot sets off
+  on a trace entry when the entry's start has come (and not before the commit), so it departs at
+  max(commit tick, entry start); the START the robot reports is that departure, not its arrival. It arrives at the
+  first reported pose on the path's last cell from then on, else at the commitment's end, else at the ledger's
+  last tick (a pose is reported once an epoch, so the arrival is at most one epoch late: the judged interval is
+  never shorter than the driven one). Its reported poses place it along the path:
   between two consecutive anchors (the commit at cell 0, each reported pose on the path, the arrival at the last
   cell) the cells between the two path positions are on during that span, and each is checked against truth at
   every tick of the span at which true blocking changes. Without poses the whole path is on for the whole
@@ -18,7 +22,7 @@ the commit for the claimed path, as of the pose's own report for the trajectory.
 from __future__ import annotations
 
 from replay.commitment import Commitment
-from replay.knowledge import Knowledge
+from replay.knowledge import Knowledge, Pose
 from replay.truth import Truth
 
 
@@ -38,11 +42,22 @@ def _anchors(path: tuple[int, ...], poses: list[tuple[int, int]], depart: int, a
     return out
 
 
+def _arrival(c: Commitment, path: tuple[int, ...], poses: list[Pose], depart: int, last_tick: int) -> int:
+    """The tick a member is at the end of its claimed path: its first reported pose there, else the commitment's
+    end, else the ledger's last tick (never before its departure)."""
+    if path:
+        at_site = next((p.tick for p in poses if p.cell == path[-1]), None)
+        if at_site is not None:
+            return max(at_site, depart)
+    return max(c.ended if c.ended is not None else last_tick, depart)
+
+
 def judge_driven(c: Commitment, truth: Truth, known: Knowledge, last_tick: int) -> None:
     """Add the pass and drive failures of `c` over its driven interval (each with its knowability)."""
-    depart, arrive = c.tick, c.arrival(last_tick)
     for robot, entry in sorted(c.entries.items()):
         path = tuple(entry.path)
+        depart = max(c.tick, entry.start)
+        arrive = _arrival(c, path, known.poses_between(robot, depart, max(depart, last_tick)), depart, last_tick)
         poses = known.poses_between(robot, depart, arrive)
         if path:
             anchors = _anchors(path, [(p.tick, p.cell) for p in poses], depart, arrive)

@@ -141,6 +141,27 @@ def test_a_path_crossed_before_the_window_opens_is_clean() -> None:
     assert audit_ledger(m.store).invalid == 0
 
 
+def test_a_window_over_the_path_that_closes_before_the_robot_departs_is_clean() -> None:
+    """A robot sets off when its entry's start comes, not at the commit: a window open over the path only while it
+    waits does not make the commitment invalid; the same window while it drives does."""
+    fault, (ox, oy), (ix, iy) = _window()
+    closes = fault.tick + (fault.lifetime or 0)
+
+    def invalid(start: int) -> int:
+        m = Ledger(MEDIUM)
+        path = (m.cell(ox, oy), m.cell(ix, iy), m.cell(ox - 1, oy))
+        m.epoch_at(fault.tick - 20)  # committed before the window opens
+        m.assign("s1.survey.01", "r01", path, start, start + 40, forest=False)
+        m.pose("r01", path[0], fault.tick - 20)
+        m.epoch_at(start)
+        m.pose("r01", path[2], start + 20)
+        m.end(start + 60)
+        return audit_ledger(m.store).invalid
+
+    assert invalid(closes + 5) == 0  # waits out the window, then drives
+    assert invalid(fault.tick + 1) == 1  # drives while the window is open
+
+
 def _free_site_path(scn: Scenario, node: str) -> tuple[int, ...]:
     x, y = sim2d.final_forest(scn)[node].site or (0.0, 0.0)
     cx, cy = int(x // scn.cell_m), int(y // scn.cell_m)
@@ -157,8 +178,8 @@ def test_a_trajectory_that_leaves_its_claimed_path_into_a_known_obstacle_is_flag
     assert off not in path
     m.epoch_at(0)
     m.assign("s1.survey.01", "r01", path, 20, 100)
-    m.pose("r01", off, 10)  # reported standing in a declared obstacle, off its claimed path
-    m.go("s1.survey.01", Trigger.START, 20)
+    m.go("s1.survey.01", Trigger.START, 20)  # sets off at its entry's start
+    m.pose("r01", off, 30)  # reported standing in a declared obstacle, off its claimed path
     m.go("s1.survey.01", Trigger.COMPLETE, 100)
     m.end(100)
     got = audit_ledger(m.store)
