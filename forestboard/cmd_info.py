@@ -41,6 +41,7 @@ def _info(args: argparse.Namespace) -> int:
         result = rebuild(store)
         snapshots = [v for v, _ in store.snapshots() if v <= store.head().count]
         seals = store.seal_keys()
+        decl = _declaration(store)
     state, m = result.state, result.state.mission
     bad = rec.first_bad_seq if rec.first_bad_seq is not None else result.first_bad_seq
     reason = rec.reason if rec.first_bad_seq is not None else result.reason
@@ -49,7 +50,7 @@ def _info(args: argparse.Namespace) -> int:
         "path": args.ledger,
         "size_bytes": os.path.getsize(args.ledger),
         "mission": None if m is None else {"id": m.mission, "scenario": m.scenario, "seed": m.seed,
-                                           "method": m.method},
+                                           "method": m.method, **decl},
         "simulated_s": state.tick * tick_s,
         "ticks": state.tick,
         "epochs": state.epochs,
@@ -87,11 +88,27 @@ def _size(n: int) -> str:
     return f"{n} B"
 
 
+def _declaration(store: Any) -> dict[str, Any]:
+    """The declared stress level and hazard mode (empty when the first event is not a declaration)."""
+    from governor.events import MissionDeclared, decode_event, hazards_of, stress_of
+
+    first = next(iter(store.read(0, 1)), None)
+    try:
+        decl = None if first is None else decode_event(bytes(first.payload))
+    except ValueError:
+        return {}
+    if not isinstance(decl, MissionDeclared):
+        return {}
+    return {"stress": stress_of(decl), "hazards": hazards_of(decl)}
+
+
 def _print(out: dict[str, Any]) -> None:
     m = out["mission"]
     rows: list[tuple[str, str]] = [("path", out["path"]), ("size", _size(out["size_bytes"]))]
     if m is not None:
         rows += [("mission", m["id"]), ("scenario", f"{m['scenario']}  seed {m['seed']}"), ("method", m["method"])]
+        if "stress" in m:
+            rows.append(("conditions", f"stress {m['stress']:g}, hazards {m['hazards']}"))
     else:
         rows.append(("mission", "none declared"))
     rows += [

@@ -52,8 +52,22 @@ def test_info_answers_what_ros2_bag_info_answers(signed, capsys) -> None:
     seals = j.state.version - 1  # one after each batch but the declaration's
     assert got["signed_by"] == {"checked": False, "seals": seals, "keys": {signer.public_key: seals}}
     assert got["chain"] == {"intact": True, "first_bad_seq": None, "reason": None, "note": None}
+    assert (got["mission"]["stress"], got["mission"]["hazards"]) == (0.0, "declared")
     code, out, _ = _run(capsys, "info", str(path))
+    assert "conditions: stress 0, hazards declared" in out
     assert code == 0 and "signed by:" in out and signer.public_key[:16] in out and "chain:      intact" in out
+
+
+def test_info_shows_the_declared_stress_and_hazard_mode(tmp_path: Path, capsys) -> None:
+    import msgspec
+
+    path = tmp_path / "stressed.mcap"
+    decl = msgspec.structs.replace(synthetic.declaration(nodes=5, robots=2, seed=1), stress=0.5, hazards="sensed")
+    with MCAPStore.create(path) as store:
+        Journal(store).append([decl], 0)
+    code, out, _ = _run(capsys, "info", str(path), "--json")
+    assert code == 0 and (json.loads(out)["mission"]["stress"], json.loads(out)["mission"]["hazards"]) == (0.5, "sensed")
+    assert "conditions: stress 0.5, hazards sensed" in _run(capsys, "info", str(path))[1]
 
 
 def test_info_on_a_damaged_ledger_summarises_the_intact_prefix_and_exits_3(signed, tmp_path: Path, capsys) -> None:
