@@ -43,8 +43,8 @@ def _anchors(path: tuple[int, ...], poses: list[tuple[int, int]], depart: int, a
 
 
 def _arrival(c: Commitment, path: tuple[int, ...], poses: list[Pose], depart: int, last_tick: int) -> int:
-    """The tick a member is at the end of its claimed path: its first reported pose there, else the commitment's
-    end, else the ledger's last tick (never before its departure)."""
+    """The tick a member is at the end of its claimed path: its first reported pose there while the commitment
+    lasts (`poses`), else the commitment's end, else the ledger's last tick (never before its departure)."""
     if path:
         at_site = next((p.tick for p in poses if p.cell == path[-1]), None)
         if at_site is not None:
@@ -57,7 +57,8 @@ def judge_driven(c: Commitment, truth: Truth, known: Knowledge, last_tick: int) 
     for robot, entry in sorted(c.entries.items()):
         path = tuple(entry.path)
         depart = max(c.tick, entry.start)
-        arrive = _arrival(c, path, known.poses_between(robot, depart, max(depart, last_tick)), depart, last_tick)
+        until = max(depart, c.ended if c.ended is not None else last_tick)
+        arrive = _arrival(c, path, known.poses_between(robot, depart, until), depart, last_tick)
         poses = known.poses_between(robot, depart, arrive)
         if path:
             anchors = _anchors(path, [(p.tick, p.cell) for p in poses], depart, arrive)

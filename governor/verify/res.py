@@ -3,13 +3,14 @@ committed node and holders from its coalition over a non-empty interval, and ove
 non-shareable resource (Assumption 1: a lock holds until its holder is done, so an overrunning active holder keeps
 it); no release strips a resource from active work that still needs it; every owned task reserves and is covered
 by a lock on each resource θ_v.ρ names; verified-hard mutexes are respected; every claimed path is passable on the
-belief map (known obstacles, keepouts, protective cells)."""
+belief map (known obstacles, keepouts, protective cells) and crosses no window of the declared site schedule that
+is open at some tick from now to the entry's end (the same rule the baselines' coarse gate applies)."""
 
 from __future__ import annotations
 
 from typing import Any
 
-from governor.model import ACTIVE
+from governor.model import ACTIVE, site_notice, window_open
 from governor.proposals import LockGrant
 from governor.verify.context import Ctx, interval_of, overlaps
 
@@ -58,8 +59,24 @@ def check(c: Ctx) -> str | None:
         if s.world is None:
             continue
         reason, _, _ = c.travel(add.entry.path)
+        if reason is None:
+            reason = _declared_window(s, add.entry.path, add.entry.end)
         if reason is not None:
             return f"{rid}'s path to {add.entry.node}: {reason}"
+    return None
+
+
+def _declared_window(s: Any, path: tuple[int, ...], end: int) -> str | None:
+    """A window of the declared site schedule that is open at some tick from now to the entry's end and covers a
+    cell of the path. Such a window is admitted as a hard keepout only when it opens (so the belief map does not
+    forbid it yet), but it is mission specification: a robot set off now may still be on the path when it opens."""
+    if not path:
+        return None
+    cells = set(path)
+    for cid in sorted(s.constraints):
+        con = s.constraints[cid]
+        if site_notice(con) and window_open(con, s.tick, max(s.tick, end)) and not cells.isdisjoint(con.scope.cells):
+            return f"crosses declared site window {cid} (open from tick {con.since} to {con.until})"
     return None
 
 
