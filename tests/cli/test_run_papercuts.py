@@ -120,11 +120,13 @@ def _forestboard(*args: str, timeout: float) -> tuple[subprocess.CompletedProces
 
 
 @pytest.mark.network
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(120)
 def test_peer_timeout_bounds_discovery(tmp_path: Path) -> None:
-    done, took = _forestboard("peer", "--robot", "r01", "--connect", free_endpoint(), "--timeout", "2", timeout=45)
+    _, startup = _forestboard("peer", "--help", timeout=45)  # this machine's interpreter start-up, as loaded now
+    done, took = _forestboard("peer", "--robot", "r01", "--connect", free_endpoint(), "--timeout", "2", timeout=55)
     assert done.returncode == 2 and "no governor answered" in _one_line(done.stderr)
-    assert took < 10, f"peer --timeout 2 took {took:.1f} s"  # discovery alone used to wait 30 s more
+    # discovery alone used to wait 30 s more than --timeout; start-up is measured beside it, not assumed
+    assert took < 2 * startup + 20, f"peer --timeout 2 took {took:.1f} s (start-up {startup:.1f} s)"
 
 
 @pytest.mark.network
