@@ -23,7 +23,10 @@ from governor.state import State
 
 def admit_hazard(ep: Epoch, rid: str, cells: tuple[int, ...], until: int | None, node: str | None) -> None:
     """A hazard becomes a candidate keepout, verified hard when the reporter's sensor covers its cells; a verified
-    hazard over a node's site also holds that node (protective) until it expires."""
+    hazard over a node's site also holds that node (protective) until it expires. A hazard whose cells reach
+    beyond the reporter's sensor is not verified, but it is not dismissed either: it is held protective until it
+    expires (safety first, Assumption 1 — a temporary constraint is never optimistic over its scope), so no path
+    enters it; one without an end (`until` None) is rejected, so a report cannot hold ground forever."""
     s = ep.state
     if not cells:
         return
@@ -37,8 +40,13 @@ def admit_hazard(ep: Epoch, rid: str, cells: tuple[int, ...], until: int | None,
     if ep.attempt(ConstraintAdmitted(constraint=cand)) is not None:
         return
     ok = sensor_covers(ep.state, rid, cells)
-    status = ConstraintStatus.VERIFIED_HARD if ok else ConstraintStatus.REJECTED
-    ep.emit(ConstraintChanged(id=base, status=status, reason="sensor-covers" if ok else "outside sensor range"))
+    if ok:
+        status, why = ConstraintStatus.VERIFIED_HARD, "sensor-covers"
+    elif until is not None:
+        status, why = ConstraintStatus.PROTECTIVE, "outside sensor range: held protective until it expires"
+    else:
+        status, why = ConstraintStatus.REJECTED, "outside sensor range and without an end"
+    ep.emit(ConstraintChanged(id=base, status=status, reason=why))
     if ok and node is not None and node in s.nodes:
         hold = Constraint(id=base + "-hold", type="keepout", scope=ConstraintScope(nodes=(node,), cells=scope.cells),
                           guard="while-unresolved", check="hazard-at-site", source=rid,

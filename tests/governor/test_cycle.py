@@ -526,14 +526,29 @@ def _frontier(s: State) -> tuple[str, ...]:
     return frontier(s)
 
 
-def test_a_hazard_outside_the_reporters_sensor_is_rejected() -> None:
+def test_a_hazard_beyond_the_reporters_sensor_is_held_protective_until_it_ends() -> None:
+    """Not verified (the sensor does not cover it), not dismissed either: no path may enter it until it expires."""
+    from governor.beliefs import forbidden_cells
+
     run = Run(two_trees())
     s = run.open()
-    far = Observation(kind="hazard", cells=(cell_of(s.world, 8.5, 8.5),), node="c", until=s.tick + 50)
+    cell = cell_of(s.world, 8.5, 8.5)
+    far = Observation(kind="hazard", cells=(cell,), node="c", until=s.tick + 50)
+    ev = run.close(report(s, "r1", observations=(far,)))
+    (cand,) = [e.constraint for e in of(ev, ConstraintAdmitted)]
+    assert run.state.constraints[cand.id].status is ConstraintStatus.PROTECTIVE
+    assert [e.reason for e in of(ev, ConstraintChanged)] == ["outside sensor range: held protective until it expires"]
+    assert cell in forbidden_cells(run.state)
+
+
+def test_a_hazard_beyond_the_reporters_sensor_without_an_end_is_rejected() -> None:
+    run = Run(two_trees())
+    s = run.open()
+    far = Observation(kind="hazard", cells=(cell_of(s.world, 8.5, 8.5),), node="c", until=None)
     ev = run.close(report(s, "r1", observations=(far,)))
     (cand,) = [e.constraint for e in of(ev, ConstraintAdmitted)]
     assert run.state.constraints[cand.id].status is ConstraintStatus.REJECTED
-    assert [e.reason for e in of(ev, ConstraintChanged)] == ["outside sensor range"]
+    assert [e.reason for e in of(ev, ConstraintChanged)] == ["outside sensor range and without an end"]
     assert "c" in _frontier(run.open())
 
 
