@@ -23,7 +23,7 @@ import re
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from forestboard.bench import cells, display, mean, method_sort_key, values
+from forestboard.bench import cells, display, mean, method_sort_key, row_cell, values
 
 Rows = list[dict[str, Any]]
 Grid = dict[str, dict[str, Rows]]
@@ -82,7 +82,7 @@ def ours_clean(grid: Grid) -> dict[str, str]:
     for r in sorted(rows, key=lambda r: (r["scenario"], r["seed"])):
         bad = [f"{k} {_count(r, k):g}" for k in CLEAN_KEYS if _count(r, k) > 0]
         if bad:
-            broken.append(f"{r['scenario']} seed {r['seed']}: {', '.join(bad)}")
+            broken.append(f"{row_cell(r)} seed {r['seed']}: {', '.join(bad)}")
     numbers = f"{len(rows) - len(broken)} of {_runs(rows)} clean"
     if broken:
         numbers += "; broken by " + "; ".join(broken)
@@ -176,7 +176,7 @@ def noisy_stopped(grid: Grid) -> dict[str, str]:
     pairs = _pairs(grid, "noisy-agent-unverified", "noisy-agent")
     if not noisy or not pairs:
         return _claim("noisy-stopped", text, NOT_IN_GRID, "noisy-agent and noisy-agent-unverified never share a cell")
-    dirty = [f"{r['scenario']} seed {r['seed']}" for r in noisy
+    dirty = [f"{row_cell(r)} seed {r['seed']}" for r in noisy
              if any(_count(r, k) > 0 for k in ("invalid_knowable", "lock_violations", "duplicates"))]
     cases = [(s, _viol(u, "invalid", "lock_violations") > _viol(n, "invalid", "lock_violations"))
              for s, u, n in pairs]
