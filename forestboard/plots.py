@@ -185,13 +185,17 @@ def stress_sweep(grid: dict[str, dict[str, Rows]], path: Path) -> Path | None:
         return None
     fig, axes = plt.subplots(len(swept), 2, figsize=(10.4, 3.8 * len(swept)), squeeze=False)
     for row, ((scenario, hazards), levels) in zip(axes, swept):
-        methods = sorted({m for c in levels.values() for m in grid[c]}, key=method_sort_key)
+        # only the methods swept over more than one level: a single point is no curve
+        methods = sorted({m for c in levels.values() for m in grid[c]
+                          if sum(m in grid[x] for x in levels.values()) > 1}, key=method_sort_key)
+        colours = plt.get_cmap("tab10")
         for ax, key, label in ((row[0], "safe_completion", "(c) safe completion"),
                                (row[1], "viol_per_100", "(d) violations per 100 nodes")):
             for m in methods:
                 pts = [(x, _ms(grid[c][m], key)) for x, c in levels.items() if m in grid[c]]
                 ax.errorbar([p[0] for p in pts], [p[1][0] for p in pts], yerr=[p[1][1] for p in pts], marker="o",
-                            capsize=2, label=display(m), linewidth=2.2 if m == "ours" else 1.2)
+                            capsize=2, label=display(m), linewidth=2.2 if m == "ours" else 1.2,
+                            color=colours(methods.index(m) % 10))
             ax.set_xlabel("stress")
             ax.set_title(f"{display(scenario)} ({hazards} hazards): {label}", fontsize=10)
             ax.set_ylim(bottom=0)
