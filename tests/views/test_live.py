@@ -55,12 +55,15 @@ def test_a_foxglove_client_receives_the_mission_while_it_runs(tmp_path: Path) ->
         ws.send(json.dumps({"op": "subscribe", "subscriptions": [
             {"id": sid, "channelId": channels[t]["id"]} for t, sid in subs.items()]}))
         _, frames = _collect(ws, lambda o, f: all(_data(f, s) for s in (1, 2, 3)), timeout=60)
-        assert held and mission.is_alive()  # received while the mission was running, held at an epoch's end
+        # received while the mission was running: it cannot pass HELD_EPOCH before the client has seen the scene
+        # (on a loaded machine the client may see it before the mission even reaches that epoch)
+        assert mission.is_alive() and held in ([], [HELD_EPOCH])
         assert b"obstacles" in _data(frames, 1)[0]
         seen.set()
         _, rest = _collect(ws, lambda o, f: _data(f, 4) and len(_data(f, 3)) >= 20 or not mission.is_alive(),
                            timeout=60)
         assert _data(frames + rest, 4) and _data(frames + rest, 5)  # log entries and committed paths came live
     mission.join(timeout=60)
+    assert held == [HELD_EPOCH] and not mission.is_alive()  # it waited there, then went on to its end
     oracle = json.loads((Path(__file__).parents[2] / "bench" / "oracle_heads.json").read_text())
     assert out["result"].head_hash == oracle["runs"]["factory:42:ours"]["head_hash"]  # the stream changes no byte

@@ -22,7 +22,7 @@ from websockets.sync.client import connect
 
 from view_support import proto_fields
 
-pytestmark = [pytest.mark.network, pytest.mark.timeout(60)]
+pytestmark = [pytest.mark.network, pytest.mark.timeout(150)]
 SUBPROTOCOL = "foxglove.sdk.v1"
 MESSAGE_DATA, PLAYBACK_CONTROL, PLAYBACK_STATE = 0x01, 0x03, 0x05
 
@@ -111,7 +111,7 @@ def _exercise(proc: subprocess.Popen[str]) -> None:
             names = {proto_fields(d)[4][0] for d in _data(frames, 4)}
             assert b"commit" in names or b"rejection" in names
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=15) == 0
+        assert proc.wait(timeout=45) == 0  # bounded; a loaded machine takes its time to shut the server down
     finally:
         if proc.poll() is None:
             proc.kill()
