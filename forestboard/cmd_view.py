@@ -179,8 +179,14 @@ def _view(args: argparse.Namespace) -> int:
         print(f"serving {view.mission} (version {view.version}) for Foxglove playback at ws://{args.host}:{port}; "
               "Ctrl-C stops", file=sys.stderr, flush=True)
 
+    import signal
+    import threading
+
+    stop = threading.Event()  # Ctrl-C / SIGTERM end the playback loop between two steps, never inside the server
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     try:
-        foxglove_out.serve(view, args.port, host=args.host, ready=ready)
+        foxglove_out.serve(view, args.port, host=args.host, ready=ready, stop=stop)
     except KeyboardInterrupt:
         return 0
     except RuntimeError as err:
