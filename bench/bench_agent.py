@@ -22,17 +22,17 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from forestboard.methods import method  # noqa: E402
+from forestboard.app.methods import method  # noqa: E402
 from forestboard.runtime import tune_gc  # noqa: E402
 from governor.events import AgentAnswered, Committed, EpochEnded, decode_event  # noqa: E402
-from governor.journal import Journal  # noqa: E402
-from governor.service import GovernorService  # noqa: E402
+from governor.service.journal import Journal  # noqa: E402
+from governor.service.service import GovernorService  # noqa: E402
 from ledger import MemoryStore  # noqa: E402
-from peers.agent import AgentClient  # noqa: E402
-from peers.agent_backends import ScriptedBackend  # noqa: E402
-from peers.bus_memory import MemoryNetwork  # noqa: E402
+from peers.sources.agent import AgentClient  # noqa: E402
+from peers.sources.agent_backends import ScriptedBackend  # noqa: E402
+from peers.bus.memory import MemoryNetwork  # noqa: E402
 from peers.convert import declare  # noqa: E402
-from peers.runner import PeerRunner  # noqa: E402
+from peers.robot.runner import PeerRunner  # noqa: E402
 from replay.sources import accounts  # noqa: E402
 from sim2d import generate  # noqa: E402
 

@@ -51,7 +51,7 @@ import hashlib  # noqa: E402
 
 import msgspec  # noqa: E402
 
-from peers.bus_zenoh import ZenohBus, keyed_bus, zenoh_config  # noqa: E402
+from peers.bus.zenoh import ZenohBus, keyed_bus, zenoh_config  # noqa: E402
 
 HEADER = 12  # seq (4 bytes) + publish monotonic_ns (8 bytes)
 REC = HEADER + 16  # an ack record: the header, the callback's stamp, the stamp once the seal is checked
@@ -111,7 +111,7 @@ def _line(name: str, xs: list[float], target: str = "") -> str:
 
 def _keys(tmp: str) -> str:
     """A key directory for the XL mission, made by `forestboard keys`' own code."""
-    from forestboard.cmd_keys import participants, write_keys
+    from forestboard.commands.keys import participants, write_keys
 
     parts = participants("xl", 42, [])
     d = Path(tmp) / "keys"

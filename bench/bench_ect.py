@@ -12,11 +12,11 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "fixtures"))
 
 import synthetic  # noqa: E402  (the synthetic-mission fixture the tests use)
-from governor.ect import derive_ect, ect_summary, hard_closure  # noqa: E402
-from governor.evolve import evolve, fold, initial_state  # noqa: E402
-from governor.frontier import frontier  # noqa: E402
-from governor.scope import affected_scope, outside_scope_bytes  # noqa: E402
-from governor.state import State  # noqa: E402
+from governor.derive.ect import derive_ect, ect_summary, hard_closure  # noqa: E402
+from governor.fold.evolve import evolve, fold, initial_state  # noqa: E402
+from governor.derive.frontier import frontier  # noqa: E402
+from governor.derive.scope import affected_scope, outside_scope_bytes  # noqa: E402
+from governor.state.state import State  # noqa: E402
 
 
 def _median_us(fn: Callable[[], object], repeat: int = 200) -> float:

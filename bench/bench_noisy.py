@@ -23,7 +23,7 @@ if str(ROOT) not in sys.path:
 
 
 def run(scenario: str, seed: int, method: str, tmp: str) -> tuple[object, str]:
-    from forestboard.session import run_mission
+    from forestboard.app.session import run_mission
 
     path = Path(tmp) / f"{scenario}-{seed}-{method}.mcap"
     res = run_mission(scenario, seed, method, ledger=path)
@@ -36,7 +36,7 @@ def summary(m: object) -> str:
 
 
 def noisy(scenario: str, seed: int) -> None:
-    from forestboard.noisy_kinds import KINDS, ledger_kinds
+    from forestboard.evaluation.noisy_kinds import KINDS, ledger_kinds
 
     with tempfile.TemporaryDirectory(prefix="bench-noisy-") as tmp:
         m, ledger = run(scenario, seed, "noisy-agent", tmp)

@@ -5,7 +5,7 @@ Run: ``.venv/bin/python bench/bench_peers.py [--scenario medium] [--seed 42] [--
 [--against OTHER_TREE]``, or ``.venv/bin/python bench/bench_peers.py --fold LEDGER.mcap`` for what a peer's reading of
 a ledger costs (chain check and decoding, plus its own projection, or plus an `evolve` fold instead).
 
-Each run is ``forestboard.session.run_mission(..., peers="inproc")`` in a fresh interpreter (so peak RSS is that
+Each run is ``forestboard.app.session.run_mission(..., peers="inproc")`` in a fresh interpreter (so peak RSS is that
 mission's alone), timed from just before the call to just after it returns: interpreter start-up and imports are
 excluded, the audit at the end is included. With ``--against``, the runs alternate between the two trees (this
 one, then the other, `repeat` times) so that machine load hits both alike; medians are printed, and whether the
@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 _CHILD = """
 import json, resource, sys, time
-from forestboard.session import run_mission
+from forestboard.app.session import run_mission
 scenario, seed, method, ledger = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4]
 t0, c0 = time.monotonic(), time.process_time()
 r = run_mission(scenario, seed, method, peers="inproc", ledger=ledger)
@@ -50,10 +50,10 @@ def fold_cost(path: Path, robots: int = 24) -> None:
     import time
 
     from governor.events import MissionDeclared
-    from governor.evolve import initial_state
-    from governor.ledger_fold import EnvelopeReader, LedgerFold
+    from governor.fold.evolve import initial_state
+    from governor.fold.ledger_fold import EnvelopeReader, LedgerFold
     from ledger import MCAPStore
-    from peers.robot import RobotPeer
+    from peers.robot.robot import RobotPeer
     from sim2d import generate
 
     with MCAPStore.open(path, "r") as store:

@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "fixtu
 
 import synthetic  # noqa: E402  (the synthetic-mission fixture the tests use)
 from governor.events import EpochEnded, EpochStarted, FeedbackRecorded  # noqa: E402
-from governor.journal import Journal, ledger_schema  # noqa: E402
+from governor.service.journal import Journal, ledger_schema  # noqa: E402
 from ledger import MCAPStore  # noqa: E402
 from replay.rebuild import rebuild  # noqa: E402
 

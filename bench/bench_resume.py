@@ -27,9 +27,9 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from governor import keys, messages
+from governor import keyspace as keys, messages
 from ledger import LedgerError, open_ledger
-from peers.bus_zenoh import ZenohBus, zenoh_config
+from peers.bus.zenoh import ZenohBus, zenoh_config
 from peers.convert import mission_id
 from sim2d import generate
 

@@ -68,7 +68,7 @@ class _SealingMCAPStore(MCAPStore):
 
 
 def missions(scenario: str, seed: int, tmp: Path) -> tuple[Path, Path, Path]:
-    import forestboard.session as session
+    import forestboard.app.session as session
 
     signer = Signer.generate()
     keys = tmp / "keys"

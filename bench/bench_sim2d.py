@@ -11,7 +11,7 @@ import time
 
 from sim2d import generate, known_blocked
 from sim2d.planner import CostGrid
-from sim2d.world import World
+from sim2d.world.world import World
 
 
 def _cell(p: tuple[float, float], c: float) -> tuple[int, int]:

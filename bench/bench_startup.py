@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests" / "fixtures")]
 
 import synthetic  # noqa: E402
-from governor.journal import Journal  # noqa: E402
+from governor.service.journal import Journal  # noqa: E402
 from ledger import MCAPStore  # noqa: E402
 
 

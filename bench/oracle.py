@@ -33,7 +33,7 @@ HEADS = Path(__file__).with_name("oracle_heads.json")
 
 def runs() -> list[tuple[str, int, str]]:
     """The fixed set of (scenario, seed, method) the oracle covers, in a stable order."""
-    from forestboard.methods import METHODS
+    from forestboard.app.methods import METHODS
 
     out = [(s, seed, m) for s in ("factory", "medium") for seed in range(42, 47) for m in sorted(METHODS)]
     out += [("large", seed, "ours") for seed in range(42, 52)]
@@ -50,7 +50,7 @@ def fingerprint(run: tuple[str, int, str]) -> dict[str, object]:
     import msgspec
 
     from forestboard.runtime import tune_gc
-    from forestboard.session import run_mission
+    from forestboard.app.session import run_mission
 
     tune_gc()
     scenario, seed, meth = run

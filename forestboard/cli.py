@@ -18,21 +18,21 @@ from forestboard.errors import UserError
 from forestboard.runtime import tune_gc
 
 COMMANDS: dict[str, str] = {
-    "scenario": "forestboard.cmd_scenario",
-    "run": "forestboard.cmd_run",
-    "peer": "forestboard.cmd_run",
-    "governor": "forestboard.cmd_run",
-    "router": "forestboard.cmd_run",
-    "replay": "forestboard.cmd_replay",
-    "audit": "forestboard.cmd_replay",
-    "diff": "forestboard.cmd_replay",
-    "info": "forestboard.cmd_info",
-    "bench": "forestboard.cmd_bench",
-    "agent": "forestboard.cmd_agent",
-    "keys": "forestboard.cmd_keys",
-    "view": "forestboard.cmd_view",
-    "export": "forestboard.cmd_view",
-    "render": "forestboard.cmd_view",
+    "scenario": "forestboard.commands.scenario",
+    "run": "forestboard.commands.run",
+    "peer": "forestboard.commands.run",
+    "governor": "forestboard.commands.run",
+    "router": "forestboard.commands.run",
+    "replay": "forestboard.commands.replay",
+    "audit": "forestboard.commands.replay",
+    "diff": "forestboard.commands.replay",
+    "info": "forestboard.commands.info",
+    "bench": "forestboard.commands.bench",
+    "agent": "forestboard.commands.agent",
+    "keys": "forestboard.commands.keys",
+    "view": "forestboard.commands.view",
+    "export": "forestboard.commands.view",
+    "render": "forestboard.commands.view",
 }
 COMMAND_MODULES: tuple[str, ...] = tuple(dict.fromkeys(COMMANDS.values()))
 

@@ -59,7 +59,7 @@ class MissionDeclared(Event, tag="mission-declared", kw_only=True):
     # governed declaration had before the field existed); "flat" keeps no ownership: evolve writes a second
     # assignment of active work instead of refusing it (governor.evolve_commit).
     blackboard: Literal["governed", "flat"] | msgspec.UnsetType = msgspec.UNSET
-    # The scenario's stress level in (0, 1] (disturbance and contention knob of `sim2d.generate`); UNSET for 0, so
+    # The scenario's stress level in (0, 1] (disturbance and contention knob of `sim2d.generators.generate`); UNSET for 0, so
     # a declaration at stress 0 keeps its bytes. Read it as `float(decl.stress or 0.0)`.
     stress: float | msgspec.UnsetType = msgspec.UNSET
     # How the site's hazard schedule reaches the mission: UNSET ("declared", the schedule is in `constraints`) or
@@ -103,7 +103,7 @@ class Observation(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fiel
 
     kind: str
     cells: tuple[int, ...] = ()
-    values: tuple[float, ...] = ()  # terrain: measured μ_E, μ_T per cell, flattened (governor.sensing)
+    values: tuple[float, ...] = ()  # terrain: measured μ_E, μ_T per cell, flattened (governor.state.belief)
     node: str | None = None
     until: int | None = None
     attrs: Attributes | None = None

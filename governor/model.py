@@ -206,13 +206,13 @@ class WorldSpec(Record, kw_only=True):
     # known cells — surveyed, or sensed free since (Assumption 1: beliefs are not optimistic about passability).
     surveyed: tuple[int, ...] | None = None
     # the terrain sensor's noise, one standard deviation per field (μ_E in J/m, μ_T in s/m): the s of the update
-    # rule in governor.sensing. UNSET (not encoded): the mission has no terrain sensor and refuses terrain reports.
+    # rule in governor.state.belief. UNSET (not encoded): the mission has no terrain sensor and refuses terrain reports.
     sensor_sigma_e: float | msgspec.UnsetType = msgspec.UNSET
     sensor_sigma_t: float | msgspec.UnsetType = msgspec.UNSET
 
 
 class CellBelief(Record, kw_only=True):
-    """An observed cell: its terrain estimates after the measurements folded so far (governor.sensing)."""
+    """An observed cell: its terrain estimates after the measurements folded so far (governor.state.belief)."""
 
     mu_e: float
     sigma_e: float

@@ -12,7 +12,7 @@ from collections.abc import Iterable, Sequence
 import msgspec
 import numpy as np
 
-from governor import keys
+from governor import keyspace as keys
 from governor.events import HAZARD_MODES, MissionDeclared, Observation, Params
 from governor.model import (
     Anchor,

@@ -4,7 +4,7 @@ declared proposal source), kept current from the governor's publications and its
 Catch-up: on start, and whenever a publication skips ahead of the replica's head, the follower asks the
 governor's range queryable for the missing envelopes, asking again with backoff while no governor answers (it may
 be restarting). Every envelope must extend the replica's hash chain and decode into the event it names
-(governor.ledger_fold, the loop replay reads with too); one that does not is refused (the replica never holds a
+(governor.fold.ledger_fold, the loop replay reads with too); one that does not is refused (the replica never holds a
 broken chain) and the range is asked again. An EpochStarted that arrives again (a restarted governor
 re-announcing its open epoch) is answered again; the participant answers idempotently.
 
@@ -28,10 +28,10 @@ from typing import Protocol
 
 import msgspec
 
-from governor import keys, messages
-from governor.bus import Closeable
+from governor import keyspace as keys, messages
+from governor.service.bus import Closeable
 from governor.events import EpochEnded, EpochStarted, Event, MissionDeclared, MissionEnded, decode_event
-from governor.ledger_fold import EnvelopeReader
+from governor.fold.ledger_fold import EnvelopeReader
 from ledger import Envelope
 from ledger.trust import Seal, SealVerifier
 from peers.bus import Bus

@@ -1,6 +1,6 @@
 """A robot peer's verified replica of the ledger, stored compactly.
 
-A peer checks every envelope it takes into its replica (governor.ledger_fold's EnvelopeReader: chain and event
+A peer checks every envelope it takes into its replica (governor.fold.ledger_fold's EnvelopeReader: chain and event
 decoding), but after that it reads an envelope again only rarely — to tell a re-announced EpochStarted from a
 rewritten one, to serve or debug. So the replica keeps what it was handed rather than decoded objects: the ledger
 frames it received (the exact bytes of each publication or range reply; on the in-memory bus every subscriber
@@ -24,7 +24,7 @@ from collections import OrderedDict
 import msgspec
 
 from governor.events import Event
-from governor.ledger_fold import decode_envelope
+from governor.fold.ledger_fold import decode_envelope
 from ledger import Envelope, LedgerBatch
 from ledger.trust import Seal
 

@@ -6,7 +6,7 @@ from typing import Any
 
 import msgspec
 
-from governor.state import State
+from governor.state.state import State
 
 GROUPS = (
     "nodes",

@@ -18,7 +18,7 @@ from governor.events import (
     RepairScoped,
     VerificationRecorded,
 )
-from governor.ledger_fold import EnvelopeReader
+from governor.fold.ledger_fold import EnvelopeReader
 from governor.proposals import delta_nodes
 from ledger import LedgerStore
 

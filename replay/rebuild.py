@@ -5,7 +5,7 @@ Snapshots are caches, never trusted: one is used only if its state decodes, its 
 names, its version matches, and the chain from its head hash verifies up to v. Anything else is ignored and
 reported, and the rebuild falls back to an earlier snapshot or to the full fold. An event that does not decode into
 the event union, carries a kind that disagrees with its payload, or does not apply to the state (evolve refuses it)
-makes the ledger invalid from that seq on, exactly like a broken hash. The fold is `governor.ledger_fold`'s, the one
+makes the ledger invalid from that seq on, exactly like a broken hash. The fold is `governor.fold.ledger_fold`'s, the one
 loop every reader of a ledger runs."""
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ import hashlib
 
 import msgspec
 
-from governor.evolve import initial_state
-from governor.ledger_fold import LedgerFold
-from governor.state import State, decode_state, state_digest
+from governor.fold.evolve import initial_state
+from governor.fold.ledger_fold import LedgerFold
+from governor.state.state import State, decode_state, state_digest
 from ledger import GENESIS_HASH, LedgerStore, Snapshot
 from replay.errors import VersionOutOfRange
 

@@ -1,6 +1,6 @@
 """A mission as a timeline: the view model the Foxglove export, the playback server and the pictures draw.
 
-`build_view(store)` walks the ledger with `governor.ledger_fold.LedgerFold` (the chain is checked and every event
+`build_view(store)` walks the ledger with `governor.fold.ledger_fold.LedgerFold` (the chain is checked and every event
 applies, up to the last event the view uses) and collects, in simulated ticks: each robot's reported poses and
 energy, the commitments (who, which node, the committed interval and path, the locks, how it ended), the node
 states and task sites as they change, keepouts and site windows as they open and close, the cells learnt blocked,
@@ -29,11 +29,11 @@ from governor.events import (
     RobotLost,
     VerificationRecorded,
 )
-from governor.evolve import initial_state
-from governor.ledger_fold import LedgerFold
+from governor.fold.evolve import initial_state
+from governor.fold.ledger_fold import LedgerFold
 from governor.model import LIVE_CONSTRAINT, Constraint, ConstraintStatus, NodeState, Trigger
 from governor.proposals import BlackboardDelta, Proposal
-from governor.state import State
+from governor.state.state import State
 from ledger import Envelope
 from replay.errors import ReplayError
 

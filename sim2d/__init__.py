@@ -2,7 +2,7 @@
 
 from sim2d.errors import BadParameter, NoPath, Sim2dError, UnknownRobot, UnknownScenario
 from sim2d.forest import Counts, counts, cross_tree_edges, final_forest
-from sim2d.generate import NAMES, generate
+from sim2d.generators.generate import NAMES, generate
 from sim2d.scenario import (
     Fault,
     Grid,

@@ -19,32 +19,32 @@ ALLOWED: dict[str, tuple[str, ...]] = {
     "peers": (
         "ledger",
         "sim2d",
-        "governor.bus",  # the bus protocol the governor service and the peers share
+        "governor.service.bus",  # the bus protocol the governor service and the peers share
         "governor.events",
         "governor.model",
-        "governor.keys",
-        "governor.ledger_fold",
+        "governor.keyspace",
+        "governor.fold.ledger_fold",
         "governor.messages",
         "governor.codec",
         "governor.proposals",
-        "governor.scope",  # the repair scope a repair source reads
-        "governor.cost",  # the one pricing rule (B(C, v), interval, ticks) every proposal source shares
-        "governor.state",  # the State the decision cycle hands a proposal source; never a robot's (see below)
-        "governor.sensing",  # the one terrain update rule: a robot folds the measurements it bids on
-        "governor.evolve",  # an agent folds its verified replica into the State it reasons over (peers/agent.py)
-        "governor.forest",
-        "governor.blackboard",
+        "governor.derive.scope",  # the repair scope a repair source reads
+        "governor.derive.cost",  # the one pricing rule (B(C, v), interval, ticks) every proposal source shares
+        "governor.state.state",  # the State the decision cycle hands a proposal source; never a robot's (see below)
+        "governor.state.belief",  # the one terrain update rule: a robot folds the measurements it bids on
+        "governor.fold.evolve",  # an agent folds its verified replica into the State it reasons over (peers/sources/agent.py)
+        "governor.state.forest",
+        "governor.state.blackboard",
     ),
     "forestboard": PROJECT,
 }
 
 # third-party module -> the only places allowed to import it
 EDGE_ONLY: dict[str, tuple[str, ...]] = {
-    "zenoh": ("peers/bus_zenoh.py",),
+    "zenoh": ("peers/bus/zenoh.py",),
     # the MCAP edge: writer and reader, and the verifying scan (split from it to keep both readable)
     "mcap": ("ledger/mcap_store.py", "ledger/mcap_scan.py"),
     "pymunk": ("sim2d/",),
-    "foxglove": ("forestboard/foxglove_out.py",),
+    "foxglove": ("forestboard/view/foxglove.py",),
 }
 
 
@@ -96,13 +96,13 @@ def test_imports_respect_the_layering(path: Path) -> None:
 # The size rule (≲400 lines a module, ≲60 lines a function) holds for every module of the project. The rooms
 # that still break it are listed with their size today: they may shrink, never grow, and leave the list once split.
 OVERSIZED_MODULES = {
-    "governor/evolve.py": 564, "ledger/mcap_store.py": 504, "peers/robot.py": 457,
-    "sim2d/world.py": 602,
+    "governor/fold/evolve.py": 564, "ledger/mcap_store.py": 504, "peers/robot/robot.py": 457,
+    "sim2d/world/world.py": 602,
 }
 OVERSIZED_FUNCTIONS = {
-    "forestboard/cmd_scenario.py:draw": 72,
-    "governor/ect.py:_edges": 75,
-    "sim2d/construction.py:generate_construction": 218, "sim2d/factory.py:generate_factory": 125,
+    "forestboard/commands/scenario.py:draw": 72,
+    "governor/derive/ect.py:_edges": 75,
+    "sim2d/generators/construction.py:generate_construction": 218, "sim2d/generators/factory.py:generate_factory": 125,
 }
 
 
@@ -122,13 +122,13 @@ def test_modules_and_functions_stay_small(path: Path) -> None:
 # The robot peer and its process runner know the mission only from ledger events (DESIGN rule 10), never the
 # governor's State: only proposal sources are typed against it (those the decision cycle calls in-process, and an
 # agent, which folds its own verified replica with evolve).
-_ROBOT_SIDE = ("peers/robot.py", "peers/runner.py", "peers/convert.py")
+_ROBOT_SIDE = ("peers/robot/robot.py", "peers/robot/runner.py", "peers/convert.py")
 
 
 @pytest.mark.parametrize("rel", _ROBOT_SIDE)
 def test_the_robot_side_of_peers_never_imports_the_governors_state(rel: str) -> None:
     names = _imports(ROOT / rel)
-    core = ("governor.state", "governor.evolve")
+    core = ("governor.state.state", "governor.fold.evolve")
     assert not [n for n in names if n in core or n.startswith(tuple(c + "." for c in core))], rel
 
 
@@ -188,7 +188,7 @@ def _mutations(tree: ast.Module, names: set[str]) -> list[str]:
 
 @pytest.mark.parametrize("path", sorted((ROOT / "governor").rglob("*.py")), ids=lambda p: str(p.relative_to(ROOT)))
 def test_the_core_keeps_no_module_level_mutable_state(path: Path) -> None:
-    """DESIGN rule 14: a cache is an explicit object the caller passes in (governor.cache.Derived), never a
+    """DESIGN rule 14: a cache is an explicit object the caller passes in (governor.derive.cache.Derived), never a
     module-level dict, list or set that the module writes to, and never a `global` rebinding."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
     assert _mutations(tree, _module_containers(tree)) == []

@@ -5,7 +5,7 @@ from governor.cycle.epoch import EpochInputs, Stats
 from governor.cycle.policy import BlackboardMode, ForestMode, GateMode, Policy, RepairMode
 from governor.cycle.sources import Gate, ProposalSource, RepairSource
 from governor.messages import Report
-from governor.surveys import DIAGNOSTIC_PREFIXES, is_diagnostic, survey_point
+from governor.cycle.surveys import DIAGNOSTIC_PREFIXES, is_diagnostic, survey_point
 
 __all__ = [
     "DIAGNOSTIC_PREFIXES",

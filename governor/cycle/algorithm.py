@@ -26,7 +26,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 
-from governor.cache import Derived
+from governor.derive.cache import Derived
 from governor.cycle import constraints, intake
 from governor.cycle.epoch import Epoch, EpochInputs, Stats
 from governor.cycle.owners import OwnerIndex
@@ -35,11 +35,11 @@ from governor.cycle.repair import Repair, local_release, path_and_energy_disturb
 from governor.cycle.selection import Selection
 from governor.cycle.sources import Gate, ProposalSource, RepairSource
 from governor.events import EpochEnded, EpochStarted, Event, MissionEnded
-from governor.evolve import Draft
+from governor.fold.evolve import Draft
 from governor.model import NodeState
 from governor.proposals import Proposal
-from governor.state import State
-from governor.surveys import SurveySource, is_diagnostic
+from governor.state.state import State
+from governor.cycle.surveys import SurveySource, is_diagnostic
 
 
 class DecisionCycle:

@@ -9,7 +9,7 @@
 - A constraint whose `until` has come expires (candidates and live constraints; rejected and expired ones stay).
 
 `sensor_covers` (reach = sensor radius + 1.5 cells, from the robot's reported position to each cell centre) is
-grid geometry; its natural home is next to the belief grid's cell geometry (`governor.beliefs.cell_of`)."""
+grid geometry; its natural home is next to the belief grid's cell geometry (`governor.derive.beliefs.cell_of`)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ import math
 from governor.cycle.epoch import Epoch
 from governor.events import ConstraintAdmitted, ConstraintChanged
 from governor.model import LIVE_CONSTRAINT, TERMINAL, Attributes, Constraint, ConstraintScope, ConstraintStatus
-from governor.state import State
+from governor.state.state import State
 
 
 def admit_hazard(ep: Epoch, rid: str, cells: tuple[int, ...], until: int | None, node: str | None) -> None:
@@ -101,7 +101,7 @@ def _open_window(ep: Epoch, c: Constraint) -> None:
                               reason="site-notice: window open" if ok else "site-notice: not a map keepout"))
     if not ok or world is None:
         return
-    from governor.beliefs import cell_of
+    from governor.derive.beliefs import cell_of
 
     inside = set(cells)
 

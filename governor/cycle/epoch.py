@@ -15,13 +15,13 @@ from dataclasses import dataclass, field
 
 import msgspec
 
-from governor.cache import Derived
+from governor.derive.cache import Derived
 from governor.errors import GovernorError
 from governor.events import AgentAnswered, Event, InputRejected
-from governor.evolve import Draft
+from governor.fold.evolve import Draft
 from governor.messages import Report
 from governor.proposals import Proposal
-from governor.state import State
+from governor.state.state import State
 
 
 class EpochInputs(msgspec.Struct, kw_only=True):
@@ -68,7 +68,7 @@ class Epoch:
     commits: int = 0
     rejections: int = 0
     refused: set[str] = field(default_factory=set)  # robots whose report was rejected (their bids go with it)
-    derived: Derived | None = None  # the cycle's cache of values derived from states (governor.cache)
+    derived: Derived | None = None  # the cycle's cache of values derived from states (governor.derive.cache)
 
     @classmethod
     def of(cls, state: State, derived: Derived | None = None) -> Epoch:

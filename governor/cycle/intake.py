@@ -40,9 +40,9 @@ from governor.events import (
 )
 from governor.messages import AgentSaid, ProposalMessage, Report, SourceAnswer
 from governor.proposals import Proposal
-from governor.sensing import terrain_problem
+from governor.state.belief import terrain_problem
 from governor.model import TRANSITIONS, NodeState, Trigger
-from governor.state import State
+from governor.state.state import State
 
 
 def stale_report(report: Report, epoch: int) -> str | None:

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from governor.events import Committed, Event
 from governor.model import Node, NodeState
 from governor.proposals import written_nodes
-from governor.state import State, TaskRecord
+from governor.state.state import State, TaskRecord
 
 
 class OwnerIndex:

@@ -4,8 +4,8 @@ Each swappable part is a mode: the gate (full Ω, the coarse baseline gate, none
 Eq. 12 over the affected scope; global: every unfinished node in scope; none: local release only), the forest
 mode (evolving; static: no delayed-grounding refresh and no surveys) and the blackboard mode (governed; flat: no
 ownership or lock records that anything checks — no ownership checks on reports, no proposal or verification
-records, a frontier that keeps committed work not started and ignores locks (governor.flatboard), and a second
-assignment of active work written by the fold, not refused (governor.board_delta); the mission declaration
+records, a frontier that keeps committed work not started and ignores locks (governor.derive.flatboard), and a second
+assignment of active work written by the fold, not refused (governor.fold.board_delta); the mission declaration
 carries the mode so that every fold applies the same rule). The modes are string-valued enums, so a
 Policy encodes to the same bytes as the plain strings it was once written with, and it accepts those strings."""
 

@@ -24,8 +24,8 @@ from governor.cycle.sources import RepairSource
 from governor.events import BranchBlocked, NodeTransitioned, RepairScoped
 from governor.model import ACTIVE, NodeState, Trigger
 from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind, nodes_of
-from governor.scope import affected_scope, global_scope
-from governor.state import State
+from governor.derive.scope import affected_scope, global_scope
+from governor.state.state import State
 
 _DEFERRABLE = (NodeState.COMMITTED, NodeState.RUNNING, NodeState.FAILED)  # released or retried by a DEFER
 _BLOCKABLE = (NodeState.OPEN, NodeState.READY, NodeState.FAILED)  # left for BranchBlocked
@@ -34,7 +34,7 @@ _BLOCKABLE = (NodeState.OPEN, NodeState.READY, NodeState.FAILED)  # left for Bra
 def path_and_energy_disturbances(ep: Epoch) -> set[str]:
     """Committed work whose claimed path crosses a newly blocked cell or a hard keepout, or whose robot's
     reported energy no longer covers its pending trace plus reserve."""
-    from governor.beliefs import forbidden_cells
+    from governor.derive.beliefs import forbidden_cells
 
     s = ep.state
     bad = forbidden_cells(s, ep.derived)
@@ -67,7 +67,7 @@ class Repair:
 
     def repair(self, ep: Epoch, disturbed: list[str]) -> None:
         """Scope, repair proposals in scope, else fallback in the same scope, else defer, else block (Eq. 12)."""
-        from governor.ect import derive_ect
+        from governor.derive.ect import derive_ect
 
         t0, p0 = self.clock(), self.stats.t_propose
         s = ep.state

@@ -6,9 +6,9 @@ as received and its verdict recorded, so the ledger shows every request and why 
 ones are committed cheapest first; once one commit has changed the state, each later candidate is verified again
 against the state the previous commits produced, so parallel commits never conflict. Of several REPAIR proposals
 for one node only the first committed counts. A commit that does not apply is attempted on a fork and dropped.
-No valid proposal ⇒ no commitment. On a flat blackboard the frontier is the one `governor.flatboard` shows (no
+No valid proposal ⇒ no commitment. On a flat blackboard the frontier is the one `governor.derive.flatboard` shows (no
 locks, committed work not started still open), and nothing here checks ownership: two valid assignments of one
-node are both committed, and the fold writes the second (governor.board_delta)."""
+node are both committed, and the fold writes the second (governor.fold.board_delta)."""
 
 from __future__ import annotations
 
@@ -17,13 +17,13 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from governor.cache import Derived
+from governor.derive.cache import Derived
 from governor.cycle.epoch import Epoch, Stats
 from governor.cycle.sources import Gate, ProposalSource
 from governor.events import ProposalReceived, VerificationRecorded, committed
-from governor.flatboard import open_to_bids
+from governor.derive.flatboard import open_to_bids
 from governor.proposals import Proposal, ProposalKind, Verdict, nodes_of
-from governor.state import State
+from governor.state.state import State
 
 
 @dataclass
@@ -51,7 +51,7 @@ class Selection:
     def frontier(self, state: State) -> tuple[str, ...]:
         """The executable frontier (Eq. 4) as this blackboard shows it: on a flat one, over `open_to_bids` (no locks,
         committed work that has not started still open to bids)."""
-        from governor.frontier import frontier
+        from governor.derive.frontier import frontier
 
         if self.governed:
             return frontier(state, self.derived)

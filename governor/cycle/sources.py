@@ -5,10 +5,10 @@ from __future__ import annotations
 
 from typing import Protocol
 
-from governor.cache import Derived
+from governor.derive.cache import Derived
 from governor.proposals import Proposal, Verdict
-from governor.scope import RepairScope
-from governor.state import State
+from governor.derive.scope import RepairScope
+from governor.state.state import State
 
 class Gate(Protocol):
     """A verifier: one Verdict per proposal against a state; `cache` is the cycle's Derived (it may ignore it)."""

@@ -5,7 +5,7 @@ per-state values shared through the caller's Derived cache.
 robot (remembering repeats, which the predicates reject), simulates ΔF's triggers over a node-state overlay in
 order (so Ω_dep sees the first trigger that cannot fire, and every later predicate reads the states the commit
 would leave), and remembers per-robot travel estimates and surviving trace entries for the predicates that share
-them. It is a `governor.forest.ForestView`: the frontier test of a committed node walks the forest through it.
+them. It is a `governor.state.forest.ForestView`: the frontier test of a committed node walks the forest through it.
 
 Conventions shared by the predicates:
 - Claims: the verifier recomputes E_trav and Δt_trav on beliefs; a claim below the estimate by more than
@@ -20,13 +20,13 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from governor.beliefs import to_ticks, travel
-from governor.blackboard import ConstraintIndex
-from governor.cache import READ_SIZE, Derived, constraint_index
-from governor.forest import blocker
+from governor.derive.beliefs import to_ticks, travel
+from governor.state.blackboard import ConstraintIndex
+from governor.derive.cache import READ_SIZE, Derived, constraint_index
+from governor.state.forest import blocker
 from governor.model import ACTIVE, TRANSITIONS, Node, NodeSpec, NodeState, Trigger
 from governor.proposals import Proposal
-from governor.state import State
+from governor.state.state import State
 
 REL_TOL = 1e-6
 ABS_TOL = 1e-9

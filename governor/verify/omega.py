@@ -11,7 +11,7 @@ precedence edges, inserted nodes) walk the ancestors or subtree they touch. The 
 come from the same sources Ω reads directly (forest precedence and flow preconditions, verified-hard
 order/sync/mutex/keepout constraints), and a repair's hard closure is already its `scope`. Anything per-state
 (produced outputs, the constraint index, belief cost fields) is shared through the caller's
-`governor.cache.Derived`, keyed by the identity of the dict it is derived from, which copy-on-write `evolve`
+`governor.derive.cache.Derived`, keyed by the identity of the dict it is derived from, which copy-on-write `evolve`
 replaces on every write.
 
 Ω is total: `verify` returns a Verdict with one Check per predicate in PREDICATES order for any input, and a
@@ -26,10 +26,10 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 
-from governor.cache import Derived
+from governor.derive.cache import Derived
 from governor.proposals import PREDICATES, Check, Proposal, Verdict
-from governor.state import State
-from governor.verify import bd, cap, dep, eng, res, temp
+from governor.state.state import State
+from governor.verify import boundary as bd, capability as cap, dependency as dep, energy as eng, resources as res, temporal as temp
 from governor.verify.context import Ctx
 
 _PREDICATE_FNS: tuple[tuple[str, Callable[[Ctx], str | None]], ...] = (

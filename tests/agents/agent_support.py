@@ -8,15 +8,15 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
-from forestboard.methods import method
+from forestboard.app.methods import method
 from governor.events import decode_event
-from governor.journal import Journal
-from governor.service import GovernorService
+from governor.service.journal import Journal
+from governor.service.service import GovernorService
 from ledger import MemoryStore
-from peers.bus_memory import MemoryNetwork
+from peers.bus.memory import MemoryNetwork
 from peers.convert import declare
 from peers.errors import PeerError
-from peers.runner import PeerRunner
+from peers.robot.runner import PeerRunner
 from sim2d import generate
 
 MakeSource = Callable[[Any, str], Any]

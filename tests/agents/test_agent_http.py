@@ -17,8 +17,8 @@ from agent_support import events, run_mission
 from forestboard.cli import main
 from governor.events import RESPONSE_CAP, AgentAnswered, Committed, EpochEnded, VerificationRecorded
 from ledger import MCAPStore
-from peers.agent import AgentClient
-from peers.agent_backends import OpenAIBackend
+from peers.sources.agent import AgentClient
+from peers.sources.agent_backends import OpenAIBackend
 
 pytest.importorskip("openai")
 

@@ -11,8 +11,8 @@ from typing import Any
 import pytest
 
 from agent_support import free_endpoint, read_ledger, run_mission
-from peers.agent import AgentClient
-from peers.agent_backends import ScriptedBackend
+from peers.sources.agent import AgentClient
+from peers.sources.agent_backends import ScriptedBackend
 from sim2d import generate
 
 

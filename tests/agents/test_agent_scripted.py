@@ -11,9 +11,9 @@ import pytest
 from agent_support import events, run_mission
 from governor.events import AgentAnswered, Committed, EpochEnded, VerificationRecorded
 from governor.messages import SourceAnswer, encode
-from peers.agent import AgentClient, read_reply, reply_schema
-from peers.agent_backends import ScriptedBackend
-from peers.noisy import EXPECTED_PREDICATE
+from peers.sources.agent import AgentClient, read_reply, reply_schema
+from peers.sources.agent_backends import ScriptedBackend
+from peers.sources.noisy import EXPECTED_PREDICATE
 from replay.sources import accounts, explain, explain_lines
 
 

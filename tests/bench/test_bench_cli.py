@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from forestboard.cli import main
-from forestboard.methods import METHODS
+from forestboard.app.methods import METHODS
 
 pytestmark = pytest.mark.timeout(180)
 

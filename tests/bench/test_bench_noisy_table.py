@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from forestboard.cli import main
-from forestboard.noisy_kinds import KINDS, kind_of, noisy_table
+from forestboard.evaluation.noisy_kinds import KINDS, kind_of, noisy_table
 
 pytestmark = pytest.mark.timeout(300)
 

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from forestboard import bench
+from forestboard.evaluation import grid as bench
 from forestboard.cli import main
-from forestboard.methods import METHODS
+from forestboard.app.methods import METHODS
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -89,6 +89,6 @@ def test_the_paper_preset_holds_both_modes_and_a_factory_stress_sweep() -> None:
             assert (x, m) in cells
     for m in bench.NOISY_METHODS:  # what the verifier stops, on Medium and Large
         assert ("medium", m) in cells and ("large", m) in cells
-    assert len(jobs) == 551  # the count written in forestboard.bench._paper_blocks
+    assert len(jobs) == 551  # the count written in forestboard.evaluation.grid._paper_blocks
     quick, _ = bench.preset_grid("stress-quick", list(METHODS))
     assert len(quick) == 60 and {j.scenario for j in quick} == {"factory"}

@@ -1,4 +1,4 @@
-"""The paper's claims checked over bench rows (forestboard.bench_claims), from rows made by hand: each claim is
+"""The paper's claims checked over bench rows (forestboard.evaluation.claims), from rows made by hand: each claim is
 shown reproduced by one grid and not reproduced by another, and a grid without its methods says "not in this
 grid". Cell names with a stress or hazard suffix ("medium@0.5", "medium:sensed") are judged as their scenario."""
 
@@ -8,7 +8,7 @@ from typing import Any
 
 import pytest
 
-from forestboard.bench_claims import NOT_IN_GRID, NOT_REPRODUCED, REPRODUCED, base, claims, claims_markdown
+from forestboard.evaluation.claims import NOT_IN_GRID, NOT_REPRODUCED, REPRODUCED, base, claims, claims_markdown
 
 ZERO = dict(safe_completion=1.0, invalid=0, invalid_knowable=0, invalid_unforeseeable=0, lock_violations=0,
             duplicates=0, abandoned=0, disruption_events=0, viol_per_100=0.0)

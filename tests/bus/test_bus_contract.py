@@ -10,7 +10,7 @@ import pytest
 from bus_support import Collector, free_endpoint, sync_routes, wait_for
 
 from peers.bus import Bus
-from peers.bus_memory import MemoryNetwork
+from peers.bus.memory import MemoryNetwork
 
 ZENOH = pytest.param("zenoh", marks=[pytest.mark.network, pytest.mark.timeout(30)])
 
@@ -22,7 +22,7 @@ def pair(request: pytest.FixtureRequest) -> Iterator[tuple[Bus, Bus]]:
         net = MemoryNetwork()
         a, b = net.bus(), net.bus()
     else:
-        from peers.bus_zenoh import ZenohBus, zenoh_config
+        from peers.bus.zenoh import ZenohBus, zenoh_config
 
         ep = free_endpoint()
         a = ZenohBus(zenoh_config(mode="peer", listen=[ep]))

@@ -18,18 +18,18 @@ import pytest
 import zenoh  # allowed here: tests are not project source (DESIGN rule 10 governs the packages)
 from bus_support import Collector, free_endpoint, wait_for
 
-from forestboard.cmd_keys import write_keys
+from forestboard.commands.keys import write_keys
 from ledger.trust import CertificateAuthority, KeyDir
-from peers.bus_acl import participant_config
-from peers.bus_zenoh import BusUnavailable, ZenohBus, keyed_bus, keyed_config, zenoh_config
+from peers.bus.acl import participant_config
+from peers.bus.zenoh import BusUnavailable, ZenohBus, keyed_bus, keyed_config, zenoh_config
 
 NET = [pytest.mark.network, pytest.mark.timeout(60)]
 M = "factory-42-ours"
 
 
 def _manifest(method: str | None, endpoint: str) -> dict[str, object]:
-    from forestboard.cmd_keys import participants
-    from peers.bus_acl import mission_expr
+    from forestboard.commands.keys import participants
+    from peers.bus.acl import mission_expr
 
     return {"version": 1, "scenario": "factory", "seed": 42, "method": method,
             "mission": mission_expr("factory", 42, method), "participants": participants("factory", 42, ["opt"]),

@@ -20,7 +20,7 @@ import pytest
 import zenoh  # allowed here: tests are not project source (DESIGN rule 10 governs the packages)
 from bus_support import Collector, free_endpoint, sync_routes, wait_for
 
-from peers.bus_zenoh import BusUnavailable, ConfigError, ZenohBus, _set, run_router, zenoh_config
+from peers.bus.zenoh import BusUnavailable, ConfigError, ZenohBus, _set, run_router, zenoh_config
 
 ROOT = Path(__file__).resolve().parents[2]
 PYTHON = str(ROOT / ".venv" / "bin" / "python") if (ROOT / ".venv" / "bin" / "python").exists() else sys.executable
@@ -109,7 +109,7 @@ def governor() -> Iterator[tuple[ZenohBus, str]]:
 def _spawn_token_holder(ep: str, key: str, mode: str) -> subprocess.Popen[str]:
     script = textwrap.dedent(f"""
         import sys, time
-        from peers.bus_zenoh import ZenohBus, zenoh_config
+        from peers.bus.zenoh import ZenohBus, zenoh_config
         bus = ZenohBus(zenoh_config(mode={mode!r}, connect=[{ep!r}], lease_ms=1000))
         bus.declare_alive({key!r})
         print("ready", flush=True)

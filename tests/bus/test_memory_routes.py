@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from peers.bus import key_matches
-from peers.bus_memory import MemoryNetwork
+from peers.bus.memory import MemoryNetwork
 
 
 def test_routes_follow_subscriptions_added_and_closed_after_publishing() -> None:

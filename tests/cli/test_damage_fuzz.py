@@ -22,11 +22,11 @@ import pytest
 from mcap.records import Chunk, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-import replay.truth
+import replay.auditor.truth
 from forestboard.cli import main
-from forestboard.session import run_mission
-from governor.journal import Journal
-from governor.ledger_fold import decode_envelope
+from forestboard.app.session import run_mission
+from governor.service.journal import Journal
+from governor.fold.ledger_fold import decode_envelope
 from ledger import GENESIS_HASH, MCAPStore
 from ledger.trust import Signer
 
@@ -79,7 +79,7 @@ def _regenerate_truth_once() -> Any:
     """audit --metrics regenerates the factory scenario for every call; the generator is deterministic, so the
     fuzz generates it once (its speed is not what is tested here)."""
     mp = pytest.MonkeyPatch()
-    mp.setattr(replay.truth, "generate", functools.lru_cache(maxsize=4)(replay.truth.generate))
+    mp.setattr(replay.auditor.truth, "generate", functools.lru_cache(maxsize=4)(replay.auditor.truth.generate))
     yield
     mp.undo()
 

@@ -12,7 +12,7 @@ import pytest
 
 import synthetic
 from forestboard.cli import main
-from governor.journal import Journal
+from governor.service.journal import Journal
 from ledger import MCAPStore
 from ledger.trust import Signer
 

@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 
 from forestboard.cli import build_parser, main
-from forestboard.cmd_run import _progress_printer
-from governor.service import Progress
+from forestboard.commands.run import _progress_printer
+from governor.service.service import Progress
 from sim2d import NAMES
 
 BAD_ENDPOINTS = ["foo", "tcp/127.0.0.1", "tcp/127.0.0.1:abc", "tcp/127.0.0.1:0", "tcp/127.0.0.1:65536",
@@ -53,7 +53,7 @@ def test_a_malformed_endpoint_is_one_line_and_exit_2(argv: tuple[str, ...], endp
 
 
 def test_zenoh_config_errors_are_plain_text() -> None:
-    from peers.bus_zenoh import zenoh_config
+    from peers.bus.zenoh import zenoh_config
     from peers.errors import ConfigError
 
     with pytest.raises(ConfigError) as caught:

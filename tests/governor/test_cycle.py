@@ -15,10 +15,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import synthetic
-from governor.beliefs import cell_of, grid_from_array, path_cost
-from governor.cost import exec_ticks
+from governor.derive.beliefs import cell_of, grid_from_array, path_cost
+from governor.derive.cost import exec_ticks
 from governor.cycle import DecisionCycle, EpochInputs, Policy, Report
-from governor.ect import derive_ect
+from governor.derive.ect import derive_ect
 from governor.events import (
     BranchBlocked,
     Committed,
@@ -38,7 +38,7 @@ from governor.events import (
     RobotLost,
     VerificationRecorded,
 )
-from governor.evolve import Draft, evolve, fold, initial_state
+from governor.fold.evolve import Draft, evolve, fold, initial_state
 from governor.model import (
     Attributes,
     Constraint,
@@ -53,10 +53,10 @@ from governor.model import (
     WorldSpec,
 )
 from governor.proposals import Proposal, ProposalKind, TravelClaim, assignment
-from governor.scope import RepairScope, affected_scope, outside_scope_bytes
-from governor.state import State
+from governor.derive.scope import RepairScope, affected_scope, outside_scope_bytes
+from governor.state.state import State
 from governor.verify import verify
-from peers.repairer import ScopedRepairer
+from peers.sources.repairer import ScopedRepairer
 
 W = 10
 
@@ -521,14 +521,14 @@ def test_a_window_that_is_not_a_map_keepout_is_rejected_when_it_opens() -> None:
 
 
 def _frontier(s: State) -> tuple[str, ...]:
-    from governor.frontier import frontier
+    from governor.derive.frontier import frontier
 
     return frontier(s)
 
 
 def test_a_hazard_beyond_the_reporters_sensor_is_held_protective_until_it_ends() -> None:
     """Not verified (the sensor does not cover it), not dismissed either: no path may enter it until it expires."""
-    from governor.beliefs import forbidden_cells
+    from governor.derive.beliefs import forbidden_cells
 
     run = Run(two_trees())
     s = run.open()

@@ -8,12 +8,12 @@ from __future__ import annotations
 import msgspec
 
 from governor.events import EpochStarted
-from governor.evolve import fold, initial_state
+from governor.fold.evolve import fold, initial_state
 from governor.model import Constraint, ConstraintScope, ConstraintStatus
 from governor.proposals import Proposal
-from governor.state import State
+from governor.state.state import State
 from governor.verify import verify
-from peers.allocators import Greedy, available, open_work
+from peers.sources.allocators import Greedy, available, open_work
 from peers.convert import declare
 from sim2d import generate
 

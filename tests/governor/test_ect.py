@@ -10,9 +10,9 @@ from hypothesis import strategies as st
 
 import synthetic
 from governor.codec import canonical
-from governor.ect import ECT, EDGE_TYPES, EXPOSED, HARD_TYPES, derive_ect, ect_summary, hard_closure
+from governor.derive.ect import ECT, EDGE_TYPES, EXPOSED, HARD_TYPES, derive_ect, ect_summary, hard_closure
 from governor.events import MissionDeclared
-from governor.evolve import evolve, fold, initial_state
+from governor.fold.evolve import evolve, fold, initial_state
 from governor.model import (
     Attributes,
     Constraint,
@@ -24,7 +24,7 @@ from governor.model import (
     ResourceSpec,
     RobotSpec,
 )
-from governor.state import State
+from governor.state.state import State
 
 CS = ConstraintStatus
 ROBOTS = tuple(

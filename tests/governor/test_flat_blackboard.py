@@ -8,7 +8,7 @@ from __future__ import annotations
 import msgspec
 import pytest
 
-from forestboard.methods import METHODS, flat_gate
+from forestboard.app.methods import METHODS, flat_gate
 from governor.cycle import EpochInputs
 from governor.cycle.owners import OwnerIndex
 from governor.errors import GovernorError
@@ -22,20 +22,20 @@ from governor.events import (
     Observation,
     VerificationRecorded,
 )
-from governor.evolve import fold, initial_state
-from governor.board_delta import rewritten
-from governor.flatboard import board_view, open_to_bids, untaken
-from governor.frontier import frontier
-from governor.journal import Journal
+from governor.fold.evolve import fold, initial_state
+from governor.fold.board_delta import rewritten
+from governor.derive.flatboard import board_view, open_to_bids, untaken
+from governor.derive.frontier import frontier
+from governor.service.journal import Journal
 from governor.model import NodeState, Trigger
 from governor.proposals import NodeChange
 from governor.proposals import Proposal
-from governor.state import State
+from governor.state.state import State
 from governor.verify import verify
 from ledger import MemoryStore
-from peers.allocators import DartDag
+from peers.sources.allocators import DartDag
 from peers.convert import declare
-from replay.auditor import audit_ledger
+from replay.auditor.auditor import audit_ledger
 from sim2d import generate
 
 replace = msgspec.structs.replace

@@ -6,9 +6,9 @@ from __future__ import annotations
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from governor.blackboard import ConstraintIndex
-from governor.cache import Derived, constraint_index
-from governor.forest import Readiness, blocker, preds_done
+from governor.state.blackboard import ConstraintIndex
+from governor.derive.cache import Derived, constraint_index
+from governor.state.forest import Readiness, blocker, preds_done
 from governor.model import Constraint, ConstraintScope, ConstraintStatus, Contract, Node, NodeState
 
 STATES = [NodeState.OPEN, NodeState.READY, NodeState.COMPLETED, NodeState.BLOCKED, NodeState.FROZEN,
@@ -111,7 +111,7 @@ def test_the_cache_shares_one_index_per_constraints_dict_and_tick() -> None:
 
 
 def test_records_keep_their_canonical_home_in_state() -> None:
-    from governor import blackboard, state
+    from governor.state import blackboard, state
 
     assert state.TaskRecord is blackboard.TaskRecord and state.Lock is blackboard.Lock
     s = state.State(locks={"r": (state.Lock(resource="r", node="n", holders=("a",), start=0, end=1),)})

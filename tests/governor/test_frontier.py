@@ -10,8 +10,8 @@ from hypothesis import strategies as st
 
 import synthetic
 from governor.events import MissionDeclared, NodeTransitioned
-from governor.evolve import Draft, evolve, fold, initial_state
-from governor.frontier import frontier
+from governor.fold.evolve import Draft, evolve, fold, initial_state
+from governor.derive.frontier import frontier
 from governor.model import (
     Attributes,
     Constraint,
@@ -24,7 +24,7 @@ from governor.model import (
     RobotSpec,
     Trigger,
 )
-from governor.state import Lock, State
+from governor.state.state import Lock, State
 
 replace = msgspec.structs.replace
 ROBOT = RobotSpec(id="r0", caps=("lift",), power=1.0, capacity=100.0, reserve=10.0)

@@ -8,10 +8,10 @@ import msgspec
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from governor import frontier as fr
-from governor.cache import Derived
+from governor.derive import frontier as fr
+from governor.derive.cache import Derived
 from governor.events import MissionDeclared
-from governor.evolve import evolve, initial_state
+from governor.fold.evolve import evolve, initial_state
 from governor.model import (
     Attributes,
     Constraint,
@@ -22,7 +22,7 @@ from governor.model import (
     ResourceSpec,
     RobotSpec,
 )
-from governor.state import Lock, State
+from governor.state.state import Lock, State
 
 replace = msgspec.structs.replace
 ROBOT = RobotSpec(id="r0", caps=("lift",), power=1.0, capacity=100.0, reserve=10.0)

@@ -12,12 +12,12 @@ import msgspec
 import numpy as np
 
 import synthetic
-from governor.beliefs import cell_of, path_cost
+from governor.derive.beliefs import cell_of, path_cost
 from governor.errors import GovernorError
-from governor.evolve import evolve, fold, initial_state
+from governor.fold.evolve import evolve, fold, initial_state
 from governor.model import NodeState, Trigger
 from governor.proposals import PREDICATES, Proposal, ProposalKind, TravelClaim, assignment
-from governor.state import State
+from governor.state.state import State
 from governor.verify import verify
 from test_prop1 import commit_event, grid_mission, violations, walk
 

@@ -12,7 +12,7 @@ import synthetic
 from mcap.reader import make_reader
 
 from governor.events import EVENT_KINDS, EpochEnded
-from governor.journal import Journal, ledger_schema
+from governor.service.journal import Journal, ledger_schema
 from ledger import BATCH_SCHEMA_NAME, MCAPStore, open_ledger
 
 

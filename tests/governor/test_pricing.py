@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from governor.cost import (
+from governor.derive.cost import (
     COST_DIGITS,
     Quote,
     Unpriceable,

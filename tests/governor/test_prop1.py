@@ -9,9 +9,9 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import synthetic
-from governor.beliefs import grid_from_array
+from governor.derive.beliefs import grid_from_array
 from governor.events import committed, Committed, FeedbackRecorded, MissionDeclared, NodeTransitioned, Params, RepairScoped
-from governor.evolve import evolve, fold, initial_state
+from governor.fold.evolve import evolve, fold, initial_state
 from governor.model import Attributes, NodeSpec, NodeState, ResourceSpec, RobotSpec, Trigger, WorldSpec
 from governor.proposals import (
     BlackboardDelta,
@@ -24,7 +24,7 @@ from governor.proposals import (
     TravelClaim,
     assignment,
 )
-from governor.state import State
+from governor.state.state import State
 from governor.verify import verify
 
 ACTIVE = (NodeState.COMMITTED, NodeState.RUNNING)
@@ -244,7 +244,7 @@ def walk(rng: np.random.Generator, a: int, b: int) -> tuple[int, ...]:
 def priced_story(seed: int) -> int:
     """Forty random assignments with priced travel claims on a belief map; every verified one is committed and I is
     checked after it. Returns how many were committed."""
-    from governor.beliefs import cell_of, path_cost
+    from governor.derive.beliefs import cell_of, path_cost
 
     rng = np.random.default_rng(seed)
     s = grid_mission(rng)

@@ -9,10 +9,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import synthetic
-from governor.ect import HARD_TYPES, derive_ect
+from governor.derive.ect import HARD_TYPES, derive_ect
 from governor.errors import NotApplicable
 from governor.events import MissionDeclared, NodeTransitioned
-from governor.evolve import Draft, evolve, fold, initial_state
+from governor.fold.evolve import Draft, evolve, fold, initial_state
 from governor.model import (
     Anchor,
     Attributes,
@@ -28,8 +28,8 @@ from governor.model import (
     Trigger,
 )
 from governor.proposals import TraceEntry
-from governor.scope import RepairScope, affected_scope, global_scope, in_scope, outside_scope_bytes, project
-from governor.state import Lock, State, TaskRecord
+from governor.derive.scope import RepairScope, affected_scope, global_scope, in_scope, outside_scope_bytes, project
+from governor.state.state import Lock, State, TaskRecord
 
 replace = msgspec.structs.replace
 ROBOTS = (

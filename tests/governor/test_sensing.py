@@ -1,5 +1,5 @@
 """Terrain that learns: robots report measured cells, the fold fuses them into the beliefs by the Kalman rule of
-governor.sensing, and every planner (robots', governor-side sources') and Ω price on the same updated beliefs."""
+governor.state.belief, and every planner (robots', governor-side sources') and Ω price on the same updated beliefs."""
 
 from __future__ import annotations
 
@@ -10,22 +10,22 @@ import msgspec
 import numpy as np
 import pytest
 
-from forestboard.session import run_mission
-from governor.beliefs import belief, cost_field
-from governor.cache import Derived
+from forestboard.app.session import run_mission
+from governor.derive.beliefs import belief, cost_field
+from governor.derive.cache import Derived
 from governor.cycle.intake import refusal
 from governor.errors import NotApplicable
 from governor.events import EpochStarted, FeedbackRecorded, MissionDeclared, Observation
-from governor.evolve import evolve, fold, initial_state
+from governor.fold.evolve import evolve, fold, initial_state
 from governor.messages import Report
-from governor.ledger_fold import decode_envelope
+from governor.fold.ledger_fold import decode_envelope
 from governor.model import CellBelief
-from governor.sensing import fuse, fuse_cell, prior_cell, terrain_problem
+from governor.state.belief import fuse, fuse_cell, prior_cell, terrain_problem
 from ledger import open_ledger
 from peers.convert import declare
-from peers.planning import BeliefPlanner, BlockedOnlyPlanner
-from peers.robot import RobotPeer
-from peers.terrain_belief import TerrainBelief
+from peers.sources.planning import BeliefPlanner, BlockedOnlyPlanner
+from peers.robot.robot import RobotPeer
+from peers.robot.terrain_belief import TerrainBelief
 from sim2d import generate
 from sim2d.terrain import make_prior
 

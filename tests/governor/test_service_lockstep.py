@@ -15,21 +15,21 @@ from typing import Any
 import msgspec
 import pytest
 
-from forestboard.methods import method
-from governor import keys, messages
+from forestboard.app.methods import method
+from governor import keyspace as keys, messages
 from governor.errors import BadConfiguration
 from governor.events import EpochStarted, InputRejected, MissionEnded, ProposalReceived, decode_event
-from governor.inbox import QUEUE_BOUND, REJECTS_RECORDED, InputQueue, Rejections
-from governor.journal import Journal
+from governor.service.inbox import QUEUE_BOUND, REJECTS_RECORDED, InputQueue, Rejections
+from governor.service.journal import Journal
 from governor.proposals import Proposal, ProposalKind
-from governor.service import GovernorService
+from governor.service.service import GovernorService
 from ledger import MemoryStore, decode_batch
 from ledger.trust import Signer
-from peers.bus_memory import MemoryNetwork
+from peers.bus.memory import MemoryNetwork
 from peers.convert import declare
 from peers.errors import PeerError
-from peers.runner import PeerRunner
-from peers.source import SourceRunner, SourceView
+from peers.robot.runner import PeerRunner
+from peers.sources.source import SourceRunner, SourceView
 from sim2d import generate
 
 Wire = Callable[[MemoryNetwork, str], None]

@@ -19,10 +19,10 @@ from governor.events import (
     NodeTransitioned,
     decode_event,
 )
-from governor.evolve import Draft, evolve, fold, initial_state
-from governor.forest import Readiness
+from governor.fold.evolve import Draft, evolve, fold, initial_state
+from governor.state.forest import Readiness
 from governor.model import TRANSITIONS, NodeState, Trigger, next_state
-from governor.state import decode_state, state_bytes, state_digest
+from governor.state.state import decode_state, state_bytes, state_digest
 
 
 def _mission(nodes: int = 30, robots: int = 4, seed: int = 3):

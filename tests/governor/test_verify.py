@@ -9,10 +9,10 @@ import msgspec
 import numpy as np
 import pytest
 
-from governor.beliefs import cell_center, cell_of, grid_from_array, path_cost, path_ok
-from governor.cost import assignment_cost, exec_ticks
+from governor.derive.beliefs import cell_center, cell_of, grid_from_array, path_cost, path_ok
+from governor.derive.cost import assignment_cost, exec_ticks
 from governor.events import committed, FeedbackRecorded, MissionDeclared, NodeTransitioned, Observation, Params
-from governor.evolve import evolve, initial_state
+from governor.fold.evolve import evolve, initial_state
 from governor.model import (
     Anchor,
     Attributes,
@@ -37,7 +37,7 @@ from governor.proposals import (
     TravelClaim,
     assignment,
 )
-from governor.state import State
+from governor.state.state import State
 from governor.verify import verify, verify_all
 
 W = H = 10
@@ -335,7 +335,7 @@ def test_verify_never_raises_and_gives_one_verdict_per_proposal() -> None:
 
 
 def test_a_shared_cache_changes_no_verdict() -> None:
-    from governor.cache import Derived
+    from governor.derive.cache import Derived
 
     s = mission()
     good = assign(s, "a", {"r1": line(0, 3)})

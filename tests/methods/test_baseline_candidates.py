@@ -1,7 +1,7 @@
 """Baselines compute their own candidates (DESIGN rule 14): DART-DAG and LiP-LP from the dependency DAG, Greedy
 and Random from all open work; none reads the governed frontier, the locks, the ECT or any admitted constraint.
 Of the constraint table they see only the declared site schedule (mission specification every method receives,
-see forestboard.methods). Two guards: a poisoned governed state (every resource locked, every node under a
+see forestboard.app.methods). Two guards: a poisoned governed state (every resource locked, every node under a
 protective hold, a verified-hard sensed hazard over the map, a bogus frontier) changes nothing they propose, and a
 state that raises on reading those fields (and shows only the site notices of its constraints) is never read
 there."""
@@ -13,14 +13,14 @@ from typing import Any
 import msgspec
 import pytest
 
-from forestboard.methods import METHODS
-from governor.coarse import coarse_gate, coarse_gate_no_dep
+from forestboard.app.methods import METHODS
+from governor.gates.coarse import coarse_gate, coarse_gate_no_dep
 from governor.events import EpochStarted
-from governor.evolve import fold, initial_state
-from governor.frontier import frontier
+from governor.fold.evolve import fold, initial_state
+from governor.derive.frontier import frontier
 from governor.model import Constraint, ConstraintScope, ConstraintStatus, NodeState, site_notice
-from governor.state import Lock, State
-from peers.allocators import DartDag, Greedy, LipLp, RandomAllocator, dag_ready, open_work, waiting
+from governor.state.state import Lock, State
+from peers.sources.allocators import DartDag, Greedy, LipLp, RandomAllocator, dag_ready, open_work, waiting
 from peers.convert import declare
 from sim2d import generate
 
@@ -131,7 +131,7 @@ def test_old_style_candidates_would_fail_the_poison_guard() -> None:
 def test_greedy_without_dependency_awareness_does_not_stall_on_work_the_forest_cannot_take(tmp_path) -> None:
     """Greedy proposes nodes still waiting on predecessors (Dep: N); a dispatch the forest did not take up is not
     repeated until some node completes, so the mission goes on (it stalled at 0 completion before)."""
-    from forestboard.session import run_mission
+    from forestboard.app.session import run_mission
 
     result = run_mission("factory", 42, "greedy", ledger=tmp_path / "g.mcap")
     assert result.metrics.safe_completion > 0.9

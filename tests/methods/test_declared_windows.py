@@ -6,15 +6,15 @@ from __future__ import annotations
 
 import msgspec
 
-from governor.coarse import coarse_gate, coarse_gate_no_dep
-from governor.frontier import frontier
+from governor.gates.coarse import coarse_gate, coarse_gate_no_dep
+from governor.derive.frontier import frontier
 from governor.model import Constraint, ConstraintScope, ConstraintStatus
 from governor.proposals import Proposal
-from governor.state import State
-from peers.allocators import DartDag
-from peers.planning import BlockedOnlyPlanner, attrs_of
+from governor.state.state import State
+from peers.sources.allocators import DartDag
+from peers.sources.planning import BlockedOnlyPlanner, attrs_of
 from governor.events import EpochStarted
-from governor.evolve import fold, initial_state
+from governor.fold.evolve import fold, initial_state
 from peers.convert import declare
 from sim2d import generate
 

@@ -13,9 +13,9 @@ from typing import Any
 import msgspec
 import pytest
 
-from forestboard.methods import METHODS
-from forestboard.session import RunResult, run_mission
-from governor.coarse import NOT_CHECKED, coarse_gate
+from forestboard.app.methods import METHODS
+from forestboard.app.session import RunResult, run_mission
+from governor.gates.coarse import NOT_CHECKED, coarse_gate
 from governor.events import (
     Committed,
     ConstraintAdmitted,
@@ -26,17 +26,17 @@ from governor.events import (
     RepairScoped,
     VerificationRecorded,
 )
-from governor.evolve import fold, initial_state
-from governor.frontier import frontier
-from governor.ledger_fold import decode_envelope
+from governor.fold.evolve import fold, initial_state
+from governor.derive.frontier import frontier
+from governor.fold.ledger_fold import decode_envelope
 from governor.model import Anchor, Constraint, ConstraintScope, ConstraintStatus, NodeState
 from governor.proposals import LockGrant, Proposal, TaskUpdate, TravelClaim
-from governor.state import State
+from governor.state.state import State
 from governor.verify import verify
 from ledger import MCAPStore
-from peers.allocators import DartDag, Greedy, LipLp, available, lp_assign, teams
+from peers.sources.allocators import DartDag, Greedy, LipLp, available, lp_assign, teams
 from peers.convert import declare
-from peers.noisy import EXPECTED_PREDICATE, NoisyAgent
+from peers.sources.noisy import EXPECTED_PREDICATE, NoisyAgent
 from sim2d import generate
 
 _RUNS: dict[str, RunResult] = {}

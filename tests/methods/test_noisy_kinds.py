@@ -9,12 +9,12 @@ from pathlib import Path
 
 import pytest
 
-from forestboard.noisy_kinds import ledger_kinds
-from forestboard.session import run_mission
+from forestboard.evaluation.noisy_kinds import ledger_kinds
+from forestboard.app.session import run_mission
 from governor.events import Committed, ProposalReceived, VerificationRecorded
-from governor.ledger_fold import decode_envelope
+from governor.fold.ledger_fold import decode_envelope
 from ledger import MCAPStore
-from peers.noisy import EXPECTED_PREDICATE, WRONG_KINDS
+from peers.sources.noisy import EXPECTED_PREDICATE, WRONG_KINDS
 
 
 @pytest.mark.timeout(600)

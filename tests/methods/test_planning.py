@@ -6,12 +6,12 @@ import msgspec
 import pytest
 
 from governor.events import EpochStarted
-from governor.evolve import fold, initial_state
-from governor.frontier import frontier
-from governor.state import State
-from peers.allocators import DartDag
+from governor.fold.evolve import fold, initial_state
+from governor.derive.frontier import frontier
+from governor.state.state import State
+from peers.sources.allocators import DartDag
 from peers.convert import declare
-from peers.planning import BeliefPlanner, BlockedOnlyPlanner, attrs_of
+from peers.sources.planning import BeliefPlanner, BlockedOnlyPlanner, attrs_of
 from sim2d import generate
 
 

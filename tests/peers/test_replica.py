@@ -6,14 +6,14 @@ from __future__ import annotations
 import msgspec
 import pytest
 
-from governor import keys, messages
+from governor import keyspace as keys, messages
 from governor.events import EpochStarted
-from governor.journal import Journal
+from governor.service.journal import Journal
 from ledger import Envelope, LedgerBatch, MemoryStore
-from peers.bus_memory import MemoryNetwork
+from peers.bus.memory import MemoryNetwork
 from peers.convert import declare
 from peers.replica import DecodedFrames, Replica
-from peers.runner import PeerRunner
+from peers.robot.runner import PeerRunner
 from sim2d import generate
 
 

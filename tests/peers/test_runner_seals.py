@@ -5,17 +5,17 @@ taken. The forged envelopes here are chain-valid: the chain alone would accept t
 
 from __future__ import annotations
 
-from governor import keys, messages
+from governor import keyspace as keys, messages
 from governor.codec import canonical
 from governor.events import EpochStarted, MissionEnded, event_kind
-from governor.journal import Journal
+from governor.service.journal import Journal
 from ledger import LedgerBatch, MemoryStore
 from ledger.chain import seal_batch
 from ledger.envelope import PendingEvent
 from ledger.trust import Seal, Signer
-from peers.bus_memory import MemoryNetwork
+from peers.bus.memory import MemoryNetwork
 from peers.convert import declare
-from peers.runner import PeerRunner
+from peers.robot.runner import PeerRunner
 from sim2d import generate
 
 SIGNER = Signer.generate()

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from governor.journal import Journal
+from governor.service.journal import Journal
 from ledger import MCAPStore, MemoryStore
 from replay_support import write_mission
 

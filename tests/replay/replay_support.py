@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import synthetic
-from governor.journal import Journal
+from governor.service.journal import Journal
 
 
 def write_mission(store, *, nodes: int = 40, robots: int = 5, seed: int = 1, every: int = 50, limit: int | None = None):

@@ -15,7 +15,7 @@ import pytest
 
 import synthetic
 from forestboard.cli import main
-from governor.journal import Journal
+from governor.service.journal import Journal
 from ledger import Envelope, LedgerStore, MCAPStore, MemoryStore, PendingEvent, open_ledger
 from ledger.trust import KeyDir, Seal, SealVerifier, Signer
 from replay.authorship import check_authorship

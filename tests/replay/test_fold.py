@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import msgspec
 
-from governor.evolve import initial_state
-from governor.ledger_fold import EnvelopeReader, LedgerFold
+from governor.fold.evolve import initial_state
+from governor.fold.ledger_fold import EnvelopeReader, LedgerFold
 from ledger import MemoryStore, PendingEvent
 from replay.provenance import node_history
 from replay.rebuild import rebuild

@@ -6,10 +6,10 @@ from __future__ import annotations
 import pytest
 
 import synthetic
-from governor import keys
+from governor import keyspace as keys
 from governor.errors import GovernorError, InvalidKey, VersionMismatch
-from governor.evolve import evolve, initial_state
-from governor.journal import Journal
+from governor.fold.evolve import evolve, initial_state
+from governor.service.journal import Journal
 from ledger import MCAPStore, MemoryStore, decode_batch, encode_batch
 
 

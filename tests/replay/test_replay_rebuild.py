@@ -8,9 +8,9 @@ import msgspec
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from governor.evolve import fold, initial_state
-from governor.ledger_fold import decode_envelope
-from governor.state import state_digest
+from governor.fold.evolve import fold, initial_state
+from governor.fold.ledger_fold import decode_envelope
+from governor.state.state import state_digest
 from ledger import MemoryStore, Snapshot
 from replay.diff import diff_states
 from replay.errors import VersionOutOfRange

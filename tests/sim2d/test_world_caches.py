@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from sim2d import generate, known_blocked
-from sim2d.build import r2
+from sim2d.generators.build import r2
 from sim2d.planner import CostGrid
 from sim2d.scenario import Fault, Rect, Scenario
-from sim2d.world import World
+from sim2d.world.world import World
 
 
 def _cell(p: tuple[float, float], c: float) -> tuple[int, int]:

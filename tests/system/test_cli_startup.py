@@ -15,11 +15,11 @@ import pytest
 
 import synthetic
 from forestboard.cli import COMMAND_MODULES, COMMANDS
-from governor.journal import Journal
+from governor.service.journal import Journal
 from ledger import MCAPStore
 
 ROOT = Path(__file__).resolve().parents[2]
-HEAVY = ("scipy", "sim2d", "peers", "pymunk", "zenoh", "replay.auditor")
+HEAVY = ("scipy", "sim2d", "peers", "pymunk", "zenoh", "replay.auditor.auditor")
 
 
 def test_each_command_module_registers_exactly_its_commands() -> None:

@@ -25,14 +25,14 @@ import msgspec
 import pytest
 from system_support import free_endpoint, read_ledger, wait_for
 
-from governor import keys, messages
+from governor import keyspace as keys, messages
 from governor.codec import canonical
 from governor.events import EpochStarted, InputRejected, MissionEnded, decode_event
 from ledger import PendingEvent, decode_batch
 from ledger.chain import seal_batch
 from ledger.trust import CertificateAuthority
-from peers.bus_acl import participant_config
-from peers.bus_zenoh import BusUnavailable, ZenohBus, keyed_bus, zenoh_config
+from peers.bus.acl import participant_config
+from peers.bus.zenoh import BusUnavailable, ZenohBus, keyed_bus, zenoh_config
 from peers.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -93,7 +93,7 @@ def _outsiders_are_refused(endpoint: str, ca_pem: Path, tmp: Path) -> None:
     conf = participant_config("r01", ca=ca_pem, cert=tmp / "o.pem", key=tmp / "o.key", mode="client",
                               connect=[endpoint])
     (tmp / "o.json5").write_text(json.dumps(conf))
-    from peers.bus_zenoh import keyed_config
+    from peers.bus.zenoh import keyed_config
 
     with pytest.raises((BusUnavailable, ConfigError)):
         ZenohBus(keyed_config(tmp / "o.json5"))

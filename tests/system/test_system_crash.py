@@ -16,11 +16,11 @@ from system_support import (
     Mission, events, forestboard, mission_processes, read_ledger, read_ledger_count, sigkill, wait_for,
 )
 
-from forestboard.session import run_mission
+from forestboard.app.session import run_mission
 from governor.events import Committed, InputRejected, MissionEnded, RepairScoped, RobotLost
 from governor.model import NodeState
 from ledger import MCAPStore, open_ledger
-from replay.auditor import audit_ledger
+from replay.auditor.auditor import audit_ledger
 from replay.rebuild import rebuild
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from forestboard.session import run_mission
+from forestboard.app.session import run_mission
 
 CASES = [(scenario, seed) for scenario in ("small", "factory") for seed in (42, 43, 44)]
 

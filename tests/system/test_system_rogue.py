@@ -20,21 +20,21 @@ import msgspec
 import pytest
 from system_support import free_endpoint, read_ledger, wait_for
 
-from forestboard.methods import method
-from governor import keys, messages
+from forestboard.app.methods import method
+from governor import keyspace as keys, messages
 from governor.cycle import Report
 from governor.events import (
     Committed, EpochEnded, EpochStarted, FeedbackRecorded, InputRejected, MissionEnded, RepairScoped,
     VerificationRecorded, decode_event,
 )
-from governor.journal import Journal
+from governor.service.journal import Journal
 from governor.proposals import Proposal, TravelClaim
-from governor.service import GovernorService
+from governor.service.service import GovernorService
 from ledger import MemoryStore, decode_batch
-from peers.bus_memory import MemoryBus, MemoryNetwork
+from peers.bus.memory import MemoryBus, MemoryNetwork
 from peers.convert import declare
-from peers.runner import PeerRunner
-from replay.auditor import audit_ledger
+from peers.robot.runner import PeerRunner
+from replay.auditor.auditor import audit_ledger
 from sim2d import generate
 
 GARBAGE = b"\x00\xff{not json at all" + bytes(range(256))
@@ -243,7 +243,7 @@ def test_rogue_matrix_over_memory_bus_is_rejected_recorded_and_never_committed()
 
 @pytest.mark.timeout(120)
 def test_a_flood_is_counted_in_full_but_recorded_at_most_cap_plus_one_events_per_epoch() -> None:
-    from governor.service import REJECTS_RECORDED
+    from governor.service.service import REJECTS_RECORDED
 
     flood = 200
 
@@ -292,7 +292,7 @@ def test_bids_in_another_robots_name_are_rejected_and_the_rest_of_the_report_cou
 @pytest.mark.network
 @pytest.mark.timeout(150)
 def test_rogue_over_zenoh_against_peer_processes(tmp_path: Path) -> None:
-    from peers.bus_zenoh import ZenohBus, zenoh_config
+    from peers.bus.zenoh import ZenohBus, zenoh_config
     from peers.convert import mission_id
 
     endpoint = free_endpoint()

@@ -30,7 +30,7 @@ def factory_view(factory_ledger: Path) -> MissionView:
 
 @pytest.fixture(scope="session")
 def factory_events(factory_ledger: Path) -> list[tuple[str, object]]:
-    from governor.ledger_fold import decode_envelope
+    from governor.fold.ledger_fold import decode_envelope
 
     store, _ = open_ledger(factory_ledger, "r")
     with store:

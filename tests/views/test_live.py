@@ -14,7 +14,7 @@ from typing import Any
 import pytest
 from websockets.sync.client import connect
 
-from forestboard.session import run_mission
+from forestboard.app.session import run_mission
 from test_view_server import SUBPROTOCOL, _collect, _data
 
 HELD_EPOCH = 3  # the mission waits at the end of this epoch until the client has seen its scene

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from PIL import Image, ImageSequence
 
-from forestboard import palette, render
+from forestboard.view import palette, render
 from replay.views import MissionView
 
 

@@ -116,7 +116,7 @@ def test_a_version_before_the_damage_is_drawn_with_a_warning(factory_ledger: Pat
 
 
 def test_every_flag_has_help() -> None:
-    parser = build_parser(("forestboard.cmd_view",))
+    parser = build_parser(("forestboard.commands.view",))
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     for name in ("view", "export", "render"):
         for action in sub.choices[name]._actions:

@@ -1,0 +1,186 @@
+"""`forestboard governor`: the governor service alone, listening (or connected to a router) on Zenoh, writing its
+ledger; robots join with `forestboard peer`, declared sources with `forestboard agent`.
+
+Exit codes: 0 when the mission ended, 2 for bad input (one line), 1 when no robot of the mission announced itself
+within `--join-timeout` (`NO_ROBOT_EXIT`): the ledger then holds what was written before the wait (a new one: the
+declaration alone) and the governor ends instead of running a mission nobody takes part in; start the robots and
+continue it with `--resume`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from forestboard.commands.run import CONNECT_WAIT_S, DEFAULT_EP, _progress_printer, check_endpoint, mission_flags
+from forestboard.errors import UserError
+
+if TYPE_CHECKING:
+    from forestboard.app.methods import Method
+    from governor.service.journal import Journal
+    from ledger import MCAPStore
+    from sim2d.scenario import Scenario
+
+NO_ROBOT_EXIT = 1
+
+
+def run_governor(args: argparse.Namespace) -> int:
+    from forestboard.app.session import method_or_error, scenario_or_error
+    from governor.service.service import GovernorService
+
+    args.stress, args.hazards = mission_flags(args)
+    if args.join_timeout < 0 or args.grace < 0:
+        raise UserError("--join-timeout and --grace must be non-negative")
+    if args.listen and args.connect:
+        raise UserError("--listen and --connect exclude each other")
+    check_endpoint(args.listen, "--listen")
+    check_endpoint(args.connect, "--connect")
+    path = Path(args.ledger)
+    if path.exists() and not args.resume:
+        raise UserError(f"{path}: exists; use --resume to continue it")
+    if not args.resume and not path.parent.is_dir():
+        raise UserError(f"{path.parent}: no such folder for --ledger (create it first)")
+    # The bus before the scenario is generated (the slow part of start-up): a restarted governor is listening
+    # again at once, and its waiting robots reconnect while it rebuilds; they ask for the range until it serves.
+    bus, signer = _governor_bus(args)
+    try:
+        scn = scenario_or_error(args.scenario, args.seed, args.stress)
+        meth = method_or_error(args.method)
+        journal, store = _open_journal(args, path, scn, meth)
+    except BaseException:
+        bus.close()
+        raise
+    cycle = meth.cycle(args.seed)
+    service = GovernorService(bus, journal, cycle, mode=args.mode, join_timeout=args.join_timeout,
+                              grace=args.grace, signer=signer,
+                              on_progress=_progress_printer(args.quiet))  # type: ignore[arg-type]
+    try:
+        service.start()
+        t0 = time.monotonic()
+        if not journal.state.ended and not _a_robot_joins(bus, journal, args.join_timeout):
+            print(f"forestboard governor: no robot of mission {journal.state.mission.mission} joined within "  # type: ignore[union-attr]
+                  f"{args.join_timeout:g} s (--join-timeout); {path} holds {journal.state.version} event(s), "
+                  f"continue it with --resume", file=sys.stderr)
+            return NO_ROBOT_EXIT
+        service.join_timeout = max(0.0, args.join_timeout - (time.monotonic() - t0))  # the rest of the wait
+        service.run()
+    finally:
+        service.close()
+        bus.close()
+        store.close()
+    print(json.dumps({"ledger": str(path), "events": journal.state.version, "head_hash": journal.head}))
+    return 0
+
+
+def _a_robot_joins(bus: Any, journal: Journal, timeout: float) -> bool:
+    """Whether a robot of the mission announces itself (its liveliness token) within `timeout` seconds."""
+    from governor import keyspace as keys
+
+    s = journal.state
+    robots = {rid for rid, r in s.robots.items() if r.status != "lost"}
+    joined = threading.Event()
+
+    def seen(key: str, alive: bool) -> None:
+        if alive and key.rsplit("/", 1)[-1] in robots:
+            joined.set()
+
+    watch = bus.watch_alive(keys.alive_expr(s.mission.mission), seen)  # type: ignore[union-attr]
+    try:
+        return joined.wait(timeout)
+    finally:
+        watch.close()
+
+
+def _governor_bus(args: argparse.Namespace) -> tuple[Any, Any]:
+    """The governor's bus (and its signer with --keys). The bus first: a taken port fails before any ledger is
+    written; a ledger on disk means we are listening."""
+    if args.keys:
+        from forestboard.commands.keys import check_mission, keyed_bus_or_error, read_manifest, signer_or_error
+
+        check_mission(read_manifest(args.keys), args.scenario, args.seed, args.method)
+        signer = signer_or_error(args.keys)
+        if args.listen:
+            return keyed_bus_or_error(args.keys, "governor", mode="peer", listen=[args.listen], connect=[]), signer
+        return keyed_bus_or_error(args.keys, "governor", mode="client", wait=CONNECT_WAIT_S,
+                                  connect=[args.connect] if args.connect else None), signer
+    from peers.bus.zenoh import ConfigError, BusUnavailable, ZenohBus, zenoh_config
+
+    try:
+        conf = zenoh_config(mode="client", connect=[args.connect]) if args.connect else zenoh_config(
+            mode="peer", listen=[args.listen or DEFAULT_EP])
+        return ZenohBus(conf, wait=CONNECT_WAIT_S if args.connect else 0.0), None
+    except (BusUnavailable, ConfigError) as err:
+        raise UserError(str(err)) from None
+
+
+def _open_journal(args: argparse.Namespace, path: Path, scn: Scenario, meth: Method) -> tuple[Journal, MCAPStore]:
+    """The governor's journal: a resumed ledger refolded to its intact head, or a new one holding the declaration."""
+    from governor.service.journal import Journal, ledger_schema
+    from ledger import MCAPStore
+    from peers.convert import declare
+    from replay.rebuild import rebuild
+
+    store = _open_to_resume(path) if args.resume else None
+    if store is not None:
+        result = rebuild(store)  # the store was cut back to its intact prefix; the state after all of it
+        state = result.state
+        if not result.valid or state.version != store.head().count:
+            store.close()
+            raise UserError(f"{path}: cannot resume: {result.reason or 'the ledger does not fold to its head'}")
+        m = state.mission
+        if m is None or (m.scenario, m.seed, m.method) != (args.scenario, args.seed, args.method):
+            store.close()
+            raise UserError(f"{path}: the ledger is not a {args.scenario}/seed {args.seed}/{args.method} mission")
+        _same_declaration(store, path, args)
+        return Journal(store, state, snapshot_every=1000), store
+    try:
+        decl = declare(scn, args.method, beta=meth.beta, sources=[x for x in args.sources.split(",") if x],
+                       blackboard=meth.policy.blackboard, hazards=args.hazards)
+    except ValueError as err:
+        raise UserError(f"--sources: {err}") from None
+    path.unlink(missing_ok=True)  # with --resume: a ledger that holds no event (a crash before the first)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    store = MCAPStore.create(path, batch_schema=ledger_schema())
+    journal = Journal(store, snapshot_every=1000)
+    journal.append([decl], 0)
+    return journal, store
+
+def _same_declaration(store: MCAPStore, path: Path, args: argparse.Namespace) -> None:
+    """A resumed ledger was declared at the --stress and --hazards given (UserError otherwise)."""
+    from governor.events import MissionDeclared, decode_event, hazards_of, stress_of
+
+    first = next(iter(store.read(0, 1)), None)
+    decl = decode_event(first.payload) if first is not None else None
+    if isinstance(decl, MissionDeclared) and (stress_of(decl), hazards_of(decl)) != (args.stress, args.hazards):
+        store.close()
+        raise UserError(f"{path}: the ledger was declared at stress {stress_of(decl):g} with {hazards_of(decl)} "
+                        f"hazards, not stress {args.stress:g} with {args.hazards} hazards")
+
+
+def _open_to_resume(path: Path) -> MCAPStore | None:
+    """The ledger at `path` opened for appending, recovered to its intact prefix; None when it holds no event at
+    all (a governor killed before its first append: there is nothing to continue, and nothing to lose)."""
+    from ledger import CorruptLedger, LedgerError, MCAPStore, NotALedger
+
+    if not path.exists():
+        raise UserError(f"{path}: no ledger to resume")
+    try:
+        store = MCAPStore.open(path, "a")
+    except NotALedger as err:
+        if path.stat().st_size == 0:
+            return None
+        raise UserError(f"{path}: not a forestboard ledger ({err.reason})") from None
+    except CorruptLedger as err:
+        if err.recovery.intact_events == 0:
+            return None  # torn inside the file header
+        raise UserError(str(err)) from None
+    except LedgerError as err:
+        raise UserError(str(err)) from None
+    if store.head().count == 0:
+        store.close()
+        return None
+    return store

@@ -1,0 +1,115 @@
+"""The robot peers and the agent of one `run_mission`: threads over an in-memory bus, or child processes (each
+`forestboard peer` / `forestboard agent`) ended by their pid when the run ends or fails. It also gathers the
+proposal time they spent (in-process from the runners, from the children through `--timing-out` files)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+import threading
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from peers.bus.memory import MemoryNetwork
+from peers.replica import DecodedFrames
+from peers.robot.runner import PeerRunner
+from sim2d.planner import GridCache
+
+if TYPE_CHECKING:
+    from forestboard.app.session import AgentSpec
+
+
+class Launch:
+    """The robot peers and the agent of one run: threads over an in-memory bus, or child processes ended by
+    their pid when the run ends or fails."""
+
+    def __init__(self, peers: str, agent: AgentSpec | None) -> None:
+        self.peers, self.agent = peers, agent
+        self.threads: list[threading.Thread] = []
+        self.runners: list[Any] = []  # the in-process robot runners and agent client (their proposal time)
+        self.children: list[subprocess.Popen[bytes]] = []
+        self.child_args: list[str] = []
+        self.bus: Any = None
+        self.processes = 1
+        self.security = "in-process (no network)"
+        self.log = tempfile.TemporaryFile()  # the children's stderr: a file, never an unread pipe that fills up
+        self.timing = tempfile.TemporaryDirectory(prefix="fb-timing-")  # robot processes' bid time (--timing-out)
+        self.robots: list[str] = []
+
+    def threads_over_memory(self, decl: Any) -> tuple[Any, None]:
+        net = MemoryNetwork()
+        bus = net.bus()  # the governor's, made first
+        grids, frames = GridCache(size=4), DecodedFrames()
+        self.runners = [PeerRunner(net.bus(), decl.mission, r.id, grids=grids, frames=frames) for r in decl.robots]
+        if self.agent is not None:
+            from peers.sources.agent import AgentClient
+
+            self.runners.append(AgentClient(net.bus(), decl.mission, self.agent.source, self.agent.backend_object()))
+        runs = [r.run for r in self.runners]
+        self.threads = [threading.Thread(target=run, name=f"run-{k}", daemon=True) for k, run in enumerate(runs)]
+        return bus, None
+
+    def proposal_time(self, governor_side: float, robot_bids: bool) -> float | None:
+        """Seconds spent generating proposals: the governor-side sources, plus the robots' bid planning when
+        the method uses their bids, plus an agent's answers; None when a part ran in another process."""
+        if self.peers == "processes":
+            names = (self.robots if robot_bids else []) + ([self.agent.source] if self.agent is not None else [])
+            others = self._timings(names)
+            return None if others is None else governor_side + others
+        total = governor_side
+        for r in self.runners:
+            if isinstance(r, PeerRunner):
+                total += r.peer.t_bids if robot_bids and r.peer is not None else 0.0
+            else:
+                total += r.t_propose
+        return total
+
+    def _timings(self, names: list[str]) -> float | None:
+        """The proposal seconds the child processes `names` wrote (--timing-out), summed; None when one of them
+        left no readable file."""
+        total = 0.0
+        for name in names:
+            try:
+                total += float(json.loads((Path(self.timing.name) / f"{name}.json").read_text())["proposal_time_s"])
+            except (OSError, ValueError, KeyError, TypeError):
+                return None
+        return total
+
+    def _timing_args(self, name: str) -> list[str]:
+        return ["--timing-out", str(Path(self.timing.name) / f"{name}.json")]
+
+    def start(self, decl: Any) -> None:
+        for t in self.threads:
+            t.start()
+        if self.peers != "processes":
+            return
+        self.robots = [r.id for r in decl.robots]
+        cmds = [["peer", "--robot", rid, *self._timing_args(rid)] for rid in self.robots]
+        if self.agent is not None:
+            cmds.append(["agent", *self.agent.cli_args(), *self._timing_args(self.agent.source)])
+        for cmd in cmds:
+            self.children.append(subprocess.Popen(
+                [sys.executable, "-m", "forestboard", *cmd, "--mission", decl.mission, *self.child_args],
+                stdout=subprocess.DEVNULL, stderr=self.log))
+        self.processes += len(self.children)
+
+    def wait(self) -> None:
+        for t in self.threads:
+            t.join(timeout=30)
+        for c in self.children:
+            try:
+                c.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                c.kill()
+
+    def close(self) -> None:
+        for c in self.children:
+            if c.poll() is None:
+                c.kill()
+                c.wait(timeout=10)
+        self.log.close()
+        self.timing.cleanup()
+        if self.bus is not None:
+            self.bus.close()

@@ -1,0 +1,155 @@
+"""Methods are configurations, not forks (DESIGN rule 9): a method names its proposal sources, its gate, its
+repair policy, its forest mode and its blackboard mode. `ours` is the paper's full method: robot bids + full Ω +
+bounded repair + evolving forest + governed blackboard.
+
+The other rows of the evaluation (paper §4, Table "Baseline capability protocol", Tables 3–5):
+
+- baselines `dart-dag`, `lip-lp`, `greedy`, `random`: their allocator (peers.sources.allocators) is the only proposal
+  source (robots' bids are dropped before the cycle sees them), the shared coarse gate (governor.gates.coarse) replaces
+  Ω, and there is no ECT repair and no structural repair (repair "none": a lost or failed robot's active work goes
+  back to the frontier through the cycle's local release). Each computes its own candidates (DESIGN rule 14);
+  DART-DAG and LiP-LP get the gate with its coarse dependency check, Greedy and Random ("Dep: N") the gate without
+  it (governor.gates.coarse.coarse_gate_no_dep). They receive the same initial forest and feedback
+  stream, so delayed grounding and the governor's survey branches still refresh the forest for them.
+- same information: the declared site schedule (the hazard windows of `MissionDeclared.constraints`, declared in
+  "declared" hazard mode) is mission specification every method receives. The baselines' planner
+  (peers.sources.planning.BlockedOnlyPlanner) plans around the declared windows open at the planned start, and the coarse
+  gate's passability check refuses a claimed path through a declared window open at any tick of the proposal's
+  interval. What the baselines lack is the temporary-constraint ledger: sensed hazards admitted as keepouts,
+  protective holds over the nodes under a hazard, and admission of reported constraints. In "sensed" hazard mode
+  nothing is declared, so every method learns of a hazard only from the robots' reports.
+- ablations of ours, one part swapped each: `static-graph` (forest "static": no delayed-grounding refresh, no
+  surveys), `flat-bb` (blackboard "flat": no ownership or lock records anything checks — the frontier
+  keeps committed work that has not started open to bids and ignores locks, the gate `flat_gate` sees no locks,
+  traces or taken nodes, no proposal or verification is recorded, and a second assignment of committed or running
+  work is written beside the first, not refused: every robot written onto a node drives and executes, the node
+  completes on the first completion and the others' work is wasted; the auditor counts each such write as a
+  duplicate — governor.derive.flatboard, governor.fold.board_delta), `global-repair` (repair scope = every non-frozen node, and peers.sources.replanner
+  re-optimises the not-started commitments in it), `no-verifier`
+  (every proposal passes; evolve still refuses what cannot be applied), `no-structural-repair` (repair "none"),
+  `no-risk-cost` (β = 0 in the declaration, so robots, repairer and Ω all price μ only).
+- `noisy-agent`: ours plus an unreliable language-model-like proposer (peers.sources.noisy) whose wrong proposals Ω must
+  reject; `noisy-agent-unverified` is the same method with the gate removed (every proposal accepted), so the
+  two together show what Ω stops."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import msgspec
+
+from governor.derive.cache import Derived
+from governor.gates.coarse import accept_all, coarse_gate, coarse_gate_no_dep
+from governor.cycle import DecisionCycle, EpochInputs, Gate, Policy, ProposalSource, RepairSource
+from governor.fold.board_delta import rewritten
+from governor.derive.flatboard import board_view, untaken
+from governor.proposals import Proposal, Verdict
+from governor.state.state import State
+from governor.verify import verify
+from peers.sources.allocators import DartDag, Greedy, LipLp, RandomAllocator
+from peers.sources.noisy import NoisyAgent
+from peers.sources.repairer import ScopedRepairer
+from peers.sources.replanner import GlobalReplanner
+
+
+class BidFreeCycle(DecisionCycle):
+    """A decision cycle that ignores robots' bids: for methods whose allocator is the only planner. Feedback is
+    recorded as for every method; only the bids inside each report are dropped before the epoch is decided."""
+
+    def close_epoch(self, state: State, inputs: EpochInputs) -> tuple[list[Any], State]:
+        reports = {rid: msgspec.structs.replace(rep, bids=()) for rid, rep in inputs.reports.items()}
+        stripped = EpochInputs(reports=reports, lost=inputs.lost, rejected=inputs.rejected,
+                               proposals=inputs.proposals, tick_end=inputs.tick_end)
+        return super().close_epoch(state, stripped)
+
+
+def flat_gate(proposal: Proposal, state: State, *, cache: Derived | None = None) -> Verdict:
+    """Ω over a flat blackboard: writes carry no ownership, so the verifier sees the forest, the beliefs and the
+    constraints but none of the ownership records the governed blackboard keeps — no resource locks, no robot
+    traces (`governor.derive.flatboard.board_view`), and no node taken: committed or running work the proposal commits
+    again is shown ready (`untaken`). Lock overlaps, trace overlaps and second assignments of active work therefore
+    go unseen (the paper's flat-BB row); the fold writes a second assignment beside the first
+    (governor.fold.board_delta) and the auditor counts it."""
+    view = board_view(state, cache)
+    return verify(proposal, untaken(view, rewritten(state, proposal.delta_f)), cache=cache)
+
+
+@dataclass(frozen=True)
+class Method:
+    name: str
+    description: str
+    policy: Policy
+    gate: Gate
+    robot_bids: bool = True
+    beta: float = 1.0
+    allocators: Callable[[int], list[ProposalSource]] = field(default=lambda seed: [])
+    repairer: Callable[[], RepairSource | None] = field(default=lambda: ScopedRepairer())
+
+    def cycle(self, seed: int, clock: Any = None) -> DecisionCycle:
+        kwargs = {} if clock is None else {"clock": clock}
+        cls = DecisionCycle if self.robot_bids else BidFreeCycle
+        return cls(self.policy, self.gate, allocators=self.allocators(seed), repairer=self.repairer(), **kwargs)
+
+
+def _baseline(name: str, description: str, make: Callable[[int], ProposalSource], *, gate: Gate = coarse_gate
+              ) -> Method:
+    return Method(name=name, description=description, policy=Policy(name=name, gate="coarse", repair="none"),
+                  gate=gate, robot_bids=False, allocators=lambda seed: [make(seed)], repairer=lambda: None)
+
+
+def _ablation(name: str, description: str, *, gate: Gate = verify, beta: float = 1.0, **policy: Any) -> Method:
+    return Method(name=name, description=description, policy=Policy(name=name, **policy), gate=gate, beta=beta)
+
+
+_ALL: tuple[Method, ...] = (
+    Method(
+        name="ours",
+        description="robot bids + full verifier Ω + bounded repair + evolving forest + governed blackboard",
+        policy=Policy(name="ours"),
+        gate=verify,
+    ),
+    _baseline("dart-dag", "DART-LLM dependency-ordered dispatch + coarse gate, no repair", lambda seed: DartDag()),
+    _baseline("lip-lp", "LiP-LLM assignment LP over the DAG frontier + coarse gate, no repair", lambda seed: LipLp()),
+    _baseline("greedy", "globally cheapest (node, robot) pairs over all open work + coarse gate without dependency "
+              "check, no repair", lambda seed: Greedy(), gate=coarse_gate_no_dep),
+    _baseline("random", "seeded random capable robot per open node + coarse gate without dependency check, no "
+              "repair", RandomAllocator, gate=coarse_gate_no_dep),
+    _ablation("static-graph", "ours with a static forest: no delayed-grounding refresh, no surveys",
+              forest="static"),
+    _ablation("flat-bb", "ours on a flat blackboard: no ownership or lock records, no proposal/verification "
+                         "records; a second assignment of active work is written, not refused", gate=flat_gate,
+              blackboard="flat"),
+    Method(name="global-repair", description="ours with global repair: every non-frozen node in scope, not-started "
+           "commitments re-optimised", policy=Policy(name="global-repair", repair="global"), gate=verify,
+           repairer=lambda: GlobalReplanner()),
+    Method(name="no-verifier", description="ours with a gate that accepts every proposal",
+           policy=Policy(name="no-verifier", gate="none"), gate=accept_all),
+    _ablation("no-structural-repair", "ours without structural repair (local release only)", repair="none"),
+    _ablation("no-risk-cost", "ours with β = 0: no risk term in any travel cost", beta=0.0),
+    Method(
+        name="noisy-agent",
+        description="ours + an unreliable language-model-like proposer (half its proposals plausible but wrong)",
+        policy=Policy(name="noisy-agent"),
+        gate=verify,
+        allocators=lambda seed: [NoisyAgent(seed)],
+    ),
+    Method(
+        name="noisy-agent-unverified",
+        description="noisy-agent with the gate removed: the same proposals, every one accepted (no Ω)",
+        policy=Policy(name="noisy-agent-unverified", gate="none"),
+        gate=accept_all,
+        allocators=lambda seed: [NoisyAgent(seed)],
+    ),
+)
+
+METHODS: dict[str, Method] = {m.name: m for m in _ALL}
+
+
+def method(name: str) -> Method:
+    """The method called `name` (KeyError lists the known ones)."""
+    try:
+        return METHODS[name]
+    except KeyError:
+        raise KeyError(f"unknown method {name!r}; known: {', '.join(sorted(METHODS))}") from None

@@ -1,0 +1,316 @@
+"""Running one mission end to end: the composition root wires scenario → declaration → ledger → governor
+service → robot peers (threads over the in-memory bus, or OS processes over Zenoh) → independent audit.
+
+The ledger is written through the journal to an MCAP file (snapshots every 1,000 events); decision wall-clock
+time and proposal time, which never enter the ledger, go to a sidecar `<ledger>.run.json` that
+`forestboard audit --metrics` reads.
+
+Two times, so that methods compare like for like. Decision time (`decision_time_s`, the cycle's `t_decide`) is
+the governor's own work; proposal time (`proposal_time_s`) is the time spent generating proposals, one total per
+mission: the sources the cycle calls in-process (a baseline's allocator, the noisy agent, the repairer or global
+replanner; the cycle's `t_propose`, governor wall-clock, excluded from the decision time), plus, for methods that
+use robots' bids, each robot's bid planning (CPU time of its thread, peers.robot.robot `t_bids`, summed over robots and
+epochs), plus an in-process agent's answers (wall-clock). A baseline's robots still answer with bids, which its
+cycle drops, so their planning is not its proposal time. With `peers="processes"` each robot process writes its
+bid-planning time to a file of its own when the mission ends (`forestboard peer --timing-out`, a temporary folder
+of the run; never the ledger), and so does an agent process (`forestboard agent --timing-out`); the run sums
+them, and a child that left no file (killed, crashed) makes `proposal_time_s` None. In-process peers share one cost-grid cache (robots holding the same belief plan on the same grid; see
+sim2d.planner) and the decoding of the ledger frames they are all handed (each still checks the chain itself;
+see peers.replica). Processes mode starts the governor in this process, listening on a free loopback port, and one
+`forestboard peer` process per robot; every child is ended by its pid when the run ends or fails.
+
+Processes are secure by default: the run makes a key directory next to its ledger (`<ledger stem>.keys/`, see
+`forestboard keys`), the governor listens over mutual TLS with the access-control rules on its own session (it
+is the one the robots connect to, in client mode) and signs every publication; each robot process gets
+`--keys`, so it holds only its own identity and applies only signed envelopes. `secure=False` (`--insecure`)
+keeps plain loopback TCP without keys or signatures.
+
+With an agent (`AgentSpec`, `run --agent`), the mission declares its source id, so lockstep waits for its answer
+every epoch: in-process it is an `AgentClient` thread over the memory bus; with processes, the run's keys hold
+the source as a participant and a `forestboard agent` child joins with them (or over plain TCP with
+`secure=False`), ended by its pid like the robots."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+
+from forestboard.errors import UserError
+from forestboard.app.launch import Launch
+from forestboard.app.methods import Method, method
+from governor.events import HAZARD_MODES, MissionDeclared
+from governor.keyspace import valid_id
+from governor.service.journal import Journal, ledger_schema
+from governor.service.service import GovernorService, Progress
+from governor.state.state import state_digest
+from ledger import MCAPStore
+from peers.convert import declare
+from replay.auditor.auditor import audit_ledger
+from replay.auditor.metrics import Metrics
+from sim2d import NAMES, Scenario, Sim2dError, generate
+
+
+@dataclass
+class RunResult:
+    scenario: str
+    seed: int
+    method: str
+    peers: str
+    mode: str
+    ledger: str
+    events: int
+    version: int
+    head_hash: str
+    state_digest: str
+    processes: int
+    metrics: Metrics
+    stats: dict[str, Any]
+    security: str = "in-process (no network)"
+    proposal_time_s: float | None = None  # seconds generating proposals (see Launch.proposal_time); None: unknown
+    stress: float = 0.0
+    hazards: str = "declared"
+
+    def summary(self) -> dict[str, Any]:
+        m = self.metrics
+        return {
+            "scenario": self.scenario, "seed": self.seed, "stress": self.stress, "hazards": self.hazards,
+            "method": self.method, "peers": self.peers,
+            "mode": self.mode, "ledger": self.ledger, "events": self.events, "version": self.version,
+            "head_hash": self.head_hash, "state_digest": self.state_digest, "processes": self.processes,
+            "security": self.security,
+            "metrics": {
+                "raw_completion": m.raw_completion, "safe_completion": m.safe_completion, "invalid": m.invalid,
+                "invalid_knowable": m.invalid_knowable, "invalid_unforeseeable": m.invalid_unforeseeable,
+                "lock_violations": m.lock_violations, "duplicates": m.duplicates, "abandoned": m.abandoned,
+                "disruption_events": m.disruption_events, "decision_time_s": m.decision_time_s,
+                "proposal_time_s": self.proposal_time_s,
+                "epochs": m.epochs, "candidate_evals": m.candidate_evals,
+            },
+        }
+
+
+def scenario_or_error(name: str, seed: int, stress: float = 0.0) -> Scenario:
+    if not 0.0 <= stress <= 1.0:  # NaN too
+        raise UserError(f"--stress must be a number in [0, 1], not {stress:g}")
+    try:
+        return generate(name, seed, stress)
+    except Sim2dError as err:
+        text = str(err)
+        raise UserError(text if all(n in text for n in NAMES) else f"{text} (valid scenarios: {', '.join(NAMES)})") \
+            from None
+
+
+def method_or_error(name: str) -> Method:
+    try:
+        return method(name)
+    except KeyError as err:
+        raise UserError(str(err.args[0])) from None
+
+
+def default_ledger(scenario: str, seed: int, meth: str, directory: str = "runs") -> Path:
+    """runs/<scenario>-s<seed>-<method>.mcap, with -2, -3... when taken (a run never overwrites a ledger)."""
+    base = Path(directory) / f"{scenario}-s{seed}-{meth}"
+    path, k = base.with_suffix(".mcap"), 1
+    while path.exists():
+        k += 1
+        path = Path(f"{base}-{k}.mcap")
+    return path
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """An agent added to a run as a declared proposal source (`run --agent`): its backend (scripted or openai),
+    source id, and for openai the endpoint's base URL and model."""
+
+    backend: str = "scripted"
+    source: str = "agent"
+    url: str | None = None
+    model: str = "default"
+
+    def cli_args(self) -> list[str]:
+        """The `forestboard agent` arguments that name this agent's backend."""
+        extra = ["--url", self.url, "--model", self.model] if self.backend == "openai" and self.url else []
+        return ["--source", self.source, "--backend", self.backend, *extra]
+
+    def backend_object(self) -> Any:
+        """The backend itself, as `forestboard agent` would build it (UserError for a bad combination)."""
+        from argparse import Namespace
+
+        from forestboard.commands.agent import backend_of
+
+        return backend_of(Namespace(backend=self.backend, url=self.url, model=self.model, seed=None, share=0.3,
+                                    request_timeout=60.0, no_structured=False))
+
+
+def _declaration(scn: Scenario, meth: Method, agent: AgentSpec | None, hazards: str) -> MissionDeclared:
+    """The mission declaration `meth` runs `scn` under (with the agent as a declared source)."""
+    return declare(scn, meth.name, beta=meth.beta, sources=(agent.source,) if agent else (),
+                   blackboard=meth.policy.blackboard, hazards=hazards)
+
+
+def run_mission(
+    scenario: str,
+    seed: int,
+    method_name: str,
+    *,
+    peers: str = "inproc",
+    mode: str = "lockstep",
+    ledger: str | os.PathLike[str] | None = None,
+    on_progress: Callable[[Progress], None] | None = None,
+    answer_timeout: float = 600.0,
+    secure: bool = True,
+    agent: AgentSpec | None = None,
+    foxglove: int | None = None,
+    on_live: Callable[[int], None] | None = None,
+    stress: float = 0.0,
+    hazards: str = "declared",
+) -> RunResult:
+    """Run one mission (with `agent` as a declared proposal source when given) and audit it. With `foxglove`
+    (a port, 0 for a free one), the mission is streamed live to the Foxglove app; `on_live` is told the port.
+    `stress` in [0, 1] and `hazards` ("declared" or "sensed", see peers.convert.declare) are declared."""
+    scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent, stress, hazards)
+    decl = _declaration(scn, meth, agent, hazards)
+    cycle = meth.cycle(seed)
+    store = MCAPStore.create(path, batch_schema=ledger_schema())
+    launch = Launch(peers, agent)
+    live = None
+    try:
+        journal = Journal(store, snapshot_every=1000)
+        journal.append([decl], 0)
+        if foxglove is not None:
+            live = _live(store, foxglove, on_live)
+            on_progress = _feeding(live, on_progress)
+        if peers == "inproc":
+            bus, signer = launch.threads_over_memory(decl)
+        else:
+            bus, signer, launch.child_args, launch.security = _zenoh_governor(path, scenario, seed, method_name,
+                                                                              secure, agent)
+        launch.bus = bus
+        service = GovernorService(bus, journal, cycle, mode=mode, on_progress=on_progress,
+                                  answer_timeout=answer_timeout, signer=signer)
+        service.start()
+        launch.start(decl)
+        service.run()
+        launch.wait()
+        service.close()
+        stats = dict(vars(cycle.stats))
+        proposal_time = launch.proposal_time(stats["t_propose"], meth.robot_bids)
+        final, head = journal.state, store.head()
+    finally:
+        launch.close()
+        if live is not None:
+            live.close()
+        store.close()
+    _sidecar(path, stats, peers, mode, launch, proposal_time)
+    with MCAPStore.open(path, "r") as reread:
+        metrics = audit_ledger(reread, scn, decision_time_s=stats["t_decide"])
+    return RunResult(scenario=scenario, seed=seed, method=method_name, peers=peers, mode=mode, ledger=str(path),
+                     events=head.count, version=final.version, head_hash=head.hash, state_digest=state_digest(final),
+                     processes=launch.processes, metrics=metrics, stats=stats, security=launch.security,
+                     proposal_time_s=proposal_time, stress=float(scn.stress), hazards=hazards)
+
+
+def _sidecar(path: Path, stats: dict[str, Any], peers: str, mode: str, launch: Launch,
+             proposal_time: float | None) -> None:
+    """`<ledger>.run.json`: what never enters the ledger (decision and proposal wall-clock, how the peers ran)."""
+    Path(f"{path}.run.json").write_text(json.dumps({"decision_time_s": stats["t_decide"],
+                                                    "proposal_time_s": proposal_time, "stats": stats,
+                                                    "peers": peers, "mode": mode, "processes": launch.processes,
+                                                    "security": launch.security}))
+
+
+def _live(store: MCAPStore, port: int, on_live: Callable[[int], None] | None) -> Any:
+    from forestboard.view.live import LiveStream
+
+    try:
+        live = LiveStream(store, port)
+    except RuntimeError as err:  # the server could not bind its port
+        raise UserError(f"--foxglove {port}: {err}") from None
+    if on_live is not None:
+        on_live(live.port)
+    return live
+
+
+def _feeding(live: Any, then: Callable[[Progress], None] | None) -> Callable[[Progress], None]:
+    """The progress hook that first hands the live stream what the epoch appended."""
+    def hook(p: Progress) -> None:
+        live.feed()
+        if then is not None:
+            then(p)
+
+    return hook
+
+
+def _checked(scenario: str, seed: int, method_name: str, peers: str, mode: str,
+             ledger: str | os.PathLike[str] | None, agent: AgentSpec | None,
+             stress: float = 0.0, hazards: str = "declared") -> tuple[Scenario, Method, Path]:
+    """The scenario, the method and the ledger path of a run, every argument checked (UserError) before any
+    file is made."""
+    if hazards not in HAZARD_MODES:
+        raise UserError(f"--hazards must be one of {', '.join(HAZARD_MODES)}, not {hazards!r}")
+    scn = scenario_or_error(scenario, seed, stress)
+    meth = method_or_error(method_name)
+    if peers not in ("inproc", "processes"):
+        raise UserError(f"--peers must be inproc or processes, not {peers!r}")
+    if mode not in ("lockstep", "realtime"):
+        raise UserError(f"--mode must be lockstep or realtime, not {mode!r}")
+    if agent is not None:
+        if not valid_id(agent.source):
+            raise UserError(f"--agent-source {agent.source!r} is not a valid id (1-64 letters, digits, '_' or '-')")
+        if agent.source in {r.id for r in scn.robots} | {"governor", "router"}:
+            raise UserError(f"--agent-source {agent.source!r} is already a participant of the mission")
+        agent.backend_object()  # a bad combination (openai without a URL) fails before any file is made
+    path = Path(ledger) if ledger is not None else default_ledger(scenario, seed, method_name)
+    if path.exists():
+        raise UserError(f"{path}: exists; a run never overwrites a ledger (choose another --ledger)")
+    if ledger is None:
+        path.parent.mkdir(parents=True, exist_ok=True)  # the default runs/ folder is made; no other
+    elif not path.parent.is_dir():
+        raise UserError(f"{path.parent}: no such folder for --ledger (create it first)")
+    return scn, meth, path
+
+
+def keys_dir_for(ledger: Path) -> Path:
+    """Where a secure processes run keeps its keys: `<ledger stem>.keys/` next to the ledger."""
+    return ledger.with_suffix(".keys")
+
+
+def _zenoh_governor(path: Path, scenario: str, seed: int, method_name: str, secure: bool,
+                    agent: AgentSpec | None = None) -> tuple[Any, Any, list[str], str]:
+    """The governor's listening bus, its signer (or None), the robot processes' bus arguments, and what the
+    run's security is, in words."""
+    from peers.bus.zenoh import ZenohBus, zenoh_config
+
+    port = free_port()
+    if not secure:
+        endpoint = f"tcp/127.0.0.1:{port}"
+        return (ZenohBus(zenoh_config(mode="peer", listen=[endpoint])), None, ["--connect", endpoint],
+                "INSECURE: plain TCP on loopback, no access control, unsigned ledger (--insecure)")
+    from forestboard.commands.keys import keyed_bus_or_error, participants, signer_or_error, write_keys
+    from peers.bus.acl import DEFAULT_HOSTS
+    from peers.convert import mission_id
+
+    keys = keys_dir_for(path)
+    sources = [agent.source] if agent is not None else []
+    if keys.exists():
+        raise UserError(f"{keys}: exists; a run makes its own keys (remove it or choose another --ledger)")
+    endpoint = f"tls/127.0.0.1:{port}"
+    write_keys(keys, {"version": 1, "scenario": scenario, "seed": seed, "method": method_name,
+                      "mission": mission_id(scenario, seed, method_name),
+                      "participants": participants(scenario, seed, sources), "sources": sources,
+                      "hosts": list(DEFAULT_HOSTS), "endpoint": endpoint})
+    bus = keyed_bus_or_error(str(keys), "governor", mode="peer", listen=[endpoint], connect=[])
+    return (bus, signer_or_error(str(keys)), ["--connect", endpoint, "--keys", str(keys)],
+            f"mutual TLS, access control, signed ledger (keys in {keys})")

@@ -1,0 +1,1 @@
+"""One module per `forestboard` subcommand: argument parsing and the call into `app`, `evaluation` or `view`."""

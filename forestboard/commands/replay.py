@@ -1,0 +1,374 @@
+"""`forestboard replay`, `audit` and `diff`: verify a ledger, rebuild state at a version, inspect and compare.
+
+The replay layer is imported inside the handlers, and the auditor (which regenerates scenario truth with the
+scenario generators and scipy) only for `audit --metrics`, so the commands that only read a ledger start fast."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from forestboard.errors import UserError
+from forestboard.app.ledgerio import EXIT_DAMAGED, answerable, damage_line, damaged, open_for_reading
+
+if TYPE_CHECKING:
+    from ledger import MCAPStore, Recovery
+    from ledger.trust import SealVerifier
+    from replay.authorship import Authorship, SealWalk
+    from replay.rebuild import Rebuilt
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    _register_replay(sub)
+    _register_audit(sub)
+    _register_diff(sub)
+
+
+def _register_replay(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "replay",
+        help="verify a ledger's hash chain and rebuild the mission state",
+        description=(
+            "Verify every event of LEDGER (hash chain, decodable events that apply in order) and rebuild the task "
+            "forest and blackboard at version V (default: the head) from the newest trusted snapshot plus a fold "
+            "of the tail. With --keys or --pubkey, also prove authorship: every event must be covered by a valid "
+            "seal of the governor's key stored in the ledger. "
+            f"Exit 0 when the ledger is valid (and, with a key, every event is signed), {EXIT_DAMAGED} when it is "
+            "damaged or an event's authorship is not proven (one line says where: the first seq not covered), "
+            "2 for bad input."
+        ),
+    )
+    p.add_argument("ledger", metavar="LEDGER", help="ledger file (.mcap)")
+    p.add_argument("--to", type=int, metavar="V", help="rebuild the state after V events (default: all)")
+    p.add_argument("--no-snapshots", action="store_true", help="fold every event from the start")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    trust = p.add_mutually_exclusive_group()
+    trust.add_argument("--keys", metavar="DIR", help="key directory (forestboard keys): trust its governor-signing.pub")
+    trust.add_argument("--pubkey", metavar="FILE", help="trust this governor public key (PEM)")
+    p.set_defaults(handler=_replay)
+
+
+def _register_audit(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    a = sub.add_parser(
+        "audit",
+        help="the mission state at one version: nodes, robots, locks, constraints, ECT",
+        description=(
+            "Rebuild the state of LEDGER at version V and print node-state counts, robots (pose, energy, trace), "
+            "locks, constraints with their status, repairs and the derived ECT; with --node, that node's "
+            "provenance (every event, proposal and verdict that touched it). The whole file is verified first: "
+            f"a version the intact chain does not cover is one line naming the first bad seq and exit {EXIT_DAMAGED} "
+            "(a version below the damage is answered, with a warning that the ledger is damaged after it); "
+            "2 for bad input."
+        ),
+    )
+    a.add_argument("ledger", metavar="LEDGER", help="ledger file (.mcap)")
+    when = a.add_mutually_exclusive_group()
+    when.add_argument("--at", type=int, metavar="V", help="version to audit: the state after V events (default: the head)")
+    when.add_argument("--epoch", type=int, metavar="E", help="audit the state at the end of epoch E")
+    a.add_argument("--node", metavar="ID", help="print this node's provenance")
+    a.add_argument("--nodes", action="store_true", help="list every node id with its state and owner")
+    a.add_argument("--proposal", metavar="ID", help="explain one proposal: claims, verdicts, what won instead")
+    a.add_argument("--json", action="store_true", help="print one JSON object")
+    a.add_argument(
+        "--metrics",
+        action="store_true",
+        help=(
+            "print the paper's metrics, every commitment checked against scenario truth regenerated from the "
+            "declaration (decision and proposal time from LEDGER.run.json's \"decision_time_s\" and "
+            "\"proposal_time_s\" when that file exists)"
+        ),
+    )
+    a.set_defaults(handler=_audit)
+
+
+def _register_diff(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    d = sub.add_parser(
+        "diff",
+        help="what changed between two versions",
+        description=(
+            "Rebuild LEDGER at versions V1 and V2 and list what changed, record group by record group: + added, "
+            f"- removed, ~ changed (only the fields that changed). Exit {EXIT_DAMAGED} when the intact chain does "
+            "not cover both versions, 2 for bad input."
+        ),
+    )
+    d.add_argument("ledger", metavar="LEDGER", help="ledger file (.mcap)")
+    d.add_argument("v1", type=int, metavar="V1", help="the version to compare from")
+    d.add_argument("v2", type=int, metavar="V2", help="the version to compare to")
+    d.add_argument("--json", action="store_true", help="print one JSON object")
+    d.set_defaults(handler=_diff)
+
+
+def _rebuild(path: str, rec: Recovery, store: Any, to: int | None, use_snapshots: bool = True) -> Rebuilt:
+    """The state at `to`; a version past the intact prefix of a damaged file is the damage line (exit 3)."""
+    from replay.errors import ReplayError, VersionOutOfRange
+    from replay.rebuild import rebuild
+
+    try:
+        return rebuild(store, to, use_snapshots=use_snapshots)
+    except VersionOutOfRange as err:
+        if rec.first_bad_seq is not None and err.version > rec.intact_events:
+            raise UserError(damage_line(path, rec), EXIT_DAMAGED) from None
+        raise UserError(str(err)) from None
+    except ReplayError as err:
+        raise UserError(str(err)) from None
+
+
+def _valid_state(path: str, rec: Recovery, store: Any, to: int | None) -> Rebuilt:
+    """The state at `to` (None: the head) when the verified chain covers it and every event up to it applies;
+    else one line naming the first bad seq (exit 3)."""
+    if to is None or to >= 0:  # a negative version is bad input, said by the rebuild
+        answerable(path, rec, to)
+    result = _rebuild(path, rec, store, to)
+    if not result.valid:
+        assert result.first_bad_seq is not None
+        raise damaged(path, result.first_bad_seq, result.reason)
+    return result
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from ledger.chain import verify_chain
+
+    verifier = _trusted_key(args)
+    store, rec = open_for_reading(args.ledger)
+    with store:
+        held = store.seal_keys()
+        walk = _seal_walk(store, verifier)
+        check = verify_chain(walk.watch(store.read()) if walk is not None else store.read())
+        result = _rebuild(args.ledger, rec, store, args.to, not args.no_snapshots)
+    authorship = walk.result(check.valid_count) if walk is not None else None
+    first_bad = rec.first_bad_seq if rec.first_bad_seq is not None else check.first_bad_seq
+    if first_bad is None and not result.valid:
+        first_bad = result.first_bad_seq
+    valid = first_bad is None and result.valid
+    out = {
+        "events": rec.intact_events if rec.first_bad_seq is not None else check.valid_count,
+        "version": result.version,
+        "head_hash": result.head_hash,
+        "state_digest": result.state_digest,
+        "valid": valid,
+        "first_bad_seq": first_bad,
+        "authorship": authorship.as_dict() if authorship is not None else _unchecked(held),
+    }
+    for note in result.snapshots_ignored:
+        print(f"warning: {note} (ignored)", file=sys.stderr)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"events       {out['events']}")
+        print(f"version      {out['version']}")
+        print(f"head hash    {out['head_hash']}")
+        print(f"state digest {out['state_digest']}")
+        print(f"snapshot     {result.snapshot_used if result.snapshot_used is not None else 'none (full fold)'}")
+        print(f"valid        {'yes' if valid else 'NO'}")
+        print(_authorship_line(authorship, held))
+    if authorship is not None and not authorship.proven:
+        print(f"forestboard replay: {args.ledger}: authorship not proven: {authorship.reason}", file=sys.stderr)
+    if not valid:
+        if rec.first_bad_seq is not None:
+            print(f"forestboard replay: {damage_line(args.ledger, rec)}", file=sys.stderr)
+        else:
+            reason = check.reason if check.first_bad_seq is not None else result.reason
+            print(
+                f"forestboard replay: {args.ledger}: ledger invalid at seq {first_bad}: {reason}; "
+                f"{first_bad} events intact",
+                file=sys.stderr,
+            )
+        return EXIT_DAMAGED
+    return 0 if authorship is None or authorship.proven else EXIT_DAMAGED
+
+
+def _trusted_key(args: argparse.Namespace) -> SealVerifier | None:
+    """The governor key given with --keys/--pubkey, read before the ledger (a bad key is one line and exit 2
+    whatever the ledger holds); None when no key was given."""
+    if args.keys is None and args.pubkey is None:
+        return None
+    from ledger.trust import KeyDir, SealVerifier, TrustError
+
+    if args.keys is not None and not Path(args.keys).is_dir():
+        raise UserError(f"{args.keys}: no such key directory (make one with `forestboard keys`)")
+    try:
+        return KeyDir(args.keys).verifier() if args.keys is not None else SealVerifier.load(args.pubkey)
+    except TrustError as err:
+        raise UserError(str(err)) from None
+
+
+def _seal_walk(store: MCAPStore, verifier: SealVerifier | None) -> SealWalk | None:
+    if verifier is None:
+        return None  # the seals are not even decoded into signatures: no signing library is loaded
+    from replay.authorship import SealWalk
+
+    return SealWalk(store.seals(), verifier)
+
+
+def _unchecked(held: dict[str, int]) -> dict[str, Any]:
+    return {"checked": False, "seals": sum(held.values()), "keys": sorted(held)}
+
+
+def _authorship_line(authorship: Authorship | None, held: dict[str, int]) -> str:
+    if authorship is None:
+        n = sum(held.values())
+        by = (f"{n} seals by key{'s' if len(held) > 1 else ''} " + ", ".join(f"{k[:16]}…" for k in sorted(held))
+              if n else "no seals")
+        return f"authorship: not checked (no --keys/--pubkey given); the ledger holds {by}"
+    if not authorship.proven:
+        return f"authorship: NOT proven from seq {authorship.first_uncovered} on"
+    if authorship.events == 0:
+        return "authorship: the ledger holds no events to sign"
+    note = f" ({authorship.bad_seals} other seals ignored: {authorship.first_bad_seal})" if authorship.bad_seals else ""
+    return (f"authorship: every event 0..{authorship.events - 1} is signed by the governor key "
+            f"{authorship.key[:16]}…{note}")
+
+
+def _audit(args: argparse.Namespace) -> int:
+    from replay.summary import audit_summary, node_list
+    from replay.provenance import node_history
+    from replay.sources import accounts
+
+    store, rec = open_for_reading(args.ledger)
+    with store:
+        result = _valid_state(args.ledger, rec, store, _audit_version(args, store, rec))
+        if getattr(args, "metrics", False):
+            return _print_metrics(args, store, result)
+        history = node_history(store, args.node, result.version) if args.node else None
+        events = _events(store, result.version) if args.json or args.proposal else None
+    if args.node and args.node not in result.state.nodes and not history:
+        raise UserError(f"no node {args.node!r} at version {result.version} (list them with --nodes)")
+    if args.proposal:
+        return _print_proposal(args, events or [])
+    out = audit_summary(result.state)
+    if args.nodes:
+        out["node_list"] = node_list(result.state)
+    if events is not None:
+        out["sources"] = accounts(events)
+    if history is not None:
+        node = result.state.nodes.get(args.node)
+        out["node"] = {
+            "id": args.node,
+            "state": node.state.value if node else None,
+            "history": [{"seq": h.seq, "kind": h.kind, "summary": h.summary} for h in history],
+        }
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    _print_audit(out)
+    return 0
+
+
+def _audit_version(args: argparse.Namespace, store: MCAPStore, rec: Recovery) -> int | None:
+    """The version `--at` or `--epoch` names (None: the head)."""
+    if args.epoch is None:
+        return args.at  # type: ignore[no-any-return]
+    from replay.facts import epoch_end_version
+
+    version = epoch_end_version(store, args.epoch)
+    if version is not None:
+        return version
+    if rec.first_bad_seq is not None:
+        raise UserError(damage_line(args.ledger, rec), EXIT_DAMAGED)
+    raise UserError(f"epoch {args.epoch} never ended in this ledger")
+
+
+def _sidecar_time(ledger_path: str, key: str = "decision_time_s") -> float | None:
+    """`key` (decision_time_s, proposal_time_s) from the run sidecar `<ledger>.run.json` (wall-clock never
+    enters the ledger), if any."""
+    side = Path(ledger_path + ".run.json")
+    if not side.exists():
+        return None
+    try:
+        value = json.loads(side.read_text(encoding="utf-8")).get(key)
+    except (OSError, ValueError, AttributeError) as err:
+        raise UserError(f"{side}: not a run sidecar ({err})") from None
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise UserError(f"{side}: {key} must be a number, got {value!r}")
+    return float(value)
+
+
+def _print_metrics(args: argparse.Namespace, store: MCAPStore, result: Rebuilt) -> int:
+    from replay.auditor.auditor import audit_ledger
+    from replay.errors import ReplayError
+    from replay.auditor.metrics import metrics_dict, metrics_table
+
+    decision_time = _sidecar_time(args.ledger)
+    proposal_time = _sidecar_time(args.ledger, "proposal_time_s")
+    try:
+        m = audit_ledger(store, to=result.version, decision_time_s=decision_time)
+    except ReplayError as err:
+        raise UserError(f"{args.ledger}: {err}") from None
+    if not m.valid:
+        raise damaged(args.ledger, m.version, m.reason)
+    if args.json:
+        print(json.dumps({"version": result.version, "state_digest": result.state_digest, **metrics_dict(m),
+                          "proposal_time_s": proposal_time}))
+        return 0
+    print(f"version {result.version}  digest {result.state_digest}")
+    for line in metrics_table(m):
+        print(line)
+    print(f"proposal time (s)  {'-' if proposal_time is None else f'{proposal_time:.3f}'}")
+    return 0
+
+
+def _events(store: Any, stop: int) -> list[Any]:
+    from governor.events import decode_event
+
+    return [decode_event(env.payload) for env in store.read(0, stop)]
+
+
+def _print_proposal(args: argparse.Namespace, events: list[Any]) -> int:
+    from replay.sources import explain, explain_lines
+
+    story = explain(events, args.proposal)
+    if story is None:
+        raise UserError(f"no proposal {args.proposal!r} in the ledger")
+    print(json.dumps(story) if args.json else "\n".join(explain_lines(story)))
+    return 0
+
+
+def _print_audit(out: dict[str, Any]) -> None:
+    m = out["mission"]
+    print(f"version {out['version']}  digest {out['state_digest']}")
+    if m:
+        print(f"mission {m['id']}  scenario {m['scenario']}  seed {m['seed']}  method {m['method']}")
+    print(f"epoch {out['epoch']}  tick {out['tick']}  commits {out['commits']}  ended {out['ended']}")
+    print("nodes   " + "  ".join(f"{k} {v}" for k, v in out["nodes"].items() if v))
+    for rid, r in out["robots"].items():
+        trace = ", ".join(e["node"] for e in r["trace"]) or "-"
+        print(f"robot {rid:>6}  ({r['x']:.1f}, {r['y']:.1f})  energy {r['energy']:.1f}  {r['status']:<8} trace {trace}")
+    for res, held in out["locks"].items():
+        print(f"lock  {res}: " + ", ".join(f"{h['node']} [{h['start']},{h['end']})" for h in held))
+    for cid, c in out["constraints"].items():
+        print(f"constraint {cid}: {c['type']} {c['status']} from {c['source']}")
+    if out["failed_checks"]:
+        print("failed checks " + "  ".join(f"{k} {v}" for k, v in out["failed_checks"].items()))
+    for nid, n in out.get("node_list", {}).items():
+        print(f"node  {nid:<28} {n['state']:<10} " + (",".join(n["owner"]) or "-") + ("" if n["executable"] else
+                                                                                          "  (composite)"))
+    if out["ect"]:
+        e = out["ect"]
+        print(f"ect   units {e['units']}  " + "  ".join(f"{k} {v}" for k, v in e["edges"].items()))
+    if "node" in out:
+        n = out["node"]
+        print(f"\nnode {n['id']} ({n['state']}):")
+        for h in n["history"]:
+            print(f"  seq {h['seq']:>7}  {h['kind']:<18} {h['summary']}")
+
+
+def _diff(args: argparse.Namespace) -> int:
+    from replay.diff import diff_lines, diff_states
+
+    store, rec = open_for_reading(args.ledger)
+    with store:
+        hi = _valid_state(args.ledger, rec, store, max(args.v1, args.v2))
+        lo = _rebuild(args.ledger, rec, store, min(args.v1, args.v2))
+    a, b = (lo, hi) if args.v1 <= args.v2 else (hi, lo)
+    out = diff_states(a.state, b.state)
+    if args.json:
+        print(json.dumps(out, default=str))
+        return 0
+    for line in diff_lines(out):
+        print(line)
+    return 0

@@ -1,0 +1,194 @@
+"""`forestboard view`, `export` and `render`: see a mission — served to the Foxglove app for playback, written as a
+Foxglove MCAP, or drawn as a picture (PNG) and an animation (GIF).
+
+All three read the ledger through the one verified fold (`replay.views`): a ledger damaged before the last event
+a view uses is one line and exit 3, never a picture of a corrupt middle; bad flags and paths are one line and exit
+2, checked before the ledger is read. foxglove-sdk and matplotlib are imported only by the command that needs
+them."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from forestboard.errors import UserError
+from forestboard.app.ledgerio import EXIT_DAMAGED, damage_line, open_for_reading
+
+if TYPE_CHECKING:
+    from replay.views import MissionView
+
+DAMAGE_NOTE = f"A ledger damaged before the last event shown exits {EXIT_DAMAGED}; bad input exits 2."
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    v = sub.add_parser(
+        "view", help="serve a finished mission to the Foxglove app for playback",
+        description=("Serve LEDGER's mission over Foxglove's WebSocket protocol for playback: connect the Foxglove "
+                     "app to ws://HOST:PORT and its time bar plays, pauses and seeks the mission (map, robots, "
+                     "committed paths, task sites by node state, keepouts, log, energy). Runs until Ctrl-C. "
+                     + DAMAGE_NOTE))
+    v.add_argument("ledger", metavar="LEDGER", help="ledger file (.mcap) written by forestboard run")
+    v.add_argument("--port", type=_port, default=8765, metavar="PORT",
+                   help="TCP port to listen on (default 8765; 0 picks a free port and prints it)")
+    v.add_argument("--host", default="127.0.0.1", metavar="HOST",
+                   help="address to listen on (default 127.0.0.1, this machine only)")
+    v.set_defaults(handler=_view)
+
+    e = sub.add_parser(
+        "export", help="write a mission as a Foxglove MCAP file",
+        description=("Write LEDGER's mission as a chunked, indexed MCAP in Foxglove's well-known schemas "
+                     "(SceneUpdate, FrameTransforms, Log, and a JSON energy channel with its schema), with "
+                     "simulated time as message time, so the Foxglove app opens it with a working time bar. The "
+                     "ledger stays the source of truth: this is a view of it. " + DAMAGE_NOTE))
+    e.add_argument("ledger", metavar="LEDGER", help="ledger file (.mcap) written by forestboard run")
+    e.add_argument("--foxglove", required=True, metavar="OUT.mcap",
+                   help="file to write (replaced if it exists; its folder must exist)")
+    e.set_defaults(handler=_export)
+
+    r = sub.add_parser(
+        "render", help="draw a mission: map with trajectories beside a Gantt chart of commitments",
+        description=("Draw LEDGER's mission to a PNG: the map with every robot's driven trajectory, task sites "
+                     "coloured by node state, obstacles, learnt-blocked cells and keepouts, beside a Gantt chart "
+                     "of the commitments (one row per robot, bars coloured by outcome, lock intervals, repairs "
+                     "marked). " + DAMAGE_NOTE))
+    r.add_argument("ledger", metavar="LEDGER", help="ledger file (.mcap) written by forestboard run")
+    r.add_argument("--png", required=True, metavar="OUT.png", help="picture to write (its folder must exist)")
+    when = r.add_mutually_exclusive_group()
+    when.add_argument("--at", type=_version, metavar="V",
+                      help="draw the mission after its first V events (V ≥ 1: event 1 declares the mission)")
+    when.add_argument("--epoch", type=_count, metavar="E", help="draw the mission at the end of epoch E")
+    r.add_argument("--gif", metavar="OUT.gif", help="also animate the mission (up to --at/--epoch) to this GIF")
+    r.add_argument("--frames", type=_frames, default=40, metavar="N",
+                   help="frames in the GIF, spread evenly over the mission (default 40, 2..600)")
+    r.set_defaults(handler=_render)
+
+
+def _int(text: str, lo: int, hi: int, what: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what} must be an integer, got {text!r}") from None
+    if not lo <= value <= hi:
+        raise argparse.ArgumentTypeError(f"{what} must be in {lo}..{hi}, got {value}")
+    return value
+
+
+def _port(text: str) -> int:
+    return _int(text, 0, 65535, "port")
+
+
+def _version(text: str) -> int:
+    return _int(text, 1, 2**62, "version")
+
+
+def _count(text: str) -> int:
+    return _int(text, 0, 2**62, "value")
+
+
+def _frames(text: str) -> int:
+    return _int(text, 2, 600, "frames")
+
+
+def check_output(path: str, suffix: str, ledger: str) -> str:
+    """`path` as a file to write with `suffix`: UserError (exit 2) for a wrong suffix, a folder, a missing or
+    unwritable folder, or the ledger itself."""
+    p = Path(path)
+    if p.is_dir():
+        raise UserError(f"{path}: is a folder; give a file name ending in {suffix}")
+    if p.suffix.lower() != suffix:
+        raise UserError(f"{path}: must end in {suffix}")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise UserError(f"{path}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise UserError(f"{path}: folder {parent} is not writable")
+    if p.exists() and Path(ledger).exists() and p.resolve() == Path(ledger).resolve():
+        raise UserError(f"{path}: is the ledger itself; write the view to another file")
+    return path
+
+
+def load_view(path: str, at: int | None = None, epoch: int | None = None) -> MissionView:
+    """The view of the ledger at `path` (all of it, its first `at` events, or up to the end of `epoch`). A ledger
+    damaged before the view's last event is UserError with exit 3."""
+    from ledger import LedgerError
+    from replay.views import ViewError, build_view
+
+    store, rec = open_for_reading(path)
+    damaged = rec.first_bad_seq is not None
+    with store:
+        count = store.head().count
+        if at is not None and at > count and not damaged:
+            raise UserError(f"--at {at} is out of range: {path} holds versions 0..{count}")
+        if at is not None and damaged and at > rec.intact_events:
+            raise UserError(damage_line(path, rec), EXIT_DAMAGED)
+        try:
+            view = build_view(store.read(0, at), epoch=epoch)
+        except ViewError as err:
+            exit_code = EXIT_DAMAGED if damaged or "damaged" in str(err) else 2
+            raise UserError(damage_line(path, rec) if damaged else f"{path}: {err}", exit_code) from None
+        except LedgerError as err:
+            text = str(err) if path in str(err) else f"{path}: {err}"
+            raise UserError(f"ledger damaged: {text}", EXIT_DAMAGED) from None
+    if damaged and (at is None and epoch is None):
+        raise UserError(damage_line(path, rec), EXIT_DAMAGED)
+    if damaged:
+        print(f"warning: {damage_line(path, rec)}; shown up to version {view.version}, before the damage",
+              file=sys.stderr)
+    return view
+
+
+def _export(args: argparse.Namespace) -> int:
+    out = check_output(args.foxglove, ".mcap", args.ledger)
+    view = load_view(args.ledger)
+    from forestboard.view import foxglove as foxglove_out
+
+    try:
+        n = foxglove_out.export(view, out)
+    except OSError as err:
+        raise UserError(f"{out}: cannot write ({err.strerror or err})") from None
+    topics = dict(foxglove_out.stream_counts(view))
+    print(f"wrote {out}: {n} messages on {len(topics)} topics, simulated time 0–{view.seconds(view.end_tick):.0f} s "
+          f"({view.mission}, version {view.version})")
+    return 0
+
+
+def _render(args: argparse.Namespace) -> int:
+    out = check_output(args.png, ".png", args.ledger)
+    gif = check_output(args.gif, ".gif", args.ledger) if args.gif else None
+    view = load_view(args.ledger, at=args.at, epoch=args.epoch)
+    from forestboard.view import render
+
+    try:
+        render.png(view, out)
+        frames = render.gif(view, gif, frames=args.frames) if gif else 0
+    except OSError as err:
+        raise UserError(f"cannot write the picture ({err.strerror or err})") from None
+    print(f"wrote {out}" + (f" and {gif} ({frames} frames)" if gif else "")
+          + f": {view.mission} at tick {view.end_tick}, version {view.version}")
+    return 0
+
+
+def _view(args: argparse.Namespace) -> int:
+    view = load_view(args.ledger)
+    from forestboard.view import foxglove as foxglove_out
+
+    def ready(port: int) -> None:
+        print(f"serving {view.mission} (version {view.version}) for Foxglove playback at ws://{args.host}:{port}; "
+              "Ctrl-C stops", file=sys.stderr, flush=True)
+
+    import signal
+    import threading
+
+    stop = threading.Event()  # Ctrl-C / SIGTERM end the playback loop between two steps, never inside the server
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    try:
+        foxglove_out.serve(view, args.port, host=args.host, ready=ready, stop=stop)
+    except KeyboardInterrupt:
+        return 0
+    except RuntimeError as err:
+        raise UserError(f"cannot serve on {args.host}:{args.port}: {err}") from None
+    return 0

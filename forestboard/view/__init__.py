@@ -1,0 +1,1 @@
+"""Views of a mission: Foxglove export, playback and live, pictures, and the shared palette."""

@@ -1,0 +1,1 @@
+"""What is derived from the state, never stored: the frontier, the ECT, the repair scope, the belief view, pricing."""

@@ -1,0 +1,1 @@
+"""The baselines' gates: the shared coarse gate (and the flat one), beside the verifier the full method uses."""

@@ -1,0 +1,1 @@
+"""The governor service: the single writer's inbox, journal and the bus protocol it talks through."""

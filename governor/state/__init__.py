@@ -1,0 +1,1 @@
+"""The mission state's parts: the task forest, the governed blackboard, the world belief, and the State that composes them."""

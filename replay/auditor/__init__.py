@@ -1,0 +1,1 @@
+"""The independent ground-truth auditor: truth regenerated from the seed, commitments judged against it, the metrics."""

@@ -1,0 +1,65 @@
+"""A readable summary of the mission state at one version: node-state counts, robots (pose, energy, trace),
+locks, constraints with their status, repairs, failed verifier checks per predicate (`failed_checks`: one
+rejected proposal may fail several), and the derived ECT's size; `node_list` lists every node."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from governor.state.state import State, node_counts, state_digest
+
+
+def ect_summary_of(state: State) -> dict[str, Any] | None:
+    """The ECT summary for this version (None before the mission is declared)."""
+    if state.mission is None:
+        return None
+    from governor.derive.ect import derive_ect, ect_summary
+
+    return ect_summary(derive_ect(state))
+
+
+def audit_summary(state: State) -> dict[str, Any]:
+    """The audit view of a state, JSON-ready."""
+    m = state.mission
+    return {
+        "version": state.version,
+        "state_digest": state_digest(state),
+        "mission": None if m is None else {"id": m.mission, "scenario": m.scenario, "seed": m.seed, "method": m.method},
+        "epoch": state.epoch,
+        "tick": state.tick,
+        "ended": state.ended,
+        "nodes": node_counts(state),
+        "robots": {
+            rid: {
+                "x": r.x,
+                "y": r.y,
+                "energy": r.energy,
+                "status": r.status,
+                "trace": [{"node": e.node, "start": e.start, "end": e.end, "energy": e.energy} for e in r.trace],
+            }
+            for rid, r in sorted(state.robots.items())
+        },
+        "locks": {
+            res: [{"node": lk.node, "holders": list(lk.holders), "start": lk.start, "end": lk.end} for lk in held]
+            for res, held in sorted(state.locks.items())
+        },
+        "constraints": {
+            cid: {"type": c.type, "status": c.status.value, "source": c.source, "until": c.until}
+            for cid, c in sorted(state.constraints.items())
+        },
+        "repairs": {rid: {"status": r.status, "scope": len(r.scope)} for rid, r in sorted(state.repairs.items())},
+        "commits": state.commits,
+        "failed_checks": dict(sorted(state.rejections.items())),
+        "inputs_rejected": dict(sorted(state.inputs_rejected.items())),
+        "ect": ect_summary_of(state),
+    }
+
+
+def node_list(state: State) -> dict[str, dict[str, Any]]:
+    """Every node id (sorted) with its state, whether it is executable, and its owner."""
+    out: dict[str, dict[str, Any]] = {}
+    for nid in sorted(state.nodes):
+        node, task = state.nodes[nid], state.tasks.get(nid)
+        out[nid] = {"state": node.state.value, "executable": node.executable,
+                    "owner": list(task.owner) if task is not None else []}
+    return out

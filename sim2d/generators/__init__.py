@@ -1,0 +1,1 @@
+"""Scenario generators: the factory and the construction benchmarks, behind one `generate` entry point."""

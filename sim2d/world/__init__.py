@@ -1,0 +1,1 @@
+"""The simulated world: pymunk bodies in the static map, sensing, faults and truth."""
