@@ -5,14 +5,18 @@ Catch-up: on start, and whenever a publication skips ahead of the replica's head
 governor's range queryable for the missing envelopes, asking again with backoff while no governor answers (it may
 be restarting). Every envelope must extend the replica's hash chain and decode into the event it names
 (governor.fold.ledger_fold, the loop replay reads with too); one that does not is refused (the replica never holds a
-broken chain) and the range is asked again. An EpochStarted that arrives again (a restarted governor
-re-announcing its open epoch) is answered again; the participant answers idempotently.
+broken chain) and the range is asked again — the next answer (a bus may deliver several) or, when none
+extends the replica, a new query with backoff until `catch_up_timeout`. An EpochStarted that arrives again (a
+restarted governor re-announcing its open epoch) is answered again only when it is byte for byte the envelope the
+replica verified at that seq (`Replica.identical`): its claimed hash alone proves nothing. The participant answers
+idempotently.
 
-Authorship: a follower given the governor's public key (`verifier`, from `--keys`) takes an envelope only when a
-seal signed by that key comes with it and the chain from the replica's head reaches exactly the sealed (seq,
-hash); an unsigned or badly signed publication or range reply is refused whole — before it is applied, before it
-can even trigger a catch-up — logged, and counted in `refused`. Without a verifier (in-process runs,
-`--insecure`) only the chain is checked, which proves integrity but not who wrote it.
+Authorship: a follower given the governor's public key (`verifier`, from `--keys`) takes a frame (a publication
+or a range reply) only when a seal signed by that key covers exactly the frame's last envelope (its seq and its
+hash: the governor seals the last envelope of everything it sends) and the chain from the replica's head reaches
+that sealed (seq, hash); any other frame is refused whole — before it is applied, before a re-announced epoch in
+it is answered, before it can even trigger a catch-up — logged, and counted in `refused`. Without a verifier
+(in-process runs, `--insecure`) only the chain is checked, which proves integrity but not who wrote it.
 
 What to do with the events is the participant's: the follower calls its `Participant` — `on_event` for every
 verified event in order (`live` False while catching up: the participant steps through old epochs without
@@ -94,17 +98,19 @@ class LedgerFollower:
         except (msgspec.DecodeError, msgspec.ValidationError):
             self.log("ignored an undecodable ledger publication")
             return
-        if not batch.events:
+        if not batch.events or not self._sealed(batch.events, seal):
             return
         first = batch.events[0].seq
-        if first > self.reader.count and self._sealed(batch.events, seal):
+        if first > self.reader.count:
             self.catch_up(first)
         reannounced = [e for e in batch.events if e.seq < self.reader.count]
         fresh = [e for e in batch.events if e.seq >= self.reader.count]
         for env in reannounced:
-            if env.kind == "epoch-started" and self.replica.holds(env):
-                self.participant.answer(decode_event(bytes(env.payload)), env.seq)  # type: ignore[arg-type]
-        self.apply(fresh, raw, seal=seal)
+            if env.kind == "epoch-started" and self.replica.identical(env):
+                event = decode_event(bytes(env.payload))
+                assert isinstance(event, EpochStarted)  # the replica verified this very envelope as one
+                self.participant.answer(event, env.seq)
+        self._apply(fresh, raw, True, seal)
 
     def catch_up(self, stop: int | None) -> None:
         """Fetch [head, stop) (stop None: to the governor's head) from the range queryable, asking again (with
@@ -118,8 +124,12 @@ class LedgerFollower:
                 try:
                     reply = messages.RANGE_REPLY.decode(raw)
                 except (msgspec.DecodeError, msgspec.ValidationError):
+                    self.log("ignored an undecodable range reply")
                     continue
+                before = self.reader.count
                 self.apply(list(reply.events), raw, live=False, seal=reply.seal)
+                if reply.events and reply.events[-1].seq >= before and self.reader.count == before:
+                    continue  # refused (unsealed, forged, broken): try the next answer, then ask again
                 if self.declaration is None:
                     break  # a governor whose ledger does not hold the declaration yet: ask again
                 if self.open_epoch is not None:
@@ -132,11 +142,15 @@ class LedgerFollower:
             pause = min(1.0, pause * 2)
 
     def _sealed(self, envelopes: list[Envelope], seal: Seal | None) -> bool:
-        """Whether a validly signed seal comes with `envelopes` (always true for a follower that checks no seals).
-        Checked before a publication may even trigger a catch-up, so an outsider cannot make peers query."""
+        """Whether a validly signed seal covering exactly the last of `envelopes` comes with them (always true for a
+        follower that checks no seals). Checked before a publication may even trigger a catch-up, so an outsider
+        cannot make peers query (a genuine old seal attached to a forged frame covers another envelope)."""
         if self.verifier is None:
             return True
+        last = envelopes[-1]
         why = "unsigned (no governor seal)" if seal is None else self.verifier.check(seal)
+        if why is None and seal is not None and (seal.seq, seal.hash) != (last.seq, last.hash):
+            why = f"the seal covers seq {seal.seq}, not the frame's last envelope (seq {last.seq})"
         if why is not None:
             self._refuse(envelopes, why)
             return False
@@ -148,19 +162,12 @@ class LedgerFollower:
 
     def _verified_run(self, envelopes: list[Envelope], seal: Seal | None, frame: bytes) -> list[tuple[Envelope, Event]]:
         """The (envelope, event) pairs that continue the replica, chain-checked and decoded — and, for a follower
-        that checks seals, all of them covered by the seal: the run is cut at the sealed seq and taken only if the
-        chain reaches exactly the sealed hash there; otherwise nothing is taken (the reader is rolled back)."""
+        that checks seals, taken only if the chain reaches exactly the sealed (seq, hash), which `_sealed` has
+        checked is the frame's last envelope; otherwise nothing is taken (the reader is rolled back)."""
         reader, frames = self.reader, self.frames
         run = _next_run(envelopes, reader.count)
         if not run:
             return []
-        if self.verifier is not None:
-            if not self._sealed(run, seal):
-                return []
-            assert seal is not None
-            run = [e for e in run if e.seq <= seal.seq]
-            if not run:
-                return []
         start = (reader.head, reader.count)
         pairs = list(reader.events(run, decode=lambda e: frames.event(frame, e)))
         if self.verifier is not None and seal is not None and (reader.count, reader.head) != (seal.seq + 1, seal.hash):
@@ -171,7 +178,13 @@ class LedgerFollower:
         return pairs
 
     def apply(self, envelopes: list[Envelope], frame: bytes, live: bool = True, seal: Seal | None = None) -> None:
-        """Extend the replica; while catching up (`live` False) only the epoch still open at the end is answered."""
+        """Extend the replica from a frame's envelopes; while catching up (`live` False) only the epoch still open
+        at the end is answered."""
+        if envelopes and self._sealed(envelopes, seal):
+            self._apply(envelopes, frame, live, seal)
+
+    def _apply(self, envelopes: list[Envelope], frame: bytes, live: bool, seal: Seal | None) -> None:
+        """`apply` for a frame whose seal `_sealed` has accepted."""
         for env, event in self._verified_run(envelopes, seal, frame):
             self.replica.append(env, frame)
             if isinstance(event, MissionDeclared):

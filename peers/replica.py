@@ -68,9 +68,14 @@ class Replica:
             raise IndexError(seq)
         return self._hashes[32 * seq: 32 * seq + 32].hex()
 
-    def holds(self, env: Envelope) -> bool:
-        """Whether `env` is the envelope the replica holds at its seq (same hash)."""
-        return 0 <= env.seq < len(self) and self._hashes[32 * env.seq: 32 * env.seq + 32] == bytes.fromhex(env.hash)
+    def identical(self, env: Envelope) -> bool:
+        """Whether `env` is, field for field and byte for byte, the envelope the replica verified at its seq (a
+        matching hash alone proves nothing: an envelope only claims its hash, and the payload could be swapped)."""
+        if not 0 <= env.seq < len(self) or self._hashes[32 * env.seq: 32 * env.seq + 32] != bytes.fromhex(env.hash):
+            return False
+        held = self.envelope(env.seq)
+        return (held.kind, held.log_time, bytes(held.payload), held.prev_hash) == (
+            env.kind, env.log_time, bytes(env.payload), env.prev_hash)
 
     def envelope(self, seq: int) -> Envelope:
         """Envelope `seq`, decoded again from the frame it arrived in (IndexError past the head)."""

@@ -82,7 +82,7 @@ def _agent(args: argparse.Namespace) -> int:
     bus, mission, expr, verifier = join_bus(args.source, keys=args.keys, connect=args.connect, client=args.client,
                                             timeout=args.timeout, mission=args.mission)
     try:
-        mission = mission or discover_mission(bus, key_expr=expr)
+        mission = mission or discover_mission(bus, key_expr=expr, verifier=verifier)
         client = AgentClient(bus, mission, args.source, backend, verifier=verifier,
                              log=lambda m: print(f"agent {args.source}: {m}", file=sys.stderr))
         code = client.run(args.timeout)

@@ -323,7 +323,7 @@ def _peer(args: argparse.Namespace) -> int:
         return default if deadline is None else max(0.0, deadline - time.monotonic())
 
     try:
-        mission = mission or discover_mission(bus, timeout=left(30.0), key_expr=expr)
+        mission = mission or discover_mission(bus, timeout=left(30.0), key_expr=expr, verifier=verifier)
         runner = PeerRunner(bus, mission, args.robot, verifier=verifier, catch_up_timeout=left(120.0),
                             log=lambda m: print(f"peer {args.robot}: {m}", file=sys.stderr))
         code = runner.run(None if deadline is None else left(0.0))

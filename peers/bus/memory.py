@@ -31,7 +31,8 @@ class MemoryNetwork:
     """The shared medium of a set of MemoryBus participants."""
 
     subs: list[tuple[str, Callable[[str, bytes], None], object]] = field(default_factory=list)
-    queryables: dict[str, Callable[[bytes], bytes]] = field(default_factory=dict)
+    # every queryable declared, in declaration order: like Zenoh, a query is answered by each one that matches
+    queryables: list[tuple[str, Callable[[bytes], bytes], object]] = field(default_factory=list)
     tokens: dict[str, object] = field(default_factory=dict)
     watchers: list[tuple[str, Callable[[str, bool], None]]] = field(default_factory=list)
     lock: threading.RLock = field(default_factory=threading.RLock)
@@ -72,13 +73,14 @@ class MemoryBus:
         return self._keep(lambda: self._remove(self.net.subs, entry))
 
     def serve(self, key: str, handler: Callable[[bytes], bytes]) -> _Handle:
+        entry = (key, handler, object())
         with self.net.lock:
-            self.net.queryables[key] = handler
-        return self._keep(lambda: self.net.queryables.pop(key, None))
+            self.net.queryables.append(entry)
+        return self._keep(lambda: self._remove(self.net.queryables, entry))
 
     def query(self, key: str, payload: bytes, timeout: float) -> list[bytes]:
         with self.net.lock:
-            handlers = [h for k, h in self.net.queryables.items() if key_matches(key, k)]
+            handlers = [h for k, h, _ in self.net.queryables if key_matches(key, k)]
         return [h(payload) for h in handlers]
 
     def declare_alive(self, key: str) -> _Handle:

@@ -26,7 +26,9 @@ import msgspec
 
 from governor import keyspace as keys, messages
 from governor.events import EpochStarted, Event, MissionDeclared, MissionEnded, decode_event, stress_of
-from ledger.trust import SealVerifier
+from ledger import Envelope
+from ledger.chain import verify_chain
+from ledger.trust import Seal, SealVerifier
 from peers.bus import Bus
 from peers.errors import PeerError
 from peers.follow import LedgerFollower
@@ -36,22 +38,34 @@ from sim2d import generate
 from sim2d.planner import GridCache
 
 
-def discover_mission(bus: Bus, timeout: float = 30.0, key_expr: str = "fb/*/ledger/range") -> str:
+def discover_mission(bus: Bus, timeout: float = 30.0, key_expr: str = "fb/*/ledger/range",
+                     verifier: SealVerifier | None = None) -> str:
     """The id of the one mission whose governor answers on the bus at `key_expr` (under access control, a range
-    key expression the participant may query, e.g. `fb/<scenario>-<seed>-$*/ledger/range`)."""
+    key expression the participant may query, e.g. `fb/<scenario>-<seed>-$*/ledger/range`). With the governor's
+    public key (`verifier`), only a reply whose first envelope opens the chain and is sealed by that key counts:
+    an unsealed or forged reply names no mission."""
     deadline = time.monotonic() + timeout
     req = messages.encode(messages.RangeRequest(start=0, stop=1))
     while time.monotonic() < deadline:
         for raw in bus.query(key_expr, req, timeout=1.0):
             try:
                 reply = messages.RANGE_REPLY.decode(raw)
-                event = decode_event(bytes(reply.events[0].payload))
+                first = reply.events[0]
+                event = decode_event(bytes(first.payload))
             except (msgspec.DecodeError, msgspec.ValidationError, IndexError):
+                continue
+            if verifier is not None and not _sealed_first(first, reply.seal, verifier):
                 continue
             if isinstance(event, MissionDeclared):
                 return event.mission
         time.sleep(0.2)
     raise PeerError(f"no governor answered on the bus within {timeout:.0f} s")
+
+
+def _sealed_first(first: Envelope, seal: Seal | None, verifier: SealVerifier) -> bool:
+    """Whether `first` is the ledger's seq 0, chain-valid from genesis, and exactly what `seal` (valid) covers."""
+    return (seal is not None and verifier.check(seal) is None and (seal.seq, seal.hash) == (0, first.hash)
+            and verify_chain([first]).ok)
 
 
 class PeerRunner:

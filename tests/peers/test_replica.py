@@ -48,7 +48,7 @@ def test_replica_gives_back_each_envelope_it_verified_byte_for_byte() -> None:
     for env in held:
         assert runner.replica.envelope(env.seq) == env
         assert msgspec.json.encode(runner.replica.envelope(env.seq)) == msgspec.json.encode(env)
-        assert runner.replica.hash(env.seq) == env.hash and runner.replica.holds(env)
+        assert runner.replica.hash(env.seq) == env.hash and runner.replica.identical(env)
     with pytest.raises(IndexError):
         runner.replica.envelope(3)
 
@@ -77,7 +77,7 @@ def test_a_forged_envelope_never_enters_the_replica_and_a_rewritten_epoch_is_not
     runner._on_batch(good.frame)  # re-announced, same hash: answered again with the stored answer
     assert runner.answered == 2
     rewritten = msgspec.structs.replace(env, hash="0" * 64)
-    assert not runner.replica.holds(rewritten)
+    assert not runner.replica.identical(rewritten)
     runner._on_batch(LedgerBatch([rewritten]).frame)
     assert runner.answered == 2
 

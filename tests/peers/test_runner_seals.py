@@ -99,15 +99,17 @@ def test_a_real_seal_replayed_onto_forged_envelopes_is_refused_and_the_replica_r
     assert len(runner.replica) == 3 and runner.answered == 2  # one answer per EpochStarted
 
 
-def test_envelopes_past_the_seal_are_not_taken() -> None:
+def test_a_frame_whose_seal_covers_only_a_prefix_is_refused_whole() -> None:
     runner, journal, _m = _runner()
     runner._catch_up(None)
     real = journal.append([EpochStarted(epoch=1, tick=0)], 1)
     seal = SIGNER.sign(real[-1].seq, real[-1].hash)
     extra = _forge(journal, MissionEnded(epoch=1, tick=0, reason="appended by someone else"))
     both = LedgerBatch([*real, *extra])
-    runner._on_batch(messages.publication(both, seal))
-    assert len(runner.replica) == 2 and not runner.peer.ended  # type: ignore[union-attr]
+    runner._on_batch(messages.publication(both, seal))  # the seal does not cover the frame's last envelope
+    assert len(runner.replica) == 1 and runner.refused == 2 and not runner.peer.ended  # type: ignore[union-attr]
+    runner._on_batch(messages.publication(real, seal))
+    assert len(runner.replica) == 2
 
 
 def test_an_unsigned_range_reply_is_refused_so_the_peer_never_learns_a_mission() -> None:
