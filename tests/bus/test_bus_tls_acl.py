@@ -10,7 +10,6 @@ import json
 import stat
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -199,30 +198,3 @@ def test_an_insider_with_r01s_config_writes_only_r01s_keys(keydir: Path, wildcar
     finally:
         for b in reversed(buses):
             b.close()
-
-
-@pytest.mark.network
-@pytest.mark.timeout(60)
-def test_connect_time_with_tls_and_without(keydir: Path) -> None:
-    """Measured, not asserted: how long opening a client session to a listening router takes (median of 5)."""
-    def median_open(make: object) -> float:
-        times = []
-        for _ in range(5):
-            t0 = time.perf_counter()
-            bus = make()  # type: ignore[operator]
-            times.append(time.perf_counter() - t0)
-            bus.close()
-        return sorted(times)[2]
-
-    tls_ep = free_endpoint().replace("tcp/", "tls/")
-    tcp_ep = free_endpoint()
-    rt_tls = keyed_bus(keydir, "router", listen=[tls_ep])
-    rt_tcp = ZenohBus(zenoh_config(mode="router", listen=[tcp_ep]))
-    try:
-        t_tls = median_open(lambda: keyed_bus(keydir, "r01", connect=[tls_ep]))
-        t_tcp = median_open(lambda: ZenohBus(zenoh_config(mode="client", connect=[tcp_ep])))
-    finally:
-        rt_tls.close()
-        rt_tcp.close()
-    print(f"\nconnect time, client to router, median of 5: mutual TLS {t_tls * 1000:.1f} ms, "
-          f"plain TCP {t_tcp * 1000:.1f} ms")

@@ -17,7 +17,7 @@ import synthetic
 from forestboard.cli import main
 from governor.service.journal import Journal
 from ledger import Envelope, LedgerStore, MCAPStore, MemoryStore, PendingEvent, open_ledger
-from ledger.trust import KeyDir, Seal, SealVerifier, Signer
+from ledger.trust import KeyDir, Seal, Signer
 from replay.authorship import check_authorship
 
 BATCH = 7
@@ -250,4 +250,3 @@ def test_the_help_documents_exit_3_for_authorship(capsys) -> None:
         main(["replay", "--help"])
     out = " ".join(capsys.readouterr().out.split())
     assert "--keys DIR" in out and "--pubkey FILE" in out and "authorship is not proven" in out
-    assert SealVerifier  # the key --pubkey reads is what SealVerifier.load reads

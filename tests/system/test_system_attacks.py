@@ -3,7 +3,8 @@
 1. The multi-host layout (`forestboard router --keys`, the governor and every robot `--connect` to it): an
    outsider with no credentials and one holding a certificate from another CA try to connect; an insider holding
    robot r01's own config publishes, every epoch, on r02's keys and a source's, a chain-valid forged
-   `mission-ended` envelope on the ledger key, answers the range queryable and holds r02's liveliness token. All of
+   `mission-ended` envelope on the ledger key, answers the range queryable with a well-formed, chain-valid
+   `RangeReply` ending the mission, and holds r02's liveliness token. All of
    it is refused by TLS or by access control, so the ledger ends with **the same head hash as an unattacked run**
    (the oracle's recorded head: a lockstep mission's ledger does not depend on who runs it, or where).
 2. `forestboard run --peers processes` (secure by default): the same insider, against the governor's own session,
@@ -28,7 +29,7 @@ from system_support import free_endpoint, read_ledger, wait_for
 from governor import keyspace as keys, messages
 from governor.codec import canonical
 from governor.events import EpochStarted, InputRejected, MissionEnded, decode_event
-from ledger import PendingEvent, decode_batch
+from ledger import GENESIS_HASH, PendingEvent, decode_batch
 from ledger.chain import seal_batch
 from ledger.trust import CertificateAuthority
 from peers.bus.acl import participant_config
@@ -53,7 +54,8 @@ class Insider:
         self.bus, self.own_garbage = bus, own_garbage
         self.epochs: list[int] = []
         self.lock = threading.Lock()
-        bus.serve(keys.range_key(MISSION), lambda _req: b"FORGED")
+        self.head: tuple[int, str] = (0, GENESIS_HASH)  # the last ledger head it saw published
+        bus.serve(keys.range_key(MISSION), self._forged_range)
         bus.declare_alive(keys.alive_key(MISSION, "r02"))
         bus.subscribe(keys.ledger_key(MISSION), self._on_ledger)
 
@@ -65,12 +67,23 @@ class Insider:
         if not batch.events:
             return
         last = batch.events[-1]
+        with self.lock:
+            self.head = (last.seq + 1, last.hash)
         for env in batch.events:
             event = decode_event(bytes(env.payload))
             if isinstance(event, EpochStarted) and 1 <= event.epoch <= 6:
                 with self.lock:
                     self.epochs.append(event.epoch)
                 self._attack(event.epoch, last.seq + 1, last.hash, event.tick)
+
+    def _forged_range(self, _request: bytes) -> bytes:
+        """A well-formed, chain-valid RangeReply for the mission: a forged mission end on the last head it saw."""
+        with self.lock:
+            count, head = self.head
+        forged = seal_batch([PendingEvent("mission-ended", canonical(MissionEnded(epoch=0, tick=0)), 0)],
+                            count, head)
+        return messages.encode(messages.RangeReply(events=tuple(forged), head_count=count + 1,
+                                                   head_hash=forged[-1].hash, seal=None))
 
     def _attack(self, epoch: int, count: int, head: str, tick: int) -> None:
         forged = seal_batch([PendingEvent("mission-ended", canonical(MissionEnded(epoch=epoch, tick=tick)), 0)],

@@ -1,7 +1,8 @@
 """Lockstep that load cannot change, with real processes: a robot peer process frozen with SIGSTOP for 3 s in the
 middle of a mission and then continued is a slow robot, not a lost one (its liveliness token outlives the
 freeze: PEER_LEASE_MS and the governor's grace), so the mission's ledger ends with the same head hash as the
-in-process run."""
+in-process run. The ledger itself shows that the barrier held: the epoch open when the robot was thawed had not
+ended while it was frozen, and the robot's report for that epoch was recorded only after the thaw."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ import pytest
 from system_support import events, forestboard, read_ledger, read_ledger_count, wait_for
 
 from forestboard.commands.run import PEER_LEASE_MS
-from governor.events import InputRejected, RobotLost
+from governor.events import EpochEnded, EpochStarted, FeedbackRecorded, InputRejected, RobotLost
 
 FREEZE_S = 3.0
 GRACE_S = 2.0  # the governor's default --grace
@@ -91,6 +92,12 @@ def test_a_robot_stopped_for_three_seconds_mid_mission_changes_nothing(tmp_path:
     evs = events(read_ledger(ledger))
     assert before < len(evs) and during < len(evs), "the freeze did not land mid-mission"
     assert not [e for e in evs if isinstance(e, RobotLost)], "a frozen robot was declared lost"
+    held = max(i for i, e in enumerate(evs[:during]) if isinstance(e, EpochStarted))  # open at the thaw
+    epoch = evs[held].epoch  # type: ignore[attr-defined]
+    ended = next(i for i, e in enumerate(evs) if isinstance(e, EpochEnded) and e.epoch == epoch)
+    reported = next(i for i, e in enumerate(evs)
+                    if isinstance(e, FeedbackRecorded) and e.epoch == epoch and e.robot == "r03")
+    assert during <= reported < ended, "the epoch open during the freeze ended without the frozen robot's report"
     assert not [e for e in evs if isinstance(e, InputRejected)]
     assert got["head_hash"] == reference["head_hash"]
     assert got["events"] == reference["events"]
