@@ -14,9 +14,9 @@ from .errors import (
     LedgerFileMissing,
     NotALedger,
 )
-from .mcap_scan import BATCH_SCHEMA_NAME
-from .mcap_store import LEDGER_TOPIC, SNAPSHOT_TOPIC, MCAPStore, open_ledger
-from .seal_channel import SEAL_TOPIC
+from .mcap.layout import BATCH_SCHEMA_NAME, LEDGER_TOPIC, SNAPSHOT_TOPIC
+from .mcap.seals import SEAL_TOPIC
+from .mcap.store import MCAPStore, open_ledger
 from .store import LedgerStore, MemoryStore
 
 __all__ = [

@@ -3,7 +3,7 @@
 A store is append-only and has a single writer: ``append`` is conditional on the head the writer last saw, so a
 second writer (or a writer working from a stale view) is refused with ``HeadMismatch`` and nothing is written.
 One call is one atomic batch. Snapshots sit beside the chain as caches: the store keeps and returns them but never
-interprets their state. Seals (the governor's signatures, see ``seal_channel``) sit beside the chain too, in the
+interprets their state. Seals (the governor's signatures, see ``mcap.seals``) sit beside the chain too, in the
 order they were put, checked only for shape and place. ``MemoryStore`` is the behaviour the MCAP store is tested against.
 """
 
@@ -18,7 +18,7 @@ from .chain import seal_batch
 from .codec import LedgerBatch, is_json
 from .envelope import GENESIS_HASH, Envelope, Head, PendingEvent, Snapshot
 from .errors import HeadMismatch, LedgerError
-from .seal_channel import SealRecord, as_seals, keys_of, seal_record
+from .mcap.seals import SealRecord, as_seals, keys_of, seal_record
 
 if TYPE_CHECKING:
     from .trust import Seal

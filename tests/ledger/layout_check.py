@@ -8,7 +8,7 @@ from mcap.reader import make_reader
 from mcap.records import Chunk, ChunkIndex, DataEnd, Message, MessageIndex, Metadata
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from ledger.chunks import COMPRESS_MIN
+from ledger.mcap.chunks import COMPRESS_MIN
 
 
 def check_chunked_layout(path: Path) -> list[Message]:

@@ -11,7 +11,7 @@ from mcap.records import Chunk
 from mcap.stream_reader import StreamReader
 
 from ledger import GENESIS_HASH, MCAPStore, Snapshot, open_ledger
-from ledger.snapshot_delta import KEY_EVERY
+from ledger.mcap.snapshots import KEY_EVERY
 from ledger_samples import events
 
 

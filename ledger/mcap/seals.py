@@ -17,10 +17,10 @@ from typing import TYPE_CHECKING
 
 import msgspec
 
-from .errors import LedgerError
+from ..errors import LedgerError
 
 if TYPE_CHECKING:
-    from .trust import Seal
+    from ..trust import Seal
 
 SEAL_TOPIC = "/forestboard/seal"
 SEAL_SCHEMA_NAME = "forestboard.LedgerSeal"
@@ -94,7 +94,7 @@ def as_seals(records: list[SealRecord]) -> list[tuple[Seal, str]]:
     """(Seal, key) pairs of stored records, in file order."""
     if not records:
         return []
-    from .trust import Seal
+    from ..trust import Seal
 
     return [(Seal(seq=r.seq, hash=r.hash, sig=r.sig), r.key) for r in records]
 

@@ -1,16 +1,18 @@
-"""The verifying scan of a ledger file, and the layout constants the writer and the scan share.
+"""The verifying scan of a ledger file: every record checked, the longest valid prefix kept, damage located.
 
 The scan walks the records itself, each read whole by its length field (``chunks.walk``): chunks and message
 indexes are parsed and checked here (a chunk's CRC, one message at the chunk's own time, its index right after it),
-other records by mcap's record classes; each ledger, snapshot, delta or seal message goes to ``ScanTally``. What it
-accepts is the layout ``mcap_store`` writes (see its docstring). After DataEnd the summary is checked by the footer
-and its CRC, not parsed (its chunk index group grows with the file). This is the second module allowed to import ``mcap``: the writer/reader and the scan are the two
-halves of the one MCAP edge, split only to keep each module readable.
+other records by mcap's record classes. What it accepts is the layout the writer lays down (``layout``). After
+DataEnd the summary is checked by the footer and its CRC, not parsed (its chunk index group grows with the file).
+
+What each ledger, snapshot, delta or seal message means is ``ScanTally``'s part, whatever framing carried it. A
+batch must decode, fit its message header and extend the chain; a snapshot that does not fit the chain is ignored
+(a cache); a seal must decode and seal an event already read. The first record that fails marks where damage
+starts (``Recovery``): nothing from it on is kept, and a reopen for append cuts the file there.
 """
 
 from __future__ import annotations
 
-import hashlib
 import io
 import os
 import struct
@@ -22,50 +24,150 @@ from mcap.exceptions import McapError
 from mcap.records import Channel, DataEnd, Header, Message, Metadata, MetadataIndex, Schema
 from mcap.stream_reader import StreamReader
 
-from .chunks import OP_CHUNK, OP_MESSAGE_INDEX, ChunkEntry, FrameError, RawChunk, decompressor, index_channel
-from .chunks import inner_messages, open_chunk, parse_chunk, walk
-from .codec import BATCH_SCHEMA, SNAPSHOT_SCHEMA
-from .errors import CorruptLedger, NotALedger
-from .files import ledger_size
-from .index import Index
-from .scan import ScanTally
-from .seal_channel import SEAL_SCHEMA, SEAL_SCHEMA_NAME, SEAL_TOPIC
-from .snapshot_delta import DELTA_SCHEMA, DELTA_SCHEMA_NAME, DELTA_TOPIC
-
-LEDGER_TOPIC = "/forestboard/ledger"
-SNAPSHOT_TOPIC = "/forestboard/snapshot"
-BATCH_SCHEMA_NAME = "forestboard.LedgerBatch"
-SNAPSHOT_SCHEMA_NAME = "forestboard.LedgerSnapshot"
-PROFILE = "forestboard"
-MARK_NAME = "forestboard.ledger"
-INDEX_NAME = "forestboard.ledger_index"
-MARK = {"format": "forestboard.ledger", "format_version": "1", "ledger_topic": LEDGER_TOPIC,
-        "snapshot_topic": SNAPSHOT_TOPIC, "hash": "sha256(prev_hash || canonical body)"}
-MAGIC = b"\x89MCAP0\r\n"
-FOOTER_LEN = 9 + 20
-MESSAGE_OVERHEAD = 9 + 22
-LIBRARY = "forestboard.ledger/2"
-SCHEMA_DIGEST_KEY = "batch_schema_sha256"
-SNAPSHOT_SCHEMA_RECORD = Schema(id=2, name=SNAPSHOT_SCHEMA_NAME, encoding="jsonschema", data=SNAPSHOT_SCHEMA)
-CHANNELS = (
-    Channel(id=1, topic=LEDGER_TOPIC, message_encoding="json", metadata={}, schema_id=1),
-    Channel(id=2, topic=SNAPSHOT_TOPIC, message_encoding="json", metadata={}, schema_id=2),
+from ..chain import ChainVerifier, Recovery
+from ..codec import BATCH_SCHEMA, LedgerBatch, decode_batch, decode_snapshot
+from ..errors import CorruptLedger, NotALedger
+from ..files import ledger_size
+from .chunks import (
+    MESSAGE_OVERHEAD,
+    OP_CHUNK,
+    OP_MESSAGE_INDEX,
+    ChunkEntry,
+    FrameError,
+    RawChunk,
+    decompressor,
+    index_channel,
+    inner_messages,
+    open_chunk,
+    parse_chunk,
+    walk,
 )
-LEDGER_CH = CHANNELS[0].id
-SEAL_SCHEMA_RECORD = Schema(id=3, name=SEAL_SCHEMA_NAME, encoding="jsonschema", data=SEAL_SCHEMA)
-SEAL_CHANNEL = Channel(id=3, topic=SEAL_TOPIC, message_encoding="json", metadata={}, schema_id=3)
-DELTA_SCHEMA_RECORD = Schema(id=4, name=DELTA_SCHEMA_NAME, encoding="jsonschema", data=DELTA_SCHEMA)
-DELTA_CHANNEL = Channel(id=4, topic=DELTA_TOPIC, message_encoding="json", metadata={}, schema_id=4)
-LAZY = {SEAL_CHANNEL.id: (SEAL_SCHEMA_RECORD, SEAL_CHANNEL), DELTA_CHANNEL.id: (DELTA_SCHEMA_RECORD, DELTA_CHANNEL)}
+from .index import Index, Stats
+from .layout import (
+    BATCH_SCHEMA_NAME,
+    CHANNELS,
+    DELTA_CHANNEL,
+    FOOTER_LEN,
+    INDEX_NAME,
+    KNOWN_SCHEMAS,
+    LEDGER_TOPIC,
+    MAGIC,
+    MARK,
+    MARK_NAME,
+    PROFILE,
+    SCHEMA_DIGEST_KEY,
+    SEAL_CHANNEL,
+    SEQ_MASK,
+    SNAPSHOT_TOPIC,
+    schema_matches_mark,
+)
+from .seals import SEAL_TOPIC, SealRecord, decode_seal
+from .snapshots import decode_delta
 
 
-def schema_records(batch_schema: bytes) -> tuple[Schema, Schema]:
-    return Schema(id=1, name=BATCH_SCHEMA_NAME, encoding="jsonschema", data=batch_schema), SNAPSHOT_SCHEMA_RECORD
+class ScanTally:
+    """The chain, index, statistics, seals and recovery report a verifying pass builds, message by message."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        self.index = Index()
+        self.recovery = Recovery(0)
+        self.stats = Stats()
+        self.seals: list[SealRecord] = []
+        self.key_offsets: set[int] = set()  # snapshots a delta may be based on
+        self.last_key: tuple[int, bytes, int] | None = None  # offset, message, deltas since: a writer resumes it
+        self._verifier = ChainVerifier()
+        self._data_ended = False
+
+    def _damage(self, offset: int, reason: str, bad_seq: bool = True) -> None:
+        if self.recovery.reason is None:
+            self.recovery.damage_offset = offset
+            self.recovery.reason = reason
+            self.recovery.first_bad_seq = self._verifier.count if bad_seq else None
+
+    def _torn(self, start: int, size: int, detail: str) -> None:
+        if self._data_ended:
+            self._damage(self.index.data_end, f"summary section damaged ({detail})", bad_seq=False)
+        elif start >= size:
+            self._damage(start, "ledger was not closed (file ends after a whole record); recovered by a full scan",
+                         bad_seq=False)
+        else:
+            self._damage(start, f"torn or unreadable record at byte {start} ({detail})")
+
+    def _take_batch(self, rec: Message, start: int, end: int) -> bool:
+        v = self._verifier
+        first, head = v.count, v.head
+        try:
+            envs = decode_batch(rec.data)
+        except (msgspec.DecodeError, msgspec.ValidationError) as e:
+            self._damage(start, f"batch at byte {start} does not decode ({e})")
+            return False
+        reason = _frame_problem(rec, envs, first)
+        if reason is None:
+            reason = v.extend(envs)
+            if reason is not None:
+                reason = f"seq {v.count}: {reason}"
+        if reason is not None:
+            v.reset(first, head)
+            self._damage(start, f"batch at byte {start} fails the chain check ({reason})")
+            return False
+        self.index.add_batch(first, len(envs), start, v.head, envs[0].log_time, end)
+        self.stats.add(rec.channel_id, rec.log_time)
+        return True
+
+    def _take_seal(self, rec: Message, start: int, end: int) -> bool:
+        try:
+            self.seals.append(decode_seal(rec.data, rec.sequence, self._verifier.count))
+        except ValueError as e:
+            self._damage(start, f"seal at byte {start} {e}")
+            return False
+        self.stats.add(rec.channel_id, rec.log_time)
+        self.index.data_end = end
+        return True
+
+    def _take_snapshot(self, rec: Message, start: int, end: int) -> None:
+        self.stats.add(rec.channel_id, rec.log_time)
+        try:
+            snap = decode_snapshot(rec.data)
+            self._fits(rec, snap.version, snap.head_hash)
+        except (msgspec.DecodeError, msgspec.ValidationError, ValueError) as e:
+            self.recovery.snapshots_ignored.append(f"snapshot at byte {start}: {e}")
+            self.index.data_end = end
+            return
+        self.key_offsets.add(start)
+        self.last_key = (start, bytes(rec.data), 0)
+        self.index.add_snapshot(snap.version, start, snap.state_digest, end)
+
+    def _take_delta(self, rec: Message, start: int, end: int) -> None:
+        """A snapshot stored as a delta: its fields must fit the chain and its key be a snapshot already read
+        (the delta itself is expanded, and checked by its frame checksum, when it is read)."""
+        self.stats.add(rec.channel_id, rec.log_time)
+        try:
+            delta = decode_delta(rec.data)
+            self._fits(rec, delta.version, delta.head_hash)
+            if delta.base not in self.key_offsets:
+                raise ValueError(f"its key (byte {delta.base}) is no snapshot read before it")
+        except (msgspec.DecodeError, msgspec.ValidationError, ValueError) as e:
+            self.recovery.snapshots_ignored.append(f"snapshot delta at byte {start}: {e}")
+            self.index.data_end = end
+            return
+        if self.last_key is not None and self.last_key[0] == delta.base:
+            self.last_key = (delta.base, self.last_key[1], self.last_key[2] + 1)
+        self.index.add_snapshot(delta.version, start, delta.state_digest, end)
+
+    def _fits(self, rec: Message, version: int, head_hash: str) -> None:
+        if version > self._verifier.count or rec.sequence != version & SEQ_MASK:
+            raise ValueError(f"version {version} does not fit the ledger at this point")
+        if version == self._verifier.count and head_hash != self._verifier.head:
+            raise ValueError(f"head_hash does not match the chain at version {version}")
 
 
-def mark_for(batch_schema: bytes) -> dict[str, str]:
-    """The mark of a new file: MARK and the digest of its batch schema (a schema record has no CRC)."""
-    return {**MARK, SCHEMA_DIGEST_KEY: hashlib.sha256(batch_schema).hexdigest()}
+def _frame_problem(rec: Message, envs: LedgerBatch, first: int) -> str | None:
+    if not envs:
+        return "empty batch"
+    if rec.sequence != first & SEQ_MASK or rec.log_time != envs[0].log_time or rec.publish_time != rec.log_time:
+        return "message header disagrees with its events"
+    return None
 
 
 def _parse(opcode: int, content: bytes) -> object:
@@ -93,6 +195,7 @@ class Scan(ScanTally):
         self._index_ok = False
 
     def run(self) -> Self:
+        """Walk the whole file once; afterwards the index, seals and recovery report hold what it found."""
         size = ledger_size(self.path)
         with open(self.path, "rb") as f:
             lead = f.read(8)
@@ -145,8 +248,7 @@ class Scan(ScanTally):
         elif isinstance(rec, Schema):
             if rec.name == BATCH_SCHEMA_NAME and rec.encoding == "jsonschema":
                 self.batch_schema = rec.data  # checked against the mark's digest
-            expected = {BATCH_SCHEMA_NAME: self.batch_schema, SNAPSHOT_SCHEMA_NAME: SNAPSHOT_SCHEMA,
-                        SEAL_SCHEMA_NAME: SEAL_SCHEMA, DELTA_SCHEMA_NAME: DELTA_SCHEMA}.get(rec.name)
+            expected = self.batch_schema if rec.name == BATCH_SCHEMA_NAME else KNOWN_SCHEMAS.get(rec.name)
             if expected is not None and (rec.data != expected or rec.encoding != "jsonschema"):
                 self._damage(start, f"schema {rec.name} damaged")
                 return False
@@ -183,8 +285,7 @@ class Scan(ScanTally):
     def _take_metadata(self, rec: Metadata, start: int, end: int) -> bool:
         if rec.name == MARK_NAME:
             digest = rec.metadata.get(SCHEMA_DIGEST_KEY)
-            schema_ok = (hashlib.sha256(self.batch_schema).hexdigest() == digest if digest is not None
-                         else self.batch_schema == BATCH_SCHEMA)
+            schema_ok = schema_matches_mark(self.batch_schema, digest)
             marked = {k: v for k, v in rec.metadata.items() if k != SCHEMA_DIGEST_KEY}
             if marked != MARK or self.ledger_ch is None or self.snap_ch is None or not schema_ok:
                 self._damage(start, "forestboard.ledger mark or channels damaged")
@@ -228,6 +329,7 @@ class Scan(ScanTally):
             if not lost_snapshot or not self._marked:
                 self._damage(start, f"chunk at byte {start} unreadable ({e})")
                 return False
+            assert self.snap_ch is not None  # a mark is accepted only after both channels
             self.recovery.snapshots_ignored.append(f"snapshot at byte {start}: {e}")
             channel, self.index.data_end = self.snap_ch, end
         else:

@@ -19,7 +19,7 @@ from collections.abc import Callable
 import msgspec
 import zstandard
 
-from .envelope import Snapshot
+from ..envelope import Snapshot
 
 DELTA_TOPIC = "/forestboard/snapshot_delta"
 DELTA_SCHEMA_NAME = "forestboard.LedgerSnapshotDelta"

@@ -11,7 +11,7 @@ ChunkIndex record says about a chunk.
 
 Reading (``channel_messages``, ``messages_until``) walks records by opcode and length from a file position, takes
 plain Message records (files written before chunks) and opens Chunk records, seeking over everything else.
-Nothing here imports ``mcap``: the one module that does, ``mcap_store``, owns the other record types.
+Nothing here imports ``mcap``: the writer, the reader and the scan, which do, own the other record types.
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ import bisect
 
 import msgspec
 
-from .envelope import GENESIS_HASH
+from ..envelope import GENESIS_HASH
 
 BLOCK = 256
 
