@@ -76,7 +76,7 @@ class LedgerBatch(Sequence[Envelope]):
             return list(self.events) == list(other)
         return NotImplemented
 
-    __hash__ = None  # type: ignore[assignment]
+    __hash__ = None  # type: ignore[assignment]  # unhashable like a list; typeshed declares a method
 
     def __repr__(self) -> str:
         return f"LedgerBatch({len(self.events)} events)"
