@@ -87,17 +87,6 @@ def canonical_bytes(seq: int, kind: str, log_time: int, payload: msgspec.Raw) ->
     return encode_canonical(Body(seq, kind, log_time, payload))
 
 
-def is_json_object(data: bytes) -> bool:
-    """True when ``data`` is one JSON object with no surrounding whitespace (so it round-trips as Raw)."""
-    if data[:1] != b"{" or data[-1:] != b"}":
-        return False
-    try:
-        _raw_decoder.decode(data)
-    except msgspec.DecodeError:
-        return False
-    return True
-
-
 def is_json(data: bytes) -> bool:
     """True when ``data`` is one JSON value."""
     try:

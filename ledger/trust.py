@@ -33,7 +33,6 @@ from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 from .errors import LedgerError
 
 SEAL_CONTEXT = b"forestboard ledger seal v1\n"
-ALGORITHM = "ed25519"
 CERT_DAYS = 3650
 
 
