@@ -107,7 +107,7 @@ class Recovery(msgspec.Struct):
 class ChainVerifier:
     """Checks envelopes against a running head (count, hash); a failed run leaves the head where it was."""
 
-    __slots__ = ("count", "head", "_prev")
+    __slots__ = ("_prev", "count", "head")
 
     def __init__(self, start_hash: str = GENESIS_HASH, start_seq: int = 0) -> None:
         self.count = start_seq

@@ -49,6 +49,7 @@ class Seal(msgspec.Struct, frozen=True, kw_only=True):
 
 
 def seal_message(seq: int, hash_hex: str) -> bytes:
+    """The bytes a seal on (`seq`, `hash_hex`) signs: the context string, then "<seq>:<hash>"."""
     return SEAL_CONTEXT + b"%d:%s" % (seq, hash_hex.encode("ascii"))
 
 
@@ -61,23 +62,28 @@ class Signer:
 
     @classmethod
     def generate(cls) -> Signer:
+        """A signer with a new random Ed25519 key."""
         return cls(Ed25519PrivateKey.generate())
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Signer:
+        """The signer whose private key is the PEM file at `path`; TrustError if it is not an Ed25519 key."""
         key = _load_private(Path(path))
         if not isinstance(key, Ed25519PrivateKey):
             raise TrustError(f"{path}: not an Ed25519 private key")
         return cls(key)
 
     def sign(self, seq: int, hash_hex: str) -> Seal:
+        """The seal over the ledger up to `seq`, whose envelope hash is `hash_hex`."""
         return Seal(seq=seq, hash=hash_hex, sig=self._key.sign(seal_message(seq, hash_hex)).hex())
 
     def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the private key to a new file at `path` (PKCS#8 PEM, mode 0600)."""
         _write_private(Path(path), self._key.private_bytes(
             serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8, serialization.NoEncryption()))
 
     def verifier(self) -> SealVerifier:
+        """A verifier trusting this signer's public key."""
         return SealVerifier.from_hex(self.public_key)
 
 
@@ -90,6 +96,7 @@ class SealVerifier:
 
     @classmethod
     def from_hex(cls, raw_hex: str) -> SealVerifier:
+        """A verifier trusting the raw Ed25519 public key `raw_hex`; TrustError if it is not one."""
         try:
             return cls(Ed25519PublicKey.from_public_bytes(bytes.fromhex(raw_hex)))
         except ValueError as err:
@@ -97,6 +104,7 @@ class SealVerifier:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> SealVerifier:
+        """A verifier trusting the PEM public key file at `path`; TrustError if it is not an Ed25519 key."""
         p = Path(path)
         try:
             data = p.read_bytes()
@@ -120,11 +128,13 @@ class SealVerifier:
         return None
 
     def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the trusted public key to a new file at `path` (PEM, mode 0644)."""
         data = self._key.public_bytes(serialization.Encoding.PEM, serialization.PublicFormat.SubjectPublicKeyInfo)
         _write_new(Path(path), data, 0o644)
 
 
 def public_key_hex(key: Ed25519PublicKey) -> str:
+    """The raw bytes of `key`, hex: how a seal names the key that made it."""
     return key.public_bytes(serialization.Encoding.Raw, serialization.PublicFormat.Raw).hex()
 
 
@@ -139,6 +149,7 @@ class CertificateAuthority:
 
     @classmethod
     def generate(cls, name: str = "forestboard site CA") -> CertificateAuthority:
+        """A new self-signed site CA (ECDSA P-256) named `name`."""
         key = ec.generate_private_key(ec.SECP256R1())
         subject = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, name)])
         now = _now()
@@ -176,6 +187,7 @@ class CertificateAuthority:
         return cert.public_bytes(serialization.Encoding.PEM), _key_pem(key)
 
     def save(self, cert_path: Path, key_path: Path) -> None:
+        """Write the CA's certificate (0644) and private key (0600) to new files."""
         _write_new(cert_path, self.cert.public_bytes(serialization.Encoding.PEM), 0o644)
         _write_private(key_path, _key_pem(self.key))
 
@@ -190,7 +202,7 @@ def common_name(cert_pem: bytes) -> str:
 
 
 def _now() -> datetime.datetime:
-    return datetime.datetime.now(datetime.timezone.utc) - datetime.timedelta(minutes=5)  # tolerate clock skew
+    return datetime.datetime.now(datetime.UTC) - datetime.timedelta(minutes=5)  # tolerate clock skew
 
 
 def _key_pem(key: ec.EllipticCurvePrivateKey) -> bytes:
@@ -249,21 +261,27 @@ class KeyDir:
         self.path = Path(path)
 
     def file(self, name: str) -> Path:
+        """The path of file `name` in the directory."""
         return self.path / name
 
     def cert(self, pid: str) -> Path:
+        """The path of participant `pid`'s certificate."""
         return self.path / f"{pid}.pem"
 
     def key(self, pid: str) -> Path:
+        """The path of participant `pid`'s private key."""
         return self.path / f"{pid}.key"
 
     def config(self, pid: str) -> Path:
+        """The path of participant `pid`'s Zenoh config."""
         return self.path / f"{pid}.json5"
 
     def signer(self) -> Signer:
+        """The governor's signer, from its signing key."""
         return Signer.load(self.file(self.SIGNING_KEY))
 
     def verifier(self) -> SealVerifier:
+        """A verifier trusting the governor's public signing key."""
         return SealVerifier.load(self.file(self.SIGNING_PUB))
 
     def require(self, pid: str) -> Path:

@@ -108,8 +108,7 @@ class Stats:
         """Count one message."""
         if log_time < self.start_time or self.messages == 0:
             self.start_time = log_time
-        if log_time > self.end_time:
-            self.end_time = log_time
+        self.end_time = max(self.end_time, log_time)
         counts = self.per_channel
         counts[channel] = counts.get(channel, 0) + 1
         self.messages += 1

@@ -57,7 +57,7 @@ class MCAPStore:
         ledger channel's JSON schema (the writer's own, describing its event kinds; a generic one by default)."""
         p = os.fspath(path)
         try:
-            f = locked(open(p, "xb"), p)
+            f = locked(open(p, "xb"), p)  # noqa: SIM115  # the writer keeps it open until close()
         except FileExistsError:
             raise LedgerError(f"{p}: file exists; open it instead of creating it") from None
         w = FileWriter(f, fsync, batch_schema=batch_schema)
@@ -91,7 +91,7 @@ class MCAPStore:
             scan = Scan(p).run()
             assert scan.ledger_ch is not None
             return cls(p, scan.index, (scan.ledger_ch, scan.seal_ch), scan.recovery, seals=scan.seals)
-        f = locked(open(p, "r+b"), p)
+        f = locked(open(p, "r+b"), p)  # noqa: SIM115  # the writer keeps it open until close()
         try:
             scan = Scan(p).run()
             writer = resume(scan, f, fsync)
