@@ -1,6 +1,6 @@
-"""Append-only, hash-chained event ledger: envelopes, canonical codec, stores (memory, MCAP) with the governor's
-seals beside the chain, and the one module that signs (``ledger.trust``, imported on its own). Imports nothing of the
-project."""
+"""Append-only, hash-chained event ledger: envelopes, canonical codec, stores (memory, MCAP) with the
+governor's seals beside the chain, and the one module that signs (``ledger.trust``, imported on its own).
+Imports nothing of the project."""
 
 from .chain import ChainCheck, Recovery, seal, verify_chain
 from .codec import LedgerBatch, batch_schema, canonical_bytes, decode_batch, encode_batch

@@ -21,17 +21,18 @@ _U64 = 1 << 64
 
 
 def seal(seq: int, kind: str, log_time: int, payload: bytes, prev_hash: str) -> Envelope:
-    """The envelope of ``payload`` appended as event ``seq`` after ``prev_hash``; raises InvalidEvent on bad input."""
+    """The envelope of ``payload`` sealed as event ``seq`` after ``prev_hash``; InvalidEvent on bad input."""
     return seal_batch([PendingEvent(kind, payload, log_time)], seq, prev_hash)[0]
 
 
 def seal_batch(events: Sequence[PendingEvent], count: int, head_hash: str) -> LedgerBatch:
-    """Seal ``events`` one after another onto the head (``count``, ``head_hash``), framed; InvalidEvent on bad input.
+    """Seal ``events`` one by one onto the head (``count``, ``head_hash``), framed; InvalidEvent on bad input.
 
-    The batch's ledger-channel message is built from the canonical bytes already made for hashing: the canonical body is formatted directly (ints in decimal, the kind as msgspec encodes it), which is byte for
+    The batch's ledger-channel message is built from the canonical bytes already made for hashing: the
+    canonical body is formatted directly (ints in decimal, the kind as msgspec encodes it), which is byte for
     byte the codec's encoding; ``ChainVerifier`` recomputes it through msgspec, so any divergence fails every
-    chain check. An envelope's JSON is that body with the two hashes appended before the closing brace, exactly
-    what msgspec encodes for ``Envelope`` (same field order, no whitespace; a test holds them equal).
+    chain check. An envelope's JSON is that body with the two hashes appended before the closing brace,
+    exactly what msgspec encodes for ``Envelope`` (same field order, no whitespace; a test holds them equal).
     """
     sealed: list[Envelope] = []
     framed: list[bytes] = []
@@ -49,8 +50,10 @@ def seal_batch(events: Sequence[PendingEvent], count: int, head_hash: str) -> Le
         body = b'{"seq":%d,"kind":%b,"log_time":%d,"payload":%b}' % (seq, kind_json, log_time, payload)
         prev = hashlib.sha256(prev + body).digest()
         digest = prev.hex()
-        sealed.append(Envelope(seq=seq, kind=kind, log_time=log_time, payload=raw, prev_hash=prev_hex, hash=digest))
-        framed.append(b"%s,\"prev_hash\":\"%s\",\"hash\":\"%s\"}" % (body[:-1], prev_hex.encode(), digest.encode()))
+        sealed.append(Envelope(seq=seq, kind=kind, log_time=log_time, payload=raw, prev_hash=prev_hex,
+                               hash=digest))
+        framed.append(b"%s,\"prev_hash\":\"%s\",\"hash\":\"%s\"}"
+                      % (body[:-1], prev_hex.encode(), digest.encode()))
         prev_hex = digest
         seq += 1
     return LedgerBatch(sealed, b'{"events":[' + b",".join(framed) + b"]}")
@@ -91,9 +94,9 @@ class ChainCheck(msgspec.Struct):
 class Recovery(msgspec.Struct):
     """What opening a ledger file found: the intact prefix, where damage starts, snapshots that were skipped.
 
-    ``reason`` is None only for a cleanly closed, undamaged file. ``damage_offset`` is the byte offset where the
-    valid prefix ends (the file is good before it). ``index_used`` says the file was opened through its summary
-    index instead of a full scan.
+    ``reason`` is None only for a cleanly closed, undamaged file. ``damage_offset`` is the byte offset where
+    the valid prefix ends (the file is good before it). ``index_used`` says the file was opened through its
+    summary index instead of a full scan.
     """
 
     intact_events: int
@@ -150,7 +153,7 @@ class ChainVerifier:
 def verify_chain(
     envelopes: Iterable[Envelope], start_hash: str = GENESIS_HASH, start_seq: int = 0
 ) -> ChainCheck:
-    """Check that ``envelopes`` continue the chain from (``start_seq``, ``start_hash``); stops at the first bad one."""
+    """Check ``envelopes`` against the chain from (``start_seq``, ``start_hash``), up to the first bad one."""
     verifier = ChainVerifier(start_hash, start_seq)
     reason = verifier.extend(envelopes)
     if reason is not None:

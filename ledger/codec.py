@@ -7,14 +7,15 @@ verbatim as ``msgspec.Raw``. So the canonical bytes of an event are exactly::
 
     {"seq":<int>,"kind":<json string>,"log_time":<int>,"payload":<payload bytes>}
 
-with no whitespace. A ledger message on the MCAP channel is ``{"events":[<envelope>, ...]}`` where each envelope
-is ``{"seq","kind","log_time","payload","prev_hash","hash"}`` with the payload again embedded verbatim as a JSON
-object, so any JSON tool reads every event; decoding it back yields the payload's exact bytes for re-hashing.
+with no whitespace. A ledger message on the MCAP channel is ``{"events":[<envelope>, ...]}`` where each
+envelope is ``{"seq","kind","log_time","payload","prev_hash","hash"}`` with the payload again embedded
+verbatim as a JSON object, so any JSON tool reads every event; decoding it back yields the payload's exact
+bytes for re-hashing.
 
-That message is also what the governor publishes on the bus, so a batch is framed once: ``LedgerBatch`` holds the
-envelopes together with the exact bytes that frame them — the bytes the store wrote when it sealed them, or the
-bytes a reader received — and the bus carries those bytes unchanged. Only envelopes read back one by one (a
-re-announced epoch) are framed again, by the same encoder.
+That message is also what the governor publishes on the bus, so a batch is framed once: ``LedgerBatch`` holds
+the envelopes together with the exact bytes that frame them — the bytes the store wrote when it sealed them,
+or the bytes a reader received — and the bus carries those bytes unchanged. Only envelopes read back one by
+one (a re-announced epoch) are framed again, by the same encoder.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ class _Frame(msgspec.Struct, frozen=True):
 
 
 class LedgerBatch(Sequence[Envelope]):
-    """The envelopes of one append call, in seq order, with the exact bytes of their ledger-channel message."""
+    """The envelopes of one append, in seq order, with the exact bytes of their ledger-channel message."""
 
     __slots__ = ("events", "frame")
 
@@ -102,14 +103,14 @@ _snapshot_decoder = msgspec.json.Decoder(Snapshot)
 
 
 def encode_batch(envelopes: Sequence[Envelope]) -> bytes:
-    """The ledger-channel message for ``envelopes``: the frame they were sealed or received with, else encoded."""
+    """The ledger-channel message for ``envelopes``: the frame they came with, else a new encoding."""
     if isinstance(envelopes, LedgerBatch):
         return envelopes.frame
     return _batch_encoder.encode(_Frame(list(envelopes)))
 
 
 def decode_batch(data: bytes) -> LedgerBatch:
-    """The batch of one ledger-channel message; raises ``msgspec.DecodeError`` (or ValidationError) if malformed."""
+    """The batch of one ledger-channel message; ``msgspec.DecodeError`` (or ValidationError) if malformed."""
     return LedgerBatch(_batch_decoder.decode(data).events, bytes(data))
 
 
@@ -127,8 +128,9 @@ _HEX64 = {"type": "string", "pattern": "^[0-9a-f]{64}$"}
 
 
 def batch_schema(payload: dict[str, object] | None = None, defs: dict[str, object] | None = None) -> bytes:
-    """The ledger channel's JSON schema (draft 2020-12): the batch frame, each envelope's ``payload`` described by
-    ``payload`` (any object by default) with ``defs`` as the root's ``$defs`` for its references."""
+    """The ledger channel's JSON schema (draft 2020-12): the batch frame, each envelope's ``payload``
+    described by ``payload`` (any object by default) with ``defs`` as the root's ``$defs`` for its
+    references."""
     envelope = {
         "type": "object",
         "required": ["seq", "kind", "log_time", "payload", "prev_hash", "hash"],
@@ -145,7 +147,8 @@ def batch_schema(payload: dict[str, object] | None = None, defs: dict[str, objec
     schema: dict[str, object] = {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "title": "forestboard.LedgerBatch",
-        "description": "Events of one ledger append, hash-chained: hash = sha256(prev_hash || canonical body).",
+        "description": "Events of one ledger append, hash-chained: "
+        "hash = sha256(prev_hash || canonical body).",
         "type": "object",
         "required": ["events"],
         "properties": {"events": {"type": "array", "minItems": 1, "items": envelope}},

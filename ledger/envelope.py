@@ -1,7 +1,8 @@
 """The values a ledger holds: what a writer hands in, what the ledger seals, what a snapshot caches.
 
 All are frozen msgspec Structs so they can be hashed, compared and encoded without surprises. The ledger never
-reads the clock: ``log_time`` is supplied by the caller, so two runs with the same inputs write the same bytes.
+reads the clock: ``log_time`` is supplied by the caller, so two runs with the same inputs write the same
+bytes.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ GENESIS_HASH = "0" * 64
 
 
 class PendingEvent(msgspec.Struct, frozen=True):
-    """An event a writer asks the ledger to append: its kind, its canonical JSON object bytes, its time in ns."""
+    """An event a writer asks the ledger to append: its kind, canonical JSON object bytes and time (ns)."""
 
     kind: str
     payload: bytes

@@ -1,8 +1,9 @@
 """Every failure the ledger reports, under one root.
 
-Callers (the governor, the replay layer, the CLI) catch ``LedgerError`` to turn any problem with a ledger into a
-one-line message; the subclasses carry the data needed to act on it (the head to retry against, the byte offset
-where a file went bad). Bad bytes from a file never escape as a library traceback: they become one of these.
+Callers (the governor, the replay layer, the CLI) catch ``LedgerError`` to turn any problem with a ledger into
+a one-line message; the subclasses carry the data needed to act on it (the head to retry against, the byte
+offset where a file went bad). Bad bytes from a file never escape as a library traceback: they become one of
+these.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ class InvalidEvent(LedgerError):
 
 
 class NotALedger(LedgerError):
-    """The file exists but is not a forestboard ledger (not MCAP at all, or an MCAP without the ledger mark)."""
+    """The file exists but is not a forestboard ledger (not MCAP, or an MCAP without the ledger mark)."""
 
     def __init__(self, path: str, reason: str) -> None:
         self.path = path

@@ -1,5 +1,5 @@
-"""File handling a ledger file needs whatever its format: checking what a path is, one writer's lock, a durable
-directory entry, and keeping damaged bytes beside a ledger that recovery cuts back."""
+"""File handling a ledger file needs whatever its format: checking what a path is, one writer's lock, a
+durable directory entry, and keeping damaged bytes beside a ledger that recovery cuts back."""
 
 from __future__ import annotations
 

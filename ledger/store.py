@@ -1,10 +1,11 @@
 """The store contract every ledger backend meets, and the in-memory reference implementation.
 
-A store is append-only and has a single writer: ``append`` is conditional on the head the writer last saw, so a
-second writer (or a writer working from a stale view) is refused with ``HeadMismatch`` and nothing is written.
-One call is one atomic batch. Snapshots sit beside the chain as caches: the store keeps and returns them but never
-interprets their state. Seals (the governor's signatures, see ``mcap.seals``) sit beside the chain too, in the
-order they were put, checked only for shape and place. ``MemoryStore`` is the behaviour the MCAP store is tested against.
+A store is append-only and has a single writer: ``append`` is conditional on the head the writer last saw, so
+a second writer (or a writer working from a stale view) is refused with ``HeadMismatch`` and nothing is
+written. One call is one atomic batch. Snapshots sit beside the chain as caches: the store keeps and returns
+them but never interprets their state. Seals (the governor's signatures, see ``mcap.seals``) sit beside the
+chain too, in the order they were put, checked only for shape and place. ``MemoryStore`` is the behaviour the
+MCAP store is tested against.
 """
 
 from __future__ import annotations

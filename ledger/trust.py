@@ -1,18 +1,19 @@
-"""Authorship: the one module that owns signing and certificates (the `cryptography` package; no hand-rolled crypto).
+"""Authorship: the one module that signs and issues certificates (`cryptography`; no hand-rolled crypto).
 
-**Seals.** The hash chain proves integrity, not authorship: anyone can extend it. The governor therefore signs, with
-its Ed25519 key, the last (seq, hash) of every batch it appends: a `Seal`. The chain makes one seal authenticate
-every event before it, so a reader holding the governor's public key accepts an envelope only once a valid seal
-covers it — a seal on a later seq whose hash the chain reaches. Seals travel with each publication and range
-reply and are stored in the ledger file beside the events (never inside the hashed events: a ledger's head hash
-is the same whether or not it was signed, so a signed processes run and an unsigned in-process run can be
-compared hash for hash). The signed message is ``SEAL_CONTEXT || "<seq>:<hash>"``; the context string keeps a
-seal from being mistaken for any other Ed25519 signature made with the same key.
+**Seals.** The hash chain proves integrity, not authorship: anyone can extend it. The governor therefore
+signs, with its Ed25519 key, the last (seq, hash) of every batch it appends: a `Seal`. The chain makes one
+seal authenticate every event before it, so a reader holding the governor's public key accepts an envelope
+only once a valid seal covers it — a seal on a later seq whose hash the chain reaches. Seals travel with each
+publication and range reply and are stored in the ledger file beside the events (never inside the hashed
+events: a ledger's head hash is the same whether or not it was signed, so a signed processes run and an
+unsigned in-process run can be compared hash for hash). The signed message is ``SEAL_CONTEXT ||
+"<seq>:<hash>"``; the context string keeps a seal from being mistaken for any other Ed25519 signature made
+with the same key.
 
-**Certificates.** A site CA (ECDSA P-256, self-signed) issues one certificate per participant whose common name is
-the participant id — the name Zenoh's access control keys its rules on — with subjectAltNames for the hosts a
-listener is reached at (rustls checks them) and both TLS client and server usages (a participant may listen or
-connect). Private keys are written PKCS#8 PEM with mode 0600; nothing here overwrites a file.
+**Certificates.** A site CA (ECDSA P-256, self-signed) issues one certificate per participant whose common
+name is the participant id — the name Zenoh's access control keys its rules on — with subjectAltNames for the
+hosts a listener is reached at (rustls checks them) and both TLS client and server usages (a participant may
+listen or connect). Private keys are written PKCS#8 PEM with mode 0600; nothing here overwrites a file.
 """
 
 from __future__ import annotations
@@ -129,7 +130,8 @@ class SealVerifier:
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the trusted public key to a new file at `path` (PEM, mode 0644)."""
-        data = self._key.public_bytes(serialization.Encoding.PEM, serialization.PublicFormat.SubjectPublicKeyInfo)
+        data = self._key.public_bytes(serialization.Encoding.PEM,
+                                      serialization.PublicFormat.SubjectPublicKeyInfo)
         _write_new(Path(path), data, 0o644)
 
 
@@ -138,7 +140,7 @@ def public_key_hex(key: Ed25519PublicKey) -> str:
     return key.public_bytes(serialization.Encoding.Raw, serialization.PublicFormat.Raw).hex()
 
 
-# -- certificates ------------------------------------------------------------------------------------------------
+# -- certificates --------------------------------------------------------------------------------------------
 
 
 class CertificateAuthority:
@@ -153,19 +155,21 @@ class CertificateAuthority:
         key = ec.generate_private_key(ec.SECP256R1())
         subject = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, name)])
         now = _now()
-        cert = (x509.CertificateBuilder().subject_name(subject).issuer_name(subject).public_key(key.public_key())
+        cert = (x509.CertificateBuilder().subject_name(subject).issuer_name(subject)
+                .public_key(key.public_key())
                 .serial_number(x509.random_serial_number()).not_valid_before(now)
                 .not_valid_after(now + datetime.timedelta(days=CERT_DAYS))
                 .add_extension(x509.BasicConstraints(ca=True, path_length=0), critical=True)
                 .add_extension(x509.KeyUsage(digital_signature=True, key_cert_sign=True, crl_sign=True,
                                              content_commitment=False, key_encipherment=False,
-                                             data_encipherment=False, key_agreement=False, encipher_only=False,
-                                             decipher_only=False), critical=True)
+                                             data_encipherment=False, key_agreement=False,
+                                             encipher_only=False, decipher_only=False), critical=True)
                 .sign(key, hashes.SHA256()))
         return cls(key, cert)
 
-    def issue(self, common_name: str, hosts: tuple[str, ...] = ("localhost", "127.0.0.1")) -> tuple[bytes, bytes]:
-        """(certificate PEM, private key PEM) for participant `common_name`, valid for `hosts` (names or IPs)."""
+    def issue(self, common_name: str, hosts: tuple[str, ...] = ("localhost", "127.0.0.1")
+              ) -> tuple[bytes, bytes]:
+        """(certificate PEM, private key PEM) for participant `common_name`, valid for `hosts` (names/IPs)."""
         key = ec.generate_private_key(ec.SECP256R1())
         now = _now()
         alt: list[x509.GeneralName] = []
@@ -198,7 +202,7 @@ def common_name(cert_pem: bytes) -> str:
     return str(cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)[0].value)
 
 
-# -- files -------------------------------------------------------------------------------------------------------
+# -- files ---------------------------------------------------------------------------------------------------
 
 
 def _now() -> datetime.datetime:
@@ -238,7 +242,7 @@ def _write_new(path: Path, data: bytes, mode: int) -> None:
         f.write(data)
 
 
-# -- the key directory -------------------------------------------------------------------------------------------
+# -- the key directory ---------------------------------------------------------------------------------------
 
 
 class KeyDir:

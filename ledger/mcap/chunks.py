@@ -1,17 +1,18 @@
-"""MCAP Chunk framing of the ledger file, record by record with ``struct`` (the MCAP spec's layouts), and zstd.
+"""MCAP Chunk framing of the ledger file, record by record with ``struct`` (the MCAP spec's layouts) and zstd.
 
-Every append is one Chunk record holding exactly one Message record, followed by that chunk's MessageIndex record,
-written and flushed together: a crash loses at most the chunk being written, as with unchunked messages, and every
-MCAP reader (the ``mcap`` Python reader, the ``mcap`` CLI, Foxglove) decompresses chunks natively. A chunk whose
-records are at least ``COMPRESS_MIN`` bytes is zstd-compressed; a smaller one is stored with compression ``""``
-(allowed by the spec): compressing a few hundred bytes saves little and costs more than the rest of an append.
-Each chunk carries the CRC of its uncompressed records, which the verifying scan checks; the indexed read path
-leaves the check to the hash chain, as it does for unchunked messages. ``ChunkEntry`` is what the summary's
-ChunkIndex record says about a chunk.
+Every append is one Chunk record holding exactly one Message record, followed by that chunk's MessageIndex
+record, written and flushed together: a crash loses at most the chunk being written, as with unchunked
+messages, and every MCAP reader (the ``mcap`` Python reader, the ``mcap`` CLI, Foxglove) decompresses chunks
+natively. A chunk whose records are at least ``COMPRESS_MIN`` bytes is zstd-compressed; a smaller one is
+stored with compression ``""`` (allowed by the spec): compressing a few hundred bytes saves little and costs
+more than the rest of an append. Each chunk carries the CRC of its uncompressed records, which the verifying
+scan checks; the indexed read path leaves the check to the hash chain, as it does for unchunked messages.
+``ChunkEntry`` is what the summary's ChunkIndex record says about a chunk.
 
-Reading (``channel_messages``, ``messages_until``) walks records by opcode and length from a file position, takes
-plain Message records (files written before chunks) and opens Chunk records, seeking over everything else.
-Nothing here imports ``mcap``: the writer, the reader and the scan, which do, own the other record types.
+Reading (``channel_messages``, ``messages_until``) walks records by opcode and length from a file position,
+takes plain Message records (files written before chunks) and opens Chunk records, seeking over everything
+else. Nothing here imports ``mcap``: the writer, the reader and the scan, which do, own the other record
+types.
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ MESSAGE_OVERHEAD = 9 + 22  # opcode, length; channel, sequence, log_time, publis
 _pack_message_head = struct.Struct("<BQHIQQ").pack
 _pack_chunk_head = struct.Struct("<BQQQQI").pack  # opcode, length; start, end, uncompressed size, crc
 _unpack_chunk_head = struct.Struct("<QQQII").unpack_from  # start, end, size, crc, compression length
-_pack_index = struct.Struct("<BQHIQQ").pack  # MessageIndex: opcode, length, channel, array bytes, (time, offset)
+# MessageIndex: opcode, length, channel, array bytes, (time, offset)
+_pack_index = struct.Struct("<BQHIQQ").pack
 _unpack_head = struct.Struct("<BQ").unpack
 _unpack_channel = struct.Struct("<H").unpack_from
 _unpack_clen = struct.Struct("<I").unpack_from
@@ -60,8 +62,8 @@ class ChunkEntry(NamedTuple):
 
 
 def chunk_index_records(entries: list[ChunkEntry]) -> bytes:
-    """The summary's ChunkIndex records for ``entries`` (the layout mcap's ``ChunkIndex.write`` produces; packed
-    here because building a million of them through mcap's RecordBuilder costs seconds)."""
+    """The summary's ChunkIndex records for ``entries`` (the layout mcap's ``ChunkIndex.write`` produces;
+    packed here because building a million of them through mcap's RecordBuilder costs seconds)."""
     out = []
     for c in entries:
         kind = c.compression.encode()
@@ -141,8 +143,8 @@ def parse_chunk(content: bytes) -> RawChunk:
 
 
 def walk(f: BinaryIO, pos: int, size: int) -> Iterator[tuple[int, int, bytes]]:
-    """(opcode, start offset, content) of each record from ``pos`` to the end of the file (``size`` bytes), each
-    read whole by its length field; FrameError for a record cut short."""
+    """(opcode, start offset, content) of each record from ``pos`` to the end of the file (``size`` bytes),
+    each read whole by its length field; FrameError for a record cut short."""
     f.seek(pos)
     read = f.read
     while True:
@@ -161,8 +163,8 @@ def walk(f: BinaryIO, pos: int, size: int) -> Iterator[tuple[int, int, bytes]]:
         pos += 9 + length
 
 
-def chunk_records(content: bytes | memoryview, check_crc: bool, unzstd: zstandard.ZstdDecompressor | None = None
-                  ) -> tuple[int, int, bytes]:
+def chunk_records(content: bytes | memoryview, check_crc: bool,
+                  unzstd: zstandard.ZstdDecompressor | None = None) -> tuple[int, int, bytes]:
     """(message_start_time, message_end_time, uncompressed records) of a Chunk record's content (after its
     opcode and length); FrameError if it does not open or, with ``check_crc``, fails its CRC."""
     try:
@@ -252,12 +254,14 @@ def _chunk_messages(content: bytes, channel: int, unzstd: zstandard.ZstdDecompre
     the usual small append, is read without copying its records twice)."""
     if len(content) < _CHUNK_FIXED:
         raise FrameError("chunk header cut short")
-    if _unpack_clen(content, _CHUNK_FIXED - 4)[0] == 0 and len(content) >= _CHUNK_FIXED + 8 + MESSAGE_OVERHEAD:
+    uncompressed = _unpack_clen(content, _CHUNK_FIXED - 4)[0] == 0
+    if uncompressed and len(content) >= _CHUNK_FIXED + 8 + MESSAGE_OVERHEAD:
         records = memoryview(content)[_CHUNK_FIXED + 8 :]
         opcode, length = _unpack_head(records[:9])
         if opcode == OP_MESSAGE and 9 + length == len(records) and length >= 22:
             return [bytes(records[31:])] if _unpack_channel(records, 9)[0] == channel else []
-    return [data for ch, _, _, _, data in inner_messages(chunk_records(content, False, unzstd)[2]) if ch == channel]
+    opened = chunk_records(content, False, unzstd)[2]
+    return [data for ch, _, _, _, data in inner_messages(opened) if ch == channel]
 
 
 def messages_until(f: BinaryIO, channel: int, end: int) -> Iterator[tuple[int, bytes]]:
@@ -285,7 +289,7 @@ def messages_until(f: BinaryIO, channel: int, end: int) -> Iterator[tuple[int, b
 
 
 def first_message(f: BinaryIO, offset: int, limit: int) -> tuple[int, int, bytes]:
-    """(channel, sequence, data) of the message record at ``offset``, or of the first message in the chunk there."""
+    """(channel, sequence, data) of the message record at ``offset``, or of the first message of the chunk."""
     f.seek(offset)
     head = f.read(9)
     if len(head) < 9:

@@ -1,10 +1,10 @@
 """Where things are in a ledger file: seq blocks and snapshots -> byte offsets, the head, MCAP statistics.
 
-A cold audit at version v must not scan the file: it needs the offset of the snapshot at or before v and of the
-record holding seq v. Every batch that contains a multiple of ``BLOCK`` (and the first) gets an entry, so a read
-starting anywhere streams at most about one block plus one batch before reaching its first event. The writer
-keeps this in memory and stores it in one Metadata record at close; a scan rebuilds it. The batch after each
-snapshot starts a block too, so an audit's tail read begins at the snapshot's version.
+A cold audit at version v must not scan the file: it needs the offset of the snapshot at or before v and of
+the record holding seq v. Every batch that contains a multiple of ``BLOCK`` (and the first) gets an entry, so
+a read starting anywhere streams at most about one block plus one batch before reaching its first event. The
+writer keeps this in memory and stores it in one Metadata record at close; a scan rebuilds it. The batch after
+each snapshot starts a block too, so an audit's tail read begins at the snapshot's version.
 """
 
 from __future__ import annotations

@@ -1,24 +1,25 @@
 """The layout of a ledger file: the records the writer lays down and the verifying scan accepts, named once.
 
-The preamble is the Header (profile ``forestboard``), two jsonschema Schemas (the ledger channel's, handed in by
-the writer at ``create`` and describing its event kinds, else a generic one; the snapshot channel's), the ledger
-and snapshot Channels (JSON) and a ``forestboard.ledger`` Metadata record that marks the file as ours and holds the
-sha256 of the batch schema (a Schema record has no CRC). Each append call is one Message on ``/forestboard/ledger``
-holding ``{"events":[...]}`` (its ``sequence`` the batch's first seq mod 2**32, its log and publish time the first
-event's log_time), framed as its own Chunk record (``chunks``: zstd when big enough, with the CRC of its records)
-followed by its MessageIndex, and flushed (``fsync=True`` adds an fsync). Decision: one chunk per append, not
-mcap.Writer's buffered MiB chunks, because a buffered chunk holds accepted events in memory that a crash loses; a
-crash still loses at most the chunk being written. Measured (XL seed 42): event batches compress 6.6x (27.1 ->
-4.1 MB), and a chunk costs ~160 bytes of framing and index, which a one-event append pays in full. Snapshots are
-chunks on ``/forestboard/snapshot`` (keys) or ``/forestboard/snapshot_delta`` (zstd deltas against a key,
-``snapshots``: 58.9 MB of XL snapshots -> 4.0 MB); seals uncompressed chunks on ``/forestboard/seal``
-(``seals``). The seal and delta channels' Schema and Channel records (``LAZY``) come right before each one's first
-message, so a file without seals or deltas has neither.
+The preamble is the Header (profile ``forestboard``), two jsonschema Schemas (the ledger channel's, handed in
+by the writer at ``create`` and describing its event kinds, else a generic one; the snapshot channel's), the
+ledger and snapshot Channels (JSON) and a ``forestboard.ledger`` Metadata record that marks the file as ours
+and holds the sha256 of the batch schema (a Schema record has no CRC). Each append call is one Message on
+``/forestboard/ledger`` holding ``{"events":[...]}`` (its ``sequence`` the batch's first seq mod 2**32, its
+log and publish time the first event's log_time), framed as its own Chunk record (``chunks``: zstd when big
+enough, with the CRC of its records) followed by its MessageIndex, and flushed (``fsync=True`` adds an fsync).
+Decision: one chunk per append, not mcap.Writer's buffered MiB chunks, because a buffered chunk holds accepted
+events in memory that a crash loses; a crash still loses at most the chunk being written. Measured (XL seed
+42): event batches compress 6.6x (27.1 -> 4.1 MB), and a chunk costs ~160 bytes of framing and index, which a
+one-event append pays in full. Snapshots are chunks on ``/forestboard/snapshot`` (keys) or
+``/forestboard/snapshot_delta`` (zstd deltas against a key, ``snapshots``: 58.9 MB of XL snapshots -> 4.0 MB);
+seals uncompressed chunks on ``/forestboard/seal`` (``seals``). The seal and delta channels' Schema and
+Channel records (``LAZY``) come right before each one's first message, so a file without seals or deltas has
+neither.
 
 At close a ``forestboard.ledger_index`` Metadata record (``index``: seq blocks and snapshots -> byte offsets,
-head), DataEnd and the summary (a ChunkIndex per chunk, so mcap's seeking readers find every message) follow; the
-summary's Metadata index points at our index. Files written before chunks (plain Message records) open and read
-as they are, and an append reopen keeps their framing.
+head), DataEnd and the summary (a ChunkIndex per chunk, so mcap's seeking readers find every message) follow;
+the summary's Metadata index points at our index. Files written before chunks (plain Message records) open and
+read as they are, and an append reopen keeps their framing.
 """
 
 from __future__ import annotations
@@ -57,13 +58,19 @@ SEAL_SCHEMA_RECORD = Schema(id=3, name=SEAL_SCHEMA_NAME, encoding="jsonschema", 
 SEAL_CHANNEL = Channel(id=3, topic=SEAL_TOPIC, message_encoding="json", metadata={}, schema_id=3)
 DELTA_SCHEMA_RECORD = Schema(id=4, name=DELTA_SCHEMA_NAME, encoding="jsonschema", data=DELTA_SCHEMA)
 DELTA_CHANNEL = Channel(id=4, topic=DELTA_TOPIC, message_encoding="json", metadata={}, schema_id=4)
-LAZY = {SEAL_CHANNEL.id: (SEAL_SCHEMA_RECORD, SEAL_CHANNEL), DELTA_CHANNEL.id: (DELTA_SCHEMA_RECORD, DELTA_CHANNEL)}
-KNOWN_SCHEMAS = {SNAPSHOT_SCHEMA_NAME: SNAPSHOT_SCHEMA, SEAL_SCHEMA_NAME: SEAL_SCHEMA, DELTA_SCHEMA_NAME: DELTA_SCHEMA}
+LAZY = {
+    SEAL_CHANNEL.id: (SEAL_SCHEMA_RECORD, SEAL_CHANNEL),
+    DELTA_CHANNEL.id: (DELTA_SCHEMA_RECORD, DELTA_CHANNEL),
+}
+KNOWN_SCHEMAS = {
+    SNAPSHOT_SCHEMA_NAME: SNAPSHOT_SCHEMA, SEAL_SCHEMA_NAME: SEAL_SCHEMA, DELTA_SCHEMA_NAME: DELTA_SCHEMA,
+}
 
 
 def schema_records(batch_schema: bytes) -> tuple[Schema, Schema]:
-    """The preamble's two Schema records: the ledger channel's (``batch_schema``) and the snapshot channel's."""
-    return Schema(id=1, name=BATCH_SCHEMA_NAME, encoding="jsonschema", data=batch_schema), SNAPSHOT_SCHEMA_RECORD
+    """The preamble's two Schema records: the ledger channel's (``batch_schema``), the snapshot channel's."""
+    batch = Schema(id=1, name=BATCH_SCHEMA_NAME, encoding="jsonschema", data=batch_schema)
+    return batch, SNAPSHOT_SCHEMA_RECORD
 
 
 def mark_for(batch_schema: bytes) -> dict[str, str]:
@@ -72,7 +79,7 @@ def mark_for(batch_schema: bytes) -> dict[str, str]:
 
 
 def schema_matches_mark(batch_schema: bytes, digest: str | None) -> bool:
-    """Whether the batch schema read is the one the mark's digest names (a mark without one: the generic schema)."""
+    """Whether the batch schema read is the one the mark's digest names (no digest: the generic schema)."""
     if digest is None:
         return batch_schema == BATCH_SCHEMA
     return hashlib.sha256(batch_schema).hexdigest() == digest

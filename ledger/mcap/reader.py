@@ -86,7 +86,7 @@ def _records(f: BinaryIO, start: int, end: int) -> list[McapRecord]:
 
 
 def stream(path: str, idx: Index, ledger_ch: int, start: int, end: int) -> Iterator[Envelope]:
-    """Envelopes with ``start <= seq < end`` (``end`` at most ``idx.count``), from the nearest indexed block on."""
+    """Envelopes with ``start <= seq < end <= idx.count``, streamed from the nearest indexed block on."""
     i = bisect.bisect_right(idx.block_seqs, start) - 1
     expected, offset = idx.block_seqs[i], idx.block_offsets[i]
     prev: str | None = None
@@ -114,7 +114,7 @@ def stream(path: str, idx: Index, ledger_ch: int, start: int, end: int) -> Itera
 
 
 def read_snapshot(path: str, idx: Index, ledger_ch: int, offset: int) -> Snapshot | None:
-    """The snapshot (a key, or a delta expanded against its key) at byte ``offset``, or None if it does not open."""
+    """The snapshot (a key, or a delta expanded against its key) at byte ``offset``; None if it won't open."""
     try:
         with open(path, "rb") as f:
             channel, _, data = first_message(f, offset, idx.data_end)
@@ -135,7 +135,7 @@ def _key_message(f: BinaryIO, offset: int, limit: int) -> bytes:
 
 
 def read_seals(path: str, idx: Index, seal_ch: int | None) -> list[SealRecord]:
-    """Every seal on channel ``seal_ch`` in file order (none without the channel); LedgerError if one is unreadable."""
+    """Every seal on channel ``seal_ch`` in file order (none without it); LedgerError if one is unreadable."""
     out: list[SealRecord] = []
     if seal_ch is None or not idx.block_offsets:
         return out

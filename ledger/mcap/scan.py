@@ -1,14 +1,15 @@
 """The verifying scan of a ledger file: every record checked, the longest valid prefix kept, damage located.
 
 The scan walks the records itself, each read whole by its length field (``chunks.walk``): chunks and message
-indexes are parsed and checked here (a chunk's CRC, one message at the chunk's own time, its index right after it),
-other records by mcap's record classes. What it accepts is the layout the writer lays down (``layout``). After
-DataEnd the summary is checked by the footer and its CRC, not parsed (its chunk index group grows with the file).
+indexes are parsed and checked here (a chunk's CRC, one message at the chunk's own time, its index right after
+it), other records by mcap's record classes. What it accepts is the layout the writer lays down (``layout``).
+After DataEnd the summary is checked by the footer and its CRC, not parsed (its chunk index group grows with
+the file).
 
-What each ledger, snapshot, delta or seal message means is ``ScanTally``'s part, whatever framing carried it. A
-batch must decode, fit its message header and extend the chain; a snapshot that does not fit the chain is ignored
-(a cache); a seal must decode and seal an event already read. The first record that fails marks where damage
-starts (``Recovery``): nothing from it on is kept, and a reopen for append cuts the file there.
+What each ledger, snapshot, delta or seal message means is ``ScanTally``'s part, whatever framing carried it.
+A batch must decode, fit its message header and extend the chain; a snapshot that does not fit the chain is
+ignored (a cache); a seal must decode and seal an event already read. The first record that fails marks where
+damage starts (``Recovery``): nothing from it on is kept, and a reopen for append cuts the file there.
 """
 
 from __future__ import annotations
@@ -75,7 +76,8 @@ class ScanTally:
         self.stats = Stats()
         self.seals: list[SealRecord] = []
         self.key_offsets: set[int] = set()  # snapshots a delta may be based on
-        self.last_key: tuple[int, bytes, int] | None = None  # offset, message, deltas since: a writer resumes it
+        # offset, message, deltas since: a writer resumes it
+        self.last_key: tuple[int, bytes, int] | None = None
         self._verifier = ChainVerifier()
         self._data_ended = False
 
@@ -89,8 +91,8 @@ class ScanTally:
         if self._data_ended:
             self._damage(self.index.data_end, f"summary section damaged ({detail})", bad_seq=False)
         elif start >= size:
-            self._damage(start, "ledger was not closed (file ends after a whole record); recovered by a full scan",
-                         bad_seq=False)
+            self._damage(start, "ledger was not closed (file ends after a whole record); "
+                         "recovered by a full scan", bad_seq=False)
         else:
             self._damage(start, f"torn or unreadable record at byte {start} ({detail})")
 
@@ -165,7 +167,8 @@ class ScanTally:
 def _frame_problem(rec: Message, envs: LedgerBatch, first: int) -> str | None:
     if not envs:
         return "empty batch"
-    if rec.sequence != first & SEQ_MASK or rec.log_time != envs[0].log_time or rec.publish_time != rec.log_time:
+    if (rec.sequence != first & SEQ_MASK or rec.log_time != envs[0].log_time
+            or rec.publish_time != rec.log_time):
         return "message header disagrees with its events"
     return None
 
@@ -173,7 +176,8 @@ def _frame_problem(rec: Message, envs: LedgerBatch, first: int) -> str | None:
 def _parse(opcode: int, content: bytes) -> object:
     """A record other than a chunk or message index, parsed by mcap's record classes."""
     blob = struct.pack("<BQ", opcode, len(content)) + content
-    return next(iter(StreamReader(io.BytesIO(blob), skip_magic=True, record_size_limit=len(blob)).records), None)
+    reader = StreamReader(io.BytesIO(blob), skip_magic=True, record_size_limit=len(blob))
+    return next(iter(reader.records), None)
 
 
 class Scan(ScanTally):
@@ -279,7 +283,8 @@ class Scan(ScanTally):
                 self.seal_ch = rec.id
             else:
                 self.delta_ch = rec.id
-            self.index.data_end = max(self.index.data_end, end)  # written just before the channel's first message
+            # written just before the channel's first message
+            self.index.data_end = max(self.index.data_end, end)
         return True
 
     def _take_metadata(self, rec: Metadata, start: int, end: int) -> bool:
@@ -300,7 +305,8 @@ class Scan(ScanTally):
                 self._damage(start, f"ledger index unreadable ({e})", bad_seq=False)
                 return True
             v = self._verifier
-            self._index_ok = (written.count, written.head) == (v.count, v.head) and start == self.index.data_end
+            chain_ok = (written.count, written.head) == (v.count, v.head)
+            self._index_ok = chain_ok and start == self.index.data_end
         return True
 
     def _take_index(self, content: bytes, start: int, end: int) -> bool:
@@ -314,8 +320,8 @@ class Scan(ScanTally):
         return True
 
     def _take_chunk(self, rec: RawChunk, start: int, end: int, f: io.BufferedReader) -> bool:
-        """A chunk holds exactly one message, whose times it repeats, and passes its CRC; a snapshot chunk that
-        does not (its MessageIndex names the channel) is a cache lost, anything else is damage."""
+        """A chunk holds exactly one message, whose times it repeats, and passes its CRC; a snapshot chunk
+        that does not (its MessageIndex names the channel) is a cache lost, anything else is damage."""
         try:
             records = open_chunk(rec.compression, rec.body, rec.size, rec.crc, True, self._unzstd)
             (msg, *more) = [Message(channel_id=c, sequence=q, log_time=t, publish_time=p, data=d)

@@ -28,8 +28,8 @@ SEAL_SCHEMA: bytes = msgspec.json.Encoder(order="deterministic").encode(
     {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "title": SEAL_SCHEMA_NAME,
-        "description": "The governor's Ed25519 signature over the ledger up to seq (whose event hash is hash); "
-        "key is the signer's public key, hex.",
+        "description": "The governor's Ed25519 signature over the ledger up to seq (whose event hash is "
+        "hash); key is the signer's public key, hex.",
         "type": "object",
         "required": ["seq", "hash", "sig", "key"],
         "properties": {
@@ -61,8 +61,8 @@ def _hex(value: str, n: int) -> bool:
 
 
 def seal_record(seal: Seal, key: str, count: int) -> SealRecord:
-    """The record to store for `seal` made by public key `key` (hex) on a ledger of `count` events; LedgerError
-    (one line) if it is malformed or seals no stored event."""
+    """The record to store for `seal` made by public key `key` (hex) on a ledger of `count` events;
+    LedgerError (one line) if it is malformed or seals no stored event."""
     if not 0 <= seal.seq < count:
         raise LedgerError(f"seal on seq {seal.seq} seals no stored event (the ledger holds {count})")
     for name, value, n in (("hash", seal.hash, 64), ("sig", seal.sig, 128), ("key", key, 64)):

@@ -1,13 +1,13 @@
-"""The ledger as a chunked, indexed MCAP file, readable by the ``mcap`` CLI and Foxglove, recoverable after a crash.
+"""The ledger as a chunked, indexed MCAP file: read by mcap tools and Foxglove, recoverable after a crash.
 
 ``MCAPStore`` meets the store contract (``ledger.store``) over one file laid out as ``layout`` describes: the
-``writer`` appends, the ``reader`` reads through the summary index, the verifying ``scan`` reads what a crash left.
-Opening: in mode ``"r"`` with an intact footer, only the summary offsets, channels and our index are read;
-without a trusted summary (a crash), the file is scanned in full: every chunk's CRC and every batch's chain is
-checked, and the store holds the longest valid prefix of whole batches; ``recovery`` says where damage starts; a
-snapshot that does not open is skipped as a lost cache. ``open_ledger`` always does the full verifying scan. Mode
-``"a"`` scans, cuts the file back to its verified prefix (damaged bytes are kept beside it as
-``<name>.damaged-<offset>``) and appends.
+``writer`` appends, the ``reader`` reads through the summary index, the verifying ``scan`` reads what a crash
+left. Opening: in mode ``"r"`` with an intact footer, only the summary offsets, channels and our index are
+read; without a trusted summary (a crash), the file is scanned in full: every chunk's CRC and every batch's
+chain is checked, and the store holds the longest valid prefix of whole batches; ``recovery`` says where
+damage starts; a snapshot that does not open is skipped as a lost cache. ``open_ledger`` always does the full
+verifying scan. Mode ``"a"`` scans, cuts the file back to its verified prefix (damaged bytes are kept beside
+it as ``<name>.damaged-<offset>``) and appends.
 """
 
 from __future__ import annotations
@@ -53,8 +53,9 @@ class MCAPStore:
     @classmethod
     def create(cls, path: str | os.PathLike[str], fsync: bool = False, batch_schema: bytes = BATCH_SCHEMA
                ) -> MCAPStore:
-        """A new, empty ledger file at ``path``; refuses to overwrite an existing file. ``batch_schema`` is the
-        ledger channel's JSON schema (the writer's own, describing its event kinds; a generic one by default)."""
+        """A new, empty ledger file at ``path``; refuses to overwrite an existing file. ``batch_schema`` is
+        the ledger channel's JSON schema (the writer's own, describing its event kinds; a generic one by
+        default)."""
         p = os.fspath(path)
         try:
             f = locked(open(p, "xb"), p)  # noqa: SIM115  # the writer keeps it open until close()
@@ -67,7 +68,7 @@ class MCAPStore:
 
     @classmethod
     def open(cls, path: str | os.PathLike[str], mode: Mode = "r", fsync: bool = False) -> MCAPStore:
-        """Open a ledger: "r" through its summary index when intact; else a full scan. "a" recovers and appends.
+        """Open a ledger: "r" through its summary index when intact, else a full scan; "a" recovers, appends.
 
         In mode "r" a damaged file raises CorruptLedger (use ``open_ledger`` to read its valid prefix).
         """
@@ -200,8 +201,9 @@ class MCAPStore:
         self.close()
 
 
-def open_ledger(path: str | os.PathLike[str], mode: Mode = "r", fsync: bool = False) -> tuple[MCAPStore, Recovery]:
-    """Open a ledger file after a full verifying scan; a damaged file yields its valid prefix and the report."""
+def open_ledger(path: str | os.PathLike[str], mode: Mode = "r", fsync: bool = False
+                ) -> tuple[MCAPStore, Recovery]:
+    """Open a ledger file after a full verifying scan; a damaged file yields its valid prefix and a report."""
     store = _guarded(MCAPStore._open, os.fspath(path), mode, fsync, True)
     return store, store.recovery
 

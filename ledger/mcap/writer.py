@@ -1,9 +1,9 @@
 """Writing a ledger file record by record, in the layout of ``layout``, one flush per call.
 
 Records are written directly rather than through mcap's ``Writer``: the Writer costs ~3 us a message, cannot
-resume a file, and puts Channel records inside chunks. Owning the state (index, statistics, chunk entries) lets a
-file be resumed in place after a verifying scan: ``resume`` cuts the file back to its verified prefix (damaged
-bytes are kept beside it as ``<name>.damaged-<offset>``) and continues writing there.
+resume a file, and puts Channel records inside chunks. Owning the state (index, statistics, chunk entries)
+lets a file be resumed in place after a verifying scan: ``resume`` cuts the file back to its verified prefix
+(damaged bytes are kept beside it as ``<name>.damaged-<offset>``) and continues writing there.
 """
 
 from __future__ import annotations
@@ -70,7 +70,8 @@ class FileWriter:
                 record.write(rb)
             preamble = rb.end()
             mark = record_bytes(Metadata(name=MARK_NAME, metadata=mark_for(batch_schema)))
-            self.mark_index = MetadataIndex(offset=len(MAGIC) + len(preamble), length=len(mark), name=MARK_NAME)
+            mark_at = len(MAGIC) + len(preamble)
+            self.mark_index = MetadataIndex(offset=mark_at, length=len(mark), name=MARK_NAME)
             f.write(MAGIC + preamble + mark)
             self.pos = self.index.data_end = len(MAGIC) + len(preamble) + len(mark)
         else:
@@ -113,7 +114,8 @@ class FileWriter:
             self.f.write(head)
             self.pos += len(head)
 
-    def _message(self, channel: int, sequence: int, log_time: int, data: bytes, compress: bool = True) -> None:
+    def _message(self, channel: int, sequence: int, log_time: int, data: bytes,
+                 compress: bool = True) -> None:
         if self.chunked:
             blob, entry = self.chunker.frame(self.pos, channel, sequence, log_time, data, compress)
             self.chunks.append(entry)
@@ -127,7 +129,8 @@ class FileWriter:
     def finish(self) -> None:
         """Write the index record, DataEnd, the summary (as mcap.Writer.finish lays it out) and the footer."""
         index = record_bytes(Metadata(name=INDEX_NAME, metadata={"index": self.index.encode()}))
-        metadata_indexes = [self.mark_index, MetadataIndex(offset=self.pos, length=len(index), name=INDEX_NAME)]
+        index_entry = MetadataIndex(offset=self.pos, length=len(index), name=INDEX_NAME)
+        metadata_indexes = [self.mark_index, index_entry]
         data_end = record_bytes(DataEnd(data_section_crc=0))
         summary_start = self.pos + len(index) + len(data_end)
         rb = RecordBuilder()
@@ -149,7 +152,8 @@ class FileWriter:
         group(Opcode.STATISTICS, [Statistics(
             attachment_count=0, channel_count=len(channels), channel_message_counts=dict(st.per_channel),
             chunk_count=len(self.chunks), message_count=st.messages, message_end_time=st.end_time,
-            message_start_time=st.start_time, metadata_count=len(metadata_indexes), schema_count=len(schemas))])
+            message_start_time=st.start_time, metadata_count=len(metadata_indexes),
+            schema_count=len(schemas))])
         group(Opcode.CHUNK_INDEX, [], chunk_index_records(self.chunks))
         group(Opcode.ATTACHMENT_INDEX, [])
         group(Opcode.METADATA_INDEX, metadata_indexes)
@@ -179,7 +183,7 @@ def record_bytes(record: McapRecord) -> bytes:
 
 
 def resume(scan: Scan, f: BinaryIO, fsync: bool) -> FileWriter:
-    """Cut the file back to its verified prefix (keeping damaged bytes beside it) and continue writing there."""
+    """Cut the file back to its verified prefix (damaged bytes kept beside it) and continue writing there."""
     end = scan.index.data_end
     if scan.recovery.first_bad_seq is not None:
         scan.recovery.reason = f"{scan.recovery.reason}; damaged bytes kept in {keep_damaged(scan.path, end)}"
