@@ -1,6 +1,6 @@
-"""Append-only, hash-chained event ledger: envelopes, canonical codec, stores (memory, MCAP) with the governor's
-seals beside the chain, and the one module that signs (``ledger.trust``, imported on its own). Imports nothing of the
-project."""
+"""Append-only, hash-chained event ledger: envelopes, canonical codec, stores (memory, MCAP) with the
+governor's seals beside the chain, and the one module that signs (``ledger.trust``, imported on its own).
+Imports nothing of the project."""
 
 from .chain import ChainCheck, Recovery, seal, verify_chain
 from .codec import LedgerBatch, batch_schema, canonical_bytes, decode_batch, encode_batch
@@ -14,9 +14,9 @@ from .errors import (
     LedgerFileMissing,
     NotALedger,
 )
-from .mcap_scan import BATCH_SCHEMA_NAME
-from .mcap_store import LEDGER_TOPIC, SNAPSHOT_TOPIC, MCAPStore, open_ledger
-from .seal_channel import SEAL_TOPIC
+from .mcap.layout import BATCH_SCHEMA_NAME, LEDGER_TOPIC, SNAPSHOT_TOPIC
+from .mcap.seals import SEAL_TOPIC
+from .mcap.store import MCAPStore, open_ledger
 from .store import LedgerStore, MemoryStore
 
 __all__ = [

@@ -1,18 +1,19 @@
-"""Authorship: the one module that owns signing and certificates (the `cryptography` package; no hand-rolled crypto).
+"""Authorship: the one module that signs and issues certificates (`cryptography`; no hand-rolled crypto).
 
-**Seals.** The hash chain proves integrity, not authorship: anyone can extend it. The governor therefore signs, with
-its Ed25519 key, the last (seq, hash) of every batch it appends: a `Seal`. The chain makes one seal authenticate
-every event before it, so a reader holding the governor's public key accepts an envelope only once a valid seal
-covers it — a seal on a later seq whose hash the chain reaches. Seals travel with each publication and range
-reply and are stored in the ledger file beside the events (never inside the hashed events: a ledger's head hash
-is the same whether or not it was signed, so a signed processes run and an unsigned in-process run can be
-compared hash for hash). The signed message is ``SEAL_CONTEXT || "<seq>:<hash>"``; the context string keeps a
-seal from being mistaken for any other Ed25519 signature made with the same key.
+**Seals.** The hash chain proves integrity, not authorship: anyone can extend it. The governor therefore
+signs, with its Ed25519 key, the last (seq, hash) of every batch it appends: a `Seal`. The chain makes one
+seal authenticate every event before it, so a reader holding the governor's public key accepts an envelope
+only once a valid seal covers it — a seal on a later seq whose hash the chain reaches. Seals travel with each
+publication and range reply and are stored in the ledger file beside the events (never inside the hashed
+events: a ledger's head hash is the same whether or not it was signed, so a signed processes run and an
+unsigned in-process run can be compared hash for hash). The signed message is ``SEAL_CONTEXT ||
+"<seq>:<hash>"``; the context string keeps a seal from being mistaken for any other Ed25519 signature made
+with the same key.
 
-**Certificates.** A site CA (ECDSA P-256, self-signed) issues one certificate per participant whose common name is
-the participant id — the name Zenoh's access control keys its rules on — with subjectAltNames for the hosts a
-listener is reached at (rustls checks them) and both TLS client and server usages (a participant may listen or
-connect). Private keys are written PKCS#8 PEM with mode 0600; nothing here overwrites a file.
+**Certificates.** A site CA (ECDSA P-256, self-signed) issues one certificate per participant whose common
+name is the participant id — the name Zenoh's access control keys its rules on — with subjectAltNames for the
+hosts a listener is reached at (rustls checks them) and both TLS client and server usages (a participant may
+listen or connect). Private keys are written PKCS#8 PEM with mode 0600; nothing here overwrites a file.
 """
 
 from __future__ import annotations
@@ -33,7 +34,6 @@ from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 from .errors import LedgerError
 
 SEAL_CONTEXT = b"forestboard ledger seal v1\n"
-ALGORITHM = "ed25519"
 CERT_DAYS = 3650
 
 
@@ -50,6 +50,7 @@ class Seal(msgspec.Struct, frozen=True, kw_only=True):
 
 
 def seal_message(seq: int, hash_hex: str) -> bytes:
+    """The bytes a seal on (`seq`, `hash_hex`) signs: the context string, then "<seq>:<hash>"."""
     return SEAL_CONTEXT + b"%d:%s" % (seq, hash_hex.encode("ascii"))
 
 
@@ -62,23 +63,28 @@ class Signer:
 
     @classmethod
     def generate(cls) -> Signer:
+        """A signer with a new random Ed25519 key."""
         return cls(Ed25519PrivateKey.generate())
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Signer:
+        """The signer whose private key is the PEM file at `path`; TrustError if it is not an Ed25519 key."""
         key = _load_private(Path(path))
         if not isinstance(key, Ed25519PrivateKey):
             raise TrustError(f"{path}: not an Ed25519 private key")
         return cls(key)
 
     def sign(self, seq: int, hash_hex: str) -> Seal:
+        """The seal over the ledger up to `seq`, whose envelope hash is `hash_hex`."""
         return Seal(seq=seq, hash=hash_hex, sig=self._key.sign(seal_message(seq, hash_hex)).hex())
 
     def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the private key to a new file at `path` (PKCS#8 PEM, mode 0600)."""
         _write_private(Path(path), self._key.private_bytes(
             serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8, serialization.NoEncryption()))
 
     def verifier(self) -> SealVerifier:
+        """A verifier trusting this signer's public key."""
         return SealVerifier.from_hex(self.public_key)
 
 
@@ -91,6 +97,7 @@ class SealVerifier:
 
     @classmethod
     def from_hex(cls, raw_hex: str) -> SealVerifier:
+        """A verifier trusting the raw Ed25519 public key `raw_hex`; TrustError if it is not one."""
         try:
             return cls(Ed25519PublicKey.from_public_bytes(bytes.fromhex(raw_hex)))
         except ValueError as err:
@@ -98,6 +105,7 @@ class SealVerifier:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> SealVerifier:
+        """A verifier trusting the PEM public key file at `path`; TrustError if it is not an Ed25519 key."""
         p = Path(path)
         try:
             data = p.read_bytes()
@@ -121,15 +129,18 @@ class SealVerifier:
         return None
 
     def save(self, path: str | os.PathLike[str]) -> None:
-        data = self._key.public_bytes(serialization.Encoding.PEM, serialization.PublicFormat.SubjectPublicKeyInfo)
+        """Write the trusted public key to a new file at `path` (PEM, mode 0644)."""
+        data = self._key.public_bytes(serialization.Encoding.PEM,
+                                      serialization.PublicFormat.SubjectPublicKeyInfo)
         _write_new(Path(path), data, 0o644)
 
 
 def public_key_hex(key: Ed25519PublicKey) -> str:
+    """The raw bytes of `key`, hex: how a seal names the key that made it."""
     return key.public_bytes(serialization.Encoding.Raw, serialization.PublicFormat.Raw).hex()
 
 
-# -- certificates ------------------------------------------------------------------------------------------------
+# -- certificates --------------------------------------------------------------------------------------------
 
 
 class CertificateAuthority:
@@ -140,22 +151,25 @@ class CertificateAuthority:
 
     @classmethod
     def generate(cls, name: str = "forestboard site CA") -> CertificateAuthority:
+        """A new self-signed site CA (ECDSA P-256) named `name`."""
         key = ec.generate_private_key(ec.SECP256R1())
         subject = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, name)])
         now = _now()
-        cert = (x509.CertificateBuilder().subject_name(subject).issuer_name(subject).public_key(key.public_key())
+        cert = (x509.CertificateBuilder().subject_name(subject).issuer_name(subject)
+                .public_key(key.public_key())
                 .serial_number(x509.random_serial_number()).not_valid_before(now)
                 .not_valid_after(now + datetime.timedelta(days=CERT_DAYS))
                 .add_extension(x509.BasicConstraints(ca=True, path_length=0), critical=True)
                 .add_extension(x509.KeyUsage(digital_signature=True, key_cert_sign=True, crl_sign=True,
                                              content_commitment=False, key_encipherment=False,
-                                             data_encipherment=False, key_agreement=False, encipher_only=False,
-                                             decipher_only=False), critical=True)
+                                             data_encipherment=False, key_agreement=False,
+                                             encipher_only=False, decipher_only=False), critical=True)
                 .sign(key, hashes.SHA256()))
         return cls(key, cert)
 
-    def issue(self, common_name: str, hosts: tuple[str, ...] = ("localhost", "127.0.0.1")) -> tuple[bytes, bytes]:
-        """(certificate PEM, private key PEM) for participant `common_name`, valid for `hosts` (names or IPs)."""
+    def issue(self, common_name: str, hosts: tuple[str, ...] = ("localhost", "127.0.0.1")
+              ) -> tuple[bytes, bytes]:
+        """(certificate PEM, private key PEM) for participant `common_name`, valid for `hosts` (names/IPs)."""
         key = ec.generate_private_key(ec.SECP256R1())
         now = _now()
         alt: list[x509.GeneralName] = []
@@ -177,6 +191,7 @@ class CertificateAuthority:
         return cert.public_bytes(serialization.Encoding.PEM), _key_pem(key)
 
     def save(self, cert_path: Path, key_path: Path) -> None:
+        """Write the CA's certificate (0644) and private key (0600) to new files."""
         _write_new(cert_path, self.cert.public_bytes(serialization.Encoding.PEM), 0o644)
         _write_private(key_path, _key_pem(self.key))
 
@@ -187,11 +202,11 @@ def common_name(cert_pem: bytes) -> str:
     return str(cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)[0].value)
 
 
-# -- files -------------------------------------------------------------------------------------------------------
+# -- files ---------------------------------------------------------------------------------------------------
 
 
 def _now() -> datetime.datetime:
-    return datetime.datetime.now(datetime.timezone.utc) - datetime.timedelta(minutes=5)  # tolerate clock skew
+    return datetime.datetime.now(datetime.UTC) - datetime.timedelta(minutes=5)  # tolerate clock skew
 
 
 def _key_pem(key: ec.EllipticCurvePrivateKey) -> bytes:
@@ -227,7 +242,7 @@ def _write_new(path: Path, data: bytes, mode: int) -> None:
         f.write(data)
 
 
-# -- the key directory -------------------------------------------------------------------------------------------
+# -- the key directory ---------------------------------------------------------------------------------------
 
 
 class KeyDir:
@@ -250,21 +265,27 @@ class KeyDir:
         self.path = Path(path)
 
     def file(self, name: str) -> Path:
+        """The path of file `name` in the directory."""
         return self.path / name
 
     def cert(self, pid: str) -> Path:
+        """The path of participant `pid`'s certificate."""
         return self.path / f"{pid}.pem"
 
     def key(self, pid: str) -> Path:
+        """The path of participant `pid`'s private key."""
         return self.path / f"{pid}.key"
 
     def config(self, pid: str) -> Path:
+        """The path of participant `pid`'s Zenoh config."""
         return self.path / f"{pid}.json5"
 
     def signer(self) -> Signer:
+        """The governor's signer, from its signing key."""
         return Signer.load(self.file(self.SIGNING_KEY))
 
     def verifier(self) -> SealVerifier:
+        """A verifier trusting the governor's public signing key."""
         return SealVerifier.load(self.file(self.SIGNING_PUB))
 
     def require(self, pid: str) -> Path:

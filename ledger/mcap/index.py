@@ -1,10 +1,10 @@
 """Where things are in a ledger file: seq blocks and snapshots -> byte offsets, the head, MCAP statistics.
 
-A cold audit at version v must not scan the file: it needs the offset of the snapshot at or before v and of the
-record holding seq v. Every batch that contains a multiple of ``BLOCK`` (and the first) gets an entry, so a read
-starting anywhere streams at most about one block plus one batch before reaching its first event. The writer
-keeps this in memory and stores it in one Metadata record at close; a scan rebuilds it. The batch after each
-snapshot starts a block too, so an audit's tail read begins at the snapshot's version.
+A cold audit at version v must not scan the file: it needs the offset of the snapshot at or before v and of
+the record holding seq v. Every batch that contains a multiple of ``BLOCK`` (and the first) gets an entry, so
+a read starting anywhere streams at most about one block plus one batch before reaching its first event. The
+writer keeps this in memory and stores it in one Metadata record at close; a scan rebuilds it. The batch after
+each snapshot starts a block too, so an audit's tail read begins at the snapshot's version.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import bisect
 
 import msgspec
 
-from .envelope import GENESIS_HASH
+from ..envelope import GENESIS_HASH
 
 BLOCK = 256
 
@@ -108,8 +108,7 @@ class Stats:
         """Count one message."""
         if log_time < self.start_time or self.messages == 0:
             self.start_time = log_time
-        if log_time > self.end_time:
-            self.end_time = log_time
+        self.end_time = max(self.end_time, log_time)
         counts = self.per_channel
         counts[channel] = counts.get(channel, 0) + 1
         self.messages += 1
