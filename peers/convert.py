@@ -7,7 +7,7 @@ declared without attributes (the governor must not see the prior guess as fact) 
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 
 import msgspec
 import numpy as np
@@ -160,6 +160,3 @@ def site_observation(g: Grounding) -> Observation:
     return Observation(kind="site", node=g.node, attrs=attrs, expansion=children,
                        add_preds=tuple(PredEdge(node=n, pred=p) for n, p in g.add_preds))
 
-
-def cells_of(indices: Iterable[int], width: int) -> list[tuple[int, int]]:
-    return [cell_pair(width, i) for i in indices]

@@ -79,11 +79,6 @@ class Replica:
         frame = self._frames[bisect_right(self._firsts, seq) - 1]
         return next(e for e in _frame_decoder.decode(frame).events if e.seq == seq)
 
-    def frame_bytes(self) -> int:
-        """Bytes of the frames held (shared frames counted once per replica)."""
-        return sum(len(f) for f in self._frames)
-
-
 class DecodedFrames:
     """Ledger frames decoded once for every peer handed the same bytes object (the `size` most recent kept)."""
 

@@ -123,12 +123,6 @@ class CostGrid:
                 self._cache.popitem(last=False)
             return out
 
-    def cost_to_goal(self, goal: Cell) -> FloatGrid:
-        """Cost-to-`goal` (eta = 1) of every cell, inf where unreachable; shape (height, width)."""
-        gx, gy = goal
-        dist = dijkstra(self._graph, directed=True, indices=gy * self.shape[1] + gx)
-        return np.asarray(dist, dtype=np.float64).reshape(self.shape)
-
     def plan(self, start: Cell, goal: Cell, eta_e: float = 1.0, eta_t: float = 1.0) -> Plan:
         """The minimum-energy path from `start` to `goal` (cells as (cx, cy)); raises NoPath."""
         h, w = self.shape

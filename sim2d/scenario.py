@@ -69,10 +69,6 @@ class Rect(msgspec.Struct, frozen=True, kw_only=True):
     x1: float
     y1: float
 
-    def contains(self, p: Point) -> bool:
-        """True if the point lies inside."""
-        return self.x0 <= p[0] < self.x1 and self.y0 <= p[1] < self.y1
-
     def center(self) -> Point:
         """Centre point."""
         return ((self.x0 + self.x1) / 2.0, (self.y0 + self.y1) / 2.0)

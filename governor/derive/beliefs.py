@@ -252,15 +252,6 @@ def surveyed_cells(world: WorldSpec, cache: Derived | None = None) -> frozenset[
     return cells
 
 
-def unknown_cell(state: State, path: Sequence[int], cache: Derived | None = None) -> int | None:
-    """The first path cell whose passability nobody knows: neither surveyed nor sensed free (None if all known)."""
-    world = state.world
-    if world is None:
-        return None
-    surveyed = surveyed_cells(world, cache)
-    return None if surveyed is None else _first_unknown(surveyed, state.sensed, path)
-
-
 def _first_unknown(surveyed: frozenset[int], sensed: dict[int, str], path: Sequence[int]) -> int | None:
     if surveyed.issuperset(path):
         return None

@@ -44,7 +44,6 @@ from typing import Any
 
 ROLES = ("router", "governor", "robot", "source")
 DEFAULT_HOSTS = ("localhost", "127.0.0.1")
-DEFAULT_PORT = 7447
 
 
 def mission_expr(scenario: str, seed: int, method: str | None) -> str:
@@ -54,10 +53,6 @@ def mission_expr(scenario: str, seed: int, method: str | None) -> str:
     if method is not None:
         return mission_id(scenario, seed, method)
     return f"{scenario}-{seed}-$*"
-
-
-def tls_endpoint(host: str = "localhost", port: int = DEFAULT_PORT) -> str:
-    return f"tls/{host}:{port}"
 
 
 def tls_section(ca: Path, cert: Path, key: Path) -> dict[str, Any]:

@@ -280,23 +280,6 @@ class World:
         """Truth query: eta_r^E * sum mu_E(x_k) ds_k over the path (start cell not charged)."""
         return self.scn.robot(robot_id).eta_e * _sum_cost(self.mu_e, cells, self.cell_m)
 
-    def true_trip_time(self, robot_id: str, cells: Sequence[Cell]) -> float:
-        """Truth query: eta_r^T * sum mu_T(x_k) ds_k seconds over the path."""
-        return self.scn.robot(robot_id).eta_t * _sum_cost(self.mu_t, cells, self.cell_m)
-
-    def terrain_patch(self, robot_id: str) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
-        """(cy, cx) index arrays of the cells within the robot's sensor radius, for the caller to read truth from
-        `scn.truth.terrain` into its belief."""
-        b = self._bot(robot_id)
-        r = b.robot.sensor_radius
-        h, w = self.shape
-        c = self.cell_m
-        x0, x1 = max(0, int((b.x - r) // c)), min(w, int((b.x + r) // c) + 1)
-        y0, y1 = max(0, int((b.y - r) // c)), min(h, int((b.y + r) // c) + 1)
-        yy, xx = np.mgrid[y0:y1, x0:x1]
-        near = ((xx + 0.5) * c - b.x) ** 2 + ((yy + 0.5) * c - b.y) ** 2 <= r * r
-        return yy[near].astype(np.int64), xx[near].astype(np.int64)
-
     def cell_index(self, robot_id: str) -> int:
         """Flat index (cy * width + cx) of the cell holding the robot (clamped to the grid)."""
         b = self._bot(robot_id)
