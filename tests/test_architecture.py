@@ -97,7 +97,6 @@ def test_imports_respect_the_layering(path: Path) -> None:
 # that still break it are listed with their size today: they may shrink, never grow, and leave the list once split.
 OVERSIZED_MODULES = {
     "governor/fold/evolve.py": 564, "ledger/mcap_store.py": 504, "peers/robot/robot.py": 457,
-    "sim2d/world/world.py": 602,
 }
 OVERSIZED_FUNCTIONS = {
     "forestboard/commands/scenario.py:draw": 72,

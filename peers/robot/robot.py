@@ -42,8 +42,8 @@ from peers.robot.terrain_belief import TerrainBelief
 from sim2d import NoPath, Scenario
 from sim2d.planner import CostGrid, GridCache
 from sim2d.scenario import rect_mask
-from sim2d.world.world import Event as WorldEvent
-from sim2d.world.world import Observation as WorldObservation
+from sim2d.world.records import Event as WorldEvent
+from sim2d.world.records import Observation as WorldObservation
 from sim2d.world.world import World
 
 _ENDS = (Trigger.COMPLETE, Trigger.FAIL, Trigger.RELEASE)

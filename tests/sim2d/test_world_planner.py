@@ -15,7 +15,8 @@ from sim2d import final_forest, generate, grid_from_array, known_blocked
 from sim2d.errors import NoPath
 from sim2d.planner import CostGrid, path_is_passable
 from sim2d.scenario import Scenario, Terrain
-from sim2d.world.world import Event, Observation, World
+from sim2d.world.records import Event, Observation
+from sim2d.world.world import World
 
 
 def _cell(p: tuple[float, float], c: float) -> tuple[int, int]:
