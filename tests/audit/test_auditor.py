@@ -36,7 +36,7 @@ from replay.auditor.metrics import Metrics
 from sim2d.scenario import rect_mask
 from sim2d.world.world import World
 
-SCN = sim2d.generators.generate("small", 42)
+SCN = sim2d.generate("small", 42)
 TRUTH = Truth(SCN)
 WIDTH = SCN.grid_shape[1]
 FOREST = sim2d.final_forest(SCN)
@@ -287,7 +287,7 @@ def test_the_true_trip_energy_is_what_the_world_drains() -> None:
 
 def test_a_ledger_of_another_scenario_is_refused() -> None:
     with pytest.raises(AuditError):
-        audit_ledger(clean_mission().store, sim2d.generators.generate("small", 43))
+        audit_ledger(clean_mission().store, sim2d.generate("small", 43))
 
 
 def test_forestboard_audit_metrics_prints_json_with_the_state_digest(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
