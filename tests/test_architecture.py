@@ -101,7 +101,6 @@ OVERSIZED_MODULES = {
 OVERSIZED_FUNCTIONS = {
     "forestboard/commands/scenario.py:draw": 72,
     "governor/derive/ect.py:_edges": 75,
-    "sim2d/generators/construction.py:generate_construction": 218, "sim2d/generators/factory.py:generate_factory": 125,
 }
 
 

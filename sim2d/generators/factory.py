@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import msgspec
 import numpy as np
+import numpy.typing as npt
 
 from sim2d import faults as fault_gen
 from sim2d.generators.build import FleetKind, candidates, free_point, make_robot, r2
@@ -148,16 +149,44 @@ def generate_factory(seed: int, stress: float = 0.0) -> Scenario:
     rng = np.random.default_rng([seed, 7001])
     zones, obstacles, stations = _layout(stress)
     zone_by = {z.id: z for z in zones}
-    n_asm = sum(1 for z in zones if z.kind == "assembly")
-    n_dock = sum(1 for z in zones if z.kind == "dock")
     shape = (int(H_M / CELL), int(W_M / CELL))
     blocked = rect_mask([o.rect for o in obstacles], shape, CELL)
+    fleet = tuple(make_robot(rng, f"r{k + 1:02d}", kind, FLEET[kind], (14.5 + 2.0 * k, 2.5))
+                  for k, kind in enumerate(ROSTER))
+    tasks, leaf_ids = _tasks(rng, zones, fleet, stress)
+    groundings = _rework(rng, zone_by, fleet)
+    tasks = _unknown(rng, tasks, leaf_ids, zone_by, blocked, fleet, groundings)
+    hidden = _pallets(rng, zone_by, blocked, stress)
+    truth_terrain = make_terrain(
+        rng, shape, CELL, base_e=15.0, span_e=10.0, base_t=0.8, span_t=0.4, strips=1, strip_factor=2.5, coarse=5
+    )
+    patches = [(rng.uniform(5, 55), rng.uniform(5, 35)) for _ in range(4)]
+    # a survey flags where hidden obstacles may lie, false alarms included: not surveyed, raised σ (sim2d.terrain)
+    suspect = survey_suspects(seed, shape, [rect_mask([o.rect], shape, CELL) for o in hidden])
+    surveyed = ~disc_mask(shape, patches, 4.0) & ~suspect
+    sites = tuple(t.site for t in tasks if t.site is not None)
+    schedule = fault_gen.schedule(
+        rng, n=round(3 + 17 * stress), mix=(0.25, 0.15, 0.25, 0.15, 0.2), horizon=HORIZON,
+        robot_ids=tuple(r.id for r in fleet), task_ids=tuple(leaf_ids), starts=tuple(r.start for r in fleet),
+        sites=sites, size_m=(W_M, H_M), block_m=2.0, hazard_m=4.0,
+    )
+    resources = tuple(sorted({z.resource for z in zones if z.resource}))
+    return Scenario(
+        name="factory", seed=seed, stress=float(stress), tick_s=TICK_S, width_m=W_M, height_m=H_M, cell_m=CELL,
+        robots=fleet, tasks=tuple(tasks), trees=TREES, resources=resources, zones=tuple(zones),
+        stations=tuple(stations), obstacles=tuple(obstacles), prior=make_prior(truth_terrain, surveyed, suspect),
+        surveyed=grid_from_array(surveyed.astype(np.float64), CELL), faults=schedule,
+        truth=Truth(terrain=truth_terrain, hidden_obstacles=tuple(hidden), groundings=tuple(groundings)),
+    )
 
-    robots: list[Robot] = []
-    for k, kind in enumerate(ROSTER):
-        robots.append(make_robot(rng, f"r{k + 1:02d}", kind, FLEET[kind], (14.5 + 2.0 * k, 2.5)))
-    fleet = tuple(robots)
 
+def _tasks(rng: np.random.Generator, zones: list[Zone], fleet: tuple[Robot, ...], stress: float
+           ) -> tuple[list[Task], list[str]]:
+    """The five trees' composites, one per product, each a chain of the tree's leaves (`ORDER`) with the `CROSS`
+    edges between trees; all tasks and the leaf ids."""
+    zone_by = {z.id: z for z in zones}
+    n_asm = sum(1 for z in zones if z.kind == "assembly")
+    n_dock = sum(1 for z in zones if z.kind == "dock")
     tasks: list[Task] = [Task(id=tree, tree=tree, parent=None, kind="composite", label=tree) for tree in TREES]
     leaf_ids: list[str] = []
     for i, prod in enumerate(PRODUCTS):
@@ -166,33 +195,37 @@ def generate_factory(seed: int, stress: float = 0.0) -> Scenario:
             tasks.append(Task(id=comp, tree=tree, parent=tree, kind="composite", label=f"{tree} {prod}"))
             prev: str | None = None
             for name in ORDER[tree]:
-                _, caps, work, energy = LEAVES[name]
                 zone, res = _resources_for(name, i, n_asm, n_dock)
                 preds: list[str] = [prev] if prev else []
-                for a, b in CROSS:
-                    if b == name:
-                        src_tree = LEAVES[a][0]
-                        preds.append(f"{PREFIX[src_tree]}.{prod}.{a}")
+                preds += [f"{PREFIX[LEAVES[a][0]]}.{prod}.{a}" for a, b in CROSS if b == name]
                 site = zone_by[zone].rect.center() if zone else None
-                earliest = 60 * i if name == "pick" else None
-                deadline = int(rng.integers(int(HORIZON * (0.75 - 0.25 * stress)), HORIZON)) if name == "dispatch" else None
-                tid = f"{comp}.{name}"
-                tasks.append(
-                    Task(
-                        id=tid, tree=tree, parent=comp, kind="executable", label=f"{name} {prod}",
-                        preds=tuple(preds), capabilities=caps,
-                        work=r2(work * rng.uniform(0.8, 1.25)), energy=r2(energy * rng.uniform(0.8, 1.25)),
-                        resources=res, zone=zone, site=(r2(site[0]), r2(site[1])) if site else None,
-                        earliest=earliest, deadline=deadline, candidates=candidates(caps, fleet),
-                    )
-                )
-                leaf_ids.append(tid)
-                prev = tid
+                leaf = _leaf(rng, f"{comp}.{name}", name, i, prod, tuple(preds), zone, res, site, fleet, stress)
+                tasks.append(leaf)
+                leaf_ids.append(leaf.id)
+                prev = leaf.id
+    return tasks, leaf_ids
 
-    by_id = {t.id: t for t in tasks}
+
+def _leaf(rng: np.random.Generator, tid: str, name: str, i: int, prod: str, preds: tuple[str, ...],
+          zone: str | None, res: tuple[str, ...], site: tuple[float, float] | None, fleet: tuple[Robot, ...],
+          stress: float) -> Task:
+    """Leaf `name` of product i: work and energy drawn around nominal; picks staggered, dispatches due by a deadline."""
+    tree, caps, work, energy = LEAVES[name]
+    earliest = 60 * i if name == "pick" else None
+    deadline = int(rng.integers(int(HORIZON * (0.75 - 0.25 * stress)), HORIZON)) if name == "dispatch" else None
+    return Task(
+        id=tid, tree=tree, parent=tid.rsplit(".", 1)[0], kind="executable", label=f"{name} {prod}",
+        preds=preds, capabilities=caps,
+        work=r2(work * rng.uniform(0.8, 1.25)), energy=r2(energy * rng.uniform(0.8, 1.25)),
+        resources=res, zone=zone, site=(r2(site[0]), r2(site[1])) if site else None,
+        earliest=earliest, deadline=deadline, candidates=candidates(caps, fleet),
+    )
+
+
+def _rework(rng: np.random.Generator, zone_by: dict[str, Zone], fleet: tuple[Robot, ...]) -> list[Grounding]:
+    """Two products whose measurement fails: the rework and re-inspection its failure reveals, before release."""
     groundings: list[Grounding] = []
-    failing = sorted(rng.choice(len(PRODUCTS), size=2, replace=False).tolist())
-    for i in failing:
+    for i in sorted(rng.choice(len(PRODUCTS), size=2, replace=False).tolist()):
         prod = PRODUCTS[i]
         comp = f"insp.{prod}"
         measure = f"{comp}.measure"
@@ -215,10 +248,17 @@ def generate_factory(seed: int, stress: float = 0.0) -> Scenario:
                 children=(fix, again), add_preds=((f"{comp}.release", again.id),),
             )
         )
+    return groundings
 
+
+def _unknown(rng: np.random.Generator, tasks: list[Task], leaf_ids: list[str], zone_by: dict[str, Zone],
+             blocked: npt.NDArray[np.bool_], fleet: tuple[Robot, ...], groundings: list[Grounding]) -> list[Task]:
+    """The tasks with 30-40% of the leaves not grounded at start; the groundings revealing their truth (sensing the
+    site, or every other one its in-tree predecessor finishing) appended to `groundings`."""
+    by_id = {t.id: t for t in tasks}
+    failing = {g.trigger_node for g in groundings if g.outcome == "fail"}  # a failing inspection never ends "done"
     share = rng.uniform(0.30, 0.40)
-    k = int(round(share * 72)) - 4
-    chosen = sorted(rng.choice(len(leaf_ids), size=k, replace=False).tolist())
+    chosen = sorted(rng.choice(len(leaf_ids), size=round(share * 72) - 4, replace=False).tolist())
     for n, idx in enumerate(chosen):
         t = by_id[leaf_ids[idx]]
         zone = zone_by[t.zone] if t.zone else None
@@ -231,40 +271,22 @@ def generate_factory(seed: int, stress: float = 0.0) -> Scenario:
             capabilities=caps, candidates=candidates(caps, fleet), grounded_at_start=False,
         )
         in_tree = [p for p in t.preds if by_id[p].tree == t.tree]
-        failing = {g.trigger_node for g in groundings if g.outcome == "fail"}
-        if n % 2 == 1 and in_tree and in_tree[0] not in failing:  # a failing inspection never ends "done"
+        if n % 2 == 1 and in_tree and in_tree[0] not in failing:
             g = Grounding(node=t.id, trigger="outcome", trigger_node=in_tree[0], outcome="done", attrs=true)
         else:
             g = Grounding(node=t.id, trigger="sense", site=site, attrs=true)
         groundings.append(g)
         by_id[t.id] = msgspec.structs.replace(t, grounded_at_start=False)
-    tasks = [by_id[t.id] for t in tasks]
+    return [by_id[t.id] for t in tasks]
 
+
+def _pallets(rng: np.random.Generator, zone_by: dict[str, Zone], blocked: npt.NDArray[np.bool_], stress: float
+             ) -> list[Obstacle]:
+    """Hidden pallets dropped in the lanes, more under stress."""
     hidden: list[Obstacle] = []
     free_zones = [zone_by["lane_n"], zone_by["lane_s"], zone_by["lane_c"]]
-    for j in range(2 + int(round(4 * stress))):
+    for j in range(2 + round(4 * stress)):
         z = free_zones[j % len(free_zones)]
         p = free_point(rng, z.rect, blocked, CELL)
         hidden.append(Obstacle(id=f"pallet_{j + 1}", kind="pallet", rect=_r(p[0] - 0.5, p[1] - 0.5, p[0] + 1.5, p[1] + 0.5)))
-
-    truth_terrain = make_terrain(
-        rng, shape, CELL, base_e=15.0, span_e=10.0, base_t=0.8, span_t=0.4, strips=1, strip_factor=2.5, coarse=5
-    )
-    patches = [(rng.uniform(5, 55), rng.uniform(5, 35)) for _ in range(4)]
-    surveyed = ~disc_mask(shape, patches, 4.0)
-    # a survey flags where hidden obstacles may lie, false alarms included: not surveyed, raised σ (sim2d.terrain)
-    surveyed &= ~(suspect := survey_suspects(seed, shape, [rect_mask([o.rect], shape, CELL) for o in hidden]))
-    sites = tuple(t.site for t in tasks if t.site is not None)
-    schedule = fault_gen.schedule(
-        rng, n=int(round(3 + 17 * stress)), mix=(0.25, 0.15, 0.25, 0.15, 0.2), horizon=HORIZON,
-        robot_ids=tuple(r.id for r in fleet), task_ids=tuple(leaf_ids), starts=tuple(r.start for r in fleet),
-        sites=sites, size_m=(W_M, H_M), block_m=2.0, hazard_m=4.0,
-    )
-    resources = tuple(sorted({z.resource for z in zones if z.resource}))
-    return Scenario(
-        name="factory", seed=seed, stress=float(stress), tick_s=TICK_S, width_m=W_M, height_m=H_M, cell_m=CELL,
-        robots=fleet, tasks=tuple(tasks), trees=TREES, resources=resources, zones=tuple(zones),
-        stations=tuple(stations), obstacles=tuple(obstacles), prior=make_prior(truth_terrain, surveyed, suspect),
-        surveyed=grid_from_array(surveyed.astype(np.float64), CELL), faults=schedule,
-        truth=Truth(terrain=truth_terrain, hidden_obstacles=tuple(hidden), groundings=tuple(groundings)),
-    )
+    return hidden
