@@ -100,7 +100,6 @@ OVERSIZED_MODULES = {
 }
 OVERSIZED_FUNCTIONS = {
     "forestboard/commands/scenario.py:draw": 72,
-    "governor/derive/ect.py:_edges": 75,
 }
 
 

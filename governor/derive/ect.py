@@ -150,9 +150,24 @@ def _cut(state: State) -> tuple[dict[str, str], tuple[Unit, ...], dict[str, tupl
 
 def _edges(state: State, cover: dict[str, tuple[str, ...]]) -> set[tuple[str, str, str, str]]:
     """Every (type, a, b, source) coupling between distinct units."""
-    nodes = state.nodes
     declared = state.resources
     out: set[tuple[str, str, str, str]] = set()
+    users, zoned = _node_edges(state, cover, out)
+    for r, us in users.items():
+        spec = declared.get(r)
+        if spec is None or not spec.shareable:
+            _pairs(out, "mutex", us, f"resource:{r}")
+    for z, us in zoned.items():
+        _pairs(out, "spatial", us, f"zone:{z}")
+    _constraint_edges(state, cover, users, zoned, out)
+    return out
+
+
+def _node_edges(state: State, cover: dict[str, tuple[str, ...]], out: set[tuple[str, str, str, str]]
+                ) -> tuple[dict[str, set[str]], dict[str, set[str]]]:
+    """Add the precedence and token-flow edges of the nodes to `out`; the units of the non-terminal nodes requiring
+    each resource and lying in each zone."""
+    nodes = state.nodes
     producers: dict[str, list[str]] = {}
     consumers: dict[str, list[str]] = {}
     users: dict[str, set[str]] = {}  # resource -> units of non-terminal nodes requiring it
@@ -189,12 +204,13 @@ def _edges(state: State, cover: dict[str, tuple[str, ...]]) -> set[tuple[str, st
                     for b in cover[q]:
                         if a != b:
                             out.add(("flow", a, b, src))
-    for r, us in users.items():
-        spec = declared.get(r)
-        if spec is None or not spec.shareable:
-            _pairs(out, "mutex", us, f"resource:{r}")
-    for z, us in zoned.items():
-        _pairs(out, "spatial", us, f"zone:{z}")
+    return users, zoned
+
+
+def _constraint_edges(state: State, cover: dict[str, tuple[str, ...]], users: dict[str, set[str]],
+                      zoned: dict[str, set[str]], out: set[tuple[str, str, str, str]]) -> None:
+    """Add the edges of the verified constraints in force to `out`: a hard order chains its nodes' units, any
+    other couples every pair of the units its scope (nodes, zones, resources) covers."""
     tick = state.tick
     for c in state.constraints.values():
         if c.status not in (ConstraintStatus.VERIFIED_HARD, ConstraintStatus.VERIFIED_SOFT):
@@ -222,7 +238,6 @@ def _edges(state: State, cover: dict[str, tuple[str, ...]]) -> set[tuple[str, st
         for r in c.scope.resources:
             members.update(users.get(r, ()))
         _pairs(out, kind, members, src)
-    return out
 
 
 def _pairs(out: set[tuple[str, str, str, str]], kind: str, units: Iterable[str], source: str) -> None:
