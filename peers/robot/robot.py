@@ -10,7 +10,7 @@ jobs the commits give it, driving and working its body through them, and turning
 observations it reports.
 
 Answers are kept per epoch, so a repeated epoch event (a restarted governor asking again) gets the same answer
-and never a second physics step. Randomness, if any, comes from a numpy Generator seeded from (seed, robot id).
+and never a second physics step. It draws no random numbers.
 
 `t_bids` sums the CPU time of this robot's thread spent planning bids (physics and feedback excluded): the
 robot's share of a mission's proposal time. CPU time, not wall-clock, because in-process robots are threads of
@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-
-import numpy as np
 
 from governor.events import (BranchBlocked, Committed, EpochStarted, Event, FeedbackRecorded, MissionDeclared,
                              MissionEnded, NodeTransitioned, Observation, RobotLost)
@@ -60,7 +58,6 @@ class RobotPeer:
     def __init__(self, robot_id: str, decl: MissionDeclared, scn: Scenario, *, bids_per_epoch: int = 3,
                  grids: GridCache | None = None) -> None:
         self.id = robot_id
-        self.decl = decl
         self.scn = scn
         self.spec = next(r for r in decl.robots if r.id == robot_id)
         self.specs = {r.id: r for r in decl.robots}
@@ -69,7 +66,6 @@ class RobotPeer:
         self.know = Knowledge(decl, scn)
         self.jobs: list[_Job] = []
         self.answers: dict[int, Report] = {}
-        self.rng = np.random.default_rng([decl.seed, int.from_bytes(robot_id.encode(), "little") % (2**32)])
         self.ended = self.lost = False
         self.t_bids = 0.0  # seconds of bid planning (never on the ledger): proposal time, not decision time
         self._reported_sites: set[str] = set()
