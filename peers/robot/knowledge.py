@@ -9,8 +9,15 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass
 
-from governor.events import (ConstraintAdmitted, ConstraintChanged, Event, FeedbackRecorded, MissionDeclared,
-                             NodeGrounded, RobotLost)
+from governor.events import (
+    ConstraintAdmitted,
+    ConstraintChanged,
+    Event,
+    FeedbackRecorded,
+    MissionDeclared,
+    NodeGrounded,
+    RobotLost,
+)
 from governor.model import Anchor, Attributes, ConstraintStatus, NodeSpec
 from sim2d import Scenario
 

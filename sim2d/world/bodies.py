@@ -31,9 +31,30 @@ SENSOR_CAT = 0b10
 class Bot:
     """Mutable physical state of one simulated robot: pose, energy, path segment, task in progress."""
 
-    __slots__ = ("robot", "x", "y", "energy", "body", "moving", "path", "seg", "seg_t", "seg_e", "seg_te",
-                 "seg_done_e", "sx", "sy", "ex", "ey", "task", "work_left", "exec_power", "exec_e", "down_until",
-                 "history")
+    __slots__ = (
+        "body",
+        "down_until",
+        "energy",
+        "ex",
+        "exec_e",
+        "exec_power",
+        "ey",
+        "history",
+        "moving",
+        "path",
+        "robot",
+        "seg",
+        "seg_done_e",
+        "seg_e",
+        "seg_t",
+        "seg_te",
+        "sx",
+        "sy",
+        "task",
+        "work_left",
+        "x",
+        "y",
+    )
 
     def __init__(self, robot: Robot, body: pymunk.Body) -> None:
         self.robot = robot

@@ -46,7 +46,7 @@ class Senses:
     """What one robot has sensed so far: the items it has seen for good, the hazards as it last saw them, and
     where (pose, hazard version) it last sensed."""
 
-    __slots__ = ("bucket", "cands", "seen", "hazard_seen", "sensed_at")
+    __slots__ = ("bucket", "cands", "hazard_seen", "seen", "sensed_at")
 
     def __init__(self) -> None:
         self.bucket: tuple[int, int] = (-1, -1)

@@ -8,6 +8,7 @@ free near a cell are cached per (radius, cell) on the static truth and filtered 
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 
@@ -133,7 +134,7 @@ def sum_cost(field: npt.NDArray[np.float64], cells: Sequence[Cell], cell_m: floa
     """sum field(x_k) ds_k over the path's segments (the start cell not charged)."""
     pts = list(cells)
     total = 0.0
-    for (ax, ay), (bx, by) in zip(pts, pts[1:], strict=False):
+    for (ax, ay), (bx, by) in itertools.pairwise(pts):
         total += float(field[by, bx]) * math.hypot(bx - ax, by - ay) * cell_m
     return total
 
