@@ -96,13 +96,10 @@ def test_imports_respect_the_layering(path: Path) -> None:
 # The size rule (≲400 lines a module, ≲60 lines a function) holds for every module of the project. The rooms
 # that still break it are listed with their size today: they may shrink, never grow, and leave the list once split.
 OVERSIZED_MODULES = {
-    "governor/fold/evolve.py": 564, "peers/robot/robot.py": 457,
-    "sim2d/world/world.py": 602,
+    "governor/fold/evolve.py": 564,
 }
 OVERSIZED_FUNCTIONS = {
     "forestboard/commands/scenario.py:draw": 72,
-    "governor/derive/ect.py:_edges": 75,
-    "sim2d/generators/construction.py:generate_construction": 218, "sim2d/generators/factory.py:generate_factory": 125,
 }
 
 
