@@ -13,28 +13,25 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import threading
 import time
 from collections import Counter
-from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from forestboard.app.methods import method  # noqa: E402
-from forestboard.runtime import tune_gc  # noqa: E402
-from governor.events import AgentAnswered, Committed, EpochEnded, decode_event  # noqa: E402
-from governor.service.journal import Journal  # noqa: E402
-from governor.service.service import GovernorService  # noqa: E402
-from ledger import MemoryStore  # noqa: E402
-from peers.sources.agent import AgentClient  # noqa: E402
-from peers.sources.agent_backends import ScriptedBackend  # noqa: E402
-from peers.bus.memory import MemoryNetwork  # noqa: E402
-from peers.convert import declare  # noqa: E402
-from peers.robot.runner import PeerRunner  # noqa: E402
-from replay.sources import accounts  # noqa: E402
-from sim2d import generate  # noqa: E402
+from forestboard.app.methods import method
+from forestboard.runtime import tune_gc
+from governor.events import AgentAnswered, Committed, EpochEnded, decode_event
+from governor.service.journal import Journal
+from governor.service.service import GovernorService
+from ledger import MemoryStore
+from peers.sources.agent import AgentClient
+from peers.sources.agent_backends import ScriptedBackend
+from peers.bus.memory import MemoryNetwork
+from peers.convert import declare
+from peers.robot.runner import PeerRunner
+from replay.sources import accounts
+from sim2d import generate
 
 
 def run(scenario: str, seed: int, with_agent: bool) -> tuple[list[Any], float, int, float]:

@@ -27,31 +27,31 @@ latest callback stamp) and "verified at all peers" (the latest stamp after the s
 `--ack-every K` makes each peer send one ack message per K batches (carrying the K receive stamps). With K = 1
 (the default) the bench also carries N acks per batch, 12,000 ack messages per second at the defaults, and on a
 2-core machine that load on 25 Python processes is what dominates the latency; with K = 25 (an ack per epoch-sized
-group, as FACTS.md advises: "batch per epoch") the commit fan-out itself is measured.
+group) the commit fan-out itself is measured.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import os
 import queue
 import select
 import statistics
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 import uuid
+from collections.abc import Callable
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+import msgspec
 
-import hashlib  # noqa: E402
-
-import msgspec  # noqa: E402
-
-from peers.bus.zenoh import ZenohBus, keyed_bus, zenoh_config  # noqa: E402
+from forestboard.app.session import free_port
+from ledger.trust import KeyDir, Signer
+from peers.bus.zenoh import ZenohBus, keyed_bus, zenoh_config
 
 HEADER = 12  # seq (4 bytes) + publish monotonic_ns (8 bytes)
 REC = HEADER + 16  # an ack record: the header, the callback's stamp, the stamp once the seal is checked
@@ -67,7 +67,7 @@ def peer_main(index: int, endpoint: str, run: str, ack_every: int, keydir: str, 
     """One peer process: ack ledger batches with (seq, publish stamp, receive stamp) records, `ack_every` batches
     per ack message (1 = an ack per batch). With a key directory: a TLS client as robot rNN that stamps a batch
     only once its seal is checked."""
-    from ledger.trust import KeyDir, Seal, SealVerifier
+    from ledger.trust import Seal, SealVerifier
 
     inbox: queue.SimpleQueue[tuple[bytes, int]] = queue.SimpleQueue()
     rid = robot(index)
@@ -121,129 +121,164 @@ def _keys(tmp: str) -> str:
     return str(d)
 
 
-def main(peers: int, batches: int, size: int, gap_ms: float, ack_every: int, secure: bool,
-         seal: bool = True) -> None:
-    import tempfile
+class Governor:
+    """The publisher side: the governor's session, the peers alive and the acks it has collected (callbacks only
+    record, under a condition the bench waits on), and the signer that seals each batch in secure mode."""
 
-    sys.path.insert(0, str(ROOT / "tests" / "bus"))
-    from bus_support import free_endpoint, wait_for
+    def __init__(self, bus: ZenohBus, signer: Signer | None) -> None:
+        self.bus, self.signer = bus, signer
+        self.acks: list[tuple[str, bytes, int]] = []
+        self.alive: set[str] = set()
+        self.changed = threading.Condition()
+        bus.subscribe(f"fb/{MISSION}/in/**", self._on_ack)
+        bus.watch_alive(f"fb/{MISSION}/alive/*", self._on_alive)
 
-    run = uuid.uuid4().hex[:8]
-    tmp = tempfile.TemporaryDirectory(prefix="bench-bus-")
-    keydir, signer = "", None
-    endpoint = free_endpoint()
-    if secure:
-        from ledger.trust import KeyDir
-
-        keydir = _keys(tmp.name)
-        signer = KeyDir(keydir).signer() if seal else None
-        endpoint = endpoint.replace("tcp/", "tls/")
-        gov = keyed_bus(keydir, "governor", mode="peer", listen=[endpoint], connect=[])
-    else:
-        gov = ZenohBus(zenoh_config(mode="peer", listen=[endpoint]))
-    acks: list[tuple[str, bytes, int]] = []
-    lock = threading.Lock()
-
-    def on_ack(key: str, payload: bytes) -> None:
+    def _on_ack(self, key: str, payload: bytes) -> None:
         now = time.monotonic_ns()
-        with lock:
-            acks.append((key, payload, now))
+        with self.changed:
+            self.acks.append((key, payload, now))
+            self.changed.notify_all()
 
-    alive: set[str] = set()
-    gov.subscribe(f"fb/{MISSION}/in/**", on_ack)
-    gov.watch_alive(f"fb/{MISSION}/alive/*", lambda k, up: alive.add(k) if up else alive.discard(k))
-    procs: list[subprocess.Popen[str]] = []
-    try:
-        t_spawn = time.monotonic()
-        for i in range(peers):
-            procs.append(subprocess.Popen(
-                [sys.executable, __file__, "--peer", str(i), "--endpoint", endpoint, "--run", run,
-                 "--ack-every", str(ack_every), "--keydir", keydir, *([] if seal else ["--no-seal"])],
-                cwd=ROOT, stdout=subprocess.PIPE, text=True))
-        for p in procs:
-            assert p.stdout is not None
-            ok, _, _ = select.select([p.stdout], [], [], 60)
-            assert ok and p.stdout.readline().strip() == "ready", "a peer did not start"
-        assert wait_for(lambda: len(alive) == peers, timeout=30), f"only {len(alive)} peers alive"
-        # warm-up: publish until every peer's subscription is routed and its ack comes back
-        ledger = f"fb/{MISSION}/ledger"
+    def _on_alive(self, key: str, up: bool) -> None:
+        with self.changed:
+            (self.alive.add if up else self.alive.discard)(key)
+            self.changed.notify_all()
 
-        def sealed(body: bytes, seq: int) -> bytes:
-            if signer is None:
-                return body
-            seal = signer.sign(seq, hashlib.sha256(body).hexdigest())
-            return body + SEAL_SEP + msgspec.json.encode(seal)
+    def wait(self, predicate: Callable[[], bool], timeout: float) -> bool:
+        """Whether `predicate` (read under the condition) holds within `timeout` seconds."""
+        with self.changed:
+            return self.changed.wait_for(predicate, timeout)
 
-        warm = 0
-        while True:
-            gov.publish(ledger, sealed((0xFFFFFFFF - warm).to_bytes(4, "big") + time.monotonic_ns().to_bytes(8, "big"),
-                                       0xFFFFFFFF - warm))
-            warm += 1
-            time.sleep(0.01)
-            with lock:
-                if len({k for k, _, _ in acks}) == peers:
-                    break
-            assert time.monotonic() - t_spawn < 90, "peers never all acknowledged"
-        print(f"{peers} peer processes up and routed in {time.monotonic() - t_spawn:.1f} s; "
-              f"{batches} batches of {size} B, {gap_ms} ms apart, an ack per {ack_every} batch(es) per peer; "
-              f"{('mutual TLS, access control, ' + ('signed and verified' if seal else 'no seals')) if secure else 'plain TCP, unsigned'}",
-              flush=True)
-        time.sleep(0.2)
-        with lock:
-            acks.clear()
+    def publish(self, seq: int, body: bytes) -> None:
+        """Publish one batch on the ledger key, with its seal after `SEAL_SEP` when there is a signer."""
+        if self.signer is not None:
+            seal = self.signer.sign(seq, hashlib.sha256(body).hexdigest())
+            body += SEAL_SEP + msgspec.json.encode(seal)
+        self.bus.publish(f"fb/{MISSION}/ledger", body)
 
-        pad = b"b" * max(0, size - HEADER)
-        gap_ns = int(gap_ms * 1e6)
-        next_at = time.monotonic_ns()
-        for seq in range(batches):
-            while (now := time.monotonic_ns()) < next_at:
-                if next_at - now > 300_000:
-                    time.sleep((next_at - now - 200_000) / 1e9)
-            gov.publish(ledger, sealed(seq.to_bytes(4, "big") + time.monotonic_ns().to_bytes(8, "big") + pad, seq))
-            next_at += gap_ns
-        expected = peers * -(-batches // ack_every)
-        wait_for(lambda: len(acks) >= expected, timeout=30)
-        with lock:
-            got = list(acks)
-    finally:
-        for p in procs:  # only the processes this bench spawned
-            if p.poll() is None:
-                p.kill()
-            p.wait(timeout=10)
-            if p.stdout is not None:
-                p.stdout.close()
-        gov.close()
-        tmp.cleanup()
+    def take_acks(self) -> list[tuple[str, bytes, int]]:
+        """The acks collected so far; the list starts again empty."""
+        with self.changed:
+            got, self.acks = self.acks, []
+        return got
 
+
+def open_governor(tmp: str, secure: bool, seal: bool) -> tuple[Governor, str, str]:
+    """The governor's session listening on a free loopback port: (governor, endpoint, key directory or "")."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    if not secure:
+        return Governor(ZenohBus(zenoh_config(mode="peer", listen=[endpoint])), None), endpoint, ""
+    keydir = _keys(tmp)
+    endpoint = endpoint.replace("tcp/", "tls/")
+    bus = keyed_bus(keydir, "governor", mode="peer", listen=[endpoint], connect=[])
+    return Governor(bus, KeyDir(keydir).signer() if seal else None), endpoint, keydir
+
+
+def spawn_peers(peers: int, endpoint: str, run: str, ack_every: int, keydir: str,
+                seal: bool) -> list[subprocess.Popen[str]]:
+    """Start the peer processes and wait until each says it is ready."""
+    procs = [subprocess.Popen(
+        [sys.executable, __file__, "--peer", str(i), "--endpoint", endpoint, "--run", run,
+         "--ack-every", str(ack_every), "--keydir", keydir, *([] if seal else ["--no-seal"])],
+        stdout=subprocess.PIPE, text=True) for i in range(peers)]
+    for p in procs:
+        assert p.stdout is not None
+        ok, _, _ = select.select([p.stdout], [], [], 60)
+        assert ok and p.stdout.readline().strip() == "ready", "a peer did not start"
+    return procs
+
+
+def warm_up(gov: Governor, peers: int, deadline: float) -> None:
+    """Publish warm-up batches until every peer's subscription is routed and its ack has come back."""
+    assert gov.wait(lambda: len(gov.alive) == peers, timeout=30), f"only {len(gov.alive)} peers alive"
+    warm = 0
+    while not gov.wait(lambda: len({k for k, _, _ in gov.acks}) == peers, timeout=0.01):
+        seq = 0xFFFFFFFF - warm
+        gov.publish(seq, seq.to_bytes(4, "big") + time.monotonic_ns().to_bytes(8, "big"))
+        warm += 1
+        assert time.monotonic() < deadline, "peers never all acknowledged"
+
+
+def stream(gov: Governor, batches: int, size: int, gap_ms: float) -> None:
+    """Publish `batches` batches of `size` bytes, `gap_ms` apart, each stamped with its seq and publish time."""
+    pad = b"b" * max(0, size - HEADER)
+    gap_ns = int(gap_ms * 1e6)
+    next_at = time.monotonic_ns()
+    for seq in range(batches):
+        while (now := time.monotonic_ns()) < next_at:
+            if next_at - now > 300_000:
+                time.sleep((next_at - now - 200_000) / 1e9)
+        gov.publish(seq, seq.to_bytes(4, "big") + time.monotonic_ns().to_bytes(8, "big") + pad)
+        next_at += gap_ns
+
+
+def stop(procs: list[subprocess.Popen[str]]) -> None:
+    """Kill the peer processes this bench spawned and reap them."""
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+        p.wait(timeout=10)
+        if p.stdout is not None:
+            p.stdout.close()
+
+
+def report(got: list[tuple[str, bytes, int]], batches: int, peers: int, verified: bool, ack_every: int) -> None:
+    """Print the latencies the acks of the streamed batches carry (warm-up acks left out)."""
     one_way: list[float] = []
     reach_all: dict[int, float] = {}
     rtt_all: dict[int, float] = {}
-    per_batch: dict[int, int] = {}
-    records = [(payload[o:o + REC], t_ack) for _k, payload, t_ack in got for o in range(0, len(payload), REC)]
     checked: dict[int, float] = {}
-    for payload, t_ack in records:
-        seq = int.from_bytes(payload[:4], "big")
-        if seq >= batches:
-            continue  # a late warm-up ack
-        t_pub = int.from_bytes(payload[4:12], "big")
-        t_recv = int.from_bytes(payload[12:20], "big")
-        t_checked = int.from_bytes(payload[20:28], "big")
-        checked[seq] = max(checked.get(seq, 0.0), (t_checked - t_pub) / 1e6)
-        ow = (t_recv - t_pub) / 1e6
-        one_way.append(ow)
-        reach_all[seq] = max(reach_all.get(seq, 0.0), ow)
-        rtt_all[seq] = max(rtt_all.get(seq, 0.0), (t_ack - t_pub) / 1e6)
-        per_batch[seq] = per_batch.get(seq, 0) + 1
+    per_batch: dict[int, int] = {}
+    for _k, payload, t_ack in got:
+        for o in range(0, len(payload), REC):
+            seq, t_pub, t_recv, t_checked = (int.from_bytes(payload[o + a:o + b], "big")
+                                             for a, b in ((0, 4), (4, 12), (12, 20), (20, 28)))
+            if seq >= batches:
+                continue  # a late warm-up ack
+            ow = (t_recv - t_pub) / 1e6
+            one_way.append(ow)
+            reach_all[seq] = max(reach_all.get(seq, 0.0), ow)
+            checked[seq] = max(checked.get(seq, 0.0), (t_checked - t_pub) / 1e6)
+            rtt_all[seq] = max(rtt_all.get(seq, 0.0), (t_ack - t_pub) / 1e6)
+            per_batch[seq] = per_batch.get(seq, 0) + 1
     complete = [s for s, c in per_batch.items() if c == peers]
     print(f"acks received {len(one_way)} / {batches * peers}; batches acked by all peers {len(complete)} / {batches}")
     print(_line("one-way publish -> a peer (ms)", one_way))
     print(_line("commit reaches all peers (ms)", [reach_all[s] for s in complete],
                 "target: median <= 2, p99 <= 10"))
-    if secure and seal:
+    if verified:
         print(_line("commit verified at all peers (ms)", [checked[s] for s in complete],
                     "target: median <= 2.5, p99 <= 10"))
     if ack_every == 1:  # with grouped acks the ack also waits for its group: no round trip to speak of
         print(_line("round trip to the last ack (ms)", [rtt_all[s] for s in complete]))
+
+
+def main(peers: int, batches: int, size: int, gap_ms: float, ack_every: int, secure: bool,
+         seal: bool = True) -> None:
+    """Start the governor and the peers, warm the routes up, stream the batches and print the latencies."""
+    tmp = tempfile.TemporaryDirectory(prefix="bench-bus-")
+    gov, endpoint, keydir = open_governor(tmp.name, secure, seal)
+    procs: list[subprocess.Popen[str]] = []
+    try:
+        t_spawn = time.monotonic()
+        procs = spawn_peers(peers, endpoint, uuid.uuid4().hex[:8], ack_every, keydir, seal)
+        warm_up(gov, peers, deadline=t_spawn + 90)
+        links = ("mutual TLS, access control, " + ("signed and verified" if seal else "no seals")
+                 if secure else "plain TCP, unsigned")
+        print(f"{peers} peer processes up and routed in {time.monotonic() - t_spawn:.1f} s; "
+              f"{batches} batches of {size} B, {gap_ms} ms apart, an ack per {ack_every} batch(es) per peer; "
+              f"{links}", flush=True)
+        time.sleep(0.2)
+        gov.take_acks()
+        stream(gov, batches, size, gap_ms)
+        expected = peers * -(-batches // ack_every)
+        gov.wait(lambda: len(gov.acks) >= expected, timeout=30)
+        got = gov.take_acks()
+    finally:
+        stop(procs)
+        gov.bus.close()
+        tmp.cleanup()
+    report(got, batches, peers, secure and seal, ack_every)
 
 
 if __name__ == "__main__":

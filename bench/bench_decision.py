@@ -26,11 +26,10 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import forestboard.app.methods as methods  # noqa: E402
-from forestboard.runtime import tune_gc  # noqa: E402
-from forestboard.app.session import run_mission  # noqa: E402
+import forestboard.app.methods as methods
+from forestboard.runtime import tune_gc
+from forestboard.app.session import run_mission
 
 # The paper's Table "Full-method runtime instrumentation": seeds, task nodes, epochs, candidate evaluations,
 # candidates per epoch, verify (s), total (s).

@@ -4,19 +4,15 @@
 from __future__ import annotations
 
 import statistics
-import sys
 import time
 from collections.abc import Callable
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "fixtures"))
-
-import synthetic  # noqa: E402  (the synthetic-mission fixture the tests use)
-from governor.derive.ect import derive_ect, ect_summary, hard_closure  # noqa: E402
-from governor.fold.evolve import evolve, fold, initial_state  # noqa: E402
-from governor.derive.frontier import frontier  # noqa: E402
-from governor.derive.scope import affected_scope, outside_scope_bytes  # noqa: E402
-from governor.state.state import State  # noqa: E402
+import synthetic  # bench/synthetic.py, shared with the tests
+from governor.derive.ect import derive_ect, ect_summary, hard_closure
+from governor.fold.evolve import evolve, fold, initial_state
+from governor.derive.frontier import frontier
+from governor.derive.scope import affected_scope, outside_scope_bytes
+from governor.state.state import State
 
 
 def _median_us(fn: Callable[[], object], repeat: int = 200) -> float:

@@ -17,10 +17,6 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
 
 def run(scenario: str, seed: int, method: str, tmp: str) -> tuple[object, str]:
     from forestboard.app.session import run_mission

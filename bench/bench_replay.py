@@ -15,19 +15,15 @@ import argparse
 import os
 import statistics
 import tempfile
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "fixtures"))
-
-import synthetic  # noqa: E402  (the synthetic-mission fixture the tests use)
-from governor.events import EpochEnded, EpochStarted, FeedbackRecorded  # noqa: E402
-from governor.service.journal import Journal, ledger_schema  # noqa: E402
-from ledger import MCAPStore  # noqa: E402
-from replay.rebuild import rebuild  # noqa: E402
+import synthetic  # bench/synthetic.py, shared with the tests
+from governor.events import EpochEnded, EpochStarted, FeedbackRecorded
+from governor.service.journal import Journal, ledger_schema
+from ledger import MCAPStore
+from replay.rebuild import rebuild
 
 
 def write(path: str, n: int) -> float:

@@ -27,17 +27,12 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from forestboard.app.session import free_port
 from governor import keyspace as keys, messages
 from ledger import LedgerError, open_ledger
 from peers.bus.zenoh import ZenohBus, zenoh_config
 from peers.convert import mission_id
 from sim2d import generate
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def count(path: Path) -> int:

@@ -18,8 +18,10 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from ledger import open_ledger
+from replay.rebuild import rebuild
+
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
 METHODS = ("ours", "no-risk-cost")
 COLUMNS = ("safe_completion", "invalid", "invalid_unforeseeable", "epochs", "energy_j", "ledger_mb")
@@ -27,9 +29,6 @@ COLUMNS = ("safe_completion", "invalid", "invalid_unforeseeable", "epochs", "ene
 
 def energy_drawn(ledger: Path) -> float:
     """Σ (capacity − last reported energy) over the declared robots."""
-    from ledger import open_ledger  # noqa: PLC0415 - the project is imported from ROOT, set above
-    from replay.rebuild import rebuild  # noqa: PLC0415
-
     store, _ = open_ledger(ledger)
     try:
         state = rebuild(store).state

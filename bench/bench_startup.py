@@ -23,12 +23,11 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(ROOT), str(ROOT / "tests" / "fixtures")]
+import synthetic  # bench/synthetic.py, shared with the tests
+from governor.service.journal import Journal
+from ledger import MCAPStore
 
-import synthetic  # noqa: E402
-from governor.service.journal import Journal  # noqa: E402
-from ledger import MCAPStore  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def tiny_ledger(path: Path) -> int:

@@ -7,25 +7,21 @@ single-robot assignment with a 40-cell path. Prints medians in µs; not a timed 
 from __future__ import annotations
 
 import statistics
-import sys
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 import msgspec
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "fixtures"))
-
-import synthetic  # noqa: E402  (the synthetic-mission fixture the tests use)
-from governor.derive.beliefs import cell_of, grid_from_array, path_cost, path_ok, travel  # noqa: E402
-from governor.derive.cache import Derived  # noqa: E402
-from governor.events import FeedbackRecorded, Observation  # noqa: E402
-from governor.fold.evolve import evolve, fold, initial_state  # noqa: E402
-from governor.model import NodeState, WorldSpec  # noqa: E402
-from governor.proposals import TravelClaim, assignment  # noqa: E402
-from governor.state.state import State  # noqa: E402
-from governor.verify import verify  # noqa: E402
+import synthetic  # bench/synthetic.py, shared with the tests
+from governor.derive.beliefs import cell_of, grid_from_array, path_cost, path_ok, travel
+from governor.derive.cache import Derived
+from governor.events import FeedbackRecorded, Observation
+from governor.fold.evolve import evolve, fold, initial_state
+from governor.model import NodeState, WorldSpec
+from governor.proposals import TravelClaim, assignment
+from governor.state.state import State
+from governor.verify import verify
 
 SIDE = 120
 
@@ -108,7 +104,8 @@ def main() -> None:
     print(f"state: {len(s.nodes)} nodes ({nodes} executable), {len(s.robots)} robots, {SIDE}x{SIDE} map, "
           f"{len(s.cells)} observed cells, path {len(path)} cells")
     def make() -> object:
-        return msgspec.structs.replace(p, claims=(msgspec.structs.replace(claim, path=tuple(list(path))),))
+        fresh = tuple(list(path))  # noqa: C414  (a new tuple object, so no cache keyed by identity hits)
+        return msgspec.structs.replace(p, claims=(msgspec.structs.replace(claim, path=fresh),))
 
     def make_and_verify() -> object:
         return verify(make(), s, cache=cache)  # type: ignore[arg-type]

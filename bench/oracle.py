@@ -1,13 +1,13 @@
 """The behaviour oracle: re-run a fixed set of missions and compare their ledger heads with the recorded ones.
 
-A refactor of the core must not change a single ledger byte. Lockstep missions are deterministic (DESIGN rule
-7), so the head hash of a ledger is a one-line fingerprint of everything the governor decided; the audited
+A refactor of the core must not change a single ledger byte. Lockstep missions are deterministic (docs/design.md
+rule 7), so the head hash of a ledger is a one-line fingerprint of everything the governor decided; the audited
 metrics (decision time left out) fingerprint the independent auditor the same way. The fixed set is
 factory 42–46 × every method, medium 42–46 × every method, large 42–51 `ours` and xl 42 `ours`.
 
     .venv/bin/python bench/oracle.py                 # re-run everything, compare with bench/oracle_heads.json
     .venv/bin/python bench/oracle.py --only factory  # a subset (scenario name, or scenario:seed:method)
-    .venv/bin/python bench/oracle.py --quick         # 16 runs (~1 min): factory 42 × every method, medium 42
+    .venv/bin/python bench/oracle.py --quick         # 17 runs (~2 min): factory 42 × every method, medium 42
                                                      # ours / global-repair / noisy-agent, large 42 ours
     .venv/bin/python bench/oracle.py --record        # write the file anew (only after an intended change)
 
@@ -25,9 +25,6 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 HEADS = Path(__file__).with_name("oracle_heads.json")
 
 
