@@ -1,8 +1,13 @@
-"""The import rules of DESIGN.md, checked on the source: a change that crosses a boundary fails here."""
+"""The layout of docs/design.md, checked on the source: a change that crosses a boundary fails here.
+
+Three scales of one rule, imports flow one way: between packages (`ALLOWED`), between the subpackages of
+`governor/` and `forestboard/` (`PARTS`), and between modules (no import cycle, counting the imports inside
+functions and those made for type checking only). The size rule covers the packages and `bench/`."""
 
 from __future__ import annotations
 
 import ast
+import importlib.util
 from pathlib import Path
 
 import pytest
@@ -93,7 +98,196 @@ def test_imports_respect_the_layering(path: Path) -> None:
             )
 
 
-# The size rule (≲400 lines a module, ≲60 lines a function) holds for every module of the project. The rooms
+def _module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+MODULES: dict[str, Path] = {_module_name(p): p for p in _sources()}
+
+
+def _resolve(name: str) -> str | None:
+    """The project module `name` denotes (a module, or the package whose `__init__` defines it), if any."""
+    while name and name not in MODULES:
+        name = name.rpartition(".")[0]
+    return name or None
+
+
+def _project_imports(text: str, module: str, package: str) -> set[str]:
+    """Every project module the source of `module` imports: at top level, inside functions, for type checking."""
+    found: set[str] = set()
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, ast.Import):
+            found.update(r for a in node.names if (r := _resolve(a.name)))
+        elif isinstance(node, ast.ImportFrom):
+            base = package.split(".")[: len(package.split(".")) - node.level + 1] if node.level else []
+            origin = ".".join([*base, *([node.module] if node.module else [])])
+            for alias in node.names:
+                target = f"{origin}.{alias.name}"
+                if (r := target if target in MODULES else _resolve(origin)):
+                    found.add(r)
+    found.discard(module)
+    return found
+
+
+def _module_imports(module: str) -> set[str]:
+    """Every project module `module` imports."""
+    path = MODULES[module]
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    return _project_imports(path.read_text(encoding="utf-8"), module, package)
+
+
+GRAPH: dict[str, set[str]] = {m: _module_imports(m) for m in MODULES}
+
+
+# Inside a package, each part (a subpackage; "" for the package's top-level modules) may import the package's
+# top-level modules, itself and the parts listed. governor: the mission model, events, proposals and messages at
+# the top, then the state, the fold and the readers derived from a state, the verifier and the baselines' gate,
+# the decision cycle, the service. forestboard: commands -> app / evaluation / view -> errors, runtime.
+PARTS: dict[str, dict[str, tuple[str, ...]]] = {
+    "governor": {
+        "": (),
+        "state": (),
+        "fold": ("state",),
+        "derive": ("state",),
+        "verify": ("derive", "state"),
+        "gates": ("derive", "state"),
+        "cycle": ("verify", "gates", "derive", "fold", "state"),
+        "service": ("cycle", "fold", "state"),
+    },
+    "forestboard": {
+        "": (),
+        "view": (),
+        "app": ("view",),
+        "evaluation": ("app",),
+        "commands": ("app", "evaluation", "view"),
+    },
+}
+# Inside forestboard, a command module imports no other command module (shared code lives in app/).
+ONE_MODULE_PER_COMMAND = "forestboard.commands"
+
+# Edges that cross the lines above today and are being removed (the command-line split moves the key directory
+# and the agent backends out of commands/ and the governor process off commands.run). Temporary: an entry that
+# no longer matches an import fails `test_the_known_exceptions_are_still_there`, so the list only shrinks.
+KNOWN_CROSSINGS: frozenset[tuple[str, str]] = frozenset({
+    ("forestboard.app.governor_proc", "forestboard.commands.keys"),
+    ("forestboard.app.governor_proc", "forestboard.commands.run"),
+    ("forestboard.app.session", "forestboard.commands.agent"),
+    ("forestboard.app.session", "forestboard.commands.keys"),
+    ("forestboard.commands.agent", "forestboard.commands.run"),
+    ("forestboard.commands.run", "forestboard.commands.keys"),
+})
+
+
+def _part(module: str) -> tuple[str, str]:
+    """(package, part) of a project module: the part is its subpackage, "" for a top-level module."""
+    parts = module.split(".")
+    sub = parts[1] if len(parts) > 1 and (ROOT / parts[0] / parts[1]).is_dir() else ""
+    return parts[0], sub
+
+
+def _crossings() -> set[tuple[str, str]]:
+    """Imports inside a package that go against its `PARTS` order or from one command module to another."""
+    out: set[tuple[str, str]] = set()
+    for src, targets in GRAPH.items():
+        pkg, part = _part(src)
+        if pkg not in PARTS:
+            continue
+        for dst in targets:
+            dst_pkg, dst_part = _part(dst)
+            if dst_pkg != pkg:
+                continue
+            allowed = dst_part in ("", part, *PARTS[pkg][part])
+            between_commands = src != ONE_MODULE_PER_COMMAND and dst != ONE_MODULE_PER_COMMAND and (
+                src.startswith(ONE_MODULE_PER_COMMAND + ".") and dst.startswith(ONE_MODULE_PER_COMMAND + "."))
+            if not allowed or between_commands:
+                out.add((src, dst))
+    return out
+
+
+def test_every_subpackage_imports_only_the_parts_below_it() -> None:
+    assert sorted(_crossings() - KNOWN_CROSSINGS) == []
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[frozenset[str]]:
+    """The strongly connected components of more than one module (Tarjan, iterative), sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[frozenset[str]] = []
+    for root in sorted(graph):
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph[root])))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            node, children = work[-1]
+            child = next(children, None)
+            if child is not None:
+                if child not in index:
+                    index[child] = low[child] = len(index)
+                    stack.append(child)
+                    on_stack.add(child)
+                    work.append((child, iter(sorted(graph.get(child, ())))))
+                elif child in on_stack:
+                    low[node] = min(low[node], index[child])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[node])
+            if low[node] == index[node]:
+                component: set[str] = set()
+                while not component or node not in component:
+                    member = stack.pop()
+                    on_stack.discard(member)
+                    component.add(member)
+                if len(component) > 1:
+                    found.append(frozenset(component))
+    return sorted(found, key=sorted)
+
+
+# Import cycles that exist today, each a temporary exception: the fold's two halves (board_delta and evolve call
+# each other), the command line's composition root (six modules), the evaluation grid and its noisy-agent kinds, and
+# ledger.errors naming chain.Recovery for type checking. A cycle may shrink inside its entry; a new one fails.
+KNOWN_CYCLES: tuple[frozenset[str], ...] = (
+    frozenset({"governor.fold.board_delta", "governor.fold.evolve"}),
+    frozenset({
+        "forestboard.commands.run", "forestboard.app.session", "forestboard.app.governor_proc",
+        "forestboard.commands.keys", "forestboard.commands.agent", "forestboard.app.launch",
+    }),
+    frozenset({"forestboard.evaluation.grid", "forestboard.evaluation.noisy_kinds"}),
+    frozenset({"ledger.chain", "ledger.errors"}),
+)
+
+
+def test_no_import_cycle_outside_the_known_ones() -> None:
+    new = [sorted(c) for c in _cycles(GRAPH) if not any(c <= known for known in KNOWN_CYCLES)]
+    assert new == [], f"import cycles (counting imports inside functions): {new}"
+
+
+def test_the_known_exceptions_are_still_there() -> None:
+    """An exception that no longer exists leaves its list, so a removed crossing or cycle cannot come back."""
+    gone = sorted(KNOWN_CROSSINGS - _crossings())
+    assert gone == [], f"no longer imported: remove {gone} from KNOWN_CROSSINGS"
+    cycles = _cycles(GRAPH)
+    solved = [sorted(k) for k in KNOWN_CYCLES if not any(len(c & k) > 1 for c in cycles)]
+    assert solved == [], f"no longer a cycle: remove {solved} from KNOWN_CYCLES"
+
+
+def test_the_cycle_check_counts_imports_inside_functions() -> None:
+    src = (
+        "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from .envelope import Envelope\n"
+        "def f():\n    from ledger.codec import canonical_bytes\n    import ledger.chain\n"
+    )
+    assert _project_imports(src, "ledger.store", "ledger") == {"ledger.envelope", "ledger.codec", "ledger.chain"}
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}, "e": {"e"}}
+    assert _cycles(graph) == [frozenset({"a", "b", "c"})]
+
+
+# The size rule (≲400 lines a module, ≲60 lines a function) holds for every module of the project and of bench/. The rooms
 # that still break it are listed with their size today: they may shrink, never grow, and leave the list once split.
 OVERSIZED_MODULES = {
     "governor/fold/evolve.py": 564, "ledger/mcap_store.py": 504, "peers/robot/robot.py": 457,
@@ -101,12 +295,16 @@ OVERSIZED_MODULES = {
 }
 OVERSIZED_FUNCTIONS = {
     "forestboard/commands/scenario.py:draw": 72,
+    "bench/synthetic.py:drive": 86,
     "governor/derive/ect.py:_edges": 75,
     "sim2d/generators/construction.py:generate_construction": 218, "sim2d/generators/factory.py:generate_factory": 125,
 }
 
 
-@pytest.mark.parametrize("path", _sources(), ids=lambda p: str(p.relative_to(ROOT)))
+BENCH = sorted((ROOT / "bench").glob("*.py"))
+
+
+@pytest.mark.parametrize("path", _sources() + BENCH, ids=lambda p: str(p.relative_to(ROOT)))
 def test_modules_and_functions_stay_small(path: Path) -> None:
     rel = path.relative_to(ROOT).as_posix()
     text = path.read_text(encoding="utf-8")
@@ -119,7 +317,20 @@ def test_modules_and_functions_stay_small(path: Path) -> None:
             assert length <= limit, f"{rel}: {node.name} has {length} lines"
 
 
-# The robot peer and its process runner know the mission only from ledger events (DESIGN rule 10), never the
+@pytest.mark.parametrize("path", BENCH, ids=lambda p: p.name)
+def test_bench_scripts_import_the_installed_packages(path: Path) -> None:
+    """A bench script edits no `sys.path` and reaches nothing under tests/; it imports (no run) as it stands."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    edits = [n.lineno for n in ast.walk(tree) if isinstance(n, ast.Attribute) and n.attr == "path"
+             and isinstance(n.value, ast.Name) and n.value.id == "sys"]
+    assert edits == [], f"{path.name} touches sys.path on line(s) {edits}"
+    assert not [n for n in _imports(path) if n.split(".")[0] == "tests"], path.name
+    spec = importlib.util.spec_from_file_location(f"bench_{path.stem}", path)
+    assert spec is not None and spec.loader is not None
+    spec.loader.exec_module(importlib.util.module_from_spec(spec))
+
+
+# The robot peer and its process runner know the mission only from ledger events (docs/design.md rule 10), never the
 # governor's State: only proposal sources are typed against it (those the decision cycle calls in-process, and an
 # agent, which folds its own verified replica with evolve).
 _ROBOT_SIDE = ("peers/robot/robot.py", "peers/robot/runner.py", "peers/convert.py")
@@ -188,7 +399,7 @@ def _mutations(tree: ast.Module, names: set[str]) -> list[str]:
 
 @pytest.mark.parametrize("path", sorted((ROOT / "governor").rglob("*.py")), ids=lambda p: str(p.relative_to(ROOT)))
 def test_the_core_keeps_no_module_level_mutable_state(path: Path) -> None:
-    """DESIGN rule 14: a cache is an explicit object the caller passes in (governor.derive.cache.Derived), never a
+    """docs/design.md rule 14: a cache is an explicit object the caller passes in (governor.derive.cache.Derived), never a
     module-level dict, list or set that the module writes to, and never a `global` rebinding."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
     assert _mutations(tree, _module_containers(tree)) == []
