@@ -191,8 +191,8 @@ def _crossings() -> set[tuple[str, str]]:
     out: set[tuple[str, str]] = set()
     for src, targets in GRAPH.items():
         pkg, part = _part(src)
-        if pkg not in PARTS:
-            continue
+        if part not in PARTS.get(pkg, {}):
+            continue  # not ordered (another package), or a new subpackage the test above names
         for dst in targets:
             dst_pkg, dst_part = _part(dst)
             if dst_pkg != pkg:
@@ -203,6 +203,12 @@ def _crossings() -> set[tuple[str, str]]:
             if not allowed or between_commands:
                 out.add((src, dst))
     return out
+
+
+def test_every_subpackage_has_its_place_in_the_order() -> None:
+    for pkg, parts in PARTS.items():
+        subpackages = {p.parent.name for p in (ROOT / pkg).glob("*/__init__.py")}
+        assert subpackages | {""} == set(parts), f"{pkg}: give each subpackage its line in PARTS"
 
 
 def test_every_subpackage_imports_only_the_parts_below_it() -> None:
