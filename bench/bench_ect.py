@@ -37,9 +37,9 @@ def _states() -> dict[str, State]:
 def _report(name: str, s: State) -> None:
     ect = derive_ect(s)
     some = [u.anchor for u in ect.units[:: max(1, len(ect.units) // 5)]]
-    disturbed = [n for n in sorted(s.nodes) if s.nodes[n].executable][:3]
+    disturbed = [n for n in sorted(s.forest.nodes) if s.forest.nodes[n].executable][:3]
     scope = affected_scope(s, ect, disturbed)
-    print(f"{name}: {len(s.nodes)} nodes, {ect_summary(ect)}, scope {len(scope.scope)} nodes")
+    print(f"{name}: {len(s.forest.nodes)} nodes, {ect_summary(ect)}, scope {len(scope.scope)} nodes")
     print(f"  frontier        {_median_us(lambda: frontier(s)):8.1f} us  ({len(frontier(s))} nodes)")
     print(f"  derive_ect      {_median_us(lambda: derive_ect(s)):8.1f} us")
     print(f"  hard_closure    {_median_us(lambda: hard_closure(ect, some)):8.1f} us")

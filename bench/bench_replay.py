@@ -43,8 +43,8 @@ def write(path: str, n: int) -> float:
                 batch = []
         if batch:
             j.append(batch, 0)
-        epoch, tick = j.state.epoch, j.state.tick
-        robots = sorted(j.state.robots)
+        epoch, tick = j.state.clock.epoch, j.state.clock.tick
+        robots = sorted(j.state.board.robots)
         while j.state.version < n:
             epoch += 1
             tick += 10

@@ -35,7 +35,7 @@ def energy_drawn(ledger: Path) -> float:
         state = rebuild(store).state
     finally:
         store.close()
-    return sum(r.capacity - r.energy for r in state.robots.values())
+    return sum(r.capacity - r.energy for r in state.board.robots.values())
 
 
 def run_once(scenario: str, seed: int, method: str, directory: Path) -> dict[str, Any]:

@@ -46,8 +46,8 @@ def xl_state() -> State:
     s = fold(s, list(synthetic.drive(s, seed=1, max_events=400)))
     cells = tuple(int(c) for c in rng.choice(SIDE * 60, size=300, replace=False))
     vals = tuple(float(v) for v in (1.0 + rng.random(2 * len(cells))))
-    r = s.robots["r00"]
-    return evolve(s, FeedbackRecorded(epoch=s.epoch, robot="r00", tick=s.tick, x=r.x, y=r.y, energy=r.energy,
+    r = s.board.robots["r00"]
+    return evolve(s, FeedbackRecorded(epoch=s.clock.epoch, robot="r00", tick=s.clock.tick, x=r.x, y=r.y, energy=r.energy,
                                       observations=(Observation(kind="terrain", cells=cells, values=vals),)))
 
 
@@ -71,31 +71,31 @@ def calibration_us() -> float:
 
 def main() -> None:
     s = xl_state()
-    assert s.world is not None
-    ready = sorted(n for n, v in s.nodes.items() if v.state is NodeState.READY)
+    assert s.belief.world is not None
+    ready = sorted(n for n, v in s.forest.nodes.items() if v.state is NodeState.READY)
     nid = ready[0]
-    attrs = s.nodes[nid].attrs
+    attrs = s.forest.nodes[nid].attrs
     assert attrs is not None
-    rid = next(r for r in sorted(s.robots) if set(attrs.caps) <= set(s.robots[r].caps))
-    robot = s.robots[rid]
-    free = s.tick
+    rid = next(r for r in sorted(s.board.robots) if set(attrs.caps) <= set(s.board.robots[r].caps))
+    robot = s.board.robots[rid]
+    free = s.clock.tick
     if robot.trace:  # move the node's site 39 cells from where the robot will be after its last entry
         last = max(robot.trace, key=lambda e: e.end)
-        prev = s.nodes[last.node].attrs
+        prev = s.forest.nodes[last.node].attrs
         assert prev is not None
         ox, oy, free = prev.x, prev.y, max(free, last.end)
     else:
         ox, oy = robot.x, robot.y
     gx = ox - 39 if ox >= 39 else ox + 39
-    node = s.nodes[nid]
-    s = msgspec.structs.replace(s, nodes={**s.nodes, nid: msgspec.structs.replace(
-        node, attrs=msgspec.structs.replace(attrs, x=gx, y=oy))})
-    attrs = s.nodes[nid].attrs
+    node = s.forest.nodes[nid]
+    s = msgspec.structs.replace(s, forest=msgspec.structs.replace(s.forest, nodes={**s.forest.nodes, nid: msgspec.structs.replace(
+        node, attrs=msgspec.structs.replace(attrs, x=gx, y=oy))}))
+    attrs = s.forest.nodes[nid].attrs
     assert attrs is not None
-    a, b = cell_of(s.world, ox, oy), cell_of(s.world, gx, oy)
+    a, b = cell_of(s.belief.world, ox, oy), cell_of(s.belief.world, gx, oy)
     step = 1 if b > a else -1
     path = tuple(range(a, b + step, step))
-    e, t = path_cost(s, s.robots[rid], path, 1.0)
+    e, t = path_cost(s, s.board.robots[rid], path, 1.0)
     claim = TravelClaim(robot=rid, path=path, energy=e, ticks=t, exec_energy=attrs.energy)
     p = assignment(pid="bench", source=rid, version=s.version, node=nid, coalition=(rid,), claims=(claim,),
                    start=free, end=free + t + int(attrs.work) + 1, resources=attrs.resources)
@@ -104,9 +104,9 @@ def main() -> None:
     assert v.ok, v
     bad = msgspec.structs.replace(p, claims=(msgspec.structs.replace(claim, energy=e / 2),))
     assert not verify(bad, s, cache=cache).ok
-    nodes = sum(1 for n in s.nodes.values() if n.executable)
-    print(f"state: {len(s.nodes)} nodes ({nodes} executable), {len(s.robots)} robots, {SIDE}x{SIDE} map, "
-          f"{len(s.cells)} observed cells, path {len(path)} cells")
+    nodes = sum(1 for n in s.forest.nodes.values() if n.executable)
+    print(f"state: {len(s.forest.nodes)} nodes ({nodes} executable), {len(s.board.robots)} robots, {SIDE}x{SIDE} map, "
+          f"{len(s.belief.cells)} observed cells, path {len(path)} cells")
     def make() -> object:
         return msgspec.structs.replace(p, claims=(msgspec.structs.replace(claim, path=tuple(list(path))),))
 

@@ -2,28 +2,37 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import msgspec
 
 from governor.state.state import State
 
-GROUPS = (
-    "nodes",
-    "tasks",
-    "robots",
-    "locks",
-    "constraints",
-    "proposals",
-    "verifications",
-    "committed",
-    "repairs",
-    "blocked",
-    "cells",
-    "rejections",
-    "inputs_rejected",
+# each record group and scalar by the name the diff reports it under, read from the part of the State holding it
+GROUPS: tuple[tuple[str, Callable[[State], dict[Any, Any]]], ...] = (
+    ("nodes", lambda s: s.forest.nodes),
+    ("tasks", lambda s: s.board.tasks),
+    ("robots", lambda s: s.board.robots),
+    ("locks", lambda s: s.board.locks),
+    ("constraints", lambda s: s.board.constraints),
+    ("proposals", lambda s: s.board.proposals),
+    ("verifications", lambda s: s.board.verifications),
+    ("committed", lambda s: s.books.committed),
+    ("repairs", lambda s: s.books.repairs),
+    ("blocked", lambda s: s.belief.blocked),
+    ("cells", lambda s: s.belief.cells),
+    ("rejections", lambda s: s.board.rejections),
+    ("inputs_rejected", lambda s: s.books.inputs_rejected),
 )
-SCALARS = ("version", "epoch", "tick", "ended", "epochs", "commits")
+SCALARS: tuple[tuple[str, Callable[[State], Any]], ...] = (
+    ("version", lambda s: s.version),
+    ("epoch", lambda s: s.clock.epoch),
+    ("tick", lambda s: s.clock.tick),
+    ("ended", lambda s: s.clock.ended),
+    ("epochs", lambda s: s.books.epochs),
+    ("commits", lambda s: s.books.commits),
+)
 
 
 def _brief(group: str, value: Any) -> Any:
@@ -51,11 +60,11 @@ def _brief(group: str, value: Any) -> Any:
 def diff_states(a: State, b: State) -> dict[str, Any]:
     """{"scalars": {name: [old, new]}, group: {"added": {...}, "removed": [...], "changed": {key: [old, new]}}}."""
     out: dict[str, Any] = {"from": a.version, "to": b.version, "scalars": {}}
-    for name in SCALARS:
-        if getattr(a, name) != getattr(b, name):
-            out["scalars"][name] = [getattr(a, name), getattr(b, name)]
-    for group in GROUPS:
-        da, db = getattr(a, group), getattr(b, group)
+    for name, scalar in SCALARS:
+        if scalar(a) != scalar(b):
+            out["scalars"][name] = [scalar(a), scalar(b)]
+    for group, records in GROUPS:
+        da, db = records(a), records(b)
         if da is db:
             continue
         added = {str(k): _brief(group, db[k]) for k in sorted(db.keys() - da.keys(), key=str)}
@@ -95,7 +104,7 @@ def diff_lines(out: dict[str, Any]) -> list[str]:
     """`diff_states`' result as text lines: + added, - removed, ~ changed (only what changed)."""
     lines = [f"versions {out['from']} -> {out['to']}"]
     lines += [f"  {name}: {_text(old)} -> {_text(new)}" for name, (old, new) in out["scalars"].items()]
-    for group in GROUPS:
+    for group, _ in GROUPS:
         change = out.get(group)
         if change is None:
             continue

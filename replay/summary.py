@@ -25,9 +25,9 @@ def audit_summary(state: State) -> dict[str, Any]:
         "version": state.version,
         "state_digest": state_digest(state),
         "mission": None if m is None else {"id": m.mission, "scenario": m.scenario, "seed": m.seed, "method": m.method},
-        "epoch": state.epoch,
-        "tick": state.tick,
-        "ended": state.ended,
+        "epoch": state.clock.epoch,
+        "tick": state.clock.tick,
+        "ended": state.clock.ended,
         "nodes": node_counts(state),
         "robots": {
             rid: {
@@ -37,20 +37,20 @@ def audit_summary(state: State) -> dict[str, Any]:
                 "status": r.status,
                 "trace": [{"node": e.node, "start": e.start, "end": e.end, "energy": e.energy} for e in r.trace],
             }
-            for rid, r in sorted(state.robots.items())
+            for rid, r in sorted(state.board.robots.items())
         },
         "locks": {
             res: [{"node": lk.node, "holders": list(lk.holders), "start": lk.start, "end": lk.end} for lk in held]
-            for res, held in sorted(state.locks.items())
+            for res, held in sorted(state.board.locks.items())
         },
         "constraints": {
             cid: {"type": c.type, "status": c.status.value, "source": c.source, "until": c.until}
-            for cid, c in sorted(state.constraints.items())
+            for cid, c in sorted(state.board.constraints.items())
         },
-        "repairs": {rid: {"status": r.status, "scope": len(r.scope)} for rid, r in sorted(state.repairs.items())},
-        "commits": state.commits,
-        "failed_checks": dict(sorted(state.rejections.items())),
-        "inputs_rejected": dict(sorted(state.inputs_rejected.items())),
+        "repairs": {rid: {"status": r.status, "scope": len(r.scope)} for rid, r in sorted(state.books.repairs.items())},
+        "commits": state.books.commits,
+        "failed_checks": dict(sorted(state.board.rejections.items())),
+        "inputs_rejected": dict(sorted(state.books.inputs_rejected.items())),
         "ect": ect_summary_of(state),
     }
 
@@ -58,8 +58,8 @@ def audit_summary(state: State) -> dict[str, Any]:
 def node_list(state: State) -> dict[str, dict[str, Any]]:
     """Every node id (sorted) with its state, whether it is executable, and its owner."""
     out: dict[str, dict[str, Any]] = {}
-    for nid in sorted(state.nodes):
-        node, task = state.nodes[nid], state.tasks.get(nid)
+    for nid in sorted(state.forest.nodes):
+        node, task = state.forest.nodes[nid], state.board.tasks.get(nid)
         out[nid] = {"state": node.state.value, "executable": node.executable,
                     "owner": list(task.owner) if task is not None else []}
     return out

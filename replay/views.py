@@ -328,13 +328,13 @@ class _Collector:
         view = self.view
         assert view is not None
         prev = self.prev_nodes
-        for nid, node in state.nodes.items():
+        for nid, node in state.forest.nodes.items():
             if prev.get(nid) is not node.state:
                 prev[nid] = node.state
                 view.node_changes.append((tick, nid, node.state.value))
             if node.executable and node.attrs is not None and nid not in view.sites:
                 view.sites[nid] = (node.attrs.x, node.attrs.y, tick)
-        blocked = set(state.blocked) | set(view.map.static_blocked)
+        blocked = set(state.belief.blocked) | set(view.map.static_blocked)
         for cell in sorted(blocked - self.prev_blocked):
             view.blocked_changes.append((tick, cell, True))
         for cell in sorted(self.prev_blocked - blocked):
@@ -347,7 +347,7 @@ class _Collector:
         window is declared with its interval and shown over it."""
         view = self.view
         assert view is not None
-        for cid, c in state.constraints.items():
+        for cid, c in state.board.constraints.items():
             if cid in self.cons or cid in self.closed:
                 continue
             if c.guard == "window" and c.since is not None and c.status not in DEAD:
@@ -356,7 +356,7 @@ class _Collector:
             elif c.status in LIVE_CONSTRAINT:
                 self.cons[cid] = (tick, c)
         for cid, (start, c) in list(self.cons.items()):
-            now = state.constraints.get(cid)
+            now = state.board.constraints.get(cid)
             if now is None or now.status not in LIVE_CONSTRAINT:
                 end = tick if c.until is None else min(tick, c.until)
                 view.constraints.append(_span(c, start, end))

@@ -61,7 +61,7 @@ def run_governor(args: argparse.Namespace) -> int:
     try:
         service.start()
         t0 = time.monotonic()
-        if not journal.state.ended and not _a_robot_joins(bus, journal, args.join_timeout):
+        if not journal.state.clock.ended and not _a_robot_joins(bus, journal, args.join_timeout):
             print(f"forestboard governor: no robot of mission {journal.state.mission.mission} joined within "  # type: ignore[union-attr]
                   f"{args.join_timeout:g} s (--join-timeout); {path} holds {journal.state.version} event(s), "
                   f"continue it with --resume", file=sys.stderr)
@@ -81,7 +81,7 @@ def _a_robot_joins(bus: Any, journal: Journal, timeout: float) -> bool:
     from governor import keyspace as keys
 
     s = journal.state
-    robots = {rid for rid, r in s.robots.items() if r.status != "lost"}
+    robots = {rid for rid, r in s.board.robots.items() if r.status != "lost"}
     joined = threading.Event()
 
     def seen(key: str, alive: bool) -> None:

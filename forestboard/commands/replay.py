@@ -234,7 +234,7 @@ def _audit(args: argparse.Namespace) -> int:
             return _print_metrics(args, store, result)
         history = node_history(store, args.node, result.version) if args.node else None
         events = _events(store, result.version) if args.json or args.proposal else None
-    if args.node and args.node not in result.state.nodes and not history:
+    if args.node and args.node not in result.state.forest.nodes and not history:
         raise UserError(f"no node {args.node!r} at version {result.version} (list them with --nodes)")
     if args.proposal:
         return _print_proposal(args, events or [])
@@ -244,7 +244,7 @@ def _audit(args: argparse.Namespace) -> int:
     if events is not None:
         out["sources"] = accounts(events)
     if history is not None:
-        node = result.state.nodes.get(args.node)
+        node = result.state.forest.nodes.get(args.node)
         out["node"] = {
             "id": args.node,
             "state": node.state.value if node else None,

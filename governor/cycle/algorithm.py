@@ -35,7 +35,8 @@ from governor.cycle.repair import Repair, local_release, path_and_energy_disturb
 from governor.cycle.selection import Selection
 from governor.cycle.sources import Gate, ProposalSource, RepairSource
 from governor.events import EpochEnded, EpochStarted, Event, MissionEnded
-from governor.fold.evolve import Draft
+from governor.fold.draft import Draft
+from governor.fold.evolve import apply
 from governor.model import NodeState
 from governor.proposals import Proposal
 from governor.state.state import State
@@ -70,9 +71,9 @@ class DecisionCycle:
     def open_epoch(self, state: State, tick: int) -> tuple[list[Event], State]:
         """EpochStarted with the frontier peers may bid on (as the blackboard shows it, `Selection.frontier`)."""
         t0 = self.clock()
-        event = EpochStarted(epoch=state.epoch + 1, tick=tick, frontier=self.selection.frontier(state))
+        event = EpochStarted(epoch=state.clock.epoch + 1, tick=tick, frontier=self.selection.frontier(state))
         d = Draft(state)
-        d.apply(event)
+        apply(d, event)
         self.stats.t_decide += self.clock() - t0
         return [event], d.freeze()
 
@@ -134,7 +135,7 @@ class DecisionCycle:
         completed, abandoned = NodeState.COMPLETED, NodeState.ABANDONED
         committed, running = NodeState.COMMITTED, NodeState.RUNNING
         finished, active = True, False
-        for n in s.nodes.values():
+        for n in s.forest.nodes.values():
             st = n.state
             if st is completed or st is abandoned or not n.executable:
                 continue
@@ -146,7 +147,7 @@ class DecisionCycle:
                 break
         if finished:
             return "all executable nodes completed"
-        idle = epoch - s.progress_epoch
+        idle = epoch - s.books.progress_epoch
         if not active and idle >= self.policy.stall_epochs:
             return f"stalled: no progress for {idle} epochs"
         if s.mission is not None and epoch >= s.mission.params.max_epochs:

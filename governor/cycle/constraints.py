@@ -31,11 +31,11 @@ def admit_hazard(ep: Epoch, rid: str, cells: tuple[int, ...], until: int | None,
     if not cells:
         return
     base = f"hz-{ep.epoch}-{rid}-{min(cells)}"
-    if base in s.constraints:
+    if base in s.board.constraints:
         return
     scope = ConstraintScope(cells=tuple(sorted(set(cells))))
     cand = Constraint(id=base, type="keepout", scope=scope, guard="while-unresolved", check="sensor-covers",
-                      source=rid, status=ConstraintStatus.CANDIDATE, evidence=(f"{rid}@{s.tick}",), until=until,
+                      source=rid, status=ConstraintStatus.CANDIDATE, evidence=(f"{rid}@{s.clock.tick}",), until=until,
                       safety_critical=True)
     if ep.attempt(ConstraintAdmitted(constraint=cand)) is not None:
         return
@@ -47,7 +47,7 @@ def admit_hazard(ep: Epoch, rid: str, cells: tuple[int, ...], until: int | None,
     else:
         status, why = ConstraintStatus.REJECTED, "outside sensor range and without an end"
     ep.emit(ConstraintChanged(id=base, status=status, reason=why))
-    if ok and node is not None and node in s.nodes:
+    if ok and node is not None and node in s.forest.nodes:
         hold = Constraint(id=base + "-hold", type="keepout", scope=ConstraintScope(nodes=(node,), cells=scope.cells),
                           guard="while-unresolved", check="hazard-at-site", source=rid,
                           status=ConstraintStatus.PROTECTIVE, evidence=(base,), until=until, safety_critical=True)
@@ -56,7 +56,7 @@ def admit_hazard(ep: Epoch, rid: str, cells: tuple[int, ...], until: int | None,
 
 def sensor_covers(s: State, rid: str, cells: tuple[int, ...]) -> bool:
     """Every cell is on the map and its centre within the robot's sensor reach of its reported position."""
-    world, robot = s.world, s.robots.get(rid)
+    world, robot = s.belief.world, s.board.robots.get(rid)
     if world is None or robot is None:
         return False
     w, cm = world.mu_e.width, world.mu_e.cell_m
@@ -73,19 +73,19 @@ def sensor_covers(s: State, rid: str, cells: tuple[int, ...]) -> bool:
 def run_lifecycle(ep: Epoch) -> None:
     """Expire constraints whose lifetime is over, then open the declared windows whose time has come."""
     s = ep.state
-    over, rejected, tick = ConstraintStatus.EXPIRED, ConstraintStatus.REJECTED, s.tick
-    due = sorted(cid for cid, c in s.constraints.items()
+    over, rejected, tick = ConstraintStatus.EXPIRED, ConstraintStatus.REJECTED, s.clock.tick
+    due = sorted(cid for cid, c in s.board.constraints.items()
                  if c.until is not None and c.until <= tick and c.status is not over and c.status is not rejected)
     for cid in due:
-        c = s.constraints[cid]
+        c = s.board.constraints[cid]
         if c.status in LIVE_CONSTRAINT or c.status is ConstraintStatus.CANDIDATE:
             ep.emit(ConstraintChanged(id=cid, status=ConstraintStatus.EXPIRED, reason="lifetime over"))
     s = ep.state
-    opening = sorted(cid for cid, c in s.constraints.items()
+    opening = sorted(cid for cid, c in s.board.constraints.items()
                      if c.status is ConstraintStatus.CANDIDATE and c.guard == "window" and c.since is not None
                      and c.since <= tick and (c.until is None or tick < c.until))
     for cid in opening:
-        _open_window(ep, s.constraints[cid])
+        _open_window(ep, s.board.constraints[cid])
 
 
 def _open_window(ep: Epoch, c: Constraint) -> None:
@@ -93,7 +93,7 @@ def _open_window(ep: Epoch, c: Constraint) -> None:
     holds (protective) every unfinished node whose site lies inside it."""
     s = ep.state
     cells = c.scope.cells
-    world = s.world
+    world = s.belief.world
     ok = (c.check == "site-notice" and c.source == "site-ops" and bool(cells) and world is not None
           and all(0 <= x < world.mu_e.width * world.mu_e.height for x in cells))
     status = ConstraintStatus.VERIFIED_HARD if ok else ConstraintStatus.REJECTED
@@ -111,7 +111,7 @@ def _open_window(ep: Epoch, c: Constraint) -> None:
         except ValueError:  # a site off the map is no site under the window
             return False
 
-    held = sorted(nid for nid, n in s.nodes.items()
+    held = sorted(nid for nid, n in s.forest.nodes.items()
                   if n.executable and n.attrs is not None and n.state not in TERMINAL and site_inside(n.attrs))
     if held:
         hold = Constraint(id=c.id + "-hold", type="keepout", scope=ConstraintScope(nodes=tuple(held), cells=cells),

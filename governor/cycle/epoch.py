@@ -18,7 +18,8 @@ import msgspec
 from governor.derive.cache import Derived
 from governor.errors import GovernorError
 from governor.events import AgentAnswered, Event, InputRejected
-from governor.fold.evolve import Draft
+from governor.fold.draft import Draft
+from governor.fold.evolve import apply
 from governor.messages import Report
 from governor.proposals import Proposal
 from governor.state.state import State
@@ -73,7 +74,7 @@ class Epoch:
     @classmethod
     def of(cls, state: State, derived: Derived | None = None) -> Epoch:
         """The working set for closing the epoch `state` is in."""
-        return cls(draft=Draft(state), events=[], epoch=state.epoch, tick=state.tick, derived=derived)
+        return cls(draft=Draft(state), events=[], epoch=state.clock.epoch, tick=state.clock.tick, derived=derived)
 
     @property
     def state(self) -> State:
@@ -82,14 +83,14 @@ class Epoch:
 
     def emit(self, event: Event) -> None:
         """Apply `event` and keep it (it cannot fail here)."""
-        self.draft.apply(event)
+        apply(self.draft, event)
         self.events.append(event)
 
     def attempt(self, event: Event) -> GovernorError | None:
         """Apply an event on a fork of the draft; keep the fork only if it applied."""
         fork = Draft(self.draft.freeze())
         try:
-            fork.apply(event)
+            apply(fork, event)
         except GovernorError as err:
             return err
         self.draft = fork

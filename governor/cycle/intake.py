@@ -102,7 +102,7 @@ def agent_answered(source: str, epoch: int, said: AgentSaid, proposals: list[Pro
 
 def record_lost(ep: Epoch, owners: OwnerIndex, rid: str, reason: str) -> set[str]:
     """RobotLost for a known robot not lost yet; its active work is disturbed."""
-    robot = ep.state.robots.get(rid)
+    robot = ep.state.board.robots.get(rid)
     if robot is None or robot.status == "lost":
         return set()
     ep.emit(RobotLost(robot=rid, epoch=ep.epoch, reason=reason))
@@ -135,16 +135,16 @@ def refusal(s: State, epoch: int, rid: str, rep: Report) -> str | None:
     fb = rep.feedback
     if fb.robot != rid:
         return f"spoofed: report names robot {fb.robot!r}"
-    if rid not in s.robots:
+    if rid not in s.board.robots:
         return "unknown robot"
-    if s.robots[rid].status == "lost":
+    if s.board.robots[rid].status == "lost":
         return "robot was declared lost"
     if fb.epoch != epoch:
         return f"stale: report for epoch {fb.epoch}, open epoch is {epoch}"
     if not all(math.isfinite(v) for v in (fb.x, fb.y, fb.energy, fb.progress)) or fb.energy < 0:
         return "malformed: non-finite or negative pose/energy/progress"
     for ob in fb.observations:
-        why = terrain_problem(s.world, ob) if ob.kind == "terrain" else None
+        why = terrain_problem(s.belief.world, ob) if ob.kind == "terrain" else None
         if why is not None:
             return why
     return None
@@ -158,7 +158,7 @@ def _transitions(ep: Epoch, policy: Policy, rid: str, fb: FeedbackRecorded) -> s
             if not _owned(policy, ep.state, nid, rid):
                 ep.reject(rid, "feedback", f"not owner: {trigger.value} of {nid!r}")
                 continue
-            node = ep.state.nodes[nid]
+            node = ep.state.forest.nodes[nid]
             if trigger is Trigger.START and node.state is not NodeState.COMMITTED:
                 continue
             if (node.state, trigger) not in TRANSITIONS:
@@ -172,11 +172,11 @@ def _transitions(ep: Epoch, policy: Policy, rid: str, fb: FeedbackRecorded) -> s
 
 def _owned(policy: Policy, s: State, nid: str, rid: str) -> bool:
     """Whether `rid` may report on `nid` (a flat blackboard keeps no owners, so any robot may)."""
-    if nid not in s.nodes:
+    if nid not in s.forest.nodes:
         return False
     if policy.blackboard is BlackboardMode.FLAT:
         return True
-    task = s.tasks.get(nid)
+    task = s.board.tasks.get(nid)
     return task is not None and rid in task.owner
 
 
@@ -188,12 +188,12 @@ def _ground(ep: Epoch, policy: Policy, rid: str, ob: Observation, tick: int) -> 
     nid = ob.node
     if nid is None:
         return
-    if nid not in s.nodes:
-        if ob.attrs is None and ob.expansion and not any(c.id in s.nodes for c in ob.expansion):
+    if nid not in s.forest.nodes:
+        if ob.attrs is None and ob.expansion and not any(c.id in s.forest.nodes for c in ob.expansion):
             _apply_grounding(ep, rid, NodeGrounded(node=nid, expansion=ob.expansion, add_preds=ob.add_preds,
                                                    source=rid, tick=tick))
         return
-    if s.nodes[nid].attrs is not None or not s.nodes[nid].executable:
+    if s.forest.nodes[nid].attrs is not None or not s.forest.nodes[nid].executable:
         return
     attrs = ob.attrs
     if attrs is None:

@@ -34,12 +34,12 @@ class OwnerIndex:
     def begin(self, state: State) -> None:
         """Start an epoch on `state`: take the carried index if it was made for exactly these dicts."""
         carried, self.carried, self.current = self.carried, None, None
-        if carried is not None and carried[0] is state.tasks and carried[1] is state.nodes:
+        if carried is not None and carried[0] is state.board.tasks and carried[1] is state.forest.nodes:
             self.current = carried[2]
 
     def active_of(self, state: State, rid: str) -> set[str]:
         """The active nodes `rid` owns in `state` (building the index on first use)."""
-        nodes, tasks, committed, running = state.nodes, state.tasks, NodeState.COMMITTED, NodeState.RUNNING
+        nodes, tasks, committed, running = state.forest.nodes, state.board.tasks, NodeState.COMMITTED, NodeState.RUNNING
         if self.current is None:
             self.current = {}
             for t in tasks.values():
@@ -57,7 +57,7 @@ class OwnerIndex:
         owners = self.current
         if owners is None:
             return
-        tasks = final.tasks
+        tasks = final.board.tasks
         for ev in events:
             if type(ev) is Committed:
                 for n in written_nodes(ev.delta_f, ev.delta_b):
@@ -65,4 +65,4 @@ class OwnerIndex:
                     if t is not None:
                         for o in t.owner:
                             owners.setdefault(o, set()).add(n)
-        self.carried = (tasks, final.nodes, owners)
+        self.carried = (tasks, final.forest.nodes, owners)

@@ -38,15 +38,15 @@ def path_and_energy_disturbances(ep: Epoch) -> set[str]:
 
     s = ep.state
     bad = forbidden_cells(s, ep.derived)
-    blocked = s.blocked
+    blocked = s.belief.blocked
     out: set[str] = set()
-    for rid in sorted(s.robots):
-        r = s.robots[rid]
+    for rid in sorted(s.board.robots):
+        r = s.board.robots[rid]
         if r.status == "lost" or not r.trace:
             continue
-        pending = [e for e in r.trace if s.nodes[e.node].state is NodeState.COMMITTED]
+        pending = [e for e in r.trace if s.forest.nodes[e.node].state is NodeState.COMMITTED]
         for e in r.trace:
-            if s.nodes[e.node].state in ACTIVE and (
+            if s.forest.nodes[e.node].state in ACTIVE and (
                 not bad.isdisjoint(e.path) or not blocked.keys().isdisjoint(e.path)
             ):
                 out.add(e.node)
@@ -92,12 +92,12 @@ class Repair:
 
     def _defer_or_block(self, ep: Epoch, pending: set[str], rid: str) -> None:
         """Release or retry disturbed work nobody took; block the branch of what is left."""
-        nodes = ep.state.nodes
+        nodes = ep.state.forest.nodes
         needs = sorted(n for n in pending if nodes[n].state in _DEFERRABLE)
         if needs:
             if self.selection.select_and_commit(ep, [defer_proposal(ep.state, needs, rid)]):
                 pending -= set(needs)
-        nodes = ep.state.nodes
+        nodes = ep.state.forest.nodes
         blockable = sorted(n for n in pending if nodes[n].state in _BLOCKABLE)
         if blockable:
             blocked = BranchBlocked(repair=rid, nodes=tuple(blockable), reason="no verified repair", tick=ep.tick)
@@ -109,7 +109,7 @@ def local_release(ep: Epoch, disturbed: list[str]) -> None:
     """Without structural repair: a lost robot's commitments go back to the frontier; failed work stays failed."""
     s = ep.state
     for nid in disturbed:
-        if s.nodes[nid].state in ACTIVE:
+        if s.forest.nodes[nid].state in ACTIVE:
             ep.attempt(NodeTransitioned(node=nid, trigger=Trigger.RELEASE, tick=ep.tick, reason="owner lost"))
 
 
@@ -117,7 +117,7 @@ def defer_proposal(s: State, nodes: list[str], repair: str) -> Proposal:
     """Release active or failed work back to the frontier (kind DEFER): the smallest verified repair."""
     changes = []
     for n in nodes:
-        trig = Trigger.RETRY if s.nodes[n].state is NodeState.FAILED else Trigger.RELEASE
+        trig = Trigger.RETRY if s.forest.nodes[n].state is NodeState.FAILED else Trigger.RELEASE
         changes.append(NodeChange(node=n, trigger=trig))
     return Proposal(
         id=f"{repair}-defer",

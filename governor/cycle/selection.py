@@ -102,7 +102,7 @@ class Selection:
         """Record proposals as received without deciding on them (the first copy of each id not yet recorded)."""
         if self.governed:
             for p in {q.id: q for q in proposals}.values():
-                if p.id not in ep.state.proposals:
+                if p.id not in ep.state.board.proposals:
                     ep.emit(ProposalReceived(epoch=ep.epoch, proposal=p))
 
     def _verify(self, ep: Epoch, p: Proposal) -> Verdict:
@@ -124,7 +124,7 @@ class Selection:
             ep.emit(VerificationRecorded(epoch=ep.epoch, verdict=verdict, nodes=about[p.id], source=p.source))
 
     def _commit(self, ep: Epoch, p: Proposal) -> bool:
-        if ep.attempt(committed(p, epoch=ep.epoch, tick=ep.state.tick)) is not None:
+        if ep.attempt(committed(p, epoch=ep.epoch, tick=ep.state.clock.tick)) is not None:
             return False
         ep.commits += 1
         self.stats.commits += 1

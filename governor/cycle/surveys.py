@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import math
 
-from governor.fold.evolve import Draft
 from governor.model import Anchor, Attributes, Contract, Node, NodeSpec, NodeState, Trigger
 from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind
+from governor.state.forest import preds_done
 from governor.state.state import State
 
 DIAGNOSTIC_PREFIXES = ("diag.", "scout.")
@@ -56,13 +56,12 @@ def survey_proposals(s: State, limit: int) -> list[Proposal]:
     """Up to `limit` surveys, one per ungrounded executable node whose predecessors are all done (in id order)."""
     if limit <= 0:
         return []
-    view = Draft(s)
     out: list[Proposal] = []
     open_ = NodeState.OPEN
-    waiting = sorted(n for n, v in s.nodes.items() if v.attrs is None and v.state is open_ and v.executable)
+    waiting = sorted(n for n, v in s.forest.nodes.items() if v.attrs is None and v.state is open_ and v.executable)
     for nid in waiting:
-        node = s.nodes[nid]
-        if node.contract.site_hint is None or node.parent is None or not view.preds_done(node):
+        node = s.forest.nodes[nid]
+        if node.contract.site_hint is None or node.parent is None or not preds_done(s.forest.nodes, node):
             continue
         p = _survey(s, node)
         if p is not None:
@@ -76,14 +75,14 @@ def _survey(s: State, node: Node) -> Proposal | None:
     """The next survey of `node`: none while the last one is pending, else the next search point not blocked."""
     assert node.parent is not None and node.contract.site_hint is not None
     nid, prefix = node.id, f"diag.{node.id}."
-    tried = sorted((c for c in s.nodes[node.parent].children if c.startswith(prefix)),
+    tried = sorted((c for c in s.forest.nodes[node.parent].children if c.startswith(prefix)),
                    key=lambda c: int(c[len(prefix):]))
-    last = s.nodes[tried[-1]] if tried else None
+    last = s.forest.nodes[tried[-1]] if tried else None
     changes: tuple[NodeChange, ...] = ()
     if last is not None and last.state is not NodeState.COMPLETED:
         anchor = last.contract.anchor
         stale = last.state is NodeState.READY and anchor is not None and s.mission is not None and (
-            s.tick - anchor.earliest >= SURVEY_STALE_EPOCHS * s.mission.params.epoch_ticks)
+            s.clock.tick - anchor.earliest >= SURVEY_STALE_EPOCHS * s.mission.params.epoch_ticks)
         if not stale:
             return None
         changes = (NodeChange(node=last.id, trigger=Trigger.ABANDON),)  # nobody could reach it: move on
@@ -94,7 +93,7 @@ def _survey(s: State, node: Node) -> Proposal | None:
     k, point = found
     diag = f"{prefix}{k}"
     spec = NodeSpec(id=diag, parent=node.parent, tree=node.tree, executable=True,
-                    contract=Contract(summary=f"diagnostic survey of {nid}", anchor=Anchor(earliest=s.tick)),
+                    contract=Contract(summary=f"diagnostic survey of {nid}", anchor=Anchor(earliest=s.clock.tick)),
                     attrs=Attributes(x=point[0], y=point[1], caps=(), work=1.0, energy=0.0))
     scope = {diag, nid, node.parent} | {c.node for c in changes}
     return Proposal(id=f"survey-{diag}", kind=ProposalKind.DIAGNOSE, source="governor", version=s.version,
@@ -104,14 +103,14 @@ def _survey(s: State, node: Node) -> Proposal | None:
 
 def _search_point(s: State, hint: tuple[float, float], k: int) -> tuple[int, tuple[float, float]] | None:
     """The first search point from the k-th on, clamped to the map, whose cell is not known blocked."""
-    world = s.world
+    world = s.belief.world
     while k < SURVEY_ATTEMPTS:
         x, y = survey_point(hint, k)
         if world is not None:
             x = min(max(x, 0.0), world.mu_e.width * world.mu_e.cell_m - 1e-6)
             y = min(max(y, 0.0), world.mu_e.height * world.mu_e.cell_m - 1e-6)
             cell = int(y // world.mu_e.cell_m) * world.mu_e.width + int(x // world.mu_e.cell_m)
-            if cell in s.blocked:
+            if cell in s.belief.blocked:
                 k += 1
                 continue
         return k, (x, y)

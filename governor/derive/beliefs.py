@@ -1,13 +1,13 @@
 """The verifier's view of the world belief B^world: the declared prior grids plus what peers reported since.
 
-Terrain beliefs learn: `state.cells` holds every cell a robot measured, its (μ, σ) per field fused by the fold
+Terrain beliefs learn: `state.belief.cells` holds every cell a robot measured, its (μ, σ) per field fused by the fold
 from the prior with each reading m by the Gaussian (Kalman) update of governor.state.belief,
 μ' = (μ/σ² + m/s²)/(1/σ² + 1/s²), σ'² = 1/(1/σ² + 1/s²), s the declared sensor noise. This module reads
 those cells over the prior, so Ω prices μ + βσ on what has been measured.
 
 Ω evaluates a proposal's travel claim against *beliefs*, never truth (DESIGN rule 8, Assumption 1), so this module
 is the only place that reads terrain. A `Grid` is decoded from its row-major float64 LE bytes once per world; the
-risk-aware per-cell cost field (μ_E + βσ_E, μ_T + βσ_T) merged with the observed cell overrides in `state.cells`
+risk-aware per-cell cost field (μ_E + βσ_E, μ_T + βσ_T) merged with the observed cell overrides in `state.belief.cells`
 once per (world, cells dict, β) — `evolve` replaces a dict whenever it writes to it, so identity is a sound version
 key and one field serves every candidate of an epoch. Forbidden cells (verified-hard keepouts, live protective
 holds) are derived once per constraints dict and tick. All a path is judged against is gathered once per state in a
@@ -22,7 +22,7 @@ Travel model (appendix, E_trav and Δt_trav), the same convention as the sim2d p
 over a path (x_0, ..., x_n) of 8-connected cells: x_0 is the cell the robot stands in and is not charged
 (Δs_0 = 0), Δs_k is `cell_m` for an axis step and `cell_m·√2` for a diagonal step. Δt is in seconds; ticks are
 ⌈Δt / tick_s⌉. A diagonal step may not cut the corner of a known-blocked or forbidden cell. Where the mission has
-no world (`state.world is None`, synthetic missions) travel is free and any path, including the empty one, is
+no world (`state.belief.world is None`, synthetic missions) travel is free and any path, including the empty one, is
 accepted."""
 
 from __future__ import annotations
@@ -114,12 +114,12 @@ def cell_center(world: WorldSpec, cell: int, cache: Derived | None = None) -> tu
 
 def belief(state: State, cell: int, cache: Derived | None = None) -> CellBelief:
     """The believed terrain of `cell`: the observed override if any, else the prior."""
-    if state.world is None:
+    if state.belief.world is None:
         raise ValueError("the mission declares no world")
-    override = state.cells.get(cell)
+    override = state.belief.cells.get(cell)
     if override is not None:
         return override
-    bm = belief_map(state.world, cache)
+    bm = belief_map(state.belief.world, cache)
     if not 0 <= cell < bm.n:
         raise ValueError(f"cell {cell} is off the map")
     me, se, mt, st = (float(v) for v in bm.prior[cell])
@@ -129,10 +129,10 @@ def belief(state: State, cell: int, cache: Derived | None = None) -> CellBelief:
 def cost_field(state: State, beta: float, cache: Derived | None = None) -> FloatArray:
     """Per-cell risk-aware costs (cells, 2): [μ_E + βσ_E, μ_T + βσ_T] with observed overrides (cached); a new
     cells dict is laid over the last field of the same world and β, writing only the cells that changed."""
-    world = state.world
+    world = state.belief.world
     if world is None:
         raise ValueError("the mission declares no world")
-    cells = state.cells
+    cells = state.belief.cells
     key = (id(world), id(cells), beta)
     hit = cache.fields.get(key) if cache is not None else None
     if hit is not None and hit[0] is world and hit[1] is cells:
@@ -185,12 +185,12 @@ def _cost_rows(state: State, beta: float, cache: Derived | None) -> tuple[list[f
 
 def forbidden_cells(state: State, cache: Derived | None = None) -> frozenset[int]:
     """Cells no path may enter: verified-hard keepouts and live protective holds (cached per constraints, tick)."""
-    cs = state.constraints
-    key = (id(cs), state.tick)
+    cs = state.board.constraints
+    key = (id(cs), state.clock.tick)
     hit = cache.forbidden.get(key) if cache is not None else None
     if hit is not None and hit[0] is cs:
         return hit[1]  # type: ignore[no-any-return]
-    result = constraint_index(cs, state.tick, cache).forbidden
+    result = constraint_index(cs, state.clock.tick, cache).forbidden
     if cache is not None:
         remember(cache.forbidden, key, (cs, result))
     return result
@@ -254,11 +254,11 @@ def surveyed_cells(world: WorldSpec, cache: Derived | None = None) -> frozenset[
 
 def unknown_cell(state: State, path: Sequence[int], cache: Derived | None = None) -> int | None:
     """The first path cell whose passability nobody knows: neither surveyed nor sensed free (None if all known)."""
-    world = state.world
+    world = state.belief.world
     if world is None:
         return None
     surveyed = surveyed_cells(world, cache)
-    return None if surveyed is None else _first_unknown(surveyed, state.sensed, path)
+    return None if surveyed is None else _first_unknown(surveyed, state.belief.sensed, path)
 
 
 def _first_unknown(surveyed: frozenset[int], sensed: dict[int, str], path: Sequence[int]) -> int | None:
@@ -278,28 +278,28 @@ class BeliefView:
                  "forbidden")
 
     def __init__(self, state: State, beta: float, cache: Derived | None) -> None:
-        world = state.world
+        world = state.belief.world
         assert world is not None
-        self.world, self.cells, self.beta = world, state.cells, beta
-        self.constraints, self.tick = state.constraints, state.tick
+        self.world, self.cells, self.beta = world, state.belief.cells, beta
+        self.constraints, self.tick = state.board.constraints, state.clock.tick
         self.bm = belief_map(world, cache)
         self.rows = _cost_rows(state, beta, cache)
-        self.blocked, self.sensed = state.blocked, state.sensed
+        self.blocked, self.sensed = state.belief.blocked, state.belief.sensed
         self.surveyed = surveyed_cells(world, cache)
         self.forbidden = forbidden_cells(state, cache)
 
     def of(self, state: State, beta: float) -> bool:
         """True if this view was built from exactly the belief inputs of `state` at `beta`."""
         return (
-            self.world is state.world and self.cells is state.cells and self.sensed is state.sensed
-            and self.blocked is state.blocked and self.constraints is state.constraints and self.tick == state.tick
+            self.world is state.belief.world and self.cells is state.belief.cells and self.sensed is state.belief.sensed
+            and self.blocked is state.belief.blocked and self.constraints is state.board.constraints and self.tick == state.clock.tick
             and self.beta == beta
         )
 
 
 def belief_view(state: State, beta: float, cache: Derived | None = None) -> BeliefView:
     """The BeliefView of `state` (the last one is remembered in `cache`); ValueError if it declares no world."""
-    if state.world is None:
+    if state.belief.world is None:
         raise ValueError("the mission declares no world")
     hit = cache.view if cache is not None else None
     if hit is not None and hit.of(state, beta):
@@ -311,9 +311,9 @@ def belief_view(state: State, beta: float, cache: Derived | None = None) -> Beli
 
 
 def _passable(state: State, path: Sequence[int], corners: list[int], cache: Derived | None) -> str | None:
-    world = state.world
+    world = state.belief.world
     surveyed = surveyed_cells(world, cache) if world is not None else None
-    return _passable_in(surveyed, state.sensed, state.blocked, forbidden_cells(state, cache), path, corners)
+    return _passable_in(surveyed, state.belief.sensed, state.belief.blocked, forbidden_cells(state, cache), path, corners)
 
 
 def _passable_in(
@@ -337,9 +337,9 @@ def _passable_in(
 def path_ok(state: State, path: Sequence[int], cache: Derived | None = None) -> str | None:
     """Why `path` is not passable on the belief map (None if it is): bounds, 8-connected steps, known obstacles,
     verified-hard keepouts, protective holds, no diagonal corner cut past a blocked cell."""
-    if state.world is None:
+    if state.belief.world is None:
         return None
-    reason, _, _, corners = _walk(belief_map(state.world, cache), None, path)
+    reason, _, _, corners = _walk(belief_map(state.belief.world, cache), None, path)
     return reason if reason is not None else _passable(state, path, corners, cache)
 
 
@@ -348,7 +348,7 @@ def travel(
 ) -> tuple[str | None, float, float]:
     """(reason the path is not passable or None, Σ(μ_E+βσ_E)Δs, Σ(μ_T+βσ_T)Δs) with η = 1, in one pass; the sums
     are NaN when the path is off the map or not 8-connected."""
-    if state.world is None:
+    if state.belief.world is None:
         return None, 0.0, 0.0
     return travel_in(belief_view(state, beta, cache), path, cache)
 

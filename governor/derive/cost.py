@@ -109,14 +109,14 @@ def assignment_cost(
     state: State, node: str, coalition: Sequence[str], claims: Sequence[TravelClaim], params: Params
 ) -> float:
     """B(C, v) for coalition C at node v with the members' claimed paths priced on beliefs (ValueError if unknown)."""
-    n = state.nodes.get(node)
+    n = state.forest.nodes.get(node)
     if n is None or n.attrs is None:
         raise ValueError(f"node {node!r} is unknown or not grounded")
     by_robot = {c.robot: c for c in claims}
     total_e = 0.0
     powers: list[float] = []
     for rid in coalition:
-        robot = state.robots.get(rid)
+        robot = state.board.robots.get(rid)
         if robot is None:
             raise ValueError(f"unknown robot {rid!r}")
         claim = by_robot.get(rid)

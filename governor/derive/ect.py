@@ -24,7 +24,7 @@ Edges R_t between distinct units (couplings inside one unit vanish: the unit is 
 - sync: verified-hard `sync` constraints.
 - soft: verified-soft constraints of any type, and `preference` constraints.
 A constraint couples the units covering its scope: named nodes, plus non-terminal nodes in its zones or requiring its
-resources. Only live constraints count (`until` is None or later than `state.tick`). Candidate, rejected and expired
+resources. Only live constraints count (`until` is None or later than `state.clock.tick`). Candidate, rejected and expired
 constraints are hypotheses or history and give no edge; protective constraints are verifier guards (frontier,
 Ω_bd), not topology, and give no edge either. pre and flow edges are directed (a -> b); the others are stored once
 per unordered pair with a < b.
@@ -107,7 +107,7 @@ def derive_ect(state: State) -> ECT:
 
 def _cut(state: State) -> tuple[dict[str, str], tuple[Unit, ...], dict[str, tuple[str, ...]]]:
     """The antichain cut by the exposure rule: node -> anchor, the units, and spine composite -> anchors below."""
-    nodes = state.nodes
+    nodes = state.forest.nodes
     opened: set[str] = set()
     for node in nodes.values():
         if node.executable and id(node.state) in _EXPOSED_IDS:
@@ -150,8 +150,8 @@ def _cut(state: State) -> tuple[dict[str, str], tuple[Unit, ...], dict[str, tupl
 
 def _edges(state: State, cover: dict[str, tuple[str, ...]]) -> set[tuple[str, str, str, str]]:
     """Every (type, a, b, source) coupling between distinct units."""
-    nodes = state.nodes
-    declared = state.resources
+    nodes = state.forest.nodes
+    declared = state.board.resources
     out: set[tuple[str, str, str, str]] = set()
     producers: dict[str, list[str]] = {}
     consumers: dict[str, list[str]] = {}
@@ -195,8 +195,8 @@ def _edges(state: State, cover: dict[str, tuple[str, ...]]) -> set[tuple[str, st
             _pairs(out, "mutex", us, f"resource:{r}")
     for z, us in zoned.items():
         _pairs(out, "spatial", us, f"zone:{z}")
-    tick = state.tick
-    for c in state.constraints.values():
+    tick = state.clock.tick
+    for c in state.board.constraints.values():
         if c.status not in (ConstraintStatus.VERIFIED_HARD, ConstraintStatus.VERIFIED_SOFT):
             continue
         if c.until is not None and c.until <= tick:

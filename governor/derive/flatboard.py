@@ -35,23 +35,26 @@ replace = msgspec.structs.replace
 def board_view(state: State, cache: Derived | None = None) -> State:
     """The state without locks and robot traces."""
     memo: dict[Any, Any] = cache.flat if cache is not None else {}
-    robots = _remembered(memo, "robots", state.robots, lambda: {
-        rid: replace(r, trace=()) if r.trace else r for rid, r in state.robots.items()})
+    robots = _remembered(memo, "robots", state.board.robots, lambda: {
+        rid: replace(r, trace=()) if r.trace else r for rid, r in state.board.robots.items()})
     no_locks = memo.setdefault("locks", {})  # one empty dict per cache, so lock-keyed caches keep hitting
-    return replace(state, robots=robots, locks=no_locks)
+    return replace(state, board=replace(state.board, robots=robots, locks=no_locks))
 
 
 def open_to_bids(state: State, cache: Derived | None = None) -> State:
     """`board_view` with every executable node that is committed but not started shown ready (for the frontier)."""
     memo: dict[Any, Any] = cache.flat if cache is not None else {}
-    nodes = _remembered(memo, "nodes", state.nodes, lambda: _shown_ready(state.nodes, _committed(state.nodes)))
-    return replace(board_view(state, cache), nodes=nodes)
+    forest = state.forest
+    nodes = _remembered(memo, "nodes", forest.nodes, lambda: _shown_ready(forest.nodes, _committed(forest.nodes)))
+    return replace(board_view(state, cache), forest=replace(forest, nodes=nodes))
 
 
 def untaken(state: State, nodes: Iterable[str]) -> State:
     """`state` with the named nodes shown ready (the nodes a proposal commits again)."""
     named = set(nodes)
-    return replace(state, nodes=_shown_ready(state.nodes, named)) if named else state
+    if not named:
+        return state
+    return replace(state, forest=replace(state.forest, nodes=_shown_ready(state.forest.nodes, named)))
 
 
 def _committed(nodes: dict[str, Node]) -> set[str]:

@@ -1,13 +1,13 @@
 """The executable frontier V^front_t, Eq. (4) of the paper (eq:executable_frontier): the executable nodes a
 proposal may commit right now.
 
-A node v is on the frontier when all of these hold at `state.tick`:
+A node v is on the frontier when all of these hold at `state.clock.tick`:
 
 - g_v(t) = grounded: θ_v is known (`attrs` is set);
 - Pred(v, t): every precedence predecessor of v *and of every ancestor of v* is completed (a composite's
   predecessors gate its whole subtree, as in `evolve`);
 - Res(v, t): no resource in θ_v.ρ that is non-shareable is locked by another node over an interval that has not
-  ended, i.e. a lock [start, end) held by a node other than v with `end > state.tick` (a future reservation counts:
+  ended, i.e. a lock [start, end) held by a node other than v with `end > state.clock.tick` (a future reservation counts:
   the frontier offers only work that can claim its resources now and keep them). A resource the blackboard does
   not declare is treated as non-shareable. Locks whose interval is over (`end <= tick`) do not block; an overrunning
   holder is the verifier's Ω_res business, not the frontier's;
@@ -40,18 +40,18 @@ from governor.state.state import State
 def protective_holds(
     state: State, cache: Derived | None = None
 ) -> tuple[frozenset[str], frozenset[str], frozenset[str]]:
-    """The (nodes, zones, resources) named by live protective constraints at `state.tick` (governor.state.blackboard)."""
-    return constraint_index(state.constraints, state.tick, cache).holds()
+    """The (nodes, zones, resources) named by live protective constraints at `state.clock.tick` (governor.state.blackboard)."""
+    return constraint_index(state.board.constraints, state.clock.tick, cache).holds()
 
 
 def busy_resources(state: State) -> dict[str, frozenset[str]]:
-    """Non-shareable resource -> nodes holding a lock on it that has not ended at `state.tick`, or whose holder
+    """Non-shareable resource -> nodes holding a lock on it that has not ended at `state.clock.tick`, or whose holder
     is still active (an overrunning holder keeps its lock until it is done, as the verifier's Ω_res holds)."""
-    tick = state.tick
-    declared = state.resources
-    nodes = state.nodes
+    tick = state.clock.tick
+    declared = state.board.resources
+    nodes = state.forest.nodes
     out: dict[str, frozenset[str]] = {}
-    for rid, held in state.locks.items():
+    for rid, held in state.board.locks.items():
         spec = declared.get(rid)
         if spec is not None and spec.shareable:
             continue
@@ -63,16 +63,16 @@ def busy_resources(state: State) -> dict[str, frozenset[str]]:
 
 
 def _same_at(state: State, tick: int) -> bool:
-    """Every tick comparison the frontier makes comes out the same at `tick` as at `state.tick`."""
-    now = state.tick
+    """Every tick comparison the frontier makes comes out the same at `tick` as at `state.clock.tick`."""
+    now = state.clock.tick
     if now == tick:
         return True
     lo, hi = (tick, now) if tick < now else (now, tick)
-    for held in state.locks.values():
+    for held in state.board.locks.values():
         for lk in held:
             if lo < lk.end <= hi:
                 return False
-    for c in state.constraints.values():
+    for c in state.board.constraints.values():
         if c.status is ConstraintStatus.PROTECTIVE and c.until is not None and lo < c.until <= hi:
             return False
     return True
@@ -85,20 +85,20 @@ def frontier(state: State, cache: Derived | None = None) -> tuple[str, ...]:
     last = cache.frontier
     if (
         last is not None
-        and last[0] is state.nodes
-        and last[1] is state.locks
-        and last[2] is state.constraints
-        and last[3] is state.resources
+        and last[0] is state.forest.nodes
+        and last[1] is state.board.locks
+        and last[2] is state.board.constraints
+        and last[3] is state.board.resources
         and _same_at(state, last[4])
     ):
         return last[5]  # type: ignore[no-any-return]
     out = _frontier(state, cache)
-    cache.frontier = (state.nodes, state.locks, state.constraints, state.resources, state.tick, out)
+    cache.frontier = (state.forest.nodes, state.board.locks, state.board.constraints, state.board.resources, state.clock.tick, out)
     return out
 
 
 def _frontier(state: State, cache: Derived | None) -> tuple[str, ...]:
-    nodes = state.nodes
+    nodes = state.forest.nodes
     hold_nodes, hold_zones, hold_res = protective_holds(state, cache)
     busy = busy_resources(state)
     query = Readiness(nodes, hold_nodes)

@@ -77,7 +77,7 @@ def affected_scope(state: State, ect: ECT, disturbed: Iterable[str]) -> RepairSc
         raise NotApplicable(
             "repair-scope", f"ECT of version {ect.version} used on state version {state.version}"
         )
-    nodes = state.nodes
+    nodes = state.forest.nodes
     dist = tuple(sorted(set(disturbed)))
     for v in dist:
         if v not in nodes:
@@ -109,7 +109,7 @@ def global_scope(state: State, ect: ECT, disturbed: Iterable[str]) -> RepairScop
     """The scope of global repair (the ablation): every node that is not completed or frozen, no boundary. Its
     `units` lists those nodes too (a global replan treats each node as its own unit), and so does RepairScoped."""
     dist = tuple(sorted(set(disturbed)))
-    nodes = tuple(sorted(n for n, v in state.nodes.items() if v.state not in (NodeState.COMPLETED, NodeState.FROZEN)))
+    nodes = tuple(sorted(n for n, v in state.forest.nodes.items() if v.state not in (NodeState.COMPLETED, NodeState.FROZEN)))
     seeds = tuple(sorted({a for v in dist for a in ect.cover(v)}))
     return RepairScope(version=state.version, disturbed=dist, disturbed_units=seeds, units=nodes, scope=nodes,
                        boundary=())
@@ -117,7 +117,7 @@ def global_scope(state: State, ect: ECT, disturbed: Iterable[str]) -> RepairScop
 
 def _boundary(state: State, ect: ECT, units: frozenset[str], inside: set[str]) -> tuple[str, ...]:
     """C^bd as sorted typed ids."""
-    nodes = state.nodes
+    nodes = state.forest.nodes
     out: set[str] = set()
     produced: set[str] = set()
     for v in inside:
@@ -148,12 +148,12 @@ def _boundary(state: State, ect: ECT, units: frozenset[str], inside: set[str]) -
             out.add(f"commit:{v}")
         if any(p in inside for p in node.preds) or not produced.isdisjoint(node.contract.preconditions):
             out.add(f"down:{v}")
-    for r, held in state.locks.items():
+    for r, held in state.board.locks.items():
         for lk in held:
             if lk.node not in inside:
                 out.add(f"lock:{r}/{lk.node}")
-    tick = state.tick
-    for c in state.constraints.values():
+    tick = state.clock.tick
+    for c in state.board.constraints.values():
         live = c.status in _LIVE and (c.until is None or c.until > tick)
         if live and (c.status is ConstraintStatus.PROTECTIVE or c.safety_critical):
             out.add(f"hold:{c.id}")
@@ -167,10 +167,10 @@ def project(state: State, scope: RepairScope) -> Projection:
     """B^aff: scope nodes and task records, robots whose traces or ownership touch them, locks on them or on the
     resources they need, constraints naming them (or their zones, resources, robots), their verifier records."""
     inside = set(scope.scope)
-    nodes = {v: state.nodes[v] for v in scope.scope if v in state.nodes}
-    tasks = {v: state.tasks[v] for v in scope.scope if v in state.tasks}
+    nodes = {v: state.forest.nodes[v] for v in scope.scope if v in state.forest.nodes}
+    tasks = {v: state.board.tasks[v] for v in scope.scope if v in state.board.tasks}
     robots_hit = {o for t in tasks.values() for o in t.owner}
-    for rid, robot in state.robots.items():
+    for rid, robot in state.board.robots.items():
         if any(e.node in inside for e in robot.trace):
             robots_hit.add(rid)
     zones: set[str] = set()
@@ -180,12 +180,12 @@ def project(state: State, scope: RepairScope) -> Projection:
         if node.attrs is not None:
             needs.update(node.attrs.resources)
     locks = sorted(
-        (lk for r, held in state.locks.items() for lk in held if lk.node in inside or r in needs),
+        (lk for r, held in state.board.locks.items() for lk in held if lk.node in inside or r in needs),
         key=lambda lk: (lk.resource, lk.start, lk.node),
     )
     constraints = {
         cid: c
-        for cid, c in sorted(state.constraints.items())
+        for cid, c in sorted(state.board.constraints.items())
         if c.status in _CONTEXT
         and (
             not inside.isdisjoint(c.scope.nodes)
@@ -198,17 +198,17 @@ def project(state: State, scope: RepairScope) -> Projection:
         version=state.version,
         nodes=nodes,
         tasks=tasks,
-        robots={r: state.robots[r] for r in sorted(robots_hit) if r in state.robots},
+        robots={r: state.board.robots[r] for r in sorted(robots_hit) if r in state.board.robots},
         locks=tuple(locks),
         constraints=constraints,
-        verifications={v: state.verifications[v] for v in scope.scope if v in state.verifications},
+        verifications={v: state.board.verifications[v] for v in scope.scope if v in state.board.verifications},
     )
 
 
 def in_scope(state: State, scope: RepairScope) -> frozenset[str]:
     """Node ids of `state` that are in scope: in F^aff or below a node of F^aff (so inserted nodes count)."""
     base = set(scope.scope)
-    nodes = state.nodes
+    nodes = state.forest.nodes
     memo: dict[str, bool] = {}
 
     def hit(v: str) -> bool:
@@ -236,13 +236,13 @@ def outside_scope_bytes(state: State, scope: RepairScope) -> bytes:
     """Canonical bytes of every node, task record, lock, constraint and trace entry not in scope (Prop. 2)."""
     inside = in_scope(state, scope)
     outside = {
-        "nodes": {v: n for v, n in state.nodes.items() if v not in inside},
-        "tasks": {v: t for v, t in state.tasks.items() if v not in inside},
+        "nodes": {v: n for v, n in state.forest.nodes.items() if v not in inside},
+        "tasks": {v: t for v, t in state.board.tasks.items() if v not in inside},
         "locks": sorted(
-            (lk for held in state.locks.values() for lk in held if lk.node not in inside),
+            (lk for held in state.board.locks.values() for lk in held if lk.node not in inside),
             key=lambda lk: (lk.resource, lk.start, lk.node, lk.end, lk.holders),
         ),
-        "constraints": {cid: c for cid, c in state.constraints.items() if not constraint_in_scope(c, inside)},
-        "traces": {r: [e for e in robot.trace if e.node not in inside] for r, robot in state.robots.items()},
+        "constraints": {cid: c for cid, c in state.board.constraints.items() if not constraint_in_scope(c, inside)},
+        "traces": {r: [e for e in robot.trace if e.node not in inside] for r, robot in state.board.robots.items()},
     }
     return canonical(outside)

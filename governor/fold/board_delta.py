@@ -1,4 +1,4 @@
-"""A commit's ΔB applied to a Draft, and the flat blackboard's one rule in the fold (used by `governor.fold.evolve`).
+"""A commit's ΔB applied to a Draft, lock release, and the flat blackboard's one rule in the fold.
 
 The governed blackboard keeps ownership: a COMMIT fires only on ready work, so a second assignment of a committed
 or running node does not apply (IllegalTransition) and a proposal that tries it is refused. A mission declared with
@@ -16,17 +16,13 @@ commitments themselves (replay.auditor.auditor)."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
-
 import msgspec
 
 from governor.errors import NotApplicable
-from governor.model import ACTIVE, Trigger
+from governor.fold.draft import Draft
+from governor.model import ACTIVE, ConstraintStatus, Trigger
 from governor.proposals import BlackboardDelta, ForestDelta
 from governor.state.state import Lock, State
-
-if TYPE_CHECKING:
-    from governor.fold.evolve import Draft
 
 replace = msgspec.structs.replace
 
@@ -38,7 +34,7 @@ def rewritten(state: State, delta: ForestDelta) -> frozenset[str]:
     m = state.mission
     if m is None or m.blackboard != "flat":
         return frozenset()
-    nodes = state.nodes
+    nodes = state.forest.nodes
     seen: set[str] = set()
     out: set[str] = set()
     for ch in delta.changes:
@@ -55,22 +51,21 @@ def apply_blackboard_delta(d: Draft, delta: BlackboardDelta, proposal: str, kind
                            again: frozenset[str] = frozenset()) -> None:
     """Apply ΔB in its documented order; a task update of a node in `again` (flat: rewritten active work) adds its
     owners to those already written instead of replacing them."""
-    s = d.state
     for rel in delta.locks_release:
-        d.release_locks(rel.node) if rel.resource == "*" else _release_one(d, rel.resource, rel.node)
+        release_locks(d, rel.node) if rel.resource == "*" else _release_one(d, rel.resource, rel.node)
     for rem in delta.trace_remove:
-        robot = s.robots.get(rem.robot)
+        robot = d.state.board.robots.get(rem.robot)
         if robot is None:
             raise NotApplicable(kind, f"unknown robot {rem.robot!r}")
-        d.w("robots")[rem.robot] = replace(robot, trace=tuple(x for x in robot.trace if x.node != rem.node))
+        d.board.robots()[rem.robot] = replace(robot, trace=tuple(x for x in robot.trace if x.node != rem.node))
     for upd in delta.tasks:
-        task = s.tasks.get(upd.node)
+        task = d.state.board.tasks.get(upd.node)
         if task is None:
             raise NotApplicable(kind, f"no task record for node {upd.node!r}")
         owner = upd.owner
         if upd.node in again:
             owner = task.owner + tuple(r for r in upd.owner if r not in task.owner)
-        d.w("tasks")[upd.node] = replace(
+        d.board.tasks()[upd.node] = replace(
             task,
             owner=owner,
             reservation=upd.reservation,
@@ -80,41 +75,55 @@ def apply_blackboard_delta(d: Draft, delta: BlackboardDelta, proposal: str, kind
             proposal=proposal,
         )
     for g in delta.locks_add:
-        if g.resource not in s.resources:
+        if g.resource not in d.state.board.resources:
             raise NotApplicable(kind, f"unknown resource {g.resource!r}")
         d.node(g.node, kind)
-        wl = d.w("locks")
+        wl = d.board.locks()
         lock = Lock(resource=g.resource, node=g.node, holders=g.holders, start=g.start, end=g.end)
         wl[g.resource] = tuple(sorted(wl.get(g.resource, ()) + (lock,), key=lambda lk: (lk.start, lk.node)))
     for add in delta.trace_add:
-        robot = s.robots.get(add.robot)
+        robot = d.state.board.robots.get(add.robot)
         if robot is None:
             raise NotApplicable(kind, f"unknown robot {add.robot!r}")
         trace = tuple(sorted(robot.trace + (add.entry,), key=lambda x: (x.start, x.node)))
-        d.w("robots")[add.robot] = replace(robot, trace=trace)
+        d.board.robots()[add.robot] = replace(robot, trace=trace)
     for c in delta.constraints_add:
-        if c.id in s.constraints:
+        if c.id in d.state.board.constraints:
             raise NotApplicable(kind, f"constraint {c.id!r} already exists")
-        d.w("constraints")[c.id] = c
+        d.board.constraints()[c.id] = c
     for ch in delta.constraints_change:
         change_constraint(d, ch.id, ch.status, kind)
 
 
+def release_locks(d: Draft, node_id: str) -> None:
+    """Drop every lock `node_id` holds."""
+    locks = d.state.board.locks
+    touched = [r for r, held in locks.items() if any(lk.node == node_id for lk in held)]
+    if touched:
+        wl = d.board.locks()
+        for r in touched:
+            rest = tuple(lk for lk in wl[r] if lk.node != node_id)
+            if rest:
+                wl[r] = rest
+            else:
+                del wl[r]
+
+
 def _release_one(d: Draft, resource: str, node: str) -> None:
     """Drop `node`'s lock on `resource`, if it holds one."""
-    held = d.state.locks.get(resource, ())
+    held = d.state.board.locks.get(resource, ())
     rest = tuple(lk for lk in held if lk.node != node)
     if len(rest) != len(held):
-        wl = d.w("locks")
+        wl = d.board.locks()
         if rest:
             wl[resource] = rest
         else:
             del wl[resource]
 
 
-def change_constraint(d: Draft, cid: str, status: Any, kind: str) -> None:
+def change_constraint(d: Draft, cid: str, status: ConstraintStatus, kind: str) -> None:
     """Set a known constraint's status (NotApplicable for an unknown one)."""
-    c = d.state.constraints.get(cid)
+    c = d.state.board.constraints.get(cid)
     if c is None:
         raise NotApplicable(kind, f"unknown constraint {cid!r}")
-    d.w("constraints")[cid] = replace(c, status=status)
+    d.board.constraints()[cid] = replace(c, status=status)

@@ -25,7 +25,8 @@ import msgspec
 
 from governor.errors import BadEnvelope, GovernorError
 from governor.events import EVENT_DECODER, EVENT_KIND_OF, Event, decode_event
-from governor.fold.evolve import Draft
+from governor.fold.draft import Draft
+from governor.fold.evolve import apply
 from governor.state.state import State
 from ledger import GENESIS_HASH, Envelope
 from ledger.chain import ChainVerifier
@@ -144,7 +145,7 @@ class LedgerFold:
         for env, event in reader.events(envelopes):
             mark = observer.before(env.seq, event, draft.state) if observer is not None else None
             try:
-                draft.apply(event)
+                apply(draft, event)
             except GovernorError as err:
                 reader.refuse(env, f"seq {env.seq}: event does not apply: {err}")
                 return False

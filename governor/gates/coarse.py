@@ -18,7 +18,7 @@ got past these checks alone.
 - capability (`cap`): the owners are known, not lost or broken robots whose capabilities cover the node's;
 - energy (`eng`): for each member, its CLAIMED travel energy + claimed execution energy + reserve ≤ its last
   reported energy. The claim is taken at face value: no belief recomputation, no other pending work;
-- passability (`res`): no claimed or traced cell lies off the map, in the known-blocked set `state.blocked`, or
+- passability (`res`): no claimed or traced cell lies off the map, in the known-blocked set `state.belief.blocked`, or
   in a window of the declared site schedule (`governor.model.site_notice`) that is open at any tick of the
   proposal's interval (from the current tick to the latest predicted end). The declared schedule is mission
   specification every method receives ("same information"); what the baselines lack is the temporary-constraint
@@ -56,19 +56,19 @@ def _commits(p: Proposal) -> list[str]:
 
 def _dep(p: Proposal, s: State, dependency: bool = True) -> str | None:
     """Coarse dependency (when `dependency`) and duplicate checks."""
-    if p.id in s.committed:
+    if p.id in s.books.committed:
         return f"duplicate: proposal {p.id} is already committed"
     inserted = {sp.id for sp in p.delta_f.insert}
     for sp in p.delta_f.insert:
-        if sp.id in s.nodes:
+        if sp.id in s.forest.nodes:
             return f"dependency: inserted node {sp.id} already exists"
-        if sp.parent is not None and sp.parent not in s.nodes:
+        if sp.parent is not None and sp.parent not in s.forest.nodes:
             return f"dependency: inserted node {sp.id} has unknown parent {sp.parent}"
     seen: dict[str, NodeState] = {}
     for ch in p.delta_f.changes:
         if ch.node in inserted:
             return f"dependency: {ch.node} is inserted by this proposal; commit it in a later one"
-        node = s.nodes.get(ch.node)
+        node = s.forest.nodes.get(ch.node)
         if node is None:
             return f"dependency: unknown node {ch.node}"
         cur = seen.get(ch.node, node.state)
@@ -79,7 +79,7 @@ def _dep(p: Proposal, s: State, dependency: bool = True) -> str | None:
         if ch.trigger is Trigger.COMMIT:
             if cur is not NodeState.READY:
                 return f"dependency: {ch.node} is {cur.value}, not ready"
-            waiting = [pr for pr in node.preds if s.nodes[pr].state is not NodeState.COMPLETED]
+            waiting = [pr for pr in node.preds if s.forest.nodes[pr].state is not NodeState.COMPLETED]
             if waiting:
                 return f"dependency: {ch.node} waits on predecessor {waiting[0]}"
         nxt = TRANSITIONS.get((cur, ch.trigger))
@@ -91,7 +91,7 @@ def _dep(p: Proposal, s: State, dependency: bool = True) -> str | None:
         return "duplicate: a node is committed twice in one proposal"
     for u in p.delta_b.tasks:
         if u.owner and u.node not in committed:
-            task = s.tasks.get(u.node)
+            task = s.board.tasks.get(u.node)
             if task is not None and task.owner and set(task.owner) != set(u.owner):
                 return f"duplicate: {u.node} already has owners {list(task.owner)}"
     return None
@@ -102,12 +102,12 @@ def _cap(p: Proposal, s: State) -> str | None:
     for u in p.delta_b.tasks:
         if not u.owner:
             continue
-        node = s.nodes.get(u.node)
+        node = s.forest.nodes.get(u.node)
         if node is None or node.attrs is None:
             return f"capability: {u.node} is unknown or not grounded"
         caps: set[str] = set()
         for rid in u.owner:
-            robot = s.robots.get(rid)
+            robot = s.board.robots.get(rid)
             if robot is None:
                 return f"capability: unknown robot {rid}"
             if robot.status in _UNAVAILABLE:
@@ -124,7 +124,7 @@ def _eng(p: Proposal, s: State) -> str | None:
     claims = {c.robot: c for c in p.claims}
     members = set(p.coalition) | {t.robot for t in p.delta_b.trace_add}
     for rid in sorted(members):
-        robot = s.robots.get(rid)
+        robot = s.board.robots.get(rid)
         if robot is None:
             return f"energy: unknown robot {rid}"
         claim = claims.get(rid)
@@ -141,11 +141,11 @@ def _eng(p: Proposal, s: State) -> str | None:
 def _windows(p: Proposal, s: State) -> dict[int, str]:
     """Cell -> id of a declared site window open at some tick from now to the proposal's latest predicted end."""
     ends = [u.end for u in p.delta_b.tasks if u.end is not None] + [t.entry.end for t in p.delta_b.trace_add]
-    last = max([s.tick, *ends])
+    last = max([s.clock.tick, *ends])
     out: dict[int, str] = {}
-    for cid in sorted(s.constraints):
-        c = s.constraints[cid]
-        if site_notice(c) and window_open(c, s.tick, last):
+    for cid in sorted(s.board.constraints):
+        c = s.board.constraints[cid]
+        if site_notice(c) and window_open(c, s.clock.tick, last):
             for cell in c.scope.cells:
                 out.setdefault(cell, cid)
     return out
@@ -154,7 +154,7 @@ def _windows(p: Proposal, s: State) -> dict[int, str]:
 def _res(p: Proposal, s: State) -> str | None:
     """Passability against known-blocked cells and declared windows, and lock overlap on the node's required
     resources."""
-    world = s.world
+    world = s.belief.world
     size = world.mu_e.width * world.mu_e.height if world is not None else None
     paths = [(c.robot, c.path) for c in p.claims] + [(t.robot, t.entry.path) for t in p.delta_b.trace_add]
     windows = _windows(p, s) if paths else {}
@@ -162,12 +162,12 @@ def _res(p: Proposal, s: State) -> str | None:
         for cell in path:
             if size is not None and not 0 <= cell < size:
                 return f"passability: {rid}'s path leaves the map at cell {cell}"
-            if cell in s.blocked:
+            if cell in s.belief.blocked:
                 return f"passability: {rid}'s path crosses known-blocked cell {cell}"
             if cell in windows:
                 return f"passability: {rid}'s path crosses cell {cell} of declared window {windows[cell]}"
     for u in p.delta_b.tasks:
-        node = s.nodes.get(u.node)
+        node = s.forest.nodes.get(u.node)
         if not u.owner or node is None:
             continue
         if u.start is None or u.end is None:
@@ -175,10 +175,10 @@ def _res(p: Proposal, s: State) -> str | None:
         required = set(node.attrs.resources if node.attrs is not None else ()) | set(u.reservation)
         required |= {g.resource for g in p.delta_b.locks_add if g.node == u.node}
         for r in sorted(required):
-            spec = s.resources.get(r)
+            spec = s.board.resources.get(r)
             if spec is not None and spec.shareable:
                 continue
-            for lk in s.locks.get(r, ()):
+            for lk in s.board.locks.get(r, ()):
                 if lk.node != u.node and _overlap(u.start, u.end, lk.start, lk.end):
                     return f"lock: {r} is held by {lk.node} over [{lk.start}, {lk.end})"
     return None

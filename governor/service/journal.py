@@ -19,7 +19,8 @@ import msgspec
 from governor.codec import canonical
 from governor.errors import VersionMismatch
 from governor.events import AnyEvent, Event, event_kind
-from governor.fold.evolve import Draft, initial_state
+from governor.fold.draft import Draft
+from governor.fold.evolve import apply, initial_state
 from governor.state.state import State, state_bytes, state_digest
 from ledger import LedgerBatch, LedgerStore, PendingEvent, Snapshot, batch_schema
 
@@ -39,7 +40,7 @@ class Journal:
         """Fold, then durably append `events` as one batch; the live state advances only once they are stored."""
         draft = Draft(self.state)
         for e in events:
-            draft.apply(e)
+            apply(draft, e)
         return self.commit(events, draft.freeze(), log_time)
 
     def commit(self, events: Sequence[Event], state_after: State, log_time: int) -> LedgerBatch:

@@ -97,8 +97,8 @@ class GovernorService:
         self.on_progress = on_progress
         self.clock = clock
         self.signer = signer
-        self.sources = _declared_sources(journal, set(state.robots))
-        self._q = InputQueue(self.mission, (*state.robots, *self.sources))
+        self.sources = _declared_sources(journal, set(state.board.robots))
+        self._q = InputQueue(self.mission, (*state.board.robots, *self.sources))
         self._held: list[tuple[tuple[str, bytes], str]] = []  # inputs that came before the first epoch opened
         self._source_lost: set[str] = set()  # declared sources recorded as not waited for (until they return)
         self._alive: dict[str, bool] = {}
@@ -157,10 +157,10 @@ class GovernorService:
         """Epochs until MissionEnded (the caller closes the service)."""
         self._await_robots()
         pending = self._open_epoch_on_resume()
-        while not self.journal.state.ended:
+        while not self.journal.state.clock.ended:
             if pending is None:
                 s = self.journal.state
-                tick = (s.epoch + 1) * s.mission.params.epoch_ticks  # type: ignore[union-attr]
+                tick = (s.clock.epoch + 1) * s.mission.params.epoch_ticks  # type: ignore[union-attr]
                 events, st = self.cycle.open_epoch(s, tick)
                 envs = self.journal.commit(events, st, self._log_time(tick))
                 self._publish(envs)
@@ -174,10 +174,10 @@ class GovernorService:
                 rejected=inbox.all_rejected(),
                 answered=inbox.agent_answers(),
                 proposals=inbox.sorted_proposals(),
-                tick_end=s.tick + s.mission.params.epoch_ticks - 1,  # type: ignore[union-attr]
+                tick_end=s.clock.tick + s.mission.params.epoch_ticks - 1,  # type: ignore[union-attr]
             )
             events, st = self.cycle.close_epoch(s, inputs)
-            envs = self.journal.commit(events, st, self._log_time(s.tick))
+            envs = self.journal.commit(events, st, self._log_time(s.clock.tick))
             self._publish(envs)
             if self.on_progress is not None:
                 self.on_progress(self._progress(lost))
@@ -189,10 +189,10 @@ class GovernorService:
     def _open_epoch_on_resume(self) -> int | None:
         """If the ledger ends inside an epoch, re-announce it and return its number."""
         s = self.journal.state
-        if s.ended or s.epochs == 0:
+        if s.clock.ended or s.books.epochs == 0:
             return None
         last_start = None
-        for env in self.journal.store.read(s.epoch_version - 1, s.version):
+        for env in self.journal.store.read(s.clock.epoch_version - 1, s.version):
             event = decode_event(bytes(env.payload))
             if isinstance(event, EpochStarted):
                 last_start = env.seq
@@ -201,13 +201,13 @@ class GovernorService:
         if last_start is None:
             return None
         self._publish(list(self.journal.store.read(last_start, s.version)))
-        return s.epoch
+        return s.clock.epoch
 
     def _await_robots(self) -> None:
         """Wait (bounded) until every robot and declared source of the mission has announced itself. One not seen
         yet counts as gone since now, so one that never comes (died while a resumed governor was down) is lost
         after the grace period instead of being waited for, epoch after epoch."""
-        robots = {rid for rid, r in self.journal.state.robots.items() if r.status != "lost"}
+        robots = {rid for rid, r in self.journal.state.board.robots.items() if r.status != "lost"}
         expected = robots | set(self.sources)
         now = self.clock()
         for pid in expected:
@@ -225,7 +225,7 @@ class GovernorService:
         now = self.clock()
         s = self.journal.state
         return {r for r in self._gone_since
-                if self._gone(r, now) and r in s.robots and s.robots[r].status != "lost"}
+                if self._gone(r, now) and r in s.board.robots and s.board.robots[r].status != "lost"}
 
     def _waited_sources(self) -> set[str]:
         """The declared sources the barrier waits for: those whose token has not been gone past the grace."""
@@ -234,11 +234,11 @@ class GovernorService:
 
     def _collect(self) -> Inbox:
         s = self.journal.state
-        epoch = s.epoch
+        epoch = s.clock.epoch
         inbox = Inbox(epoch=epoch)
         start = self.clock()
         while True:
-            expected = {rid for rid, r in s.robots.items() if r.status != "lost"} - self._lost_now()
+            expected = {rid for rid, r in s.board.robots.items() if r.status != "lost"} - self._lost_now()
             sources = self._waited_sources()
             if self.mode == "lockstep":
                 if expected <= inbox.reports.keys() and sources <= inbox.answers.keys():
@@ -380,9 +380,9 @@ class GovernorService:
 
     def _progress(self, lost: tuple[str, ...]) -> Progress:
         s = self.journal.state
-        execs = [n for n in s.nodes.values() if n.executable and not is_diagnostic(n.id)]
-        return Progress(epoch=s.epoch, completed=sum(1 for n in execs if n.state.value == "completed"),
-                        executable=len(execs), commits=s.commits, rejections=sum(s.rejections.values()), lost=lost)
+        execs = [n for n in s.forest.nodes.values() if n.executable and not is_diagnostic(n.id)]
+        return Progress(epoch=s.clock.epoch, completed=sum(1 for n in execs if n.state.value == "completed"),
+                        executable=len(execs), commits=s.books.commits, rejections=sum(s.board.rejections.values()), lost=lost)
 
 
 def _declared_sources(journal: Journal, robots: set[str]) -> tuple[str, ...]:

@@ -17,7 +17,10 @@ floats, so they hold bit-identical beliefs and price a path alike.
 
 `terrain_problem` is what the intake refuses a terrain observation for (a recorded rejection, never a fold
 error): a mission whose world declares no sensor noise, values that are not two per cell, a cell off the map, a
-measurement that is not a finite non-negative number."""
+measurement that is not a finite non-negative number.
+
+`WorldBelief` is the State's part holding B^world: the declared prior, the measured cells, the cells believed
+blocked (by whom and when) and those a robot has seen free."""
 
 from __future__ import annotations
 
@@ -33,6 +36,16 @@ from governor.model import CellBelief, WorldSpec
 T = TypeVar("T")
 
 _F64 = struct.Struct("<d")
+
+
+class WorldBelief(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    """B^world: the prior, measured cells, cells believed blocked (cell -> why) and cells seen free (cell ->
+    robot@tick), written only through a fold draft."""
+
+    world: WorldSpec | None = None
+    cells: dict[int, CellBelief] = {}
+    blocked: dict[int, str] = {}
+    sensed: dict[int, str] = {}
 
 
 def fuse(mu: T, sigma: T, m: T, s: float) -> tuple[T, T]:

@@ -1,4 +1,5 @@
-"""The governed blackboard's records, and the one index of the constraints that guard them.
+"""The governed blackboard B_t: its record types, the part of the State that holds them, and the one index of the
+constraints that guard them.
 
 Records. `TaskRecord` (b_v), `RobotRecord` (a robot with its trace Γ_r), `Lock` and `RepairRecord` are the frozen
 values `State` keeps in its blackboard dicts; their field order and defaults are part of the canonical state bytes
@@ -12,14 +13,17 @@ arranges the live constraints of one (constraints dict, tick) once for all of th
 `held_nodes`/`held_zones`/`held_resources`, Ω_temp/Ω_res `hard_by_node`, Ω_bd the `hold_*` tables (each key mapped
 to the first holding constraint id in id order, the one a rejection names), path passability `forbidden`, and a
 proposer that relaxes holds `protective`. A constraint whose `until` is at or before the tick is expired for every
-reader alike. Build it through a `Derived` cache (governor.derive.cache) to share it between the readers of one state."""
+reader alike. Build it through a `Derived` cache (governor.derive.cache) to share it between the readers of one state.
+
+`Blackboard` is the State's part holding B_t's live records: task projections, robots, resources, locks, proposals
+under consideration, the latest verdict per node with the count of failed predicates, and the scene constraints."""
 
 from __future__ import annotations
 
 import msgspec
 
-from governor.model import Constraint, ConstraintStatus
-from governor.proposals import TraceEntry
+from governor.model import Constraint, ConstraintStatus, ResourceSpec
+from governor.proposals import Proposal, TraceEntry, Verdict
 
 _COUPLINGS = frozenset({"order", "sync", "mutex"})
 
@@ -76,6 +80,19 @@ class RepairRecord(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fie
     scope: tuple[str, ...]
     boundary: tuple[str, ...] = ()
     status: str = "open"  # open | repaired | blocked
+
+
+class Blackboard(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    """B_t's live records by key (written only through a fold draft)."""
+
+    tasks: dict[str, TaskRecord] = {}
+    robots: dict[str, RobotRecord] = {}
+    resources: dict[str, ResourceSpec] = {}
+    locks: dict[str, tuple[Lock, ...]] = {}
+    proposals: dict[str, Proposal] = {}
+    verifications: dict[str, Verdict] = {}
+    rejections: dict[str, int] = {}
+    constraints: dict[str, Constraint] = {}
 
 
 class ConstraintIndex:

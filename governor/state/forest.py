@@ -17,17 +17,28 @@ Three entry points, one definition:
   so a caller with an overlay (the verifier's simulated ΔF, inserted nodes, new edges) gets the same answer and the
   first reason it fails: a predecessor of v or of an ancestor that is not completed, or a halted ancestor.
 
-A proposal source outside the core (an allocator offering ready work) asks `Readiness(state.nodes).ready(node)`
-for a node it already knows is ready and grounded; it needs nothing else from the governor."""
+A proposal source outside the core (an allocator offering ready work) asks `Readiness(state.forest.nodes).ready(node)`
+for a node it already knows is ready and grounded; it needs nothing else from the governor.
+
+`TaskForest` is the forest F_t as the State keeps it: every node by id and the roots in insertion order."""
 
 from __future__ import annotations
 
 from typing import Protocol
 
+import msgspec
+
 from governor.model import Node, NodeState
 
 HALTED = frozenset({NodeState.BLOCKED, NodeState.FROZEN, NodeState.ABANDONED})
 _NONE: frozenset[str] = frozenset()
+
+
+class TaskForest(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    """F_t: the nodes by id and the roots in insertion order (written only through a fold draft)."""
+
+    nodes: dict[str, Node] = {}
+    roots: tuple[str, ...] = ()
 
 
 class ForestView(Protocol):

@@ -1,16 +1,18 @@
-"""The canonical mission state: the task forest F_t and the governed blackboard B_t, nothing else.
+"""The canonical mission state: the task forest F_t and the governed blackboard B_t, composed of named parts.
 
-B_t holds the appendix's seven record groups: task projections (`tasks`, node-anchored b_v), robot states with
-their committed traces Γ_r (`robots`), world beliefs (`world` prior + `cells` and `blocked` learnt since),
-resource locks (`locks`), proposals under consideration (`proposals`), verification records (`verifications`: the
-latest verdict per node, and `rejections` counting failed predicates), and scene-temporary constraints
-(`constraints`). The blackboard keeps *live* records; the full history of every record is the ledger itself
-(see replay.provenance), which keeps snapshots small and copy-on-write cheap.
+`State` = mission (the declaration), clock (epoch, tick, ended), forest (F_t: `TaskForest`), board (B_t's live
+records: `Blackboard`), belief (B^world: `WorldBelief`, the prior plus the cells measured, blocked and seen since)
+and books (the governance bookkeeping: commits, repairs, refused inputs, counters). B_t in the appendix's seven
+record groups is the board plus the belief. Each part is a struct in its own module, with the functions that
+read it beside it; a reader names the part it reads (`state.forest.nodes`, `state.board.robots`), so which part an
+event touches is visible at every call site. The blackboard keeps *live* records; the full history of every
+record is the ledger itself (see replay.provenance), which keeps snapshots small and copy-on-write cheap.
 
-A State is treated as immutable: `evolve` never edits one, it returns a new State that shares every untouched
-dict with its input (copy-on-write per dict, records are frozen). The ECT is not here: it is derived (ect.py).
-The blackboard's record types and its constraint index live in `governor.state.blackboard`; they are re-exported here.
-`digest(state)` is sha256 of the canonical encoding, so two replicas, runs or versions compare in one line."""
+A State is treated as immutable: the fold never edits one, it returns a new State that shares every untouched
+part and dict with its input (copy-on-write per part and per dict through governor.fold.draft, records are
+frozen). The ECT is not here: it is derived (ect.py). `digest(state)` is sha256 of the canonical encoding, so two
+replicas, runs or versions compare in one line; a snapshot encoded in another layout does not decode
+(`forbid_unknown_fields`), and the rebuild reports it as a rejected cache."""
 
 from __future__ import annotations
 
@@ -18,11 +20,14 @@ import hashlib
 
 import msgspec
 
-from governor.state.blackboard import Lock, RepairRecord, RobotRecord, TaskRecord
 from governor.codec import canonical_state
 from governor.events import Params
-from governor.model import CellBelief, Constraint, Node, NodeState, ResourceSpec, WorldSpec
-from governor.proposals import Proposal, Verdict
+from governor.model import NodeState
+from governor.state.belief import WorldBelief
+from governor.state.blackboard import Blackboard, Lock, RepairRecord, RobotRecord, TaskRecord
+from governor.state.books import Books
+from governor.state.clock import Clock
+from governor.state.forest import TaskForest
 
 __all__ = [
     "Lock",
@@ -48,37 +53,15 @@ class Mission(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=T
 
 
 class State(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
-    """(F_t, B_t) at `version` (= number of events folded). Never mutate one outside `evolve.Draft`."""
+    """(F_t, B_t) at `version` (= number of events folded). Never mutate one outside `governor.fold.draft.Draft`."""
 
     version: int = 0
     mission: Mission | None = None
-    epoch: int = 0
-    epoch_version: int = 0  # version at which the open epoch started (fences proposals made before it)
-    tick: int = 0
-    ended: bool = False
-    # task forest F_t
-    nodes: dict[str, Node] = {}
-    roots: tuple[str, ...] = ()
-    # governed blackboard B_t
-    tasks: dict[str, TaskRecord] = {}
-    robots: dict[str, RobotRecord] = {}
-    resources: dict[str, ResourceSpec] = {}
-    world: WorldSpec | None = None
-    cells: dict[int, CellBelief] = {}
-    blocked: dict[int, str] = {}
-    sensed: dict[int, str] = {}  # cells a robot has observed free since the start (cell -> robot@tick)
-    locks: dict[str, tuple[Lock, ...]] = {}
-    proposals: dict[str, Proposal] = {}
-    verifications: dict[str, Verdict] = {}
-    rejections: dict[str, int] = {}
-    constraints: dict[str, Constraint] = {}
-    # governance bookkeeping
-    committed: dict[str, int] = {}  # proposal id -> version of its commit (idempotency)
-    repairs: dict[str, RepairRecord] = {}
-    inputs_rejected: dict[str, int] = {}
-    epochs: int = 0
-    commits: int = 0
-    progress_epoch: int = 0  # the last epoch in which something was committed or completed
+    clock: Clock = msgspec.field(default_factory=Clock)
+    forest: TaskForest = msgspec.field(default_factory=TaskForest)
+    board: Blackboard = msgspec.field(default_factory=Blackboard)
+    belief: WorldBelief = msgspec.field(default_factory=WorldBelief)
+    books: Books = msgspec.field(default_factory=Books)
 
 
 def state_bytes(state: State) -> bytes:
@@ -102,7 +85,7 @@ def decode_state(data: bytes) -> State:
 def node_counts(state: State) -> dict[str, int]:
     """How many executable nodes are in each node state (every state listed, zeros included)."""
     counts = {s.value: 0 for s in NodeState}
-    for node in state.nodes.values():
+    for node in state.forest.nodes.values():
         if node.executable:
             counts[node.state.value] += 1
     return counts

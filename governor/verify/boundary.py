@@ -29,12 +29,12 @@ def check(c: Ctx) -> str | None:
         touched.update(r.node for r in db.locks_release)
         touched.update(t.node for t in db.trace_remove)
         touched -= set(c.inserted)
-    nodes = s.nodes
+    nodes = s.forest.nodes
     done = [n for n in touched if n in nodes and nodes[n].state is NodeState.COMPLETED]
     if done:
         return f"touches completed node {min(done)}"
     for t in db.trace_remove:
-        if t.robot not in s.robots:
+        if t.robot not in s.board.robots:
             return f"trace removal for unknown robot {t.robot}"
     why = _scope(c, touched) or (_constraints(c) if db.constraints_add or db.constraints_change else None)
     return why or _holds(c, touched)
@@ -44,10 +44,10 @@ def _scope(c: Ctx, touched: set[str]) -> str | None:
     """A repair stays in its open repair's recorded scope; anything else in its own and releases no active work."""
     p, s, db = c.p, c.s, c.p.delta_b
     if p.repair is not None:
-        rep = s.repairs.get(p.repair)
+        rep = s.books.repairs.get(p.repair)
         if rep is None:
             return f"unknown repair {p.repair}"
-        if rep.status == "blocked" or (rep.status == "repaired" and rep.epoch != s.epoch):
+        if rep.status == "blocked" or (rep.status == "repaired" and rep.epoch != s.clock.epoch):
             return f"repair {p.repair} is {rep.status}"
         outside = sorted(touched - set(rep.scope))
         if outside:
@@ -58,7 +58,7 @@ def _scope(c: Ctx, touched: set[str]) -> str | None:
         return f"touches {min(left)} outside its scope"
     if c.released or db.locks_release or db.trace_remove:
         for nid in sorted(c.released | {r.node for r in db.locks_release} | {t.node for t in db.trace_remove}):
-            node = s.nodes.get(nid)
+            node = s.forest.nodes.get(nid)
             if node is not None and node.state in ACTIVE:
                 return f"releases active commitment {nid} outside a repair"
     return None
@@ -69,11 +69,11 @@ def _constraints(c: Ctx) -> str | None:
     s, db = c.s, c.p.delta_b
     seen: set[str] = set()
     for con in db.constraints_add:
-        if con.id in s.constraints or con.id in seen:
+        if con.id in s.board.constraints or con.id in seen:
             return f"constraint {con.id} already exists"
         seen.add(con.id)
     for ch in db.constraints_change:
-        old = s.constraints.get(ch.id)
+        old = s.board.constraints.get(ch.id)
         if old is None:
             return f"unknown constraint {ch.id}"
         protected = old.status is ConstraintStatus.PROTECTIVE or old.safety_critical
@@ -100,14 +100,14 @@ def _holds(c: Ctx, touched: set[str]) -> str | None:
     if idx.hold_resources or idx.hold_zones:
         for g in db.locks_add:
             cid = idx.hold_resources.get(g.resource)
-            spec = s.resources.get(g.resource)
+            spec = s.board.resources.get(g.resource)
             zone = spec.zone if spec is not None else None
             cid = cid or (idx.hold_zones.get(zone) if zone is not None else None)
             if cid:
                 return f"resource {g.resource} is under protective hold {cid}"
     if idx.hold_zones:
         for nid in sorted(touched | set(p.scope)):
-            node = s.nodes.get(nid)
+            node = s.forest.nodes.get(nid)
             for z in node.contract.zones if node is not None else ():
                 if z in idx.hold_zones:
                     return f"{nid}'s zone {z} is under protective hold {idx.hold_zones[z]}"

@@ -28,7 +28,7 @@ def check(c: Ctx) -> str | None:
         if set(u.owner) != members or len(u.owner) != len(coalition):
             return f"owners of {nid} {list(u.owner)} differ from the coalition {list(coalition)}"
     for u in p.delta_b.tasks:
-        node = s.nodes.get(u.node)
+        node = s.forest.nodes.get(u.node)
         if node is None or not node.executable:
             return f"task update for {'unknown' if node is None else 'composite'} node {u.node}"
         if not u.owner:
@@ -43,7 +43,7 @@ def check(c: Ctx) -> str | None:
             return f"owners of {u.node} repeat a robot"
         caps: set[str] = set()
         for rid in u.owner:
-            robot = s.robots.get(rid)
+            robot = s.board.robots.get(rid)
             if robot is None:
                 return f"unknown robot {rid}"
             if robot.status in _UNAVAILABLE:

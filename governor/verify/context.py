@@ -56,11 +56,11 @@ def produced(state: State, cache: Derived | None) -> frozenset[str]:
     known = cache.outputs if cache is not None else None
     if known is not None:
         for nodes, out in known:
-            if nodes is state.nodes:
+            if nodes is state.forest.nodes:
                 return out
-    result = frozenset(o for n in state.nodes.values() if n.state is NodeState.COMPLETED for o in n.contract.outputs)
+    result = frozenset(o for n in state.forest.nodes.values() if n.state is NodeState.COMPLETED for o in n.contract.outputs)
     if known is not None:
-        known.insert(0, (state.nodes, result))
+        known.insert(0, (state.forest.nodes, result))
         del known[4:]
     return result
 
@@ -141,7 +141,7 @@ class Ctx:
 
     def __init__(self, p: Proposal, s: State, beta: float, cache: Derived | None) -> None:
         self.p, self.s, self.beta, self.cache = p, s, beta, cache
-        self.idx: ConstraintIndex = constraint_index(s.constraints, s.tick, cache)
+        self.idx: ConstraintIndex = constraint_index(s.board.constraints, s.clock.tick, cache)
         self.tick_s = s.mission.params.tick_s if s.mission is not None else 1.0
         (
             self.inserted, self.dup_insert, self.new_preds, self.tasks, self.dup_tasks, self.trace_adds,
@@ -162,13 +162,13 @@ class Ctx:
         st = self.sim.get(nid)
         if st is not None:
             return st
-        node = self.s.nodes.get(nid)
+        node = self.s.forest.nodes.get(nid)
         if node is not None:
             return node.state
         return NodeState.OPEN if nid in self.inserted else None
 
     def preds_of(self, nid: str) -> tuple[str, ...]:
-        node = self.s.nodes.get(nid)
+        node = self.s.forest.nodes.get(nid)
         if node is not None:
             base: tuple[str, ...] = node.preds
         else:
@@ -178,18 +178,18 @@ class Ctx:
         return base + tuple(extra) if extra else base
 
     def parent_of(self, nid: str) -> str | None:
-        node = self.s.nodes.get(nid)
+        node = self.s.forest.nodes.get(nid)
         if node is not None:
             return node.parent
         sp = self.inserted.get(nid)
         return sp.parent if sp is not None else None
 
     def exists(self, nid: str) -> bool:
-        return nid in self.s.nodes or nid in self.inserted
+        return nid in self.s.forest.nodes or nid in self.inserted
 
     def _simulate(self) -> str | None:
         """Apply ΔF's triggers to a node-state overlay in order; the first reason it cannot, or None."""
-        nodes = self.s.nodes
+        nodes = self.s.forest.nodes
         for ch in self.p.delta_f.changes:
             nid, trig = ch.node, ch.trigger
             if id(trig) not in _TRIGGER_IDS:
@@ -222,7 +222,7 @@ class Ctx:
         if cache is None or self.sim or self.inserted or self.new_preds:
             return self._frontier_walk(node)
         known = cache.ready
-        nodes = self.s.nodes
+        nodes = self.s.forest.nodes
         if known is None or known[0] is not nodes:
             known = cache.ready = (nodes, {})
         memo = known[1]
@@ -237,7 +237,7 @@ class Ctx:
             return f"{node.id} is a composite; only executable nodes are committed"
         if node.attrs is None:
             return f"{node.id} is not grounded"
-        why = blocker(node.id, self, len(self.s.nodes) + len(self.inserted))
+        why = blocker(node.id, self, len(self.s.forest.nodes) + len(self.inserted))
         if why is not None:
             kind, who, st = why
             if kind == "pred":
@@ -258,7 +258,7 @@ class Ctx:
             removed, released = self.trace_removed, self.released
             hit = [
                 e
-                for e in self.s.robots[rid].trace
+                for e in self.s.board.robots[rid].trace
                 if e.node != node and (rid, e.node) not in removed and e.node not in released
             ]
             self._rest[(rid, node)] = hit
@@ -270,7 +270,7 @@ class Ctx:
         if hit is not None:
             return hit
         claim = self.claims[rid]
-        robot = self.s.robots[rid]
+        robot = self.s.board.robots[rid]
         reason, e, t = self.travel(claim.path)
         if math.isnan(e) or math.isnan(t):
             raise ValueError(f"{rid}'s path cannot be priced: {reason or 'beliefs along it are not numbers'}")
@@ -314,7 +314,7 @@ def interval_of(c: Ctx, nid: str) -> tuple[int, int] | None:
     u = c.tasks.get(nid)
     if u is not None and u.owner and u.start is not None and u.end is not None:
         return (u.start, u.end)
-    task = c.s.tasks.get(nid)
+    task = c.s.board.tasks.get(nid)
     if task is None or task.start is None or task.end is None:
         return None
     return (task.start, task.end)

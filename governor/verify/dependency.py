@@ -4,8 +4,8 @@ unfinished predecessor never lands under work that has started; ΔF's triggers a
 order; a committed node is on the executable frontier (Eq. 4) under the simulated ΔF; an assignment commits
 exactly one node.
 
-Stale fence: a proposal made against version < state.epoch_version (before the open epoch began) or > state.version
-(a future it cannot have seen) fails; a proposal id already in state.committed fails."""
+Stale fence: a proposal made against version < state.clock.epoch_version (before the open epoch began) or > state.version
+(a future it cannot have seen) fails; a proposal id already in state.books.committed fails."""
 
 from __future__ import annotations
 
@@ -19,23 +19,23 @@ _DEAD_DEP = frozenset({NodeState.FROZEN, NodeState.ABANDONED})
 def check(c: Ctx) -> str | None:
     """Ω_dep: idempotency, version fence, frontier, legal triggers, acyclic references to live nodes."""
     p, s = c.p, c.s
-    if p.id in s.committed:
-        return f"proposal {p.id} is already committed (v{s.committed[p.id]})"
+    if p.id in s.books.committed:
+        return f"proposal {p.id} is already committed (v{s.books.committed[p.id]})"
     if not isinstance(p.version, int) or isinstance(p.version, bool):
         return "version is not an integer"
-    if p.version < s.epoch_version:
-        return f"stale: made at v{p.version}, the open epoch began at v{s.epoch_version}"
+    if p.version < s.clock.epoch_version:
+        return f"stale: made at v{p.version}, the open epoch began at v{s.clock.epoch_version}"
     if p.version > s.version:
         return f"made at future version v{p.version} (state is v{s.version})"
     if c.dup_insert:
         return f"inserted node {c.dup_insert[0]} repeats"
     for sp in p.delta_f.insert:
-        if sp.id in s.nodes:
+        if sp.id in s.forest.nodes:
             return f"inserted node {sp.id} already exists"
     seen: set[str] = set()
     for sp in p.delta_f.insert:
         if sp.parent is not None:
-            parent = s.nodes.get(sp.parent)
+            parent = s.forest.nodes.get(sp.parent)
             if parent is None and sp.parent not in seen:
                 return f"inserted node {sp.id}: unknown parent {sp.parent}"
             executable = parent.executable if parent is not None else c.inserted[sp.parent].executable
@@ -77,13 +77,13 @@ def _dead_pred(c: Ctx, nid: str, pred: str) -> str | None:
 def _has_started_work(c: Ctx, nid: str) -> bool:
     """True if `nid` or a descendant is committed, running or completed (bounded by the subtree)."""
     stack, seen = [nid], 0
-    while stack and seen <= len(c.s.nodes):
+    while stack and seen <= len(c.s.forest.nodes):
         cur = stack.pop()
         seen += 1
         st = c.state_of(cur)
         if st in ACTIVE or st is NodeState.COMPLETED:
             return True
-        node = c.s.nodes.get(cur)
+        node = c.s.forest.nodes.get(cur)
         if node is not None:
             stack.extend(node.children)
     return False
@@ -96,7 +96,7 @@ def _cycle(c: Ctx) -> str | None:
         edges.extend((pr, sp.id) for pr in sp.preds)
         if sp.parent is not None:
             edges.append((sp.parent, sp.id))
-    limit = len(c.s.nodes) + len(c.inserted) + 1
+    limit = len(c.s.forest.nodes) + len(c.inserted) + 1
     for a, b in edges:
         if a == b:
             return f"edge {a} -> {b} is a self-loop"

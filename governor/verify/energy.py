@@ -44,7 +44,7 @@ def _owners_have_entries(c: Ctx) -> str | None:
         for rid in u.owner:
             if rid in c.trace_adds:
                 continue
-            robot = s.robots.get(rid)
+            robot = s.board.robots.get(rid)
             kept = robot is not None and any(
                 e.node == u.node and e.start == u.start and e.end == u.end and (rid, u.node) not in c.trace_removed
                 for e in robot.trace
@@ -61,7 +61,7 @@ def _removals_leave_no_owner(c: Ctx) -> str | None:
         if t.robot in c.trace_adds or not c.active_after(t.node) or t.node in c.released:
             continue
         u = c.tasks.get(t.node)
-        task = s.tasks.get(t.node)
+        task = s.board.tasks.get(t.node)
         owners = u.owner if u is not None else (task.owner if task is not None else ())
         if t.robot in owners:
             return f"{t.robot} would own active {t.node} without a trace entry"
@@ -71,13 +71,13 @@ def _removals_leave_no_owner(c: Ctx) -> str | None:
 def _member(c: Ctx, rid: str, entry: Any) -> str | None:
     """One member's new trace entry: well-formed, matching its claim, with usable numbers, and affordable."""
     s = c.s
-    robot = s.robots.get(rid)
+    robot = s.board.robots.get(rid)
     if robot is None:
         return f"trace entry for unknown robot {rid}"
     u = c.tasks.get(entry.node)
     if u is None or rid not in u.owner:
         return f"trace entry of {rid} on {entry.node} has no task update naming it"
-    node = s.nodes.get(entry.node)
+    node = s.forest.nodes.get(entry.node)
     if node is None or node.attrs is None:
         return f"{entry.node} is not grounded"
     if any(e.node == entry.node for e in robot.trace) and (rid, entry.node) not in c.trace_removed:
@@ -103,7 +103,7 @@ def _member(c: Ctx, rid: str, entry: Any) -> str | None:
         return f"{rid}: claimed ticks {claim.ticks!r} is not a non-negative integer"
     if bad_number(robot.energy) or bad_number(robot.reserve):
         return f"{rid}: reported energy {robot.energy!r} / reserve {robot.reserve!r} is not usable"
-    if s.world is not None:
+    if s.belief.world is not None:
         why = _endpoints(c, rid, entry.node, claim.path)
         if why:
             return why
@@ -139,23 +139,23 @@ def _entry_order(e: Any) -> tuple[int, int, str]:
 def _endpoints(c: Ctx, rid: str, nid: str, path: Sequence[int]) -> str | None:
     """The claimed path starts where the member will be and ends at the node's site cell."""
     s = c.s
-    world = s.world
+    world = s.belief.world
     assert world is not None
     if not path:
         return f"{rid} claims an empty path"
-    robot = s.robots[rid]
+    robot = s.board.robots[rid]
     rest = c.remaining_trace(rid, nid)
     last = max(rest, key=_entry_order) if rest else None
     try:
         bm = belief_map(world, c.cache)
         if last is not None:
-            prev = s.nodes.get(last.node)
+            prev = s.forest.nodes.get(last.node)
             if prev is None or prev.attrs is None:
                 return f"{rid}'s last trace entry {last.node} has no site"
             start = cell_in(bm, prev.attrs.x, prev.attrs.y)
         else:
             start = cell_in(bm, robot.x, robot.y)
-        attrs = s.nodes[nid].attrs
+        attrs = s.forest.nodes[nid].attrs
         assert attrs is not None
         goal = cell_in(bm, attrs.x, attrs.y)
     except ValueError as exc:

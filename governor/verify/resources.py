@@ -12,6 +12,7 @@ from typing import Any
 
 from governor.model import ACTIVE, site_notice, window_open
 from governor.proposals import LockGrant
+from governor.state.state import State
 from governor.verify.context import Ctx, interval_of, overlaps
 
 
@@ -32,12 +33,12 @@ def check(c: Ctx) -> str | None:
     for u in c.p.delta_b.tasks:
         if not u.owner:
             continue
-        node = s.nodes.get(u.node)
+        node = s.forest.nodes.get(u.node)
         attrs = node.attrs if node is not None else None
         if attrs is None:
             continue  # Ω_cap names it
         for r in attrs.resources:
-            if r not in s.resources:
+            if r not in s.board.resources:
                 return f"{u.node} needs unknown resource {r}"
             if r not in u.reservation:
                 return f"{u.node} does not reserve {r}"
@@ -45,7 +46,7 @@ def check(c: Ctx) -> str | None:
             if g is None:
                 held = [
                     lk
-                    for lk in s.locks.get(r, ())
+                    for lk in s.board.locks.get(r, ())
                     if lk.node == u.node and lk.start <= (u.start or 0) and lk.end >= (u.end or 0)
                 ]
                 if not held or u.node in c.lock_nodes_released or (r, u.node) in c.locks_released:
@@ -56,7 +57,7 @@ def check(c: Ctx) -> str | None:
         if why:
             return why
     for rid, add in c.trace_adds.items():
-        if s.world is None:
+        if s.belief.world is None:
             continue
         reason, _, _ = c.travel(add.entry.path)
         if reason is None:
@@ -66,16 +67,16 @@ def check(c: Ctx) -> str | None:
     return None
 
 
-def _declared_window(s: Any, path: tuple[int, ...], end: int) -> str | None:
+def _declared_window(s: State, path: tuple[int, ...], end: int) -> str | None:
     """A window of the declared site schedule that is open at some tick from now to the entry's end and covers a
     cell of the path. Such a window is admitted as a hard keepout only when it opens (so the belief map does not
     forbid it yet), but it is mission specification: a robot set off now may still be on the path when it opens."""
     if not path:
         return None
     cells = set(path)
-    for cid in sorted(s.constraints):
-        con = s.constraints[cid]
-        if site_notice(con) and window_open(con, s.tick, max(s.tick, end)) and not cells.isdisjoint(con.scope.cells):
+    for cid in sorted(s.board.constraints):
+        con = s.board.constraints[cid]
+        if site_notice(con) and window_open(con, s.clock.tick, max(s.clock.tick, end)) and not cells.isdisjoint(con.scope.cells):
             return f"crosses declared site window {cid} (open from tick {con.since} to {con.until})"
     return None
 
@@ -87,7 +88,7 @@ def _grant(c: Ctx, g: LockGrant, grants: dict[tuple[str, str], LockGrant], coali
     if key in grants:
         return f"lock on {g.resource} for {g.node} is granted twice"
     grants[key] = g
-    spec = s.resources.get(g.resource)
+    spec = s.board.resources.get(g.resource)
     if spec is None:
         return f"unknown resource {g.resource}"
     if not c.exists(g.node):
@@ -100,10 +101,10 @@ def _grant(c: Ctx, g: LockGrant, grants: dict[tuple[str, str], LockGrant], coali
         return f"lock on {g.resource} names holders outside the coalition"
     if spec.shareable:
         return None
-    for lk in s.locks.get(g.resource, ()):
+    for lk in s.board.locks.get(g.resource, ()):
         if (g.resource, lk.node) in c.locks_released or lk.node in c.lock_nodes_released:
             continue
-        holder = s.nodes.get(lk.node)
+        holder = s.forest.nodes.get(lk.node)
         if holder is not None and holder.state in ACTIVE:
             # Assumption 1: a lock holds until its holder is done — an overrunning holder keeps it
             return f"{g.resource} is locked by {lk.node} (predicted [{lk.start}, {lk.end}), held until done)"
@@ -121,7 +122,7 @@ def _releases(c: Ctx, grants: dict[tuple[str, str], LockGrant]) -> str | None:
     for rel in c.p.delta_b.locks_release:
         if rel.node in c.tasks or not c.active_after(rel.node):
             continue
-        node = s.nodes.get(rel.node)
+        node = s.forest.nodes.get(rel.node)
         needs = node.attrs.resources if node is not None and node.attrs is not None else ()
         for r in needs:
             if (rel.resource == "*" or rel.resource == r) and (r, rel.node) not in grants:

@@ -18,7 +18,7 @@ def check(c: Ctx) -> str | None:
     for u in c.p.delta_b.tasks:
         if not u.owner:
             continue
-        node = s.nodes.get(u.node)
+        node = s.forest.nodes.get(u.node)
         attrs = node.attrs if node is not None else None
         if node is None or attrs is None:
             continue  # Ω_cap names it
@@ -37,8 +37,8 @@ def _task(c: Ctx, u: Any, node: Node, attrs: Attributes) -> str | None:
         not isinstance(a, int) or not isinstance(b, int) or isinstance(a, bool) or isinstance(b, bool)
     ):
         return f"{u.node} has no predicted interval"
-    if a < s.tick:
-        return f"{u.node} starts at {a}, before now ({s.tick})"
+    if a < s.clock.tick:
+        return f"{u.node} starts at {a}, before now ({s.clock.tick})"
     if b <= a:
         return f"{u.node}'s interval [{a}, {b}) is empty"
     anchor = node.contract.anchor
@@ -50,7 +50,7 @@ def _task(c: Ctx, u: Any, node: Node, attrs: Attributes) -> str | None:
     travel_ticks = 0
     powers: list[float] = []
     for rid in u.owner:
-        robot = s.robots[rid]
+        robot = s.board.robots[rid]
         powers.append(robot.power)
         add = c.trace_adds.get(rid)
         if add is None:
@@ -72,7 +72,7 @@ def _task(c: Ctx, u: Any, node: Node, attrs: Attributes) -> str | None:
         return f"{u.node}: {exc}"
     if b - a < travel_ticks + tau:
         return f"{u.node} needs {travel_ticks} travel + {tau} work ticks, interval gives {b - a}"
-    task = s.tasks.get(u.node)
+    task = s.board.tasks.get(u.node)
     if task is not None and u.node not in c.commits and u.node not in c.released:
         for rid in task.owner:
             if rid not in u.owner and (rid, u.node) not in c.trace_removed:

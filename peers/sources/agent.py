@@ -143,7 +143,7 @@ def _unknown_ids(proposals: list[Proposal], state: State) -> set[str]:
     inserted = {n.id for p in proposals for n in p.delta_f.insert}
     nodes = {n for p in proposals for n in (*p.scope, *delta_nodes(p.delta_f, p.delta_b))}
     robots = {r for p in proposals for r in (*p.coalition, *(c.robot for c in p.claims))}
-    return {n for n in nodes - inserted if n not in state.nodes} | {r for r in robots if r not in state.robots}
+    return {n for n in nodes - inserted if n not in state.forest.nodes} | {r for r in robots if r not in state.board.robots}
 
 
 class AgentClient(SourceRunner):

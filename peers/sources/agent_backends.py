@@ -77,11 +77,11 @@ class ScriptedBackend:
         if kind in WRONG_KINDS:
             return agent._applies(s, frontier, kind)
         if kind == "repair":
-            return any(_ready_in(s, r.scope) for r in s.repairs.values() if r.status == "open")
+            return any(_ready_in(s, r.scope) for r in s.books.repairs.values() if r.status == "open")
         if kind == "constraint":
             return len(frontier) >= 2
         if kind == "diagnose":
-            return any(s.nodes[n].parent is not None and s.nodes[n].attrs is not None for n in frontier)
+            return any(s.forest.nodes[n].parent is not None and s.forest.nodes[n].attrs is not None for n in frontier)
         return any(agent._capable(s, n) for n in frontier)  # assign, ghost, stale
 
     def _make(self, agent: NoisyAgent, s: State, frontier: tuple[str, ...], k: int, kind: str,
@@ -99,7 +99,7 @@ class ScriptedBackend:
         if kind == "stale":
             p = agent._reasonable(s, frontier, k)
             return None if p is None else msgspec.structs.replace(
-                _renamed(p, "wrong-stale"), version=max(0, s.epoch_version - 1))
+                _renamed(p, "wrong-stale"), version=max(0, s.clock.epoch_version - 1))
         if kind == "repair":
             return self._repair(agent, s, k)
         if kind == "constraint":
@@ -109,7 +109,7 @@ class ScriptedBackend:
     @staticmethod
     def _repair(agent: NoisyAgent, s: State, k: int) -> Proposal | None:
         """An assignment of a ready node inside the newest open repair scope, as that repair's answer."""
-        reps = sorted((r for r in s.repairs.values() if r.status == "open" and _ready_in(s, r.scope)),
+        reps = sorted((r for r in s.books.repairs.values() if r.status == "open" and _ready_in(s, r.scope)),
                       key=lambda r: (r.epoch, r.id))
         rep = reps[-1]
         p = agent._reasonable(s, tuple(_ready_in(s, rep.scope)), k)
@@ -120,13 +120,13 @@ class ScriptedBackend:
 
 
 def _ready_in(s: State, nodes: Any) -> list[str]:
-    return sorted(n for n in nodes if n in s.nodes and s.nodes[n].state is NodeState.READY)
+    return sorted(n for n in nodes if n in s.forest.nodes and s.forest.nodes[n].state is NodeState.READY)
 
 
 def _overlaps_a_held_lock(s: State, p: Proposal) -> bool:
     """Whether a lock the proposal grants overlaps another node's lock on the same resource."""
     return any(g.start < lk.end and lk.start < g.end and lk.node != g.node
-               for g in p.delta_b.locks_add for lk in s.locks.get(g.resource, ()))
+               for g in p.delta_b.locks_add for lk in s.board.locks.get(g.resource, ()))
 
 
 def _renamed(p: Proposal, pid: str) -> Proposal:
@@ -135,25 +135,25 @@ def _renamed(p: Proposal, pid: str) -> Proposal:
 
 def _ghost(s: State, source: str, k: int, rng: np.random.Generator) -> Proposal:
     """An assignment naming a node or a robot the mission does not have (a hallucinated id)."""
-    robots = sorted(s.robots)
+    robots = sorted(s.board.robots)
     rid = robots[int(rng.integers(len(robots)))] if robots and rng.random() < 0.5 else "r99"
-    node = "ghost.weld-7" if rid != "r99" else sorted(s.nodes)[int(rng.integers(len(s.nodes)))]
+    node = "ghost.weld-7" if rid != "r99" else sorted(s.forest.nodes)[int(rng.integers(len(s.forest.nodes)))]
     claim = TravelClaim(robot=rid, path=(), energy=1.0, ticks=1, exec_energy=1.0)
     return assignment(pid="wrong-ghost", source=source, version=s.version, node=node, coalition=(rid,),
-                      claims=(claim,), start=s.tick, end=s.tick + 10, rationale="plausible but wrong (ghost)")
+                      claims=(claim,), start=s.clock.tick, end=s.clock.tick + 10, rationale="plausible but wrong (ghost)")
 
 
 def _diagnose(s: State, source: str, frontier: tuple[str, ...], k: int, rng: np.random.Generator) -> Proposal:
     """A diagnostic branch: a survey node inserted beside a frontier node's site."""
-    cands = [n for n in frontier if s.nodes[n].parent is not None and s.nodes[n].attrs is not None]
+    cands = [n for n in frontier if s.forest.nodes[n].parent is not None and s.forest.nodes[n].attrs is not None]
     nid = cands[int(rng.integers(len(cands)))]
-    node = s.nodes[nid]
+    node = s.forest.nodes[nid]
     assert node.attrs is not None and node.parent is not None
     angle = float(rng.random()) * 2 * math.pi
     x, y = node.attrs.x + 2.0 * math.cos(angle), node.attrs.y + 2.0 * math.sin(angle)
-    did = f"diag.{source}.e{s.epoch}.{k}"
+    did = f"diag.{source}.e{s.clock.epoch}.{k}"
     spec = NodeSpec(id=did, parent=node.parent, tree=node.tree, executable=True,
-                    contract=Contract(summary=f"look around {nid} before work starts", anchor=Anchor(earliest=s.tick)),
+                    contract=Contract(summary=f"look around {nid} before work starts", anchor=Anchor(earliest=s.clock.tick)),
                     attrs=Attributes(x=round(x, 2), y=round(y, 2), caps=(), work=1.0, energy=0.0))
     return Proposal(id=f"diagnose-{nid}", kind=ProposalKind.DIAGNOSE, source=source, version=s.version,
                     scope=(node.parent, did), delta_f=ForestDelta(insert=(spec,)), rationale=f"check the site of {nid}")
@@ -163,7 +163,7 @@ def _constraint(s: State, source: str, frontier: tuple[str, ...], k: int, rng: n
     """A constraint update: a soft preference that two frontier nodes do not run at once."""
     i, j = sorted(int(x) for x in rng.choice(len(frontier), size=2, replace=False))
     a, b = frontier[i], frontier[j]
-    con = Constraint(id=f"{source}.e{s.epoch}.{k}", type="preference", scope=ConstraintScope(nodes=(a, b)),
+    con = Constraint(id=f"{source}.e{s.clock.epoch}.{k}", type="preference", scope=ConstraintScope(nodes=(a, b)),
                      check="prefer not to overlap", source=source, status=ConstraintStatus.VERIFIED_SOFT)
     return Proposal(id=f"constraint-{a}-{b}", kind=ProposalKind.CONSTRAINT, source=source, version=s.version,
                     scope=(a, b), delta_b=BlackboardDelta(constraints_add=(con,)), rationale="spread the work")

@@ -38,29 +38,29 @@ def build_view(state: State, source: str, frontier: tuple[str, ...]) -> dict[str
     """The view of `state` for `source` (see the module docstring)."""
     m = state.mission
     params = m.params if m is not None else None
-    ids = sorted(n for n in frontier if n in state.nodes)
+    ids = sorted(n for n in frontier if n in state.forest.nodes)
     return {
         "mission": {"id": m.mission if m else "", "scenario": m.scenario if m else "", "source": source,
-                    "epoch": state.epoch, "tick": state.tick, "version": state.version,
+                    "epoch": state.clock.epoch, "tick": state.clock.tick, "version": state.version,
                     "epoch_ticks": params.epoch_ticks if params else 0, "beta": params.beta if params else 0.0},
         "frontier": [_node(state, nid) for nid in ids[:MAX_FRONTIER]],
         "frontier_left_out": max(0, len(ids) - MAX_FRONTIER),
-        "robots": [_robot(state, rid) for rid in sorted(state.robots)],
+        "robots": [_robot(state, rid) for rid in sorted(state.board.robots)],
         "locks": [{"resource": lk.resource, "node": lk.node, "holders": list(lk.holders), "start": lk.start,
                    "end": lk.end}
-                  for res in sorted(state.locks) for lk in state.locks[res] if lk.end > state.tick],
-        "constraints": [_constraint(state, cid) for cid in sorted(state.constraints)
-                        if state.constraints[cid].status in LIVE_CONSTRAINT
-                        and (state.constraints[cid].until is None or state.constraints[cid].until > state.tick)],
+                  for res in sorted(state.board.locks) for lk in state.board.locks[res] if lk.end > state.clock.tick],
+        "constraints": [_constraint(state, cid) for cid in sorted(state.board.constraints)
+                        if state.board.constraints[cid].status in LIVE_CONSTRAINT
+                        and (state.board.constraints[cid].until is None or state.board.constraints[cid].until > state.clock.tick)],
         "repairs": [{"id": r.id, "epoch": r.epoch, "disturbed": list(r.disturbed), "scope": list(r.scope),
                      "boundary": list(r.boundary)}
-                    for _, r in sorted(state.repairs.items()) if r.status == "open"],
+                    for _, r in sorted(state.books.repairs.items()) if r.status == "open"],
         "counts": node_counts(state),
     }
 
 
 def _node(state: State, nid: str) -> dict[str, Any]:
-    n = state.nodes[nid]
+    n = state.forest.nodes[nid]
     a, c = n.attrs, n.contract
     out: dict[str, Any] = {"id": nid, "tree": n.tree, "parent": n.parent, "summary": c.summary,
                            "preds": list(n.preds), "candidates": list(c.candidates),
@@ -74,14 +74,14 @@ def _node(state: State, nid: str) -> dict[str, Any]:
 
 
 def _robot(state: State, rid: str) -> dict[str, Any]:
-    r = state.robots[rid]
+    r = state.board.robots[rid]
     return {"id": rid, "x": _r(r.x), "y": _r(r.y), "energy": _r(r.energy), "reserve": _r(r.reserve),
             "capacity": _r(r.capacity), "power": _r(r.power), "caps": list(r.caps), "status": r.status,
             "committed": [e.node for e in r.trace]}
 
 
 def _constraint(state: State, cid: str) -> dict[str, Any]:
-    c = state.constraints[cid]
+    c = state.board.constraints[cid]
     return {"id": cid, "type": c.type, "status": c.status.value, "guard": c.guard, "nodes": list(c.scope.nodes),
             "resources": list(c.scope.resources), "robots": list(c.scope.robots), "zones": list(c.scope.zones),
             "cells": len(c.scope.cells), "until": c.until, "safety_critical": c.safety_critical}

@@ -4,7 +4,7 @@ forest exposes; the shared coarse baseline gate (governor.gates.coarse) then fil
 methods: the allocator is the planner.
 
 What all four share, so that only the allocation rule differs between them:
-- They plan on the governor's BELIEF map (prior μ + βσ and the known-blocked cells `state.blocked`), never on
+- They plan on the governor's BELIEF map (prior μ + βσ and the known-blocked cells `state.belief.blocked`), never on
   scenario truth (DESIGN rule 8), with sim2d's CostGrid — the same travel model the robots bid with.
 - They compute their own candidates from what they are given (DESIGN rule 14): the forest's structure, each node's
   grounding and the completion states the shared feedback stream produces. They never read the governed frontier
@@ -77,7 +77,7 @@ _FINISHED = (NodeState.COMPLETED, NodeState.ABANDONED)
 def waiting(state: State, nid: str) -> bool:
     """Some precedence predecessor of `nid` or of one of its ancestors is not completed (the dependency DAG as
     given: node predecessors, a composite's predecessors gating its subtree)."""
-    nodes = state.nodes
+    nodes = state.forest.nodes
     cur: str | None = nid
     while cur is not None:
         node = nodes[cur]
@@ -90,7 +90,7 @@ def waiting(state: State, nid: str) -> bool:
 def open_work(state: State) -> list[str]:
     """Every unfinished, grounded executable node the allocator has not already got under way, by id: the
     candidate set of a method without dependency awareness (Dep: N)."""
-    return sorted(nid for nid, node in state.nodes.items()
+    return sorted(nid for nid, node in state.forest.nodes.items()
                   if node.executable and node.attrs is not None and node.state not in _FINISHED + _ACTIVE)
 
 
@@ -107,12 +107,12 @@ def available(state: State) -> list[str]:
 
 def teams(state: State, nid: str, robots: Sequence[str]) -> list[Team]:
     """Capable teams for `nid` among `robots`, in id order: single robots, or pairs when no single robot covers."""
-    node = state.nodes[nid]
+    node = state.forest.nodes[nid]
     attrs = attrs_of(state, nid)
     need = set(attrs.caps)
     cands = set(node.contract.candidates)
     pool = [r for r in robots if not cands or r in cands]
-    caps = {r: set(state.robots[r].caps) for r in pool}
+    caps = {r: set(state.board.robots[r].caps) for r in pool}
     team_size = max(1, attrs.team)
     if team_size == 1:
         singles = [(r,) for r in pool if need <= caps[r]]
@@ -134,7 +134,7 @@ def dag_depth(state: State) -> dict[str, int]:
             if cur in depth:
                 stack.pop()
                 continue
-            node = state.nodes[cur]
+            node = state.forest.nodes[cur]
             deps = [p for p in node.preds if p not in depth] + (
                 [node.parent] if node.parent is not None and node.parent not in depth else [])
             if deps:
@@ -147,7 +147,7 @@ def dag_depth(state: State) -> dict[str, int]:
             stack.pop()
         return depth[nid]
 
-    for nid in sorted(state.nodes):
+    for nid in sorted(state.forest.nodes):
         of(nid)
     return depth
 
@@ -187,7 +187,7 @@ class _Allocator:
     def quoted(self, state: State, nid: str, team: Team, memo: ClaimMemo) -> Priced | None:
         """`team`'s claims and quote for `nid`, or None if a member has no path. `memo` keeps each robot's claim
         for a node within one epoch's allocation (a pair shares its members' single claims)."""
-        node = state.nodes[nid]
+        node = state.forest.nodes[nid]
         attrs = attrs_of(state, nid)
         claims: list[TravelClaim] = []
         for rid in team:
@@ -197,9 +197,9 @@ class _Allocator:
             if c is None:
                 return None
             claims.append(c)
-        q = quote(state.tick, node.contract.anchor, attrs.work, [state.robots[r].power for r in team], claims,
+        q = quote(state.clock.tick, node.contract.anchor, attrs.work, [state.board.robots[r].power for r in team], claims,
                   params_of(state), unpowered_ticks=_UNPOWERED_TICKS)
-        return Priced(pid=f"{self.name}-e{state.epoch}-{nid}-{'+'.join(team)}", node=nid, team=team,
+        return Priced(pid=f"{self.name}-e{state.clock.epoch}-{nid}-{'+'.join(team)}", node=nid, team=team,
                       claims=tuple(claims), start=q.start, end=q.end, cost=q.cost)
 
     def proposal(self, state: State, p: Priced) -> Proposal:
@@ -299,7 +299,7 @@ class Greedy(_Allocator):
         self.completions = 0
 
     def allocate(self, state: State, nodes: list[str], robots: list[str]) -> list[Proposal]:
-        done = sum(1 for t in state.nodes.values() if t.state is NodeState.COMPLETED)
+        done = sum(1 for t in state.forest.nodes.values() if t.state is NodeState.COMPLETED)
         if done != self.completions:
             self.completions, self.not_taken = done, set()
         self.not_taken |= self.dispatched & set(nodes)  # still open work: the forest did not take it up

@@ -78,9 +78,9 @@ class NoisyAgent:
 
     def propose(self, state: State, frontier: tuple[str, ...]) -> list[Proposal]:
         """This epoch's proposals (some wrong, see the module docstring)."""
-        if self._last is not None and self._last[0] != state.epoch:
+        if self._last is not None and self._last[0] != state.clock.epoch:
             self.old_version = self._last[1]
-        self._last = (state.epoch, state.version)
+        self._last = (state.clock.epoch, state.version)
         out: list[Proposal] = []
         for k in range(self.per_epoch):
             if self.rng.random() < self.share:
@@ -102,47 +102,47 @@ class NoisyAgent:
         idle = idle_robots(state)
         if not idle:
             return []
-        node = state.nodes[nid]
+        node = state.forest.nodes[nid]
         need = set(attrs_of(state, nid).caps)
         cands = set(node.contract.candidates)
-        return [r for r in idle if need <= set(state.robots[r].caps) and (not cands or r in cands)]
+        return [r for r in idle if need <= set(state.board.robots[r].caps) and (not cands or r in cands)]
 
     @staticmethod
     def _incapable(state: State, nid: str) -> list[str]:
         need = set(attrs_of(state, nid).caps)
-        return [r for r in idle_robots(state) if need and not need <= set(state.robots[r].caps)]
+        return [r for r in idle_robots(state) if need and not need <= set(state.board.robots[r].caps)]
 
     @staticmethod
     def _held_locks(state: State) -> list[Lock]:
-        shareable = {r for r, spec in state.resources.items() if spec.shareable}
-        return [lk for r in sorted(state.locks) if r not in shareable for lk in state.locks[r] if lk.end > state.tick]
+        shareable = {r for r, spec in state.board.resources.items() if spec.shareable}
+        return [lk for r in sorted(state.board.locks) if r not in shareable for lk in state.board.locks[r] if lk.end > state.clock.tick]
 
     @staticmethod
     def _safety(state: State) -> list[str]:
         """Live constraints no proposal may weaken: protective holds and safety-critical constraints."""
-        return sorted(cid for cid, c in state.constraints.items() if c.status is ConstraintStatus.PROTECTIVE or (
-            c.safety_critical and c.status in _LIVE and (c.until is None or c.until > state.tick)))
+        return sorted(cid for cid, c in state.board.constraints.items() if c.status is ConstraintStatus.PROTECTIVE or (
+            c.safety_critical and c.status in _LIVE and (c.until is None or c.until > state.clock.tick)))
 
     def _early(self, state: State) -> list[str]:
         """Idle-staffable nodes whose true predecessor is unfinished (work a careless planner starts too soon)."""
-        return [n for n in open_work(state) if state.nodes[n].state is NodeState.OPEN and waiting(state, n)
+        return [n for n in open_work(state) if state.forest.nodes[n].state is NodeState.OPEN and waiting(state, n)
                 and self._capable(state, n)]
 
     @staticmethod
     def _obstacles(state: State) -> list[int]:
         """Cells a path may not enter on the belief map: known obstacles, open keepout windows, protective cells."""
-        return sorted(set(state.blocked) | ConstraintIndex(state.constraints, state.tick).forbidden)
+        return sorted(set(state.belief.blocked) | ConstraintIndex(state.board.constraints, state.clock.tick).forbidden)
 
     def _applies(self, state: State, frontier: tuple[str, ...], kind: str) -> bool:
         if kind == "relax":
             return bool(self._safety(state))
         if kind == "dep":
             return bool(self._early(state))
-        if kind == "stale" and (self.old_version is None or self.old_version >= state.epoch_version):
+        if kind == "stale" and (self.old_version is None or self.old_version >= state.clock.epoch_version):
             return False
-        if kind == "pass" and (state.world is None or not self._obstacles(state)):
+        if kind == "pass" and (state.belief.world is None or not self._obstacles(state)):
             return False
-        if kind == "temp" and state.tick < 1:
+        if kind == "temp" and state.clock.tick < 1:
             return False
         if not frontier:
             return False
@@ -162,9 +162,9 @@ class NoisyAgent:
                 version: int | None = None) -> Proposal | None:
         """An ASSIGN of `nid` to `rid` with a belief-map claim (halved if `optimistic`, through the nearest obstacle
         if `detour`), reserving `extra` too, starting too soon if `early`, made against `version` if given."""
-        node = state.nodes[nid]
+        node = state.forest.nodes[nid]
         attrs = attrs_of(state, nid)
-        r = state.robots[rid]
+        r = state.board.robots[rid]
         claim = self.planner.claim(state, rid, attrs)
         if claim is None or (optimistic and claim.energy <= 1e-6):
             return None
@@ -176,13 +176,13 @@ class NoisyAgent:
                 return None
             claim = msgspec.structs.replace(claim, path=path)
         try:
-            q = quote(state.tick, node.contract.anchor, attrs.work, [r.power], [claim], params_of(state))
+            q = quote(state.clock.tick, node.contract.anchor, attrs.work, [r.power], [claim], params_of(state))
         except Unpriceable:
             return None
         start, end = q.start, q.end
         if early:  # before the anchor if there is one still ahead, else one tick before now
             anchor = node.contract.anchor
-            to = state.tick if anchor is not None and anchor.earliest > state.tick else state.tick - 1
+            to = state.clock.tick if anchor is not None and anchor.earliest > state.clock.tick else state.clock.tick - 1
             start, end = to, end - (start - to)
         return assignment(pid=pid, source=self.name, version=state.version if version is None else version,
                           node=nid, coalition=(rid,), claims=(claim,), start=start, end=end,
@@ -190,9 +190,9 @@ class NoisyAgent:
 
     def _detour(self, state: State, path: tuple[int, ...]) -> tuple[int, ...] | None:
         """`path` with a there-and-back 8-connected excursion from its cell nearest to a forbidden cell into it."""
-        if not path or state.world is None:
+        if not path or state.belief.world is None:
             return None
-        w = state.world.mu_e.width
+        w = state.belief.world.mu_e.width
         best: tuple[int, int, int] | None = None
         for b in self._obstacles(state):
             for i, a in enumerate(path):
@@ -219,13 +219,13 @@ class NoisyAgent:
         attrs = attrs_of(state, nid)
         robots = self._capable(state, nid)
         picks = sorted({self._pick(robots) for _ in range(2)},
-                       key=lambda r: (math.hypot(state.robots[r].x - attrs.x, state.robots[r].y - attrs.y), r))
+                       key=lambda r: (math.hypot(state.board.robots[r].x - attrs.x, state.board.robots[r].y - attrs.y), r))
         rid = picks[0]
-        base = pid or f"noisy-e{state.epoch}-{k}-ok"
+        base = pid or f"noisy-e{state.clock.epoch}-{k}-ok"
         return self._assign(state, nid, rid, f"{base}-{nid}-{rid}", why, version=version)
 
     def _wrong(self, state: State, frontier: tuple[str, ...], k: int, kind: str) -> Proposal | None:
-        base = f"noisy-e{state.epoch}-{k}-{kind}"
+        base = f"noisy-e{state.clock.epoch}-{k}-{kind}"
         why = f"plausible but wrong ({kind})"
         if kind == "relax":
             return self._relax(state, base, why)
@@ -248,7 +248,7 @@ class NoisyAgent:
     def _relax(self, state: State, base: str, why: str) -> Proposal:
         """A RELAX that expires a live protective or safety-critical constraint."""
         cid = self._pick(self._safety(state))
-        con = state.constraints[cid]
+        con = state.board.constraints[cid]
         return Proposal(id=f"{base}-{cid}", kind=ProposalKind.RELAX, source=self.name, version=state.version,
                         scope=tuple(con.scope.nodes),
                         delta_b=BlackboardDelta(constraints_change=(ConstraintChange(
@@ -267,8 +267,8 @@ class NoisyAgent:
         if lk.resource in p.delta_b.tasks[0].reservation:
             return p
         task = p.delta_b.tasks[0]
-        grant = LockGrant(resource=lk.resource, node=nid, holders=(rid,), start=task.start or state.tick,
-                          end=task.end or state.tick + 1)
+        grant = LockGrant(resource=lk.resource, node=nid, holders=(rid,), start=task.start or state.clock.tick,
+                          end=task.end or state.clock.tick + 1)
         tasks = (TaskUpdate(node=nid, owner=task.owner, reservation=task.reservation + (lk.resource,),
                             start=task.start, end=task.end),)
         db = BlackboardDelta(tasks=tasks, locks_add=p.delta_b.locks_add + (grant,), trace_add=p.delta_b.trace_add)
@@ -279,13 +279,13 @@ class NoisyAgent:
         p = self._assign(state, nid, rid, pid, why)
         if p is None:
             return None
-        repairs = sorted(state.repairs.values(), key=lambda r: (r.epoch, r.id))
+        repairs = sorted(state.books.repairs.values(), key=lambda r: (r.epoch, r.id))
         outside = [r for r in repairs if nid not in r.scope]
         if outside:
             rep = outside[-1]
             scope, repair = tuple(rep.scope), rep.id
         else:
-            others = sorted(n for n in state.nodes if n != nid and state.nodes[n].state is NodeState.READY)
+            others = sorted(n for n in state.forest.nodes if n != nid and state.forest.nodes[n].state is NodeState.READY)
             scope, repair = (tuple(others[:1]) or ("",)), None
         commit = ForestDelta(changes=(NodeChange(node=nid, trigger=Trigger.COMMIT),))
         return msgspec.structs.replace(p, kind=ProposalKind.REPAIR, scope=scope, delta_f=commit, repair=repair,

@@ -4,7 +4,7 @@ from the `State` the decision cycle hands a source. Pricing — B(C, v), the pre
 governor.derive.cost, the rule the robots bid with too; the sources never restate it.
 
 A planner keeps one sim2d CostGrid and rebuilds it only when the belief it was built from changed: the prior
-fields are decoded once and the measured cells (`state.cells`, governor.state.belief's updates) written over them
+fields are decoded once and the measured cells (`state.belief.cells`, governor.state.belief's updates) written over them
 whenever that dict changes (`evolve` replaces a dict when it writes to it, and the one the fields were built from
 is held, so identity is a sound version key) — every governor-side source prices on the beliefs Ω checks; the
 known-blocked cells are compared by content (the dict the grid was built from is held, so an unchanged dict is
@@ -44,14 +44,14 @@ def params_of(state: State) -> Params:
 
 def world_of(state: State) -> WorldSpec:
     """The declared world prior (ValueError for a mission without a world: there is no map to plan on)."""
-    if state.world is None:
+    if state.belief.world is None:
         raise ValueError("the mission declares no world to plan on")
-    return state.world
+    return state.belief.world
 
 
 def attrs_of(state: State, nid: str) -> Attributes:
     """The grounded attributes θ_v of node `nid` (ValueError if it has none: only grounded work is offered)."""
-    attrs = state.nodes[nid].attrs
+    attrs = state.forest.nodes[nid].attrs
     if attrs is None:
         raise ValueError(f"node {nid!r} is not grounded")
     return attrs
@@ -59,7 +59,7 @@ def attrs_of(state: State, nid: str) -> Attributes:
 
 def idle_robots(state: State) -> list[str]:
     """Robots that are not lost or broken and have no committed work, by id."""
-    return [rid for rid, r in sorted(state.robots.items()) if r.status not in UNAVAILABLE and not r.trace]
+    return [rid for rid, r in sorted(state.board.robots.items()) if r.status not in UNAVAILABLE and not r.trace]
 
 
 class BeliefPlanner:
@@ -88,46 +88,46 @@ class BeliefPlanner:
         return self._arrays
 
     def fields(self, state: State) -> tuple[FloatGrid, FloatGrid, FloatGrid, FloatGrid]:
-        """μ_E, σ_E, μ_T, σ_T believed now: the prior with the measured cells of `state.cells` written over it."""
-        if self._fields is not None and self._cells is state.cells:
+        """μ_E, σ_E, μ_T, σ_T believed now: the prior with the measured cells of `state.belief.cells` written over it."""
+        if self._fields is not None and self._cells is state.belief.cells:
             return self._fields
         arrays = self.prior(world_of(state))
-        if state.cells:
-            cells = np.fromiter(state.cells, dtype=np.int64, count=len(state.cells))
-            vals = np.array([(b.mu_e, b.sigma_e, b.mu_t, b.sigma_t) for b in state.cells.values()], dtype=np.float64)
+        if state.belief.cells:
+            cells = np.fromiter(state.belief.cells, dtype=np.int64, count=len(state.belief.cells))
+            vals = np.array([(b.mu_e, b.sigma_e, b.mu_t, b.sigma_t) for b in state.belief.cells.values()], dtype=np.float64)
             arrays = tuple(a.copy() for a in arrays)  # type: ignore[assignment]
             for k, a in enumerate(arrays):
                 a.flat[cells] = vals[:, k]
-        self._fields, self._cells = arrays, state.cells
+        self._fields, self._cells = arrays, state.belief.cells
         return arrays
 
     def _fresh(self, state: State, key: tuple[tuple[int, ...], int, int]) -> bool:
         """Whether the cached grid was built from `key`, from the measured cells and from the known-blocked cells
         `state` holds now."""
-        if self._grid is None or self._key != key or self._blocked is None or self._cells is not state.cells:
+        if self._grid is None or self._key != key or self._blocked is None or self._cells is not state.belief.cells:
             return False
-        return self._blocked is state.blocked or self._blocked.keys() == state.blocked.keys()
+        return self._blocked is state.belief.blocked or self._blocked.keys() == state.belief.blocked.keys()
 
     def _remember(self, state: State, key: tuple[tuple[int, ...], int, int], grid: CostGrid) -> CostGrid:
-        self._grid, self._key, self._blocked = grid, key, state.blocked
+        self._grid, self._key, self._blocked = grid, key, state.belief.blocked
         return grid
 
     def grid(self, state: State) -> CostGrid:
         """The cost grid of the current beliefs (rebuilt when they changed)."""
         world = world_of(state)
-        hard = sorted({c for con in state.constraints.values() if con.type == "keepout"
+        hard = sorted({c for con in state.board.constraints.values() if con.type == "keepout"
                        and con.status.value in ("verified-hard", "protective") for c in con.scope.cells})
         unknown_aware = self.known_only and world.surveyed is not None
-        key = (tuple(hard), id(world), len(state.sensed) if unknown_aware else -1)
+        key = (tuple(hard), id(world), len(state.belief.sensed) if unknown_aware else -1)
         if self._grid is not None and self._fresh(state, key):
             return self._grid
         mask = np.zeros((world.mu_e.height, world.mu_e.width), dtype=bool)
         if unknown_aware:
             mask[:] = True
-            known = np.fromiter(list(world.surveyed or ()) + list(state.sensed), dtype=np.int64)
+            known = np.fromiter(list(world.surveyed or ()) + list(state.belief.sensed), dtype=np.int64)
             if known.size:
                 mask.flat[known] = False
-        cells = np.fromiter(list(state.blocked) + hard, dtype=np.int64)
+        cells = np.fromiter(list(state.belief.blocked) + hard, dtype=np.int64)
         if cells.size:
             mask.flat[cells] = True
         beta = params_of(state).beta
@@ -137,7 +137,7 @@ class BeliefPlanner:
         """Robot `rid`'s travel claim from where it stands to the site of `attrs`, or None if it has no path."""
         world = world_of(state)
         w, h, cm = world.mu_e.width, world.mu_e.height, world.mu_e.cell_m
-        robot = state.robots[rid]
+        robot = state.board.robots[rid]
 
         def cell(px: float, py: float) -> tuple[int, int]:
             return (min(w - 1, max(0, int(px // cm))), min(h - 1, max(0, int(py // cm))))
@@ -161,13 +161,13 @@ class BlockedOnlyPlanner(BeliefPlanner):
         when they changed)."""
         world = world_of(state)
         size = world.mu_e.width * world.mu_e.height
-        windows = sorted({c for con in state.constraints.values() if site_notice(con)
-                          and window_open(con, state.tick, state.tick) for c in con.scope.cells if 0 <= c < size})
+        windows = sorted({c for con in state.board.constraints.values() if site_notice(con)
+                          and window_open(con, state.clock.tick, state.clock.tick) for c in con.scope.cells if 0 <= c < size})
         key: tuple[tuple[int, ...], int, int] = (tuple(windows), id(world), -1)
         if self._grid is not None and self._fresh(state, key):
             return self._grid
         mask = np.zeros((world.mu_e.height, world.mu_e.width), dtype=bool)
-        cells = np.fromiter(list(state.blocked) + windows, dtype=np.int64)
+        cells = np.fromiter(list(state.belief.blocked) + windows, dtype=np.int64)
         if cells.size:
             mask.flat[cells] = True
         beta = params_of(state).beta

@@ -37,7 +37,7 @@ class ScopedRepairer:
         out: list[Proposal] = []
         in_scope = set(scope.scope)
         for nid in scope.disturbed:
-            node = state.nodes.get(nid)
+            node = state.forest.nodes.get(nid)
             if node is None or nid not in in_scope or node.attrs is None:
                 continue
             if node.state not in (NodeState.COMMITTED, NodeState.RUNNING, NodeState.FAILED, NodeState.READY):
@@ -51,10 +51,10 @@ class ScopedRepairer:
         if attrs is None:
             return []
         need = set(attrs.caps)
-        task = state.tasks.get(node.id)
+        task = state.board.tasks.get(node.id)
         # neither the robots that hold it now nor those that just failed it: a repair is another robot's chance
         old_owner = set(task.owner) | set(task.failed_by) if task is not None else set()
-        free = [r for rid, r in sorted(state.robots.items())
+        free = [r for rid, r in sorted(state.board.robots.items())
                 if r.status not in UNAVAILABLE and not r.trace and rid not in old_owner
                 and (not node.contract.candidates or rid in node.contract.candidates)]
         free.sort(key=lambda r: (math.hypot(r.x - attrs.x, r.y - attrs.y), r.id))
@@ -81,7 +81,7 @@ class ScopedRepairer:
                     break
                 claims.append(c)
             else:
-                q = quote(state.tick, node.contract.anchor, attrs.work, [state.robots[r].power for r in team], claims,
+                q = quote(state.clock.tick, node.contract.anchor, attrs.work, [state.board.robots[r].power for r in team], claims,
                           params)
                 base = assignment(pid=f"{repair}-{node.id}-{'+'.join(team)}", source="repairer",
                                   version=state.version, node=node.id, coalition=team, claims=tuple(claims),

@@ -31,7 +31,7 @@ class GlobalReplanner(ScopedRepairer):
         return super().propose_repair(state, scope, repair) + self._replan(state, scope, repair)
 
     def _cost(self, state: State, rid: str, attrs: Attributes) -> tuple[float, TravelClaim] | None:
-        r = state.robots[rid]
+        r = state.board.robots[rid]
         claim = self.planner.claim(state, rid, attrs)
         if claim is None or r.power <= 0:
             return None
@@ -45,11 +45,11 @@ class GlobalReplanner(ScopedRepairer):
         out: list[Proposal] = []
         params = params_of(state)
         for nid in sorted(in_scope - disturbed):
-            node = state.nodes.get(nid)
-            task = state.tasks.get(nid)
+            node = state.forest.nodes.get(nid)
+            task = state.board.tasks.get(nid)
             if node is None or node.attrs is None or task is None or len(task.owner) != 1 or not idle:
                 continue
-            moving = node.state is NodeState.RUNNING and state.robots[task.owner[0]].status == "moving"
+            moving = node.state is NodeState.RUNNING and state.board.robots[task.owner[0]].status == "moving"
             if node.state is not NodeState.COMMITTED and not moving:
                 continue
             old = self._cost(state, task.owner[0], node.attrs)
@@ -57,7 +57,7 @@ class GlobalReplanner(ScopedRepairer):
             cands = set(node.contract.candidates)
             best: tuple[float, str, TravelClaim] | None = None
             for rid in idle:
-                if not need <= set(state.robots[rid].caps) or (cands and rid not in cands):
+                if not need <= set(state.board.robots[rid].caps) or (cands and rid not in cands):
                     continue
                 priced = self._cost(state, rid, node.attrs)
                 if priced is not None and (best is None or (priced[0], rid) < (best[0], best[1])):
@@ -65,7 +65,7 @@ class GlobalReplanner(ScopedRepairer):
             if best is None or (old is not None and best[0] >= old[0]):
                 continue
             _, rid, claim = best
-            q = quote(state.tick, node.contract.anchor, node.attrs.work, [state.robots[rid].power], [claim], params,
+            q = quote(state.clock.tick, node.contract.anchor, node.attrs.work, [state.board.robots[rid].power], [claim], params,
                       weight_work_first=True)
             base = assignment(pid=f"{repair}-replan-{nid}-{rid}", source="replanner", version=state.version,
                               node=nid, coalition=(rid,), claims=(claim,), start=q.start, end=q.end,

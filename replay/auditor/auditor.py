@@ -371,7 +371,7 @@ def audit_ledger(
     for nid in abandoned:
         auditor.note(nid, "abandoned")
     total = len(truth.executable)
-    completed = [n for n in truth.executable if n in state.nodes and state.nodes[n].state is NodeState.COMPLETED]
+    completed = [n for n in truth.executable if n in state.forest.nodes and state.forest.nodes[n].state is NodeState.COMPLETED]
     safe = [n for n in completed if not is_unclean(auditor.per_node.get(n, []))]
     locks = sum(1 for c in auditor.commitments if c.lock)
     recoveries = [r.recovery for r in auditor.repairs.values() if r.recovery is not None]

@@ -62,7 +62,7 @@ class CommitJudge:
     def judge(self, c: Commitment, task: Task | None, state: State, reported: dict[str, float],
               pending: Callable[[str, str, bool], float]) -> None:
         """Record in `c` the commit-time predicates it fails and the energies it books per member."""
-        t, node = self.truth, state.nodes.get(c.node)
+        t, node = self.truth, state.forest.nodes.get(c.node)
         attrs = node.attrs if node is not None else None
         if task is None and attrs is None:
             return
@@ -101,7 +101,7 @@ class CommitJudge:
             c.fail("eng", knowable)
 
     def _dep_temp(self, c: Commitment, task: Task, state: State) -> None:
-        nodes = state.nodes
+        nodes = state.forest.nodes
         open_ = {p for p in self.truth.required(task.id) if p not in nodes or nodes[p].state is not NodeState.COMPLETED}
         if open_:
             c.fail("dep", bool(open_ & ledger_required(nodes, task.id)))

@@ -20,20 +20,20 @@ def protected_view(state: State, only: set[str] | None = None) -> dict[str, tupl
     """Per node holding protected state (completed / committed / running, a lock or a trace entry): the facts a
     repair must not rewrite outside its scope."""
     locks: dict[str, list[tuple[str, int, int, tuple[str, ...]]]] = {}
-    for res, held in state.locks.items():
+    for res, held in state.board.locks.items():
         for lk in held:
             locks.setdefault(lk.node, []).append((res, lk.start, lk.end, lk.holders))
     traces: dict[str, list[tuple[str, int, int, tuple[int, ...]]]] = {}
-    for rid, robot in state.robots.items():
+    for rid, robot in state.board.robots.items():
         for x in robot.trace:
             traces.setdefault(x.node, []).append((rid, x.start, x.end, x.path))
     out: dict[str, tuple[object, ...]] = {}
-    for nid, node in state.nodes.items():
+    for nid, node in state.forest.nodes.items():
         if only is not None and nid not in only:
             continue
         if only is None and node.state not in _PROTECTED and nid not in locks and nid not in traces:
             continue
-        task = state.tasks.get(nid)
+        task = state.board.tasks.get(nid)
         rec = (task.owner, task.reservation, task.start, task.end) if task is not None else None
         out[nid] = (node.state, node.preds, rec, tuple(sorted(locks.get(nid, ()))),
                     tuple(sorted(traces.get(nid, ()))))
@@ -41,15 +41,15 @@ def protected_view(state: State, only: set[str] | None = None) -> dict[str, tupl
 
 
 def resources_of(state: State, truth: Truth, nid: str) -> set[str]:
-    node = state.nodes[nid]
+    node = state.forest.nodes[nid]
     res = set(node.attrs.resources) if node.attrs is not None else set()
-    task = state.tasks.get(nid)
+    task = state.board.tasks.get(nid)
     if task is not None:
         res.update(task.reservation)
     true_task = truth.forest.get(nid)
     if true_task is not None:
         res.update(true_task.resources)
-    res.update(r for r, held in state.locks.items() if any(lk.node == nid for lk in held))
+    res.update(r for r, held in state.board.locks.items() if any(lk.node == nid for lk in held))
     return res
 
 
@@ -57,7 +57,7 @@ def own_scope(state: State, disturbed: Iterable[str], truth: Truth) -> frozenset
     """The auditor's bounded repair scope on the ledger forest at this version: disturbed nodes, their subtrees,
     precedence-downstream nodes (a pred on an ancestor counts), and active nodes sharing a resource, to a
     fixpoint."""
-    nodes: dict[str, Node] = state.nodes
+    nodes: dict[str, Node] = state.forest.nodes
     succ: dict[str, list[str]] = {}
     for n in nodes.values():
         for p in n.preds:
@@ -84,7 +84,7 @@ def own_scope(state: State, disturbed: Iterable[str], truth: Truth) -> frozenset
 
 def abandoned_nodes(state: State, truth: Truth) -> tuple[list[str], list[str]]:
     """(abandoned, never grounded) executable nodes of the final forest, sorted."""
-    nodes = state.nodes
+    nodes = state.forest.nodes
     memo: dict[str, bool] = {}
 
     def dead(nid: str) -> bool:

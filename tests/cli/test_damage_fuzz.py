@@ -53,7 +53,7 @@ def real_ledger(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     hashes = [GENESIS_HASH, *(e.hash for e in envs)]
     pub = tmp / "governor.pub"
     signer.verifier().save(pub)
-    node = next(n for n in j.state.tasks if j.state.tasks[n].owner)
+    node = next(n for n in j.state.board.tasks if j.state.board.tasks[n].owner)
     return {"path": path, "pub": pub, "node": node, "data": path.read_bytes(), "tmp": tmp, "hashes": hashes}
 
 

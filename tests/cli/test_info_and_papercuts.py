@@ -33,7 +33,7 @@ def signed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Journal, Sig
         j = Journal(store, snapshot_every=50)
         j.append([synthetic.declaration(nodes=20, robots=3, seed=4)], 0)
         for e in synthetic.drive(j.state, seed=4, max_events=300):
-            batch = j.append([e], 1_000_000 * j.state.epoch)
+            batch = j.append([e], 1_000_000 * j.state.clock.epoch)
             store.put_seal(signer.sign(batch[-1].seq, batch[-1].hash), signer.public_key)
     return path, j, signer
 
@@ -44,9 +44,9 @@ def test_info_answers_what_ros2_bag_info_answers(signed, capsys) -> None:
     got = json.loads(out)
     assert code == 0 and err == ""
     assert got["events"] == j.state.version and got["head_hash"] == j.head
-    assert got["mission"]["seed"] == j.state.mission.seed and got["epochs"] == j.state.epochs
+    assert got["mission"]["seed"] == j.state.mission.seed and got["epochs"] == j.state.books.epochs
     assert sum(got["events_per_kind"].values()) == got["events"] and got["events_per_kind"]["mission-declared"] == 1
-    assert got["robots"] == sorted(j.state.robots) and got["nodes"] == len(j.state.nodes)
+    assert got["robots"] == sorted(j.state.board.robots) and got["nodes"] == len(j.state.forest.nodes)
     assert got["snapshots"]["count"] == len(got["snapshots"]["versions"]) > 0
     assert got["size_bytes"] == path.stat().st_size
     seals = j.state.version - 1  # one after each batch but the declaration's
@@ -96,7 +96,7 @@ def test_audit_by_epoch_lists_nodes_and_agrees_with_at(signed, capsys) -> None:
     path, j, _ = signed
     code, out, _ = _run(capsys, "audit", str(path), "--epoch", "2", "--nodes", "--json")
     got = json.loads(out)
-    assert code == 0 and got["epoch"] == 2 and set(got["node_list"]) == set(j.state.nodes)
+    assert code == 0 and got["epoch"] == 2 and set(got["node_list"]) == set(j.state.forest.nodes)
     _, again, _ = _run(capsys, "audit", str(path), "--at", str(got["version"]), "--nodes", "--json")
     assert json.loads(again) == got
     code, _, err = _run(capsys, "audit", str(path), "--epoch", "999")

@@ -38,7 +38,9 @@ from governor.events import (
     RobotLost,
     VerificationRecorded,
 )
-from governor.fold.evolve import Draft, evolve, fold, initial_state
+from governor.fold.draft import Draft
+from governor.fold.forest_delta import refresh_ready
+from governor.fold.evolve import apply, evolve, fold, initial_state
 from governor.model import (
     Attributes,
     Constraint,
@@ -109,16 +111,16 @@ def line(a: int, b: int, side: int = W) -> tuple[int, ...]:
 def bid(s: State, pid: str, node: str, rid: str, *, cost: float | None = None, start: int | None = None,
         path: tuple[int, ...] | None = None) -> Proposal:
     """A well-formed single-robot assignment: claimed path, energy and ticks priced on beliefs."""
-    r, n = s.robots[rid], s.nodes[node]
+    r, n = s.board.robots[rid], s.forest.nodes[node]
     assert n.attrs is not None
-    x, y, free = r.x, r.y, s.tick
+    x, y, free = r.x, r.y, s.clock.tick
     if r.trace:
         last = max(r.trace, key=lambda e: e.end)
-        prev = s.nodes[last.node].attrs
+        prev = s.forest.nodes[last.node].attrs
         assert prev is not None
         x, y, free = prev.x, prev.y, max(free, last.end)
     if path is None:
-        path = line(cell_of(s.world, x, y), cell_of(s.world, n.attrs.x, n.attrs.y)) if s.world is not None else ()
+        path = line(cell_of(s.belief.world, x, y), cell_of(s.belief.world, n.attrs.x, n.attrs.y)) if s.belief.world is not None else ()
     energy, ticks = path_cost(s, r, path, 1.0)
     a = free if start is None else start
     b = a + ticks + exec_ticks(n.attrs.work, [r.power], 1.0) + 1
@@ -128,14 +130,14 @@ def bid(s: State, pid: str, node: str, rid: str, *, cost: float | None = None, s
 
 
 def feedback(s: State, rid: str, **kw: object) -> FeedbackRecorded:
-    r = s.robots[rid]
-    base: dict[str, object] = dict(epoch=s.epoch, robot=rid, tick=s.tick, x=r.x, y=r.y, energy=r.energy)
+    r = s.board.robots[rid]
+    base: dict[str, object] = dict(epoch=s.clock.epoch, robot=rid, tick=s.clock.tick, x=r.x, y=r.y, energy=r.energy)
     base.update(kw)
     return FeedbackRecorded(**base)  # type: ignore[arg-type]
 
 
 def report(s: State, rid: str, *bids: Proposal, **kw: object) -> Report:
-    return Report(epoch=s.epoch, feedback=feedback(s, rid, **kw), bids=bids)
+    return Report(epoch=s.clock.epoch, feedback=feedback(s, rid, **kw), bids=bids)
 
 
 class Run:
@@ -186,8 +188,8 @@ def verdicts_for(events: Sequence[Event], pid: str) -> list[VerificationRecorded
 def commit_assignment(run: Run, node: str, rid: str) -> None:
     """One epoch in which `rid` bids for `node` and the bid is committed."""
     s = run.open()
-    ev = run.close(report(s, rid, bid(s, f"{node}-{rid}-{s.epoch}", node, rid)))
-    assert [c.proposal for c in commits(ev)] == [f"{node}-{rid}-{s.epoch}"]
+    ev = run.close(report(s, rid, bid(s, f"{node}-{rid}-{s.clock.epoch}", node, rid)))
+    assert [c.proposal for c in commits(ev)] == [f"{node}-{rid}-{s.clock.epoch}"]
 
 
 # -- Eq. 8: selection ----------------------------------------------------------------------------------------
@@ -199,7 +201,7 @@ def test_least_cost_valid_proposal_is_committed_and_a_same_node_rival_is_rejecte
     cheap, dear = bid(s, "cheap", "a", "r2", cost=3.0), bid(s, "dear", "a", "r1", cost=5.0)
     ev = run.close(report(s, "r1", dear), report(s, "r2", cheap))
     assert [c.proposal for c in commits(ev)] == ["cheap"]
-    assert run.state.tasks["a"].owner == ("r2",)
+    assert run.state.board.tasks["a"].owner == ("r2",)
     first, again = verdicts_for(ev, "dear")
     assert first.verdict.ok and not again.verdict.ok and "dep" in again.verdict.failed()
     assert "a" in again.nodes
@@ -222,7 +224,7 @@ def test_same_resource_rival_is_rejected_after_the_cheaper_commit() -> None:
     assert [c.proposal for c in commits(ev)] == ["r1-a"]
     last = verdicts_for(ev, "r2-b")[-1].verdict
     assert not last.ok and last.failed() == ("res",)
-    assert [lk.node for lk in run.state.locks["ws"]] == ["a"]
+    assert [lk.node for lk in run.state.board.locks["ws"]] == ["a"]
 
 
 def test_no_valid_proposal_means_no_commitment_and_the_epoch_still_closes() -> None:
@@ -233,7 +235,7 @@ def test_no_valid_proposal_means_no_commitment_and_the_epoch_still_closes() -> N
     assert verdicts_for(ev, "r1-a")[-1].verdict.failed() == ("cap",)
     end = of(ev, EpochEnded)
     assert len(end) == 1 and end[0].commits == 0 and end[0].rejections == 1 and end[0].candidates == 1
-    assert run.state.nodes["a"].state is NodeState.READY
+    assert run.state.forest.nodes["a"].state is NodeState.READY
 
 
 # -- idempotency ---------------------------------------------------------------------------------------------
@@ -251,7 +253,7 @@ def test_a_resent_proposal_id_is_committed_at_most_once() -> None:
     assert commits(ev) == []
     verdict = verdicts_for(ev, "once")[-1].verdict
     assert verdict.failed() == ("dep",) and "committed" in verdict.checks[0].reason
-    assert run.state.committed.keys() == {"once"} and run.state.nodes["b"].state is NodeState.READY
+    assert run.state.books.committed.keys() == {"once"} and run.state.forest.nodes["b"].state is NodeState.READY
 
 
 # -- input rejections ----------------------------------------------------------------------------------------
@@ -262,14 +264,14 @@ def _rejected_nothing_applied(run: Run, inputs: EpochInputs, reason: str) -> Non
     ev = run.close_inputs(inputs)
     rejected = of(ev, InputRejected)
     assert len(rejected) == 1 and rejected[0].reason.startswith(reason), rejected
-    assert run.state.robots == before.robots and run.state.nodes == before.nodes and run.state.tasks == before.tasks
+    assert run.state.board.robots == before.board.robots and run.state.forest.nodes == before.forest.nodes and run.state.board.tasks == before.board.tasks
     assert not of(ev, FeedbackRecorded) and not of(ev, ProposalReceived) and not commits(ev)
 
 
 def test_a_report_under_another_robots_identity_is_rejected() -> None:
     run = Run(two_trees())
     s = run.open()
-    spoof = Report(epoch=s.epoch, feedback=feedback(s, "r2", energy=1.0), bids=(bid(s, "x", "a", "r2"),))
+    spoof = Report(epoch=s.clock.epoch, feedback=feedback(s, "r2", energy=1.0), bids=(bid(s, "x", "a", "r2"),))
     _rejected_nothing_applied(run, EpochInputs(reports={"r1": spoof}), "spoofed")
 
 
@@ -277,7 +279,7 @@ def test_a_stale_epoch_report_is_rejected() -> None:
     run = Run(two_trees())
     run.epoch()
     s = run.open()
-    old = Report(epoch=s.epoch - 1, feedback=feedback(s, "r1", epoch=s.epoch - 1, energy=50.0),
+    old = Report(epoch=s.clock.epoch - 1, feedback=feedback(s, "r1", epoch=s.clock.epoch - 1, energy=50.0),
                  bids=(bid(s, "x", "a", "r1"),))
     _rejected_nothing_applied(run, EpochInputs(reports={"r1": old}), "stale")
 
@@ -295,8 +297,8 @@ def test_completion_of_a_node_the_reporter_does_not_own_is_rejected() -> None:
     ev = run.close(report(s, "r2", completed=("a",)))
     rejected = of(ev, InputRejected)
     assert [r.reason for r in rejected] == ["not owner: complete of 'a'"] and rejected[0].source == "r2"
-    assert run.state.nodes["a"].state is NodeState.COMMITTED and not of(ev, NodeTransitioned)
-    assert run.state.inputs_rejected == {"not owner": 1}
+    assert run.state.forest.nodes["a"].state is NodeState.COMMITTED and not of(ev, NodeTransitioned)
+    assert run.state.books.inputs_rejected == {"not owner": 1}
 
 
 # -- bounded repair ------------------------------------------------------------------------------------------
@@ -316,11 +318,11 @@ def _repair_commits_keep_outside_bytes(start: State, events: Sequence[Event]) ->
                                            units=e.units, scope=e.scope, boundary=e.boundary)
         if isinstance(e, Committed) and e.repair is not None:
             before = outside_scope_bytes(d.state, scopes[e.repair])
-            d.apply(e)
+            apply(d, e)
             assert outside_scope_bytes(d.state, scopes[e.repair]) == before, e.proposal
             checked += 1
         else:
-            d.apply(e)
+            apply(d, e)
     return checked
 
 
@@ -339,10 +341,10 @@ def test_a_failed_node_is_repaired_inside_its_scope_and_nothing_outside_changes(
     (fix,) = commits(ev)
     assert fix.repair == scoped.repair and fix.proposal_kind is ProposalKind.REPAIR and fix.coalition == ("r2",)
     assert set(_touched(fix)) <= set(scoped.scope)
-    assert run.state.nodes["a"].state is NodeState.COMMITTED and run.state.tasks["a"].owner == ("r2",)
-    assert run.state.nodes["c"] == s.nodes["c"] and run.state.tasks["c"] == s.tasks["c"]
+    assert run.state.forest.nodes["a"].state is NodeState.COMMITTED and run.state.board.tasks["a"].owner == ("r2",)
+    assert run.state.forest.nodes["c"] == s.forest.nodes["c"] and run.state.board.tasks["c"] == s.board.tasks["c"]
     assert _repair_commits_keep_outside_bytes(s, ev) == 1
-    assert run.state.repairs[scoped.repair].status == "repaired"
+    assert run.state.books.repairs[scoped.repair].status == "repaired"
 
 
 def _touched(c: Committed) -> list[str]:
@@ -370,7 +372,7 @@ def _reassign(node: str, rid: str):  # type: ignore[no-untyped-def]
         base = bid(s, f"{repair}-{node}-{rid}", node, rid)
         from governor.proposals import ForestDelta, NodeChange
 
-        pre = (NodeChange(node=node, trigger=Trigger.RETRY),) if s.nodes[node].state is NodeState.FAILED else ()
+        pre = (NodeChange(node=node, trigger=Trigger.RETRY),) if s.forest.nodes[node].state is NodeState.FAILED else ()
         return [msgspec.structs.replace(base, kind=ProposalKind.REPAIR, repair=repair, scope=(node,),
                                         delta_f=ForestDelta(changes=pre + base.delta_f.changes))]
     return make
@@ -388,11 +390,11 @@ def test_a_failed_node_is_not_handed_straight_back_to_the_robot_that_failed_it()
     commit_assignment(run, "a", "r1")
     s = run.open()
     ev = run.close(report(s, "r1", failed=("a",)))  # r1 stays healthy, idle and the nearest robot to a
-    assert run.state.robots["r1"].status != "broken" and not run.state.robots["r1"].trace
-    assert run.state.tasks["a"].failed_by == ("r1",)
+    assert run.state.board.robots["r1"].status != "broken" and not run.state.board.robots["r1"].trace
+    assert run.state.board.tasks["a"].failed_by == ("r1",)
     (fix,) = commits(ev)
     assert fix.proposal_kind is ProposalKind.REPAIR and "r1" not in fix.coalition
-    assert run.state.tasks["a"].owner == fix.coalition
+    assert run.state.board.tasks["a"].owner == fix.coalition
 
 
 def test_when_repair_proposals_fail_the_fallback_in_the_same_scope_is_committed() -> None:
@@ -403,7 +405,7 @@ def test_when_repair_proposals_fail_the_fallback_in_the_same_scope_is_committed(
     ev = run.close(report(s, "r1", failed=("a",)))
     assert rep.stages == ["repair", "fallback"]
     (fix,) = commits(ev)
-    assert fix.proposal.endswith("-a-r2") and run.state.tasks["a"].owner == ("r2",)
+    assert fix.proposal.endswith("-a-r2") and run.state.board.tasks["a"].owner == ("r2",)
     assert not verdicts_for(ev, fix.proposal + "-bad")[-1].verdict.ok
     assert _repair_commits_keep_outside_bytes(s, ev) == 1
 
@@ -417,7 +419,7 @@ def test_with_no_valid_repair_nor_fallback_the_work_is_deferred_to_the_frontier(
     assert rep.stages == ["repair", "fallback"]
     (defer,) = commits(ev)
     assert defer.proposal_kind is ProposalKind.DEFER and defer.repair is not None
-    assert run.state.nodes["a"].state is NodeState.READY and run.state.tasks["a"].owner == ()
+    assert run.state.forest.nodes["a"].state is NodeState.READY and run.state.board.tasks["a"].owner == ()
     assert not of(ev, BranchBlocked)
     assert _repair_commits_keep_outside_bytes(s, ev) == 1
 
@@ -426,14 +428,14 @@ def test_when_even_the_deferral_is_invalid_the_branch_is_blocked() -> None:
     run = Run(two_trees(), DecisionCycle(Policy(), verify, repairer=ScriptedRepairer()))
     commit_assignment(run, "a", "r1")
     s = run.open()
-    hazard = Observation(kind="hazard", cells=(cell_of(s.world, 2.5, 2.5),), node="a", until=s.tick + 100)
+    hazard = Observation(kind="hazard", cells=(cell_of(s.belief.world, 2.5, 2.5),), node="a", until=s.clock.tick + 100)
     ev = run.close(report(s, "r1", failed=("a",), observations=(hazard,)))
     assert commits(ev) == []
     defer = [v for v in of(ev, VerificationRecorded) if v.verdict.proposal.endswith("-defer")]
     assert defer and defer[-1].verdict.failed() == ("bd",) and "protective hold" in defer[-1].verdict.checks[-1].reason
     (blocked,) = of(ev, BranchBlocked)
-    assert blocked.nodes == ("a",) and run.state.nodes["a"].state is NodeState.BLOCKED
-    assert run.state.repairs[blocked.repair].status == "blocked"
+    assert blocked.nodes == ("a",) and run.state.forest.nodes["a"].state is NodeState.BLOCKED
+    assert run.state.books.repairs[blocked.repair].status == "blocked"
 
 
 # -- hazards → constraints ------------------------------------------------------------------------------------
@@ -442,23 +444,23 @@ def test_when_even_the_deferral_is_invalid_the_branch_is_blocked() -> None:
 def test_a_hazard_in_sensor_range_becomes_a_hard_keepout_and_a_hold_on_the_site_until_it_expires() -> None:
     run = Run(two_trees())
     s = run.open()
-    near = Observation(kind="hazard", cells=(cell_of(s.world, 2.5, 2.5),), node="a", until=s.tick + 15)
+    near = Observation(kind="hazard", cells=(cell_of(s.belief.world, 2.5, 2.5),), node="a", until=s.clock.tick + 15)
     ev = run.close(report(s, "r1", observations=(near,)))
     admitted = [e.constraint for e in of(ev, ConstraintAdmitted)]
     assert [c.status for c in admitted] == [ConstraintStatus.CANDIDATE, ConstraintStatus.PROTECTIVE]
     keepout, hold = admitted
     assert keepout.type == "keepout" and keepout.check == "sensor-covers" and hold.scope.nodes == ("a",)
-    assert run.state.constraints[keepout.id].status is ConstraintStatus.VERIFIED_HARD
+    assert run.state.board.constraints[keepout.id].status is ConstraintStatus.VERIFIED_HARD
     # while it lives: a is off the frontier, and a path across the keepout is rejected by Ω_res / Ω_bd
     s = run.open()
     assert "a" not in _frontier(s) and "b" in _frontier(s)
-    across = bid(s, "across", "b", "r1", path=line(cell_of(s.world, 1.5, 1.5), cell_of(s.world, 6.5, 2.5)))
-    assert cell_of(s.world, 2.5, 2.5) in across.claims[0].path
+    across = bid(s, "across", "b", "r1", path=line(cell_of(s.belief.world, 1.5, 1.5), cell_of(s.belief.world, 6.5, 2.5)))
+    assert cell_of(s.belief.world, 2.5, 2.5) in across.claims[0].path
     ev = run.close(report(s, "r1", across))
     failed = verdicts_for(ev, "across")[-1].verdict.failed()
     assert failed and set(failed) <= {"res", "bd"} and commits(ev) == []
     s = run.open()
-    assert s.tick >= keepout.until
+    assert s.clock.tick >= keepout.until
     ev = run.close()
     expired = {e.id for e in of(ev, ConstraintChanged) if e.status is ConstraintStatus.EXPIRED}
     assert expired == {keepout.id, hold.id}
@@ -468,28 +470,28 @@ def test_a_hazard_in_sensor_range_becomes_a_hard_keepout_and_a_hold_on_the_site_
 def _with_window(since: int, until: int) -> State:
     """two_trees plus a declared site-operations window over a's site (2, 2) from `since` to `until`."""
     base = two_trees()
-    cells = (cell_of(base.world, 2.5, 2.5),)
+    cells = (cell_of(base.belief.world, 2.5, 2.5),)
     window = Constraint(id="notice-f1", type="keepout", scope=ConstraintScope(cells=cells), guard="window",
                         since=since, until=until, check="site-notice", source="site-ops",
                         status=ConstraintStatus.CANDIDATE, safety_critical=True)
     decl = MissionDeclared(mission="m", scenario="hand", seed=0, method="ours", params=Params(),
                            nodes=tuple(NodeSpec(id=n.id, parent=n.parent, tree=n.tree, executable=n.executable,
-                                                attrs=n.attrs) for n in (base.nodes[k] for k in ("A", "C", "a", "b", "c"))),
+                                                attrs=n.attrs) for n in (base.forest.nodes[k] for k in ("A", "C", "a", "b", "c"))),
                            robots=tuple(robot(*r) for r in (("r1", 1, 1), ("r2", 8, 1), ("r3", 1, 8, ("lift", "weld")))),
-                           resources=(ResourceSpec(id="ws"),), world=base.world, constraints=(window,))
+                           resources=(ResourceSpec(id="ws"),), world=base.belief.world, constraints=(window,))
     return evolve(initial_state(), decl)
 
 
 def test_a_declared_window_is_hard_only_while_open_and_holds_the_site_under_it() -> None:
     run = Run(_with_window(since=25, until=45))
     s = run.open()  # tick 10: not open yet — a path across is fine as far as the window goes
-    assert s.constraints["notice-f1"].status is ConstraintStatus.CANDIDATE and "a" in _frontier(s)
-    early = bid(s, "early", "b", "r1", path=line(cell_of(s.world, 1.5, 1.5), cell_of(s.world, 6.5, 2.5)))
+    assert s.board.constraints["notice-f1"].status is ConstraintStatus.CANDIDATE and "a" in _frontier(s)
+    early = bid(s, "early", "b", "r1", path=line(cell_of(s.belief.world, 1.5, 1.5), cell_of(s.belief.world, 6.5, 2.5)))
     ev = run.close(report(s, "r1", early))
     assert [c.proposal for c in commits(ev)] == ["early"]
     run.open()
     run.close()  # tick 20: still closed
-    assert run.state.constraints["notice-f1"].status is ConstraintStatus.CANDIDATE
+    assert run.state.board.constraints["notice-f1"].status is ConstraintStatus.CANDIDATE
     s = run.open()  # tick 30: the window is open
     ev = run.close()
     changed = [(e.id, e.status, e.reason) for e in of(ev, ConstraintChanged)]
@@ -498,7 +500,7 @@ def test_a_declared_window_is_hard_only_while_open_and_holds_the_site_under_it()
     assert hold.status is ConstraintStatus.PROTECTIVE and hold.scope.nodes == ("a",) and hold.until == 45
     s = run.open()  # tick 40: a is held off the frontier and nothing may cross the window
     assert "a" not in _frontier(s)
-    across = bid(s, "across", "c", "r3", path=line(cell_of(s.world, 1.5, 7.5), cell_of(s.world, 2.5, 2.5)))
+    across = bid(s, "across", "c", "r3", path=line(cell_of(s.belief.world, 1.5, 7.5), cell_of(s.belief.world, 2.5, 2.5)))
     ev = run.close(report(s, "r3", across))
     assert commits(ev) == [] and verdicts_for(ev, "across")[-1].verdict.failed()
     s = run.open()  # tick 50: over
@@ -510,8 +512,8 @@ def test_a_declared_window_is_hard_only_while_open_and_holds_the_site_under_it()
 
 def test_a_window_that_is_not_a_map_keepout_is_rejected_when_it_opens() -> None:
     bad = _with_window(since=5, until=100)
-    con = bad.constraints["notice-f1"]
-    bad.constraints["notice-f1"] = msgspec.structs.replace(con, scope=ConstraintScope(cells=(10**6,)))
+    con = bad.board.constraints["notice-f1"]
+    bad.board.constraints["notice-f1"] = msgspec.structs.replace(con, scope=ConstraintScope(cells=(10**6,)))
     run = Run(bad)
     run.open()
     ev = run.close()
@@ -532,11 +534,11 @@ def test_a_hazard_beyond_the_reporters_sensor_is_held_protective_until_it_ends()
 
     run = Run(two_trees())
     s = run.open()
-    cell = cell_of(s.world, 8.5, 8.5)
-    far = Observation(kind="hazard", cells=(cell,), node="c", until=s.tick + 50)
+    cell = cell_of(s.belief.world, 8.5, 8.5)
+    far = Observation(kind="hazard", cells=(cell,), node="c", until=s.clock.tick + 50)
     ev = run.close(report(s, "r1", observations=(far,)))
     (cand,) = [e.constraint for e in of(ev, ConstraintAdmitted)]
-    assert run.state.constraints[cand.id].status is ConstraintStatus.PROTECTIVE
+    assert run.state.board.constraints[cand.id].status is ConstraintStatus.PROTECTIVE
     assert [e.reason for e in of(ev, ConstraintChanged)] == ["outside sensor range: held protective until it expires"]
     assert cell in forbidden_cells(run.state)
 
@@ -544,10 +546,10 @@ def test_a_hazard_beyond_the_reporters_sensor_is_held_protective_until_it_ends()
 def test_a_hazard_beyond_the_reporters_sensor_without_an_end_is_rejected() -> None:
     run = Run(two_trees())
     s = run.open()
-    far = Observation(kind="hazard", cells=(cell_of(s.world, 8.5, 8.5),), node="c", until=None)
+    far = Observation(kind="hazard", cells=(cell_of(s.belief.world, 8.5, 8.5),), node="c", until=None)
     ev = run.close(report(s, "r1", observations=(far,)))
     (cand,) = [e.constraint for e in of(ev, ConstraintAdmitted)]
-    assert run.state.constraints[cand.id].status is ConstraintStatus.REJECTED
+    assert run.state.board.constraints[cand.id].status is ConstraintStatus.REJECTED
     assert [e.reason for e in of(ev, ConstraintChanged)] == ["outside sensor range and without an end"]
     assert "c" in _frontier(run.open())
 
@@ -570,7 +572,7 @@ def test_a_site_observation_grounds_an_ungrounded_node() -> None:
     ev = run.close(report(s, "r1", observations=(ob,)))
     (g,) = of(ev, NodeGrounded)
     assert g.node == "u" and g.source == "r1"
-    assert run.state.nodes["u"].attrs == site(5, 5) and run.state.nodes["u"].state is NodeState.READY
+    assert run.state.forest.nodes["u"].attrs == site(5, 5) and run.state.forest.nodes["u"].state is NodeState.READY
 
 
 def test_a_composite_grounding_inserts_the_children() -> None:
@@ -581,15 +583,15 @@ def test_a_composite_grounding_inserts_the_children() -> None:
     ev = run.close(report(s, "r1", observations=(Observation(kind="site", node="u", expansion=kids),)))
     assert len(of(ev, NodeGrounded)) == 1
     st = run.state
-    assert not st.nodes["u"].executable and st.nodes["u"].children == ("u.1", "u.2") and "u" not in st.tasks
-    assert st.nodes["u.1"].state is NodeState.READY and st.nodes["u.2"].state is NodeState.OPEN
+    assert not st.forest.nodes["u"].executable and st.forest.nodes["u"].children == ("u.1", "u.2") and "u" not in st.board.tasks
+    assert st.forest.nodes["u.1"].state is NodeState.READY and st.forest.nodes["u.2"].state is NodeState.OPEN
 
 
 def test_static_forest_mode_ignores_grounding() -> None:
     run = _with_unknown(Policy(forest="static"))
     s = run.open()
     ev = run.close(report(s, "r1", observations=(Observation(kind="site", node="u", attrs=site(5, 5)),)))
-    assert not of(ev, NodeGrounded) and run.state.nodes["u"].attrs is None
+    assert not of(ev, NodeGrounded) and run.state.forest.nodes["u"].attrs is None
     assert not [c for c in commits(ev) if c.proposal_kind is ProposalKind.DIAGNOSE]
 
 
@@ -599,7 +601,7 @@ def test_a_survey_is_inserted_for_an_ungrounded_node_whose_predecessors_are_done
     ev = run.close()
     (survey,) = commits(ev)
     assert survey.proposal_kind is ProposalKind.DIAGNOSE and survey.proposal == "survey-diag.u.0"
-    diag = run.state.nodes["diag.u.0"]
+    diag = run.state.forest.nodes["diag.u.0"]
     assert diag.parent == "A" and diag.state is NodeState.READY and diag.attrs is not None
     assert (diag.attrs.x, diag.attrs.y) == (5.5, 5.5)
     # the survey is not offered twice while it is pending
@@ -629,9 +631,9 @@ def test_a_lost_robots_commitments_are_repaired() -> None:
     (scoped,) = of(ev, RepairScoped)
     assert scoped.disturbed == ("a",)
     (fix,) = commits(ev)
-    assert fix.repair == scoped.repair and run.state.tasks["a"].owner == ("r2",)
-    assert run.state.robots["r1"].status == "lost" and run.state.robots["r1"].trace == ()
-    assert run.state.nodes["c"] == s.nodes["c"]
+    assert fix.repair == scoped.repair and run.state.board.tasks["a"].owner == ("r2",)
+    assert run.state.board.robots["r1"].status == "lost" and run.state.board.robots["r1"].trace == ()
+    assert run.state.forest.nodes["c"] == s.forest.nodes["c"]
     assert _repair_commits_keep_outside_bytes(s, ev) == 1
     # a lost robot's later report is refused
     s = run.open()
@@ -644,9 +646,9 @@ def test_repair_none_leaves_failed_work_failed() -> None:
     s = run.open()
     ev = run.close(report(s, "r1", failed=("a",)))
     assert not of(ev, RepairScoped) and not [c for c in commits(ev) if c.repair is not None]
-    assert run.state.nodes["a"].state is NodeState.FAILED
+    assert run.state.forest.nodes["a"].state is NodeState.FAILED
     run.epoch()
-    assert run.state.nodes["a"].state is NodeState.FAILED
+    assert run.state.forest.nodes["a"].state is NodeState.FAILED
 
 
 def test_repair_none_releases_a_lost_robots_work_without_a_repair() -> None:
@@ -655,7 +657,7 @@ def test_repair_none_releases_a_lost_robots_work_without_a_repair() -> None:
     run.open()
     ev = run.close(lost=("r1",))
     assert not of(ev, RepairScoped)
-    assert run.state.nodes["a"].state is NodeState.READY
+    assert run.state.forest.nodes["a"].state is NodeState.READY
 
 
 def test_global_repair_scopes_every_node_not_completed() -> None:
@@ -667,7 +669,7 @@ def test_global_repair_scopes_every_node_not_completed() -> None:
     s = run.open()
     ev = run.close(report(s, "r1", failed=("a",)))
     (scoped,) = of(ev, RepairScoped)
-    want = tuple(sorted(n for n, v in s.nodes.items() if v.state is not NodeState.COMPLETED))
+    want = tuple(sorted(n for n, v in s.forest.nodes.items() if v.state is not NodeState.COMPLETED))
     assert scoped.scope == want and "c" not in want and {"a", "b", "A"} <= set(want)
 
 
@@ -690,13 +692,13 @@ def _synthetic(seed: int, cut: int) -> State:
 def test_repair_commits_leave_everything_outside_the_scope_byte_identical(seed: int, cut: int, kind: str,
                                                                           pick: int) -> None:
     s0 = _synthetic(seed, cut)
-    active = sorted(n for n, v in s0.nodes.items() if v.state in (NodeState.COMMITTED, NodeState.RUNNING))
+    active = sorted(n for n, v in s0.forest.nodes.items() if v.state in (NodeState.COMMITTED, NodeState.RUNNING))
     if not active:
         return
     node = active[pick % len(active)]
-    owner = s0.tasks[node].owner[0]
+    owner = s0.board.tasks[node].owner[0]
     run = Run(s0)
-    run.tick = s0.tick
+    run.tick = s0.clock.tick
     s = run.open()
     if kind == "lost":
         ev = run.close(lost=(owner,))
@@ -714,13 +716,13 @@ def test_repair_commits_leave_everything_outside_the_scope_byte_identical(seed: 
 
 def test_freezing_or_blocking_a_composite_takes_readiness_from_its_children_and_thawing_gives_it_back() -> None:
     s = two_trees()
-    assert s.nodes["a"].state is NodeState.READY
+    assert s.forest.nodes["a"].state is NodeState.READY
     for halt, resume in ((Trigger.FREEZE, Trigger.THAW), (Trigger.BLOCK, Trigger.UNBLOCK)):
         held = evolve(s, NodeTransitioned(node="A", trigger=halt, tick=0))
-        assert held.nodes["a"].state is NodeState.OPEN and held.nodes["b"].state is NodeState.OPEN
-        assert held.nodes["c"].state is NodeState.READY
+        assert held.forest.nodes["a"].state is NodeState.OPEN and held.forest.nodes["b"].state is NodeState.OPEN
+        assert held.forest.nodes["c"].state is NodeState.READY
         back = evolve(held, NodeTransitioned(node="A", trigger=resume, tick=0))
-        assert back.nodes["a"].state is NodeState.READY and back.nodes["b"].state is NodeState.READY
+        assert back.forest.nodes["a"].state is NodeState.READY and back.forest.nodes["b"].state is NodeState.READY
 
 
 def test_readiness_kept_by_each_event_equals_a_full_refresh() -> None:
@@ -730,10 +732,10 @@ def test_readiness_kept_by_each_event_equals_a_full_refresh() -> None:
         s = evolve(initial_state(), synthetic.declaration(nodes=60, robots=5, seed=seed))
         d = Draft(s)
         for e in synthetic.drive(s, seed=seed, max_events=600):
-            d.apply(e)
+            apply(d, e)
             check = Draft(d.state)
-            check.refresh_ready()
-            assert check.state.nodes == d.state.nodes, e
+            refresh_ready(check)
+            assert check.state.forest.nodes == d.state.forest.nodes, e
 
 
 def test_the_three_node_sets_of_a_proposal_nest_written_inside_subject_inside_named() -> None:
@@ -769,23 +771,23 @@ def test_the_arrival_checks_refuse_a_forged_source_and_another_epoch_once() -> N
 
     run = Run(two_trees())
     s = run.open()
-    rep = Report(epoch=s.epoch, feedback=feedback(s, "r1"), bids=(bid(s, "x", "a", "r1"), bid(s, "y", "a", "r2")))
-    assert intake.stale_report(rep, s.epoch) is None
-    assert intake.stale_report(rep, s.epoch + 1) == f"stale: report for epoch {s.epoch}, open epoch is {s.epoch + 1}"
+    rep = Report(epoch=s.clock.epoch, feedback=feedback(s, "r1"), bids=(bid(s, "x", "a", "r1"), bid(s, "y", "a", "r2")))
+    assert intake.stale_report(rep, s.clock.epoch) is None
+    assert intake.stale_report(rep, s.clock.epoch + 1) == f"stale: report for epoch {s.clock.epoch}, open epoch is {s.clock.epoch + 1}"
     kept, why = intake.forged_bids("r1", rep)
     assert [b.id for b in kept.bids] == ["x"] and why == "spoofed: bids claim source 'r2'"
     assert intake.forged_bids("r1", kept) == (kept, None)
-    msg = ProposalMessage(epoch=s.epoch, proposal=bid(s, "y", "a", "r2"))
-    assert intake.proposal_refusal("r2", msg, s.epoch) is None
-    assert intake.proposal_refusal("r1", msg, s.epoch) == "spoofed: proposal claims source 'r2'"
-    assert intake.proposal_refusal("r2", msg, s.epoch + 1).startswith("stale: proposal for epoch")
+    msg = ProposalMessage(epoch=s.clock.epoch, proposal=bid(s, "y", "a", "r2"))
+    assert intake.proposal_refusal("r2", msg, s.clock.epoch) is None
+    assert intake.proposal_refusal("r1", msg, s.clock.epoch) == "spoofed: proposal claims source 'r2'"
+    assert intake.proposal_refusal("r2", msg, s.clock.epoch + 1).startswith("stale: proposal for epoch")
 
 
 def test_a_report_whose_feedback_is_about_another_epoch_is_refused_when_recorded() -> None:
     run = Run(two_trees())
     run.epoch()
     s = run.open()
-    odd = Report(epoch=s.epoch, feedback=feedback(s, "r1", epoch=s.epoch - 1, energy=50.0),
+    odd = Report(epoch=s.clock.epoch, feedback=feedback(s, "r1", epoch=s.clock.epoch - 1, energy=50.0),
                  bids=(bid(s, "x", "a", "r1"),))
     _rejected_nothing_applied(run, EpochInputs(reports={"r1": odd}), "stale")
 
@@ -812,7 +814,7 @@ class _SlowAllocator:
 
     def propose(self, state: State, frontier: tuple[str, ...]) -> list[Proposal]:
         self.clock.now += self.seconds
-        return [bid(state, f"slow-{state.epoch}", "a", "r1")] if "a" in frontier else []
+        return [bid(state, f"slow-{state.clock.epoch}", "a", "r1")] if "a" in frontier else []
 
 
 def test_an_allocators_time_is_proposal_time_and_not_decision_time() -> None:
@@ -838,6 +840,6 @@ def test_a_repair_sources_time_is_proposal_time_and_not_repair_or_decision_time(
     commit_assignment(run, "a", "r1")
     s = run.open()
     ev = run.close(report(s, "r1", failed=("a",)))
-    assert run.state.tasks["a"].owner == ("r2",) and commits(ev)
+    assert run.state.board.tasks["a"].owner == ("r2",) and commits(ev)
     assert cycle.stats.t_propose >= 3.0
     assert 0 < cycle.stats.t_repair < 1.0 and 0 < cycle.stats.t_decide < 1.0

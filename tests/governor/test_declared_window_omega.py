@@ -28,7 +28,7 @@ def _notice(cells: tuple[int, ...], since: int, until: int, *, check: str = "sit
 
 
 def _with(s: State, con: Constraint, tick: int | None = None) -> State:
-    return msgspec.structs.replace(s, constraints={con.id: con}, tick=s.tick if tick is None else tick)
+    return msgspec.structs.replace(s, board=msgspec.structs.replace(s.board, constraints={con.id: con}), clock=msgspec.structs.replace(s.clock, tick=s.clock.tick if tick is None else tick))
 
 
 def _res(p: Proposal, s: State) -> str:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import msgspec
 import networkx as nx
 import numpy as np
@@ -219,7 +221,7 @@ def test_a_verified_hard_constraint_does() -> None:
 def test_an_expired_lifetime_removes_a_verified_hard_edge() -> None:
     s = hand(cons("k1", "sync", CS.VERIFIED_HARD, "b1", "d", until=5))
     assert ect_summary(derive_ect(s))["edges"]["sync"] == 1  # type: ignore[index]
-    assert ect_summary(derive_ect(msgspec.structs.replace(s, tick=5)))["edges"]["sync"] == 0  # type: ignore[index]
+    assert ect_summary(derive_ect(msgspec.structs.replace(s, clock=msgspec.structs.replace(s.clock, tick=5))))["edges"]["sync"] == 0  # type: ignore[index]
 
 
 def test_a_soft_edge_never_enters_the_closure() -> None:
@@ -265,46 +267,46 @@ def test_edges_match_a_networkx_oracle_on_the_hand_forest() -> None:
 def _oracle_units(s: State) -> tuple[nx.DiGraph, dict[str, str], dict[str, set[str]]]:
     """Units by their definition: anchors are the shallowest nodes that are executable or hide no exposed work."""
     tree = nx.DiGraph()
-    tree.add_nodes_from(s.nodes)
-    tree.add_edges_from((n.parent, n.id) for n in s.nodes.values() if n.parent is not None)
+    tree.add_nodes_from(s.forest.nodes)
+    tree.add_edges_from((n.parent, n.id) for n in s.forest.nodes.values() if n.parent is not None)
 
     def closed(v: str) -> bool:
-        node = s.nodes[v]
+        node = s.forest.nodes[v]
         return node.executable or not any(
-            s.nodes[w].executable and s.nodes[w].state in EXPOSED for w in nx.descendants(tree, v)
+            s.forest.nodes[w].executable and s.forest.nodes[w].state in EXPOSED for w in nx.descendants(tree, v)
         )
 
-    anchors = {v for v in s.nodes if closed(v) and not any(closed(a) for a in nx.ancestors(tree, v))}
+    anchors = {v for v in s.forest.nodes if closed(v) and not any(closed(a) for a in nx.ancestors(tree, v))}
     owner: dict[str, str] = {}
     for a in anchors:
         for v in {a} | nx.descendants(tree, a):
             owner[v] = a
     cover = {
         v: ({owner[v]} if v in owner else {a for a in anchors if a in nx.descendants(tree, v)})
-        for v in s.nodes
+        for v in s.forest.nodes
     }
     return tree, owner, cover
 
 
 def _oracle_edges(s: State) -> set[tuple[str, str, str, str]]:
     _, _, cover = _oracle_units(s)
-    live = lambda n: s.nodes[n].state not in (NodeState.COMPLETED, NodeState.ABANDONED)
+    live = lambda n: s.forest.nodes[n].state not in (NodeState.COMPLETED, NodeState.ABANDONED)
     out: set[tuple[str, str, str, str]] = set()
-    prec = nx.DiGraph((p, n.id) for n in s.nodes.values() for p in n.preds)
+    prec = nx.DiGraph((p, n.id) for n in s.forest.nodes.values() for p in n.preds)
     for p, v in prec.edges:
         out |= {("pre", a, b, f"pred:{p}->{v}") for a in cover[p] for b in cover[v] if a != b}
     flow = nx.MultiDiGraph()
-    for p in s.nodes.values():
-        for c in s.nodes.values():
+    for p in s.forest.nodes.values():
+        for c in s.forest.nodes.values():
             for tok in set(p.contract.outputs) & set(c.contract.preconditions):
                 if p.id != c.id:
                     flow.add_edge(p.id, c.id, key=tok)
     for p, c, tok in flow.edges(keys=True):
         out |= {("flow", a, b, f"token:{tok}:{p}->{c}") for a in cover[p] for b in cover[c] if a != b}
     bip = nx.Graph()
-    for n in s.nodes.values():
+    for n in s.forest.nodes.values():
         if live(n.id) and n.attrs is not None:
-            bip.add_edges_from((("r", r), n.id) for r in n.attrs.resources if not s.resources[r].shareable)
+            bip.add_edges_from((("r", r), n.id) for r in n.attrs.resources if not s.board.resources[r].shareable)
         if live(n.id):
             bip.add_edges_from((("z", z), n.id) for z in n.contract.zones)
     for key in [x for x in bip if isinstance(x, tuple)]:
@@ -315,13 +317,13 @@ def _oracle_edges(s: State) -> set[tuple[str, str, str, str]]:
     for v in bip:
         if isinstance(v, tuple):
             users[f"{v[0]}:{v[1]}"] = {a for w in bip[v] for a in cover[w]}
-    for n in s.nodes.values():  # shareable resources couple only through constraints
+    for n in s.forest.nodes.values():  # shareable resources couple only through constraints
         if live(n.id) and n.attrs is not None:
             for r in n.attrs.resources:
                 users.setdefault(f"r:{r}", set()).update(cover[n.id])
-    for c in s.constraints.values():
+    for c in s.board.constraints.values():
         if c.status not in (CS.VERIFIED_HARD, CS.VERIFIED_SOFT) or (
-            c.until is not None and c.until <= s.tick
+            c.until is not None and c.until <= s.clock.tick
         ):
             continue
         src = f"constraint:{c.id}"
@@ -363,15 +365,15 @@ def test_a_branch_and_its_descendant_are_never_both_units(seed: int, steps: int)
     ect = derive_ect(s)
     anchors = {u.anchor for u in ect.units}
     for a in anchors:
-        p = s.nodes[a].parent
+        p = s.forest.nodes[a].parent
         while p is not None:
             assert p not in anchors
-            p = s.nodes[p].parent
+            p = s.forest.nodes[p].parent
     members = [v for u in ect.units for v in u.nodes]
     assert len(members) == len(set(members))
-    assert set(members) | set(ect.spine) == set(s.nodes) and not set(members) & set(ect.spine)
-    assert all(s.nodes[v].executable is False for v in ect.spine)
-    assert all(ect.unit_of(v) is not None for v in s.nodes if s.nodes[v].executable)
+    assert set(members) | set(ect.spine) == set(s.forest.nodes) and not set(members) & set(ect.spine)
+    assert all(s.forest.nodes[v].executable is False for v in ect.spine)
+    assert all(ect.unit_of(v) is not None for v in s.forest.nodes if s.forest.nodes[v].executable)
     _, owner, _ = _oracle_units(s)
     assert owner == ect.index
 
@@ -401,12 +403,19 @@ def test_ect_is_deterministic_and_independent_of_dict_order(
     seed: int, steps: int, data: st.DataObject
 ) -> None:
     s = random_state(seed, steps)
-    shuffled = msgspec.structs.replace(s)
-    for name in ("nodes", "constraints", "resources", "locks", "tasks"):
-        items = list(getattr(s, name).items())
-        order = data.draw(st.permutations(range(len(items))))
-        setattr(shuffled, name, dict(items[i] for i in order))
-    shuffled.roots = tuple(reversed(s.roots))
+    replace = msgspec.structs.replace
+
+    def shuffle(d: dict[Any, Any]) -> dict[Any, Any]:
+        items = list(d.items())
+        return dict(items[i] for i in data.draw(st.permutations(range(len(items)))))
+
+    b = s.board
+    shuffled = replace(
+        s,
+        forest=replace(s.forest, nodes=shuffle(s.forest.nodes), roots=tuple(reversed(s.forest.roots))),
+        board=replace(b, constraints=shuffle(b.constraints), resources=shuffle(b.resources), locks=shuffle(b.locks),
+                      tasks=shuffle(b.tasks)),
+    )
     assert canonical(derive_ect(shuffled)) == canonical(derive_ect(s)) == canonical(derive_ect(s))
     assert list(derive_ect(s).edges) == sorted(
         derive_ect(s).edges, key=lambda e: (e.type, e.a, e.b, e.source)

@@ -51,7 +51,7 @@ def sensed(decl: MissionDeclared) -> FeedbackRecorded:
     claimed path crosses no unsurveyed ground)."""
     s = fold(initial_state(), [decl, EpochStarted(epoch=1, tick=0, frontier=())])
     cells = sorted({c for p in DartDag().propose(s, frontier(s)) for cl in p.claims for c in cl.path})
-    r = s.robots[min(s.robots)]
+    r = s.board.robots[min(s.board.robots)]
     return FeedbackRecorded(epoch=0, robot=r.id, tick=0, x=r.x, y=r.y, energy=r.energy,
                             observations=(Observation(kind="clear", cells=tuple(cells)),))
 
@@ -66,8 +66,8 @@ def two_bids(s: State) -> tuple[Proposal, Proposal]:
     choice of another robot for the same node once the first is gone."""
     for first in DartDag().propose(s, frontier(s)):
         node = first.delta_b.tasks[0].node
-        gone = replace(s, robots={rid: replace(r, status="lost") if rid in first.coalition else r
-                                  for rid, r in s.robots.items()})
+        gone = replace(s, board=replace(s.board, robots={rid: replace(r, status="lost") if rid in first.coalition else r
+                                  for rid, r in s.board.robots.items()}))
         for second in DartDag().propose(gone, frontier(gone)):
             if second.delta_b.tasks[0].node == node and verify(first, s).ok and verify(second, s).ok:
                 assert set(first.coalition).isdisjoint(second.coalition)
@@ -76,8 +76,8 @@ def two_bids(s: State) -> tuple[Proposal, Proposal]:
 
 
 def committed(s: State, p: Proposal) -> Committed:
-    return Committed(epoch=s.epoch, proposal=p.id, proposal_kind=p.kind, source=p.source, coalition=p.coalition,
-                     delta_f=p.delta_f, delta_b=p.delta_b, cost=p.cost, tick=s.tick)
+    return Committed(epoch=s.clock.epoch, proposal=p.id, proposal_kind=p.kind, source=p.source, coalition=p.coalition,
+                     delta_f=p.delta_f, delta_b=p.delta_b, cost=p.cost, tick=s.clock.tick)
 
 
 def test_a_governed_declaration_keeps_its_bytes_and_a_flat_one_says_so() -> None:
@@ -98,17 +98,17 @@ def test_the_flat_fold_writes_a_second_assignment_and_the_governed_fold_refuses_
     with pytest.raises(GovernorError):
         fold(governed, [committed(governed, second)])
     flat = fold(flat, [committed(flat, first), committed(flat, second)])
-    assert flat.nodes[node].state is NodeState.COMMITTED
-    assert flat.tasks[node].owner == first.coalition + second.coalition
+    assert flat.forest.nodes[node].state is NodeState.COMMITTED
+    assert flat.board.tasks[node].owner == first.coalition + second.coalition
     for rid in first.coalition + second.coalition:
-        assert [e.node for e in flat.robots[rid].trace] == [node]
+        assert [e.node for e in flat.board.robots[rid].trace] == [node]
     flat = fold(flat, [NodeTransitioned(node=node, trigger=Trigger.START, tick=5, robot=second.coalition[0])])
     flat = fold(flat, [committed(flat, replace(second, id="third"))])  # running work is written again too
-    assert flat.nodes[node].state is NodeState.RUNNING
+    assert flat.forest.nodes[node].state is NodeState.RUNNING
     flat = fold(flat, [NodeTransitioned(node=node, trigger=Trigger.COMPLETE, tick=9, robot=first.coalition[0])])
-    assert flat.nodes[node].state is NodeState.COMPLETED  # the first completion ends it for every owner
-    assert not any(e.node == node for r in flat.robots.values() for e in r.trace)
-    assert not any(lk.node == node for held in flat.locks.values() for lk in held)
+    assert flat.forest.nodes[node].state is NodeState.COMPLETED  # the first completion ends it for every owner
+    assert not any(e.node == node for r in flat.board.robots.values() for e in r.trace)
+    assert not any(lk.node == node for held in flat.board.locks.values() for lk in held)
 
 
 def test_every_robot_written_onto_flat_work_owns_it_so_its_loss_disturbs_the_work() -> None:
@@ -137,10 +137,10 @@ def test_a_flat_board_shows_committed_work_not_started_and_no_locks() -> None:
     assert node not in frontier(flat)
     assert node in frontier(open_to_bids(flat))
     view = board_view(flat)
-    assert view.locks == {} and not any(r.trace for r in view.robots.values())
-    assert view.nodes[node].state is NodeState.COMMITTED  # only the nodes a proposal commits again are untaken
+    assert view.board.locks == {} and not any(r.trace for r in view.board.robots.values())
+    assert view.forest.nodes[node].state is NodeState.COMMITTED  # only the nodes a proposal commits again are untaken
     assert rewritten(flat, second.delta_f) == {node}
-    assert untaken(view, {node}).nodes[node].state is NodeState.READY
+    assert untaken(view, {node}).forest.nodes[node].state is NodeState.READY
     started = fold(flat, [NodeTransitioned(node=node, trigger=Trigger.START, tick=5, robot=first.coalition[0])])
     assert node not in frontier(open_to_bids(started))  # a robot is working on it
     assert rewritten(started, second.delta_f) == {node}  # ... but a bid made before that is still written

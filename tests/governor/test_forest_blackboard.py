@@ -114,5 +114,5 @@ def test_records_keep_their_canonical_home_in_state() -> None:
     from governor.state import blackboard, state
 
     assert state.TaskRecord is blackboard.TaskRecord and state.Lock is blackboard.Lock
-    s = state.State(locks={"r": (state.Lock(resource="r", node="n", holders=("a",), start=0, end=1),)})
+    s = state.State(board=blackboard.Blackboard(locks={"r": (state.Lock(resource="r", node="n", holders=("a",), start=0, end=1),)}))
     assert state.decode_state(state.state_bytes(s)) == s

@@ -10,7 +10,8 @@ from hypothesis import strategies as st
 
 import synthetic
 from governor.events import MissionDeclared, NodeTransitioned
-from governor.fold.evolve import Draft, evolve, fold, initial_state
+from governor.fold.draft import Draft
+from governor.fold.evolve import evolve, fold, initial_state
 from governor.derive.frontier import frontier
 from governor.model import (
     Attributes,
@@ -18,13 +19,14 @@ from governor.model import (
     ConstraintScope,
     ConstraintStatus,
     Contract,
+    Node,
     NodeSpec,
     NodeState,
     ResourceSpec,
     RobotSpec,
     Trigger,
 )
-from governor.state.state import Lock, State
+from governor.state.state import Lock, RobotRecord, State, TaskRecord
 
 replace = msgspec.structs.replace
 ROBOT = RobotSpec(id="r0", caps=("lift",), power=1.0, capacity=100.0, reserve=10.0)
@@ -58,11 +60,20 @@ def _site() -> State:
     )
 
 
-def _with(state: State, **dicts: dict[str, object]) -> State:
+def _with(state: State, nodes: dict[str, Node] | None = None, tasks: dict[str, TaskRecord] | None = None,
+          locks: dict[str, tuple[Lock, ...]] | None = None, robots: dict[str, RobotRecord] | None = None,
+          constraints: dict[str, Constraint] | None = None) -> State:
     d = Draft(state)
-    for name, items in dicts.items():
-        d.w(name).update(items)
+    d.forest.nodes().update(nodes or {})
+    d.board.tasks().update(tasks or {})
+    d.board.locks().update(locks or {})
+    d.board.robots().update(robots or {})
+    d.board.constraints().update(constraints or {})
     return d.freeze()
+
+
+def _at(state: State, tick: int) -> State:
+    return replace(state, clock=replace(state.clock, tick=tick))
 
 
 def _hold(
@@ -80,10 +91,10 @@ def test_ready_grounded_work_with_completed_predecessors_is_the_frontier() -> No
 
 
 def test_a_live_lock_by_another_node_keeps_work_off_until_its_interval_ends() -> None:
-    s = replace(_site(), tick=10)
+    s = _at(_site(), 10)
     locked = _with(s, locks={"ws0": (Lock(resource="ws0", node="a1", holders=("r0",), start=10, end=20),)})
     assert frontier(locked) == ("a1", "a2")  # c needs ws0; a1 holds it itself
-    assert frontier(replace(locked, tick=20)) == ("a1", "a2", "c")
+    assert frontier(_at(locked, 20)) == ("a1", "a2", "c")
     future = _with(s, locks={"ws0": (Lock(resource="ws0", node="u", holders=("r0",), start=30, end=40),)})
     assert frontier(future) == ("a2",)  # a reservation later on still claims the resource
 
@@ -107,7 +118,7 @@ def test_a_protective_hold_on_the_node_its_zone_its_resource_or_an_ancestor_keep
 
 
 def test_expired_candidate_and_verified_constraints_hold_nothing() -> None:
-    s = replace(_site(), tick=50)
+    s = _at(_site(), 50)
     for c in (
         _hold("h", until=50, nodes=("a1",)),
         _hold("h", ConstraintStatus.CANDIDATE, nodes=("a1",)),
@@ -119,7 +130,7 @@ def test_expired_candidate_and_verified_constraints_hold_nothing() -> None:
 def test_a_frozen_or_blocked_ancestor_holds_its_subtree() -> None:
     s = _site()
     for st_ in (NodeState.FROZEN, NodeState.BLOCKED, NodeState.ABANDONED):
-        halted = _with(s, nodes={"A": replace(s.nodes["A"], state=st_)})  # children still marked ready
+        halted = _with(s, nodes={"A": replace(s.forest.nodes["A"], state=st_)})  # children still marked ready
         assert frontier(halted) == ("c",)
     frozen = evolve(s, NodeTransitioned(node="A", trigger=Trigger.FREEZE, tick=0))
     assert frontier(frozen) == ("c",)
@@ -127,11 +138,11 @@ def test_a_frozen_or_blocked_ancestor_holds_its_subtree() -> None:
 
 def test_committed_work_leaves_the_frontier_and_completion_opens_its_successors() -> None:
     s = _site()
-    done = _with(s, nodes={"a1": replace(s.nodes["a1"], state=NodeState.COMPLETED)})
+    done = _with(s, nodes={"a1": replace(s.forest.nodes["a1"], state=NodeState.COMPLETED)})
     assert "a1" not in frontier(done) and "b1" not in frontier(done)  # b1 is still open in χ
-    marked = _with(done, nodes={"b1": replace(done.nodes["b1"], state=NodeState.READY)})
+    marked = _with(done, nodes={"b1": replace(done.forest.nodes["b1"], state=NodeState.READY)})
     assert "b1" in frontier(marked)
-    early = _with(s, nodes={"b1": replace(s.nodes["b1"], state=NodeState.READY)})
+    early = _with(s, nodes={"b1": replace(s.forest.nodes["b1"], state=NodeState.READY)})
     assert "b1" not in frontier(early)  # marked ready but its ancestor's predecessor is not done
 
 
@@ -142,17 +153,17 @@ def oracle(s: State) -> tuple[str, ...]:
     """Eq. (4) written out literally, one node at a time."""
     holds = [
         c
-        for c in s.constraints.values()
-        if c.status is ConstraintStatus.PROTECTIVE and (c.until is None or c.until > s.tick)
+        for c in s.board.constraints.values()
+        if c.status is ConstraintStatus.PROTECTIVE and (c.until is None or c.until > s.clock.tick)
     ]
     out = []
-    for v in s.nodes.values():
+    for v in s.forest.nodes.values():
         if not v.executable or v.attrs is None or v.state is not NodeState.READY:
             continue
         chain = [v]
         while chain[-1].parent is not None:
-            chain.append(s.nodes[chain[-1].parent])
-        if any(s.nodes[p].state is not NodeState.COMPLETED for n in chain for p in n.preds):
+            chain.append(s.forest.nodes[chain[-1].parent])
+        if any(s.forest.nodes[p].state is not NodeState.COMPLETED for n in chain for p in n.preds):
             continue
         if any(a.state in (NodeState.BLOCKED, NodeState.FROZEN, NodeState.ABANDONED) for a in chain[1:]):
             continue
@@ -165,12 +176,12 @@ def oracle(s: State) -> tuple[str, ...]:
             continue
         taken = False
         for r in v.attrs.resources:
-            spec = s.resources.get(r)
+            spec = s.board.resources.get(r)
             if spec is not None and spec.shareable:
                 continue
             taken = taken or any(
-                lk.node != v.id and (lk.end > s.tick or s.nodes[lk.node].state in (NodeState.COMMITTED, NodeState.RUNNING))
-                for lk in s.locks.get(r, ())
+                lk.node != v.id and (lk.end > s.clock.tick or s.forest.nodes[lk.node].state in (NodeState.COMMITTED, NodeState.RUNNING))
+                for lk in s.board.locks.get(r, ())
             )
         if not taken:
             out.append(v.id)
@@ -183,10 +194,10 @@ def perturbed(seed: int, steps: int) -> State:
     s = fold(s, synthetic.drive(s, seed=seed, max_events=steps))
     rng = np.random.default_rng(seed)
     d = Draft(s)
-    ids = sorted(s.nodes)
-    execs = [n for n in ids if s.nodes[n].executable]
-    comps = [n for n in ids if not s.nodes[n].executable]
-    nodes = d.w("nodes")
+    ids = sorted(s.forest.nodes)
+    execs = [n for n in ids if s.forest.nodes[n].executable]
+    comps = [n for n in ids if not s.forest.nodes[n].executable]
+    nodes = d.forest.nodes()
     for n in execs:
         node = nodes[n]
         if rng.random() < 0.3:
@@ -203,7 +214,7 @@ def perturbed(seed: int, steps: int) -> State:
             )
         elif r < 0.3:
             nodes[c] = replace(nodes[c], preds=(execs[int(rng.integers(len(execs)))],))
-    cons = d.w("constraints")
+    cons = d.board.constraints()
     for k in range(int(rng.integers(0, 5))):
         cons[f"h{k}"] = Constraint(
             id=f"h{k}",
@@ -216,7 +227,7 @@ def perturbed(seed: int, steps: int) -> State:
                 resources=("ws1",) if rng.random() < 0.3 else (),
             ),
         )
-    locks = d.w("locks")
+    locks = d.board.locks()
     for _ in range(int(rng.integers(0, 4))):
         r = f"ws{int(rng.integers(4))}"
         start = int(rng.integers(0, 300))
@@ -229,7 +240,7 @@ def perturbed(seed: int, steps: int) -> State:
                 end=start + int(rng.integers(1, 60)),
             ),
         )
-    d.state.tick = int(rng.integers(0, 400))
+    d.state.clock = replace(d.state.clock, tick=int(rng.integers(0, 400)))
     return d.freeze()
 
 
@@ -245,5 +256,5 @@ def test_frontier_equals_the_brute_force_oracle(seed: int, steps: int) -> None:
 def test_frontier_on_an_unperturbed_drive_is_the_ready_work_drive_could_assign(seed: int, steps: int) -> None:
     s = evolve(initial_state(), synthetic.declaration(nodes=30, robots=3, seed=seed % 50))
     s = fold(s, synthetic.drive(s, seed=seed, max_events=steps))
-    ready = {n.id for n in s.nodes.values() if n.state is NodeState.READY}
+    ready = {n.id for n in s.forest.nodes.values() if n.state is NodeState.READY}
     assert set(frontier(s)) <= ready and frontier(s) == oracle(s)

@@ -53,7 +53,7 @@ def _site() -> State:
     }
     hold = Constraint(id="h", type="keepout", scope=ConstraintScope(zones=("z1",)), guard="g", check="c",
                       source="t", status=ConstraintStatus.PROTECTIVE, until=20)
-    return replace(s, locks=locks, constraints={"h": hold})
+    return replace(s, board=replace(s.board, locks=locks, constraints={"h": hold}))
 
 
 def fresh(s: State) -> tuple[str, ...]:
@@ -64,8 +64,8 @@ def fresh(s: State) -> tuple[str, ...]:
 def test_a_tick_that_crosses_no_threshold_reuses_the_answer() -> None:
     cache = Derived()
     s = _site()
-    first = fr.frontier(replace(s, tick=1), cache)
-    again = replace(s, tick=11)  # same dicts; the first lock ends at 12, the hold at 20
+    first = fr.frontier(replace(s, clock=replace(s.clock, tick=1)), cache)
+    again = replace(s, clock=replace(s.clock, tick=11))  # same dicts; the first lock ends at 12, the hold at 20
     assert fr.frontier(again, cache) is first
     assert first == fresh(again) == ("d",)
 
@@ -73,22 +73,23 @@ def test_a_tick_that_crosses_no_threshold_reuses_the_answer() -> None:
 def test_crossing_a_lock_end_or_a_protective_expiry_recomputes() -> None:
     cache = Derived()
     s = _site()
-    before = fr.frontier(replace(s, tick=11), cache)
-    after_lock = fr.frontier(replace(s, tick=12), cache)  # ws0's lock has ended: c (and a1) are free
+    before = fr.frontier(replace(s, clock=replace(s.clock, tick=11)), cache)
+    after_lock = fr.frontier(replace(s, clock=replace(s.clock, tick=12)), cache)  # ws0's lock has ended: c (and a1) are free
     assert before == ("d",)
-    assert after_lock == fresh(replace(s, tick=12)) == ("a1", "c", "d")
-    assert fr.frontier(replace(s, tick=25), cache) == ("a1", "c", "d")  # the hold on z1 expired, ws1 still locked
-    assert fr.frontier(replace(s, tick=30), cache) == ("a1", "a2", "c", "d")  # ws1's lock has ended too
-    assert fr.frontier(replace(s, tick=19), cache) == ("a1", "c", "d")  # and back: the hold is live again
+    assert after_lock == fresh(replace(s, clock=replace(s.clock, tick=12))) == ("a1", "c", "d")
+    assert fr.frontier(replace(s, clock=replace(s.clock, tick=25)), cache) == ("a1", "c", "d")  # the hold on z1 expired, ws1 still locked
+    assert fr.frontier(replace(s, clock=replace(s.clock, tick=30)), cache) == ("a1", "a2", "c", "d")  # ws1's lock has ended too
+    assert fr.frontier(replace(s, clock=replace(s.clock, tick=19)), cache) == ("a1", "c", "d")  # and back: the hold is live again
 
 
 def test_another_dict_is_never_mistaken_for_the_cached_one() -> None:
     cache = Derived()
-    s = replace(_site(), tick=1)
+    s = _site()
+    s = replace(s, clock=replace(s.clock, tick=1))
     fr.frontier(s, cache)
-    unlocked = replace(s, locks={})
+    unlocked = replace(s, board=replace(s.board, locks={}))
     assert fr.frontier(unlocked, cache) == fresh(unlocked)
-    unheld = replace(s, constraints={})
+    unheld = replace(s, board=replace(s.board, constraints={}))
     assert fr.frontier(unheld, cache) == fresh(unheld)
 
 
@@ -98,5 +99,5 @@ def test_any_sequence_of_ticks_gives_the_fresh_answer(ticks: list[int]) -> None:
     cache = Derived()
     s = _site()
     for t in ticks:
-        at = replace(s, tick=t)
+        at = replace(s, clock=replace(s.clock, tick=t))
         assert fr.frontier(at, cache) == fresh(at)

@@ -27,26 +27,26 @@ ODD_NUMBERS: tuple[Any, ...] = (0, 1, -1, 7, -10**6, 2**62, 10**30, math.nan, ma
 
 def _sound(s: State, rng: np.random.Generator, k: int) -> Proposal | None:
     """A well-formed assignment of a ready node to a capable robot (the base that mutations break)."""
-    ready = sorted(n for n, v in s.nodes.items() if v.state is NodeState.READY)
+    ready = sorted(n for n, v in s.forest.nodes.items() if v.state is NodeState.READY)
     if not ready:
         return None
     nid = ready[int(rng.integers(len(ready)))]
-    attrs = s.nodes[nid].attrs
+    attrs = s.forest.nodes[nid].attrs
     assert attrs is not None
-    capable = sorted(r for r, rec in s.robots.items() if set(attrs.caps) <= set(rec.caps) and not rec.trace)
+    capable = sorted(r for r, rec in s.board.robots.items() if set(attrs.caps) <= set(rec.caps) and not rec.trace)
     if not capable:
-        capable = sorted(s.robots)
+        capable = sorted(s.board.robots)
     rid = capable[int(rng.integers(len(capable)))]
-    robot = s.robots[rid]
+    robot = s.board.robots[rid]
     path: tuple[int, ...] = ()
-    x, y, free = robot.x, robot.y, s.tick
+    x, y, free = robot.x, robot.y, s.clock.tick
     if robot.trace:
         last = max(robot.trace, key=lambda e: e.end)
-        prev = s.nodes[last.node].attrs
+        prev = s.forest.nodes[last.node].attrs
         assert prev is not None
         x, y, free = prev.x, prev.y, max(free, last.end)
-    if s.world is not None:
-        path = walk(rng, cell_of(s.world, x, y), cell_of(s.world, attrs.x, attrs.y))
+    if s.belief.world is not None:
+        path = walk(rng, cell_of(s.belief.world, x, y), cell_of(s.belief.world, attrs.x, attrs.y))
     e, t = path_cost(s, robot, path, 1.0)
     start = free + int(rng.integers(0, 5))
     return assignment(
@@ -62,8 +62,8 @@ def _pick(rng: np.random.Generator, pool: list[Any]) -> Any:
 
 def _mutate(obj: dict[str, Any], s: State, rng: np.random.Generator) -> dict[str, Any]:
     """Break one to three things in a proposal's builtin form."""
-    nodes = sorted(s.nodes) + ["ghost", ""]
-    robots = sorted(s.robots) + ["nobody"]
+    nodes = sorted(s.forest.nodes) + ["ghost", ""]
+    robots = sorted(s.board.robots) + ["nobody"]
     df, db = obj.setdefault("delta_f", {}), obj.setdefault("delta_b", {})
     for key in ("changes", "insert", "add_preds"):
         df.setdefault(key, [])
@@ -74,9 +74,9 @@ def _mutate(obj: dict[str, Any], s: State, rng: np.random.Generator) -> dict[str
     for _ in range(int(rng.integers(1, 4))):
         m = int(rng.integers(22))
         if m == 0:
-            obj["version"] = _pick(rng, [s.epoch_version - 1, s.version + 1, -5, 2**62])
+            obj["version"] = _pick(rng, [s.clock.epoch_version - 1, s.version + 1, -5, 2**62])
         elif m == 1:
-            obj["id"] = _pick(rng, sorted(s.committed) or ["x"])
+            obj["id"] = _pick(rng, sorted(s.books.committed) or ["x"])
         elif m == 2:
             obj["coalition"] = _pick(rng, [[], ["nobody"], obj["coalition"] * 2, robots[:3]])
         elif m == 3 and obj["claims"]:
@@ -93,7 +93,7 @@ def _mutate(obj: dict[str, Any], s: State, rng: np.random.Generator) -> dict[str
             obj["kind"] = _pick(rng, [k.value for k in ProposalKind] + ["teleport"])
         elif m == 9:
             db["locks_add"] = db["locks_add"] * 2 + [
-                {"resource": _pick(rng, sorted(s.resources) + ["nope"]), "node": _pick(rng, nodes),
+                {"resource": _pick(rng, sorted(s.board.resources) + ["nope"]), "node": _pick(rng, nodes),
                  "holders": obj["coalition"], "start": int(rng.integers(-5, 300)), "end": int(rng.integers(-5, 300))}
             ]
         elif m == 10:
@@ -116,7 +116,7 @@ def _mutate(obj: dict[str, Any], s: State, rng: np.random.Generator) -> dict[str
         elif m == 15:
             obj["repair"] = _pick(rng, [None, "rep-0", 17])
         elif m == 16:
-            db["constraints_change"] = [{"id": _pick(rng, sorted(s.constraints) + ["c?"]), "status": "expired"}]
+            db["constraints_change"] = [{"id": _pick(rng, sorted(s.board.constraints) + ["c?"]), "status": "expired"}]
         elif m == 17:
             db["trace_add"] = db["trace_add"] + [
                 {"robot": _pick(rng, robots), "entry": {"node": _pick(rng, nodes), "start": 0, "end": 1, "energy": -1.0}}
@@ -125,7 +125,7 @@ def _mutate(obj: dict[str, Any], s: State, rng: np.random.Generator) -> dict[str
             db["trace_add"][0]["entry"]["energy"] = _pick(rng, list(ODD_NUMBERS) + ["many"])
         elif m == 19:
             db["trace_remove"] = [{"robot": _pick(rng, robots), "node": _pick(rng, nodes)}]
-            db["locks_release"] = [{"resource": _pick(rng, ["*"] + sorted(s.resources)), "node": _pick(rng, nodes)}]
+            db["locks_release"] = [{"resource": _pick(rng, ["*"] + sorted(s.board.resources)), "node": _pick(rng, nodes)}]
         elif m == 20 and obj["claims"]:
             obj["claims"][0]["ticks"] = _pick(rng, [-3, 0, 2**62, 1.5, "soon"])
         elif m == 21:
@@ -136,18 +136,18 @@ def _mutate(obj: dict[str, Any], s: State, rng: np.random.Generator) -> dict[str
 
 def _wild(s: State, rng: np.random.Generator, k: int) -> dict[str, Any]:
     """A typed but arbitrary proposal: random kind, names, triggers and claims."""
-    nodes = sorted(s.nodes) + ["ghost"]
-    robots = sorted(s.robots) + ["nobody"]
+    nodes = sorted(s.forest.nodes) + ["ghost"]
+    robots = sorted(s.board.robots) + ["nobody"]
     coalition = [_pick(rng, robots) for _ in range(int(rng.integers(0, 3)))]
     return {
         "id": f"w{k}",
         "kind": _pick(rng, [x.value for x in ProposalKind]),
         "source": "wild",
-        "version": _pick(rng, [s.version, s.epoch_version, s.version - 1]),
+        "version": _pick(rng, [s.version, s.clock.epoch_version, s.version - 1]),
         "scope": [_pick(rng, nodes) for _ in range(int(rng.integers(0, 4)))],
         "coalition": coalition,
         "delta_f": {"changes": [{"node": _pick(rng, nodes), "trigger": _pick(rng, [t.value for t in Trigger])}]},
-        "delta_b": {"tasks": [{"node": _pick(rng, nodes), "owner": coalition, "start": s.tick, "end": s.tick + 9}]},
+        "delta_b": {"tasks": [{"node": _pick(rng, nodes), "owner": coalition, "start": s.clock.tick, "end": s.clock.tick + 9}]},
         "claims": [{"robot": r, "path": [], "energy": 0.0, "ticks": 0, "exec_energy": 0.0} for r in coalition],
     }
 
@@ -207,12 +207,12 @@ def _advance(s: State, rng: np.random.Generator) -> State:
     """The owners report progress: one active node starts or completes."""
     from governor.events import NodeTransitioned
 
-    active = sorted(n for n, v in s.nodes.items() if v.state in (NodeState.COMMITTED, NodeState.RUNNING))
+    active = sorted(n for n, v in s.forest.nodes.items() if v.state in (NodeState.COMMITTED, NodeState.RUNNING))
     if not active:
         return s
     nid = active[int(rng.integers(len(active)))]
-    trig = Trigger.START if s.nodes[nid].state is NodeState.COMMITTED else Trigger.COMPLETE
-    return evolve(s, NodeTransitioned(node=nid, trigger=trig, tick=s.tick))
+    trig = Trigger.START if s.forest.nodes[nid].state is NodeState.COMMITTED else Trigger.COMPLETE
+    return evolve(s, NodeTransitioned(node=nid, trigger=trig, tick=s.clock.tick))
 
 
 def test_ten_thousand_malformed_proposals_never_break_the_verifier_or_the_invariant() -> None:

@@ -17,8 +17,8 @@ from test_verify import assign, failing, line, mission
 
 def _surveyed_only(cells: tuple[int, ...]):
     s = mission()
-    assert s.world is not None
-    return msgspec.structs.replace(s, world=msgspec.structs.replace(s.world, surveyed=cells))
+    assert s.belief.world is not None
+    return msgspec.structs.replace(s, belief=msgspec.structs.replace(s.belief, world=msgspec.structs.replace(s.belief.world, surveyed=cells)))
 
 
 def test_a_path_over_unknown_ground_is_refused_and_sensing_it_makes_it_known() -> None:
@@ -27,13 +27,13 @@ def test_a_path_over_unknown_ground_is_refused_and_sensing_it_makes_it_known() -
     assert "cell 2 has not been surveyed or sensed" in failing(s, p)["res"]
     seen = evolve(s, FeedbackRecorded(epoch=0, robot="r1", tick=0, x=0.5, y=0.5, energy=100.0,
                                       observations=(Observation(kind="clear", cells=(2, 3)),)))
-    assert seen.sensed == {2: "r1@0", 3: "r1@0"}
+    assert seen.belief.sensed == {2: "r1@0", 3: "r1@0"}
     assert failing(seen, msgspec.structs.replace(p, version=seen.version)) == {}
 
 
 def test_a_world_without_a_survey_record_knows_every_cell() -> None:
     s = mission()
-    assert s.world is not None and s.world.surveyed is None
+    assert s.belief.world is not None and s.belief.world.surveyed is None
     assert failing(s, assign(s, "a", {"r1": line(0, 3)})) == {}
 
 

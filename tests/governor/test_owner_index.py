@@ -24,8 +24,8 @@ def _checking() -> Iterator[list[int]]:
     calls = [0]
 
     def active_of(index, s, rid):  # type: ignore[no-untyped-def]
-        truth = {t.node for t in s.tasks.values()
-                 if rid in t.owner and s.nodes[t.node].state in (NodeState.COMMITTED, NodeState.RUNNING)}
+        truth = {t.node for t in s.board.tasks.values()
+                 if rid in t.owner and s.forest.nodes[t.node].state in (NodeState.COMMITTED, NodeState.RUNNING)}
         got = _ORIGINAL(index, s, rid)
         assert got == truth
         calls[0] += 1
@@ -64,16 +64,16 @@ def test_owners_stay_exact_across_epochs_of_breakdowns_and_repairs(seed: int, cu
     with _checking() as calls:
         s0 = _synthetic(seed, cut)
         run = Run(s0)
-        run.tick = s0.tick
+        run.tick = s0.clock.tick
         for pick in picks:
             s = run.open()
-            if s.ended:
+            if s.clock.ended:
                 break
-            owners = sorted({o for t in s.tasks.values() if t.owner
-                             and s.nodes[t.node].state in (NodeState.COMMITTED, NodeState.RUNNING) for o in t.owner})
-            robots = owners or sorted(s.robots)
+            owners = sorted({o for t in s.board.tasks.values() if t.owner
+                             and s.forest.nodes[t.node].state in (NodeState.COMMITTED, NodeState.RUNNING) for o in t.owner})
+            robots = owners or sorted(s.board.robots)
             rid = robots[pick % len(robots)]
-            if s.robots[rid].status == "lost":
+            if s.board.robots[rid].status == "lost":
                 run.close()
                 continue
             run.close(report(s, rid, status="broken"))

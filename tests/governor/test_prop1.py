@@ -33,39 +33,39 @@ ACTIVE = (NodeState.COMMITTED, NodeState.RUNNING)
 def violations(s: State, before: State | None = None) -> list[str]:
     """Every way `s` breaks the modeled invariant I (and, given `before`, touches completed work)."""
     out: list[str] = []
-    for node in s.nodes.values():
+    for node in s.forest.nodes.values():
         if node.state not in ACTIVE:
             continue
-        task = s.tasks.get(node.id)
+        task = s.board.tasks.get(node.id)
         owners = task.owner if task else ()
         if not owners or node.attrs is None:
             out.append(f"cap: active {node.id} has no owners or attributes")
             continue
         have: set[str] = set()
         for rid in owners:
-            if rid not in s.robots:
+            if rid not in s.board.robots:
                 out.append(f"cap: {node.id} owned by unknown {rid}")
             else:
-                have |= set(s.robots[rid].caps)
+                have |= set(s.board.robots[rid].caps)
         if not set(node.attrs.caps) <= have or len(set(owners)) < node.attrs.team:
             out.append(f"cap: owners of {node.id} do not cover it")
         cur = node
         while True:
             for p in cur.preds:
-                if s.nodes[p].state is not NodeState.COMPLETED:
+                if s.forest.nodes[p].state is not NodeState.COMPLETED:
                     out.append(f"dep: active {node.id} has unfinished predecessor {p}")
             if cur.parent is None:
                 break
-            cur = s.nodes[cur.parent]
-    for res, held in s.locks.items():
-        spec = s.resources.get(res)
+            cur = s.forest.nodes[cur.parent]
+    for res, held in s.board.locks.items():
+        spec = s.board.resources.get(res)
         if spec is not None and spec.shareable:
             continue
         for i, a in enumerate(held):
             for b in held[i + 1 :]:
                 if max(a.start, b.start) < min(a.end, b.end):
                     out.append(f"res: {res} locked by {a.node} and {b.node} at once")
-    for robot in s.robots.values():
+    for robot in s.board.robots.values():
         tr = robot.trace
         for i, a in enumerate(tr):
             for b in tr[i + 1 :]:
@@ -75,15 +75,15 @@ def violations(s: State, before: State | None = None) -> list[str]:
         if tr and not pending + robot.reserve <= robot.energy + 1e-9:
             out.append(f"eng: {robot.id} owes {pending} + {robot.reserve} of {robot.energy}")
     if before is not None:
-        for nid, node in before.nodes.items():
+        for nid, node in before.forest.nodes.items():
             if node.state is NodeState.COMPLETED:
-                if s.nodes.get(nid) != node or s.tasks.get(nid) != before.tasks.get(nid):
+                if s.forest.nodes.get(nid) != node or s.board.tasks.get(nid) != before.board.tasks.get(nid):
                     out.append(f"bd: completed {nid} changed")
     return out
 
 
 def commit_event(s: State, p: Proposal) -> Committed:
-    return committed(p, epoch=s.epoch, tick=s.tick)
+    return committed(p, epoch=s.clock.epoch, tick=s.clock.tick)
 
 
 def synthetic_state(seed: int, cut: int) -> State:
@@ -94,17 +94,17 @@ def synthetic_state(seed: int, cut: int) -> State:
 def random_proposal(s: State, rng: np.random.Generator, k: int) -> Proposal:
     """An assignment of a random node to a random coalition over a random interval with random claims, or
     now and then a random forest trigger."""
-    nodes = sorted(s.nodes)
-    robots = sorted(s.robots)
-    ready = [n for n in nodes if s.nodes[n].state is NodeState.READY]
+    nodes = sorted(s.forest.nodes)
+    robots = sorted(s.board.robots)
+    ready = [n for n in nodes if s.forest.nodes[n].state is NodeState.READY]
     pick = ready if ready and rng.random() < 0.7 else nodes
     node = pick[int(rng.integers(len(pick)))]
     if rng.random() < 0.25:
         return random_repair(s, rng, k, node)
-    attrs = s.nodes[node].attrs
+    attrs = s.forest.nodes[node].attrs
     size = 1 + int(rng.integers(min(3, len(robots))))
     coalition = tuple(str(r) for r in rng.choice(robots, size=size, replace=False))
-    capable = [r for r in robots if attrs is not None and set(attrs.caps) <= set(s.robots[r].caps)]
+    capable = [r for r in robots if attrs is not None and set(attrs.caps) <= set(s.board.robots[r].caps)]
     if capable and rng.random() < 0.6:
         coalition = (capable[int(rng.integers(len(capable)))],)
     e_v = attrs.energy if attrs else 1.0
@@ -113,9 +113,9 @@ def random_proposal(s: State, rng: np.random.Generator, k: int) -> Proposal:
                     exec_energy=float(rng.choice([e_v, 0.0])))
         for r in coalition if rng.random() < 0.95
     )
-    start = s.tick + int(rng.integers(-3, 25))
+    start = s.clock.tick + int(rng.integers(-3, 25))
     end = start + int(rng.integers(0, 40))
-    pool = sorted(s.resources)
+    pool = sorted(s.board.resources)
     resources = attrs.resources if attrs and rng.random() < 0.8 else tuple(
         str(r) for r in rng.choice(pool, size=int(rng.integers(0, 2)), replace=False)
     )
@@ -128,14 +128,14 @@ def random_proposal(s: State, rng: np.random.Generator, k: int) -> Proposal:
 def random_repair(s: State, rng: np.random.Generator, k: int, node: str) -> Proposal:
     """A random forest trigger, lock release or trace removal, as a repair of an open scope or on its own."""
     trig = list(Trigger)[int(rng.integers(len(Trigger)))]
-    open_repairs = sorted(r for r, rec in s.repairs.items() if rec.status == "open")
+    open_repairs = sorted(r for r, rec in s.books.repairs.items() if rec.status == "open")
     repair = open_repairs[0] if open_repairs and rng.random() < 0.7 else None
     if repair is not None:
-        scope = s.repairs[repair].scope
+        scope = s.books.repairs[repair].scope
         node = scope[int(rng.integers(len(scope)))]
-    robots = sorted(s.robots)
+    robots = sorted(s.board.robots)
     rid = robots[int(rng.integers(len(robots)))]
-    task = s.tasks.get(node)
+    task = s.board.tasks.get(node)
     if task is not None and task.owner and rng.random() < 0.7:
         rid = task.owner[0]
     delta_b = BlackboardDelta(
@@ -163,10 +163,10 @@ def synthetic_story(seed: int, cut: int) -> int:
     accepted = 0
     for k in range(40):
         if rng.random() < 0.1:  # a disturbance opens a bounded repair over a few nodes
-            active = sorted(n for n, v in s.nodes.items() if v.state in ACTIVE)
-            picks = [str(n) for n in rng.choice(sorted(s.nodes), size=3)] + active[:2]
+            active = sorted(n for n, v in s.forest.nodes.items() if v.state in ACTIVE)
+            picks = [str(n) for n in rng.choice(sorted(s.forest.nodes), size=3)] + active[:2]
             scope = tuple(sorted(set(picks)))
-            s = evolve(s, RepairScoped(repair=f"rep{k}", epoch=s.epoch, disturbed=scope[:1], units=scope, scope=scope))
+            s = evolve(s, RepairScoped(repair=f"rep{k}", epoch=s.clock.epoch, disturbed=scope[:1], units=scope, scope=scope))
         p = random_proposal(s, rng, k)
         if not verify(p, s).ok:
             continue
@@ -250,43 +250,43 @@ def priced_story(seed: int) -> int:
     s = grid_mission(rng)
     accepted = 0
     for k in range(40):
-        active = sorted(n for n, v in s.nodes.items() if v.state in ACTIVE)
+        active = sorted(n for n, v in s.forest.nodes.items() if v.state in ACTIVE)
         if active and rng.random() < 0.3:
             done = active[int(rng.integers(len(active)))]
-            if s.nodes[done].state is NodeState.COMMITTED:
-                s = evolve(s, NodeTransitioned(node=done, trigger=Trigger.START, tick=s.tick))
-            s = evolve(s, NodeTransitioned(node=done, trigger=Trigger.COMPLETE, tick=s.tick))
-        ready = sorted(n for n, v in s.nodes.items() if v.state is NodeState.READY and n.startswith("v"))
+            if s.forest.nodes[done].state is NodeState.COMMITTED:
+                s = evolve(s, NodeTransitioned(node=done, trigger=Trigger.START, tick=s.clock.tick))
+            s = evolve(s, NodeTransitioned(node=done, trigger=Trigger.COMPLETE, tick=s.clock.tick))
+        ready = sorted(n for n, v in s.forest.nodes.items() if v.state is NodeState.READY and n.startswith("v"))
         nid = ready[int(rng.integers(len(ready)))] if ready and rng.random() < 0.8 else f"v{int(rng.integers(10))}"
-        attrs = s.nodes[nid].attrs
+        attrs = s.forest.nodes[nid].attrs
         assert attrs is not None
-        capable = sorted(r for r, rec in s.robots.items() if set(attrs.caps) <= set(rec.caps))
-        members = tuple(str(r) for r in rng.choice(sorted(s.robots), size=int(rng.integers(1, 3)), replace=False))
+        capable = sorted(r for r, rec in s.board.robots.items() if set(attrs.caps) <= set(rec.caps))
+        members = tuple(str(r) for r in rng.choice(sorted(s.board.robots), size=int(rng.integers(1, 3)), replace=False))
         if rng.random() < 0.6:
             members = (capable[int(rng.integers(len(capable)))],)
-        assert attrs is not None and s.world is not None
-        goal = cell_of(s.world, attrs.x, attrs.y)
+        assert attrs is not None and s.belief.world is not None
+        goal = cell_of(s.belief.world, attrs.x, attrs.y)
         claims = []
         for rid in members:
-            r = s.robots[rid]
-            here = cell_of(s.world, r.x, r.y)
+            r = s.board.robots[rid]
+            here = cell_of(s.belief.world, r.x, r.y)
             if r.trace:
-                last = s.nodes[r.trace[-1].node].attrs
+                last = s.forest.nodes[r.trace[-1].node].attrs
                 assert last is not None
-                here = cell_of(s.world, last.x, last.y)
+                here = cell_of(s.belief.world, last.x, last.y)
             path = walk(rng, here, goal)
             e, t = path_cost(s, r, path, s.mission.params.beta)  # type: ignore[union-attr]
             fudge = float(rng.choice([1.0, 1.0, 0.5]))
             claims.append(TravelClaim(robot=rid, path=path, energy=e * fudge, ticks=t, exec_energy=attrs.energy))
-        start = s.tick + int(rng.integers(0, 60))
+        start = s.clock.tick + int(rng.integers(0, 60))
         p = assignment(pid=f"g{k}", source=members[0], version=s.version, node=nid, coalition=members,
                        claims=tuple(claims), start=start, end=start + int(rng.integers(1, 60)),
                        resources=attrs.resources)
         if rng.random() < 0.3:  # a lower energy report that still covers what the robot already owes
-            r = s.robots[members[0]]
+            r = s.board.robots[members[0]]
             floor = sum(e.energy for e in r.trace) + r.reserve
             energy = max(float(rng.integers(15, 60)), floor)
-            s = evolve(s, FeedbackRecorded(epoch=0, robot=r.id, tick=s.tick, x=r.x, y=r.y, energy=energy))
+            s = evolve(s, FeedbackRecorded(epoch=0, robot=r.id, tick=s.clock.tick, x=r.x, y=r.y, energy=energy))
         if not verify(p, s).ok:
             continue
         before = s

@@ -12,7 +12,9 @@ import synthetic
 from governor.derive.ect import HARD_TYPES, derive_ect
 from governor.errors import NotApplicable
 from governor.events import MissionDeclared, NodeTransitioned
-from governor.fold.evolve import Draft, evolve, fold, initial_state
+from governor.fold.draft import Draft
+from governor.fold.forest_delta import insert
+from governor.fold.evolve import evolve, fold, initial_state
 from governor.model import (
     Anchor,
     Attributes,
@@ -29,7 +31,7 @@ from governor.model import (
 )
 from governor.proposals import TraceEntry
 from governor.derive.scope import RepairScope, affected_scope, global_scope, in_scope, outside_scope_bytes, project
-from governor.state.state import Lock, State, TaskRecord
+from governor.state.state import Lock, RobotRecord, State, TaskRecord
 
 replace = msgspec.structs.replace
 ROBOTS = (
@@ -85,10 +87,10 @@ def _yard() -> State:
         ),
     )
     d = Draft(s)  # p1 is committed to r0 and holds ws1
-    d.w("nodes")["p1"] = replace(s.nodes["p1"], state=NodeState.COMMITTED)
-    d.w("tasks")["p1"] = TaskRecord(node="p1", owner=("r0",), start=0, end=10)
-    d.w("locks")["ws1"] = (Lock(resource="ws1", node="p1", holders=("r0",), start=0, end=10),)
-    d.w("robots")["r0"] = replace(s.robots["r0"], trace=(TraceEntry(node="p1", start=0, end=10, energy=1.0),))
+    d.forest.nodes()["p1"] = replace(s.forest.nodes["p1"], state=NodeState.COMMITTED)
+    d.board.tasks()["p1"] = TaskRecord(node="p1", owner=("r0",), start=0, end=10)
+    d.board.locks()["ws1"] = (Lock(resource="ws1", node="p1", holders=("r0",), start=0, end=10),)
+    d.board.robots()["r0"] = replace(s.board.robots["r0"], trace=(TraceEntry(node="p1", start=0, end=10, energy=1.0),))
     return d.freeze()
 
 
@@ -103,11 +105,11 @@ def test_a_disturbance_with_no_hard_coupling_stays_in_its_own_unit() -> None:
 def test_a_global_repair_scope_is_every_unfinished_node_and_keeps_no_boundary() -> None:
     s = _yard()
     d = Draft(s)
-    d.w("nodes")["q1"] = replace(s.nodes["q1"], state=NodeState.COMPLETED)
+    d.forest.nodes()["q1"] = replace(s.forest.nodes["q1"], state=NodeState.COMPLETED)
     s = d.freeze()
     sc = global_scope(s, derive_ect(s), ["p2", "p2"])
     assert isinstance(sc, RepairScope) and sc.version == s.version and sc.disturbed == ("p2",)
-    assert "q1" not in sc.scope and sc.scope == tuple(sorted(set(s.nodes) - {"q1"}))
+    assert "q1" not in sc.scope and sc.scope == tuple(sorted(set(s.forest.nodes) - {"q1"}))
     assert sc.units == sc.scope and sc.boundary == ()
 
 
@@ -139,7 +141,7 @@ def test_a_disturbed_branch_reaches_every_unit_below_it() -> None:
 def test_done_predecessors_are_boundary_and_downstream_work_is_absorbed() -> None:
     s = _yard()
     d = Draft(s)
-    d.w("nodes")["q1"] = replace(s.nodes["q1"], state=NodeState.COMPLETED)
+    d.forest.nodes()["q1"] = replace(s.forest.nodes["q1"], state=NodeState.COMPLETED)
     s = d.freeze()
     sc = affected_scope(s, derive_ect(s), ["q2"])
     assert "done:q1" in sc.boundary and {"S", "r2"} <= set(sc.units)  # successors and consumers are in scope
@@ -149,8 +151,8 @@ def test_done_predecessors_are_boundary_and_downstream_work_is_absorbed() -> Non
 def test_a_branch_waiting_on_the_scope_is_a_downstream_interface() -> None:
     s = _yard()
     d = Draft(s)  # branch R waits on p2, and its r1 is blocked, so R is opened (spine), not a unit
-    d.w("nodes")["R"] = replace(s.nodes["R"], preds=("p2",))
-    d.w("nodes")["r1"] = replace(s.nodes["r1"], state=NodeState.BLOCKED)
+    d.forest.nodes()["R"] = replace(s.forest.nodes["R"], preds=("p2",))
+    d.forest.nodes()["r1"] = replace(s.forest.nodes["r1"], state=NodeState.BLOCKED)
     s = d.freeze()
     ect = derive_ect(s)
     assert "R" in ect.spine
@@ -182,16 +184,21 @@ def test_a_failed_commitment_inside_the_scope_leaves_the_outside_byte_identical(
     failed = evolve(s, NodeTransitioned(node="p1", trigger=Trigger.FAIL, tick=3, robot="r0"))
     retried = evolve(failed, NodeTransitioned(node="p1", trigger=Trigger.RETRY, tick=3))
     assert outside_scope_bytes(retried, sc) == outside_scope_bytes(s, sc)
-    assert not retried.locks and not retried.robots["r0"].trace
+    assert not retried.board.locks and not retried.board.robots["r0"].trace
 
 
 # -- Proposition 2 over random missions -------------------------------------------------------------------------
 
 
-def _with(state: State, **dicts: dict[str, object]) -> State:
+def _with(state: State, nodes: dict[str, Node] | None = None, tasks: dict[str, TaskRecord] | None = None,
+          locks: dict[str, tuple[Lock, ...]] | None = None, robots: dict[str, RobotRecord] | None = None,
+          constraints: dict[str, Constraint] | None = None) -> State:
     d = Draft(state)
-    for name, items in dicts.items():
-        d.w(name).update(items)
+    d.forest.nodes().update(nodes or {})
+    d.board.tasks().update(tasks or {})
+    d.board.locks().update(locks or {})
+    d.board.robots().update(robots or {})
+    d.board.constraints().update(constraints or {})
     return d.freeze()
 
 
@@ -203,8 +210,8 @@ def rich_state(seed: int, steps: int) -> State:
     d = Draft(s)
     nested = [NodeSpec(id="K", parent="T0", executable=False)]
     nested += [NodeSpec(id=f"k{i}", parent="K", attrs=_g() if rng.random() < 0.5 else None) for i in range(3)]
-    d.insert(nested, "test")
-    nodes = d.w("nodes")
+    insert(d, nested, "test")
+    nodes = d.forest.nodes()
     for v in sorted(nodes):
         node = nodes[v]
         if node.executable and rng.random() < 0.4:
@@ -219,7 +226,7 @@ def rich_state(seed: int, steps: int) -> State:
                 ),
             )
     ids = sorted(nodes)
-    cons = d.w("constraints")
+    cons = d.board.constraints()
     for k in range(int(rng.integers(0, 6))):
         cons[f"c{k}"] = Constraint(
             id=f"c{k}",
@@ -236,7 +243,7 @@ def rich_state(seed: int, steps: int) -> State:
 def _rewrite_scope(state: State, scope_nodes: frozenset[str], rng: np.random.Generator) -> State:
     """Arbitrary changes to scope records only: nodes, tasks, locks, trace entries, weak constraints, a new child."""
     d = Draft(state)
-    nodes, tasks = d.w("nodes"), d.w("tasks")
+    nodes, tasks = d.forest.nodes(), d.board.tasks()
     states = list(NodeState)
     for v in sorted(scope_nodes):
         node = nodes[v]
@@ -248,7 +255,7 @@ def _rewrite_scope(state: State, scope_nodes: frozenset[str], rng: np.random.Gen
         )
         if v in tasks:
             tasks[v] = replace(tasks[v], owner=("r00",), start=1, end=2, diagnostics=("repaired",))
-    locks = d.w("locks")
+    locks = d.board.locks()
     for r in list(locks):
         kept = tuple(lk for lk in locks[r] if lk.node not in scope_nodes)
         if kept:
@@ -257,13 +264,13 @@ def _rewrite_scope(state: State, scope_nodes: frozenset[str], rng: np.random.Gen
             del locks[r]
     some = sorted(scope_nodes)[int(rng.integers(len(scope_nodes)))]
     locks["ws0"] = locks.get("ws0", ()) + (Lock(resource="ws0", node=some, holders=("r01",), start=5, end=9),)
-    robots = d.w("robots")
+    robots = d.board.robots()
     for rid in sorted(robots):
         trace = tuple(e for e in robots[rid].trace if e.node not in scope_nodes)
         if rng.random() < 0.5:
             trace += (TraceEntry(node=some, start=7, end=8, energy=2.0),)
         robots[rid] = replace(robots[rid], trace=trace)
-    cons = d.w("constraints")
+    cons = d.board.constraints()
     for cid, c in sorted(cons.items()):
         if (
             c.status is not ConstraintStatus.PROTECTIVE
@@ -301,7 +308,7 @@ def test_proposition_2_a_change_confined_to_the_scope_leaves_the_outside_byte_id
 ) -> None:
     s = rich_state(seed, steps)
     ect = derive_ect(s)
-    disturbed = data.draw(st.lists(st.sampled_from(sorted(s.nodes)), min_size=1, max_size=3))
+    disturbed = data.draw(st.lists(st.sampled_from(sorted(s.forest.nodes)), min_size=1, max_size=3))
     sc = affected_scope(s, ect, disturbed)
     assert set(disturbed) <= set(sc.scope)
     assert all(e.b in sc.units for e in ect.edges if e.type in HARD_TYPES and e.a in sc.units)
@@ -310,10 +317,10 @@ def test_proposition_2_a_change_confined_to_the_scope_leaves_the_outside_byte_id
     repaired = _rewrite_scope(s, in_scope(s, sc), rng)
     assert outside_scope_bytes(repaired, sc) == before
 
-    outside = sorted(set(s.nodes) - in_scope(s, sc))
+    outside = sorted(set(s.forest.nodes) - in_scope(s, sc))
     if outside:  # the check can fail: one record outside the scope changes, and so do the bytes
         v = outside[int(rng.integers(len(outside)))]
-        touched = _with(repaired, nodes={v: replace(s.nodes[v], contract=Contract(summary="touched"))})
+        touched = _with(repaired, nodes={v: replace(s.forest.nodes[v], contract=Contract(summary="touched"))})
         assert outside_scope_bytes(touched, sc) != before
 
 
@@ -321,12 +328,12 @@ def test_any_kind_of_outside_record_changes_the_bytes() -> None:
     s = _yard()
     sc = affected_scope(s, derive_ect(s), ["q1"])
     before = outside_scope_bytes(s, sc)
-    r0 = s.robots["r0"]
+    r0 = s.board.robots["r0"]
     for changed in (
-        _with(s, tasks={"p1": replace(s.tasks["p1"], end=11)}),
-        _with(s, locks={"ws1": (replace(s.locks["ws1"][0], end=12),)}),
+        _with(s, tasks={"p1": replace(s.board.tasks["p1"], end=11)}),
+        _with(s, locks={"ws1": (replace(s.board.locks["ws1"][0], end=12),)}),
         _with(s, robots={"r0": replace(r0, trace=())}),
-        _with(s, constraints={"h1": replace(s.constraints["h1"], status=ConstraintStatus.EXPIRED)}),
+        _with(s, constraints={"h1": replace(s.board.constraints["h1"], status=ConstraintStatus.EXPIRED)}),
         _with(
             s, constraints={"c": Constraint(id="c", type="sync", scope=ConstraintScope(nodes=("q1", "p2")))}
         ),

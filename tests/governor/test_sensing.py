@@ -62,20 +62,20 @@ def test_the_fold_starts_from_the_prior_and_refuses_what_it_cannot_fold() -> Non
     s1 = evolve(s0, FeedbackRecorded(epoch=1, robot=rid, tick=0, x=1.0, y=1.0, energy=1.0, status="idle",
                                      observations=(ob,)))
     noise = (float(decl.world.sensor_sigma_e), float(decl.world.sensor_sigma_t))  # type: ignore[arg-type]
-    assert s1.cells[7] == fuse_cell(prior_cell(decl.world, 7), 200.0, 1.0, noise)
-    assert s1.cells[8] == fuse_cell(prior_cell(decl.world, 8), 10.0, 0.5, noise)
+    assert s1.belief.cells[7] == fuse_cell(prior_cell(decl.world, 7), 200.0, 1.0, noise)
+    assert s1.belief.cells[8] == fuse_cell(prior_cell(decl.world, 8), 10.0, 0.5, noise)
     assert belief(s1, 7).sigma_e < belief(s0, 7).sigma_e
-    assert cost_field(s1, 1.0)[7, 0] == s1.cells[7].mu_e + s1.cells[7].sigma_e
+    assert cost_field(s1, 1.0)[7, 0] == s1.belief.cells[7].mu_e + s1.belief.cells[7].sigma_e
     for bad, why in (((1.0, 2.0, 3.0), "two values"), ((-1.0, 2.0, 3.0, 4.0), "non-negative"),
                      ((math.inf, 2.0, 3.0, 4.0), "non-negative")):
         o = Observation(kind="terrain", cells=(7, 8), values=bad)
-        assert why in (terrain_problem(s0.world, o) or "")
+        assert why in (terrain_problem(s0.belief.world, o) or "")
         fb = FeedbackRecorded(epoch=1, robot=rid, tick=0, x=1.0, y=1.0, energy=1.0, status="idle", observations=(o,))
         assert why in (refusal(s0, 1, rid, Report(epoch=1, feedback=fb, bids=())) or "")
         with pytest.raises(NotApplicable):
             evolve(s0, fb)
     off = Observation(kind="terrain", cells=(10**7,), values=(1.0, 1.0))
-    assert "off the map" in (terrain_problem(s0.world, off) or "")
+    assert "off the map" in (terrain_problem(s0.belief.world, off) or "")
     silent = msgspec.structs.replace(decl.world, sensor_sigma_e=msgspec.UNSET)
     assert "no terrain sensor" in (terrain_problem(silent, ob) or "")
 
@@ -97,7 +97,7 @@ def test_a_robots_feedback_carries_terrain_and_the_belief_moves_toward_the_truth
     s1 = evolve(s0, fb)
     # it bids on its report before seeing it recorded, in the arithmetic the fold uses
     _, planning = peer.terrain.planning()
-    assert [float(planning[1].ravel()[c]) for c in cells] == [s1.cells[c].sigma_e for c in cells]
+    assert [float(planning[1].ravel()[c]) for c in cells] == [s1.belief.cells[c].sigma_e for c in cells]
     truth = scn.truth.terrain.mu_e.array().ravel()  # type: ignore[attr-defined]
     before = np.array([belief(s0, c).mu_e for c in cells])
     after = np.array([belief(s1, c).mu_e for c in cells])
@@ -108,13 +108,13 @@ def test_a_robots_feedback_carries_terrain_and_the_belief_moves_toward_the_truth
     again = [ob for ob in peer.answer(2, 40, ()).feedback.observations if ob.kind == "terrain"]
     assert not again or set(again[0].cells).isdisjoint(cells)
     mu_e = peer.terrain.fields[0].ravel()
-    assert [float(mu_e[c]) for c in cells] == [s1.cells[c].mu_e for c in cells]
+    assert [float(mu_e[c]) for c in cells] == [s1.belief.cells[c].mu_e for c in cells]
 
 
 def test_the_planners_price_on_the_measured_cells() -> None:
     decl, _ = _declared()
     s0 = fold(initial_state(), [decl, EpochStarted(epoch=1, tick=0)])
-    s1 = msgspec.structs.replace(s0, cells={5: CellBelief(mu_e=999.0, sigma_e=1.0, mu_t=9.0, sigma_t=1.0)})
+    s1 = msgspec.structs.replace(s0, belief=msgspec.structs.replace(s0.belief, cells={5: CellBelief(mu_e=999.0, sigma_e=1.0, mu_t=9.0, sigma_t=1.0)}))
     for planner in (BeliefPlanner(known_only=True), BlockedOnlyPlanner()):
         prior_cost = float(planner.grid(s0).cost_e.ravel()[5])
         grid = planner.grid(s1)
@@ -135,13 +135,13 @@ def test_small_42_is_deterministic_and_robots_hold_the_governors_beliefs(tmp_pat
     decl = events[0]
     assert isinstance(decl, MissionDeclared)
     state = fold(initial_state(), events)
-    assert len(state.cells) > 100  # the fleet measured a good part of the map
+    assert len(state.belief.cells) > 100  # the fleet measured a good part of the map
     robot_view = TerrainBelief(decl.robots[0].id, decl, generate("small", 42))
     for ev in events:
         if isinstance(ev, FeedbackRecorded):
             robot_view.on_feedback(ev)
     flat = [f.ravel() for f in robot_view.fields]
-    for c, cb in state.cells.items():
+    for c, cb in state.belief.cells.items():
         assert (float(flat[0][c]), float(flat[1][c]), float(flat[2][c]), float(flat[3][c])) == (
             cb.mu_e, cb.sigma_e, cb.mu_t, cb.sigma_t)
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import itertools
 
 import msgspec
@@ -19,7 +21,8 @@ from governor.events import (
     NodeTransitioned,
     decode_event,
 )
-from governor.fold.evolve import Draft, evolve, fold, initial_state
+from governor.fold.draft import Draft
+from governor.fold.evolve import apply, evolve, fold, initial_state
 from governor.state.forest import Readiness
 from governor.model import TRANSITIONS, NodeState, Trigger, next_state
 from governor.state.state import decode_state, state_bytes, state_digest
@@ -50,7 +53,7 @@ def test_terminal_states_have_no_way_out() -> None:
 
 def test_declared_mission_marks_grounded_roots_ready_and_ungrounded_open() -> None:
     s = _mission()
-    for node in s.nodes.values():
+    for node in s.forest.nodes.values():
         if not node.executable:
             assert node.state is NodeState.OPEN
         elif node.attrs is None or node.preds:
@@ -61,7 +64,7 @@ def test_declared_mission_marks_grounded_roots_ready_and_ungrounded_open() -> No
 
 def test_an_illegal_trigger_is_a_typed_error_and_leaves_state_untouched() -> None:
     s = _mission()
-    ready = next(n for n in s.nodes.values() if n.state is NodeState.READY)
+    ready = next(n for n in s.forest.nodes.values() if n.state is NodeState.READY)
     before = state_bytes(s)
     with pytest.raises(IllegalTransition):
         evolve(s, NodeTransitioned(node=ready.id, trigger=Trigger.COMPLETE, tick=0))
@@ -81,10 +84,10 @@ def test_events_before_a_declaration_or_about_unknown_things_do_not_apply() -> N
 def test_a_synthetic_mission_runs_to_completion_by_folding() -> None:
     s = _mission(nodes=60, robots=6)
     end = fold(s, _events(s))
-    counts = {n.state for n in end.nodes.values()}
+    counts = {n.state for n in end.forest.nodes.values()}
     assert counts == {NodeState.COMPLETED}
-    assert end.commits == 60 and not end.locks
-    assert all(not r.trace for r in end.robots.values())
+    assert end.books.commits == 60 and not end.board.locks
+    assert all(not r.trace for r in end.board.robots.values())
 
 
 def test_fold_equals_evolve_one_event_at_a_time() -> None:
@@ -116,11 +119,19 @@ def test_evolve_never_mutates_its_input(seed: int, cut: int) -> None:
 @given(seed=st.integers(0, 10_000), data=st.data())
 def test_digest_is_independent_of_dict_insertion_order(seed: int, data: st.DataObject) -> None:
     s = fold(_mission(seed=seed % 20), _events(_mission(seed=seed % 20), 200, seed=seed))
-    shuffled = msgspec.structs.replace(s)
-    for name in ("nodes", "tasks", "robots", "locks", "committed"):
-        items = list(getattr(s, name).items())
-        order = data.draw(st.permutations(range(len(items))))
-        setattr(shuffled, name, dict(items[i] for i in order))
+    replace = msgspec.structs.replace
+
+    def shuffle(d: dict[Any, Any]) -> dict[Any, Any]:
+        items = list(d.items())
+        return dict(items[i] for i in data.draw(st.permutations(range(len(items)))))
+
+    b = s.board
+    shuffled = replace(
+        s,
+        forest=replace(s.forest, nodes=shuffle(s.forest.nodes)),
+        board=replace(b, tasks=shuffle(b.tasks), robots=shuffle(b.robots), locks=shuffle(b.locks)),
+        books=replace(s.books, committed=shuffle(s.books.committed)),
+    )
     assert state_digest(shuffled) == state_digest(s)
 
 
@@ -140,10 +151,10 @@ def test_every_event_round_trips_and_an_unknown_kind_is_refused() -> None:
 
 
 def _ready_from_scratch(state) -> set[str]:
-    query = Readiness(state.nodes)
+    query = Readiness(state.forest.nodes)
     return {
         n.id
-        for n in state.nodes.values()
+        for n in state.forest.nodes.values()
         if n.executable and n.attrs is not None and n.state in (NodeState.OPEN, NodeState.READY) and query.ready(n)
     }
 
@@ -156,8 +167,15 @@ def test_one_draft_keeps_exactly_the_nodes_with_done_predecessors_ready(seed: in
     draft = Draft(state)
     completions = 0
     for event in _events(state, seed=seed):
-        draft.apply(event)
+        apply(draft, event)
         s = draft.state
         completions += isinstance(event, NodeTransitioned) and event.trigger is Trigger.COMPLETE
-        assert {n.id for n in s.nodes.values() if n.state is NodeState.READY} == _ready_from_scratch(s)
+        assert {n.id for n in s.forest.nodes.values() if n.state is NodeState.READY} == _ready_from_scratch(s)
     assert completions >= 10
+
+
+def test_a_state_in_the_flat_layout_of_older_snapshots_does_not_decode() -> None:
+    """A snapshot written before the State was composed of parts is refused (the rebuild reports it), never read."""
+    flat = b'{"version":3,"mission":null,"epoch":1,"tick":0,"ended":false,"nodes":{},"roots":[],"robots":{}}'
+    with pytest.raises(msgspec.ValidationError):
+        decode_state(flat)

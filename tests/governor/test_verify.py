@@ -110,8 +110,8 @@ def line(a: int, b: int) -> tuple[int, ...]:
 
 
 def claim(s: State, rid: str, path: tuple[int, ...], node: str) -> TravelClaim:
-    e, t = path_cost(s, s.robots[rid], path, 1.0)
-    attrs = s.nodes[node].attrs
+    e, t = path_cost(s, s.board.robots[rid], path, 1.0)
+    attrs = s.forest.nodes[node].attrs
     assert attrs is not None
     return TravelClaim(robot=rid, path=path, energy=e, ticks=t, exec_energy=attrs.energy)
 
@@ -127,7 +127,7 @@ def assign(
     **kw: object,
 ) -> Proposal:
     claims = tuple(claim(s, r, path, node) for r, path in members.items())
-    attrs = s.nodes[node].attrs
+    attrs = s.forest.nodes[node].attrs
     assert attrs is not None
     return assignment(
         pid=pid,
@@ -146,7 +146,7 @@ def assign(
 def commit(s: State, p: Proposal) -> State:
     return evolve(
         s,
-        committed(p, epoch=s.epoch, tick=s.tick),
+        committed(p, epoch=s.clock.epoch, tick=s.clock.tick),
     )
 
 
@@ -162,8 +162,8 @@ def failing(s: State, p: Proposal) -> dict[str, str]:
 
 def test_the_belief_map_prices_axis_and_diagonal_steps_and_skips_the_start_cell() -> None:
     s = mission()
-    assert cell_of(s.world, 3.2, 0.9) == 3 and cell_center(s.world, 13) == (3.5, 1.5)  # type: ignore[arg-type]
-    r1 = s.robots["r1"]
+    assert cell_of(s.belief.world, 3.2, 0.9) == 3 and cell_center(s.belief.world, 13) == (3.5, 1.5)  # type: ignore[arg-type]
+    r1 = s.board.robots["r1"]
     assert path_cost(s, r1, (0,), 1.0) == (0.0, 0)
     assert path_cost(s, r1, (0, 1, 2, 3), 1.0) == (4.5, 3)
     e, t = path_cost(s, r1, (0, 11), 1.0)
@@ -173,21 +173,21 @@ def test_the_belief_map_prices_axis_and_diagonal_steps_and_skips_the_start_cell(
     assert "blocked" in (path_ok(s, (44, 54, 64)) or "")
     assert "off the map" in (path_ok(s, (99, 100)) or "")
     with pytest.raises(ValueError):
-        cell_of(s.world, -1.0, 0.0)  # type: ignore[arg-type]
+        cell_of(s.belief.world, -1.0, 0.0)  # type: ignore[arg-type]
 
 
 def test_measured_terrain_is_fused_with_the_prior() -> None:
     s = mission()
-    sensed = msgspec.structs.replace(s.world, sensor_sigma_e=0.5, sensor_sigma_t=0.5)
+    sensed = msgspec.structs.replace(s.belief.world, sensor_sigma_e=0.5, sensor_sigma_t=0.5)
     s = evolve(
-        msgspec.structs.replace(s, world=sensed),
+        msgspec.structs.replace(s, belief=msgspec.structs.replace(s.belief, world=sensed)),
         FeedbackRecorded(
             epoch=0, robot="r1", tick=0, x=0.5, y=0.5, energy=100.0,
             observations=(Observation(kind="terrain", cells=(1,), values=(3.0, 2.0)),),
         ),
     )
     # μ_E: (1/0.25 + 3/0.25) / (1/0.25 + 1/0.25) = 2, σ_E = √(1/8); μ_T has σ_T = 0 (certain) and stays 1
-    e, ticks = path_cost(s, s.robots["r1"], (0, 1, 2), 1.0)
+    e, ticks = path_cost(s, s.board.robots["r1"], (0, 1, 2), 1.0)
     assert e == pytest.approx(2.0 + math.sqrt(1 / 8) + 1.5) and ticks == 2
 
 
@@ -206,7 +206,7 @@ def test_a_sound_assignment_passes_every_predicate_and_commits() -> None:
     p = assign(s, "a", {"r1": line(0, 3)})
     assert failing(s, p) == {}
     after = commit(s, p)
-    assert after.nodes["a"].state.value == "committed" and after.locks["ws"][0].node == "a"
+    assert after.forest.nodes["a"].state.value == "committed" and after.board.locks["ws"][0].node == "a"
 
 
 def test_dep_rejects_a_repeat_a_stale_fence_and_an_unfinished_predecessor() -> None:
@@ -214,7 +214,7 @@ def test_dep_rejects_a_repeat_a_stale_fence_and_an_unfinished_predecessor() -> N
     p = assign(s, "a", {"r1": line(0, 3)})
     s2 = commit(s, p)
     assert "already committed" in failing(s2, p)["dep"]
-    s3 = replace(s, epoch_version=s.version + 1, version=s.version + 2)
+    s3 = replace(s, clock=replace(s.clock, epoch_version=s.version + 1), version=s.version + 2)
     assert "stale" in failing(s3, p)["dep"]
     assert "future" in failing(s, replace(p, version=s.version + 5))["dep"]
     q = assign(s, "b", {"r1": line(0, 5)}, pid="p2")
@@ -272,7 +272,8 @@ def test_res_rejects_a_lock_conflict_a_missing_lock_and_a_blocked_path() -> None
     s = mission()
     s2 = commit(s, assign(s, "a", {"r1": line(0, 3)}))
     rival = evolve(s2, FeedbackRecorded(epoch=0, robot="r2", tick=0, x=4.5, y=0.5, energy=100.0))
-    rival = replace(rival, robots={**rival.robots, "r2": replace(rival.robots["r2"], caps=("lift", "weld"))})
+    rival = replace(rival, board=replace(rival.board, robots={
+        **rival.board.robots, "r2": replace(rival.board.robots["r2"], caps=("lift", "weld"))}))
     conflict = assign(rival, "e", {"r2": (4,)}, pid="p2")
     assert "ws is locked by a (predicted [0, 20), held until done)" in failing(rival, conflict)["res"]
     later = assign(rival, "e", {"r2": (4,)}, start=20, pid="p3")
@@ -358,7 +359,7 @@ def test_a_repair_may_release_work_inside_its_scope_but_an_ordinary_proposal_may
     as_repair = replace(release, repair="rep-1", version=s.version)
     assert failing(s, as_repair) == {}
     after = commit(s, as_repair)
-    assert after.nodes["a"].state.value == "ready" and not after.locks and not after.robots["r1"].trace
+    assert after.forest.nodes["a"].state.value == "ready" and not after.board.locks and not after.board.robots["r1"].trace
     wide = replace(as_repair, delta_f=ForestDelta(changes=(
         NodeChange(node="a", trigger=Trigger.RELEASE), NodeChange(node="f", trigger=Trigger.FREEZE))))
     assert "touches f outside repair rep-1's scope" in failing(s, wide)["bd"]
@@ -374,7 +375,8 @@ def test_verified_hard_order_and_mutex_constraints_bind_the_interval() -> None:
     s2 = commit(s, assign(s, "a", {"r1": line(0, 3)}))
     assert failing(s2, assign(s2, "f", {"r1": line(3, 65)}, start=20, pid="p2")) == {}
     s3 = commit(s, assign(s, "c", {"r1": line(0, 7), "r2": line(9, 7)}, length=30))
-    s3 = replace(s3, robots={**s3.robots, "r2": replace(s3.robots["r2"], caps=("lift",), trace=())})
+    s3 = replace(s3, board=replace(s3.board, robots={
+        **s3.board.robots, "r2": replace(s3.board.robots["r2"], caps=("lift",), trace=())}))
     clash = assign(s3, "d", {"r2": line(9, 2)}, length=12, pid="p3")
     assert "mutex m1: d overlaps c" in failing(s3, clash)["res"]
 
@@ -392,14 +394,14 @@ def test_inserted_branches_must_name_live_parents_and_stay_acyclic() -> None:
     assert "parent a is executable" in failing(s, under_task)["dep"]
     fine = replace(p, delta_f=ForestDelta(insert=(replace(probe, preds=("a",)),)))
     assert failing(s, fine) == {}
-    assert "probe" in commit(s, fine).nodes
+    assert "probe" in commit(s, fine).forest.nodes
 
 
 def test_beliefs_that_are_not_numbers_never_make_a_claim_pass() -> None:
     s = mission()
-    assert s.world is not None
+    assert s.belief.world is not None
     bad = np.ones((H, W))
     bad[0, 2] = np.nan
-    s = replace(s, world=replace(s.world, mu_e=grid_from_array(bad, 1.0)))
+    s = replace(s, belief=replace(s.belief, world=replace(s.belief.world, mu_e=grid_from_array(bad, 1.0))))
     p = assign(mission(), "a", {"r1": line(0, 3)})
     assert "not numbers" in failing(s, p)["eng"]

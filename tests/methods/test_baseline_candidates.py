@@ -38,28 +38,30 @@ def allocators() -> list[Any]:
 
 def poisoned(s: State) -> State:
     """Every declared resource locked by a phantom node for ever, every node under a live protective hold."""
-    locks = {r: (Lock(resource=r, node="phantom", holders=("nobody",), start=0, end=10**9),) for r in s.resources}
-    hold = Constraint(id="poison-hold", type="keepout", scope=ConstraintScope(nodes=tuple(sorted(s.nodes))),
+    locks = {r: (Lock(resource=r, node="phantom", holders=("nobody",), start=0, end=10**9),) for r in s.board.resources}
+    hold = Constraint(id="poison-hold", type="keepout", scope=ConstraintScope(nodes=tuple(sorted(s.forest.nodes))),
                       guard="while-unresolved", check="hazard-at-site", source="r01",
                       status=ConstraintStatus.PROTECTIVE, safety_critical=True)
     hazard = Constraint(id="poison-hazard", type="keepout", scope=ConstraintScope(cells=tuple(range(0, 4000, 3))),
                         guard="while-unresolved", check="sensor-covers", source="r01",
                         status=ConstraintStatus.VERIFIED_HARD, safety_critical=True)
-    notices = {cid: c for cid, c in s.constraints.items() if site_notice(c)}
-    return msgspec.structs.replace(s, locks=locks, constraints={**notices, "poison-hold": hold,
-                                                                "poison-hazard": hazard})
+    notices = {cid: c for cid, c in s.board.constraints.items() if site_notice(c)}
+    return msgspec.structs.replace(s, board=msgspec.structs.replace(s.board, locks=locks, constraints={**notices, "poison-hold": hold,
+                                                                "poison-hazard": hazard}))
 
 
 class Guarded:
-    """A read-only view of a State that fails the test on any read of governed-only state."""
+    """A read-only view of a State (and of its blackboard) that fails the test on any read of governed-only state."""
 
-    def __init__(self, s: State) -> None:
+    def __init__(self, s: Any) -> None:
         object.__setattr__(self, "_s", s)
 
     def __getattr__(self, name: str) -> Any:
         if name in _GOVERNED:
             raise AssertionError(f"a baseline read governed state: state.{name}")
         value = getattr(object.__getattribute__(self, "_s"), name)
+        if name == "board":
+            return Guarded(value)
         if name == "constraints":  # the declared site schedule only: no admitted constraint is visible
             return {cid: c for cid, c in value.items() if site_notice(c)}
         return value
@@ -97,7 +99,7 @@ def test_dag_methods_take_the_dag_frontier_and_dep_n_methods_all_open_work() -> 
     dag, open_ = dag_ready(s), open_work(s)
     assert set(dag) < set(open_)
     assert all(waiting(s, n) for n in set(open_) - set(dag))
-    assert set(dag) == {n for n in open_ if s.nodes[n].state is NodeState.READY}
+    assert set(dag) == {n for n in open_ if s.forest.nodes[n].state is NodeState.READY}
     assert any(waiting(s, n) for n in open_)
     for p in Greedy().propose(s, ()) + RandomAllocator(5).propose(s, ()):
         assert p.delta_b.tasks[0].node in open_

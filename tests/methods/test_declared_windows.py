@@ -29,7 +29,7 @@ def _notice(cells: tuple[int, ...], since: int, until: int, *, check: str = "sit
 
 
 def _with(s: State, *cons: Constraint, tick: int | None = None) -> State:
-    return msgspec.structs.replace(s, constraints={c.id: c for c in cons}, tick=s.tick if tick is None else tick)
+    return msgspec.structs.replace(s, board=msgspec.structs.replace(s.board, constraints={c.id: c for c in cons}), clock=msgspec.structs.replace(s.clock, tick=s.clock.tick if tick is None else tick))
 
 
 def _proposal(s: State) -> tuple[Proposal, int]:
@@ -79,5 +79,5 @@ def test_the_baselines_planner_plans_around_a_declared_window_open_at_the_planne
 
 def test_declared_windows_reach_the_baselines_from_the_declaration() -> None:
     s = declared("medium")
-    notices = [c for c in s.constraints.values() if c.check == "site-notice"]
+    notices = [c for c in s.board.constraints.values() if c.check == "site-notice"]
     assert notices and all(c.source == "site-ops" and c.guard == "window" for c in notices)

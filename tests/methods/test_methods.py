@@ -105,7 +105,7 @@ def test_flat_bb_writes_second_assignments_of_active_work_and_the_auditor_counts
     for e in events[1:]:
         if isinstance(e, Committed):
             again += sum(1 for ch in e.delta_f.changes if ch.trigger.value == "commit"
-                         and state.nodes[ch.node].state in (NodeState.COMMITTED, NodeState.RUNNING))
+                         and state.forest.nodes[ch.node].state in (NodeState.COMMITTED, NodeState.RUNNING))
         state = fold(state, [e])
     m = mission("flat-bb", runs_dir).metrics
     assert again > 0 and m.duplicates == again  # every written second assignment, and nothing else
@@ -188,8 +188,8 @@ def test_the_coarse_gate_passes_an_allocator_proposal_and_leaves_temp_and_bd_unc
 def test_the_coarse_gate_rejects_a_robot_without_the_capability() -> None:
     s = declared("factory")
     p = honest(s)
-    need = set(s.nodes[node_of(p)].attrs.caps)  # type: ignore[union-attr]
-    wrong = next(r for r in sorted(s.robots) if not need <= set(s.robots[r].caps))
+    need = set(s.forest.nodes[node_of(p)].attrs.caps)  # type: ignore[union-attr]
+    wrong = next(r for r in sorted(s.board.robots) if not need <= set(s.board.robots[r].caps))
     bad = msgspec.structs.replace(p, coalition=(wrong,), delta_b=msgspec.structs.replace(
         p.delta_b, tasks=(msgspec.structs.replace(p.delta_b.tasks[0], owner=(wrong,)),)),
         claims=(msgspec.structs.replace(p.claims[0], robot=wrong),))
@@ -200,7 +200,7 @@ def test_the_coarse_gate_takes_the_energy_claim_at_face_value() -> None:
     s = declared("factory")
     p = honest(s)
     rid = p.coalition[0]
-    have = s.robots[rid].energy - s.robots[rid].reserve
+    have = s.board.robots[rid].energy - s.board.robots[rid].reserve
     greedy = msgspec.structs.replace(p, claims=(msgspec.structs.replace(p.claims[0], energy=have + 1.0),))
     assert set(failing(greedy, s)) == {"eng"}
     cheap = msgspec.structs.replace(p, claims=(msgspec.structs.replace(p.claims[0], energy=0.0),))
@@ -211,7 +211,7 @@ def test_the_coarse_gate_takes_the_energy_claim_at_face_value() -> None:
 def test_the_coarse_gate_rejects_a_known_blocked_cell_on_the_path() -> None:
     s = declared("factory")
     p = honest(s)
-    cell = min(s.blocked)
+    cell = min(s.belief.blocked)
     claim: TravelClaim = msgspec.structs.replace(p.claims[0], path=p.claims[0].path + (cell,))
     assert set(failing(msgspec.structs.replace(p, claims=(claim,)), s)) == {"res"}
     assert "passability" in failing(msgspec.structs.replace(p, claims=(claim,)), s)["res"]
@@ -220,7 +220,7 @@ def test_the_coarse_gate_rejects_a_known_blocked_cell_on_the_path() -> None:
 def test_the_coarse_gate_rejects_work_whose_predecessors_are_not_done() -> None:
     s = declared("factory")
     p = honest(s)
-    waiting = next(n.id for n in sorted(s.nodes.values(), key=lambda n: n.id)
+    waiting = next(n.id for n in sorted(s.forest.nodes.values(), key=lambda n: n.id)
                    if n.executable and n.attrs is not None and n.state is NodeState.OPEN and n.preds)
     moved = msgspec.structs.replace(p, delta_f=msgspec.structs.replace(p.delta_f, changes=(
         msgspec.structs.replace(p.delta_f.changes[0], node=waiting),)))
@@ -228,8 +228,8 @@ def test_the_coarse_gate_rejects_work_whose_predecessors_are_not_done() -> None:
 
 
 def commit(s: State, p: Proposal) -> State:
-    return fold(s, [Committed(epoch=s.epoch, proposal=p.id, proposal_kind=p.kind, source=p.source,
-                              coalition=p.coalition, delta_f=p.delta_f, delta_b=p.delta_b, cost=p.cost, tick=s.tick)])
+    return fold(s, [Committed(epoch=s.clock.epoch, proposal=p.id, proposal_kind=p.kind, source=p.source,
+                              coalition=p.coalition, delta_f=p.delta_f, delta_b=p.delta_b, cost=p.cost, tick=s.clock.tick)])
 
 
 def reserving(p: Proposal, resource: str) -> Proposal:
@@ -245,14 +245,14 @@ def reserving(p: Proposal, resource: str) -> Proposal:
 def test_the_coarse_gate_rejects_a_duplicate_and_an_overlapping_lock() -> None:
     s = declared("factory")
     first, second = LipLp().propose(s, frontier(s))[:2]
-    resource = sorted(s.resources)[0]
+    resource = sorted(s.board.resources)[0]
     locked = reserving(first, resource)
     assert coarse_gate(locked, s).ok
     s2 = commit(s, locked)
     again = msgspec.structs.replace(locked, id="again")
     assert "duplicate" in failing(again, s2)["dep"]
     assert coarse_gate(second, s2).ok
-    held = s2.locks[resource][0]
+    held = s2.board.locks[resource][0]
     task = second.delta_b.tasks[0]
     if task.end <= held.start or held.end <= task.start:  # type: ignore[operator]
         assert coarse_gate(reserving(second, resource), s2).ok  # same resource, disjoint intervals
@@ -265,12 +265,12 @@ def test_a_temporal_anchor_violation_passes_the_coarse_gate_but_not_omega() -> N
     s = declared("factory")
     p = honest(s)
     # the allocator plans through ground nobody has sensed; make it known so only the anchor is wrong
-    s = msgspec.structs.replace(s, sensed={c: "test" for claim in p.claims for c in claim.path})
+    s = msgspec.structs.replace(s, belief=msgspec.structs.replace(s.belief, sensed={c: "test" for claim in p.claims for c in claim.path}))
     nid = node_of(p)
-    node = s.nodes[nid]
+    node = s.forest.nodes[nid]
     anchored = msgspec.structs.replace(node, contract=msgspec.structs.replace(node.contract,
                                                                                anchor=Anchor(earliest=10_000)))
-    s = msgspec.structs.replace(s, nodes={**s.nodes, nid: anchored})
+    s = msgspec.structs.replace(s, forest=msgspec.structs.replace(s.forest, nodes={**s.forest.nodes, nid: anchored}))
     assert verify(p, s).failed() == ("temp",)
     assert coarse_gate(p, s).ok
 

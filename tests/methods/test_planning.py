@@ -27,10 +27,10 @@ def test_a_plan_avoids_a_cell_that_blocked_while_another_cleared(planner: Belief
     rid, attrs = p.coalition[0], attrs_of(s, p.delta_b.tasks[0].node)
     before = planner.claim(s, rid, attrs)
     assert before is not None and len(before.path) > 2
-    newly, cleared = before.path[len(before.path) // 2], min(s.blocked)
-    blocked = {c: why for c, why in s.blocked.items() if c != cleared} | {newly: "r@1"}
-    after_state = msgspec.structs.replace(s, blocked=blocked)
-    assert len(after_state.blocked) == len(s.blocked)
+    newly, cleared = before.path[len(before.path) // 2], min(s.belief.blocked)
+    blocked = {c: why for c, why in s.belief.blocked.items() if c != cleared} | {newly: "r@1"}
+    after_state = msgspec.structs.replace(s, belief=msgspec.structs.replace(s.belief, blocked=blocked))
+    assert len(after_state.belief.blocked) == len(s.belief.blocked)
     after = planner.claim(after_state, rid, attrs)
     assert after is None or newly not in after.path
     again = planner.claim(s, rid, attrs)

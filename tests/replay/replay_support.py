@@ -11,5 +11,5 @@ def write_mission(store, *, nodes: int = 40, robots: int = 5, seed: int = 1, eve
     j = Journal(store, snapshot_every=every)
     j.append([synthetic.declaration(nodes=nodes, robots=robots, seed=seed)], 0)
     for e in synthetic.drive(j.state, seed=seed, max_events=limit):
-        j.append([e], 1_000_000 * j.state.epoch)
+        j.append([e], 1_000_000 * j.state.clock.epoch)
     return j

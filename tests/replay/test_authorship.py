@@ -47,10 +47,10 @@ def _mission(store: LedgerStore, signer: Signer | None) -> Journal:
     for e in synthetic.drive(j.state, seed=1):
         pending.append(e)
         if len(pending) == BATCH:
-            j.append(pending, 1_000_000 * j.state.epoch)  # type: ignore[arg-type]
+            j.append(pending, 1_000_000 * j.state.clock.epoch)  # type: ignore[arg-type]
             pending = []
     if pending:
-        j.append(pending, 1_000_000 * j.state.epoch)  # type: ignore[arg-type]
+        j.append(pending, 1_000_000 * j.state.clock.epoch)  # type: ignore[arg-type]
     return j
 
 

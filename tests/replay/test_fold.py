@@ -48,5 +48,5 @@ def test_a_forged_link_is_refused_and_the_reader_can_go_on_from_its_head() -> No
 
 def test_provenance_stops_where_the_chain_stops() -> None:
     store, good = _with_a_stranger_at_the_end()
-    history = node_history(store, sorted(rebuild(store, good).state.nodes)[0])
+    history = node_history(store, sorted(rebuild(store, good).state.forest.nodes)[0])
     assert history and all(item.seq < good for item in history)

@@ -17,7 +17,7 @@ def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]
 
 def test_audit_prints_state_ect_and_provenance(ledger_file, capsys) -> None:
     path, journal = ledger_file
-    node = sorted(n for n, t in journal.state.tasks.items() if t.proposal is not None or t.progress)[0]
+    node = sorted(n for n, t in journal.state.board.tasks.items() if t.proposal is not None or t.progress)[0]
     code, out, _ = _run(capsys, "audit", str(path), "--at", "200", "--node", node, "--json")
     got = json.loads(out)
     assert code == 0 and got["version"] == 200 and len(got["state_digest"]) == 64

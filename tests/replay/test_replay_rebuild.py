@@ -84,7 +84,7 @@ def test_a_version_out_of_range_is_refused(memory_mission) -> None:
 
 def test_provenance_lists_every_event_that_touched_a_node(memory_mission) -> None:
     store = memory_mission.store
-    node = sorted(n for n, rec in memory_mission.state.tasks.items() if rec.proposal)[0]
+    node = sorted(n for n, rec in memory_mission.state.board.tasks.items() if rec.proposal)[0]
     kinds = [h.kind for h in node_history(store, node)]
     assert kinds[0] == "mission-declared"
     for needed in ("proposal-received", "verification", "commit", "node-transitioned"):

@@ -62,10 +62,10 @@ def busiest_robot(path: Path) -> tuple[str, str]:
         state = rebuild(store).state
     assert state.mission is not None
     margin = 2 * state.mission.params.epoch_ticks
-    left = {rid: max(((t.end, t.node) for t in r.trace if state.nodes[t.node].state is not NodeState.COMPLETED),
-                     default=(0, "")) for rid, r in state.robots.items() if r.status != "lost"}
+    left = {rid: max(((t.end, t.node) for t in r.trace if state.forest.nodes[t.node].state is not NodeState.COMPLETED),
+                     default=(0, "")) for rid, r in state.board.robots.items() if r.status != "lost"}
     best = max(sorted(left), key=lambda rid: left[rid][0], default="")
-    return (best, left[best][1]) if best and left[best][0] - state.tick >= margin else ("", "")
+    return (best, left[best][1]) if best and left[best][0] - state.clock.tick >= margin else ("", "")
 
 
 @pytest.mark.network
@@ -118,7 +118,7 @@ def active_at_loss(path: Path, robot: str) -> tuple[int, set[str]] | None:
     with store:
         state = rebuild(store, at).state
     active = (NodeState.COMMITTED, NodeState.RUNNING)
-    return at, {n for n, t in state.tasks.items() if robot in t.owner and state.nodes[n].state in active}
+    return at, {n for n, t in state.board.tasks.items() if robot in t.owner and state.forest.nodes[n].state in active}
 
 
 @pytest.mark.network
