@@ -259,7 +259,6 @@ def _cycles(graph: dict[str, set[str]]) -> list[frozenset[str]]:
 # each other), the command line's composition root (six modules), the evaluation grid and its noisy-agent kinds, and
 # ledger.errors naming chain.Recovery for type checking. A cycle may shrink inside its entry; a new one fails.
 KNOWN_CYCLES: tuple[frozenset[str], ...] = (
-    frozenset({"governor.fold.board_delta", "governor.fold.evolve"}),
     frozenset({
         "forestboard.commands.run", "forestboard.app.session", "forestboard.app.governor_proc",
         "forestboard.commands.keys", "forestboard.commands.agent", "forestboard.app.launch",
@@ -300,7 +299,6 @@ OVERSIZED_MODULES = {
 }
 OVERSIZED_FUNCTIONS = {
     "forestboard/commands/scenario.py:draw": 72,
-    "bench/synthetic.py:drive": 86,
 }
 
 

@@ -24,7 +24,7 @@ Edges R_t between distinct units (couplings inside one unit vanish: the unit is 
 - sync: verified-hard `sync` constraints.
 - soft: verified-soft constraints of any type, and `preference` constraints.
 A constraint couples the units covering its scope: named nodes, plus non-terminal nodes in its zones or requiring its
-resources. Only live constraints count (`until` is None or later than `state.tick`). Candidate, rejected and expired
+resources. Only live constraints count (`until` is None or later than `state.clock.tick`). Candidate, rejected and expired
 constraints are hypotheses or history and give no edge; protective constraints are verifier guards (frontier,
 Ω_bd), not topology, and give no edge either. pre and flow edges are directed (a -> b); the others are stored once
 per unordered pair with a < b.
@@ -107,7 +107,7 @@ def derive_ect(state: State) -> ECT:
 
 def _cut(state: State) -> tuple[dict[str, str], tuple[Unit, ...], dict[str, tuple[str, ...]]]:
     """The antichain cut by the exposure rule: node -> anchor, the units, and spine composite -> anchors below."""
-    nodes = state.nodes
+    nodes = state.forest.nodes
     opened: set[str] = set()
     for node in nodes.values():
         if node.executable and id(node.state) in _EXPOSED_IDS:
@@ -150,7 +150,7 @@ def _cut(state: State) -> tuple[dict[str, str], tuple[Unit, ...], dict[str, tupl
 
 def _edges(state: State, cover: dict[str, tuple[str, ...]]) -> set[tuple[str, str, str, str]]:
     """Every (type, a, b, source) coupling between distinct units."""
-    declared = state.resources
+    declared = state.board.resources
     out: set[tuple[str, str, str, str]] = set()
     users, zoned = _node_edges(state, cover, out)
     for r, us in users.items():
@@ -167,7 +167,7 @@ def _node_edges(state: State, cover: dict[str, tuple[str, ...]], out: set[tuple[
                 ) -> tuple[dict[str, set[str]], dict[str, set[str]]]:
     """Add the precedence and token-flow edges of the nodes to `out`; the units of the non-terminal nodes requiring
     each resource and lying in each zone."""
-    nodes = state.nodes
+    nodes = state.forest.nodes
     producers: dict[str, list[str]] = {}
     consumers: dict[str, list[str]] = {}
     users: dict[str, set[str]] = {}  # resource -> units of non-terminal nodes requiring it
@@ -211,8 +211,8 @@ def _constraint_edges(state: State, cover: dict[str, tuple[str, ...]], users: di
                       zoned: dict[str, set[str]], out: set[tuple[str, str, str, str]]) -> None:
     """Add the edges of the verified constraints in force to `out`: a hard order chains its nodes' units, any
     other couples every pair of the units its scope (nodes, zones, resources) covers."""
-    tick = state.tick
-    for c in state.constraints.values():
+    tick = state.clock.tick
+    for c in state.board.constraints.values():
         if c.status not in (ConstraintStatus.VERIFIED_HARD, ConstraintStatus.VERIFIED_SOFT):
             continue
         if c.until is not None and c.until <= tick:
