@@ -5,7 +5,7 @@ bounded repair + evolving forest + governed blackboard.
 The other rows of the evaluation (paper §4, Table "Baseline capability protocol", Tables 3–5):
 
 - baselines `dart-dag`, `lip-lp`, `greedy`, `random`: their allocator (peers.sources.allocators) is the only proposal
-  source (robots' bids are dropped before the cycle sees them), the shared coarse gate (governor.gates.coarse) replaces
+  source (their policy takes no robot's bid as a candidate), the shared coarse gate (governor.gates.coarse) replaces
   Ω, and there is no ECT repair and no structural repair (repair "none": a lost or failed robot's active work goes
   back to the frontier through the cycle's local release). Each computes its own candidates (DESIGN rule 14);
   DART-DAG and LiP-LP get the gate with its coarse dependency check, Greedy and Random ("Dep: N") the gate without
@@ -20,7 +20,7 @@ The other rows of the evaluation (paper §4, Table "Baseline capability protocol
   nothing is declared, so every method learns of a hazard only from the robots' reports.
 - ablations of ours, one part swapped each: `static-graph` (forest "static": no delayed-grounding refresh, no
   surveys), `flat-bb` (blackboard "flat": no ownership or lock records anything checks — the frontier
-  keeps committed work that has not started open to bids and ignores locks, the gate `flat_gate` sees no locks,
+  keeps committed work that has not started open to bids and ignores locks, the gate (governor.gates.flat) sees no locks,
   traces or taken nodes, no proposal or verification is recorded, and a second assignment of committed or running
   work is written beside the first, not refused: every robot written onto a node drives and executes, the node
   completes on the first completion and the others' work is wasted; the auditor counts each such write as a
@@ -38,42 +38,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-import msgspec
-
-from governor.derive.cache import Derived
+from governor.cycle import DecisionCycle, Gate, Policy, ProposalSource, RepairSource
 from governor.gates.coarse import accept_all, coarse_gate, coarse_gate_no_dep
-from governor.cycle import DecisionCycle, EpochInputs, Gate, Policy, ProposalSource, RepairSource
-from governor.fold.board_delta import rewritten
-from governor.derive.flatboard import board_view, untaken
-from governor.proposals import Proposal, Verdict
-from governor.state.state import State
+from governor.gates.flat import flat_gate
 from governor.verify import verify
 from peers.sources.allocators import DartDag, Greedy, LipLp, RandomAllocator
 from peers.sources.noisy import NoisyAgent
 from peers.sources.repairer import ScopedRepairer
 from peers.sources.replanner import GlobalReplanner
-
-
-class BidFreeCycle(DecisionCycle):
-    """A decision cycle that ignores robots' bids: for methods whose allocator is the only planner. Feedback is
-    recorded as for every method; only the bids inside each report are dropped before the epoch is decided."""
-
-    def close_epoch(self, state: State, inputs: EpochInputs) -> tuple[list[Any], State]:
-        reports = {rid: msgspec.structs.replace(rep, bids=()) for rid, rep in inputs.reports.items()}
-        stripped = EpochInputs(reports=reports, lost=inputs.lost, rejected=inputs.rejected,
-                               proposals=inputs.proposals, tick_end=inputs.tick_end)
-        return super().close_epoch(state, stripped)
-
-
-def flat_gate(proposal: Proposal, state: State, *, cache: Derived | None = None) -> Verdict:
-    """Ω over a flat blackboard: writes carry no ownership, so the verifier sees the forest, the beliefs and the
-    constraints but none of the ownership records the governed blackboard keeps — no resource locks, no robot
-    traces (`governor.derive.flatboard.board_view`), and no node taken: committed or running work the proposal commits
-    again is shown ready (`untaken`). Lock overlaps, trace overlaps and second assignments of active work therefore
-    go unseen (the paper's flat-BB row); the fold writes a second assignment beside the first
-    (governor.fold.board_delta) and the auditor counts it."""
-    view = board_view(state, cache)
-    return verify(proposal, untaken(view, rewritten(state, proposal.delta_f)), cache=cache)
 
 
 @dataclass(frozen=True)
@@ -82,21 +54,20 @@ class Method:
     description: str
     policy: Policy
     gate: Gate
-    robot_bids: bool = True
     beta: float = 1.0
     allocators: Callable[[int], list[ProposalSource]] = field(default=lambda seed: [])
     repairer: Callable[[], RepairSource | None] = field(default=lambda: ScopedRepairer())
 
     def cycle(self, seed: int, clock: Any = None) -> DecisionCycle:
         kwargs = {} if clock is None else {"clock": clock}
-        cls = DecisionCycle if self.robot_bids else BidFreeCycle
-        return cls(self.policy, self.gate, allocators=self.allocators(seed), repairer=self.repairer(), **kwargs)
+        return DecisionCycle(self.policy, self.gate, allocators=self.allocators(seed), repairer=self.repairer(),
+                             **kwargs)
 
 
 def _baseline(name: str, description: str, make: Callable[[int], ProposalSource], *, gate: Gate = coarse_gate
               ) -> Method:
-    return Method(name=name, description=description, policy=Policy(name=name, gate="coarse", repair="none"),
-                  gate=gate, robot_bids=False, allocators=lambda seed: [make(seed)], repairer=lambda: None)
+    policy = Policy(name=name, gate="coarse", repair="none", robot_bids=False)
+    return Method(name=name, description=description, policy=policy, gate=gate, allocators=lambda seed: [make(seed)], repairer=lambda: None)
 
 
 def _ablation(name: str, description: str, *, gate: Gate = verify, beta: float = 1.0, **policy: Any) -> Method:

@@ -206,7 +206,7 @@ def run_mission(
         launch.wait()
         service.close()
         stats = dict(vars(cycle.stats))
-        proposal_time = launch.proposal_time(stats["t_propose"], meth.robot_bids)
+        proposal_time = launch.proposal_time(stats["t_propose"], meth.policy.robot_bids)
         final, head = journal.state, store.head()
     finally:
         launch.close()

@@ -113,10 +113,10 @@ class DecisionCycle:
             disturbed |= intake.record_report(ep, self.policy, self.owners, rid, inputs.reports[rid])
         return disturbed
 
-    @staticmethod
-    def _candidates(ep: Epoch, inputs: EpochInputs) -> list[Proposal]:
-        """The bids of accepted reports (robot order), then the other sources' proposals."""
-        reports = inputs.reports
+    def _candidates(self, ep: Epoch, inputs: EpochInputs) -> list[Proposal]:
+        """The bids of accepted reports (robot order) when the policy takes bids, then the other sources'
+        proposals."""
+        reports = inputs.reports if self.policy.robot_bids else {}
         proposals = [b for rid in sorted(reports) if rid not in ep.refused for b in reports[rid].bids]
         proposals += list(inputs.proposals)
         return proposals

@@ -6,7 +6,9 @@ mode (evolving; static: no delayed-grounding refresh and no surveys) and the bla
 ownership or lock records that anything checks — no ownership checks on reports, no proposal or verification
 records, a frontier that keeps committed work not started and ignores locks (governor.derive.flatboard), and a second
 assignment of active work written by the fold, not refused (governor.fold.board_delta); the mission declaration
-carries the mode so that every fold applies the same rule). The modes are string-valued enums, so a
+carries the mode so that every fold applies the same rule). A policy also says whether robots bid: a baseline's
+allocator is its only planner, so its cycle takes no robot's bid as a candidate (the reports' feedback is recorded
+as for every method, and so is everything else of the epoch's inputs). The modes are string-valued enums, so a
 Policy encodes to the same bytes as the plain strings it was once written with, and it accepts those strings."""
 
 from __future__ import annotations
@@ -53,6 +55,7 @@ class Policy(msgspec.Struct, frozen=True, kw_only=True):
     blackboard: BlackboardMode = BlackboardMode.GOVERNED
     stall_epochs: int = 40  # end the mission after this many epochs without any progress
     surveys_per_epoch: int = 2  # bounded diagnostic branches inserted per epoch for ungrounded work
+    robot_bids: bool = True  # False: robots' bids are not candidates (a baseline whose allocator is its planner)
 
     def __post_init__(self) -> None:
         """Turn each mode given by value into its member (ValueError names an unknown one)."""

@@ -5,7 +5,7 @@ robot has already promised, or that work is taken. These views are what such a b
 makes duplicates and lock conflicts possible, as the paper's flat-BB row shows:
 
 - `board_view` — no resource locks (`locks` empty) and no robot traces: Ω_res sees no holder, Ω_eng and Ω_temp no
-  earlier promise of the robot. The gate (forestboard.app.methods.flat_gate) judges every proposal on it, with the
+  earlier promise of the robot. The gate (governor.gates.flat) judges every proposal on it, with the
   nodes a proposal commits again (`governor.fold.board_delta.rewritten`: committed or running work whose first change
   is a COMMIT) shown ready (`untaken`), so a second assignment is judged like a first one; every other node keeps
   its state, so a repair still releases active work as it would on any board.

@@ -20,6 +20,7 @@ from governor.derive.cost import exec_ticks
 from governor.cycle import DecisionCycle, EpochInputs, Policy, Report
 from governor.derive.ect import derive_ect
 from governor.events import (
+    AgentAnswered,
     BranchBlocked,
     Committed,
     ConstraintAdmitted,
@@ -234,6 +235,17 @@ def test_no_valid_proposal_means_no_commitment_and_the_epoch_still_closes() -> N
     end = of(ev, EpochEnded)
     assert len(end) == 1 and end[0].commits == 0 and end[0].rejections == 1 and end[0].candidates == 1
     assert run.state.nodes["a"].state is NodeState.READY
+
+
+def test_a_policy_without_robot_bids_takes_no_bid_and_still_records_the_agents_answer() -> None:
+    run = Run(two_trees(), DecisionCycle(Policy(robot_bids=False), verify, repairer=ScopedRepairer()))
+    s = run.open()
+    said = AgentAnswered(epoch=s.epoch, source="agent", view_digest="v", outcome="ok")
+    inputs = EpochInputs(reports={"r1": report(s, "r1", bid(s, "r1-a", "a", "r1"))}, answered=(said,))
+    ev = run.close_inputs(inputs)
+    assert of(ev, AgentAnswered) == [said] and len(of(ev, FeedbackRecorded)) == 1
+    assert commits(ev) == [] and of(ev, ProposalReceived) == [] and verdicts_for(ev, "r1-a") == []
+    assert of(ev, EpochEnded)[0].candidates == 0
 
 
 # -- idempotency ---------------------------------------------------------------------------------------------
@@ -758,7 +770,7 @@ def test_a_policy_takes_its_modes_by_value_and_encodes_them_as_the_same_strings(
     assert p.repair is RepairMode.GLOBAL and p.blackboard is BlackboardMode.FLAT
     assert msgspec.json.decode(msgspec.json.encode(p)) == {
         "name": "flat-bb", "gate": "full", "repair": "global", "forest": "evolving", "blackboard": "flat",
-        "stall_epochs": 40, "surveys_per_epoch": 2}
+        "stall_epochs": 40, "surveys_per_epoch": 2, "robot_bids": True}
     with pytest.raises(ValueError):
         Policy(repair="globl")  # type: ignore[arg-type]
 

@@ -8,7 +8,8 @@ from __future__ import annotations
 import msgspec
 import pytest
 
-from forestboard.app.methods import METHODS, flat_gate
+from forestboard.app.methods import METHODS
+from governor.gates.flat import flat_gate
 from governor.cycle import EpochInputs
 from governor.cycle.owners import OwnerIndex
 from governor.errors import GovernorError
