@@ -111,7 +111,7 @@ def _line(name: str, xs: list[float], target: str = "") -> str:
 
 def _keys(tmp: str) -> str:
     """A key directory for the XL mission, made by `forestboard keys`' own code."""
-    from forestboard.commands.keys import participants, write_keys
+    from forestboard.app.keydir import participants, write_keys
 
     parts = participants("xl", 42, [])
     d = Path(tmp) / "keys"

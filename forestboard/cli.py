@@ -1,5 +1,6 @@
-"""`forestboard`: one command, a subcommand per job. Each subcommand lives in its own `cmd_*` module that
-exposes `register(subparsers)`; the handler returns the process exit code. Bad input is reported as one line on
+"""`forestboard`: one command, a subcommand per job. Each subcommand lives in its own `forestboard.commands`
+module that exposes `register(subparsers)` and only parses arguments: the handler calls into `forestboard.app`,
+`forestboard.evaluation` or `forestboard.view` and returns the process exit code. Bad input is reported as one line on
 stderr with a non-zero exit, never a traceback (UserError carries the message and the code).
 
 Start-up: a run imports only the module of the command it names (`COMMANDS`), and those modules import the
@@ -20,9 +21,9 @@ from forestboard.runtime import tune_gc
 COMMANDS: dict[str, str] = {
     "scenario": "forestboard.commands.scenario",
     "run": "forestboard.commands.run",
-    "peer": "forestboard.commands.run",
-    "governor": "forestboard.commands.run",
-    "router": "forestboard.commands.run",
+    "peer": "forestboard.commands.peer",
+    "governor": "forestboard.commands.governor",
+    "router": "forestboard.commands.router",
     "replay": "forestboard.commands.replay",
     "audit": "forestboard.commands.replay",
     "diff": "forestboard.commands.replay",

@@ -8,31 +8,58 @@ continue it with `--resume`."""
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from forestboard.commands.run import CONNECT_WAIT_S, DEFAULT_EP, _progress_printer, check_endpoint, mission_flags
+from forestboard.app.joining import CONNECT_WAIT_S, DEFAULT_EP, check_endpoint
+from forestboard.app.keydir import check_mission, keyed_bus_or_error, read_manifest, signer_or_error
+from forestboard.app.methods import Method
+from forestboard.app.mission import method_or_error, scenario_or_error
+from forestboard.app.progress import progress_printer
 from forestboard.errors import UserError
-
-if TYPE_CHECKING:
-    from forestboard.app.methods import Method
-    from governor.service.journal import Journal
-    from ledger import MCAPStore
-    from sim2d.scenario import Scenario
+from governor import keyspace
+from governor.events import MissionDeclared, decode_event, hazards_of, stress_of
+from governor.service.journal import Journal, ledger_schema
+from governor.service.service import GovernorService
+from ledger import CorruptLedger, LedgerError, MCAPStore, NotALedger
+from ledger.trust import Signer
+from peers.bus.zenoh import BusUnavailable, ConfigError, ZenohBus, zenoh_config
+from peers.convert import declare
+from replay.rebuild import rebuild
+from sim2d.scenario import Scenario
 
 NO_ROBOT_EXIT = 1
 
 
-def run_governor(args: argparse.Namespace) -> int:
-    from forestboard.app.session import method_or_error, scenario_or_error
-    from governor.service.service import GovernorService
+@dataclass(frozen=True)
+class GovernorOptions:
+    """What `forestboard governor` was asked: the mission (scenario, seed, method, stress, hazard mode, declared
+    sources), its ledger, the bus (listen or connect, key directory) and the waits."""
 
-    args.stress, args.hazards = mission_flags(args)
+    scenario: str
+    seed: int
+    method: str
+    ledger: str
+    listen: str | None = None
+    connect: str | None = None
+    keys: str | None = None
+    resume: bool = False
+    stress: float = 0.0
+    hazards: str = "declared"
+    mode: str = "lockstep"
+    join_timeout: float = 120.0
+    grace: float = 2.0
+    sources: str = ""
+    quiet: bool = False
+
+
+def run_governor(args: GovernorOptions) -> int:
+    """Run the governor service for `args` until the mission ends; the exit code."""
     if args.join_timeout < 0 or args.grace < 0:
         raise UserError("--join-timeout and --grace must be non-negative")
     if args.listen and args.connect:
@@ -57,7 +84,7 @@ def run_governor(args: argparse.Namespace) -> int:
     cycle = meth.cycle(args.seed)
     service = GovernorService(bus, journal, cycle, mode=args.mode, join_timeout=args.join_timeout,
                               grace=args.grace, signer=signer,
-                              on_progress=_progress_printer(args.quiet))  # type: ignore[arg-type]
+                              on_progress=progress_printer(args.quiet))
     try:
         service.start()
         t0 = time.monotonic()
@@ -78,8 +105,6 @@ def run_governor(args: argparse.Namespace) -> int:
 
 def _a_robot_joins(bus: Any, journal: Journal, timeout: float) -> bool:
     """Whether a robot of the mission announces itself (its liveliness token) within `timeout` seconds."""
-    from governor import keyspace as keys
-
     s = journal.state
     robots = {rid for rid, r in s.robots.items() if r.status != "lost"}
     joined = threading.Event()
@@ -88,27 +113,23 @@ def _a_robot_joins(bus: Any, journal: Journal, timeout: float) -> bool:
         if alive and key.rsplit("/", 1)[-1] in robots:
             joined.set()
 
-    watch = bus.watch_alive(keys.alive_expr(s.mission.mission), seen)  # type: ignore[union-attr]
+    watch = bus.watch_alive(keyspace.alive_expr(s.mission.mission), seen)  # type: ignore[union-attr]
     try:
         return joined.wait(timeout)
     finally:
         watch.close()
 
 
-def _governor_bus(args: argparse.Namespace) -> tuple[Any, Any]:
+def _governor_bus(args: GovernorOptions) -> tuple[Any, Signer | None]:
     """The governor's bus (and its signer with --keys). The bus first: a taken port fails before any ledger is
     written; a ledger on disk means we are listening."""
     if args.keys:
-        from forestboard.commands.keys import check_mission, keyed_bus_or_error, read_manifest, signer_or_error
-
         check_mission(read_manifest(args.keys), args.scenario, args.seed, args.method)
         signer = signer_or_error(args.keys)
         if args.listen:
             return keyed_bus_or_error(args.keys, "governor", mode="peer", listen=[args.listen], connect=[]), signer
         return keyed_bus_or_error(args.keys, "governor", mode="client", wait=CONNECT_WAIT_S,
                                   connect=[args.connect] if args.connect else None), signer
-    from peers.bus.zenoh import ConfigError, BusUnavailable, ZenohBus, zenoh_config
-
     try:
         conf = zenoh_config(mode="client", connect=[args.connect]) if args.connect else zenoh_config(
             mode="peer", listen=[args.listen or DEFAULT_EP])
@@ -117,13 +138,8 @@ def _governor_bus(args: argparse.Namespace) -> tuple[Any, Any]:
         raise UserError(str(err)) from None
 
 
-def _open_journal(args: argparse.Namespace, path: Path, scn: Scenario, meth: Method) -> tuple[Journal, MCAPStore]:
+def _open_journal(args: GovernorOptions, path: Path, scn: Scenario, meth: Method) -> tuple[Journal, MCAPStore]:
     """The governor's journal: a resumed ledger refolded to its intact head, or a new one holding the declaration."""
-    from governor.service.journal import Journal, ledger_schema
-    from ledger import MCAPStore
-    from peers.convert import declare
-    from replay.rebuild import rebuild
-
     store = _open_to_resume(path) if args.resume else None
     if store is not None:
         result = rebuild(store)  # the store was cut back to its intact prefix; the state after all of it
@@ -149,10 +165,9 @@ def _open_journal(args: argparse.Namespace, path: Path, scn: Scenario, meth: Met
     journal.append([decl], 0)
     return journal, store
 
-def _same_declaration(store: MCAPStore, path: Path, args: argparse.Namespace) -> None:
-    """A resumed ledger was declared at the --stress and --hazards given (UserError otherwise)."""
-    from governor.events import MissionDeclared, decode_event, hazards_of, stress_of
 
+def _same_declaration(store: MCAPStore, path: Path, args: GovernorOptions) -> None:
+    """A resumed ledger was declared at the --stress and --hazards given (UserError otherwise)."""
     first = next(iter(store.read(0, 1)), None)
     decl = decode_event(first.payload) if first is not None else None
     if isinstance(decl, MissionDeclared) and (stress_of(decl), hazards_of(decl)) != (args.stress, args.hazards):
@@ -164,8 +179,6 @@ def _same_declaration(store: MCAPStore, path: Path, args: argparse.Namespace) ->
 def _open_to_resume(path: Path) -> MCAPStore | None:
     """The ledger at `path` opened for appending, recovered to its intact prefix; None when it holds no event at
     all (a governor killed before its first append: there is nothing to continue, and nothing to lose)."""
-    from ledger import CorruptLedger, LedgerError, MCAPStore, NotALedger
-
     if not path.exists():
         raise UserError(f"{path}: no ledger to resume")
     try:

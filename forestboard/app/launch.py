@@ -10,15 +10,14 @@ import sys
 import tempfile
 import threading
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from forestboard.app.agents import AgentSpec
 from peers.bus.memory import MemoryNetwork
 from peers.replica import DecodedFrames
 from peers.robot.runner import PeerRunner
+from peers.sources.agent import AgentClient
 from sim2d.planner import GridCache
-
-if TYPE_CHECKING:
-    from forestboard.app.session import AgentSpec
 
 
 class Launch:
@@ -44,8 +43,6 @@ class Launch:
         grids, frames = GridCache(size=4), DecodedFrames()
         self.runners = [PeerRunner(net.bus(), decl.mission, r.id, grids=grids, frames=frames) for r in decl.robots]
         if self.agent is not None:
-            from peers.sources.agent import AgentClient
-
             self.runners.append(AgentClient(net.bus(), decl.mission, self.agent.source, self.agent.backend_object()))
         runs = [r.run for r in self.runners]
         self.threads = [threading.Thread(target=run, name=f"run-{k}", daemon=True) for k, run in enumerate(runs)]

@@ -40,20 +40,29 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-
-from forestboard.errors import UserError
+from forestboard.app.agents import AgentSpec
+from forestboard.app.keydir import (
+    MANIFEST_VERSION,
+    keyed_bus_or_error,
+    participants,
+    signer_or_error,
+    write_keys,
+)
 from forestboard.app.launch import Launch
-from forestboard.app.methods import Method, method
+from forestboard.app.methods import Method
+from forestboard.app.mission import method_or_error, scenario_or_error
+from forestboard.errors import UserError
 from governor.events import HAZARD_MODES, MissionDeclared
 from governor.keyspace import valid_id
 from governor.service.journal import Journal, ledger_schema
 from governor.service.service import GovernorService, Progress
 from governor.state.state import state_digest
 from ledger import MCAPStore
-from peers.convert import declare
+from peers.bus.acl import DEFAULT_HOSTS
+from peers.convert import declare, mission_id
 from replay.auditor.auditor import audit_ledger
 from replay.auditor.metrics import Metrics
-from sim2d import NAMES, Scenario, Sim2dError, generate
+from sim2d import Scenario
 
 
 @dataclass
@@ -95,24 +104,6 @@ class RunResult:
         }
 
 
-def scenario_or_error(name: str, seed: int, stress: float = 0.0) -> Scenario:
-    if not 0.0 <= stress <= 1.0:  # NaN too
-        raise UserError(f"--stress must be a number in [0, 1], not {stress:g}")
-    try:
-        return generate(name, seed, stress)
-    except Sim2dError as err:
-        text = str(err)
-        raise UserError(text if all(n in text for n in NAMES) else f"{text} (valid scenarios: {', '.join(NAMES)})") \
-            from None
-
-
-def method_or_error(name: str) -> Method:
-    try:
-        return method(name)
-    except KeyError as err:
-        raise UserError(str(err.args[0])) from None
-
-
 def default_ledger(scenario: str, seed: int, meth: str, directory: str = "runs") -> Path:
     """runs/<scenario>-s<seed>-<method>.mcap, with -2, -3... when taken (a run never overwrites a ledger)."""
     base = Path(directory) / f"{scenario}-s{seed}-{meth}"
@@ -127,31 +118,6 @@ def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
-
-
-@dataclass(frozen=True)
-class AgentSpec:
-    """An agent added to a run as a declared proposal source (`run --agent`): its backend (scripted or openai),
-    source id, and for openai the endpoint's base URL and model."""
-
-    backend: str = "scripted"
-    source: str = "agent"
-    url: str | None = None
-    model: str = "default"
-
-    def cli_args(self) -> list[str]:
-        """The `forestboard agent` arguments that name this agent's backend."""
-        extra = ["--url", self.url, "--model", self.model] if self.backend == "openai" and self.url else []
-        return ["--source", self.source, "--backend", self.backend, *extra]
-
-    def backend_object(self) -> Any:
-        """The backend itself, as `forestboard agent` would build it (UserError for a bad combination)."""
-        from argparse import Namespace
-
-        from forestboard.commands.agent import backend_of
-
-        return backend_of(Namespace(backend=self.backend, url=self.url, model=self.model, seed=None, share=0.3,
-                                    request_timeout=60.0, no_structured=False))
 
 
 def _declaration(scn: Scenario, meth: Method, agent: AgentSpec | None, hazards: str) -> MissionDeclared:
@@ -232,7 +198,7 @@ def _sidecar(path: Path, stats: dict[str, Any], peers: str, mode: str, launch: L
 
 
 def _live(store: MCAPStore, port: int, on_live: Callable[[int], None] | None) -> Any:
-    from forestboard.view.live import LiveStream
+    from forestboard.view.live import LiveStream  # the Foxglove server, loaded only for a live run
 
     try:
         live = LiveStream(store, port)
@@ -291,23 +257,19 @@ def _zenoh_governor(path: Path, scenario: str, seed: int, method_name: str, secu
                     agent: AgentSpec | None = None) -> tuple[Any, Any, list[str], str]:
     """The governor's listening bus, its signer (or None), the robot processes' bus arguments, and what the
     run's security is, in words."""
-    from peers.bus.zenoh import ZenohBus, zenoh_config
+    from peers.bus.zenoh import ZenohBus, zenoh_config  # Zenoh, loaded only for a processes run
 
     port = free_port()
     if not secure:
         endpoint = f"tcp/127.0.0.1:{port}"
         return (ZenohBus(zenoh_config(mode="peer", listen=[endpoint])), None, ["--connect", endpoint],
                 "INSECURE: plain TCP on loopback, no access control, unsigned ledger (--insecure)")
-    from forestboard.commands.keys import keyed_bus_or_error, participants, signer_or_error, write_keys
-    from peers.bus.acl import DEFAULT_HOSTS
-    from peers.convert import mission_id
-
     keys = keys_dir_for(path)
     sources = [agent.source] if agent is not None else []
     if keys.exists():
         raise UserError(f"{keys}: exists; a run makes its own keys (remove it or choose another --ledger)")
     endpoint = f"tls/127.0.0.1:{port}"
-    write_keys(keys, {"version": 1, "scenario": scenario, "seed": seed, "method": method_name,
+    write_keys(keys, {"version": MANIFEST_VERSION, "scenario": scenario, "seed": seed, "method": method_name,
                       "mission": mission_id(scenario, seed, method_name),
                       "participants": participants(scenario, seed, sources), "sources": sources,
                       "hosts": list(DEFAULT_HOSTS), "endpoint": endpoint})

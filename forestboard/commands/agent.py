@@ -1,23 +1,15 @@
-"""`forestboard agent`: run an agent as a declared proposal source of a live mission (peers/sources/agent.py).
-
-The mission must declare the source (`governor --sources NAME` or `run --agent`), so lockstep waits for its
-answer every epoch. `--backend scripted` is the deterministic planner (seeded; by default with the mission's
-seed); `--backend openai` talks to any OpenAI-compatible chat-completions endpoint at `--url` with `--model`
-(the key from OPENAI_API_KEY, if the endpoint needs one). Whatever the model answers, and whether it answers at
-all, is recorded on the ledger; replay never asks it again."""
+"""`forestboard agent`: run an agent as a declared proposal source of a live mission (its backends:
+forestboard.app.agents; its process: forestboard.app.processes)."""
 
 from __future__ import annotations
 
 import argparse
-import sys
-from typing import Any
 
+from forestboard.commands.flags import TIMING_HELP
 from forestboard.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    from forestboard.commands.run import TIMING_HELP
-
     p = sub.add_parser(
         "agent",
         help="join a mission as a declared proposal source backed by a model (or the scripted agent)",
@@ -50,45 +42,14 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.set_defaults(handler=_agent)
 
 
-def backend_of(args: argparse.Namespace) -> Any:
-    """The backend the flags name (UserError for a bad combination)."""
-    from peers.sources.agent_backends import OpenAIBackend, ScriptedBackend
-
-    if args.backend == "scripted":
-        if not 0.0 <= args.share <= 1.0:
-            raise UserError(f"--share must be within [0, 1], not {args.share}")
-        return ScriptedBackend(args.seed, share=args.share)
-    if not args.url:
-        raise UserError("--backend openai needs --url (the endpoint's base URL, e.g. http://127.0.0.1:8000/v1)")
-    if args.request_timeout <= 0:
-        raise UserError(f"--request-timeout must be positive, not {args.request_timeout}")
-    try:
-        return OpenAIBackend(args.url, args.model, timeout=args.request_timeout, structured=not args.no_structured)
-    except ImportError:
-        raise UserError("--backend openai needs the openai package: pip install 'forestboard[agent]'") from None
-
-
 def _agent(args: argparse.Namespace) -> int:
-    from governor import keyspace as keys
-    from peers.sources.agent import AgentClient
-    from forestboard.commands.run import join_bus, timing_path, write_timing
-    from peers.errors import PeerError
-    from peers.robot.runner import discover_mission
+    from forestboard.app.agents import backend_of
+    from forestboard.app.processes import serve_agent
+    from governor import keyspace
 
-    if not keys.valid_id(args.source):
+    if not keyspace.valid_id(args.source):
         raise UserError(f"--source {args.source!r} is not a participant id")
-    backend = backend_of(args)
-    timing = timing_path(args.timing_out)
-    bus, mission, expr, verifier = join_bus(args.source, keys=args.keys, connect=args.connect, client=args.client,
-                                            timeout=args.timeout, mission=args.mission)
-    try:
-        mission = mission or discover_mission(bus, key_expr=expr)
-        client = AgentClient(bus, mission, args.source, backend, verifier=verifier,
-                             log=lambda m: print(f"agent {args.source}: {m}", file=sys.stderr))
-        code = client.run(args.timeout)
-        write_timing(timing, args.source, client.t_propose)
-        return code
-    except PeerError as err:
-        raise UserError(str(err)) from None
-    finally:
-        bus.close()
+    backend = backend_of(args.backend, seed=args.seed, share=args.share, url=args.url, model=args.model,
+                         request_timeout=args.request_timeout, structured=not args.no_structured)
+    return serve_agent(args.source, backend, keys=args.keys, connect=args.connect, client=args.client,
+                       mission=args.mission, timeout=args.timeout, timing_out=args.timing_out)

@@ -1,34 +1,10 @@
-"""`forestboard keys DIR SCENARIO`: one identity per participant of a mission, and the bus configs that use them.
-
-Writes, in the layout `ledger.trust.KeyDir` documents: a site CA; a certificate (common name = participant id,
-subjectAltNames = every `--host`, since any participant may listen) and private key for the router, the
-governor, each robot of the scenario and each declared `--sources` id; the governor's Ed25519 ledger-signing key
-and its public key; one Zenoh config per participant, `<id>.json5` (mutual TLS with absolute paths, the default
-endpoints, and for the router and the governor the access-control rules of `peers.bus.acl`); and manifest.json.
-Private keys and configs are 0600, the directory 0700.
-
-Default endpoints: the router listens on `tls/<first host>:7447`; every other participant connects there in
-client mode (the governor's config also carries the access-control rules, so it enforces them itself when it
-listens instead: `forestboard governor --keys DIR --listen EP`). Without `--method`, the rules cover every method
-of that scenario and seed (mission chunk `<scenario>-<seed>-$*`; Zenoh's access control takes sub-chunk
-wildcards — measured) and a peer finds its mission by querying `fb/<scenario>-<seed>-$*/ledger/range`.
-
-An existing non-empty DIR is refused unless `--force`, which replaces the files this command writes there (and
-only those)."""
+"""`forestboard keys DIR SCENARIO`: make one mission's key directory (its layout: forestboard.app.keydir)."""
 
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
 from pathlib import Path
-from typing import Any
-
-from forestboard.errors import UserError
-
-MANIFEST_VERSION = 1
-_OURS = ("*.pem", "*.key", "*.json5", "governor-signing.key", "governor-signing.pub", "manifest.json")
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -55,168 +31,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     k.set_defaults(handler=_keys)
 
 
-def participants(scenario: str, seed: int, sources: list[str]) -> dict[str, str]:
-    """{participant id: role} of a mission: router, governor, each robot, each declared source."""
-    from forestboard.app.session import scenario_or_error
-    from governor import keyspace as keys
-
-    if seed < 0:
-        raise UserError(f"--seed must be a non-negative integer, not {seed}")
-    scn = scenario_or_error(scenario, seed)
-    out = {"router": "router", "governor": "governor"}
-    for r in sorted(x.id for x in scn.robots):
-        out[r] = "robot"
-    for s in sources:
-        if not keys.valid_id(s):
-            raise UserError(f"--sources: {s!r} is not a valid id (1-64 letters, digits, '_' or '-')")
-        if s in out:
-            raise UserError(f"--sources: {s!r} is already a participant ({out[s]})")
-        out[s] = "source"
-    return out
-
-
 def _keys(args: argparse.Namespace) -> int:
-    from peers.bus.acl import DEFAULT_HOSTS, mission_expr
+    from forestboard.app.keydir import mission_manifest, write_keys
 
-    if args.method is not None:
-        from forestboard.app.session import method_or_error
-
-        method_or_error(args.method)
     sources = [s for s in (x.strip() for x in args.sources.split(",")) if s]
-    parts = participants(args.scenario, args.seed, sources)
-    hosts = tuple(args.host) if args.host else DEFAULT_HOSTS
-    if not 0 < args.port < 65536:
-        raise UserError(f"--port must be 1-65535, not {args.port}")
-    manifest = {
-        "version": MANIFEST_VERSION, "scenario": args.scenario, "seed": args.seed, "method": args.method,
-        "mission": mission_expr(args.scenario, args.seed, args.method), "participants": parts,
-        "sources": sources, "hosts": list(hosts), "endpoint": f"tls/{hosts[0]}:{args.port}",
-    }
+    manifest = mission_manifest(args.scenario, args.seed, args.method, sources, args.host, args.port)
     write_keys(Path(args.dir), manifest, force=args.force)
-    print(f"keys for {len(parts)} participants written to {args.dir} (mission {manifest['mission']}); keep "
-          f"ca.key offline", file=sys.stderr)
+    print(f"keys for {len(manifest['participants'])} participants written to {args.dir} (mission "
+          f"{manifest['mission']}); keep ca.key offline", file=sys.stderr)
     return 0
-
-
-def write_keys(directory: Path, manifest: dict[str, Any], *, force: bool = False) -> None:
-    """Write a whole key directory for `manifest` (see `_keys`); UserError if DIR is in use and not `force`."""
-    from ledger.trust import CertificateAuthority, KeyDir, Signer, TrustError
-    from peers.bus.acl import access_control, participant_config
-
-    _prepare(directory, force)
-    kd = KeyDir(directory)
-    parts: dict[str, str] = manifest["participants"]
-    hosts = tuple(manifest["hosts"])
-    acl = access_control(manifest["mission"], parts)
-    try:
-        ca = CertificateAuthority.generate()
-        ca.save(kd.file("ca.pem"), kd.file("ca.key"))
-        for pid, role in parts.items():
-            cert, key = ca.issue(pid, hosts)
-            _write(kd.cert(pid), cert, 0o644)
-            _write(kd.key(pid), key, 0o600)
-            conf = participant_config(
-                pid, ca=kd.file("ca.pem"), cert=kd.cert(pid), key=kd.key(pid),
-                mode="router" if role == "router" else "client",
-                listen=[manifest["endpoint"]] if role == "router" else [],
-                connect=[] if role == "router" else [manifest["endpoint"]],
-                acl=acl if role in ("router", "governor") else None)
-            _write(kd.config(pid), (json.dumps(conf, indent=2) + "\n").encode(), 0o600)
-        signer = Signer.generate()
-        signer.save(kd.file(KeyDir.SIGNING_KEY))
-        signer.verifier().save(kd.file(KeyDir.SIGNING_PUB))
-    except TrustError as err:
-        raise UserError(str(err)) from None
-    _write(kd.file(KeyDir.MANIFEST), (json.dumps(manifest, indent=2) + "\n").encode(), 0o644)
-
-
-def _prepare(directory: Path, force: bool) -> None:
-    if directory.exists() and not directory.is_dir():
-        raise UserError(f"{directory}: exists and is not a directory")
-    if directory.is_dir() and any(directory.iterdir()):
-        if not force:
-            raise UserError(f"{directory}: exists and is not empty; keys are never overwritten (use --force)")
-        for pattern in _OURS:
-            for p in directory.glob(pattern):
-                if p.is_file():
-                    p.unlink()
-    try:
-        directory.mkdir(parents=True, exist_ok=True, mode=0o700)
-    except OSError as err:
-        raise UserError(f"{directory}: cannot create ({err.strerror})") from None
-
-
-def _write(path: Path, data: bytes, mode: int) -> None:
-    """Create `path` with `mode` from the start (never readable by others, not even briefly)."""
-    try:
-        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, mode)
-    except OSError as err:
-        raise UserError(f"{path}: cannot write ({err.strerror})") from None
-    with os.fdopen(fd, "wb") as f:
-        f.write(data)
-
-
-def read_manifest(directory: str | Path) -> dict[str, Any]:
-    """The manifest of a key directory; UserError in one line when missing or not ours."""
-    from ledger.trust import KeyDir
-
-    path = KeyDir(directory).file(KeyDir.MANIFEST)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise UserError(f"{directory}: not a key directory ({path.name} is missing; make one with "
-                        f"`forestboard keys`)") from None
-    except (OSError, ValueError) as err:
-        raise UserError(f"{path}: unreadable manifest ({err})") from None
-    if not isinstance(data, dict) or not isinstance(data.get("participants"), dict) or "mission" not in data:
-        raise UserError(f"{path}: not a forestboard key manifest")
-    return data
-
-
-# -- what `--keys DIR` participants share ------------------------------------------------------------------------
-
-
-def keyed_bus_or_error(directory: str, pid: str, *, mode: str | None = None, connect: list[str] | None = None,
-                       listen: list[str] | None = None, lease_ms: int | None = None, wait: float = 0.0) -> Any:
-    """Participant `pid`'s bus from key directory `directory`; every failure as one line (UserError)."""
-    from ledger.trust import TrustError
-    from peers.bus.zenoh import keyed_bus
-    from peers.errors import PeerError
-
-    try:
-        return keyed_bus(directory, pid, mode=mode, connect=connect, listen=listen,  # type: ignore[arg-type]
-                         lease_ms=lease_ms, wait=wait)
-    except (TrustError, PeerError) as err:
-        raise UserError(str(err)) from None
-
-
-def check_mission(manifest: dict[str, Any], scenario: str, seed: int, method: str) -> None:
-    """UserError unless the key directory was made for this mission (its rules would deny everything else)."""
-    want = (manifest.get("scenario"), manifest.get("seed"))
-    if want != (scenario, seed) or manifest.get("method") not in (None, method):
-        made = f"{want[0]}/seed {want[1]}" + (f"/{manifest['method']}" if manifest.get("method") else "")
-        raise UserError(f"the key directory was made for {made}, not {scenario}/seed {seed}/{method}")
-
-
-def mission_or_discovery(manifest: dict[str, Any]) -> tuple[str | None, str]:
-    """(the mission id if the manifest names one, the range key expression a peer may query to discover it)."""
-    m = str(manifest["mission"])
-    return (None if "$" in m or "*" in m else m), f"fb/{m}/ledger/range"
-
-
-def signer_or_error(directory: str) -> Any:
-    from ledger.trust import KeyDir, TrustError
-
-    try:
-        return KeyDir(directory).signer()
-    except TrustError as err:
-        raise UserError(str(err)) from None
-
-
-def verifier_or_error(directory: str) -> Any:
-    from ledger.trust import KeyDir, TrustError
-
-    try:
-        return KeyDir(directory).verifier()
-    except TrustError as err:
-        raise UserError(str(err)) from None

@@ -28,6 +28,7 @@ from typing import Any
 import msgspec
 
 from forestboard.errors import UserError
+from forestboard.evaluation.noisy_kinds import ledger_kinds
 from replay.auditor.metrics import Metrics
 
 NOISY_METHODS: tuple[str, ...] = ("noisy-agent", "noisy-agent-unverified")  # rows that carry per-kind counts
@@ -285,8 +286,6 @@ def run_job(job: Job, out_dir: str) -> dict[str, Any]:
         row["proposal_time_s"] = result.proposal_time_s
         row.update(events=result.events, head_hash=result.head_hash, state_digest=result.state_digest)
         if job.method in NOISY_METHODS:
-            from forestboard.evaluation.noisy_kinds import ledger_kinds
-
             row["noisy_kinds"] = ledger_kinds(str(ledger_path(out, job)))
     except BaseException as err:  # noqa: BLE001 - a failed job is a row, never a lost grid
         if isinstance(err, KeyboardInterrupt):

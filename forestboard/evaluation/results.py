@@ -15,10 +15,10 @@ from pathlib import Path
 from typing import Any
 
 from forestboard.evaluation import paper_numbers as paper
-from forestboard.evaluation.grid import cells, display, mean, row_cell, std, values
 from forestboard.evaluation.claims import claims_markdown
+from forestboard.evaluation.grid import cells, display, mean, row_cell, std, values
+from forestboard.evaluation.noisy_table import noisy_table
 from forestboard.evaluation.tables import NOTES, median_iqr, pm, tables
-from forestboard.evaluation.noisy_kinds import noisy_table
 
 NOTES_BEGIN = "<!-- notes:begin (hand-written; kept when the page is regenerated) -->"
 NOTES_END = "<!-- notes:end -->"

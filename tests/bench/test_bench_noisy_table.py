@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 from forestboard.cli import main
-from forestboard.evaluation.noisy_kinds import KINDS, kind_of, noisy_table
+from forestboard.evaluation.noisy_kinds import KINDS, kind_of
+from forestboard.evaluation.noisy_table import noisy_table
 
 pytestmark = pytest.mark.timeout(300)
 

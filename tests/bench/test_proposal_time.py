@@ -55,7 +55,7 @@ def test_with_robot_processes_the_robots_bid_time_comes_back_beside_the_ledger(
 
 
 def test_the_files_the_children_write_are_what_the_run_sums(tmp_path: Path) -> None:
-    from forestboard.commands.run import write_timing
+    from forestboard.app.joining import write_timing
     from forestboard.app.launch import Launch
 
     launch = Launch("processes", None)

@@ -18,7 +18,7 @@ import pytest
 import zenoh  # allowed here: tests are not project source (DESIGN rule 10 governs the packages)
 from bus_support import Collector, free_endpoint, wait_for
 
-from forestboard.commands.keys import write_keys
+from forestboard.app.keydir import write_keys
 from ledger.trust import CertificateAuthority, KeyDir
 from peers.bus.acl import participant_config
 from peers.bus.zenoh import BusUnavailable, ZenohBus, keyed_bus, keyed_config, zenoh_config
@@ -28,7 +28,7 @@ M = "factory-42-ours"
 
 
 def _manifest(method: str | None, endpoint: str) -> dict[str, object]:
-    from forestboard.commands.keys import participants
+    from forestboard.app.keydir import participants
     from peers.bus.acl import mission_expr
 
     return {"version": 1, "scenario": "factory", "seed": 42, "method": method,

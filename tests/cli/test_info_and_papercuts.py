@@ -86,7 +86,7 @@ def test_info_on_a_damaged_ledger_summarises_the_intact_prefix_and_exits_3(signe
 def test_version_matches_the_package_and_starts_without_the_command_modules() -> None:
     want = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
     probe = ("import sys\nfrom forestboard.cli import main\ntry:\n    main(['--version'])\nexcept SystemExit:\n    pass\n"
-             "print(sorted(m for m in sys.modules if m.startswith(('forestboard.cmd_', 'sim2d', 'governor'))))\n")
+             "print(sorted(m for m in sys.modules if m.startswith(('forestboard.commands.', 'sim2d', 'governor'))))\n")
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60, cwd=ROOT,
                          env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
     assert out.stdout.splitlines() == [f"forestboard {want}", "[]"], out.stderr

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from forestboard.cli import build_parser, main
-from forestboard.commands.run import _progress_printer
+from forestboard.app.progress import progress_printer
 from governor.service.service import Progress
 from sim2d import NAMES
 
@@ -89,7 +89,7 @@ def test_every_governor_flag_has_help() -> None:
 
 
 def test_the_progress_line_counts_failed_checks_by_that_name(capsys: pytest.CaptureFixture[str]) -> None:
-    show = _progress_printer(False)
+    show = progress_printer(False)
     show(Progress(epoch=3, completed=1, executable=9, commits=4, rejections=7, lost=()))  # type: ignore[operator]
     err = capsys.readouterr().err
     assert "failed checks     7" in err and "rejections" not in err

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from forestboard.app.session import AgentSpec, run_mission
+from forestboard.app.agents import AgentSpec
+from forestboard.app.session import run_mission
 from governor.events import AgentAnswered, MissionDeclared
 from system_support import events, forestboard, read_ledger
 

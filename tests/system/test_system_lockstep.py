@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from system_support import events, forestboard, read_ledger, read_ledger_count, wait_for
 
-from forestboard.commands.run import PEER_LEASE_MS
+from forestboard.app.joining import PEER_LEASE_MS
 from governor.events import InputRejected, RobotLost
 
 FREEZE_S = 3.0

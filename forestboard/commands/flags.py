@@ -1,0 +1,34 @@
+"""The flags more than one command takes: the mission's stress and hazard mode (`run`, `governor`: both recorded
+in the mission declaration) and the proposal-time file of a participant process (`peer`, `agent`)."""
+
+from __future__ import annotations
+
+import argparse
+
+from forestboard.errors import UserError
+from governor.events import HAZARD_MODES
+
+TIMING_HELP = ("when the mission ends, write {what} to FILE as JSON ({{\"participant\": ID, \"proposal_time_s\": "
+               "S}}; wall-clock never enters the ledger, so `run` collects it this way; FILE's folder must exist)")
+
+
+def register_mission_flags(r: argparse.ArgumentParser) -> None:
+    """--stress and --hazards, shared by `run` and `governor` (both recorded in the mission declaration)."""
+    r.add_argument("--stress", default="0", metavar="X",
+                   help="the scenario's stress level in [0, 1]: more disturbances and contention (default 0)")
+    r.add_argument("--hazards", default="declared", metavar="MODE",
+                   help="declared or sensed. declared: the site's hazard schedule is declared with the mission (default); sensed: it is "
+                        "not, and a hazard is known only once a robot reports it")
+
+
+def mission_flags(args: argparse.Namespace) -> tuple[float, str]:
+    """--stress and --hazards checked: (a number in [0, 1], a hazard mode); UserError (one line) otherwise."""
+    try:
+        stress = float(args.stress)
+    except ValueError:
+        raise UserError(f"--stress must be a number in [0, 1], not {args.stress!r}") from None
+    if not 0.0 <= stress <= 1.0:  # NaN fails too
+        raise UserError(f"--stress must be a number in [0, 1], not {args.stress}")
+    if args.hazards not in HAZARD_MODES:
+        raise UserError(f"--hazards must be one of {', '.join(HAZARD_MODES)}, not {args.hazards!r}")
+    return stress, args.hazards

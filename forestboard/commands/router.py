@@ -1,0 +1,21 @@
+"""`forestboard router`: a Zenoh router for multi-host missions (forestboard.app.processes runs it)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    ro = sub.add_parser("router", help="run a Zenoh router for multi-host missions",
+                        description="Run a Zenoh router listening on EP; governor and peers connect to it as clients. "
+                                    "With --keys DIR: mutual TLS and the mission's access control (default deny).")
+    ro.add_argument("--listen", default=None, metavar="EP",
+                    help="listen endpoint (default tcp/0.0.0.0:7447, or the one in DIR/router.json5 with --keys)")
+    ro.add_argument("--keys", metavar="DIR", help="key directory made by `forestboard keys`")
+    ro.set_defaults(handler=_router)
+
+
+def _router(args: argparse.Namespace) -> int:
+    from forestboard.app.processes import serve_router
+
+    return serve_router(args.listen, args.keys)
