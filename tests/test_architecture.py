@@ -100,7 +100,6 @@ OVERSIZED_MODULES = {
     "sim2d/world/world.py": 602,
 }
 OVERSIZED_FUNCTIONS = {
-    "forestboard/commands/scenario.py:draw": 72,
     "governor/derive/ect.py:_edges": 75,
     "sim2d/generators/construction.py:generate_construction": 218, "sim2d/generators/factory.py:generate_factory": 125,
 }

@@ -1,5 +1,5 @@
 """`forestboard scenario NAME`: generate a benchmark scenario and show its Table-2 counts, as a table, as JSON, or
-as a map drawn to a PNG (terrain, zones, stations, known and hidden obstacles, robot starts)."""
+as a map drawn to a PNG (forestboard.view.scenario_map)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from forestboard.errors import UserError
-from sim2d import NAMES, Scenario, Sim2dError, counts, generate
+from sim2d import NAMES, Sim2dError, counts, generate
 
 
 def register(subparsers: Any) -> None:
@@ -64,6 +64,8 @@ def run(args: argparse.Namespace) -> int:
         ):
             print(f"  {label:<27}{value}")
     if args.png:
+        from forestboard.view.scenario_map import draw  # matplotlib, loaded only when a map is asked for
+
         draw(scn, args.png)
     return 0
 
@@ -81,76 +83,3 @@ def check_png_path(path: str) -> None:
     if not os.access(folder, os.W_OK):
         raise UserError(f"--png {path}: folder {str(folder)!r} is not writable")
 
-
-def draw(scn: Scenario, path: str) -> None:
-    """Draw the scenario map to a PNG file."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.patches as mpatches
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(11, 11 * scn.height_m / scn.width_m + 0.8), dpi=110)
-    mu = scn.truth.terrain.mu_e.array()
-    im = ax.imshow(mu, origin="lower", extent=(0, scn.width_m, 0, scn.height_m), cmap="YlOrBr", alpha=0.85)
-    fig.colorbar(im, ax=ax, fraction=0.035, pad=0.02, label="true terrain energy cost mu_E (J/m)")
-    unsurveyed = scn.surveyed.array() < 0.5
-    import numpy as np
-
-    veil = np.zeros((*unsurveyed.shape, 4))
-    veil[unsurveyed] = (0.35, 0.35, 0.45, 0.30)
-    ax.imshow(veil, origin="lower", extent=(0, scn.width_m, 0, scn.height_m))
-    colours = {"lane": "#4c9be8", "kitting": "#2ca02c", "assembly": "#9467bd", "inspection": "#17becf",
-               "rework": "#d62728", "dock": "#8c564b", "storage": "#7f7f7f", "charging": "#e377c2",
-               "depot": "#1f77b4", "site": "#2ca02c", "base": "#e377c2"}
-    for z in scn.zones:
-        col = colours.get(z.kind, "#333333")
-        r = z.rect
-        ax.add_patch(mpatches.Rectangle((r.x0, r.y0), r.x1 - r.x0, r.y1 - r.y0, fill=True, alpha=0.25, color=col))
-        ax.add_patch(mpatches.Rectangle((r.x0, r.y0), r.x1 - r.x0, r.y1 - r.y0, fill=False, lw=1.4, ec=col))
-        ax.text(r.x0 + 0.3, r.y1 - 0.3, z.id, fontsize=7, va="top", color="black")
-    for o in scn.obstacles:
-        r = o.rect
-        ax.add_patch(mpatches.Rectangle((r.x0, r.y0), r.x1 - r.x0, r.y1 - r.y0, color="#222222"))
-    for o in scn.truth.hidden_obstacles:
-        r = o.rect
-        ax.add_patch(mpatches.Rectangle((r.x0, r.y0), r.x1 - r.x0, r.y1 - r.y0, fill=False, lw=1.6, ec="red", ls="--"))
-    for f in scn.faults:
-        if f.rect is not None:
-            r = f.rect
-            ax.add_patch(mpatches.Rectangle((r.x0, r.y0), r.x1 - r.x0, r.y1 - r.y0, fill=False, lw=1.0,
-                                            ec="magenta", ls=":"))
-    sites = [t.site for t in scn.tasks if t.kind == "executable" and t.site is not None and t.grounded_at_start]
-    usites = [t.site for t in scn.tasks if t.kind == "executable" and t.site is not None and not t.grounded_at_start]
-    if sites:
-        ax.scatter([p[0] for p in sites], [p[1] for p in sites], s=10, c="#2ca02c", marker="o", zorder=3)
-    if usites:
-        ax.scatter([p[0] for p in usites], [p[1] for p in usites], s=14, c="orange", marker="x", zorder=3)
-    ax.scatter([s.pos[0] for s in scn.stations], [s.pos[1] for s in scn.stations], s=40, c="white",
-               edgecolors="black", marker="s", zorder=4)
-    ax.scatter([r.start[0] for r in scn.robots], [r.start[1] for r in scn.robots], s=45, c="#1f3cff",
-               marker="^", zorder=5)
-    for r in scn.robots:
-        ax.annotate(r.id, r.start, fontsize=6, xytext=(2, 3), textcoords="offset points")
-    handles = [
-        mpatches.Patch(color="#222222", label="known obstacle"),
-        mpatches.Patch(fill=False, ec="red", ls="--", label="hidden obstacle (truth)"),
-        mpatches.Patch(fill=False, ec="magenta", ls=":", label="scheduled path block / hazard"),
-        mpatches.Patch(color=(0.35, 0.35, 0.45, 0.30), label="unsurveyed (prior is wrong)"),
-        plt.Line2D([], [], ls="", marker="^", color="#1f3cff", label="robot start"),
-        plt.Line2D([], [], ls="", marker="s", mfc="white", mec="black", label="station"),
-        plt.Line2D([], [], ls="", marker="o", color="#2ca02c", label="grounded task site"),
-        plt.Line2D([], [], ls="", marker="x", color="orange", label="ungrounded task site (prior)"),
-    ]
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=4, fontsize=8, frameon=False)
-    c = counts(scn)
-    ax.set_title(f"{scn.name} seed {scn.seed}: {c.robots} robots, {c.executable_nodes} executable nodes, "
-                 f"{c.unknown_fraction:.0%} unknown, {c.faults} faults", fontsize=10)
-    ax.set_xlim(0, scn.width_m)
-    ax.set_ylim(0, scn.height_m)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
