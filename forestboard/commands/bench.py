@@ -5,22 +5,15 @@ ledger, and write runs.csv, runs.json, the paper's tables (tables.md) and plots 
 from __future__ import annotations
 
 import argparse
-import concurrent.futures as cf
-import contextlib
 import json
-import multiprocessing
 import os
-import signal
 import sys
-import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
-from forestboard.evaluation import grid as bench
 from forestboard.errors import UserError
-from forestboard.runtime import tune_gc
+from forestboard.evaluation import grid as bench
+from forestboard.evaluation.runner import done_rows, prepare_out, run_grid, write_outputs
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -94,122 +87,6 @@ def grid_from_args(args: argparse.Namespace, known_methods: list[str], known_sce
                             for x in stresses for h in modes)
 
 
-def _prepare_out(out: Path) -> None:
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "ledgers").mkdir(exist_ok=True)
-        (out / "rows").mkdir(exist_ok=True)
-        probe = out / ".bench-write-probe"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as err:
-        raise UserError(f"--out {out}: not writable ({err.strerror or err})") from None
-
-
-def _fmt_s(s: float) -> str:
-    s = int(round(s))
-    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
-
-
-def _row_brief(r: dict[str, Any]) -> str:
-    head = f"{bench.row_cell(r)} s{r['seed']} {r['method']}"
-    if r.get("status") != "ok":
-        return f"{head}: FAILED {r.get('error', '')}"
-    dt, pt = r.get("decision_time_s") or 0.0, r.get("proposal_time_s") or 0.0
-    return (f"{head}: raw {r.get('raw_completion', 0):.3f} safe {r.get('safe_completion', 0):.3f} "
-            f"inv {r.get('invalid', 0)} lock {r.get('lock_violations', 0)} dup {r.get('duplicates', 0)} "
-            f"decide {dt:.2f}s propose {pt:.2f}s wall {r.get('wall_s', 0):.1f}s")
-
-
-def run_grid(jobs: list[bench.Job], out: Path, workers: int, quiet: bool = False) -> list[dict[str, Any]]:
-    """Run the jobs not already done in `out`; return one row per job, in grid order."""
-    rows: dict[bench.Job, dict[str, Any]] = {}
-    todo: list[bench.Job] = []
-    for j in jobs:
-        done = bench.load_done_row(out, j)
-        if done is not None:
-            rows[j] = done
-        else:
-            todo.append(j)
-    total = len(jobs)
-    if rows:
-        print(f"bench: {len(rows)} of {total} jobs already done in {out}, skipping them (resume)", file=sys.stderr)
-    t0 = time.monotonic()
-    finished = 0
-    attempts: dict[bench.Job, int] = {}
-    ctx = multiprocessing.get_context("spawn")
-    pending = list(todo)
-    while pending:
-        with cf.ProcessPoolExecutor(max_workers=max(1, min(workers, len(pending))), mp_context=ctx,
-                                    initializer=tune_gc) as pool, _workers_end_with(pool):
-            futures = {pool.submit(bench.run_job, j, str(out)): j for j in pending}
-            pending = []
-            broken = False
-            for fut in cf.as_completed(futures):
-                j = futures[fut]
-                try:
-                    row = fut.result()
-                except cf.process.BrokenProcessPool:
-                    broken = True
-                    attempts[j] = attempts.get(j, 0) + 1
-                    if attempts[j] >= 2:
-                        row = {**j.row(), "status": "failed", "error": "worker process died while running this job"}
-                        bench.write_row(out, j, row)
-                    else:
-                        pending.append(j)
-                        continue
-                except Exception as err:  # noqa: BLE001
-                    row = {**j.row(), "status": "failed",
-                           "error": f"{type(err).__name__}: {' '.join(str(err).split())}"[:300]}
-                    bench.write_row(out, j, row)
-                rows[j] = row
-                finished += 1
-                if not quiet:
-                    el = time.monotonic() - t0
-                    eta = el / finished * (len(todo) - finished)
-                    print(f"[{len(rows):4d}/{total}] {_fmt_s(el)} elapsed, ETA {_fmt_s(eta)}  {_row_brief(row)}",
-                          file=sys.stderr, flush=True)
-            if broken and not quiet:
-                print(f"bench: a worker process died; re-running {len(pending)} unfinished job(s)", file=sys.stderr)
-    if todo and not quiet:
-        print(f"bench: ran {len(todo)} job(s) in {_fmt_s(time.monotonic() - t0)} with {workers} worker(s)",
-              file=sys.stderr)
-    return [rows[j] for j in jobs]
-
-
-@contextlib.contextmanager
-def _workers_end_with(pool: cf.ProcessPoolExecutor) -> Iterator[None]:
-    """Ctrl-C or SIGTERM ends the grid at once: the workers are terminated (not left running jobs nobody will
-    collect), and the jobs they were running are re-run by the next invocation (their partial ledgers are cleared)."""
-    previous = signal.getsignal(signal.SIGTERM)
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _interrupt)
-    try:
-        yield
-    except KeyboardInterrupt:
-        for proc in list(getattr(pool, "_processes", {}).values()):  # the executor has no public way to kill
-            proc.terminate()
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise
-    finally:
-        if threading.current_thread() is threading.main_thread():
-            signal.signal(signal.SIGTERM, previous)
-
-
-def _interrupt(_signum: int, _frame: object) -> None:
-    raise KeyboardInterrupt
-
-
-def write_outputs(rows: list[dict[str, Any]], out: Path) -> list[Path]:
-    from forestboard.evaluation import plots
-    from forestboard.evaluation.tables import tables_markdown
-
-    bench.write_csv(out / "runs.csv", rows)
-    bench.write_json(out / "runs.json", rows)
-    (out / "tables.md").write_text(tables_markdown(rows))
-    return plots.write_plots(rows, out)
-
-
 def _command(args: argparse.Namespace, out: str | None = None) -> str:
     """The command line that regenerates this grid (`out` stands in for the --out folder when given)."""
     parts = ["forestboard", "bench"]
@@ -251,7 +128,7 @@ def _bench(args: argparse.Namespace) -> int:
     if not jobs:
         raise UserError("the grid is empty")
     out = Path(args.out)
-    _prepare_out(out)
+    prepare_out(out)
     if args.results:
         results = Path(args.results)
         if results.parent and not results.parent.exists():
@@ -259,9 +136,7 @@ def _bench(args: argparse.Namespace) -> int:
     workers = args.jobs or os.cpu_count() or 1
     t0 = time.monotonic()
     if args.no_run:
-        done = {j: bench.load_done_row(out, j) for j in jobs}
-        rows = [r for r in done.values() if r is not None]
-        not_run = [j for j, r in done.items() if r is None]
+        rows, not_run = done_rows(jobs, out)
         if not rows:
             raise UserError(f"--no-run: no job of the grid is done in {out}")
         if not_run:
