@@ -4,15 +4,28 @@ Every command that reads a ledger opens it with the full verifying scan (`open_l
 its hashes recomputed, the file's records checked), so damage anywhere in the file is known before anything is
 answered. A command then asks `answerable` for the version it needs: a version the verified chain covers is
 answered (with one warning line when the file is damaged later on); a version beyond the first bad seq is one
-line naming that seq and exit 3. Never a clean answer over a corrupt middle."""
+line naming that seq and exit 3. Never a clean answer over a corrupt middle. The pictures and the Foxglove scene
+read a ledger through `load_view`, under the same rule. A governor key to check authorship with is read before
+the ledger (a bad key is one line whatever the ledger holds), and the signing library is loaded only then. The
+wall-clock times of a run are read from its sidecar `<ledger>.run.json`, never from the ledger."""
 
 from __future__ import annotations
 
+import json
 import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 from forestboard.errors import UserError
 from ledger import LedgerError, MCAPStore, Recovery, open_ledger
 from ledger.errors import CorruptLedger, LedgerFileMissing, NotALedger
+from replay.errors import ReplayError, VersionOutOfRange
+from replay.rebuild import Rebuilt, rebuild
+from replay.views import MissionView, ViewError, build_view
+
+if TYPE_CHECKING:
+    from ledger.trust import SealVerifier
+    from replay.authorship import SealWalk
 
 EXIT_DAMAGED = 3
 
@@ -59,3 +72,95 @@ def answerable(path: str, rec: Recovery, version: int | None) -> None:
     elif rec.reason is not None:
         print(f"warning: {path}: {rec.reason}", file=sys.stderr)
 
+
+def load_view(path: str, at: int | None = None, epoch: int | None = None) -> MissionView:
+    """The view of the ledger at `path` (all of it, its first `at` events, or up to the end of `epoch`). A ledger
+    damaged before the view's last event is UserError with exit 3."""
+    store, rec = open_for_reading(path)
+    damaged = rec.first_bad_seq is not None
+    with store:
+        count = store.head().count
+        if at is not None and at > count and not damaged:
+            raise UserError(f"--at {at} is out of range: {path} holds versions 0..{count}")
+        if at is not None and damaged and at > rec.intact_events:
+            raise UserError(damage_line(path, rec), EXIT_DAMAGED)
+        try:
+            view = build_view(store.read(0, at), epoch=epoch)
+        except ViewError as err:
+            exit_code = EXIT_DAMAGED if damaged or "damaged" in str(err) else 2
+            raise UserError(damage_line(path, rec) if damaged else f"{path}: {err}", exit_code) from None
+        except LedgerError as err:
+            text = str(err) if path in str(err) else f"{path}: {err}"
+            raise UserError(f"ledger damaged: {text}", EXIT_DAMAGED) from None
+    if damaged and (at is None and epoch is None):
+        raise UserError(damage_line(path, rec), EXIT_DAMAGED)
+    if damaged:
+        print(f"warning: {damage_line(path, rec)}; shown up to version {view.version}, before the damage",
+              file=sys.stderr)
+    return view
+
+
+def rebuilt_or_error(path: str, rec: Recovery, store: MCAPStore, to: int | None, use_snapshots: bool = True) -> Rebuilt:
+    """The state at `to`; a version past the intact prefix of a damaged file is the damage line (exit 3)."""
+    try:
+        return rebuild(store, to, use_snapshots=use_snapshots)
+    except VersionOutOfRange as err:
+        if rec.first_bad_seq is not None and err.version > rec.intact_events:
+            raise UserError(damage_line(path, rec), EXIT_DAMAGED) from None
+        raise UserError(str(err)) from None
+    except ReplayError as err:
+        raise UserError(str(err)) from None
+
+
+def valid_state(path: str, rec: Recovery, store: MCAPStore, to: int | None) -> Rebuilt:
+    """The state at `to` (None: the head) when the verified chain covers it and every event up to it applies;
+    else one line naming the first bad seq (exit 3)."""
+    if to is None or to >= 0:  # a negative version is bad input, said by the rebuild
+        answerable(path, rec, to)
+    result = rebuilt_or_error(path, rec, store, to)
+    if not result.valid:
+        assert result.first_bad_seq is not None
+        raise damaged(path, result.first_bad_seq, result.reason)
+    return result
+
+
+def trusted_key(keys: str | None, pubkey: str | None) -> SealVerifier | None:
+    """The governor key given with --keys/--pubkey, read before the ledger (a bad key is one line and exit 2
+    whatever the ledger holds); None when no key was given."""
+    given = keys if keys is not None else pubkey
+    if given is None:
+        return None
+    from ledger.trust import KeyDir, SealVerifier, TrustError  # the signing library, only when a key is given
+
+    if keys is not None and not Path(keys).is_dir():
+        raise UserError(f"{keys}: no such key directory (make one with `forestboard keys`)")
+    try:
+        return KeyDir(keys).verifier() if keys is not None else SealVerifier.load(given)
+    except TrustError as err:
+        raise UserError(str(err)) from None
+
+
+def seal_walk(store: MCAPStore, verifier: SealVerifier | None) -> SealWalk | None:
+    """The walk that checks every event is covered by a seal of `verifier`'s key; None without a key."""
+    if verifier is None:
+        return None  # the seals are not even decoded into signatures: no signing library is loaded
+    from replay.authorship import SealWalk  # it loads the signing library
+
+    return SealWalk(store.seals(), verifier)
+
+
+def sidecar_time(ledger_path: str, key: str = "decision_time_s") -> float | None:
+    """`key` (decision_time_s, proposal_time_s) from the run sidecar `<ledger>.run.json` (wall-clock never
+    enters the ledger), if any."""
+    side = Path(ledger_path + ".run.json")
+    if not side.exists():
+        return None
+    try:
+        value = json.loads(side.read_text(encoding="utf-8")).get(key)
+    except (OSError, ValueError, AttributeError) as err:
+        raise UserError(f"{side}: not a run sidecar ({err})") from None
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise UserError(f"{side}: {key} must be a number, got {value!r}")
+    return float(value)

@@ -8,16 +8,24 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from forestboard.app.ledgerio import (
+    EXIT_DAMAGED,
+    damage_line,
+    damaged,
+    open_for_reading,
+    rebuilt_or_error,
+    seal_walk,
+    sidecar_time,
+    trusted_key,
+    valid_state,
+)
 from forestboard.errors import UserError
-from forestboard.app.ledgerio import EXIT_DAMAGED, answerable, damage_line, damaged, open_for_reading
 
 if TYPE_CHECKING:
     from ledger import MCAPStore, Recovery
-    from ledger.trust import SealVerifier
-    from replay.authorship import Authorship, SealWalk
+    from replay.authorship import Authorship
     from replay.rebuild import Rebuilt
 
 
@@ -101,43 +109,16 @@ def _register_diff(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     d.set_defaults(handler=_diff)
 
 
-def _rebuild(path: str, rec: Recovery, store: Any, to: int | None, use_snapshots: bool = True) -> Rebuilt:
-    """The state at `to`; a version past the intact prefix of a damaged file is the damage line (exit 3)."""
-    from replay.errors import ReplayError, VersionOutOfRange
-    from replay.rebuild import rebuild
-
-    try:
-        return rebuild(store, to, use_snapshots=use_snapshots)
-    except VersionOutOfRange as err:
-        if rec.first_bad_seq is not None and err.version > rec.intact_events:
-            raise UserError(damage_line(path, rec), EXIT_DAMAGED) from None
-        raise UserError(str(err)) from None
-    except ReplayError as err:
-        raise UserError(str(err)) from None
-
-
-def _valid_state(path: str, rec: Recovery, store: Any, to: int | None) -> Rebuilt:
-    """The state at `to` (None: the head) when the verified chain covers it and every event up to it applies;
-    else one line naming the first bad seq (exit 3)."""
-    if to is None or to >= 0:  # a negative version is bad input, said by the rebuild
-        answerable(path, rec, to)
-    result = _rebuild(path, rec, store, to)
-    if not result.valid:
-        assert result.first_bad_seq is not None
-        raise damaged(path, result.first_bad_seq, result.reason)
-    return result
-
-
 def _replay(args: argparse.Namespace) -> int:
     from ledger.chain import verify_chain
 
-    verifier = _trusted_key(args)
+    verifier = trusted_key(args.keys, args.pubkey)
     store, rec = open_for_reading(args.ledger)
     with store:
         held = store.seal_keys()
-        walk = _seal_walk(store, verifier)
+        walk = seal_walk(store, verifier)
         check = verify_chain(walk.watch(store.read()) if walk is not None else store.read())
-        result = _rebuild(args.ledger, rec, store, args.to, not args.no_snapshots)
+        result = rebuilt_or_error(args.ledger, rec, store, args.to, not args.no_snapshots)
     authorship = walk.result(check.valid_count) if walk is not None else None
     first_bad = rec.first_bad_seq if rec.first_bad_seq is not None else check.first_bad_seq
     if first_bad is None and not result.valid:
@@ -180,29 +161,6 @@ def _replay(args: argparse.Namespace) -> int:
     return 0 if authorship is None or authorship.proven else EXIT_DAMAGED
 
 
-def _trusted_key(args: argparse.Namespace) -> SealVerifier | None:
-    """The governor key given with --keys/--pubkey, read before the ledger (a bad key is one line and exit 2
-    whatever the ledger holds); None when no key was given."""
-    if args.keys is None and args.pubkey is None:
-        return None
-    from ledger.trust import KeyDir, SealVerifier, TrustError
-
-    if args.keys is not None and not Path(args.keys).is_dir():
-        raise UserError(f"{args.keys}: no such key directory (make one with `forestboard keys`)")
-    try:
-        return KeyDir(args.keys).verifier() if args.keys is not None else SealVerifier.load(args.pubkey)
-    except TrustError as err:
-        raise UserError(str(err)) from None
-
-
-def _seal_walk(store: MCAPStore, verifier: SealVerifier | None) -> SealWalk | None:
-    if verifier is None:
-        return None  # the seals are not even decoded into signatures: no signing library is loaded
-    from replay.authorship import SealWalk
-
-    return SealWalk(store.seals(), verifier)
-
-
 def _unchecked(held: dict[str, int]) -> dict[str, Any]:
     return {"checked": False, "seals": sum(held.values()), "keys": sorted(held)}
 
@@ -223,13 +181,13 @@ def _authorship_line(authorship: Authorship | None, held: dict[str, int]) -> str
 
 
 def _audit(args: argparse.Namespace) -> int:
-    from replay.summary import audit_summary, node_list
     from replay.provenance import node_history
     from replay.sources import accounts
+    from replay.summary import audit_summary, node_list
 
     store, rec = open_for_reading(args.ledger)
     with store:
-        result = _valid_state(args.ledger, rec, store, _audit_version(args, store, rec))
+        result = valid_state(args.ledger, rec, store, _audit_version(args, store, rec))
         if getattr(args, "metrics", False):
             return _print_metrics(args, store, result)
         history = node_history(store, args.node, result.version) if args.node else None
@@ -271,30 +229,13 @@ def _audit_version(args: argparse.Namespace, store: MCAPStore, rec: Recovery) ->
     raise UserError(f"epoch {args.epoch} never ended in this ledger")
 
 
-def _sidecar_time(ledger_path: str, key: str = "decision_time_s") -> float | None:
-    """`key` (decision_time_s, proposal_time_s) from the run sidecar `<ledger>.run.json` (wall-clock never
-    enters the ledger), if any."""
-    side = Path(ledger_path + ".run.json")
-    if not side.exists():
-        return None
-    try:
-        value = json.loads(side.read_text(encoding="utf-8")).get(key)
-    except (OSError, ValueError, AttributeError) as err:
-        raise UserError(f"{side}: not a run sidecar ({err})") from None
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise UserError(f"{side}: {key} must be a number, got {value!r}")
-    return float(value)
-
-
 def _print_metrics(args: argparse.Namespace, store: MCAPStore, result: Rebuilt) -> int:
     from replay.auditor.auditor import audit_ledger
-    from replay.errors import ReplayError
     from replay.auditor.metrics import metrics_dict, metrics_table
+    from replay.errors import ReplayError
 
-    decision_time = _sidecar_time(args.ledger)
-    proposal_time = _sidecar_time(args.ledger, "proposal_time_s")
+    decision_time = sidecar_time(args.ledger)
+    proposal_time = sidecar_time(args.ledger, "proposal_time_s")
     try:
         m = audit_ledger(store, to=result.version, decision_time_s=decision_time)
     except ReplayError as err:
@@ -362,8 +303,8 @@ def _diff(args: argparse.Namespace) -> int:
 
     store, rec = open_for_reading(args.ledger)
     with store:
-        hi = _valid_state(args.ledger, rec, store, max(args.v1, args.v2))
-        lo = _rebuild(args.ledger, rec, store, min(args.v1, args.v2))
+        hi = valid_state(args.ledger, rec, store, max(args.v1, args.v2))
+        lo = rebuilt_or_error(args.ledger, rec, store, min(args.v1, args.v2))
     a, b = (lo, hi) if args.v1 <= args.v2 else (hi, lo)
     out = diff_states(a.state, b.state)
     if args.json:

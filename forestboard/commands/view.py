@@ -12,13 +12,9 @@ import argparse
 import os
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
 
+from forestboard.app.ledgerio import EXIT_DAMAGED, load_view
 from forestboard.errors import UserError
-from forestboard.app.ledgerio import EXIT_DAMAGED, damage_line, open_for_reading
-
-if TYPE_CHECKING:
-    from replay.views import MissionView
 
 DAMAGE_NOTE = f"A ledger damaged before the last event shown exits {EXIT_DAMAGED}; bad input exits 2."
 
@@ -108,36 +104,6 @@ def check_output(path: str, suffix: str, ledger: str) -> str:
     if p.exists() and Path(ledger).exists() and p.resolve() == Path(ledger).resolve():
         raise UserError(f"{path}: is the ledger itself; write the view to another file")
     return path
-
-
-def load_view(path: str, at: int | None = None, epoch: int | None = None) -> MissionView:
-    """The view of the ledger at `path` (all of it, its first `at` events, or up to the end of `epoch`). A ledger
-    damaged before the view's last event is UserError with exit 3."""
-    from ledger import LedgerError
-    from replay.views import ViewError, build_view
-
-    store, rec = open_for_reading(path)
-    damaged = rec.first_bad_seq is not None
-    with store:
-        count = store.head().count
-        if at is not None and at > count and not damaged:
-            raise UserError(f"--at {at} is out of range: {path} holds versions 0..{count}")
-        if at is not None and damaged and at > rec.intact_events:
-            raise UserError(damage_line(path, rec), EXIT_DAMAGED)
-        try:
-            view = build_view(store.read(0, at), epoch=epoch)
-        except ViewError as err:
-            exit_code = EXIT_DAMAGED if damaged or "damaged" in str(err) else 2
-            raise UserError(damage_line(path, rec) if damaged else f"{path}: {err}", exit_code) from None
-        except LedgerError as err:
-            text = str(err) if path in str(err) else f"{path}: {err}"
-            raise UserError(f"ledger damaged: {text}", EXIT_DAMAGED) from None
-    if damaged and (at is None and epoch is None):
-        raise UserError(damage_line(path, rec), EXIT_DAMAGED)
-    if damaged:
-        print(f"warning: {damage_line(path, rec)}; shown up to version {view.version}, before the damage",
-              file=sys.stderr)
-    return view
 
 
 def _export(args: argparse.Namespace) -> int:
