@@ -12,14 +12,17 @@ wall-clock times of a run are read from its sidecar `<ledger>.run.json`, never f
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from forestboard.errors import UserError
+from governor.events import MissionDeclared, decode_event, hazards_of, stress_of
 from ledger import LedgerError, MCAPStore, Recovery, open_ledger
 from ledger.errors import CorruptLedger, LedgerFileMissing, NotALedger
 from replay.errors import ReplayError, VersionOutOfRange
+from replay.facts import ledger_facts
 from replay.rebuild import Rebuilt, rebuild
 from replay.views import MissionView, ViewError, build_view
 
@@ -164,3 +167,55 @@ def sidecar_time(ledger_path: str, key: str = "decision_time_s") -> float | None
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise UserError(f"{side}: {key} must be a number, got {value!r}")
     return float(value)
+
+
+def ledger_info(path: str) -> dict[str, Any]:
+    """What `forestboard info` shows of the ledger at `path`: its mission, size, counts, snapshots, seals and
+    whether its chain is intact (where it is damaged, and why)."""
+    store, rec = open_for_reading(path)
+    with store:
+        facts = ledger_facts(store)
+        result = rebuild(store)
+        snapshots = [v for v, _ in store.snapshots() if v <= store.head().count]
+        seals = store.seal_keys()
+        decl = _declared(store)
+    state, m = result.state, result.state.mission
+    bad = rec.first_bad_seq if rec.first_bad_seq is not None else result.first_bad_seq
+    reason = rec.reason if rec.first_bad_seq is not None else result.reason
+    tick_s = m.params.tick_s if m is not None else 1.0
+    out: dict[str, Any] = {
+        "path": path,
+        "size_bytes": os.path.getsize(path),
+        "mission": None if m is None else {"id": m.mission, "scenario": m.scenario, "seed": m.seed,
+                                           "method": m.method, **decl},
+        "simulated_s": state.tick * tick_s,
+        "ticks": state.tick,
+        "epochs": state.epochs,
+        "ended": state.ended,
+        "events": facts.events,
+        "events_per_kind": facts.kinds,
+        "commits": state.commits,
+        "verdicts": facts.verdicts,
+        "verdicts_rejected": facts.proposals_rejected,
+        "robots": sorted(state.robots),
+        "nodes": len(state.nodes),
+        "executable_nodes": sum(1 for n in state.nodes.values() if n.executable),
+        "snapshots": {"count": len(snapshots), "versions": snapshots},
+        "head_hash": result.head_hash,
+        "signed_by": {"checked": False, "seals": sum(seals.values()), "keys": dict(sorted(seals.items()))},
+        "chain": {"intact": bad is None, "first_bad_seq": bad, "reason": reason,
+                  "note": rec.reason if bad is None else None},
+    }
+    return out
+
+
+def _declared(store: MCAPStore) -> dict[str, Any]:
+    """The declared stress level and hazard mode (empty when the first event is not a declaration)."""
+    first = next(iter(store.read(0, 1)), None)
+    try:
+        decl = None if first is None else decode_event(bytes(first.payload))
+    except ValueError:
+        return {}
+    if not isinstance(decl, MissionDeclared):
+        return {}
+    return {"stress": stress_of(decl), "hazards": hazards_of(decl)}

@@ -7,11 +7,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from typing import Any
 
-from forestboard.app.ledgerio import EXIT_DAMAGED, open_for_reading
+from forestboard.app.ledgerio import EXIT_DAMAGED, ledger_info
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -32,50 +31,16 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def _info(args: argparse.Namespace) -> int:
-    from replay.facts import ledger_facts
-    from replay.rebuild import rebuild
-
-    store, rec = open_for_reading(args.ledger)
-    with store:
-        facts = ledger_facts(store)
-        result = rebuild(store)
-        snapshots = [v for v, _ in store.snapshots() if v <= store.head().count]
-        seals = store.seal_keys()
-        decl = _declaration(store)
-    state, m = result.state, result.state.mission
-    bad = rec.first_bad_seq if rec.first_bad_seq is not None else result.first_bad_seq
-    reason = rec.reason if rec.first_bad_seq is not None else result.reason
-    tick_s = m.params.tick_s if m is not None else 1.0
-    out: dict[str, Any] = {
-        "path": args.ledger,
-        "size_bytes": os.path.getsize(args.ledger),
-        "mission": None if m is None else {"id": m.mission, "scenario": m.scenario, "seed": m.seed,
-                                           "method": m.method, **decl},
-        "simulated_s": state.tick * tick_s,
-        "ticks": state.tick,
-        "epochs": state.epochs,
-        "ended": state.ended,
-        "events": facts.events,
-        "events_per_kind": facts.kinds,
-        "commits": state.commits,
-        "verdicts": facts.verdicts,
-        "verdicts_rejected": facts.proposals_rejected,
-        "robots": sorted(state.robots),
-        "nodes": len(state.nodes),
-        "executable_nodes": sum(1 for n in state.nodes.values() if n.executable),
-        "snapshots": {"count": len(snapshots), "versions": snapshots},
-        "head_hash": result.head_hash,
-        "signed_by": {"checked": False, "seals": sum(seals.values()), "keys": dict(sorted(seals.items()))},
-        "chain": {"intact": bad is None, "first_bad_seq": bad, "reason": reason,
-                  "note": rec.reason if bad is None else None},
-    }
+    out = ledger_info(args.ledger)
     if args.json:
         print(json.dumps(out))
     else:
         _print(out)
-    if bad is not None:
-        print(f"forestboard info: {args.ledger}: ledger damaged at seq {bad}: {reason}; {bad} events intact",
-              file=sys.stderr)
+    chain = out["chain"]
+    if not chain["intact"]:
+        bad = chain["first_bad_seq"]
+        print(f"forestboard info: {args.ledger}: ledger damaged at seq {bad}: {chain['reason']}; {bad} events "
+              f"intact", file=sys.stderr)
         return EXIT_DAMAGED
     return 0
 
@@ -86,20 +51,6 @@ def _size(n: int) -> str:
             return f"{n} B" if unit == "B" else f"{n:.1f} {unit}"
         n /= 1024  # type: ignore[assignment]
     return f"{n} B"
-
-
-def _declaration(store: Any) -> dict[str, Any]:
-    """The declared stress level and hazard mode (empty when the first event is not a declaration)."""
-    from governor.events import MissionDeclared, decode_event, hazards_of, stress_of
-
-    first = next(iter(store.read(0, 1)), None)
-    try:
-        decl = None if first is None else decode_event(bytes(first.payload))
-    except ValueError:
-        return {}
-    if not isinstance(decl, MissionDeclared):
-        return {}
-    return {"stress": stress_of(decl), "hazards": hazards_of(decl)}
 
 
 def _print(out: dict[str, Any]) -> None:
