@@ -31,6 +31,7 @@ from forestboard.errors import UserError
 from governor import keyspace
 from ledger.trust import CertificateAuthority, KeyDir, SealVerifier, Signer, TrustError
 from peers.bus.acl import DEFAULT_HOSTS, access_control, mission_expr, participant_config
+from peers.errors import PeerError
 
 MANIFEST_VERSION = 1
 _OURS = ("*.pem", "*.key", "*.json5", "governor-signing.key", "governor-signing.pub", "manifest.json")
@@ -144,8 +145,7 @@ def read_manifest(directory: str | Path) -> dict[str, Any]:
 def keyed_bus_or_error(directory: str, pid: str, *, mode: str | None = None, connect: list[str] | None = None,
                        listen: list[str] | None = None, lease_ms: int | None = None, wait: float = 0.0) -> Any:
     """Participant `pid`'s bus from key directory `directory`; every failure as one line (UserError)."""
-    from peers.bus.zenoh import keyed_bus
-    from peers.errors import PeerError
+    from peers.bus.zenoh import keyed_bus  # Zenoh, loaded only to open a session
 
     try:
         return keyed_bus(directory, pid, mode=mode, connect=connect, listen=listen,  # type: ignore[arg-type]

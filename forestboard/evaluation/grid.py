@@ -15,6 +15,7 @@ after its scenario, then `@<stress>` when the stress is not 0, then `:sensed` in
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
@@ -267,7 +268,8 @@ def metrics_row(m: Metrics) -> dict[str, Any]:
 
 
 def run_job(job: Job, out_dir: str) -> dict[str, Any]:
-    """Run one mission of the grid (in a worker process) and write its row; never raises."""
+    """Run one mission of the grid (in a worker process) and write its row; never raises. The mission stack is
+    imported here, in the worker that runs the job."""
     from forestboard.app.session import run_mission
 
     out = Path(out_dir)
@@ -375,8 +377,6 @@ def summary(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, dict[str, Any
 
 
 def write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:
-    import csv
-
     cols = columns(rows)
     with path.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")

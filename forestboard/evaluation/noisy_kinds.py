@@ -17,6 +17,8 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 from governor.events import Committed, Event, ProposalReceived, VerificationRecorded
+from governor.fold.ledger_fold import decode_envelope
+from ledger import MCAPStore
 from peers.sources.noisy import EXPECTED_PREDICATE, WRONG_KINDS, NoisyAgent
 
 KINDS: tuple[str, ...] = ("ok",) + WRONG_KINDS
@@ -54,8 +56,5 @@ def noisy_kinds(events: Iterable[Event]) -> dict[str, dict[str, int]]:
 
 def ledger_kinds(path: str) -> dict[str, dict[str, int]]:
     """`noisy_kinds` of the ledger file at `path` (its verified prefix)."""
-    from governor.fold.ledger_fold import decode_envelope
-    from ledger import MCAPStore
-
     with MCAPStore.open(path, "r") as store:
         return noisy_kinds(decode_envelope(env) for env in store.read())

@@ -18,6 +18,7 @@ right scene from the latest message of each topic alone; the playback server re-
 
 from __future__ import annotations
 
+import bisect
 import threading
 import time
 from collections import defaultdict
@@ -305,8 +306,7 @@ class _Player:
 
 
 def _first_after(times: list[int], t: int) -> int:
-    import bisect
-
+    """The index of the first time in `times` later than `t`."""
     return bisect.bisect_right(times, t)
 
 
