@@ -1,1 +1,2 @@
-"""The composition root: running a mission, launching peers, the governor process, the methods catalogue, ledger I/O."""
+"""The composition root: running a mission (session, launch), the governor and participant processes, the key
+directory, agents, the methods catalogue, and reading ledgers for the commands."""

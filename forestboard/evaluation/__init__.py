@@ -1,1 +1,2 @@
-"""The evaluation harness: the bench grid, the paper's claims, tables, the results page and plots."""
+"""The evaluation harness: the bench grid and its runner, the paper's claims, tables, the results page and
+plots."""

@@ -1,1 +1,2 @@
-"""Views of a mission: Foxglove export, playback and live, pictures, and the shared palette."""
+"""Views of a mission: Foxglove export, playback and live, pictures, the scenario map, and the shared
+palette."""
