@@ -2,9 +2,9 @@
 governor's seals beside the chain, and the one module that signs (``ledger.trust``, imported on its own).
 Imports nothing of the project."""
 
-from .chain import ChainCheck, Recovery, seal, verify_chain
+from .chain import ChainCheck, seal, verify_chain
 from .codec import LedgerBatch, batch_schema, canonical_bytes, decode_batch, encode_batch
-from .envelope import GENESIS_HASH, Envelope, Head, PendingEvent, Snapshot
+from .envelope import GENESIS_HASH, Envelope, Head, PendingEvent, Recovery, Snapshot
 from .errors import (
     ChainBroken,
     CorruptLedger,

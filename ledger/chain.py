@@ -91,22 +91,6 @@ class ChainCheck(msgspec.Struct):
         return self.reason is None
 
 
-class Recovery(msgspec.Struct):
-    """What opening a ledger file found: the intact prefix, where damage starts, snapshots that were skipped.
-
-    ``reason`` is None only for a cleanly closed, undamaged file. ``damage_offset`` is the byte offset where
-    the valid prefix ends (the file is good before it). ``index_used`` says the file was opened through its
-    summary index instead of a full scan.
-    """
-
-    intact_events: int
-    first_bad_seq: int | None = None
-    damage_offset: int | None = None
-    reason: str | None = None
-    snapshots_ignored: list[str] = msgspec.field(default_factory=list)
-    index_used: bool = False
-
-
 class ChainVerifier:
     """Checks envelopes against a running head (count, hash); a failed run leaves the head where it was."""
 

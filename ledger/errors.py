@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from .chain import Recovery
+    from .envelope import Recovery
 
 
 class LedgerError(Exception):

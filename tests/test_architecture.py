@@ -151,7 +151,7 @@ PARTS: dict[str, dict[str, tuple[str, ...]]] = {
         "fold": ("state",),
         "derive": ("state",),
         "verify": ("derive", "state"),
-        "gates": ("derive", "state"),
+        "gates": ("verify", "derive", "fold", "state"),
         "cycle": ("verify", "gates", "derive", "fold", "state"),
         "service": ("cycle", "fold", "state"),
     },
@@ -163,20 +163,14 @@ PARTS: dict[str, dict[str, tuple[str, ...]]] = {
         "commands": ("app", "evaluation", "view"),
     },
 }
-# Inside forestboard, a command module imports no other command module (shared code lives in app/).
+# Inside forestboard, a command module imports no other command module (shared code lives in app/), except the
+# flags several commands declare alike (`commands.flags`: argparse only).
 ONE_MODULE_PER_COMMAND = "forestboard.commands"
+SHARED_FLAGS = "forestboard.commands.flags"
 
-# Edges that cross the lines above today and are being removed (the command-line split moves the key directory
-# and the agent backends out of commands/ and the governor process off commands.run). Temporary: an entry that
-# no longer matches an import fails `test_the_known_exceptions_are_still_there`, so the list only shrinks.
-KNOWN_CROSSINGS: frozenset[tuple[str, str]] = frozenset({
-    ("forestboard.app.governor_proc", "forestboard.commands.keys"),
-    ("forestboard.app.governor_proc", "forestboard.commands.run"),
-    ("forestboard.app.session", "forestboard.commands.agent"),
-    ("forestboard.app.session", "forestboard.commands.keys"),
-    ("forestboard.commands.agent", "forestboard.commands.run"),
-    ("forestboard.commands.run", "forestboard.commands.keys"),
-})
+# Edges that cross the lines above and are still to be removed (none today). Temporary by construction: an entry
+# that no longer matches an import fails `test_the_known_exceptions_are_still_there`, so the list only shrinks.
+KNOWN_CROSSINGS: frozenset[tuple[str, str]] = frozenset()
 
 
 def _part(module: str) -> tuple[str, str]:
@@ -198,7 +192,7 @@ def _crossings() -> set[tuple[str, str]]:
             if dst_pkg != pkg:
                 continue
             allowed = dst_part in ("", part, *PARTS[pkg][part])
-            between_commands = src != ONE_MODULE_PER_COMMAND and dst != ONE_MODULE_PER_COMMAND and (
+            between_commands = src != ONE_MODULE_PER_COMMAND and dst not in (ONE_MODULE_PER_COMMAND, SHARED_FLAGS) and (
                 src.startswith(ONE_MODULE_PER_COMMAND + ".") and dst.startswith(ONE_MODULE_PER_COMMAND + "."))
             if not allowed or between_commands:
                 out.add((src, dst))
@@ -255,18 +249,9 @@ def _cycles(graph: dict[str, set[str]]) -> list[frozenset[str]]:
     return sorted(found, key=sorted)
 
 
-# Import cycles that exist today, each a temporary exception: the fold's two halves (board_delta and evolve call
-# each other), the command line's composition root (six modules), the evaluation grid and its noisy-agent kinds, and
-# ledger.errors naming chain.Recovery for type checking. A cycle may shrink inside its entry; a new one fails.
-KNOWN_CYCLES: tuple[frozenset[str], ...] = (
-    frozenset({
-        "forestboard.commands.run", "forestboard.app.session", "forestboard.app.governor_proc",
-        "forestboard.commands.keys", "forestboard.commands.agent", "forestboard.app.launch",
-    }),
-    frozenset({"forestboard.evaluation.grid", "forestboard.evaluation.noisy_kinds"}),
-    frozenset({"ledger.chain", "ledger.errors"}),
-)
-
+# Import cycles that exist today, each a temporary exception (none: the fold's two halves, the command line's
+# composition root and the evaluation grid's were removed). A new cycle fails.
+KNOWN_CYCLES: tuple[frozenset[str], ...] = ()
 
 def test_no_import_cycle_outside_the_known_ones() -> None:
     new = [sorted(c) for c in _cycles(GRAPH) if not any(c <= known for known in KNOWN_CYCLES)]
@@ -298,7 +283,6 @@ OVERSIZED_MODULES = {
     "governor/fold/evolve.py": 564,
 }
 OVERSIZED_FUNCTIONS = {
-    "forestboard/commands/scenario.py:draw": 72,
 }
 
 

@@ -15,6 +15,7 @@ after its scenario, then `@<stress>` when the stress is not 0, then `:sensed` in
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
@@ -28,6 +29,7 @@ from typing import Any
 import msgspec
 
 from forestboard.errors import UserError
+from forestboard.evaluation.noisy_kinds import ledger_kinds
 from replay.auditor.metrics import Metrics
 
 NOISY_METHODS: tuple[str, ...] = ("noisy-agent", "noisy-agent-unverified")  # rows that carry per-kind counts
@@ -266,7 +268,8 @@ def metrics_row(m: Metrics) -> dict[str, Any]:
 
 
 def run_job(job: Job, out_dir: str) -> dict[str, Any]:
-    """Run one mission of the grid (in a worker process) and write its row; never raises."""
+    """Run one mission of the grid (in a worker process) and write its row; never raises. The mission stack is
+    imported here, in the worker that runs the job."""
     from forestboard.app.session import run_mission
 
     out = Path(out_dir)
@@ -285,8 +288,6 @@ def run_job(job: Job, out_dir: str) -> dict[str, Any]:
         row["proposal_time_s"] = result.proposal_time_s
         row.update(events=result.events, head_hash=result.head_hash, state_digest=result.state_digest)
         if job.method in NOISY_METHODS:
-            from forestboard.evaluation.noisy_kinds import ledger_kinds
-
             row["noisy_kinds"] = ledger_kinds(str(ledger_path(out, job)))
     except BaseException as err:  # noqa: BLE001 - a failed job is a row, never a lost grid
         if isinstance(err, KeyboardInterrupt):
@@ -376,8 +377,6 @@ def summary(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, dict[str, Any
 
 
 def write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:
-    import csv
-
     cols = columns(rows)
     with path.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")

@@ -25,7 +25,8 @@ from mcap.exceptions import McapError
 from mcap.records import Channel, DataEnd, Header, Message, Metadata, MetadataIndex, Schema
 from mcap.stream_reader import StreamReader
 
-from ..chain import ChainVerifier, Recovery
+from ..chain import ChainVerifier
+from ..envelope import Recovery
 from ..codec import BATCH_SCHEMA, LedgerBatch, decode_batch, decode_snapshot
 from ..errors import CorruptLedger, NotALedger
 from ..files import ledger_size

@@ -18,7 +18,8 @@ from collections.abc import Callable, Iterator, Sequence
 from types import TracebackType
 from typing import TYPE_CHECKING, Literal, Self
 
-from ..chain import Recovery, seal_batch
+from ..chain import seal_batch
+from ..envelope import Recovery
 from ..codec import BATCH_SCHEMA, LedgerBatch, encode_snapshot
 from ..envelope import GENESIS_HASH, Envelope, Head, PendingEvent, Snapshot
 from ..errors import CorruptLedger, HeadMismatch, LedgerError
