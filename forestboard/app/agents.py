@@ -3,9 +3,10 @@ and the spec `run --agent` adds to a mission (the source itself: peers/sources/a
 forestboard.app.processes).
 
 The mission must declare the source, so lockstep waits for its answer every epoch. The scripted backend is the
-deterministic planner (seeded; by default with the mission's seed); the openai backend talks to a chat-completions
-endpoint at a URL with a model (the key from OPENAI_API_KEY, if the endpoint needs one). Whatever the model
-answers, and whether it answers at all, is recorded on the ledger; replay never asks it again."""
+deterministic planner (seeded; by default with the mission's seed); the openai backend talks to a
+chat-completions endpoint at a URL with a model (the key from OPENAI_API_KEY, if the endpoint needs one).
+Whatever the model answers, and whether it answers at all, is recorded on the ledger; replay never asks it
+again."""
 
 from __future__ import annotations
 
@@ -33,13 +34,14 @@ def backend_of(backend: str, *, seed: int | None = None, share: float = DEFAULT_
     try:
         return OpenAIBackend(url, model, timeout=request_timeout, structured=structured)
     except ImportError:
-        raise UserError("--backend openai needs the openai package: pip install 'forestboard[agent]'") from None
+        raise UserError("--backend openai needs the openai package: pip install 'forestboard[agent]'") \
+            from None
 
 
 @dataclass(frozen=True)
 class AgentSpec:
-    """An agent added to a run as a declared proposal source (`run --agent`): its backend (scripted or openai),
-    source id, and for openai the endpoint's base URL and model."""
+    """An agent added to a run as a declared proposal source (`run --agent`): its backend (scripted or
+    openai), source id, and for openai the endpoint's base URL and model."""
 
     backend: str = "scripted"
     source: str = "agent"

@@ -1,10 +1,10 @@
-"""`forestboard governor`: the governor service alone, listening (or connected to a router) on Zenoh, writing its
-ledger; robots join with `forestboard peer`, declared sources with `forestboard agent`.
+"""`forestboard governor`: the governor service alone, listening (or connected to a router) on Zenoh, writing
+its ledger; robots join with `forestboard peer`, declared sources with `forestboard agent`.
 
-Exit codes: 0 when the mission ended, 2 for bad input (one line), 1 when no robot of the mission announced itself
-within `--join-timeout` (`NO_ROBOT_EXIT`): the ledger then holds what was written before the wait (a new one: the
-declaration alone) and the governor ends instead of running a mission nobody takes part in; start the robots and
-continue it with `--resume`."""
+Exit codes: 0 when the mission ended, 2 for bad input (one line), 1 when no robot of the mission announced
+itself within `--join-timeout` (`NO_ROBOT_EXIT`): the ledger then holds what was written before the wait (a
+new one: the declaration alone) and the governor ends instead of running a mission nobody takes part in; start
+the robots and continue it with `--resume`."""
 
 from __future__ import annotations
 
@@ -38,8 +38,8 @@ NO_ROBOT_EXIT = 1
 
 @dataclass(frozen=True)
 class GovernorOptions:
-    """What `forestboard governor` was asked: the mission (scenario, seed, method, stress, hazard mode, declared
-    sources), its ledger, the bus (listen or connect, key directory) and the waits."""
+    """What `forestboard governor` was asked: the mission (scenario, seed, method, stress, hazard mode,
+    declared sources), its ledger, the bus (listen or connect, key directory) and the waits."""
 
     scenario: str
     seed: int
@@ -139,7 +139,8 @@ def _governor_bus(args: GovernorOptions) -> tuple[Any, Signer | None]:
 
 
 def _open_journal(args: GovernorOptions, path: Path, scn: Scenario, meth: Method) -> tuple[Journal, MCAPStore]:
-    """The governor's journal: a resumed ledger refolded to its intact head, or a new one holding the declaration."""
+    """The governor's journal: a resumed ledger refolded to its intact head, or a new one holding the
+    declaration."""
     store = _open_to_resume(path) if args.resume else None
     if store is not None:
         result = rebuild(store)  # the store was cut back to its intact prefix; the state after all of it
@@ -177,8 +178,8 @@ def _same_declaration(store: MCAPStore, path: Path, args: GovernorOptions) -> No
 
 
 def _open_to_resume(path: Path) -> MCAPStore | None:
-    """The ledger at `path` opened for appending, recovered to its intact prefix; None when it holds no event at
-    all (a governor killed before its first append: there is nothing to continue, and nothing to lose)."""
+    """The ledger at `path` opened for appending, recovered to its intact prefix; None when it holds no event
+    at all (a governor killed before its first append: there is nothing to continue, and nothing to lose)."""
     if not path.exists():
         raise UserError(f"{path}: no ledger to resume")
     try:

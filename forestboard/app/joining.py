@@ -1,10 +1,10 @@
-"""How a participant process gets onto a mission's bus (`peer`, `agent`, `governor`, `router`): the endpoint it
-is given, checked before any session opens; a robot's or a source's way in (mutual TLS from a key directory, or
-plain TCP); and the file a participant leaves its proposal time in when the mission ends (wall-clock never enters
-the ledger, so `run` collects it this way).
+"""How a participant process gets onto a mission's bus (`peer`, `agent`, `governor`, `router`): the endpoint
+it is given, checked before any session opens; a robot's or a source's way in (mutual TLS from a key
+directory, or plain TCP); and the file a participant leaves its proposal time in when the mission ends
+(wall-clock never enters the ledger, so `run` collects it this way).
 
-Liveliness lease of a robot peer's session: a killed peer's token vanishes at once (its socket closes); a frozen
-one after ~0.95 x lease. 5 s keeps a peer starved by a loaded machine from looking dead."""
+Liveliness lease of a robot peer's session: a killed peer's token vanishes at once (its socket closes); a
+frozen one after ~0.95 x lease. 5 s keeps a peer starved by a loaded machine from looking dead."""
 
 from __future__ import annotations
 
@@ -26,8 +26,8 @@ _ENDPOINT = re.compile(r"(tcp|tls)/(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9][A-Za-z0-9.-]*
 
 
 def check_endpoint(endpoint: str | None, flag: str) -> None:
-    """A Zenoh endpoint given on the command line is `tcp/HOST:PORT` or `tls/HOST:PORT`, port 1-65535 (UserError
-    otherwise, before any session is opened)."""
+    """A Zenoh endpoint given on the command line is `tcp/HOST:PORT` or `tls/HOST:PORT`, port 1-65535
+    (UserError otherwise, before any session is opened)."""
     if endpoint is None:
         return
     m = _ENDPOINT.fullmatch(endpoint)
@@ -38,9 +38,9 @@ def check_endpoint(endpoint: str | None, flag: str) -> None:
 
 def join_bus(pid: str, *, keys: str | None, connect: str | None, client: bool, timeout: float | None,
              mission: str | None) -> tuple[Any, str | None, str, SealVerifier | None]:
-    """A robot's or a source's way onto the bus: (bus, mission id or None, the range key to discover it on, the
-    governor's seal verifier or None). With a key directory: mutual TLS as `pid`, client mode, the mission from
-    the manifest, seals checked. Without: plain TCP. Every failure is one line (UserError)."""
+    """A robot's or a source's way onto the bus: (bus, mission id or None, the range key to discover it on,
+    the governor's seal verifier or None). With a key directory: mutual TLS as `pid`, client mode, the mission
+    from the manifest, seals checked. Without: plain TCP. Every failure is one line (UserError)."""
     check_endpoint(connect, "--connect")
     if timeout is not None and timeout <= 0:
         raise UserError(f"--timeout must be positive, not {timeout:g}")

@@ -1,22 +1,22 @@
 """A mission's key directory: one identity per participant, and the bus configs that use them.
 
 Layout (as `ledger.trust.KeyDir` documents it): a site CA; a certificate (common name = participant id,
-subjectAltNames = every host, since any participant may listen) and private key for the router, the governor, each
-robot of the scenario and each declared source; the governor's Ed25519 ledger-signing key and its public key; one
-Zenoh config per participant, `<id>.json5` (mutual TLS with absolute paths, the default endpoints, and for the
-router and the governor the access-control rules of `peers.bus.acl`); and manifest.json. Private keys and configs
-are 0600, the directory 0700.
+subjectAltNames = every host, since any participant may listen) and private key for the router, the governor,
+each robot of the scenario and each declared source; the governor's Ed25519 ledger-signing key and its public
+key; one Zenoh config per participant, `<id>.json5` (mutual TLS with absolute paths, the default endpoints,
+and for the router and the governor the access-control rules of `peers.bus.acl`); and manifest.json. Private
+keys and configs are 0600, the directory 0700.
 
 Default endpoints: the router listens on `tls/<first host>:<port>`; every other participant connects there in
 client mode (the governor's config also carries the access-control rules, so it enforces them itself when it
-listens instead: `forestboard governor --keys DIR --listen EP`). Without a method, the rules cover every method
-of that scenario and seed (mission chunk `<scenario>-<seed>-$*`; Zenoh's access control takes sub-chunk
+listens instead: `forestboard governor --keys DIR --listen EP`). Without a method, the rules cover every
+method of that scenario and seed (mission chunk `<scenario>-<seed>-$*`; Zenoh's access control takes sub-chunk
 wildcards — measured) and a peer finds its mission by querying `fb/<scenario>-<seed>-$*/ledger/range`.
 
-An existing non-empty directory is refused unless `force`, which replaces the files written here (and only those).
-Everything a `--keys DIR` participant reads from the directory goes through here too, each failure one line
-(UserError). The Zenoh session is opened only by `keyed_bus_or_error`, which imports it when called, so making
-keys never loads the bus."""
+An existing non-empty directory is refused unless `force`, which replaces the files written here (and only
+those). Everything a `--keys DIR` participant reads from the directory goes through here too, each failure one
+line (UserError). The Zenoh session is opened only by `keyed_bus_or_error`, which imports it when called, so
+making keys never loads the bus."""
 
 from __future__ import annotations
 
@@ -163,7 +163,8 @@ def check_mission(manifest: dict[str, Any], scenario: str, seed: int, method: st
 
 
 def mission_or_discovery(manifest: dict[str, Any]) -> tuple[str | None, str]:
-    """(the mission id if the manifest names one, the range key expression a peer may query to discover it)."""
+    """(the mission id if the manifest names one, the range key expression a peer may query to discover
+    it)."""
     m = str(manifest["mission"])
     return (None if "$" in m or "*" in m else m), f"fb/{m}/ledger/range"
 

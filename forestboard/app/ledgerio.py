@@ -4,10 +4,10 @@ Every command that reads a ledger opens it with the full verifying scan (`open_l
 its hashes recomputed, the file's records checked), so damage anywhere in the file is known before anything is
 answered. A command then asks `answerable` for the version it needs: a version the verified chain covers is
 answered (with one warning line when the file is damaged later on); a version beyond the first bad seq is one
-line naming that seq and exit 3. Never a clean answer over a corrupt middle. The pictures and the Foxglove scene
-read a ledger through `load_view`, under the same rule. A governor key to check authorship with is read before
-the ledger (a bad key is one line whatever the ledger holds), and the signing library is loaded only then. The
-wall-clock times of a run are read from its sidecar `<ledger>.run.json`, never from the ledger."""
+line naming that seq and exit 3. Never a clean answer over a corrupt middle. The pictures and the Foxglove
+scene read a ledger through `load_view`, under the same rule. A governor key to check authorship with is read
+before the ledger (a bad key is one line whatever the ledger holds), and the signing library is loaded only
+then. The wall-clock times of a run are read from its sidecar `<ledger>.run.json`, never from the ledger."""
 
 from __future__ import annotations
 
@@ -77,8 +77,8 @@ def answerable(path: str, rec: Recovery, version: int | None) -> None:
 
 
 def load_view(path: str, at: int | None = None, epoch: int | None = None) -> MissionView:
-    """The view of the ledger at `path` (all of it, its first `at` events, or up to the end of `epoch`). A ledger
-    damaged before the view's last event is UserError with exit 3."""
+    """The view of the ledger at `path` (all of it, its first `at` events, or up to the end of `epoch`). A
+    ledger damaged before the view's last event is UserError with exit 3."""
     store, rec = open_for_reading(path)
     damaged = rec.first_bad_seq is not None
     with store:

@@ -1,6 +1,6 @@
-"""What names a mission on the command line, checked: the scenario (with its seed and stress) and
-the method. Every command that starts, resumes or prepares a mission (`run`, `governor`, `keys`) and the evaluation
-grid go through these, so a bad name or value is the same one line (UserError) wherever it is given."""
+"""What names a mission on the command line, checked: the scenario (with its seed and stress) and the method.
+Every command that starts, resumes or prepares a mission (`run`, `governor`, `keys`) and the evaluation grid
+go through these, so a bad name or value is the same one line (UserError) wherever it is given."""
 
 from __future__ import annotations
 

@@ -1,10 +1,10 @@
 """The participant processes besides the governor: a robot peer (`forestboard peer`), an agent as a declared
 source (`forestboard agent`), and a Zenoh router for multi-host missions (`forestboard router`).
 
-A peer or an agent joins the bus (`joining.join_bus`), finds its mission unless told it, catches up through the governor's
-range queryable and takes part until the mission ends; every wait (connecting, finding the mission, catching up,
-taking part) shares one `timeout`; each leaves its proposal time in its `timing_out` file when the mission ends.
-A router only relays: it runs until interrupted."""
+A peer or an agent joins the bus (`joining.join_bus`), finds its mission unless told it, catches up through
+the governor's range queryable and takes part until the mission ends; every wait (connecting, finding the
+mission, catching up, taking part) shares one `timeout`; each leaves its proposal time in its `timing_out`
+file when the mission ends. A router only relays: it runs until interrupted."""
 
 from __future__ import annotations
 
@@ -24,7 +24,8 @@ ROUTER_EP = "tcp/0.0.0.0:7447"
 
 def run_peer(robot: str, *, keys: str | None, connect: str | None, client: bool, mission: str | None,
              timeout: float | None, timing_out: str | None) -> int:
-    """Run robot `robot` as a peer of its mission; the exit code (UserError for what fails before it takes part)."""
+    """Run robot `robot` as a peer of its mission; the exit code (UserError for what fails before it takes
+    part)."""
     deadline = None if timeout is None else time.monotonic() + timeout
     timing = timing_path(timing_out)
     bus, mission, expr, verifier = join_bus(robot, keys=keys, connect=connect, client=client, timeout=timeout,
@@ -51,8 +52,8 @@ def serve_agent(source: str, backend: Backend, *, keys: str | None, connect: str
                 client: bool, mission: str | None, timeout: float | None, timing_out: str | None) -> int:
     """Join the mission as declared source `source` and answer with `backend` until it ends; the exit code."""
     timing = timing_path(timing_out)
-    bus, mission, expr, verifier = join_bus(source, keys=keys, connect=connect, client=client, timeout=timeout,
-                                            mission=mission)
+    bus, mission, expr, verifier = join_bus(source, keys=keys, connect=connect, client=client,
+                                            timeout=timeout, mission=mission)
     try:
         mission = mission or discover_mission(bus, key_expr=expr)
         agent = AgentClient(bus, mission, source, backend, verifier=verifier,
@@ -67,7 +68,8 @@ def serve_agent(source: str, backend: Backend, *, keys: str | None, connect: str
 
 
 def serve_router(listen: str | None, keys: str | None) -> int:
-    """Run a Zenoh router on `listen` (mutual TLS and access control with a key directory) until interrupted."""
+    """Run a Zenoh router on `listen` (mutual TLS and access control with a key directory) until
+    interrupted."""
     check_endpoint(listen, "--listen")
     if keys:
         read_manifest(keys)

@@ -1,5 +1,5 @@
-"""The flags more than one command takes: the mission's stress and hazard mode (`run`, `governor`: both recorded
-in the mission declaration) and the proposal-time file of a participant process (`peer`, `agent`)."""
+"""The flags more than one command takes: the mission's stress and hazard mode (`run`, `governor`: both
+recorded in the mission declaration) and the proposal-time file of a participant process (`peer`, `agent`)."""
 
 from __future__ import annotations
 

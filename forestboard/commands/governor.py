@@ -1,5 +1,5 @@
-"""`forestboard governor`: the governor service alone (forestboard.app.governor_proc runs it); robots join with
-`forestboard peer`, declared sources with `forestboard agent`."""
+"""`forestboard governor`: the governor service alone (forestboard.app.governor_proc runs it); robots join
+with `forestboard peer`, declared sources with `forestboard agent`."""
 
 from __future__ import annotations
 
@@ -51,5 +51,5 @@ def _governor(args: argparse.Namespace) -> int:
     stress, hazards = mission_flags(args)
     return run_governor(GovernorOptions(
         scenario=args.scenario, seed=args.seed, method=args.method, ledger=args.ledger, listen=args.listen,
-        connect=args.connect, keys=args.keys, resume=args.resume, stress=stress, hazards=hazards, mode=args.mode,
-        join_timeout=args.join_timeout, grace=args.grace, sources=args.sources, quiet=args.quiet))
+        connect=args.connect, keys=args.keys, resume=args.resume, stress=stress, hazards=hazards,
+        mode=args.mode, join_timeout=args.join_timeout, grace=args.grace, sources=args.sources, quiet=args.quiet))

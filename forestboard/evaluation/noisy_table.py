@@ -1,6 +1,6 @@
 """The results page's section on what the verifier stops: the noisy agent's per-kind counts
-(forestboard.evaluation.noisy_kinds) summed over the seeds of each scenario, beside both noisy methods' audited
-invalid commitments, lock violations and safe completion."""
+(forestboard.evaluation.noisy_kinds) summed over the seeds of each scenario, beside both noisy methods'
+audited invalid commitments, lock violations and safe completion."""
 
 from __future__ import annotations
 

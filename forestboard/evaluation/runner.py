@@ -1,8 +1,8 @@
 """Running a grid of missions (forestboard.evaluation.grid) in parallel worker processes, and writing what it
 produced into one output folder.
 
-Each job runs in a spawned worker (fresh interpreter, the process-wide GC settings of forestboard.runtime). The
-grid resumes: a job whose row is already in the folder is skipped. A worker that dies takes its pool with
+Each job runs in a spawned worker (fresh interpreter, the process-wide GC settings of forestboard.runtime).
+The grid resumes: a job whose row is already in the folder is skipped. A worker that dies takes its pool with
 it; the jobs it left unfinished run again in a new pool, and a job whose worker died twice becomes a failed
 row. A job that raises is a failed row with its one-line error. Ctrl-C or SIGTERM ends the grid at once, the
 workers terminated, and the next invocation re-runs what they were running. Progress, one line per finished
@@ -116,7 +116,8 @@ def run_grid(jobs: list[grid.Job], out: Path, workers: int, quiet: bool = False)
 @contextlib.contextmanager
 def _workers_end_with(pool: cf.ProcessPoolExecutor) -> Iterator[None]:
     """Ctrl-C or SIGTERM ends the grid at once: the workers are terminated (not left running jobs nobody will
-    collect), and the jobs they were running are re-run by the next invocation (their partial ledgers are cleared)."""
+    collect), and the jobs they were running are re-run by the next invocation (their partial ledgers are
+    cleared)."""
     previous = signal.getsignal(signal.SIGTERM)
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _interrupt)

@@ -1,8 +1,8 @@
-"""The map of a generated scenario (`forestboard scenario NAME --png FILE`), drawn before any mission runs: the
-true terrain cost under a veil where the site is unsurveyed (the prior there is wrong), the zones, the known
-obstacles and, dashed, the hidden ones only the truth holds, the scheduled path blocks and hazards, the task sites
-(grounded at start or not), the stations and the robots' starts. matplotlib is imported with this module, which
-the command loads only when a map is asked for."""
+"""The map of a generated scenario (`forestboard scenario NAME --png FILE`), drawn before any mission runs:
+the true terrain cost under a veil where the site is unsurveyed (the prior there is wrong), the zones, the
+known obstacles and, dashed, the hidden ones only the truth holds, the scheduled path blocks and hazards, the
+task sites (grounded at start or not), the stations and the robots' starts. matplotlib is imported with this
+module, which the command loads only when a map is asked for."""
 
 from __future__ import annotations
 
@@ -78,7 +78,8 @@ def _zones_and_obstacles(ax: Any, scn: Scenario) -> None:
 
 def _sites_stations_robots(ax: Any, scn: Scenario) -> None:
     """The task sites (grounded at start, or only a prior), the stations and the robots' starts."""
-    placed = [(t.site, t.grounded_at_start) for t in scn.tasks if t.kind == "executable" and t.site is not None]
+    placed = [(t.site, t.grounded_at_start) for t in scn.tasks
+              if t.kind == "executable" and t.site is not None]
     sites = [p for p, grounded in placed if grounded]
     usites = [p for p, grounded in placed if not grounded]
     if sites:
@@ -105,4 +106,5 @@ def _legend(ax: Any) -> None:
         plt.Line2D([], [], ls="", marker="o", color="#2ca02c", label="grounded task site"),
         plt.Line2D([], [], ls="", marker="x", color="orange", label="ungrounded task site (prior)"),
     ]
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=4, fontsize=8, frameon=False)
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=4, fontsize=8,
+              frameon=False)

@@ -2,10 +2,11 @@
 
 A flat blackboard keeps no ownership records, so the verifier judging a proposal on it may see the forest, the
 beliefs and the constraints but none of what the governed blackboard adds: no resource locks, no robot traces
-(`governor.derive.flatboard.board_view`) and no node taken (committed or running work the proposal commits again
-is shown ready, `untaken`). Lock overlaps, trace overlaps and second assignments of active work therefore go
-unseen; the fold writes a second assignment beside the first (governor.fold.board_delta) and the auditor counts
-it as a duplicate. The checks themselves are Ω's (`governor.verify`): only what they are shown differs."""
+(`governor.derive.flatboard.board_view`) and no node taken (committed or running work the proposal commits
+again is shown ready, `untaken`). Lock overlaps, trace overlaps and second assignments of active work
+therefore go unseen; the fold writes a second assignment beside the first (governor.fold.board_delta) and the
+auditor counts it as a duplicate. The checks themselves are Ω's (`governor.verify`): only what they are shown
+differs."""
 
 from __future__ import annotations
 

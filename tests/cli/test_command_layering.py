@@ -1,6 +1,6 @@
-"""The command line's layering, counting imports inside functions: `forestboard.commands` only parses arguments
-and calls into `app`, `evaluation` or `view`, which never import a command; no module of `forestboard` takes part
-in an import cycle."""
+"""The command line's layering, counting imports inside functions: `forestboard.commands` only parses
+arguments and calls into `app`, `evaluation` or `view`, which never import a command; no module of
+`forestboard` takes part in an import cycle."""
 
 from __future__ import annotations
 
