@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -28,7 +29,7 @@ from replay.views import MissionView, ViewError, build_view
 
 if TYPE_CHECKING:
     from ledger.trust import SealVerifier
-    from replay.authorship import SealWalk
+    from replay.authorship import Authorship, SealWalk
 
 EXIT_DAMAGED = 3
 
@@ -219,3 +220,52 @@ def _declared(store: MCAPStore) -> dict[str, Any]:
     if not isinstance(decl, MissionDeclared):
         return {}
     return {"stress": stress_of(decl), "hazards": hazards_of(decl)}
+
+
+@dataclass(frozen=True)
+class Replayed:
+    """What `forestboard replay` found: the summary it prints, the rebuild, the authorship (None without a
+    key), the seals the ledger holds by key, and the damage in one line (None when the ledger is valid)."""
+
+    summary: dict[str, Any]
+    rebuilt: Rebuilt
+    authorship: Authorship | None
+    held: dict[str, int]
+    damage: str | None
+
+
+def replay_ledger(path: str, to: int | None, use_snapshots: bool, verifier: SealVerifier | None) -> Replayed:
+    """Verify the chain of the ledger at `path` (and its authorship with `verifier`) and rebuild it at `to`."""
+    from ledger.chain import verify_chain
+
+    store, rec = open_for_reading(path)
+    with store:
+        held = store.seal_keys()
+        walk = seal_walk(store, verifier)
+        check = verify_chain(walk.watch(store.read()) if walk is not None else store.read())
+        result = rebuilt_or_error(path, rec, store, to, use_snapshots)
+    authorship = walk.result(check.valid_count) if walk is not None else None
+    first_bad = rec.first_bad_seq if rec.first_bad_seq is not None else check.first_bad_seq
+    if first_bad is None and not result.valid:
+        first_bad = result.first_bad_seq
+    valid = first_bad is None and result.valid
+    summary = {
+        "events": rec.intact_events if rec.first_bad_seq is not None else check.valid_count,
+        "version": result.version,
+        "head_hash": result.head_hash,
+        "state_digest": result.state_digest,
+        "valid": valid,
+        "first_bad_seq": first_bad,
+        "authorship": authorship.as_dict() if authorship is not None else _unchecked(held),
+    }
+    damage = None
+    if not valid:
+        reason = check.reason if check.first_bad_seq is not None else result.reason
+        damage = damage_line(path, rec) if rec.first_bad_seq is not None else (
+            f"{path}: ledger invalid at seq {first_bad}: {reason}; {first_bad} events intact")
+    return Replayed(summary, result, authorship, held, damage)
+
+
+def _unchecked(held: dict[str, int]) -> dict[str, Any]:
+    """The authorship entry of a replay without a key: the seals held, unchecked."""
+    return {"checked": False, "seals": sum(held.values()), "keys": sorted(held)}

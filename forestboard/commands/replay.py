@@ -16,7 +16,7 @@ from forestboard.app.ledgerio import (
     damaged,
     open_for_reading,
     rebuilt_or_error,
-    seal_walk,
+    replay_ledger,
     sidecar_time,
     trusted_key,
     valid_state,
@@ -110,29 +110,8 @@ def _register_diff(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
 
 
 def _replay(args: argparse.Namespace) -> int:
-    from ledger.chain import verify_chain
-
-    verifier = trusted_key(args.keys, args.pubkey)
-    store, rec = open_for_reading(args.ledger)
-    with store:
-        held = store.seal_keys()
-        walk = seal_walk(store, verifier)
-        check = verify_chain(walk.watch(store.read()) if walk is not None else store.read())
-        result = rebuilt_or_error(args.ledger, rec, store, args.to, not args.no_snapshots)
-    authorship = walk.result(check.valid_count) if walk is not None else None
-    first_bad = rec.first_bad_seq if rec.first_bad_seq is not None else check.first_bad_seq
-    if first_bad is None and not result.valid:
-        first_bad = result.first_bad_seq
-    valid = first_bad is None and result.valid
-    out = {
-        "events": rec.intact_events if rec.first_bad_seq is not None else check.valid_count,
-        "version": result.version,
-        "head_hash": result.head_hash,
-        "state_digest": result.state_digest,
-        "valid": valid,
-        "first_bad_seq": first_bad,
-        "authorship": authorship.as_dict() if authorship is not None else _unchecked(held),
-    }
+    found = replay_ledger(args.ledger, args.to, not args.no_snapshots, trusted_key(args.keys, args.pubkey))
+    out, result, authorship = found.summary, found.rebuilt, found.authorship
     for note in result.snapshots_ignored:
         print(f"warning: {note} (ignored)", file=sys.stderr)
     if args.json:
@@ -143,26 +122,14 @@ def _replay(args: argparse.Namespace) -> int:
         print(f"head hash    {out['head_hash']}")
         print(f"state digest {out['state_digest']}")
         print(f"snapshot     {result.snapshot_used if result.snapshot_used is not None else 'none (full fold)'}")
-        print(f"valid        {'yes' if valid else 'NO'}")
-        print(_authorship_line(authorship, held))
+        print(f"valid        {'yes' if out['valid'] else 'NO'}")
+        print(_authorship_line(authorship, found.held))
     if authorship is not None and not authorship.proven:
         print(f"forestboard replay: {args.ledger}: authorship not proven: {authorship.reason}", file=sys.stderr)
-    if not valid:
-        if rec.first_bad_seq is not None:
-            print(f"forestboard replay: {damage_line(args.ledger, rec)}", file=sys.stderr)
-        else:
-            reason = check.reason if check.first_bad_seq is not None else result.reason
-            print(
-                f"forestboard replay: {args.ledger}: ledger invalid at seq {first_bad}: {reason}; "
-                f"{first_bad} events intact",
-                file=sys.stderr,
-            )
+    if found.damage is not None:
+        print(f"forestboard replay: {found.damage}", file=sys.stderr)
         return EXIT_DAMAGED
     return 0 if authorship is None or authorship.proven else EXIT_DAMAGED
-
-
-def _unchecked(held: dict[str, int]) -> dict[str, Any]:
-    return {"checked": False, "seals": sum(held.values()), "keys": sorted(held)}
 
 
 def _authorship_line(authorship: Authorship | None, held: dict[str, int]) -> str:
