@@ -43,8 +43,8 @@ def write(path: str, n: int) -> float:
                 batch = []
         if batch:
             j.append(batch, 0)
-        epoch, tick = j.state.clock.epoch, j.state.clock.tick
-        robots = sorted(j.state.board.robots)
+        epoch, tick = j.declared.clock.epoch, j.declared.clock.tick
+        robots = sorted(j.declared.board.robots)
         while j.state.version < n:
             epoch += 1
             tick += 10

@@ -29,12 +29,14 @@ def energy_drawn(ledger: Path) -> float:
     """Σ (capacity − last reported energy) over the declared robots."""
     from ledger import open_ledger  # noqa: PLC0415 - the project is imported from ROOT, set above
     from replay.rebuild import rebuild  # noqa: PLC0415
+    from governor.state.state import State  # noqa: PLC0415
 
     store, _ = open_ledger(ledger)
     try:
         state = rebuild(store).state
     finally:
         store.close()
+    assert isinstance(state, State), "the ledger declares no mission"
     return sum(r.capacity - r.energy for r in state.board.robots.values())
 
 

@@ -16,15 +16,15 @@ import msgspec
 
 from governor.fold.evolve import initial_state
 from governor.fold.ledger_fold import LedgerFold
-from governor.state.state import State, decode_state, state_digest
+from governor.state.state import State, Undeclared, decode_state, state_digest
 from ledger import GENESIS_HASH, LedgerStore, Snapshot
 from replay.errors import VersionOutOfRange
 
 
 class Rebuilt(msgspec.Struct, kw_only=True):
-    """The outcome of a rebuild: the state at `version` (or the last good version before damage)."""
+    """The outcome of a rebuild: the state at `version` (or the last good version before damage; Undeclared at 0)."""
 
-    state: State
+    state: State | Undeclared
     version: int
     head_hash: str
     state_digest: str
@@ -83,7 +83,7 @@ def _trust(snap: Snapshot) -> tuple[State | None, str]:
 
 def _fold_range(
     store: LedgerStore,
-    state: State,
+    state: State | Undeclared,
     start_hash: str,
     start: int,
     stop: int,

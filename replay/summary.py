@@ -6,25 +6,25 @@ from __future__ import annotations
 
 from typing import Any
 
-from governor.state.state import State, node_counts, state_digest
+from governor.state.state import State, Undeclared, node_counts, state_digest
 
 
-def ect_summary_of(state: State) -> dict[str, Any] | None:
-    """The ECT summary for this version (None before the mission is declared)."""
-    if state.mission is None:
-        return None
+def ect_summary_of(state: State) -> dict[str, Any]:
+    """The ECT summary for this version."""
     from governor.derive.ect import derive_ect, ect_summary
 
     return ect_summary(derive_ect(state))
 
 
-def audit_summary(state: State) -> dict[str, Any]:
-    """The audit view of a state, JSON-ready."""
+def audit_summary(state: State | Undeclared) -> dict[str, Any]:
+    """The audit view of a state, JSON-ready (only the version and digest before the mission is declared)."""
+    if isinstance(state, Undeclared):
+        return {"version": state.version, "state_digest": state_digest(state), "mission": None}
     m = state.mission
     return {
         "version": state.version,
         "state_digest": state_digest(state),
-        "mission": None if m is None else {"id": m.mission, "scenario": m.scenario, "seed": m.seed, "method": m.method},
+        "mission": {"id": m.mission, "scenario": m.scenario, "seed": m.seed, "method": m.method},
         "epoch": state.clock.epoch,
         "tick": state.clock.tick,
         "ended": state.clock.ended,

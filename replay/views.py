@@ -33,7 +33,7 @@ from governor.fold.evolve import initial_state
 from governor.fold.ledger_fold import LedgerFold
 from governor.model import LIVE_CONSTRAINT, Constraint, ConstraintStatus, NodeState, Trigger
 from governor.proposals import BlackboardDelta, Proposal
-from governor.state.state import State
+from governor.state.state import State, Undeclared
 from ledger import Envelope
 from replay.errors import ReplayError
 
@@ -211,7 +211,7 @@ class _Collector:
         self.closed: set[str] = set()
         self.state: State | None = None
 
-    def before(self, seq: int, event: Event, state: State) -> None:
+    def before(self, seq: int, event: Event, state: State | Undeclared) -> None:
         return None
 
     def after(self, seq: int, event: Event, state: State, before: object) -> None:

@@ -96,7 +96,7 @@ def test_imports_respect_the_layering(path: Path) -> None:
 # The size rule (≲400 lines a module, ≲60 lines a function) holds for every module of the project. The rooms
 # that still break it are listed with their size today: they may shrink, never grow, and leave the list once split.
 OVERSIZED_MODULES = {
-    "governor/fold/evolve.py": 564, "ledger/mcap_store.py": 504, "peers/robot/robot.py": 457,
+    "ledger/mcap_store.py": 504, "peers/robot/robot.py": 457,
     "sim2d/world/world.py": 602,
 }
 OVERSIZED_FUNCTIONS = {

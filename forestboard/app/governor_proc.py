@@ -61,8 +61,8 @@ def run_governor(args: argparse.Namespace) -> int:
     try:
         service.start()
         t0 = time.monotonic()
-        if not journal.state.clock.ended and not _a_robot_joins(bus, journal, args.join_timeout):
-            print(f"forestboard governor: no robot of mission {journal.state.mission.mission} joined within "  # type: ignore[union-attr]
+        if not journal.declared.clock.ended and not _a_robot_joins(bus, journal, args.join_timeout):
+            print(f"forestboard governor: no robot of mission {journal.declared.mission.mission} joined within "
                   f"{args.join_timeout:g} s (--join-timeout); {path} holds {journal.state.version} event(s), "
                   f"continue it with --resume", file=sys.stderr)
             return NO_ROBOT_EXIT
@@ -80,7 +80,7 @@ def _a_robot_joins(bus: Any, journal: Journal, timeout: float) -> bool:
     """Whether a robot of the mission announces itself (its liveliness token) within `timeout` seconds."""
     from governor import keyspace as keys
 
-    s = journal.state
+    s = journal.declared
     robots = {rid for rid, r in s.board.robots.items() if r.status != "lost"}
     joined = threading.Event()
 
@@ -88,7 +88,7 @@ def _a_robot_joins(bus: Any, journal: Journal, timeout: float) -> bool:
         if alive and key.rsplit("/", 1)[-1] in robots:
             joined.set()
 
-    watch = bus.watch_alive(keys.alive_expr(s.mission.mission), seen)  # type: ignore[union-attr]
+    watch = bus.watch_alive(keys.alive_expr(s.mission.mission), seen)
     try:
         return joined.wait(timeout)
     finally:
@@ -120,6 +120,7 @@ def _governor_bus(args: argparse.Namespace) -> tuple[Any, Any]:
 def _open_journal(args: argparse.Namespace, path: Path, scn: Scenario, meth: Method) -> tuple[Journal, MCAPStore]:
     """The governor's journal: a resumed ledger refolded to its intact head, or a new one holding the declaration."""
     from governor.service.journal import Journal, ledger_schema
+    from governor.state.state import State
     from ledger import MCAPStore
     from peers.convert import declare
     from replay.rebuild import rebuild
@@ -131,8 +132,8 @@ def _open_journal(args: argparse.Namespace, path: Path, scn: Scenario, meth: Met
         if not result.valid or state.version != store.head().count:
             store.close()
             raise UserError(f"{path}: cannot resume: {result.reason or 'the ledger does not fold to its head'}")
-        m = state.mission
-        if m is None or (m.scenario, m.seed, m.method) != (args.scenario, args.seed, args.method):
+        if not isinstance(state, State) or (state.mission.scenario, state.mission.seed, state.mission.method) != (
+                args.scenario, args.seed, args.method):
             store.close()
             raise UserError(f"{path}: the ledger is not a {args.scenario}/seed {args.seed}/{args.method} mission")
         _same_declaration(store, path, args)

@@ -12,6 +12,9 @@ import sys
 from typing import Any
 
 from forestboard.app.ledgerio import EXIT_DAMAGED, open_for_reading
+from governor.state.books import Books
+from governor.state.clock import Clock
+from governor.state.state import State
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -42,27 +45,33 @@ def _info(args: argparse.Namespace) -> int:
         snapshots = [v for v, _ in store.snapshots() if v <= store.head().count]
         seals = store.seal_keys()
         decl = _declaration(store)
-    state, m = result.state, result.state.mission
+    state = result.state
+    if isinstance(state, State):  # before the declaration (an empty or damaged ledger) every count is zero
+        m = state.mission
+        mission: dict[str, Any] | None = {"id": m.mission, "scenario": m.scenario, "seed": m.seed,
+                                          "method": m.method, **decl}
+        tick_s, clock, books, robots, nodes = m.params.tick_s, state.clock, state.books, state.board.robots, \
+            state.forest.nodes
+    else:
+        mission, tick_s, clock, books, robots, nodes = None, 1.0, Clock(), Books(), {}, {}
     bad = rec.first_bad_seq if rec.first_bad_seq is not None else result.first_bad_seq
     reason = rec.reason if rec.first_bad_seq is not None else result.reason
-    tick_s = m.params.tick_s if m is not None else 1.0
     out: dict[str, Any] = {
         "path": args.ledger,
         "size_bytes": os.path.getsize(args.ledger),
-        "mission": None if m is None else {"id": m.mission, "scenario": m.scenario, "seed": m.seed,
-                                           "method": m.method, **decl},
-        "simulated_s": state.clock.tick * tick_s,
-        "ticks": state.clock.tick,
-        "epochs": state.books.epochs,
-        "ended": state.clock.ended,
+        "mission": mission,
+        "simulated_s": clock.tick * tick_s,
+        "ticks": clock.tick,
+        "epochs": books.epochs,
+        "ended": clock.ended,
         "events": facts.events,
         "events_per_kind": facts.kinds,
-        "commits": state.books.commits,
+        "commits": books.commits,
         "verdicts": facts.verdicts,
         "verdicts_rejected": facts.proposals_rejected,
-        "robots": sorted(state.board.robots),
-        "nodes": len(state.forest.nodes),
-        "executable_nodes": sum(1 for n in state.forest.nodes.values() if n.executable),
+        "robots": sorted(robots),
+        "nodes": len(nodes),
+        "executable_nodes": sum(1 for n in nodes.values() if n.executable),
         "snapshots": {"count": len(snapshots), "versions": snapshots},
         "head_hash": result.head_hash,
         "signed_by": {"checked": False, "seals": sum(seals.values()), "keys": dict(sorted(seals.items()))},

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 from forestboard.errors import UserError
 from forestboard.app.ledgerio import EXIT_DAMAGED, answerable, damage_line, damaged, open_for_reading
+from governor.state.state import State
 
 if TYPE_CHECKING:
     from ledger import MCAPStore, Recovery
@@ -234,17 +235,18 @@ def _audit(args: argparse.Namespace) -> int:
             return _print_metrics(args, store, result)
         history = node_history(store, args.node, result.version) if args.node else None
         events = _events(store, result.version) if args.json or args.proposal else None
-    if args.node and args.node not in result.state.forest.nodes and not history:
+    nodes = result.state.forest.nodes if isinstance(result.state, State) else {}  # none before the declaration
+    if args.node and args.node not in nodes and not history:
         raise UserError(f"no node {args.node!r} at version {result.version} (list them with --nodes)")
     if args.proposal:
         return _print_proposal(args, events or [])
     out = audit_summary(result.state)
     if args.nodes:
-        out["node_list"] = node_list(result.state)
+        out["node_list"] = node_list(result.state) if isinstance(result.state, State) else {}
     if events is not None:
         out["sources"] = accounts(events)
     if history is not None:
-        node = result.state.forest.nodes.get(args.node)
+        node = nodes.get(args.node)
         out["node"] = {
             "id": args.node,
             "state": node.state.value if node else None,
@@ -365,6 +367,8 @@ def _diff(args: argparse.Namespace) -> int:
         hi = _valid_state(args.ledger, rec, store, max(args.v1, args.v2))
         lo = _rebuild(args.ledger, rec, store, min(args.v1, args.v2))
     a, b = (lo, hi) if args.v1 <= args.v2 else (hi, lo)
+    if not (isinstance(a.state, State) and isinstance(b.state, State)):
+        raise UserError("version 0 is before the mission's declaration: diff from version 1")
     out = diff_states(a.state, b.state)
     if args.json:
         print(json.dumps(out, default=str))

@@ -150,6 +150,6 @@ class DecisionCycle:
         idle = epoch - s.books.progress_epoch
         if not active and idle >= self.policy.stall_epochs:
             return f"stalled: no progress for {idle} epochs"
-        if s.mission is not None and epoch >= s.mission.params.max_epochs:
+        if epoch >= s.mission.params.max_epochs:
             return "epoch limit reached"
         return None

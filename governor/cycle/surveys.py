@@ -81,7 +81,7 @@ def _survey(s: State, node: Node) -> Proposal | None:
     changes: tuple[NodeChange, ...] = ()
     if last is not None and last.state is not NodeState.COMPLETED:
         anchor = last.contract.anchor
-        stale = last.state is NodeState.READY and anchor is not None and s.mission is not None and (
+        stale = last.state is NodeState.READY and anchor is not None and (
             s.clock.tick - anchor.earliest >= SURVEY_STALE_EPOCHS * s.mission.params.epoch_ticks)
         if not stale:
             return None

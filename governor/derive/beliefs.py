@@ -396,5 +396,5 @@ def path_cost(
     reason, e, t = travel(state, path, beta, cache)
     if reason is not None and math.isnan(e):
         raise ValueError(reason)
-    tick_s = state.mission.params.tick_s if state.mission is not None else 1.0
+    tick_s = state.mission.params.tick_s
     return robot.eta_e * e, to_ticks(robot.eta_t * t, tick_s)

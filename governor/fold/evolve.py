@@ -5,12 +5,13 @@ No I/O, no clock, no randomness, no dependence on dict order. Each event type ha
 the parts it changes through a `Draft` (governor.fold.draft: typed copy-on-write per part); the forest's
 transitions live in governor.fold.forest_delta and a commit's ΔB in governor.fold.board_delta. An event that does
 not apply (unknown node, illegal trigger, duplicate commit...) raises a GovernorError and the Draft must be
-discarded; `evolve` and `fold` therefore never return a half-applied state."""
+discarded; `evolve` and `fold` therefore never return a half-applied state. The first event of a ledger is folded
+by `declare`, which turns the `Undeclared` genesis into a State; `apply` folds every later one."""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from typing import Any
+from typing import Any, overload
 
 import msgspec
 
@@ -42,33 +43,38 @@ from governor.fold.forest_delta import apply_forest_delta, insert, refresh_ready
 from governor.model import NodeSpec, NodeState, Trigger
 from governor.proposals import ForestDelta
 from governor.state.belief import observe_terrain, terrain_problem
-from governor.state.state import Mission, RepairRecord, RobotRecord, State
+from governor.state.state import Mission, RepairRecord, RobotRecord, State, Undeclared
 
 replace = msgspec.structs.replace
 
 
 def apply(d: Draft, event: Event) -> None:
-    """Apply one event to `d` in place (raises GovernorError if it does not apply)."""
+    """Apply one event to the declared state `d` in place (raises GovernorError if it does not apply)."""
     s = d.state
-    handler = _HANDLERS.get(type(event))
-    if handler is not None and s.mission is not None and not s.clock.ended:
-        handler(d, event)
-    elif isinstance(event, MissionDeclared):
-        if s.mission is not None:
-            raise UndeclaredMission("mission-declared", "the mission is already declared")
-        _declare(d, event)
-    elif s.mission is None:
-        raise UndeclaredMission(event_kind(event), "no mission declared yet")
-    elif s.clock.ended:
+    if isinstance(event, MissionDeclared):
+        raise UndeclaredMission("mission-declared", "the mission is already declared")
+    if s.clock.ended:
         raise NotApplicable(event_kind(event), "the mission has ended")
-    else:
+    handler = _HANDLERS.get(type(event))
+    if handler is None:
         raise NotApplicable(event_kind(event), "no transition for this event type")
+    handler(d, event)
     s.version += 1
 
 
+def declare(genesis: Undeclared, event: Event) -> State:
+    """The State the declaration makes of the undeclared ledger (UndeclaredMission for any other first event)."""
+    if not isinstance(event, MissionDeclared):
+        raise UndeclaredMission(event_kind(event), "no mission declared yet")
+    mission = Mission(mission=event.mission, scenario=event.scenario, seed=event.seed, method=event.method,
+                      params=event.params, blackboard=event.blackboard)
+    d = Draft(State(mission=mission, version=genesis.version))
+    _declare(d, event)
+    d.state.version += 1
+    return d.freeze()
+
+
 def _declare(d: Draft, e: MissionDeclared) -> None:
-    d.state.mission = Mission(mission=e.mission, scenario=e.scenario, seed=e.seed, method=e.method,
-                              params=e.params, blackboard=e.blackboard)
     d.belief.part().world = e.world
     robots = d.board.robots()
     for r in e.robots:
@@ -296,21 +302,37 @@ _HANDLERS: dict[type, Callable[[Draft, Any], None]] = {
 }
 
 
-def evolve(state: State, event: Event) -> State:
+def evolve(state: State | Undeclared, event: Event) -> State:
     """The state after `event` (a new State; `state` is untouched). GovernorError if the event does not apply."""
+    if isinstance(state, Undeclared):
+        return declare(state, event)
     d = Draft(state)
     apply(d, event)
     return d.freeze()
 
 
-def fold(state: State, events: Iterable[Event]) -> State:
-    """evolve over a sequence of events, copying each dict at most once."""
+@overload
+def fold(state: State, events: Iterable[Event]) -> State: ...
+
+
+@overload
+def fold(state: State | Undeclared, events: Iterable[Event]) -> State | Undeclared: ...
+
+
+def fold(state: State | Undeclared, events: Iterable[Event]) -> State | Undeclared:
+    """evolve over a sequence of events, copying each part and dict at most once (`state` itself if there are none)."""
+    it = iter(events)
+    if isinstance(state, Undeclared):
+        first = next(it, None)
+        if first is None:
+            return state
+        state = declare(state, first)
     d = Draft(state)
-    for e in events:
+    for e in it:
         apply(d, e)
     return d.freeze()
 
 
-def initial_state() -> State:
+def initial_state() -> Undeclared:
     """The state before any event: no mission declared."""
-    return State()
+    return Undeclared()

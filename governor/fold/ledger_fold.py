@@ -26,8 +26,8 @@ import msgspec
 from governor.errors import BadEnvelope, GovernorError
 from governor.events import EVENT_DECODER, EVENT_KIND_OF, Event, decode_event
 from governor.fold.draft import Draft
-from governor.fold.evolve import apply
-from governor.state.state import State
+from governor.fold.evolve import apply, declare
+from governor.state.state import State, Undeclared
 from ledger import GENESIS_HASH, Envelope
 from ledger.chain import ChainVerifier
 
@@ -113,7 +113,7 @@ class EnvelopeReader:
 class FoldObserver(Protocol):
     """Sees the state just before and just after each event of a fold."""
 
-    def before(self, seq: int, event: Event, state: State) -> object: ...
+    def before(self, seq: int, event: Event, state: State | Undeclared) -> object: ...
 
     def after(self, seq: int, event: Event, state: State, before: object) -> None: ...
 
@@ -121,11 +121,12 @@ class FoldObserver(Protocol):
 class LedgerFold:
     """Envelopes → events → `evolve`, from a state at its head; stops at the first envelope that fails."""
 
-    __slots__ = ("reader", "draft")
+    __slots__ = ("reader", "genesis", "draft")
 
-    def __init__(self, state: State, start_hash: str = GENESIS_HASH) -> None:
+    def __init__(self, state: State | Undeclared, start_hash: str = GENESIS_HASH) -> None:
         self.reader = EnvelopeReader(start_hash, state.version)
-        self.draft = Draft(state)
+        self.genesis = state if isinstance(state, Undeclared) else Undeclared()  # folded from until a declaration
+        self.draft = Draft(state) if isinstance(state, State) else None
 
     @property
     def failure(self) -> tuple[int, str] | None:
@@ -139,13 +140,18 @@ class LedgerFold:
 
     def run(self, envelopes: Iterable[Envelope], observer: FoldObserver | None = None) -> bool:
         """Fold `envelopes` on; False once an envelope failed (see `failure`)."""
-        reader, draft = self.reader, self.draft
+        reader = self.reader
         if reader.failure is not None:
             return False  # the fold ended at a bad envelope; nothing after it folds
         for env, event in reader.events(envelopes):
-            mark = observer.before(env.seq, event, draft.state) if observer is not None else None
+            draft = self.draft
+            now = self.genesis if draft is None else draft.state
+            mark = observer.before(env.seq, event, now) if observer is not None else None
             try:
-                apply(draft, event)
+                if draft is None:
+                    draft = self.draft = Draft(declare(self.genesis, event))
+                else:
+                    apply(draft, event)
             except GovernorError as err:
                 reader.refuse(env, f"seq {env.seq}: event does not apply: {err}")
                 return False
@@ -153,9 +159,9 @@ class LedgerFold:
                 observer.after(env.seq, event, draft.state, mark)
         return reader.failure is None
 
-    def state(self) -> State:
+    def state(self) -> State | Undeclared:
         """The folded state (after a failed apply the refused event may be half-applied: fold the prefix again)."""
-        return self.draft.freeze()
+        return self.genesis if self.draft is None else self.draft.freeze()
 
 
 def _chunks(items: Iterable[Envelope], size: int) -> Iterator[list[Envelope]]:

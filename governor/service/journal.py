@@ -17,11 +17,10 @@ from collections.abc import Sequence
 import msgspec
 
 from governor.codec import canonical
-from governor.errors import VersionMismatch
+from governor.errors import UndeclaredMission, VersionMismatch
 from governor.events import AnyEvent, Event, event_kind
-from governor.fold.draft import Draft
-from governor.fold.evolve import apply, initial_state
-from governor.state.state import State, state_bytes, state_digest
+from governor.fold.evolve import fold, initial_state
+from governor.state.state import State, Undeclared, state_bytes, state_digest
 from ledger import LedgerBatch, LedgerStore, PendingEvent, Snapshot, batch_schema
 
 
@@ -30,7 +29,7 @@ class Journal:
 
     def __init__(self, store: LedgerStore, state: State | None = None, *, snapshot_every: int = 1000) -> None:
         self.store = store
-        self.state = state if state is not None else initial_state()
+        self.state: State | Undeclared = state if state is not None else initial_state()
         self.head = store.head().hash
         self.snapshot_every = snapshot_every
         if self.state.version != store.head().count:
@@ -38,12 +37,17 @@ class Journal:
 
     def append(self, events: Sequence[Event], log_time: int) -> LedgerBatch:
         """Fold, then durably append `events` as one batch; the live state advances only once they are stored."""
-        draft = Draft(self.state)
-        for e in events:
-            apply(draft, e)
-        return self.commit(events, draft.freeze(), log_time)
+        return self.commit(events, fold(self.state, events), log_time)
 
-    def commit(self, events: Sequence[Event], state_after: State, log_time: int) -> LedgerBatch:
+    @property
+    def declared(self) -> State:
+        """The folded state of the declared mission (UndeclaredMission while the ledger declares none)."""
+        state = self.state
+        if isinstance(state, Undeclared):
+            raise UndeclaredMission("journal", "no mission declared yet")
+        return state
+
+    def commit(self, events: Sequence[Event], state_after: State | Undeclared, log_time: int) -> LedgerBatch:
         """Append events the caller already folded (the decision cycle's Draft): `state_after` must be
         fold(self.state, events); its version is checked, its contents are trusted. Returns the sealed batch with
         the bytes the store framed, which is what the governor publishes."""
@@ -62,12 +66,13 @@ class Journal:
         return sealed
 
     def snapshot(self) -> Snapshot:
-        """Store a snapshot of the current state."""
+        """Store a snapshot of the current state (UndeclaredMission before the declaration)."""
+        state = self.declared
         snap = Snapshot(
-            version=self.state.version,
+            version=state.version,
             head_hash=self.head,
-            state_digest=state_digest(self.state),
-            state=msgspec.Raw(state_bytes(self.state)),
+            state_digest=state_digest(state),
+            state=msgspec.Raw(state_bytes(state)),
         )
         self.store.put_snapshot(snap)
         return snap

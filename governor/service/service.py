@@ -48,6 +48,7 @@ from governor.errors import BadConfiguration
 from governor.events import EpochEnded, EpochStarted, MissionDeclared, decode_event
 from governor.service.inbox import QUEUE_BOUND, REJECTS_RECORDED, Inbox, InputQueue
 from governor.service.journal import Journal
+from governor.state.state import Undeclared
 from ledger import Envelope
 from ledger.trust import Seal, Signer
 
@@ -87,7 +88,7 @@ class GovernorService:
         if mode not in ("lockstep", "realtime"):
             raise BadConfiguration(f"mode must be lockstep or realtime, not {mode!r}")
         state = journal.state
-        if state.mission is None:
+        if isinstance(state, Undeclared):
             raise BadConfiguration("the journal holds no declared mission")
         self.bus, self.journal, self.cycle = bus, journal, cycle
         self.mission = state.mission.mission
@@ -157,16 +158,16 @@ class GovernorService:
         """Epochs until MissionEnded (the caller closes the service)."""
         self._await_robots()
         pending = self._open_epoch_on_resume()
-        while not self.journal.state.clock.ended:
+        while not self.journal.declared.clock.ended:
             if pending is None:
-                s = self.journal.state
-                tick = (s.clock.epoch + 1) * s.mission.params.epoch_ticks  # type: ignore[union-attr]
+                s = self.journal.declared
+                tick = (s.clock.epoch + 1) * s.mission.params.epoch_ticks
                 events, st = self.cycle.open_epoch(s, tick)
                 envs = self.journal.commit(events, st, self._log_time(tick))
                 self._publish(envs)
             pending = None
             inbox = self._collect()
-            s = self.journal.state
+            s = self.journal.declared
             lost = tuple(sorted(self._lost_now()))
             inputs = EpochInputs(
                 reports=inbox.reports,
@@ -174,7 +175,7 @@ class GovernorService:
                 rejected=inbox.all_rejected(),
                 answered=inbox.agent_answers(),
                 proposals=inbox.sorted_proposals(),
-                tick_end=s.clock.tick + s.mission.params.epoch_ticks - 1,  # type: ignore[union-attr]
+                tick_end=s.clock.tick + s.mission.params.epoch_ticks - 1,
             )
             events, st = self.cycle.close_epoch(s, inputs)
             envs = self.journal.commit(events, st, self._log_time(s.clock.tick))
@@ -183,12 +184,12 @@ class GovernorService:
                 self.on_progress(self._progress(lost))
 
     def _log_time(self, tick: int) -> int:
-        s = self.journal.state
-        return int(round(tick * s.mission.params.tick_s * 1e9))  # type: ignore[union-attr]
+        s = self.journal.declared
+        return int(round(tick * s.mission.params.tick_s * 1e9))
 
     def _open_epoch_on_resume(self) -> int | None:
         """If the ledger ends inside an epoch, re-announce it and return its number."""
-        s = self.journal.state
+        s = self.journal.declared
         if s.clock.ended or s.books.epochs == 0:
             return None
         last_start = None
@@ -207,7 +208,7 @@ class GovernorService:
         """Wait (bounded) until every robot and declared source of the mission has announced itself. One not seen
         yet counts as gone since now, so one that never comes (died while a resumed governor was down) is lost
         after the grace period instead of being waited for, epoch after epoch."""
-        robots = {rid for rid, r in self.journal.state.board.robots.items() if r.status != "lost"}
+        robots = {rid for rid, r in self.journal.declared.board.robots.items() if r.status != "lost"}
         expected = robots | set(self.sources)
         now = self.clock()
         for pid in expected:
@@ -223,7 +224,7 @@ class GovernorService:
 
     def _lost_now(self) -> set[str]:
         now = self.clock()
-        s = self.journal.state
+        s = self.journal.declared
         return {r for r in self._gone_since
                 if self._gone(r, now) and r in s.board.robots and s.board.robots[r].status != "lost"}
 
@@ -233,7 +234,7 @@ class GovernorService:
         return {src for src in self.sources if not self._gone(src, now)}
 
     def _collect(self) -> Inbox:
-        s = self.journal.state
+        s = self.journal.declared
         epoch = s.clock.epoch
         inbox = Inbox(epoch=epoch)
         start = self.clock()
@@ -379,7 +380,7 @@ class GovernorService:
             inbox.said[source] = intake.agent_answered(source, epoch, answer.said, kept)
 
     def _progress(self, lost: tuple[str, ...]) -> Progress:
-        s = self.journal.state
+        s = self.journal.declared
         execs = [n for n in s.forest.nodes.values() if n.executable and not is_diagnostic(n.id)]
         return Progress(epoch=s.clock.epoch, completed=sum(1 for n in execs if n.state.value == "completed"),
                         executable=len(execs), commits=s.books.commits, rejections=sum(s.board.rejections.values()), lost=lost)

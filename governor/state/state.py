@@ -2,7 +2,9 @@
 
 `State` = mission (the declaration), clock (epoch, tick, ended), forest (F_t: `TaskForest`), board (B_t's live
 records: `Blackboard`), belief (B^world: `WorldBelief`, the prior plus the cells measured, blocked and seen since)
-and books (the governance bookkeeping: commits, repairs, refused inputs, counters). B_t in the appendix's seven
+and books (the governance bookkeeping: commits, repairs, refused inputs, counters). A ledger that declares no
+mission yet is `Undeclared`, a different type: the fold starts there and the declaration event makes the first
+State, so a State's mission is never missing and no reader of one checks for it. B_t in the appendix's seven
 record groups is the board plus the belief. Each part is a struct in its own module, with the functions that
 read it beside it; a reader names the part it reads (`state.forest.nodes`, `state.board.robots`), so which part an
 event touches is visible at every call site. The blackboard keeps *live* records; the full history of every
@@ -36,6 +38,7 @@ __all__ = [
     "RobotRecord",
     "State",
     "TaskRecord",
+    "Undeclared",
     "decode_state",
     "node_counts",
     "state_bytes",
@@ -52,11 +55,19 @@ class Mission(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=T
     blackboard: str | msgspec.UnsetType = msgspec.UNSET  # "flat" or UNSET (governed), from the declaration
 
 
-class State(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
-    """(F_t, B_t) at `version` (= number of events folded). Never mutate one outside `governor.fold.draft.Draft`."""
+class Undeclared(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """The ledger before its first event: no mission yet, so nothing but the version (0); its declaration makes a
+    State."""
 
     version: int = 0
-    mission: Mission | None = None
+
+
+class State(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
+    """(F_t, B_t) of a declared mission at `version` (= number of events folded). Never mutate one outside
+    `governor.fold.draft.Draft`."""
+
+    mission: Mission
+    version: int = 0
     clock: Clock = msgspec.field(default_factory=Clock)
     forest: TaskForest = msgspec.field(default_factory=TaskForest)
     board: Blackboard = msgspec.field(default_factory=Blackboard)
@@ -64,12 +75,12 @@ class State(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     books: Books = msgspec.field(default_factory=Books)
 
 
-def state_bytes(state: State) -> bytes:
+def state_bytes(state: State | Undeclared) -> bytes:
     """Canonical encoding of a state (the snapshot format)."""
     return canonical_state(state)
 
 
-def state_digest(state: State) -> str:
+def state_digest(state: State | Undeclared) -> str:
     """sha256 of the canonical encoding."""
     return hashlib.sha256(canonical_state(state)).hexdigest()
 

@@ -142,7 +142,7 @@ class Ctx:
     def __init__(self, p: Proposal, s: State, beta: float, cache: Derived | None) -> None:
         self.p, self.s, self.beta, self.cache = p, s, beta, cache
         self.idx: ConstraintIndex = constraint_index(s.board.constraints, s.clock.tick, cache)
-        self.tick_s = s.mission.params.tick_s if s.mission is not None else 1.0
+        self.tick_s = s.mission.params.tick_s
         (
             self.inserted, self.dup_insert, self.new_preds, self.tasks, self.dup_tasks, self.trace_adds,
             self.dup_traces, self.claims, self.dup_claims, self.trace_removed, self.locks_released, star,

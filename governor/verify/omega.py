@@ -62,7 +62,7 @@ def verify(
         pid = "?"
     try:
         if beta is None:
-            beta = state.mission.params.beta if state.mission is not None else 1.0
+            beta = state.mission.params.beta
         ctx = Ctx(proposal, state, float(beta), cache)
     except Exception as exc:  # noqa: BLE001 - Ω is total
         setup = _malformed(exc)

@@ -38,7 +38,7 @@ from governor.events import RESPONSE_CAP, Event
 from governor.fold.evolve import fold, initial_state
 from governor.messages import AgentSaid
 from governor.proposals import Proposal, delta_nodes
-from governor.state.state import State
+from governor.state.state import State, Undeclared
 from ledger.trust import SealVerifier
 from peers.sources.agent_view import build_view
 from peers.bus import Bus
@@ -157,7 +157,7 @@ class AgentClient(SourceRunner):
         self.t_propose = 0.0  # wall-clock of answering (view, model, reply): proposal time, never on the ledger
         self.backend = backend
         self.max_reply = max_reply
-        self.state: State = initial_state()
+        self.state: State | Undeclared = initial_state()
         self._pending: list[Event] = []
         self.asked = 0
 
@@ -166,10 +166,12 @@ class AgentClient(SourceRunner):
         self._pending.append(event)
 
     def current_state(self) -> State:
-        """The mission State at the replica's head (the pending events folded in)."""
+        """The mission State at the replica's head (the pending events folded in; asked once an epoch is open)."""
         if self._pending:
             events, self._pending = self._pending, []
             self.state = fold(self.state, events)
+        if isinstance(self.state, Undeclared):
+            raise ValueError("no mission declared yet")
         return self.state
 
     def _timed(self, view: SourceView) -> Answer:

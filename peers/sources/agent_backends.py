@@ -56,7 +56,7 @@ class ScriptedBackend:
     def ask(self, prompt: Prompt) -> Reply:
         s = prompt.state
         frontier = tuple(n["id"] for n in prompt.view["frontier"])
-        seed = self.seed if self.seed is not None else (s.mission.seed if s.mission is not None else 0)
+        seed = self.seed if self.seed is not None else s.mission.seed
         rng = np.random.default_rng([seed, zlib.crc32(prompt.source.encode()), prompt.epoch])
         agent = NoisyAgent(seed, share=self.share, per_epoch=1)
         agent.name, agent.rng = prompt.source, rng

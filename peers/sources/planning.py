@@ -36,9 +36,7 @@ FloatGrid = npt.NDArray[np.float64]
 
 
 def params_of(state: State) -> Params:
-    """The declared mission parameters (ValueError before the mission is declared)."""
-    if state.mission is None:
-        raise ValueError("no mission has been declared")
+    """The declared mission parameters."""
     return state.mission.params
 
 

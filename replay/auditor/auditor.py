@@ -89,7 +89,7 @@ from governor.fold.evolve import initial_state
 from governor.fold.ledger_fold import LedgerFold
 from governor.model import NodeState, Trigger
 from governor.proposals import TraceEntry
-from governor.state.state import State
+from governor.state.state import State, Undeclared
 from ledger import LedgerStore
 from replay.auditor.commitment import Commitment, overlap
 from replay.errors import AuditError
@@ -325,9 +325,9 @@ class _AuditRun:
         self.truth: Truth | None = None
         self.auditor: _Auditor | None = None
 
-    def before(self, seq: int, event: Event, state: State) -> object:
+    def before(self, seq: int, event: Event, state: State | Undeclared) -> object:
         """Start the audit at the declaration, then let the auditor look at the state before `event`."""
-        if self.auditor is None:
+        if isinstance(state, Undeclared):
             if not isinstance(event, MissionDeclared):
                 raise AuditError(f"seq {seq}: the ledger does not start with a mission declaration")
             scn = scenario_for(event) if self.scenario is None else self.scenario
@@ -335,6 +335,8 @@ class _AuditRun:
                 check_declaration(event, scn)
             self.decl, self.truth = event, Truth(scn)
             self.auditor = _Auditor(self.truth, event)
+            return None
+        assert self.auditor is not None
         return self.auditor.before(seq, event, state)
 
     def after(self, seq: int, event: Event, state: State, before: object) -> None:
@@ -360,7 +362,7 @@ def audit_ledger(
     reason = fold.failure[1] if fold.failure is not None else None
     version = fold.version
     decl, auditor, truth = run.decl, run.auditor, run.truth
-    if decl is None or auditor is None or truth is None:
+    if decl is None or auditor is None or truth is None or fold.draft is None:
         raise AuditError("the ledger holds no mission declaration")
     state = fold.draft.state
     auditor.actual_locks()

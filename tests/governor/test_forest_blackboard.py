@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 
 from governor.state.blackboard import ConstraintIndex
 from governor.derive.cache import Derived, constraint_index
+from governor.events import Params
 from governor.state.forest import Readiness, blocker, preds_done
 from governor.model import Constraint, ConstraintScope, ConstraintStatus, Contract, Node, NodeState
 
@@ -114,5 +115,7 @@ def test_records_keep_their_canonical_home_in_state() -> None:
     from governor.state import blackboard, state
 
     assert state.TaskRecord is blackboard.TaskRecord and state.Lock is blackboard.Lock
-    s = state.State(board=blackboard.Blackboard(locks={"r": (state.Lock(resource="r", node="n", holders=("a",), start=0, end=1),)}))
+    mission = state.Mission(mission="m", scenario="synthetic", seed=0, method="test", params=Params())
+    lock = state.Lock(resource="r", node="n", holders=("a",), start=0, end=1)
+    s = state.State(mission=mission, board=blackboard.Blackboard(locks={"r": (lock,)}))
     assert state.decode_state(state.state_bytes(s)) == s
