@@ -1,1 +1,2 @@
-"""The mission state's parts: the task forest, the governed blackboard, the world belief, and the State that composes them."""
+"""The mission state's parts (the task forest, the governed blackboard, the world belief, the clock and the books)
+and the State that composes them."""
