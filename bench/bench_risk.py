@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from ledger import open_ledger
+from governor.state.state import State
 from replay.rebuild import rebuild
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -34,6 +35,7 @@ def energy_drawn(ledger: Path) -> float:
         state = rebuild(store).state
     finally:
         store.close()
+    assert isinstance(state, State), "the ledger declares no mission"
     return sum(r.capacity - r.energy for r in state.board.robots.values())
 
 

@@ -280,7 +280,6 @@ def test_the_cycle_check_counts_imports_inside_functions() -> None:
 # The size rule (≲400 lines a module, ≲60 lines a function) holds for every module of the project and of bench/. The rooms
 # that still break it are listed with their size today: they may shrink, never grow, and leave the list once split.
 OVERSIZED_MODULES = {
-    "governor/fold/evolve.py": 564,
 }
 OVERSIZED_FUNCTIONS = {
 }

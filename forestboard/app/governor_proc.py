@@ -26,6 +26,7 @@ from governor import keyspace
 from governor.events import MissionDeclared, decode_event, hazards_of, stress_of
 from governor.service.journal import Journal, ledger_schema
 from governor.service.service import GovernorService
+from governor.state.state import State
 from ledger import CorruptLedger, LedgerError, MCAPStore, NotALedger
 from ledger.trust import Signer
 from peers.bus.zenoh import BusUnavailable, ConfigError, ZenohBus, zenoh_config
@@ -88,8 +89,8 @@ def run_governor(args: GovernorOptions) -> int:
     try:
         service.start()
         t0 = time.monotonic()
-        if not journal.state.clock.ended and not _a_robot_joins(bus, journal, args.join_timeout):
-            print(f"forestboard governor: no robot of mission {journal.state.mission.mission} joined within "  # type: ignore[union-attr]
+        if not journal.declared.clock.ended and not _a_robot_joins(bus, journal, args.join_timeout):
+            print(f"forestboard governor: no robot of mission {journal.declared.mission.mission} joined within "
                   f"{args.join_timeout:g} s (--join-timeout); {path} holds {journal.state.version} event(s), "
                   f"continue it with --resume", file=sys.stderr)
             return NO_ROBOT_EXIT
@@ -105,7 +106,7 @@ def run_governor(args: GovernorOptions) -> int:
 
 def _a_robot_joins(bus: Any, journal: Journal, timeout: float) -> bool:
     """Whether a robot of the mission announces itself (its liveliness token) within `timeout` seconds."""
-    s = journal.state
+    s = journal.declared
     robots = {rid for rid, r in s.board.robots.items() if r.status != "lost"}
     joined = threading.Event()
 
@@ -113,7 +114,7 @@ def _a_robot_joins(bus: Any, journal: Journal, timeout: float) -> bool:
         if alive and key.rsplit("/", 1)[-1] in robots:
             joined.set()
 
-    watch = bus.watch_alive(keyspace.alive_expr(s.mission.mission), seen)  # type: ignore[union-attr]
+    watch = bus.watch_alive(keyspace.alive_expr(s.mission.mission), seen)
     try:
         return joined.wait(timeout)
     finally:
@@ -148,8 +149,8 @@ def _open_journal(args: GovernorOptions, path: Path, scn: Scenario, meth: Method
         if not result.valid or state.version != store.head().count:
             store.close()
             raise UserError(f"{path}: cannot resume: {result.reason or 'the ledger does not fold to its head'}")
-        m = state.mission
-        if m is None or (m.scenario, m.seed, m.method) != (args.scenario, args.seed, args.method):
+        if not isinstance(state, State) or (state.mission.scenario, state.mission.seed, state.mission.method) != (
+                args.scenario, args.seed, args.method):
             store.close()
             raise UserError(f"{path}: the ledger is not a {args.scenario}/seed {args.seed}/{args.method} mission")
         _same_declaration(store, path, args)

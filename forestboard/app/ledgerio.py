@@ -20,6 +20,9 @@ from typing import TYPE_CHECKING, Any
 
 from forestboard.errors import UserError
 from governor.events import MissionDeclared, decode_event, hazards_of, stress_of
+from governor.state.books import Books
+from governor.state.clock import Clock
+from governor.state.state import State
 from ledger import LedgerError, MCAPStore, Recovery, open_ledger
 from ledger.errors import CorruptLedger, LedgerFileMissing, NotALedger
 from replay.errors import ReplayError, VersionOutOfRange
@@ -180,27 +183,33 @@ def ledger_info(path: str) -> dict[str, Any]:
         snapshots = [v for v, _ in store.snapshots() if v <= store.head().count]
         seals = store.seal_keys()
         decl = _declared(store)
-    state, m = result.state, result.state.mission
+    state = result.state
+    if isinstance(state, State):  # before the declaration (an empty or damaged ledger) every count is zero
+        m = state.mission
+        mission: dict[str, Any] | None = {"id": m.mission, "scenario": m.scenario, "seed": m.seed,
+                                          "method": m.method, **decl}
+        tick_s, clock, books = m.params.tick_s, state.clock, state.books
+        robots, nodes = state.board.robots, state.forest.nodes
+    else:
+        mission, tick_s, clock, books, robots, nodes = None, 1.0, Clock(), Books(), {}, {}
     bad = rec.first_bad_seq if rec.first_bad_seq is not None else result.first_bad_seq
     reason = rec.reason if rec.first_bad_seq is not None else result.reason
-    tick_s = m.params.tick_s if m is not None else 1.0
     out: dict[str, Any] = {
         "path": path,
         "size_bytes": os.path.getsize(path),
-        "mission": None if m is None else {"id": m.mission, "scenario": m.scenario, "seed": m.seed,
-                                           "method": m.method, **decl},
-        "simulated_s": state.clock.tick * tick_s,
-        "ticks": state.clock.tick,
-        "epochs": state.books.epochs,
-        "ended": state.clock.ended,
+        "mission": mission,
+        "simulated_s": clock.tick * tick_s,
+        "ticks": clock.tick,
+        "epochs": books.epochs,
+        "ended": clock.ended,
         "events": facts.events,
         "events_per_kind": facts.kinds,
-        "commits": state.books.commits,
+        "commits": books.commits,
         "verdicts": facts.verdicts,
         "verdicts_rejected": facts.proposals_rejected,
-        "robots": sorted(state.board.robots),
-        "nodes": len(state.forest.nodes),
-        "executable_nodes": sum(1 for n in state.forest.nodes.values() if n.executable),
+        "robots": sorted(robots),
+        "nodes": len(nodes),
+        "executable_nodes": sum(1 for n in nodes.values() if n.executable),
         "snapshots": {"count": len(snapshots), "versions": snapshots},
         "head_hash": result.head_hash,
         "signed_by": {"checked": False, "seals": sum(seals.values()), "keys": dict(sorted(seals.items()))},

@@ -242,7 +242,7 @@ def test_no_valid_proposal_means_no_commitment_and_the_epoch_still_closes() -> N
 def test_a_policy_without_robot_bids_takes_no_bid_and_still_records_the_agents_answer() -> None:
     run = Run(two_trees(), DecisionCycle(Policy(robot_bids=False), verify, repairer=ScopedRepairer()))
     s = run.open()
-    said = AgentAnswered(epoch=s.epoch, source="agent", view_digest="v", outcome="ok")
+    said = AgentAnswered(epoch=s.clock.epoch, source="agent", view_digest="v", outcome="ok")
     inputs = EpochInputs(reports={"r1": report(s, "r1", bid(s, "r1-a", "a", "r1"))}, answered=(said,))
     ev = run.close_inputs(inputs)
     assert of(ev, AgentAnswered) == [said] and len(of(ev, FeedbackRecorded)) == 1
