@@ -1,4 +1,4 @@
-"""The Zenoh key space (DESIGN.md), built in one place. `<m>` is the mission id, `<peer>` a participant id.
+"""The Zenoh key space (docs/design.md, Key space), built in one place. `<m>` is the mission id, `<peer>` a participant id.
 
 | key                          | writer                | what                                              |
 | fb/<m>/ledger                | governor only         | committed events, one batch per publication       |

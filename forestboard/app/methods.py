@@ -1,4 +1,4 @@
-"""Methods are configurations, not forks (DESIGN rule 9): a method names its proposal sources, its gate, its
+"""Methods are configurations, not forks (docs/design.md rule 9): a method names its proposal sources, its gate, its
 repair policy, its forest mode and its blackboard mode. `ours` is the paper's full method: robot bids + full Ω +
 bounded repair + evolving forest + governed blackboard.
 
@@ -7,7 +7,7 @@ The other rows of the evaluation (paper §4, Table "Baseline capability protocol
 - baselines `dart-dag`, `lip-lp`, `greedy`, `random`: their allocator (peers.sources.allocators) is the only proposal
   source (their policy takes no robot's bid as a candidate), the shared coarse gate (governor.gates.coarse) replaces
   Ω, and there is no ECT repair and no structural repair (repair "none": a lost or failed robot's active work goes
-  back to the frontier through the cycle's local release). Each computes its own candidates (DESIGN rule 14);
+  back to the frontier through the cycle's local release). Each computes its own candidates (docs/design.md rule 14);
   DART-DAG and LiP-LP get the gate with its coarse dependency check, Greedy and Random ("Dep: N") the gate without
   it (governor.gates.coarse.coarse_gate_no_dep). They receive the same initial forest and feedback
   stream, so delayed grounding and the governor's survey branches still refresh the forest for them.

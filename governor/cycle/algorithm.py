@@ -16,7 +16,7 @@ Each epoch has two halves, so that lockstep peers can answer in between:
      limit is reached; the owner index is carried to the next epoch (`owners`).
 
 Everything is applied to the epoch's working `Draft` as it is emitted (`epoch`), so the events returned are exactly
-those whose fold gives the returned state. Evaluation swaps parts through `Policy` (DESIGN rule 9, `policy`); the
+those whose fold gives the returned state. Evaluation swaps parts through `Policy` (docs/design.md rule 9, `policy`); the
 gate and the proposal and repair sources are handed in by the composition root (`sources`). Wall-clock
 instrumentation (`Stats`) never enters an event; the time the sources spend generating proposals is counted as
 `t_propose`, apart from the decision time `t_decide`."""

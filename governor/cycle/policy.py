@@ -1,4 +1,4 @@
-"""A method's governance parts (DESIGN rule 9): methods are configurations of one decision cycle, not forks.
+"""A method's governance parts (docs/design.md rule 9): methods are configurations of one decision cycle, not forks.
 
 Each swappable part is a mode: the gate (full Ω, the coarse baseline gate, none), the repair policy (bounded:
 Eq. 12 over the affected scope; global: every unfinished node in scope; none: local release only), the forest

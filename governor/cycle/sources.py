@@ -1,4 +1,4 @@
-"""What the composition root hands the decision cycle (DESIGN rule 11): a gate, proposal sources and a repair
+"""What the composition root hands the decision cycle (docs/design.md rule 11): a gate, proposal sources and a repair
 source. The cycle knows them only by these shapes; planning lives in the sources, judging in the gate."""
 
 from __future__ import annotations

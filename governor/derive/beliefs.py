@@ -5,7 +5,7 @@ from the prior with each reading m by the Gaussian (Kalman) update of governor.s
 μ' = (μ/σ² + m/s²)/(1/σ² + 1/s²), σ'² = 1/(1/σ² + 1/s²), s the declared sensor noise. This module reads
 those cells over the prior, so Ω prices μ + βσ on what has been measured.
 
-Ω evaluates a proposal's travel claim against *beliefs*, never truth (DESIGN rule 8, Assumption 1), so this module
+Ω evaluates a proposal's travel claim against *beliefs*, never truth (docs/design.md rule 8, Assumption 1), so this module
 is the only place that reads terrain. A `Grid` is decoded from its row-major float64 LE bytes once per world; the
 risk-aware per-cell cost field (μ_E + βσ_E, μ_T + βσ_T) merged with the observed cell overrides in `state.belief.cells`
 once per (world, cells dict, β) — `evolve` replaces a dict whenever it writes to it, so identity is a sound version

@@ -1,6 +1,6 @@
 """Derived values of the mission state, remembered in one explicit object the caller owns and passes in.
 
-The core keeps no module-level mutable state (DESIGN rule 14). Everything the verifier, the frontier and the belief
+The core keeps no module-level mutable state (docs/design.md rule 14). Everything the verifier, the frontier and the belief
 map derive from a State — the decoded prior grids, the risk-aware cost field and its rows, the surveyed and
 forbidden cells, the belief view a path is judged in, a path's walk and travel result, the constraint index, the
 produced outputs, a node's frontier test, the last frontier, the flat blackboard's view — is a pure function of a few of the State's dicts or

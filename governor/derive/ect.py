@@ -1,7 +1,7 @@
 """The execution coupling topology G^ECT_t = (U_t, R_t) = Π_ECT(F_t, B_t), Eqs. (6)-(8) of the paper
 (eq:ect_projection, eq:ect_graph, eq:ect_edges): derived, never stored.
 
-The ECT is recomputed from a state at a version (DESIGN rule 4); nothing in it is canonical, so two replicas that
+The ECT is recomputed from a state at a version (docs/design.md rule 4); nothing in it is canonical, so two replicas that
 agree on the state digest agree on the ECT byte for byte (every tuple below is sorted).
 
 Units (the appendix's antichain cut C^cut_t). A node is *exposed* when it is executable and its state is ready,

@@ -10,7 +10,7 @@ state just before and just after each event (the auditor judges commitments ther
 with `evolve`; it feeds the events to its own projection (peers/robot/robot.py).
 
 The loop lives in the governor, not in replay, because the peers read the ledger too and may import the governor
-but not the replay layer (DESIGN.md's layout). The chain is checked a chunk of envelopes at a time (one
+but not the replay layer (docs/design.md, Layout). The chain is checked a chunk of envelopes at a time (one
 `ChainVerifier.extend` per chunk keeps a full replay fast, and a peer hands over each publication's new envelopes
 as one run); a reader that decides per envelope whether to pass the next one on reads with ``chunk=1``.
 """

@@ -6,7 +6,7 @@ Why a separate module, written apart from `governor.verify`. The comparison in T
 the baselines get the checks a careful conventional dispatcher would run, and *not* the full verifier Ω; sharing
 predicate code with Ω would blur exactly the line being measured. So this gate reads the blackboard directly and
 judges only what the protocol table lists. The gate is the baselines' only protection: they compute their own
-candidates and never read the governed frontier, locks or ECT (DESIGN rule 14), so whatever reaches the ledger
+candidates and never read the governed frontier, locks or ECT (docs/design.md rule 14), so whatever reaches the ledger
 got past these checks alone.
 
 - coarse dependency (`dep`, DAG methods only — `coarse_gate`, used by dart-dag and lip-lp): every committed node

@@ -5,7 +5,7 @@ Why it is shaped like this. A proposal spells out exactly what a commit would wr
 proposer claims about travel (path, energy, ticks). Ω judges that claim against the blackboard's *beliefs*
 (Assumption 1: completed/running states current, energies lower bounds, locks complete, beliefs not optimistic),
 so Proposition 1 follows: if every predicate holds on (F_t, B_t), the atomic commit leaves the invariant I intact.
-Ω never searches (DESIGN rule 11): an assignment costs O(|proposal| + path length + depth of its node) — the items
+Ω never searches (docs/design.md rule 11): an assignment costs O(|proposal| + path length + depth of its node) — the items
 it names, their ancestors, the members' traces and the locks of the named resources; only structural edits (new
 precedence edges, inserted nodes) walk the ancestors or subtree they touch. The ECT is not consulted: its hard edges
 come from the same sources Ω reads directly (forest precedence and flow preconditions, verified-hard

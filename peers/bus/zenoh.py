@@ -1,5 +1,5 @@
 """The Zenoh bus: the same `Bus` semantics as `MemoryBus`, over Zenoh sessions. The only module that imports zenoh
-(DESIGN rule 10), so every Zenoh decision is made — and explained — here.
+(docs/design.md rule 10), so every Zenoh decision is made — and explained — here.
 
 Why each choice (each avoids a Zenoh trap that was reproduced):
 
@@ -21,7 +21,7 @@ Why each choice (each avoids a Zenoh trap that was reproduced):
   one queryable and merge replies per key); error replies are left out; no queryable or a timeout gives [].
 - `watch_alive` declares a liveliness subscriber with `history=True`, so tokens alive when the watch starts are
   reported, then PUT → alive, DELETE → gone — the same contract as `MemoryBus.watch_alive`.
-- Identity comes from the key a message arrived on (DESIGN: key space). `Sample.source_info` can be forged and is
+- Identity comes from the key a message arrived on (docs/design.md, Key space). `Sample.source_info` can be forged and is
   never read here; nor are zids, which can be spoofed.
 - `close` undeclares in reverse order, then closes the session; it is idempotent and swallows errors from
   entities already gone, so shutting down a half-broken bus never raises or hangs on our side.

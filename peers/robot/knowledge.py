@@ -1,4 +1,4 @@
-"""What a robot peer knows of the mission, learnt only from ledger events (DESIGN rule 10: it never reads the
+"""What a robot peer knows of the mission, learnt only from ledger events (docs/design.md rule 10: it never reads the
 governor's state): node attributes from the declaration and groundings, the other robots' poses and committed
 work from feedback and commits, the obstacles anyone reported, the cells anyone sensed free, and the keepouts the
 governor made hard once it opened them. The robot's own committed work and body are `RobotPeer`'s; this is the

@@ -5,8 +5,8 @@ methods: the allocator is the planner.
 
 What all four share, so that only the allocation rule differs between them:
 - They plan on the governor's BELIEF map (prior μ + βσ and the known-blocked cells `state.belief.blocked`), never on
-  scenario truth (DESIGN rule 8), with sim2d's CostGrid — the same travel model the robots bid with.
-- They compute their own candidates from what they are given (DESIGN rule 14): the forest's structure, each node's
+  scenario truth (docs/design.md rule 8), with sim2d's CostGrid — the same travel model the robots bid with.
+- They compute their own candidates from what they are given (docs/design.md rule 14): the forest's structure, each node's
   grounding and the completion states the shared feedback stream produces. They never read the governed frontier
   (the cycle hands it to every source; they ignore it), the resource locks, the constraints or the ECT.
 - "Temp. ledger: N": they keep no scene-temporary constraints. Verified keepouts are not part of their cost map,

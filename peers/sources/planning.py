@@ -14,7 +14,7 @@ the sensed cells by count (`evolve` only ever adds to them). The planner is an e
 source, never module state.
 
 A travel claim is the robot's belief-map path from the cell it stands in to the node's site, with E_trav and
-Δt_trav of that path and the execution energy e_v^(r) the robot will claim (DESIGN rule 11: the claim is what Ω
+Δt_trav of that path and the execution energy e_v^(r) the robot will claim (docs/design.md rule 11: the claim is what Ω
 checks; the planner does not search on the verifier's behalf)."""
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """Repair proposals and the deterministic fallback optimisation, as a proposal source the composition root hands
-to the decision cycle (DESIGN rule 11: planning belongs to proposal sources, which plan on the BELIEF map).
+to the decision cycle (docs/design.md rule 11: planning belongs to proposal sources, which plan on the BELIEF map).
 
 Inside a repair scope, every disturbed node that needs new work (released, failed, or owned by a lost/broken
 robot) gets re-assignment proposals: ΔF = [RELEASE | RETRY,] COMMIT, ΔB = the new owner's task record, locks and

@@ -1,5 +1,5 @@
 """The independent ground-truth auditor: the paper's metrics (section 4, Tables 3-6) from a ledger plus scenario
-truth regenerated from the seed (DESIGN.md rule 8 and its "Metrics" section).
+truth regenerated from the seed (docs/design.md rule 8).
 
 Why it is independent. The verifier Ω judges a proposal against the blackboard's *beliefs*; a zero in the "ours"
 row would be assumed, not measured, if the audit re-ran Ω. So this module shares no predicate code with the
@@ -15,7 +15,7 @@ What a commitment is. Every Committed event whose ΔB gives a node an owner (a T
 or a trace entry is one commitment per such node ("ASSIGN-like", whatever its proposal kind). It lives from its
 commit until a COMPLETE / FAIL / RELEASE of its node, or until trace removals take away all its robots.
 
-How each metric is defined (DESIGN.md "Metrics"):
+How each metric is defined:
 - executable nodes: executable nodes of the final truth forest (`sim2d.counts(scn).executable_nodes`); completed:
   those whose ledger state is completed at the audited version. raw completion = completed / executable nodes.
 - invalid: commitments failing at least one truth predicate at commit time (tick = max(Committed.tick, epoch tick)):

@@ -1,5 +1,5 @@
 """The commit-time truth predicates of one commitment, for the independent auditor (replay.auditor.auditor), each failure
-marked knowable or unforeseeable from the ledger's own records (DESIGN.md "Metrics").
+marked knowable or unforeseeable from the ledger's own records (replay.auditor.auditor).
 
 A commitment is judged against truth when truth knows its node (an executable node of the final truth forest) or
 when the ledger gave the node attributes (surveys and scouts inserted by DIAGNOSE proposals, rework): those are

@@ -2,7 +2,7 @@
 cells a participant had declared or reported, the declared windows, and the poses robots reported.
 
 Why. An invalid commitment is *knowable* when what makes it invalid was already on the ledger when it was
-committed, and *unforeseeable* when it was truth no participant had observed (DESIGN.md "Metrics"). The auditor
+committed, and *unforeseeable* when it was truth no participant had observed (replay.auditor.auditor). The auditor
 decides that from the recorded events alone: it reads the declaration, the observations carried by feedback and
 admitted constraints, and never the governor's belief code (governor.derive.beliefs, the verifier) nor its folded world.
 

@@ -1,8 +1,8 @@
 """The paper's audited metrics (section 4, Tables 3-6) as one JSON-ready value, and its text table.
 
 `Metrics` is what the independent auditor (replay.auditor.auditor) returns: every count is measured against scenario truth
-(DESIGN.md, "Metrics" and rule 8), and `per_node` says which node each violation is attributed to, so safe
-completion is checkable node by node. Field names follow DESIGN.md's metric list; `invalid_by_predicate` splits the
+(replay.auditor.auditor, and docs/design.md rule 8), and `per_node` says which node each violation is attributed to, so safe
+completion is checkable node by node. Field names follow replay.auditor.auditor's metric list; `invalid_by_predicate` splits the
 invalid channel by the truth predicate that failed (cap, eng, dep, pass, drive, temp), and `invalid_knowable` +
 `invalid_unforeseeable` = `invalid` splits it by whether the ledger already held what makes each one invalid. The struct only holds numbers; how
 each one is computed is documented in replay.auditor.auditor."""
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import msgspec
 
-# violation kinds that make a completed node's record unclean (safe completion, DESIGN.md "Metrics")
+# violation kinds that make a completed node's record unclean (safe completion, replay.auditor.auditor)
 UNCLEAN_PREFIXES: tuple[str, ...] = ("invalid:", "lock", "duplicate", "disruption")
 TRUTH_PREDICATES: tuple[str, ...] = ("cap", "eng", "dep", "pass", "drive", "temp")
 

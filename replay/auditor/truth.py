@@ -1,5 +1,5 @@
 """Scenario truth in the independent auditor's terms (replay.auditor.auditor): the final truth forest, true robots, true
-terrain and true blocking at any tick, regenerated from the declared scenario name and seed (DESIGN rule 8). It
+terrain and true blocking at any tick, regenerated from the declared scenario name and seed (docs/design.md rule 8). It
 shares no code with the governor's belief model; it reads `sim2d` only."""
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-import zenoh  # allowed here: tests are not project source (DESIGN rule 10 governs the packages)
+import zenoh  # allowed here: tests are not project source (docs/design.md rule 10 governs the packages)
 from bus_support import Collector, free_endpoint, wait_for
 
 from forestboard.app.keydir import write_keys

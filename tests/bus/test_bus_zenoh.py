@@ -17,7 +17,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-import zenoh  # allowed here: tests are not project source (DESIGN rule 10 governs the packages)
+import zenoh  # allowed here: tests are not project source (docs/design.md rule 10 governs the packages)
 from bus_support import Collector, free_endpoint, sync_routes, wait_for
 
 from peers.bus.zenoh import BusUnavailable, ConfigError, ZenohBus, _set, run_router, zenoh_config

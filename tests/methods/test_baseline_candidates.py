@@ -1,4 +1,4 @@
-"""Baselines compute their own candidates (DESIGN rule 14): DART-DAG and LiP-LP from the dependency DAG, Greedy
+"""Baselines compute their own candidates (docs/design.md rule 14): DART-DAG and LiP-LP from the dependency DAG, Greedy
 and Random from all open work; none reads the governed frontier, the locks, the ECT or any admitted constraint.
 Of the constraint table they see only the declared site schedule (mission specification every method receives,
 see forestboard.app.methods). Two guards: a poisoned governed state (every resource locked, every node under a
