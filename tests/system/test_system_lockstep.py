@@ -49,8 +49,8 @@ def robot_peer_of(run_pid: int, robot: str) -> int | None:
 
 
 def test_a_frozen_robot_outlives_the_freeze() -> None:
-    """The token of a frozen peer vanishes only after ~0.95 x its lease; the freeze must end well before that
-    plus the grace (measured with zenoh: a frozen session's token goes at ≈0.95 × the lease)."""
+    """The token of a frozen peer vanishes only after ~0.95 x its lease (measured with zenoh); the freeze must end
+    well before that plus the grace."""
     assert FREEZE_S < 0.95 * PEER_LEASE_MS / 1000
 
 
