@@ -6,7 +6,12 @@ never block or touch mission state.
 Semantics every implementation keeps: publications on one key from one participant arrive in order and are never
 dropped (Zenoh: RELIABLE + BLOCK); a subscription's key expression may use `*` for exactly one chunk and `**` for
 any number; a query returns the replies of every matching queryable, or an empty list on timeout; liveliness
-callbacks report (key, alive) for tokens that exist when the watch starts and for every later change."""
+callbacks report (key, alive) for tokens that exist when the watch starts and for every later change.
+
+Connection callbacks report whether this participant reaches the bus at all: a session that connects to a router
+is connected while its link to one is open; one that others connect to (a listening governor, the router) is the
+bus's hub and always connected. When the link goes, every token behind it vanishes from this participant's view at
+once, which is not the death of their owners: the connection state is how a watcher tells the two apart."""
 
 from __future__ import annotations
 
@@ -43,6 +48,10 @@ class Bus(Protocol):
 
     def watch_alive(self, key_expr: str, callback: Callable[[str, bool], None]) -> Closeable:
         """Report (key, alive) for matching tokens: those alive now, then every change."""
+        ...
+
+    def watch_connected(self, callback: Callable[[bool], None]) -> Closeable:
+        """Report whether this participant reaches the bus: once now, then every change."""
         ...
 
     def close(self) -> None:

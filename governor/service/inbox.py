@@ -5,7 +5,8 @@ The queue. Bus callbacks run on the transport's threads and only enqueue. Inputs
 source: at most `QUEUE_BOUND` queued inputs from one participant of the mission (a robot or a declared source);
 inputs on keys that name no participant of the mission, and key-less junk, share the bound of the source "?".
 An input over its bound is dropped at once and counted; the service records the count on the ledger as one
-InputRejected ("overflow: ...") per source in the epoch it closes next. Liveliness changes are never dropped.
+InputRejected ("overflow: ...") per source in the epoch it closes next. Liveliness and connection changes are
+never dropped.
 
 The rejections. Which inputs are refused in an epoch is a fact about the inputs; the order they arrived in is
 not. So an epoch's rejections are recorded sorted by (source, channel, reason), and a flood is bounded
@@ -122,6 +123,10 @@ class InputQueue:
     def put_alive(self, key: str, alive: bool) -> None:
         """A liveliness change (any thread): never dropped."""
         self._q.put(("alive", (key, alive), ""))
+
+    def put_connected(self, connected: bool) -> None:
+        """The governor's own link to the bus went or came back (any thread): never dropped."""
+        self._q.put(("connected", connected, ""))
 
     def get(self, timeout: float) -> tuple[str, Any, str]:
         """The next entry (kind, item, source); queue.Empty when none came within `timeout` (0: do not wait). An

@@ -3,7 +3,8 @@
 Lockstep (default): each decision epoch is a barrier. The service appends and publishes EpochStarted, waits
 until every live robot has answered for that epoch, and every proposal source the mission declares
 (MissionDeclared.sources) too (a robot or source whose liveliness token has been gone longer than the grace
-period is lost, so a router restart is not a mass death; one that is alive but slow is waited for — up to
+period while the governor is connected to the bus is lost, so a router paused or restarted is not a mass death
+(governor.service.presence); one that is alive but slow is waited for — up to
 `answer_timeout`, a hard cap against a peer that holds its token but never answers — so machine load never
 changes a lockstep ledger), then hands the answers to the decision cycle in canonical order (reports by robot id,
 proposals by id), appends its events as one batch and publishes them. The ledger is then a pure function of
@@ -29,7 +30,8 @@ dropped over the bound is counted on the ledger ("overflow: ..."). All state cha
 Resume: a service built on a journal whose ledger ends inside an epoch (EpochStarted without EpochEnded)
 re-announces that epoch by publishing the envelopes from its EpochStarted to the head; peers and sources answer
 an epoch idempotently, so the answer is the one they gave before, and the close batch (appended atomically, or
-not at all) is written once."""
+not at all) is written once. The open epoch is re-announced the same way whenever a token, or the governor's own
+link, comes back: what was published while a participant was cut off never reached it."""
 
 from __future__ import annotations
 
@@ -45,9 +47,10 @@ from governor import keyspace as keys, messages
 from governor.service.bus import Bus
 from governor.cycle import DecisionCycle, EpochInputs, Report, intake, is_diagnostic
 from governor.errors import BadConfiguration
-from governor.events import EpochEnded, EpochStarted, MissionDeclared, decode_event
+from governor.events import MissionDeclared, decode_event
 from governor.service.inbox import QUEUE_BOUND, REJECTS_RECORDED, Inbox, InputQueue
 from governor.service.journal import Journal
+from governor.service.presence import Presence
 from ledger import Envelope
 from ledger.trust import Seal, Signer
 
@@ -101,8 +104,8 @@ class GovernorService:
         self._q = InputQueue(self.mission, (*state.robots, *self.sources))
         self._held: list[tuple[tuple[str, bytes], str]] = []  # inputs that came before the first epoch opened
         self._source_lost: set[str] = set()  # declared sources recorded as not waited for (until they return)
-        self._alive: dict[str, bool] = {}
-        self._gone_since: dict[str, float] = {}
+        self._presence = Presence(grace, clock)
+        self._before = Inbox(epoch=-1)  # the last epoch's inbox: a repeat of an answer taken there is no news
         self._handles: list[Any] = []
         self.rejected_inputs = 0
 
@@ -118,6 +121,7 @@ class GovernorService:
         self._handles.append(self.bus.serve(keys.range_key(m), self._serve_range))
         self._handles.append(self.bus.subscribe(keys.inbound_expr(m), self._q.put_input))
         self._handles.append(self.bus.watch_alive(keys.alive_expr(m), self._q.put_alive))
+        self._handles.append(self.bus.watch_connected(self._q.put_connected))
 
     def close(self) -> None:
         for h in reversed(self._handles):
@@ -163,6 +167,7 @@ class GovernorService:
                 tick = (s.epoch + 1) * s.mission.params.epoch_ticks  # type: ignore[union-attr]
                 events, st = self.cycle.open_epoch(s, tick)
                 envs = self.journal.commit(events, st, self._log_time(tick))
+                self._presence.take_returned()  # whoever is back now receives this very publication
                 self._publish(envs)
             pending = None
             inbox = self._collect()
@@ -188,20 +193,29 @@ class GovernorService:
 
     def _open_epoch_on_resume(self) -> int | None:
         """If the ledger ends inside an epoch, re-announce it and return its number."""
+        envs = self._open_epoch_envelopes()
+        if not envs:
+            return None
+        self._publish(envs)
+        return self.journal.state.epoch
+
+    def _open_epoch_envelopes(self) -> list[Envelope]:
+        """The envelopes from the open epoch's EpochStarted to the head ([] when no epoch is open)."""
         s = self.journal.state
         if s.ended or s.epochs == 0:
-            return None
+            return []
         last_start = None
         for env in self.journal.store.read(s.epoch_version - 1, s.version):
-            event = decode_event(bytes(env.payload))
-            if isinstance(event, EpochStarted):
-                last_start = env.seq
-            elif isinstance(event, EpochEnded):
-                last_start = None
-        if last_start is None:
-            return None
-        self._publish(list(self.journal.store.read(last_start, s.version)))
-        return s.epoch
+            if env.kind in ("epoch-started", "epoch-ended"):
+                last_start = env.seq if env.kind == "epoch-started" else None
+        return [] if last_start is None else list(self.journal.store.read(last_start, s.version))
+
+    def _reannounce_if_returned(self) -> None:
+        """Publish the open epoch again when a token or the bus came back (its seal is stored already)."""
+        envs = self._open_epoch_envelopes() if self._presence.take_returned() else []
+        if envs:
+            seal = None if self.signer is None else self.signer.sign(envs[-1].seq, envs[-1].hash)
+            self.bus.publish(keys.ledger_key(self.mission), messages.publication(envs, seal))
 
     def _await_robots(self) -> None:
         """Wait (bounded) until every robot and declared source of the mission has announced itself. One not seen
@@ -209,28 +223,18 @@ class GovernorService:
         after the grace period instead of being waited for, epoch after epoch."""
         robots = {rid for rid, r in self.journal.state.robots.items() if r.status != "lost"}
         expected = robots | set(self.sources)
-        now = self.clock()
-        for pid in expected:
-            if not self._alive.get(pid, False):
-                self._gone_since.setdefault(pid, now)
-        deadline = now + self.join_timeout
-        while not expected <= {r for r, a in self._alive.items() if a} and self.clock() < deadline:
+        self._presence.expect(expected)
+        deadline = self.clock() + self.join_timeout
+        while not expected <= self._presence.seen() and self.clock() < deadline:
             self._drain(timeout=0.05)
 
-    def _gone(self, pid: str, now: float) -> bool:
-        since = self._gone_since.get(pid)
-        return since is not None and now - since >= self.grace
-
     def _lost_now(self) -> set[str]:
-        now = self.clock()
         s = self.journal.state
-        return {r for r in self._gone_since
-                if self._gone(r, now) and r in s.robots and s.robots[r].status != "lost"}
+        return {r for r in self._presence.gone_past_grace() if r in s.robots and s.robots[r].status != "lost"}
 
     def _waited_sources(self) -> set[str]:
         """The declared sources the barrier waits for: those whose token has not been gone past the grace."""
-        now = self.clock()
-        return {src for src in self.sources if not self._gone(src, now)}
+        return set(self.sources) - self._presence.gone_past_grace()
 
     def _collect(self) -> Inbox:
         s = self.journal.state
@@ -252,7 +256,9 @@ class GovernorService:
             elif self.clock() - start >= self.realtime_epoch_s:
                 break
             self._drain(timeout=0.01, inbox=inbox, epoch=epoch)
+            self._reannounce_if_returned()
         self._drain(timeout=0.0, inbox=inbox, epoch=epoch)
+        self._before = inbox
         self._record_gone_sources(inbox)
         for src, n in sorted(self._q.take_dropped().items()):
             self._reject(inbox, src, "inbound", f"overflow: {n} inputs dropped, more than {self._q.bound} were "
@@ -285,6 +291,8 @@ class GovernorService:
         while True:
             if kind == "alive":
                 self._on_alive(*item)
+            elif kind == "connected":
+                self._presence.on_connected(item)
             elif inbox is not None:
                 self._q.release(src)
                 self._on_input(inbox, epoch, *item)
@@ -297,13 +305,8 @@ class GovernorService:
 
     def _on_alive(self, key: str, alive: bool) -> None:
         peer = keys.parse_alive(self.mission, key)
-        if peer is None:
-            return
-        self._alive[peer] = alive
-        if alive:
-            self._gone_since.pop(peer, None)
-        else:
-            self._gone_since.setdefault(peer, self.clock())
+        if peer is not None:
+            self._presence.on_alive(peer, alive)
 
     def _reject(self, inbox: Inbox, source: str, channel: str, reason: str) -> None:
         self.rejected_inputs += 1
@@ -337,7 +340,7 @@ class GovernorService:
         except (msgspec.DecodeError, msgspec.ValidationError) as err:
             self._reject(inbox, peer, "feedback", f"undecodable: {str(err)[:120]}")
             return
-        if not self._first_for_epoch(inbox, inbox.raw, peer, "feedback", payload,
+        if not self._first_for_epoch(inbox, inbox.raw, self._before.raw, peer, "feedback", payload,
                                      intake.stale_report(report, epoch), report.epoch > epoch, "report"):
             return
         report, spoofed = intake.forged_bids(peer, report)
@@ -345,13 +348,14 @@ class GovernorService:
             self._reject(inbox, peer, "feedback", spoofed)
         inbox.reports[peer] = report
 
-    def _first_for_epoch(self, inbox: Inbox, held: dict[str, bytes], who: str, channel: str, payload: bytes,
-                         stale: str | None, ahead: bool, what: str) -> bool:
+    def _first_for_epoch(self, inbox: Inbox, held: dict[str, bytes], before: dict[str, bytes], who: str,
+                         channel: str, payload: bytes, stale: str | None, ahead: bool, what: str) -> bool:
         """Whether `payload` is `who`'s first `what` for the open epoch, kept in `held`. A stale one is rejected
-        unless it is an older epoch's after this epoch's answer came (late news, no harm); a repeat of the kept
-        one is no news; a different second one is rejected as conflicting."""
+        unless it is an older epoch's after this epoch's answer came (late news, no harm) or a repeat of the one
+        taken last epoch (`before`: an answer to a re-announcement, delivered late); a repeat of the kept one is
+        no news; a different second one is rejected as conflicting."""
         if stale is not None:
-            if ahead or who not in held:
+            if ahead or (who not in held and before.get(who) != payload):
                 self._reject(inbox, who, channel, stale)
             return False
         if who in held:
@@ -368,7 +372,7 @@ class GovernorService:
         except (msgspec.DecodeError, msgspec.ValidationError) as err:
             self._reject(inbox, source, "proposal", f"undecodable: {str(err)[:120]}")
             return
-        if not self._first_for_epoch(inbox, inbox.answers, source, "proposal", payload,
+        if not self._first_for_epoch(inbox, inbox.answers, self._before.answers, source, "proposal", payload,
                                      intake.answer_refusal(source, answer, epoch), answer.epoch > epoch, "answer"):
             return
         kept, refused = intake.answer_proposals(source, answer)

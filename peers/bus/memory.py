@@ -111,6 +111,10 @@ class MemoryBus:
             callback(k, True)
         return self._keep(lambda: self._remove(self.net.watchers, entry))
 
+    def watch_connected(self, callback: Callable[[bool], None]) -> _Handle:
+        callback(True)  # an in-memory network is never cut
+        return self._keep(lambda: None)
+
     def close(self) -> None:
         for h in reversed(self._handles):
             h.close()

@@ -21,6 +21,10 @@ Why each choice (each avoids a Zenoh trap that was reproduced):
   one queryable and merge replies per key); error replies are left out; no queryable or a timeout gives [].
 - `watch_alive` declares a liveliness subscriber with `history=True`, so tokens alive when the watch starts are
   reported, then PUT → alive, DELETE → gone — the same contract as `MemoryBus.watch_alive`.
+- `watch_connected` listens to transport events (`history=True`): a session with connect endpoints (not a router)
+  is connected while at least one transport is open, so a router paused past its lease, or restarted, is seen as
+  this session's own cut (every token behind it vanishes at the same moment) and its return as the reconnection
+  Zenoh makes by itself. A session that only listens is the hub: connected from the start, never cut.
 - Identity comes from the key a message arrived on (DESIGN: key space). `Sample.source_info` can be forged and is
   never read here; nor are zids, which can be spoofed.
 - `close` undeclares in reverse order, then closes the session; it is idempotent and swallows errors from
@@ -168,6 +172,13 @@ class _Handle:
             pass
 
 
+class _Nothing:
+    """The entity behind a hub's connection watch: nothing to undeclare."""
+
+    def undeclare(self) -> None:
+        return None
+
+
 class ZenohBus:
     """One participant: one Zenoh session. Implements `peers.bus.Bus`."""
 
@@ -175,6 +186,8 @@ class ZenohBus:
         """Open the session; on failure retry with backoff for up to `wait` seconds, then raise `BusUnavailable`."""
         deadline = time.monotonic() + max(0.0, wait)
         delay = 0.05
+        self._hub = (json.loads(config.get_json("mode")) == "router"
+                     or not json.loads(config.get_json("connect/endpoints")))
         while True:
             try:
                 self._session: zenoh.Session = zenoh.open(config)
@@ -247,6 +260,36 @@ class ZenohBus:
             callback(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
 
         return self._keep(self._session.liveliness().declare_subscriber(key_expr, on_change, history=True))
+
+    def watch_connected(self, callback: Callable[[bool], None]) -> _Handle:
+        if self._hub:
+            callback(True)
+            return self._keep(_Nothing())
+        lock = threading.Lock()
+        open_: set[str] = set()
+        said: list[bool] = []
+
+        def tell() -> None:  # with `lock` held
+            now = bool(open_)
+            if not said or said[-1] != now:
+                said.append(now)
+                callback(now)
+
+        def on_event(event: zenoh.TransportEvent) -> None:
+            with lock:
+                zid = str(event.transport.zid)
+                if event.kind == zenoh.SampleKind.PUT:
+                    open_.add(zid)
+                else:
+                    open_.discard(zid)
+                tell()
+
+        handle = self._keep(self._session.info.declare_transport_events_listener(on_event, history=True))
+        if not self._session.info.transports():  # else the history (on Zenoh's thread) says so
+            with lock:
+                if not said:
+                    tell()
+        return handle
 
     # -- lifetime --------------------------------------------------------------------------------------------
 

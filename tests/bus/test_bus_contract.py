@@ -122,3 +122,12 @@ def test_close_is_idempotent_and_makes_tokens_vanish(pair: tuple[Bus, Bus]) -> N
     assert wait_for(lambda: ("fb/m1/alive/r9", False) in seen)
     b.close()
     b.close()
+
+
+def test_the_hub_is_connected_and_so_is_a_participant_that_reached_it(pair: tuple[Bus, Bus]) -> None:
+    a, b = pair
+    seen_a: list[bool] = []
+    seen_b: list[bool] = []
+    a.watch_connected(seen_a.append)
+    b.watch_connected(seen_b.append)
+    assert wait_for(lambda: seen_a == [True] and seen_b == [True])

@@ -211,6 +211,25 @@ def test_block_congestion_control_loses_nothing_to_a_slow_subscriber(governor: t
 
 @pytest.mark.network
 @pytest.mark.timeout(30)
+def test_a_client_is_told_when_its_router_goes_and_when_it_is_back() -> None:
+    ep = free_endpoint()
+    router = run_router([ep])
+    client = ZenohBus(zenoh_config(mode="client", connect=[ep]))
+    seen: list[bool] = []
+    try:
+        client.watch_connected(seen.append)
+        assert wait_for(lambda: seen == [True])
+        router.close()
+        assert wait_for(lambda: seen == [True, False], timeout=5)
+        router = run_router([ep])
+        assert wait_for(lambda: seen == [True, False, True], timeout=15)
+    finally:
+        client.close()
+        router.close()
+
+
+@pytest.mark.network
+@pytest.mark.timeout(30)
 def test_clients_talk_through_a_python_router_and_a_killed_client_token_vanishes() -> None:
     ep = free_endpoint()
     router = run_router([ep])
