@@ -33,6 +33,7 @@ COMMANDS: dict[str, str] = {
     "view": "forestboard.commands.view",
     "export": "forestboard.commands.view",
     "render": "forestboard.commands.view",
+    "chaos": "forestboard.commands.chaos",
 }
 COMMAND_MODULES: tuple[str, ...] = tuple(dict.fromkeys(COMMANDS.values()))
 

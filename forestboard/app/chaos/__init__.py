@@ -1,2 +1,3 @@
-"""The fault campaign's tooling: a userspace TCP proxy with toxics (proxy), so a participant's link to the bus can
-be slowed, stalled, cut and reset without root or kernel modules."""
+"""The fault campaign (`forestboard chaos`): seeded fault schedules (schedule), one mission run under one schedule
+as real processes, each behind a userspace TCP proxy with toxics (campaign, proxy), and the independent checker
+that judges the run from its ledger, its schedule and its exit codes alone (checker)."""

@@ -1,0 +1,198 @@
+"""One fault schedule against one live mission: the router layout with keys, every participant a real process
+that reaches the router only through its own toxic proxy (forestboard.app.chaos.proxy), and the schedule's faults
+applied at their times by a nemesis thread (Jepsen's word), counted from the moment the first epoch opened.
+
+What it records, for the independent checker (forestboard.app.chaos.checker) and nothing else: the ledger, the
+schedule (JSON beside it), each process's exit code, and the wall times. Faults that end a process (kill) or
+stop one (pause) act on the process by its pid; faults on a link act on the proxy in front of it. A killed
+governor is restarted with `--resume`, a killed router on the same port, each after the fault's duration; a
+killed robot stays dead. The run is bounded: a mission still going `bound_s` after its first epoch is ended and
+recorded as hung. Every process and proxy it started is ended by pid (or closed) when the run ends."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from forestboard.app.chaos.proxy import ToxicProxy
+from forestboard.app.chaos.schedule import Fault, Schedule
+
+
+@dataclass
+class Outcome:
+    """What one schedule's run left: exit codes by participant, whether it hung, wall times."""
+
+    ledger: Path
+    exits: dict[str, int | None] = field(default_factory=dict)
+    hung: bool = False
+    wall_s: float = 0.0
+    actions_applied: int = 0  # fault starts and ends done before the mission ended
+
+
+def free_port() -> int:
+    """A loopback port the kernel just handed out."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def make_keys(directory: Path, scenario: str, seed: int) -> None:
+    """`forestboard keys DIR SCENARIO --seed N` (once per campaign and scenario)."""
+    made = subprocess.run([sys.executable, "-m", "forestboard", "keys", str(directory), scenario, "--seed",
+                           str(seed), "--method", "ours"], capture_output=True, text=True, timeout=120)
+    if made.returncode != 0:
+        raise RuntimeError(f"forestboard keys: {made.stderr.strip()[-300:]}")
+
+
+class Mission:
+    """The processes and proxies of one chaos mission."""
+
+    def __init__(self, schedule: Schedule, keys: Path, out: Path, robots: tuple[str, ...]) -> None:
+        self.schedule, self.keys, self.out, self.robots = schedule, keys, out, robots
+        self.ledger = out / "ledger.mcap"
+        self.router_ep = f"tls/127.0.0.1:{free_port()}"
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self.proxies: dict[str, ToxicProxy] = {}
+        self.starts: dict[str, int] = {}
+        self.lock = threading.Lock()
+
+    def _popen(self, name: str, args: list[str]) -> None:
+        self.starts[name] = self.starts.get(name, 0) + 1
+        with open(self.out / f"{name}-{self.starts[name]}.err", "wb") as err:
+            self.procs[name] = subprocess.Popen([sys.executable, "-m", "forestboard", *args],
+                                                stdout=subprocess.DEVNULL, stderr=err)
+
+    def via(self, name: str) -> str:
+        """The endpoint `name` connects to: its own proxy in front of the router."""
+        return f"tls/{self.proxies[name].endpoint}"
+
+    def start_router(self) -> None:
+        self._popen("router", ["router", "--keys", str(self.keys), "--listen", self.router_ep])
+
+    def start_governor(self, resume: bool = False) -> None:
+        s = self.schedule
+        self._popen("governor", ["governor", s.scenario, "--seed", str(s.seed), "--keys", str(self.keys),
+                                 "--connect", self.via("governor"), "--ledger", str(self.ledger), "--quiet",
+                                 "--join-timeout", "120", *(["--resume"] if resume else [])])
+
+    def start(self, robot_timeout_s: float) -> None:
+        """The router, one proxy per participant, the governor and every robot."""
+        self.start_router()
+        port = int(self.router_ep.rsplit(":", 1)[1])
+        for name in ("governor", *self.robots):
+            self.proxies[name] = ToxicProxy(("127.0.0.1", port))
+        self.start_governor()
+        for r in self.robots:
+            self._popen(r, ["peer", "--robot", r, "--keys", str(self.keys), "--connect", self.via(r),
+                            "--timeout", f"{robot_timeout_s:.0f}"])
+
+    def restart(self, name: str) -> None:
+        """Start the killed governor (with --resume) or router again, unless an earlier restart already did."""
+        p = self.procs.get(name)
+        if p is None or p.poll() is not None:
+            self.start_governor(resume=True) if name == "governor" else self.start_router()
+
+    def signal(self, name: str, sig: signal.Signals) -> None:
+        """Send `sig` to `name`'s current process, if it runs."""
+        p = self.procs.get(name)
+        if p is not None and p.poll() is None:
+            os.kill(p.pid, sig)
+
+    def end(self) -> None:
+        """SIGCONT and SIGKILL every process still running (by pid), close every proxy."""
+        for p in self.procs.values():
+            if p.poll() is None:
+                os.kill(p.pid, signal.SIGCONT)
+                p.kill()
+        for p in self.procs.values():
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                pass
+        for proxy in self.proxies.values():
+            proxy.close()
+
+
+def actions(m: Mission, f: Fault) -> list[tuple[float, Callable[[], None]]]:
+    """The (time, action) pairs of one fault: its start and its end."""
+    end = f.start_s + f.duration_s
+    if f.kind == "pause":
+        return [(f.start_s, lambda: m.signal(f.target, signal.SIGSTOP)),
+                (end, lambda: m.signal(f.target, signal.SIGCONT))]
+    if f.kind == "kill":
+        kill = [(f.start_s, lambda: m.signal(f.target, signal.SIGKILL))]
+        return kill if f.target not in ("governor", "router") else [*kill, (end, lambda: m.restart(f.target))]
+    proxy = m.proxies[f.target]
+    if f.kind == "partition":
+        return [(f.start_s, proxy.down), (end, proxy.up)]
+    if f.kind == "stall":
+        return [(f.start_s, lambda: proxy.set(stalled=True)), (end, lambda: proxy.set(stalled=False))]
+    return [(f.start_s, lambda: proxy.set(latency_s=f.latency_s, bandwidth=f.bandwidth)),
+            (end, lambda: proxy.set(latency_s=0.0, unlimited=True))]
+
+
+def _first_epoch_open(m: Mission, timeout: float) -> bool:
+    from ledger import LedgerError, open_ledger
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            store, _rec = open_ledger(m.ledger, "r")
+            with store:
+                if store.head().count > 1:
+                    return True
+        except (LedgerError, OSError):
+            pass
+        time.sleep(0.05)
+    return False
+
+
+def _governor_done(m: Mission) -> bool:
+    g = m.procs["governor"]
+    return g.poll() is not None and g.returncode == 0
+
+
+def run_schedule(schedule: Schedule, keys: Path, out: Path, robots: tuple[str, ...], bound_s: float) -> Outcome:
+    """Run one mission under `schedule`, its files in `out`; bounded by `bound_s` after the first epoch."""
+    out.mkdir(parents=True, exist_ok=True)
+    schedule.write(out / "schedule.json")
+    m = Mission(schedule, keys, out, robots)
+    outcome = Outcome(ledger=m.ledger)
+    t_start = time.monotonic()
+    try:
+        m.start(robot_timeout_s=bound_s + 120)
+        if not _first_epoch_open(m, 120):
+            outcome.hung = True
+            return outcome
+        t0 = time.monotonic()
+        todo = sorted(((t, i, fn) for i, f in enumerate(schedule.faults) for t, fn in actions(m, f)),
+                      key=lambda a: (a[0], a[1]))
+        for t, _i, fn in todo:
+            while time.monotonic() - t0 < t and not _governor_done(m):
+                time.sleep(0.02)
+            if _governor_done(m):
+                break
+            fn()
+            outcome.actions_applied += 1
+        while not _governor_done(m) and time.monotonic() - t0 < bound_s:
+            time.sleep(0.05)
+        outcome.hung = not _governor_done(m)
+        for r in robots:
+            p = m.procs[r]
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                pass
+        outcome.exits = {name: p.poll() for name, p in m.procs.items()}
+    finally:
+        m.end()
+        outcome.wall_s = time.monotonic() - t_start
+    return outcome

@@ -1,0 +1,151 @@
+"""`forestboard chaos`: a fault campaign — K missions of SCENARIO as real processes in the router layout with
+keys, each under its own seeded fault schedule (forestboard.app.chaos), each judged afterwards by the independent
+checker. One line per schedule, then a summary; exit 0 when every property held, 1 when one did not.
+
+Files, in --out DIR: `keys/` (made once), `unfaulted.mcap` (the in-process run the lockstep property compares
+with), and per schedule `schedule-I/` holding `schedule.json`, `ledger.mcap` and each process's stderr. `--replay
+DIR/schedule-I/schedule.json` runs exactly that schedule again."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+from forestboard.errors import UserError
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    from forestboard.app.chaos.schedule import KINDS
+
+    p = sub.add_parser(
+        "chaos",
+        help="run missions under seeded fault schedules and check them (a fault campaign)",
+        description=(
+            "Run --schedules missions of SCENARIO (router layout, keys, every participant behind its own TCP "
+            "proxy on loopback), each under a fault schedule drawn from --campaign-seed + its index: kills, "
+            "pauses, link cuts, slow and stalled links of robots, the governor and the router. Each run is "
+            "judged from its ledger, its schedule and the exit codes alone. Exit 0 when no property was "
+            "violated, 1 otherwise, 2 for bad input."
+        ),
+    )
+    p.add_argument("scenario", metavar="SCENARIO", nargs="?", help="scenario name (not with --replay)")
+    p.add_argument("--seed", type=int, default=42, help="the missions' scenario seed (default 42)")
+    p.add_argument("--campaign-seed", type=int, default=0, metavar="S",
+                   help="schedule I is drawn from S + I (default 0)")
+    p.add_argument("--schedules", type=int, default=3, metavar="K", help="how many schedules (default 3)")
+    p.add_argument("--faults", default=",".join(KINDS), metavar="A,B,...",
+                   help=f"the fault kinds to draw from (default {','.join(KINDS)})")
+    p.add_argument("--horizon", type=float, default=8.0, metavar="S",
+                   help="faults start within S seconds of the first epoch (default 8)")
+    p.add_argument("--out", default="chaos-out", metavar="DIR", help="where the runs' files go (default chaos-out)")
+    p.add_argument("--replay", metavar="FILE", help="run the schedule in FILE (a schedule.json) again")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of lines")
+    p.set_defaults(handler=_chaos)
+
+
+def _schedules(args: argparse.Namespace, robots: tuple[str, ...]) -> list[Any]:
+    from forestboard.app.chaos.schedule import KINDS, generate_schedule, read_schedule
+
+    if args.replay:
+        try:
+            return [read_schedule(Path(args.replay))]
+        except ValueError as err:
+            raise UserError(str(err)) from None
+    kinds = tuple(k for k in args.faults.split(",") if k)
+    unknown = sorted(set(kinds) - set(KINDS))
+    if unknown or not kinds:
+        raise UserError(f"--faults: unknown kinds {unknown}; known: {', '.join(KINDS)}")
+    if args.schedules < 1:
+        raise UserError(f"--schedules must be at least 1, not {args.schedules}")
+    return [generate_schedule(args.scenario, args.seed, args.campaign_seed + i, robots, kinds, args.horizon)
+            for i in range(args.schedules)]
+
+
+def _target(args: argparse.Namespace) -> tuple[str, int]:
+    if args.replay:
+        data = json.loads(Path(args.replay).read_text()) if Path(args.replay).is_file() else None
+        if not isinstance(data, dict) or "scenario" not in data:
+            raise UserError(f"--replay {args.replay}: not a schedule file")
+        return str(data["scenario"]), int(data["seed"])
+    if not args.scenario:
+        raise UserError("name a SCENARIO (or --replay FILE)")
+    return args.scenario, args.seed
+
+
+def _chaos(args: argparse.Namespace) -> int:
+    from forestboard.app.chaos.campaign import make_keys, run_schedule
+    from forestboard.app.chaos.checker import PROPERTIES, check
+    from forestboard.app.session import run_mission, scenario_or_error
+
+    scenario, seed = _target(args)
+    robots = tuple(sorted(r.id for r in scenario_or_error(scenario, seed, 0.0).robots))
+    schedules = _schedules(args, robots)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    keys = out / "keys"
+    if not (keys / "manifest.json").is_file():
+        make_keys(keys, scenario, seed)
+    base = out / "unfaulted.mcap"
+    base.unlink(missing_ok=True)
+    t0 = time.monotonic()
+    run_mission(scenario, seed, "ours", ledger=base)
+    unfaulted = _hashes(base)
+    rows: list[dict[str, Any]] = []
+    for sch in schedules:
+        index = sch.schedule_seed
+        outcome = run_schedule(sch, keys, out / f"schedule-{index}", robots, bound_s=120.0 + sch.total_s())
+        verdict = check(sch, index, outcome, keys, unfaulted)
+        rows.append(_row(sch, outcome, verdict))
+        if not args.json:
+            print(_line(rows[-1]), flush=True)
+    summary = _summary(rows, PROPERTIES, time.monotonic() - t0)
+    if args.json:
+        print(json.dumps({"schedules": rows, "summary": summary}))
+    else:
+        for line in _summary_lines(summary):
+            print(line)
+    return 0 if not summary["violations"] else 1
+
+
+def _hashes(path: Path) -> dict[int, str]:
+    from ledger import open_ledger
+
+    store, _rec = open_ledger(path, "r")
+    with store:
+        return {e.seq: e.hash for e in store.read(0, store.head().count)}
+
+
+def _row(sch: Any, outcome: Any, verdict: Any) -> dict[str, Any]:
+    m = verdict.metrics
+    return {"schedule": sch.schedule_seed, "faults": [f.describe() for f in sch.faults],
+            "kinds": [f.kind for f in sch.faults], "actions": outcome.actions_applied,
+            "completed": m.get("completed"),
+            "executable": m.get("executable_nodes"), "lost": verdict.lost, "hung": outcome.hung,
+            "wall_s": round(outcome.wall_s, 1), "violations": [v.line() for v in verdict.violations],
+            "failed_properties": sorted({v.prop for v in verdict.violations})}
+
+
+def _line(r: dict[str, Any]) -> str:
+    verdict = "ok" if not r["violations"] else f"{len(r['violations'])} violation(s): " + "; ".join(r["violations"])
+    lost = ",".join(r["lost"]) or "-"
+    return (f"schedule {r['schedule']:3d}  completed {r['completed']}/{r['executable']}  lost {lost:8s}  "
+            f"wall {r['wall_s']:6.1f} s  [{'; '.join(r['faults'])}]  {verdict}")
+
+
+def _summary(rows: list[dict[str, Any]], properties: tuple[str, ...], wall: float) -> dict[str, Any]:
+    kinds = Counter(k for r in rows for k in r["kinds"])
+    failed = Counter(p for r in rows for p in r["failed_properties"])
+    return {"schedules": len(rows), "faults_by_kind": dict(sorted(kinds.items())),
+            "properties_held": {p: len(rows) - failed.get(p, 0) for p in properties},
+            "violations": sum(len(r["violations"]) for r in rows), "wall_s": round(wall, 1)}
+
+
+def _summary_lines(s: dict[str, Any]) -> list[str]:
+    held = "  ".join(f"{p} {n}/{s['schedules']}" for p, n in s["properties_held"].items())
+    kinds = ", ".join(f"{k} {n}" for k, n in s["faults_by_kind"].items())
+    return [f"schedules   {s['schedules']} in {s['wall_s']} s", f"faults      {kinds}", f"held        {held}",
+            f"violations  {s['violations']}"]

@@ -1,0 +1,75 @@
+"""The fault campaign: schedules are a pure function of their seed and survive their JSON file; the checker names
+what it finds; and a short campaign on Small (a fixed schedule, as CI runs it) holds every property."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from forestboard.app.chaos.campaign import Outcome
+from forestboard.app.chaos.checker import PROPERTIES, check
+from forestboard.app.chaos.schedule import KINDS, Fault, Schedule, generate_schedule, read_schedule
+
+ROBOTS = ("r01", "r02", "r03", "r04", "r05", "r06")
+
+
+def test_a_schedule_is_a_pure_function_of_its_seed_and_round_trips_through_its_file(tmp_path: Path) -> None:
+    made = [generate_schedule("small", 42, s, ROBOTS) for s in range(40)]
+    assert made == [generate_schedule("small", 42, s, ROBOTS) for s in range(40)]
+    assert all(1 <= len(s.faults) <= 4 for s in made)
+    assert {f.kind for s in made for f in s.faults} == set(KINDS)
+    assert all(sum(f.kind == "kill" and f.target in ROBOTS for f in s.faults) <= 1 for s in made)
+    for i, s in enumerate(made[:5]):
+        s.write(tmp_path / f"s{i}.json")
+        assert read_schedule(tmp_path / f"s{i}.json") == s
+    only = generate_schedule("small", 42, 7, ROBOTS, kinds=("slow",))
+    assert {f.kind for f in only.faults} == {"slow"}
+
+
+def test_a_file_that_is_not_a_schedule_is_refused_in_one_line(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"scenario": "small", "seed": 42, "schedule_seed": 0,
+                               "faults": [{"kind": "meteor", "target": "r01", "start_s": 1, "duration_s": 1}]}))
+    with pytest.raises(ValueError, match="unknown fault kinds"):
+        read_schedule(bad)
+
+
+def test_the_checker_names_the_property_the_schedule_the_fault_and_the_seq(tmp_path: Path) -> None:
+    from forestboard.app.session import run_mission
+
+    ledger = tmp_path / "run.mcap"
+    run_mission("small", 42, "ours", ledger=ledger, secure=False)
+    schedule = Schedule("small", 42, 5, (Fault("slow", "r02", 1.0, 2.0, 0.1, 50_000.0),))
+    outcome = Outcome(ledger=ledger, exits={"governor": 0, "router": None, "r01": 0, "r03": 1})
+    other = {0: "0" * 64}
+    verdict = check(schedule, 5, outcome, tmp_path, other)
+    props = {v.prop for v in verdict.violations}
+    assert props <= set(PROPERTIES)
+    assert {"verifies", "lockstep", "robots-exit"} <= props  # no key in tmp_path; another head; r03 exited 1
+    lockstep = next(v for v in verdict.violations if v.prop == "lockstep")
+    assert (lockstep.schedule, lockstep.seq, lockstep.event) == (5, 0, "mission-declared")
+    assert "slow r02" in lockstep.fault and "schedule 5: lockstep violated" in lockstep.line()
+    assert verdict.metrics["completed"] == 75 and verdict.lost == []
+
+
+@pytest.mark.network
+@pytest.mark.timeout(300)
+def test_a_short_campaign_on_small_holds_every_property(tmp_path: Path) -> None:
+    schedule = Schedule("small", 42, 900, (
+        Fault("pause", "router", 1.0, 12.0),
+        Fault("partition", "r02", 2.0, 1.0),
+        Fault("slow", "governor", 4.0, 3.0, 0.05, 200_000.0),
+    ))
+    schedule.write(tmp_path / "schedule.json")
+    done = subprocess.run([sys.executable, "-m", "forestboard", "chaos", "--replay", str(tmp_path / "schedule.json"),
+                           "--out", str(tmp_path / "out"), "--json"], capture_output=True, text=True, timeout=280)
+    assert done.returncode == 0, done.stdout[-1500:] + done.stderr[-800:]
+    result = json.loads(done.stdout)
+    row = result["schedules"][0]
+    assert row["violations"] == [] and row["lost"] == [] and row["actions"] == 6
+    assert result["summary"]["properties_held"] == dict.fromkeys(PROPERTIES, 1)
+    assert (tmp_path / "out" / "schedule-900" / "schedule.json").is_file()
