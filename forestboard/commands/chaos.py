@@ -43,6 +43,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="faults start within S seconds of the first epoch (default 8)")
     p.add_argument("--out", default="chaos-out", metavar="DIR", help="where the runs' files go (default chaos-out)")
     p.add_argument("--replay", metavar="FILE", help="run the schedule in FILE (a schedule.json) again")
+    p.add_argument("--shrink", action="store_true",
+                   help="when a schedule fails, run it again with faults removed one at a time and report the "
+                        "smallest schedule that still fails (its file beside the others)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of lines")
     p.set_defaults(handler=_chaos)
 
@@ -95,11 +98,16 @@ def _chaos(args: argparse.Namespace) -> int:
     run_mission(scenario, seed, "ours", ledger=base)
     unfaulted = _hashes(base)
     rows: list[dict[str, Any]] = []
+
+    def judge(sch: Any, where: Path) -> tuple[Any, Any]:
+        outcome = run_schedule(sch, keys, where, robots, bound_s=120.0 + sch.total_s())
+        return outcome, check(sch, sch.schedule_seed, outcome, keys, unfaulted)
+
     for sch in schedules:
-        index = sch.schedule_seed
-        outcome = run_schedule(sch, keys, out / f"schedule-{index}", robots, bound_s=120.0 + sch.total_s())
-        verdict = check(sch, index, outcome, keys, unfaulted)
+        outcome, verdict = judge(sch, out / f"schedule-{sch.schedule_seed}")
         rows.append(_row(sch, outcome, verdict))
+        if verdict.violations and args.shrink:
+            rows[-1]["shrunk"] = [f.describe() for f in _shrink(sch, judge, out).faults]
         if not args.json:
             print(_line(rows[-1]), flush=True)
     summary = _summary(rows, PROPERTIES, time.monotonic() - t0)
@@ -109,6 +117,24 @@ def _chaos(args: argparse.Namespace) -> int:
         for line in _summary_lines(summary):
             print(line)
     return 0 if not summary["violations"] else 1
+
+
+def _shrink(sch: Any, judge: Any, out: Path) -> Any:
+    """The smallest schedule that still fails, by removing one fault at a time (delta debugging, one step)."""
+    import dataclasses
+
+    tries = 0
+    while len(sch.faults) > 1:
+        for i in range(len(sch.faults)):
+            tries += 1
+            smaller = dataclasses.replace(sch, faults=sch.faults[:i] + sch.faults[i + 1:])
+            _outcome, verdict = judge(smaller, out / f"schedule-{sch.schedule_seed}-shrink-{tries}")
+            if verdict.violations:
+                sch = smaller
+                break
+        else:
+            break
+    return sch
 
 
 def _hashes(path: Path) -> dict[int, str]:
@@ -132,6 +158,8 @@ def _row(sch: Any, outcome: Any, verdict: Any) -> dict[str, Any]:
 def _line(r: dict[str, Any]) -> str:
     verdict = "ok" if not r["violations"] else f"{len(r['violations'])} violation(s): " + "; ".join(r["violations"])
     lost = ",".join(r["lost"]) or "-"
+    if "shrunk" in r:
+        verdict += f"  (smallest failing: {'; '.join(r['shrunk'])})"
     return (f"schedule {r['schedule']:3d}  completed {r['completed']}/{r['executable']}  lost {lost:8s}  "
             f"wall {r['wall_s']:6.1f} s  [{'; '.join(r['faults'])}]  {verdict}")
 

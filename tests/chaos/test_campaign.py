@@ -7,6 +7,8 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
 
 import pytest
 
@@ -73,3 +75,18 @@ def test_a_short_campaign_on_small_holds_every_property(tmp_path: Path) -> None:
     assert row["violations"] == [] and row["lost"] == [] and row["actions"] == 6
     assert result["summary"]["properties_held"] == dict.fromkeys(PROPERTIES, 1)
     assert (tmp_path / "out" / "schedule-900" / "schedule.json").is_file()
+
+
+def test_shrinking_keeps_only_the_faults_the_failure_needs(tmp_path: Path) -> None:
+    from forestboard.commands.chaos import _shrink
+
+    culprit = Fault("pause", "router", 2.0, 15.0)
+    sch = Schedule("small", 42, 3, (Fault("slow", "r01", 1.0, 2.0, 0.1, 1e5), culprit, Fault("kill", "r02", 3.0, 1.0)))
+    runs: list[int] = []
+
+    def judge(s: Schedule, _where: Path) -> tuple[None, Any]:
+        runs.append(len(s.faults))
+        return None, SimpleNamespace(violations=["v"] if culprit in s.faults else [])
+
+    assert _shrink(sch, judge, tmp_path).faults == (culprit,)
+    assert runs == [2, 1, 1]

@@ -16,7 +16,6 @@ import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -62,7 +61,7 @@ class Mission:
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self.proxies: dict[str, ToxicProxy] = {}
         self.starts: dict[str, int] = {}
-        self.lock = threading.Lock()
+        self.active: dict[tuple[str, str], int] = {}  # (kind, target) -> faults of that kind under way on it
 
     def _popen(self, name: str, args: list[str]) -> None:
         self.starts[name] = self.starts.get(name, 0) + 1
@@ -94,6 +93,24 @@ class Mission:
             self._popen(r, ["peer", "--robot", r, "--keys", str(self.keys), "--connect", self.via(r),
                             "--timeout", f"{robot_timeout_s:.0f}"])
 
+    def begin(self, kind: str, target: str, fn: Callable[[], None]) -> Callable[[], None]:
+        """`fn` as a fault's start: done only when no fault of that kind is under way on that target already."""
+        def start() -> None:
+            n = self.active.get((kind, target), 0)
+            self.active[(kind, target)] = n + 1
+            if n == 0:
+                fn()
+        return start
+
+    def finish(self, kind: str, target: str, fn: Callable[[], None]) -> Callable[[], None]:
+        """`fn` as a fault's end: done only when the last overlapping fault of that kind on that target ends."""
+        def end() -> None:
+            n = self.active[(kind, target)] - 1
+            self.active[(kind, target)] = n
+            if n == 0:
+                fn()
+        return end
+
     def restart(self, name: str) -> None:
         """Start the killed governor (with --resume) or router again, unless an earlier restart already did."""
         p = self.procs.get(name)
@@ -122,21 +139,22 @@ class Mission:
 
 
 def actions(m: Mission, f: Fault) -> list[tuple[float, Callable[[], None]]]:
-    """The (time, action) pairs of one fault: its start and its end."""
+    """The (time, action) pairs of one fault: its start and its end. Overlapping faults of one kind on one
+    target nest: the first to start does it, the last to end undoes it."""
     end = f.start_s + f.duration_s
-    if f.kind == "pause":
-        return [(f.start_s, lambda: m.signal(f.target, signal.SIGSTOP)),
-                (end, lambda: m.signal(f.target, signal.SIGCONT))]
     if f.kind == "kill":
         kill = [(f.start_s, lambda: m.signal(f.target, signal.SIGKILL))]
         return kill if f.target not in ("governor", "router") else [*kill, (end, lambda: m.restart(f.target))]
-    proxy = m.proxies[f.target]
-    if f.kind == "partition":
-        return [(f.start_s, proxy.down), (end, proxy.up)]
-    if f.kind == "stall":
-        return [(f.start_s, lambda: proxy.set(stalled=True)), (end, lambda: proxy.set(stalled=False))]
-    return [(f.start_s, lambda: proxy.set(latency_s=f.latency_s, bandwidth=f.bandwidth)),
-            (end, lambda: proxy.set(latency_s=0.0, unlimited=True))]
+    if f.kind == "pause":
+        do, undo = (lambda: m.signal(f.target, signal.SIGSTOP)), (lambda: m.signal(f.target, signal.SIGCONT))
+    elif f.kind == "partition":
+        do, undo = m.proxies[f.target].down, m.proxies[f.target].up
+    elif f.kind == "stall":
+        do, undo = (lambda: m.proxies[f.target].set(stalled=True)), (lambda: m.proxies[f.target].set(stalled=False))
+    else:
+        do = lambda: m.proxies[f.target].set(latency_s=f.latency_s, bandwidth=f.bandwidth)  # noqa: E731
+        undo = lambda: m.proxies[f.target].set(latency_s=0.0, unlimited=True)  # noqa: E731
+    return [(f.start_s, m.begin(f.kind, f.target, do)), (end, m.finish(f.kind, f.target, undo))]
 
 
 def _first_epoch_open(m: Mission, timeout: float) -> bool:
