@@ -73,7 +73,7 @@ def peer_main(index: int, endpoint: str, run: str, ack_every: int, keydir: str, 
     rid = robot(index)
     verifier: SealVerifier | None = None
     if keydir:
-        bus = keyed_bus(keydir, rid, mode="client", connect=[endpoint], wait=30)
+        bus = keyed_bus(Path(keydir) / rid, rid, mode="client", connect=[endpoint], wait=30)
         verifier = KeyDir(keydir).verifier() if seal else None
     else:
         bus = ZenohBus(zenoh_config(mode="peer", connect=[endpoint]))
@@ -170,8 +170,9 @@ def open_governor(tmp: str, secure: bool, seal: bool) -> tuple[Governor, str, st
         return Governor(ZenohBus(zenoh_config(mode="peer", listen=[endpoint])), None), endpoint, ""
     keydir = _keys(tmp)
     endpoint = endpoint.replace("tcp/", "tls/")
-    bus = keyed_bus(keydir, "governor", mode="peer", listen=[endpoint], connect=[])
-    return Governor(bus, KeyDir(keydir).signer() if seal else None), endpoint, keydir
+    governor = Path(keydir) / "governor"
+    bus = keyed_bus(governor, "governor", mode="peer", listen=[endpoint], connect=[])
+    return Governor(bus, KeyDir(governor).signer() if seal else None), endpoint, keydir
 
 
 def spawn_peers(peers: int, endpoint: str, run: str, ack_every: int, keydir: str,

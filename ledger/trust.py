@@ -11,9 +11,12 @@ unsigned in-process run can be compared hash for hash). The signed message is ``
 with the same key.
 
 **Certificates.** A site CA (ECDSA P-256, self-signed) issues one certificate per participant whose common
-name is the participant id — the name Zenoh's access control keys its rules on — with subjectAltNames for the
-hosts a listener is reached at (rustls checks them) and both TLS client and server usages (a participant may
-listen or connect). Private keys are written PKCS#8 PEM with mode 0600; nothing here overwrites a file.
+name is the participant id — the name Zenoh's access control keys its rules on. A certificate names its role:
+a listener's (the router's, and the governor's, which may listen) carries subjectAltNames for the hosts it is
+reached at and both TLS server and client usages; every other participant's is client-only, with no host name
+at all. A client checks the server's name on connect (rustls), so only a listener's certificate can answer as
+the router or the governor: a robot's key put in the router's place is refused. Private keys are written PKCS#8
+PEM with mode 0600; nothing here overwrites a file.
 """
 
 from __future__ import annotations
@@ -167,26 +170,22 @@ class CertificateAuthority:
                 .sign(key, hashes.SHA256()))
         return cls(key, cert)
 
-    def issue(self, common_name: str, hosts: tuple[str, ...] = ("localhost", "127.0.0.1")
-              ) -> tuple[bytes, bytes]:
-        """(certificate PEM, private key PEM) for participant `common_name`, valid for `hosts` (names/IPs)."""
+    def issue(self, common_name: str, hosts: tuple[str, ...] = ()) -> tuple[bytes, bytes]:
+        """(certificate PEM, private key PEM) for participant `common_name`: a listener's, valid for `hosts`
+        (names/IPs), when any are given, else a client-only one naming no host."""
         key = ec.generate_private_key(ec.SECP256R1())
         now = _now()
-        alt: list[x509.GeneralName] = []
-        for h in hosts:
-            try:
-                alt.append(x509.IPAddress(ipaddress.ip_address(h)))
-            except ValueError:
-                alt.append(x509.DNSName(h))
-        cert = (x509.CertificateBuilder()
-                .subject_name(x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, common_name)]))
-                .issuer_name(self.cert.subject).public_key(key.public_key())
-                .serial_number(x509.random_serial_number()).not_valid_before(now)
-                .not_valid_after(now + datetime.timedelta(days=CERT_DAYS))
-                .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
-                .add_extension(x509.SubjectAlternativeName(alt), critical=False)
-                .add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.SERVER_AUTH,
-                                                      ExtendedKeyUsageOID.CLIENT_AUTH]), critical=False)
+        builder = (x509.CertificateBuilder()
+                   .subject_name(x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, common_name)]))
+                   .issuer_name(self.cert.subject).public_key(key.public_key())
+                   .serial_number(x509.random_serial_number()).not_valid_before(now)
+                   .not_valid_after(now + datetime.timedelta(days=CERT_DAYS))
+                   .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True))
+        usages = [ExtendedKeyUsageOID.CLIENT_AUTH]
+        if hosts:
+            builder = builder.add_extension(x509.SubjectAlternativeName(_host_names(hosts)), critical=False)
+            usages.insert(0, ExtendedKeyUsageOID.SERVER_AUTH)
+        cert = (builder.add_extension(x509.ExtendedKeyUsage(usages), critical=False)
                 .sign(self.key, hashes.SHA256()))
         return cert.public_bytes(serialization.Encoding.PEM), _key_pem(key)
 
@@ -200,6 +199,17 @@ def common_name(cert_pem: bytes) -> str:
     """The common name of a PEM certificate (the participant id)."""
     cert = x509.load_pem_x509_certificate(cert_pem)
     return str(cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)[0].value)
+
+
+def _host_names(hosts: tuple[str, ...]) -> list[x509.GeneralName]:
+    """`hosts` as subjectAltNames: an IP address entry for each address, a DNS name for the others."""
+    alt: list[x509.GeneralName] = []
+    for h in hosts:
+        try:
+            alt.append(x509.IPAddress(ipaddress.ip_address(h)))
+        except ValueError:
+            alt.append(x509.DNSName(h))
+    return alt
 
 
 # -- files ---------------------------------------------------------------------------------------------------
@@ -246,15 +256,20 @@ def _write_new(path: Path, data: bytes, mode: int) -> None:
 
 
 class KeyDir:
-    """The layout `forestboard keys DIR` writes, read by every `--keys DIR` participant:
+    """A folder of keys, in the layout `forestboard keys DIR` writes: at the top of DIR, the issuer's files; in
+    each participant's bundle `DIR/<id>/` (itself a KeyDir, what `--keys` names), only what `<id>` needs.
 
-    | file                    | what                                                        | mode |
-    | ca.pem / ca.key         | the site CA's certificate / private key (keep ca.key offline) | 0644 / 0600 |
-    | <id>.pem / <id>.key     | participant <id>'s certificate (CN = <id>) / private key    | 0644 / 0600 |
-    | <id>.json5              | participant <id>'s Zenoh config (zenoh.Config.from_file)    | 0600 |
-    | governor-signing.key    | the governor's Ed25519 ledger-signing key                  | 0600 |
-    | governor-signing.pub    | its public key: what `replay --keys` and peers trust       | 0644 |
-    | manifest.json           | scenario, seed, mission prefix, participants and roles     | 0644 |
+    | file                 | what                                                   | where         | mode  |
+    | ca.pem               | the site CA's certificate, the only root a link trusts | DIR, bundles  | 0644  |
+    | ca.key               | the site CA's private key (keep it offline)            | DIR only      | 0600  |
+    | <id>.pem             | participant <id>'s certificate (CN = <id>)             | DIR/<id>/     | 0644  |
+    | <id>.key             | its private key                                        | DIR/<id>/     | 0600  |
+    | <id>.json5           | its Zenoh config (files named relative to the bundle)  | DIR/<id>/     | 0600  |
+    | governor-signing.key | the governor's Ed25519 ledger-signing key              | DIR/governor/ | 0600  |
+    | governor-signing.pub | its public key: what `replay --keys` and peers trust   | DIR, bundles  | 0644  |
+    | manifest.json        | scenario, seed, mission prefix, participants, roles    | DIR, bundles  | 0644  |
+
+    Every folder is 0700.
     """
 
     SIGNING_KEY = "governor-signing.key"
@@ -267,6 +282,10 @@ class KeyDir:
     def file(self, name: str) -> Path:
         """The path of file `name` in the directory."""
         return self.path / name
+
+    def bundle(self, pid: str) -> KeyDir:
+        """Participant `pid`'s bundle, `DIR/<pid>/`."""
+        return KeyDir(self.path / pid)
 
     def cert(self, pid: str) -> Path:
         """The path of participant `pid`'s certificate."""
@@ -294,5 +313,6 @@ class KeyDir:
             raise TrustError(f"{self.path}: no such key directory (make one with `forestboard keys`)")
         conf = self.config(pid)
         if not conf.is_file():
-            raise TrustError(f"{self.path}: holds no identity for {pid!r} ({conf.name} is missing)")
+            hint = f"; its bundle is {self.path / pid}" if self.bundle(pid).config(pid).is_file() else ""
+            raise TrustError(f"{self.path}: holds no identity for {pid!r} ({conf.name} is missing{hint})")
         return conf

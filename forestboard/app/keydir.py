@@ -1,22 +1,27 @@
-"""A mission's key directory: one identity per participant, and the bus configs that use them.
+"""A mission's key directory: one relocatable bundle per participant, and the issuer's files above them.
 
-Layout (as `ledger.trust.KeyDir` documents it): a site CA; a certificate (common name = participant id,
-subjectAltNames = every host, since any participant may listen) and private key for the router, the governor,
-each robot of the scenario and each declared source; the governor's Ed25519 ledger-signing key and its public
-key; one Zenoh config per participant, `<id>.json5` (mutual TLS with absolute paths, the default endpoints,
-and for the router and the governor the access-control rules of `peers.bus.acl`); and manifest.json. Private
-keys and configs are 0600, the directory 0700.
+Layout (as `ledger.trust.KeyDir` documents it): at the top of DIR, the site CA (`ca.pem`, `ca.key`), the
+governor's public signing key and the manifest — what the issuer keeps, and what `replay --keys DIR` needs. Each
+participant (the router, the governor, each robot of the scenario, each declared source) gets a bundle
+`DIR/<id>/` holding only what it needs: its certificate and private key, `ca.pem`, the governor's public key,
+its Zenoh config `<id>.json5` and the manifest; the governor's bundle alone also holds the signing key, and
+`ca.key` is never copied into a bundle. A bundle is what `--keys` names and what is copied to a participant's
+host: the config names its files relative to the bundle (`peers.bus.zenoh.keyed_config` resolves them on
+load), so it works wherever it lands. Only listeners' certificates (the router's and the governor's) carry the
+hosts as subjectAltNames; robots' and sources' are client-only, so none of them can answer as the router.
+Private keys and configs are 0600, every folder 0700, whatever existed before.
 
 Default endpoints: the router listens on `tls/<first host>:<port>`; every other participant connects there in
 client mode (the governor's config also carries the access-control rules, so it enforces them itself when it
-listens instead: `forestboard governor --keys DIR --listen EP`). Without a method, the rules cover every
-method of that scenario and seed (mission chunk `<scenario>-<seed>-$*`; Zenoh's access control takes sub-chunk
-wildcards — measured) and a peer finds its mission by querying `fb/<scenario>-<seed>-$*/ledger/range`.
+listens instead: `forestboard governor --keys DIR/governor --listen EP`). Without a method, the rules cover
+every method of that scenario and seed (mission chunk `<scenario>-<seed>-$*`; Zenoh's access control takes
+sub-chunk wildcards — measured) and a peer finds its mission by querying `fb/<scenario>-<seed>-$*/ledger/range`.
 
-An existing non-empty directory is refused unless `force`, which replaces the files written here (and only
-those). Everything a `--keys DIR` participant reads from the directory goes through here too, each failure one
-line (UserError). The Zenoh session is opened only by `keyed_bus_or_error`, which imports it when called, so
-making keys never loads the bus."""
+An existing non-empty directory is refused unless `force`, which replaces the files and bundles written here
+(and only those). A run removes every private key it made when it ends (`remove_private_keys`). Everything a
+`--keys` participant reads from its bundle goes through here too, each failure one line (UserError). The Zenoh
+session is opened only by `keyed_bus_or_error`, which imports it when called, so making keys never loads the
+bus."""
 
 from __future__ import annotations
 
@@ -34,6 +39,7 @@ from peers.bus.acl import DEFAULT_HOSTS, access_control, mission_expr, participa
 from peers.errors import PeerError
 
 MANIFEST_VERSION = 1
+LISTENERS = ("router", "governor")  # the participants that may listen: their certificates name the hosts
 _OURS = ("*.pem", "*.key", "*.json5", "governor-signing.key", "governor-signing.pub", "manifest.json")
 
 
@@ -74,45 +80,80 @@ def mission_manifest(scenario: str, seed: int, method: str | None, sources: Sequ
 def write_keys(directory: Path, manifest: dict[str, Any], *, force: bool = False) -> None:
     """Write a whole key directory for `manifest`; UserError if the directory is in use and not `force`."""
     _prepare(directory, force)
-    kd = KeyDir(directory)
-    parts: dict[str, str] = manifest["participants"]
-    hosts = tuple(manifest["hosts"])
-    acl = access_control(manifest["mission"], parts)
+    top = KeyDir(directory)
+    acl = access_control(manifest["mission"], manifest["participants"])
+    text = (json.dumps(manifest, indent=2) + "\n").encode()
     try:
         ca = CertificateAuthority.generate()
-        ca.save(kd.file("ca.pem"), kd.file("ca.key"))
-        for pid, role in parts.items():
-            cert, key = ca.issue(pid, hosts)
-            _write(kd.cert(pid), cert, 0o644)
-            _write(kd.key(pid), key, 0o600)
-            conf = participant_config(
-                pid, ca=kd.file("ca.pem"), cert=kd.cert(pid), key=kd.key(pid),
-                mode="router" if role == "router" else "client",
-                listen=[manifest["endpoint"]] if role == "router" else [],
-                connect=[] if role == "router" else [manifest["endpoint"]],
-                acl=acl if role in ("router", "governor") else None)
-            _write(kd.config(pid), (json.dumps(conf, indent=2) + "\n").encode(), 0o600)
+        ca.save(top.file("ca.pem"), top.file("ca.key"))
         signer = Signer.generate()
-        signer.save(kd.file(KeyDir.SIGNING_KEY))
-        signer.verifier().save(kd.file(KeyDir.SIGNING_PUB))
+        signer.verifier().save(top.file(KeyDir.SIGNING_PUB))
+        for pid, role in manifest["participants"].items():
+            bundle = top.bundle(pid)
+            _mkdir(bundle.path)
+            _write_bundle(bundle, pid, role, ca, manifest, acl if role in LISTENERS else None)
+            if role == "governor":
+                signer.save(bundle.file(KeyDir.SIGNING_KEY))
+            for name in ("ca.pem", KeyDir.SIGNING_PUB):
+                _write(bundle.file(name), top.file(name).read_bytes(), 0o644)
+            _write(bundle.file(KeyDir.MANIFEST), text, 0o644)
     except TrustError as err:
         raise UserError(str(err)) from None
-    _write(kd.file(KeyDir.MANIFEST), (json.dumps(manifest, indent=2) + "\n").encode(), 0o644)
+    _write(top.file(KeyDir.MANIFEST), text, 0o644)  # last: a complete directory is one with a manifest
+
+
+def _write_bundle(bundle: KeyDir, pid: str, role: str, ca: CertificateAuthority, manifest: dict[str, Any],
+                  acl: dict[str, Any] | None) -> None:
+    """A participant's certificate (naming the hosts only for a listener), private key and Zenoh config, the
+    config naming its files relative to the bundle."""
+    cert, key = ca.issue(pid, tuple(manifest["hosts"]) if role in LISTENERS else ())
+    _write(bundle.cert(pid), cert, 0o644)
+    _write(bundle.key(pid), key, 0o600)
+    router = role == "router"
+    conf = participant_config(
+        pid, ca="ca.pem", cert=bundle.cert(pid).name, key=bundle.key(pid).name,
+        mode="router" if router else "client", listen=[manifest["endpoint"]] if router else [],
+        connect=[] if router else [manifest["endpoint"]], acl=acl)
+    _write(bundle.config(pid), (json.dumps(conf, indent=2) + "\n").encode(), 0o600)
+
+
+def remove_private_keys(directory: Path) -> None:
+    """Remove every bundle and the CA's private key from a key directory, keeping `ca.pem`, the governor's
+    public key and the manifest (enough for `replay --keys`)."""
+    _remove_ours(directory, top=False)
+    (directory / "ca.key").unlink(missing_ok=True)
 
 
 def _prepare(directory: Path, force: bool) -> None:
-    """Make `directory` ready for a new key set: created 0700, or emptied of our files with `force`."""
+    """Make `directory` ready for a new key set: created (or made) 0700, emptied of our files with `force`."""
     if directory.exists() and not directory.is_dir():
         raise UserError(f"{directory}: exists and is not a directory")
     if directory.is_dir() and any(directory.iterdir()):
         if not force:
             raise UserError(f"{directory}: exists and is not empty; keys are never overwritten (use --force)")
+        _remove_ours(directory, top=True)
+    _mkdir(directory)
+
+
+def _remove_ours(directory: Path, *, top: bool) -> None:
+    """Unlink the files written here in each bundle (a subfolder holding a manifest), which then goes when
+    empty, and with `top` at the top of `directory` too."""
+    bundles = [d for d in directory.iterdir() if d.is_dir() and (d / KeyDir.MANIFEST).is_file()]
+    for folder in [*bundles, directory] if top else bundles:
         for pattern in _OURS:
-            for p in directory.glob(pattern):
+            for p in folder.glob(pattern):
                 if p.is_file():
                     p.unlink()
+    for b in bundles:
+        if not any(b.iterdir()):
+            b.rmdir()
+
+
+def _mkdir(directory: Path) -> None:
+    """Create `directory` if need be and make it 0700 whatever it was (UserError in one line)."""
     try:
         directory.mkdir(parents=True, exist_ok=True, mode=0o700)
+        directory.chmod(0o700)
     except OSError as err:
         raise UserError(f"{directory}: cannot create ({err.strerror})") from None
 

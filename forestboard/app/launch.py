@@ -1,6 +1,7 @@
 """The robot peers and the agent of one `run_mission`: threads over an in-memory bus, or child processes (each
-`forestboard peer` / `forestboard agent`) ended by their pid when the run ends or fails. It also gathers the
-proposal time they spent (in-process from the runners, from the children through `--timing-out` files)."""
+`forestboard peer` / `forestboard agent`, each handed its own key bundle in a secure run) ended by their pid
+when the run ends or fails, after which the run's private keys are removed. It also gathers the proposal time
+they spent (in-process from the runners, from the children through `--timing-out` files)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from forestboard.app.agents import AgentSpec
+from forestboard.app.keydir import remove_private_keys
 from peers.bus.memory import MemoryNetwork
 from peers.replica import DecodedFrames
 from peers.robot.runner import PeerRunner
@@ -36,6 +38,7 @@ class Launch:
         self.log = tempfile.TemporaryFile()  # the children's stderr: a file, never an unread pipe that fills up
         self.timing = tempfile.TemporaryDirectory(prefix="fb-timing-")  # robot processes' bid time (--timing-out)
         self.robots: list[str] = []
+        self.keys: Path | None = None  # a secure run's key directory: each child gets its bundle, keys go at close
 
     def threads_over_memory(self, decl: Any) -> tuple[Any, None]:
         net = MemoryNetwork()
@@ -83,13 +86,14 @@ class Launch:
         if self.peers != "processes":
             return
         self.robots = [r.id for r in decl.robots]
-        cmds = [["peer", "--robot", rid, *self._timing_args(rid)] for rid in self.robots]
+        cmds = [(rid, ["peer", "--robot", rid]) for rid in self.robots]
         if self.agent is not None:
-            cmds.append(["agent", *self.agent.cli_args(), *self._timing_args(self.agent.source)])
-        for cmd in cmds:
+            cmds.append((self.agent.source, ["agent", *self.agent.cli_args()]))
+        for name, cmd in cmds:
+            bundle = [] if self.keys is None else ["--keys", str(self.keys / name)]
             self.children.append(subprocess.Popen(
-                [sys.executable, "-m", "forestboard", *cmd, "--mission", decl.mission, *self.child_args],
-                stdout=subprocess.DEVNULL, stderr=self.log))
+                [sys.executable, "-m", "forestboard", *cmd, *self._timing_args(name), "--mission", decl.mission,
+                 *self.child_args, *bundle], stdout=subprocess.DEVNULL, stderr=self.log))
         self.processes += len(self.children)
 
     def wait(self) -> None:
@@ -110,3 +114,5 @@ class Launch:
         self.timing.cleanup()
         if self.bus is not None:
             self.bus.close()
+        if self.keys is not None and self.keys.is_dir():
+            remove_private_keys(self.keys)

@@ -21,8 +21,10 @@ see peers.replica). Processes mode starts the governor in this process, listenin
 
 Processes are secure by default: the run makes a key directory next to its ledger (`<ledger stem>.keys/`, see
 `forestboard keys`), the governor listens over mutual TLS with the access-control rules on its own session (it
-is the one the robots connect to, in client mode) and signs every publication; each robot process gets
-`--keys`, so it holds only its own identity and applies only signed envelopes. `secure=False` (`--insecure`)
+is the one the robots connect to, in client mode) and signs every publication; each robot process gets its own
+bundle (`--keys <ledger stem>.keys/<id>`), so it holds only its own identity and applies only signed envelopes.
+When the run ends, however it ends, every private key it made is removed: what stays beside the ledger is
+`ca.pem`, the governor's public key and the manifest, enough for `replay --keys`. `secure=False` (`--insecure`)
 keeps plain loopback TCP without keys or signatures.
 
 With an agent (`AgentSpec`, `run --agent`), the mission declares its source id, so lockstep waits for its answer
@@ -161,8 +163,7 @@ def run_mission(
         if peers == "inproc":
             bus, signer = launch.threads_over_memory(decl)
         else:
-            bus, signer, launch.child_args, launch.security = _zenoh_governor(path, scenario, seed, method_name,
-                                                                              secure, agent)
+            bus, signer = _zenoh_governor(launch, path, scenario, seed, method_name, secure, agent)
         launch.bus = bus
         service = GovernorService(bus, journal, cycle, mode=mode, on_progress=on_progress,
                                   answer_timeout=answer_timeout, signer=signer)
@@ -253,26 +254,30 @@ def keys_dir_for(ledger: Path) -> Path:
     return ledger.with_suffix(".keys")
 
 
-def _zenoh_governor(path: Path, scenario: str, seed: int, method_name: str, secure: bool,
-                    agent: AgentSpec | None = None) -> tuple[Any, Any, list[str], str]:
-    """The governor's listening bus, its signer (or None), the robot processes' bus arguments, and what the
-    run's security is, in words."""
+def _zenoh_governor(launch: Launch, path: Path, scenario: str, seed: int, method_name: str, secure: bool,
+                    agent: AgentSpec | None = None) -> tuple[Any, Any]:
+    """The governor's listening bus and its signer (or None); tells `launch` the robot processes' bus arguments,
+    the run's key directory (whose private keys `launch.close` removes) and what the run's security is."""
     from peers.bus.zenoh import ZenohBus, zenoh_config  # Zenoh, loaded only for a processes run
 
     port = free_port()
     if not secure:
         endpoint = f"tcp/127.0.0.1:{port}"
-        return (ZenohBus(zenoh_config(mode="peer", listen=[endpoint])), None, ["--connect", endpoint],
-                "INSECURE: plain TCP on loopback, no access control, unsigned ledger (--insecure)")
+        launch.child_args = ["--connect", endpoint]
+        launch.security = "INSECURE: plain TCP on loopback, no access control, unsigned ledger (--insecure)"
+        return ZenohBus(zenoh_config(mode="peer", listen=[endpoint])), None
     keys = keys_dir_for(path)
     sources = [agent.source] if agent is not None else []
     if keys.exists():
         raise UserError(f"{keys}: exists; a run makes its own keys (remove it or choose another --ledger)")
     endpoint = f"tls/127.0.0.1:{port}"
+    launch.keys = keys
     write_keys(keys, {"version": MANIFEST_VERSION, "scenario": scenario, "seed": seed, "method": method_name,
                       "mission": mission_id(scenario, seed, method_name),
                       "participants": participants(scenario, seed, sources), "sources": sources,
                       "hosts": list(DEFAULT_HOSTS), "endpoint": endpoint})
-    bus = keyed_bus_or_error(str(keys), "governor", mode="peer", listen=[endpoint], connect=[])
-    return (bus, signer_or_error(str(keys)), ["--connect", endpoint, "--keys", str(keys)],
-            f"mutual TLS, access control, signed ledger (keys in {keys})")
+    launch.child_args = ["--connect", endpoint]
+    launch.security = f"mutual TLS, access control, signed ledger (public keys kept in {keys})"
+    governor = str(keys / "governor")
+    return (keyed_bus_or_error(governor, "governor", mode="peer", listen=[endpoint], connect=[]),
+            signer_or_error(governor))

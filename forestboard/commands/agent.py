@@ -32,10 +32,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--share", type=float, default=0.3, metavar="P",
                    help="scripted agent's share of plausibly wrong proposals (default 0.3)")
     p.add_argument("--connect", default=None, metavar="EP",
-                   help="Zenoh endpoint (default: the one in DIR's config with --keys, else tcp/127.0.0.1:7447)")
+                   help="Zenoh endpoint (default: the one in the bundle's config with --keys, else tcp/127.0.0.1:7447)")
     p.add_argument("--client", action="store_true", help="connect in client mode (through a router)")
-    p.add_argument("--keys", metavar="DIR", help="key directory (forestboard keys): join over mutual TLS as the "
-                   "source's own identity and take only envelopes the governor sealed")
+    p.add_argument("--keys", metavar="BUNDLE", help="the source's bundle DIR/SOURCE/ (forestboard keys DIR): "
+                   "join over mutual TLS as the source's own identity and take only envelopes the governor sealed")
     p.add_argument("--mission", metavar="M", help="mission id (default: the one mission on the bus)")
     p.add_argument("--timeout", type=float, metavar="S", help="give up after S seconds (exit 1)")
     p.add_argument("--timing-out", metavar="FILE", help=TIMING_HELP.format(what="the time the agent spent answering"))

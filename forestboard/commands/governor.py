@@ -17,9 +17,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         description=(
             "Run the governor for SCENARIO/--seed/--method, writing LEDGER, listening on EP (or connecting to a "
             "router). With --resume, rebuild the state from an existing LEDGER and continue where it stopped; "
-            "peers re-sync from the range queryable. With --keys DIR: mutual TLS, the access-control rules on "
-            "its own session too, and every publication signed with DIR's signing key; by default it then "
-            "connects to the router of DIR/governor.json5 (--listen EP to be the one that listens instead)."
+            "peers re-sync from the range queryable. With --keys DIR/governor: mutual TLS, the access-control rules on "
+            "its own session too, and every publication signed with the bundle's signing key; by default it then "
+            "connects to the router of governor.json5 (--listen EP to be the one that listens instead)."
         ),
     )
     g.add_argument("scenario", metavar="SCENARIO", help=f"one of {', '.join(NAMES)}")
@@ -29,7 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="ledger file to write (its folder must exist; never overwritten without --resume)")
     g.add_argument("--listen", metavar="EP", help="listen endpoint (default tcp/127.0.0.1:7447)")
     g.add_argument("--connect", metavar="EP", help="connect to a router instead of listening")
-    g.add_argument("--keys", metavar="DIR", help="key directory made by `forestboard keys`")
+    g.add_argument("--keys", metavar="BUNDLE",
+                   help="the governor's bundle DIR/governor/ made by `forestboard keys DIR`")
     g.add_argument("--resume", action="store_true", help="continue an existing ledger")
     register_mission_flags(g)
     g.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",

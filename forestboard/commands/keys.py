@@ -12,11 +12,13 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "keys",
         help="make a site CA, one certificate per participant, the governor's signing key and the bus configs",
         description=(
-            "Make the keys of one mission in DIR: a site CA, a certificate and key per participant (router, "
-            "governor, each robot of SCENARIO, each --sources id; common name = participant id), the governor's "
-            "Ed25519 ledger-signing key, and per participant a Zenoh config DIR/<id>.json5 (mutual TLS; the "
-            "router's and governor's carry the access-control rules). Then run each participant with --keys DIR. "
-            "Keep ca.key offline; hand each participant only its own files, ca.pem and governor-signing.pub."
+            "Make the keys of one mission in DIR: a site CA (DIR/ca.pem, DIR/ca.key), the governor's Ed25519 "
+            "ledger-signing key, and one bundle DIR/<id>/ per participant (router, governor, each robot of "
+            "SCENARIO, each --sources id) holding only what it needs: its certificate (common name = id; only "
+            "the router's and the governor's name the --host names) and key, ca.pem, the governor's public key, "
+            "its Zenoh config <id>.json5 (mutual TLS; the router's and governor's carry the access-control "
+            "rules) and the manifest; only the governor's bundle holds the signing key. Copy each bundle to its "
+            "participant's host, anywhere, and run it with --keys DIR/<id>. Keep ca.key offline."
         ),
     )
     k.add_argument("dir", metavar="DIR", help="directory to write (refused if it exists and is not empty)")
@@ -37,6 +39,6 @@ def _keys(args: argparse.Namespace) -> int:
     sources = [s for s in (x.strip() for x in args.sources.split(",")) if s]
     manifest = mission_manifest(args.scenario, args.seed, args.method, sources, args.host, args.port)
     write_keys(Path(args.dir), manifest, force=args.force)
-    print(f"keys for {len(manifest['participants'])} participants written to {args.dir} (mission "
-          f"{manifest['mission']}); keep ca.key offline", file=sys.stderr)
+    print(f"keys for {len(manifest['participants'])} participants written to {args.dir}/<id>/ (mission "
+          f"{manifest['mission']}); copy each bundle to its host; keep ca.key offline", file=sys.stderr)
     return 0

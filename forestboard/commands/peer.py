@@ -15,16 +15,16 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
             "Run robot ROBOT as a peer: it connects to the governor (or a router) at EP, learns its mission from "
             "the ledger (catching up through the governor's range queryable), simulates its own body, executes "
             "its committed trace, reports and bids each epoch, and exits 0 when the mission ends. With --keys "
-            "DIR: client mode over mutual TLS as ROBOT, and only envelopes the governor signed are applied."
+            "DIR/ROBOT: client mode over mutual TLS as ROBOT, and only envelopes the governor signed are applied."
         ),
     )
     p.add_argument("--robot", required=True, metavar="ID", help="robot id, e.g. r01")
     p.add_argument("--connect", default=None, metavar="EP",
-                   help="Zenoh endpoint (default tcp/127.0.0.1:7447, or the one in DIR/ID.json5 with --keys)")
-    p.add_argument("--mission", metavar="M", help="mission id (default: from DIR's manifest with --keys, else the "
-                                                  "one mission whose governor answers)")
+                   help="Zenoh endpoint (default tcp/127.0.0.1:7447, or the one in ROBOT.json5 with --keys)")
+    p.add_argument("--mission", metavar="M", help="mission id (default: from the bundle's manifest with --keys, "
+                                                  "else the one mission whose governor answers)")
     p.add_argument("--client", action="store_true", help="connect in client mode (through a router; always with --keys)")
-    p.add_argument("--keys", metavar="DIR", help="key directory made by `forestboard keys`")
+    p.add_argument("--keys", metavar="BUNDLE", help="the robot's bundle DIR/ROBOT/ made by `forestboard keys DIR`")
     p.add_argument("--timeout", type=float, default=None, metavar="S",
                    help="give up after S seconds in all: connecting, finding the mission, catching up and taking "
                         "part (exit 1 once it takes part, else one line and exit 2)")

@@ -54,7 +54,8 @@ def _register_replay(sub: argparse._SubParsersAction) -> None:  # type: ignore[t
     p.add_argument("--no-snapshots", action="store_true", help="fold every event from the start")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     trust = p.add_mutually_exclusive_group()
-    trust.add_argument("--keys", metavar="DIR", help="key directory (forestboard keys): trust its governor-signing.pub")
+    trust.add_argument("--keys", metavar="DIR",
+                       help="key directory or any bundle of it (forestboard keys): trust its governor-signing.pub")
     trust.add_argument("--pubkey", metavar="FILE", help="trust this governor public key (PEM)")
     p.set_defaults(handler=_replay)
 

@@ -8,10 +8,11 @@ import argparse
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     ro = sub.add_parser("router", help="run a Zenoh router for multi-host missions",
                         description="Run a Zenoh router listening on EP; governor and peers connect to it as clients. "
-                                    "With --keys DIR: mutual TLS and the mission's access control (default deny).")
+                                    "With --keys DIR/router: mutual TLS and the mission's access control "
+                                    "(default deny).")
     ro.add_argument("--listen", default=None, metavar="EP",
-                    help="listen endpoint (default tcp/0.0.0.0:7447, or the one in DIR/router.json5 with --keys)")
-    ro.add_argument("--keys", metavar="DIR", help="key directory made by `forestboard keys`")
+                    help="listen endpoint (default tcp/0.0.0.0:7447, or the one in router.json5 with --keys)")
+    ro.add_argument("--keys", metavar="BUNDLE", help="the router's bundle DIR/router/ made by `forestboard keys DIR`")
     ro.set_defaults(handler=_router)
 
 

@@ -3,8 +3,10 @@
 Three things are built here, one function each, all pure:
 
 - `tls_section`: the `transport/link/tls` settings of one participant — the site CA as the only root, that
-  participant's certificate and key for both directions (any participant may listen), mutual TLS, and the peer's
-  name checked against its certificate on connect. Paths are absolute so a config works from any directory.
+  participant's certificate and key for both directions, mutual TLS, and the server's name checked against its
+  certificate on connect (only a listener's certificate names hosts, so only the router or the governor passes).
+  Files are named as given — relative to the config's own folder in a bundle — and
+  `peers.bus.zenoh.keyed_config` resolves them when it loads the file, so a bundle works wherever it is copied.
 - `access_control`: the rules (default deny) that give the key space's "who writes" column teeth. Subjects are the
   certificates' common names, i.e. participant ids. Zenoh checks a message against a rule when the rule's key
   expression *includes* the message's key expression (a rule on `fb/m/in/**` covers a subscriber declared on
@@ -55,15 +57,14 @@ def mission_expr(scenario: str, seed: int, method: str | None) -> str:
     return f"{scenario}-{seed}-$*"
 
 
-def tls_section(ca: Path, cert: Path, key: Path) -> dict[str, Any]:
+def tls_section(ca: str | Path, cert: str | Path, key: str | Path) -> dict[str, Any]:
     """`transport/link/tls` for a participant holding `cert`/`key`, trusting only the site CA `ca`."""
-    ca, cert, key = (str(Path(p).resolve()) for p in (ca, cert, key))
     return {
-        "root_ca_certificate": ca,
-        "listen_certificate": cert,
-        "listen_private_key": key,
-        "connect_certificate": cert,
-        "connect_private_key": key,
+        "root_ca_certificate": str(ca),
+        "listen_certificate": str(cert),
+        "listen_private_key": str(key),
+        "connect_certificate": str(cert),
+        "connect_private_key": str(key),
         "enable_mtls": True,
         "verify_name_on_connect": True,
     }
@@ -161,9 +162,9 @@ def _role_rule_ids(role: str, m: str) -> list[str]:
 def participant_config(
     pid: str,
     *,
-    ca: Path,
-    cert: Path,
-    key: Path,
+    ca: str | Path,
+    cert: str | Path,
+    key: str | Path,
     mode: str,
     connect: Iterable[str] = (),
     listen: Iterable[str] = (),

@@ -30,10 +30,15 @@ Why each choice (each avoids a Zenoh trap that was reproduced):
   so a peer or a test may start before the governor or router it joins is listening.
 - Client mode through a Python router (`run_router`) is the multi-host layout; loopback peer-to-peer (governor
   listens, peers connect) needs no server to install.
-- With keys (`forestboard keys DIR`), a participant's config is the file `DIR/<id>.json5` (`keyed_config`): mutual
-  TLS with the site CA and, on the router and the governor, the access-control rules of `peers.bus.acl`. Only
-  endpoints, mode and lease may be overridden, each read back like above; a file Zenoh refuses is a `ConfigError`
-  in one line. Access control is enforced by the session that holds the rules against the sessions connected to
+- With keys (`forestboard keys DIR`), a participant's config is the file `<id>.json5` of its bundle `DIR/<id>/`
+  (`keyed_config`): mutual TLS with the site CA and, on the router and the governor, the access-control rules of
+  `peers.bus.acl`. The config names its certificate, key and CA relative to its own folder, and the loader makes
+  them absolute after `Config.from_file` (Zenoh would read them relative to the working directory), so a bundle
+  works wherever it is copied. Each of those files is read first: Zenoh names no file when one is missing (a
+  client says only "Unable to connect", a router "Invalid TLS private key file"), so a missing or unreadable one
+  is a `ConfigError` naming it, before any connection is tried. Only endpoints, mode and lease may be
+  overridden, each read back like above; a file Zenoh refuses is a `ConfigError` in one line.
+  Access control is enforced by the session that holds the rules against the sessions connected to
   it: a router's against its clients, and a governor's own (peer mode, listening) against the robots connected
   to it in client mode — measured, tests/bus/test_bus_tls_acl.py. A robot's own session still delivers its own
   forgeries to itself; nobody else receives them.
@@ -116,6 +121,7 @@ def keyed_config(
     except zenoh.ZError as err:
         reason = re.sub(r"\s+at \S+\.rs:\d+\.?", "", str(err)).strip()
         raise ConfigError(f"{path}: not a usable Zenoh config: {reason}") from None
+    _resolve_files(config, Path(path))
     if mode is not None:
         _set(config, "mode", mode)
     if connect is not None:
@@ -125,6 +131,27 @@ def keyed_config(
     if lease_ms is not None:
         _set(config, "transport/link/tx/lease", int(lease_ms))
     return config
+
+
+_TLS_FILES = ("root_ca_certificate", "listen_certificate", "listen_private_key", "connect_certificate",
+              "connect_private_key")
+
+
+def _resolve_files(config: zenoh.Config, path: Path) -> None:
+    """Make the TLS files `path` names absolute, relative to its folder; ConfigError naming the first one that
+    cannot be read."""
+    for name in _TLS_FILES:
+        key = f"transport/link/tls/{name}"
+        given = json.loads(config.get_json(key))
+        if given is None:
+            continue
+        file = (path.parent / str(given)).resolve()
+        try:
+            file.read_bytes()
+        except OSError as err:
+            what = "CA certificate" if name.startswith("root") else name.split("_", 1)[1].replace("_", " ")
+            raise ConfigError(f"{file}: cannot read the {what} named in {path.name} ({err.strerror})") from None
+        _set(config, key, str(file))
 
 
 def keyed_bus(

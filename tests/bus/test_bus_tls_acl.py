@@ -70,25 +70,26 @@ def test_every_config_loads_in_zenoh_and_reads_back(keydir: Path) -> None:
     manifest = json.loads(kd.file(KeyDir.MANIFEST).read_text())
     assert manifest["mission"] == M and manifest["participants"]["opt"] == "source"
     for pid, role in manifest["participants"].items():
-        c = zenoh.Config.from_file(str(kd.config(pid)))
+        b = kd.bundle(pid)
+        c = keyed_config(b.config(pid))
         tls = _read(c, "transport/link/tls")
         assert isinstance(tls, dict)
-        assert tls["root_ca_certificate"] == str(kd.file("ca.pem").resolve())
-        assert tls["connect_certificate"] == tls["listen_certificate"] == str(kd.cert(pid).resolve())
-        assert tls["connect_private_key"] == str(kd.key(pid).resolve())
+        assert tls["root_ca_certificate"] == str(b.file("ca.pem").resolve())
+        assert tls["connect_certificate"] == tls["listen_certificate"] == str(b.cert(pid).resolve())
+        assert tls["connect_private_key"] == str(b.key(pid).resolve())
         assert tls["enable_mtls"] is True and tls["verify_name_on_connect"] is True
         assert _read(c, "mode") == ("router" if role == "router" else "client")
         assert _read(c, "scouting/multicast/enabled") is False and _read(c, "scouting/gossip/enabled") is False
         acl = _read(c, "access_control")
         assert isinstance(acl, dict)
         assert acl["enabled"] is (role in ("router", "governor")) and acl["default_permission"] == "deny"
-        assert stat.S_IMODE(kd.key(pid).stat().st_mode) == 0o600
-        assert stat.S_IMODE(kd.config(pid).stat().st_mode) == 0o600
-    assert stat.S_IMODE(kd.file(KeyDir.SIGNING_KEY).stat().st_mode) == 0o600
+        assert stat.S_IMODE(b.key(pid).stat().st_mode) == 0o600
+        assert stat.S_IMODE(b.config(pid).stat().st_mode) == 0o600
+    assert stat.S_IMODE(kd.bundle("governor").file(KeyDir.SIGNING_KEY).stat().st_mode) == 0o600
     assert stat.S_IMODE(kd.file("ca.key").stat().st_mode) == 0o600
-    assert kd.signer().public_key == kd.verifier().public_key
+    assert kd.bundle("governor").signer().public_key == kd.verifier().public_key
     # the overrides a participant may make read back too
-    c = keyed_config(kd.config("r01"), mode="client", connect=["tls/127.0.0.1:9"], lease_ms=1000)
+    c = keyed_config(kd.bundle("r01").config("r01"), mode="client", connect=["tls/127.0.0.1:9"], lease_ms=1000)
     assert _read(c, "connect/endpoints") == ["tls/127.0.0.1:9"] and _read(c, "transport/link/tx/lease") == 1000
 
 
@@ -100,7 +101,7 @@ def test_keys_cli_refuses_a_used_directory_in_one_line(tmp_path: Path) -> None:
     assert again.returncode == 2 and again.stderr.count("\n") == 1 and "--force" in again.stderr
     forced = forestboard("keys", str(d), "factory", "--force", "--sources", "opt")
     assert forced.returncode == 0, forced.stderr
-    assert KeyDir(d).config("opt").is_file()
+    assert KeyDir(d).bundle("opt").config("opt").is_file()
     missing = forestboard("peer", "--robot", "r01", "--keys", str(tmp_path / "nope"), "--timeout", "1")
     assert missing.returncode == 2 and missing.stderr.count("\n") == 1 and "key directory" in missing.stderr
     stranger = forestboard("peer", "--robot", "r99", "--keys", str(d), "--timeout", "1")
@@ -110,7 +111,7 @@ def test_keys_cli_refuses_a_used_directory_in_one_line(tmp_path: Path) -> None:
 @pytest.fixture()
 def router(keydir: Path) -> Iterator[str]:
     ep = free_endpoint().replace("tcp/", "tls/")
-    bus = keyed_bus(keydir, "router", listen=[ep])
+    bus = keyed_bus(keydir / "router", "router", listen=[ep])
     try:
         yield ep
     finally:
@@ -132,7 +133,7 @@ def _stranger_config(tmp: Path, ep: str, *, ca: Path, cert: Path | None, key: Pa
 @pytest.mark.timeout(60)
 def test_no_credentials_or_another_cas_certificate_cannot_connect(keydir: Path, router: str, tmp_path: Path) -> None:
     kd = KeyDir(keydir)
-    with keyed_bus(keydir, "r01", connect=[router]):  # the genuine r01 gets in
+    with keyed_bus(keydir / "r01", "r01", connect=[router]):  # the genuine r01 gets in
         pass
     with pytest.raises(BusUnavailable):  # plain TCP to the TLS port
         ZenohBus(zenoh_config(mode="client", connect=[router.replace("tls/", "tcp/")]))
@@ -152,12 +153,12 @@ def _insider_layout(keydir: Path, layout: str) -> tuple[list[ZenohBus], ZenohBus
     ep = free_endpoint().replace("tcp/", "tls/")
     buses: list[ZenohBus] = []
     if layout == "router":
-        buses.append(keyed_bus(keydir, "router", listen=[ep]))
-        gov = keyed_bus(keydir, "governor", connect=[ep], wait=10)
+        buses.append(keyed_bus(keydir / "router", "router", listen=[ep]))
+        gov = keyed_bus(keydir / "governor", "governor", connect=[ep], wait=10)
     else:  # the governor listens and enforces the rules itself; robots connect to it in client mode
-        gov = keyed_bus(keydir, "governor", mode="peer", listen=[ep], connect=[])
-    r02 = keyed_bus(keydir, "r02", connect=[ep], wait=10)
-    insider = keyed_bus(keydir, "r01", connect=[ep], wait=10)
+        gov = keyed_bus(keydir / "governor", "governor", mode="peer", listen=[ep], connect=[])
+    r02 = keyed_bus(keydir / "r02", "r02", connect=[ep], wait=10)
+    insider = keyed_bus(keydir / "r01", "r01", connect=[ep], wait=10)
     buses += [gov, r02, insider]
     return buses, gov, r02, insider
 

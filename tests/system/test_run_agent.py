@@ -35,3 +35,8 @@ def test_run_with_the_scripted_agent_has_the_same_head_in_process_and_as_process
     assert answered and {e.source for e in answered} == {"agent"}
     manifest = json.loads((tmp_path / "processes.keys" / "manifest.json").read_text())
     assert manifest["sources"] == ["agent"] and manifest["participants"]["agent"] == "source"
+    # each child had its own bundle; none is left, nor any private key, and what is left proves authorship
+    assert sorted(p.name for p in (tmp_path / "processes.keys").iterdir()) == [
+        "ca.pem", "governor-signing.pub", "manifest.json"]
+    replayed = forestboard("replay", str(tmp_path / "processes.mcap"), "--keys", str(tmp_path / "processes.keys"))
+    assert replayed.returncode == 0 and "is signed by the governor key" in replayed.stdout, replayed.stdout[-400:]

@@ -141,14 +141,14 @@ def test_attacks_through_a_router_with_keys_leave_the_ledger_as_an_unattacked_ru
     procs: list[subprocess.Popen[bytes]] = []
     insider = None
     try:
-        procs.append(_popen(["router", "--keys", str(kdir), "--listen", ep], tmp_path / "router.err"))
-        procs.append(_popen(["governor", "factory", "--keys", str(kdir), "--connect", ep, "--ledger", str(ledger),
-                             "--quiet", "--join-timeout", "120"], tmp_path / "governor.err"))
-        bus = keyed_bus(kdir, "r01", connect=[ep], wait=30)
+        procs.append(_popen(["router", "--keys", str(kdir / "router"), "--listen", ep], tmp_path / "router.err"))
+        procs.append(_popen(["governor", "factory", "--keys", str(kdir / "governor"), "--connect", ep,
+                             "--ledger", str(ledger), "--quiet", "--join-timeout", "120"], tmp_path / "governor.err"))
+        bus = keyed_bus(kdir / "r01", "r01", connect=[ep], wait=30)
         insider = Insider(bus, own_garbage=False)
         _outsiders_are_refused(ep, kdir / "ca.pem", tmp_path)
         for r in sorted(x.id for x in generate("factory", 42).robots):
-            procs.append(_popen(["peer", "--robot", r, "--keys", str(kdir), "--connect", ep, "--timeout", "180"],
+            procs.append(_popen(["peer", "--robot", r, "--keys", str(kdir / r), "--connect", ep, "--timeout", "180"],
                                 tmp_path / f"peer-{r}.err"))
         gov = procs[1]
         assert wait_for(lambda: gov.poll() is not None, 200, every=0.2), "the mission did not end"
@@ -174,7 +174,7 @@ def test_secure_processes_run_records_an_insiders_invalid_own_inputs_and_nothing
     insider = None
     try:
         assert wait_for(lambda: manifest.is_file() or run.poll() is not None, 60, every=0.05)
-        bus = keyed_bus(tmp_path / "run.keys", "r01", wait=30)  # r01's own config: the run's endpoint
+        bus = keyed_bus(tmp_path / "run.keys" / "r01", "r01", wait=30)  # r01's own bundle: the run's endpoint
         insider = Insider(bus, own_garbage=True)
         out, _ = run.communicate(timeout=200)
     finally:

@@ -1,0 +1,35 @@
+"""`run --peers processes` hands each robot its own bundle and, however the run ends, removes every private key it
+made: what stays beside the ledger is `ca.pem`, the governor's public key and the manifest, and `replay --keys`
+proves authorship with them. The run that ends normally is tests/system/test_run_agent.py's; here the run is
+interrupted at its first progress report, with the robot processes already started."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from forestboard.app.session import run_mission
+from governor.service.service import Progress
+
+KEPT = ["ca.pem", "governor-signing.pub", "manifest.json"]
+
+
+def kept_public_only(keys: Path) -> list[str]:
+    """The files left in a run's key directory (there are no folders, so no bundle is left)."""
+    return sorted(p.relative_to(keys).as_posix() for p in keys.rglob("*"))
+
+
+@pytest.mark.network
+@pytest.mark.timeout(240)
+def test_an_interrupted_processes_run_leaves_no_private_key(tmp_path: Path) -> None:
+    seen: list[Path] = []
+
+    def interrupt(_progress: Progress) -> None:
+        seen.extend(sorted((tmp_path / "run.keys").rglob("*.key")))
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_mission("factory", 42, "ours", peers="processes", ledger=tmp_path / "run.mcap", on_progress=interrupt)
+    assert len(seen) == 1 + 14 + 1, seen  # ca.key, the participants', the governor's signing key: all made
+    assert kept_public_only(tmp_path / "run.keys") == KEPT
