@@ -122,6 +122,9 @@ def test_a_missing_file_is_one_line_naming_it_before_any_connection(keydir: Path
     listen = forestboard("router", "--keys", str(router), "--listen", ep)
     assert listen.returncode == 2 and listen.stderr.count("\n") == 1, listen.stderr
     assert str(router / "router.key") in listen.stderr
+    top = forestboard("peer", "--robot", "r01", "--keys", str(keydir), "--connect", ep, "--timeout", "20")
+    assert top.returncode == 2 and top.stderr.count("\n") == 1, top.stderr
+    assert f"its bundle is {keydir / 'r01'}" in top.stderr  # the whole directory is no participant's
 
 
 def _swapped_router(keydir: Path, tmp: Path, holder: str) -> Path:
