@@ -42,11 +42,11 @@ def _router_layout(tmp: Path) -> Iterator[tuple[dict[str, subprocess.Popen[bytes
     ep = free_endpoint().replace("tcp/", "tls/")
     procs: dict[str, subprocess.Popen[bytes]] = {}
     try:
-        procs["router"] = _popen(["router", "--keys", str(kdir), "--listen", ep], tmp / "router.err")
-        procs["governor"] = _popen(["governor", "small", "--keys", str(kdir), "--connect", ep, "--ledger",
+        procs["router"] = _popen(["router", "--keys", str(kdir / "router"), "--listen", ep], tmp / "router.err")
+        procs["governor"] = _popen(["governor", "small", "--keys", str(kdir / "governor"), "--connect", ep, "--ledger",
                                     str(ledger), "--quiet", "--join-timeout", "120"], tmp / "governor.err")
         for r in sorted(x.id for x in generate("small", 42).robots):
-            procs[r] = _popen(["peer", "--robot", r, "--keys", str(kdir), "--connect", ep, "--timeout", "200"],
+            procs[r] = _popen(["peer", "--robot", r, "--keys", str(kdir / r), "--connect", ep, "--timeout", "200"],
                               tmp / f"peer-{r}.err")
         yield procs, ledger
     finally:

@@ -74,11 +74,11 @@ class Mission:
         return f"tls/{self.proxies[name].endpoint}"
 
     def start_router(self) -> None:
-        self._popen("router", ["router", "--keys", str(self.keys), "--listen", self.router_ep])
+        self._popen("router", ["router", "--keys", str(self.keys / "router"), "--listen", self.router_ep])
 
     def start_governor(self, resume: bool = False) -> None:
         s = self.schedule
-        self._popen("governor", ["governor", s.scenario, "--seed", str(s.seed), "--keys", str(self.keys),
+        self._popen("governor", ["governor", s.scenario, "--seed", str(s.seed), "--keys", str(self.keys / "governor"),
                                  "--connect", self.via("governor"), "--ledger", str(self.ledger), "--quiet",
                                  "--join-timeout", "120", *(["--resume"] if resume else [])])
 
@@ -90,7 +90,7 @@ class Mission:
             self.proxies[name] = ToxicProxy(("127.0.0.1", port))
         self.start_governor()
         for r in self.robots:
-            self._popen(r, ["peer", "--robot", r, "--keys", str(self.keys), "--connect", self.via(r),
+            self._popen(r, ["peer", "--robot", r, "--keys", str(self.keys / r), "--connect", self.via(r),
                             "--timeout", f"{robot_timeout_s:.0f}"])
 
     def begin(self, kind: str, target: str, fn: Callable[[], None]) -> Callable[[], None]:
