@@ -18,7 +18,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "fixtures"))
 
 import synthetic  # noqa: E402  (the synthetic-mission fixture the tests use)
-from governor.derive.beliefs import cell_of, grid_from_array, path_cost, path_ok, travel  # noqa: E402
+from governor.derive.beliefs import cell_of, grid_from_array, path_ok, travel  # noqa: E402
+from governor.derive.cost import path_cost  # noqa: E402
 from governor.derive.cache import Derived  # noqa: E402
 from governor.events import FeedbackRecorded, Observation  # noqa: E402
 from governor.fold.evolve import evolve, fold, initial_state  # noqa: E402

@@ -36,10 +36,9 @@ import numpy.typing as npt
 from governor.derive.cache import TRAVEL_SIZE, Derived, constraint_index, remember
 from governor.model import CellBelief, Grid, WorldSpec
 from governor.state.belief import changed_cells
-from governor.state.state import RobotRecord, State
+from governor.state.state import State
 
 SQRT2 = math.sqrt(2.0)
-_EPS_TICKS = 1e-9
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -379,22 +378,3 @@ def travel_in(view: BeliefView, path: Sequence[int], cache: Derived | None) -> t
             known.clear()
         known[key] = (rows, view, result, walked)
     return result
-
-
-def to_ticks(seconds: float, tick_s: float) -> int:
-    """⌈seconds / tick_s⌉ (ValueError if not finite or negative)."""
-    if not (math.isfinite(seconds) and seconds >= 0 and math.isfinite(tick_s) and tick_s > 0):
-        raise ValueError(f"{seconds} s at {tick_s} s per tick is not a duration")
-    return max(0, math.ceil(seconds / tick_s - _EPS_TICKS))
-
-
-def path_cost(
-    state: State, robot: RobotRecord, path: Sequence[int], beta: float, cache: Derived | None = None
-) -> tuple[float, int]:
-    """(E_trav, Δt_trav in ticks) of `robot` driving `path` on the belief map; passability is path_ok's question
-    (ValueError only if the path is off the map or not 8-connected)."""
-    reason, e, t = travel(state, path, beta, cache)
-    if reason is not None and math.isnan(e):
-        raise ValueError(reason)
-    tick_s = state.mission.params.tick_s if state.mission is not None else 1.0
-    return robot.eta_e * e, to_ticks(robot.eta_t * t, tick_s)

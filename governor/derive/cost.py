@@ -18,19 +18,21 @@ import math
 from collections.abc import Iterable, Sequence
 from typing import NamedTuple
 
-from governor.derive.beliefs import path_cost, to_ticks
+from governor.derive.beliefs import travel
+from governor.derive.cache import Derived
 from governor.events import Params
 from governor.model import Anchor
 from governor.proposals import TravelClaim
-from governor.state.state import State
+from governor.state.state import RobotRecord, State
 
 __all__ = [
     "COST_DIGITS", "MARGIN_TICKS", "Quote", "Unpriceable", "assignment_cost", "bid_price", "bid_seconds",
-    "exec_energy", "exec_seconds", "exec_ticks", "quote", "start_tick", "to_ticks",
+    "exec_energy", "exec_seconds", "exec_ticks", "path_cost", "quote", "start_tick", "to_ticks",
 ]
 
 COST_DIGITS = 6  # a proposal carries B(C, v) rounded to micro-units, so its bytes do not depend on the last ulp
 MARGIN_TICKS = 1  # one tick of slack after the work, so back-to-back intervals never touch
+_EPS_TICKS = 1e-9
 
 
 class Unpriceable(ValueError):
@@ -43,6 +45,25 @@ class Quote(NamedTuple):
     start: int
     end: int
     cost: float
+
+
+def to_ticks(seconds: float, tick_s: float) -> int:
+    """⌈seconds / tick_s⌉ (ValueError if not finite or negative)."""
+    if not (math.isfinite(seconds) and seconds >= 0 and math.isfinite(tick_s) and tick_s > 0):
+        raise ValueError(f"{seconds} s at {tick_s} s per tick is not a duration")
+    return max(0, math.ceil(seconds / tick_s - _EPS_TICKS))
+
+
+def path_cost(
+    state: State, robot: RobotRecord, path: Sequence[int], beta: float, cache: Derived | None = None
+) -> tuple[float, int]:
+    """(E_trav, Δt_trav in ticks) of `robot` driving `path` on the belief map; passability is path_ok's question
+    (ValueError only if the path is off the map or not 8-connected)."""
+    reason, e, t = travel(state, path, beta, cache)
+    if reason is not None and math.isnan(e):
+        raise ValueError(reason)
+    tick_s = state.mission.params.tick_s if state.mission is not None else 1.0
+    return robot.eta_e * e, to_ticks(robot.eta_t * t, tick_s)
 
 
 def exec_seconds(work: float, powers: Iterable[float]) -> float:

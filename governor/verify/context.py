@@ -20,7 +20,8 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from governor.derive.beliefs import to_ticks, travel
+from governor.derive.beliefs import travel
+from governor.derive.cost import to_ticks
 from governor.state.blackboard import ConstraintIndex
 from governor.derive.cache import READ_SIZE, Derived, constraint_index
 from governor.state.forest import blocker

@@ -15,7 +15,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import synthetic
-from governor.derive.beliefs import cell_of, grid_from_array, path_cost
+from governor.derive.beliefs import cell_of, grid_from_array
+from governor.derive.cost import path_cost
 from governor.derive.cost import exec_ticks
 from governor.cycle import DecisionCycle, EpochInputs, Policy, Report
 from governor.derive.ect import derive_ect

@@ -12,7 +12,8 @@ import msgspec
 import numpy as np
 
 import synthetic
-from governor.derive.beliefs import cell_of, path_cost
+from governor.derive.beliefs import cell_of
+from governor.derive.cost import path_cost
 from governor.errors import GovernorError
 from governor.fold.evolve import evolve, fold, initial_state
 from governor.model import NodeState, Trigger

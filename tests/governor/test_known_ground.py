@@ -39,7 +39,7 @@ def test_a_world_without_a_survey_record_knows_every_cell() -> None:
 
 def test_declared_missions_carry_the_survey_and_hidden_obstacles_lie_outside_it() -> None:
     for name in ("factory", "medium", "large"):
-        scn = sim2d.generators.generate(name, 42)
+        scn = sim2d.generate(name, 42)
         decl = declare(scn, "ours")
         assert decl.world is not None and decl.world.surveyed is not None
         surveyed = np.zeros(scn.grid_shape[0] * scn.grid_shape[1], dtype=bool)
@@ -50,7 +50,7 @@ def test_declared_missions_carry_the_survey_and_hidden_obstacles_lie_outside_it(
 
 def test_declared_missions_carry_every_scheduled_hazard_as_a_closed_window_and_nothing_else() -> None:
     for name, seed in (("factory", 44), ("large", 42)):
-        scn = sim2d.generators.generate(name, seed)
+        scn = sim2d.generate(name, seed)
         hazards = [f for f in scn.faults if f.kind == "hazard"]
         assert hazards, (name, seed)
         decl = declare(scn, "ours")

@@ -244,7 +244,8 @@ def walk(rng: np.random.Generator, a: int, b: int) -> tuple[int, ...]:
 def priced_story(seed: int) -> int:
     """Forty random assignments with priced travel claims on a belief map; every verified one is committed and I is
     checked after it. Returns how many were committed."""
-    from governor.derive.beliefs import cell_of, path_cost
+    from governor.derive.beliefs import cell_of
+    from governor.derive.cost import path_cost
 
     rng = np.random.default_rng(seed)
     s = grid_mission(rng)
