@@ -6,17 +6,19 @@ same tag. Schema evolution: new fields get defaults, a field never changes type,
 
 from __future__ import annotations
 
-from typing import Literal, Union
+from typing import Union
 
 import msgspec
 
 from governor.model import (
     Attributes,
+    BlackboardMode,
     Constraint,
     ConstraintStatus,
     NodeSpec,
     ResourceSpec,
     RobotSpec,
+    RobotStatus,
     Trigger,
     WorldSpec,
 )
@@ -58,7 +60,7 @@ class MissionDeclared(Event, tag="mission-declared", kw_only=True):
     # The blackboard mode the mission is folded with: UNSET is the governed blackboard (and keeps the bytes a
     # governed declaration had before the field existed); "flat" keeps no ownership: evolve writes a second
     # assignment of active work instead of refusing it (governor.evolve_commit).
-    blackboard: Literal["governed", "flat"] | msgspec.UnsetType = msgspec.UNSET
+    blackboard: BlackboardMode | msgspec.UnsetType = msgspec.UNSET
     # The scenario's stress level in (0, 1] (disturbance and contention knob of `sim2d.generators.generate`); UNSET for 0, so
     # a declaration at stress 0 keeps its bytes. Read it as `float(decl.stress or 0.0)`.
     stress: float | msgspec.UnsetType = msgspec.UNSET
@@ -123,7 +125,7 @@ class FeedbackRecorded(Event, tag="feedback", kw_only=True):
     x: float
     y: float
     energy: float
-    status: str = "idle"  # idle | moving | working | broken
+    status: RobotStatus = RobotStatus.IDLE  # never LOST: that is the governor's verdict (RobotLost)
     node: str | None = None
     progress: float = 0.0
     started: tuple[str, ...] = ()

@@ -10,6 +10,8 @@ Decisions recorded here:
 - θ_v's φ_v is `team`: the minimum coalition size the work needs (1 for single-robot tasks).
 - ζ(v)'s resources R_v are θ_v's ρ_v once the node is grounded; an ungrounded node claims no resource yet.
 - Times are integer simulation ticks; energies are in the scenario's energy unit (J in the construction maps).
+- A status or mode written onto the ledger is a StrEnum (`RobotStatus`, `RepairStatus`, `BlackboardMode`): a member
+  encodes to the plain string it was once written as, so typing it changed no ledger byte.
 """
 
 from __future__ import annotations
@@ -218,6 +220,33 @@ class CellBelief(Record, kw_only=True):
     sigma_e: float
     mu_t: float
     sigma_t: float
+
+
+class RobotStatus(enum.StrEnum):
+    """What a robot last reported doing; LOST is the governor's verdict on a robot that stopped reporting."""
+
+    IDLE = "idle"
+    MOVING = "moving"
+    WORKING = "working"
+    BROKEN = "broken"
+    LOST = "lost"
+
+
+UNAVAILABLE = frozenset({RobotStatus.LOST, RobotStatus.BROKEN})  # a robot no commitment may name
+
+
+class RepairStatus(enum.StrEnum):
+    OPEN = "open"
+    REPAIRED = "repaired"
+    BLOCKED = "blocked"
+
+
+class BlackboardMode(enum.StrEnum):
+    """How the blackboard keeps ownership: GOVERNED checks owners and locks; FLAT keeps no records that anything
+    checks (the flat-BB ablation, governor.fold.board_delta, governor.derive.flatboard)."""
+
+    GOVERNED = "governed"
+    FLAT = "flat"
 
 
 class ConstraintStatus(enum.Enum):

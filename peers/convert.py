@@ -17,6 +17,7 @@ from governor.events import HAZARD_MODES, MissionDeclared, Observation, Params
 from governor.model import (
     Anchor,
     Attributes,
+    BlackboardMode,
     Constraint,
     ConstraintScope,
     ConstraintStatus,
@@ -81,23 +82,20 @@ def node_spec(task: Task, *, grounded: bool) -> NodeSpec:
 
 
 def declare(scn: Scenario, method: str, *, beta: float = 1.0, gamma: float = 1.0, epoch_ticks: int = 20,
-            max_epochs: int = 1500, sources: Sequence[str] = (), blackboard: str = "governed",
+            max_epochs: int = 1500, sources: Sequence[str] = (), blackboard: BlackboardMode = BlackboardMode.GOVERNED,
             hazards: str = "declared") -> MissionDeclared:
     """The mission declaration of a scenario: initial forest, team, resources, prior belief, known obstacles, the
     robots' terrain sensor noise (sim2d.terrain.sensor_noise), the proposal sources (participant ids, none a robot's) that answer every lockstep epoch, and the blackboard mode
-    it is folded with ("flat" is declared, "governed" left unset). The scenario's stress level is declared with it
+    it is folded with (FLAT is declared, GOVERNED left unset). The scenario's stress level is declared with it
     (the field is left unset at stress 0). With `hazards="declared"` the site's hazard schedule is declared
     (`site_notices`); with "sensed" it is not, and the mission learns of a hazard only when a robot reports it.
-    ValueError for a source id that is not a valid participant id or names a robot, an unknown blackboard mode or
-    an unknown hazard mode."""
+    ValueError for a source id that is not a valid participant id or names a robot, or an unknown hazard mode."""
     if hazards not in HAZARD_MODES:
         raise ValueError(f"hazards must be one of {', '.join(HAZARD_MODES)}, not {hazards!r}")
     bad = [s for s in sources if not keys.valid_id(s) or any(r.id == s for r in scn.robots)]
     if bad:
         raise ValueError(f"a proposal source must be a participant id (1-64 letters, digits, '_' or '-') that names "
                          f"no robot: {', '.join(map(repr, bad))}")
-    if blackboard not in ("governed", "flat"):
-        raise ValueError(f"unknown blackboard mode {blackboard!r}; known: governed, flat")
     width = scn.prior.mu_e.width
     blocked = known_blocked(scn)
     cells = tuple(int(cy * width + cx) for cy, cx in zip(*blocked.nonzero(), strict=True))
@@ -125,7 +123,7 @@ def declare(scn: Scenario, method: str, *, beta: float = 1.0, gamma: float = 1.0
                            method=method, params=params, nodes=nodes, robots=robots, resources=resources, world=world,
                            constraints=site_notices(scn) if hazards == "declared" else (),
                            sources=tuple(sorted(set(sources))) or msgspec.UNSET,
-                           blackboard="flat" if blackboard == "flat" else msgspec.UNSET,
+                           blackboard=BlackboardMode.FLAT if blackboard is BlackboardMode.FLAT else msgspec.UNSET,
                            stress=float(scn.stress) if scn.stress else msgspec.UNSET,
                            hazards=msgspec.UNSET if hazards == "declared" else hazards)
 

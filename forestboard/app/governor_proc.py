@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 from forestboard.commands.run import CONNECT_WAIT_S, DEFAULT_EP, _progress_printer, check_endpoint, mission_flags
 from forestboard.errors import UserError
+from governor.model import RobotStatus
 
 if TYPE_CHECKING:
     from forestboard.app.methods import Method
@@ -81,7 +82,7 @@ def _a_robot_joins(bus: Any, journal: Journal, timeout: float) -> bool:
     from governor import keyspace as keys
 
     s = journal.state
-    robots = {rid for rid, r in s.robots.items() if r.status != "lost"}
+    robots = {rid for rid, r in s.robots.items() if r.status is not RobotStatus.LOST}
     joined = threading.Event()
 
     def seen(key: str, alive: bool) -> None:

@@ -45,6 +45,7 @@ from governor.gates.coarse import accept_all, coarse_gate, coarse_gate_no_dep
 from governor.cycle import DecisionCycle, EpochInputs, Gate, Policy, ProposalSource, RepairSource
 from governor.fold.board_delta import rewritten
 from governor.derive.flatboard import board_view, untaken
+from governor.model import BlackboardMode
 from governor.proposals import Proposal, Verdict
 from governor.state.state import State
 from governor.verify import verify
@@ -120,7 +121,7 @@ _ALL: tuple[Method, ...] = (
               forest="static"),
     _ablation("flat-bb", "ours on a flat blackboard: no ownership or lock records, no proposal/verification "
                          "records; a second assignment of active work is written, not refused", gate=flat_gate,
-              blackboard="flat"),
+              blackboard=BlackboardMode.FLAT),
     Method(name="global-repair", description="ours with global repair: every non-frozen node in scope, not-started "
            "commitments re-optimised", policy=Policy(name="global-repair", repair="global"), gate=verify,
            repairer=lambda: GlobalReplanner()),

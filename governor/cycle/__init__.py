@@ -2,14 +2,13 @@
 
 from governor.cycle.algorithm import DecisionCycle
 from governor.cycle.epoch import EpochInputs, Stats
-from governor.cycle.policy import BlackboardMode, ForestMode, GateMode, Policy, RepairMode
+from governor.cycle.policy import ForestMode, GateMode, Policy, RepairMode
 from governor.cycle.sources import Gate, ProposalSource, RepairSource
 from governor.messages import Report
 from governor.cycle.surveys import DIAGNOSTIC_PREFIXES, is_diagnostic, survey_point
 
 __all__ = [
     "DIAGNOSTIC_PREFIXES",
-    "BlackboardMode",
     "DecisionCycle",
     "EpochInputs",
     "ForestMode",

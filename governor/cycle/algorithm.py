@@ -30,13 +30,13 @@ from governor.derive.cache import Derived
 from governor.cycle import constraints, intake
 from governor.cycle.epoch import Epoch, EpochInputs, Stats
 from governor.cycle.owners import OwnerIndex
-from governor.cycle.policy import BlackboardMode, ForestMode, Policy, RepairMode
+from governor.cycle.policy import ForestMode, Policy, RepairMode
 from governor.cycle.repair import Repair, local_release, path_and_energy_disturbances
 from governor.cycle.selection import Selection
 from governor.cycle.sources import Gate, ProposalSource, RepairSource
 from governor.events import EpochEnded, EpochStarted, Event, MissionEnded
 from governor.fold.evolve import Draft
-from governor.model import NodeState
+from governor.model import BlackboardMode, NodeState
 from governor.proposals import Proposal
 from governor.state.state import State
 from governor.cycle.surveys import SurveySource, is_diagnostic

@@ -27,7 +27,7 @@ import msgspec
 from governor.cycle.constraints import admit_hazard
 from governor.cycle.epoch import Epoch
 from governor.cycle.owners import OwnerIndex
-from governor.cycle.policy import BlackboardMode, ForestMode, Policy
+from governor.cycle.policy import ForestMode, Policy
 from governor.events import (
     OUTCOME_CAP,
     RESPONSE_CAP,
@@ -41,7 +41,7 @@ from governor.events import (
 from governor.messages import AgentSaid, ProposalMessage, Report, SourceAnswer
 from governor.proposals import Proposal
 from governor.state.belief import terrain_problem
-from governor.model import TRANSITIONS, NodeState, Trigger
+from governor.model import TRANSITIONS, BlackboardMode, NodeState, RobotStatus, Trigger
 from governor.state.state import State
 
 
@@ -103,7 +103,7 @@ def agent_answered(source: str, epoch: int, said: AgentSaid, proposals: list[Pro
 def record_lost(ep: Epoch, owners: OwnerIndex, rid: str, reason: str) -> set[str]:
     """RobotLost for a known robot not lost yet; its active work is disturbed."""
     robot = ep.state.robots.get(rid)
-    if robot is None or robot.status == "lost":
+    if robot is None or robot.status is RobotStatus.LOST:
         return set()
     ep.emit(RobotLost(robot=rid, epoch=ep.epoch, reason=reason))
     return owners.active_of(ep.state, rid)
@@ -119,7 +119,7 @@ def record_report(ep: Epoch, policy: Policy, owners: OwnerIndex, rid: str, rep: 
     fb = rep.feedback
     ep.emit(fb)  # nothing else in recording feedback can fail, so no fork is needed
     disturbed = _transitions(ep, policy, rid, fb)
-    if fb.status == "broken":
+    if fb.status is RobotStatus.BROKEN:
         disturbed |= owners.active_of(ep.state, rid)
     for ob in fb.observations:
         if ob.kind == "site":
@@ -137,7 +137,7 @@ def refusal(s: State, epoch: int, rid: str, rep: Report) -> str | None:
         return f"spoofed: report names robot {fb.robot!r}"
     if rid not in s.robots:
         return "unknown robot"
-    if s.robots[rid].status == "lost":
+    if s.robots[rid].status is RobotStatus.LOST:
         return "robot was declared lost"
     if fb.epoch != epoch:
         return f"stale: report for epoch {fb.epoch}, open epoch is {epoch}"

@@ -6,7 +6,8 @@ mode (evolving; static: no delayed-grounding refresh and no surveys) and the bla
 ownership or lock records that anything checks — no ownership checks on reports, no proposal or verification
 records, a frontier that keeps committed work not started and ignores locks (governor.derive.flatboard), and a second
 assignment of active work written by the fold, not refused (governor.fold.board_delta); the mission declaration
-carries the mode so that every fold applies the same rule). The modes are string-valued enums, so a
+carries the mode so that every fold applies the same rule: its type, `BlackboardMode`, is the declaration's, in
+governor.model). The modes are string-valued enums, so a
 Policy encodes to the same bytes as the plain strings it was once written with, and it accepts those strings."""
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ from __future__ import annotations
 import enum
 
 import msgspec
+
+from governor.model import BlackboardMode
 
 
 class GateMode(enum.StrEnum):
@@ -31,11 +34,6 @@ class RepairMode(enum.StrEnum):
 class ForestMode(enum.StrEnum):
     EVOLVING = "evolving"
     STATIC = "static"
-
-
-class BlackboardMode(enum.StrEnum):
-    GOVERNED = "governed"
-    FLAT = "flat"
 
 
 _MODES: dict[str, type[enum.StrEnum]] = {

@@ -22,7 +22,7 @@ from governor.cycle.policy import RepairMode
 from governor.cycle.selection import Selection
 from governor.cycle.sources import RepairSource
 from governor.events import BranchBlocked, NodeTransitioned, RepairScoped
-from governor.model import ACTIVE, NodeState, Trigger
+from governor.model import ACTIVE, NodeState, RobotStatus, Trigger
 from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind, nodes_of
 from governor.derive.scope import affected_scope, global_scope
 from governor.state.state import State
@@ -42,7 +42,7 @@ def path_and_energy_disturbances(ep: Epoch) -> set[str]:
     out: set[str] = set()
     for rid in sorted(s.robots):
         r = s.robots[rid]
-        if r.status == "lost" or not r.trace:
+        if r.status is RobotStatus.LOST or not r.trace:
             continue
         pending = [e for e in r.trace if s.nodes[e.node].state is NodeState.COMMITTED]
         for e in r.trace:

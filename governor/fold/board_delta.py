@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 import msgspec
 
 from governor.errors import NotApplicable
-from governor.model import ACTIVE, Trigger
+from governor.model import ACTIVE, BlackboardMode, Trigger
 from governor.proposals import BlackboardDelta, ForestDelta
 from governor.state.state import Lock, State
 
@@ -36,7 +36,7 @@ def rewritten(state: State, delta: ForestDelta) -> frozenset[str]:
     change in ΔF is a COMMIT (a RELEASE then COMMIT, as a repair writes it, is an ordinary reassignment). Empty on a
     governed blackboard, where such a COMMIT stays illegal."""
     m = state.mission
-    if m is None or m.blackboard != "flat":
+    if m is None or m.blackboard is not BlackboardMode.FLAT:
         return frozenset()
     nodes = state.nodes
     seen: set[str] = set()

@@ -44,7 +44,7 @@ from governor.events import (
     event_kind,
 )
 from governor.state.forest import Readiness, preds_done
-from governor.model import ACTIVE, Node, NodeSpec, NodeState, Trigger, next_state
+from governor.model import ACTIVE, Node, NodeSpec, NodeState, RepairStatus, RobotStatus, Trigger, next_state
 from governor.proposals import BlackboardDelta, ForestDelta
 from governor.state.belief import observe_terrain, terrain_problem
 from governor.state.state import Lock, Mission, RepairRecord, RobotRecord, State, TaskRecord
@@ -361,7 +361,7 @@ def _feedback(d: Draft, e: FeedbackRecorded) -> None:
     robot = d.state.robots.get(e.robot)
     if robot is None:
         raise NotApplicable("feedback", f"unknown robot {e.robot!r}")
-    status = "lost" if robot.status == "lost" else e.status
+    status = RobotStatus.LOST if robot.status is RobotStatus.LOST else e.status
     d.w("robots")[e.robot] = replace(robot, x=e.x, y=e.y, energy=e.energy, status=status, tick=e.tick)
     if e.node is not None:
         task = d.state.tasks.get(e.node)
@@ -454,7 +454,7 @@ def _committed(d: Draft, e: Committed) -> None:
         rep = d.state.repairs.get(e.repair)
         if rep is None:
             raise NotApplicable("commit", f"unknown repair {e.repair!r}")
-        d.w("repairs")[e.repair] = replace(rep, status="repaired")
+        d.w("repairs")[e.repair] = replace(rep, status=RepairStatus.REPAIRED)
     d.state.commits += 1
     d.state.progress_epoch = d.state.epoch
 
@@ -504,14 +504,14 @@ def _branch_blocked(d: Draft, e: BranchBlocked) -> None:
         raise NotApplicable("branch-blocked", f"unknown repair {e.repair!r}")
     for n in e.nodes:
         d.trigger(n, Trigger.BLOCK, "branch-blocked", e.reason)
-    d.w("repairs")[e.repair] = replace(rep, status="blocked")
+    d.w("repairs")[e.repair] = replace(rep, status=RepairStatus.BLOCKED)
 
 
 def _robot_lost(d: Draft, e: RobotLost) -> None:
     robot = d.state.robots.get(e.robot)
     if robot is None:
         raise NotApplicable("robot-lost", f"unknown robot {e.robot!r}")
-    d.w("robots")[e.robot] = replace(robot, status="lost")
+    d.w("robots")[e.robot] = replace(robot, status=RobotStatus.LOST)
 
 
 def _input_rejected(d: Draft, e: InputRejected) -> None:

@@ -38,12 +38,11 @@ import math
 from collections.abc import Callable
 
 from governor.derive.cache import Derived
-from governor.model import ACTIVE, TRANSITIONS, NodeState, Trigger, site_notice, window_open
+from governor.model import ACTIVE, TRANSITIONS, UNAVAILABLE, NodeState, Trigger, site_notice, window_open
 from governor.proposals import PREDICATES, Check, Proposal, Verdict
 from governor.state.state import State
 
 NOT_CHECKED = "not checked by the coarse gate"
-_UNAVAILABLE = ("lost", "broken")
 
 
 def _overlap(a0: int, a1: int, b0: int, b1: int) -> bool:
@@ -110,7 +109,7 @@ def _cap(p: Proposal, s: State) -> str | None:
             robot = s.robots.get(rid)
             if robot is None:
                 return f"capability: unknown robot {rid}"
-            if robot.status in _UNAVAILABLE:
+            if robot.status in UNAVAILABLE:
                 return f"capability: robot {rid} is {robot.status}"
             caps.update(robot.caps)
         missing = sorted(set(node.attrs.caps) - caps)

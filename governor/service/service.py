@@ -46,6 +46,7 @@ from governor.service.bus import Bus
 from governor.cycle import DecisionCycle, EpochInputs, Report, intake, is_diagnostic
 from governor.errors import BadConfiguration
 from governor.events import EpochEnded, EpochStarted, MissionDeclared, decode_event
+from governor.model import RobotStatus
 from governor.service.inbox import QUEUE_BOUND, REJECTS_RECORDED, Inbox, InputQueue
 from governor.service.journal import Journal
 from ledger import Envelope
@@ -207,7 +208,7 @@ class GovernorService:
         """Wait (bounded) until every robot and declared source of the mission has announced itself. One not seen
         yet counts as gone since now, so one that never comes (died while a resumed governor was down) is lost
         after the grace period instead of being waited for, epoch after epoch."""
-        robots = {rid for rid, r in self.journal.state.robots.items() if r.status != "lost"}
+        robots = {rid for rid, r in self.journal.state.robots.items() if r.status is not RobotStatus.LOST}
         expected = robots | set(self.sources)
         now = self.clock()
         for pid in expected:
@@ -225,7 +226,7 @@ class GovernorService:
         now = self.clock()
         s = self.journal.state
         return {r for r in self._gone_since
-                if self._gone(r, now) and r in s.robots and s.robots[r].status != "lost"}
+                if self._gone(r, now) and r in s.robots and s.robots[r].status is not RobotStatus.LOST}
 
     def _waited_sources(self) -> set[str]:
         """The declared sources the barrier waits for: those whose token has not been gone past the grace."""
@@ -238,7 +239,7 @@ class GovernorService:
         inbox = Inbox(epoch=epoch)
         start = self.clock()
         while True:
-            expected = {rid for rid, r in s.robots.items() if r.status != "lost"} - self._lost_now()
+            expected = {rid for rid, r in s.robots.items() if r.status is not RobotStatus.LOST} - self._lost_now()
             sources = self._waited_sources()
             if self.mode == "lockstep":
                 if expected <= inbox.reports.keys() and sources <= inbox.answers.keys():

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import msgspec
 
-from governor.model import Constraint, ConstraintStatus
+from governor.model import Constraint, ConstraintStatus, RepairStatus, RobotStatus
 from governor.proposals import TraceEntry
 
 _COUPLINGS = frozenset({"order", "sync", "mutex"})
@@ -53,7 +53,7 @@ class RobotRecord(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fiel
     x: float
     y: float
     energy: float
-    status: str = "idle"  # idle | moving | working | broken | lost
+    status: RobotStatus = RobotStatus.IDLE
     tick: int = 0
     trace: tuple[TraceEntry, ...] = ()
 
@@ -75,7 +75,7 @@ class RepairRecord(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fie
     units: tuple[str, ...]
     scope: tuple[str, ...]
     boundary: tuple[str, ...] = ()
-    status: str = "open"  # open | repaired | blocked
+    status: RepairStatus = RepairStatus.OPEN
 
 
 class ConstraintIndex:

@@ -21,7 +21,7 @@ import msgspec
 from governor.state.blackboard import Lock, RepairRecord, RobotRecord, TaskRecord
 from governor.codec import canonical_state
 from governor.events import Params
-from governor.model import CellBelief, Constraint, Node, NodeState, ResourceSpec, WorldSpec
+from governor.model import BlackboardMode, CellBelief, Constraint, Node, NodeState, ResourceSpec, WorldSpec
 from governor.proposals import Proposal, Verdict
 
 __all__ = [
@@ -44,7 +44,7 @@ class Mission(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=T
     seed: int
     method: str
     params: Params
-    blackboard: str | msgspec.UnsetType = msgspec.UNSET  # "flat" or UNSET (governed), from the declaration
+    blackboard: BlackboardMode | msgspec.UnsetType = msgspec.UNSET  # FLAT or UNSET (governed), from the declaration
 
 
 class State(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):

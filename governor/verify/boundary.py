@@ -9,7 +9,7 @@ entries are removed (a lock or trace change is also a touch of its node); insert
 
 from __future__ import annotations
 
-from governor.model import ACTIVE, ConstraintStatus, NodeState
+from governor.model import ACTIVE, ConstraintStatus, NodeState, RepairStatus
 from governor.verify.context import Ctx
 
 _STRICT = frozenset({ConstraintStatus.VERIFIED_HARD, ConstraintStatus.PROTECTIVE})
@@ -47,7 +47,7 @@ def _scope(c: Ctx, touched: set[str]) -> str | None:
         rep = s.repairs.get(p.repair)
         if rep is None:
             return f"unknown repair {p.repair}"
-        if rep.status == "blocked" or (rep.status == "repaired" and rep.epoch != s.epoch):
+        if rep.status is RepairStatus.BLOCKED or (rep.status is RepairStatus.REPAIRED and rep.epoch != s.epoch):
             return f"repair {p.repair} is {rep.status}"
         outside = sorted(touched - set(rep.scope))
         if outside:

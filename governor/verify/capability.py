@@ -5,9 +5,9 @@ stripped from active work."""
 
 from __future__ import annotations
 
+from governor.model import UNAVAILABLE
 from governor.verify.context import Ctx
 
-_UNAVAILABLE = frozenset({"lost", "broken"})
 
 
 def check(c: Ctx) -> str | None:
@@ -46,7 +46,7 @@ def check(c: Ctx) -> str | None:
             robot = s.robots.get(rid)
             if robot is None:
                 return f"unknown robot {rid}"
-            if robot.status in _UNAVAILABLE:
+            if robot.status in UNAVAILABLE:
                 return f"robot {rid} is {robot.status}"
             if rid not in members:
                 return f"owner {rid} of {u.node} is not in the coalition"

@@ -35,7 +35,7 @@ from governor.events import (BranchBlocked, Committed, ConstraintAdmitted, Const
                              Observation, RobotLost)
 from governor.derive.cost import exec_energy, quote, to_ticks
 from governor.messages import Report
-from governor.model import Anchor, Attributes, ConstraintStatus, Contract, NodeSpec, Trigger
+from governor.model import Anchor, Attributes, ConstraintStatus, Contract, NodeSpec, RobotStatus, Trigger
 from governor.proposals import ForestDelta, Proposal, ProposalKind, TraceEntry, TravelClaim, assignment
 from peers.convert import cell_index, site_observation
 from peers.robot.terrain_belief import TerrainBelief
@@ -139,7 +139,7 @@ class RobotPeer:
             case FeedbackRecorded():
                 o = self.others.get(event.robot)
                 if o is not None:
-                    o.x, o.y, o.broken = event.x, event.y, event.status == "broken"
+                    o.x, o.y, o.broken = event.x, event.y, event.status is RobotStatus.BROKEN
                 self.terrain.on_feedback(event)
                 for ob in event.observations:
                     if ob.kind == "obstacle":
@@ -228,13 +228,13 @@ class RobotPeer:
         self._started, self._done, self._failed, self._pending_obs = [], [], [], []
         self._pending_clear = set()
         t0 = time.thread_time()  # this thread's CPU: in-process robots share one interpreter (see t_bids)
-        bids = () if status == "broken" or self.lost else self._bids(epoch, tick, frontier, (x, y))
+        bids = () if status is RobotStatus.BROKEN or self.lost else self._bids(epoch, tick, frontier, (x, y))
         self.t_bids += time.thread_time() - t0
         report = Report(epoch=epoch, feedback=fb, bids=bids)
         self.answers[epoch] = report
         return report
 
-    def _simulate_to(self, tick: int) -> str:
+    def _simulate_to(self, tick: int) -> RobotStatus:
         rid = self.id
         if self.world.tick == 0:
             self._sense_clear()
@@ -251,11 +251,11 @@ class RobotPeer:
             if self.world.tick % 2 == 0:
                 self._sense_clear()
         if self.world.is_down(rid):
-            return "broken"
+            return RobotStatus.BROKEN
         job = next((j for j in self.jobs if j.begun), None)
         if job is None:
-            return "idle"
-        return "working" if job.arrived else "moving"
+            return RobotStatus.IDLE
+        return RobotStatus.WORKING if job.arrived else RobotStatus.MOVING
 
     def _sense_clear(self) -> None:
         """Cells within the sensor radius that are free now become known (reported once, as `clear`) and are

@@ -35,6 +35,7 @@ from governor.model import (
     Contract,
     NodeSpec,
     NodeState,
+    RepairStatus,
 )
 from governor.proposals import BlackboardDelta, ForestDelta, Proposal, ProposalKind, TravelClaim, assignment
 from governor.state.state import State
@@ -77,7 +78,7 @@ class ScriptedBackend:
         if kind in WRONG_KINDS:
             return agent._applies(s, frontier, kind)
         if kind == "repair":
-            return any(_ready_in(s, r.scope) for r in s.repairs.values() if r.status == "open")
+            return any(_ready_in(s, r.scope) for r in s.repairs.values() if r.status is RepairStatus.OPEN)
         if kind == "constraint":
             return len(frontier) >= 2
         if kind == "diagnose":
@@ -109,7 +110,7 @@ class ScriptedBackend:
     @staticmethod
     def _repair(agent: NoisyAgent, s: State, k: int) -> Proposal | None:
         """An assignment of a ready node inside the newest open repair scope, as that repair's answer."""
-        reps = sorted((r for r in s.repairs.values() if r.status == "open" and _ready_in(s, r.scope)),
+        reps = sorted((r for r in s.repairs.values() if r.status is RepairStatus.OPEN and _ready_in(s, r.scope)),
                       key=lambda r: (r.epoch, r.id))
         rep = reps[-1]
         p = agent._reasonable(s, tuple(_ready_in(s, rep.scope)), k)

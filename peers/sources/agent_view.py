@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from governor.model import LIVE_CONSTRAINT
+from governor.model import LIVE_CONSTRAINT, RepairStatus
 from governor.state.state import State, node_counts
 
 MAX_FRONTIER = 40
@@ -54,7 +54,7 @@ def build_view(state: State, source: str, frontier: tuple[str, ...]) -> dict[str
                         and (state.constraints[cid].until is None or state.constraints[cid].until > state.tick)],
         "repairs": [{"id": r.id, "epoch": r.epoch, "disturbed": list(r.disturbed), "scope": list(r.scope),
                      "boundary": list(r.boundary)}
-                    for _, r in sorted(state.repairs.items()) if r.status == "open"],
+                    for _, r in sorted(state.repairs.items()) if r.status is RepairStatus.OPEN],
         "counts": node_counts(state),
     }
 

@@ -24,13 +24,12 @@ import numpy.typing as npt
 
 from governor.derive.cost import exec_energy, to_ticks
 from governor.events import Params
-from governor.model import Attributes, CellBelief, WorldSpec, site_notice, window_open
+from governor.model import UNAVAILABLE, Attributes, CellBelief, WorldSpec, site_notice, window_open
 from governor.proposals import TravelClaim
 from governor.state.state import State
 from sim2d import NoPath
 from sim2d.planner import CostGrid
 
-UNAVAILABLE = ("lost", "broken")
 
 FloatGrid = npt.NDArray[np.float64]
 

@@ -11,11 +11,11 @@ from __future__ import annotations
 import math
 
 from governor.derive.cost import quote
-from governor.model import Node, NodeState, Trigger
+from governor.model import UNAVAILABLE, Node, NodeState, Trigger
 from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind, TravelClaim, assignment
 from governor.derive.scope import RepairScope
 from governor.state.state import State
-from peers.sources.planning import UNAVAILABLE, BeliefPlanner, params_of
+from peers.sources.planning import BeliefPlanner, params_of
 
 
 class ScopedRepairer:

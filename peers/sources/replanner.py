@@ -15,7 +15,7 @@ from __future__ import annotations
 
 
 from governor.derive.cost import bid_price, quote
-from governor.model import Attributes, NodeState, Trigger
+from governor.model import Attributes, NodeState, RobotStatus, Trigger
 from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind, TravelClaim, assignment
 from governor.derive.scope import RepairScope
 from governor.state.state import State
@@ -49,7 +49,7 @@ class GlobalReplanner(ScopedRepairer):
             task = state.tasks.get(nid)
             if node is None or node.attrs is None or task is None or len(task.owner) != 1 or not idle:
                 continue
-            moving = node.state is NodeState.RUNNING and state.robots[task.owner[0]].status == "moving"
+            moving = node.state is NodeState.RUNNING and state.robots[task.owner[0]].status is RobotStatus.MOVING
             if node.state is not NodeState.COMMITTED and not moving:
                 continue
             old = self._cost(state, task.owner[0], node.attrs)

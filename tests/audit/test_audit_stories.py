@@ -65,8 +65,8 @@ class Ledger:
         self.add(EpochEnded(epoch=self.epoch, tick=tick), MissionEnded(epoch=self.epoch, tick=tick))
 
 
-MEDIUM = sim2d.generators.generate("medium", 42)
-SMALL = sim2d.generators.generate("small", 42)
+MEDIUM = sim2d.generate("medium", 42)
+SMALL = sim2d.generate("small", 42)
 
 
 def _window() -> tuple[sim2d.Fault, tuple[int, int], tuple[int, int]]:
@@ -238,7 +238,7 @@ def test_a_declaration_differing_in_one_parameter_is_refused_with_its_reason() -
 
 
 def test_a_declaration_of_another_stress_level_is_refused() -> None:
-    stressed = sim2d.generators.generate("medium", 42, 0.5)
+    stressed = sim2d.generate("medium", 42, 0.5)
     m = Ledger(stressed)
     m.epoch_at(0)
     m.end(10)
@@ -250,7 +250,7 @@ def test_a_declaration_of_another_stress_level_is_refused() -> None:
 
 
 def test_a_declaration_that_differs_only_in_its_stress_field_is_refused_with_the_difference() -> None:
-    decl = declare(sim2d.generators.generate("factory", 42, 0.5), "test")
+    decl = declare(sim2d.generate("factory", 42, 0.5), "test")
     assert decl.stress == 0.5
     for forged in (msgspec.structs.replace(decl, stress=msgspec.UNSET), msgspec.structs.replace(decl, stress=1.0)):
         store = MemoryStore()

@@ -24,7 +24,7 @@ from governor.events import (
 )
 from governor.errors import GovernorError
 from governor.service.journal import Journal
-from governor.model import Trigger
+from governor.model import BlackboardMode, Trigger
 from governor.proposals import ForestDelta, NodeChange, ProposalKind, TravelClaim, assignment
 from ledger import MCAPStore, MemoryStore
 from ledger.store import LedgerStore
@@ -36,7 +36,7 @@ from replay.auditor.metrics import Metrics
 from sim2d.scenario import rect_mask
 from sim2d.world.world import World
 
-SCN = sim2d.generators.generate("small", 42)
+SCN = sim2d.generate("small", 42)
 TRUTH = Truth(SCN)
 WIDTH = SCN.grid_shape[1]
 FOREST = sim2d.final_forest(SCN)
@@ -64,7 +64,7 @@ class Mission:
     """A ledger written event by event through the governor's journal."""
 
     def __init__(self, store: LedgerStore | None = None, *, declared_obstacles: bool = True,
-                 blackboard: str = "governed") -> None:
+                 blackboard: BlackboardMode = BlackboardMode.GOVERNED) -> None:
         self.store = store if store is not None else MemoryStore()
         self.journal = Journal(self.store, snapshot_every=0)
         decl = declare(SCN, "test", blackboard=blackboard)
@@ -209,7 +209,7 @@ def test_overlapping_locks_and_a_double_commit_are_counted_once(violations: Metr
     assert violations.viol_per_100 == pytest.approx(100 * 7 / 76)
 
 
-def flat_mission(blackboard: str = "flat") -> Mission:
+def flat_mission(blackboard: BlackboardMode = BlackboardMode.FLAT) -> Mission:
     """Second assignments of active work on a flat blackboard: one in the same epoch, one once the work is running;
     and a reassignment after a release, which is not a duplicate."""
     m = Mission(blackboard=blackboard)
@@ -243,7 +243,7 @@ def test_flat_second_assignments_are_written_and_each_counts_as_a_duplicate() ->
 
 def test_the_governed_fold_refuses_the_second_assignment_the_flat_one_writes() -> None:
     with pytest.raises(GovernorError, match="s1.clear.01"):
-        flat_mission("governed")
+        flat_mission(BlackboardMode.GOVERNED)
 
 
 def test_a_repair_that_preempts_running_work_outside_its_scope_is_a_disruption(violations: Metrics) -> None:
@@ -287,7 +287,7 @@ def test_the_true_trip_energy_is_what_the_world_drains() -> None:
 
 def test_a_ledger_of_another_scenario_is_refused() -> None:
     with pytest.raises(AuditError):
-        audit_ledger(clean_mission().store, sim2d.generators.generate("small", 43))
+        audit_ledger(clean_mission().store, sim2d.generate("small", 43))
 
 
 def test_forestboard_audit_metrics_prints_json_with_the_state_digest(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]

@@ -49,6 +49,7 @@ from governor.model import (
     NodeSpec,
     NodeState,
     ResourceSpec,
+    RobotStatus,
     RobotSpec,
     Trigger,
     WorldSpec,
@@ -330,7 +331,7 @@ def test_a_failed_node_is_repaired_inside_its_scope_and_nothing_outside_changes(
     commit_assignment(run, "a", "r1")
     commit_assignment(run, "c", "r3")
     s = run.open()
-    ev = run.close(report(s, "r1", failed=("a",), status="broken"))
+    ev = run.close(report(s, "r1", failed=("a",), status=RobotStatus.BROKEN))
     (scoped,) = of(ev, RepairScoped)
     pre = fold(s, ev[: ev.index(scoped)])
     expect = affected_scope(pre, derive_ect(pre), ["a"])
@@ -702,7 +703,7 @@ def test_repair_commits_leave_everything_outside_the_scope_byte_identical(seed: 
     if kind == "lost":
         ev = run.close(lost=(owner,))
     elif kind == "broken":
-        ev = run.close(report(s, owner, status="broken"))
+        ev = run.close(report(s, owner, status=RobotStatus.BROKEN))
     else:
         ev = run.close(report(s, owner, failed=(node,)))
     (scoped,) = of(ev, RepairScoped)
@@ -753,7 +754,8 @@ def test_the_three_node_sets_of_a_proposal_nest_written_inside_subject_inside_na
 def test_a_policy_takes_its_modes_by_value_and_encodes_them_as_the_same_strings() -> None:
     import pytest
 
-    from governor.cycle import BlackboardMode, RepairMode
+    from governor.cycle import RepairMode
+    from governor.model import BlackboardMode
 
     p = Policy(name="flat-bb", repair="global", blackboard="flat")  # type: ignore[arg-type]
     assert p.repair is RepairMode.GLOBAL and p.blackboard is BlackboardMode.FLAT

@@ -27,7 +27,7 @@ from governor.fold.board_delta import rewritten
 from governor.derive.flatboard import board_view, open_to_bids, untaken
 from governor.derive.frontier import frontier
 from governor.service.journal import Journal
-from governor.model import NodeState, Trigger
+from governor.model import BlackboardMode, NodeState, RobotStatus, Trigger
 from governor.proposals import NodeChange
 from governor.proposals import Proposal
 from governor.state.state import State
@@ -42,7 +42,7 @@ replace = msgspec.structs.replace
 SCN = generate("factory", 42)
 
 
-def declared(blackboard: str) -> MissionDeclared:
+def declared(blackboard: BlackboardMode) -> MissionDeclared:
     return declare(SCN, "test", blackboard=blackboard)
 
 
@@ -56,7 +56,7 @@ def sensed(decl: MissionDeclared) -> FeedbackRecorded:
                             observations=(Observation(kind="clear", cells=tuple(cells)),))
 
 
-def opened(blackboard: str) -> State:
+def opened(blackboard: BlackboardMode) -> State:
     decl = declared(blackboard)
     return fold(initial_state(), [decl, sensed(decl), EpochStarted(epoch=1, tick=0, frontier=())])
 
@@ -66,7 +66,7 @@ def two_bids(s: State) -> tuple[Proposal, Proposal]:
     choice of another robot for the same node once the first is gone."""
     for first in DartDag().propose(s, frontier(s)):
         node = first.delta_b.tasks[0].node
-        gone = replace(s, robots={rid: replace(r, status="lost") if rid in first.coalition else r
+        gone = replace(s, robots={rid: replace(r, status=RobotStatus.LOST) if rid in first.coalition else r
                                   for rid, r in s.robots.items()})
         for second in DartDag().propose(gone, frontier(gone)):
             if second.delta_b.tasks[0].node == node and verify(first, s).ok and verify(second, s).ok:
@@ -81,17 +81,17 @@ def committed(s: State, p: Proposal) -> Committed:
 
 
 def test_a_governed_declaration_keeps_its_bytes_and_a_flat_one_says_so() -> None:
-    governed = msgspec.json.encode(declared("governed"))
+    governed = msgspec.json.encode(declared(BlackboardMode.GOVERNED))
     assert b'"blackboard"' not in governed
-    assert declared("flat").blackboard == "flat" and opened("flat").mission.blackboard == "flat"  # type: ignore[union-attr]
-    with pytest.raises(ValueError, match="unknown blackboard mode 'tidy'"):
-        declare(SCN, "test", blackboard="tidy")
+    flat = msgspec.json.encode(declared(BlackboardMode.FLAT))
+    assert msgspec.json.decode(flat, type=MissionDeclared).blackboard is BlackboardMode.FLAT
+    assert opened(BlackboardMode.FLAT).mission.blackboard is BlackboardMode.FLAT  # type: ignore[union-attr]
     with pytest.raises(msgspec.ValidationError):
         msgspec.json.decode(governed.replace(b'"kind":', b'"blackboard":"tidy","kind":'), type=MissionDeclared)
 
 
 def test_the_flat_fold_writes_a_second_assignment_and_the_governed_fold_refuses_it() -> None:
-    flat, governed = opened("flat"), opened("governed")
+    flat, governed = opened(BlackboardMode.FLAT), opened(BlackboardMode.GOVERNED)
     first, second = two_bids(flat)
     node = first.delta_b.tasks[0].node
     governed = fold(governed, [committed(governed, first)])
@@ -112,7 +112,7 @@ def test_the_flat_fold_writes_a_second_assignment_and_the_governed_fold_refuses_
 
 
 def test_every_robot_written_onto_flat_work_owns_it_so_its_loss_disturbs_the_work() -> None:
-    flat = opened("flat")
+    flat = opened(BlackboardMode.FLAT)
     first, second = two_bids(flat)
     node = first.delta_b.tasks[0].node
     flat = fold(flat, [committed(flat, first), committed(flat, second)])
@@ -121,7 +121,7 @@ def test_every_robot_written_onto_flat_work_owns_it_so_its_loss_disturbs_the_wor
 
 
 def test_the_flat_gate_takes_the_second_assignment_and_omega_refuses_it() -> None:
-    flat, governed = opened("flat"), opened("governed")
+    flat, governed = opened(BlackboardMode.FLAT), opened(BlackboardMode.GOVERNED)
     first, second = two_bids(flat)
     flat = fold(flat, [committed(flat, first)])
     governed = fold(governed, [committed(governed, first)])
@@ -130,7 +130,7 @@ def test_the_flat_gate_takes_the_second_assignment_and_omega_refuses_it() -> Non
 
 
 def test_a_flat_board_shows_committed_work_not_started_and_no_locks() -> None:
-    flat = opened("flat")
+    flat = opened(BlackboardMode.FLAT)
     first, second = two_bids(flat)
     node = first.delta_b.tasks[0].node
     flat = fold(flat, [committed(flat, first)])
@@ -147,7 +147,7 @@ def test_a_flat_board_shows_committed_work_not_started_and_no_locks() -> None:
     release_then_commit = replace(second.delta_f, changes=(NodeChange(node=node, trigger=Trigger.RELEASE),)
                                   + second.delta_f.changes)
     assert rewritten(flat, release_then_commit) == set()  # a reassignment, not a second assignment
-    assert rewritten(fold(opened("governed"), [committed(opened("governed"), first)]), second.delta_f) == set()
+    assert rewritten(fold(opened(BlackboardMode.GOVERNED), [committed(opened(BlackboardMode.GOVERNED), first)]), second.delta_f) == set()
 
 
 def run_epoch(method: str) -> tuple[list[Event], MemoryStore]:
@@ -168,7 +168,7 @@ def run_epoch(method: str) -> tuple[list[Event], MemoryStore]:
 def test_flat_bb_commits_the_duplicate_the_auditor_counts_it_and_ours_refuses_it() -> None:
     flat_events, flat_ledger = run_epoch("flat-bb")
     ours_events, ours_ledger = run_epoch("ours")
-    first, second = two_bids(opened("flat"))
+    first, second = two_bids(opened(BlackboardMode.FLAT))
     flat_commits = {e.proposal for e in flat_events if isinstance(e, Committed)}
     ours_commits = {e.proposal for e in ours_events if isinstance(e, Committed)}
     assert {first.id, second.id} <= flat_commits

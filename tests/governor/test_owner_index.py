@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from governor.cycle.owners import OwnerIndex
 from governor.events import RepairScoped
-from governor.model import NodeState
+from governor.model import NodeState, RobotStatus
 from test_cycle import Run, _synthetic, bid, commits, of, report, two_trees
 
 _ORIGINAL = OwnerIndex.active_of
@@ -47,11 +47,11 @@ def checked() -> Iterator[list[int]]:
 def test_work_committed_after_the_index_was_built_is_found_when_its_owner_breaks(checked: list[int]) -> None:
     run = Run(two_trees())
     s = run.open()
-    ev = run.close(report(s, "r3", status="broken"), report(s, "r1", bid(s, "a-r1", "a", "r1")))
+    ev = run.close(report(s, "r3", status=RobotStatus.BROKEN), report(s, "r1", bid(s, "a-r1", "a", "r1")))
     assert [c.proposal for c in commits(ev)] == ["a-r1"]
     assert run.cycle.owners.carried is not None  # built this epoch (r3 broke), carried to the next
     s = run.open()
-    ev = run.close(report(s, "r1", status="broken"))
+    ev = run.close(report(s, "r1", status=RobotStatus.BROKEN))
     (scoped,) = of(ev, RepairScoped)
     assert scoped.disturbed == ("a",)
     assert checked[0] == 2
@@ -76,5 +76,5 @@ def test_owners_stay_exact_across_epochs_of_breakdowns_and_repairs(seed: int, cu
             if s.robots[rid].status == "lost":
                 run.close()
                 continue
-            run.close(report(s, rid, status="broken"))
+            run.close(report(s, rid, status=RobotStatus.BROKEN))
         assert calls[0] >= 1

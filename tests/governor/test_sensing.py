@@ -19,7 +19,7 @@ from governor.events import EpochStarted, FeedbackRecorded, MissionDeclared, Obs
 from governor.fold.evolve import evolve, fold, initial_state
 from governor.messages import Report
 from governor.fold.ledger_fold import decode_envelope
-from governor.model import CellBelief
+from governor.model import CellBelief, RobotStatus
 from governor.state.belief import fuse, fuse_cell, prior_cell, terrain_problem
 from ledger import open_ledger
 from peers.convert import declare
@@ -59,7 +59,7 @@ def test_the_fold_starts_from_the_prior_and_refuses_what_it_cannot_fold() -> Non
     s0 = fold(initial_state(), [decl, EpochStarted(epoch=1, tick=0)])
     rid = decl.robots[0].id
     ob = Observation(kind="terrain", cells=(7, 8), values=(200.0, 1.0, 10.0, 0.5))
-    s1 = evolve(s0, FeedbackRecorded(epoch=1, robot=rid, tick=0, x=1.0, y=1.0, energy=1.0, status="idle",
+    s1 = evolve(s0, FeedbackRecorded(epoch=1, robot=rid, tick=0, x=1.0, y=1.0, energy=1.0, status=RobotStatus.IDLE,
                                      observations=(ob,)))
     noise = (float(decl.world.sensor_sigma_e), float(decl.world.sensor_sigma_t))  # type: ignore[arg-type]
     assert s1.cells[7] == fuse_cell(prior_cell(decl.world, 7), 200.0, 1.0, noise)
@@ -70,7 +70,7 @@ def test_the_fold_starts_from_the_prior_and_refuses_what_it_cannot_fold() -> Non
                      ((math.inf, 2.0, 3.0, 4.0), "non-negative")):
         o = Observation(kind="terrain", cells=(7, 8), values=bad)
         assert why in (terrain_problem(s0.world, o) or "")
-        fb = FeedbackRecorded(epoch=1, robot=rid, tick=0, x=1.0, y=1.0, energy=1.0, status="idle", observations=(o,))
+        fb = FeedbackRecorded(epoch=1, robot=rid, tick=0, x=1.0, y=1.0, energy=1.0, status=RobotStatus.IDLE, observations=(o,))
         assert why in (refusal(s0, 1, rid, Report(epoch=1, feedback=fb, bids=())) or "")
         with pytest.raises(NotApplicable):
             evolve(s0, fb)
@@ -154,7 +154,7 @@ def test_the_cost_field_laid_over_the_last_one_equals_a_fresh_one() -> None:
     states = [s]
     for k, cells in enumerate(((3, 4, 5), (5, 6), (100, 3))):
         ob = Observation(kind="terrain", cells=cells, values=tuple(float(10 + k + j) for j in range(2 * len(cells))))
-        s = evolve(s, FeedbackRecorded(epoch=1, robot=rid, tick=0, x=1.0, y=1.0, energy=1.0, status="idle",
+        s = evolve(s, FeedbackRecorded(epoch=1, robot=rid, tick=0, x=1.0, y=1.0, energy=1.0, status=RobotStatus.IDLE,
                                        observations=(ob,)))
         states.append(s)
         assert np.array_equal(cost_field(s, 1.0, cache), cost_field(s, 1.0))
