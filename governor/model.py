@@ -10,6 +10,10 @@ Decisions recorded here:
 - θ_v's φ_v is `team`: the minimum coalition size the work needs (1 for single-robot tasks).
 - ζ(v)'s resources R_v are θ_v's ρ_v once the node is grounded; an ungrounded node claims no resource yet.
 - Times are integer simulation ticks; energies are in the scenario's energy unit (J in the construction maps).
+- The cell of a point is `cell_at`, the governor's one rule: a point off the map has no cell (None), and each
+  reader says what that means for it (the verifier refuses the claim, the auditor skips the pose). The world's side
+  (sim2d, which imports nothing of the project) has its own, `sim2d.scenario.cell_of`, clamped to the map: a body
+  or a sample point is on the map by construction.
 - A status or mode written onto the ledger is a StrEnum (`RobotStatus`, `RepairStatus`, `BlackboardMode`): a member
   encodes to the plain string it was once written as, so typing it changed no ledger byte.
 """
@@ -17,6 +21,7 @@ Decisions recorded here:
 from __future__ import annotations
 
 import enum
+import math
 
 import msgspec
 
@@ -193,6 +198,17 @@ class Grid(Record, kw_only=True):
     height: int
     cell_m: float
     data: bytes
+
+
+def cell_at(width: int, height: int, cell_m: float, x: float, y: float) -> int | None:
+    """The cell holding (x, y) metres, iy·width + ix with ix = ⌊x / cell_m⌋; None off the map or for a non-finite
+    point."""
+    if not (math.isfinite(x) and math.isfinite(y)):
+        return None
+    ix, iy = math.floor(x / cell_m), math.floor(y / cell_m)
+    if not (0 <= ix < width and 0 <= iy < height):
+        return None
+    return iy * width + ix
 
 
 class WorldSpec(Record, kw_only=True):

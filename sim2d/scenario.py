@@ -7,7 +7,9 @@ grids are float64 little-endian bytes. Everything under `Scenario.truth` is hidd
 terrain, hidden obstacles, and the groundings that reveal the true attributes of ungrounded nodes (and the hidden
 descendants some of them expand into). `Scenario.prior` is the sparse belief the governor starts with.
 
-Conventions: positions are metres `(x, y)`; a cell is `(cx, cy) = (floor(x / cell_m), floor(y / cell_m))`;
+Conventions: positions are metres `(x, y)`; a cell is `(cx, cy) = (floor(x / cell_m), floor(y / cell_m))` (`cell_of`,
+clamped to the map: a body or a sample point is on the map by construction, and one at its edge rounding out belongs
+to the edge cell);
 numpy grids are indexed `[cy, cx]`; time is integer ticks of `tick_s` seconds. Energy is in joules, work `W_v` in
 work units, power `P_r` in work units per second (so tau_v^C = W_v / sum P_r seconds). The execution energy of
 task v on robot r is `e_v^(r) = eta_r^E * e_v` (see `execution_energy`).
@@ -239,9 +241,10 @@ def execution_energy(task: Task, robot: Robot) -> float:
     return robot.eta_e * task.energy
 
 
-def cell_of(p: Point, cell_m: float) -> Cell:
-    """The cell holding a point."""
-    return (int(p[0] // cell_m), int(p[1] // cell_m))
+def cell_of(p: Point, shape: tuple[int, int], cell_m: float) -> Cell:
+    """The cell `(cx, cy)` holding a point, clamped to a grid of `shape` (height, width)."""
+    h, w = shape
+    return (min(w - 1, max(0, int(p[0] // cell_m))), min(h - 1, max(0, int(p[1] // cell_m))))
 
 
 def rect_mask(rects: list[Rect] | tuple[Rect, ...], shape: tuple[int, int], cell_m: float) -> npt.NDArray[np.bool_]:

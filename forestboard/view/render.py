@@ -18,6 +18,7 @@ from matplotlib.animation import PillowWriter  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
+from governor.model import cell_at  # noqa: E402
 from forestboard.view import palette  # noqa: E402
 from replay.views import OUTCOMES, MissionView  # noqa: E402
 
@@ -133,15 +134,11 @@ def driven(view: MissionView, robot: str, tick: int) -> list[tuple[float, float]
     paths = [cm.paths[robot] for cm in view.commitments if robot in cm.paths and len(cm.paths[robot]) > 1]
     out = [(poses[0].x, poses[0].y)] if poses else []
     for a, b in zip(poses, poses[1:]):
-        ca, cb = _cell(m, a.x, a.y), _cell(m, b.x, b.y)
-        leg = _leg(paths, ca, cb) if ca != cb else None
+        ca, cb = (cell_at(m.width, m.height, m.cell_m, p.x, p.y) for p in (a, b))
+        leg = _leg(paths, ca, cb) if ca is not None and cb is not None and ca != cb else None
         out += [m.center(c) for c in leg[1:-1]] if leg else []
         out.append((b.x, b.y))
     return out
-
-
-def _cell(m: Any, x: float, y: float) -> int:
-    return int(y // m.cell_m) * m.width + int(x // m.cell_m)
 
 
 def _leg(paths: list[tuple[int, ...]], ca: int, cb: int) -> list[int] | None:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 
 from governor.fold.evolve import Draft
-from governor.model import Anchor, Attributes, Contract, Node, NodeSpec, NodeState, Trigger
+from governor.model import Anchor, Attributes, Contract, Node, NodeSpec, NodeState, Trigger, cell_at
 from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind
 from governor.state.state import State
 
@@ -110,7 +110,7 @@ def _search_point(s: State, hint: tuple[float, float], k: int) -> tuple[int, tup
         if world is not None:
             x = min(max(x, 0.0), world.mu_e.width * world.mu_e.cell_m - 1e-6)
             y = min(max(y, 0.0), world.mu_e.height * world.mu_e.cell_m - 1e-6)
-            cell = int(y // world.mu_e.cell_m) * world.mu_e.width + int(x // world.mu_e.cell_m)
+            cell = cell_at(world.mu_e.width, world.mu_e.height, world.mu_e.cell_m, x, y)
             if cell in s.blocked:
                 k += 1
                 continue

@@ -34,7 +34,7 @@ import numpy as np
 import numpy.typing as npt
 
 from governor.derive.cache import TRAVEL_SIZE, Derived, constraint_index, remember
-from governor.model import CellBelief, Grid, WorldSpec
+from governor.model import CellBelief, Grid, WorldSpec, cell_at
 from governor.state.belief import changed_cells
 from governor.state.state import State
 
@@ -94,12 +94,10 @@ def cell_of(world: WorldSpec, x: float, y: float, cache: Derived | None = None) 
 
 def cell_in(bm: BeliefMap, x: float, y: float) -> int:
     """cell_of on a decoded map."""
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise ValueError(f"position ({x}, {y}) is not finite")
-    ix, iy = math.floor(x / bm.cell_m), math.floor(y / bm.cell_m)
-    if not (0 <= ix < bm.width and 0 <= iy < bm.height):
+    cell = cell_at(bm.width, bm.height, bm.cell_m, x, y)
+    if cell is None:
         raise ValueError(f"position ({x:g}, {y:g}) is off the {bm.width}x{bm.height} map")
-    return iy * bm.width + ix
+    return cell
 
 
 def cell_center(world: WorldSpec, cell: int, cache: Derived | None = None) -> tuple[float, float]:

@@ -41,7 +41,7 @@ from peers.convert import cell_index, site_observation
 from peers.robot.terrain_belief import TerrainBelief
 from sim2d import NoPath, Scenario
 from sim2d.planner import CostGrid, GridCache
-from sim2d.scenario import rect_mask
+from sim2d.scenario import cell_of, rect_mask
 from sim2d.world.world import Event as WorldEvent
 from sim2d.world.world import Observation as WorldObservation
 from sim2d.world.world import World
@@ -345,9 +345,8 @@ class RobotPeer:
     # -- bids --------------------------------------------------------------------------------------------------
 
     def _cell(self, x: float, y: float) -> int:
-        cm = self.scn.cell_m
-        h, w = self.scn.grid_shape
-        return min(h - 1, max(0, int(y // cm))) * w + min(w - 1, max(0, int(x // cm)))
+        cx, cy = cell_of((x, y), self.scn.grid_shape, self.scn.cell_m)
+        return cy * self.scn.grid_shape[1] + cx
 
     def _cost_grid(self) -> CostGrid:
         hard = set().union(*self.keepouts.values()) if self.keepouts else set()

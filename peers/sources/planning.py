@@ -29,6 +29,7 @@ from governor.proposals import TravelClaim
 from governor.state.state import State
 from sim2d import NoPath
 from sim2d.planner import CostGrid
+from sim2d.scenario import cell_of
 
 
 FloatGrid = npt.NDArray[np.float64]
@@ -139,7 +140,7 @@ class BeliefPlanner:
         robot = state.robots[rid]
 
         def cell(px: float, py: float) -> tuple[int, int]:
-            return (min(w - 1, max(0, int(px // cm))), min(h - 1, max(0, int(py // cm))))
+            return cell_of((px, py), (h, w), cm)
 
         try:
             plan = self.grid(state).plan(cell(robot.x, robot.y), cell(attrs.x, attrs.y), robot.eta_e, robot.eta_t)

@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from governor.events import ConstraintAdmitted, Event, FeedbackRecorded, MissionDeclared
-from governor.model import Constraint
+from governor.model import Constraint, cell_at
 
 _FOREVER = 1 << 62
 
@@ -52,11 +52,6 @@ class Knowledge:
     facts: dict[int, list[_Fact]] = field(default_factory=dict)
     poses: dict[str, list[Pose]] = field(default_factory=dict)
 
-    def cell_of(self, x: float, y: float) -> int | None:
-        cx, cy = int(x // self.cell_m), int(y // self.cell_m)
-        if not (0 <= cx < self.width and 0 <= cy < self.height):
-            return None
-        return cy * self.width + cx
 
     def _add(self, cells: tuple[int, ...], fact: _Fact) -> None:
         for c in cells:
@@ -81,7 +76,7 @@ class Knowledge:
         elif isinstance(event, ConstraintAdmitted):
             self._constraint(seq, event.constraint, tick)
         elif isinstance(event, FeedbackRecorded):
-            cell = self.cell_of(event.x, event.y)
+            cell = cell_at(self.width, self.height, self.cell_m, event.x, event.y)
             if cell is not None:
                 self.poses.setdefault(event.robot, []).append(Pose(seq, event.tick, cell))
             for ob in event.observations:

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-from sim2d.scenario import Point, Rect, Robot
+from sim2d.scenario import Point, Rect, Robot, cell_of
 
 # kind -> (capabilities, power, capacity J, reserve fraction, eta_e, eta_t, sensor radius m): each a (lo, hi) range
 FleetKind = tuple[tuple[str, ...], tuple[float, float], tuple[float, float], float, tuple[float, float],
@@ -55,7 +55,7 @@ def free_point(
     for _ in range(tries):
         x = rng.uniform(rect.x0, rect.x1)
         y = rng.uniform(rect.y0, rect.y1)
-        cx, cy = min(w - 1, int(x // cell_m)), min(h - 1, int(y // cell_m))
+        cx, cy = cell_of((x, y), (h, w), cell_m)
         if not blocked[cy, cx]:
             return (r2((cx + 0.5) * cell_m), r2((cy + 0.5) * cell_m))
     c = rect.center()

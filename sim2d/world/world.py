@@ -36,7 +36,7 @@ import pymunk
 from sim2d.errors import Sim2dError, UnknownRobot
 from sim2d.forest import final_forest
 from sim2d.planner import path_is_passable
-from sim2d.scenario import Cell, Fault, Grounding, Point, Rect, Robot, Scenario, Task, rect_mask, true_blocked
+from sim2d.scenario import Cell, Fault, Grounding, Point, Rect, Robot, Scenario, Task, cell_of, rect_mask, true_blocked
 
 ObservationKind = Literal["obstacle", "path_block", "hazard", "hazard_cleared", "site", "outcome"]
 EventKind = Literal[
@@ -300,9 +300,8 @@ class World:
     def cell_index(self, robot_id: str) -> int:
         """Flat index (cy * width + cx) of the cell holding the robot (clamped to the grid)."""
         b = self._bot(robot_id)
-        h, w = self.shape
-        c = self.cell_m
-        return min(h - 1, max(0, int(b.y // c))) * w + min(w - 1, max(0, int(b.x // c)))
+        cx, cy = cell_of((b.x, b.y), self.shape, self.cell_m)
+        return cy * self.shape[1] + cx
 
     def free_cells_near(self, robot_id: str) -> tuple[int, ...]:
         """Flat indices, ascending, of the cells truly free at the current tick (static truth, active path blocks
