@@ -22,7 +22,7 @@ def main() -> None:
     scn = generate("xl", 42)
     c = scn.cell_m
     t0 = time.perf_counter()
-    grid = CostGrid.from_terrain(scn.prior, known_blocked(scn), beta=1.0)
+    grid = CostGrid.from_terrain(scn.prior, known_blocked(scn), scn.cell_m, beta=1.0)
     build_ms = (time.perf_counter() - t0) * 1e3
     execs = [t for t in scn.tasks if t.kind == "executable" and t.site is not None]
     far = sorted(execs, key=lambda t: -(t.site[0] + t.site[1]))  # type: ignore[index]
@@ -33,7 +33,7 @@ def main() -> None:
         assert task.site is not None
         r = scn.robots[i % len(scn.robots)]
         goal = _cell(task.site, c)
-        g = CostGrid.from_terrain(scn.prior, known_blocked(scn), beta=1.0) if i < 3 else grid
+        g = CostGrid.from_terrain(scn.prior, known_blocked(scn), scn.cell_m, beta=1.0) if i < 3 else grid
         t = time.perf_counter()
         g.plan(_cell(r.start, c), goal, r.eta_e, r.eta_t)
         fresh.append(time.perf_counter() - t)

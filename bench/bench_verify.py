@@ -18,12 +18,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "fixtures"))
 
 import synthetic  # noqa: E402  (the synthetic-mission fixture the tests use)
-from governor.derive.beliefs import cell_of, grid_from_array, path_ok, travel  # noqa: E402
+from governor.derive.beliefs import cell_of, path_ok, travel  # noqa: E402
 from governor.derive.cost import path_cost  # noqa: E402
 from governor.derive.cache import Derived  # noqa: E402
 from governor.events import FeedbackRecorded, Observation  # noqa: E402
 from governor.fold.evolve import evolve, fold, initial_state  # noqa: E402
-from governor.model import NodeState, WorldSpec  # noqa: E402
+from governor.model import NodeState, WorldSpec, grid_from_array  # noqa: E402
 from governor.proposals import TravelClaim, assignment  # noqa: E402
 from governor.state.state import State  # noqa: E402
 from governor.verify import verify  # noqa: E402

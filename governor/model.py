@@ -24,6 +24,8 @@ import enum
 import math
 
 import msgspec
+import numpy as np
+import numpy.typing as npt
 
 
 class NodeState(enum.Enum):
@@ -192,7 +194,9 @@ class ResourceSpec(Record, kw_only=True):
 
 
 class Grid(Record, kw_only=True):
-    """A row-major float64 little-endian grid (width × height cells of `cell_m` metres)."""
+    """A row-major float64 little-endian grid (width × height cells of `cell_m` metres): the project's one grid
+    record. The world simulator keeps plain numpy arrays (sim2d imports nothing of the project); a scenario's
+    become Grids once, when its mission is declared (peers.convert), through `grid_from_array`."""
 
     width: int
     height: int
@@ -209,6 +213,23 @@ def cell_at(width: int, height: int, cell_m: float, x: float, y: float) -> int |
     if not (0 <= ix < width and 0 <= iy < height):
         return None
     return iy * width + ix
+
+
+def grid_array(grid: Grid) -> npt.NDArray[np.float64]:
+    """The grid's values as a flat read-only float64 array (ValueError if the bytes do not match its size)."""
+    if grid.width <= 0 or grid.height <= 0 or not (math.isfinite(grid.cell_m) and grid.cell_m > 0):
+        raise ValueError(f"grid {grid.width}x{grid.height} with cell {grid.cell_m} m is not a map")
+    if len(grid.data) != 8 * grid.width * grid.height:
+        raise ValueError(f"grid {grid.width}x{grid.height} needs {8 * grid.width * grid.height} bytes")
+    return np.frombuffer(grid.data, dtype="<f8")
+
+
+def grid_from_array(values: npt.ArrayLike, cell_m: float) -> Grid:
+    """Pack a 2-D array (rows = y) into a Grid (the inverse of `grid_array`) (ValueError if it is not 2-D)."""
+    arr = np.ascontiguousarray(np.asarray(values, dtype="<f8"))
+    if arr.ndim != 2:
+        raise ValueError("a grid must be 2-D")
+    return Grid(width=int(arr.shape[1]), height=int(arr.shape[0]), cell_m=float(cell_m), data=arr.tobytes())
 
 
 class WorldSpec(Record, kw_only=True):

@@ -22,11 +22,11 @@ from governor.model import (
     ConstraintScope,
     ConstraintStatus,
     Contract,
-    Grid,
     NodeSpec,
     ResourceSpec,
     RobotSpec,
     WorldSpec,
+    grid_from_array,
 )
 from governor.proposals import PredEdge
 from sim2d import Grounding, Scenario, Task, known_blocked
@@ -44,10 +44,6 @@ def cell_index(width: int, cell: tuple[int, int]) -> int:
 
 def cell_pair(width: int, index: int) -> tuple[int, int]:
     return (index % width, index // width)
-
-
-def _grid(g: object) -> Grid:
-    return Grid(width=g.width, height=g.height, cell_m=g.cell_m, data=g.data)  # type: ignore[attr-defined]
 
 
 def attributes(task: Task) -> Attributes:
@@ -96,13 +92,15 @@ def declare(scn: Scenario, method: str, *, beta: float = 1.0, gamma: float = 1.0
     if bad:
         raise ValueError(f"a proposal source must be a participant id (1-64 letters, digits, '_' or '-') that names "
                          f"no robot: {', '.join(map(repr, bad))}")
-    width = scn.prior.mu_e.width
+    width = scn.grid_shape[1]
     blocked = known_blocked(scn)
     cells = tuple(int(cy * width + cx) for cy, cx in zip(*blocked.nonzero(), strict=True))
-    surveyed = np.frombuffer(scn.surveyed.data, dtype="<f8") > 0.5
+    surveyed = scn.surveyed.ravel() > 0.5
     noise = sensor_noise(scn.prior)
-    world = WorldSpec(mu_e=_grid(scn.prior.mu_e), sigma_e=_grid(scn.prior.sigma_e), mu_t=_grid(scn.prior.mu_t),
-                      sigma_t=_grid(scn.prior.sigma_t), blocked=cells,
+    prior, cm = scn.prior, scn.cell_m
+    world = WorldSpec(mu_e=grid_from_array(prior.mu_e, cm), sigma_e=grid_from_array(prior.sigma_e, cm),
+                      mu_t=grid_from_array(prior.mu_t, cm), sigma_t=grid_from_array(prior.sigma_t, cm),
+                      blocked=cells,
                       surveyed=tuple(int(c) for c in np.flatnonzero(surveyed)), sensor_sigma_e=noise[0],
                       sensor_sigma_t=noise[1])
     robots = tuple(
@@ -134,7 +132,7 @@ def site_notices(scn: Scenario) -> tuple[Constraint, ...]:
     over [tick, tick + lifetime). The governor admits each as verified-hard when its window opens, never before;
     robots still sense and report the hazard itself. Unscheduled disturbances (path blocks, breakdowns, hidden
     obstacles) are not announced."""
-    width = scn.prior.mu_e.width
+    width = scn.grid_shape[1]
     out = []
     for f in scn.faults:
         if f.kind != "hazard" or f.rect is None or f.lifetime is None:

@@ -5,7 +5,7 @@ from sim2d.forest import Counts, counts, cross_tree_edges, final_forest
 from sim2d.generators.generate import NAMES, generate
 from sim2d.scenario import (
     Fault,
-    Grid,
+    FloatGrid,
     Grounding,
     Obstacle,
     Rect,
@@ -19,14 +19,14 @@ from sim2d.scenario import (
     decode,
     encode,
     execution_energy,
-    grid_from_array,
+    frozen_grid,
     known_blocked,
     true_blocked,
 )
 
 __all__ = [
-    "NAMES", "BadParameter", "Counts", "Fault", "Grid", "Grounding", "NoPath", "Obstacle", "Rect", "Robot",
-    "Scenario", "Sim2dError", "Station", "Task", "Terrain", "Truth", "UnknownRobot", "UnknownScenario", "Zone",
+    "NAMES", "BadParameter", "Counts", "Fault", "FloatGrid", "Grounding", "NoPath", "Obstacle", "Rect",
+    "Robot", "Scenario", "Sim2dError", "Station", "Task", "Terrain", "Truth", "UnknownRobot", "UnknownScenario", "Zone",
     "counts", "cross_tree_edges", "decode", "encode", "execution_energy", "final_forest", "generate",
-    "grid_from_array", "known_blocked", "true_blocked",
+    "frozen_grid", "known_blocked", "true_blocked",
 ]

@@ -80,10 +80,10 @@ class CostGrid:
         self._lock = threading.RLock()
 
     @classmethod
-    def from_terrain(cls, terrain: Terrain, blocked: npt.NDArray[np.bool_], beta: float = 0.0) -> CostGrid:
-        """A cost grid over a `Terrain` (truth or belief)."""
-        return cls(terrain.mu_e.array(), terrain.sigma_e.array(), terrain.mu_t.array(), terrain.sigma_t.array(),
-                   blocked, terrain.mu_e.cell_m, beta)
+    def from_terrain(cls, terrain: Terrain, blocked: npt.NDArray[np.bool_], cell_m: float,
+                     beta: float = 0.0) -> CostGrid:
+        """A cost grid over a `Terrain` (truth or belief) of `cell_m`-metre cells."""
+        return cls(terrain.mu_e, terrain.sigma_e, terrain.mu_t, terrain.sigma_t, blocked, cell_m, beta)
 
     def _reversed_graph(self) -> csr_matrix:
         h, w = self.shape

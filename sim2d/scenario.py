@@ -2,8 +2,11 @@
 world (and an auditor) may read.
 
 Why this shape: a scenario is regenerated from `(name, seed, stress)` by a pure generator, and its canonical JSON
-encoding (`encode`) is what goes onto a ledger, so every field is a plain value (strings, numbers, tuples, bytes) and
-grids are float64 little-endian bytes. Everything under `Scenario.truth` is hidden from the governor: the true
+encoding (`encode`) is deterministic, so every field is a plain value (strings, numbers, tuples) or a grid: a
+read-only float64 numpy array `[cy, cx]` (`frozen_grid`), encoded as its height, width and little-endian
+bytes. There is no grid struct here: the one `Grid` is the governor's wire record (governor.model), and sim2d,
+which imports nothing of the project, keeps plain arrays; a scenario's grids become wire Grids once, in the
+mission declaration (peers.convert.declare, through governor.model.grid_from_array). Everything under `Scenario.truth` is hidden from the governor: the true
 terrain, hidden obstacles, and the groundings that reveal the true attributes of ungrounded nodes (and the hidden
 descendants some of them expand into). `Scenario.prior` is the sparse belief the governor starts with.
 
@@ -19,6 +22,8 @@ from __future__ import annotations
 
 from typing import Literal
 
+import base64
+
 import msgspec
 import numpy as np
 import numpy.typing as npt
@@ -32,35 +37,23 @@ Trigger = Literal["sense", "outcome"]
 FaultKind = Literal["breakdown", "energy_anomaly", "task_failure", "path_block", "hazard"]
 
 
-class Grid(msgspec.Struct, frozen=True, kw_only=True):
-    """A `height x width` float64 grid, row-major `[cy, cx]`, stored as little-endian bytes."""
-
-    width: int
-    height: int
-    cell_m: float
-    data: bytes
-
-    def array(self) -> FloatGrid:
-        """The grid as a fresh writable numpy array of shape (height, width)."""
-        return np.frombuffer(self.data, dtype="<f8").reshape(self.height, self.width).astype(np.float64)
-
-
-def grid_from_array(values: npt.ArrayLike, cell_m: float) -> Grid:
-    """Pack a 2-D array into a `Grid`."""
-    arr = np.ascontiguousarray(np.asarray(values, dtype="<f8"))
+def frozen_grid(values: npt.ArrayLike) -> FloatGrid:
+    """A read-only float64 copy of a 2-D array (ValueError if it is not 2-D)."""
+    arr = np.array(values, dtype=np.float64, order="C")
     if arr.ndim != 2:
         raise ValueError("a grid must be 2-D")
-    return Grid(width=int(arr.shape[1]), height=int(arr.shape[0]), cell_m=float(cell_m), data=arr.tobytes())
+    arr.setflags(write=False)
+    return arr
 
 
 class Terrain(msgspec.Struct, frozen=True, kw_only=True):
     """Travel cost fields of the appendix model: energy per metre (mu_E, sigma_E, J/m) and time per metre
     (mu_T, sigma_T, s/m)."""
 
-    mu_e: Grid
-    sigma_e: Grid
-    mu_t: Grid
-    sigma_t: Grid
+    mu_e: FloatGrid
+    sigma_e: FloatGrid
+    mu_t: FloatGrid
+    sigma_t: FloatGrid
 
 
 class Rect(msgspec.Struct, frozen=True, kw_only=True):
@@ -206,14 +199,15 @@ class Scenario(msgspec.Struct, frozen=True, kw_only=True):
     stations: tuple[Station, ...]
     obstacles: tuple[Obstacle, ...]
     prior: Terrain
-    surveyed: Grid
+    surveyed: FloatGrid  # 1.0 where the passability is known at the start
     faults: tuple[Fault, ...]
     truth: Truth
 
     @property
     def grid_shape(self) -> tuple[int, int]:
         """(height, width) in cells."""
-        return (self.prior.mu_e.height, self.prior.mu_e.width)
+        h, w = self.prior.mu_e.shape
+        return (int(h), int(w))
 
     def robot(self, robot_id: str) -> Robot:
         """The robot with this id (KeyError if absent)."""
@@ -223,17 +217,30 @@ class Scenario(msgspec.Struct, frozen=True, kw_only=True):
         raise KeyError(robot_id)
 
 
-_ENCODER = msgspec.json.Encoder(order="deterministic")
+def _encode_grid(obj: object) -> object:
+    if isinstance(obj, np.ndarray) and obj.ndim == 2:
+        return {"height": int(obj.shape[0]), "width": int(obj.shape[1]), "data": obj.astype("<f8").tobytes()}
+    raise NotImplementedError(f"{type(obj).__name__} is not part of a scenario")
+
+
+def _decode_grid(kind: type, obj: object) -> object:
+    if not (isinstance(obj, dict) and set(obj) == {"height", "width", "data"}):
+        raise ValueError(f"a grid is {{height, width, data}}, not {obj!r:.40}")
+    data = base64.b64decode(obj["data"], validate=True)
+    return frozen_grid(np.frombuffer(data, dtype="<f8").reshape(int(obj["height"]), int(obj["width"])))
+
+
+_ENCODER = msgspec.json.Encoder(order="deterministic", enc_hook=_encode_grid)
 
 
 def encode(scn: Scenario) -> bytes:
-    """Canonical JSON bytes of a scenario (deterministic key order)."""
+    """Canonical JSON bytes of a scenario (deterministic key order; a grid as its height, width and bytes)."""
     return _ENCODER.encode(scn)
 
 
 def decode(data: bytes) -> Scenario:
     """Inverse of `encode`."""
-    return msgspec.json.decode(data, type=Scenario)
+    return msgspec.json.decode(data, type=Scenario, dec_hook=_decode_grid)
 
 
 def execution_energy(task: Task, robot: Robot) -> float:

@@ -31,7 +31,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
 
-from sim2d.scenario import FloatGrid, Terrain, grid_from_array
+from sim2d.scenario import FloatGrid, Terrain, frozen_grid
 
 
 def smooth_noise(rng: np.random.Generator, shape: tuple[int, int], coarse: int) -> FloatGrid:
@@ -65,7 +65,6 @@ def strip_mask(rng: np.random.Generator, shape: tuple[int, int], half_width: flo
 def make_terrain(
     rng: np.random.Generator,
     shape: tuple[int, int],
-    cell_m: float,
     *,
     base_e: float,
     span_e: float,
@@ -86,19 +85,14 @@ def make_terrain(
     sigma_e = (0.08 + 0.25 * n2) * mu_e
     mu_t = (base_t + span_t * (0.6 * n1 + 0.4 * n2)) * np.where(band, 0.5 + 0.5 * strip_factor, 1.0)
     sigma_t = (0.05 + 0.2 * n2) * mu_t
-    return Terrain(
-        mu_e=grid_from_array(mu_e, cell_m),
-        sigma_e=grid_from_array(sigma_e, cell_m),
-        mu_t=grid_from_array(mu_t, cell_m),
-        sigma_t=grid_from_array(sigma_t, cell_m),
-    )
+    return Terrain(mu_e=frozen_grid(mu_e), sigma_e=frozen_grid(sigma_e), mu_t=frozen_grid(mu_t),
+                   sigma_t=frozen_grid(sigma_t))
 
 
 def make_prior(truth: Terrain, surveyed: npt.NDArray[np.bool_],
                suspect: npt.NDArray[np.bool_] | None = None) -> Terrain:
     """The governor's starting belief: truth on surveyed cells, mean with inflated sigma elsewhere; sigma raised by
     the field's spread on suspect cells and a two-cell margin around them."""
-    cell_m = truth.mu_e.cell_m
     risky = None if suspect is None or not suspect.any() else ndimage.binary_dilation(suspect, iterations=2)
 
     def belief(mu_g: FloatGrid, sg: FloatGrid) -> tuple[FloatGrid, FloatGrid]:
@@ -110,14 +104,10 @@ def make_prior(truth: Terrain, surveyed: npt.NDArray[np.bool_],
             sigma = np.where(risky, sigma + spread, sigma)
         return mu, sigma
 
-    me, se = belief(truth.mu_e.array(), truth.sigma_e.array())
-    mt, st = belief(truth.mu_t.array(), truth.sigma_t.array())
-    return Terrain(
-        mu_e=grid_from_array(me, cell_m),
-        sigma_e=grid_from_array(se, cell_m),
-        mu_t=grid_from_array(mt, cell_m),
-        sigma_t=grid_from_array(st, cell_m),
-    )
+    me, se = belief(truth.mu_e, truth.sigma_e)
+    mt, st = belief(truth.mu_t, truth.sigma_t)
+    return Terrain(mu_e=frozen_grid(me), sigma_e=frozen_grid(se), mu_t=frozen_grid(mt),
+                   sigma_t=frozen_grid(st))
 
 
 def disc_mask(shape: tuple[int, int], centers: list[tuple[float, float]], radius_cells: float) -> npt.NDArray[np.bool_]:
@@ -136,8 +126,7 @@ _GOLDEN, _M1, _M2 = np.uint64(0x9E3779B97F4A7C15), np.uint64(0xBF58476D1CE4E5B9)
 
 def sensor_noise(prior: Terrain) -> tuple[float, float]:
     """(s_E, s_T): the terrain sensor's standard deviations, SENSOR_REL times the prior mean of μ_E and μ_T."""
-    return (round(SENSOR_REL * float(prior.mu_e.array().mean()), 6),
-            round(SENSOR_REL * float(prior.mu_t.array().mean()), 6))
+    return (round(SENSOR_REL * float(prior.mu_e.mean()), 6), round(SENSOR_REL * float(prior.mu_t.mean()), 6))
 
 
 def _mix(x: npt.NDArray[np.uint64]) -> npt.NDArray[np.uint64]:

@@ -91,10 +91,10 @@ def draw(scn: Scenario, path: str) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(11, 11 * scn.height_m / scn.width_m + 0.8), dpi=110)
-    mu = scn.truth.terrain.mu_e.array()
+    mu = scn.truth.terrain.mu_e
     im = ax.imshow(mu, origin="lower", extent=(0, scn.width_m, 0, scn.height_m), cmap="YlOrBr", alpha=0.85)
     fig.colorbar(im, ax=ax, fraction=0.035, pad=0.02, label="true terrain energy cost mu_E (J/m)")
-    unsurveyed = scn.surveyed.array() < 0.5
+    unsurveyed = scn.surveyed < 0.5
     import numpy as np
 
     veil = np.zeros((*unsurveyed.shape, 4))

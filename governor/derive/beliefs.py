@@ -34,7 +34,7 @@ import numpy as np
 import numpy.typing as npt
 
 from governor.derive.cache import TRAVEL_SIZE, Derived, constraint_index, remember
-from governor.model import CellBelief, Grid, WorldSpec, cell_at
+from governor.model import CellBelief, WorldSpec, cell_at, grid_array
 from governor.state.belief import changed_cells
 from governor.state.state import State
 
@@ -50,23 +50,6 @@ class BeliefMap:
 
     def __init__(self, width: int, height: int, cell_m: float, prior: FloatArray) -> None:
         self.width, self.height, self.cell_m, self.n, self.prior = width, height, cell_m, width * height, prior
-
-
-def grid_array(grid: Grid) -> FloatArray:
-    """The grid's values as a flat read-only float64 array (ValueError if the bytes do not match its size)."""
-    if grid.width <= 0 or grid.height <= 0 or not (math.isfinite(grid.cell_m) and grid.cell_m > 0):
-        raise ValueError(f"grid {grid.width}x{grid.height} with cell {grid.cell_m} m is not a map")
-    if len(grid.data) != 8 * grid.width * grid.height:
-        raise ValueError(f"grid {grid.width}x{grid.height} needs {8 * grid.width * grid.height} bytes")
-    return np.frombuffer(grid.data, dtype="<f8")
-
-
-def grid_from_array(values: npt.ArrayLike, cell_m: float) -> Grid:
-    """Pack a 2-D array (rows = y) into a Grid."""
-    arr = np.ascontiguousarray(np.asarray(values, dtype="<f8"))
-    if arr.ndim != 2:
-        raise ValueError("a grid must be 2-D")
-    return Grid(width=int(arr.shape[1]), height=int(arr.shape[0]), cell_m=float(cell_m), data=arr.tobytes())
 
 
 def belief_map(world: WorldSpec, cache: Derived | None = None) -> BeliefMap:

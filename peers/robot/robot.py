@@ -82,7 +82,7 @@ class RobotPeer:
         self.spec = next(r for r in decl.robots if r.id == robot_id)
         self.specs = {r.id: r for r in decl.robots}
         self.world = World(scn, [robot_id])
-        self.width = scn.prior.mu_e.width
+        self.width = scn.grid_shape[1]
         self.attrs: dict[str, Attributes | None] = {n.id: n.attrs for n in decl.nodes}
         self.candidates: dict[str, tuple[str, ...]] = {n.id: n.contract.candidates for n in decl.nodes}
         self.anchors: dict[str, Anchor] = {n.id: n.contract.anchor for n in decl.nodes if n.contract.anchor}

@@ -40,9 +40,9 @@ class TerrainBelief:
     def __init__(self, robot_id: str, decl: MissionDeclared, scn: Scenario) -> None:
         self.id, self.seed = robot_id, decl.seed
         self.noise = noise_of(decl.world)
-        self._truth = (scn.truth.terrain.mu_e.array(), scn.truth.terrain.mu_t.array())
+        self._truth = (scn.truth.terrain.mu_e.copy(), scn.truth.terrain.mu_t.copy())
         self.fields: tuple[FloatGrid, FloatGrid, FloatGrid, FloatGrid] = tuple(  # type: ignore[assignment]
-            np.array(g.array(), dtype=np.float64) for g in (scn.prior.mu_e, scn.prior.sigma_e, scn.prior.mu_t,
+            np.array(g, dtype=np.float64) for g in (scn.prior.mu_e, scn.prior.sigma_e, scn.prior.mu_t,
                                                               scn.prior.sigma_t))
         self.version = 0
         self.reported: set[int] = set()  # cells this robot reported or the ledger holds a reading of

@@ -24,7 +24,15 @@ import numpy.typing as npt
 
 from governor.derive.cost import exec_energy, to_ticks
 from governor.events import Params
-from governor.model import UNAVAILABLE, Attributes, CellBelief, WorldSpec, site_notice, window_open
+from governor.model import (
+    UNAVAILABLE,
+    Attributes,
+    CellBelief,
+    WorldSpec,
+    grid_array,
+    site_notice,
+    window_open,
+)
 from governor.proposals import TravelClaim
 from governor.state.state import State
 from sim2d import NoPath
@@ -81,7 +89,7 @@ class BeliefPlanner:
         """μ_E, σ_E, μ_T, σ_T of the declared prior as 2-D arrays (decoded once)."""
         if self._arrays is None:
             mu_e, sigma_e, mu_t, sigma_t = (
-                np.frombuffer(g.data, dtype="<f8").reshape(g.height, g.width).astype(np.float64)
+                grid_array(g).reshape(g.height, g.width).astype(np.float64)
                 for g in (world.mu_e, world.sigma_e, world.mu_t, world.sigma_t)
             )
             self._arrays = (mu_e, sigma_e, mu_t, sigma_t)

@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from governor.events import HAZARD_MODES, MissionDeclared, hazards_of, stress_of
-from governor.model import Attributes, NodeSpec, RobotSpec
+from governor.model import Attributes, NodeSpec, RobotSpec, grid_from_array
 from replay.errors import AuditError
 from sim2d import Robot, Scenario, Task, known_blocked
 from sim2d.scenario import rect_mask
@@ -80,23 +80,24 @@ def _world(out: list[str], decl: MissionDeclared, scn: Scenario) -> None:
     if w is None:
         out.append("world: none declared")
         return
-    for name, got, want in (("mu_e", w.mu_e, scn.prior.mu_e), ("sigma_e", w.sigma_e, scn.prior.sigma_e),
-                            ("mu_t", w.mu_t, scn.prior.mu_t), ("sigma_t", w.sigma_t, scn.prior.sigma_t)):
+    for name, got, values in (("mu_e", w.mu_e, scn.prior.mu_e), ("sigma_e", w.sigma_e, scn.prior.sigma_e),
+                              ("mu_t", w.mu_t, scn.prior.mu_t), ("sigma_t", w.sigma_t, scn.prior.sigma_t)):
+        want = grid_from_array(values, scn.cell_m)
         if (got.width, got.height, got.data) != (want.width, want.height, want.data) or not _same(got.cell_m,
                                                                                                  want.cell_m):
             out.append(f"world {name} grid differs from the scenario's prior")
-    width = scn.prior.mu_e.width
+    width = scn.grid_shape[1]
     blocked = sorted(int(cy * width + cx) for cy, cx in zip(*known_blocked(scn).nonzero(), strict=True))
     if sorted(w.blocked) != blocked:
         out.append(f"world blocked: {len(w.blocked)} declared obstacle cells (scenario: {len(blocked)})")
     if w.surveyed is not None:
-        surveyed = np.flatnonzero(np.frombuffer(scn.surveyed.data, dtype="<f8") > 0.5).tolist()
+        surveyed = np.flatnonzero(scn.surveyed.ravel() > 0.5).tolist()
         if sorted(w.surveyed) != surveyed:
             out.append(f"world surveyed: {len(w.surveyed)} cells (scenario: {len(surveyed)})")
 
 
 def _windows(out: list[str], decl: MissionDeclared, scn: Scenario) -> None:
-    width = scn.prior.mu_e.width
+    width = scn.grid_shape[1]
     want = set()
     mode = hazards_of(decl)
     if mode not in HAZARD_MODES:

@@ -32,7 +32,7 @@ class Truth:
         self.robots = {r.id: r for r in scn.robots}
         self.height, self.width = scn.grid_shape
         self.cell_m = scn.cell_m
-        self.mu_e = scn.truth.terrain.mu_e.array()
+        self.mu_e = scn.truth.terrain.mu_e.copy()
         self._static = true_blocked(scn)
         self._masks: dict[tuple[str, ...], npt.NDArray[np.bool_]] = {}
         self._required: dict[str, frozenset[str]] = {}

@@ -32,7 +32,7 @@ from scipy import ndimage
 from sim2d import faults as fault_gen
 from sim2d.generators.build import FleetKind, candidates, free_point, make_robot, r2
 from sim2d.scenario import (
-    Grounding, Obstacle, Rect, Robot, Scenario, Station, Task, Truth, Zone, grid_from_array, rect_mask,
+    Grounding, Obstacle, Rect, Robot, Scenario, Station, Task, Truth, Zone, frozen_grid, rect_mask,
 )
 from sim2d.terrain import disc_mask, make_prior, make_terrain, survey_suspects
 
@@ -300,7 +300,7 @@ def generate_construction(name: str, seed: int, stress: float = 0.0) -> Scenario
             i = tasks.index(t)
             tasks[i] = msgspec.structs.replace(t, earliest=int(rng.integers(cfg.horizon // 20, cfg.horizon // 3)))
 
-    truth_terrain = make_terrain(rng, shape, CELL, base_e=120.0, span_e=120.0, base_t=0.8, span_t=0.8,
+    truth_terrain = make_terrain(rng, shape, base_e=120.0, span_e=120.0, base_t=0.8, span_t=0.8,
                                  strips=2 + cfg.sites // 8, strip_factor=3.0, coarse=6)
     c0 = base.center()
     centers = [(c0[0] / CELL, c0[1] / CELL)] + [(r.center()[0] / CELL, r.center()[1] / CELL) for r in depots.values()]
@@ -327,6 +327,6 @@ def generate_construction(name: str, seed: int, stress: float = 0.0) -> Scenario
         name=name, seed=seed, stress=float(stress), tick_s=TICK_S, width_m=side, height_m=side, cell_m=CELL,
         robots=fleet, tasks=tuple(tasks), trees=trees, resources=resources, zones=tuple(zones),
         stations=tuple(stations), obstacles=tuple(obstacles), prior=make_prior(truth_terrain, surveyed, suspect),
-        surveyed=grid_from_array(surveyed.astype(np.float64), CELL), faults=schedule,
+        surveyed=frozen_grid(surveyed.astype(np.float64)), faults=schedule,
         truth=Truth(terrain=truth_terrain, hidden_obstacles=tuple(hidden), groundings=tuple(groundings)),
     )

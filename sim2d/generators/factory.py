@@ -30,7 +30,9 @@ import numpy as np
 
 from sim2d import faults as fault_gen
 from sim2d.generators.build import FleetKind, candidates, free_point, make_robot, r2
-from sim2d.scenario import Grounding, Obstacle, Rect, Robot, Scenario, Station, Task, Truth, Zone, grid_from_array, rect_mask
+from sim2d.scenario import (
+    Grounding, Obstacle, Rect, Robot, Scenario, Station, Task, Truth, Zone, frozen_grid, rect_mask,
+)
 from sim2d.terrain import disc_mask, make_prior, make_terrain, survey_suspects
 
 W_M, H_M, CELL = 60.0, 40.0, 1.0
@@ -248,7 +250,7 @@ def generate_factory(seed: int, stress: float = 0.0) -> Scenario:
         hidden.append(Obstacle(id=f"pallet_{j + 1}", kind="pallet", rect=_r(p[0] - 0.5, p[1] - 0.5, p[0] + 1.5, p[1] + 0.5)))
 
     truth_terrain = make_terrain(
-        rng, shape, CELL, base_e=15.0, span_e=10.0, base_t=0.8, span_t=0.4, strips=1, strip_factor=2.5, coarse=5
+        rng, shape, base_e=15.0, span_e=10.0, base_t=0.8, span_t=0.4, strips=1, strip_factor=2.5, coarse=5
     )
     patches = [(rng.uniform(5, 55), rng.uniform(5, 35)) for _ in range(4)]
     surveyed = ~disc_mask(shape, patches, 4.0)
@@ -265,6 +267,6 @@ def generate_factory(seed: int, stress: float = 0.0) -> Scenario:
         name="factory", seed=seed, stress=float(stress), tick_s=TICK_S, width_m=W_M, height_m=H_M, cell_m=CELL,
         robots=fleet, tasks=tuple(tasks), trees=TREES, resources=resources, zones=tuple(zones),
         stations=tuple(stations), obstacles=tuple(obstacles), prior=make_prior(truth_terrain, surveyed, suspect),
-        surveyed=grid_from_array(surveyed.astype(np.float64), CELL), faults=schedule,
+        surveyed=frozen_grid(surveyed.astype(np.float64)), faults=schedule,
         truth=Truth(terrain=truth_terrain, hidden_obstacles=tuple(hidden), groundings=tuple(groundings)),
     )

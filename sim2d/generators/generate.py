@@ -4,7 +4,7 @@ Why: an auditor regenerates scenario truth from `(name, seed, stress)` alone, so
 those three values; each generator draws only from `numpy.random.default_rng` seeded with the seed and a
 per-generator constant, never from `hash()` or set order. Being pure, it is memoised per process (a mission's
 governor and every in-process peer ask for the same scenario): a Scenario is a frozen msgspec Struct of tuples,
-scalars and bytes (grids hand out fresh copies from `Grid.array()`), so a shared instance cannot be mutated.
+scalars and read-only grids (`sim2d.scenario.frozen_grid`), so a shared instance cannot be mutated.
 """
 
 from __future__ import annotations

@@ -129,8 +129,8 @@ class World:
         self.cell_m = scn.cell_m
         self.shape = scn.grid_shape
         truth = scn.truth.terrain
-        self.mu_e = truth.mu_e.array()
-        self.mu_t = truth.mu_t.array()
+        self.mu_e = truth.mu_e.copy()
+        self.mu_t = truth.mu_t.copy()
         self._static_blocked = true_blocked(scn)
         self._dyn_blocked = np.zeros(self.shape, dtype=bool)
         self._dyn_cells: frozenset[int] = frozenset()  # flat indices of the cells _dyn_blocked marks

@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import synthetic
-from governor.derive.beliefs import cell_of, grid_from_array
+from governor.derive.beliefs import cell_of
 from governor.derive.cost import path_cost
 from governor.derive.cost import exec_ticks
 from governor.cycle import DecisionCycle, EpochInputs, Policy, Report
@@ -53,6 +53,7 @@ from governor.model import (
     RobotSpec,
     Trigger,
     WorldSpec,
+    grid_from_array,
 )
 from governor.proposals import Proposal, ProposalKind, TravelClaim, assignment
 from governor.derive.scope import RepairScope, affected_scope, outside_scope_bytes

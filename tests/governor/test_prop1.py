@@ -9,10 +9,11 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import synthetic
-from governor.derive.beliefs import grid_from_array
 from governor.events import committed, Committed, FeedbackRecorded, MissionDeclared, NodeTransitioned, Params, RepairScoped
 from governor.fold.evolve import evolve, fold, initial_state
-from governor.model import Attributes, NodeSpec, NodeState, ResourceSpec, RobotSpec, Trigger, WorldSpec
+from governor.model import (
+    Attributes, NodeSpec, NodeState, ResourceSpec, RobotSpec, Trigger, WorldSpec, grid_from_array,
+)
 from governor.proposals import (
     BlackboardDelta,
     ForestDelta,

@@ -98,7 +98,7 @@ def test_a_robots_feedback_carries_terrain_and_the_belief_moves_toward_the_truth
     # it bids on its report before seeing it recorded, in the arithmetic the fold uses
     _, planning = peer.terrain.planning()
     assert [float(planning[1].ravel()[c]) for c in cells] == [s1.cells[c].sigma_e for c in cells]
-    truth = scn.truth.terrain.mu_e.array().ravel()  # type: ignore[attr-defined]
+    truth = scn.truth.terrain.mu_e.ravel()
     before = np.array([belief(s0, c).mu_e for c in cells])
     after = np.array([belief(s1, c).mu_e for c in cells])
     assert np.abs(after - truth[list(cells)]).mean() < np.abs(before - truth[list(cells)]).mean()

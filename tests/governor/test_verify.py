@@ -9,7 +9,7 @@ import msgspec
 import numpy as np
 import pytest
 
-from governor.derive.beliefs import cell_center, cell_of, grid_from_array, path_ok
+from governor.derive.beliefs import cell_center, cell_of, path_ok
 from governor.derive.cost import path_cost
 from governor.derive.cost import assignment_cost, exec_ticks
 from governor.events import committed, FeedbackRecorded, MissionDeclared, NodeTransitioned, Observation, Params
@@ -26,6 +26,7 @@ from governor.model import (
     RobotSpec,
     Trigger,
     WorldSpec,
+    grid_from_array,
 )
 from governor.proposals import (
     PREDICATES,

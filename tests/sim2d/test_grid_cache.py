@@ -11,8 +11,9 @@ from sim2d.planner import CostGrid, GridCache
 
 
 def _fields() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
-    p = generate("medium", 42).prior
-    return p.mu_e.array(), p.sigma_e.array(), p.mu_t.array(), p.sigma_t.array(), p.mu_e.cell_m
+    scn = generate("medium", 42)
+    p = scn.prior
+    return p.mu_e, p.sigma_e, p.mu_t, p.sigma_t, scn.cell_m
 
 
 def test_the_same_belief_gets_the_same_grid_and_another_belief_its_own() -> None:

@@ -105,8 +105,8 @@ def test_forest_is_well_formed(name: str) -> None:
 @pytest.mark.parametrize("name", NAMES)
 def test_prior_is_wrong_only_where_unsurveyed_and_sites_are_free(name: str) -> None:
     scn = scenario(name, 42)
-    surveyed = scn.surveyed.array() > 0.5
-    truth, prior = scn.truth.terrain.mu_e.array(), scn.prior.mu_e.array()
+    surveyed = scn.surveyed > 0.5
+    truth, prior = scn.truth.terrain.mu_e, scn.prior.mu_e
     assert np.array_equal(truth[surveyed], prior[surveyed])
     assert not np.allclose(truth[~surveyed], prior[~surveyed])
     blocked = true_blocked(scn)
@@ -130,13 +130,13 @@ def test_the_survey_declares_where_hidden_obstacles_may_lie_not_where_they_are(n
 
     scn = generate(name, 42)
     shape = scn.grid_shape
-    surveyed = np.frombuffer(scn.surveyed.data, dtype="<f8").reshape(shape) > 0.5
+    surveyed = scn.surveyed > 0.5
     hidden = [rect_mask([o.rect], shape, scn.cell_m) for o in scn.truth.hidden_obstacles]
     suspect = survey_suspects(scn.seed, shape, hidden)
     anywhere = np.logical_or.reduce(hidden)
     assert not (anywhere & surveyed).any() and not (suspect & surveyed).any()
     assert (suspect & ~anywhere).sum() > anywhere.sum()  # the declaration does not trace the obstacles' shapes
     plain = make_prior(scn.truth.terrain, surveyed)
-    raised = scn.prior.sigma_e.array() - plain.sigma_e.array()
+    raised = scn.prior.sigma_e - plain.sigma_e
     assert (raised[anywhere] > 0).all() and (raised[~suspect] >= 0).all()
-    assert np.array_equal(scn.prior.mu_e.array(), plain.mu_e.array())
+    assert np.array_equal(scn.prior.mu_e, plain.mu_e)

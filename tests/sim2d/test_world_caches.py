@@ -35,7 +35,7 @@ def _brute_free_near(world: World, scn: Scenario, rid: str) -> tuple[int, ...]:
 def _driven(scn: Scenario) -> tuple[World, str]:
     r = scn.robots[0]
     world = World(scn, [r.id])
-    grid = CostGrid.from_terrain(scn.prior, known_blocked(scn), beta=1.0)
+    grid = CostGrid.from_terrain(scn.prior, known_blocked(scn), scn.cell_m, beta=1.0)
     site = next(t.site for t in scn.tasks if t.kind == "executable" and t.site is not None)
     world.drive(r.id, grid.plan(_cell(r.start, scn.cell_m), _cell(site, scn.cell_m), r.eta_e, r.eta_t).cells)
     return world, r.id
@@ -114,6 +114,8 @@ def _assert_immutable(value: object, path: str) -> None:
     elif isinstance(value, tuple):
         for i, v in enumerate(value):
             _assert_immutable(v, f"{path}[{i}]")
+    elif isinstance(value, np.ndarray):
+        assert not value.flags.writeable, path
     else:
         assert value is None or isinstance(value, (str, int, float, bool, bytes)), (path, type(value))
 
@@ -124,9 +126,9 @@ def test_a_memoised_scenario_is_one_deeply_immutable_object(name: str) -> None:
     assert generate(name, 42, 0.0) is scn
     assert generate(name, 43) is not scn
     _assert_immutable(scn, "scenario")
-    grid = scn.truth.terrain.mu_e.array()
-    grid[:] = -1.0  # a grid hands out a fresh copy: scribbling on it leaves the shared scenario as it was
-    assert float(generate(name, 42).truth.terrain.mu_e.array().min()) >= 0.0
+    with pytest.raises(ValueError, match="read-only"):
+        scn.truth.terrain.mu_e[:] = -1.0  # a shared grid is read-only: whoever needs to write takes a copy
+    assert float(generate(name, 42).truth.terrain.mu_e.min()) >= 0.0
 
 
 def test_r2_is_numpys_two_decimal_round_bit_for_bit() -> None:

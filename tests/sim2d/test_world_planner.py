@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sim2d import final_forest, generate, grid_from_array, known_blocked
+from sim2d import final_forest, frozen_grid, generate, known_blocked
 from sim2d.errors import NoPath
 from sim2d.planner import CostGrid, path_is_passable
 from sim2d.scenario import Scenario, Terrain
@@ -24,7 +24,7 @@ def _cell(p: tuple[float, float], c: float) -> tuple[int, int]:
 
 def _drive_all(scn: Scenario, ticks: int) -> World:
     world = World(scn, record=True)
-    grid = CostGrid.from_terrain(scn.prior, known_blocked(scn), beta=1.0)
+    grid = CostGrid.from_terrain(scn.prior, known_blocked(scn), scn.cell_m, beta=1.0)
     execs = [t for t in scn.tasks if t.kind == "executable" and t.site is not None]
     for i, r in enumerate(scn.robots):
         site = execs[(7 * i) % len(execs)].site
@@ -48,7 +48,7 @@ def test_a_peer_world_of_one_robot_matches_its_body_in_the_full_world() -> None:
     full = _drive_all(scn, 300)
     r = scn.robots[2]
     solo = World(scn, [r.id], record=True)
-    grid = CostGrid.from_terrain(scn.prior, known_blocked(scn), beta=1.0)
+    grid = CostGrid.from_terrain(scn.prior, known_blocked(scn), scn.cell_m, beta=1.0)
     execs = [t for t in scn.tasks if t.kind == "executable" and t.site is not None]
     site = execs[14 % len(execs)].site
     assert site is not None
@@ -58,10 +58,9 @@ def test_a_peer_world_of_one_robot_matches_its_body_in_the_full_world() -> None:
 
 
 def _flat(scn: Scenario, mu: np.ndarray) -> Scenario:
-    c = scn.cell_m
     z = np.zeros_like(mu)
-    t = Terrain(mu_e=grid_from_array(mu, c), sigma_e=grid_from_array(z, c), mu_t=grid_from_array(np.ones_like(mu), c),
-                sigma_t=grid_from_array(z, c))
+    t = Terrain(mu_e=frozen_grid(mu), sigma_e=frozen_grid(z), mu_t=frozen_grid(np.ones_like(mu)),
+                sigma_t=frozen_grid(z))
     truth = msgspec.structs.replace(scn.truth, terrain=t, hidden_obstacles=())
     return msgspec.structs.replace(scn, truth=truth, faults=())
 
@@ -94,7 +93,7 @@ def test_energy_drain_follows_the_true_field_and_equals_the_appendix_formula() -
 def test_a_hidden_obstacle_is_sensed_only_within_sensor_range() -> None:
     scn = generate("medium", 44)
     world = World(scn, record=True)
-    grid = CostGrid.from_terrain(scn.prior, known_blocked(scn))
+    grid = CostGrid.from_terrain(scn.prior, known_blocked(scn), scn.cell_m)
     ob = scn.truth.hidden_obstacles[0]
     r = scn.robots[0]
     cx, cy = ob.rect.center()
@@ -140,7 +139,7 @@ def test_task_execution_takes_work_over_power_and_inspection_failure_reveals_rew
 def test_truth_queries_see_hidden_obstacles_the_belief_plan_ignores() -> None:
     scn = generate("large", 45)
     world = World(scn, [])
-    believed = CostGrid.from_terrain(scn.prior, known_blocked(scn))
+    believed = CostGrid.from_terrain(scn.prior, known_blocked(scn), scn.cell_m)
     ob = scn.truth.hidden_obstacles[0]
     y = int(ob.rect.center()[1] // scn.cell_m)
     x0, x1 = int(ob.rect.x0 // scn.cell_m) - 2, int(ob.rect.x1 // scn.cell_m) + 2
