@@ -21,7 +21,7 @@ import synthetic  # noqa: E402  (the synthetic-mission fixture the tests use)
 from governor.derive.beliefs import cell_of, path_ok, travel  # noqa: E402
 from governor.derive.cost import path_cost  # noqa: E402
 from governor.derive.cache import Derived  # noqa: E402
-from governor.events import FeedbackRecorded, Observation  # noqa: E402
+from governor.events import FeedbackRecorded, TerrainMeasured  # noqa: E402
 from governor.fold.evolve import evolve, fold, initial_state  # noqa: E402
 from governor.model import NodeState, WorldSpec, grid_from_array  # noqa: E402
 from governor.proposals import TravelClaim, assignment  # noqa: E402
@@ -49,7 +49,7 @@ def xl_state() -> State:
     vals = tuple(float(v) for v in (1.0 + rng.random(2 * len(cells))))
     r = s.robots["r00"]
     return evolve(s, FeedbackRecorded(epoch=s.epoch, robot="r00", tick=s.tick, x=r.x, y=r.y, energy=r.energy,
-                                      observations=(Observation(kind="terrain", cells=cells, values=vals),)))
+                                      observations=(TerrainMeasured(cells=cells, values=vals),)))
 
 
 def median_us(fn: Callable[[], object], n: int = 5000, batches: int = 10) -> float:

@@ -2,7 +2,14 @@
 
 Events are facts (something was declared, reported, verified, committed), proposals are requests. Each event is a
 frozen, kw_only msgspec Struct with an explicit string tag in the `kind` field; the ledger envelope's `kind` is the
-same tag. Schema evolution: new fields get defaults, a field never changes type, a tag is never reused."""
+same tag. Schema evolution: new fields get defaults, a field never changes type, a tag is never reused.
+
+A robot's observations are a tagged union too (`Observation`: one Struct per kind, tagged in its own `kind`), so a
+reader dispatches on the type and no observation carries the fields of another kind. They were once one Struct with a
+`kind` string and the fields of all five kinds, every one encoded; that shape is not a version of this one, and a
+ledger holding it is refused, not misread: its first feedback with an observation does not decode (an unknown field
+such as `values` on an obstacle), so a fold stops there with BadEnvelope "seq N: payload is not a known event (...)"
+and a one-line reason, as for any undecodable record (governor.fold.ledger_fold)."""
 
 from __future__ import annotations
 
@@ -98,19 +105,47 @@ class EpochEnded(Event, tag="epoch-ended", kw_only=True):
     rejections: int = 0
 
 
-class Observation(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
-    """What a robot sensed: `kind` is obstacle (cells now known blocked), clear (cells sensed free), terrain
-    (measured cell costs, taken with the declared sensor noise), hazard (a temporary spatial danger over cells until
-    a tick) or site (an ungrounded node's site, with the attributes and any descendants the observation reveals)."""
+class Sensed(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True, tag_field="kind"):
+    """Base of the observation union: what a robot sensed, one Struct per kind, tagged in `kind`."""
 
-    kind: str
+
+class ObstacleSeen(Sensed, tag="obstacle", kw_only=True):
+    """Cells now known blocked."""
+
     cells: tuple[int, ...] = ()
-    values: tuple[float, ...] = ()  # terrain: measured μ_E, μ_T per cell, flattened (governor.state.belief)
-    node: str | None = None
+
+
+class ClearSeen(Sensed, tag="clear", kw_only=True):
+    """Cells sensed free."""
+
+    cells: tuple[int, ...] = ()
+
+
+class TerrainMeasured(Sensed, tag="terrain", kw_only=True):
+    """Measured cell costs, taken with the declared sensor noise (governor.state.belief)."""
+
+    cells: tuple[int, ...] = ()
+    values: tuple[float, ...] = ()  # measured μ_E, μ_T per cell, flattened
+
+
+class HazardSeen(Sensed, tag="hazard", kw_only=True):
+    """A temporary spatial danger over cells until a tick, seen near `node` (None: near no node)."""
+
+    cells: tuple[int, ...] = ()
     until: int | None = None
+    node: str | None = None
+
+
+class SiteSeen(Sensed, tag="site", kw_only=True):
+    """An ungrounded node's site, with the attributes and any descendants the observation reveals."""
+
+    node: str
     attrs: Attributes | None = None
     expansion: tuple[NodeSpec, ...] = ()
     add_preds: tuple[PredEdge, ...] = ()
+
+
+Observation = Union[ObstacleSeen, ClearSeen, TerrainMeasured, HazardSeen, SiteSeen]
 
 
 class FeedbackRecorded(Event, tag="feedback", kw_only=True):

@@ -13,7 +13,7 @@ import msgspec
 import numpy as np
 
 from governor import keyspace as keys
-from governor.events import HAZARD_MODES, MissionDeclared, Observation, Params
+from governor.events import HAZARD_MODES, MissionDeclared, Params, SiteSeen
 from governor.model import (
     Anchor,
     Attributes,
@@ -147,14 +147,14 @@ def site_notices(scn: Scenario) -> tuple[Constraint, ...]:
     return tuple(out)
 
 
-def site_observation(g: Grounding) -> Observation:
+def site_observation(g: Grounding) -> SiteSeen:
     """A grounding the world revealed, as the observation a robot reports."""
     attrs = None
     if g.attrs is not None and g.attrs.kind == "executable":
         attrs = attributes(g.attrs)
     children = tuple(node_spec(t, grounded=True) for t in g.children)
-    return Observation(kind="site", node=g.node, attrs=attrs, expansion=children,
-                       add_preds=tuple(PredEdge(node=n, pred=p) for n, p in g.add_preds))
+    return SiteSeen(node=g.node, attrs=attrs, expansion=children,
+                    add_preds=tuple(PredEdge(node=n, pred=p) for n, p in g.add_preds))
 
 
 def cells_of(indices: Iterable[int], width: int) -> list[tuple[int, int]]:

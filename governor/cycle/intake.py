@@ -34,9 +34,11 @@ from governor.events import (
     AgentAnswered,
     FeedbackRecorded,
     NodeGrounded,
+    HazardSeen,
     NodeTransitioned,
-    Observation,
     RobotLost,
+    SiteSeen,
+    TerrainMeasured,
 )
 from governor.messages import AgentSaid, ProposalMessage, Report, SourceAnswer
 from governor.proposals import Proposal
@@ -122,9 +124,9 @@ def record_report(ep: Epoch, policy: Policy, owners: OwnerIndex, rid: str, rep: 
     if fb.status is RobotStatus.BROKEN:
         disturbed |= owners.active_of(ep.state, rid)
     for ob in fb.observations:
-        if ob.kind == "site":
+        if isinstance(ob, SiteSeen):
             _ground(ep, policy, rid, ob, fb.tick)
-        elif ob.kind == "hazard":
+        elif isinstance(ob, HazardSeen):
             admit_hazard(ep, rid, ob.cells, ob.until, ob.node)
     return disturbed
 
@@ -144,7 +146,7 @@ def refusal(s: State, epoch: int, rid: str, rep: Report) -> str | None:
     if not all(math.isfinite(v) for v in (fb.x, fb.y, fb.energy, fb.progress)) or fb.energy < 0:
         return "malformed: non-finite or negative pose/energy/progress"
     for ob in fb.observations:
-        why = terrain_problem(s.world, ob) if ob.kind == "terrain" else None
+        why = terrain_problem(s.world, ob) if isinstance(ob, TerrainMeasured) else None
         if why is not None:
             return why
     return None
@@ -180,14 +182,12 @@ def _owned(policy: Policy, s: State, nid: str, rid: str) -> bool:
     return task is not None and rid in task.owner
 
 
-def _ground(ep: Epoch, policy: Policy, rid: str, ob: Observation, tick: int) -> None:
+def _ground(ep: Epoch, policy: Policy, rid: str, ob: SiteSeen, tick: int) -> None:
     """Verified delayed grounding: an ungrounded, open node learns its attributes (and descendants)."""
     if policy.forest is ForestMode.STATIC:
         return
     s = ep.state
     nid = ob.node
-    if nid is None:
-        return
     if nid not in s.nodes:
         if ob.attrs is None and ob.expansion and not any(c.id in s.nodes for c in ob.expansion):
             _apply_grounding(ep, rid, NodeGrounded(node=nid, expansion=ob.expansion, add_preds=ob.add_preds,

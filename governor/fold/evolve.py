@@ -43,6 +43,7 @@ from governor.events import (
     VerificationRecorded,
     event_kind,
 )
+from governor.events import ClearSeen, ObstacleSeen, TerrainMeasured
 from governor.state.forest import Readiness, preds_done
 from governor.model import ACTIVE, Node, NodeSpec, NodeState, RepairStatus, RobotStatus, Trigger, next_state
 from governor.proposals import BlackboardDelta, ForestDelta
@@ -367,23 +368,22 @@ def _feedback(d: Draft, e: FeedbackRecorded) -> None:
         task = d.state.tasks.get(e.node)
         if task is not None and e.robot in task.owner:
             d.w("tasks")[e.node] = replace(task, progress=e.progress)
-    if e.observations:
-        _observe(d, e)
+    _observe(d, e)
 
 
 def _observe(d: Draft, e: FeedbackRecorded) -> None:
     """The observations of one feedback into the world belief (blocked, sensed and terrain cells)."""
     seen = f"{e.robot}@{e.tick}"
     for ob in e.observations:
-        if ob.kind == "obstacle":
+        if isinstance(ob, ObstacleSeen):
             d.w("blocked").update(dict.fromkeys(ob.cells, seen))
-        elif ob.kind == "clear":
+        elif isinstance(ob, ClearSeen):
             if not d.state.blocked.keys().isdisjoint(ob.cells):
                 blocked = d.w("blocked")
                 for c in ob.cells:
                     blocked.pop(c, None)
             d.w("sensed").update(dict.fromkeys(ob.cells, seen))
-        elif ob.kind == "terrain":  # a measurement: the Kalman update of governor.state.belief, from the prior
+        elif isinstance(ob, TerrainMeasured):  # a measurement: the Kalman update of governor.state.belief, from the prior
             why = terrain_problem(d.state.world, ob)
             if why is not None:
                 raise NotApplicable("feedback", why)

@@ -13,6 +13,7 @@ real fields: generated from the event Structs by `msgspec.json.schema`, handed t
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import msgspec
 
@@ -74,7 +75,16 @@ class Journal:
 
 def ledger_schema() -> bytes:
     """The ledger channel's JSON schema (draft 2020-12): each event's payload is one of the event kinds, as
-    `msgspec.json.schema` describes the event Structs (its OpenAPI-only `discriminator` left out: `kind` is
-    already an `enum` in each kind's schema)."""
+    `msgspec.json.schema` describes the event Structs (its OpenAPI-only `discriminator`, on the event union and on
+    the observation union, left out: `kind` is already an `enum` in each kind's schema)."""
     generated = msgspec.json.schema(AnyEvent)
-    return batch_schema({"anyOf": generated["anyOf"]}, generated["$defs"])
+    return batch_schema({"anyOf": generated["anyOf"]}, _without_discriminator(generated["$defs"]))
+
+
+def _without_discriminator(node: Any) -> Any:
+    """A JSON schema tree with every `discriminator` key removed."""
+    if isinstance(node, dict):
+        return {k: _without_discriminator(v) for k, v in node.items() if k != "discriminator"}
+    if isinstance(node, list):
+        return [_without_discriminator(v) for v in node]
+    return node

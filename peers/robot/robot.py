@@ -30,9 +30,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from governor.events import (BranchBlocked, Committed, ConstraintAdmitted, ConstraintChanged, EpochStarted, Event,
-                             FeedbackRecorded, MissionDeclared, MissionEnded, NodeGrounded, NodeTransitioned,
-                             Observation, RobotLost)
+from governor.events import (BranchBlocked, ClearSeen, Committed, ConstraintAdmitted, ConstraintChanged, EpochStarted,
+                             Event, FeedbackRecorded, HazardSeen, MissionDeclared, MissionEnded, NodeGrounded,
+                             NodeTransitioned, Observation, ObstacleSeen, RobotLost)
 from governor.derive.cost import exec_energy, quote, to_ticks
 from governor.messages import Report
 from governor.model import Anchor, Attributes, ConstraintStatus, Contract, NodeSpec, RobotStatus, Trigger
@@ -142,9 +142,9 @@ class RobotPeer:
                     o.x, o.y, o.broken = event.x, event.y, event.status is RobotStatus.BROKEN
                 self.terrain.on_feedback(event)
                 for ob in event.observations:
-                    if ob.kind == "obstacle":
+                    if isinstance(ob, ObstacleSeen):
                         self.blocked.update(ob.cells)
-                    elif ob.kind == "clear":
+                    elif isinstance(ob, ClearSeen):
                         self.sensed.update(ob.cells)
             case ConstraintAdmitted():
                 if event.constraint.type == "keepout":
@@ -221,7 +221,7 @@ class RobotPeer:
             progress=0.0, started=tuple(sorted(set(self._started))), completed=tuple(sorted(set(self._done))),
             failed=tuple(sorted(set(self._failed))),
             observations=tuple(self._pending_obs)
-            + ((Observation(kind="clear", cells=tuple(sorted(self._pending_clear))),) if self._pending_clear else ())
+            + ((ClearSeen(cells=tuple(sorted(self._pending_clear))),) if self._pending_clear else ())
             + ((terrain,) if terrain is not None else ()),
         )
         self.sensed |= self._pending_clear
@@ -321,7 +321,7 @@ class RobotPeer:
                 if item.cell is not None:
                     c = int(item.cell[1] * self.width + item.cell[0])
                     self.blocked.add(c)
-                    self._pending_obs.append(Observation(kind="obstacle", cells=(c,)))
+                    self._pending_obs.append(ObstacleSeen(cells=(c,)))
             return
         if item.kind in ("site", "outcome") and item.grounding is not None:
             if item.id not in self._reported_sites:
@@ -337,10 +337,10 @@ class RobotPeer:
                 until = item.tick + fault.lifetime if fault is not None and fault.lifetime is not None else None
                 inside = set(cells)
                 at = sorted(n for n, a in self.attrs.items() if a is not None and self._cell(a.x, a.y) in inside)
-                self._pending_obs.append(Observation(kind="hazard", cells=cells, until=until, node=at[0] if at else None))
+                self._pending_obs.append(HazardSeen(cells=cells, until=until, node=at[0] if at else None))
             else:
                 self.blocked.update(cells)
-                self._pending_obs.append(Observation(kind="obstacle", cells=cells))
+                self._pending_obs.append(ObstacleSeen(cells=cells))
 
     # -- bids --------------------------------------------------------------------------------------------------
 

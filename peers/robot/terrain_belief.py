@@ -25,7 +25,7 @@ from collections.abc import Iterable
 import numpy as np
 import numpy.typing as npt
 
-from governor.events import FeedbackRecorded, MissionDeclared, Observation
+from governor.events import FeedbackRecorded, MissionDeclared, TerrainMeasured
 from governor.model import CellBelief
 from governor.state.belief import fuse_cell, noise_of
 from sim2d import Scenario
@@ -56,7 +56,7 @@ class TerrainBelief:
         if self.noise is not None:
             self.pending.update(c for c in cells if c not in self.reported)
 
-    def take(self) -> Observation | None:
+    def take(self) -> TerrainMeasured | None:
         """The pending cells' measurements as one terrain observation (None if there are none)."""
         self.pending -= self.reported  # read by another robot since it was sensed
         if not self.pending or self.noise is None:
@@ -68,7 +68,7 @@ class TerrainBelief:
         values = tuple(v for pair in zip(m_e, m_t, strict=True) for v in pair)
         self._own = (np.asarray(cells, dtype=np.int64), np.asarray(values, dtype=np.float64))
         self._taken += 1
-        return Observation(kind="terrain", cells=tuple(cells), values=values)
+        return TerrainMeasured(cells=tuple(cells), values=values)
 
     def planning(self) -> tuple[tuple[int, int], tuple[FloatGrid, FloatGrid, FloatGrid, FloatGrid]]:
         """(key, (μ_E, σ_E, μ_T, σ_T)) to bid on: the ledger's belief with this robot's unrecorded report in."""
@@ -88,7 +88,7 @@ class TerrainBelief:
         if fb.robot == self.id:
             self._own = None
         for ob in fb.observations:
-            if ob.kind == "terrain" and ob.cells:
+            if isinstance(ob, TerrainMeasured) and ob.cells:
                 self.reported.update(ob.cells)  # read: nobody reports it again (nor a peer restarted from the ledger)
                 self._fold(np.asarray(ob.cells, dtype=np.int64), np.asarray(ob.values, dtype=np.float64), self.fields)
                 self.version += 1

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from governor.events import ConstraintAdmitted, Event, FeedbackRecorded, MissionDeclared
+from governor.events import ConstraintAdmitted, Event, FeedbackRecorded, HazardSeen, MissionDeclared, ObstacleSeen
 from governor.model import Constraint, cell_at
 
 _FOREVER = 1 << 62
@@ -80,9 +80,9 @@ class Knowledge:
             if cell is not None:
                 self.poses.setdefault(event.robot, []).append(Pose(seq, event.tick, cell))
             for ob in event.observations:
-                if ob.kind == "obstacle":
+                if isinstance(ob, ObstacleSeen):
                     self._add(ob.cells, _Fact(seq, event.tick, _FOREVER))
-                elif ob.kind == "hazard":
+                elif isinstance(ob, HazardSeen):
                     self._add(ob.cells, _Fact(seq, event.tick, ob.until if ob.until is not None else _FOREVER))
 
     def known_blocked(self, cell: int, tick: int, seq: int) -> bool:

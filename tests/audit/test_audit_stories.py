@@ -102,7 +102,7 @@ def test_a_commitment_driven_into_a_window_that_opens_mid_path_is_knowably_inval
 def _drive_into_the_window(hazards: str, report: bool) -> tuple[int, int]:
     """The mid-path window story in a hazard mode, a robot reporting the hazard before the crossing when `report`:
     (invalid_knowable, invalid_unforeseeable)."""
-    from governor.events import Observation
+    from governor.events import HazardSeen
 
     fault, (ox, oy), (ix, iy) = _window()
     m = Ledger(MEDIUM, hazards=hazards)
@@ -110,7 +110,7 @@ def _drive_into_the_window(hazards: str, report: bool) -> tuple[int, int]:
     m.epoch_at(fault.tick + 1)  # the window is open
     if report:
         m.add(FeedbackRecorded(epoch=m.epoch, robot="r02", tick=fault.tick + 1, x=0.5, y=0.5, energy=1000.0,
-                               observations=(Observation(kind="hazard", cells=(path[1],),
+                               observations=(HazardSeen(cells=(path[1],),
                                                          until=fault.tick + (fault.lifetime or 0)),)))
     m.assign("s1.survey.01", "r01", path, fault.tick + 10, fault.tick + 50, forest=False)
     m.pose("r01", path[0], fault.tick + 1)
@@ -213,14 +213,14 @@ def test_a_scout_across_a_hidden_obstacle_is_judged_and_unforeseeable() -> None:
 
 
 def test_a_crossing_of_a_reported_obstacle_is_knowable() -> None:
-    from governor.events import Observation
+    from governor.events import ObstacleSeen
 
     m = Ledger(SMALL)
     hidden = _hidden_cell(SMALL)
     m.epoch_at(0)
     r = SMALL.robot("r02")
     m.add(FeedbackRecorded(epoch=1, robot="r02", tick=0, x=r.start[0], y=r.start[1], energy=1000.0,
-                           observations=(Observation(kind="obstacle", cells=(hidden,)),)))
+                           observations=(ObstacleSeen(cells=(hidden,)),)))
     m.assign("s1.survey.01", "r01", (hidden - 1, hidden, *_free_site_path(SMALL, "s1.survey.01")), 10, 50)
     m.end(60)
     got = audit_ledger(m.store)

@@ -28,15 +28,16 @@ from governor.events import (
     EpochEnded,
     Event,
     FeedbackRecorded,
+    HazardSeen,
     InputRejected,
     MissionDeclared,
     NodeGrounded,
     NodeTransitioned,
-    Observation,
     Params,
     ProposalReceived,
     RepairScoped,
     RobotLost,
+    SiteSeen,
     VerificationRecorded,
 )
 from governor.fold.evolve import Draft, evolve, fold, initial_state
@@ -429,7 +430,7 @@ def test_when_even_the_deferral_is_invalid_the_branch_is_blocked() -> None:
     run = Run(two_trees(), DecisionCycle(Policy(), verify, repairer=ScriptedRepairer()))
     commit_assignment(run, "a", "r1")
     s = run.open()
-    hazard = Observation(kind="hazard", cells=(cell_of(s.world, 2.5, 2.5),), node="a", until=s.tick + 100)
+    hazard = HazardSeen(cells=(cell_of(s.world, 2.5, 2.5),), node="a", until=s.tick + 100)
     ev = run.close(report(s, "r1", failed=("a",), observations=(hazard,)))
     assert commits(ev) == []
     defer = [v for v in of(ev, VerificationRecorded) if v.verdict.proposal.endswith("-defer")]
@@ -445,7 +446,7 @@ def test_when_even_the_deferral_is_invalid_the_branch_is_blocked() -> None:
 def test_a_hazard_in_sensor_range_becomes_a_hard_keepout_and_a_hold_on_the_site_until_it_expires() -> None:
     run = Run(two_trees())
     s = run.open()
-    near = Observation(kind="hazard", cells=(cell_of(s.world, 2.5, 2.5),), node="a", until=s.tick + 15)
+    near = HazardSeen(cells=(cell_of(s.world, 2.5, 2.5),), node="a", until=s.tick + 15)
     ev = run.close(report(s, "r1", observations=(near,)))
     admitted = [e.constraint for e in of(ev, ConstraintAdmitted)]
     assert [c.status for c in admitted] == [ConstraintStatus.CANDIDATE, ConstraintStatus.PROTECTIVE]
@@ -536,7 +537,7 @@ def test_a_hazard_beyond_the_reporters_sensor_is_held_protective_until_it_ends()
     run = Run(two_trees())
     s = run.open()
     cell = cell_of(s.world, 8.5, 8.5)
-    far = Observation(kind="hazard", cells=(cell,), node="c", until=s.tick + 50)
+    far = HazardSeen(cells=(cell,), node="c", until=s.tick + 50)
     ev = run.close(report(s, "r1", observations=(far,)))
     (cand,) = [e.constraint for e in of(ev, ConstraintAdmitted)]
     assert run.state.constraints[cand.id].status is ConstraintStatus.PROTECTIVE
@@ -547,7 +548,7 @@ def test_a_hazard_beyond_the_reporters_sensor_is_held_protective_until_it_ends()
 def test_a_hazard_beyond_the_reporters_sensor_without_an_end_is_rejected() -> None:
     run = Run(two_trees())
     s = run.open()
-    far = Observation(kind="hazard", cells=(cell_of(s.world, 8.5, 8.5),), node="c", until=None)
+    far = HazardSeen(cells=(cell_of(s.world, 8.5, 8.5),), node="c", until=None)
     ev = run.close(report(s, "r1", observations=(far,)))
     (cand,) = [e.constraint for e in of(ev, ConstraintAdmitted)]
     assert run.state.constraints[cand.id].status is ConstraintStatus.REJECTED
@@ -569,7 +570,7 @@ def _with_unknown(policy: Policy = Policy()) -> Run:
 def test_a_site_observation_grounds_an_ungrounded_node() -> None:
     run = _with_unknown()
     s = run.open()
-    ob = Observation(kind="site", node="u", attrs=site(5, 5))
+    ob = SiteSeen(node="u", attrs=site(5, 5))
     ev = run.close(report(s, "r1", observations=(ob,)))
     (g,) = of(ev, NodeGrounded)
     assert g.node == "u" and g.source == "r1"
@@ -581,7 +582,7 @@ def test_a_composite_grounding_inserts_the_children() -> None:
     s = run.open()
     kids = (NodeSpec(id="u.1", parent="u", tree="A", attrs=site(5, 5)),
             NodeSpec(id="u.2", parent="u", tree="A", preds=("u.1",), attrs=site(6, 5)))
-    ev = run.close(report(s, "r1", observations=(Observation(kind="site", node="u", expansion=kids),)))
+    ev = run.close(report(s, "r1", observations=(SiteSeen(node="u", expansion=kids),)))
     assert len(of(ev, NodeGrounded)) == 1
     st = run.state
     assert not st.nodes["u"].executable and st.nodes["u"].children == ("u.1", "u.2") and "u" not in st.tasks
@@ -591,7 +592,7 @@ def test_a_composite_grounding_inserts_the_children() -> None:
 def test_static_forest_mode_ignores_grounding() -> None:
     run = _with_unknown(Policy(forest="static"))
     s = run.open()
-    ev = run.close(report(s, "r1", observations=(Observation(kind="site", node="u", attrs=site(5, 5)),)))
+    ev = run.close(report(s, "r1", observations=(SiteSeen(node="u", attrs=site(5, 5)),)))
     assert not of(ev, NodeGrounded) and run.state.nodes["u"].attrs is None
     assert not [c for c in commits(ev) if c.proposal_kind is ProposalKind.DIAGNOSE]
 

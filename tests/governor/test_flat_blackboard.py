@@ -19,7 +19,7 @@ from governor.events import (
     FeedbackRecorded,
     MissionDeclared,
     NodeTransitioned,
-    Observation,
+    ClearSeen,
     VerificationRecorded,
 )
 from governor.fold.evolve import fold, initial_state
@@ -53,7 +53,7 @@ def sensed(decl: MissionDeclared) -> FeedbackRecorded:
     cells = sorted({c for p in DartDag().propose(s, frontier(s)) for cl in p.claims for c in cl.path})
     r = s.robots[min(s.robots)]
     return FeedbackRecorded(epoch=0, robot=r.id, tick=0, x=r.x, y=r.y, energy=r.energy,
-                            observations=(Observation(kind="clear", cells=tuple(cells)),))
+                            observations=(ClearSeen(cells=tuple(cells)),))
 
 
 def opened(blackboard: BlackboardMode) -> State:

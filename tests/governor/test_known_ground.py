@@ -8,7 +8,7 @@ import msgspec
 import numpy as np
 
 import sim2d
-from governor.events import FeedbackRecorded, Observation
+from governor.events import ClearSeen, FeedbackRecorded
 from governor.fold.evolve import evolve
 from peers.convert import declare
 from sim2d.scenario import rect_mask
@@ -26,7 +26,7 @@ def test_a_path_over_unknown_ground_is_refused_and_sensing_it_makes_it_known() -
     p = assign(s, "a", {"r1": line(0, 3)})
     assert "cell 2 has not been surveyed or sensed" in failing(s, p)["res"]
     seen = evolve(s, FeedbackRecorded(epoch=0, robot="r1", tick=0, x=0.5, y=0.5, energy=100.0,
-                                      observations=(Observation(kind="clear", cells=(2, 3)),)))
+                                      observations=(ClearSeen(cells=(2, 3)),)))
     assert seen.sensed == {2: "r1@0", 3: "r1@0"}
     assert failing(seen, msgspec.structs.replace(p, version=seen.version)) == {}
 

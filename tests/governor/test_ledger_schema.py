@@ -7,13 +7,16 @@ import json
 from pathlib import Path
 
 import jsonschema
+import msgspec
 import pytest
 import synthetic
 from mcap.reader import make_reader
 
-from governor.events import EVENT_KINDS, EpochEnded
+from governor.errors import BadEnvelope
+from governor.events import EVENT_KINDS, EpochEnded, FeedbackRecorded, ObstacleSeen
+from governor.fold.ledger_fold import decode_envelope
 from governor.service.journal import Journal, ledger_schema
-from ledger import BATCH_SCHEMA_NAME, MCAPStore, open_ledger
+from ledger import BATCH_SCHEMA_NAME, Envelope, MCAPStore, open_ledger
 
 
 def _mission_ledger(path: Path) -> int:
@@ -85,3 +88,16 @@ def test_a_ledger_with_the_generated_schema_reopens_for_append_and_keeps_it(tmp_
     with open(path, "rb") as f:
         schemas = {s.name: s for s in make_reader(f).get_summary().schemas.values()}  # type: ignore[union-attr]
     assert schemas[BATCH_SCHEMA_NAME].data == ledger_schema()
+
+
+def test_an_observation_of_the_old_single_struct_shape_is_refused_with_a_reason() -> None:
+    old = (b'{"kind":"feedback","epoch":1,"robot":"r1","tick":0,"x":0.0,"y":0.0,"energy":1.0,"observations":'
+           b'[{"kind":"obstacle","cells":[3],"values":[],"node":null,"until":null,"attrs":null,"expansion":[],'
+           b'"add_preds":[]}]}')
+    env = Envelope(seq=7, kind="feedback", log_time=0, payload=msgspec.Raw(old), prev_hash="", hash="")
+    with pytest.raises(BadEnvelope, match=r"seq 7: payload is not a known event .*unknown field `values`"):
+        decode_envelope(env)
+    new = old.replace(b',"values":[],"node":null,"until":null,"attrs":null,"expansion":[],"add_preds":[]', b"")
+    event = decode_envelope(Envelope(seq=7, kind="feedback", log_time=0, payload=msgspec.Raw(new), prev_hash="",
+                                     hash=""))
+    assert isinstance(event, FeedbackRecorded) and event.observations == (ObstacleSeen(cells=(3,)),)

@@ -15,7 +15,7 @@ from governor.derive.beliefs import belief, cost_field
 from governor.derive.cache import Derived
 from governor.cycle.intake import refusal
 from governor.errors import NotApplicable
-from governor.events import EpochStarted, FeedbackRecorded, MissionDeclared, Observation
+from governor.events import EpochStarted, FeedbackRecorded, MissionDeclared, TerrainMeasured
 from governor.fold.evolve import evolve, fold, initial_state
 from governor.messages import Report
 from governor.fold.ledger_fold import decode_envelope
@@ -58,7 +58,7 @@ def test_the_fold_starts_from_the_prior_and_refuses_what_it_cannot_fold() -> Non
     assert decl.world is not None and decl.world.sensor_sigma_e is not msgspec.UNSET
     s0 = fold(initial_state(), [decl, EpochStarted(epoch=1, tick=0)])
     rid = decl.robots[0].id
-    ob = Observation(kind="terrain", cells=(7, 8), values=(200.0, 1.0, 10.0, 0.5))
+    ob = TerrainMeasured(cells=(7, 8), values=(200.0, 1.0, 10.0, 0.5))
     s1 = evolve(s0, FeedbackRecorded(epoch=1, robot=rid, tick=0, x=1.0, y=1.0, energy=1.0, status=RobotStatus.IDLE,
                                      observations=(ob,)))
     noise = (float(decl.world.sensor_sigma_e), float(decl.world.sensor_sigma_t))  # type: ignore[arg-type]
@@ -68,13 +68,13 @@ def test_the_fold_starts_from_the_prior_and_refuses_what_it_cannot_fold() -> Non
     assert cost_field(s1, 1.0)[7, 0] == s1.cells[7].mu_e + s1.cells[7].sigma_e
     for bad, why in (((1.0, 2.0, 3.0), "two values"), ((-1.0, 2.0, 3.0, 4.0), "non-negative"),
                      ((math.inf, 2.0, 3.0, 4.0), "non-negative")):
-        o = Observation(kind="terrain", cells=(7, 8), values=bad)
+        o = TerrainMeasured(cells=(7, 8), values=bad)
         assert why in (terrain_problem(s0.world, o) or "")
         fb = FeedbackRecorded(epoch=1, robot=rid, tick=0, x=1.0, y=1.0, energy=1.0, status=RobotStatus.IDLE, observations=(o,))
         assert why in (refusal(s0, 1, rid, Report(epoch=1, feedback=fb, bids=())) or "")
         with pytest.raises(NotApplicable):
             evolve(s0, fb)
-    off = Observation(kind="terrain", cells=(10**7,), values=(1.0, 1.0))
+    off = TerrainMeasured(cells=(10**7,), values=(1.0, 1.0))
     assert "off the map" in (terrain_problem(s0.world, off) or "")
     silent = msgspec.structs.replace(decl.world, sensor_sigma_e=msgspec.UNSET)
     assert "no terrain sensor" in (terrain_problem(silent, ob) or "")
@@ -90,7 +90,7 @@ def test_a_robots_feedback_carries_terrain_and_the_belief_moves_toward_the_truth
     peer.on_event(decl, 0)
     s0 = fold(initial_state(), [decl, EpochStarted(epoch=1, tick=0)])
     fb = peer.answer(1, 20, ()).feedback
-    terrain = [ob for ob in fb.observations if ob.kind == "terrain"]
+    terrain = [ob for ob in fb.observations if isinstance(ob, TerrainMeasured)]
     assert len(terrain) == 1 and len(terrain[0].cells) > 5
     cells = terrain[0].cells
     assert refusal(s0, 1, rid, Report(epoch=1, feedback=fb, bids=())) is None
@@ -105,7 +105,7 @@ def test_a_robots_feedback_carries_terrain_and_the_belief_moves_toward_the_truth
     assert all(belief(s1, c).sigma_e < belief(s0, c).sigma_e for c in cells)
     # reported once: the next answer does not list these cells again, and the robot bids on what was recorded
     peer.on_event(fb, 2)
-    again = [ob for ob in peer.answer(2, 40, ()).feedback.observations if ob.kind == "terrain"]
+    again = [ob for ob in peer.answer(2, 40, ()).feedback.observations if isinstance(ob, TerrainMeasured)]
     assert not again or set(again[0].cells).isdisjoint(cells)
     mu_e = peer.terrain.fields[0].ravel()
     assert [float(mu_e[c]) for c in cells] == [s1.cells[c].mu_e for c in cells]
@@ -153,7 +153,7 @@ def test_the_cost_field_laid_over_the_last_one_equals_a_fresh_one() -> None:
     cache = Derived()
     states = [s]
     for k, cells in enumerate(((3, 4, 5), (5, 6), (100, 3))):
-        ob = Observation(kind="terrain", cells=cells, values=tuple(float(10 + k + j) for j in range(2 * len(cells))))
+        ob = TerrainMeasured(cells=cells, values=tuple(float(10 + k + j) for j in range(2 * len(cells))))
         s = evolve(s, FeedbackRecorded(epoch=1, robot=rid, tick=0, x=1.0, y=1.0, energy=1.0, status=RobotStatus.IDLE,
                                        observations=(ob,)))
         states.append(s)

@@ -12,7 +12,7 @@ import pytest
 from governor.derive.beliefs import cell_center, cell_of, path_ok
 from governor.derive.cost import path_cost
 from governor.derive.cost import assignment_cost, exec_ticks
-from governor.events import committed, FeedbackRecorded, MissionDeclared, NodeTransitioned, Observation, Params
+from governor.events import committed, FeedbackRecorded, MissionDeclared, NodeTransitioned, Params, TerrainMeasured
 from governor.fold.evolve import evolve, initial_state
 from governor.model import (
     Anchor,
@@ -185,7 +185,7 @@ def test_measured_terrain_is_fused_with_the_prior() -> None:
         msgspec.structs.replace(s, world=sensed),
         FeedbackRecorded(
             epoch=0, robot="r1", tick=0, x=0.5, y=0.5, energy=100.0,
-            observations=(Observation(kind="terrain", cells=(1,), values=(3.0, 2.0)),),
+            observations=(TerrainMeasured(cells=(1,), values=(3.0, 2.0)),),
         ),
     )
     # μ_E: (1/0.25 + 3/0.25) / (1/0.25 + 1/0.25) = 2, σ_E = √(1/8); μ_T has σ_T = 0 (certain) and stays 1
