@@ -13,19 +13,20 @@ import msgspec
 import numpy as np
 
 from governor import keyspace as keys
-from governor.events import HAZARD_MODES, MissionDeclared, Observation, Params
+from governor.events import HAZARD_MODES, MissionDeclared, Params, SiteSeen
 from governor.model import (
     Anchor,
     Attributes,
+    BlackboardMode,
     Constraint,
     ConstraintScope,
     ConstraintStatus,
     Contract,
-    Grid,
     NodeSpec,
     ResourceSpec,
     RobotSpec,
     WorldSpec,
+    grid_from_array,
 )
 from governor.proposals import PredEdge
 from sim2d import Grounding, Scenario, Task, known_blocked
@@ -43,10 +44,6 @@ def cell_index(width: int, cell: tuple[int, int]) -> int:
 
 def cell_pair(width: int, index: int) -> tuple[int, int]:
     return (index % width, index // width)
-
-
-def _grid(g: object) -> Grid:
-    return Grid(width=g.width, height=g.height, cell_m=g.cell_m, data=g.data)  # type: ignore[attr-defined]
 
 
 def attributes(task: Task) -> Attributes:
@@ -81,30 +78,29 @@ def node_spec(task: Task, *, grounded: bool) -> NodeSpec:
 
 
 def declare(scn: Scenario, method: str, *, beta: float = 1.0, gamma: float = 1.0, epoch_ticks: int = 20,
-            max_epochs: int = 1500, sources: Sequence[str] = (), blackboard: str = "governed",
+            max_epochs: int = 1500, sources: Sequence[str] = (), blackboard: BlackboardMode = BlackboardMode.GOVERNED,
             hazards: str = "declared") -> MissionDeclared:
     """The mission declaration of a scenario: initial forest, team, resources, prior belief, known obstacles, the
     robots' terrain sensor noise (sim2d.terrain.sensor_noise), the proposal sources (participant ids, none a robot's) that answer every lockstep epoch, and the blackboard mode
-    it is folded with ("flat" is declared, "governed" left unset). The scenario's stress level is declared with it
+    it is folded with (FLAT is declared, GOVERNED left unset). The scenario's stress level is declared with it
     (the field is left unset at stress 0). With `hazards="declared"` the site's hazard schedule is declared
     (`site_notices`); with "sensed" it is not, and the mission learns of a hazard only when a robot reports it.
-    ValueError for a source id that is not a valid participant id or names a robot, an unknown blackboard mode or
-    an unknown hazard mode."""
+    ValueError for a source id that is not a valid participant id or names a robot, or an unknown hazard mode."""
     if hazards not in HAZARD_MODES:
         raise ValueError(f"hazards must be one of {', '.join(HAZARD_MODES)}, not {hazards!r}")
     bad = [s for s in sources if not keys.valid_id(s) or any(r.id == s for r in scn.robots)]
     if bad:
         raise ValueError(f"a proposal source must be a participant id (1-64 letters, digits, '_' or '-') that names "
                          f"no robot: {', '.join(map(repr, bad))}")
-    if blackboard not in ("governed", "flat"):
-        raise ValueError(f"unknown blackboard mode {blackboard!r}; known: governed, flat")
-    width = scn.prior.mu_e.width
+    width = scn.grid_shape[1]
     blocked = known_blocked(scn)
     cells = tuple(int(cy * width + cx) for cy, cx in zip(*blocked.nonzero(), strict=True))
-    surveyed = np.frombuffer(scn.surveyed.data, dtype="<f8") > 0.5
+    surveyed = scn.surveyed.ravel() > 0.5
     noise = sensor_noise(scn.prior)
-    world = WorldSpec(mu_e=_grid(scn.prior.mu_e), sigma_e=_grid(scn.prior.sigma_e), mu_t=_grid(scn.prior.mu_t),
-                      sigma_t=_grid(scn.prior.sigma_t), blocked=cells,
+    prior, cm = scn.prior, scn.cell_m
+    world = WorldSpec(mu_e=grid_from_array(prior.mu_e, cm), sigma_e=grid_from_array(prior.sigma_e, cm),
+                      mu_t=grid_from_array(prior.mu_t, cm), sigma_t=grid_from_array(prior.sigma_t, cm),
+                      blocked=cells,
                       surveyed=tuple(int(c) for c in np.flatnonzero(surveyed)), sensor_sigma_e=noise[0],
                       sensor_sigma_t=noise[1])
     robots = tuple(
@@ -125,7 +121,7 @@ def declare(scn: Scenario, method: str, *, beta: float = 1.0, gamma: float = 1.0
                            method=method, params=params, nodes=nodes, robots=robots, resources=resources, world=world,
                            constraints=site_notices(scn) if hazards == "declared" else (),
                            sources=tuple(sorted(set(sources))) or msgspec.UNSET,
-                           blackboard="flat" if blackboard == "flat" else msgspec.UNSET,
+                           blackboard=BlackboardMode.FLAT if blackboard is BlackboardMode.FLAT else msgspec.UNSET,
                            stress=float(scn.stress) if scn.stress else msgspec.UNSET,
                            hazards=msgspec.UNSET if hazards == "declared" else hazards)
 
@@ -136,7 +132,7 @@ def site_notices(scn: Scenario) -> tuple[Constraint, ...]:
     over [tick, tick + lifetime). The governor admits each as verified-hard when its window opens, never before;
     robots still sense and report the hazard itself. Unscheduled disturbances (path blocks, breakdowns, hidden
     obstacles) are not announced."""
-    width = scn.prior.mu_e.width
+    width = scn.grid_shape[1]
     out = []
     for f in scn.faults:
         if f.kind != "hazard" or f.rect is None or f.lifetime is None:
@@ -151,12 +147,12 @@ def site_notices(scn: Scenario) -> tuple[Constraint, ...]:
     return tuple(out)
 
 
-def site_observation(g: Grounding) -> Observation:
+def site_observation(g: Grounding) -> SiteSeen:
     """A grounding the world revealed, as the observation a robot reports."""
     attrs = None
     if g.attrs is not None and g.attrs.kind == "executable":
         attrs = attributes(g.attrs)
     children = tuple(node_spec(t, grounded=True) for t in g.children)
-    return Observation(kind="site", node=g.node, attrs=attrs, expansion=children,
-                       add_preds=tuple(PredEdge(node=n, pred=p) for n, p in g.add_preds))
+    return SiteSeen(node=g.node, attrs=attrs, expansion=children,
+                    add_preds=tuple(PredEdge(node=n, pred=p) for n, p in g.add_preds))
 

@@ -48,9 +48,9 @@ def draw(scn: Scenario, path: str) -> None:
 def _terrain(fig: Any, ax: Any, scn: Scenario) -> None:
     """The true terrain energy cost, veiled where the site is unsurveyed."""
     extent = (0, scn.width_m, 0, scn.height_m)
-    im = ax.imshow(scn.truth.terrain.mu_e.array(), origin="lower", extent=extent, cmap="YlOrBr", alpha=0.85)
+    im = ax.imshow(scn.truth.terrain.mu_e, origin="lower", extent=extent, cmap="YlOrBr", alpha=0.85)
     fig.colorbar(im, ax=ax, fraction=0.035, pad=0.02, label="true terrain energy cost mu_E (J/m)")
-    unsurveyed = scn.surveyed.array() < 0.5
+    unsurveyed = scn.surveyed < 0.5
     veil = np.zeros((*unsurveyed.shape, 4))
     veil[unsurveyed] = UNSURVEYED
     ax.imshow(veil, origin="lower", extent=extent)

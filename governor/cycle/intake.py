@@ -27,21 +27,23 @@ import msgspec
 from governor.cycle.constraints import admit_hazard
 from governor.cycle.epoch import Epoch
 from governor.cycle.owners import OwnerIndex
-from governor.cycle.policy import BlackboardMode, ForestMode, Policy
+from governor.cycle.policy import ForestMode, Policy
 from governor.events import (
     OUTCOME_CAP,
     RESPONSE_CAP,
     AgentAnswered,
     FeedbackRecorded,
     NodeGrounded,
+    HazardSeen,
     NodeTransitioned,
-    Observation,
     RobotLost,
+    SiteSeen,
+    TerrainMeasured,
 )
 from governor.messages import AgentSaid, ProposalMessage, Report, SourceAnswer
 from governor.proposals import Proposal
 from governor.state.belief import terrain_problem
-from governor.model import TRANSITIONS, NodeState, Trigger
+from governor.model import TRANSITIONS, BlackboardMode, NodeState, RobotStatus, Trigger
 from governor.state.state import State
 
 
@@ -103,7 +105,7 @@ def agent_answered(source: str, epoch: int, said: AgentSaid, proposals: list[Pro
 def record_lost(ep: Epoch, owners: OwnerIndex, rid: str, reason: str) -> set[str]:
     """RobotLost for a known robot not lost yet; its active work is disturbed."""
     robot = ep.state.board.robots.get(rid)
-    if robot is None or robot.status == "lost":
+    if robot is None or robot.status is RobotStatus.LOST:
         return set()
     ep.emit(RobotLost(robot=rid, epoch=ep.epoch, reason=reason))
     return owners.active_of(ep.state, rid)
@@ -119,12 +121,12 @@ def record_report(ep: Epoch, policy: Policy, owners: OwnerIndex, rid: str, rep: 
     fb = rep.feedback
     ep.emit(fb)  # nothing else in recording feedback can fail, so no fork is needed
     disturbed = _transitions(ep, policy, rid, fb)
-    if fb.status == "broken":
+    if fb.status is RobotStatus.BROKEN:
         disturbed |= owners.active_of(ep.state, rid)
     for ob in fb.observations:
-        if ob.kind == "site":
+        if isinstance(ob, SiteSeen):
             _ground(ep, policy, rid, ob, fb.tick)
-        elif ob.kind == "hazard":
+        elif isinstance(ob, HazardSeen):
             admit_hazard(ep, rid, ob.cells, ob.until, ob.node)
     return disturbed
 
@@ -137,14 +139,14 @@ def refusal(s: State, epoch: int, rid: str, rep: Report) -> str | None:
         return f"spoofed: report names robot {fb.robot!r}"
     if rid not in s.board.robots:
         return "unknown robot"
-    if s.board.robots[rid].status == "lost":
+    if s.board.robots[rid].status is RobotStatus.LOST:
         return "robot was declared lost"
     if fb.epoch != epoch:
         return f"stale: report for epoch {fb.epoch}, open epoch is {epoch}"
     if not all(math.isfinite(v) for v in (fb.x, fb.y, fb.energy, fb.progress)) or fb.energy < 0:
         return "malformed: non-finite or negative pose/energy/progress"
     for ob in fb.observations:
-        why = terrain_problem(s.belief.world, ob) if ob.kind == "terrain" else None
+        why = terrain_problem(s.belief.world, ob) if isinstance(ob, TerrainMeasured) else None
         if why is not None:
             return why
     return None
@@ -180,14 +182,12 @@ def _owned(policy: Policy, s: State, nid: str, rid: str) -> bool:
     return task is not None and rid in task.owner
 
 
-def _ground(ep: Epoch, policy: Policy, rid: str, ob: Observation, tick: int) -> None:
+def _ground(ep: Epoch, policy: Policy, rid: str, ob: SiteSeen, tick: int) -> None:
     """Verified delayed grounding: an ungrounded, open node learns its attributes (and descendants)."""
     if policy.forest is ForestMode.STATIC:
         return
     s = ep.state
     nid = ob.node
-    if nid is None:
-        return
     if nid not in s.forest.nodes:
         if ob.attrs is None and ob.expansion and not any(c.id in s.forest.nodes for c in ob.expansion):
             _apply_grounding(ep, rid, NodeGrounded(node=nid, expansion=ob.expansion, add_preds=ob.add_preds,

@@ -34,12 +34,11 @@ import numpy as np
 import numpy.typing as npt
 
 from governor.derive.cache import TRAVEL_SIZE, Derived, constraint_index, remember
-from governor.model import CellBelief, Grid, WorldSpec
+from governor.model import CellBelief, WorldSpec, cell_at, grid_array
 from governor.state.belief import changed_cells
-from governor.state.state import RobotRecord, State
+from governor.state.state import State
 
 SQRT2 = math.sqrt(2.0)
-_EPS_TICKS = 1e-9
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -51,23 +50,6 @@ class BeliefMap:
 
     def __init__(self, width: int, height: int, cell_m: float, prior: FloatArray) -> None:
         self.width, self.height, self.cell_m, self.n, self.prior = width, height, cell_m, width * height, prior
-
-
-def grid_array(grid: Grid) -> FloatArray:
-    """The grid's values as a flat read-only float64 array (ValueError if the bytes do not match its size)."""
-    if grid.width <= 0 or grid.height <= 0 or not (math.isfinite(grid.cell_m) and grid.cell_m > 0):
-        raise ValueError(f"grid {grid.width}x{grid.height} with cell {grid.cell_m} m is not a map")
-    if len(grid.data) != 8 * grid.width * grid.height:
-        raise ValueError(f"grid {grid.width}x{grid.height} needs {8 * grid.width * grid.height} bytes")
-    return np.frombuffer(grid.data, dtype="<f8")
-
-
-def grid_from_array(values: npt.ArrayLike, cell_m: float) -> Grid:
-    """Pack a 2-D array (rows = y) into a Grid."""
-    arr = np.ascontiguousarray(np.asarray(values, dtype="<f8"))
-    if arr.ndim != 2:
-        raise ValueError("a grid must be 2-D")
-    return Grid(width=int(arr.shape[1]), height=int(arr.shape[0]), cell_m=float(cell_m), data=arr.tobytes())
 
 
 def belief_map(world: WorldSpec, cache: Derived | None = None) -> BeliefMap:
@@ -95,12 +77,10 @@ def cell_of(world: WorldSpec, x: float, y: float, cache: Derived | None = None) 
 
 def cell_in(bm: BeliefMap, x: float, y: float) -> int:
     """cell_of on a decoded map."""
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise ValueError(f"position ({x}, {y}) is not finite")
-    ix, iy = math.floor(x / bm.cell_m), math.floor(y / bm.cell_m)
-    if not (0 <= ix < bm.width and 0 <= iy < bm.height):
+    cell = cell_at(bm.width, bm.height, bm.cell_m, x, y)
+    if cell is None:
         raise ValueError(f"position ({x:g}, {y:g}) is off the {bm.width}x{bm.height} map")
-    return iy * bm.width + ix
+    return cell
 
 
 def cell_center(world: WorldSpec, cell: int, cache: Derived | None = None) -> tuple[float, float]:
@@ -370,22 +350,3 @@ def travel_in(view: BeliefView, path: Sequence[int], cache: Derived | None) -> t
             known.clear()
         known[key] = (rows, view, result, walked)
     return result
-
-
-def to_ticks(seconds: float, tick_s: float) -> int:
-    """⌈seconds / tick_s⌉ (ValueError if not finite or negative)."""
-    if not (math.isfinite(seconds) and seconds >= 0 and math.isfinite(tick_s) and tick_s > 0):
-        raise ValueError(f"{seconds} s at {tick_s} s per tick is not a duration")
-    return max(0, math.ceil(seconds / tick_s - _EPS_TICKS))
-
-
-def path_cost(
-    state: State, robot: RobotRecord, path: Sequence[int], beta: float, cache: Derived | None = None
-) -> tuple[float, int]:
-    """(E_trav, Δt_trav in ticks) of `robot` driving `path` on the belief map; passability is path_ok's question
-    (ValueError only if the path is off the map or not 8-connected)."""
-    reason, e, t = travel(state, path, beta, cache)
-    if reason is not None and math.isnan(e):
-        raise ValueError(reason)
-    tick_s = state.mission.params.tick_s
-    return robot.eta_e * e, to_ticks(robot.eta_t * t, tick_s)

@@ -20,7 +20,7 @@ import msgspec
 
 from governor.errors import NotApplicable
 from governor.fold.draft import Draft
-from governor.model import ACTIVE, ConstraintStatus, Trigger
+from governor.model import ACTIVE, BlackboardMode, ConstraintStatus, Trigger
 from governor.proposals import BlackboardDelta, ForestDelta
 from governor.state.state import Lock, State
 
@@ -32,7 +32,7 @@ def rewritten(state: State, delta: ForestDelta) -> frozenset[str]:
     change in ΔF is a COMMIT (a RELEASE then COMMIT, as a repair writes it, is an ordinary reassignment). Empty on a
     governed blackboard, where such a COMMIT stays illegal."""
     m = state.mission
-    if m is None or m.blackboard != "flat":
+    if m is None or m.blackboard is not BlackboardMode.FLAT:
         return frozenset()
     nodes = state.forest.nodes
     seen: set[str] = set()

@@ -19,6 +19,7 @@ from governor.errors import NotApplicable, UndeclaredMission
 from governor.events import (
     AgentAnswered,
     BranchBlocked,
+    ClearSeen,
     Committed,
     ConstraintAdmitted,
     ConstraintChanged,
@@ -31,16 +32,18 @@ from governor.events import (
     MissionEnded,
     NodeGrounded,
     NodeTransitioned,
+    ObstacleSeen,
     ProposalReceived,
     RepairScoped,
     RobotLost,
+    TerrainMeasured,
     VerificationRecorded,
     event_kind,
 )
 from governor.fold.board_delta import apply_blackboard_delta, change_constraint, rewritten
 from governor.fold.draft import Draft
 from governor.fold.forest_delta import apply_forest_delta, insert, refresh_ready, trigger
-from governor.model import NodeSpec, NodeState, Trigger
+from governor.model import NodeSpec, NodeState, RepairStatus, RobotStatus, Trigger
 from governor.proposals import ForestDelta
 from governor.state.belief import observe_terrain, terrain_problem
 from governor.state.state import Mission, RepairRecord, RobotRecord, State, Undeclared
@@ -135,29 +138,28 @@ def _feedback(d: Draft, e: FeedbackRecorded) -> None:
     robot = d.state.board.robots.get(e.robot)
     if robot is None:
         raise NotApplicable("feedback", f"unknown robot {e.robot!r}")
-    status = "lost" if robot.status == "lost" else e.status
+    status = RobotStatus.LOST if robot.status is RobotStatus.LOST else e.status
     d.board.robots()[e.robot] = replace(robot, x=e.x, y=e.y, energy=e.energy, status=status, tick=e.tick)
     if e.node is not None:
         task = d.state.board.tasks.get(e.node)
         if task is not None and e.robot in task.owner:
             d.board.tasks()[e.node] = replace(task, progress=e.progress)
-    if e.observations:
-        _observe(d, e)
+    _observe(d, e)
 
 
 def _observe(d: Draft, e: FeedbackRecorded) -> None:
     """The observations of one feedback into the world belief (blocked, sensed and terrain cells)."""
     seen = f"{e.robot}@{e.tick}"
     for ob in e.observations:
-        if ob.kind == "obstacle":
+        if isinstance(ob, ObstacleSeen):
             d.belief.blocked().update(dict.fromkeys(ob.cells, seen))
-        elif ob.kind == "clear":
+        elif isinstance(ob, ClearSeen):
             if not d.state.belief.blocked.keys().isdisjoint(ob.cells):
                 blocked = d.belief.blocked()
                 for c in ob.cells:
                     blocked.pop(c, None)
             d.belief.sensed().update(dict.fromkeys(ob.cells, seen))
-        elif ob.kind == "terrain":  # a measurement: the Kalman update of governor.state.belief, from the prior
+        elif isinstance(ob, TerrainMeasured):  # a measurement: the Kalman update of governor.state.belief, from the prior
             world = d.state.belief.world
             why = terrain_problem(world, ob)
             if why is not None or world is None:
@@ -229,7 +231,7 @@ def _committed(d: Draft, e: Committed) -> None:
         rep = d.state.books.repairs.get(e.repair)
         if rep is None:
             raise NotApplicable("commit", f"unknown repair {e.repair!r}")
-        d.books.repairs()[e.repair] = replace(rep, status="repaired")
+        d.books.repairs()[e.repair] = replace(rep, status=RepairStatus.REPAIRED)
     books = d.books.part()
     books.commits += 1
     books.progress_epoch = d.state.clock.epoch
@@ -261,14 +263,14 @@ def _branch_blocked(d: Draft, e: BranchBlocked) -> None:
         raise NotApplicable("branch-blocked", f"unknown repair {e.repair!r}")
     for n in e.nodes:
         trigger(d, n, Trigger.BLOCK, "branch-blocked", e.reason)
-    d.books.repairs()[e.repair] = replace(rep, status="blocked")
+    d.books.repairs()[e.repair] = replace(rep, status=RepairStatus.BLOCKED)
 
 
 def _robot_lost(d: Draft, e: RobotLost) -> None:
     robot = d.state.board.robots.get(e.robot)
     if robot is None:
         raise NotApplicable("robot-lost", f"unknown robot {e.robot!r}")
-    d.board.robots()[e.robot] = replace(robot, status="lost")
+    d.board.robots()[e.robot] = replace(robot, status=RobotStatus.LOST)
 
 
 def _input_rejected(d: Draft, e: InputRejected) -> None:

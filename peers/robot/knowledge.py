@@ -10,16 +10,19 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 from governor.events import (
+    ClearSeen,
     ConstraintAdmitted,
     ConstraintChanged,
     Event,
     FeedbackRecorded,
     MissionDeclared,
     NodeGrounded,
+    ObstacleSeen,
     RobotLost,
 )
-from governor.model import Anchor, Attributes, ConstraintStatus, NodeSpec
+from governor.model import Anchor, Attributes, ConstraintStatus, NodeSpec, RobotStatus
 from sim2d import Scenario
+from sim2d.scenario import cell_of
 
 
 @dataclass
@@ -38,7 +41,7 @@ class Knowledge:
 
     def __init__(self, decl: MissionDeclared, scn: Scenario) -> None:
         self.scn = scn
-        self.width = scn.prior.mu_e.width
+        self.width = scn.grid_shape[1]
         self.attrs: dict[str, Attributes | None] = {n.id: n.attrs for n in decl.nodes}
         self.candidates: dict[str, tuple[str, ...]] = {n.id: n.contract.candidates for n in decl.nodes}
         self.anchors: dict[str, Anchor] = {n.id: n.contract.anchor for n in decl.nodes if n.contract.anchor}
@@ -69,11 +72,11 @@ class Knowledge:
             case FeedbackRecorded():
                 o = self.others.get(event.robot)
                 if o is not None:
-                    o.x, o.y, o.broken = event.x, event.y, event.status == "broken"
+                    o.x, o.y, o.broken = event.x, event.y, event.status is RobotStatus.BROKEN
                 for ob in event.observations:
-                    if ob.kind == "obstacle":
+                    if isinstance(ob, ObstacleSeen):
                         self.blocked.update(ob.cells)
-                    elif ob.kind == "clear":
+                    elif isinstance(ob, ClearSeen):
                         self.sensed.update(ob.cells)
             case ConstraintAdmitted():
                 if event.constraint.type == "keepout":
@@ -109,6 +112,5 @@ class Knowledge:
 
     def cell(self, x: float, y: float) -> int:
         """Flat index of the cell holding the point (clamped to the grid)."""
-        cm = self.scn.cell_m
-        h, w = self.scn.grid_shape
-        return min(h - 1, max(0, int(y // cm))) * w + min(w - 1, max(0, int(x // cm)))
+        cx, cy = cell_of((x, y), self.scn.grid_shape, self.scn.cell_m)
+        return cy * self.scn.grid_shape[1] + cx

@@ -15,7 +15,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import synthetic
-from governor.derive.beliefs import cell_of, grid_from_array, path_cost
+from governor.derive.beliefs import cell_of
+from governor.derive.cost import path_cost
 from governor.derive.cost import exec_ticks
 from governor.cycle import DecisionCycle, EpochInputs, Policy, Report
 from governor.derive.ect import derive_ect
@@ -28,15 +29,16 @@ from governor.events import (
     EpochEnded,
     Event,
     FeedbackRecorded,
+    HazardSeen,
     InputRejected,
     MissionDeclared,
     NodeGrounded,
     NodeTransitioned,
-    Observation,
     Params,
     ProposalReceived,
     RepairScoped,
     RobotLost,
+    SiteSeen,
     VerificationRecorded,
 )
 from governor.fold.draft import Draft
@@ -51,9 +53,11 @@ from governor.model import (
     NodeSpec,
     NodeState,
     ResourceSpec,
+    RobotStatus,
     RobotSpec,
     Trigger,
     WorldSpec,
+    grid_from_array,
 )
 from governor.proposals import Proposal, ProposalKind, TravelClaim, assignment
 from governor.derive.scope import RepairScope, affected_scope, outside_scope_bytes
@@ -343,7 +347,7 @@ def test_a_failed_node_is_repaired_inside_its_scope_and_nothing_outside_changes(
     commit_assignment(run, "a", "r1")
     commit_assignment(run, "c", "r3")
     s = run.open()
-    ev = run.close(report(s, "r1", failed=("a",), status="broken"))
+    ev = run.close(report(s, "r1", failed=("a",), status=RobotStatus.BROKEN))
     (scoped,) = of(ev, RepairScoped)
     pre = fold(s, ev[: ev.index(scoped)])
     expect = affected_scope(pre, derive_ect(pre), ["a"])
@@ -440,7 +444,7 @@ def test_when_even_the_deferral_is_invalid_the_branch_is_blocked() -> None:
     run = Run(two_trees(), DecisionCycle(Policy(), verify, repairer=ScriptedRepairer()))
     commit_assignment(run, "a", "r1")
     s = run.open()
-    hazard = Observation(kind="hazard", cells=(cell_of(s.belief.world, 2.5, 2.5),), node="a", until=s.clock.tick + 100)
+    hazard = HazardSeen(cells=(cell_of(s.belief.world, 2.5, 2.5),), node="a", until=s.clock.tick + 100)
     ev = run.close(report(s, "r1", failed=("a",), observations=(hazard,)))
     assert commits(ev) == []
     defer = [v for v in of(ev, VerificationRecorded) if v.verdict.proposal.endswith("-defer")]
@@ -456,7 +460,7 @@ def test_when_even_the_deferral_is_invalid_the_branch_is_blocked() -> None:
 def test_a_hazard_in_sensor_range_becomes_a_hard_keepout_and_a_hold_on_the_site_until_it_expires() -> None:
     run = Run(two_trees())
     s = run.open()
-    near = Observation(kind="hazard", cells=(cell_of(s.belief.world, 2.5, 2.5),), node="a", until=s.clock.tick + 15)
+    near = HazardSeen(cells=(cell_of(s.belief.world, 2.5, 2.5),), node="a", until=s.clock.tick + 15)
     ev = run.close(report(s, "r1", observations=(near,)))
     admitted = [e.constraint for e in of(ev, ConstraintAdmitted)]
     assert [c.status for c in admitted] == [ConstraintStatus.CANDIDATE, ConstraintStatus.PROTECTIVE]
@@ -547,7 +551,7 @@ def test_a_hazard_beyond_the_reporters_sensor_is_held_protective_until_it_ends()
     run = Run(two_trees())
     s = run.open()
     cell = cell_of(s.belief.world, 8.5, 8.5)
-    far = Observation(kind="hazard", cells=(cell,), node="c", until=s.clock.tick + 50)
+    far = HazardSeen(cells=(cell,), node="c", until=s.clock.tick + 50)
     ev = run.close(report(s, "r1", observations=(far,)))
     (cand,) = [e.constraint for e in of(ev, ConstraintAdmitted)]
     assert run.state.board.constraints[cand.id].status is ConstraintStatus.PROTECTIVE
@@ -558,7 +562,7 @@ def test_a_hazard_beyond_the_reporters_sensor_is_held_protective_until_it_ends()
 def test_a_hazard_beyond_the_reporters_sensor_without_an_end_is_rejected() -> None:
     run = Run(two_trees())
     s = run.open()
-    far = Observation(kind="hazard", cells=(cell_of(s.belief.world, 8.5, 8.5),), node="c", until=None)
+    far = HazardSeen(cells=(cell_of(s.belief.world, 8.5, 8.5),), node="c", until=None)
     ev = run.close(report(s, "r1", observations=(far,)))
     (cand,) = [e.constraint for e in of(ev, ConstraintAdmitted)]
     assert run.state.board.constraints[cand.id].status is ConstraintStatus.REJECTED
@@ -580,7 +584,7 @@ def _with_unknown(policy: Policy = Policy()) -> Run:
 def test_a_site_observation_grounds_an_ungrounded_node() -> None:
     run = _with_unknown()
     s = run.open()
-    ob = Observation(kind="site", node="u", attrs=site(5, 5))
+    ob = SiteSeen(node="u", attrs=site(5, 5))
     ev = run.close(report(s, "r1", observations=(ob,)))
     (g,) = of(ev, NodeGrounded)
     assert g.node == "u" and g.source == "r1"
@@ -592,7 +596,7 @@ def test_a_composite_grounding_inserts_the_children() -> None:
     s = run.open()
     kids = (NodeSpec(id="u.1", parent="u", tree="A", attrs=site(5, 5)),
             NodeSpec(id="u.2", parent="u", tree="A", preds=("u.1",), attrs=site(6, 5)))
-    ev = run.close(report(s, "r1", observations=(Observation(kind="site", node="u", expansion=kids),)))
+    ev = run.close(report(s, "r1", observations=(SiteSeen(node="u", expansion=kids),)))
     assert len(of(ev, NodeGrounded)) == 1
     st = run.state
     assert not st.forest.nodes["u"].executable and st.forest.nodes["u"].children == ("u.1", "u.2") and "u" not in st.board.tasks
@@ -602,7 +606,7 @@ def test_a_composite_grounding_inserts_the_children() -> None:
 def test_static_forest_mode_ignores_grounding() -> None:
     run = _with_unknown(Policy(forest="static"))
     s = run.open()
-    ev = run.close(report(s, "r1", observations=(Observation(kind="site", node="u", attrs=site(5, 5)),)))
+    ev = run.close(report(s, "r1", observations=(SiteSeen(node="u", attrs=site(5, 5)),)))
     assert not of(ev, NodeGrounded) and run.state.forest.nodes["u"].attrs is None
     assert not [c for c in commits(ev) if c.proposal_kind is ProposalKind.DIAGNOSE]
 
@@ -715,7 +719,7 @@ def test_repair_commits_leave_everything_outside_the_scope_byte_identical(seed: 
     if kind == "lost":
         ev = run.close(lost=(owner,))
     elif kind == "broken":
-        ev = run.close(report(s, owner, status="broken"))
+        ev = run.close(report(s, owner, status=RobotStatus.BROKEN))
     else:
         ev = run.close(report(s, owner, failed=(node,)))
     (scoped,) = of(ev, RepairScoped)
@@ -766,7 +770,8 @@ def test_the_three_node_sets_of_a_proposal_nest_written_inside_subject_inside_na
 def test_a_policy_takes_its_modes_by_value_and_encodes_them_as_the_same_strings() -> None:
     import pytest
 
-    from governor.cycle import BlackboardMode, RepairMode
+    from governor.cycle import RepairMode
+    from governor.model import BlackboardMode
 
     p = Policy(name="flat-bb", repair="global", blackboard="flat")  # type: ignore[arg-type]
     assert p.repair is RepairMode.GLOBAL and p.blackboard is BlackboardMode.FLAT
