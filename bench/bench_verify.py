@@ -14,11 +14,12 @@ import msgspec
 import numpy as np
 
 import synthetic  # bench/synthetic.py, shared with the tests
-from governor.derive.beliefs import cell_of, grid_from_array, path_cost, path_ok, travel
+from governor.derive.beliefs import cell_of, path_ok, travel
 from governor.derive.cache import Derived
-from governor.events import FeedbackRecorded, Observation
+from governor.derive.cost import path_cost
+from governor.events import FeedbackRecorded, TerrainMeasured
 from governor.fold.evolve import evolve, fold, initial_state
-from governor.model import NodeState, WorldSpec
+from governor.model import NodeState, WorldSpec, grid_from_array
 from governor.proposals import TravelClaim, assignment
 from governor.state.state import State
 from governor.verify import verify
@@ -44,7 +45,7 @@ def xl_state() -> State:
     vals = tuple(float(v) for v in (1.0 + rng.random(2 * len(cells))))
     r = s.board.robots["r00"]
     return evolve(s, FeedbackRecorded(epoch=s.clock.epoch, robot="r00", tick=s.clock.tick, x=r.x, y=r.y, energy=r.energy,
-                                      observations=(Observation(kind="terrain", cells=cells, values=vals),)))
+                                      observations=(TerrainMeasured(cells=cells, values=vals),)))
 
 
 def median_us(fn: Callable[[], object], n: int = 5000, batches: int = 10) -> float:

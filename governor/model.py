@@ -10,13 +10,22 @@ Decisions recorded here:
 - θ_v's φ_v is `team`: the minimum coalition size the work needs (1 for single-robot tasks).
 - ζ(v)'s resources R_v are θ_v's ρ_v once the node is grounded; an ungrounded node claims no resource yet.
 - Times are integer simulation ticks; energies are in the scenario's energy unit (J in the construction maps).
+- The cell of a point is `cell_at`, the governor's one rule: a point off the map has no cell (None), and each
+  reader says what that means for it (the verifier refuses the claim, the auditor skips the pose). The world's side
+  (sim2d, which imports nothing of the project) has its own, `sim2d.scenario.cell_of`, clamped to the map: a body
+  or a sample point is on the map by construction.
+- A status or mode written onto the ledger is a StrEnum (`RobotStatus`, `RepairStatus`, `BlackboardMode`): a member
+  encodes to the plain string it was once written as, so typing it changed no ledger byte.
 """
 
 from __future__ import annotations
 
 import enum
+import math
 
 import msgspec
+import numpy as np
+import numpy.typing as npt
 
 
 class NodeState(enum.Enum):
@@ -185,12 +194,42 @@ class ResourceSpec(Record, kw_only=True):
 
 
 class Grid(Record, kw_only=True):
-    """A row-major float64 little-endian grid (width × height cells of `cell_m` metres)."""
+    """A row-major float64 little-endian grid (width × height cells of `cell_m` metres): the project's one grid
+    record. The world simulator keeps plain numpy arrays (sim2d imports nothing of the project); a scenario's
+    become Grids once, when its mission is declared (peers.convert), through `grid_from_array`."""
 
     width: int
     height: int
     cell_m: float
     data: bytes
+
+
+def cell_at(width: int, height: int, cell_m: float, x: float, y: float) -> int | None:
+    """The cell holding (x, y) metres, iy·width + ix with ix = ⌊x / cell_m⌋; None off the map or for a non-finite
+    point."""
+    if not (math.isfinite(x) and math.isfinite(y)):
+        return None
+    ix, iy = math.floor(x / cell_m), math.floor(y / cell_m)
+    if not (0 <= ix < width and 0 <= iy < height):
+        return None
+    return iy * width + ix
+
+
+def grid_array(grid: Grid) -> npt.NDArray[np.float64]:
+    """The grid's values as a flat read-only float64 array (ValueError if the bytes do not match its size)."""
+    if grid.width <= 0 or grid.height <= 0 or not (math.isfinite(grid.cell_m) and grid.cell_m > 0):
+        raise ValueError(f"grid {grid.width}x{grid.height} with cell {grid.cell_m} m is not a map")
+    if len(grid.data) != 8 * grid.width * grid.height:
+        raise ValueError(f"grid {grid.width}x{grid.height} needs {8 * grid.width * grid.height} bytes")
+    return np.frombuffer(grid.data, dtype="<f8")
+
+
+def grid_from_array(values: npt.ArrayLike, cell_m: float) -> Grid:
+    """Pack a 2-D array (rows = y) into a Grid (the inverse of `grid_array`) (ValueError if it is not 2-D)."""
+    arr = np.ascontiguousarray(np.asarray(values, dtype="<f8"))
+    if arr.ndim != 2:
+        raise ValueError("a grid must be 2-D")
+    return Grid(width=int(arr.shape[1]), height=int(arr.shape[0]), cell_m=float(cell_m), data=arr.tobytes())
 
 
 class WorldSpec(Record, kw_only=True):
@@ -218,6 +257,33 @@ class CellBelief(Record, kw_only=True):
     sigma_e: float
     mu_t: float
     sigma_t: float
+
+
+class RobotStatus(enum.StrEnum):
+    """What a robot last reported doing; LOST is the governor's verdict on a robot that stopped reporting."""
+
+    IDLE = "idle"
+    MOVING = "moving"
+    WORKING = "working"
+    BROKEN = "broken"
+    LOST = "lost"
+
+
+UNAVAILABLE = frozenset({RobotStatus.LOST, RobotStatus.BROKEN})  # a robot no commitment may name
+
+
+class RepairStatus(enum.StrEnum):
+    OPEN = "open"
+    REPAIRED = "repaired"
+    BLOCKED = "blocked"
+
+
+class BlackboardMode(enum.StrEnum):
+    """How the blackboard keeps ownership: GOVERNED checks owners and locks; FLAT keeps no records that anything
+    checks (the flat-BB ablation, governor.fold.board_delta, governor.derive.flatboard)."""
+
+    GOVERNED = "governed"
+    FLAT = "flat"
 
 
 class ConstraintStatus(enum.Enum):

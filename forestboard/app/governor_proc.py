@@ -24,6 +24,7 @@ from forestboard.app.progress import progress_printer
 from forestboard.errors import UserError
 from governor import keyspace
 from governor.events import MissionDeclared, decode_event, hazards_of, stress_of
+from governor.model import RobotStatus
 from governor.service.journal import Journal, ledger_schema
 from governor.service.service import GovernorService
 from governor.state.state import State
@@ -107,7 +108,7 @@ def run_governor(args: GovernorOptions) -> int:
 def _a_robot_joins(bus: Any, journal: Journal, timeout: float) -> bool:
     """Whether a robot of the mission announces itself (its liveliness token) within `timeout` seconds."""
     s = journal.declared
-    robots = {rid for rid, r in s.board.robots.items() if r.status != "lost"}
+    robots = {rid for rid, r in s.board.robots.items() if r.status is not RobotStatus.LOST}
     joined = threading.Event()
 
     def seen(key: str, alive: bool) -> None:

@@ -41,6 +41,7 @@ from typing import Any
 from governor.cycle import DecisionCycle, Gate, Policy, ProposalSource, RepairSource
 from governor.gates.coarse import accept_all, coarse_gate, coarse_gate_no_dep
 from governor.gates.flat import flat_gate
+from governor.model import BlackboardMode
 from governor.verify import verify
 from peers.sources.allocators import DartDag, Greedy, LipLp, RandomAllocator
 from peers.sources.noisy import NoisyAgent
@@ -91,7 +92,7 @@ _ALL: tuple[Method, ...] = (
               forest="static"),
     _ablation("flat-bb", "ours on a flat blackboard: no ownership or lock records, no proposal/verification "
                          "records; a second assignment of active work is written, not refused", gate=flat_gate,
-              blackboard="flat"),
+              blackboard=BlackboardMode.FLAT),
     Method(name="global-repair", description="ours with global repair: every non-frozen node in scope, not-started "
            "commitments re-optimised", policy=Policy(name="global-repair", repair="global"), gate=verify,
            repairer=lambda: GlobalReplanner()),

@@ -1,20 +1,19 @@
 """The governor service: the single writer of the ledger, talking to peers only through a bus it is handed.
 
-Lockstep (default): each decision epoch is a barrier. The service appends and publishes EpochStarted, waits
-until every live robot has answered for that epoch, and every proposal source the mission declares
+Lockstep (default): each decision epoch is a barrier. The service appends and publishes EpochStarted, waits until
+every live robot has answered for that epoch, and every proposal source the mission declares
 (MissionDeclared.sources) too (a robot or source whose liveliness token has been gone longer than the grace
 period while the governor is connected to the bus is lost, so a router paused or restarted is not a mass death
-(governor.service.presence); one that is alive but slow is waited for — up to
-`answer_timeout`, a hard cap against a peer that holds its token but never answers — so machine load never
-changes a lockstep ledger), then hands the answers to the decision cycle in canonical order (reports by robot id,
-proposals by id), appends its events as one batch and publishes them. The ledger is then a pure function of
-(scenario, seed, method), whether peers run in threads or processes. A declared source answers each epoch with
-one SourceAnswer on its proposal key, possibly empty; a source gone past the grace is not waited for, recorded
-once as an InputRejected ("missing: ...") until its token returns. An agent's answer also carries what its
-model said; that is recorded as an AgentAnswered event (response cut to its cap), after the epoch's rejections,
-sorted by source. Other participants' ProposalMessages are taken
-when they arrive in time. Realtime: the service waits a fixed wall time per epoch and takes whatever arrived; its
-ledger still replays exactly, because the ledger is the record.
+(governor.service.presence); one that is alive but slow is waited for — up to `answer_timeout`, a hard cap
+against a peer that holds its token but never answers — so machine load never changes a lockstep ledger), then
+hands the answers to the decision cycle in canonical order (reports by robot id, proposals by id), appends its
+events as one batch and publishes them. The ledger is then a pure function of (scenario, seed, method), whether
+peers run in threads or processes. A declared source answers each epoch with one SourceAnswer on its proposal
+key, possibly empty; a source gone past the grace is not waited for, recorded once as an InputRejected ("missing:
+...") until its token returns. An agent's answer also carries what its model said; that is recorded as an
+AgentAnswered event (response cut to its cap), after the epoch's rejections, sorted by source. Other
+participants' ProposalMessages are taken when they arrive in time. Realtime: the service waits a fixed wall time
+per epoch and takes whatever arrived; its ledger still replays exactly, because the ledger is the record.
 
 Inputs are bytes from outside: identity comes from the key they arrived on. Anything undecodable or conflicting,
 or spoofed or stale by the arrival checks of the one intake (governor.cycle.intake, which makes the rest of its
@@ -48,6 +47,7 @@ from governor.service.bus import Bus
 from governor.cycle import DecisionCycle, EpochInputs, Report, intake, is_diagnostic
 from governor.errors import BadConfiguration
 from governor.events import MissionDeclared, decode_event
+from governor.model import RobotStatus
 from governor.service.inbox import QUEUE_BOUND, REJECTS_RECORDED, Inbox, InputQueue
 from governor.service.journal import Journal
 from governor.state.state import Undeclared
@@ -222,7 +222,7 @@ class GovernorService:
         """Wait (bounded) until every robot and declared source of the mission has announced itself. One not seen
         yet counts as gone since now, so one that never comes (died while a resumed governor was down) is lost
         after the grace period instead of being waited for, epoch after epoch."""
-        robots = {rid for rid, r in self.journal.declared.board.robots.items() if r.status != "lost"}
+        robots = {rid for rid, r in self.journal.declared.board.robots.items() if r.status is not RobotStatus.LOST}
         expected = robots | set(self.sources)
         self._presence.expect(expected)
         deadline = self.clock() + self.join_timeout
@@ -231,7 +231,7 @@ class GovernorService:
 
     def _lost_now(self) -> set[str]:
         robots = self.journal.declared.board.robots
-        return {r for r in self._presence.gone_past_grace() if r in robots and robots[r].status != "lost"}
+        return {r for r in self._presence.gone_past_grace() if r in robots and robots[r].status is not RobotStatus.LOST}
 
     def _waited_sources(self) -> set[str]:
         """The declared sources the barrier waits for: those whose token has not been gone past the grace."""
@@ -243,7 +243,7 @@ class GovernorService:
         inbox = Inbox(epoch=epoch)
         start = self.clock()
         while True:
-            expected = {rid for rid, r in s.board.robots.items() if r.status != "lost"} - self._lost_now()
+            expected = {rid for rid, r in s.board.robots.items() if r.status is not RobotStatus.LOST} - self._lost_now()
             sources = self._waited_sources()
             if self.mode == "lockstep":
                 if expected <= inbox.reports.keys() and sources <= inbox.answers.keys():

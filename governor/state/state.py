@@ -24,7 +24,7 @@ import msgspec
 
 from governor.codec import canonical_state
 from governor.events import Params
-from governor.model import NodeState
+from governor.model import BlackboardMode, NodeState
 from governor.state.belief import WorldBelief
 from governor.state.blackboard import Blackboard, Lock, RepairRecord, RobotRecord, TaskRecord
 from governor.state.books import Books
@@ -52,7 +52,7 @@ class Mission(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=T
     seed: int
     method: str
     params: Params
-    blackboard: str | msgspec.UnsetType = msgspec.UNSET  # "flat" or UNSET (governed), from the declaration
+    blackboard: BlackboardMode | msgspec.UnsetType = msgspec.UNSET  # FLAT or UNSET (governed), from the declaration
 
 
 class Undeclared(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):

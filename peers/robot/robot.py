@@ -21,10 +21,10 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from governor.events import (BranchBlocked, Committed, EpochStarted, Event, FeedbackRecorded, MissionDeclared,
-                             MissionEnded, NodeTransitioned, Observation, RobotLost)
+from governor.events import (BranchBlocked, ClearSeen, Committed, EpochStarted, Event, FeedbackRecorded, HazardSeen,
+                             MissionDeclared, MissionEnded, NodeTransitioned, Observation, ObstacleSeen, RobotLost)
 from governor.messages import Report
-from governor.model import Trigger
+from governor.model import RobotStatus, Trigger
 from governor.proposals import Proposal, TraceEntry
 from peers.convert import site_observation
 from peers.robot.bidding import Bidder
@@ -62,7 +62,7 @@ class RobotPeer:
         self.spec = next(r for r in decl.robots if r.id == robot_id)
         self.specs = {r.id: r for r in decl.robots}
         self.world = World(scn, [robot_id])
-        self.width = scn.prior.mu_e.width
+        self.width = scn.grid_shape[1]
         self.know = Knowledge(decl, scn)
         self.jobs: list[_Job] = []
         self.answers: dict[int, Report] = {}
@@ -153,20 +153,20 @@ class RobotPeer:
             progress=0.0, started=tuple(sorted(set(self._started))), completed=tuple(sorted(set(self._done))),
             failed=tuple(sorted(set(self._failed))),
             observations=tuple(self._pending_obs)
-            + ((Observation(kind="clear", cells=tuple(sorted(know.pending_clear))),) if know.pending_clear else ())
+            + ((ClearSeen(cells=tuple(sorted(know.pending_clear))),) if know.pending_clear else ())
             + ((terrain,) if terrain is not None else ()),
         )
         know.sensed |= know.pending_clear
         self._started, self._done, self._failed, self._pending_obs = [], [], [], []
         know.pending_clear = set()
         t0 = time.thread_time()  # this thread's CPU: in-process robots share one interpreter (see t_bids)
-        bids = () if status == "broken" or self.lost else self._bids(epoch, tick, frontier, (x, y))
+        bids = () if status is RobotStatus.BROKEN or self.lost else self._bids(epoch, tick, frontier, (x, y))
         self.t_bids += time.thread_time() - t0
         report = Report(epoch=epoch, feedback=fb, bids=bids)
         self.answers[epoch] = report
         return report
 
-    def _simulate_to(self, tick: int) -> str:
+    def _simulate_to(self, tick: int) -> RobotStatus:
         rid = self.id
         if self.world.tick == 0:
             self._sense_clear()
@@ -183,11 +183,11 @@ class RobotPeer:
             if self.world.tick % 2 == 0:
                 self._sense_clear()
         if self.world.is_down(rid):
-            return "broken"
+            return RobotStatus.BROKEN
         job = next((j for j in self.jobs if j.begun), None)
         if job is None:
-            return "idle"
-        return "working" if job.arrived else "moving"
+            return RobotStatus.IDLE
+        return RobotStatus.WORKING if job.arrived else RobotStatus.MOVING
 
     def _sense_clear(self) -> None:
         """Cells within the sensor radius that are free now become known (reported once, as `clear`) and are
@@ -251,7 +251,7 @@ class RobotPeer:
                 if item.cell is not None:
                     c = int(item.cell[1] * self.width + item.cell[0])
                     self.know.blocked.add(c)
-                    self._pending_obs.append(Observation(kind="obstacle", cells=(c,)))
+                    self._pending_obs.append(ObstacleSeen(cells=(c,)))
             return
         if item.kind in ("site", "outcome") and item.grounding is not None:
             if item.id not in self._reported_sites:
@@ -267,10 +267,10 @@ class RobotPeer:
                 until = item.tick + fault.lifetime if fault is not None and fault.lifetime is not None else None
                 inside = set(cells)
                 at = sorted(n for n, a in self.know.attrs.items() if a is not None and self.know.cell(a.x, a.y) in inside)
-                self._pending_obs.append(Observation(kind="hazard", cells=cells, until=until, node=at[0] if at else None))
+                self._pending_obs.append(HazardSeen(cells=cells, until=until, node=at[0] if at else None))
             else:
                 self.know.blocked.update(cells)
-                self._pending_obs.append(Observation(kind="obstacle", cells=cells))
+                self._pending_obs.append(ObstacleSeen(cells=cells))
 
     # -- bids --------------------------------------------------------------------------------------------------
 

@@ -24,13 +24,21 @@ import numpy.typing as npt
 
 from governor.derive.cost import exec_energy, to_ticks
 from governor.events import Params
-from governor.model import Attributes, CellBelief, WorldSpec, site_notice, window_open
+from governor.model import (
+    UNAVAILABLE,
+    Attributes,
+    CellBelief,
+    WorldSpec,
+    grid_array,
+    site_notice,
+    window_open,
+)
 from governor.proposals import TravelClaim
 from governor.state.state import State
 from sim2d import NoPath
 from sim2d.planner import CostGrid
+from sim2d.scenario import cell_of
 
-UNAVAILABLE = ("lost", "broken")
 
 FloatGrid = npt.NDArray[np.float64]
 
@@ -79,7 +87,7 @@ class BeliefPlanner:
         """μ_E, σ_E, μ_T, σ_T of the declared prior as 2-D arrays (decoded once)."""
         if self._arrays is None:
             mu_e, sigma_e, mu_t, sigma_t = (
-                np.frombuffer(g.data, dtype="<f8").reshape(g.height, g.width).astype(np.float64)
+                grid_array(g).reshape(g.height, g.width).astype(np.float64)
                 for g in (world.mu_e, world.sigma_e, world.mu_t, world.sigma_t)
             )
             self._arrays = (mu_e, sigma_e, mu_t, sigma_t)
@@ -138,7 +146,7 @@ class BeliefPlanner:
         robot = state.board.robots[rid]
 
         def cell(px: float, py: float) -> tuple[int, int]:
-            return (min(w - 1, max(0, int(px // cm))), min(h - 1, max(0, int(py // cm))))
+            return cell_of((px, py), (h, w), cm)
 
         try:
             plan = self.grid(state).plan(cell(robot.x, robot.y), cell(attrs.x, attrs.y), robot.eta_e, robot.eta_t)

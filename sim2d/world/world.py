@@ -22,7 +22,7 @@ import pymunk
 
 from sim2d.errors import Sim2dError, UnknownRobot
 from sim2d.forest import final_forest
-from sim2d.scenario import Cell, Fault, Point, Scenario
+from sim2d.scenario import Cell, Fault, Point, Scenario, cell_of
 from sim2d.world.bodies import Bot, Motion, box, halt, kinematic_bot, work
 from sim2d.world.records import Event, Observation, Record
 from sim2d.world.sensing import Senses, index, sensables, sense
@@ -40,7 +40,7 @@ class World:
         self.cell_m = scn.cell_m
         self.shape = scn.grid_shape
         terrain = scn.truth.terrain
-        self.motion = Motion(terrain.mu_e.array(), terrain.mu_t.array(), scn.cell_m)
+        self.motion = Motion(terrain.mu_e.copy(), terrain.mu_t.copy(), scn.cell_m)
         self.truth = Truth(scn)
         self.forest = final_forest(scn)
         self.space = pymunk.Space()
@@ -133,9 +133,8 @@ class World:
     def cell_index(self, robot_id: str) -> int:
         """Flat index (cy * width + cx) of the cell holding the robot (clamped to the grid)."""
         b = self._bot(robot_id)
-        h, w = self.shape
-        c = self.cell_m
-        return min(h - 1, max(0, int(b.y // c))) * w + min(w - 1, max(0, int(b.x // c)))
+        cx, cy = cell_of((b.x, b.y), self.shape, self.cell_m)
+        return cy * self.shape[1] + cx
 
     def free_cells_near(self, robot_id: str) -> tuple[int, ...]:
         """Flat indices, ascending, of the cells truly free at the current tick (static truth, active path blocks
