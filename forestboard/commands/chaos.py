@@ -81,7 +81,7 @@ def _target(args: argparse.Namespace) -> tuple[str, int]:
 
 def _chaos(args: argparse.Namespace) -> int:
     from forestboard.app.chaos.campaign import make_keys, run_schedule
-    from forestboard.app.chaos.checker import PROPERTIES, check
+    from forestboard.app.chaos.checker import PROPERTIES, check, ledger_hashes
     from forestboard.app.session import run_mission, scenario_or_error
 
     scenario, seed = _target(args)
@@ -96,7 +96,7 @@ def _chaos(args: argparse.Namespace) -> int:
     base.unlink(missing_ok=True)
     t0 = time.monotonic()
     run_mission(scenario, seed, "ours", ledger=base)
-    unfaulted = _hashes(base)
+    unfaulted = ledger_hashes(base)
     rows: list[dict[str, Any]] = []
 
     def judge(sch: Any, where: Path) -> tuple[Any, Any]:
@@ -137,21 +137,14 @@ def _shrink(sch: Any, judge: Any, out: Path) -> Any:
     return sch
 
 
-def _hashes(path: Path) -> dict[int, str]:
-    from ledger import open_ledger
-
-    store, _rec = open_ledger(path, "r")
-    with store:
-        return {e.seq: e.hash for e in store.read(0, store.head().count)}
-
-
 def _row(sch: Any, outcome: Any, verdict: Any) -> dict[str, Any]:
     m = verdict.metrics
     return {"schedule": sch.schedule_seed, "faults": [f.describe() for f in sch.faults],
             "kinds": [f.kind for f in sch.faults], "actions": outcome.actions_applied,
             "completed": m.get("completed"),
             "executable": m.get("executable_nodes"), "lost": verdict.lost, "hung": outcome.hung,
-            "wall_s": round(outcome.wall_s, 1), "violations": [v.line() for v in verdict.violations],
+            "wall_s": round(outcome.wall_s, 1), "robots_exit_s": outcome.robots_exit_s,
+            "violations": [v.line() for v in verdict.violations],
             "failed_properties": sorted({v.prop for v in verdict.violations})}
 
 

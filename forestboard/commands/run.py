@@ -131,6 +131,10 @@ def _register_peer(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
                    help="give up after S seconds in all: connecting, finding the mission, catching up and taking "
                         "part (exit 1 once it takes part, else one line and exit 2)")
     p.add_argument("--timing-out", metavar="FILE", help=TIMING_HELP.format(what="this robot's bid-planning time"))
+    p.add_argument("--head-out", metavar="FILE",
+                   help="when the robot stops taking part, write its replica's head to FILE as JSON "
+                        "({\"participant\": ID, \"count\": N, \"hash\": H}), for a checker that compares "
+                        "replicas with the governor's ledger; FILE's folder must exist")
     p.set_defaults(handler=_peer)
 
 
@@ -138,22 +142,27 @@ TIMING_HELP = ("when the mission ends, write {what} to FILE as JSON ({{\"partici
                "S}}; wall-clock never enters the ledger, so `run` collects it this way; FILE's folder must exist)")
 
 
-def timing_path(text: str | None) -> Path | None:
-    """The --timing-out FILE, its folder checked (UserError) before the participant joins."""
+def timing_path(text: str | None, flag: str = "--timing-out") -> Path | None:
+    """The FILE of `flag` (--timing-out, --head-out), its folder checked (UserError) before the participant joins."""
     if not text:
         return None
     path = Path(text)
     if not path.parent.is_dir():
-        raise UserError(f"--timing-out {path}: no such folder {path.parent}")
+        raise UserError(f"{flag} {path}: no such folder {path.parent}")
     return path
 
 
 def write_timing(path: Path | None, participant: str, seconds: float) -> None:
     """Write the participant's proposal time to `path` whole (a reader never sees half a file)."""
+    write_json(path, {"participant": participant, "proposal_time_s": seconds})
+
+
+def write_json(path: Path | None, data: dict[str, Any]) -> None:
+    """Write `data` as JSON to `path` whole (a reader never sees half a file); nothing when `path` is None."""
     if path is None:
         return
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps({"participant": participant, "proposal_time_s": seconds}))
+    tmp.write_text(json.dumps(data))
     tmp.replace(path)
 
 
@@ -316,6 +325,7 @@ def _peer(args: argparse.Namespace) -> int:
 
     deadline = None if args.timeout is None else time.monotonic() + args.timeout
     timing = timing_path(args.timing_out)
+    head_out = timing_path(args.head_out, "--head-out")
     bus, mission, expr, verifier = join_bus(args.robot, keys=args.keys, connect=args.connect, client=args.client,
                                             timeout=args.timeout, mission=args.mission)
 
@@ -329,6 +339,7 @@ def _peer(args: argparse.Namespace) -> int:
         code = runner.run(None if deadline is None else left(0.0))
         if runner.peer is not None:
             write_timing(timing, args.robot, runner.peer.t_bids)
+        write_json(head_out, {"participant": args.robot, "count": runner.head[0], "hash": runner.head[1]})
         return code
     except PeerError as err:
         raise UserError(str(err)) from None

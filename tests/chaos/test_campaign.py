@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 
 from forestboard.app.chaos.campaign import Outcome
-from forestboard.app.chaos.checker import PROPERTIES, check
+from forestboard.app.chaos.checker import PROPERTIES, check, ledger_hashes
 from forestboard.app.chaos.schedule import KINDS, Fault, Schedule, generate_schedule, read_schedule
 
 ROBOTS = ("r01", "r02", "r03", "r04", "r05", "r06")
@@ -48,6 +48,9 @@ def test_the_checker_names_the_property_the_schedule_the_fault_and_the_seq(tmp_p
     schedule = Schedule("small", 42, 5, (Fault("slow", "r02", 1.0, 2.0, 0.1, 50_000.0),))
     outcome = Outcome(ledger=ledger, exits={"governor": 0, "router": None, "r01": 0, "r03": 1})
     other = {0: "0" * 64}
+    hashes = ledger_hashes(ledger)
+    (tmp_path / "head-r01.json").write_text(json.dumps({"participant": "r01", "count": 10, "hash": hashes[9]}))
+    (tmp_path / "head-r02.json").write_text(json.dumps({"participant": "r02", "count": 10, "hash": "f" * 64}))
     verdict = check(schedule, 5, outcome, tmp_path, other)
     props = {v.prop for v in verdict.violations}
     assert props <= set(PROPERTIES)
@@ -55,6 +58,8 @@ def test_the_checker_names_the_property_the_schedule_the_fault_and_the_seq(tmp_p
     lockstep = next(v for v in verdict.violations if v.prop == "lockstep")
     assert (lockstep.schedule, lockstep.seq, lockstep.event) == (5, 0, "mission-declared")
     assert "slow r02" in lockstep.fault and "schedule 5: lockstep violated" in lockstep.line()
+    replica = [v for v in verdict.violations if v.prop == "replica-prefix"]
+    assert [(v.seq, v.detail.split("'")[0]) for v in replica] == [(9, "robot r02")]
     assert verdict.metrics["completed"] == 75 and verdict.lost == []
 
 
@@ -75,6 +80,7 @@ def test_a_short_campaign_on_small_holds_every_property(tmp_path: Path) -> None:
     assert row["violations"] == [] and row["lost"] == [] and row["actions"] == 6
     assert result["summary"]["properties_held"] == dict.fromkeys(PROPERTIES, 1)
     assert (tmp_path / "out" / "schedule-900" / "schedule.json").is_file()
+    assert len(list((tmp_path / "out" / "schedule-900").glob("head-r0*.json"))) == 6
 
 
 def test_shrinking_keeps_only_the_faults_the_failure_needs(tmp_path: Path) -> None:

@@ -13,7 +13,7 @@ import os
 import signal
 import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -69,7 +69,7 @@ def _unfaulted_head(tmp: Path) -> str:
 
 
 def _pause_router_mid_mission(procs: dict[str, subprocess.Popen[bytes]], ledger: Path,
-                              during: object = None) -> None:
+                              during: Callable[[], None] | None = None) -> None:
     """SIGSTOP the router once the mission is under way, SIGCONT it PAUSE_S later (calling `during` meanwhile)."""
     assert wait_for(lambda: read_ledger_count(ledger) > 200 or procs["governor"].poll() is not None, 120,
                     every=0.05), "the mission never got under way"
@@ -77,7 +77,7 @@ def _pause_router_mid_mission(procs: dict[str, subprocess.Popen[bytes]], ledger:
     router = procs["router"]
     os.kill(router.pid, signal.SIGSTOP)
     try:
-        if callable(during):
+        if during is not None:
             during()
         wait_for(lambda: False, PAUSE_S, every=0.2)
     finally:

@@ -3,7 +3,8 @@ that reaches the router only through its own toxic proxy (forestboard.app.chaos.
 applied at their times by a nemesis thread (Jepsen's word), counted from the moment the first epoch opened.
 
 What it records, for the independent checker (forestboard.app.chaos.checker) and nothing else: the ledger, the
-schedule (JSON beside it), each process's exit code, and the wall times. Faults that end a process (kill) or
+schedule (JSON beside it), each process's exit code, each robot's replica head as it reported it when it stopped
+(`peer --head-out`, `head-ID.json`), and the wall times. Faults that end a process (kill) or
 stop one (pause) act on the process by its pid; faults on a link act on the proxy in front of it. A killed
 governor is restarted with `--resume`, a killed router on the same port, each after the fault's duration; a
 killed robot stays dead. The run is bounded: a mission still going `bound_s` after its first epoch is ended and
@@ -24,6 +25,8 @@ from pathlib import Path
 from forestboard.app.chaos.proxy import ToxicProxy
 from forestboard.app.chaos.schedule import Fault, Schedule
 
+ROBOT_EXIT_WAIT_S = 30.0  # how long robots may take to exit once the governor ended the mission
+
 
 @dataclass
 class Outcome:
@@ -33,6 +36,7 @@ class Outcome:
     exits: dict[str, int | None] = field(default_factory=dict)
     hung: bool = False
     wall_s: float = 0.0
+    robots_exit_s: dict[str, float] = field(default_factory=dict)  # after the governor ended, by robot
     actions_applied: int = 0  # fault starts and ends done before the mission ended
 
 
@@ -91,7 +95,7 @@ class Mission:
         self.start_governor()
         for r in self.robots:
             self._popen(r, ["peer", "--robot", r, "--keys", str(self.keys), "--connect", self.via(r),
-                            "--timeout", f"{robot_timeout_s:.0f}"])
+                            "--timeout", f"{robot_timeout_s:.0f}", "--head-out", str(self.out / f"head-{r}.json")])
 
     def begin(self, kind: str, target: str, fn: Callable[[], None]) -> Callable[[], None]:
         """`fn` as a fault's start: done only when no fault of that kind is under way on that target already."""
@@ -178,6 +182,18 @@ def _governor_done(m: Mission) -> bool:
     return g.poll() is not None and g.returncode == 0
 
 
+def _robots_exit(m: Mission, robots: tuple[str, ...], wait_s: float) -> dict[str, float]:
+    """Wait up to `wait_s` for the robots to exit; how long after the wait began each one did."""
+    t0 = time.monotonic()
+    took: dict[str, float] = {}
+    while len(took) < len(robots) and time.monotonic() - t0 < wait_s:
+        for r in robots:
+            if r not in took and m.procs[r].poll() is not None:
+                took[r] = round(time.monotonic() - t0, 2)
+        time.sleep(0.05)
+    return took
+
+
 def run_schedule(schedule: Schedule, keys: Path, out: Path, robots: tuple[str, ...], bound_s: float) -> Outcome:
     """Run one mission under `schedule`, its files in `out`; bounded by `bound_s` after the first epoch."""
     out.mkdir(parents=True, exist_ok=True)
@@ -203,12 +219,7 @@ def run_schedule(schedule: Schedule, keys: Path, out: Path, robots: tuple[str, .
         while not _governor_done(m) and time.monotonic() - t0 < bound_s:
             time.sleep(0.05)
         outcome.hung = not _governor_done(m)
-        for r in robots:
-            p = m.procs[r]
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                pass
+        outcome.robots_exit_s = _robots_exit(m, robots, ROBOT_EXIT_WAIT_S)
         outcome.exits = {name: p.poll() for name, p in m.procs.items()}
     finally:
         m.end()

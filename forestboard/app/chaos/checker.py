@@ -11,9 +11,9 @@ Properties (each violation names the schedule, the fault, the event and its seq 
 - lost-justified: every RobotLost names a robot a fault could really take away for longer than the grace
   (killed, or paused, cut or stalled at least the grace); a router or governor fault never justifies one;
 - lockstep: a run in which nobody was lost ends with the unfaulted run's head, byte for byte;
-- robots-exit: every robot no fault touched exited 0 when the mission ended.
-
-Not checked yet: robots' final replicas against the ledger (robots do not report their heads at exit)."""
+- robots-exit: every robot no fault touched exited 0 when the mission ended;
+- replica-prefix: every head a robot reported when it stopped (`head-ID.json`) is a prefix of the governor's
+  ledger: its count at most the ledger's, its hash the ledger's at that seq."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ from forestboard.app.chaos.campaign import Outcome
 from forestboard.app.chaos.schedule import Schedule
 
 GRACE_S = 2.0  # the governor's default --grace
-PROPERTIES = ("ended", "verifies", "audit", "lost-justified", "lockstep", "robots-exit")
+PROPERTIES = ("ended", "verifies", "audit", "lost-justified", "lockstep", "robots-exit", "replica-prefix")
 
 
 @dataclass(frozen=True)
@@ -123,17 +123,41 @@ def check(schedule: Schedule, index: int, outcome: Outcome, keys: Path, unfaulte
     for name, code in sorted(outcome.exits.items()):
         if name not in ("governor", "router") and name not in touched and code != 0:
             bad("robots-exit", f"robot {name} exited {code}", faults)
+    _check_replicas(outcome.ledger.parent, {seq: kind for seq, kind, _ev in evs}, ledger_hashes(outcome.ledger), faults,
+                    bad)
     return verdict
+
+
+def ledger_hashes(ledger: Path) -> dict[int, str]:
+    """seq → hash of every event of `ledger` ({} when it cannot be read)."""
+    from ledger import LedgerError, open_ledger
+
+    try:
+        store, _rec = open_ledger(ledger, "r")
+    except (LedgerError, OSError):
+        return {}
+    with store:
+        return {e.seq: e.hash for e in store.read(0, store.head().count)}
+
+
+def _check_replicas(where: Path, kinds: dict[int, str], hashes: dict[int, str], faults: str,
+                    bad: Callable[..., None]) -> None:
+    """Report every robot's replica head (head-ID.json in `where`) that is not a prefix of the ledger."""
+    for path in sorted(where.glob("head-*.json")):
+        head = json.loads(path.read_text())
+        count, robot = int(head["count"]), head["participant"]
+        if count == 0:
+            continue
+        if hashes.get(count - 1) != head["hash"]:
+            bad("replica-prefix", f"robot {robot}'s replica of {count} events ends in {head['hash'][:16]}, "
+                                  f"not the ledger's", faults, kinds.get(count - 1, "beyond the head"), count - 1)
 
 
 def _check_lockstep(evs: list[tuple[int, str, object]], ledger: Path, unfaulted: dict[int, str], faults: str,
                     bad: Callable[..., None]) -> None:
     """Report the first seq where the run's ledger leaves the unfaulted run's."""
-    from ledger import open_ledger
-
-    store, _rec = open_ledger(ledger, "r")
-    with store:
-        hashes = [(e.seq, e.kind, e.hash) for e in store.read(0, store.head().count)]
+    kinds = {seq: kind for seq, kind, _ev in evs}
+    hashes = [(seq, kinds[seq], h) for seq, h in sorted(ledger_hashes(ledger).items())]
     for seq, kind, h in hashes:
         if unfaulted.get(seq) != h:
             bad("lockstep", "the ledger leaves the unfaulted run's here", faults, kind, seq)
