@@ -96,3 +96,19 @@ def test_shrinking_keeps_only_the_faults_the_failure_needs(tmp_path: Path) -> No
 
     assert _shrink(sch, judge, tmp_path).faults == (culprit,)
     assert runs == [2, 1, 1]
+
+
+@pytest.mark.parametrize("argv,says", [
+    (("small", "--faults", "meteor"), "unknown kinds ['meteor']"),
+    (("small", "--schedules", "0"), "at least 1"),
+    ((), "name a SCENARIO"),
+    (("--replay", "no-such-schedule.json"), "not a schedule file"),
+])
+def test_bad_campaign_input_is_one_line_and_exit_2(argv: tuple[str, ...], says: str,
+                                                   capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    from forestboard.cli import main
+
+    assert main(["chaos", *argv, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert says in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
