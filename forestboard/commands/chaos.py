@@ -12,6 +12,7 @@ import argparse
 import json
 import time
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         description=(
             "Run --schedules missions of SCENARIO (router layout, keys, every participant behind its own TCP "
             "proxy on loopback), each under a fault schedule drawn from --campaign-seed + its index: kills, "
-            "pauses, link cuts, slow and stalled links of robots, the governor and the router. Each run is "
+            "pauses, link cuts, slow and stalled links of robots, the governor and the router, each starting "
+            "at a ledger seq between 5% and 75% of the unfaulted mission's length. Each run is "
             "judged from its ledger, its schedule and the exit codes alone. Exit 0 when no property was "
             "violated, 1 otherwise, 2 for bad input."
         ),
@@ -39,8 +41,6 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--schedules", type=int, default=3, metavar="K", help="how many schedules (default 3)")
     p.add_argument("--faults", default=",".join(KINDS), metavar="A,B,...",
                    help=f"the fault kinds to draw from (default {','.join(KINDS)})")
-    p.add_argument("--horizon", type=float, default=8.0, metavar="S",
-                   help="faults start within S seconds of the first epoch (default 8)")
     p.add_argument("--out", default="chaos-out", metavar="DIR", help="where the runs' files go (default chaos-out)")
     p.add_argument("--replay", metavar="FILE", help="run the schedule in FILE (a schedule.json) again")
     p.add_argument("--shrink", action="store_true",
@@ -50,22 +50,24 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.set_defaults(handler=_chaos)
 
 
-def _schedules(args: argparse.Namespace, robots: tuple[str, ...]) -> list[Any]:
+def _schedules(args: argparse.Namespace, robots: tuple[str, ...]) -> Callable[[int], list[Any]]:
+    """The schedules to run, checked now (UserError), made from the unfaulted run's ledger length later."""
     from forestboard.app.chaos.schedule import KINDS, generate_schedule, read_schedule
 
     if args.replay:
         try:
-            return [read_schedule(Path(args.replay))]
+            replayed = [read_schedule(Path(args.replay))]
         except ValueError as err:
             raise UserError(str(err)) from None
+        return lambda _events: replayed
     kinds = tuple(k for k in args.faults.split(",") if k)
     unknown = sorted(set(kinds) - set(KINDS))
     if unknown or not kinds:
         raise UserError(f"--faults: unknown kinds {unknown}; known: {', '.join(KINDS)}")
     if args.schedules < 1:
         raise UserError(f"--schedules must be at least 1, not {args.schedules}")
-    return [generate_schedule(args.scenario, args.seed, args.campaign_seed + i, robots, kinds, args.horizon)
-            for i in range(args.schedules)]
+    return lambda events: [generate_schedule(args.scenario, args.seed, args.campaign_seed + i, robots, kinds,
+                                             events) for i in range(args.schedules)]
 
 
 def _target(args: argparse.Namespace) -> tuple[str, int]:
@@ -86,7 +88,7 @@ def _chaos(args: argparse.Namespace) -> int:
 
     scenario, seed = _target(args)
     robots = tuple(sorted(r.id for r in scenario_or_error(scenario, seed, 0.0).robots))
-    schedules = _schedules(args, robots)
+    make_schedules = _schedules(args, robots)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     keys = out / "keys"
@@ -97,6 +99,7 @@ def _chaos(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     run_mission(scenario, seed, "ours", ledger=base)
     unfaulted = ledger_hashes(base)
+    schedules = make_schedules(len(unfaulted))
     rows: list[dict[str, Any]] = []
 
     def judge(sch: Any, where: Path) -> tuple[Any, Any]:
@@ -140,7 +143,7 @@ def _shrink(sch: Any, judge: Any, out: Path) -> Any:
 def _row(sch: Any, outcome: Any, verdict: Any) -> dict[str, Any]:
     m = verdict.metrics
     return {"schedule": sch.schedule_seed, "faults": [f.describe() for f in sch.faults],
-            "kinds": [f.kind for f in sch.faults], "actions": outcome.actions_applied,
+            "kinds": [f.kind for f in sch.faults], "applied": outcome.faults_applied,
             "completed": m.get("completed"),
             "executable": m.get("executable_nodes"), "lost": verdict.lost, "hung": outcome.hung,
             "wall_s": round(outcome.wall_s, 1), "robots_exit_s": outcome.robots_exit_s,

@@ -158,6 +158,13 @@ def _role_rule_ids(role: str, m: str) -> list[str]:
     return []
 
 
+# How soon a session whose link went tries to connect again: Zenoh's default waits 1 s, then 2 s, then 4 s
+# between attempts, so a link cut for 1 s could stay down 3 s — past the governor's 2 s grace — and a robot whose
+# Wi-Fi dropped for a second was declared lost. Measured through a toxic proxy: with this, a session is back
+# within 0.5 s of its link healing, whatever the outage's length.
+CONNECT_RETRY = {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 1.5}
+
+
 def participant_config(
     pid: str,
     *,
@@ -176,7 +183,7 @@ def participant_config(
         link["tx"] = {"lease": int(lease_ms)}
     config: dict[str, Any] = {
         "mode": mode,
-        "connect": {"endpoints": list(connect)},
+        "connect": {"endpoints": list(connect), "retry": dict(CONNECT_RETRY)},
         "listen": {"endpoints": list(listen)},
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
         "transport": {"link": link},

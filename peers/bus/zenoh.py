@@ -9,6 +9,8 @@ Why each choice (each avoids a Zenoh trap that was reproduced):
   (or router's) rules by connecting directly.
 - Zenoh silently ignores unknown keys in some sections, so `zenoh_config` reads every value back with
   `get_json` after inserting it and raises if it does not come back as written; the tests read them back again.
+- `connect/retry` is `peers.bus.acl.CONNECT_RETRY` (at most 0.5 s between attempts) in every config: Zenoh's
+  default backoff (1, 2, 4 s) kept a link cut for a second down past the governor's grace.
 - `transport/link/tx/lease` is exposed as `lease_ms`: the default 10 s lease means a frozen (not killed) peer's
   token lingers ≈9.5 s; robots use ≈1000 ms. A SIGKILLed peer's token vanishes at once either way (socket close).
 - `publish` uses one declared publisher per key, cached, with `CongestionControl.BLOCK` and `Reliability.RELIABLE`.
@@ -55,6 +57,7 @@ from typing import Any, Literal
 
 import zenoh
 
+from peers.bus.acl import CONNECT_RETRY
 from peers.errors import BusUnavailable, ConfigError
 
 Mode = Literal["peer", "client", "router"]
@@ -101,6 +104,7 @@ def zenoh_config(
     _set(config, "scouting/gossip/enabled", False)
     _set(config, "listen/endpoints", list(listen or []))
     _set(config, "connect/endpoints", list(connect or []))
+    _set(config, "connect/retry", dict(CONNECT_RETRY))
     if lease_ms is not None:
         _set(config, "transport/link/tx/lease", int(lease_ms))
     return config

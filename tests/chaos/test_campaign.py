@@ -20,9 +20,10 @@ ROBOTS = ("r01", "r02", "r03", "r04", "r05", "r06")
 
 
 def test_a_schedule_is_a_pure_function_of_its_seed_and_round_trips_through_its_file(tmp_path: Path) -> None:
-    made = [generate_schedule("small", 42, s, ROBOTS) for s in range(40)]
-    assert made == [generate_schedule("small", 42, s, ROBOTS) for s in range(40)]
+    made = [generate_schedule("small", 42, s, ROBOTS, events=3165) for s in range(40)]
+    assert made == [generate_schedule("small", 42, s, ROBOTS, events=3165) for s in range(40)]
     assert all(1 <= len(s.faults) <= 4 for s in made)
+    assert all(158 <= f.at_seq <= 2373 for s in made for f in s.faults)
     assert {f.kind for s in made for f in s.faults} == set(KINDS)
     assert all(sum(f.kind == "kill" and f.target in ROBOTS for f in s.faults) <= 1 for s in made)
     for i, s in enumerate(made[:5]):
@@ -35,7 +36,7 @@ def test_a_schedule_is_a_pure_function_of_its_seed_and_round_trips_through_its_f
 def test_a_file_that_is_not_a_schedule_is_refused_in_one_line(tmp_path: Path) -> None:
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"scenario": "small", "seed": 42, "schedule_seed": 0,
-                               "faults": [{"kind": "meteor", "target": "r01", "start_s": 1, "duration_s": 1}]}))
+                               "faults": [{"kind": "meteor", "target": "r01", "at_seq": 1, "duration_s": 1}]}))
     with pytest.raises(ValueError, match="unknown fault kinds"):
         read_schedule(bad)
 
@@ -45,7 +46,7 @@ def test_the_checker_names_the_property_the_schedule_the_fault_and_the_seq(tmp_p
 
     ledger = tmp_path / "run.mcap"
     run_mission("small", 42, "ours", ledger=ledger, secure=False)
-    schedule = Schedule("small", 42, 5, (Fault("slow", "r02", 1.0, 2.0, 0.1, 50_000.0),))
+    schedule = Schedule("small", 42, 5, (Fault("slow", "r02", 100, 2.0, 0.1, 50_000.0),))
     outcome = Outcome(ledger=ledger, exits={"governor": 0, "router": None, "r01": 0, "r03": 1})
     other = {0: "0" * 64}
     hashes = ledger_hashes(ledger)
@@ -67,9 +68,9 @@ def test_the_checker_names_the_property_the_schedule_the_fault_and_the_seq(tmp_p
 @pytest.mark.timeout(300)
 def test_a_short_campaign_on_small_holds_every_property(tmp_path: Path) -> None:
     schedule = Schedule("small", 42, 900, (
-        Fault("pause", "router", 1.0, 12.0),
-        Fault("partition", "r02", 2.0, 1.0),
-        Fault("slow", "governor", 4.0, 3.0, 0.05, 200_000.0),
+        Fault("pause", "router", 300, 12.0),
+        Fault("partition", "r02", 600, 1.0),
+        Fault("slow", "governor", 900, 3.0, 0.05, 200_000.0),
     ))
     schedule.write(tmp_path / "schedule.json")
     done = subprocess.run([sys.executable, "-m", "forestboard", "chaos", "--replay", str(tmp_path / "schedule.json"),
@@ -77,7 +78,7 @@ def test_a_short_campaign_on_small_holds_every_property(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stdout[-1500:] + done.stderr[-800:]
     result = json.loads(done.stdout)
     row = result["schedules"][0]
-    assert row["violations"] == [] and row["lost"] == [] and row["actions"] == 6
+    assert row["violations"] == [] and row["lost"] == [] and row["applied"] == 3
     assert result["summary"]["properties_held"] == dict.fromkeys(PROPERTIES, 1)
     assert (tmp_path / "out" / "schedule-900" / "schedule.json").is_file()
     assert len(list((tmp_path / "out" / "schedule-900").glob("head-r0*.json"))) == 6
@@ -86,8 +87,8 @@ def test_a_short_campaign_on_small_holds_every_property(tmp_path: Path) -> None:
 def test_shrinking_keeps_only_the_faults_the_failure_needs(tmp_path: Path) -> None:
     from forestboard.commands.chaos import _shrink
 
-    culprit = Fault("pause", "router", 2.0, 15.0)
-    sch = Schedule("small", 42, 3, (Fault("slow", "r01", 1.0, 2.0, 0.1, 1e5), culprit, Fault("kill", "r02", 3.0, 1.0)))
+    culprit = Fault("pause", "router", 200, 15.0)
+    sch = Schedule("small", 42, 3, (Fault("slow", "r01", 100, 2.0, 0.1, 1e5), culprit, Fault("kill", "r02", 300, 1.0)))
     runs: list[int] = []
 
     def judge(s: Schedule, _where: Path) -> tuple[None, Any]:

@@ -1,13 +1,15 @@
 """One fault schedule against one live mission: the router layout with keys, every participant a real process
 that reaches the router only through its own toxic proxy (forestboard.app.chaos.proxy), and the schedule's faults
-applied at their times by a nemesis thread (Jepsen's word), counted from the moment the first epoch opened.
+applied by a nemesis loop (Jepsen's word): each fault starts when the ledger reaches its seq — a point in the
+mission's progress, the same in every run of a lockstep mission whatever the machine's load — and ends its
+duration (wall seconds: leases and grace periods are wall time) later.
 
 What it records, for the independent checker (forestboard.app.chaos.checker) and nothing else: the ledger, the
 schedule (JSON beside it), each process's exit code, each robot's replica head as it reported it when it stopped
 (`peer --head-out`, `head-ID.json`), and the wall times. Faults that end a process (kill) or
 stop one (pause) act on the process by its pid; faults on a link act on the proxy in front of it. A killed
 governor is restarted with `--resume`, a killed router on the same port, each after the fault's duration; a
-killed robot stays dead. The run is bounded: a mission still going `bound_s` after its first epoch is ended and
+killed robot stays dead. The run is bounded: a mission still going `bound_s` after it started is ended and
 recorded as hung. Every process and proxy it started is ended by pid (or closed) when the run ends."""
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ class Outcome:
     hung: bool = False
     wall_s: float = 0.0
     robots_exit_s: dict[str, float] = field(default_factory=dict)  # after the governor ended, by robot
-    actions_applied: int = 0  # fault starts and ends done before the mission ended
+    faults_applied: int = 0  # faults started before the mission ended
 
 
 def free_port() -> int:
@@ -142,13 +144,12 @@ class Mission:
             proxy.close()
 
 
-def actions(m: Mission, f: Fault) -> list[tuple[float, Callable[[], None]]]:
-    """The (time, action) pairs of one fault: its start and its end. Overlapping faults of one kind on one
-    target nest: the first to start does it, the last to end undoes it."""
-    end = f.start_s + f.duration_s
+def actions(m: Mission, f: Fault) -> tuple[Callable[[], None], Callable[[], None] | None]:
+    """One fault's start and end (None: a killed robot stays dead). Overlapping faults of one kind on one target
+    nest: the first to start does it, the last to end undoes it."""
     if f.kind == "kill":
-        kill = [(f.start_s, lambda: m.signal(f.target, signal.SIGKILL))]
-        return kill if f.target not in ("governor", "router") else [*kill, (end, lambda: m.restart(f.target))]
+        kill = lambda: m.signal(f.target, signal.SIGKILL)  # noqa: E731
+        return kill, (lambda: m.restart(f.target)) if f.target in ("governor", "router") else None
     if f.kind == "pause":
         do, undo = (lambda: m.signal(f.target, signal.SIGSTOP)), (lambda: m.signal(f.target, signal.SIGCONT))
     elif f.kind == "partition":
@@ -158,23 +159,18 @@ def actions(m: Mission, f: Fault) -> list[tuple[float, Callable[[], None]]]:
     else:
         do = lambda: m.proxies[f.target].set(latency_s=f.latency_s, bandwidth=f.bandwidth)  # noqa: E731
         undo = lambda: m.proxies[f.target].set(latency_s=0.0, unlimited=True)  # noqa: E731
-    return [(f.start_s, m.begin(f.kind, f.target, do)), (end, m.finish(f.kind, f.target, undo))]
+    return m.begin(f.kind, f.target, do), m.finish(f.kind, f.target, undo)
 
 
-def _first_epoch_open(m: Mission, timeout: float) -> bool:
+def _ledger_count(m: Mission) -> int:
     from ledger import LedgerError, open_ledger
 
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            store, _rec = open_ledger(m.ledger, "r")
-            with store:
-                if store.head().count > 1:
-                    return True
-        except (LedgerError, OSError):
-            pass
-        time.sleep(0.05)
-    return False
+    try:
+        store, _rec = open_ledger(m.ledger, "r")
+    except (LedgerError, OSError):
+        return 0
+    with store:
+        return store.head().count
 
 
 def _governor_done(m: Mission) -> bool:
@@ -195,33 +191,39 @@ def _robots_exit(m: Mission, robots: tuple[str, ...], wait_s: float) -> dict[str
 
 
 def run_schedule(schedule: Schedule, keys: Path, out: Path, robots: tuple[str, ...], bound_s: float) -> Outcome:
-    """Run one mission under `schedule`, its files in `out`; bounded by `bound_s` after the first epoch."""
+    """Run one mission under `schedule`, its files in `out`; ended as hung `bound_s` after it started."""
     out.mkdir(parents=True, exist_ok=True)
     schedule.write(out / "schedule.json")
     m = Mission(schedule, keys, out, robots)
     outcome = Outcome(ledger=m.ledger)
-    t_start = time.monotonic()
+    t0 = time.monotonic()
     try:
         m.start(robot_timeout_s=bound_s + 120)
-        if not _first_epoch_open(m, 120):
-            outcome.hung = True
-            return outcome
-        t0 = time.monotonic()
-        todo = sorted(((t, i, fn) for i, f in enumerate(schedule.faults) for t, fn in actions(m, f)),
-                      key=lambda a: (a[0], a[1]))
-        for t, _i, fn in todo:
-            while time.monotonic() - t0 < t and not _governor_done(m):
-                time.sleep(0.02)
-            if _governor_done(m):
-                break
-            fn()
-            outcome.actions_applied += 1
-        while not _governor_done(m) and time.monotonic() - t0 < bound_s:
-            time.sleep(0.05)
+        _nemesis(m, schedule, outcome, t0 + bound_s)
         outcome.hung = not _governor_done(m)
         outcome.robots_exit_s = _robots_exit(m, robots, ROBOT_EXIT_WAIT_S)
         outcome.exits = {name: p.poll() for name, p in m.procs.items()}
     finally:
         m.end()
-        outcome.wall_s = time.monotonic() - t_start
+        outcome.wall_s = time.monotonic() - t0
     return outcome
+
+
+def _nemesis(m: Mission, schedule: Schedule, outcome: Outcome, deadline: float) -> None:
+    """Start each fault when the ledger reaches its seq, end it its duration later, until the mission ends (or
+    `deadline`); faults whose seq the mission never reached are not applied."""
+    starts = sorted((f.at_seq, i) for i, f in enumerate(schedule.faults))
+    ends: list[tuple[float, int, Callable[[], None]]] = []
+    while not _governor_done(m) and time.monotonic() < deadline:
+        count = _ledger_count(m) if starts else 0
+        while starts and starts[0][0] <= count:
+            i = starts.pop(0)[1]
+            begin, finish = actions(m, schedule.faults[i])
+            begin()
+            outcome.faults_applied += 1
+            if finish is not None:
+                ends.append((time.monotonic() + schedule.faults[i].duration_s, i, finish))
+        ends.sort(key=lambda e: (e[0], e[1]))
+        while ends and ends[0][0] <= time.monotonic():
+            ends.pop(0)[2]()
+        time.sleep(0.1)

@@ -2,7 +2,9 @@
 failing run is re-run exactly from its file (FoundationDB's and TigerBeetle's rule: a failure is its seed).
 
 A schedule holds 1–4 faults, which may overlap. Each names its kind, its target (a robot id, "governor" or
-"router"), its start after the mission's first epoch opened and its duration, all in seconds:
+"router"), the ledger seq at which it starts — a point in the mission's progress, not a time, so a schedule hits
+the same moment of a lockstep mission on a fast machine and on a loaded one — and its duration in seconds (the
+leases and grace periods it plays against are wall time):
 
 - kill: SIGKILL. A robot stays dead (it must be lost and its work repaired); the governor is restarted with
   `--resume` after the duration; the router is restarted on the same port after the duration.
@@ -32,18 +34,18 @@ TARGETS_OF = {
 
 @dataclass(frozen=True)
 class Fault:
-    """One fault: `kind` done to `target` from `start_s` for `duration_s` (seconds after the first epoch)."""
+    """One fault: `kind` done to `target` once the ledger holds `at_seq` events, for `duration_s` seconds."""
 
     kind: str
     target: str
-    start_s: float
+    at_seq: int
     duration_s: float
     latency_s: float = 0.0  # slow only
     bandwidth: float = 0.0  # slow only, bytes per second
 
     def describe(self) -> str:
-        """One short line, e.g. `pause router 3.0+15.0s`."""
-        return f"{self.kind} {self.target} {self.start_s:.1f}+{self.duration_s:.1f}s"
+        """One short line, e.g. `pause router @1200 15.0s`."""
+        return f"{self.kind} {self.target} @{self.at_seq} {self.duration_s:.1f}s"
 
 
 @dataclass(frozen=True)
@@ -79,9 +81,10 @@ def read_schedule(path: Path) -> Schedule:
 
 
 def generate_schedule(scenario: str, seed: int, schedule_seed: int, robots: tuple[str, ...],
-                      kinds: tuple[str, ...] = KINDS, horizon_s: float = 20.0) -> Schedule:
-    """1–4 faults of `kinds` drawn from `schedule_seed`, each starting within `horizon_s` of the first epoch. At
-    most one kill of a robot per schedule, so a schedule never kills the whole team."""
+                      kinds: tuple[str, ...] = KINDS, events: int = 3000) -> Schedule:
+    """1–4 faults of `kinds` drawn from `schedule_seed`, each starting between 5% and 75% of `events` (the
+    unfaulted mission's ledger length). At most one kill of a robot per schedule, so a schedule never kills the
+    whole team."""
     rng = random.Random(f"{scenario}:{seed}:{schedule_seed}")
     faults: list[Fault] = []
     killed_robot = False
@@ -93,11 +96,11 @@ def generate_schedule(scenario: str, seed: int, schedule_seed: int, robots: tupl
                 role = "governor"
             killed_robot = True
         target = rng.choice(robots) if role == "robot" else role
-        start = round(rng.uniform(0.5, horizon_s), 1)
+        at = rng.randint(max(2, events // 20), max(2, events * 3 // 4))
         duration = round(rng.choice((rng.uniform(1.0, 5.0), rng.uniform(5.0, 16.0))), 1)
         slow = kind == "slow"
-        faults.append(Fault(kind=kind, target=target, start_s=start, duration_s=duration,
+        faults.append(Fault(kind=kind, target=target, at_seq=at, duration_s=duration,
                             latency_s=round(rng.uniform(0.05, 0.4), 3) if slow else 0.0,
                             bandwidth=float(rng.choice((50_000, 200_000, 1_000_000))) if slow else 0.0))
-    faults.sort(key=lambda f: (f.start_s, f.kind, f.target))
+    faults.sort(key=lambda f: (f.at_seq, f.kind, f.target))
     return Schedule(scenario=scenario, seed=seed, schedule_seed=schedule_seed, faults=tuple(faults))
