@@ -22,6 +22,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 from forestboard.app.chaos.proxy import ToxicProxy
@@ -148,17 +149,21 @@ def actions(m: Mission, f: Fault) -> tuple[Callable[[], None], Callable[[], None
     """One fault's start and end (None: a killed robot stays dead). Overlapping faults of one kind on one target
     nest: the first to start does it, the last to end undoes it."""
     if f.kind == "kill":
-        kill = lambda: m.signal(f.target, signal.SIGKILL)  # noqa: E731
-        return kill, (lambda: m.restart(f.target)) if f.target in ("governor", "router") else None
+        kill = partial(m.signal, f.target, signal.SIGKILL)
+        return kill, partial(m.restart, f.target) if f.target in ("governor", "router") else None
+    do: Callable[[], None]
+    undo: Callable[[], None]
     if f.kind == "pause":
-        do, undo = (lambda: m.signal(f.target, signal.SIGSTOP)), (lambda: m.signal(f.target, signal.SIGCONT))
-    elif f.kind == "partition":
-        do, undo = m.proxies[f.target].down, m.proxies[f.target].up
-    elif f.kind == "stall":
-        do, undo = (lambda: m.proxies[f.target].set(stalled=True)), (lambda: m.proxies[f.target].set(stalled=False))
+        do, undo = partial(m.signal, f.target, signal.SIGSTOP), partial(m.signal, f.target, signal.SIGCONT)
     else:
-        do = lambda: m.proxies[f.target].set(latency_s=f.latency_s, bandwidth=f.bandwidth)  # noqa: E731
-        undo = lambda: m.proxies[f.target].set(latency_s=0.0, unlimited=True)  # noqa: E731
+        proxy = m.proxies[f.target]
+        pairs: dict[str, tuple[Callable[[], None], Callable[[], None]]] = {
+            "partition": (proxy.down, proxy.up),
+            "stall": (partial(proxy.set, stalled=True), partial(proxy.set, stalled=False)),
+            "slow": (partial(proxy.set, latency_s=f.latency_s, bandwidth=f.bandwidth),
+                     partial(proxy.set, latency_s=0.0, unlimited=True)),
+        }
+        do, undo = pairs[f.kind]
     return m.begin(f.kind, f.target, do), m.finish(f.kind, f.target, undo)
 
 
