@@ -157,13 +157,15 @@ def _line(r: dict[str, Any]) -> str:
     if "shrunk" in r:
         verdict += f"  (smallest failing: {'; '.join(r['shrunk'])})"
     return (f"schedule {r['schedule']:3d}  completed {r['completed']}/{r['executable']}  lost {lost:8s}  "
-            f"wall {r['wall_s']:6.1f} s  [{'; '.join(r['faults'])}]  {verdict}")
+            f"wall {r['wall_s']:6.1f} s  faults {r['applied']}/{len(r['faults'])} applied  "
+            f"[{'; '.join(r['faults'])}]  {verdict}")
 
 
 def _summary(rows: list[dict[str, Any]], properties: tuple[str, ...], wall: float) -> dict[str, Any]:
     kinds = Counter(k for r in rows for k in r["kinds"])
+    applied = sum(r["applied"] for r in rows)
     failed = Counter(p for r in rows for p in r["failed_properties"])
-    return {"schedules": len(rows), "faults_by_kind": dict(sorted(kinds.items())),
+    return {"schedules": len(rows), "faults_by_kind": dict(sorted(kinds.items())), "faults_applied": applied,
             "properties_held": {p: len(rows) - failed.get(p, 0) for p in properties},
             "violations": sum(len(r["violations"]) for r in rows), "wall_s": round(wall, 1)}
 
@@ -171,5 +173,6 @@ def _summary(rows: list[dict[str, Any]], properties: tuple[str, ...], wall: floa
 def _summary_lines(s: dict[str, Any]) -> list[str]:
     held = "  ".join(f"{p} {n}/{s['schedules']}" for p, n in s["properties_held"].items())
     kinds = ", ".join(f"{k} {n}" for k, n in s["faults_by_kind"].items())
-    return [f"schedules   {s['schedules']} in {s['wall_s']} s", f"faults      {kinds}", f"held        {held}",
+    return [f"schedules   {s['schedules']} in {s['wall_s']} s",
+            f"faults      {kinds} ({s['faults_applied']} applied before their mission ended)", f"held        {held}",
             f"violations  {s['violations']}"]
