@@ -60,20 +60,25 @@ def join_bus(pid: str, *, keys: str | None, connect: str | None, client: bool, t
         raise UserError(str(err)) from None
 
 
-def timing_path(text: str | None) -> Path | None:
-    """The --timing-out FILE, its folder checked (UserError) before the participant joins."""
+def timing_path(text: str | None, flag: str = "--timing-out") -> Path | None:
+    """The FILE of `flag` (--timing-out, --head-out), its folder checked (UserError) before the participant joins."""
     if not text:
         return None
     path = Path(text)
     if not path.parent.is_dir():
-        raise UserError(f"--timing-out {path}: no such folder {path.parent}")
+        raise UserError(f"{flag} {path}: no such folder {path.parent}")
     return path
 
 
 def write_timing(path: Path | None, participant: str, seconds: float) -> None:
     """Write the participant's proposal time to `path` whole (a reader never sees half a file)."""
+    write_json(path, {"participant": participant, "proposal_time_s": seconds})
+
+
+def write_json(path: Path | None, data: dict[str, Any]) -> None:
+    """Write `data` as JSON to `path` whole (a reader never sees half a file); nothing when `path` is None."""
     if path is None:
         return
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps({"participant": participant, "proposal_time_s": seconds}))
+    tmp.write_text(json.dumps(data))
     tmp.replace(path)

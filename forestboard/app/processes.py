@@ -11,7 +11,7 @@ from __future__ import annotations
 import sys
 import time
 
-from forestboard.app.joining import check_endpoint, join_bus, timing_path, write_timing
+from forestboard.app.joining import check_endpoint, join_bus, timing_path, write_json, write_timing
 from forestboard.app.keydir import keyed_bus_or_error, read_manifest
 from forestboard.errors import UserError
 from peers.bus.zenoh import run_router
@@ -24,11 +24,12 @@ ROUTER_EP = "tcp/0.0.0.0:7447"
 
 
 def run_peer(robot: str, *, keys: str | None, connect: str | None, client: bool, mission: str | None,
-             timeout: float | None, timing_out: str | None) -> int:
+             timeout: float | None, timing_out: str | None, head_out: str | None = None) -> int:
     """Run robot `robot` as a peer of its mission; the exit code (UserError for what fails before it takes
     part)."""
     deadline = None if timeout is None else time.monotonic() + timeout
     timing = timing_path(timing_out)
+    head_path = timing_path(head_out, "--head-out")
     bus, mission, expr, verifier = join_bus(robot, keys=keys, connect=connect, client=client, timeout=timeout,
                                             mission=mission)
 
@@ -42,6 +43,7 @@ def run_peer(robot: str, *, keys: str | None, connect: str | None, client: bool,
         code = runner.run(None if deadline is None else left(0.0))
         if runner.peer is not None:
             write_timing(timing, robot, runner.peer.t_bids)
+        write_json(head_path, {"participant": robot, "count": runner.head[0], "hash": runner.head[1]})
         return code
     except PeerError as err:
         raise UserError(str(err)) from None

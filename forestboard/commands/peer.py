@@ -29,6 +29,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="give up after S seconds in all: connecting, finding the mission, catching up and taking "
                         "part (exit 1 once it takes part, else one line and exit 2)")
     p.add_argument("--timing-out", metavar="FILE", help=TIMING_HELP.format(what="this robot's bid-planning time"))
+    p.add_argument("--head-out", metavar="FILE",
+                   help="when the robot stops taking part, write its replica's head to FILE as JSON "
+                        "({\"participant\": ID, \"count\": N, \"hash\": H}), for a checker that compares "
+                        "replicas with the governor's ledger; FILE's folder must exist")
     p.set_defaults(handler=_peer)
 
 
@@ -36,4 +40,4 @@ def _peer(args: argparse.Namespace) -> int:
     from forestboard.app.processes import run_peer
 
     return run_peer(args.robot, keys=args.keys, connect=args.connect, client=args.client, mission=args.mission,
-                    timeout=args.timeout, timing_out=args.timing_out)
+                    timeout=args.timeout, timing_out=args.timing_out, head_out=args.head_out)
