@@ -48,11 +48,13 @@ class ProposalMessage(msgspec.Struct, frozen=True, kw_only=True):
 
 
 class AgentSaid(msgspec.Struct, frozen=True, kw_only=True):
-    """What a model-backed source was told and said for an epoch: the digest of the view it was handed, the raw
+    """What a model-backed source was told and said for an epoch: the ledger version and the digest of the view it
+    was handed (the governor rebuilds that view and refuses the answer as `view-mismatch` when they differ), the raw
     response text (the governor records at most `events.RESPONSE_CAP` characters of it) and how the source's
     client read it (`outcome`: "ok", "not-json", "schema", "oversize", "http-error", "timeout", "error";
     `detail`: one line on why)."""
 
+    version: int
     view_digest: str
     response: str = ""
     outcome: str = "ok"

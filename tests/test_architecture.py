@@ -34,6 +34,7 @@ ALLOWED: dict[str, tuple[str, ...]] = {
         "governor.proposals",
         "governor.derive.scope",  # the repair scope a repair source reads
         "governor.derive.cost",  # the one pricing rule (B(C, v), interval, ticks) every proposal source shares
+        "governor.derive.agent_view",  # the view an agent is shown, which the governor rebuilds to check it
         "governor.state.state",  # the State the decision cycle hands a proposal source; never a robot's (see below)
         "governor.state.belief",  # the one terrain update rule: a robot folds the measurements it bids on
         "governor.fold.evolve",  # an agent folds its verified replica into the State it reasons over (peers/sources/agent.py)

@@ -4,7 +4,9 @@ it can be made.
 On arrival (the governor service calls these as bytes come off the bus, before the lockstep barrier counts an
 answer): the key names the sender, so a bid or proposal claiming another source is spoofed (`forged_bids`,
 `proposal_refusal`, `answer_proposals`), and a report, proposal or declared source's answer for another epoch than
-the open one is stale (`stale_report`, `proposal_refusal`, `answer_refusal`). Such refusals are recorded first in the epoch, and a refused report is no answer.
+the open one is stale (`stale_report`, `proposal_refusal`, `answer_refusal`), and an agent's answer whose view is
+not the one the governor rebuilds from its own State at the epoch's opening is a `view-mismatch` (`view_refusal`):
+what the ledger says the agent was shown is checked, never the agent's word. Such refusals are recorded first in the epoch, and a refused report is no answer.
 
 On recording (the decision cycle, in canonical order, robot id): a report is refused as a whole when its feedback
 names another robot, comes from an unknown or lost robot, is about another epoch than the report, or carries
@@ -25,6 +27,7 @@ import math
 import msgspec
 
 from governor.cycle.constraints import admit_hazard
+from governor.derive.agent_view import agent_view, view_digest
 from governor.cycle.epoch import Epoch
 from governor.cycle.owners import OwnerIndex
 from governor.cycle.policy import BlackboardMode, ForestMode, Policy
@@ -89,6 +92,17 @@ def answer_proposals(source: str, answer: SourceAnswer) -> tuple[list[Proposal],
         else:
             refused.append(why)
     return kept, refused
+
+
+def view_refusal(state: State, frontier: tuple[str, ...], source: str, said: AgentSaid) -> str | None:
+    """On arrival: why what an agent says it was shown is not the view of `state` (the epoch's opening, whose
+    EpochStarted offered `frontier`) for `source`, or None. A view of another version is stale."""
+    if said.version != state.version:
+        return (f"view-mismatch: view stated at version {said.version}, the epoch opened at version "
+                f"{state.version}")
+    if said.view_digest != view_digest(agent_view(state, source, frontier)):
+        return f"view-mismatch: the digest is not that of the view at version {state.version}"
+    return None
 
 
 def agent_answered(source: str, epoch: int, said: AgentSaid, proposals: list[Proposal]) -> AgentAnswered:

@@ -4,7 +4,9 @@ writer last saw, fold into the live state with the same `evolve` replay uses, an
 An event is folded *before* it is appended, so an event that does not apply never reaches the ledger; it is
 appended before the live state advances, so a crash between the two loses nothing that was acknowledged. The
 store is handed in (memory or MCAP file): the governor core never opens a file or reads a clock itself;
-`log_time` comes from simulation ticks, which keeps ledgers byte-identical across runs.
+`log_time` comes from simulation ticks, which keeps ledgers byte-identical across runs. The frontier the open
+epoch offered is read back from its EpochStarted (`opening_frontier`) rather than kept beside the state, so a
+resumed journal knows it too.
 
 `ledger_schema()` is the JSON schema a ledger file's event channel carries so other tools see every event kind's
 real fields: generated from the event Structs by `msgspec.json.schema`, handed to the store when the file is created
@@ -18,7 +20,7 @@ import msgspec
 
 from governor.codec import canonical
 from governor.errors import VersionMismatch
-from governor.events import AnyEvent, Event, event_kind
+from governor.events import AnyEvent, EpochStarted, Event, decode_event, event_kind
 from governor.fold.draft import Draft
 from governor.fold.evolve import apply, initial_state
 from governor.state.state import State, state_bytes, state_digest
@@ -33,6 +35,7 @@ class Journal:
         self.state = state if state is not None else initial_state()
         self.head = store.head().hash
         self.snapshot_every = snapshot_every
+        self._opening: tuple[int, tuple[str, ...]] = (-1, ())  # (epoch version, its EpochStarted's frontier)
         if self.state.version != store.head().count:
             raise VersionMismatch("state", store.head().count, self.state.version)
 
@@ -60,6 +63,15 @@ class Journal:
         if every > 0 and state_after.version // every > old_version // every:
             self.snapshot()
         return sealed
+
+    def opening_frontier(self) -> tuple[str, ...]:
+        """The frontier the open epoch's EpochStarted offered (read from the store once per epoch)."""
+        at = self.state.clock.epoch_version
+        if self._opening[0] != at:
+            envs = list(self.store.read(at - 1, at)) if at > 0 else []
+            opening = decode_event(bytes(envs[0].payload)) if envs else None
+            self._opening = (at, opening.frontier if isinstance(opening, EpochStarted) else ())
+        return self._opening[1]
 
     def snapshot(self) -> Snapshot:
         """Store a snapshot of the current state."""

@@ -11,8 +11,9 @@ proposals by id), appends its events as one batch and publishes them. The ledger
 one SourceAnswer on its proposal key, possibly empty; a source gone past the grace is not waited for, recorded
 once as an InputRejected ("missing: ...") until its token returns. An agent's answer also carries what its
 model said; that is recorded as an AgentAnswered event (response cut to its cap), after the epoch's rejections,
-sorted by source. Other participants' ProposalMessages are taken
-when they arrive in time. Realtime: the service waits a fixed wall time per epoch and takes whatever arrived; its
+sorted by source, once the view it says it was shown is the one the service rebuilds at the epoch's opening
+(a different one refuses the answer whole: view-mismatch). Other participants' ProposalMessages are taken when
+they arrive in time. Realtime: the service waits a fixed wall time per epoch and takes whatever arrived; its
 ledger still replays exactly, because the ledger is the record.
 
 Inputs are bytes from outside: identity comes from the key they arrived on. Anything undecodable or conflicting,
@@ -371,12 +372,15 @@ class GovernorService:
         if not self._first_for_epoch(inbox, inbox.answers, source, "proposal", payload,
                                      intake.answer_refusal(source, answer, epoch), answer.epoch > epoch, "answer"):
             return
-        kept, refused = intake.answer_proposals(source, answer)
+        said = answer.said if answer.said is not msgspec.UNSET else None
+        mismatch = (None if said is None
+                    else intake.view_refusal(self.journal.state, self.journal.opening_frontier(), source, said))
+        kept, refused = ([], [mismatch]) if mismatch else intake.answer_proposals(source, answer)
         for why in refused:
             self._reject(inbox, source, "proposal", why)
         inbox.proposals += kept
-        if answer.said is not msgspec.UNSET:
-            inbox.said[source] = intake.agent_answered(source, epoch, answer.said, kept)
+        if said is not None and not mismatch:
+            inbox.said[source] = intake.agent_answered(source, epoch, said, kept)
 
     def _progress(self, lost: tuple[str, ...]) -> Progress:
         s = self.journal.state

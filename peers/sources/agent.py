@@ -4,10 +4,12 @@ planner) that reads the mission state each epoch and proposes, and whose every w
 The client joins a mission like any declared source (peers/sources/source.py: a verified replica through the shared
 follower, the liveliness token, one answer per epoch, kept per epoch so a re-announced epoch gets the same
 answer), folds the replica with `governor.fold.evolve` into the mission State, and at each epoch builds the **view**
-(`build_view`, documented there) its backend reasons over. The backend answers with text; the client reads it
-(`read_reply`) into typed proposals and sends them with what the model said (messages.AgentSaid: the view's
-digest, the response text, the outcome of reading it), which the governor records as an AgentAnswered event
-before the proposals' verdicts. Replay and audit read that record; they never ask the model again.
+(`governor.derive.agent_view`, documented there) its backend reasons over. The backend answers with text; the
+client reads it (`read_reply`) into typed proposals and sends them with what the model said (messages.AgentSaid: the ledger
+version the view was built from, the view's digest, the response text, the outcome of reading it), which the
+governor checks against the view it rebuilds itself and records as an AgentAnswered event before the proposals'
+verdicts (a view that is not the governor's is a `view-mismatch` rejection instead). Replay and audit read that
+record; they never ask the model again.
 
 Reading a reply is strict and never raises: a reply longer than `max_reply` characters is "oversize", text that
 is no JSON is "not-json", an item that is no Proposal is dropped and the outcome is "schema"; a backend that
@@ -25,7 +27,6 @@ the agent's share of a mission's proposal time, reported beside the decision tim
 
 from __future__ import annotations
 
-import hashlib
 import re
 import time
 from collections.abc import Callable
@@ -34,13 +35,13 @@ from typing import Any, Protocol
 
 import msgspec
 
+from governor.derive.agent_view import agent_view, view_digest
 from governor.events import RESPONSE_CAP, Event
 from governor.fold.evolve import fold, initial_state
 from governor.messages import AgentSaid
 from governor.proposals import Proposal, delta_nodes
 from governor.state.state import State
 from ledger.trust import SealVerifier
-from peers.sources.agent_view import build_view
 from peers.bus import Bus
 from peers.sources.source import Answer, SourceRunner, SourceView
 
@@ -48,7 +49,7 @@ MAX_REPLY = 65536  # characters of a reply the client reads at all; a longer one
 MAX_PROPOSALS = 16  # proposals taken from one reply (the rest are dropped and noted)
 
 __all__ = ["MAX_PROPOSALS", "MAX_REPLY", "AgentClient", "Backend", "Prompt", "Reply", "read_reply",
-           "reply_schema", "view_digest"]
+           "reply_schema"]
 
 
 class ReplySchema(msgspec.Struct, kw_only=True):
@@ -87,11 +88,6 @@ class Backend(Protocol):
     name: str
 
     def ask(self, prompt: Prompt) -> Reply: ...
-
-
-def view_digest(view: dict[str, Any]) -> str:
-    """sha256 of the view's canonical JSON (keys sorted), the digest recorded with what the model said."""
-    return hashlib.sha256(msgspec.json.encode(view, order="deterministic")).hexdigest()
 
 
 _ID_CHARS = re.compile(r"[^A-Za-z0-9_.-]")
@@ -181,7 +177,7 @@ class AgentClient(SourceRunner):
 
     def _propose(self, view: SourceView) -> Answer:
         state = self.current_state()
-        body = build_view(state, self.source_id, view.frontier)
+        body = agent_view(state, self.source_id, view.frontier)
         digest = view_digest(body)
         self.asked += 1
         try:
@@ -191,13 +187,13 @@ class AgentClient(SourceRunner):
             reply = Reply(text=None, outcome="error", detail=f"{type(err).__name__}: {err}"[:200])
         if reply.text is None:
             self.log(f"epoch {view.epoch}: no reply ({reply.outcome}: {reply.detail})")
-            return Answer(proposals=(), said=AgentSaid(view_digest=digest, outcome=reply.outcome,
-                                                       detail=reply.detail[:400]))
+            return Answer(proposals=(), said=AgentSaid(version=state.version, view_digest=digest,
+                                                       outcome=reply.outcome, detail=reply.detail[:400]))
         proposals, outcome, detail = read_reply(reply.text, source=self.source_id, epoch=view.epoch,
                                                 version=view.version, state=state, max_reply=self.max_reply)
         if outcome != "ok":
             self.log(f"epoch {view.epoch}: {outcome}: {detail}")
-        said = AgentSaid(view_digest=digest, response=reply.text[:RESPONSE_CAP + 1], outcome=outcome,
-                         detail=detail[:400])
+        said = AgentSaid(version=state.version, view_digest=digest, response=reply.text[:RESPONSE_CAP + 1],
+                         outcome=outcome, detail=detail[:400])
         return Answer(proposals=tuple(proposals), said=said)
 

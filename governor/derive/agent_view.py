@@ -1,6 +1,11 @@
 """The view an agent reasons over each epoch: a compact, JSON-ready summary of the mission State, the same for
 every backend (a model is shown it as JSON; its digest is recorded with what the model said).
 
+It lives in the governor because the governor rebuilds it: an agent's answer states the ledger version its view
+was built from and the view's digest, and the governor recomputes that digest from its own State at the epoch's
+opening (governor.cycle.intake.view_refusal). What the ledger records as "what the agent was shown" is then the
+governor's finding, not the agent's claim.
+
 The view (every list sorted by id; numbers rounded to 0.01; at most `MAX_FRONTIER` frontier nodes — the first
 by id — and the count of those left out):
 
@@ -22,7 +27,10 @@ frontier."""
 
 from __future__ import annotations
 
+import hashlib
 from typing import Any
+
+import msgspec
 
 from governor.model import LIVE_CONSTRAINT
 from governor.state.state import State, node_counts
@@ -34,7 +42,12 @@ def _r(v: float) -> float:
     return round(float(v), 2)
 
 
-def build_view(state: State, source: str, frontier: tuple[str, ...]) -> dict[str, Any]:
+def view_digest(view: dict[str, Any]) -> str:
+    """sha256 of the view's canonical JSON (keys sorted), the digest recorded with what the model said."""
+    return hashlib.sha256(msgspec.json.encode(view, order="deterministic")).hexdigest()
+
+
+def agent_view(state: State, source: str, frontier: tuple[str, ...]) -> dict[str, Any]:
     """The view of `state` for `source` (see the module docstring)."""
     m = state.mission
     params = m.params if m is not None else None
@@ -49,9 +62,7 @@ def build_view(state: State, source: str, frontier: tuple[str, ...]) -> dict[str
         "locks": [{"resource": lk.resource, "node": lk.node, "holders": list(lk.holders), "start": lk.start,
                    "end": lk.end}
                   for res in sorted(state.board.locks) for lk in state.board.locks[res] if lk.end > state.clock.tick],
-        "constraints": [_constraint(state, cid) for cid in sorted(state.board.constraints)
-                        if state.board.constraints[cid].status in LIVE_CONSTRAINT
-                        and (state.board.constraints[cid].until is None or state.board.constraints[cid].until > state.clock.tick)],
+        "constraints": [_constraint(state, cid) for cid in sorted(state.board.constraints) if _live(state, cid)],
         "repairs": [{"id": r.id, "epoch": r.epoch, "disturbed": list(r.disturbed), "scope": list(r.scope),
                      "boundary": list(r.boundary)}
                     for _, r in sorted(state.books.repairs.items()) if r.status == "open"],
@@ -78,6 +89,12 @@ def _robot(state: State, rid: str) -> dict[str, Any]:
     return {"id": rid, "x": _r(r.x), "y": _r(r.y), "energy": _r(r.energy), "reserve": _r(r.reserve),
             "capacity": _r(r.capacity), "power": _r(r.power), "caps": list(r.caps), "status": r.status,
             "committed": [e.node for e in r.trace]}
+
+
+def _live(state: State, cid: str) -> bool:
+    """Whether constraint `cid` is live and has not run out by the state's tick."""
+    c = state.board.constraints[cid]
+    return c.status in LIVE_CONSTRAINT and (c.until is None or c.until > state.clock.tick)
 
 
 def _constraint(state: State, cid: str) -> dict[str, Any]:
