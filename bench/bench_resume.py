@@ -66,7 +66,8 @@ def one_run(at: str, work: Path) -> dict[str, float | None]:
     ep = f"tcp/127.0.0.1:{port}"
     ledger = work / f"resume-{at}-{port}.mcap"
     py = [sys.executable, "-m", "forestboard"]
-    gov_args = [*py, "governor", "factory", "--seed", "42", "--ledger", str(ledger), "--listen", ep, "--quiet"]
+    gov_args = [*py, "governor", "factory", "--insecure", "--seed", "42", "--ledger", str(ledger), "--listen", ep,
+                "--quiet"]
     procs: list[subprocess.Popen[bytes]] = []
     log = open(work / f"resume-{at}-{port}.log", "wb")  # noqa: SIM115 - closed in finally
     try:
@@ -74,8 +75,8 @@ def one_run(at: str, work: Path) -> dict[str, float | None]:
         procs.append(gov)
         assert wait(lambda: count(ledger) >= 1 and accepts(port), 60) is not None, "governor never listened"
         for r in scn.robots:
-            procs.append(subprocess.Popen([*py, "peer", "--robot", r.id, "--connect", ep, "--mission", mission,
-                                           "--timeout", "300"], stdout=subprocess.DEVNULL, stderr=log))
+            procs.append(subprocess.Popen([*py, "peer", "--robot", r.id, "--insecure", "--connect", ep,
+                                           "--mission", mission, "--timeout", "300"], stdout=subprocess.DEVNULL, stderr=log))
         if at == "mid":
             assert wait(lambda: count(ledger) >= 1200, 240) is not None, "mission never reached the kill point"
         os.kill(gov.pid, signal.SIGKILL)

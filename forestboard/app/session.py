@@ -262,7 +262,7 @@ def _zenoh_governor(path: Path, scenario: str, seed: int, method_name: str, secu
     port = free_port()
     if not secure:
         endpoint = f"tcp/127.0.0.1:{port}"
-        return (ZenohBus(zenoh_config(mode="peer", listen=[endpoint])), None, ["--connect", endpoint],
+        return (ZenohBus(zenoh_config(mode="peer", listen=[endpoint])), None, ["--connect", endpoint, "--insecure"],
                 "INSECURE: plain TCP on loopback, no access control, unsigned ledger (--insecure)")
     keys = keys_dir_for(path)
     sources = [agent.source] if agent is not None else []

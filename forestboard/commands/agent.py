@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from forestboard.commands.flags import TIMING_HELP
+from forestboard.commands.flags import INSECURE_HELP, TIMING_HELP, security_choice
 from forestboard.errors import UserError
 
 
@@ -36,6 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--client", action="store_true", help="connect in client mode (through a router)")
     p.add_argument("--keys", metavar="DIR", help="key directory (forestboard keys): join over mutual TLS as the "
                    "source's own identity and take only envelopes the governor sealed")
+    p.add_argument("--insecure", action="store_true", help=INSECURE_HELP)
     p.add_argument("--mission", metavar="M", help="mission id (default: the one mission on the bus)")
     p.add_argument("--timeout", type=float, metavar="S", help="give up after S seconds (exit 1)")
     p.add_argument("--timing-out", metavar="FILE", help=TIMING_HELP.format(what="the time the agent spent answering"))
@@ -47,6 +48,7 @@ def _agent(args: argparse.Namespace) -> int:
     from forestboard.app.processes import serve_agent
     from governor import keyspace
 
+    security_choice(args, "agent", "envelopes applied without the governor's seal")
     if not keyspace.valid_id(args.source):
         raise UserError(f"--source {args.source!r} is not a participant id")
     backend = backend_of(args.backend, seed=args.seed, share=args.share, url=args.url, model=args.model,

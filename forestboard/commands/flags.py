@@ -1,9 +1,13 @@
 """The flags more than one command takes: the mission's stress and hazard mode (`run`, `governor`: both
-recorded in the mission declaration) and the proposal-time file of a participant process (`peer`, `agent`)."""
+recorded in the mission declaration), the proposal-time file of a participant process (`peer`, `agent`), and
+the choice every networked participant (`router`, `governor`, `peer`, `agent`) must make explicitly: a key
+directory (mutual TLS, access control, seals) or `--insecure` (plain TCP). Giving neither is a refusal to start, so
+nothing runs unauthenticated by omission; `--insecure` says so on stderr each time."""
 
 from __future__ import annotations
 
 import argparse
+import sys
 
 from forestboard.errors import UserError
 from governor.events import HAZARD_MODES
@@ -32,3 +36,20 @@ def mission_flags(args: argparse.Namespace) -> tuple[float, str]:
     if args.hazards not in HAZARD_MODES:
         raise UserError(f"--hazards must be one of {', '.join(HAZARD_MODES)}, not {args.hazards!r}")
     return stress, args.hazards
+
+
+INSECURE_HELP = ("plain TCP: no TLS, no access control, no signatures; without --keys DIR or --insecure the "
+                 "command refuses to start")
+
+
+def security_choice(args: argparse.Namespace, command: str, without: str) -> None:
+    """--keys DIR or an explicit --insecure, one of them (UserError, one line naming both, otherwise); --insecure
+    is said on stderr with `without`, what the participant then goes without."""
+    if args.keys and args.insecure:
+        raise UserError("--keys and --insecure exclude each other")
+    if not args.keys and not args.insecure:
+        raise UserError("give --keys DIR (mutual TLS, access control, signed ledger) or --insecure (plain TCP, "
+                        "no authentication)")
+    if args.insecure:
+        print(f"forestboard {command}: --insecure: plain TCP, no TLS, no access control, {without}",
+              file=sys.stderr)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 
 from forestboard.app.methods import METHODS
-from forestboard.commands.flags import mission_flags, register_mission_flags
+from forestboard.commands.flags import INSECURE_HELP, mission_flags, register_mission_flags, security_choice
 from sim2d import NAMES
 
 
@@ -30,6 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     g.add_argument("--listen", metavar="EP", help="listen endpoint (default tcp/127.0.0.1:7447)")
     g.add_argument("--connect", metavar="EP", help="connect to a router instead of listening")
     g.add_argument("--keys", metavar="DIR", help="key directory made by `forestboard keys`")
+    g.add_argument("--insecure", action="store_true", help=INSECURE_HELP)
     g.add_argument("--resume", action="store_true", help="continue an existing ledger")
     register_mission_flags(g)
     g.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
@@ -48,6 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 def _governor(args: argparse.Namespace) -> int:
     from forestboard.app.governor_proc import GovernorOptions, run_governor
 
+    security_choice(args, "governor", "unsigned ledger")
     stress, hazards = mission_flags(args)
     return run_governor(GovernorOptions(
         scenario=args.scenario, seed=args.seed, method=args.method, ledger=args.ledger, listen=args.listen,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from forestboard.commands.flags import TIMING_HELP
+from forestboard.commands.flags import INSECURE_HELP, TIMING_HELP, security_choice
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -25,6 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                                                   "one mission whose governor answers)")
     p.add_argument("--client", action="store_true", help="connect in client mode (through a router; always with --keys)")
     p.add_argument("--keys", metavar="DIR", help="key directory made by `forestboard keys`")
+    p.add_argument("--insecure", action="store_true", help=INSECURE_HELP)
     p.add_argument("--timeout", type=float, default=None, metavar="S",
                    help="give up after S seconds in all: connecting, finding the mission, catching up and taking "
                         "part (exit 1 once it takes part, else one line and exit 2)")
@@ -35,5 +36,6 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 def _peer(args: argparse.Namespace) -> int:
     from forestboard.app.processes import run_peer
 
+    security_choice(args, "peer", "envelopes applied without the governor's seal")
     return run_peer(args.robot, keys=args.keys, connect=args.connect, client=args.client, mission=args.mission,
                     timeout=args.timeout, timing_out=args.timing_out)

@@ -28,14 +28,14 @@ def test_a_lockstep_run_with_the_scripted_agent_has_the_same_head_in_process_and
     reference = run_mission({"agent": lambda bus, m: AgentClient(bus, m, "agent", ScriptedBackend())})
     ep = free_endpoint()
     ledger = tmp_path / "agent.mcap"
-    gov = spawn(tmp_path / "governor.err", "governor", "factory", "--seed", "42", "--sources", "agent",
+    gov = spawn(tmp_path / "governor.err", "governor", "factory", "--insecure", "--seed", "42", "--sources", "agent",
                 "--listen", ep, "--ledger", str(ledger), "--quiet")
     procs: list[subprocess.Popen[bytes]] = []
     try:
-        procs = [spawn(tmp_path / f"{r.id}.err", "peer", "--robot", r.id, "--connect", ep, "--timeout", "400")
-                 for r in generate("factory", 42).robots]
-        procs.append(spawn(tmp_path / "agent.err", "agent", "--source", "agent", "--backend", "scripted",
-                           "--connect", ep, "--timeout", "400"))
+        procs = [spawn(tmp_path / f"{r.id}.err", "peer", "--robot", r.id, "--insecure", "--connect", ep,
+                       "--timeout", "400") for r in generate("factory", 42).robots]
+        procs.append(spawn(tmp_path / "agent.err", "agent", "--source", "agent", "--insecure", "--backend",
+                           "scripted", "--connect", ep, "--timeout", "400"))
         assert gov.wait(timeout=450) == 0, (tmp_path / "governor.err").read_text()[-800:]
         codes: list[Any] = [p.wait(timeout=60) for p in procs]
         assert codes == [0] * len(procs), (tmp_path / "agent.err").read_text()[-800:]

@@ -73,6 +73,6 @@ def test_the_files_the_children_write_are_what_the_run_sums(tmp_path: Path) -> N
 
 def test_a_peers_timing_file_in_a_missing_folder_is_one_line(capsys: pytest.CaptureFixture[str],
                                                              tmp_path: Path) -> None:
-    assert main(["peer", "--robot", "r01", "--timing-out", str(tmp_path / "nope" / "t.json")]) == 2
-    err = capsys.readouterr().err
+    assert main(["peer", "--robot", "r01", "--insecure", "--timing-out", str(tmp_path / "nope" / "t.json")]) == 2
+    err = capsys.readouterr().err.split("\n", 1)[1]  # after the --insecure notice
     assert err.count("\n") == 1 and "--timing-out" in err and "no such folder" in err, err

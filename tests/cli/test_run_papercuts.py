@@ -30,7 +30,8 @@ def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]
 
 
 def _one_line(err: str) -> str:
-    lines = err.strip().splitlines()
+    """The one line of an error (the notice an --insecure participant prints first aside)."""
+    lines = [line for line in err.strip().splitlines() if ": --insecure: " not in line]
     assert len(lines) == 1, err
     assert "Traceback" not in err and "ZError" not in err and ".rs:" not in err, err
     return lines[0]
@@ -38,11 +39,11 @@ def _one_line(err: str) -> str:
 
 @pytest.mark.parametrize("endpoint", BAD_ENDPOINTS)
 @pytest.mark.parametrize("argv", [
-    ("peer", "--robot", "r01", "--timeout", "5", "--connect"),
-    ("agent", "--source", "agent", "--timeout", "5", "--connect"),
-    ("router", "--listen"),
-    ("governor", "factory", "--ledger", "{tmp}/g.mcap", "--listen"),
-    ("governor", "factory", "--ledger", "{tmp}/g.mcap", "--connect"),
+    ("peer", "--robot", "r01", "--insecure", "--timeout", "5", "--connect"),
+    ("agent", "--source", "agent", "--insecure", "--timeout", "5", "--connect"),
+    ("router", "--insecure", "--listen"),
+    ("governor", "factory", "--insecure", "--ledger", "{tmp}/g.mcap", "--listen"),
+    ("governor", "factory", "--insecure", "--ledger", "{tmp}/g.mcap", "--connect"),
 ], ids=["peer", "agent", "router", "governor-listen", "governor-connect"])
 def test_a_malformed_endpoint_is_one_line_and_exit_2(argv: tuple[str, ...], endpoint: str, tmp_path: Path,
                                                      capsys: pytest.CaptureFixture[str]) -> None:
@@ -65,7 +66,7 @@ def test_zenoh_config_errors_are_plain_text() -> None:
 def test_ledger_into_a_missing_folder_is_one_line_and_makes_no_folder(command: str, tmp_path: Path,
                                                                        capsys: pytest.CaptureFixture[str]) -> None:
     where = tmp_path / "missing" / "deeper" / "x.mcap"
-    extra = ["--peers", "inproc"] if command == "run" else ["--listen", "tcp/127.0.0.1:1"]
+    extra = ["--peers", "inproc"] if command == "run" else ["--insecure", "--listen", "tcp/127.0.0.1:1"]
     code, _, err = _run(capsys, command, "factory", "--ledger", str(where), *extra)
     assert code == 2 and "no such folder for --ledger" in _one_line(err)
     assert not (tmp_path / "missing").exists()
@@ -74,7 +75,7 @@ def test_ledger_into_a_missing_folder_is_one_line_and_makes_no_folder(command: s
 @pytest.mark.parametrize("command", ["run", "governor"])
 def test_the_unknown_scenario_message_names_the_scenarios_once(command: str, tmp_path: Path,
                                                                capsys: pytest.CaptureFixture[str]) -> None:
-    extra = ["--peers", "inproc"] if command == "run" else ["--ledger", str(tmp_path / "g.mcap")]
+    extra = ["--peers", "inproc"] if command == "run" else ["--insecure", "--ledger", str(tmp_path / "g.mcap")]
     code, _, err = _run(capsys, command, "nope", *extra)
     line = _one_line(err)
     assert code == 2 and "unknown scenario 'nope'" in line
@@ -123,7 +124,8 @@ def _forestboard(*args: str, timeout: float) -> tuple[subprocess.CompletedProces
 @pytest.mark.timeout(120)
 def test_peer_timeout_bounds_discovery(tmp_path: Path) -> None:
     _, startup = _forestboard("peer", "--help", timeout=45)  # this machine's interpreter start-up, as loaded now
-    done, took = _forestboard("peer", "--robot", "r01", "--connect", free_endpoint(), "--timeout", "2", timeout=55)
+    done, took = _forestboard("peer", "--robot", "r01", "--insecure", "--connect", free_endpoint(), "--timeout", "2",
+                              timeout=55)
     assert done.returncode == 2 and "no governor answered" in _one_line(done.stderr)
     # discovery alone used to wait 30 s more than --timeout; start-up is measured beside it, not assumed
     assert took < 2 * startup + 20, f"peer --timeout 2 took {took:.1f} s (start-up {startup:.1f} s)"
@@ -133,7 +135,7 @@ def test_peer_timeout_bounds_discovery(tmp_path: Path) -> None:
 @pytest.mark.timeout(60)
 def test_governor_exits_1_when_no_robot_joins(tmp_path: Path) -> None:
     ledger = tmp_path / "g.mcap"
-    done, _ = _forestboard("governor", "factory", "--ledger", str(ledger), "--listen", free_endpoint(),
+    done, _ = _forestboard("governor", "factory", "--insecure", "--ledger", str(ledger), "--listen", free_endpoint(),
                            "--join-timeout", "1", "--quiet", timeout=45)
     assert done.returncode == 1, done.stderr
     assert "no robot of mission factory-42-ours joined within 1 s" in _one_line(done.stderr)
@@ -152,7 +154,7 @@ def test_governor_exits_1_when_no_robot_joins(tmp_path: Path) -> None:
 def test_bad_stress_or_hazards_is_one_line_and_writes_nothing(command: str, flags: tuple[str, ...], says: str,
                                                               tmp_path: Path,
                                                               capsys: pytest.CaptureFixture[str]) -> None:
-    extra = ["--peers", "inproc"] if command == "run" else ["--listen", "tcp/127.0.0.1:1"]
+    extra = ["--peers", "inproc"] if command == "run" else ["--insecure", "--listen", "tcp/127.0.0.1:1"]
     code, _, err = _run(capsys, command, "factory", "--ledger", str(tmp_path / "x.mcap"), *extra, *flags)
     assert code == 2 and says in _one_line(err)
     assert not (tmp_path / "x.mcap").exists()
@@ -182,7 +184,7 @@ def test_governor_resume_refuses_a_ledger_declared_at_another_stress_or_hazard_m
     assert main(["run", "factory", "--peers", "inproc", "--quiet", "--stress", "0.5", "--ledger", str(ledger)]) == 0
     capsys.readouterr()
     for flags in (["--stress", "0"], ["--stress", "0.5", "--hazards", "sensed"]):
-        code, _, err = _run(capsys, "governor", "factory", "--ledger", str(ledger), "--resume",
+        code, _, err = _run(capsys, "governor", "factory", "--insecure", "--ledger", str(ledger), "--resume",
                             "--listen", free_endpoint(), *flags)
         assert code == 2 and "declared at stress 0.5 with declared hazards" in _one_line(err)
 

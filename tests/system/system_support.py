@@ -79,8 +79,8 @@ class Mission:
 
     def start_governor(self, *, resume: bool = False, extra: tuple[str, ...] = ()) -> subprocess.Popen[bytes]:
         self.starts += 1
-        args = [sys.executable, "-m", "forestboard", "governor", self.scenario, "--seed", str(self.seed),
-                "--ledger", str(self.ledger), "--listen", self.endpoint, "--quiet", *extra]
+        args = [sys.executable, "-m", "forestboard", "governor", self.scenario, "--insecure", "--seed",
+                str(self.seed), "--ledger", str(self.ledger), "--listen", self.endpoint, "--quiet", *extra]
         if resume:
             args.append("--resume")
         with open(self.logs / f"governor-{self.starts}.out", "wb") as out, \
@@ -90,8 +90,8 @@ class Mission:
 
     def start_peer(self, robot: str) -> subprocess.Popen[bytes]:
         with open(self.logs / f"peer-{robot}.err", "ab") as err:
-            p = subprocess.Popen([sys.executable, "-m", "forestboard", "peer", "--robot", robot, "--connect",
-                                  self.endpoint, "--mission", self.mission, "--timeout", "150"],
+            p = subprocess.Popen([sys.executable, "-m", "forestboard", "peer", "--robot", robot, "--insecure",
+                                  "--connect", self.endpoint, "--mission", self.mission, "--timeout", "150"],
                                  stdout=subprocess.DEVNULL, stderr=err)
         self.peers[robot] = p
         return p

@@ -18,17 +18,17 @@ def test_governor_on_a_taken_port_writes_no_ledger(tmp_path: Path) -> None:
         s.listen()
         ep = f"tcp/127.0.0.1:{s.getsockname()[1]}"
         ledger = tmp_path / "l.mcap"
-        r = forestboard("governor", "small", "--ledger", str(ledger), "--listen", ep, "--quiet")
+        r = forestboard("governor", "small", "--insecure", "--ledger", str(ledger), "--listen", ep, "--quiet")
     assert r.returncode == 2, r.stderr
-    lines = r.stderr.strip().splitlines()
+    lines = r.stderr.strip().splitlines()[1:]  # after the --insecure notice
     assert len(lines) == 1 and ep in lines[0] and "Traceback" not in r.stderr
     assert not ledger.exists()
 
 
 def test_client_peer_with_nothing_listening_gives_up_in_one_line() -> None:
     ep = free_endpoint()
-    r = forestboard("peer", "--robot", "r01", "--client", "--connect", ep, "--timeout", "1")
+    r = forestboard("peer", "--robot", "r01", "--insecure", "--client", "--connect", ep, "--timeout", "1")
     assert r.returncode == 2, r.stderr
-    lines = r.stderr.strip().splitlines()
+    lines = r.stderr.strip().splitlines()[1:]  # after the --insecure notice
     assert len(lines) == 1 and lines[0].startswith("forestboard peer: error: cannot open a Zenoh session")
     assert ep in lines[0]

@@ -302,8 +302,8 @@ def test_rogue_over_zenoh_against_peer_processes(tmp_path: Path) -> None:
     procs: list[subprocess.Popen[bytes]] = []
     rogue_bus = None
     try:
-        procs.append(subprocess.Popen([sys.executable, "-m", "forestboard", "governor", "small", "--seed", "42",
-                                       "--ledger", str(ledger), "--listen", endpoint, "--quiet"],
+        procs.append(subprocess.Popen([sys.executable, "-m", "forestboard", "governor", "small", "--insecure",
+                                       "--seed", "42", "--ledger", str(ledger), "--listen", endpoint, "--quiet"],
                                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
         gov = procs[0]
         assert wait_for(lambda: ledger.exists() and ledger.stat().st_size > 0 or gov.poll() is not None, 60)
@@ -311,8 +311,8 @@ def test_rogue_over_zenoh_against_peer_processes(tmp_path: Path) -> None:
         rogue = Rogue(rogue_bus, mission)
         rogue.start()
         for rid in robots:
-            procs.append(subprocess.Popen([sys.executable, "-m", "forestboard", "peer", "--robot", rid, "--connect",
-                                           endpoint, "--mission", mission, "--timeout", "120"],
+            procs.append(subprocess.Popen([sys.executable, "-m", "forestboard", "peer", "--robot", rid, "--insecure",
+                                           "--connect", endpoint, "--mission", mission, "--timeout", "120"],
                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         assert wait_for(lambda: gov.poll() is not None, 120, every=0.1), "governor never finished"
         _out, err = gov.communicate(timeout=10)
