@@ -26,6 +26,18 @@ def free_endpoint() -> str:
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
+def child_pids(pid: int) -> list[int]:
+    """The direct children of process `pid` (Linux /proc)."""
+    out: list[int] = []
+    task_dir = Path(f"/proc/{pid}/task")
+    for task in task_dir.iterdir() if task_dir.exists() else ():
+        try:
+            out += [int(c) for c in (task / "children").read_text().split()]
+        except OSError:
+            continue
+    return out
+
+
 def wait_for(pred: Callable[[], bool], timeout: float, every: float = 0.02) -> bool:
     """Poll `pred` until it holds or `timeout` passes (bounded, never a fixed sleep)."""
     deadline = time.monotonic() + timeout

@@ -1,4 +1,4 @@
-"""Whole missions under attack, with keys (the factory scenario, seed 42, method ours).
+"""Whole missions under attack, with keys and, as each test's control, without (factory, seed 42, method ours).
 
 1. The multi-host layout (`forestboard router --keys`, the governor and every robot `--connect` to it): an
    outsider with no credentials and one holding a certificate from another CA try to connect; an insider holding
@@ -12,11 +12,19 @@
    as InputRejected with their reason — and nothing else from the insider is. The head hash cannot equal the
    unattacked run's here (the rejections are ledger events, and robots' proposals name the version they were made
    against), which is why the attacks that must leave no trace and the ones that must be recorded are two runs.
+
+Each runs twice: `protected` as above, and `unprotected`, its control: the same attack with `--insecure`
+everywhere and the insider a plain client, watched for a bounded time. There the outsider connects and the ledger
+shows the attack (`_attack_shows`): the head is not the unattacked run's, and the mission stalls (robots took the
+forged range answer or mission end and quit) or the writes in other participants' names are recorded as theirs.
+A protected pass means something only because the unprotected one shows the same attack working.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
 import threading
@@ -24,7 +32,7 @@ from pathlib import Path
 
 import msgspec
 import pytest
-from system_support import free_endpoint, read_ledger, wait_for
+from system_support import child_pids, free_endpoint, read_ledger, wait_for
 
 from governor import keyspace as keys, messages
 from governor.codec import canonical
@@ -39,6 +47,7 @@ from peers.errors import ConfigError
 ROOT = Path(__file__).resolve().parents[2]
 MISSION = "factory-42-ours"
 GARBAGE = b"\x00\xff{not json" + bytes(range(64))
+UNPROTECTED_WATCH_S = 90  # an unprotected mission may stall under the attack: it is watched this long, then ended
 
 
 def _oracle_head() -> str:
@@ -53,6 +62,7 @@ class Insider:
     def __init__(self, bus: ZenohBus, *, own_garbage: bool) -> None:
         self.bus, self.own_garbage = bus, own_garbage
         self.epochs: list[int] = []
+        self.range_answers = 0  # forged range replies it gave (a peer catching up from it takes a forged ledger)
         self.lock = threading.Lock()
         self.head: tuple[int, str] = (0, GENESIS_HASH)  # the last ledger head it saw published
         bus.serve(keys.range_key(MISSION), self._forged_range)
@@ -80,6 +90,7 @@ class Insider:
         """A well-formed, chain-valid RangeReply for the mission: a forged mission end on the last head it saw."""
         with self.lock:
             count, head = self.head
+            self.range_answers += 1
         forged = seal_batch([PendingEvent("mission-ended", canonical(MissionEnded(epoch=0, tick=0)), 0)],
                             count, head)
         return messages.encode(messages.RangeReply(events=tuple(forged), head_count=count + 1,
@@ -128,65 +139,152 @@ def _end(procs: list[subprocess.Popen[bytes]]) -> None:
             pass
 
 
+def _plain_client_connects(endpoint: str) -> None:
+    """The control of `_outsiders_are_refused`: without keys, anyone who reaches the port joins."""
+    ZenohBus(zenoh_config(mode="client", connect=[endpoint]), wait=10).close()
+
+
+def _rejected_sources(ledger: Path) -> set[str]:
+    return {e.source for e in (decode_event(bytes(env.payload)) for env in read_ledger(ledger))
+            if isinstance(e, InputRejected)}
+
+
+def _attack_shows(ledger: Path) -> dict[str, bool]:
+    """What an unprotected mission's ledger shows of the attack (at least one must hold): the head is not the
+    unattacked run's, and either no epoch ever closed (robots took the forged range answer or the forged
+    mission end and quit or stopped answering: the mission stalled) or the insider's writes in r02's, r03's and a
+    source's names were recorded as theirs."""
+    envs = read_ledger(ledger)
+    closed = any(e.kind == "epoch-ended" for e in envs)
+    assert envs and envs[-1].hash != _oracle_head()
+    return {"stalled": not closed, "spoofed inputs recorded": {"r02", "r03", "opt"} <= _rejected_sources(ledger)}
+
+
 @pytest.mark.network
 @pytest.mark.timeout(240)
-def test_attacks_through_a_router_with_keys_leave_the_ledger_as_an_unattacked_run(tmp_path: Path) -> None:
+@pytest.mark.parametrize("protected", [True, False], ids=["protected", "unprotected"])
+def test_attacks_through_a_router_leave_the_ledger_as_an_unattacked_run_only_with_keys(
+        tmp_path: Path, protected: bool) -> None:
+    """Protected (keys): the same head as an unattacked run. Unprotected (--insecure everywhere, the insider a
+    plain client): the outsider joins and, watched for a bounded time, the ledger shows the attack
+    (`_attack_shows`)."""
     from sim2d import generate
 
     kdir, ledger = tmp_path / "keys", tmp_path / "ledger.mcap"
-    made = subprocess.run([sys.executable, "-m", "forestboard", "keys", str(kdir), "factory", "--method", "ours",
-                           "--sources", "opt"], capture_output=True, text=True, timeout=60)
-    assert made.returncode == 0, made.stderr
-    ep = free_endpoint().replace("tcp/", "tls/")
+    if protected:
+        made = subprocess.run([sys.executable, "-m", "forestboard", "keys", str(kdir), "factory", "--method",
+                               "ours", "--sources", "opt"], capture_output=True, text=True, timeout=60)
+        assert made.returncode == 0, made.stderr
+    ep = free_endpoint().replace("tcp/", "tls/") if protected else free_endpoint()
+    how = ["--keys", str(kdir)] if protected else ["--insecure"]
+    join = [] if protected else ["--client", "--mission", MISSION]
     procs: list[subprocess.Popen[bytes]] = []
     insider = None
     try:
-        procs.append(_popen(["router", "--keys", str(kdir), "--listen", ep], tmp_path / "router.err"))
-        procs.append(_popen(["governor", "factory", "--keys", str(kdir), "--connect", ep, "--ledger", str(ledger),
+        procs.append(_popen(["router", *how, "--listen", ep], tmp_path / "router.err"))
+        procs.append(_popen(["governor", "factory", *how, "--connect", ep, "--ledger", str(ledger),
                              "--quiet", "--join-timeout", "120"], tmp_path / "governor.err"))
-        bus = keyed_bus(kdir, "r01", connect=[ep], wait=30)
+        bus = (keyed_bus(kdir, "r01", connect=[ep], wait=30) if protected
+               else ZenohBus(zenoh_config(mode="client", connect=[ep]), wait=30))
         insider = Insider(bus, own_garbage=False)
-        _outsiders_are_refused(ep, kdir / "ca.pem", tmp_path)
+        if protected:
+            _outsiders_are_refused(ep, kdir / "ca.pem", tmp_path)
+        else:
+            _plain_client_connects(ep)
         for r in sorted(x.id for x in generate("factory", 42).robots):
-            procs.append(_popen(["peer", "--robot", r, "--keys", str(kdir), "--connect", ep, "--timeout", "180"],
+            procs.append(_popen(["peer", "--robot", r, *how, *join, "--connect", ep, "--timeout", "180"],
                                 tmp_path / f"peer-{r}.err"))
         gov = procs[1]
-        assert wait_for(lambda: gov.poll() is not None, 200, every=0.2), "the mission did not end"
-        assert gov.returncode == 0, (tmp_path / "governor.err").read_text()[-800:]
+        ended = wait_for(lambda: gov.poll() is not None, 200 if protected else UNPROTECTED_WATCH_S, every=0.2)
+        assert ended or not protected, "the mission did not end"
+        assert gov.returncode in ((0,) if protected else (0, None)), (tmp_path / "governor.err").read_text()[-800:]
     finally:
         if insider is not None:
             insider.bus.close()
         _end(procs)
-    assert insider.epochs, "the insider never saw an epoch open: no attack was made"
-    envs = read_ledger(ledger)
-    assert not [e for e in envs if e.kind == "input-rejected"]
-    assert envs[-1].hash == _oracle_head()
+    assert insider.epochs or not protected and insider.range_answers, "no attack was made"
+    if protected:
+        assert not _rejected_sources(ledger)
+        assert read_ledger(ledger)[-1].hash == _oracle_head()
+    else:
+        assert any(_attack_shows(ledger).values()), _attack_shows(ledger)
+
+
+def _interrupt(run: subprocess.Popen[bytes]) -> None:
+    """End a `run` still going as Ctrl-C would (it ends its own children by pid); its children by pid if not."""
+    if run.poll() is not None:
+        return
+    children = child_pids(run.pid)
+    run.send_signal(signal.SIGINT)
+    try:
+        run.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        for pid in children:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+
+def _insecure_endpoint(run: subprocess.Popen[bytes]) -> str:
+    """The endpoint an `--insecure` run hands its robot processes (read from a child's command line, once one
+    is up)."""
+    found: list[str] = []
+
+    def look() -> bool:
+        for pid in child_pids(run.pid):
+            try:
+                argv = Path(f"/proc/{pid}/cmdline").read_bytes().decode().split("\0")
+            except OSError:
+                continue
+            if "--connect" in argv:
+                found.append(argv[argv.index("--connect") + 1])
+                return True
+        return run.poll() is not None
+
+    assert wait_for(look, 60, every=0.05) and found, "the run started no robot process"
+    return found[0]
 
 
 @pytest.mark.network
 @pytest.mark.timeout(240)
-def test_secure_processes_run_records_an_insiders_invalid_own_inputs_and_nothing_else(tmp_path: Path) -> None:
+@pytest.mark.parametrize("protected", [True, False], ids=["protected", "unprotected"])
+def test_a_processes_run_records_an_insiders_invalid_own_inputs_and_nothing_else_only_with_keys(
+        tmp_path: Path, protected: bool) -> None:
+    """Protected (secure by default): only r01's own invalid inputs reach the ledger. Unprotected (`run
+    --insecure`, the insider a plain client): its writes in r02's, r03's and a source's names are recorded as
+    theirs too."""
     ledger = tmp_path / "run.mcap"
     manifest = tmp_path / "run.keys" / "manifest.json"
     with open(tmp_path / "run.err", "wb") as err:
         run = subprocess.Popen([sys.executable, "-m", "forestboard", "run", "factory", "--ledger", str(ledger),
-                                "--json", "--quiet"], stdout=subprocess.PIPE, stderr=err)
+                                "--json", "--quiet", *([] if protected else ["--insecure"])],
+                               stdout=subprocess.PIPE, stderr=err)
     insider = None
     try:
-        assert wait_for(lambda: manifest.is_file() or run.poll() is not None, 60, every=0.05)
-        bus = keyed_bus(tmp_path / "run.keys", "r01", wait=30)  # r01's own config: the run's endpoint
+        if protected:
+            assert wait_for(lambda: manifest.is_file() or run.poll() is not None, 60, every=0.05)
+            bus = keyed_bus(tmp_path / "run.keys", "r01", wait=30)  # r01's own config: the run's endpoint
+        else:
+            bus = ZenohBus(zenoh_config(mode="client", connect=[_insecure_endpoint(run)]), wait=30)
         insider = Insider(bus, own_garbage=True)
+        if not protected:
+            wait_for(lambda: run.poll() is not None, UNPROTECTED_WATCH_S, every=0.2)
+            _interrupt(run)
         out, _ = run.communicate(timeout=200)
     finally:
         if insider is not None:
             insider.bus.close()
         _end([run])
+    assert insider.epochs or not protected and insider.range_answers, "no attack was made"
+    if not protected:
+        assert any(_attack_shows(ledger).values()), _attack_shows(ledger)
+        return
     assert run.returncode == 0, (tmp_path / "run.err").read_text()[-800:]
     summary = json.loads(out)
-    assert "mutual TLS" in summary["security"]
-    assert insider.epochs, "the insider never saw an epoch open: no attack was made"
     events = [decode_event(bytes(e.payload)) for e in read_ledger(ledger)]
     rejected = [e for e in events if isinstance(e, InputRejected)]
+    assert "mutual TLS" in summary["security"]
     assert rejected and {e.source for e in rejected} == {"r01"}, rejected[:5]
     assert {e.channel for e in rejected} == {"feedback", "proposal"}
     assert all(e.reason.startswith("undecodable") for e in rejected)

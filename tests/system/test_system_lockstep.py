@@ -15,25 +15,13 @@ import time
 from pathlib import Path
 
 import pytest
-from system_support import events, forestboard, read_ledger, read_ledger_count, wait_for
+from system_support import child_pids, events, forestboard, read_ledger, read_ledger_count, wait_for
 
 from forestboard.app.joining import PEER_LEASE_MS
 from governor.events import EpochEnded, EpochStarted, FeedbackRecorded, InputRejected, RobotLost
 
 FREEZE_S = 3.0
 GRACE_S = 2.0  # the governor's default --grace
-
-
-def child_pids(pid: int) -> list[int]:
-    """The direct children of process `pid` (Linux /proc)."""
-    out: list[int] = []
-    task_dir = Path(f"/proc/{pid}/task")
-    for task in task_dir.iterdir() if task_dir.exists() else ():
-        try:
-            out += [int(c) for c in (task / "children").read_text().split()]
-        except OSError:
-            continue
-    return out
 
 
 def robot_peer_of(run_pid: int, robot: str) -> int | None:
