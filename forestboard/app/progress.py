@@ -7,7 +7,7 @@ import sys
 import time
 from collections.abc import Callable
 
-from governor.service.service import Progress
+from governor.service.progress import Progress
 
 
 def progress_printer(quiet: bool) -> Callable[[Progress], None]:

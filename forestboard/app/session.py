@@ -57,7 +57,8 @@ from forestboard.errors import UserError
 from governor.events import HAZARD_MODES, MissionDeclared
 from governor.keyspace import valid_id
 from governor.service.journal import Journal, ledger_schema
-from governor.service.service import GovernorService, Progress
+from governor.service.progress import Progress
+from governor.service.service import GovernorService
 from governor.state.state import state_digest
 from ledger import MCAPStore
 from peers.bus.acl import DEFAULT_HOSTS
@@ -263,7 +264,7 @@ def _zenoh_governor(launch: Launch, path: Path, scenario: str, seed: int, method
     port = free_port()
     if not secure:
         endpoint = f"tcp/127.0.0.1:{port}"
-        launch.child_args = ["--connect", endpoint]
+        launch.child_args = ["--connect", endpoint, "--insecure"]
         launch.security = "INSECURE: plain TCP on loopback, no access control, unsigned ledger (--insecure)"
         return ZenohBus(zenoh_config(mode="peer", listen=[endpoint])), None
     keys = keys_dir_for(path)

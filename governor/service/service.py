@@ -11,9 +11,11 @@ events as one batch and publishes them. The ledger is then a pure function of (s
 peers run in threads or processes. A declared source answers each epoch with one SourceAnswer on its proposal
 key, possibly empty; a source gone past the grace is not waited for, recorded once as an InputRejected ("missing:
 ...") until its token returns. An agent's answer also carries what its model said; that is recorded as an
-AgentAnswered event (response cut to its cap), after the epoch's rejections, sorted by source. Other
-participants' ProposalMessages are taken when they arrive in time. Realtime: the service waits a fixed wall time
-per epoch and takes whatever arrived; its ledger still replays exactly, because the ledger is the record.
+AgentAnswered event (response cut to its cap), after the epoch's rejections, sorted by source, once the view it
+says it was shown is the one the service rebuilds at the epoch's opening (a different one refuses the answer
+whole: view-mismatch). Other participants' ProposalMessages are taken when they arrive in time. Realtime: the
+service waits a fixed wall time per epoch and takes whatever arrived; its ledger still replays exactly, because
+the ledger is the record.
 
 Inputs are bytes from outside: identity comes from the key they arrived on. Anything undecodable or conflicting,
 or spoofed or stale by the arrival checks of the one intake (governor.cycle.intake, which makes the rest of its
@@ -37,14 +39,13 @@ from __future__ import annotations
 import queue
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import msgspec
 
 from governor import keyspace as keys, messages
 from governor.service.bus import Bus
-from governor.cycle import DecisionCycle, EpochInputs, Report, intake, is_diagnostic
+from governor.cycle import DecisionCycle, EpochInputs, Report, intake
 from governor.errors import BadConfiguration
 from governor.events import MissionDeclared, decode_event
 from governor.model import RobotStatus
@@ -52,22 +53,11 @@ from governor.service.inbox import QUEUE_BOUND, REJECTS_RECORDED, Inbox, InputQu
 from governor.service.journal import Journal
 from governor.state.state import Undeclared
 from governor.service.presence import Presence
+from governor.service.progress import Progress, progress_of
 from ledger import Envelope
 from ledger.trust import Seal, Signer
 
-__all__ = ["QUEUE_BOUND", "REJECTS_RECORDED", "GovernorService", "Progress"]
-
-
-@dataclass
-class Progress:
-    """What the service reports after each epoch (for a progress line)."""
-
-    epoch: int
-    completed: int
-    executable: int
-    commits: int
-    rejections: int
-    lost: tuple[str, ...]
+__all__ = ["QUEUE_BOUND", "REJECTS_RECORDED", "GovernorService"]
 
 
 class GovernorService:
@@ -186,7 +176,7 @@ class GovernorService:
             envs = self.journal.commit(events, st, self._log_time(s.clock.tick))
             self._publish(envs)
             if self.on_progress is not None:
-                self.on_progress(self._progress(lost))
+                self.on_progress(progress_of(self.journal.declared, lost))
 
     def _log_time(self, tick: int) -> int:
         s = self.journal.declared
@@ -376,18 +366,15 @@ class GovernorService:
         if not self._first_for_epoch(inbox, inbox.answers, self._before.answers, source, "proposal", payload,
                                      intake.answer_refusal(source, answer, epoch), answer.epoch > epoch, "answer"):
             return
-        kept, refused = intake.answer_proposals(source, answer)
+        said = answer.said if answer.said is not msgspec.UNSET else None
+        mismatch = (None if said is None
+                    else intake.view_refusal(self.journal.declared, self.journal.opening_frontier(), source, said))
+        kept, refused = ([], [mismatch]) if mismatch else intake.answer_proposals(source, answer)
         for why in refused:
             self._reject(inbox, source, "proposal", why)
         inbox.proposals += kept
-        if answer.said is not msgspec.UNSET:
-            inbox.said[source] = intake.agent_answered(source, epoch, answer.said, kept)
-
-    def _progress(self, lost: tuple[str, ...]) -> Progress:
-        s = self.journal.declared
-        execs = [n for n in s.forest.nodes.values() if n.executable and not is_diagnostic(n.id)]
-        return Progress(epoch=s.clock.epoch, completed=sum(1 for n in execs if n.state.value == "completed"),
-                        executable=len(execs), commits=s.books.commits, rejections=sum(s.board.rejections.values()), lost=lost)
+        if said is not None and not mismatch:
+            inbox.said[source] = intake.agent_answered(source, epoch, said, kept)
 
 
 def _declared_sources(journal: Journal, robots: set[str]) -> tuple[str, ...]:

@@ -26,6 +26,18 @@ def free_endpoint() -> str:
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
+def child_pids(pid: int) -> list[int]:
+    """The direct children of process `pid` (Linux /proc)."""
+    out: list[int] = []
+    task_dir = Path(f"/proc/{pid}/task")
+    for task in task_dir.iterdir() if task_dir.exists() else ():
+        try:
+            out += [int(c) for c in (task / "children").read_text().split()]
+        except OSError:
+            continue
+    return out
+
+
 def wait_for(pred: Callable[[], bool], timeout: float, every: float = 0.02) -> bool:
     """Poll `pred` until it holds or `timeout` passes (bounded, never a fixed sleep)."""
     deadline = time.monotonic() + timeout
@@ -79,8 +91,8 @@ class Mission:
 
     def start_governor(self, *, resume: bool = False, extra: tuple[str, ...] = ()) -> subprocess.Popen[bytes]:
         self.starts += 1
-        args = [sys.executable, "-m", "forestboard", "governor", self.scenario, "--seed", str(self.seed),
-                "--ledger", str(self.ledger), "--listen", self.endpoint, "--quiet", *extra]
+        args = [sys.executable, "-m", "forestboard", "governor", self.scenario, "--insecure", "--seed",
+                str(self.seed), "--ledger", str(self.ledger), "--listen", self.endpoint, "--quiet", *extra]
         if resume:
             args.append("--resume")
         with open(self.logs / f"governor-{self.starts}.out", "wb") as out, \
@@ -90,8 +102,8 @@ class Mission:
 
     def start_peer(self, robot: str) -> subprocess.Popen[bytes]:
         with open(self.logs / f"peer-{robot}.err", "ab") as err:
-            p = subprocess.Popen([sys.executable, "-m", "forestboard", "peer", "--robot", robot, "--connect",
-                                  self.endpoint, "--mission", self.mission, "--timeout", "150"],
+            p = subprocess.Popen([sys.executable, "-m", "forestboard", "peer", "--robot", robot, "--insecure",
+                                  "--connect", self.endpoint, "--mission", self.mission, "--timeout", "150"],
                                  stdout=subprocess.DEVNULL, stderr=err)
         self.peers[robot] = p
         return p

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from forestboard.app.session import run_mission
-from governor.service.service import Progress
+from governor.service.progress import Progress
 
 KEPT = ["ca.pem", "governor-signing.pub", "manifest.json"]
 
