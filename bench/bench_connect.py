@@ -46,10 +46,10 @@ def main() -> int:
             print(made.stderr.strip(), file=sys.stderr)
             return 1
         tls_ep, tcp_ep = _free_endpoint().replace("tcp/", "tls/"), _free_endpoint()
-        rt_tls = keyed_bus(kdir, "router", listen=[tls_ep])
+        rt_tls = keyed_bus(kdir / "router", "router", listen=[tls_ep])
         rt_tcp = ZenohBus(zenoh_config(mode="router", listen=[tcp_ep]))
         try:
-            t_tls = _median_open(lambda: keyed_bus(kdir, "r01", connect=[tls_ep]), args.runs)
+            t_tls = _median_open(lambda: keyed_bus(kdir / "r01", "r01", connect=[tls_ep]), args.runs)
             t_tcp = _median_open(lambda: ZenohBus(zenoh_config(mode="client", connect=[tcp_ep])), args.runs)
         finally:
             rt_tls.close()
