@@ -363,7 +363,8 @@ class GovernorService:
         return True
 
     def _on_answer(self, inbox: Inbox, epoch: int, source: str, payload: bytes) -> None:
-        """A declared source's answer: the first one for the open epoch counts (a repeat of it is no news)."""
+        """A declared source's answer: the first for the open epoch counts (a repeat is no news); an agent's whose
+        view is not the one the governor rebuilds is refused whole (view-mismatch)."""
         try:
             answer = messages.SOURCE_ANSWER.decode(payload)
         except (msgspec.DecodeError, msgspec.ValidationError) as err:
