@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 
-from forestboard.errors import UserError
+from forestboard.errors import Terminated, UserError
 from forestboard.runtime import tune_gc
 
 COMMANDS: dict[str, str] = {
@@ -87,17 +89,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser(modules_for(argv))
     args = parser.parse_args(argv)
     tune_gc()
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminated)
     try:
         code: int = args.handler(args)
     except UserError as err:
         print(f"forestboard {args.command}: error: {err}", file=sys.stderr)
         return err.exit_code
+    except Terminated:
+        print(f"forestboard {args.command}: terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print(f"forestboard {args.command}: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
         return 0
     return code
+
+
+def _terminated(_signum: int, _frame: object) -> None:
+    """SIGTERM ends a command the way Ctrl-C does (a run removes its private keys, a ledger is closed), exit 143."""
+    raise Terminated
 
 
 if __name__ == "__main__":
