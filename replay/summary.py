@@ -1,4 +1,5 @@
-"""A readable summary of the mission state at one version: node-state counts, robots (pose, energy, trace),
+"""A readable summary of the mission state at one version: task-node and survey/scout state counts
+(governor.state.counts), robots (pose, energy, trace),
 locks, constraints with their status, repairs, failed verifier checks per predicate (`failed_checks`: one
 rejected proposal may fail several), and the derived ECT's size; `node_list` lists every node."""
 
@@ -6,7 +7,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from governor.state.state import State, Undeclared, node_counts, state_digest
+from governor.state.counts import counts_dict, mission_counts
+from governor.state.state import State, Undeclared, state_digest
 
 
 def ect_summary_of(state: State) -> dict[str, Any]:
@@ -19,8 +21,10 @@ def ect_summary_of(state: State) -> dict[str, Any]:
 def audit_summary(state: State | Undeclared) -> dict[str, Any]:
     """The audit view of a state, JSON-ready (only the version and digest before the mission is declared)."""
     if isinstance(state, Undeclared):
-        return {"version": state.version, "state_digest": state_digest(state), "mission": None}
+        return {"version": state.version, "state_digest": state_digest(state), "mission": None,
+                "counts": counts_dict(mission_counts(state))}
     m = state.mission
+    counts = mission_counts(state)
     return {
         "version": state.version,
         "state_digest": state_digest(state),
@@ -28,7 +32,9 @@ def audit_summary(state: State | Undeclared) -> dict[str, Any]:
         "epoch": state.clock.epoch,
         "tick": state.clock.tick,
         "ended": state.clock.ended,
-        "nodes": node_counts(state),
+        "nodes": counts.task_states,
+        "surveys_and_scouts": counts.survey_states,
+        "counts": counts_dict(counts),
         "robots": {
             rid: {
                 "x": r.x,

@@ -33,6 +33,7 @@ from governor.fold.evolve import initial_state
 from governor.fold.ledger_fold import LedgerFold
 from governor.model import LIVE_CONSTRAINT, Constraint, ConstraintStatus, NodeState, Trigger
 from governor.proposals import BlackboardDelta, Proposal
+from governor.state.counts import MissionCounts, mission_counts
 from governor.state.state import State, Undeclared
 from ledger import Envelope
 from replay.errors import ReplayError
@@ -132,6 +133,7 @@ class MissionView:
     constraints: list[Span] = field(default_factory=list)
     commitments: list[Commitment] = field(default_factory=list)
     logs: list[LogLine] = field(default_factory=list)
+    progress: list[tuple[int, MissionCounts]] = field(default_factory=list)  # (tick, counts) at each epoch end
 
     def node_states(self, tick: int) -> dict[str, str]:
         """Each known node's state at `tick`."""
@@ -233,6 +235,7 @@ class _Collector:
         elif isinstance(event, (EpochEnded, MissionEnded)):
             self.tick = max(self.tick, event.tick)
             self._sample(state, self.tick)
+            view.progress.append((self.tick, mission_counts(state)))
             if isinstance(event, MissionEnded):
                 self._log("info", "mission", f"mission ended: {event.reason or 'done'}")
             elif event.epoch == self.want_epoch:
@@ -371,6 +374,8 @@ class _Collector:
             view.constraints.append(_span(c, start, c.until))
         view.constraints.sort(key=lambda s: (s.start, s.id))
         view.version, view.head_hash, view.end_tick = version, head, self.tick
+        if not view.progress or view.progress[-1][1].version != self.state.version:  # stopped mid-epoch
+            view.progress.append((self.tick, mission_counts(self.state)))
         return view
 
 

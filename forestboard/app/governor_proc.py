@@ -84,9 +84,9 @@ def run_governor(args: GovernorOptions) -> int:
         bus.close()
         raise
     cycle = meth.cycle(args.seed)
+    progress = progress_printer(args.quiet)
     service = GovernorService(bus, journal, cycle, mode=args.mode, join_timeout=args.join_timeout,
-                              grace=args.grace, signer=signer,
-                              on_progress=progress_printer(args.quiet))
+                              grace=args.grace, signer=signer, on_progress=progress)
     try:
         service.start()
         t0 = time.monotonic()
@@ -98,6 +98,7 @@ def run_governor(args: GovernorOptions) -> int:
         service.join_timeout = max(0.0, args.join_timeout - (time.monotonic() - t0))  # the rest of the wait
         service.run()
     finally:
+        progress.close()
         service.close()
         bus.close()
         store.close()

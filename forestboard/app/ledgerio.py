@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 from forestboard.errors import UserError
 from governor.events import MissionDeclared, decode_event, hazards_of, stress_of
 from governor.state.books import Books
+from governor.state.counts import counts_dict, mission_counts
 from governor.state.clock import Clock
 from governor.state.state import State
 from ledger import LedgerError, MCAPStore, Recovery, open_ledger
@@ -209,7 +210,8 @@ def ledger_info(path: str) -> dict[str, Any]:
         "verdicts_rejected": facts.proposals_rejected,
         "robots": sorted(robots),
         "nodes": len(nodes),
-        "executable_nodes": sum(1 for n in nodes.values() if n.executable),
+        "counts": counts_dict(mission_counts(state)),
+        "rejected_proposals": facts.proposals_rejected,
         "snapshots": {"count": len(snapshots), "versions": snapshots},
         "head_hash": result.head_hash,
         "signed_by": {"checked": False, "seals": sum(seals.values()), "keys": dict(sorted(seals.items()))},

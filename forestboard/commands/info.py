@@ -54,7 +54,7 @@ def _size(n: int) -> str:
 
 
 def _print(out: dict[str, Any]) -> None:
-    m = out["mission"]
+    m, c = out["mission"], out["counts"]
     rows: list[tuple[str, str]] = [("path", out["path"]), ("size", _size(out["size_bytes"]))]
     if m is not None:
         rows += [("mission", m["id"]), ("scenario", f"{m['scenario']}  seed {m['seed']}"), ("method", m["method"])]
@@ -68,9 +68,12 @@ def _print(out: dict[str, Any]) -> None:
         ("events", str(out["events"])),
         ("commits", str(out["commits"])),
         ("verdicts", f"{out['verdicts']} ({out['verdicts'] - out['verdicts_rejected']} accepted, "
-                     f"{out['verdicts_rejected']} rejected)"),
+                     f"{out['verdicts_rejected']} rejected proposals; {c['failed_checks']} failed checks)"),
         ("robots", f"{len(out['robots'])}: " + " ".join(out["robots"]) if out["robots"] else "0"),
-        ("nodes", f"{out['nodes']} ({out['executable_nodes']} executable)"),
+        ("nodes", f"{out['nodes']}: {c['task_nodes']} task nodes, {c['surveys_and_scouts']} surveys and scouts, "
+                  f"the rest composite"),
+        ("completed", f"{c['completed']} of {c['task_nodes']} task nodes"),
+        ("disturbed", f"{c['disturbances']} disturbances (repairs opened)"),
         ("snapshots", f"{out['snapshots']['count']}" + (f" (versions {_span(out['snapshots']['versions'])})"
                                                        if out["snapshots"]["count"] else "")),
         ("head hash", out["head_hash"]),

@@ -22,6 +22,7 @@ from forestboard.app.ledgerio import (
     valid_state,
 )
 from forestboard.errors import UserError
+from governor.state.counts import states_line
 from governor.state.state import State
 
 if TYPE_CHECKING:
@@ -245,7 +246,13 @@ def _print_audit(out: dict[str, Any]) -> None:
     if m:
         print(f"mission {m['id']}  scenario {m['scenario']}  seed {m['seed']}  method {m['method']}")
     print(f"epoch {out['epoch']}  tick {out['tick']}  commits {out['commits']}  ended {out['ended']}")
-    print("nodes   " + "  ".join(f"{k} {v}" for k, v in out["nodes"].items() if v))
+    cnt = out["counts"]
+    print(f"task nodes {cnt['task_nodes']}: completed {cnt['completed']} of {cnt['task_nodes']}  (by state: "
+          f"{states_line(cnt['task_states'])})")
+    if cnt["surveys_and_scouts"]:
+        print(f"surveys and scouts {cnt['surveys_and_scouts']} (not mission work), by state: "
+              f"{states_line(cnt['survey_states'])}")
+    print(f"disturbances {cnt['disturbances']}  inputs rejected {cnt['inputs_rejected']}")
     for rid, r in out["robots"].items():
         trace = ", ".join(e["node"] for e in r["trace"]) or "-"
         print(f"robot {rid:>6}  ({r['x']:.1f}, {r['y']:.1f})  energy {r['energy']:.1f}  {r['status']:<8} trace {trace}")
@@ -254,7 +261,7 @@ def _print_audit(out: dict[str, Any]) -> None:
     for cid, c in out["constraints"].items():
         print(f"constraint {cid}: {c['type']} {c['status']} from {c['source']}")
     if out["failed_checks"]:
-        print("failed checks " + "  ".join(f"{k} {v}" for k, v in out["failed_checks"].items()))
+        print(f"failed checks {cnt['failed_checks']}: " + "  ".join(f"{k} {v}" for k, v in out["failed_checks"].items()))
     for nid, n in out.get("node_list", {}).items():
         print(f"node  {nid:<28} {n['state']:<10} " + (",".join(n["owner"]) or "-") + ("" if n["executable"] else
                                                                                           "  (composite)"))

@@ -77,10 +77,14 @@ def _run(args: argparse.Namespace) -> int:
     if args.insecure and args.peers == "processes":
         print("forestboard run: --insecure: plain TCP on loopback, no TLS, no access control, unsigned ledger",
               file=sys.stderr)
-    result = run_mission(args.scenario, args.seed, args.method, peers=args.peers, mode=args.mode,
-                         ledger=args.ledger, on_progress=progress_printer(args.quiet),
-                         secure=not args.insecure, agent=_agent_spec(args), foxglove=args.foxglove,
-                         on_live=_live_line, stress=stress, hazards=hazards)
+    progress = progress_printer(args.quiet)
+    try:
+        result = run_mission(args.scenario, args.seed, args.method, peers=args.peers, mode=args.mode,
+                             ledger=args.ledger, on_progress=progress, secure=not args.insecure,
+                             agent=_agent_spec(args), foxglove=args.foxglove, on_live=_live_line, stress=stress,
+                             hazards=hazards)
+    finally:
+        progress.close()
     summary = result.summary()
     if args.json:
         print(json.dumps(summary))

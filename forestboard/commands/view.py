@@ -59,6 +59,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     r.add_argument("--gif", metavar="OUT.gif", help="also animate the mission (up to --at/--epoch) to this GIF")
     r.add_argument("--frames", type=_frames, default=40, metavar="N",
                    help="frames in the GIF, spread evenly over the mission (default 40, 2..600)")
+    r.add_argument("--json", action="store_true",
+                   help="print one JSON object: the files written and the counts the legend shows")
     r.set_defaults(handler=_render)
 
 
@@ -132,8 +134,19 @@ def _render(args: argparse.Namespace) -> int:
         frames = render.gif(view, gif, frames=args.frames) if gif else 0
     except OSError as err:
         raise UserError(f"cannot write the picture ({err.strerror or err})") from None
+    counts = render.counts_at(view, view.end_tick)
+    if args.json:
+        import json
+
+        import msgspec
+
+        print(json.dumps({"png": out, "gif": gif, "frames": frames, "mission": view.mission,
+                          "version": view.version, "tick": view.end_tick,
+                          "legend": msgspec.to_builtins(counts) if counts is not None else None}))
+        return 0
+    done = f", completed {counts.completed} of {counts.task_nodes} task nodes" if counts is not None else ""
     print(f"wrote {out}" + (f" and {gif} ({frames} frames)" if gif else "")
-          + f": {view.mission} at tick {view.end_tick}, version {view.version}")
+          + f": {view.mission} at tick {view.end_tick}, version {view.version}{done}")
     return 0
 
 

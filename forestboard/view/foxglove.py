@@ -11,7 +11,8 @@ schemas; no protocol is written by hand here). Both draw the same message stream
 - `/paths` (SceneUpdate): the committed paths (line strips) from commit until the commitment ends;
 - `/robots` (SceneUpdate, frame-locked to each robot's frame) and `/tf` (FrameTransforms map → robot);
 - `/log` (Log): one entry per commit, rejection (with the failing predicates), repair and other incidents;
-- `/energy` (JSON with a described schema): every robot's energy, one field per robot, for the Plot panel.
+- `/energy` (JSON with a described schema): every robot's energy, one field per robot, for the Plot panel;
+- `/progress` (JSON, forestboard.view.progress_channel): the mission's counts at the end of every epoch.
 
 Every scene message carries the whole of its topic's state (delete-all, then the entities), so a seek shows the
 right scene from the latest message of each topic alone; the playback server re-sends those on a seek."""
@@ -39,10 +40,11 @@ from foxglove.websocket import (
 )
 
 from forestboard.view import palette
+from forestboard.view.progress_channel import progress_record, progress_schema
 from replay.views import MissionView
 
 SCENE_TOPICS = ("/map", "/map/blocked", "/map/constraints", "/sites", "/paths", "/robots")
-TOPICS = (*SCENE_TOPICS, "/tf", "/log", "/energy")
+TOPICS = (*SCENE_TOPICS, "/tf", "/log", "/energy", "/progress")
 ENERGY_SCHEMA_TITLE = "forestboard.RobotEnergy"
 LEVELS = {"info": fm.LogLevel.Info, "warning": fm.LogLevel.Warning, "error": fm.LogLevel.Error}
 FRAME = "map"
@@ -67,6 +69,7 @@ def _channels(view: MissionView, ctx: foxglove.Context) -> dict[str, Any]:
     chans["/tf"] = fc.FrameTransformsChannel("/tf", context=ctx)
     chans["/log"] = fc.LogChannel("/log", context=ctx)
     chans["/energy"] = foxglove.Channel("/energy", schema=energy_schema(view), context=ctx)
+    chans["/progress"] = foxglove.Channel("/progress", schema=progress_schema(), context=ctx)
     return chans
 
 
@@ -218,6 +221,7 @@ def build_stream(view: MissionView) -> Stream:
     for topic, ticks in _ticks(view).items():
         out += [(_ns(view, t), 1, topic, SCENES[topic](view, t, _ns(view, t))) for t in sorted(ticks)]
     out += _motion(view)
+    out += [(_ns(view, t), 2, "/progress", progress_record(t, view.seconds(t), c)) for t, c in view.progress]
     for line in view.logs:
         ns = _ns(view, line.tick)
         out.append((ns, 3, "/log", fm.Log(timestamp=_stamp(ns), level=LEVELS[line.level], message=line.text,

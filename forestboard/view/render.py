@@ -19,6 +19,7 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
 from governor.model import cell_at  # noqa: E402
+from governor.state.counts import MissionCounts, is_diagnostic  # noqa: E402
 from forestboard.view import palette  # noqa: E402
 from replay.views import OUTCOMES, MissionView  # noqa: E402
 
@@ -152,19 +153,40 @@ def _leg(paths: list[tuple[int, ...]], ca: int, cb: int) -> list[int] | None:
     return None
 
 
+def counts_at(view: MissionView, tick: int) -> MissionCounts | None:
+    """The mission's counts (governor.state.counts) as of `tick`: the last epoch that ended by then."""
+    last = None
+    for t, c in view.progress:
+        if t > tick:
+            break
+        last = c
+    return last
+
+
 def _draw_sites(view: MissionView, ax: Any, tick: int) -> None:
+    """Task sites as diamonds coloured by state, surveys and scouts as small dots; the legend's numbers are the
+    mission's counts (governor.state.counts), the same as `info`, `audit` and the progress line."""
     states = view.node_states(tick)
     by_state: dict[str, list[tuple[float, float]]] = {}
+    probes: list[tuple[float, float]] = []
     for node, (x, y, known) in view.sites.items():
         if known <= tick:
-            by_state.setdefault(states.get(node, "open"), []).append((x, y))
+            (probes if is_diagnostic(node) else by_state.setdefault(states.get(node, "open"), [])).append((x, y))
+    counts = counts_at(view, tick)
     handles = []
     for state, hue in palette.STATE_COLOURS.items():
         pts = by_state.get(state)
+        n = counts.task_states.get(state, 0) if counts is not None else len(pts or ())
         if pts:
             xs, ys = zip(*pts)
             ax.scatter(xs, ys, s=22, marker="D", color=hue, edgecolors="black", linewidths=0.4, zorder=4)
-            handles.append(Patch(color=hue, label=f"{state} ({len(pts)})"))
+        if pts or n:
+            handles.append(Patch(color=hue, label=f"{state} ({n})"))
+    if probes:
+        xs, ys = zip(*probes)
+        ax.scatter(xs, ys, s=6, marker="o", color="#777777", zorder=3)
+        n = counts.surveys_and_scouts if counts is not None else len(probes)
+        handles.append(Patch(color="#777777", label=f"surveys and scouts ({n})"))
     handles += [Patch(color=palette.OBSTACLE, label="obstacle"), Patch(color=palette.LEARNT_BLOCKED,
                                                                          label="learnt blocked")]
     if any(s.live(tick) for s in view.constraints):

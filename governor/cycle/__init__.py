@@ -5,7 +5,8 @@ from governor.cycle.epoch import EpochInputs, Stats
 from governor.cycle.policy import ForestMode, GateMode, Policy, RepairMode
 from governor.cycle.sources import Gate, ProposalSource, RepairSource
 from governor.messages import Report
-from governor.cycle.surveys import DIAGNOSTIC_PREFIXES, is_diagnostic, survey_point
+from governor.cycle.surveys import survey_point
+from governor.state.counts import DIAGNOSTIC_PREFIXES, is_diagnostic
 
 __all__ = [
     "DIAGNOSTIC_PREFIXES",

@@ -1,10 +1,11 @@
-"""What the governor service reports after each epoch, for a progress line: counts read off the folded state."""
+"""What the governor service reports after each epoch, for a progress line: the state's counts (the one
+definition, governor.state.counts), the mission's epoch cap and whether the mission has ended."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from governor.cycle import is_diagnostic
+from governor.state.counts import mission_counts
 from governor.state.state import State
 
 
@@ -14,15 +15,17 @@ class Progress:
 
     epoch: int
     completed: int
-    executable: int
+    executable: int  # task nodes (governor.state.counts): surveys and scouts are not mission work
     commits: int
-    rejections: int
+    rejections: int  # failed checks (summed over predicates), not rejected proposals
     lost: tuple[str, ...]
+    max_epochs: int = 0
+    ended: bool = False
 
 
 def progress_of(s: State, lost: tuple[str, ...]) -> Progress:
     """The progress of the mission at state `s`, with the robots lost this epoch."""
-    execs = [n for n in s.forest.nodes.values() if n.executable and not is_diagnostic(n.id)]
-    return Progress(epoch=s.clock.epoch, completed=sum(1 for n in execs if n.state.value == "completed"),
-                    executable=len(execs), commits=s.books.commits, rejections=sum(s.board.rejections.values()),
-                    lost=lost)
+    c = mission_counts(s)
+    return Progress(epoch=c.epoch, completed=c.completed, executable=c.task_nodes, commits=c.commits,
+                    rejections=c.failed_checks, lost=lost, max_epochs=s.mission.params.max_epochs,
+                    ended=s.clock.ended)

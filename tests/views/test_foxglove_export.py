@@ -55,7 +55,7 @@ def test_the_file_is_chunked_indexed_and_uses_foxglove_schemas(exported: Path) -
             described = json.loads(schema.data)
             assert described["type"] == "object" and described["properties"], "an undescribed JSON schema"
     assert set(by_topic) == {"/map", "/map/blocked", "/map/constraints", "/sites", "/paths", "/robots", "/tf",
-                             "/log", "/energy"}
+                             "/log", "/energy", "/progress"}
 
 
 def test_log_entries_match_the_ledgers_commits_rejections_and_repairs(exported: Path, factory_events: list) -> None:
