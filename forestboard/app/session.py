@@ -103,6 +103,9 @@ class RunResult:
                 "disruption_events": m.disruption_events, "decision_time_s": m.decision_time_s,
                 "proposal_time_s": self.proposal_time_s,
                 "epochs": m.epochs, "candidate_evals": m.candidate_evals,
+                "executable_nodes": m.executable_nodes, "completed": m.completed,
+                "disturbances": m.disturbances, "failed_checks": sum(m.rejections.values()),
+                "commits": m.commits, "inputs_rejected": m.inputs_rejected,
             },
         }
 

@@ -96,9 +96,11 @@ def _run(args: argparse.Namespace) -> int:
         ("peers", f"{result.peers}, {result.processes} OS process(es), {result.mode}"),
         ("security", result.security), ("ledger", result.ledger),
         ("events", result.events), ("head hash", result.head_hash), ("state digest", result.state_digest),
+        ("completed", f"{m['completed']} of {m['executable_nodes']} executable nodes"),
         ("raw completion", f"{m['raw_completion']:.3f}"), ("safe completion", f"{m['safe_completion']:.3f}"),
         ("invalid", m["invalid"]), ("lock violations", m["lock_violations"]), ("duplicates", m["duplicates"]),
-        ("abandoned", m["abandoned"]), ("disruption events", m["disruption_events"]), ("epochs", m["epochs"]),
+        ("abandoned", m["abandoned"]), ("disruption events", m["disruption_events"]),
+        ("disturbances", m["disturbances"]), ("epochs", m["epochs"]),
         ("candidate evals", m["candidate_evals"]), ("decision time", f"{m['decision_time_s']:.3f} s"),
         ("proposal time", "unavailable" if m["proposal_time_s"] is None
          else f"{m['proposal_time_s']:.3f} s"),
