@@ -30,6 +30,7 @@ COMMANDS: dict[str, str] = {
     "audit": "forestboard.commands.replay",
     "diff": "forestboard.commands.replay",
     "info": "forestboard.commands.info",
+    "log": "forestboard.commands.log",
     "bench": "forestboard.commands.bench",
     "agent": "forestboard.commands.agent",
     "keys": "forestboard.commands.keys",

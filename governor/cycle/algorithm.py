@@ -40,7 +40,8 @@ from governor.fold.evolve import apply
 from governor.model import BlackboardMode, NodeState
 from governor.proposals import Proposal
 from governor.state.state import State
-from governor.cycle.surveys import SurveySource, is_diagnostic
+from governor.cycle.surveys import SurveySource
+from governor.state.counts import is_diagnostic
 
 
 class DecisionCycle:

@@ -8,7 +8,8 @@ that ends without grounding it, or that nobody could take for SURVEY_STALE_EPOCH
 of a deterministic search pattern (the hint, then rings of 8 points), at most SURVEY_ATTEMPTS points per node.
 
 Survey and scout nodes (`scout.` nodes are inserted by robots' own DIAGNOSE bids for unknown ground) are
-diagnostic: an untaken one is not mission work, so `is_diagnostic` keeps them out of "is the mission done"."""
+diagnostic: an untaken one is not mission work, so `is_diagnostic` (governor.state.counts, where every count is
+defined) keeps them out of "is the mission done"."""
 
 from __future__ import annotations
 
@@ -16,7 +17,6 @@ import math
 
 from governor.model import Anchor, Attributes, Contract, Node, NodeSpec, NodeState, Trigger, cell_at
 from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind
-from governor.state.counts import is_diagnostic
 from governor.state.forest import preds_done
 from governor.state.state import State
 
