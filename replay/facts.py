@@ -1,5 +1,5 @@
 """Facts read straight off a ledger's envelopes, without folding it: events per kind, the simulated time span, the
-version at which an epoch ended, and the proposals received and rejected. `forestboard info` and `audit --epoch`
+version at which an epoch ended, the proposals received and rejected, and why the mission ended. `forestboard info` and `audit --epoch`
 use them; the chain itself is verified by whoever opened the store (the CLI opens with the full verifying scan)."""
 
 from __future__ import annotations
@@ -17,6 +17,10 @@ class _EpochMark(msgspec.Struct):
     rejections: int = 0
 
 
+class _Ended(msgspec.Struct):
+    reason: str = ""
+
+
 class _Verdict(msgspec.Struct):
     ok: bool
 
@@ -27,6 +31,7 @@ class _Verification(msgspec.Struct):
 
 _EPOCH = msgspec.json.Decoder(_EpochMark)
 _VERIFICATION = msgspec.json.Decoder(_Verification)
+_ENDED = msgspec.json.Decoder(_Ended)
 
 
 class LedgerFacts(msgspec.Struct, kw_only=True):
@@ -39,6 +44,7 @@ class LedgerFacts(msgspec.Struct, kw_only=True):
     epochs_ended: int = 0
     verdicts: int = 0
     proposals_rejected: int = 0
+    ended_reason: str | None = None  # why the mission ended (its mission-ended event), None when it did not
 
 
 def ledger_facts(store: LedgerStore, to: int | None = None) -> LedgerFacts:
@@ -56,6 +62,11 @@ def ledger_facts(store: LedgerStore, to: int | None = None) -> LedgerFacts:
                 facts.proposals_rejected += not _VERIFICATION.decode(env.payload).verdict.ok
             except (msgspec.DecodeError, msgspec.ValidationError):
                 pass
+        elif env.kind == "mission-ended":
+            try:
+                facts.ended_reason = _ENDED.decode(env.payload).reason or "ended"
+            except (msgspec.DecodeError, msgspec.ValidationError):
+                facts.ended_reason = "ended"
     facts.events = sum(kinds.values())
     facts.kinds = dict(sorted(kinds.items()))
     facts.epochs_ended = kinds.get("epoch-ended", 0)

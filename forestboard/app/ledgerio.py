@@ -14,6 +14,8 @@ from __future__ import annotations
 import json
 import os
 import sys
+
+import msgspec
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -26,6 +28,7 @@ from governor.state.clock import Clock
 from governor.state.state import State
 from ledger import LedgerError, MCAPStore, Recovery, open_ledger
 from ledger.errors import CorruptLedger, LedgerFileMissing, NotALedger
+from ledger.mcap.survey import FileSummary, survey
 from replay.errors import ReplayError, VersionOutOfRange
 from replay.facts import ledger_facts
 from replay.rebuild import Rebuilt, rebuild
@@ -174,6 +177,33 @@ def sidecar_time(ledger_path: str, key: str = "decision_time_s") -> float | None
     return float(value)
 
 
+def file_info(path: str) -> dict[str, Any]:
+    """What `forestboard info` shows of any file: a ledger's `ledger_info`; for another MCAP file (a Foxglove
+    export, a recording), its channels with their message counts and schemas and `ledger` False; UserError for
+    anything that is not MCAP."""
+    try:
+        return ledger_info(path)
+    except UserError as err:
+        if "not a forestboard ledger" not in str(err):
+            raise
+        why = str(err).split("(", 1)[-1].rstrip(")")
+        try:
+            found = survey(path)
+        except NotALedger:
+            raise err from None
+        except OSError as os_err:
+            raise UserError(f"{path}: cannot read ({os_err.strerror or os_err})") from None
+    return {"path": path, "ledger": False, "size_bytes": os.path.getsize(path), "mcap": _mcap(found),
+            "note": f"not a forestboard ledger: {why}"}
+
+
+def _mcap(found: FileSummary) -> dict[str, Any]:
+    out: dict[str, Any] = msgspec.to_builtins(found)
+    if found.start_ns is not None and found.end_ns is not None:
+        out["duration_s"] = (found.end_ns - found.start_ns) / 1e9
+    return out
+
+
 def ledger_info(path: str) -> dict[str, Any]:
     """What `forestboard info` shows of the ledger at `path`: its mission, size, counts, snapshots, seals and
     whether its chain is intact (where it is damaged, and why)."""
@@ -197,12 +227,17 @@ def ledger_info(path: str) -> dict[str, Any]:
     reason = rec.reason if rec.first_bad_seq is not None else result.reason
     out: dict[str, Any] = {
         "path": path,
+        "ledger": True,
         "size_bytes": os.path.getsize(path),
         "mission": mission,
+        "start_s": 0.0,
+        "end_s": clock.tick * tick_s,
         "simulated_s": clock.tick * tick_s,
         "ticks": clock.tick,
         "epochs": books.epochs,
         "ended": clock.ended,
+        "ended_reason": facts.ended_reason,
+        "mcap": _mcap(survey(path)),
         "events": facts.events,
         "events_per_kind": facts.kinds,
         "commits": books.commits,
