@@ -14,6 +14,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 from forestboard.app.joining import CONNECT_WAIT_S, DEFAULT_EP, check_endpoint
@@ -21,6 +22,7 @@ from forestboard.app.keydir import check_mission, keyed_bus_or_error, read_manif
 from forestboard.app.methods import Method
 from forestboard.app.mission import method_or_error, scenario_or_error
 from forestboard.app.progress import progress_printer
+from forestboard.app.waiting import saying, unchanged
 from forestboard.errors import UserError
 from governor import keyspace
 from governor.events import MissionDeclared, decode_event, hazards_of, stress_of
@@ -75,7 +77,8 @@ def run_governor(args: GovernorOptions) -> int:
         raise UserError(f"{path.parent}: no such folder for --ledger (create it first)")
     # The bus before the scenario is generated (the slow part of start-up): a restarted governor is listening
     # again at once, and its waiting robots reconnect while it rebuilds; they ask for the range until it serves.
-    bus, signer = _governor_bus(args)
+    with saying(_router_note(args)):
+        bus, signer = _governor_bus(args)
     try:
         scn = scenario_or_error(args.scenario, args.seed, args.stress)
         meth = method_or_error(args.method)
@@ -90,13 +93,18 @@ def run_governor(args: GovernorOptions) -> int:
     try:
         service.start()
         t0 = time.monotonic()
-        if not journal.declared.clock.ended and not _a_robot_joins(bus, journal, args.join_timeout):
+        mission = journal.declared.mission.mission
+        with saying(lambda s: f"forestboard governor: waiting for a robot of mission {mission} to join: {s:.0f} s "
+                              f"of {args.join_timeout:g} s (--join-timeout); start one with `forestboard peer`"):
+            joined = journal.declared.clock.ended or _a_robot_joins(bus, journal, args.join_timeout)
+        if not joined:
             print(f"forestboard governor: no robot of mission {journal.declared.mission.mission} joined within "
                   f"{args.join_timeout:g} s (--join-timeout); {path} holds {journal.state.version} event(s), "
                   f"continue it with --resume", file=sys.stderr)
             return NO_ROBOT_EXIT
         service.join_timeout = max(0.0, args.join_timeout - (time.monotonic() - t0))  # the rest of the wait
-        service.run()
+        with saying(unchanged(lambda: journal.state.version, lambda s: _barrier_note(service, s))):
+            service.run()
     finally:
         progress.close()
         service.close()
@@ -104,6 +112,27 @@ def run_governor(args: GovernorOptions) -> int:
         store.close()
     print(json.dumps({"ledger": str(path), "events": journal.state.version, "head_hash": journal.head}))
     return 0
+
+
+def _router_note(args: GovernorOptions) -> Callable[[float], str | None]:
+    """What a governor that connects (to a router) says while the router is not there yet."""
+    where = args.connect or ("the router in the bundle's config" if args.keys else None)
+
+    def note(s: float) -> str | None:
+        if args.listen or where is None:
+            return None
+        return (f"forestboard governor: waiting for the router at {where}: {s:.0f} s of {CONNECT_WAIT_S:.0f} s "
+                f"(start it with `forestboard router`)")
+
+    return note
+
+
+def _barrier_note(service: GovernorService, s: float) -> str:
+    """What a governor whose ledger has not moved says: who it waits for."""
+    waiting = service.awaited()
+    who = ", ".join(waiting) if waiting else "nobody (deciding)"
+    epoch = service.journal.declared.clock.epoch
+    return f"forestboard governor: epoch {epoch} has not moved for {s:.0f} s: waiting for {who}"
 
 
 def _a_robot_joins(bus: Any, journal: Journal, timeout: float) -> bool:

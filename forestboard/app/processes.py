@@ -13,6 +13,7 @@ import time
 
 from forestboard.app.joining import check_endpoint, join_bus, timing_path, write_json, write_timing
 from forestboard.app.keydir import keyed_bus_or_error, read_manifest
+from forestboard.app.waiting import saying, unchanged
 from forestboard.errors import UserError
 from peers.bus.zenoh import run_router
 from peers.errors import BusUnavailable, ConfigError
@@ -30,17 +31,22 @@ def run_peer(robot: str, *, keys: str | None, connect: str | None, client: bool,
     deadline = None if timeout is None else time.monotonic() + timeout
     timing = timing_path(timing_out)
     head_path = timing_path(head_out, "--head-out")
-    bus, mission, expr, verifier = join_bus(robot, keys=keys, connect=connect, client=client, timeout=timeout,
-                                            mission=mission)
+    where = connect or ("the endpoint in the bundle's config" if keys else "tcp/127.0.0.1:7447")
+    with saying(lambda s: f"peer {robot}: waiting for the governor or router at {where}: {s:.0f} s"):
+        bus, mission, expr, verifier = join_bus(robot, keys=keys, connect=connect, client=client,
+                                                timeout=timeout, mission=mission)
 
     def left(default: float) -> float:  # what is left of the timeout (every wait shares it)
         return default if deadline is None else max(0.0, deadline - time.monotonic())
 
     try:
-        mission = mission or discover_mission(bus, timeout=left(30.0), key_expr=expr, verifier=verifier)
+        with saying(lambda s: f"peer {robot}: looking for a mission's governor on {expr}: {s:.0f} s"):
+            mission = mission or discover_mission(bus, timeout=left(30.0), key_expr=expr, verifier=verifier)
         runner = PeerRunner(bus, mission, robot, verifier=verifier, catch_up_timeout=left(120.0),
                             log=lambda m: print(f"peer {robot}: {m}", file=sys.stderr))
-        code = runner.run(None if deadline is None else left(0.0))
+        with saying(unchanged(lambda: runner.head, lambda s: f"peer {robot}: mission {mission}: no ledger event for "
+                              f"{s:.0f} s (replica at {runner.head[0]} events): waiting for the governor")):
+            code = runner.run(None if deadline is None else left(0.0))
         if runner.peer is not None:
             write_timing(timing, robot, runner.peer.t_bids)
         write_json(head_path, {"participant": robot, "count": runner.head[0], "hash": runner.head[1]})

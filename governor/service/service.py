@@ -97,6 +97,7 @@ class GovernorService:
         self._source_lost: set[str] = set()  # declared sources recorded as not waited for (until they return)
         self._presence = Presence(grace, clock)
         self._before = Inbox(epoch=-1)  # the last epoch's inbox: a repeat of an answer taken there is no news
+        self.inbox: Inbox | None = None  # the inbox of the epoch being collected (read by `awaited`)
         self._handles: list[Any] = []
         self.rejected_inputs = 0
 
@@ -219,6 +220,12 @@ class GovernorService:
         while not expected <= self._presence.seen() and self.clock() < deadline:
             self._drain(timeout=0.05)
 
+    def awaited(self) -> list[str]:
+        """The robots and sources waited for now: not seen yet, or (in an epoch) not answered yet."""
+        s, box = self.journal.declared, self.inbox
+        want = {r for r, x in s.board.robots.items() if x.status is not RobotStatus.LOST} | set(self.sources)
+        return sorted(want - (self._presence.seen() if box is None else {*box.reports, *box.answers}))
+
     def _lost_now(self) -> set[str]:
         robots = self.journal.declared.board.robots
         return {r for r in self._presence.gone_past_grace() if r in robots and robots[r].status is not RobotStatus.LOST}
@@ -230,7 +237,7 @@ class GovernorService:
     def _collect(self) -> Inbox:
         s = self.journal.declared
         epoch = s.clock.epoch
-        inbox = Inbox(epoch=epoch)
+        inbox = self.inbox = Inbox(epoch=epoch)
         start = self.clock()
         while True:
             expected = {rid for rid, r in s.board.robots.items() if r.status is not RobotStatus.LOST} - self._lost_now()
