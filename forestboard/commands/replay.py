@@ -21,8 +21,10 @@ from forestboard.app.ledgerio import (
     trusted_key,
     valid_state,
 )
+from forestboard.app.gating import EXIT_GATED, FAIL_ON_HELP, fail_on, gate, gate_line
 from forestboard.errors import UserError
 from governor.state.counts import states_line
+from replay.auditor.metrics import Metrics, metrics_dict  # numbers only: the auditor itself loads on demand
 from governor.state.state import State
 
 if TYPE_CHECKING:
@@ -92,6 +94,8 @@ def _register_audit(sub: argparse._SubParsersAction) -> None:  # type: ignore[ty
             "\"proposal_time_s\" when that file exists)"
         ),
     )
+    a.add_argument("--fail-on", metavar="COUNTS", help=FAIL_ON_HELP + " (the metrics are computed for it, shown "
+                                                                      "only with --metrics)")
     a.set_defaults(handler=_audit)
 
 
@@ -155,11 +159,13 @@ def _audit(args: argparse.Namespace) -> int:
     from replay.sources import accounts
     from replay.summary import audit_summary, node_list
 
+    gates = fail_on(getattr(args, "fail_on", None))
     store, rec = open_for_reading(args.ledger)
     with store:
         result = valid_state(args.ledger, rec, store, _audit_version(args, store, rec))
         if getattr(args, "metrics", False):
-            return _print_metrics(args, store, result)
+            return _print_metrics(args, store, result, gates)
+        failed = gate(metrics_dict(_audited(args, store, result)), gates) if gates else []
         history = node_history(store, args.node, result.version) if args.node else None
         events = _events(store, result.version) if args.json or args.proposal else None
     nodes = result.state.forest.nodes if isinstance(result.state, State) else {}  # none before the declaration
@@ -181,8 +187,15 @@ def _audit(args: argparse.Namespace) -> int:
         }
     if args.json:
         print(json.dumps(out))
-        return 0
-    _print_audit(out)
+    else:
+        _print_audit(out)
+    return _gated(failed)
+
+
+def _gated(failed: list[str]) -> int:
+    if failed:
+        print(gate_line("audit", failed), file=sys.stderr)
+        return EXIT_GATED
     return 0
 
 
@@ -200,28 +213,35 @@ def _audit_version(args: argparse.Namespace, store: MCAPStore, rec: Recovery) ->
     raise UserError(f"epoch {args.epoch} never ended in this ledger")
 
 
-def _print_metrics(args: argparse.Namespace, store: MCAPStore, result: Rebuilt) -> int:
+def _audited(args: argparse.Namespace, store: MCAPStore, result: Rebuilt) -> Metrics:
+    """The independent auditor's metrics at the audited version (one line, exit 3, past the damage)."""
     from replay.auditor.auditor import audit_ledger
-    from replay.auditor.metrics import metrics_dict, metrics_table
     from replay.errors import ReplayError
 
-    decision_time = sidecar_time(args.ledger)
-    proposal_time = sidecar_time(args.ledger, "proposal_time_s")
     try:
-        m = audit_ledger(store, to=result.version, decision_time_s=decision_time)
+        m = audit_ledger(store, to=result.version, decision_time_s=sidecar_time(args.ledger))
     except ReplayError as err:
         raise UserError(f"{args.ledger}: {err}") from None
     if not m.valid:
         raise damaged(args.ledger, m.version, m.reason)
+    return m
+
+
+def _print_metrics(args: argparse.Namespace, store: MCAPStore, result: Rebuilt, gates: tuple[str, ...]) -> int:
+    from replay.auditor.metrics import metrics_table
+
+    proposal_time = sidecar_time(args.ledger, "proposal_time_s")
+    m = _audited(args, store, result)
+    failed = gate(metrics_dict(m), gates)
     if args.json:
         print(json.dumps({"version": result.version, "state_digest": result.state_digest, **metrics_dict(m),
                           "proposal_time_s": proposal_time}))
-        return 0
+        return _gated(failed)
     print(f"version {result.version}  digest {result.state_digest}")
     for line in metrics_table(m):
         print(line)
     print(f"proposal time (s)  {'-' if proposal_time is None else f'{proposal_time:.3f}'}")
-    return 0
+    return _gated(failed)
 
 
 def _events(store: Any, stop: int) -> list[Any]:

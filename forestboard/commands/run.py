@@ -5,10 +5,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 import time
-from typing import TYPE_CHECKING
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
+from forestboard.app.gating import EXIT_GATED, FAIL_ON_HELP, fail_on, gate, gate_line
 from forestboard.app.methods import METHODS
 from forestboard.commands.flags import mission_flags, register_mission_flags
 from forestboard.errors import UserError
@@ -29,8 +32,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
             "(<ledger>.keys/), links are mutual TLS under access control and the ledger is signed; --insecure "
             "keeps plain TCP without signatures. --peers inproc has no network and needs no keys. The ledger is "
             "written under runs/ (never overwritten); the independent auditor then checks every commitment "
-            "against the scenario's truth. Progress goes to stderr; the summary (or one JSON object with --json) "
-            "to stdout."
+            "against the scenario's truth. Progress goes to stderr (one updating line on a terminal, a line per "
+            "update otherwise); the summary, ending with the commands to try next (or one JSON object with "
+            "--json), to stdout. Exit 0, or 4 when --fail-on names an audited count that is above 0."
         ),
     )
     r.add_argument("scenario", nargs="?", default="factory", metavar="SCENARIO", help=f"one of {', '.join(NAMES)} (default factory)")
@@ -48,6 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     register_mission_flags(r)
     r.add_argument("--json", action="store_true", help="print one JSON object at the end")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
+    r.add_argument("--fail-on", metavar="COUNTS", help=FAIL_ON_HELP)
     r.add_argument("--foxglove", nargs="?", const=8765, type=_port, metavar="PORT",
                    help="stream the mission live to the Foxglove app at ws://127.0.0.1:PORT while it runs "
                         "(default port 8765; 0 picks a free one); `forestboard view` plays a finished ledger")
@@ -73,6 +78,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise UserError(f"--seed must be a non-negative integer, not {args.seed}")
     stress, hazards = mission_flags(args)
+    gates = fail_on(args.fail_on)
     t0 = time.monotonic()
     if args.insecure and args.peers == "processes":
         print("forestboard run: --insecure: plain TCP on loopback, no TLS, no access control, unsigned ledger",
@@ -86,9 +92,18 @@ def _run(args: argparse.Namespace) -> int:
     finally:
         progress.close()
     summary = result.summary()
+    failed = gate(summary["metrics"], gates)
     if args.json:
-        print(json.dumps(summary))
-        return 0
+        print(json.dumps(summary | {"fail_on": {"gates": list(gates), "failed": failed}}))
+    else:
+        _print_summary(result, summary, t0)
+    if failed:
+        print(gate_line("run", failed), file=sys.stderr)
+        return EXIT_GATED
+    return 0
+
+
+def _print_summary(result: Any, summary: dict[str, Any], t0: float) -> None:
     m = summary["metrics"]
     rows = [
         ("scenario", f"{result.scenario} (seed {result.seed}, stress {result.stress:g}, {result.hazards} hazards)"),
@@ -108,7 +123,20 @@ def _run(args: argparse.Namespace) -> int:
     ]
     for k, v in rows:
         print(f"{k:<18} {v}")
-    return 0
+    print("next:")
+    for command, why in next_commands(str(result.ledger)):
+        print(f"  {command:<{max(len(c) for c, _ in next_commands(str(result.ledger)))}}  # {why}")
+
+
+def next_commands(ledger: str) -> list[tuple[str, str]]:
+    """The commands worth running on a ledger just written, with what each shows."""
+    q = shlex.quote(ledger)
+    png = shlex.quote(str(Path(ledger).with_suffix(".png")))
+    return [(f"forestboard info {q}", "what the ledger holds: duration, channels, counts, integrity"),
+            (f"forestboard log {q} --kind commit,verification", "every decision, one line each"),
+            (f"forestboard audit {q} --metrics", "every commitment checked against the scenario's truth"),
+            (f"forestboard render {q} --png {png}", "the map and the commitments as a picture"),
+            (f"forestboard view {q}", "play it back in the Foxglove app")]
 
 
 def _port(text: str) -> int:
