@@ -1,4 +1,11 @@
-"""What changed between two versions of the mission state, record group by record group."""
+"""What changed between two versions of the mission state, record group by record group.
+
+Each record is compared by what the diff shows of it (`_brief`), so a record whose shown fields are the same in
+both versions is not "changed" (a robot whose only change is a field not shown makes no empty line). Lists of
+ids (a node's children and preds, a robot's trace, a task's owner) change as `+added -removed`, never printed
+whole twice. A node's last verdict is shown as "committed" once the node is committed, running or completed
+through a commit: the rejections that follow a commit (competing bids for work already taken) do not make a
+committed node look rejected."""
 
 from __future__ import annotations
 
@@ -35,7 +42,14 @@ SCALARS: tuple[tuple[str, Callable[[State], Any]], ...] = (
 )
 
 
-def _brief(group: str, value: Any) -> Any:
+_HELD = frozenset({"committed", "running", "completed"})
+
+
+def _brief(group: str, value: Any, state: State, key: Any) -> Any:
+    if group == "verifications":
+        node, task = state.forest.nodes.get(key), state.board.tasks.get(key)
+        if node is not None and node.state.value in _HELD and task is not None and task.proposal is not None:
+            return {"proposal": task.proposal, "verdict": f"committed ({node.state.value})"}
     if group == "nodes":
         return {"state": value.state.value, "grounded": value.attrs is not None, "preds": list(value.preds),
                 "children": list(value.children)}
@@ -67,13 +81,14 @@ def diff_states(a: State, b: State) -> dict[str, Any]:
         da, db = records(a), records(b)
         if da is db:
             continue
-        added = {str(k): _brief(group, db[k]) for k in sorted(db.keys() - da.keys(), key=str)}
+        added = {str(k): _brief(group, db[k], b, k) for k in sorted(db.keys() - da.keys(), key=str)}
         removed = [str(k) for k in sorted(da.keys() - db.keys(), key=str)]
-        changed = {
-            str(k): [_brief(group, da[k]), _brief(group, db[k])]
-            for k in sorted(da.keys() & db.keys(), key=str)
-            if da[k] != db[k]
-        }
+        changed = {}
+        for k in sorted(da.keys() & db.keys(), key=str):
+            if da[k] != db[k]:
+                old, new = _brief(group, da[k], a, k), _brief(group, db[k], b, k)
+                if old != new:  # shown the same: not a change the diff can show
+                    changed[str(k)] = [old, new]
         if added or removed or changed:
             out[group] = {"added": added, "removed": removed, "changed": changed}
     return out
@@ -93,10 +108,19 @@ def _text(value: Any) -> str:
 
 
 def _change(old: Any, new: Any) -> str:
-    """old -> new; for two records, only the fields that differ."""
+    """old -> new; for two records, only the fields that differ; a list of ids as what was added and removed."""
     if isinstance(old, dict) and isinstance(new, dict):
         keys = [k for k in (*old, *(k for k in new if k not in old)) if old.get(k) != new.get(k)]
-        return "; ".join(f"{k} {_text(old.get(k))} -> {_text(new.get(k))}" for k in keys)
+        return "; ".join(f"{k} {_field(old.get(k), new.get(k))}" for k in keys)
+    return f"{_text(old)} -> {_text(new)}"
+
+
+def _field(old: Any, new: Any) -> str:
+    if isinstance(old, list) and isinstance(new, list) and all(isinstance(x, str) for x in (*old, *new)):
+        gone, came = [x for x in old if x not in new], [x for x in new if x not in old]
+        if gone or came:
+            return " ".join([*(f"+{x}" for x in came), *(f"-{x}" for x in gone)])
+        return f"reordered {_text(new)}"
     return f"{_text(old)} -> {_text(new)}"
 
 
