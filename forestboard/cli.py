@@ -31,6 +31,7 @@ COMMANDS: dict[str, str] = {
     "diff": "forestboard.commands.replay",
     "info": "forestboard.commands.info",
     "log": "forestboard.commands.log",
+    "play": "forestboard.commands.play",
     "bench": "forestboard.commands.bench",
     "agent": "forestboard.commands.agent",
     "keys": "forestboard.commands.keys",

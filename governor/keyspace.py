@@ -6,6 +6,10 @@
 | fb/<m>/in/<peer>/feedback    | that peer             | its epoch report (feedback + bids)                 |
 | fb/<m>/in/<peer>/proposal    | that peer or source   | extra typed proposals                              |
 | fb/<m>/alive/<peer>          | that peer             | liveliness token                                   |
+| fb/<m>/play/<kind>           | `forestboard play`    | a recorded mission republished, one event a message |
+
+The play keys are read-only for the mission: no governor, peer or source subscribes to them, so a recording
+played while a mission of the same id runs cannot reach it.
 
 Identity is the `<peer>` chunk of the key a message arrived on, never anything inside the payload."""
 
@@ -54,6 +58,14 @@ def alive_key(mission: str, peer: str) -> str:
 
 def alive_expr(mission: str) -> str:
     return f"fb/{_check(mission, 'mission')}/alive/*"
+
+
+def play_key(mission: str, kind: str) -> str:
+    return f"fb/{_check(mission, 'mission')}/play/{_check(kind, 'event kind')}"
+
+
+def play_expr(mission: str) -> str:
+    return f"fb/{_check(mission, 'mission')}/play/*"
 
 
 def parse_inbound(mission: str, key: str) -> tuple[str, str] | None:

@@ -265,6 +265,7 @@ class _Player:
         self.anchor: tuple[int, int] | None = None  # (wall ns, log ns) when playing started
         self.lock = threading.Lock()
         self.backfill: set[str] = set()  # topics whose latest message at `now` must be (re)sent
+        self.autoplay: tuple[float, int] | None = None  # (speed, start ns) to play at once a client subscribes
 
     def state(self, request_id: str | None, did_seek: bool = False) -> PlaybackState:
         return PlaybackState(status=self.status, current_time=self.now, playback_speed=self.speed,
@@ -286,6 +287,14 @@ class _Player:
             elif req.playback_command is PlaybackCommand.Pause and self.status is PlaybackStatus.Playing:
                 self.status, self.anchor = PlaybackStatus.Paused, None
             return self.state(req.request_id, did_seek=req.seek_time is not None)
+
+    def begin(self) -> None:
+        """`forestboard play`: the first subscriber starts playback at the asked speed and time (lock held)."""
+        if self.autoplay is not None:
+            self.speed, start = self.autoplay
+            self.now, self.autoplay = max(self.start, min(start, self.end)), None
+            self.i, self.status, self.anchor = _first_after(self.times, self.now), PlaybackStatus.Playing, (
+                time.monotonic_ns(), self.now)
 
     def step(self, server: Any) -> None:
         """Send what is due: the latest state of topics asked for, then the messages up to the playback time."""
@@ -339,17 +348,20 @@ class _Listener:
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:
         with self.player.lock:
             self.player.backfill.add(channel.topic)
+            self.player.begin()
 
 
 def serve(view: MissionView, port: int, *, host: str = "127.0.0.1", ready: Callable[[int], None] | None = None,
-          stop: threading.Event | None = None) -> None:
+          stop: threading.Event | None = None, play: tuple[float, int] | None = None) -> None:
     """Serve the view for playback to the Foxglove app at ws://host:port until `stop` is set (or Ctrl-C).
-    `ready` is called with the bound port once the server listens (port 0 picks a free one)."""
+    `ready` is called with the bound port once the server listens (port 0 picks a free one). With `play`
+    (speed, start ns) it plays from there once a client subscribes, and returns when playback ends."""
     ctx = foxglove.Context()
     chans = _channels(view, ctx)
     stream = build_stream(view)
     end = max(_ns(view, view.end_tick), stream[-1][0] if stream else 0)
     player = _Player(stream, chans, end)
+    player.autoplay = play
     server = foxglove.start_server(
         name=f"forestboard {view.mission}", host=host, port=port, context=ctx,
         capabilities=[Capability.PlaybackControl, Capability.Time], playback_time_range=(player.start, end),
@@ -357,7 +369,7 @@ def serve(view: MissionView, port: int, *, host: str = "127.0.0.1", ready: Calla
     try:
         if ready is not None:
             ready(server.port)
-        while stop is None or not stop.is_set():
+        while (stop is None or not stop.is_set()) and not (play and player.status is PlaybackStatus.Ended):
             player.step(server)
             time.sleep(0.02)  # playback pacing: 50 sends a second
     finally:
