@@ -197,6 +197,13 @@ def file_info(path: str) -> dict[str, Any]:
             "note": f"not a forestboard ledger: {why}"}
 
 
+def end_reason(path: str) -> str | None:
+    """Why the mission of the ledger at `path` ended (its mission-ended event), None when it did not."""
+    store, _ = open_for_reading(path)
+    with store:
+        return ledger_facts(store).ended_reason
+
+
 def _mcap(found: FileSummary) -> dict[str, Any]:
     out: dict[str, Any] = msgspec.to_builtins(found)
     if found.start_ns is not None and found.end_ns is not None:

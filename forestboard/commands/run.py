@@ -91,7 +91,9 @@ def _run(args: argparse.Namespace) -> int:
                              hazards=hazards)
     finally:
         progress.close()
-    summary = result.summary()
+    from forestboard.app.ledgerio import end_reason
+
+    summary = result.summary() | {"ended_reason": end_reason(str(result.ledger))}
     failed = gate(summary["metrics"], gates)
     if args.json:
         print(json.dumps(summary | {"fail_on": {"gates": list(gates), "failed": failed}}))
@@ -111,6 +113,7 @@ def _print_summary(result: Any, summary: dict[str, Any], t0: float) -> None:
         ("peers", f"{result.peers}, {result.processes} OS process(es), {result.mode}"),
         ("security", result.security), ("ledger", result.ledger),
         ("events", result.events), ("head hash", result.head_hash), ("state digest", result.state_digest),
+        ("ended", _ended(summary["ended_reason"])),
         ("completed", f"{m['completed']} of {m['executable_nodes']} executable nodes"),
         ("raw completion", f"{m['raw_completion']:.3f}"), ("safe completion", f"{m['safe_completion']:.3f}"),
         ("invalid", m["invalid"]), ("lock violations", m["lock_violations"]), ("duplicates", m["duplicates"]),
@@ -126,6 +129,14 @@ def _print_summary(result: Any, summary: dict[str, Any], t0: float) -> None:
     print("next:")
     for command, why in next_commands(str(result.ledger)):
         print(f"  {command:<{max(len(c) for c, _ in next_commands(str(result.ledger)))}}  # {why}")
+
+
+def _ended(reason: str | None) -> str:
+    if reason is None:
+        return "no (the mission did not end)"
+    if reason.startswith(("epoch limit", "stalled")):
+        return f"{reason}: the mission stopped before its work was done"
+    return reason
 
 
 def next_commands(ledger: str) -> list[tuple[str, str]]:
