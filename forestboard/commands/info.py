@@ -20,7 +20,7 @@ from forestboard.app.ledgerio import EXIT_DAMAGED, file_info
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
         "info",
-        help="summarise a ledger: mission, duration, events per kind, robots, nodes, size, signatures, integrity",
+        help="summarise a ledger like ros2 bag info: start, end, why it ended, channels, counts, size, integrity",
         description=(
             "Summarise LEDGER like `ros2 bag info`: mission, scenario, seed and method; start, end and duration "
             "in simulated time, and whether and why the mission ended; epochs; events per kind; robots, task "
