@@ -1,6 +1,7 @@
 """`forestboard play`: a recorded mission republished in simulated time, like `ros2 bag play`.
 
-The ledger is read through the verifying scan (a damaged file plays its intact prefix, with one warning line).
+The ledger is read through the verifying scan (onto Zenoh a damaged file plays its intact prefix, with one
+warning line; for Foxglove it is read as `view` reads it, forestboard.app.ledgerio.load_view).
 Each event is sent when its simulated time comes: event time `t` (its log time) goes out `(t - start) / rate`
 wall seconds after playing began, so `--rate 10` plays ten times faster and `--start T` begins at simulated
 second T (earlier events are not sent, as `ros2 bag play --start-offset`). Playing waits for a link to the

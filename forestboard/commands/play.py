@@ -22,8 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
             "--json` prints; nothing of a mission listens there, so a live mission of the same id is not "
             "touched (plain TCP: pass --insecure). With --foxglove PORT: the Foxglove view of the mission served "
             "on ws://127.0.0.1:PORT, playing from --start at --rate once the app subscribes; it ends when "
-            "playback ends. The whole file is verified first; a damaged ledger plays its intact prefix, with a "
-            "warning."
+            "playback ends. The whole file is verified first; a damaged ledger plays its intact prefix onto Zenoh, "
+            "with a warning, and is refused for Foxglove (one line, exit 3), as `view` does."
         ),
     )
     p.add_argument("ledger", metavar="LEDGER", help="ledger file (.mcap)")
