@@ -93,7 +93,7 @@ def _run(args: argparse.Namespace) -> int:
         progress.close()
     from forestboard.app.ledgerio import end_reason
 
-    summary = result.summary() | {"ended_reason": end_reason(str(result.ledger))}
+    summary: dict[str, Any] = {**result.summary(), "ended_reason": end_reason(str(result.ledger))}
     failed = gate(summary["metrics"], gates)
     if args.json:
         print(json.dumps(summary | {"fail_on": {"gates": list(gates), "failed": failed}}))

@@ -89,6 +89,8 @@ def test_the_run_summary_ends_with_commands_that_work(capsys: pytest.CaptureFixt
     code, out, err = _cli(capsys, "run", "factory", "--peers", "inproc", "--ledger", str(ledger), "--quiet")
     assert code == 0, err
     lines = out.splitlines()
+    _, info, _ = _cli(capsys, "info", str(ledger), "--json")
+    assert f"ended              {json.loads(info)['ended_reason']}" in lines  # why it ended, as info says
     start = lines.index("next:")
     commands = [shlex.split(x.split("  #")[0]) for x in lines[start + 1:]]
     assert len(commands) >= 4 and all(c[0] == "forestboard" for c in commands)
