@@ -43,36 +43,62 @@ LISTENERS = ("router", "governor")  # the participants that may listen: their ce
 _OURS = ("*.pem", "*.key", "*.json5", "governor-signing.key", "governor-signing.pub", "manifest.json")
 
 
-def participants(scenario: str, seed: int, sources: list[str]) -> dict[str, str]:
-    """{participant id: role} of a mission: router, governor, each robot, each declared source."""
+def participants(scenario: str, seed: int, sources: list[str],
+                 fleets: dict[str, list[str]] | None = None) -> dict[str, str]:
+    """{participant id: role} of a mission: router, governor, each robot not in a fleet, each fleet (its robots
+    hold no identity of their own: the fleet's certificate writes for them), each declared source."""
     if seed < 0:
         raise UserError(f"--seed must be a non-negative integer, not {seed}")
     scn = scenario_or_error(scenario, seed)
+    robots = sorted(x.id for x in scn.robots)
+    in_fleet = _check_fleets(fleets or {}, robots)
     out = {"router": "router", "governor": "governor"}
-    for r in sorted(x.id for x in scn.robots):
-        out[r] = "robot"
+    for r in robots:
+        if r not in in_fleet:
+            out[r] = "robot"
+    for f in sorted(fleets or {}):
+        if f in out or f in robots:
+            raise UserError(f"--fleet: {f!r} is already a participant of the mission")
+        out[f] = "fleet"
     for s in sources:
         if not keyspace.valid_id(s):
             raise UserError(f"--sources: {s!r} is not a valid id (1-64 letters, digits, '_' or '-')")
-        if s in out:
-            raise UserError(f"--sources: {s!r} is already a participant ({out[s]})")
+        if s in out or s in robots:
+            raise UserError(f"--sources: {s!r} is already a participant ({out.get(s, 'robot')})")
         out[s] = "source"
     return out
 
 
+def _check_fleets(fleets: dict[str, list[str]], robots: list[str]) -> dict[str, str]:
+    """{robot: its fleet} (UserError for a fleet naming a robot the mission does not have, or one already in
+    another fleet)."""
+    owner: dict[str, str] = {}
+    for f, members in sorted(fleets.items()):
+        for r in members:
+            if r not in robots:
+                raise UserError(f"--fleet {f}: robot {r!r} is not part of the scenario (robots {robots[0]}..."
+                                f"{robots[-1]})")
+            if r in owner:
+                raise UserError(f"--fleet {f}: robot {r!r} is already in fleet {owner[r]}")
+            owner[r] = f
+    return owner
+
+
 def mission_manifest(scenario: str, seed: int, method: str | None, sources: Sequence[str],
-                     hosts: Sequence[str] | None, port: int) -> dict[str, Any]:
+                     hosts: Sequence[str] | None, port: int,
+                     fleets: dict[str, list[str]] | None = None) -> dict[str, Any]:
     """The manifest of a mission's key directory, every part checked (UserError): the method when named, the
-    participants, the router's port; hosts default to localhost and 127.0.0.1."""
+    participants, the fleets and their robots, the router's port; hosts default to localhost and 127.0.0.1."""
     if method is not None:
         method_or_error(method)
-    parts = participants(scenario, seed, list(sources))
+    parts = participants(scenario, seed, list(sources), fleets)
     reached = tuple(hosts) if hosts else DEFAULT_HOSTS
     if not 0 < port < 65536:
         raise UserError(f"--port must be 1-65535, not {port}")
     return {
         "version": MANIFEST_VERSION, "scenario": scenario, "seed": seed, "method": method,
         "mission": mission_expr(scenario, seed, method), "participants": parts,
+        "fleets": {f: sorted(r) for f, r in sorted((fleets or {}).items())},
         "sources": list(sources), "hosts": list(reached), "endpoint": f"tls/{reached[0]}:{port}",
     }
 
@@ -81,7 +107,7 @@ def write_keys(directory: Path, manifest: dict[str, Any], *, force: bool = False
     """Write a whole key directory for `manifest`; UserError if the directory is in use and not `force`."""
     _prepare(directory, force)
     top = KeyDir(directory)
-    acl = access_control(manifest["mission"], manifest["participants"])
+    acl = access_control(manifest["mission"], manifest["participants"], manifest.get("fleets"))
     text = (json.dumps(manifest, indent=2) + "\n").encode()
     try:
         ca = CertificateAuthority.generate()
@@ -193,6 +219,18 @@ def keyed_bus_or_error(directory: str, pid: str, *, mode: str | None = None, con
                          lease_ms=lease_ms, wait=wait)
     except (TrustError, PeerError) as err:
         raise UserError(str(err)) from None
+
+
+def fleet_of_bundle(directory: str) -> tuple[str, list[str]] | None:
+    """(fleet id, its robots) when the bundle `directory` holds a fleet's identity, else None (UserError when
+    it is no key directory)."""
+    manifest = read_manifest(directory)
+    fleets = manifest.get("fleets") or {}
+    if not isinstance(fleets, dict):
+        raise UserError(f"{directory}: the manifest's fleets are not a mapping")
+    here = KeyDir(directory)
+    held = sorted(f for f in fleets if keyspace.valid_id(str(f)) and here.config(str(f)).is_file())
+    return (held[0], [str(r) for r in fleets[held[0]]]) if held else None
 
 
 def check_mission(manifest: dict[str, Any], scenario: str, seed: int, method: str) -> None:

@@ -1,5 +1,6 @@
 """The robot peers and the agent of one `run_mission`: threads over an in-memory bus, or child processes (each
-`forestboard peer` / `forestboard agent`, each handed its own key bundle in a secure run) ended by their pid
+`forestboard peer` / `forestboard agent`, each handed its own key bundle in a secure run; the robots in fleets
+of `fleet_size` per process, see forestboard.app.fleets, or one process per robot with a fleet size of 1) ended by their pid
 when the run ends or fails, after which the run's private keys are removed. It also gathers the proposal time
 they spent (in-process from the runners, from the children through `--timing-out` files)."""
 
@@ -14,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from forestboard.app.agents import AgentSpec
+from forestboard.app.fleets import default_fleet_size, fleets_of
 from forestboard.app.keydir import remove_private_keys
 from peers.bus.memory import MemoryNetwork
 from peers.replica import DecodedFrames
@@ -26,8 +28,10 @@ class Launch:
     """The robot peers and the agent of one run: threads over an in-memory bus, or child processes ended by
     their pid when the run ends or fails."""
 
-    def __init__(self, peers: str, agent: AgentSpec | None) -> None:
+    def __init__(self, peers: str, agent: AgentSpec | None, fleet_size: int | None = None) -> None:
         self.peers, self.agent = peers, agent
+        self.fleet_size = fleet_size  # robots per process (None: one process per core)
+        self.groups: dict[str, list[str]] = {}  # process name (a robot id, or a fleet's) -> its robots
         self.threads: list[threading.Thread] = []
         self.runners: list[Any] = []  # the in-process robot runners and agent client (their proposal time)
         self.children: list[subprocess.Popen[bytes]] = []
@@ -37,8 +41,19 @@ class Launch:
         self.security = "in-process (no network)"
         self.log = tempfile.TemporaryFile()  # the children's stderr: a file, never an unread pipe that fills up
         self.timing = tempfile.TemporaryDirectory(prefix="fb-timing-")  # robot processes' bid time (--timing-out)
-        self.robots: list[str] = []
         self.keys: Path | None = None  # a secure run's key directory: each child gets its bundle, keys go at close
+
+    def plan(self, robots: list[str]) -> None:
+        """Group the robots into processes: fleets of `fleet_size` (by default one fleet per core), or one
+        process per robot, named by the robot, with a fleet size of 1."""
+        size = self.fleet_size if self.fleet_size is not None else default_fleet_size(len(robots))
+        self.fleet_size = size
+        self.groups = {r: [r] for r in sorted(robots)} if size == 1 else fleets_of(robots, size)
+
+    @property
+    def fleets(self) -> dict[str, list[str]]:
+        """The fleets of a processes run (none when each robot runs alone): what the run's keys are made for."""
+        return {} if self.fleet_size == 1 else dict(self.groups)
 
     def threads_over_memory(self, decl: Any) -> tuple[Any, None]:
         net = MemoryNetwork()
@@ -55,7 +70,7 @@ class Launch:
         """Seconds spent generating proposals: the governor-side sources, plus the robots' bid planning when
         the method uses their bids, plus an agent's answers; None when a part ran in another process."""
         if self.peers == "processes":
-            names = (self.robots if robot_bids else []) + ([self.agent.source] if self.agent is not None else [])
+            names = (list(self.groups) if robot_bids else []) + ([self.agent.source] if self.agent is not None else [])
             others = self._timings(names)
             return None if others is None else governor_side + others
         total = governor_side
@@ -85,8 +100,10 @@ class Launch:
             t.start()
         if self.peers != "processes":
             return
-        self.robots = [r.id for r in decl.robots]
-        cmds = [(rid, ["peer", "--robot", rid]) for rid in self.robots]
+        if not self.groups:
+            self.plan([r.id for r in decl.robots])
+        cmds = [(name, ["peer", "--robot", name] if self.fleet_size == 1 else ["peer", "--robots", ",".join(ids)])
+                for name, ids in self.groups.items()]
         if self.agent is not None:
             cmds.append((self.agent.source, ["agent", *self.agent.cli_args()]))
         for name, cmd in cmds:

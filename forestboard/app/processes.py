@@ -1,4 +1,4 @@
-"""The participant processes besides the governor: a robot peer (`forestboard peer`), an agent as a declared
+"""The participant processes besides the governor: a robot peer or a fleet of them (`forestboard peer`), an agent as a declared
 source (`forestboard agent`), and a Zenoh router for multi-host missions (`forestboard router`).
 
 A peer or an agent joins the bus (`joining.join_bus`), finds its mission unless told it, catches up through
@@ -12,25 +12,31 @@ import sys
 import time
 
 from forestboard.app.joining import check_endpoint, join_bus, timing_path, write_json, write_timing
-from forestboard.app.keydir import keyed_bus_or_error, read_manifest
+from forestboard.app.fleets import robot_set
+from forestboard.app.keydir import fleet_of_bundle, keyed_bus_or_error, read_manifest
 from forestboard.errors import UserError
 from peers.bus.zenoh import run_router
 from peers.errors import BusUnavailable, ConfigError
 from peers.errors import PeerError
-from peers.robot.runner import PeerRunner, discover_mission
+from peers.robot.fleet import FleetRunner
+from peers.robot.runner import discover_mission
 from peers.sources.agent import AgentClient, Backend
 
 ROUTER_EP = "tcp/0.0.0.0:7447"
 
 
-def run_peer(robot: str, *, keys: str | None, connect: str | None, client: bool, mission: str | None,
-             timeout: float | None, timing_out: str | None, head_out: str | None = None) -> int:
-    """Run robot `robot` as a peer of its mission; the exit code (UserError for what fails before it takes
-    part)."""
+def run_peer(robot: str | None, *, robots: str | None = None, keys: str | None, connect: str | None,
+             client: bool, mission: str | None, timeout: float | None, timing_out: str | None,
+             head_out: str | None = None, faults: list[str] | None = None) -> int:
+    """Run robot `robot`, or the fleet `robots` (a robot set, see forestboard.app.fleets; by default with a
+    fleet bundle every robot of the fleet), as peers of their mission in this process; the exit code
+    (UserError for what fails before they take part)."""
     deadline = None if timeout is None else time.monotonic() + timeout
     timing = timing_path(timing_out)
     head_path = timing_path(head_out, "--head-out")
-    bus, mission, expr, verifier = join_bus(robot, keys=keys, connect=connect, client=client, timeout=timeout,
+    pid, ids, fleet = _identity(robot, robots, keys)
+    drills = _faults(faults or [], ids)
+    bus, mission, expr, verifier = join_bus(pid, keys=keys, connect=connect, client=client, timeout=timeout,
                                             mission=mission)
 
     def left(default: float) -> float:  # what is left of the timeout (every wait shares it)
@@ -38,17 +44,55 @@ def run_peer(robot: str, *, keys: str | None, connect: str | None, client: bool,
 
     try:
         mission = mission or discover_mission(bus, timeout=left(30.0), key_expr=expr, verifier=verifier)
-        runner = PeerRunner(bus, mission, robot, verifier=verifier, catch_up_timeout=left(120.0),
-                            log=lambda m: print(f"peer {robot}: {m}", file=sys.stderr))
+        runner = FleetRunner(bus, mission, ids, name=pid, verifier=verifier, catch_up_timeout=left(120.0),
+                             faults=drills, log=lambda m: print(f"peer {pid}: {m}", file=sys.stderr))
         code = runner.run(None if deadline is None else left(0.0))
-        if runner.peer is not None:
-            write_timing(timing, robot, runner.peer.t_bids)
-        write_json(head_path, {"participant": robot, "count": runner.head[0], "hash": runner.head[1]})
+        if runner.peers:
+            write_timing(timing, pid, runner.t_bids())
+        head: dict[str, object] = {"participant": pid, "count": runner.head[0], "hash": runner.head[1]}
+        write_json(head_path, {**head, "robots": ids} if fleet else head)
         return code
     except PeerError as err:
         raise UserError(str(err)) from None
     finally:
         bus.close()
+
+
+def _identity(robot: str | None, robots: str | None, keys: str | None) -> tuple[str, list[str], bool]:
+    """(the participant id the process joins as, the robots it runs, whether it is a fleet). With a fleet
+    bundle, the fleet's id, and robots of its set only; with a robot's bundle, that one robot."""
+    wanted = [robot] if robot else (robot_set(robots) if robots else None)
+    held = fleet_of_bundle(keys) if keys else None
+    if held is not None:
+        fid, members = held
+        outside = [r for r in wanted or () if r not in members]
+        if outside:
+            raise UserError(f"robot {outside[0]!r} is not in fleet {fid}'s key set ({', '.join(members)}); "
+                            f"its keys may write for those robots only")
+        return fid, wanted or members, True
+    if wanted is None:
+        raise UserError("name the robots to run: --robot ID or --robots SET"
+                        + (f" ({keys} holds no fleet's identity)" if keys else ""))
+    if len(wanted) == 1:
+        return wanted[0], wanted, robots is not None
+    if keys:
+        raise UserError(f"--keys {keys}: a robot's bundle runs that one robot; a fleet runs with a fleet's "
+                        f"bundle (`forestboard keys DIR SCENARIO --fleet SET`)")
+    return f"{wanted[0]}..{wanted[-1]}", wanted, True
+
+
+def _faults(texts: list[str], robots: list[str]) -> dict[str, int]:
+    """--fault ROBOT:SEQ values: {robot: seq} (UserError for a robot not run here or a SEQ that is no positive
+    integer)."""
+    out: dict[str, int] = {}
+    for text in texts:
+        rid, _, at = text.rpartition(":")
+        if rid not in robots:
+            raise UserError(f"--fault {text!r}: expected ROBOT:SEQ with ROBOT one of the robots run here")
+        if not at.isdigit() or int(at) < 1:
+            raise UserError(f"--fault {text!r}: SEQ must be a positive integer (a ledger position)")
+        out[rid] = int(at)
+    return out
 
 
 def serve_agent(source: str, backend: Backend, *, keys: str | None, connect: str | None,

@@ -16,13 +16,16 @@ bid-planning time to a file of its own when the mission ends (`forestboard peer 
 of the run; never the ledger), and so does an agent process (`forestboard agent --timing-out`); the run sums
 them, and a child that left no file (killed, crashed) makes `proposal_time_s` None. In-process peers share one cost-grid cache (robots holding the same belief plan on the same grid; see
 sim2d.planner) and the decoding of the ledger frames they are all handed (each still checks the chain itself;
-see peers.replica). Processes mode starts the governor in this process, listening on a free loopback port, and one
-`forestboard peer` process per robot; every child is ended by its pid when the run ends or fails.
+see peers.replica). Processes mode starts the governor in this process, listening on a free loopback port, and the
+robots as `forestboard peer` processes: fleets of `fleet_size` robots per process (`peer --robots`; by default
+one fleet per core, forestboard.app.fleets), or one process per robot with `fleet_size=1`; every child is ended
+by its pid when the run ends or fails.
 
 Processes are secure by default: the run makes a key directory next to its ledger (`<ledger stem>.keys/`, see
 `forestboard keys`), the governor listens over mutual TLS with the access-control rules on its own session (it
-is the one the robots connect to, in client mode) and signs every publication; each robot process gets its own
-bundle (`--keys <ledger stem>.keys/<id>`), so it holds only its own identity and applies only signed envelopes.
+is the one the robots connect to, in client mode) and signs every publication; each peer process gets its own
+bundle (`--keys <ledger stem>.keys/<id>`: a fleet's, whose certificate writes for exactly its robots, or a lone
+robot's), so it holds only its own identity and applies only signed envelopes.
 When the run ends, however it ends, every private key it made is removed: what stays beside the ledger is
 `ca.pem`, the governor's public key and the manifest, enough for `replay --keys`. `secure=False` (`--insecure`)
 keeps plain loopback TCP without keys or signatures.
@@ -87,6 +90,7 @@ class RunResult:
     proposal_time_s: float | None = None  # seconds generating proposals (see Launch.proposal_time); None: unknown
     stress: float = 0.0
     hazards: str = "declared"
+    fleet_size: int | None = None  # robots per peer process (processes runs); None in-process
 
     def summary(self) -> dict[str, Any]:
         m = self.metrics
@@ -95,7 +99,7 @@ class RunResult:
             "method": self.method, "peers": self.peers,
             "mode": self.mode, "ledger": self.ledger, "events": self.events, "version": self.version,
             "head_hash": self.head_hash, "state_digest": self.state_digest, "processes": self.processes,
-            "security": self.security,
+            "security": self.security, "fleet_size": self.fleet_size,
             "metrics": {
                 "raw_completion": m.raw_completion, "safe_completion": m.safe_completion, "invalid": m.invalid,
                 "invalid_knowable": m.invalid_knowable, "invalid_unforeseeable": m.invalid_unforeseeable,
@@ -145,15 +149,21 @@ def run_mission(
     on_live: Callable[[int], None] | None = None,
     stress: float = 0.0,
     hazards: str = "declared",
+    fleet_size: int | None = None,
 ) -> RunResult:
     """Run one mission (with `agent` as a declared proposal source when given) and audit it. With `foxglove`
     (a port, 0 for a free one), the mission is streamed live to the Foxglove app; `on_live` is told the port.
-    `stress` in [0, 1] and `hazards` ("declared" or "sensed", see peers.convert.declare) are declared."""
+    `stress` in [0, 1] and `hazards` ("declared" or "sensed", see peers.convert.declare) are declared. With
+    processes, `fleet_size` robots share a process (None: one process per core; 1: one process per robot)."""
+    if fleet_size is not None and fleet_size < 1:
+        raise UserError(f"--fleet-size must be at least 1, not {fleet_size}")
     scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent, stress, hazards)
     decl = _declaration(scn, meth, agent, hazards)
     cycle = meth.cycle(seed)
+    launch = Launch(peers, agent, fleet_size)
+    if peers == "processes":
+        launch.plan([r.id for r in decl.robots])
     store = MCAPStore.create(path, batch_schema=ledger_schema())
-    launch = Launch(peers, agent)
     live = None
     try:
         journal = Journal(store, snapshot_every=1000)
@@ -187,7 +197,8 @@ def run_mission(
     return RunResult(scenario=scenario, seed=seed, method=method_name, peers=peers, mode=mode, ledger=str(path),
                      events=head.count, version=final.version, head_hash=head.hash, state_digest=state_digest(final),
                      processes=launch.processes, metrics=metrics, stats=stats, security=launch.security,
-                     proposal_time_s=proposal_time, stress=float(scn.stress), hazards=hazards)
+                     proposal_time_s=proposal_time, stress=float(scn.stress), hazards=hazards,
+                     fleet_size=launch.fleet_size if peers == "processes" else None)
 
 
 def _sidecar(path: Path, stats: dict[str, Any], peers: str, mode: str, launch: Launch,
@@ -196,6 +207,7 @@ def _sidecar(path: Path, stats: dict[str, Any], peers: str, mode: str, launch: L
     Path(f"{path}.run.json").write_text(json.dumps({"decision_time_s": stats["t_decide"],
                                                     "proposal_time_s": proposal_time, "stats": stats,
                                                     "peers": peers, "mode": mode, "processes": launch.processes,
+                                                    "fleet_size": launch.fleet_size,
                                                     "security": launch.security}))
 
 
@@ -275,7 +287,8 @@ def _zenoh_governor(launch: Launch, path: Path, scenario: str, seed: int, method
     launch.keys = keys
     write_keys(keys, {"version": MANIFEST_VERSION, "scenario": scenario, "seed": seed, "method": method_name,
                       "mission": mission_id(scenario, seed, method_name),
-                      "participants": participants(scenario, seed, sources), "sources": sources,
+                      "participants": participants(scenario, seed, sources, launch.fleets),
+                      "fleets": launch.fleets, "sources": sources,
                       "hosts": list(DEFAULT_HOSTS), "endpoint": endpoint})
     launch.child_args = ["--connect", endpoint]
     launch.security = f"mutual TLS, access control, signed ledger (public keys kept in {keys})"

@@ -39,6 +39,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     r.add_argument("--peers", choices=("processes", "inproc"), default="processes",
                    help="robot peers as OS processes over Zenoh (default) or threads over an in-memory bus (no "
                         "network, no keys needed)")
+    r.add_argument("--fleet-size", type=_fleet_size, default=None, metavar="K",
+                   help="with --peers processes: K robots per peer process, sharing one Zenoh session and one "
+                        "verified replica (default: the robots spread over one process per core); 1 runs one "
+                        "process per robot")
     r.add_argument("--insecure", action="store_true",
                    help="processes over plain loopback TCP: no keys, no TLS, no access control, no signatures")
     r.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
@@ -74,13 +78,15 @@ def _run(args: argparse.Namespace) -> int:
         raise UserError(f"--seed must be a non-negative integer, not {args.seed}")
     stress, hazards = mission_flags(args)
     t0 = time.monotonic()
+    if args.fleet_size is not None and args.peers != "processes":
+        raise UserError("--fleet-size is for --peers processes (in-process robots are threads of one process)")
     if args.insecure and args.peers == "processes":
         print("forestboard run: --insecure: plain TCP on loopback, no TLS, no access control, unsigned ledger",
               file=sys.stderr)
     result = run_mission(args.scenario, args.seed, args.method, peers=args.peers, mode=args.mode,
                          ledger=args.ledger, on_progress=progress_printer(args.quiet),
                          secure=not args.insecure, agent=_agent_spec(args), foxglove=args.foxglove,
-                         on_live=_live_line, stress=stress, hazards=hazards)
+                         on_live=_live_line, stress=stress, hazards=hazards, fleet_size=args.fleet_size)
     summary = result.summary()
     if args.json:
         print(json.dumps(summary))
@@ -89,7 +95,8 @@ def _run(args: argparse.Namespace) -> int:
     rows = [
         ("scenario", f"{result.scenario} (seed {result.seed}, stress {result.stress:g}, {result.hazards} hazards)"),
         ("method", result.method),
-        ("peers", f"{result.peers}, {result.processes} OS process(es), {result.mode}"),
+        ("peers", f"{result.peers}, {result.processes} OS process(es)"
+                  + (f" (fleets of {result.fleet_size})" if result.fleet_size is not None else "") + f", {result.mode}"),
         ("security", result.security), ("ledger", result.ledger),
         ("events", result.events), ("head hash", result.head_hash), ("state digest", result.state_digest),
         ("raw completion", f"{m['raw_completion']:.3f}"), ("safe completion", f"{m['safe_completion']:.3f}"),
@@ -103,6 +110,16 @@ def _run(args: argparse.Namespace) -> int:
     for k, v in rows:
         print(f"{k:<18} {v}")
     return 0
+
+
+def _fleet_size(text: str) -> int:
+    try:
+        size = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if size < 1:
+        raise argparse.ArgumentTypeError(f"a fleet holds at least 1 robot, not {size}")
+    return size
 
 
 def _port(text: str) -> int:

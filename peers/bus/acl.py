@@ -25,8 +25,13 @@ The permissions (`<M>` is the mission key chunk, see `mission_expr`):
 |           | `fb/<M>/in/**` and watch `fb/<M>/alive/*` (delivered their puts and tokens)                      |
 | robot r   | put on `fb/<M>/in/r/*`; hold the token `fb/<M>/alive/r`                                          |
 | source s  | put on `fb/<M>/in/s/proposal`; hold the token `fb/<M>/alive/s` (sources join the epoch barrier)   |
+| fleet f   | for each robot r of f's set, exactly what robot r may: put on `fb/<M>/in/r/*`, hold `fb/<M>/alive/r` |
 | router    | (on the governor's own session, when the governor is a router's client) forward what robots and  |
 |           | sources may send, and receive what the governor sends; never put on the ledger or answer range   |
+
+A fleet (many robots in one process, peers/robot/fleet.py) holds one certificate, its own id, and its rules
+name each robot of its set, no more: it cannot write for a robot outside its set. A robot of a fleet has no
+certificate of its own.
 
 Everything else is denied: a robot cannot put on another robot's keys or on the ledger, nor answer the range
 queryable; a participant without a certificate from the site CA does not get a session at all (TLS refuses it).
@@ -44,7 +49,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-ROLES = ("router", "governor", "robot", "source")
+ROLES = ("router", "governor", "robot", "source", "fleet")
 DEFAULT_HOSTS = ("localhost", "127.0.0.1")
 
 
@@ -106,6 +111,11 @@ def _robot_rules(m: str, rid: str) -> list[dict[str, Any]]:
             _rule(f"robot-{rid}-alive", "ingress", ["liveliness_token"], [f"fb/{m}/alive/{rid}"])]
 
 
+def _fleet_rules(m: str, fid: str, robots: Sequence[str]) -> list[dict[str, Any]]:
+    return [_rule(f"fleet-{fid}", "ingress", ["put"], [f"fb/{m}/in/{r}/*" for r in robots]),
+            _rule(f"fleet-{fid}-alive", "ingress", ["liveliness_token"], [f"fb/{m}/alive/{r}" for r in robots])]
+
+
 def _source_rules(m: str, sid: str) -> list[dict[str, Any]]:
     return [_rule(f"source-{sid}", "ingress", ["put"], [f"fb/{m}/in/{sid}/proposal"]),
             _rule(f"source-{sid}-alive", "ingress", ["liveliness_token"], [f"fb/{m}/alive/{sid}"])]
@@ -126,11 +136,17 @@ def _router_rules(m: str) -> list[dict[str, Any]]:
     ]
 
 
-def access_control(m: str, participants: dict[str, str]) -> dict[str, Any]:
-    """The `access_control` section (default deny) for mission chunk `m` and `participants` {id: role}."""
+def access_control(m: str, participants: dict[str, str],
+                   fleets: dict[str, Sequence[str]] | None = None) -> dict[str, Any]:
+    """The `access_control` section (default deny) for mission chunk `m` and `participants` {id: role}; each
+    participant of role fleet writes for the robots `fleets` gives it."""
     bad = {p: r for p, r in participants.items() if r not in ROLES}
     if bad:
         raise ValueError(f"unknown roles {bad} (roles: {', '.join(ROLES)})")
+    fleets = fleets or {}
+    unnamed = sorted(p for p, r in participants.items() if r == "fleet" and not fleets.get(p))
+    if unnamed:
+        raise ValueError(f"fleet {unnamed[0]!r} has no robots")
     rules = _everyone_rules(m) + _governor_rules(m) + _router_rules(m)
     everyone = sorted(participants)
     subjects = [{"id": "everyone", "cert_common_names": everyone}]
@@ -140,6 +156,8 @@ def access_control(m: str, participants: dict[str, str]) -> dict[str, Any]:
             own = _robot_rules(m, pid)
         elif role == "source":
             own = _source_rules(m, pid)
+        elif role == "fleet":
+            own = _fleet_rules(m, pid, sorted(fleets[pid]))
         else:
             own = []
         rules += own

@@ -20,21 +20,19 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import Any
 
 import msgspec
 
 from governor import keyspace as keys, messages
-from governor.events import EpochStarted, Event, MissionDeclared, MissionEnded, decode_event, stress_of
+from governor.events import MissionDeclared, decode_event
 from ledger import Envelope
 from ledger.chain import verify_chain
 from ledger.trust import Seal, SealVerifier
 from peers.bus import Bus
 from peers.errors import PeerError
-from peers.follow import LedgerFollower
 from peers.replica import DecodedFrames
+from peers.robot.fleet import FleetRunner
 from peers.robot.robot import RobotPeer
-from sim2d import generate
 from sim2d.planner import GridCache
 
 
@@ -68,89 +66,19 @@ def _sealed_first(first: Envelope, seal: Seal | None, verifier: SealVerifier) ->
             and verify_chain([first]).ok)
 
 
-class PeerRunner:
-    """One robot on the bus, until the mission ends."""
+class PeerRunner(FleetRunner):
+    """One robot on the bus, until the mission ends: a fleet of one (peers/robot/fleet.py)."""
 
     def __init__(self, bus: Bus, mission: str, robot_id: str, *, log: Callable[[str], None] | None = None,
                  catch_up_timeout: float = 120.0, grids: GridCache | None = None,
                  frames: DecodedFrames | None = None, verifier: SealVerifier | None = None) -> None:
         if not keys.valid_id(robot_id):
             raise PeerError(f"invalid robot id {robot_id!r}")
-        self.bus, self.mission, self.robot_id = bus, mission, robot_id
-        self.log = log or (lambda _msg: None)
-        self.grids = grids
-        self.follower = LedgerFollower(bus, mission, self, log=self.log, catch_up_timeout=catch_up_timeout,
-                                       frames=frames, verifier=verifier)
-        self.peer: RobotPeer | None = None
-        self._handles: list[Any] = []
-        self.answered = 0
+        super().__init__(bus, mission, [robot_id], log=log, catch_up_timeout=catch_up_timeout, grids=grids,
+                         frames=frames, verifier=verifier)
+        self.robot_id = robot_id
 
     @property
-    def head(self) -> tuple[int, str]:
-        return self.follower.head
-
-    @property
-    def replica(self) -> Any:
-        return self.follower.replica
-
-    @property
-    def reader(self) -> Any:
-        return self.follower.reader
-
-    @property
-    def verifier(self) -> SealVerifier | None:
-        return self.follower.verifier
-
-    @property
-    def refused(self) -> int:
-        """Envelopes refused because no valid governor seal covered them."""
-        return self.follower.refused
-
-    def run(self, timeout: float | None = None) -> int:
-        """Take part until MissionEnded (0), or until `timeout` seconds pass (1)."""
-        self._handles.append(self.follower.subscribe())
-        deadline = None if timeout is None else time.monotonic() + timeout
-        self.follower.catch_up(None)
-        if self.peer is None:
-            raise PeerError(f"mission {self.mission!r}: no mission declaration received")
-        if self.robot_id not in self.peer.specs:
-            raise PeerError(f"robot {self.robot_id!r} is not part of mission {self.mission!r}")
-        self._handles.append(self.bus.declare_alive(keys.alive_key(self.mission, self.robot_id)))
-        try:
-            return self.follower.take_part(lambda: self.peer.ended, deadline)
-        finally:
-            self.close()
-
-    def close(self) -> None:
-        for h in reversed(self._handles):
-            h.close()
-        self._handles.clear()
-
-    def _on_batch(self, raw: bytes) -> None:
-        self.follower.on_batch(raw)
-
-    def _catch_up(self, stop: int | None) -> None:
-        self.follower.catch_up(stop)
-
-    def on_event(self, event: Event, seq: int, live: bool) -> None:
-        """The follower's verified events: the declaration makes the robot, the rest feed its projection; while
-        catching up, old epochs are stepped (the world re-runs from t0) but not answered."""
-        if isinstance(event, MissionDeclared):
-            self.peer = RobotPeer(self.robot_id, event, generate(event.scenario, event.seed, stress_of(event)),
-                                  grids=self.grids)
-            return
-        if self.peer is None:
-            return
-        self.peer.on_event(event, seq)
-        if isinstance(event, EpochStarted) and not live:
-            self.peer.answer(event.epoch, event.tick, event.frontier)
-        elif isinstance(event, MissionEnded):
-            self.peer.ended = True
-
-    def answer(self, event: EpochStarted, seq: int) -> None:
-        assert self.peer is not None
-        if self.peer.lost or self.peer.ended:
-            return
-        report = self.peer.answer(event.epoch, event.tick, event.frontier)
-        self.bus.publish(keys.inbound_key(self.mission, self.robot_id, "feedback"), messages.encode(report))
-        self.answered += 1
+    def peer(self) -> RobotPeer | None:
+        """The robot's logic, once the declaration was received."""
+        return self.peers.get(self.robot_id)
