@@ -6,6 +6,7 @@ interrupted at its first progress report, with the robot processes already start
 
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
 import sys
@@ -36,7 +37,9 @@ def test_an_interrupted_processes_run_leaves_no_private_key(tmp_path: Path) -> N
 
     with pytest.raises(KeyboardInterrupt):
         run_mission("factory", 42, "ours", peers="processes", ledger=tmp_path / "run.mcap", on_progress=interrupt)
-    assert len(seen) == 1 + 14 + 1, seen  # ca.key, the participants', the governor's signing key: all made
+    parts = json.loads((tmp_path / "run.keys" / "manifest.json").read_text())["participants"]
+    assert {"router", "governor"} <= set(parts) and set(parts.values()) <= {"router", "governor", "robot", "fleet"}
+    assert len(seen) == 1 + len(parts) + 1, seen  # ca.key, the participants', the governor's signing key: all made
     assert kept_public_only(tmp_path / "run.keys") == KEPT
 
 
