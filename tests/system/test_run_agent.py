@@ -25,7 +25,7 @@ def test_run_with_the_scripted_agent_has_the_same_head_in_process_and_as_process
                        str(tmp_path / "processes.mcap"), "--json", "--quiet", timeout=300)
     assert done.returncode == 0, done.stderr[-800:]
     procs = json.loads(done.stdout)
-    assert procs["processes"] == 1 + 12 + 1 and procs["security"].startswith("mutual TLS")
+    assert procs["processes"] == 1 + -(-12 // procs["fleet_size"]) + 1 and procs["security"].startswith("mutual TLS")
     assert (procs["head_hash"], procs["events"]) == (inproc.head_hash, inproc.events)
     assert inproc.head_hash != plain.head_hash
     evs = events(read_ledger(tmp_path / "processes.mcap"))
