@@ -103,3 +103,19 @@ def test_fleet_sizes() -> None:
     assert fleets_of(["r03", "r01", "r02"], 2) == {"fleet1": ["r01", "r02"], "fleet2": ["r03"]}
     with pytest.raises(UserError, match="at least 1"):
         fleets_of(["r01"], 0)
+
+
+@pytest.mark.timeout(60)
+def test_a_fleet_naming_a_robot_the_mission_lacks_says_so() -> None:
+    scn = generate("small", 42)
+    decl = declare(scn, "ours", beta=method("ours").beta)
+    journal = Journal(MemoryStore(), snapshot_every=1000)
+    journal.append([decl], 0)
+    net = MemoryNetwork()
+    service = GovernorService(net.bus(), journal, method("ours").cycle(42))
+    service.start()
+    try:
+        with pytest.raises(PeerError, match="robot 'r99' is not part of mission"):
+            FleetRunner(net.bus(), decl.mission, ["r01", "r99"], catch_up_timeout=10).run(timeout=10)
+    finally:
+        service.close()

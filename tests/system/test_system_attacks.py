@@ -261,7 +261,8 @@ def test_a_processes_run_records_an_insiders_invalid_own_inputs_and_nothing_else
     manifest = tmp_path / "run.keys" / "manifest.json"
     with open(tmp_path / "run.err", "wb") as err:
         run = subprocess.Popen([sys.executable, "-m", "forestboard", "run", "factory", "--ledger", str(ledger),
-                                "--json", "--quiet", *([] if protected else ["--insecure"])],
+                                "--json", "--quiet", "--fleet-size", "1",  # r01 alone holds r01's bundle
+                                *([] if protected else ["--insecure"])],
                                stdout=subprocess.PIPE, stderr=err)
     insider = None
     try:
