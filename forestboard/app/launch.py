@@ -28,7 +28,8 @@ class Launch:
     """The robot peers and the agent of one run: threads over an in-memory bus, or child processes ended by
     their pid when the run ends or fails."""
 
-    def __init__(self, peers: str, agent: AgentSpec | None, fleet_size: int | None = None) -> None:
+    def __init__(self, peers: str, agent: AgentSpec | None, fleet_size: int | None = None,
+                 robots: list[str] | None = None) -> None:
         self.peers, self.agent = peers, agent
         self.fleet_size = fleet_size  # robots per process (None: one process per core)
         self.groups: dict[str, list[str]] = {}  # process name (a robot id, or a fleet's) -> its robots
@@ -42,6 +43,8 @@ class Launch:
         self.log = tempfile.TemporaryFile()  # the children's stderr: a file, never an unread pipe that fills up
         self.timing = tempfile.TemporaryDirectory(prefix="fb-timing-")  # robot processes' bid time (--timing-out)
         self.keys: Path | None = None  # a secure run's key directory: each child gets its bundle, keys go at close
+        if peers == "processes" and robots:
+            self.plan(robots)
 
     def plan(self, robots: list[str]) -> None:
         """Group the robots into processes: fleets of `fleet_size` (by default one fleet per core), or one

@@ -153,16 +153,11 @@ def run_mission(
 ) -> RunResult:
     """Run one mission (with `agent` as a declared proposal source when given) and audit it. With `foxglove`
     (a port, 0 for a free one), the mission is streamed live to the Foxglove app; `on_live` is told the port.
-    `stress` in [0, 1] and `hazards` ("declared" or "sensed", see peers.convert.declare) are declared. With
-    processes, `fleet_size` robots share a process (None: one process per core; 1: one process per robot)."""
-    if fleet_size is not None and fleet_size < 1:
-        raise UserError(f"--fleet-size must be at least 1, not {fleet_size}")
-    scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent, stress, hazards)
-    decl = _declaration(scn, meth, agent, hazards)
-    cycle = meth.cycle(seed)
-    launch = Launch(peers, agent, fleet_size)
-    if peers == "processes":
-        launch.plan([r.id for r in decl.robots])
+    `stress` in [0, 1] and `hazards` ("declared" or "sensed", see peers.convert.declare) are declared;
+    `fleet_size` robots share a peer process (processes only; None: one process per core, see Launch.plan)."""
+    scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent, stress, hazards, fleet_size)
+    decl, cycle = _declaration(scn, meth, agent, hazards), meth.cycle(seed)
+    launch = Launch(peers, agent, fleet_size, [r.id for r in decl.robots])
     store = MCAPStore.create(path, batch_schema=ledger_schema())
     live = None
     try:
@@ -197,8 +192,7 @@ def run_mission(
     return RunResult(scenario=scenario, seed=seed, method=method_name, peers=peers, mode=mode, ledger=str(path),
                      events=head.count, version=final.version, head_hash=head.hash, state_digest=state_digest(final),
                      processes=launch.processes, metrics=metrics, stats=stats, security=launch.security,
-                     proposal_time_s=proposal_time, stress=float(scn.stress), hazards=hazards,
-                     fleet_size=launch.fleet_size if peers == "processes" else None)
+                     proposal_time_s=proposal_time, stress=float(scn.stress), hazards=hazards, fleet_size=launch.fleet_size)
 
 
 def _sidecar(path: Path, stats: dict[str, Any], peers: str, mode: str, launch: Launch,
@@ -235,9 +229,13 @@ def _feeding(live: Any, then: Callable[[Progress], None] | None) -> Callable[[Pr
 
 def _checked(scenario: str, seed: int, method_name: str, peers: str, mode: str,
              ledger: str | os.PathLike[str] | None, agent: AgentSpec | None,
-             stress: float = 0.0, hazards: str = "declared") -> tuple[Scenario, Method, Path]:
+             stress: float = 0.0, hazards: str = "declared",
+             fleet_size: int | None = None) -> tuple[Scenario, Method, Path]:
     """The scenario, the method and the ledger path of a run, every argument checked (UserError) before any
     file is made."""
+    if fleet_size is not None and (fleet_size < 1 or peers != "processes"):
+        raise UserError(f"--fleet-size must be at least 1, not {fleet_size}" if fleet_size < 1
+                        else "--fleet-size is for --peers processes (in-process robots are threads of one process)")
     if hazards not in HAZARD_MODES:
         raise UserError(f"--hazards must be one of {', '.join(HAZARD_MODES)}, not {hazards!r}")
     scn = scenario_or_error(scenario, seed, stress)

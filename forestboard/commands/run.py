@@ -78,8 +78,6 @@ def _run(args: argparse.Namespace) -> int:
         raise UserError(f"--seed must be a non-negative integer, not {args.seed}")
     stress, hazards = mission_flags(args)
     t0 = time.monotonic()
-    if args.fleet_size is not None and args.peers != "processes":
-        raise UserError("--fleet-size is for --peers processes (in-process robots are threads of one process)")
     if args.insecure and args.peers == "processes":
         print("forestboard run: --insecure: plain TCP on loopback, no TLS, no access control, unsigned ledger",
               file=sys.stderr)
