@@ -58,9 +58,8 @@ def test_the_files_the_children_write_are_what_the_run_sums(tmp_path: Path) -> N
     from forestboard.app.joining import write_timing
     from forestboard.app.launch import Launch
 
-    launch = Launch("processes", None)
+    launch = Launch("processes", None, 1, ["r01", "r02"])  # one process per robot: a file each
     try:
-        launch.robots = ["r01", "r02"]
         folder = Path(launch.timing.name)
         write_timing(folder / "r01.json", "r01", 0.25)
         assert launch.proposal_time(1.0, robot_bids=True) is None  # r02 left no file: unknown, never a guess

@@ -1,5 +1,5 @@
-"""Lockstep that load cannot change, with real processes: a robot peer process frozen with SIGSTOP for 3 s in the
-middle of a mission and then continued is a slow robot, not a lost one (its liveliness token outlives the
+"""Lockstep that load cannot change, with real processes: a robot peer process (one robot, or the fleet process
+hosting it) frozen with SIGSTOP for 3 s in the middle of a mission and then continued is a slow robot, not a lost one (its liveliness token outlives the
 freeze: PEER_LEASE_MS and the governor's grace), so the mission's ledger ends with the same head hash as the
 in-process run. The ledger itself shows that the barrier held: the epoch open when the robot was thawed had not
 ended while it was frozen, and the robot's report for that epoch was recorded only after the thaw."""
@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 from system_support import child_pids, events, forestboard, read_ledger, read_ledger_count, wait_for
 
+from forestboard.app.fleets import robot_set
 from forestboard.app.joining import PEER_LEASE_MS
 from governor.events import EpochEnded, EpochStarted, FeedbackRecorded, InputRejected, RobotLost
 
@@ -25,13 +26,18 @@ GRACE_S = 2.0  # the governor's default --grace
 
 
 def robot_peer_of(run_pid: int, robot: str) -> int | None:
-    """The pid of the `forestboard peer --robot ROBOT` process the run started, if it is up."""
+    """The pid of the `forestboard peer --robot ROBOT` (or `--robots SET` holding ROBOT) process the run started,
+    if it is up."""
     for pid in child_pids(run_pid):
         try:
             argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
         except OSError:
             continue
-        if b"peer" in argv and b"--robot" in argv and argv[argv.index(b"--robot") + 1] == robot.encode():
+        if b"peer" not in argv:
+            continue
+        if b"--robot" in argv and argv[argv.index(b"--robot") + 1] == robot.encode():
+            return pid
+        if b"--robots" in argv and robot in robot_set(argv[argv.index(b"--robots") + 1].decode()):
             return pid
     return None
 
@@ -44,14 +50,15 @@ def test_a_frozen_robot_outlives_the_freeze() -> None:
 
 @pytest.mark.network
 @pytest.mark.timeout(600)
-def test_a_robot_stopped_for_three_seconds_mid_mission_changes_nothing(tmp_path: Path) -> None:
+@pytest.mark.parametrize("fleet_size", ["1", "6"], ids=["one-robot-process", "fleet-of-6"])
+def test_a_robot_stopped_for_three_seconds_mid_mission_changes_nothing(tmp_path: Path, fleet_size: str) -> None:
     ref = forestboard("run", "factory", "--seed", "42", "--peers", "inproc", "--json", "--quiet",
                       "--ledger", str(tmp_path / "inproc.mcap"), timeout=300)
     assert ref.returncode == 0, ref.stderr[-800:]
     reference = json.loads(ref.stdout)
     ledger = tmp_path / "processes.mcap"
     run = subprocess.Popen([sys.executable, "-m", "forestboard", "run", "factory", "--seed", "42", "--peers",
-                            "processes", "--json", "--quiet", "--ledger", str(ledger)],
+                            "processes", "--fleet-size", fleet_size, "--json", "--quiet", "--ledger", str(ledger)],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     victim: int | None = None
     try:
