@@ -1,5 +1,5 @@
-"""`forestboard run`: a whole mission (the governor plus one robot peer per robot, then the audit) in one
-command; forestboard.app.session runs it."""
+"""`forestboard run`: a whole mission (the governor plus one robot peer per robot, in fleets per process, then
+the audit) in one command; forestboard.app.session runs it."""
 
 from __future__ import annotations
 
@@ -21,10 +21,11 @@ if TYPE_CHECKING:
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     r = sub.add_parser(
         "run",
-        help="run a mission: the governor plus one robot peer per robot, then audit the ledger",
+        help="run a mission: the governor plus its robot peers, then audit the ledger",
         description=(
-            "Run SCENARIO with METHOD: the governor and one robot peer per robot (separate OS processes talking "
-            "over Zenoh on loopback by default, or threads over an in-memory bus with --peers inproc), lockstep "
+            "Run SCENARIO with METHOD: the governor and one robot peer per robot (by default OS processes talking "
+            "over Zenoh on loopback, the robots in fleets of --fleet-size per process, one process per core; or "
+            "threads over an in-memory bus with --peers inproc), lockstep "
             "epochs by default. Processes are secure by default: keys are made next to the ledger "
             "(<ledger>.keys/), links are mutual TLS under access control and the ledger is signed; --insecure "
             "keeps plain TCP without signatures. --peers inproc has no network and needs no keys. The ledger is "
