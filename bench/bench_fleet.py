@@ -12,7 +12,9 @@ children, `VmHWM` (peak resident set, /proc/PID/status) and `Pss` (proportional 
 pages shared between processes, such as the interpreter's libraries, counted once in all); a process's figure is
 the largest value sampled before it exited. Per robot = the sum over the peer processes / the number of robots.
 Wall-clock is the whole command's (interpreter start-up, keys, joining, every epoch, the audit). Printed: per
-size, the medians over the repeats, and whether every run wrote the same ledger head (lockstep: it must)."""
+size, the medians over the repeats, the fixed and per-robot parts of a peer process's peak RSS (the line through
+the smallest and the largest robots per process), and whether every run wrote the same ledger head (lockstep: it
+must)."""
 
 from __future__ import annotations
 
@@ -135,6 +137,13 @@ def main() -> None:
         print(f"--fleet-size {s} vs {base}: wall x{med[s]['wall_s'] / med[base]['wall_s']:.2f}, "
               f"RSS per robot x{med[s]['hwm_mb_per_robot'] / med[base]['hwm_mb_per_robot']:.2f}, "
               f"PSS per robot x{med[s]['pss_mb_per_robot'] / med[base]['pss_mb_per_robot']:.2f}")
+    n = len(generate(args.scenario, args.seed).robots)
+    per_proc = sorted({(n / float(str(rows[s][0]["processes"])), med[s]["hwm_mb_per_process"]) for s in sizes})
+    if len(per_proc) > 1 and per_proc[-1][0] > per_proc[0][0]:
+        (k0, m0), (k1, m1) = per_proc[0], per_proc[-1]
+        slope = (m1 - m0) / (k1 - k0)
+        print(f"a peer process: ~{m0 - slope * k0:.0f} MB fixed + ~{slope:.1f} MB per robot it hosts (peak RSS, "
+              f"line through {k0:g} and {k1:g} robots per process)")
     heads = {str(r["head_hash"]) for rs in rows.values() for r in rs}
     print(f"head hashes: {'all equal' if len(heads) == 1 else 'DIFFER: ' + ', '.join(sorted(heads))}")
 
