@@ -7,7 +7,9 @@
 | fb/<m>/in/<peer>/proposal    | that peer or source   | extra typed proposals                              |
 | fb/<m>/alive/<peer>          | that peer             | liveliness token                                   |
 
-Identity is the `<peer>` chunk of the key a message arrived on, never anything inside the payload."""
+Identity is the `<peer>` chunk of the key a message arrived on, never anything inside the payload. "That peer"
+includes the fleet process hosting a robot (peers/robot/fleet.py): it writes each of its robots' keys, and access
+control (peers/bus/acl.py) lets it write those and no other."""
 
 from __future__ import annotations
 

@@ -1,6 +1,7 @@
-"""A robot peer as a participant on the bus: it keeps its own verified replica of the ledger (peers/follow.py:
-chain-checked, caught up through the governor's range queryable, and — given the governor's public key — taking
-only what a valid governor seal covers), feeds the events to its sans-I/O `RobotPeer`,
+"""A robot peer as a participant on the bus, a fleet of one (peers/robot/fleet.py holds the logic; a fleet
+process shares the replica below among its robots): it keeps its own verified replica of the ledger
+(peers/follow.py: chain-checked, caught up through the governor's range queryable, and — given the governor's
+public key — taking only what a valid governor seal covers), feeds the events to its sans-I/O `RobotPeer`,
 answers each epoch on its feedback key, and announces itself with a liveliness token. The same runner drives a
 peer in a thread (in-process runs, in-memory bus) or in its own OS process (Zenoh). An EpochStarted that arrives
 again (a restarted governor re-announcing its open epoch) is answered again with the stored answer.
