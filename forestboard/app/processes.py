@@ -76,8 +76,8 @@ def _identity(robot: str | None, robots: str | None, keys: str | None) -> tuple[
     if len(wanted) == 1:
         return wanted[0], wanted, robots is not None
     if keys:
-        raise UserError(f"--keys {keys}: a robot's bundle runs that one robot; a fleet runs with a fleet's "
-                        f"bundle (`forestboard keys DIR SCENARIO --fleet SET`)")
+        raise UserError(f"--keys {keys}: holds no fleet's identity (a robot's bundle runs that one robot); a fleet "
+                        f"runs with its own bundle DIR/<fleet>, made by `forestboard keys DIR SCENARIO --fleet SET`")
     return f"{wanted[0]}..{wanted[-1]}", wanted, True
 
 

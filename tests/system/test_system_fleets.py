@@ -79,6 +79,7 @@ def test_peer_says_in_one_line_what_it_cannot_run(tmp_path: Path) -> None:
         (["--robots", "r01-r02", "--insecure", "--fault", "r01:x"], "positive integer"),
         (["--robots", "r02-r04", "--keys", str(keys / "fleet1")], "'r04' is not in fleet fleet1's key set"),
         (["--robots", "r04-r05", "--keys", str(keys / "r04")], "a robot's bundle runs that one robot"),
+        (["--robots", "r01-r02", "--keys", str(keys)], "holds no fleet's identity"),
         (["--keys", str(keys / "r04")], "holds no fleet's identity"),
         (["--insecure"], "--robot ID or --robots SET"),
     ]
