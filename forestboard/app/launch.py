@@ -17,6 +17,7 @@ from typing import Any
 from forestboard.app.agents import AgentSpec
 from forestboard.app.fleets import default_fleet_size, fleets_of
 from forestboard.app.keydir import remove_private_keys
+from forestboard.errors import UserError
 from peers.bus.memory import MemoryNetwork
 from peers.replica import DecodedFrames
 from peers.robot.runner import PeerRunner
@@ -52,6 +53,8 @@ class Launch:
         size = self.fleet_size if self.fleet_size is not None else default_fleet_size(len(robots))
         self.fleet_size = size
         self.groups = {r: [r] for r in sorted(robots)} if size == 1 else fleets_of(robots, size)
+        if self.agent is not None and self.agent.source in self.groups:
+            raise UserError(f"--agent-source {self.agent.source!r} is the name of one of the run's fleets")
 
     @property
     def fleets(self) -> dict[str, list[str]]:

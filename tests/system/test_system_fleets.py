@@ -91,6 +91,9 @@ def test_peer_says_in_one_line_what_it_cannot_run(tmp_path: Path) -> None:
     assert done.returncode == 2 and "--fleet-size is for --peers processes" in done.stderr
     done = forestboard("run", "small", "--fleet-size", "0", "--ledger", str(tmp_path / "y.mcap"))
     assert done.returncode == 2 and "at least 1" in done.stderr
+    done = forestboard("run", "small", "--fleet-size", "3", "--agent", "scripted", "--agent-source", "fleet2",
+                       "--ledger", str(tmp_path / "z.mcap"))
+    assert done.returncode == 2 and "one of the run's fleets" in done.stderr and not (tmp_path / "z.mcap").exists()
 
 
 GARBAGE = b"\x00\xff{not json" + bytes(range(64))
