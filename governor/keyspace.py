@@ -11,7 +11,9 @@
 The play keys are read-only for the mission: no governor, peer or source subscribes to them, so a recording
 played while a mission of the same id runs cannot reach it.
 
-Identity is the `<peer>` chunk of the key a message arrived on, never anything inside the payload."""
+Identity is the `<peer>` chunk of the key a message arrived on, never anything inside the payload. "That peer"
+includes the fleet process hosting a robot (peers/robot/fleet.py): it writes each of its robots' keys, and access
+control (peers/bus/acl.py) lets it write those and no other."""
 
 from __future__ import annotations
 

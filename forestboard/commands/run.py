@@ -1,5 +1,5 @@
-"""`forestboard run`: a whole mission (the governor plus one robot peer per robot, then the audit) in one
-command; forestboard.app.session runs it."""
+"""`forestboard run`: a whole mission (the governor plus one robot peer per robot, in fleets per process, then
+the audit) in one command; forestboard.app.session runs it."""
 
 from __future__ import annotations
 
@@ -24,10 +24,11 @@ if TYPE_CHECKING:
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     r = sub.add_parser(
         "run",
-        help="run a mission: the governor plus one robot peer per robot, then audit the ledger",
+        help="run a mission: the governor plus its robot peers, then audit the ledger",
         description=(
-            "Run SCENARIO with METHOD: the governor and one robot peer per robot (separate OS processes talking "
-            "over Zenoh on loopback by default, or threads over an in-memory bus with --peers inproc), lockstep "
+            "Run SCENARIO with METHOD: the governor and one robot peer per robot (by default OS processes talking "
+            "over Zenoh on loopback, the robots in fleets of --fleet-size per process, one process per core; or "
+            "threads over an in-memory bus with --peers inproc), lockstep "
             "epochs by default. Processes are secure by default: keys are made next to the ledger "
             "(<ledger>.keys/), links are mutual TLS under access control and the ledger is signed; --insecure "
             "keeps plain TCP without signatures. --peers inproc has no network and needs no keys. The ledger is "
@@ -43,6 +44,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     r.add_argument("--peers", choices=("processes", "inproc"), default="processes",
                    help="robot peers as OS processes over Zenoh (default) or threads over an in-memory bus (no "
                         "network, no keys needed)")
+    r.add_argument("--fleet-size", type=_fleet_size, default=None, metavar="K",
+                   help="with --peers processes: K robots per peer process, sharing one Zenoh session and one "
+                        "verified replica (default: the robots spread over one process per core); 1 runs one "
+                        "process per robot")
     r.add_argument("--insecure", action="store_true",
                    help="processes over plain loopback TCP: no keys, no TLS, no access control, no signatures")
     r.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
@@ -88,7 +93,7 @@ def _run(args: argparse.Namespace) -> int:
         result = run_mission(args.scenario, args.seed, args.method, peers=args.peers, mode=args.mode,
                              ledger=args.ledger, on_progress=progress, secure=not args.insecure,
                              agent=_agent_spec(args), foxglove=args.foxglove, on_live=_live_line, stress=stress,
-                             hazards=hazards)
+                             hazards=hazards, fleet_size=args.fleet_size)
     finally:
         progress.close()
     from forestboard.app.ledgerio import end_reason
@@ -110,7 +115,8 @@ def _print_summary(result: Any, summary: dict[str, Any], t0: float) -> None:
     rows = [
         ("scenario", f"{result.scenario} (seed {result.seed}, stress {result.stress:g}, {result.hazards} hazards)"),
         ("method", result.method),
-        ("peers", f"{result.peers}, {result.processes} OS process(es), {result.mode}"),
+        ("peers", f"{result.peers}, {result.processes} OS process(es)"
+                  + (f" (fleets of {result.fleet_size})" if result.fleet_size is not None else "") + f", {result.mode}"),
         ("security", result.security), ("ledger", result.ledger),
         ("events", result.events), ("head hash", result.head_hash), ("state digest", result.state_digest),
         ("ended", _ended(summary["ended_reason"])),
@@ -148,6 +154,16 @@ def next_commands(ledger: str) -> list[tuple[str, str]]:
             (f"forestboard audit {q} --metrics", "every commitment checked against the scenario's truth"),
             (f"forestboard render {q} --png {png}", "the map and the commitments as a picture"),
             (f"forestboard view {q}", "play it back in the Foxglove app")]
+
+
+def _fleet_size(text: str) -> int:
+    try:
+        size = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if size < 1:
+        raise argparse.ArgumentTypeError(f"a fleet holds at least 1 robot, not {size}")
+    return size
 
 
 def _port(text: str) -> int:
