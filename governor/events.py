@@ -297,6 +297,39 @@ class AgentAnswered(Event, tag="agent-answered", kw_only=True):
     proposals: tuple[str, ...] = ()
 
 
+class AddedFault(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
+    """A site fault a fork adds to the seeded schedule (sim2d's Fault of a robot or task kind)."""
+
+    id: str
+    kind: str  # breakdown | energy_anomaly | task_failure
+    tick: int
+    robot: str | None = None
+    task: str | None = None
+    lifetime: int | None = None
+    magnitude: float = 0.0
+
+
+class Forked(Event, tag="forked", kw_only=True):
+    """This mission is a fork of a recorded one: every event before this one is the original's, re-simulated and
+    checked byte for byte (so the chain up to here is the original's, and `origin_head` is the original's head
+    hash at the fork point, `origin_events` its event count there); from epoch `epoch` (opening at `tick`) on,
+    `method` decides instead of `origin_method`, with the agent backend `agent` ("" when unchanged), the site
+    faults `removed` (ids of the seeded schedule) taken out and `added` put in. `change` says it in words; `origin`
+    names the original's ledger file. It changes no state: the peers and the auditor read the fault changes from it."""
+
+    epoch: int
+    tick: int
+    origin_head: str
+    origin_events: int
+    origin_method: str
+    method: str
+    origin: str = ""
+    agent: str = ""
+    removed: tuple[str, ...] = ()
+    added: tuple[AddedFault, ...] = ()
+    change: str = ""
+
+
 class MissionEnded(Event, tag="mission-ended", kw_only=True):
     epoch: int
     tick: int
@@ -321,6 +354,7 @@ AnyEvent = Union[
     InputRejected,
     MissionEnded,
     AgentAnswered,
+    Forked,
 ]
 
 EVENT_TYPES: tuple[type[Event], ...] = AnyEvent.__args__  # type: ignore[attr-defined]

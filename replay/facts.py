@@ -8,6 +8,7 @@ from collections import Counter
 
 import msgspec
 
+from governor.events import Forked, decode_event
 from ledger import LedgerStore
 
 
@@ -75,3 +76,18 @@ def epoch_end_version(store: LedgerStore, epoch: int) -> int | None:
         if mark.epoch == epoch:
             return env.seq + 1
     return None
+
+
+def forks_of(store: LedgerStore, to: int | None = None) -> list[tuple[int, Forked]]:
+    """The `forked` events of the first `to` events (seq, event): where this mission left the ones it was forked
+    from, oldest first (a fork of a fork holds two). Undecodable ones are left to the fold to refuse."""
+    out: list[tuple[int, Forked]] = []
+    for env in store.read(0, to):
+        if env.kind == "forked":
+            try:
+                event = decode_event(env.payload)
+            except (msgspec.DecodeError, msgspec.ValidationError):
+                continue
+            if isinstance(event, Forked):
+                out.append((env.seq, event))
+    return out

@@ -26,8 +26,9 @@ class Launch:
     """The robot peers and the agent of one run: threads over an in-memory bus, or child processes ended by
     their pid when the run ends or fails."""
 
-    def __init__(self, peers: str, agent: AgentSpec | None) -> None:
+    def __init__(self, peers: str, agent: AgentSpec | None, backend: Any = None) -> None:
         self.peers, self.agent = peers, agent
+        self.backend = backend  # an in-process agent's backend in place of the spec's own (a fork's replayed one)
         self.threads: list[threading.Thread] = []
         self.runners: list[Any] = []  # the in-process robot runners and agent client (their proposal time)
         self.children: list[subprocess.Popen[bytes]] = []
@@ -46,7 +47,8 @@ class Launch:
         grids, frames = GridCache(size=4), DecodedFrames()
         self.runners = [PeerRunner(net.bus(), decl.mission, r.id, grids=grids, frames=frames) for r in decl.robots]
         if self.agent is not None:
-            self.runners.append(AgentClient(net.bus(), decl.mission, self.agent.source, self.agent.backend_object()))
+            backend = self.backend if self.backend is not None else self.agent.backend_object()
+            self.runners.append(AgentClient(net.bus(), decl.mission, self.agent.source, backend))
         runs = [r.run for r in self.runners]
         self.threads = [threading.Thread(target=run, name=f"run-{k}", daemon=True) for k, run in enumerate(runs)]
         return bus, None

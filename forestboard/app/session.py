@@ -54,7 +54,7 @@ from forestboard.app.launch import Launch
 from forestboard.app.methods import Method
 from forestboard.app.mission import method_or_error, scenario_or_error
 from forestboard.errors import UserError
-from governor.events import HAZARD_MODES, MissionDeclared
+from governor.events import HAZARD_MODES, MissionDeclared, hazards_of
 from governor.keyspace import valid_id
 from governor.service.journal import Journal, ledger_schema
 from governor.service.progress import Progress
@@ -150,10 +150,24 @@ def run_mission(
     (a port, 0 for a free one), the mission is streamed live to the Foxglove app; `on_live` is told the port.
     `stress` in [0, 1] and `hazards` ("declared" or "sensed", see peers.convert.declare) are declared."""
     scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent, stress, hazards)
-    decl = _declaration(scn, meth, agent, hazards)
-    cycle = meth.cycle(seed)
+    return drive_mission(scn, _declaration(scn, meth, agent, hazards), meth.cycle(seed), meth.policy.robot_bids, path,
+                         peers=peers, mode=mode, on_progress=on_progress, answer_timeout=answer_timeout,
+                         secure=secure, agent=agent, foxglove=foxglove, on_live=on_live)
+
+
+def drive_mission(scn: Scenario, decl: MissionDeclared, cycle: Any, robot_bids: bool, path: Path, *,
+                  peers: str = "inproc", mode: str = "lockstep", on_progress: Callable[[Progress], None] | None = None,
+                  answer_timeout: float = 600.0, secure: bool = True, agent: AgentSpec | None = None,
+                  backend: Any = None, foxglove: int | None = None, on_live: Callable[[int], None] | None = None,
+                  method: str | None = None, store_hook: Callable[[MCAPStore], None] | None = None) -> RunResult:
+    """Run the mission `decl` declares (of scenario `scn`) with `cycle` deciding, into a new ledger at `path`
+    (checked), and audit it: what `run_mission` and a fork (forestboard.app.fork) share. `backend` replaces the
+    in-process agent's own; `method` names the method the result reports (default the declared one); `store_hook`
+    is handed the new ledger's store before anything is written."""
     store = MCAPStore.create(path, batch_schema=ledger_schema())
-    launch = Launch(peers, agent)
+    if store_hook is not None:
+        store_hook(store)
+    launch = Launch(peers, agent, backend)
     live = None
     try:
         journal = Journal(store, snapshot_every=1000)
@@ -164,7 +178,7 @@ def run_mission(
         if peers == "inproc":
             bus, signer = launch.threads_over_memory(decl)
         else:
-            bus, signer = _zenoh_governor(launch, path, scenario, seed, method_name, secure, agent)
+            bus, signer = _zenoh_governor(launch, path, decl.scenario, decl.seed, decl.method, secure, agent)
         launch.bus = bus
         service = GovernorService(bus, journal, cycle, mode=mode, on_progress=on_progress,
                                   answer_timeout=answer_timeout, signer=signer)
@@ -174,7 +188,7 @@ def run_mission(
         launch.wait()
         service.close()
         stats = dict(vars(cycle.stats))
-        proposal_time = launch.proposal_time(stats["t_propose"], meth.policy.robot_bids)
+        proposal_time = launch.proposal_time(stats["t_propose"], robot_bids)
         final, head = journal.state, store.head()
     finally:
         launch.close()
@@ -184,10 +198,11 @@ def run_mission(
     _sidecar(path, stats, peers, mode, launch, proposal_time)
     with MCAPStore.open(path, "r") as reread:
         metrics = audit_ledger(reread, scn, decision_time_s=stats["t_decide"])
-    return RunResult(scenario=scenario, seed=seed, method=method_name, peers=peers, mode=mode, ledger=str(path),
-                     events=head.count, version=final.version, head_hash=head.hash, state_digest=state_digest(final),
-                     processes=launch.processes, metrics=metrics, stats=stats, security=launch.security,
-                     proposal_time_s=proposal_time, stress=float(scn.stress), hazards=hazards)
+    return RunResult(scenario=decl.scenario, seed=decl.seed, method=method or decl.method, peers=peers, mode=mode,
+                     ledger=str(path), events=head.count, version=final.version, head_hash=head.hash,
+                     state_digest=state_digest(final), processes=launch.processes, metrics=metrics, stats=stats,
+                     security=launch.security, proposal_time_s=proposal_time, stress=float(scn.stress),
+                     hazards=hazards_of(decl))
 
 
 def _sidecar(path: Path, stats: dict[str, Any], peers: str, mode: str, launch: Launch,

@@ -27,6 +27,7 @@ from governor.events import (
     EpochStarted,
     Event,
     FeedbackRecorded,
+    Forked,
     InputRejected,
     MissionDeclared,
     MissionEnded,
@@ -301,6 +302,7 @@ _HANDLERS: dict[type, Callable[[Draft, Any], None]] = {
     InputRejected: _input_rejected,
     MissionEnded: _mission_ended,
     AgentAnswered: lambda _d, _e: None,  # a record of what a source's model said: it changes no state
+    Forked: lambda _d, _e: None,  # where a fork leaves its original: the peers and the auditor read it, no state
 }
 
 

@@ -21,8 +21,11 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from governor.events import (BranchBlocked, ClearSeen, Committed, EpochStarted, Event, FeedbackRecorded, HazardSeen,
-                             MissionDeclared, MissionEnded, NodeTransitioned, Observation, ObstacleSeen, RobotLost)
+import msgspec
+
+from governor.events import (BranchBlocked, ClearSeen, Committed, EpochStarted, Event, FeedbackRecorded, Forked,
+                             HazardSeen, MissionDeclared, MissionEnded, NodeTransitioned, Observation, ObstacleSeen,
+                             RobotLost)
 from governor.messages import Report
 from governor.model import RobotStatus, Trigger
 from governor.proposals import Proposal, TraceEntry
@@ -31,6 +34,7 @@ from peers.robot.bidding import Bidder
 from peers.robot.knowledge import Knowledge
 from peers.robot.terrain_belief import TerrainBelief
 from sim2d import Scenario
+from sim2d.faults import revised
 from sim2d.planner import GridCache
 from sim2d.scenario import rect_mask
 from sim2d.world.records import Event as WorldEvent
@@ -101,6 +105,10 @@ class RobotPeer:
                     self._drop(n)
             case MissionEnded():
                 self.ended = True
+            case Forked():  # a fork's site faults from its first tick on (the world has not reached them yet)
+                self.scn = msgspec.structs.replace(self.scn, faults=revised(
+                    self.scn.faults, event.removed, [msgspec.structs.asdict(a) for a in event.added]))
+                self.world.truth.reschedule(self.scn.faults)
         self.know.learn(event)
 
     def _on_commit(self, c: Committed) -> None:

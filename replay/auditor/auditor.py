@@ -5,9 +5,9 @@ Why it is independent. The verifier Ω judges a proposal against the blackboard'
 row would be assumed, not measured, if the audit re-ran Ω. So this module shares no predicate code with the
 governor (it imports none of governor.verify / beliefs / cost / frontier / ect / scope / cycle). It folds the ledger
 with `evolve` only to know the recorded facts (node states, owners, locks, traces at each version) and judges every
-commitment against `sim2d` truth: true robot capabilities and energy reserves, the true terrain, true obstacles and
-scheduled blocks/hazards, the final truth forest (groundings applied: true attributes, hidden nodes, extra
-precedence edges). The scenario is regenerated as `sim2d.generate(scenario, seed, stress)` (stress 0 when the
+commitment against `sim2d` truth: true robot capabilities and energy, the true terrain, true obstacles and scheduled
+faults (revised by a fork's `forked` events), the final truth forest (groundings applied: true attributes, hidden
+nodes, extra precedence edges). The scenario is regenerated as `sim2d.generate(scenario, seed, stress)` (stress 0 when the
 declaration carries none), and the whole declaration must be that scenario's (replay.auditor.declaration): a ledger of
 another seed, stress level or parameter is refused with its differences, never audited against the wrong truth.
 
@@ -71,13 +71,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-
 from governor.events import (
     Committed,
     EpochEnded,
     EpochStarted,
     Event,
     FeedbackRecorded,
+    Forked,
     InputRejected,
     MissionDeclared,
     MissionEnded,
@@ -98,13 +98,11 @@ from replay.auditor.judge_path import judge_driven
 from replay.auditor.knowledge import Knowledge
 from replay.auditor.metrics import TRUTH_PREDICATES, Metrics, is_unclean
 from replay.auditor.structure import abandoned_nodes, own_scope, protected_view
-from replay.auditor.truth import Truth, check_declaration, scenario_for
+from replay.auditor.truth import Truth, check_declaration, forked_scenario, scenario_for
+from replay.facts import forks_of
 from sim2d import Scenario
 
 _ENDING = frozenset({Trigger.COMPLETE, Trigger.FAIL, Trigger.RELEASE})
-
-
-# -- repairs ----------------------------------------------------------------------------------------------------
 
 
 @dataclass
@@ -319,8 +317,9 @@ class _Auditor:
 class _AuditRun:
     """The fold's observer: the first event must declare the mission; every later one is judged by an _Auditor."""
 
-    def __init__(self, scenario: Scenario | None) -> None:
+    def __init__(self, scenario: Scenario | None, forks: list[Forked]) -> None:
         self.scenario = scenario
+        self.forks = forks
         self.decl: MissionDeclared | None = None
         self.truth: Truth | None = None
         self.auditor: _Auditor | None = None
@@ -333,7 +332,7 @@ class _AuditRun:
             scn = scenario_for(event) if self.scenario is None else self.scenario
             if self.scenario is not None:
                 check_declaration(event, scn)
-            self.decl, self.truth = event, Truth(scn)
+            self.decl, self.truth = event, Truth(forked_scenario(scn, self.forks))
             self.auditor = _Auditor(self.truth, event)
             return None
         assert self.auditor is not None
@@ -356,7 +355,7 @@ def audit_ledger(
     (regenerated from the declaration when `scenario` is None). Damage stops the audit at the last good event."""
     count = store.head().count
     stop = count if to is None else max(0, min(to, count))
-    run = _AuditRun(scenario)
+    run = _AuditRun(scenario, [f for _, f in forks_of(store, stop)])
     fold = LedgerFold(initial_state())
     valid = fold.run(store.read(0, stop), run)
     reason = fold.failure[1] if fold.failure is not None else None

@@ -7,14 +7,16 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 
+import msgspec
 import numpy as np
 import numpy.typing as npt
 
-from governor.events import MissionDeclared, stress_of
+from governor.events import Forked, MissionDeclared, stress_of
 from replay.auditor.declaration import check_declaration
 from replay.errors import AuditError
 from sim2d import Scenario, Task, final_forest, generate
 from sim2d.errors import Sim2dError
+from sim2d.faults import revised
 from sim2d.scenario import rect_mask, true_blocked
 
 
@@ -131,4 +133,12 @@ def scenario_for(decl: MissionDeclared) -> Scenario:
     except Sim2dError as err:
         raise AuditError(f"cannot regenerate scenario {decl.scenario!r} seed {decl.seed}: {err}") from None
     check_declaration(decl, scn)
+    return scn
+
+
+def forked_scenario(scn: Scenario, forks: Iterable[Forked]) -> Scenario:
+    """The scenario a forked ledger ran in: `scn` with each fork's site faults removed and added, in order."""
+    for f in forks:
+        added = [msgspec.structs.asdict(a) for a in f.added]
+        scn = msgspec.structs.replace(scn, faults=revised(scn.faults, f.removed, added))
     return scn

@@ -89,6 +89,14 @@ class Truth:
         free = ~self.static_blocked[ys, xs]
         return tuple(sorted((ys[free] * w + xs[free]).tolist()))
 
+    def reschedule(self, faults: Sequence[Fault]) -> None:
+        """Take `faults` as the schedule from now on (a fork's revised one): the faults already started keep their
+        course, the others of `faults` start when due."""
+        started = self._faults[:self._fault_i]
+        ids = {f.id for f in started}
+        self._faults = started + sorted((f for f in faults if f.id not in ids), key=lambda f: (f.tick, f.id))
+        self.faults_due = self._next_due()
+
     def apply_faults(self, tick: int) -> list[Fault]:
         """Start and end the faults due by `tick`; the robot faults (breakdowns, anomalies...) that start, in order."""
         if tick < self.faults_due:
@@ -109,9 +117,7 @@ class Truth:
                 self._failing.setdefault(f.task, f.tick)
             elif f.robot is not None:
                 on_robots.append(f)
-        due = [self._faults[self._fault_i].tick] if self._fault_i < len(self._faults) else []
-        due += [f.tick + f.lifetime for f in self.active.values() if f.lifetime is not None]
-        self.faults_due = min(due, default=math.inf)
+        self.faults_due = self._next_due()
         if changed:
             self.hazard_version += 1
             rects = [f.rect for f in self.active.values() if f.rect is not None]
@@ -119,6 +125,12 @@ class Truth:
             self.dyn_cells = frozenset(np.flatnonzero(self.dyn_blocked).tolist())
             self.blocking_version += 1
         return on_robots
+
+    def _next_due(self) -> float:
+        """The first tick at which a fault of the schedule starts or an active one ends (inf: none)."""
+        due = [self._faults[self._fault_i].tick] if self._fault_i < len(self._faults) else []
+        due += [f.tick + f.lifetime for f in self.active.values() if f.lifetime is not None]
+        return min(due, default=math.inf)
 
     def outcome(self, task: str, tick: int) -> tuple[str, list[Grounding]]:
         """How `task`, finished at `tick`, turns out ("done" or "fail"), and the groundings that outcome reveals."""
