@@ -37,6 +37,8 @@ COMMANDS: dict[str, str] = {
     "export": "forestboard.commands.view",
     "render": "forestboard.commands.view",
     "chaos": "forestboard.commands.chaos",
+    "fork": "forestboard.commands.fork",
+    "compare": "forestboard.commands.compare",
 }
 COMMAND_MODULES: tuple[str, ...] = tuple(dict.fromkeys(COMMANDS.values()))
 

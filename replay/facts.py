@@ -91,3 +91,16 @@ def forks_of(store: LedgerStore, to: int | None = None) -> list[tuple[int, Forke
             if isinstance(event, Forked):
                 out.append((env.seq, event))
     return out
+
+
+def fork_records(store: LedgerStore, to: int | None = None) -> list[dict[str, object]]:
+    """What `info`, `replay` and `audit` say of where a forked ledger comes from: one record per `forked` event."""
+    return [{"seq": seq, "epoch": f.epoch, "origin": f.origin, "origin_head": f.origin_head,
+             "origin_events": f.origin_events, "origin_method": f.origin_method, "method": f.method,
+             "change": f.change} for seq, f in forks_of(store, to)]
+
+
+def fork_line(r: dict[str, object]) -> str:
+    """One fork record in words."""
+    return (f"forked from {r['origin'] or 'a recorded mission'} at epoch {r['epoch']} (its first {r['origin_events']} "
+            f"events, head {str(r['origin_head'])[:16]}...): {r['change']}")

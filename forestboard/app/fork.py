@@ -13,8 +13,11 @@ re-simulated ledger is kept for `forestboard compare`.
 
 At the fork point the `forked` event is appended (the original's head hash there, the change in words, the fault
 changes the robots and the auditor apply), then the method of the fork opens epoch E. A method left unchanged
-keeps its very cycle (so a fork without a change continues as the original did: same commitments, same audit); a
-new method starts its own sources at E, seeded by the mission seed as a run would seed them."""
+keeps its very cycle (so a fork without a change continues as the original did: same commitments, same audit). A
+new method gets a cycle of its own, but a proposal source it shares with the old method (the same class: the noisy
+agent of `noisy-agent` and `noisy-agent-unverified`) carries on with its state, so it proposes at E what it
+proposed in the original and only what decides on the proposals changes; its other sources start at E, seeded by
+the mission seed as a run seeds them."""
 
 from __future__ import annotations
 
@@ -86,6 +89,8 @@ class ForkCycle:
                 cycle = self.parts[-1][2]  # the method goes on: its very cycle (its sources' state) continues
             else:
                 cycle = method_or_error(seg.method).cycle(seed)
+                if self.parts:
+                    _carry_sources(self.parts[-1][2], cycle)
             self.parts.append((seg.start, seg.forked, cycle))
         self.current = self.parts[0][2]
         self._next = 1
@@ -115,6 +120,12 @@ class ForkCycle:
 
     def close_epoch(self, state: State, inputs: EpochInputs) -> tuple[list[Event], State]:
         return self.current.close_epoch(state, inputs)
+
+
+def _carry_sources(old: DecisionCycle, new: DecisionCycle) -> None:
+    """A proposal source the new method shares with the old (the same class) carries on with its state."""
+    kept = {type(a): a for a in old.allocators}
+    new.allocators = tuple(kept.get(type(a), a) for a in new.allocators)
 
 
 class ReplayedBackend:

@@ -26,7 +26,7 @@ from governor.state.state import State
 from ledger import LedgerError, MCAPStore, Recovery, open_ledger
 from ledger.errors import CorruptLedger, LedgerFileMissing, NotALedger
 from replay.errors import ReplayError, VersionOutOfRange
-from replay.facts import ledger_facts
+from replay.facts import fork_records, ledger_facts
 from replay.rebuild import Rebuilt, rebuild
 from replay.views import MissionView, ViewError, build_view
 
@@ -183,6 +183,7 @@ def ledger_info(path: str) -> dict[str, Any]:
         snapshots = [v for v, _ in store.snapshots() if v <= store.head().count]
         seals = store.seal_keys()
         decl = _declared(store)
+        forked = fork_records(store)
     state = result.state
     if isinstance(state, State):  # before the declaration (an empty or damaged ledger) every count is zero
         m = state.mission
@@ -212,6 +213,7 @@ def ledger_info(path: str) -> dict[str, Any]:
         "executable_nodes": sum(1 for n in nodes.values() if n.executable),
         "snapshots": {"count": len(snapshots), "versions": snapshots},
         "head_hash": result.head_hash,
+        "forked": forked,
         "signed_by": {"checked": False, "seals": sum(seals.values()), "keys": dict(sorted(seals.items()))},
         "chain": {"intact": bad is None, "first_bad_seq": bad, "reason": reason,
                   "note": rec.reason if bad is None else None},
@@ -253,6 +255,7 @@ def replay_ledger(path: str, to: int | None, use_snapshots: bool, verifier: Seal
         walk = seal_walk(store, verifier)
         check = verify_chain(walk.watch(store.read()) if walk is not None else store.read())
         result = rebuilt_or_error(path, rec, store, to, use_snapshots)
+        forked = fork_records(store, to)
     authorship = walk.result(check.valid_count) if walk is not None else None
     first_bad = rec.first_bad_seq if rec.first_bad_seq is not None else check.first_bad_seq
     if first_bad is None and not result.valid:
@@ -265,6 +268,7 @@ def replay_ledger(path: str, to: int | None, use_snapshots: bool, verifier: Seal
         "state_digest": result.state_digest,
         "valid": valid,
         "first_bad_seq": first_bad,
+        "forked": forked,
         "authorship": authorship.as_dict() if authorship is not None else _unchecked(held),
     }
     damage = None

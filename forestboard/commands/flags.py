@@ -8,9 +8,13 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import TYPE_CHECKING
 
 from forestboard.errors import UserError
 from governor.events import HAZARD_MODES
+
+if TYPE_CHECKING:
+    from forestboard.app.agents import AgentSpec
 
 TIMING_HELP = ("when the mission ends, write {what} to FILE as JSON ({{\"participant\": ID, \"proposal_time_s\": "
                "S}}; wall-clock never enters the ledger, so `run` collects it this way; FILE's folder must exist)")
@@ -53,3 +57,31 @@ def security_choice(args: argparse.Namespace, command: str, without: str) -> Non
     if args.insecure:
         print(f"forestboard {command}: --insecure: plain TCP, no TLS, no access control, {without}",
               file=sys.stderr)
+
+
+AGENT_GROUP = ("add an agent to the mission as a declared proposal source (lockstep waits for its answer every "
+               "epoch; what it said is recorded on the ledger)")
+
+
+def register_agent_flags(r: argparse.ArgumentParser, what: str = AGENT_GROUP) -> None:
+    """--agent, --agent-url, --agent-model, --agent-source (`run`, `fork`), under the group text `what`."""
+    a = r.add_argument_group("agent", what)
+    a.add_argument("--agent", choices=("scripted", "openai"), metavar="BACKEND",
+                   help="scripted (deterministic, seeded with the mission's seed) or openai (any OpenAI-compatible "
+                        "chat-completions endpoint at --agent-url)")
+    a.add_argument("--agent-url", metavar="URL", help="chat-completions base URL, e.g. http://127.0.0.1:8000/v1")
+    a.add_argument("--agent-model", default="default", metavar="M", help="model name sent to the endpoint")
+    a.add_argument("--agent-source", default="agent", metavar="NAME", help="the agent's source id (default agent)")
+
+
+def agent_spec(args: argparse.Namespace) -> AgentSpec | None:
+    """The agent --agent adds to the run (None without one); UserError for flags that need another."""
+    from forestboard.app.agents import AgentSpec
+
+    if args.agent is None:
+        if args.agent_url is not None or args.agent_source != "agent" or args.agent_model != "default":
+            raise UserError("--agent-url, --agent-model and --agent-source need --agent scripted|openai")
+        return None
+    if args.agent == "scripted" and args.agent_url is not None:
+        raise UserError("--agent-url is for --agent openai")
+    return AgentSpec(backend=args.agent, source=args.agent_source, url=args.agent_url, model=args.agent_model)

@@ -11,6 +11,7 @@ import sys
 from typing import Any
 
 from forestboard.app.ledgerio import EXIT_DAMAGED, ledger_info
+from replay.facts import fork_line
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -74,6 +75,7 @@ def _print(out: dict[str, Any]) -> None:
         ("snapshots", f"{out['snapshots']['count']}" + (f" (versions {_span(out['snapshots']['versions'])})"
                                                        if out["snapshots"]["count"] else "")),
         ("head hash", out["head_hash"]),
+        *(("forked", fork_line(f)) for f in out["forked"]),
         ("signed by", _signed(out["signed_by"])),
         ("chain", _chain(out["chain"])),
     ]

@@ -23,6 +23,7 @@ from forestboard.app.ledgerio import (
 )
 from forestboard.errors import UserError
 from governor.state.state import State
+from replay.facts import fork_line, fork_records
 
 if TYPE_CHECKING:
     from ledger import MCAPStore, Recovery
@@ -125,6 +126,8 @@ def _replay(args: argparse.Namespace) -> int:
         print(f"state digest {out['state_digest']}")
         print(f"snapshot     {result.snapshot_used if result.snapshot_used is not None else 'none (full fold)'}")
         print(f"valid        {'yes' if out['valid'] else 'NO'}")
+        for f in out["forked"]:
+            print(f"forked       {fork_line(f)}")
         print(_authorship_line(authorship, found.held))
     if authorship is not None and not authorship.proven:
         print(f"forestboard replay: {args.ledger}: authorship not proven: {authorship.reason}", file=sys.stderr)
@@ -157,8 +160,9 @@ def _audit(args: argparse.Namespace) -> int:
     store, rec = open_for_reading(args.ledger)
     with store:
         result = valid_state(args.ledger, rec, store, _audit_version(args, store, rec))
+        forked = fork_records(store, result.version)
         if getattr(args, "metrics", False):
-            return _print_metrics(args, store, result)
+            return _print_metrics(args, store, result, forked)
         history = node_history(store, args.node, result.version) if args.node else None
         events = _events(store, result.version) if args.json or args.proposal else None
     nodes = result.state.forest.nodes if isinstance(result.state, State) else {}  # none before the declaration
@@ -167,6 +171,7 @@ def _audit(args: argparse.Namespace) -> int:
     if args.proposal:
         return _print_proposal(args, events or [])
     out = audit_summary(result.state)
+    out["forked"] = forked
     if args.nodes:
         out["node_list"] = node_list(result.state) if isinstance(result.state, State) else {}
     if events is not None:
@@ -199,7 +204,7 @@ def _audit_version(args: argparse.Namespace, store: MCAPStore, rec: Recovery) ->
     raise UserError(f"epoch {args.epoch} never ended in this ledger")
 
 
-def _print_metrics(args: argparse.Namespace, store: MCAPStore, result: Rebuilt) -> int:
+def _print_metrics(args: argparse.Namespace, store: MCAPStore, result: Rebuilt, forked: list[Any]) -> int:
     from replay.auditor.auditor import audit_ledger
     from replay.auditor.metrics import metrics_dict, metrics_table
     from replay.errors import ReplayError
@@ -214,9 +219,11 @@ def _print_metrics(args: argparse.Namespace, store: MCAPStore, result: Rebuilt) 
         raise damaged(args.ledger, m.version, m.reason)
     if args.json:
         print(json.dumps({"version": result.version, "state_digest": result.state_digest, **metrics_dict(m),
-                          "proposal_time_s": proposal_time}))
+                          "proposal_time_s": proposal_time, "forked": forked}))
         return 0
     print(f"version {result.version}  digest {result.state_digest}")
+    for f in forked:
+        print(fork_line(f))
     for line in metrics_table(m):
         print(line)
     print(f"proposal time (s)  {'-' if proposal_time is None else f'{proposal_time:.3f}'}")
@@ -245,6 +252,8 @@ def _print_audit(out: dict[str, Any]) -> None:
     if m:
         print(f"mission {m['id']}  scenario {m['scenario']}  seed {m['seed']}  method {m['method']}")
     print(f"epoch {out['epoch']}  tick {out['tick']}  commits {out['commits']}  ended {out['ended']}")
+    for f in out["forked"]:
+        print(fork_line(f))
     print("nodes   " + "  ".join(f"{k} {v}" for k, v in out["nodes"].items() if v))
     for rid, r in out["robots"].items():
         trace = ", ".join(e["node"] for e in r["trace"]) or "-"

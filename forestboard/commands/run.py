@@ -7,15 +7,10 @@ import argparse
 import json
 import sys
 import time
-from typing import TYPE_CHECKING
-
 from forestboard.app.methods import METHODS
-from forestboard.commands.flags import mission_flags, register_mission_flags
+from forestboard.commands.flags import agent_spec, mission_flags, register_agent_flags, register_mission_flags
 from forestboard.errors import UserError
 from sim2d import NAMES
-
-if TYPE_CHECKING:
-    from forestboard.app.agents import AgentSpec
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -51,19 +46,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     r.add_argument("--foxglove", nargs="?", const=8765, type=_port, metavar="PORT",
                    help="stream the mission live to the Foxglove app at ws://127.0.0.1:PORT while it runs "
                         "(default port 8765; 0 picks a free one); `forestboard view` plays a finished ledger")
-    _register_agent_flags(r)
+    register_agent_flags(r)
     r.set_defaults(handler=_run)
-
-
-def _register_agent_flags(r: argparse.ArgumentParser) -> None:
-    a = r.add_argument_group("agent", "add an agent to the mission as a declared proposal source (lockstep waits "
-                                      "for its answer every epoch; what it said is recorded on the ledger)")
-    a.add_argument("--agent", choices=("scripted", "openai"), metavar="BACKEND",
-                   help="scripted (deterministic, seeded with the mission's seed) or openai (any OpenAI-compatible "
-                        "chat-completions endpoint at --agent-url)")
-    a.add_argument("--agent-url", metavar="URL", help="chat-completions base URL, e.g. http://127.0.0.1:8000/v1")
-    a.add_argument("--agent-model", default="default", metavar="M", help="model name sent to the endpoint")
-    a.add_argument("--agent-source", default="agent", metavar="NAME", help="the agent's source id (default agent)")
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -79,7 +63,7 @@ def _run(args: argparse.Namespace) -> int:
               file=sys.stderr)
     result = run_mission(args.scenario, args.seed, args.method, peers=args.peers, mode=args.mode,
                          ledger=args.ledger, on_progress=progress_printer(args.quiet),
-                         secure=not args.insecure, agent=_agent_spec(args), foxglove=args.foxglove,
+                         secure=not args.insecure, agent=agent_spec(args), foxglove=args.foxglove,
                          on_live=_live_line, stress=stress, hazards=hazards)
     summary = result.summary()
     if args.json:
@@ -118,16 +102,3 @@ def _port(text: str) -> int:
 def _live_line(port: int) -> None:
     print(f"forestboard run: streaming live to the Foxglove app at ws://127.0.0.1:{port} (open a Foxglove "
           f"WebSocket connection there)", file=sys.stderr, flush=True)
-
-
-def _agent_spec(args: argparse.Namespace) -> AgentSpec | None:
-    """The agent --agent adds to the run (None without one); UserError for flags that need another."""
-    from forestboard.app.agents import AgentSpec
-
-    if args.agent is None:
-        if args.agent_url is not None or args.agent_source != "agent" or args.agent_model != "default":
-            raise UserError("--agent-url, --agent-model and --agent-source need --agent scripted|openai")
-        return None
-    if args.agent == "scripted" and args.agent_url is not None:
-        raise UserError("--agent-url is for --agent openai")
-    return AgentSpec(backend=args.agent, source=args.agent_source, url=args.agent_url, model=args.agent_model)

@@ -209,3 +209,27 @@ def _draw_gantt(view: MissionView, ax: Any) -> Any:
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=4, fontsize=8,
               frameon=False)
     return ax.axvline(0.0, color="black", lw=1.2)
+
+
+def pair_png(a: MissionView, b: MissionView, out: str, *, mark: int | None = None, labels: tuple[str, str] = ("A", "B"),
+             dpi: int = 90) -> None:
+    """Two missions one above the other (map and Gantt chart each, on one time axis), the fork point `mark` (a
+    tick) drawn on both Gantt charts (`forestboard compare --png`)."""
+    fig = plt.figure(figsize=(15, 13))
+    grid = fig.add_gridspec(2, 2, width_ratios=(1.0, 1.35), left=0.04, right=0.985, top=0.94, bottom=0.08,
+                            wspace=0.12, hspace=0.42)
+    end = max(a.end_tick, b.end_tick)
+    for row, (view, label) in enumerate(((a, labels[0]), (b, labels[1]))):
+        ax_map, ax_gantt = fig.add_subplot(grid[row, 0]), fig.add_subplot(grid[row, 1])
+        _draw_map(view, ax_map, view.end_tick)
+        _draw_gantt(view, ax_gantt).set_xdata([_minutes(view, view.end_tick)] * 2)
+        ax_gantt.set_xlim(0, max(_minutes(view, end), 1e-6) * 1.01)
+        ax_map.set_title(f"{label}: {len(view.commitments)} commitments, ends at "
+                         f"{_minutes(view, view.end_tick):.1f} min", fontsize=10)
+        if mark is not None:
+            ax_gantt.axvline(_minutes(view, mark), color="#c0392b", lw=2.0)
+            ax_gantt.annotate("fork point", (_minutes(view, mark), -0.5), fontsize=8, color="#c0392b",
+                              xytext=(3, 0), textcoords="offset points")
+    fig.suptitle(f"{a.scenario}, seed {a.seed}: {labels[0]} above, {labels[1]} below", fontsize=12)
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)

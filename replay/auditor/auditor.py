@@ -344,15 +344,11 @@ class _AuditRun:
         self.auditor.after(seq, event, state, before)
 
 
-def audit_ledger(
-    store: LedgerStore,
-    scenario: Scenario | None = None,
-    *,
-    to: int | None = None,
-    decision_time_s: float | None = None,
-) -> Metrics:
+def audit_ledger(store: LedgerStore, scenario: Scenario | None = None, *, to: int | None = None,
+                 decision_time_s: float | None = None, commitments: list[Commitment] | None = None) -> Metrics:
     """The paper's metrics of the ledger's first `to` events (default: all), checked against scenario truth
-    (regenerated from the declaration when `scenario` is None). Damage stops the audit at the last good event."""
+    (regenerated from the declaration when `scenario` is None). Damage stops the audit at the last good event.
+    The judged commitments are appended to `commitments` when it is given (which of them failed what)."""
     count = store.head().count
     stop = count if to is None else max(0, min(to, count))
     run = _AuditRun(scenario, [f for _, f in forks_of(store, stop)])
@@ -366,6 +362,8 @@ def audit_ledger(
     state = fold.draft.state
     auditor.actual_locks()
     auditor.finish()
+    if commitments is not None:
+        commitments.extend(auditor.commitments)
     invalid = [c for c in auditor.commitments if c.failed]
     knowable = sum(1 for c in invalid if any(c.failed.values()))
     abandoned, never = abandoned_nodes(state, truth)
