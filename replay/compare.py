@@ -32,7 +32,8 @@ from replay.errors import ReplayError
 
 METRICS: tuple[str, ...] = ("safe_completion", "raw_completion", "invalid", "invalid_knowable",
                             "invalid_unforeseeable", "lock_violations", "duplicates", "abandoned",
-                            "disruption_events", "commitments", "commits", "epochs", "energy", "makespan_s")
+                            "disruption_events", "disturbances", "commitments", "commits", "epochs", "energy",
+                            "makespan_s")
 
 Key = tuple[str, tuple[str, ...], int | None, int | None]
 
