@@ -26,8 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
             "Then a `forked` event names the original's head hash at E and the change, and from E on --method, "
             "--agent and the site faults (--fault, --without-fault) decide. The fork is audited like a run. Fault "
             "specs: ROBOT:breakdown@TICK[/LIFETIME], ROBOT:energy_anomaly@TICK[/SHARE], TASK:task_failure@TICK, or a "
-            "schedule id (f07) for --without-fault (`forestboard scenario NAME --json` lists the schedule; "
-            "docs/whatif.md)."
+            "schedule id (f07) for --without-fault; a spec that names no fault of the seeded schedule is refused "
+            "with that schedule's robot and task faults listed (docs/whatif.md)."
         ),
     )
     r.add_argument("ledger", metavar="LEDGER", help="the recorded mission (.mcap) to fork")
