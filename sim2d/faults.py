@@ -5,6 +5,11 @@ faults"). A fault schedule is data (integer ticks) fixed at generation time, so 
 see the same disturbances. Path blocks are placed on the straight line between a robot start and a task site, where
 planned paths actually go; hazards are rectangles with a lifetime, which is what becomes a scene-temporary
 constraint once a robot reports it.
+
+A fault is named on a command line (`forestboard fork --fault / --without-fault`) as `TARGET:KIND@TICK[/ARG]`
+(`r05:breakdown@3100/400`, `r09:energy_anomaly@2706/0.2`, `s7.structure.05:task_failure@2720`) or by its id in
+the schedule (`f03`); `describe` writes a fault the same way. `revised` is the one rule for a schedule with faults
+taken out and put in; the robots' worlds (`Truth.reschedule`) and the auditor apply it alike.
 """
 
 from __future__ import annotations
