@@ -150,14 +150,14 @@ class ReplayedBackend:
 
 def fork_mission(origin: str, epoch: int, out: str | os.PathLike[str], *, method: str | None = None,
                  agent: AgentSpec | None = None, add: list[str] | None = None, remove: list[str] | None = None,
-                 peers: str = "inproc", secure: bool = True, answer_timeout: float = 600.0,
+                 peers: str = "inproc", secure: bool = True, answer_timeout: float = 600.0, stress: float | None = None,
                  on_progress: Callable[[Progress], None] | None = None) -> tuple[RunResult, Forked]:
     """Fork the ledger at `origin` at the start of `epoch` into a new ledger at `out` (see the module docstring);
     UserError (exit 3) when the re-simulated prefix differs from the original."""
     path = _out_path(out)
     if peers not in ("inproc", "processes"):
         raise UserError(f"--peers must be inproc or processes, not {peers!r}")
-    plan = plan_fork(origin, epoch, method, agent, add or [], remove or [], peers)
+    plan = plan_fork(origin, epoch, method, agent, add or [], remove or [], peers, stress)
     check = PrefixCheck(plan.prefix)
     cycle = ForkCycle(plan, check, plan.decl.seed)
     backend: Any = None

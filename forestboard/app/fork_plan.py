@@ -11,6 +11,11 @@ Rules (one line and exit 2 when broken):
 - a mission that declares an agent source needs `--agent` to say who answers from E on (before E its recorded
   answers are replayed); a fork cannot add a participant to the lockstep barrier, so `--agent` on a mission without
   one is refused, and so is a fork of an agent mission with robot processes (its answers are replayed in-process).
+- `--stress X` changes the site's disturbances from the fork point on, nothing else: the robot and task faults of
+  the schedule from the first tick the fork may change are taken out, and those the same scenario generated at
+  stress X draws from that tick on (on this mission's robots and tasks) put in; the map, team, tasks and declared
+  hazard schedule stay the declaration's (the stress level shapes them at generation, which a mission cannot
+  redo half-way).
 - a site fault changed is a robot or task fault (sim2d.faults.CHANGEABLE) at a tick the prefix's world has not
   reached: after the tick of the original's `epoch-started` of E - 1, where every robot's world stands when the
   `forked` event reaches it (sim2d.faults: the spec language)."""
@@ -20,12 +25,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import msgspec
+
 from forestboard.app.agents import AgentSpec
 from forestboard.app.ledgerio import answerable, open_for_reading
 from forestboard.app.methods import Method
 from forestboard.app.mission import method_or_error
 from forestboard.errors import UserError
-from governor.events import AddedFault, AgentAnswered, EpochStarted, Forked, MissionDeclared, decode_event
+from governor.events import AddedFault, AgentAnswered, EpochStarted, Forked, MissionDeclared, decode_event, stress_of
 from governor.model import BlackboardMode
 from ledger import Envelope
 from replay.auditor.truth import forked_scenario
@@ -60,7 +67,7 @@ class ForkPlan:
 
 
 def plan_fork(origin: str, epoch: int, method: str | None, agent: AgentSpec | None, add: list[str],
-              remove: list[str], peers: str) -> ForkPlan:
+              remove: list[str], peers: str, stress: float | None = None) -> ForkPlan:
     """The checked plan of forking the ledger at `origin` at `epoch` (UserError: one line, exit 2 or 3)."""
     store, rec = open_for_reading(origin)
     with store:
@@ -89,13 +96,20 @@ def plan_fork(origin: str, epoch: int, method: str | None, agent: AgentSpec | No
     meth = _method(decl, method or before)
     sources = tuple(decl.sources or ())
     _check_agent(sources, agent, peers, epoch)
-    scn = forked_scenario(generate(decl.scenario, decl.seed, float(decl.stress or 0.0)),
+    scn = forked_scenario(generate(decl.scenario, decl.seed, stress_of(decl)),
                           [s.forked for s in segments if s.forked is not None])
     first_tick = (_tick(starts[epoch - 1]) if epoch > 1 else 0) + 1
     removed = [_removed(scn, text, first_tick) for text in remove]
     added = [_added(scn, text, k, first_tick, len(segments)) for k, text in enumerate(add, 1)]
+    by_stress: list[str] = []
+    if stress is not None:
+        gone, new = stress_faults(scn, decl, stress, first_tick, len(segments), {f.id for f in removed})
+        removed += gone
+        added += new
+        by_stress = [f"stress {stress_of(decl):g} -> {stress:g} from tick {first_tick} "
+                     f"({len(gone)} robot and task faults out, {len(new)} in)"]
     change = "; ".join([f"method {before} -> {meth.name}" if meth.name != before else f"method {meth.name}"]
-                       + ([f"agent {agent.backend}"] if agent is not None else [])
+                       + ([f"agent {agent.backend}"] if agent is not None else []) + by_stress
                        + [f"without {describe(f)}" for f in removed]
                        + [f"with {describe(f)}" for f in added])
     prev = prefix[-1]
@@ -142,6 +156,20 @@ def _check_agent(sources: tuple[str, ...], agent: AgentSpec | None, peers: str, 
         raise UserError(f"--agent-source {agent.source!r}: the mission's agent source is {sources[0]!r}")
     if peers != "inproc":
         raise UserError("a fork of a mission with an agent replays the agent's answers in-process: use --peers inproc")
+
+
+def stress_faults(scn: Scenario, decl: MissionDeclared, stress: float, first_tick: int, depth: int,
+                  taken: set[str]) -> tuple[list[Fault], list[Fault]]:
+    """`--stress X`: the robot and task faults of the schedule from `first_tick` on, out, and those the same
+    scenario generated at stress X draws from that tick on (on robots and tasks of this mission), in."""
+    if not 0.0 <= stress <= 1.0:
+        raise UserError(f"--stress must be a number in [0, 1], not {stress:g}")
+    gone = [f for f in scn.faults if f.kind in CHANGEABLE and f.tick >= first_tick and f.id not in taken]
+    robots, tasks = {r.id for r in scn.robots}, {t.id for t in scn.tasks}
+    drawn = generate(decl.scenario, decl.seed, stress).faults
+    new = [msgspec.structs.replace(f, id=f"s{depth}-{f.id}") for f in drawn if f.kind in CHANGEABLE
+           and f.tick >= first_tick and (f.robot in robots if f.robot is not None else f.task in tasks)]
+    return gone, new
 
 
 def _recorded(f: Fault) -> AddedFault:

@@ -38,6 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="add a robot or task fault to the site's schedule (repeatable), e.g. r05:breakdown@600/200")
     r.add_argument("--without-fault", action="append", default=[], metavar="SPEC",
                    help="remove a fault of the seeded schedule (repeatable), e.g. r05:breakdown@640 or f07")
+    r.add_argument("--stress", type=_stress, metavar="X",
+                   help="from E on, the robot and task faults the scenario draws at stress X (in [0, 1]) replace "
+                        "the seeded ones; the map, team and tasks stay the declared ones")
     r.add_argument("--ledger", dest="out", metavar="OUT",
                    help="the fork's ledger (default runs/<original>-fork-e<E>.mcap, never overwritten)")
     r.add_argument("--peers", choices=("processes", "inproc"), default="processes",
@@ -48,6 +51,16 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     register_agent_flags(r, "the agent that answers from E on, for a mission that declares one (before E its "
                             "recorded answers are replayed)")
     r.set_defaults(handler=_fork)
+
+
+def _stress(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"a stress level is in [0, 1], not {text}")
+    return value
 
 
 def _default_out(origin: str, epoch: int) -> Path:
@@ -71,6 +84,7 @@ def _fork(args: argparse.Namespace) -> int:
     t0 = time.monotonic()
     result, forked = fork_mission(args.ledger, args.epoch, out, method=args.method, agent=agent, add=args.fault,
                                   remove=args.without_fault, peers=args.peers, secure=not args.insecure,
+                                  stress=args.stress,
                                   on_progress=progress_printer(args.quiet))
     wall = time.monotonic() - t0
     summary = {**result.summary(), "wall_s": wall,

@@ -130,3 +130,20 @@ def test_a_bad_fork_request_is_one_line_and_exit_2_before_any_file_is_written(
 def test_a_fork_never_overwrites_a_ledger(factory: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["fork", str(factory), "--epoch", "5", "--peers", "inproc", "--ledger", str(factory)]) == 2
     assert "never overwrites" in capsys.readouterr().err
+
+
+@pytest.mark.timeout(300)
+def test_a_fork_at_another_stress_takes_that_stress_s_robot_and_task_faults_from_its_first_tick(
+        factory: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from sim2d import generate
+
+    _, forked = fork_mission(str(factory), 30, tmp_path / "s1.mcap", stress=1.0)
+    kinds = ("breakdown", "energy_anomaly", "task_failure")
+    seeded, drawn = generate("factory", 42, 0.0).faults, generate("factory", 42, 1.0).faults
+    assert forked.removed == tuple(f.id for f in seeded if f.kind in kinds and f.tick >= forked.tick)
+    assert [(a.kind, a.tick, a.robot, a.task) for a in forked.added] == [
+        (f.kind, f.tick, f.robot, f.task) for f in drawn if f.kind in kinds and f.tick >= forked.tick]
+    assert forked.added and "stress 0 -> 1" in forked.change
+    with pytest.raises(SystemExit) as exited:  # argparse's own refusal of the value
+        main(["fork", str(factory), "--epoch", "30", "--stress", "2", "--ledger", str(tmp_path / "x.mcap")])
+    assert exited.value.code == 2 and "a stress level is in [0, 1]" in capsys.readouterr().err
