@@ -147,3 +147,15 @@ def test_a_fork_at_another_stress_takes_that_stress_s_robot_and_task_faults_from
     with pytest.raises(SystemExit) as exited:  # argparse's own refusal of the value
         main(["fork", str(factory), "--epoch", "30", "--stress", "2", "--ledger", str(tmp_path / "x.mcap")])
     assert exited.value.code == 2 and "a stress level is in [0, 1]" in capsys.readouterr().err
+
+
+def test_a_damaged_original_is_one_line_and_exit_3_before_anything_runs(
+        factory: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    damaged = tmp_path / "damaged.mcap"
+    data = bytearray(factory.read_bytes())
+    data[len(data) // 2:len(data) // 2 + 64] = b"\0" * 64
+    damaged.write_bytes(bytes(data))
+    out = tmp_path / "fork.mcap"
+    assert main(["fork", str(damaged), "--epoch", "5", "--peers", "inproc", "--ledger", str(out)]) == 3
+    err = capsys.readouterr().err.strip()
+    assert "ledger damaged at seq" in err and len(err.splitlines()) == 1 and not out.exists()
