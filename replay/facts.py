@@ -8,6 +8,7 @@ from collections import Counter
 
 import msgspec
 
+from governor.events import Forked, decode_event
 from ledger import LedgerStore
 
 
@@ -86,3 +87,31 @@ def epoch_end_version(store: LedgerStore, epoch: int) -> int | None:
         if mark.epoch == epoch:
             return env.seq + 1
     return None
+
+
+def forks_of(store: LedgerStore, to: int | None = None) -> list[tuple[int, Forked]]:
+    """The `forked` events of the first `to` events (seq, event): where this mission left the ones it was forked
+    from, oldest first (a fork of a fork holds two). Undecodable ones are left to the fold to refuse."""
+    out: list[tuple[int, Forked]] = []
+    for env in store.read(0, to):
+        if env.kind == "forked":
+            try:
+                event = decode_event(env.payload)
+            except (msgspec.DecodeError, msgspec.ValidationError):
+                continue
+            if isinstance(event, Forked):
+                out.append((env.seq, event))
+    return out
+
+
+def fork_records(store: LedgerStore, to: int | None = None) -> list[dict[str, object]]:
+    """What `info`, `replay` and `audit` say of where a forked ledger comes from: one record per `forked` event."""
+    return [{"seq": seq, "epoch": f.epoch, "origin": f.origin, "origin_head": f.origin_head,
+             "origin_events": f.origin_events, "origin_method": f.origin_method, "method": f.method,
+             "change": f.change} for seq, f in forks_of(store, to)]
+
+
+def fork_line(r: dict[str, object]) -> str:
+    """One fork record in words."""
+    return (f"forked from {r['origin'] or 'a recorded mission'} at epoch {r['epoch']} (its first {r['origin_events']} "
+            f"events, head {str(r['origin_head'])[:16]}...): {r['change']}")

@@ -26,6 +26,7 @@ from forestboard.errors import UserError
 from governor.state.counts import states_line
 from replay.auditor.metrics import Metrics, metrics_dict  # numbers only: the auditor itself loads on demand
 from governor.state.state import State
+from replay.facts import fork_line, fork_records
 
 if TYPE_CHECKING:
     from ledger import MCAPStore, Recovery
@@ -130,6 +131,8 @@ def _replay(args: argparse.Namespace) -> int:
         print(f"state digest {out['state_digest']}")
         print(f"snapshot     {result.snapshot_used if result.snapshot_used is not None else 'none (full fold)'}")
         print(f"valid        {'yes' if out['valid'] else 'NO'}")
+        for f in out["forked"]:
+            print(f"forked       {fork_line(f)}")
         print(_authorship_line(authorship, found.held))
     if authorship is not None and not authorship.proven:
         print(f"forestboard replay: {args.ledger}: authorship not proven: {authorship.reason}", file=sys.stderr)
@@ -163,8 +166,9 @@ def _audit(args: argparse.Namespace) -> int:
     store, rec = open_for_reading(args.ledger)
     with store:
         result = valid_state(args.ledger, rec, store, _audit_version(args, store, rec))
+        forked = fork_records(store, result.version)
         if getattr(args, "metrics", False):
-            return _print_metrics(args, store, result, gates)
+            return _print_metrics(args, store, result, gates, forked)
         failed = gate(metrics_dict(_audited(args, store, result)), gates) if gates else []
         history = node_history(store, args.node, result.version) if args.node else None
         events = _events(store, result.version) if args.json or args.proposal else None
@@ -174,6 +178,7 @@ def _audit(args: argparse.Namespace) -> int:
     if args.proposal:
         return _print_proposal(args, events or [])
     out = audit_summary(result.state)
+    out["forked"] = forked
     if args.nodes:
         out["node_list"] = node_list(result.state) if isinstance(result.state, State) else {}
     if events is not None:
@@ -227,7 +232,8 @@ def _audited(args: argparse.Namespace, store: MCAPStore, result: Rebuilt) -> Met
     return m
 
 
-def _print_metrics(args: argparse.Namespace, store: MCAPStore, result: Rebuilt, gates: tuple[str, ...]) -> int:
+def _print_metrics(args: argparse.Namespace, store: MCAPStore, result: Rebuilt, gates: tuple[str, ...],
+                   forked: list[Any]) -> int:
     from replay.auditor.metrics import metrics_table
 
     proposal_time = sidecar_time(args.ledger, "proposal_time_s")
@@ -235,9 +241,11 @@ def _print_metrics(args: argparse.Namespace, store: MCAPStore, result: Rebuilt, 
     failed = gate(metrics_dict(m), gates)
     if args.json:
         print(json.dumps({"version": result.version, "state_digest": result.state_digest, **metrics_dict(m),
-                          "proposal_time_s": proposal_time}))
+                          "proposal_time_s": proposal_time, "forked": forked}))
         return _gated(failed)
     print(f"version {result.version}  digest {result.state_digest}")
+    for f in forked:
+        print(fork_line(f))
     for line in metrics_table(m):
         print(line)
     print(f"proposal time (s)  {'-' if proposal_time is None else f'{proposal_time:.3f}'}")
@@ -266,6 +274,8 @@ def _print_audit(out: dict[str, Any]) -> None:
     if m:
         print(f"mission {m['id']}  scenario {m['scenario']}  seed {m['seed']}  method {m['method']}")
     print(f"epoch {out['epoch']}  tick {out['tick']}  commits {out['commits']}  ended {out['ended']}")
+    for f in out["forked"]:
+        print(fork_line(f))
     cnt = out["counts"]
     print(f"task nodes {cnt['task_nodes']}: completed {cnt['completed']} of {cnt['task_nodes']}  (by state: "
           f"{states_line(cnt['task_states'])})")
