@@ -23,7 +23,7 @@ from governor.codec import canonical
 from governor.errors import UndeclaredMission, VersionMismatch
 from governor.events import AnyEvent, EpochStarted, Event, decode_event, event_kind
 from governor.fold.evolve import fold, initial_state
-from governor.state.state import State, Undeclared, state_bytes, state_digest
+from governor.state.state import State, Undeclared, digest_of, state_bytes
 from ledger import LedgerBatch, LedgerStore, PendingEvent, Snapshot, batch_schema
 
 
@@ -81,11 +81,12 @@ class Journal:
     def snapshot(self) -> Snapshot:
         """Store a snapshot of the current state (UndeclaredMission before the declaration)."""
         state = self.declared
+        encoded = state_bytes(state)  # encoded once: the digest is of these very bytes
         snap = Snapshot(
             version=state.version,
             head_hash=self.head,
-            state_digest=state_digest(state),
-            state=msgspec.Raw(state_bytes(state)),
+            state_digest=digest_of(encoded),
+            state=msgspec.Raw(encoded),
         )
         self.store.put_snapshot(snap)
         return snap

@@ -40,6 +40,7 @@ __all__ = [
     "TaskRecord",
     "Undeclared",
     "decode_state",
+    "digest_of",
     "node_counts",
     "state_bytes",
     "state_digest",
@@ -82,7 +83,13 @@ def state_bytes(state: State | Undeclared) -> bytes:
 
 def state_digest(state: State | Undeclared) -> str:
     """sha256 of the canonical encoding."""
-    return hashlib.sha256(canonical_state(state)).hexdigest()
+    return digest_of(canonical_state(state))
+
+
+def digest_of(encoded: bytes) -> str:
+    """The state digest of a state's canonical encoding (`state_bytes`): one encoding serves a snapshot's bytes
+    and its digest."""
+    return hashlib.sha256(encoded).hexdigest()
 
 
 _STATE_DECODER = msgspec.json.Decoder(State)
