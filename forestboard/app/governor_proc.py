@@ -22,6 +22,7 @@ from forestboard.app.methods import Method
 from forestboard.app.mission import method_or_error, scenario_or_error
 from forestboard.app.progress import progress_printer
 from forestboard.errors import UserError
+from forestboard.runtime import collector_paused
 from governor import keyspace
 from governor.events import MissionDeclared, decode_event, hazards_of, stress_of
 from governor.model import RobotStatus
@@ -86,7 +87,7 @@ def run_governor(args: GovernorOptions) -> int:
     cycle = meth.cycle(args.seed)
     service = GovernorService(bus, journal, cycle, mode=args.mode, join_timeout=args.join_timeout,
                               grace=args.grace, signer=signer,
-                              on_progress=progress_printer(args.quiet))
+                              on_progress=progress_printer(args.quiet), deciding=collector_paused)
     try:
         service.start()
         t0 = time.monotonic()

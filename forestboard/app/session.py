@@ -54,6 +54,7 @@ from forestboard.app.launch import Launch
 from forestboard.app.methods import Method
 from forestboard.app.mission import method_or_error, scenario_or_error
 from forestboard.errors import UserError
+from forestboard.runtime import collector_paused
 from governor.events import HAZARD_MODES, MissionDeclared
 from governor.keyspace import valid_id
 from governor.service.journal import Journal, ledger_schema
@@ -167,7 +168,7 @@ def run_mission(
             bus, signer = _zenoh_governor(launch, path, scenario, seed, method_name, secure, agent)
         launch.bus = bus
         service = GovernorService(bus, journal, cycle, mode=mode, on_progress=on_progress,
-                                  answer_timeout=answer_timeout, signer=signer)
+                                  answer_timeout=answer_timeout, signer=signer, deciding=collector_paused)
         service.start()
         launch.start(decl)
         service.run()

@@ -36,6 +36,7 @@ link, comes back: what was published while a participant was cut off never reach
 
 from __future__ import annotations
 
+import contextlib
 import queue
 import time
 from collections.abc import Callable, Sequence
@@ -77,6 +78,7 @@ class GovernorService:
         on_progress: Callable[[Progress], None] | None = None,
         clock: Callable[[], float] = time.monotonic,
         signer: Signer | None = None,
+        deciding: Callable[[], contextlib.AbstractContextManager[object]] = contextlib.nullcontext,
     ) -> None:
         if mode not in ("lockstep", "realtime"):
             raise BadConfiguration(f"mode must be lockstep or realtime, not {mode!r}")
@@ -91,6 +93,7 @@ class GovernorService:
         self.on_progress = on_progress
         self.clock = clock
         self.signer = signer
+        self.deciding = deciding  # entered around each open and close of an epoch (the process's collector pause)
         self.sources = _declared_sources(journal, set(state.board.robots))
         self._q = InputQueue(self.mission, (*state.board.robots, *self.sources))
         self._held: list[tuple[tuple[str, bytes], str]] = []  # inputs that came before the first epoch opened
@@ -156,7 +159,8 @@ class GovernorService:
             if pending is None:
                 s = self.journal.declared
                 tick = (s.clock.epoch + 1) * s.mission.params.epoch_ticks
-                events, st = self.cycle.open_epoch(s, tick)
+                with self.deciding():
+                    events, st = self.cycle.open_epoch(s, tick)
                 envs = self.journal.commit(events, st, self._log_time(tick))
                 self._presence.take_returned()  # whoever is back now receives this very publication
                 self._publish(envs)
@@ -172,7 +176,8 @@ class GovernorService:
                 proposals=inbox.sorted_proposals(),
                 tick_end=s.clock.tick + s.mission.params.epoch_ticks - 1,
             )
-            events, st = self.cycle.close_epoch(s, inputs)
+            with self.deciding():
+                events, st = self.cycle.close_epoch(s, inputs)
             envs = self.journal.commit(events, st, self._log_time(s.clock.tick))
             self._publish(envs)
             if self.on_progress is not None:
