@@ -328,7 +328,12 @@ def travel_in(view: BeliefView, path: Sequence[int], cache: Derived | None) -> t
     """travel on a state's BeliefView."""
     rows = view.rows
     key = path if type(path) is tuple else tuple(path)
-    known = cache.travel if cache is not None else None
+    known = None
+    if cache is not None:
+        known = cache.travel
+        if cache.travel_rows is not rows:
+            known.clear()  # every walk remembered was summed on other cost rows: none can be reused
+            cache.travel_rows = rows
     hit = known.get(key) if known is not None else None
     if hit is not None and hit[0] is rows:
         if hit[1] is view:
@@ -343,9 +348,9 @@ def travel_in(view: BeliefView, path: Sequence[int], cache: Derived | None) -> t
     if known is not None:
         # A path is often judged more than once: re-verification after another commit in the same epoch, an idle
         # robot bidding the same path next epoch. Its walk (the sums and corner cells) is remembered by path value
-        # with the cost rows it came from (by identity), and its passability with the view it was judged in: when
+        # with the cost rows it came from (by identity, emptied when they change), and its passability with the view it was judged in: when
         # only the blocked, sensed or forbidden cells changed, the walk is reused and passability judged again.
-        # Emptied whole when full: amortised O(1).
+        # Emptied whole when full (amortised O(1)) and when the cost rows change (above).
         if len(known) >= TRAVEL_SIZE:
             known.clear()
         known[key] = (rows, view, result, walked)
