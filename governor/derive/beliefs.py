@@ -35,7 +35,7 @@ import numpy.typing as npt
 
 from governor.derive.cache import TRAVEL_SIZE, Derived, constraint_index, remember
 from governor.model import CellBelief, WorldSpec, cell_at, grid_array
-from governor.state.belief import changed_cells
+from governor.state.belief import changed_cells, written_between
 from governor.state.state import State
 
 SQRT2 = math.sqrt(2.0)
@@ -151,16 +151,59 @@ def _last_field(cache: Derived | None, world: WorldSpec, beta: float
     return None
 
 
+class CostRows:
+    """cost_field as two Python lists, c_E and c_T per cell (cheap reads in `_walk`), for one world and β. They
+    reflect the measured cells dict `cells`; `sync` moves them to another one by rewriting only the cells the fold
+    recorded as written (`written_between`), else the cells a comparison finds changed, else all of them. The
+    lists are written in place, so what was derived from them is keyed by `cells`, never by the lists."""
+
+    __slots__ = ("world", "beta", "cells", "rows")
+
+    def __init__(self, state: State, beta: float, cache: Derived | None) -> None:
+        field = cost_field(state, beta, cache)
+        self.world, self.beta, self.cells = state.belief.world, beta, state.belief.cells
+        self.rows: tuple[list[float], list[float]] = (field[:, 0].tolist(), field[:, 1].tolist())
+
+    def sync(self, cells: dict[int, CellBelief], bm: BeliefMap) -> bool:
+        """Make the rows reflect `cells` (False if only a rebuild can: a measured cell was dropped)."""
+        old = self.cells
+        if cells is old:
+            return True
+        written = written_between(old, cells)
+        if written is None:
+            changed = changed_cells(old, cells)
+            if changed is None:
+                return False
+            written = {c for c, _ in changed}
+        ce, ct = self.rows
+        beta, n, prior = self.beta, bm.n, bm.prior
+        for c in written:
+            if not 0 <= c < n:
+                continue
+            b = cells.get(c)
+            if b is None:
+                me, se, mt, st = (float(v) for v in prior[c])
+                ce[c], ct[c] = me + beta * se, mt + beta * st
+            else:
+                ce[c], ct[c] = b.mu_e + beta * b.sigma_e, b.mu_t + beta * b.sigma_t
+        self.cells = cells
+        return True
+
+
 def _cost_rows(state: State, beta: float, cache: Derived | None) -> tuple[list[float], list[float]]:
-    """cost_field as two Python lists, c_E and c_T per cell (cached with the field): cheap reads in `_walk`."""
-    field = cost_field(state, beta, cache)
-    hit = cache.rows.get(id(field)) if cache is not None else None
-    if hit is not None and hit[0] is field:
-        return hit[1]  # type: ignore[no-any-return]
-    rows: tuple[list[float], list[float]] = (field[:, 0].tolist(), field[:, 1].tolist())
-    if cache is not None:
-        remember(cache.rows, id(field), (field, rows))
-    return rows
+    """The cost rows of `state` at `beta`: the cache's CostRows of this world and β synced to the state's measured
+    cells (fresh lists when `cache` is None)."""
+    if cache is None:
+        return CostRows(state, beta, None).rows
+    world = state.belief.world
+    assert world is not None
+    key = (id(world), beta)
+    hit = cache.rows.get(key)
+    if hit is not None and hit.world is world and hit.sync(state.belief.cells, belief_map(world, cache)):
+        return hit.rows  # type: ignore[no-any-return]
+    rows = CostRows(state, beta, cache)
+    remember(cache.rows, key, rows)
+    return rows.rows
 
 
 def forbidden_cells(state: State, cache: Derived | None = None) -> frozenset[int]:
@@ -241,6 +284,15 @@ def _first_unknown(surveyed: frozenset[int], sensed: dict[int, str], path: Seque
     return None
 
 
+def _rows_reflect(rows: tuple[list[float], list[float]], cells: dict[int, CellBelief], world: WorldSpec,
+                  beta: float, cache: Derived | None) -> bool:
+    """True if `rows` are the cache's cost rows of (world, β) and reflect `cells` now."""
+    if cache is None:
+        return True  # fresh rows, never synced
+    known = cache.rows.get((id(world), beta))
+    return known is not None and known.rows is rows and known.cells is cells
+
+
 class BeliefView:
     """What a path is judged against in one state: the map, the cost rows, the known-blocked, sensed, surveyed and
     forbidden cells. Built once per state (`belief_view`), so a travel query reads them without lookups."""
@@ -254,17 +306,18 @@ class BeliefView:
         self.world, self.cells, self.beta = world, state.belief.cells, beta
         self.constraints, self.tick = state.board.constraints, state.clock.tick
         self.bm = belief_map(world, cache)
-        self.rows = _cost_rows(state, beta, cache)
+        self.rows = _cost_rows(state, beta, cache)  # written in place when later states are judged
         self.blocked, self.sensed = state.belief.blocked, state.belief.sensed
         self.surveyed = surveyed_cells(world, cache)
         self.forbidden = forbidden_cells(state, cache)
 
-    def of(self, state: State, beta: float) -> bool:
-        """True if this view was built from exactly the belief inputs of `state` at `beta`."""
+    def of(self, state: State, beta: float, cache: Derived | None) -> bool:
+        """True if this view was built from exactly the belief inputs of `state` at `beta`, and its cost rows
+        (shared, synced in place) still reflect its measured cells."""
         return (
             self.world is state.belief.world and self.cells is state.belief.cells and self.sensed is state.belief.sensed
             and self.blocked is state.belief.blocked and self.constraints is state.board.constraints and self.tick == state.clock.tick
-            and self.beta == beta
+            and self.beta == beta and _rows_reflect(self.rows, self.cells, self.world, beta, cache)
         )
 
 
@@ -273,7 +326,7 @@ def belief_view(state: State, beta: float, cache: Derived | None = None) -> Beli
     if state.belief.world is None:
         raise ValueError("the mission declares no world")
     hit = cache.view if cache is not None else None
-    if hit is not None and hit.of(state, beta):
+    if hit is not None and hit.of(state, beta, cache):
         return hit
     view = BeliefView(state, beta, cache)
     if cache is not None:
@@ -331,9 +384,9 @@ def travel_in(view: BeliefView, path: Sequence[int], cache: Derived | None) -> t
     known = None
     if cache is not None:
         known = cache.travel
-        if cache.travel_rows is not rows:
+        if cache.travel_rows is not rows or cache.travel_cells is not view.cells:
             known.clear()  # every walk remembered was summed on other cost rows: none can be reused
-            cache.travel_rows = rows
+            cache.travel_rows, cache.travel_cells = rows, view.cells
     hit = known.get(key) if known is not None else None
     if hit is not None and hit[0] is rows:
         if hit[1] is view:

@@ -35,7 +35,7 @@ class Derived:
 
     __slots__ = ("maps", "fields", "rows", "forbidden", "surveyed", "travel", "indexes", "outputs", "frontier",
                  "view", "ready", "read", "flat",
-                 "travel_rows")
+                 "travel_rows", "travel_cells")
 
     def __init__(self) -> None:
         self.maps: dict[Any, Any] = {}
@@ -51,7 +51,8 @@ class Derived:
         self.read: dict[int, Any] = {}
         self.ready: tuple[dict[str, Any], dict[str, str | None]] | None = None
         self.flat: dict[Any, Any] = {}  # governor.derive.flatboard: the flat views of the latest node and robot dicts
-        self.travel_rows: Any = None  # the cost rows every walk in `travel` was summed on
+        self.travel_rows: Any = None  # the cost rows every walk in `travel` was summed on,
+        self.travel_cells: Any = None  # as they were when they reflected these measured cells
 
 
 def remember(table: dict[Any, Any], key: Any, value: Any) -> None:

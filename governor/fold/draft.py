@@ -16,7 +16,7 @@ import msgspec
 from governor.errors import NotApplicable
 from governor.model import CellBelief, Constraint, Node, ResourceSpec
 from governor.proposals import Proposal, Verdict
-from governor.state.belief import WorldBelief
+from governor.state.belief import Cells, WorldBelief
 from governor.state.blackboard import Blackboard, Lock, RepairRecord, RobotRecord, TaskRecord
 from governor.state.books import Books
 from governor.state.forest import TaskForest
@@ -140,7 +140,7 @@ class BeliefDraft:
         """The measured cells, for writing."""
         w = self.part()
         if w.cells is self._src.cells:
-            w.cells = dict(w.cells)
+            w.cells = Cells.written_from(w.cells)  # it records the cells this fold writes (governor.state.belief)
         return w.cells
 
     def blocked(self) -> dict[int, str]:

@@ -20,12 +20,22 @@ error): a mission whose world declares no sensor noise, values that are not two 
 measurement that is not a finite non-negative number.
 
 `WorldBelief` is the State's part holding B^world: the declared prior, the measured cells, the cells believed
-blocked (by whom and when) and those a robot has seen free."""
+blocked (by whom and when) and those a robot has seen free.
+
+`Cells` is the measured-cells dict a fold writes: a plain dict (it encodes, compares and decodes as one) that
+also hands over which cells the fold changed. It names an *anchor*, an earlier measured-cells dict of the same
+lineage held weakly (so it pins nothing), and `written`, a superset of the cells where it may differ from that
+anchor. A reader that derived something from the anchor (the verifier's cost rows, governor.derive.beliefs) patches
+only those cells instead of comparing every measured cell. A fold copies the anchor and the written cells forward
+from the dict it starts from while that anchor lives and fewer than `WRITTEN_LIMIT` cells were written since;
+otherwise the dict it starts from becomes the anchor. Invariant: for every cell c not in `written`,
+`cells.get(c) is anchor.get(c)` — the anchor is a frozen state's dict, never written again."""
 
 from __future__ import annotations
 
 import math
 import struct
+import weakref
 from typing import Any, TypeVar
 
 import msgspec
@@ -46,6 +56,46 @@ class WorldBelief(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     cells: dict[int, CellBelief] = {}
     blocked: dict[int, str] = {}
     sensed: dict[int, str] = {}
+
+
+WRITTEN_LIMIT = 4096
+
+
+class Cells(dict[int, CellBelief]):
+    """Measured cells with the cells written since an anchor (see the module docstring)."""
+
+    __slots__ = ("anchor", "written", "__weakref__")
+
+    anchor: weakref.ref[dict[int, CellBelief]] | None
+    written: set[int]
+
+    @classmethod
+    def written_from(cls, src: dict[int, CellBelief]) -> Cells:
+        """A copy of `src` to write, anchored to `src` or to `src`'s own live anchor."""
+        out = cls(src)
+        out.anchor, out.written = None, set()
+        if isinstance(src, Cells):
+            base = src.anchor
+            if base is not None and base() is not None and len(src.written) < WRITTEN_LIMIT:
+                out.anchor, out.written = base, set(src.written)
+            else:
+                out.anchor = weakref.ref(src)
+        return out
+
+
+def written_between(old: dict[int, CellBelief], new: dict[int, CellBelief]) -> set[int] | None:
+    """A superset of the cells where `new` may differ from `old`, known from the fold's record (None if the two
+    share no live anchor: then only a comparison of every cell tells)."""
+    if not isinstance(new, Cells) or new.anchor is None:
+        return None
+    anchor = new.anchor()
+    if anchor is None:
+        return None
+    if anchor is old:
+        return new.written
+    if isinstance(old, Cells) and old.anchor is not None and old.anchor() is anchor:
+        return new.written | old.written
+    return None
 
 
 def fuse(mu: T, sigma: T, m: T, s: float) -> tuple[T, T]:
@@ -91,10 +141,13 @@ def _digits(mu: float, sigma: float) -> tuple[float, float]:
 
 
 def observe_terrain(world: WorldSpec, cells: dict[int, CellBelief], ob: Any) -> None:
-    """Fold one (already checked) terrain observation into `cells`, the observed-cell beliefs being written."""
+    """Fold one (already checked) terrain observation into `cells`, the observed-cell beliefs being written (a
+    `Cells` records the cells written)."""
     noise = noise_of(world)
     assert noise is not None, "terrain observations are checked at intake"
     v = ob.values
+    if isinstance(cells, Cells):
+        cells.written.update(ob.cells)
     for i, c in enumerate(ob.cells):
         b = cells.get(c)
         cells[c] = fuse_cell(b if b is not None else prior_cell(world, c), v[2 * i], v[2 * i + 1], noise)
