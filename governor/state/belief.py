@@ -23,13 +23,11 @@ measurement that is not a finite non-negative number.
 blocked (by whom and when) and those a robot has seen free.
 
 `Cells` is the measured-cells dict a fold writes: a plain dict (it encodes, compares and decodes as one) that
-also hands over which cells the fold changed. It names an *anchor*, an earlier measured-cells dict of the same
-lineage held weakly (so it pins nothing), and `written`, a superset of the cells where it may differ from that
-anchor. A reader that derived something from the anchor (the verifier's cost rows, governor.derive.beliefs) patches
-only those cells instead of comparing every measured cell. A fold copies the anchor and the written cells forward
-from the dict it starts from while that anchor lives and fewer than `WRITTEN_LIMIT` cells were written since;
-otherwise the dict it starts from becomes the anchor. Invariant: for every cell c not in `written`,
-`cells.get(c) is anchor.get(c)` — the anchor is a frozen state's dict, never written again."""
+also hands over which cells the fold changed: `written`, the cells this fold wrote, and `parent`, the dict it
+was copied from, held weakly (it pins nothing). A reader that derived something from an earlier dict of the
+lineage (the verifier's cost rows, governor.derive.beliefs) rewrites only the cells written since
+(`written_between`) instead of comparing every measured cell. Invariant: for every cell c not in `written`,
+`cells.get(c) is parent.get(c)` — a parent is a frozen state's dict, not written again."""
 
 from __future__ import annotations
 
@@ -58,43 +56,56 @@ class WorldBelief(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     sensed: dict[int, str] = {}
 
 
-WRITTEN_LIMIT = 4096
+LINEAGE_DEPTH = 8
 
 
 class Cells(dict[int, CellBelief]):
-    """Measured cells with the cells written since an anchor (see the module docstring)."""
+    """Measured cells with the cells written since the dict they were copied from (see the module docstring)."""
 
-    __slots__ = ("anchor", "written", "__weakref__")
+    __slots__ = ("parent", "written", "__weakref__")
 
-    anchor: weakref.ref[dict[int, CellBelief]] | None
+    parent: weakref.ref[Cells] | None
     written: set[int]
 
     @classmethod
     def written_from(cls, src: dict[int, CellBelief]) -> Cells:
-        """A copy of `src` to write, anchored to `src` or to `src`'s own live anchor."""
+        """A copy of `src` to write; it names `src` as its parent (weakly) when `src` is a Cells."""
         out = cls(src)
-        out.anchor, out.written = None, set()
-        if isinstance(src, Cells):
-            base = src.anchor
-            if base is not None and base() is not None and len(src.written) < WRITTEN_LIMIT:
-                out.anchor, out.written = base, set(src.written)
-            else:
-                out.anchor = weakref.ref(src)
+        out.parent = weakref.ref(src) if isinstance(src, Cells) else None
+        out.written = set()
         return out
 
 
+def _lineage(cells: dict[int, CellBelief]) -> list[tuple[dict[int, CellBelief], set[int]]]:
+    """`cells` and its live ancestors (up to LINEAGE_DEPTH), each with the cells written since it was the dict
+    reached: [(cells, ∅), (parent, written), (grandparent, written ∪ parent's written), ...]."""
+    out: list[tuple[dict[int, CellBelief], set[int]]] = [(cells, set())]
+    cur: dict[int, CellBelief] | None = cells
+    acc: set[int] = set()
+    while isinstance(cur, Cells) and cur.parent is not None and len(out) <= LINEAGE_DEPTH:
+        acc = acc | cur.written
+        cur = cur.parent()
+        if cur is None:
+            break
+        out.append((cur, acc))
+    return out
+
+
 def written_between(old: dict[int, CellBelief], new: dict[int, CellBelief]) -> set[int] | None:
-    """A superset of the cells where `new` may differ from `old`, known from the fold's record (None if the two
-    share no live anchor: then only a comparison of every cell tells)."""
-    if not isinstance(new, Cells) or new.anchor is None:
-        return None
-    anchor = new.anchor()
-    if anchor is None:
-        return None
-    if anchor is old:
-        return new.written
-    if isinstance(old, Cells) and old.anchor is not None and old.anchor() is anchor:
-        return new.written | old.written
+    """A superset of the cells where `new` may differ from `old`, from the fold's record: the cells written on the
+    way from their nearest common live ancestor to each (None if they have none within LINEAGE_DEPTH folds: then
+    only a comparison of every cell tells)."""
+    if old is new:
+        return set()
+    up = _lineage(new)
+    for anc, acc in up:  # the common case: old is an ancestor of new
+        if anc is old:
+            return acc
+    mine = {id(anc): (anc, acc) for anc, acc in _lineage(old)}
+    for anc, acc in up:
+        hit = mine.get(id(anc))
+        if hit is not None and hit[0] is anc:
+            return acc | hit[1]
     return None
 
 

@@ -82,14 +82,19 @@ def test_the_written_cells_are_what_the_patch_rests_on(states: list[State], monk
     assert any(_cost_rows(s, beta, cache) != _fresh(s, beta) for s in states[1:])
 
 
-def test_an_anchor_is_held_weakly() -> None:
+def test_a_parent_is_held_weakly_and_siblings_meet_at_it() -> None:
     a = Cells.written_from({})
     b = Cells.written_from(a)
-    assert b.anchor is not None and b.anchor() is a and b.written == set()
-    c = Cells.written_from(b)
-    assert c.anchor is b.anchor  # carried forward while it lives
-    del a
+    b[1] = b[2] = object()  # type: ignore[assignment]
+    b.written.update((1, 2))
+    c = Cells.written_from(a)
+    c.written.add(3)
+    assert written_between(a, b) == {1, 2} and written_between(b, a) == {1, 2}
+    assert written_between(b, c) == {1, 2, 3}  # siblings: both sides' writes since their common parent
+    d = Cells.written_from(b)
+    d.written.add(4)
+    assert written_between(a, d) == {1, 2, 4}
+    del b
     gc.collect()
-    assert b.anchor() is None
-    d = Cells.written_from(c)
-    assert d.anchor is not None and d.anchor() is c  # a dead anchor: the source becomes the new one
+    assert d.parent is not None and d.parent() is None
+    assert written_between(a, d) is None  # the lineage is broken: only a comparison can tell
