@@ -19,7 +19,7 @@ from governor.proposals import Proposal, Verdict
 from governor.state.belief import Cells, WorldBelief
 from governor.state.blackboard import Blackboard, Lock, RepairRecord, RobotRecord, TaskRecord
 from governor.state.books import Books
-from governor.state.forest import TaskForest
+from governor.state.forest import Nodes, Succ, TaskForest
 from governor.state.state import State
 
 replace = msgspec.structs.replace
@@ -28,11 +28,19 @@ replace = msgspec.structs.replace
 class ForestDraft:
     """Writes to the forest of a working State; keeps a successor index for the life of the draft."""
 
-    __slots__ = ("_state", "_src", "succ")
+    __slots__ = ("_state", "_src", "succ", "own_succ")
 
     def __init__(self, state: State) -> None:
         self._state, self._src = state, state.forest
-        self.succ: dict[str, list[str]] | None = None
+        nodes = state.forest.nodes
+        # the successor index the source's nodes carry, shared until this draft adds an edge (then copied)
+        self.succ: Succ | None = nodes.succ if isinstance(nodes, Nodes) else None
+        self.own_succ = False
+
+    @property
+    def source_nodes(self) -> dict[str, Node]:
+        """The nodes of the State this draft started from (never written by it)."""
+        return self._src.nodes
 
     def part(self) -> TaskForest:
         """The working forest, copied from the source on first write."""
@@ -41,12 +49,12 @@ class ForestDraft:
             f = self._state.forest = replace(f)
         return f
 
-    def nodes(self) -> dict[str, Node]:
+    def nodes(self) -> Nodes:
         """The nodes, for writing."""
         f = self.part()
         if f.nodes is self._src.nodes:
-            f.nodes = dict(f.nodes)
-        return f.nodes
+            f.nodes = Nodes.written_from(f.nodes, self.succ)
+        return f.nodes  # type: ignore[return-value]
 
 
 class BoardDraft:

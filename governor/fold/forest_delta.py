@@ -20,7 +20,7 @@ from governor.fold.draft import Draft
 from governor.model import ACTIVE, Node, NodeSpec, NodeState, Trigger, next_state
 from governor.proposals import ForestDelta
 from governor.state.blackboard import TaskRecord
-from governor.state.forest import Readiness
+from governor.state.forest import Nodes, Readiness
 
 replace = msgspec.structs.replace
 
@@ -100,8 +100,8 @@ def _refresh_after(d: Draft, done: set[str]) -> None:
 
 
 def _successors(d: Draft, done: set[str]) -> list[Node]:
-    """The nodes with a precedence predecessor in `done`, from the forest draft's successor index (built on first
-    use, kept by insert and add_preds)."""
+    """The nodes with a precedence predecessor in `done`, from the successor index: carried from the folded state
+    the draft started from, else built on first use (and kept on the nodes dict for the next draft)."""
     nodes = d.state.forest.nodes
     index = d.forest.succ
     if index is None:
@@ -109,13 +109,23 @@ def _successors(d: Draft, done: set[str]) -> list[Node]:
         for n in nodes.values():
             for p in n.preds:
                 index.setdefault(p, []).append(n.id)
+        if isinstance(nodes, Nodes):
+            nodes.succ = index
+        # an index left on the source's nodes is shared with them: an edge this draft adds copies it first
+        d.forest.own_succ = nodes is not d.forest.source_nodes
     return [nodes[i] for i in dict.fromkeys(i for x in done for i in index.get(x, ()))]
 
 
-def _add_successor(d: Draft, pred: str, node_id: str) -> None:
-    """Record the precedence edge pred -> node in the successor index (if it is built)."""
-    if d.forest.succ is not None:
-        d.forest.succ.setdefault(pred, []).append(node_id)
+def _add_successor(d: Draft, wn: Nodes, pred: str, node_id: str) -> None:
+    """Record the precedence edge pred -> node of the working nodes `wn` in the successor index (if it is built):
+    a shared index is copied first, and a list is replaced, never extended in place."""
+    index = d.forest.succ
+    if index is not None:
+        if not d.forest.own_succ:
+            index = d.forest.succ = dict(index)
+            d.forest.own_succ = True
+        index[pred] = [*index.get(pred, ()), node_id]
+    wn.succ = index  # None when not built: whatever index another draft left on `wn` misses this edge
 
 
 def refresh_ready(d: Draft, only: Iterable[Node] | None = None) -> None:
@@ -153,7 +163,7 @@ def insert(d: Draft, specs: Iterable[NodeSpec], kind: str, under: str | None = N
         for pred in sp.preds:
             if pred not in wn:
                 raise NotApplicable(kind, f"node {sp.id!r}: unknown predecessor {pred!r}")
-            _add_successor(d, pred, sp.id)
+            _add_successor(d, wn, pred, sp.id)
     # No existing node can name a new one as predecessor or parent, so a new cycle lies among the new nodes.
     check_acyclic({i: wn[i] for i in new_ids}, kind)
     refresh_ready(d, [wn[i] for i in new_ids])  # inserting changes no existing node's readiness
@@ -228,7 +238,7 @@ def apply_forest_delta(d: Draft, delta: ForestDelta, kind: str, again: frozenset
             d.node(edge.pred, kind)
             if edge.pred not in node.preds:
                 wn[edge.node] = replace(node, preds=node.preds + (edge.pred,))
-                _add_successor(d, edge.pred, edge.node)
+                _add_successor(d, wn, edge.pred, edge.node)
         check_acyclic(wn, kind)
         refresh_ready(d)
     for ch in delta.changes:

@@ -20,7 +20,11 @@ Three entry points, one definition:
 A proposal source outside the core (an allocator offering ready work) asks `Readiness(state.forest.nodes).ready(node)`
 for a node it already knows is ready and grounded; it needs nothing else from the governor.
 
-`TaskForest` is the forest F_t as the State keeps it: every node by id and the roots in insertion order."""
+`TaskForest` is the forest F_t as the State keeps it: every node by id and the roots in insertion order. A fold
+writes its nodes as a `Nodes` dict, a plain dict (it encodes, compares and decodes as one) that may carry `succ`,
+the successor index of exactly its nodes' precedence edges (pred -> the nodes naming it, never written in place:
+a draft that adds an edge copies the index and the list it extends), so the next fold starts from it instead of
+scanning every node (governor.fold.forest_delta)."""
 
 from __future__ import annotations
 
@@ -32,6 +36,24 @@ from governor.model import Node, NodeState
 
 HALTED = frozenset({NodeState.BLOCKED, NodeState.FROZEN, NodeState.ABANDONED})
 _NONE: frozenset[str] = frozenset()
+
+
+Succ = dict[str, list[str]]
+
+
+class Nodes(dict[str, Node]):
+    """The nodes of a folded forest with the successor index of their precedence edges, when known."""
+
+    __slots__ = ("succ",)
+
+    succ: Succ | None
+
+    @classmethod
+    def written_from(cls, src: dict[str, Node], succ: Succ | None) -> Nodes:
+        """A copy of `src` to write; `succ` is its successor index (or None)."""
+        out = cls(src)
+        out.succ = succ
+        return out
 
 
 class TaskForest(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
