@@ -9,6 +9,8 @@ entries are removed (a lock or trace change is also a touch of its node); insert
 
 from __future__ import annotations
 
+from collections.abc import KeysView, Sequence
+
 from governor.model import ACTIVE, ConstraintStatus, NodeState, RepairStatus
 from governor.verify.context import Ctx
 
@@ -116,15 +118,30 @@ def _holds(c: Ctx, touched: set[str]) -> str | None:
 
 def _cells(c: Ctx) -> str | None:
     """No new trace path or travel claim enters a cell of a live protective hold."""
-    idx = c.idx
+    held = c.idx.hold_cells
+    cells = held.keys()  # a path that names no held cell at all is passed over in one set test
     for rid in sorted(c.trace_adds):
-        for cell in c.trace_adds[rid].entry.path:
-            cid = idx.hold_cells.get(cell)
+        path = c.trace_adds[rid].entry.path
+        if _clear(cells, path):
+            continue
+        for cell in path:
+            cid = held.get(cell)
             if cid:
                 return f"{rid}'s path enters cell {cell} of protective hold {cid}"
     for cl in c.p.claims:
+        if _clear(cells, cl.path):
+            continue
         for cell in cl.path:
-            cid = idx.hold_cells.get(cell)
+            cid = held.get(cell)
             if cid:
                 return f"{cl.robot}'s path enters cell {cell} of protective hold {cid}"
     return None
+
+
+def _clear(cells: KeysView[int], path: Sequence[int]) -> bool:
+    """True if `path` names none of `cells` (False on a cell that cannot be looked up: the loop then reports the
+    first held cell before it, or fails on it, exactly as without this test)."""
+    try:
+        return cells.isdisjoint(path)
+    except TypeError:
+        return False
