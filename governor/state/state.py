@@ -76,14 +76,30 @@ class State(msgspec.Struct, kw_only=True, forbid_unknown_fields=True):
     books: Books = msgspec.field(default_factory=Books)
 
 
+_SORTED = msgspec.json.Encoder(order="sorted")
+
+
 def state_bytes(state: State | Undeclared) -> bytes:
-    """Canonical encoding of a state (the snapshot format)."""
+    """Canonical encoding of a state (the snapshot format): the bytes of `governor.codec.canonical_state`. A State
+    is encoded directly, every struct field and dict key sorted, after giving its cell-keyed dicts their keys'
+    string forms — the same bytes without building the whole state as Python builtins first (about 1.6x faster on
+    a Medium state; tests/governor/test_state_bytes.py compares the two on every state of recorded missions)."""
+    if isinstance(state, State):
+        return _SORTED.encode(_str_keyed(state))
     return canonical_state(state)
+
+
+def _str_keyed(state: State) -> State:
+    """`state` with the belief's cell-keyed dicts keyed by str(cell) (for encoding only: never folded)."""
+    b = state.belief
+    return msgspec.structs.replace(state, belief=msgspec.structs.replace(
+        b, cells={str(k): v for k, v in b.cells.items()}, blocked={str(k): v for k, v in b.blocked.items()},
+        sensed={str(k): v for k, v in b.sensed.items()}))
 
 
 def state_digest(state: State | Undeclared) -> str:
     """sha256 of the canonical encoding."""
-    return digest_of(canonical_state(state))
+    return digest_of(state_bytes(state))
 
 
 def digest_of(encoded: bytes) -> str:
