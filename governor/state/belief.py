@@ -136,8 +136,9 @@ def noise_of(world: WorldSpec | None) -> tuple[float, float] | None:
 def prior_cell(world: WorldSpec, cell: int) -> CellBelief:
     """The declared prior of one cell, read from the grids' bytes (the caller checked the cell is on the map)."""
     off = 8 * cell
-    me, se, mt, st = (_F64.unpack_from(g.data, off)[0] for g in (world.mu_e, world.sigma_e, world.mu_t, world.sigma_t))
-    return CellBelief(mu_e=me, sigma_e=se, mu_t=mt, sigma_t=st)
+    read = _F64.unpack_from
+    return CellBelief(mu_e=read(world.mu_e.data, off)[0], sigma_e=read(world.sigma_e.data, off)[0],
+                      mu_t=read(world.mu_t.data, off)[0], sigma_t=read(world.sigma_t.data, off)[0])
 
 
 def fuse_cell(b: CellBelief, m_e: float, m_t: float, noise: tuple[float, float]) -> CellBelief:
@@ -187,8 +188,26 @@ def terrain_problem(world: WorldSpec | None, ob: Any) -> str | None:
     if len(ob.values) != 2 * len(ob.cells):
         return "malformed: terrain observation needs two values (measured μ_E, μ_T) per cell"
     n = world.mu_e.width * world.mu_e.height
+    if _plainly_fine(ob.cells, ob.values, n):
+        return None
     if any(type(c) is not int or not 0 <= c < n for c in ob.cells):
         return "malformed: terrain observation names a cell off the map"
     if not all(type(x) in (int, float) and math.isfinite(x) and x >= 0 for x in ob.values):
         return "malformed: terrain measurement is not a finite non-negative number"
     return None
+
+
+_INT = frozenset({int})
+_NUMBER = frozenset({int, float})
+
+
+def _plainly_fine(cells: Any, values: Any, n: int) -> bool:
+    """True if every cell is an int on the map and every value a finite non-negative int or float, tested with
+    whole-sequence builtins; False whenever that cannot be told so (then the per-item tests give the reason)."""
+    try:
+        return bool(cells) and (
+            _INT.issuperset(map(type, cells)) and min(cells) >= 0 and max(cells) < n
+            and _NUMBER.issuperset(map(type, values)) and all(map(math.isfinite, values)) and min(values) >= 0
+        )
+    except (TypeError, ValueError, OverflowError):
+        return False

@@ -160,3 +160,20 @@ def test_the_cost_field_laid_over_the_last_one_equals_a_fresh_one() -> None:
         assert np.array_equal(cost_field(s, 1.0, cache), cost_field(s, 1.0))
     # an earlier state (fewer measured cells) after a later one: rebuilt, not laid over
     assert np.array_equal(cost_field(states[1], 1.0, cache), cost_field(states[1], 1.0))
+
+
+@pytest.mark.parametrize(("cells", "values", "why"), [
+    ((7, 8), (1.0, 2, 3.0, 0.0), None),
+    ((7, True), (1.0, 2.0, 3.0, 4.0), "off the map"),  # a bool is not a cell
+    ((7, -1), (1.0, 2.0, 3.0, 4.0), "off the map"),
+    ((7, 8), (1.0, False, 3.0, 4.0), "non-negative"),
+    ((7, 8), (1.0, math.nan, 3.0, 4.0), "non-negative"),
+    ((7, 8), (-1.0, 10**400, 3.0, 4.0), "non-negative"),  # refused before the huge int is looked at
+    ((7, 8), (1.0, "2", 3.0, 4.0), "non-negative"),
+    ((), (), None),
+])
+def test_terrain_problems_item_by_item(cells: tuple[object, ...], values: tuple[object, ...], why: str | None) -> None:
+    decl, _ = _declared()
+    ob = msgspec.structs.replace(TerrainMeasured(cells=(0,), values=(0.0, 0.0)), cells=cells, values=values)
+    problem = terrain_problem(decl.world, ob)
+    assert (problem is None) if why is None else (why in (problem or ""))
