@@ -6,16 +6,17 @@ from the prior with each reading m by the Gaussian (Kalman) update of governor.s
 those cells over the prior, so Ω prices μ + βσ on what has been measured.
 
 Ω evaluates a proposal's travel claim against *beliefs*, never truth (docs/design.md rule 8, Assumption 1), so this module
-is the only place that reads terrain. A `Grid` is decoded from its row-major float64 LE bytes once per world; the
-risk-aware per-cell cost field (μ_E + βσ_E, μ_T + βσ_T) merged with the observed cell overrides in `state.belief.cells`
-once per (world, cells dict, β) — `evolve` replaces a dict whenever it writes to it, so identity is a sound version
-key and one field serves every candidate of an epoch. Forbidden cells (verified-hard keepouts, live protective
-holds) are derived once per constraints dict and tick. All a path is judged against is gathered once per state in a
-`BeliefView`; a path's walk is remembered with the cost rows it summed and its verdict with the view it was judged
-in, so re-verifying a proposal after another commit of the same epoch does not walk its path again, and a path bid
-again after only the sensed or blocked cells changed is judged again without being walked again. All of it lives
-in the caller's `governor.derive.cache.Derived` (each function takes `cache`; None computes afresh): this module keeps no
-state of its own.
+and its arrays module governor.derive.cost_rows are the only places that read terrain. A `Grid` is decoded from
+its row-major float64 LE bytes once per world; the risk-aware per-cell costs (μ_E + βσ_E, μ_T + βσ_T) with the
+measured cells laid over the prior are kept as cost rows per (world, β) and patched in place to the measured cells
+of the state being judged, from the cells its folds wrote (governor.derive.cost_rows). Forbidden cells
+(verified-hard keepouts, live protective holds) are derived once per constraints dict and tick. All a path is
+judged against is gathered once per state in a `BeliefView`; a path's walk is remembered with the measured cells
+its rows reflected and its verdict with the view it was judged in, so re-verifying a proposal after another
+commit of the same epoch does not walk its path again, and a path bid again after only the sensed or blocked
+cells changed is judged again without being walked again. All of it lives in the caller's
+`governor.derive.cache.Derived` (each function takes `cache`; None computes afresh): this module keeps no state of
+its own.
 
 Travel model (appendix, E_trav and Δt_trav), the same convention as the sim2d planner:
     E = η_E Σ_{k=1..n} (μ_E(x_k) + β σ_E(x_k)) Δs_k,   Δt = η_T Σ_{k=1..n} (μ_T(x_k) + β σ_T(x_k)) Δs_k
@@ -30,45 +31,18 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import numpy as np
-import numpy.typing as npt
 
 from governor.derive.cache import TRAVEL_SIZE, Derived, constraint_index, remember
-from governor.model import CellBelief, WorldSpec, cell_at, grid_array
-from governor.state.belief import changed_cells, written_between
+from governor.derive.cost_rows import BeliefMap, belief_map, cost_field, cost_rows, rows_reflect
+from governor.model import CellBelief, WorldSpec, cell_at
 from governor.state.state import State
 
+__all__ = [
+    "BeliefMap", "BeliefView", "belief", "belief_map", "belief_view", "cell_center", "cell_in", "cell_of",
+    "cost_field", "forbidden_cells", "path_ok", "surveyed_cells", "travel", "travel_in",
+]
+
 SQRT2 = math.sqrt(2.0)
-
-FloatArray = npt.NDArray[np.float64]
-
-
-class BeliefMap:
-    """A decoded world prior: dimensions and a (cells, 4) array of μ_E, σ_E, μ_T, σ_T."""
-
-    __slots__ = ("width", "height", "cell_m", "n", "prior")
-
-    def __init__(self, width: int, height: int, cell_m: float, prior: FloatArray) -> None:
-        self.width, self.height, self.cell_m, self.n, self.prior = width, height, cell_m, width * height, prior
-
-
-def belief_map(world: WorldSpec, cache: Derived | None = None) -> BeliefMap:
-    """The decoded prior of `world` (remembered in `cache` by identity)."""
-    hit = cache.maps.get(id(world)) if cache is not None else None
-    if hit is not None and hit[0] is world:
-        return hit[1]  # type: ignore[no-any-return]
-    grids = (world.mu_e, world.sigma_e, world.mu_t, world.sigma_t)
-    ref = world.mu_e
-    for g in grids:
-        if (g.width, g.height, g.cell_m) != (ref.width, ref.height, ref.cell_m):
-            raise ValueError("the world's grids differ in shape or cell size")
-    prior = np.stack([grid_array(g) for g in grids], axis=1)
-    prior.setflags(write=False)
-    bm = BeliefMap(ref.width, ref.height, float(ref.cell_m), prior)
-    if cache is not None:
-        remember(cache.maps, id(world), (world, bm))
-    return bm
-
 
 def cell_of(world: WorldSpec, x: float, y: float, cache: Derived | None = None) -> int:
     """The cell containing (x, y) metres: iy·width + ix with ix = ⌊x / cell_m⌋ (ValueError off the map)."""
@@ -104,106 +78,6 @@ def belief(state: State, cell: int, cache: Derived | None = None) -> CellBelief:
         raise ValueError(f"cell {cell} is off the map")
     me, se, mt, st = (float(v) for v in bm.prior[cell])
     return CellBelief(mu_e=me, sigma_e=se, mu_t=mt, sigma_t=st)
-
-
-def cost_field(state: State, beta: float, cache: Derived | None = None) -> FloatArray:
-    """Per-cell risk-aware costs (cells, 2): [μ_E + βσ_E, μ_T + βσ_T] with observed overrides (cached); a new
-    cells dict is laid over the last field of the same world and β, writing only the cells that changed."""
-    world = state.belief.world
-    if world is None:
-        raise ValueError("the mission declares no world")
-    cells = state.belief.cells
-    key = (id(world), id(cells), beta)
-    hit = cache.fields.get(key) if cache is not None else None
-    if hit is not None and hit[0] is world and hit[1] is cells:
-        return hit[2]  # type: ignore[no-any-return]
-    bm = belief_map(world, cache)
-    base = _last_field(cache, world, beta)
-    changed = changed_cells(base[0], cells) if base is not None else None
-    if base is not None and changed is not None:
-        field = base[1].copy()
-    else:
-        prior = bm.prior
-        field = np.empty((bm.n, 2), dtype=np.float64)
-        field[:, 0] = prior[:, 0] + beta * prior[:, 1]
-        field[:, 1] = prior[:, 2] + beta * prior[:, 3]
-        changed = list(cells.items())
-    live = [(c, b) for c, b in changed if 0 <= c < bm.n]
-    if live:
-        idx = np.fromiter((c for c, _ in live), dtype=np.int64, count=len(live))
-        vals = np.array([(b.mu_e, b.sigma_e, b.mu_t, b.sigma_t) for _, b in live], dtype=np.float64)
-        field[idx, 0] = vals[:, 0] + beta * vals[:, 1]
-        field[idx, 1] = vals[:, 2] + beta * vals[:, 3]
-    field.setflags(write=False)
-    if cache is not None:
-        remember(cache.fields, key, (world, cells, field))
-    return field
-
-
-def _last_field(cache: Derived | None, world: WorldSpec, beta: float
-                ) -> tuple[dict[int, CellBelief], FloatArray] | None:
-    """The most recently remembered (cells, field) of this world and β, if any."""
-    if cache is None:
-        return None
-    for (_, _, b), (w, cells, field) in reversed(cache.fields.items()):
-        if w is world and b == beta:
-            return cells, field
-    return None
-
-
-class CostRows:
-    """cost_field as two Python lists, c_E and c_T per cell (cheap reads in `_walk`), for one world and β. They
-    reflect the measured cells dict `cells`; `sync` moves them to another one by rewriting only the cells the fold
-    recorded as written (`written_between`), else the cells a comparison finds changed, else all of them. The
-    lists are written in place, so what was derived from them is keyed by `cells`, never by the lists."""
-
-    __slots__ = ("world", "beta", "cells", "rows")
-
-    def __init__(self, state: State, beta: float, cache: Derived | None) -> None:
-        field = cost_field(state, beta, cache)
-        self.world, self.beta, self.cells = state.belief.world, beta, state.belief.cells
-        self.rows: tuple[list[float], list[float]] = (field[:, 0].tolist(), field[:, 1].tolist())
-
-    def sync(self, cells: dict[int, CellBelief], bm: BeliefMap) -> bool:
-        """Make the rows reflect `cells` (False if only a rebuild can: a measured cell was dropped)."""
-        old = self.cells
-        if cells is old:
-            return True
-        written = written_between(old, cells)
-        if written is None:
-            changed = changed_cells(old, cells)
-            if changed is None:
-                return False
-            written = {c for c, _ in changed}
-        ce, ct = self.rows
-        beta, n, prior = self.beta, bm.n, bm.prior
-        for c in written:
-            if not 0 <= c < n:
-                continue
-            b = cells.get(c)
-            if b is None:
-                me, se, mt, st = (float(v) for v in prior[c])
-                ce[c], ct[c] = me + beta * se, mt + beta * st
-            else:
-                ce[c], ct[c] = b.mu_e + beta * b.sigma_e, b.mu_t + beta * b.sigma_t
-        self.cells = cells
-        return True
-
-
-def _cost_rows(state: State, beta: float, cache: Derived | None) -> tuple[list[float], list[float]]:
-    """The cost rows of `state` at `beta`: the cache's CostRows of this world and β synced to the state's measured
-    cells (fresh lists when `cache` is None)."""
-    if cache is None:
-        return CostRows(state, beta, None).rows
-    world = state.belief.world
-    assert world is not None
-    key = (id(world), beta)
-    hit = cache.rows.get(key)
-    if hit is not None and hit.world is world and hit.sync(state.belief.cells, belief_map(world, cache)):
-        return hit.rows  # type: ignore[no-any-return]
-    rows = CostRows(state, beta, cache)
-    remember(cache.rows, key, rows)
-    return rows.rows
 
 
 def forbidden_cells(state: State, cache: Derived | None = None) -> frozenset[int]:
@@ -284,15 +158,6 @@ def _first_unknown(surveyed: frozenset[int], sensed: dict[int, str], path: Seque
     return None
 
 
-def _rows_reflect(rows: tuple[list[float], list[float]], cells: dict[int, CellBelief], world: WorldSpec,
-                  beta: float, cache: Derived | None) -> bool:
-    """True if `rows` are the cache's cost rows of (world, β) and reflect `cells` now."""
-    if cache is None:
-        return True  # fresh rows, never synced
-    known = cache.rows.get((id(world), beta))
-    return known is not None and known.rows is rows and known.cells is cells
-
-
 class BeliefView:
     """What a path is judged against in one state: the map, the cost rows, the known-blocked, sensed, surveyed and
     forbidden cells. Built once per state (`belief_view`), so a travel query reads them without lookups."""
@@ -306,7 +171,7 @@ class BeliefView:
         self.world, self.cells, self.beta = world, state.belief.cells, beta
         self.constraints, self.tick = state.board.constraints, state.clock.tick
         self.bm = belief_map(world, cache)
-        self.rows = _cost_rows(state, beta, cache)  # written in place when later states are judged
+        self.rows = cost_rows(state, beta, cache)  # written in place when later states are judged
         self.blocked, self.sensed = state.belief.blocked, state.belief.sensed
         self.surveyed = surveyed_cells(world, cache)
         self.forbidden = forbidden_cells(state, cache)
@@ -317,7 +182,7 @@ class BeliefView:
         return (
             self.world is state.belief.world and self.cells is state.belief.cells and self.sensed is state.belief.sensed
             and self.blocked is state.belief.blocked and self.constraints is state.board.constraints and self.tick == state.clock.tick
-            and self.beta == beta and _rows_reflect(self.rows, self.cells, self.world, beta, cache)
+            and self.beta == beta and rows_reflect(self.rows, self.cells, self.world, beta, cache)
         )
 
 

@@ -1,5 +1,5 @@
 """The verifier's cost rows patched in place from the cells the fold wrote (governor.state.belief `Cells`,
-governor.derive.beliefs `CostRows`) hold exactly the rows a fresh build gives, on every state of a recorded mission,
+governor.derive.cost_rows `CostRows`) hold exactly the rows a fresh build gives, on every state of a recorded mission,
 judged in order, out of order and from a decoded (unrecorded) dict."""
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-import governor.derive.beliefs as beliefs
+import governor.derive.cost_rows as cost_rows_module
 from forestboard.app.session import run_mission
-from governor.derive.beliefs import _cost_rows, cost_field
+from governor.derive.cost_rows import cost_field, cost_rows
 from governor.derive.cache import Derived
 from governor.fold.evolve import evolve, initial_state
 from governor.fold.ledger_fold import decode_envelope
@@ -55,31 +55,31 @@ def test_patched_rows_equal_fresh_rows_on_every_state_of_a_mission(states: list[
     recorded = 0
     for before, after in zip(states, states[1:]):
         recorded += written_between(before.belief.cells, after.belief.cells) is not None
-        assert _cost_rows(after, beta, cache) == _fresh(after, beta)
+        assert cost_rows(after, beta, cache) == _fresh(after, beta)
     assert recorded >= 0.9 * (len(states) - 1)  # the patch, not a comparison or a rebuild, did the work
     # out of order: back to an early state, then a late one, then a middle one (siblings of one anchor or not)
     for i in (3, len(states) - 1, len(states) // 2, 0, len(states) - 2):
-        assert _cost_rows(states[i], beta, cache) == _fresh(states[i], beta)
+        assert cost_rows(states[i], beta, cache) == _fresh(states[i], beta)
 
 
 def test_a_decoded_state_records_nothing_and_is_compared_instead(states: list[State]) -> None:
     beta = states[0].mission.params.beta
     cache = Derived()
     mid = states[len(states) // 2]
-    _cost_rows(mid, beta, cache)
+    cost_rows(mid, beta, cache)
     decoded = decode_state(state_bytes(states[-1]))
     assert not isinstance(decoded.belief.cells, Cells)
     assert written_between(mid.belief.cells, decoded.belief.cells) is None
-    assert _cost_rows(decoded, beta, cache) == _fresh(decoded, beta)
+    assert cost_rows(decoded, beta, cache) == _fresh(decoded, beta)
 
 
 def test_the_written_cells_are_what_the_patch_rests_on(states: list[State], monkeypatch: pytest.MonkeyPatch) -> None:
     """Control: with the fold's record emptied, the patched rows are visibly wrong."""
     beta = states[0].mission.params.beta
-    monkeypatch.setattr(beliefs, "written_between", lambda old, new: set())
+    monkeypatch.setattr(cost_rows_module, "written_between", lambda old, new: set())
     cache = Derived()
-    _cost_rows(states[0], beta, cache)
-    assert any(_cost_rows(s, beta, cache) != _fresh(s, beta) for s in states[1:])
+    cost_rows(states[0], beta, cache)
+    assert any(cost_rows(s, beta, cache) != _fresh(s, beta) for s in states[1:])
 
 
 def test_a_parent_is_held_weakly_and_siblings_meet_at_it() -> None:
