@@ -75,6 +75,10 @@ class Cells(dict[int, CellBelief]):
         out.written = set()
         return out
 
+    def __reduce__(self) -> tuple[type[dict[int, CellBelief]], tuple[dict[int, CellBelief]]]:
+        """Pickled as the plain dict it is (the parent is a weak reference, a record of this process only)."""
+        return (dict, (dict(self),))
+
 
 def _lineage(cells: dict[int, CellBelief]) -> list[tuple[dict[int, CellBelief], set[int]]]:
     """`cells` and its live ancestors (up to LINEAGE_DEPTH), each with the cells written since it was the dict

@@ -5,6 +5,7 @@ judged in order, out of order and from a decoded (unrecorded) dict."""
 from __future__ import annotations
 
 import gc
+import pickle
 from pathlib import Path
 
 import pytest
@@ -98,3 +99,12 @@ def test_a_parent_is_held_weakly_and_siblings_meet_at_it() -> None:
     gc.collect()
     assert d.parent is not None and d.parent() is None
     assert written_between(a, d) is None  # the lineage is broken: only a comparison can tell
+
+
+def test_measured_cells_pickle_as_the_plain_dict_they_are() -> None:
+    a = Cells.written_from({})
+    b = Cells.written_from(a)
+    b[3] = "x"  # type: ignore[assignment]
+    b.written.add(3)
+    back = pickle.loads(pickle.dumps(b))
+    assert type(back) is dict and back == {3: "x"}
