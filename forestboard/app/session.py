@@ -57,6 +57,7 @@ from forestboard.app.launch import Launch
 from forestboard.app.methods import Method
 from forestboard.app.mission import method_or_error, scenario_or_error
 from forestboard.errors import UserError
+from forestboard.runtime import collector_paused
 from governor.events import HAZARD_MODES, MissionDeclared, hazards_of
 from governor.keyspace import valid_id
 from governor.service.journal import Journal, ledger_schema
@@ -191,7 +192,7 @@ def drive_mission(scn: Scenario, decl: MissionDeclared, cycle: Any, robot_bids: 
             bus, signer = _zenoh_governor(launch, path, decl.scenario, decl.seed, decl.method, secure, agent)
         launch.bus = bus
         service = GovernorService(bus, journal, cycle, mode=mode, on_progress=on_progress,
-                                  answer_timeout=answer_timeout, signer=signer)
+                                  answer_timeout=answer_timeout, signer=signer, deciding=collector_paused)
         service.start()
         launch.start(decl)
         service.run()
