@@ -30,7 +30,15 @@ The other rows of the evaluation (paper §4, Table "Baseline capability protocol
   `no-risk-cost` (β = 0 in the declaration, so robots, repairer and Ω all price μ only).
 - `noisy-agent`: ours plus an unreliable language-model-like proposer (peers.sources.noisy) whose wrong proposals Ω must
   reject; `noisy-agent-unverified` is the same method with the gate removed (every proposal accepted), so the
-  two together show what Ω stops."""
+  two together show what Ω stops.
+
+How coarse is the coarse gate: each baseline also runs under a gate setting (`GATE_SETTINGS`), named
+`<baseline>-gate-<setting>`: `interval` is the registered baseline itself (windows and locks judged over the
+proposal's whole predicted interval), `-gate-instant` judges them at the proposal's tick only
+(governor.gates.coarse.coarse_gate_instant), `-gate-none` commits the allocator's output unchecked (accept_all;
+evolve still refuses what the forest cannot apply). The variants are not registered (a grid of "every method"
+stays what it was); `method()` builds them by name, so `run --method greedy-gate-instant` and a bench grid with
+`--gate instant` both work."""
 
 from __future__ import annotations
 
@@ -39,7 +47,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from governor.cycle import DecisionCycle, Gate, Policy, ProposalSource, RepairSource
-from governor.gates.coarse import accept_all, coarse_gate, coarse_gate_no_dep
+from governor.gates.coarse import (
+    accept_all, coarse_gate, coarse_gate_instant, coarse_gate_no_dep, coarse_gate_no_dep_instant,
+)
 from governor.gates.flat import flat_gate
 from governor.model import BlackboardMode
 from governor.verify import verify
@@ -119,9 +129,42 @@ _ALL: tuple[Method, ...] = (
 METHODS: dict[str, Method] = {m.name: m for m in _ALL}
 
 
+BASELINES: tuple[str, ...] = ("dart-dag", "lip-lp", "greedy", "random")
+GATE_SETTINGS: tuple[str, ...] = ("interval", "instant", "none")
+_GATE_MARK = "-gate-"
+
+
+def gate_variant(name: str, setting: str) -> str:
+    """The method name of baseline `name` under gate `setting` (`interval` is the baseline itself)."""
+    return name if setting == "interval" else f"{name}{_GATE_MARK}{setting}"
+
+
+def split_gate(name: str) -> tuple[str, str]:
+    """(baseline, gate setting) of a method name; (name, "interval") for any name that is not a gate variant."""
+    head, mark, setting = name.rpartition(_GATE_MARK)
+    if mark and head in BASELINES and setting in GATE_SETTINGS[1:]:
+        return head, setting
+    return name, "interval"
+
+
+def _variant(name: str) -> Method | None:
+    head, setting = split_gate(name)
+    if setting == "interval":
+        return None
+    base = METHODS[head]
+    if setting == "none":
+        gate: Gate = accept_all
+    else:
+        gate = coarse_gate_instant if base.gate is coarse_gate else coarse_gate_no_dep_instant
+    policy = Policy(name=name, gate="none" if setting == "none" else "coarse", repair="none", robot_bids=False)
+    return Method(name=name, description=f"{base.description}; gate setting {setting}", policy=policy, gate=gate,
+                  allocators=base.allocators, repairer=base.repairer)
+
+
 def method(name: str) -> Method:
-    """The method called `name` (KeyError lists the known ones)."""
-    try:
-        return METHODS[name]
-    except KeyError:
-        raise KeyError(f"unknown method {name!r}; known: {', '.join(sorted(METHODS))}") from None
+    """The method called `name`, a registered one or a baseline's gate variant (KeyError lists the known ones)."""
+    found = METHODS.get(name) or _variant(name)
+    if found is None:
+        raise KeyError(f"unknown method {name!r}; known: {', '.join(sorted(METHODS))}, and "
+                       f"<baseline>{_GATE_MARK}instant|none for a baseline in {', '.join(BASELINES)}")
+    return found

@@ -26,6 +26,14 @@ got past these checks alone.
 - lock (`res`): no lock on one of the node's required (non-shareable) resources is held by another node over an
   interval overlapping the proposal's predicted interval.
 
+How coarse: the gate has a span setting (`SPANS`). `interval` (the default, every baseline's registered gate) judges
+the time-dependent checks — declared windows and locks — over the proposal's whole predicted interval, as above.
+`instant` judges them against the state at the proposal's tick only: a declared window counts when it is open at the
+current tick, a lock when it is held at the current tick; what opens or is reserved later in the interval goes
+unseen (one reading of the paper's "coarse"). The dependency, duplicate, capability and energy checks are checks of
+the current state either way. The third setting of the baselines, `none` (their allocator's output committed
+unchecked), is `accept_all` (forestboard.app.methods builds the variants).
+
 Not checked (each reported ok with reason "not checked by the coarse gate"): temporal anchors and trace overlaps
 (`temp`), the repair boundary, protective holds and admitted scene-temporary keepouts (sensed hazards) (`bd`),
 and whether a claim is honest
@@ -137,10 +145,15 @@ def _eng(p: Proposal, s: State) -> str | None:
     return None
 
 
-def _windows(p: Proposal, s: State) -> dict[int, str]:
-    """Cell -> id of a declared site window open at some tick from now to the proposal's latest predicted end."""
+INTERVAL, INSTANT = "interval", "instant"
+SPANS: tuple[str, ...] = (INTERVAL, INSTANT)
+
+
+def _windows(p: Proposal, s: State, span: str = INTERVAL) -> dict[int, str]:
+    """Cell -> id of a declared site window open at some tick from now to the proposal's latest predicted end
+    (`instant`: open now)."""
     ends = [u.end for u in p.delta_b.tasks if u.end is not None] + [t.entry.end for t in p.delta_b.trace_add]
-    last = max([s.clock.tick, *ends])
+    last = max([s.clock.tick, *ends]) if span == INTERVAL else s.clock.tick
     out: dict[int, str] = {}
     for cid in sorted(s.board.constraints):
         c = s.board.constraints[cid]
@@ -150,13 +163,13 @@ def _windows(p: Proposal, s: State) -> dict[int, str]:
     return out
 
 
-def _res(p: Proposal, s: State) -> str | None:
+def _res(p: Proposal, s: State, span: str = INTERVAL) -> str | None:
     """Passability against known-blocked cells and declared windows, and lock overlap on the node's required
-    resources."""
+    resources (over the proposal's interval, or at the current tick with `instant`)."""
     world = s.belief.world
     size = world.mu_e.width * world.mu_e.height if world is not None else None
     paths = [(c.robot, c.path) for c in p.claims] + [(t.robot, t.entry.path) for t in p.delta_b.trace_add]
-    windows = _windows(p, s) if paths else {}
+    windows = _windows(p, s, span) if paths else {}
     for rid, path in paths:
         for cell in path:
             if size is not None and not 0 <= cell < size:
@@ -169,8 +182,9 @@ def _res(p: Proposal, s: State) -> str | None:
         node = s.forest.nodes.get(u.node)
         if not u.owner or node is None:
             continue
-        if u.start is None or u.end is None:
+        if span == INTERVAL and (u.start is None or u.end is None):
             return f"lock: {u.node} has no predicted interval to reserve its resources over"
+        lo, hi = (u.start or 0, u.end or 0) if span == INTERVAL else (s.clock.tick, s.clock.tick + 1)
         required = set(node.attrs.resources if node.attrs is not None else ()) | set(u.reservation)
         required |= {g.resource for g in p.delta_b.locks_add if g.node == u.node}
         for r in sorted(required):
@@ -178,7 +192,7 @@ def _res(p: Proposal, s: State) -> str | None:
             if spec is not None and spec.shareable:
                 continue
             for lk in s.board.locks.get(r, ()):
-                if lk.node != u.node and _overlap(u.start, u.end, lk.start, lk.end):
+                if lk.node != u.node and _overlap(lo, hi, lk.start, lk.end):
                     return f"lock: {r} is held by {lk.node} over [{lk.start}, {lk.end})"
     return None
 
@@ -197,7 +211,17 @@ def coarse_gate_no_dep(proposal: Proposal, state: State, *, cache: Derived | Non
     return _gate(proposal, state, dependency=False)
 
 
-def _gate(proposal: Proposal, state: State, *, dependency: bool) -> Verdict:
+def coarse_gate_instant(proposal: Proposal, state: State, *, cache: Derived | None = None) -> Verdict:
+    """`coarse_gate` with windows and locks judged at the proposal's tick only (span `instant`)."""
+    return _gate(proposal, state, dependency=True, span=INSTANT)
+
+
+def coarse_gate_no_dep_instant(proposal: Proposal, state: State, *, cache: Derived | None = None) -> Verdict:
+    """`coarse_gate_no_dep` with windows and locks judged at the proposal's tick only (span `instant`)."""
+    return _gate(proposal, state, dependency=False, span=INSTANT)
+
+
+def _gate(proposal: Proposal, state: State, *, dependency: bool, span: str = INTERVAL) -> Verdict:
     checks: list[Check] = []
     for name in PREDICATES:
         fn = _CHECKS.get(name)
@@ -205,7 +229,8 @@ def _gate(proposal: Proposal, state: State, *, dependency: bool) -> Verdict:
             checks.append(Check(predicate=name, ok=True, reason=NOT_CHECKED))
             continue
         try:
-            reason = _dep(proposal, state, dependency) if name == "dep" else fn(proposal, state)
+            reason = (_dep(proposal, state, dependency) if name == "dep" else _res(proposal, state, span)
+                      if name == "res" else fn(proposal, state))
         except Exception as exc:  # noqa: BLE001 - the gate is total
             reason = f"malformed proposal: {type(exc).__name__}: {exc}"[:200]
         checks.append(Check(predicate=name, ok=reason is None, reason=reason or ""))
