@@ -5,6 +5,7 @@ ledger, and write runs.csv, runs.json, the paper's tables (tables.md) and plots 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -13,6 +14,7 @@ from pathlib import Path
 
 from forestboard.errors import UserError
 from forestboard.evaluation import grid as bench
+from forestboard.evaluation.cluster import DEFAULT_RETRIES
 from forestboard.evaluation.runner import done_rows, prepare_out, run_grid, write_outputs
 
 
@@ -38,7 +40,20 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                                                      "report hazards; cells named <scenario>:sensed)")
     b.add_argument("--peers", choices=("inproc", "processes"), default="inproc",
                    help="robot peers as threads in the job's process (default); processes is not supported by bench")
-    b.add_argument("--jobs", type=int, default=None, metavar="N", help="worker processes (default: the CPU count)")
+    b.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="workers of the embedded Dask LocalCluster (default: the CPU count); ignored with --scheduler")
+    b.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the grid on an external Dask cluster: its scheduler's address (tcp://host:8786) or a "
+                        "scheduler file; workers on other hosts need forestboard installed, not a shared folder "
+                        "(each job's ledger and row come back to OUT)")
+    b.add_argument("--retries", type=int, default=DEFAULT_RETRIES, metavar="N",
+                   help=f"re-run a job that fails up to N times before recording it failed (default {DEFAULT_RETRIES})")
+    b.add_argument("--timeout", type=float, default=None, metavar="SECONDS",
+                   help="per-job timeout: a job running longer is killed and recorded failed (default: none)")
+    b.add_argument("--gate", metavar="LIST",
+                   help="the baselines' gate settings: interval (the proposal's whole predicted interval, default), "
+                        "instant (the state at the proposal's tick only), none (allocator output unchecked); each "
+                        "baseline of the grid runs under each setting, as <baseline>-gate-<setting> beyond interval")
     b.add_argument("--out", default="bench-out", metavar="DIR", help="output folder (default bench-out)")
     b.add_argument("--preset", metavar="NAME", help=f"a named grid: {', '.join(bench.PRESETS)} (replaces "
                                                     "--scenarios/--methods/--seeds/--stress/--hazards; "
@@ -71,20 +86,37 @@ def grid_from_args(args: argparse.Namespace, known_methods: list[str], known_sce
         if missing:
             print(f"bench: preset {args.preset}: methods not registered, left out: {', '.join(missing)}",
                   file=sys.stderr)
-        return jobs
+        return with_gates(jobs, args.gate)
     scenarios = _split(args.scenarios or "factory", "--scenarios")
     for s in scenarios:
         if s not in known_scenarios:
             raise UserError(f"--scenarios: unknown scenario {s!r} (known: {', '.join(known_scenarios)})")
     methods = _split(args.methods, "--methods") if args.methods else sorted(known_methods, key=bench.method_sort_key)
+    from forestboard.app.methods import split_gate
+
     for m in methods:
-        if m not in known_methods:
+        if m not in known_methods and split_gate(m)[1] == "interval":
             raise UserError(f"--methods: unknown method {m!r} (known: {', '.join(sorted(known_methods))})")
     seeds = bench.parse_seeds(args.seeds or "42")
     stresses = bench.parse_stresses(args.stress or "0")
     modes = bench.parse_hazards(args.hazards or "declared")
-    return bench.order_jobs(bench.Job(s, m, seed, x, h) for s in scenarios for m in methods for seed in seeds
-                            for x in stresses for h in modes)
+    return with_gates([bench.Job(s, m, seed, x, h) for s in scenarios for m in methods for seed in seeds
+                       for x in stresses for h in modes], args.gate)
+
+
+def with_gates(jobs: list[bench.Job], text: str | None) -> list[bench.Job]:
+    """`jobs` with each baseline's job under every gate setting of `text` ('interval,instant,none')."""
+    from forestboard.app.methods import BASELINES, GATE_SETTINGS, gate_variant
+
+    settings = _split(text or "interval", "--gate")
+    bad = [g for g in settings if g not in GATE_SETTINGS]
+    if bad:
+        raise UserError(f"--gate: unknown setting {bad[0]!r} (the settings are {', '.join(GATE_SETTINGS)})")
+    out = []
+    for j in jobs:
+        names = [gate_variant(j.method, g) for g in settings] if j.method in BASELINES else [j.method]
+        out += [dataclasses.replace(j, method=n) for n in names]
+    return bench.order_jobs(set(out))
 
 
 def _command(args: argparse.Namespace, out: str | None = None) -> str:
@@ -92,11 +124,13 @@ def _command(args: argparse.Namespace, out: str | None = None) -> str:
     parts = ["forestboard", "bench"]
     if args.preset:
         parts += ["--preset", args.preset]
-    for flag in ("scenarios", "methods", "seeds", "stress", "hazards"):
+    for flag in ("scenarios", "methods", "seeds", "stress", "hazards", "gate"):
         if getattr(args, flag):
             parts += [f"--{flag}", getattr(args, flag)]
-    if args.jobs:
+    if args.jobs and not args.scheduler:
         parts += ["--jobs", str(args.jobs)]
+    if args.scheduler:
+        parts += ["--scheduler", "<address>"]
     parts += ["--out", out or args.out]
     if args.results:
         parts += ["--results", _relative(args.results)]
@@ -124,6 +158,10 @@ def _bench(args: argparse.Namespace) -> int:
         raise UserError("--peers processes is not supported by bench (each job runs its peers in-process)")
     if args.jobs is not None and args.jobs < 1:
         raise UserError(f"--jobs must be at least 1, not {args.jobs}")
+    if args.retries < 0:
+        raise UserError(f"--retries must be 0 or more, not {args.retries}")
+    if args.timeout is not None and not args.timeout > 0:
+        raise UserError(f"--timeout must be a positive number of seconds, not {args.timeout:g}")
     jobs = grid_from_args(args, list(METHODS), tuple(NAMES))
     if not jobs:
         raise UserError("the grid is empty")
@@ -143,7 +181,8 @@ def _bench(args: argparse.Namespace) -> int:
             print(f"bench: --no-run: {len(not_run)} of {len(jobs)} jobs of the grid are not done and left out",
                   file=sys.stderr)
     else:
-        rows, not_run = run_grid(jobs, out, workers, quiet=args.quiet), []
+        rows, not_run = run_grid(jobs, out, workers, quiet=args.quiet, scheduler=args.scheduler,
+                                 retries=args.retries, timeout=args.timeout), []
     pngs = write_outputs(rows, out)
     if args.results:
         from forestboard.evaluation.results import write_results_page

@@ -58,6 +58,8 @@ _STAT_KEYS = ("t_verify", "t_ect", "t_repair", "t_decide", "t_propose")
 
 def display(name: str) -> str:
     """The paper's label for a method, scenario or cell ("Medium @ 0.5, sensed")."""
+    if "-gate-" in name and name.split("-gate-")[0] in DISPLAY:  # a baseline's gate variant
+        return f"{DISPLAY[name.split('-gate-')[0]]}, gate {name.split('-gate-')[1]}"
     if name in DISPLAY or ("@" not in name and ":" not in name):
         return DISPLAY.get(name, name)
     scenario, stress, hazards = split_cell(name)
@@ -255,7 +257,8 @@ def load_done_row(out: Path, job: Job) -> dict[str, Any] | None:
     return row if row.get("status") == "ok" else None
 
 
-def _clear(out: Path, job: Job) -> None:
+def clear_job(out: Path, job: Job) -> None:
+    """Remove what an earlier attempt of `job` left in `out`."""
     lp = ledger_path(out, job)
     for p in (lp, Path(f"{lp}.run.json"), row_path(out, job)):
         if p.exists():
@@ -273,7 +276,7 @@ def run_job(job: Job, out_dir: str) -> dict[str, Any]:
     from forestboard.app.session import run_mission
 
     out = Path(out_dir)
-    _clear(out, job)
+    clear_job(out, job)
     row = job.row()
     t0 = time.monotonic()
     try:
