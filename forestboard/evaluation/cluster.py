@@ -84,20 +84,27 @@ def store(out: Path, job: grid.Job, result: dict[str, Any]) -> dict[str, Any]:
     return row
 
 
-def failed_row(out: Path, job: grid.Job, error: str) -> dict[str, Any]:
-    row = {**job.row(), "status": "failed", "error": error[:300]}
+def failed_row(out: Path, job: grid.Job, error: str, attempts: int | None = None) -> dict[str, Any]:
+    row: dict[str, Any] = {**job.row(), "status": "failed", "error": error[:300]}
+    if attempts is not None:
+        row["attempts"] = attempts
     grid.clear_job(out, job)
     grid.write_row(out, job, row)
     return row
 
 
-def _error_of(err: BaseException, retries: int) -> str:
+def attempts(client: Any, key: str) -> int:
+    """How many times the scheduler sent task `key` to a worker (its own transition record)."""
+    return sum(1 for t in client.story(key) if t[0] == "scheduler" and t[2:4] == ("waiting", "processing"))
+
+
+def _error_of(err: BaseException, n: int) -> str:
     from distributed import KilledWorker
 
     if isinstance(err, KilledWorker):
-        return "the workers running this job died each time it was scheduled (KilledWorker)"
+        return f"the worker running this job died each time it was scheduled ({n} times, KilledWorker)"
     msg = " ".join(str(err).split()) or type(err).__name__
-    return f"{msg} (failed {retries + 1} times)" if type(err).__name__ == "JobFailed" else f"{type(err).__name__}: {msg}"
+    return f"{msg} (failed {n} times)" if type(err).__name__ == "JobFailed" else f"{type(err).__name__}: {msg}"
 
 
 def run_on_cluster(todo: list[grid.Job], out: Path, scheduler: str | None, workers: int, *, retries: int,
@@ -119,7 +126,8 @@ def run_on_cluster(todo: list[grid.Job], out: Path, scheduler: str | None, worke
                 try:
                     row = store(out, j, fut.result())
                 except Exception as err:  # noqa: BLE001 - a failed job is a row, never a lost grid
-                    row = failed_row(out, j, _error_of(err, retries))
+                    n = attempts(client, fut.key)
+                    row = failed_row(out, j, _error_of(err, n), n)
                 rows[j] = row
                 report(row, len(rows))
         except KeyboardInterrupt:
