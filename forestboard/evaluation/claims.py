@@ -1,21 +1,16 @@
-"""The paper's claims, checked one by one over a bench grid's rows: each is "reproduced", "not reproduced" or
-"not in this grid", with the numbers that decide it. The results page prints them beside the side-by-side tables
-and `bench --json` carries them as its "claims" list.
+"""The paper's claims, decided over a bench grid's rows by paired statistics (forestboard.evaluation.paired): each
+claim is one or more paired comparisons (per-seed differences, their mean and 95% bootstrap interval), each
+*reproduced*, *not distinguishable* or *contradicted*, and the claim takes the worst of its comparisons (or "not in
+this grid"). The results page prints them and `bench --json` carries them as its "claims" list.
 
-A cell is a (scenario, method) pair of ok rows; a cell name may carry a stress or hazard suffix ("factory@0.5",
-"medium:sensed"), and a claim about a scale ("on Medium and Large") takes every cell whose name before '@' or ':'
-is that scale, each judged on its own. Decisions:
-
-- counts are per run for "on every run" claims and means over a cell's runs for comparisons;
-- "static graph stalls": its mean safe completion is at most half of ours in every cell where both ran;
-- the ablation claims the paper makes on its Medium ablation (no structural repair, no verifier, no risk cost) and
-  the flat-blackboard and baseline claims are judged on the Medium and Large cells; the others on every cell;
-- "noisy-agent commits none of its wrong proposals": the rows do not name which commitments were the agent's
-  wrong ones, so the claim is judged on what they would cause: noisy-agent has no knowable invalid, lock or
-  duplicate event on any run, and noisy-agent-unverified has more invalid + lock events than noisy-agent in
-  every cell where both ran;
-- "the risk term matters": reproduced only if ours is better than no-risk-cost in every shared cell (higher mean
-  safe completion, or equal and fewer violations per 100 nodes); the difference is printed either way."""
+- A cell is a scenario with its stress/hazard suffix ("medium", "medium:sensed"); a claim about Medium and Large
+  takes every cell whose scenario is one of them, each judged on its own, and needs both scales: a scale without
+  the methods it compares is named as missing (the verdict is then over the scale present, and says so).
+- Every row counts, failed ones too: a failed run of the method a claim is about is a failure of that claim.
+- "On every run" claims (ours clean, noisy-agent clean, no other method disrupts) are exact: one broken or failed
+  run contradicts them.
+- Magnitude beside direction: each comparison carries the paper's difference of means for the same comparison
+  (forestboard.evaluation.paper_numbers; a paper dash is 0) and ours / paper."""
 
 from __future__ import annotations
 
@@ -23,11 +18,16 @@ import re
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from forestboard.evaluation.grid import cells, display, mean, method_sort_key, row_cell, values
+from forestboard.evaluation import paper_numbers as paper
+from forestboard.evaluation.grid import display, method_sort_key, row_cell
+from forestboard.evaluation.paired import (
+    CONTRADICTED, NOT_DISTINGUISHABLE, NOT_IN_GRID, REPRODUCED, VERDICTS, Comparison, Value, combine, compare,
+)
+
+__all__ = ["CONTRADICTED", "NOT_DISTINGUISHABLE", "NOT_IN_GRID", "REPRODUCED", "claims", "claims_markdown"]
 
 Rows = list[dict[str, Any]]
 Grid = dict[str, dict[str, Rows]]
-REPRODUCED, NOT_REPRODUCED, NOT_IN_GRID = "reproduced", "not reproduced", "not in this grid"
 BASELINES: tuple[str, ...] = ("dart-dag", "lip-lp", "greedy", "random")
 MAIN_SCALES: tuple[str, ...] = ("medium", "large")
 CLEAN_KEYS: tuple[str, ...] = ("invalid_knowable", "lock_violations", "duplicates", "abandoned", "disruption_events")
@@ -38,186 +38,150 @@ def base(scenario: str) -> str:
     return re.split(r"[@:]", scenario, maxsplit=1)[0]
 
 
-def _m(rows: Rows, key: str) -> float:
-    return mean(values(rows, key)) or 0.0
-
-
-def _viol(rows: Rows, *keys: str) -> float:
-    return sum(_m(rows, k) for k in keys)
-
-
-def _count(row: dict[str, Any], key: str) -> float:
+def count(row: dict[str, Any], key: str) -> float:
     v = row.get(key)
     if v is None and key == "invalid_knowable":
         v = row.get("invalid")  # a row from before the knowable/unforeseeable split
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else 0.0
 
 
-def _pairs(grid: Grid, a: str, b: str, scales: Sequence[str] | None = None) -> list[tuple[str, Rows, Rows]]:
-    """(cell, rows of a, rows of b) for every scenario cell where both methods ran (on `scales` only if given)."""
-    return [(s, ms[a], ms[b]) for s, ms in grid.items()
-            if a in ms and b in ms and (scales is None or base(s) in scales)]
+def _sum(*keys: str) -> Value:
+    return lambda r: sum(count(r, k) for k in keys)
 
 
-def _claim(cid: str, text: str, verdict: str, numbers: str) -> dict[str, str]:
-    return {"id": cid, "claim": text, "verdict": verdict, "numbers": numbers}
+def all_cells(rows: Rows) -> Grid:
+    """Every row (failed ones too) grouped cell -> method."""
+    out: Grid = {}
+    for r in rows:
+        out.setdefault(row_cell(r), {}).setdefault(r["method"], []).append(r)
+    return out
 
 
-def _every(cases: list[tuple[str, bool]]) -> str:
-    if not cases:
-        return NOT_IN_GRID
-    return REPRODUCED if all(ok for _, ok in cases) else NOT_REPRODUCED
+def _paper_mean(cell: str, m: str, keys: Sequence[str]) -> float | None:
+    """The paper's mean of `keys` summed for method `m` on a plain cell, or None when the paper has no such row."""
+    if cell != base(cell):
+        return None
+    table = paper.TABLE3.get(m) if cell == "factory" else paper.TABLE4.get((cell, m)) or (
+        paper.TABLE5.get(m) if cell == "medium" else None)
+    if table is None or any(k not in table for k in keys):
+        return None
+    return sum((table[k] or (0.0, 0.0))[0] for k in keys)
 
 
-def _runs(rows: Rows) -> str:
-    return f"{len(rows)} run(s)"
+def _paper_diff(cell: str, a: str, b: str, keys: Sequence[str], scale_a: float = 1.0) -> float | None:
+    pa, pb = _paper_mean(cell, a, keys), _paper_mean(cell, b, keys)
+    return None if pa is None or pb is None else scale_a * pa - pb
 
 
-def ours_clean(grid: Grid) -> dict[str, str]:
-    text = "ours has zero knowable invalid, lock, duplicate, abandoned and disruption events on every run"
-    rows = [r for ms in grid.values() for r in ms.get("ours", [])]
-    if not rows:
-        return _claim("ours-clean", text, NOT_IN_GRID, "no run of ours")
-    broken = []
-    for r in sorted(rows, key=lambda r: (r["scenario"], r["seed"])):
-        bad = [f"{k} {_count(r, k):g}" for k in CLEAN_KEYS if _count(r, k) > 0]
-        if bad:
-            broken.append(f"{row_cell(r)} seed {r['seed']}: {', '.join(bad)}")
-    numbers = f"{len(rows) - len(broken)} of {_runs(rows)} clean"
-    if broken:
-        numbers += "; broken by " + "; ".join(broken)
-    return _claim("ours-clean", text, NOT_REPRODUCED if broken else REPRODUCED, numbers)
+Spec = tuple[str, str, Sequence[str], float]  # (claim's side, other side, summed keys, factor on the claim's side)
 
 
-def static_graph_stalls(grid: Grid) -> dict[str, str]:
-    text = "static graph stalls: its safe completion is far below ours (at most half) on every scenario it ran"
-    cases, parts = [], []
-    for s, sg, ours in _pairs(grid, "static-graph", "ours"):
-        a, b = _m(sg, "safe_completion"), _m(ours, "safe_completion")
-        cases.append((s, a <= 0.5 * b and b > 0))
-        parts.append(f"{s}: {a:.3f} vs ours {b:.3f}")
-    return _claim("static-graph-stalls", text, _every(cases), "; ".join(parts) or "static-graph and ours never "
-                  "share a cell")
-
-
-def flat_bb_conflicts(grid: Grid) -> dict[str, str]:
-    text = "flat-BB shows duplicates and lock conflicts (means > 0 on Medium and Large)"
-    cases, parts = [], []
-    for s, ms in grid.items():
-        if base(s) in MAIN_SCALES and "flat-bb" in ms:
-            dup, lock = _m(ms["flat-bb"], "duplicates"), _m(ms["flat-bb"], "lock_violations")
-            cases.append((s, dup > 0 and lock > 0))
-            parts.append(f"{s}: duplicates {dup:.1f}, lock {lock:.1f} ({_runs(ms['flat-bb'])})")
-    return _claim("flat-bb-conflicts", text, _every(cases), "; ".join(parts) or "no Medium/Large flat-bb cell")
-
-
-def only_global_disrupts(grid: Grid) -> dict[str, str]:
-    text = "global repair is the only variant with disruption events"
-    glob = [r for ms in grid.values() for r in ms.get("global-repair", [])]
-    if not glob:
-        return _claim("only-global-disrupts", text, NOT_IN_GRID, "no run of global-repair")
-    total = sum(_count(r, "disruption_events") for r in glob)
-    others: dict[str, float] = {}
-    for ms in grid.values():
-        for m, rows in ms.items():
-            if m != "global-repair":
-                n = sum(_count(r, "disruption_events") for r in rows)
-                if n:
-                    others[m] = others.get(m, 0.0) + n
-    numbers = f"global-repair {total:g} disruption events over {_runs(glob)}; " + (
-        "other methods: " + ", ".join(f"{m} {n:g}" for m, n in sorted(others.items(), key=lambda kv:
-                                                                       method_sort_key(kv[0])))
-        if others else "no other method has any")
-    return _claim("only-global-disrupts", text, REPRODUCED if total > 0 and not others else NOT_REPRODUCED, numbers)
-
-
-def no_repair_abandons(grid: Grid) -> dict[str, str]:
-    text = "without structural repair work is abandoned (abandoned > 0 where ours has 0), Medium and Large"
-    cases, parts = [], []
-    for s, nsr, ours in _pairs(grid, "no-structural-repair", "ours", MAIN_SCALES):
-        a, b = _m(nsr, "abandoned"), _m(ours, "abandoned")
-        cases.append((s, a > 0 and b == 0))
-        parts.append(f"{s}: abandoned {a:.1f} vs ours {b:.1f}")
-    return _claim("no-repair-abandons", text, _every(cases), "; ".join(parts) or "no Medium/Large cell with both "
-                  "no-structural-repair and ours")
-
-
-def ours_safest(grid: Grid) -> dict[str, str]:
-    text = "ours' safe completion >= every baseline's on Medium and Large (per scenario and hazard mode, means)"
-    cases, parts = [], []
-    for s, ms in grid.items():
-        present = [b for b in BASELINES if b in ms]
-        if base(s) not in MAIN_SCALES or "ours" not in ms or not present:
+def _paired(grid: Grid, specs: Sequence[Spec], scales: Sequence[str] | None) -> tuple[list[Comparison], list[str]]:
+    """The comparisons of `specs` in every cell holding both methods (on `scales` only if given), and the scales
+    that hold none."""
+    found: list[Comparison] = []
+    for cell, ms in grid.items():
+        if scales is not None and base(cell) not in scales:
             continue
-        ours = _m(ms["ours"], "safe_completion")
-        best = max(present, key=lambda b: _m(ms[b], "safe_completion"))
-        top = _m(ms[best], "safe_completion")
-        cases.append((s, ours >= top))
-        parts.append(f"{s}: ours {ours:.3f}, best baseline {display(best)} {top:.3f}")
-    return _claim("ours-safest", text, _every(cases), "; ".join(parts) or "no Medium/Large cell with ours and a "
-                  "baseline")
+        for a, b, keys, k in specs:
+            if a in ms and b in ms:
+                def value(r: dict[str, Any], keys: Sequence[str] = keys) -> float:
+                    return sum(count(r, key) for key in keys)
+                subject = [{**r, "_v": k * value(r)} for r in ms[a]]
+                label = f"{'' if k == 1 else f'{k:g} × '}{display(a)} − {display(b)}, {' + '.join(keys)}"
+                found.append(compare(cell, label, subject, ms[b], lambda r: r["_v"] if "_v" in r else value(r),
+                                     _paper_diff(cell, a, b, keys, k)))
+    missing = [s for s in scales or () if not any(base(c.cell) == s for c in found)]
+    return found, missing
 
 
-def no_verifier_violates(grid: Grid) -> dict[str, str]:
-    text = "no-verifier has invalid/lock violations ours does not (Medium and Large)"
-    cases, parts = [], []
-    for s, nv, ours in _pairs(grid, "no-verifier", "ours", MAIN_SCALES):
-        a, b = _viol(nv, "invalid", "lock_violations"), _viol(ours, "invalid", "lock_violations")
-        cases.append((s, a > b))
-        parts.append(f"{s}: invalid + lock {a:.1f} vs ours {b:.1f}")
-    return _claim("no-verifier-violates", text, _every(cases), "; ".join(parts) or "no Medium/Large cell with both "
-                  "no-verifier and ours")
+def _exact(cid: str, text: str, runs: Rows, broken: Callable[[dict[str, Any]], str]) -> dict[str, Any]:
+    """An "on every run" claim: contradicted by one broken or failed run."""
+    if not runs:
+        return _claim(cid, text, NOT_IN_GRID, "no run in this grid", [], [])
+    bad = []
+    for r in sorted(runs, key=lambda r: (row_cell(r), r["seed"], method_sort_key(r["method"]))):
+        why = "failed" if r.get("status") != "ok" else broken(r)
+        if why:
+            bad.append(f"{row_cell(r)} seed {r['seed']} {r['method']}: {why}")
+    numbers = f"{len(runs) - len(bad)} of {len(runs)} run(s) hold it" + ("; broken by " + "; ".join(bad) if bad else "")
+    return _claim(cid, text, CONTRADICTED if bad else REPRODUCED, numbers, [], [])
 
 
-def noisy_stopped(grid: Grid) -> dict[str, str]:
-    text = ("noisy-agent commits none of its wrong proposals and noisy-agent-unverified does (judged by their "
-            "invalid/lock events)")
-    noisy = [r for ms in grid.values() for r in ms.get("noisy-agent", [])]
-    pairs = _pairs(grid, "noisy-agent-unverified", "noisy-agent")
-    if not noisy or not pairs:
-        return _claim("noisy-stopped", text, NOT_IN_GRID, "noisy-agent and noisy-agent-unverified never share a cell")
-    dirty = [f"{row_cell(r)} seed {r['seed']}" for r in noisy
-             if any(_count(r, k) > 0 for k in ("invalid_knowable", "lock_violations", "duplicates"))]
-    cases = [(s, _viol(u, "invalid", "lock_violations") > _viol(n, "invalid", "lock_violations"))
-             for s, u, n in pairs]
-    parts = [f"{s}: unverified invalid + lock {_viol(u, 'invalid', 'lock_violations'):.1f} vs verified "
-             f"{_viol(n, 'invalid', 'lock_violations'):.1f}" for s, u, n in pairs]
-    parts.append(f"noisy-agent runs with knowable invalid/lock/duplicate: {', '.join(dirty) or 'none'} "
-                 f"(of {_runs(noisy)})")
-    verdict = REPRODUCED if not dirty and all(ok for _, ok in cases) else NOT_REPRODUCED
-    return _claim("noisy-stopped", text, verdict, "; ".join(parts))
+def _claim(cid: str, text: str, verdict: str, numbers: str, comps: Sequence[Comparison], missing: Sequence[str]
+           ) -> dict[str, Any]:
+    return {"id": cid, "claim": text, "verdict": verdict, "numbers": numbers, "missing": list(missing),
+            "comparisons": [c.as_dict() for c in comps]}
 
 
-def risk_matters(grid: Grid) -> dict[str, str]:
-    text = "the risk term matters: ours is better than no-risk-cost (Medium and Large)"
-    cases, parts = [], []
-    for s, nr, ours in _pairs(grid, "no-risk-cost", "ours", MAIN_SCALES):
-        ds = _m(ours, "safe_completion") - _m(nr, "safe_completion")
-        dv = _m(ours, "viol_per_100") - _m(nr, "viol_per_100")
-        cases.append((s, ds > 1e-9 or (abs(ds) <= 1e-9 and dv < -1e-9)))
-        parts.append(f"{s}: safe completion ours - no-risk-cost {ds:+.3f}, viol./100 {dv:+.2f}")
-    return _claim("risk-matters", text, _every(cases), "; ".join(parts) or "no Medium/Large cell with both "
-                  "no-risk-cost and ours")
+def _decided(cid: str, text: str, grid: Grid, specs: Sequence[Spec], scales: Sequence[str] | None,
+             extra: Sequence[dict[str, Any]] = ()) -> dict[str, Any]:
+    comps, missing = _paired(grid, specs, scales)
+    verdicts = [c.verdict for c in comps] + [e["verdict"] for e in extra if e["verdict"] != NOT_IN_GRID]
+    if not comps:
+        return _claim(cid, text, NOT_IN_GRID, "no cell holds the methods it compares", [], [])
+    numbers = "; ".join([c.text() for c in comps] + [e["numbers"] for e in extra])
+    return _claim(cid, text, combine(verdicts), numbers, comps, missing)
 
 
-CLAIMS: tuple[Callable[[Grid], dict[str, str]], ...] = (
-    ours_clean, static_graph_stalls, flat_bb_conflicts, only_global_disrupts, no_repair_abandons, ours_safest,
-    no_verifier_violates, noisy_stopped, risk_matters,
-)
+def _clean(r: dict[str, Any], keys: Sequence[str] = CLEAN_KEYS) -> str:
+    return ", ".join(f"{k} {count(r, k):g}" for k in keys if count(r, k) > 0)
 
 
-def claims(rows: Rows) -> list[dict[str, str]]:
-    """Every claim checked over the ok rows: {id, claim, verdict, numbers}, in the paper's order."""
-    grid = cells(rows)
-    return [check(grid) for check in CLAIMS]
+def _claims(rows: Rows) -> list[dict[str, Any]]:
+    grid = all_cells(rows)
+
+    def runs(m: str) -> Rows:
+        return [r for ms in grid.values() for r in ms.get(m, [])]
+
+    others = [r for ms in grid.values() for m, rs in ms.items() if m != "global-repair" for r in rs]
+    sg = "safe_completion"
+    return [
+        _exact("ours-clean", "ours has zero knowable invalid, lock, duplicate, abandoned and disruption events on "
+               "every run", runs("ours"), _clean),
+        _decided("static-graph-stalls", "static graph stalls: its safe completion is at most half of ours",
+                 grid, [("ours", "static-graph", (sg,), 0.5)], None),
+        _decided("flat-bb-conflicts", "flat-BB shows duplicates and lock conflicts ours does not (Medium and "
+                 "Large)", grid, [("flat-bb", "ours", ("duplicates",), 1.0),
+                                  ("flat-bb", "ours", ("lock_violations",), 1.0)], MAIN_SCALES),
+        _decided("only-global-disrupts", "global repair is the only variant with disruption events", grid,
+                 [("global-repair", "ours", ("disruption_events",), 1.0)], None,
+                 [_exact("", "", [r for r in others if r.get("status") == "ok"],
+                         lambda r: _clean(r, ("disruption_events",)))] if others else []),
+        _decided("no-repair-abandons", "without structural repair work is abandoned where ours abandons none "
+                 "(Medium and Large)", grid, [("no-structural-repair", "ours", ("abandoned",), 1.0)], MAIN_SCALES),
+        _decided("ours-safest", "ours' safe completion is above every baseline's on Medium and Large (per "
+                 "scenario and hazard mode)", grid, [("ours", b, (sg,), 1.0) for b in BASELINES], MAIN_SCALES),
+        _decided("no-verifier-violates", "no-verifier has invalid/lock violations ours does not (Medium and Large)",
+                 grid, [("no-verifier", "ours", ("invalid", "lock_violations"), 1.0)], MAIN_SCALES),
+        _decided("noisy-stopped", "noisy-agent commits none of its wrong proposals and noisy-agent-unverified does "
+                 "(judged by their invalid/lock events)", grid,
+                 [("noisy-agent-unverified", "noisy-agent", ("invalid", "lock_violations"), 1.0)], None,
+                 [_exact("", "", runs("noisy-agent"),
+                         lambda r: _clean(r, ("invalid_knowable", "lock_violations", "duplicates")))]),
+        _decided("risk-matters", "the risk term matters: ours' safe completion is above no-risk-cost's (Medium "
+                 "and Large)", grid, [("ours", "no-risk-cost", (sg,), 1.0)], MAIN_SCALES),
+    ]
+
+
+def claims(rows: Rows) -> list[dict[str, Any]]:
+    """Every claim decided over the rows: {id, claim, verdict, numbers, missing, comparisons}, in the paper's
+    order."""
+    return _claims(rows)
 
 
 def claims_markdown(rows: Rows) -> list[str]:
-    """The claims as a Markdown list with a one-line tally."""
+    """The claims as a Markdown list, each comparison on its own line, with a one-line tally."""
     found = claims(rows)
-    tally = {v: sum(c["verdict"] == v for c in found) for v in (REPRODUCED, NOT_REPRODUCED, NOT_IN_GRID)}
+    tally = {v: sum(c["verdict"] == v for c in found) for v in VERDICTS}
     lines = ["### The paper's claims, one by one", "",
-             f"{tally[REPRODUCED]} reproduced, {tally[NOT_REPRODUCED]} not reproduced, {tally[NOT_IN_GRID]} not in "
-             "this grid (how each is decided: forestboard/evaluation/claims.py).", ""]
-    lines += [f"- **{c['verdict']}** — {c['claim']}: {c['numbers']}" for c in found]
+             ", ".join(f"{n} {v}" for v, n in tally.items()) + ". Each comparison is the per-seed difference "
+             "(the claimed direction positive), its mean and 95% paired-bootstrap interval, the verdict, and the "
+             "paper's difference of means with ours / paper (how each is decided: forestboard/evaluation/claims.py "
+             "and paired.py).", ""]
+    for c in found:
+        lines.append(f"- **{c['verdict']}** — {c['claim']}" + (
+            f" (**{display(' and '.join(c['missing']))} missing**)" if c["missing"] else ""))
+        for part in c["numbers"].split("; "):
+            lines.append(f"  - {part}")
     return lines

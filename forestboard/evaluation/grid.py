@@ -172,32 +172,36 @@ BOTH_MODES: tuple[str, ...] = ("declared", "sensed")
 
 
 def _paper_blocks(known: set[str]) -> list[Block]:
-    """The paper preset: 551 jobs with the 13 registered methods, about 2,770 s of job time at the per-run costs
-    of ours (factory 0.9 s, medium 4.5 s, large 22 s; small ~1.5 s, xl ~60 s), i.e. ~23 min on 2 workers; several
-    baselines cost 2-5 times as much as ours on Medium (Greedy ~25 s), which brings it to about 45-60 min:
-    - Table 3: factory x every method x 5 seeds (65 jobs);
-    - Table 4 in both hazard modes: Medium x PAPER_BASELINES x 10 seeds and Large x PAPER_BASELINES x 5 seeds,
-      each declared and sensed (210 jobs);
-    - Table 5: the Medium ablations x 10 seeds, declared (40 jobs beyond Table 4's);
-    - Table 6 / task scale: ours on Small, Medium and Large x 10 seeds and XL seed 42 (16 jobs beyond the above);
-    - the stress sweep (Fig. 3(c-d)): factory x PAPER_BASELINES x stress 0, 0.25, 0.5, 0.75, 1 x 5 seeds, declared
-      (140 jobs beyond Table 3's), and ours and greedy over the same sweep in sensed mode (50 jobs);
-    - what the verifier stops: noisy-agent and noisy-agent-unverified on Medium x 10 seeds and Large x 5 seeds
-      (30 jobs).
-    A grid stopped early keeps every method of a cell at about the same seed count (see order_jobs)."""
-    s5, s10 = range(42, 47), range(42, 52)
+    """The paper preset, the paper's 30 seeds (42-71) on Medium and Large, 5 on the factory as its Table 3:
+    - Table 3: factory x every method x 5 seeds;
+    - Table 4 in both hazard modes: Medium and Large x PAPER_BASELINES x 30 seeds, declared and sensed;
+    - Table 5: the ablations on Medium and on Large x 30 seeds, declared;
+    - Table 6 / task scale: ours on Small x 30 seeds and XL seed 42 (Medium and Large are above);
+    - the stress sweep (Fig. 3(c-d)): factory x PAPER_BASELINES x stress 0, 0.25, 0.5, 0.75, 1 x 5 seeds, declared,
+      and ours and greedy over the same sweep in sensed mode;
+    - what the verifier stops: noisy-agent and noisy-agent-unverified on Medium and Large x 30 seeds;
+    - how coarse the coarse gate is: each baseline under the gate settings instant and none (forestboard.app.methods)
+      on Medium and Large x 30 seeds, declared.
+    1,966 jobs; at the per-run costs measured on a 2-core machine (mean job wall-clock: Medium 8.7 s, Large 39.5 s,
+    factory 1.5 s) about 11 hours of job time, some 6 hours on 2 workers: a grid for a cluster (`bench --scheduler`,
+    its wall-clock divides by the worker count). A grid stopped early
+    keeps every method of a cell at about the same seed count (see order_jobs)."""
+    from forestboard.app.methods import BASELINES, GATE_SETTINGS, gate_variant
+
+    s5, s30 = range(42, 47), range(42, 72)
     declared = ("declared",)
+    variants = [gate_variant(b, g) for b in BASELINES if b in known for g in GATE_SETTINGS[1:]]
+    known.update(variants)
     return [
-        (("factory",), sorted(known, key=method_sort_key), s5, (0.0,), declared),
-        (("medium",), PAPER_BASELINES, s10, (0.0,), BOTH_MODES),
-        (("large",), PAPER_BASELINES, s5, (0.0,), BOTH_MODES),
-        (("medium",), ABLATION_SET, s10, (0.0,), declared),
-        (("small", "medium", "large"), ("ours",), s10, (0.0,), declared),
+        (("factory",), sorted(known - set(variants), key=method_sort_key), s5, (0.0,), declared),
+        (("medium", "large"), PAPER_BASELINES, s30, (0.0,), BOTH_MODES),
+        (("medium", "large"), ABLATION_SET, s30, (0.0,), declared),
+        (("small",), ("ours",), s30, (0.0,), declared),
         (("xl",), ("ours",), (42,), (0.0,), declared),
         (("factory",), PAPER_BASELINES, s5, STRESS_LEVELS, declared),
         (("factory",), ("ours", "greedy"), s5, STRESS_LEVELS, ("sensed",)),
-        (("medium",), NOISY_METHODS, s10, (0.0,), declared),
-        (("large",), NOISY_METHODS, s5, (0.0,), declared),
+        (("medium", "large"), NOISY_METHODS, s30, (0.0,), declared),
+        (("medium", "large"), variants, s30, (0.0,), declared),
     ]
 
 

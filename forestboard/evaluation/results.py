@@ -1,6 +1,8 @@
 """The results page (`forestboard bench --results FILE`): the grid's tables and plots, the command and the machine,
 and the measured numbers printed beside the paper's (forestboard.evaluation.paper_numbers), cell by cell, after the paper's
-claims checked one by one over the grid (forestboard.evaluation.claims: reproduced, not reproduced, not in this grid).
+claims decided one by one over the grid by paired statistics (forestboard.evaluation.claims: reproduced, not
+distinguishable, contradicted, not in this grid), and the baselines under each gate setting
+(forestboard.evaluation.gate_table).
 
 The page is regenerated as a whole except for the text between the NOTES markers, which is written by a person
 after reading the numbers and is carried over from the existing FILE."""
@@ -16,6 +18,7 @@ from typing import Any
 
 from forestboard.evaluation import paper_numbers as paper
 from forestboard.evaluation.claims import claims_markdown
+from forestboard.evaluation.gate_table import gate_table
 from forestboard.evaluation.grid import cells, display, mean, row_cell, std, values
 from forestboard.evaluation.noisy_table import noisy_table
 from forestboard.evaluation.tables import NOTES, median_iqr, pm, tables
@@ -68,7 +71,7 @@ def comparison(rows: list[dict[str, Any]]) -> list[str]:
     grid = cells(rows)
     parts: list[str] = [*claims_markdown(rows), "",
                         "Each cell below: measured mean ± std, then the paper's value (a paper dash — is an all-zero "
-                        "channel). What is reproduced is judged by the claims above, not cell by cell; times are "
+                        "channel). What is reproduced is decided by the claims above, not cell by cell; times are "
                         "another implementation on another machine.", ""]
     blocks = []
     fac = grid.get("factory", {})
@@ -177,5 +180,14 @@ def write_results_page(path: Path, rows: list[dict[str, Any]], pngs: Sequence[Pa
         parts += [link, ""]
     stops = noisy_table(cells(rows)) or ["The grid ran no noisy method.", ""]
     parts += ["## What the verifier stops (noisy agent)", "", *stops]
-    parts += ["## Against the paper", "", *comparison(rows), "## Reading the comparison", "", *notes, ""]
+    gates = gate_table(rows) or ["The grid ran no baseline under another gate setting (`bench --gate "
+                                 "interval,instant,none`)."]
+    parts += ["## Against the paper", "", *comparison(rows),
+              "## How coarse is the coarse gate", "",
+              "The baselines under each setting of their gate: `interval` (the registered baselines: declared "
+              "windows and locks judged over the proposal's whole predicted interval), `instant` (judged at the "
+              "proposal's tick only), `none` (the allocator's output committed unchecked), beside ours. *Share of "
+              "it* is ours' margin under that setting over the paper's margin (Table 4, ours' mean safe completion "
+              "minus the baseline's).", "", *gates, "",
+              "## Reading the comparison", "", *notes, ""]
     path.write_text("\n".join(parts))

@@ -89,6 +89,13 @@ def test_the_paper_preset_holds_both_modes_and_a_factory_stress_sweep() -> None:
             assert (x, m) in cells
     for m in bench.NOISY_METHODS:  # what the verifier stops, on Medium and Large
         assert ("medium", m) in cells and ("large", m) in cells
-    assert len(jobs) == 551  # the count written in forestboard.evaluation.grid._paper_blocks
+    seeds = {c: {j.seed for j in jobs if j.cell == c and j.method == "ours"} for c in ("medium", "large")}
+    assert seeds["medium"] == seeds["large"] == set(range(42, 72))  # the paper's 30 seeds on both scales
+    for m in bench.ABLATION_SET:  # the ablations on Large too
+        assert {j.seed for j in jobs if j.cell == "large" and j.method == m} == set(range(42, 72))
+    for c in ("medium", "large"):  # and the baselines under each gate setting
+        assert {j.method for j in jobs if j.cell == c and "-gate-" in j.method} == {
+            f"{b}-gate-{g}" for b in ("dart-dag", "lip-lp", "greedy", "random") for g in ("instant", "none")}
+    assert len(jobs) == 1966  # the count written in forestboard.evaluation.grid._paper_blocks
     quick, _ = bench.preset_grid("stress-quick", list(METHODS))
     assert len(quick) == 60 and {j.scenario for j in quick} == {"factory"}
