@@ -23,11 +23,13 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "bench",
         help="run an evaluation grid and write the paper's tables and plots",
         description=(
-            "Run every (scenario, method, seed) of the grid as one mission with in-process peers, each in a worker "
-            "process with its own ledger under OUT/ledgers/, audit it, and write OUT/runs.csv, OUT/runs.json, "
-            "OUT/tables.md (the paper's Tables 3-6 for the cells present) and OUT/*.png. A job whose ledger and row "
-            "already exist in OUT is not run again, so re-running the same command resumes an interrupted grid. "
-            "A job that fails is recorded as a failed row with its error; the others go on."
+            "Run every (scenario, method, seed) of the grid as one mission with in-process peers, each a task on a "
+            "Dask cluster (an embedded LocalCluster of --jobs workers, or --scheduler ADDRESS) with its own ledger, "
+            "audit it, and write OUT/ledgers/, OUT/runs.csv, OUT/runs.json, OUT/tables.md (the paper's Tables 3-6 "
+            "for the cells present) and OUT/*.png. Each job's ledger and row land in OUT as it finishes; a job "
+            "whose ledger and row already exist in OUT is not run again, so re-running the same command resumes "
+            "an interrupted grid. A job that fails is retried --retries times and then recorded as a failed row "
+            "with its error; a worker that dies has its job rescheduled; the others go on."
         ),
     )
     b.add_argument("--scenarios", metavar="LIST", help="comma-separated scenarios (default factory)")

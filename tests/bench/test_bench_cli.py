@@ -90,6 +90,11 @@ def test_one_worker_runs_a_job_the_grid_lacks(grid: Path, tmp_path: Path) -> Non
     (["--seeds", "-3"], "'-3' is not a seed"),
     (["--jobs", "0"], "--jobs must be at least 1"),
     (["--preset", "nope"], "unknown preset 'nope'"),
+    (["--scheduler", "nowhere"], "neither an address like tcp://host:8786 nor a scheduler file"),
+    (["--gate", "loose"], "unknown setting 'loose'"),
+    (["--methods", "ours-gate-none"], "unknown method 'ours-gate-none'"),
+    (["--timeout", "0"], "--timeout must be a positive number"),
+    (["--retries", "-1"], "--retries must be 0 or more"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv: list[str], needle: str, tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
