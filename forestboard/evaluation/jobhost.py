@@ -8,7 +8,9 @@ Why a child and not the worker itself:
   daemonic process may not start `multiprocessing` children ("daemonic processes are not allowed to have
   children"). `subprocess` is not bound by that rule, and the job host itself is an ordinary process, so whatever
   a job starts — robot peer processes (forestboard.app.launch starts them with subprocess.Popen), a process pool —
-  works on any worker, with no change to the worker's configuration;
+  works on any worker, with no change to the worker's configuration (a mission with robot peer processes run
+  directly in a daemonic worker works too and gives the in-process head; a multiprocessing child there is refused:
+  tests/bench/test_bench_dask.py);
 - a worker killed mid-job takes its job host with it: the host watches its parent and exits when the parent is
   gone, so no orphan keeps writing a ledger the rescheduled job writes again.
 

@@ -196,3 +196,46 @@ def test_a_failing_job_is_retried_a_bounded_number_of_times_then_recorded(tmp_pa
         assert good["status"] == "ok" and bad["status"] == "failed"
         assert "nowhere" in bad["error"] and f"failed {retries + 1} times" in bad["error"]
         assert bad["attempts"] == retries + 1
+
+
+DAEMON_SCRIPT = '''
+import logging, multiprocessing, subprocess, sys
+from distributed import Client, LocalCluster
+
+def daemonic():
+    return multiprocessing.current_process().daemon
+
+def mp_child():
+    p = multiprocessing.get_context("spawn").Process(target=print, args=("x",))
+    try:
+        p.start()
+        p.join()
+        return "started"
+    except AssertionError as err:
+        return str(err)
+
+def sp_child():
+    return subprocess.run([sys.executable, "-c", "pass"]).returncode
+
+def mission(path):
+    from forestboard.app.session import run_mission
+    return run_mission("factory", 42, "ours", peers="processes", ledger=path).head_hash
+
+if __name__ == "__main__":
+    with LocalCluster(n_workers=1, threads_per_worker=1, host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                      silence_logs=logging.ERROR) as c, Client(c) as cl:
+        print([cl.submit(f, pure=False).result() for f in (daemonic, mp_child, sp_child)])
+        print(cl.submit(mission, sys.argv[1], pure=False).result())
+'''
+
+
+@pytest.mark.timeout(400)
+def test_robot_processes_run_inside_a_daemonic_worker(reference: dict[str, str], tmp_path: Path) -> None:
+    """Dask's workers are daemonic and may not start multiprocessing children; subprocess children are another
+    matter, and robot peer processes are those: a processes mission inside a worker gives the in-process head."""
+    done = subprocess.run([sys.executable, "-c", DAEMON_SCRIPT, str(tmp_path / "m.mcap")], capture_output=True,
+                          text=True, timeout=380)
+    assert done.returncode == 0, done.stderr[-2000:]
+    flags, head = done.stdout.strip().splitlines()[-2:]
+    assert flags == "[True, 'daemonic processes are not allowed to have children', 0]"
+    assert head == reference["factory-42-ours"]
