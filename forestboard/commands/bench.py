@@ -174,6 +174,8 @@ def _bench(args: argparse.Namespace) -> int:
         if results.parent and not results.parent.exists():
             raise UserError(f"--results {results}: folder {results.parent} does not exist")
     workers = args.jobs or os.cpu_count() or 1
+    if args.scheduler:
+        workers = 0  # the external cluster's (the results page says so)
     t0 = time.monotonic()
     if args.no_run:
         rows, not_run = done_rows(jobs, out)
@@ -183,7 +185,7 @@ def _bench(args: argparse.Namespace) -> int:
             print(f"bench: --no-run: {len(not_run)} of {len(jobs)} jobs of the grid are not done and left out",
                   file=sys.stderr)
     else:
-        rows, not_run = run_grid(jobs, out, workers, quiet=args.quiet, scheduler=args.scheduler,
+        rows, not_run = run_grid(jobs, out, max(workers, 1), quiet=args.quiet, scheduler=args.scheduler,
                                  retries=args.retries, timeout=args.timeout), []
     pngs = write_outputs(rows, out)
     if args.results:

@@ -122,12 +122,13 @@ def run_on_cluster(todo: list[grid.Job], out: Path, scheduler: str | None, worke
                    for j in todo}
         try:
             for fut in as_completed(list(futures)):
-                j = futures[fut]
+                j = futures.pop(fut)
                 try:
                     row = store(out, j, fut.result())
                 except Exception as err:  # noqa: BLE001 - a failed job is a row, never a lost grid
                     n = attempts(client, fut.key)
                     row = failed_row(out, j, _error_of(err, n), n)
+                fut.release()  # its ledger bytes leave the worker's memory once written here
                 rows[j] = row
                 report(row, len(rows))
         except KeyboardInterrupt:

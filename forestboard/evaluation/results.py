@@ -144,7 +144,8 @@ def _grid_facts(rows: list[dict[str, Any]], workers: int, wall_s: float) -> list
     by_scn: dict[str, list[float]] = {}
     for r in ok:
         by_scn.setdefault(r["scenario"], []).append(float(r.get("wall_s", 0.0)))
-    lines = [f"- {len(rows)} runs ({len(ok)} ok, {len(failed)} failed), {workers} worker process(es); this "
+    where = f"{workers} worker process(es)" if workers else "an external Dask cluster"
+    lines = [f"- {len(rows)} runs ({len(ok)} ok, {len(failed)} failed), {where}; this "
              f"invocation took {wall_s / 60:.1f} min (a resumed invocation counts only the jobs it ran)"]
     for s, xs in by_scn.items():
         lines.append(f"- {display(s)}: {len(xs)} runs, {sum(xs) / 60:.1f} min of job wall-clock "
