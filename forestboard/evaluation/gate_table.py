@@ -11,7 +11,7 @@ from typing import Any
 from forestboard.app.methods import BASELINES, GATE_SETTINGS, gate_variant
 from forestboard.evaluation import paper_numbers as paper
 from forestboard.evaluation.grid import display, scenario_sort_key, row_cell
-from forestboard.evaluation.paired import compare
+from forestboard.evaluation.paired import MIN_PAIRS, compare
 from forestboard.evaluation.tables import pm
 
 Rows = list[dict[str, Any]]
@@ -55,7 +55,8 @@ def gate_table(rows: Rows) -> list[str]:
                     continue
                 c = compare(cell, name, ours, ms[name], lambda r: float(r.get("safe_completion") or 0.0), None)
                 margin = _paper_margin(cell, b)
-                diff = "—" if c.mean is None else f"{c.mean:+.3f} [{c.lo:+.3f}, {c.hi:+.3f}]"
+                diff = "—" if c.mean is None else (f"{c.mean:+.3f} [{c.lo:+.3f}, {c.hi:+.3f}]" if c.n >= MIN_PAIRS
+                                                   else f"{c.mean:+.3f} ({c.n} seed(s): no interval)")
                 share = "—" if margin is None or c.mean is None else f"{c.mean / margin:.0%}"
                 lines.append(f"| {display(cell)} | {display(b)} | {g} | {len(_ok(ms[name]))} "
                              f"| {pm(_values(ms[name], 'safe_completion'), 3)} | {pm(_values(ms[name], 'invalid'), 1)} "
