@@ -112,12 +112,14 @@ def _stop(procs: list[subprocess.Popen[bytes]]) -> None:
 
 
 def _one_kill_run(args: argparse.Namespace, root: Path, kill: bool) -> tuple[float, dict[str, str]]:
+    root.mkdir(parents=True)
     file, procs = _cluster(root)
     out = root / "out"
     try:
         t = time.monotonic()
+        log = (root / "bench.log").open("w")
         proc = subprocess.Popen([sys.executable, "-m", "forestboard", "bench", *_grid(args), "--scheduler", str(file),
-                                 "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                                 "--out", str(out)], stdout=subprocess.DEVNULL, stderr=log)
         lo, hi = (int(x) for x in args.seeds.split("-"))
         total = len(args.methods.split(",")) * (hi - lo + 1)
         while kill and proc.poll() is None:
@@ -126,6 +128,9 @@ def _one_kill_run(args: argparse.Namespace, root: Path, kill: bool) -> tuple[flo
                 break
             time.sleep(0.05)
         proc.wait()
+        log.close()
+        if proc.returncode != 0:
+            raise SystemExit(f"bench failed: {(root / 'bench.log').read_text()[-500:]}")
         return time.monotonic() - t, _heads(out)
     finally:
         _stop(procs)
