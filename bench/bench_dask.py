@@ -108,7 +108,11 @@ def _stop(procs: list[subprocess.Popen[bytes]]) -> None:
         if p.poll() is None:
             p.terminate()
     for p in procs:
-        p.wait(timeout=30)
+        try:
+            p.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(timeout=30)
 
 
 def _one_kill_run(args: argparse.Namespace, root: Path, kill: bool) -> tuple[float, dict[str, str]]:
