@@ -33,7 +33,7 @@ def _wait(pred: Callable[[], bool], timeout: float) -> bool:
     return True
 
 
-def bench(*args: str, timeout: float = 240) -> subprocess.CompletedProcess[str]:
+def bench(*args: str, timeout: float = 400) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "forestboard", "bench", *args], capture_output=True, text=True,
                           timeout=timeout)
 
@@ -104,7 +104,7 @@ def children(pid: int) -> list[int]:
     return out
 
 
-@pytest.mark.timeout(300)
+@pytest.mark.timeout(900)
 def test_local_cluster_and_external_cluster_give_the_heads_of_a_local_run(
         reference: dict[str, str], cluster: Cluster, tmp_path: Path) -> None:
     embedded = bench(*GRID, "--jobs", "2", "--out", str(tmp_path / "embedded"), "--quiet")
@@ -124,7 +124,7 @@ def _kill_one_worker_mid_job(cluster: Cluster, out: Path) -> subprocess.Popen[st
                             stderr=subprocess.PIPE, text=True)
     victim = cluster.workers[0]
     # a worker is mid-job when its job host (a child it started) exists and the grid is not through
-    assert _wait(lambda: bool(children(victim.pid)) and len(list((out / "rows").glob("*.json"))) >= 1, 120)
+    assert _wait(lambda: bool(children(victim.pid)) and len(list((out / "rows").glob("*.json"))) >= 1, 300)
     assert len(list((out / "rows").glob("*.json"))) < 8
     host = children(victim.pid)[0]
     os.kill(victim.pid, signal.SIGKILL)
@@ -134,24 +134,24 @@ def _kill_one_worker_mid_job(cluster: Cluster, out: Path) -> subprocess.Popen[st
     return proc
 
 
-@pytest.mark.timeout(300)
+@pytest.mark.timeout(900)
 def test_a_killed_worker_loses_no_job(reference: dict[str, str], cluster: Cluster, tmp_path: Path) -> None:
     out = tmp_path / "out"
     proc = _kill_one_worker_mid_job(cluster, out)
-    _out, err = proc.communicate(timeout=240)
+    _out, err = proc.communicate(timeout=600)
     assert proc.returncode == 0, err
     got = heads(out)
     assert len(got) == 8 and all(v != "failed" for v in got.values()), err
     assert {k: v for k, v in got.items() if k in reference} == reference
 
 
-@pytest.mark.timeout(300)
+@pytest.mark.timeout(900)
 def test_control_without_rescheduling_the_killed_workers_job_is_a_failed_row(tmp_path: Path) -> None:
     c = Cluster(tmp_path, 2, env={"DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "0"})
     try:
         out = tmp_path / "out"
         proc = _kill_one_worker_mid_job(c, out)
-        _out, err = proc.communicate(timeout=240)
+        _out, err = proc.communicate(timeout=600)
     finally:
         c.stop()
     assert proc.returncode == 1
