@@ -74,6 +74,9 @@ class MissionDeclared(Event, tag="mission-declared", kw_only=True):
     # How the site's hazard schedule reaches the mission: UNSET ("declared", the schedule is in `constraints`) or
     # "sensed" (no site notices are declared; the hazards are known only once a robot reports one).
     hazards: str | msgspec.UnsetType = msgspec.UNSET
+    # The robot count a sized scenario (the warehouse) was generated for; UNSET for a scenario of fixed size, so
+    # their declarations keep their bytes. An auditor regenerates the truth with it (`robot_count_of`).
+    robot_count: int | msgspec.UnsetType = msgspec.UNSET
 
 
 HAZARD_MODES: tuple[str, ...] = ("declared", "sensed")
@@ -82,6 +85,11 @@ HAZARD_MODES: tuple[str, ...] = ("declared", "sensed")
 def stress_of(decl: MissionDeclared) -> float:
     """The declared stress level (0 when the declaration carries none)."""
     return float(decl.stress) if isinstance(decl.stress, int | float) else 0.0
+
+
+def robot_count_of(decl: MissionDeclared) -> int | None:
+    """The declared robot count of a sized scenario (None for a scenario of fixed size)."""
+    return decl.robot_count if isinstance(decl.robot_count, int) else None
 
 
 def hazards_of(decl: MissionDeclared) -> str:

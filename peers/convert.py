@@ -29,7 +29,7 @@ from governor.model import (
     grid_from_array,
 )
 from governor.proposals import PredEdge
-from sim2d import Grounding, Scenario, Task, known_blocked
+from sim2d import SIZED, Grounding, Scenario, Task, known_blocked
 from sim2d.scenario import rect_mask
 from sim2d.terrain import sensor_noise
 
@@ -83,7 +83,7 @@ def declare(scn: Scenario, method: str, *, beta: float = 1.0, gamma: float = 1.0
     """The mission declaration of a scenario: initial forest, team, resources, prior belief, known obstacles, the
     robots' terrain sensor noise (sim2d.terrain.sensor_noise), the proposal sources (participant ids, none a robot's) that answer every lockstep epoch, and the blackboard mode
     it is folded with (FLAT is declared, GOVERNED left unset). The scenario's stress level is declared with it
-    (the field is left unset at stress 0). With `hazards="declared"` the site's hazard schedule is declared
+    (the field is left unset at stress 0), and so is the robot count of a sized scenario (unset for the others). With `hazards="declared"` the site's hazard schedule is declared
     (`site_notices`); with "sensed" it is not, and the mission learns of a hazard only when a robot reports it.
     ValueError for a source id that is not a valid participant id or names a robot, or an unknown hazard mode."""
     if hazards not in HAZARD_MODES:
@@ -123,7 +123,8 @@ def declare(scn: Scenario, method: str, *, beta: float = 1.0, gamma: float = 1.0
                            sources=tuple(sorted(set(sources))) or msgspec.UNSET,
                            blackboard=BlackboardMode.FLAT if blackboard is BlackboardMode.FLAT else msgspec.UNSET,
                            stress=float(scn.stress) if scn.stress else msgspec.UNSET,
-                           hazards=msgspec.UNSET if hazards == "declared" else hazards)
+                           hazards=msgspec.UNSET if hazards == "declared" else hazards,
+                           robot_count=len(scn.robots) if scn.name in SIZED else msgspec.UNSET)
 
 
 def site_notices(scn: Scenario) -> tuple[Constraint, ...]:

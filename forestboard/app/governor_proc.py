@@ -23,7 +23,8 @@ from forestboard.app.mission import method_or_error, scenario_or_error
 from forestboard.app.progress import progress_printer
 from forestboard.errors import UserError
 from governor import keyspace
-from governor.events import MissionDeclared, decode_event, hazards_of, stress_of
+from governor.events import MissionDeclared, decode_event, hazards_of, robot_count_of, stress_of
+from sim2d import NAMES, robot_count
 from governor.model import RobotStatus
 from governor.service.journal import Journal, ledger_schema
 from governor.service.service import GovernorService
@@ -53,6 +54,7 @@ class GovernorOptions:
     resume: bool = False
     stress: float = 0.0
     hazards: str = "declared"
+    robots: int | None = None  # the robot count of a sized scenario (None: its default)
     mode: str = "lockstep"
     join_timeout: float = 120.0
     grace: float = 2.0
@@ -77,7 +79,7 @@ def run_governor(args: GovernorOptions) -> int:
     # again at once, and its waiting robots reconnect while it rebuilds; they ask for the range until it serves.
     bus, signer = _governor_bus(args)
     try:
-        scn = scenario_or_error(args.scenario, args.seed, args.stress)
+        scn = scenario_or_error(args.scenario, args.seed, args.stress, args.robots)
         meth = method_or_error(args.method)
         journal, store = _open_journal(args, path, scn, meth)
     except BaseException:
@@ -170,13 +172,17 @@ def _open_journal(args: GovernorOptions, path: Path, scn: Scenario, meth: Method
 
 
 def _same_declaration(store: MCAPStore, path: Path, args: GovernorOptions) -> None:
-    """A resumed ledger was declared at the --stress and --hazards given (UserError otherwise)."""
+    """A resumed ledger was declared at the --stress, --hazards and robot count given (UserError otherwise)."""
     first = next(iter(store.read(0, 1)), None)
     decl = decode_event(first.payload) if first is not None else None
     if isinstance(decl, MissionDeclared) and (stress_of(decl), hazards_of(decl)) != (args.stress, args.hazards):
         store.close()
         raise UserError(f"{path}: the ledger was declared at stress {stress_of(decl):g} with {hazards_of(decl)} "
                         f"hazards, not stress {args.stress:g} with {args.hazards} hazards")
+    want = robot_count(args.scenario, args.robots) if args.scenario in NAMES else None
+    if isinstance(decl, MissionDeclared) and robot_count_of(decl) != want:
+        store.close()
+        raise UserError(f"{path}: the ledger was declared with {robot_count_of(decl)} robots, not {want}")
 
 
 def _open_to_resume(path: Path) -> MCAPStore | None:

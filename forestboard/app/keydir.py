@@ -43,11 +43,12 @@ LISTENERS = ("router", "governor")  # the participants that may listen: their ce
 _OURS = ("*.pem", "*.key", "*.json5", "governor-signing.key", "governor-signing.pub", "manifest.json")
 
 
-def participants(scenario: str, seed: int, sources: list[str]) -> dict[str, str]:
-    """{participant id: role} of a mission: router, governor, each robot, each declared source."""
+def participants(scenario: str, seed: int, sources: list[str], robots: int | None = None) -> dict[str, str]:
+    """{participant id: role} of a mission: router, governor, each robot (of a sized scenario at `robots`), each
+    declared source."""
     if seed < 0:
         raise UserError(f"--seed must be a non-negative integer, not {seed}")
-    scn = scenario_or_error(scenario, seed)
+    scn = scenario_or_error(scenario, seed, robots=robots)
     out = {"router": "router", "governor": "governor"}
     for r in sorted(x.id for x in scn.robots):
         out[r] = "robot"
@@ -61,12 +62,12 @@ def participants(scenario: str, seed: int, sources: list[str]) -> dict[str, str]
 
 
 def mission_manifest(scenario: str, seed: int, method: str | None, sources: Sequence[str],
-                     hosts: Sequence[str] | None, port: int) -> dict[str, Any]:
+                     hosts: Sequence[str] | None, port: int, robots: int | None = None) -> dict[str, Any]:
     """The manifest of a mission's key directory, every part checked (UserError): the method when named, the
     participants, the router's port; hosts default to localhost and 127.0.0.1."""
     if method is not None:
         method_or_error(method)
-    parts = participants(scenario, seed, list(sources))
+    parts = participants(scenario, seed, list(sources), robots)
     reached = tuple(hosts) if hosts else DEFAULT_HOSTS
     if not 0 < port < 65536:
         raise UserError(f"--port must be 1-65535, not {port}")

@@ -65,7 +65,7 @@ from peers.bus.acl import DEFAULT_HOSTS
 from peers.convert import declare, mission_id
 from replay.auditor.auditor import audit_ledger
 from replay.auditor.metrics import Metrics
-from sim2d import Scenario
+from sim2d import SIZED, Scenario
 
 
 @dataclass
@@ -87,11 +87,13 @@ class RunResult:
     proposal_time_s: float | None = None  # seconds generating proposals (see Launch.proposal_time); None: unknown
     stress: float = 0.0
     hazards: str = "declared"
+    robots: int | None = None  # the robot count of a sized scenario (None: a scenario of fixed size)
 
     def summary(self) -> dict[str, Any]:
         m = self.metrics
         return {
             "scenario": self.scenario, "seed": self.seed, "stress": self.stress, "hazards": self.hazards,
+            **({"robots": self.robots} if self.robots is not None else {}),
             "method": self.method, "peers": self.peers,
             "mode": self.mode, "ledger": self.ledger, "events": self.events, "version": self.version,
             "head_hash": self.head_hash, "state_digest": self.state_digest, "processes": self.processes,
@@ -145,11 +147,13 @@ def run_mission(
     on_live: Callable[[int], None] | None = None,
     stress: float = 0.0,
     hazards: str = "declared",
+    robots: int | None = None,
 ) -> RunResult:
     """Run one mission (with `agent` as a declared proposal source when given) and audit it. With `foxglove`
     (a port, 0 for a free one), the mission is streamed live to the Foxglove app; `on_live` is told the port.
-    `stress` in [0, 1] and `hazards` ("declared" or "sensed", see peers.convert.declare) are declared."""
-    scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent, stress, hazards)
+    `stress` in [0, 1], `hazards` ("declared" or "sensed", see peers.convert.declare) and the robot count of a
+    sized scenario (`robots`, None: its default) are declared."""
+    scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent, stress, hazards, robots)
     decl = _declaration(scn, meth, agent, hazards)
     cycle = meth.cycle(seed)
     store = MCAPStore.create(path, batch_schema=ledger_schema())
@@ -164,7 +168,7 @@ def run_mission(
         if peers == "inproc":
             bus, signer = launch.threads_over_memory(decl)
         else:
-            bus, signer = _zenoh_governor(launch, path, scenario, seed, method_name, secure, agent)
+            bus, signer = _zenoh_governor(launch, path, scn, method_name, secure, agent)
         launch.bus = bus
         service = GovernorService(bus, journal, cycle, mode=mode, on_progress=on_progress,
                                   answer_timeout=answer_timeout, signer=signer)
@@ -187,7 +191,8 @@ def run_mission(
     return RunResult(scenario=scenario, seed=seed, method=method_name, peers=peers, mode=mode, ledger=str(path),
                      events=head.count, version=final.version, head_hash=head.hash, state_digest=state_digest(final),
                      processes=launch.processes, metrics=metrics, stats=stats, security=launch.security,
-                     proposal_time_s=proposal_time, stress=float(scn.stress), hazards=hazards)
+                     proposal_time_s=proposal_time, stress=float(scn.stress), hazards=hazards,
+                     robots=len(scn.robots) if scn.name in SIZED else None)
 
 
 def _sidecar(path: Path, stats: dict[str, Any], peers: str, mode: str, launch: Launch,
@@ -223,12 +228,13 @@ def _feeding(live: Any, then: Callable[[Progress], None] | None) -> Callable[[Pr
 
 def _checked(scenario: str, seed: int, method_name: str, peers: str, mode: str,
              ledger: str | os.PathLike[str] | None, agent: AgentSpec | None,
-             stress: float = 0.0, hazards: str = "declared") -> tuple[Scenario, Method, Path]:
+             stress: float = 0.0, hazards: str = "declared", robots: int | None = None
+             ) -> tuple[Scenario, Method, Path]:
     """The scenario, the method and the ledger path of a run, every argument checked (UserError) before any
     file is made."""
     if hazards not in HAZARD_MODES:
         raise UserError(f"--hazards must be one of {', '.join(HAZARD_MODES)}, not {hazards!r}")
-    scn = scenario_or_error(scenario, seed, stress)
+    scn = scenario_or_error(scenario, seed, stress, robots)
     meth = method_or_error(method_name)
     if peers not in ("inproc", "processes"):
         raise UserError(f"--peers must be inproc or processes, not {peers!r}")
@@ -255,7 +261,7 @@ def keys_dir_for(ledger: Path) -> Path:
     return ledger.with_suffix(".keys")
 
 
-def _zenoh_governor(launch: Launch, path: Path, scenario: str, seed: int, method_name: str, secure: bool,
+def _zenoh_governor(launch: Launch, path: Path, scn: Scenario, method_name: str, secure: bool,
                     agent: AgentSpec | None = None) -> tuple[Any, Any]:
     """The governor's listening bus and its signer (or None); tells `launch` the robot processes' bus arguments,
     the run's key directory (whose private keys `launch.close` removes) and what the run's security is."""
@@ -273,9 +279,11 @@ def _zenoh_governor(launch: Launch, path: Path, scenario: str, seed: int, method
         raise UserError(f"{keys}: exists; a run makes its own keys (remove it or choose another --ledger)")
     endpoint = f"tls/127.0.0.1:{port}"
     launch.keys = keys
+    scenario, seed = scn.name, scn.seed
+    robots = len(scn.robots) if scn.name in SIZED else None
     write_keys(keys, {"version": MANIFEST_VERSION, "scenario": scenario, "seed": seed, "method": method_name,
                       "mission": mission_id(scenario, seed, method_name),
-                      "participants": participants(scenario, seed, sources), "sources": sources,
+                      "participants": participants(scenario, seed, sources, robots), "sources": sources,
                       "hosts": list(DEFAULT_HOSTS), "endpoint": endpoint})
     launch.child_args = ["--connect", endpoint]
     launch.security = f"mutual TLS, access control, signed ledger (public keys kept in {keys})"

@@ -1,5 +1,6 @@
 """The flags more than one command takes: the mission's stress and hazard mode (`run`, `governor`: both
-recorded in the mission declaration), the proposal-time file of a participant process (`peer`, `agent`), and
+recorded in the mission declaration), the robot count of a sized scenario (`--robots`: `run`, `scenario`, `keys`,
+`governor`, `bench`; recorded in the declaration too), the proposal-time file of a participant process (`peer`, `agent`), and
 the choice every networked participant (`router`, `governor`, `peer`, `agent`) must make explicitly: a key
 directory (mutual TLS, access control, seals) or `--insecure` (plain TCP). Giving neither is a refusal to start, so
 nothing runs unauthenticated by omission; `--insecure` says so on stderr each time."""
@@ -9,8 +10,11 @@ from __future__ import annotations
 import argparse
 import sys
 
+from forestboard.app.mission import robots_error
 from forestboard.errors import UserError
 from governor.events import HAZARD_MODES
+from sim2d import NAMES, ROBOTS_RANGE, SIZED, Sim2dError, robot_count
+from sim2d.generators.warehouse import DEFAULT_ROBOTS
 
 TIMING_HELP = ("when the mission ends, write {what} to FILE as JSON ({{\"participant\": ID, \"proposal_time_s\": "
                "S}}; wall-clock never enters the ledger, so `run` collects it this way; FILE's folder must exist)")
@@ -36,6 +40,33 @@ def mission_flags(args: argparse.Namespace) -> tuple[float, str]:
     if args.hazards not in HAZARD_MODES:
         raise UserError(f"--hazards must be one of {', '.join(HAZARD_MODES)}, not {args.hazards!r}")
     return stress, args.hazards
+
+
+def register_robots_flag(r: argparse.ArgumentParser) -> None:
+    """--robots N, shared by `run`, `scenario`, `keys`, `governor` and `bench`: the robot count of a sized
+    scenario (the warehouse); refused for a scenario of fixed size."""
+    lo, hi = ROBOTS_RANGE
+    r.add_argument("--robots", metavar="N", default=None,
+                   help=f"robot count of a sized scenario ({', '.join(SIZED)}: {lo} to {hi}, default "
+                        f"{DEFAULT_ROBOTS}); the other scenarios have a fixed fleet and refuse it")
+
+
+def robots_flag(args: argparse.Namespace, scenario: str) -> int | None:
+    """--robots checked for `scenario`: an integer in range for a sized scenario (None: its default), None for
+    a fixed-size one; UserError (one line) for a bad value or a count given to a scenario of fixed size."""
+    text = getattr(args, "robots", None)
+    if text is None:
+        return None
+    try:
+        n = int(text)
+    except ValueError:
+        raise UserError(f"--robots must be an integer, not {text!r}") from None
+    if scenario in NAMES:
+        try:
+            robot_count(scenario, n)
+        except Sim2dError:
+            raise UserError(robots_error(scenario, n)) from None
+    return n
 
 
 INSECURE_HELP = ("plain TCP: no TLS, no access control, no signatures; without --keys DIR or --insecure the "

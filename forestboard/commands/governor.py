@@ -6,7 +6,9 @@ from __future__ import annotations
 import argparse
 
 from forestboard.app.methods import METHODS
-from forestboard.commands.flags import INSECURE_HELP, mission_flags, register_mission_flags, security_choice
+from forestboard.commands.flags import (
+    INSECURE_HELP, mission_flags, register_mission_flags, register_robots_flag, robots_flag, security_choice,
+)
 from sim2d import NAMES
 
 
@@ -34,6 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     g.add_argument("--insecure", action="store_true", help=INSECURE_HELP)
     g.add_argument("--resume", action="store_true", help="continue an existing ledger")
     register_mission_flags(g)
+    register_robots_flag(g)
     g.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
                    help="lockstep: each epoch waits for every live robot and declared source (deterministic "
                         "ledger); realtime: takes what has arrived")
@@ -52,7 +55,8 @@ def _governor(args: argparse.Namespace) -> int:
 
     security_choice(args, "governor", "unsigned ledger")
     stress, hazards = mission_flags(args)
-    return run_governor(GovernorOptions(
+    robots = robots_flag(args, args.scenario)
+    return run_governor(GovernorOptions(robots=robots,
         scenario=args.scenario, seed=args.seed, method=args.method, ledger=args.ledger, listen=args.listen,
         connect=args.connect, keys=args.keys, resume=args.resume, stress=stress, hazards=hazards,
         mode=args.mode, join_timeout=args.join_timeout, grace=args.grace, sources=args.sources, quiet=args.quiet))

@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from forestboard.commands.flags import register_robots_flag, robots_flag
+
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     k = sub.add_parser(
@@ -29,6 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     k.add_argument("--host", action="append", metavar="H",
                    help="a name or address participants are reached at (repeat; default localhost and 127.0.0.1)")
     k.add_argument("--port", type=int, default=7447, help="the router's port (default 7447)")
+    register_robots_flag(k)
     k.add_argument("--force", action="store_true", help="replace the key files in an existing DIR")
     k.set_defaults(handler=_keys)
 
@@ -37,7 +40,8 @@ def _keys(args: argparse.Namespace) -> int:
     from forestboard.app.keydir import mission_manifest, write_keys
 
     sources = [s for s in (x.strip() for x in args.sources.split(",")) if s]
-    manifest = mission_manifest(args.scenario, args.seed, args.method, sources, args.host, args.port)
+    manifest = mission_manifest(args.scenario, args.seed, args.method, sources, args.host, args.port,
+                                robots_flag(args, args.scenario))
     write_keys(Path(args.dir), manifest, force=args.force)
     print(f"keys for {len(manifest['participants'])} participants written to {args.dir}/<id>/ (mission "
           f"{manifest['mission']}); copy each bundle to its host; keep ca.key offline", file=sys.stderr)

@@ -10,7 +10,7 @@ import time
 from typing import TYPE_CHECKING
 
 from forestboard.app.methods import METHODS
-from forestboard.commands.flags import mission_flags, register_mission_flags
+from forestboard.commands.flags import mission_flags, register_mission_flags, register_robots_flag, robots_flag
 from forestboard.errors import UserError
 from sim2d import NAMES
 
@@ -46,6 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                         "what has arrived")
     r.add_argument("--ledger", metavar="PATH", help="ledger file to write (default runs/<scenario>-s<seed>-<method>.mcap)")
     register_mission_flags(r)
+    register_robots_flag(r)
     r.add_argument("--json", action="store_true", help="print one JSON object at the end")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
     r.add_argument("--foxglove", nargs="?", const=8765, type=_port, metavar="PORT",
@@ -73,6 +74,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise UserError(f"--seed must be a non-negative integer, not {args.seed}")
     stress, hazards = mission_flags(args)
+    robots = robots_flag(args, args.scenario)
     t0 = time.monotonic()
     if args.insecure and args.peers == "processes":
         print("forestboard run: --insecure: plain TCP on loopback, no TLS, no access control, unsigned ledger",
@@ -80,14 +82,16 @@ def _run(args: argparse.Namespace) -> int:
     result = run_mission(args.scenario, args.seed, args.method, peers=args.peers, mode=args.mode,
                          ledger=args.ledger, on_progress=progress_printer(args.quiet),
                          secure=not args.insecure, agent=_agent_spec(args), foxglove=args.foxglove,
-                         on_live=_live_line, stress=stress, hazards=hazards)
+                         on_live=_live_line, stress=stress, hazards=hazards, robots=robots)
     summary = result.summary()
     if args.json:
         print(json.dumps(summary))
         return 0
     m = summary["metrics"]
+    fleet = f", {result.robots} robots" if result.robots is not None else ""
     rows = [
-        ("scenario", f"{result.scenario} (seed {result.seed}, stress {result.stress:g}, {result.hazards} hazards)"),
+        ("scenario", f"{result.scenario} (seed {result.seed}{fleet}, stress {result.stress:g}, {result.hazards} "
+                     f"hazards)"),
         ("method", result.method),
         ("peers", f"{result.peers}, {result.processes} OS process(es), {result.mode}"),
         ("security", result.security), ("ledger", result.ledger),

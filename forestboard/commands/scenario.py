@@ -9,6 +9,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from forestboard.commands.flags import register_robots_flag, robots_flag
 from forestboard.errors import UserError
 from sim2d import NAMES, Sim2dError, counts, generate
 
@@ -19,6 +20,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("name", help=f"one of: {', '.join(NAMES)}")
     p.add_argument("--seed", type=int, default=42, help="non-negative integer seed (default 42)")
     p.add_argument("--stress", type=float, default=0.0, help="disturbance/contention knob in [0, 1] (default 0)")
+    register_robots_flag(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument("--png", metavar="FILE", help="draw the map to FILE (a .png name in an existing folder)")
     p.set_defaults(handler=run)
@@ -30,10 +32,11 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"unknown scenario {args.name!r}; valid names: {', '.join(NAMES)}")
     if args.seed < 0:
         raise UserError(f"--seed must be a non-negative integer, got {args.seed}")
+    robots = robots_flag(args, args.name)
     if args.png:
         check_png_path(args.png)
     try:
-        scn = generate(args.name, args.seed, args.stress)
+        scn = generate(args.name, args.seed, args.stress, robots)
     except Sim2dError as err:
         raise UserError(str(err)) from None
     c = counts(scn)

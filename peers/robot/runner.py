@@ -25,7 +25,9 @@ from typing import Any
 import msgspec
 
 from governor import keyspace as keys, messages
-from governor.events import EpochStarted, Event, MissionDeclared, MissionEnded, decode_event, stress_of
+from governor.events import (
+    EpochStarted, Event, MissionDeclared, MissionEnded, decode_event, robot_count_of, stress_of,
+)
 from ledger import Envelope
 from ledger.chain import verify_chain
 from ledger.trust import Seal, SealVerifier
@@ -136,7 +138,8 @@ class PeerRunner:
         """The follower's verified events: the declaration makes the robot, the rest feed its projection; while
         catching up, old epochs are stepped (the world re-runs from t0) but not answered."""
         if isinstance(event, MissionDeclared):
-            self.peer = RobotPeer(self.robot_id, event, generate(event.scenario, event.seed, stress_of(event)),
+            self.peer = RobotPeer(self.robot_id, event, generate(event.scenario, event.seed, stress_of(event),
+                                                                 robot_count_of(event)),
                                   grids=self.grids)
             return
         if self.peer is None:

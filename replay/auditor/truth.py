@@ -10,7 +10,7 @@ from collections.abc import Iterable
 import numpy as np
 import numpy.typing as npt
 
-from governor.events import MissionDeclared, stress_of
+from governor.events import MissionDeclared, robot_count_of, stress_of
 from replay.auditor.declaration import check_declaration
 from replay.errors import AuditError
 from sim2d import Scenario, Task, final_forest, generate
@@ -123,11 +123,12 @@ class Truth:
 
 
 def scenario_for(decl: MissionDeclared) -> Scenario:
-    """Regenerate the declared scenario (at the declared stress, 0 when the declaration carries none) and check
+    """Regenerate the declared scenario (at the declared stress, 0 when the declaration carries none, and the
+    declared robot count of a sized scenario) and check
     that the whole declaration is that scenario's."""
     stress = stress_of(decl)
     try:
-        scn = generate(decl.scenario, decl.seed, stress)
+        scn = generate(decl.scenario, decl.seed, stress, robot_count_of(decl))
     except Sim2dError as err:
         raise AuditError(f"cannot regenerate scenario {decl.scenario!r} seed {decl.seed}: {err}") from None
     check_declaration(decl, scn)
