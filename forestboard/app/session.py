@@ -151,8 +151,7 @@ def run_mission(
 ) -> RunResult:
     """Run one mission (with `agent` as a declared proposal source when given) and audit it. With `foxglove`
     (a port, 0 for a free one), the mission is streamed live to the Foxglove app; `on_live` is told the port.
-    `stress` in [0, 1], `hazards` ("declared" or "sensed", see peers.convert.declare) and the robot count of a
-    sized scenario (`robots`, None: its default) are declared."""
+    `stress` in [0, 1], `hazards` ("declared" or "sensed", see peers.convert.declare) and `robots` are declared."""
     scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent, stress, hazards, robots)
     decl = _declaration(scn, meth, agent, hazards)
     cycle = meth.cycle(seed)
@@ -177,7 +176,7 @@ def run_mission(
         service.run()
         launch.wait()
         service.close()
-        stats = dict(vars(cycle.stats))
+        stats = dict(vars(cycle.stats))  # the per-epoch decision times go to the sidecar alone (_sidecar)
         proposal_time = launch.proposal_time(stats["t_propose"], meth.policy.robot_bids)
         final, head = journal.state, store.head()
     finally:
@@ -191,17 +190,25 @@ def run_mission(
     return RunResult(scenario=scenario, seed=seed, method=method_name, peers=peers, mode=mode, ledger=str(path),
                      events=head.count, version=final.version, head_hash=head.hash, state_digest=state_digest(final),
                      processes=launch.processes, metrics=metrics, stats=stats, security=launch.security,
-                     proposal_time_s=proposal_time, stress=float(scn.stress), hazards=hazards,
-                     robots=len(scn.robots) if scn.name in SIZED else None)
+                     proposal_time_s=proposal_time, stress=float(scn.stress), hazards=hazards, robots=_robots(scn))
 
 
 def _sidecar(path: Path, stats: dict[str, Any], peers: str, mode: str, launch: Launch,
              proposal_time: float | None) -> None:
-    """`<ledger>.run.json`: what never enters the ledger (decision and proposal wall-clock, how the peers ran)."""
+    """`<ledger>.run.json`: what never enters the ledger (decision and proposal wall-clock, how the peers ran),
+    with the decision time of every epoch in epoch order (`epoch_decision_s`, microsecond resolution; taken out
+    of `stats`, which a grid row copies)."""
+    per_epoch = stats.pop("epoch_decide")
     Path(f"{path}.run.json").write_text(json.dumps({"decision_time_s": stats["t_decide"],
+                                                    "epoch_decision_s": [round(t, 6) for t in per_epoch],
                                                     "proposal_time_s": proposal_time, "stats": stats,
                                                     "peers": peers, "mode": mode, "processes": launch.processes,
                                                     "security": launch.security}))
+
+
+def _robots(scn: Scenario) -> int | None:
+    """The robot count of a sized scenario (None for one of fixed size)."""
+    return len(scn.robots) if scn.name in SIZED else None
 
 
 def _live(store: MCAPStore, port: int, on_live: Callable[[int], None] | None) -> Any:
@@ -279,8 +286,7 @@ def _zenoh_governor(launch: Launch, path: Path, scn: Scenario, method_name: str,
         raise UserError(f"{keys}: exists; a run makes its own keys (remove it or choose another --ledger)")
     endpoint = f"tls/127.0.0.1:{port}"
     launch.keys = keys
-    scenario, seed = scn.name, scn.seed
-    robots = len(scn.robots) if scn.name in SIZED else None
+    scenario, seed, robots = scn.name, scn.seed, _robots(scn)
     write_keys(keys, {"version": MANIFEST_VERSION, "scenario": scenario, "seed": seed, "method": method_name,
                       "mission": mission_id(scenario, seed, method_name),
                       "participants": participants(scenario, seed, sources, robots), "sources": sources,

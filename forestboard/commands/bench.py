@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+from forestboard.commands.flags import register_robots_flag, robots_flag
 from forestboard.errors import UserError
 from forestboard.evaluation import grid as bench
 from forestboard.evaluation.runner import done_rows, prepare_out, run_grid, write_outputs
@@ -36,6 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     b.add_argument("--hazards", metavar="LIST", help="comma-separated hazard modes: declared (the site schedule is "
                                                      "declared with the mission, default) and/or sensed (robots "
                                                      "report hazards; cells named <scenario>:sensed)")
+    register_robots_flag(b)
     b.add_argument("--peers", choices=("inproc", "processes"), default="inproc",
                    help="robot peers as threads in the job's process (default); processes is not supported by bench")
     b.add_argument("--jobs", type=int, default=None, metavar="N", help="worker processes (default: the CPU count)")
@@ -64,9 +66,9 @@ def _split(text: str, flag: str) -> list[str]:
 
 def grid_from_args(args: argparse.Namespace, known_methods: list[str], known_scenarios: tuple[str, ...]) -> list[bench.Job]:
     if args.preset:
-        if args.scenarios or args.methods or args.seeds or args.stress or args.hazards:
-            raise UserError("--preset replaces --scenarios, --methods, --seeds, --stress and --hazards; give one or "
-                            "the other")
+        if args.scenarios or args.methods or args.seeds or args.stress or args.hazards or args.robots:
+            raise UserError("--preset replaces --scenarios, --methods, --seeds, --stress, --hazards and --robots; "
+                            "give one or the other")
         jobs, missing = bench.preset_grid(args.preset, known_methods)
         if missing:
             print(f"bench: preset {args.preset}: methods not registered, left out: {', '.join(missing)}",
@@ -83,7 +85,8 @@ def grid_from_args(args: argparse.Namespace, known_methods: list[str], known_sce
     seeds = bench.parse_seeds(args.seeds or "42")
     stresses = bench.parse_stresses(args.stress or "0")
     modes = bench.parse_hazards(args.hazards or "declared")
-    return bench.order_jobs(bench.Job(s, m, seed, x, h) for s in scenarios for m in methods for seed in seeds
+    robots = [robots_flag(args, s) for s in scenarios][0]  # every scenario of the grid checked: one line for a fixed one
+    return bench.order_jobs(bench.Job(s, m, seed, x, h, robots) for s in scenarios for m in methods for seed in seeds
                             for x in stresses for h in modes)
 
 
@@ -92,7 +95,7 @@ def _command(args: argparse.Namespace, out: str | None = None) -> str:
     parts = ["forestboard", "bench"]
     if args.preset:
         parts += ["--preset", args.preset]
-    for flag in ("scenarios", "methods", "seeds", "stress", "hazards"):
+    for flag in ("scenarios", "methods", "seeds", "stress", "hazards", "robots"):
         if getattr(args, flag):
             parts += [f"--{flag}", getattr(args, flag)]
     if args.jobs:

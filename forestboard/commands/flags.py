@@ -13,8 +13,7 @@ import sys
 from forestboard.app.mission import robots_error
 from forestboard.errors import UserError
 from governor.events import HAZARD_MODES
-from sim2d import NAMES, ROBOTS_RANGE, SIZED, Sim2dError, robot_count
-from sim2d.generators.warehouse import DEFAULT_ROBOTS
+from sim2d import DEFAULT_ROBOTS, NAMES, ROBOTS_RANGE, SIZED, Sim2dError, robot_count
 
 TIMING_HELP = ("when the mission ends, write {what} to FILE as JSON ({{\"participant\": ID, \"proposal_time_s\": "
                "S}}; wall-clock never enters the ledger, so `run` collects it this way; FILE's folder must exist)")

@@ -100,10 +100,12 @@ class Job:
     seed: int
     stress: float = 0.0
     hazards: str = "declared"
+    robots: int | None = None  # the robot count of a sized scenario (None: its default, or a fixed fleet)
 
     @property
     def key(self) -> str:
-        tail = (f"-x{self.stress:g}" if self.stress else "") + (f"-{self.hazards}" if self.hazards != "declared" else "")
+        tail = (f"-n{self.robots}" if self.robots is not None else "") + (f"-x{self.stress:g}" if self.stress else "") \
+            + (f"-{self.hazards}" if self.hazards != "declared" else "")
         return f"{self.scenario}-s{self.seed}-{self.method}{tail}"
 
     @property
@@ -117,6 +119,8 @@ class Job:
             out["stress"] = self.stress
         if self.hazards != "declared":
             out["hazards"] = self.hazards
+        if self.robots is not None:
+            out["robots"] = self.robots
         return out
 
 
@@ -279,7 +283,7 @@ def run_job(job: Job, out_dir: str) -> dict[str, Any]:
     try:
         ledger_path(out, job).parent.mkdir(parents=True, exist_ok=True)
         result = run_mission(job.scenario, job.seed, job.method, peers="inproc", ledger=ledger_path(out, job),
-                             stress=job.stress, hazards=job.hazards)
+                             stress=job.stress, hazards=job.hazards, robots=job.robots)
         row["status"], row["error"] = "ok", ""
         for k, v in metrics_row(result.metrics).items():
             row.setdefault(k, v)

@@ -61,6 +61,7 @@ class DecisionCycle:
         self.repairer = repairer
         self.clock = clock
         self.stats = Stats()
+        self._opened = 0.0  # the decision time of the open half of the current epoch
         self.surveys = SurveySource(policy.surveys_per_epoch) if policy.forest is ForestMode.EVOLVING else None
         self.owners = OwnerIndex()
         self.derived = Derived()  # per-state values shared by this cycle's frontier, gate and belief queries
@@ -74,7 +75,8 @@ class DecisionCycle:
         event = EpochStarted(epoch=state.clock.epoch + 1, tick=tick, frontier=self.selection.frontier(state))
         d = Draft(state)
         apply(d, event)
-        self.stats.t_decide += self.clock() - t0
+        self._opened = self.clock() - t0
+        self.stats.t_decide += self._opened
         return [event], d.freeze()
 
     def close_epoch(self, state: State, inputs: EpochInputs) -> tuple[list[Event], State]:
@@ -98,7 +100,10 @@ class DecisionCycle:
         self._close(ep, inputs.tick_end if inputs.tick_end is not None else ep.tick)
         self.owners.carry(ep.state, ep.events)
         self.stats.epochs += 1
-        self.stats.t_decide += self.clock() - t0 - (self.stats.t_propose - p0)  # sources' time is proposal time
+        took = self.clock() - t0 - (self.stats.t_propose - p0)  # sources' time is proposal time
+        self.stats.t_decide += took
+        self.stats.epoch_decide.append(took + self._opened)
+        self._opened = 0.0
         return ep.events, ep.draft.freeze()
 
     def _intake(self, ep: Epoch, inputs: EpochInputs) -> set[str]:

@@ -55,6 +55,8 @@ class Stats:
     t_decide: float = 0.0
     t_propose: float = 0.0
     rejected_by: dict[str, int] = field(default_factory=dict)
+    # the decision time of each epoch (its open and its close), in epoch order: what p50 / p99 per epoch are of
+    epoch_decide: list[float] = field(default_factory=list)
 
 
 @dataclass

@@ -19,6 +19,8 @@ from sim2d.generators.construction import CONFIGS, generate_construction
 from sim2d.errors import BadParameter, UnknownScenario
 from sim2d.generators.factory import generate_factory
 from sim2d.generators.warehouse import DEFAULT_ROBOTS, MAX_ROBOTS, MIN_ROBOTS, generate_warehouse
+
+__all__ = ["DEFAULT_ROBOTS", "NAMES", "ROBOTS_RANGE", "SIZED", "generate", "robot_count"]
 from sim2d.scenario import Scenario
 
 NAMES: tuple[str, ...] = ("factory", "small", "medium", "large", "xl", "warehouse")

@@ -70,7 +70,7 @@ class Floor:
     def __init__(self, n: int) -> None:
         self.n = n
         rows_total = max(6, round(0.6 * n))
-        self.cols = max(2, min(n // len(PATTERN), math.ceil(math.sqrt(rows_total / 2.5))))
+        self.cols = max(1, min(n // 10, math.ceil(math.sqrt(rows_total / 2.5))))  # teams of 10 or more
         self.rows = math.ceil(rows_total / self.cols)
         team = math.ceil(n / self.cols)
         self.park_rows = math.ceil(team / 7)
@@ -198,21 +198,84 @@ def _slot(rng: np.random.Generator, a: Rect, free: npt.NDArray[np.bool_]) -> tup
     return (math.floor(a.center()[0]) + 0.5, a.y0 + 0.5)
 
 
-Cands = dict[tuple[int, tuple[str, ...]], tuple[str, ...]]
+class _Forest:
+    """The forest as it is built: tasks in declaration order, the picks' groundings, candidates memoised per
+    (team, capabilities) — thousands of tasks share a few answers."""
 
+    def __init__(self, rng: np.random.Generator, fl: Floor, zone_by: dict[str, Zone],
+                 teams: list[tuple[Robot, ...]], free: npt.NDArray[np.bool_]) -> None:
+        self.rng, self.fl, self.zone_by, self.teams, self.free = rng, fl, zone_by, teams, free
+        self.cache: dict[tuple[int, tuple[str, ...]], tuple[str, ...]] = {}
+        self.tasks: list[Task] = [Task(id="replenish", tree="replenish", parent=None, kind="composite",
+                                       label="replenishment")]
+        self.tasks += [Task(id=f"wave_{w + 1}", tree=f"wave_{w + 1}", parent=None, kind="composite",
+                            label=f"wave {w + 1}") for w in range(WAVES)]
+        self.groundings: list[Grounding] = []
 
-def _cand(cache: Cands, teams: list[tuple[Robot, ...]], team: int, caps: tuple[str, ...]) -> tuple[str, ...]:
-    """The robots of `team` that can do `caps` (memoised: thousands of tasks share a few answers)."""
-    key = (team, caps)
-    if key not in cache:
-        cache[key] = candidates(caps, teams[team])
-    return cache[key]
+    def cand(self, team: int, caps: tuple[str, ...]) -> tuple[str, ...]:
+        """The robots of `team` that can do `caps`."""
+        key = (team, caps)
+        if key not in self.cache:
+            self.cache[key] = candidates(caps, self.teams[team])
+        return self.cache[key]
+
+    def site(self, zone: str) -> tuple[float, float]:
+        return _centre(self.zone_by[zone].rect)
+
+    def order(self, i: int, size: int, arrival: int, tree: str, feeds: dict[tuple[int, int], tuple[int, int]]) -> None:
+        """Order i of column i mod T: its composite, tote, `size` ungrounded picks (their truth grounded by the
+        tote finishing) and drop."""
+        rng, c = self.rng, i % self.fl.cols
+        oid, induct = f"o{i + 1:05d}", f"induct_{c + 1}"
+        self.tasks.append(Task(id=oid, tree=tree, parent=tree, kind="composite", label=f"order {i + 1}"))
+        tote = Task(id=f"{oid}.tote", tree=tree, parent=oid, kind="executable", label=f"tote order {i + 1}",
+                    capabilities=("carry",), work=r2(rng.uniform(8, 16)), energy=r2(rng.uniform(200, 400)),
+                    resources=(induct,), zone=induct, site=self.site(induct), earliest=arrival,
+                    candidates=self.cand(c, ("carry",)))
+        self.tasks.append(tote)
+        picks: list[str] = []
+        for p in range(size):
+            feed = feeds.get((i, p))
+            j = feed[1] if feed else int(rng.integers(self.fl.rows))
+            a = self.fl.aisle(c, j)
+            caps: tuple[str, ...] = ("carry", "lift") if rng.random() < 0.2 else ("carry",)
+            prior = Task(id=f"{oid}.p{p + 1}", tree=tree, parent=oid, kind="executable", label=f"pick order {i + 1}",
+                         preds=(tote.id, f"rep.{feed[0] + 1:04d}.stow") if feed else (tote.id,),
+                         capabilities=("carry",), work=30.0, energy=600.0, zone=f"aisle_{c + 1}_{j + 1}",
+                         site=_centre(a), candidates=self.cand(c, ("carry",)), grounded_at_start=False)
+            true = msgspec.structs.replace(prior, capabilities=caps, work=r2(rng.uniform(15, 60)),
+                                           energy=r2(rng.uniform(350, 950)), site=_slot(rng, a, self.free),
+                                           candidates=self.cand(c, caps))
+            self.groundings.append(Grounding(node=prior.id, trigger="outcome", trigger_node=tote.id,
+                                             outcome="done", attrs=true))
+            picks.append(prior.id)
+            self.tasks.append(prior)
+        dz = f"drop_{c + 1}_{int(rng.integers(2)) + 1}"
+        dcaps = ("tow",) if size >= 3 else ("carry",)
+        self.tasks.append(Task(id=f"{oid}.drop", tree=tree, parent=oid, kind="executable", label=f"drop order {i + 1}",
+                               preds=tuple(picks), capabilities=dcaps, work=r2(rng.uniform(10, 20)),
+                               energy=r2(rng.uniform(250, 500)), resources=(dz,), zone=dz, site=self.site(dz),
+                               candidates=self.cand(c, dcaps)))
+
+    def replenishment(self, j: int, c: int, row: int, arrival: int) -> None:
+        """Replenishment j into rack row `row` of column c: unload at a receiving dock, then stow."""
+        rng = self.rng
+        rid, recv, aisle = f"rep.{j + 1:04d}", f"recv_{j % max(1, self.fl.cols // 2) + 1}", f"aisle_{c + 1}_{row + 1}"
+        self.tasks.append(Task(id=rid, tree="replenish", parent="replenish", kind="composite",
+                               label=f"replenish {j + 1}"))
+        self.tasks.append(Task(id=f"{rid}.unload", tree="replenish", parent=rid, kind="executable",
+                               label=f"unload pallet {j + 1}", capabilities=("tow",), work=r2(rng.uniform(20, 40)),
+                               energy=r2(rng.uniform(600, 1200)), resources=(recv,), zone=recv, site=self.site(recv),
+                               earliest=arrival // 2, candidates=self.cand(c, ("tow",))))
+        self.tasks.append(Task(id=f"{rid}.stow", tree="replenish", parent=rid, kind="executable",
+                               label=f"stow pallet {j + 1}", preds=(f"{rid}.unload",), capabilities=("lift",),
+                               work=r2(rng.uniform(25, 50)), energy=r2(rng.uniform(700, 1300)), zone=aisle,
+                               site=self.site(aisle), candidates=self.cand(c, ("lift",))))
 
 
 def _forest(rng: np.random.Generator, fl: Floor, zone_by: dict[str, Zone], teams: list[tuple[Robot, ...]],
             true_block: npt.NDArray[np.bool_]) -> tuple[list[Task], list[Grounding]]:
-    """Every task (roots, order composites, leaves; then the replenishments) and the picks' groundings."""
-    free = ~true_block
+    """Every task (roots, orders in arrival order, then the replenishments) and the picks' groundings."""
     n_orders = 11 * fl.n
     sizes = np.full(n_orders, 2, dtype=np.int64)
     at = 0
@@ -229,61 +292,13 @@ def _forest(rng: np.random.Generator, fl: Floor, zone_by: dict[str, Zone], teams
     for j, li in enumerate(sorted(rng.choice(len(late), size=min(fl.n, len(late)), replace=False).tolist())):
         i = late[li]
         feeds[(i, int(rng.integers(int(sizes[i]))))] = (j, int(rng.integers(fl.rows)))
-    cache: Cands = {}
-    tasks: list[Task] = [Task(id="replenish", tree="replenish", parent=None, kind="composite", label="replenishment")]
-    tasks += [Task(id=f"wave_{w + 1}", tree=f"wave_{w + 1}", parent=None, kind="composite", label=f"wave {w + 1}")
-              for w in range(WAVES)]
-    groundings: list[Grounding] = []
+    f = _Forest(rng, fl, zone_by, teams, ~true_block)
     for i in range(n_orders):
-        c, arrival = i % fl.cols, int(arrivals[i])
-        tree = f"wave_{min(WAVES, arrival * WAVES // window + 1)}"
-        oid = f"o{i + 1:05d}"
-        tasks.append(Task(id=oid, tree=tree, parent=tree, kind="composite", label=f"order {i + 1}"))
-        induct = f"induct_{c + 1}"
-        tote = Task(id=f"{oid}.tote", tree=tree, parent=oid, kind="executable", label=f"tote order {i + 1}",
-                    capabilities=("carry",), work=r2(rng.uniform(8, 16)), energy=r2(rng.uniform(200, 400)),
-                    resources=(induct,), zone=induct, site=_centre(zone_by[induct].rect), earliest=arrival,
-                    candidates=_cand(cache, teams, c, ("carry",)))
-        tasks.append(tote)
-        picks: list[str] = []
-        for p in range(int(sizes[i])):
-            feed = feeds.get((i, p))
-            j = feed[1] if feed else int(rng.integers(fl.rows))
-            preds = (tote.id, f"rep.{feed[0] + 1:04d}.stow") if feed else (tote.id,)
-            a = fl.aisle(c, j)
-            caps: tuple[str, ...] = ("carry", "lift") if rng.random() < 0.2 else ("carry",)
-            prior = Task(id=f"{oid}.p{p + 1}", tree=tree, parent=oid, kind="executable", label=f"pick order {i + 1}",
-                         preds=preds, capabilities=("carry",), work=30.0, energy=600.0,
-                         zone=f"aisle_{c + 1}_{j + 1}", site=_centre(a), candidates=_cand(cache, teams, c, ("carry",)),
-                         grounded_at_start=False)
-            true = msgspec.structs.replace(prior, capabilities=caps, work=r2(rng.uniform(15, 60)),
-                                           energy=r2(rng.uniform(350, 950)), site=_slot(rng, a, free),
-                                           candidates=_cand(cache, teams, c, caps))
-            groundings.append(Grounding(node=prior.id, trigger="outcome", trigger_node=tote.id, outcome="done",
-                                        attrs=true))
-            picks.append(prior.id)
-            tasks.append(prior)
-        dz = f"drop_{c + 1}_{int(rng.integers(2)) + 1}"
-        dcaps = ("tow",) if sizes[i] >= 3 else ("carry",)
-        tasks.append(Task(id=f"{oid}.drop", tree=tree, parent=oid, kind="executable", label=f"drop order {i + 1}",
-                          preds=tuple(picks), capabilities=dcaps, work=r2(rng.uniform(10, 20)),
-                          energy=r2(rng.uniform(250, 500)), resources=(dz,), zone=dz, site=_centre(zone_by[dz].rect),
-                          candidates=_cand(cache, teams, c, dcaps)))
-    n_recv = max(1, fl.cols // 2)
+        arrival = int(arrivals[i])
+        f.order(i, int(sizes[i]), arrival, f"wave_{min(WAVES, arrival * WAVES // window + 1)}", feeds)
     for (i, _p), (j, row) in sorted(feeds.items(), key=lambda kv: kv[1][0]):
-        c = i % fl.cols
-        rid, recv, aisle = f"rep.{j + 1:04d}", f"recv_{j % n_recv + 1}", f"aisle_{c + 1}_{row + 1}"
-        tasks.append(Task(id=rid, tree="replenish", parent="replenish", kind="composite", label=f"replenish {j + 1}"))
-        tasks.append(Task(id=f"{rid}.unload", tree="replenish", parent=rid, kind="executable",
-                          label=f"unload pallet {j + 1}", capabilities=("tow",), work=r2(rng.uniform(20, 40)),
-                          energy=r2(rng.uniform(600, 1200)), resources=(recv,), zone=recv,
-                          site=_centre(zone_by[recv].rect), earliest=int(arrivals[i]) // 2,
-                          candidates=_cand(cache, teams, c, ("tow",))))
-        tasks.append(Task(id=f"{rid}.stow", tree="replenish", parent=rid, kind="executable",
-                          label=f"stow pallet {j + 1}", preds=(f"{rid}.unload",), capabilities=("lift",),
-                          work=r2(rng.uniform(25, 50)), energy=r2(rng.uniform(700, 1300)), zone=aisle,
-                          site=_centre(zone_by[aisle].rect), candidates=_cand(cache, teams, c, ("lift",))))
-    return tasks, groundings
+        f.replenishment(j, i % fl.cols, row, int(arrivals[i]))
+    return f.tasks, f.groundings
 
 
 def _centre(r: Rect) -> tuple[float, float]:
