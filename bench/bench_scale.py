@@ -3,8 +3,11 @@
 Run: ``.venv/bin/python bench/bench_scale.py [--robots 25,50,100,200] [--peers inproc|processes] [--seed 42]
 [--method ours] [--timeout 3600] [--png docs/img/scale.png] [--keep DIR]``.
 
-Each size is the real CLI (`forestboard run warehouse --robots N --peers P --json --quiet`) in a fresh process,
-so one size's memory never carries into the next. Printed per size:
+Each size is one mission (`forestboard run warehouse --robots N --peers P`, through `run_mission` as the CLI
+runs it) in a fresh process, so one size's memory never carries into the next. Clock: the decision cycle adds up
+clock differences around its own work; `--clock cpu` (default) reads the governor thread's CPU time
+(`time.thread_time`, as bench/bench_decision.py does), so a shared machine that preempts the governor does not
+inflate the numbers; `--clock wall` is the wall-clock `forestboard run` records. Printed per size:
 
 - epochs (the audit's count, from the run's summary) and candidates evaluated per epoch (the cycle's count, from
   the run sidecar `<ledger>.run.json`);
@@ -98,8 +101,8 @@ def _watch_peers(pid: int, peaks: dict[int, int], stop: threading.Event) -> None
 def run_size(n: int, args: argparse.Namespace, directory: Path) -> dict[str, Any]:
     """One mission at `n` robots: its numbers, or {"robots": n, "error": ...}."""
     ledger = directory / f"warehouse-n{n}-s{args.seed}-{args.method}-{args.peers}.mcap"
-    cmd = [sys.executable, "-m", "forestboard", "run", "warehouse", "--robots", str(n), "--seed", str(args.seed),
-           "--method", args.method, "--peers", args.peers, "--ledger", str(ledger), "--json", "--quiet"]
+    cmd = [sys.executable, __file__, "--one", str(n), "--seed", str(args.seed), "--method", args.method,
+           "--peers", args.peers, "--clock", args.clock, "--ledger", str(ledger)]
     out_path = directory / f"n{n}.out"
     t0 = time.monotonic()
     with open(out_path, "w") as out, open(directory / f"n{n}.err", "w") as err:
@@ -179,8 +182,35 @@ def plot(rows: list[dict[str, Any]], path: Path, fits: dict[str, float], peers: 
     plt.close(fig)
 
 
+def one(args: argparse.Namespace) -> int:
+    """The child: run the mission at `--one` robots with the chosen decision clock; its summary as JSON."""
+    import dataclasses
+
+    import forestboard.app.methods as methods
+    from forestboard.app.session import run_mission
+    from forestboard.runtime import tune_gc
+
+    tune_gc()  # what every forestboard process does (forestboard/runtime.py)
+    clock = {"cpu": time.thread_time, "wall": time.perf_counter}[args.clock]
+    base = methods.METHODS[args.method]
+
+    class Clocked(type(base)):  # type: ignore[misc]
+        def cycle(self, seed: int, clock_: Any = None) -> Any:
+            return super().cycle(seed, clock=clock)
+
+    methods.METHODS[args.method] = Clocked(**{f.name: getattr(base, f.name) for f in dataclasses.fields(base)})
+    result = run_mission("warehouse", args.seed, args.method, peers=args.peers, ledger=args.ledger,
+                         robots=args.one)
+    print(json.dumps(result.summary()))
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--clock", choices=("cpu", "wall"), default="cpu",
+                    help="decision clock: the governor thread's CPU time (default) or wall-clock")
+    ap.add_argument("--one", type=int, help=argparse.SUPPRESS)  # a child: one size
+    ap.add_argument("--ledger", help=argparse.SUPPRESS)
     ap.add_argument("--robots", default="25,50,100,200", help="comma-separated robot counts (default 25,50,100,200)")
     ap.add_argument("--peers", choices=("inproc", "processes"), default="inproc")
     ap.add_argument("--seed", type=int, default=42)
@@ -190,6 +220,8 @@ def main() -> int:
     ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON to FILE")
     ap.add_argument("--keep", metavar="DIR", help="keep the ledgers in DIR (default: a temporary folder)")
     args = ap.parse_args()
+    if args.one is not None:
+        return one(args)
     try:
         sizes = sorted({int(x) for x in args.robots.split(",") if x.strip()})
     except ValueError:
@@ -207,6 +239,7 @@ def main() -> int:
     done = [r for r in rows if "error" not in r]
     fits = {k: slope([float(r["robots"]) for r in done], [float(r[k]) for r in done])
             for k in ("p50_ms", "p99_ms", "decision_s")}
+    print(f"clock: {args.clock}")
     print(f"growth exponent (log-log least squares over {', '.join(str(r['robots']) for r in done)} robots): "
           f"p50 per epoch {fits['p50_ms']:.2f}, p99 per epoch {fits['p99_ms']:.2f}, "
           f"whole mission {fits['decision_s']:.2f}")
