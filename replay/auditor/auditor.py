@@ -7,7 +7,7 @@ governor (it imports none of governor.verify / beliefs / cost / frontier / ect /
 with `evolve` only to know the recorded facts (node states, owners, locks, traces at each version) and judges every
 commitment against `sim2d` truth: true robot capabilities and energy reserves, the true terrain, true obstacles and
 scheduled blocks/hazards, the final truth forest (groundings applied: true attributes, hidden nodes, extra
-precedence edges). The scenario is regenerated as `sim2d.generate(scenario, seed, stress)` (stress 0 when the
+precedence edges). The scenario is regenerated as `sim2d.generate(scenario, seed, stress, robot_count)` (stress 0 when the
 declaration carries none), and the whole declaration must be that scenario's (replay.auditor.declaration): a ledger of
 another seed, stress level or parameter is refused with its differences, never audited against the wrong truth.
 
