@@ -102,7 +102,7 @@ def run_size(n: int, args: argparse.Namespace, directory: Path) -> dict[str, Any
     """One mission at `n` robots: its numbers, or {"robots": n, "error": ...}."""
     ledger = directory / f"warehouse-n{n}-s{args.seed}-{args.method}-{args.peers}.mcap"
     cmd = [sys.executable, __file__, "--one", str(n), "--seed", str(args.seed), "--method", args.method,
-           "--peers", args.peers, "--clock", args.clock, "--ledger", str(ledger)]
+           "--peers", args.peers, "--clock", args.clock, "--ledger", str(ledger)] + (["--profile"] if args.profile else [])
     out_path = directory / f"n{n}.out"
     t0 = time.monotonic()
     with open(out_path, "w") as out, open(directory / f"n{n}.err", "w") as err:
@@ -188,6 +188,7 @@ def one(args: argparse.Namespace) -> int:
 
     import forestboard.app.methods as methods
     from forestboard.app.session import run_mission
+    from forestboard.errors import UserError
     from forestboard.runtime import tune_gc
 
     tune_gc()  # what every forestboard process does (forestboard/runtime.py)
@@ -199,10 +200,59 @@ def one(args: argparse.Namespace) -> int:
             return super().cycle(seed, clock=clock)
 
     methods.METHODS[args.method] = Clocked(**{f.name: getattr(base, f.name) for f in dataclasses.fields(base)})
-    result = run_mission("warehouse", args.seed, args.method, peers=args.peers, ledger=args.ledger,
-                         robots=args.one)
+    profiler = _profile_decisions() if args.profile else None
+    try:
+        result = run_mission("warehouse", args.seed, args.method, peers=args.peers, ledger=args.ledger,
+                             robots=args.one)
+    except UserError as err:
+        print(f"bench_scale: {err}", file=sys.stderr)
+        return 2
+    if profiler is not None:
+        _print_profile(profiler)
     print(json.dumps(result.summary()))
     return 0
+
+
+def _profile_decisions() -> Any:
+    """A cProfile profiler switched on around every `open_epoch` and `close_epoch` of the decision cycle (so it
+    covers the decision time only: not the bus, the ledger append, the robots or the audit)."""
+    import cProfile
+
+    from governor.cycle.algorithm import DecisionCycle
+
+    profiler = cProfile.Profile()
+    for name in ("open_epoch", "close_epoch"):
+        inner = getattr(DecisionCycle, name)
+
+        def timed(self: Any, *a: Any, _inner: Any = inner) -> Any:
+            profiler.enable()
+            try:
+                return _inner(self, *a)
+            finally:
+                profiler.disable()
+
+        setattr(DecisionCycle, name, timed)
+    return profiler
+
+
+def _print_profile(profiler: Any) -> None:
+    """Where the decision time goes, on stderr: the decision steps' cumulative shares, then the 25 functions with
+    the most time of their own."""
+    import io
+    import pstats
+
+    st = pstats.Stats(profiler)
+    raw: dict[Any, Any] = st.stats  # type: ignore[attr-defined]
+    total = sum(v[3] for k, v in raw.items() if k[2] in ("close_epoch", "open_epoch") and "algorithm" in k[0])
+    print(f"profile of the decision cycle (cProfile slows it; the shares are what count): {total:.1f} s",
+          file=sys.stderr)
+    for k, v in sorted(raw.items(), key=lambda kv: -kv[1][3]):
+        if "/governor/" in k[0] and v[3] > 0.03 * total and k[2] not in ("close_epoch", "open_epoch", "timed"):
+            print(f"  {v[3]:8.2f} s  {100 * v[3] / max(total, 1e-9):5.1f}%  {k[2]} "
+                  f"({'/'.join(Path(k[0]).parts[-2:])}:{k[1]})", file=sys.stderr)
+    buf = io.StringIO()
+    pstats.Stats(profiler, stream=buf).sort_stats("tottime").print_stats(25)
+    print(buf.getvalue(), file=sys.stderr)
 
 
 def main() -> int:
@@ -211,6 +261,9 @@ def main() -> int:
                     help="decision clock: the governor thread's CPU time (default) or wall-clock")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)  # a child: one size
     ap.add_argument("--ledger", help=argparse.SUPPRESS)
+    ap.add_argument("--profile", action="store_true",
+                    help="profile the governor thread of each size (cProfile: slower; the profile goes to the "
+                         "size's .err file in --keep DIR) and print where its decision time goes")
     ap.add_argument("--robots", default="25,50,100,200", help="comma-separated robot counts (default 25,50,100,200)")
     ap.add_argument("--peers", choices=("inproc", "processes"), default="inproc")
     ap.add_argument("--seed", type=int, default=42)
@@ -232,6 +285,9 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="bench-scale-") as tmp:
         directory = Path(args.keep) if args.keep else Path(tmp)
         directory.mkdir(parents=True, exist_ok=True)
+        taken = [p.name for p in directory.glob("warehouse-n*.mcap")]
+        if args.keep and taken:
+            ap.error(f"--keep {args.keep}: holds ledgers already ({taken[0]}...); choose an empty folder")
         for n in sizes:
             print(f"bench_scale: warehouse --robots {n} --peers {args.peers} ...", file=sys.stderr, flush=True)
             rows.append(run_size(n, args, directory))
