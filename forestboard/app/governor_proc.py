@@ -24,7 +24,7 @@ from forestboard.app.progress import progress_printer
 from forestboard.errors import UserError
 from governor import keyspace
 from governor.events import MissionDeclared, decode_event, hazards_of, robot_count_of, stress_of
-from sim2d import NAMES, robot_count
+from sim2d import NAMES, SIZED, robot_count
 from governor.model import RobotStatus
 from governor.service.journal import Journal, ledger_schema
 from governor.service.service import GovernorService
@@ -128,7 +128,8 @@ def _governor_bus(args: GovernorOptions) -> tuple[Any, Signer | None]:
     """The governor's bus (and its signer with --keys). The bus first: a taken port fails before any ledger is
     written; a ledger on disk means we are listening."""
     if args.keys:
-        check_mission(read_manifest(args.keys), args.scenario, args.seed, args.method)
+        check_mission(read_manifest(args.keys), args.scenario, args.seed, args.method,
+                      robot_count(args.scenario, args.robots) if args.scenario in SIZED else None)
         signer = signer_or_error(args.keys)
         if args.listen:
             return keyed_bus_or_error(args.keys, "governor", mode="peer", listen=[args.listen], connect=[]), signer

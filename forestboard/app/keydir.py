@@ -196,12 +196,18 @@ def keyed_bus_or_error(directory: str, pid: str, *, mode: str | None = None, con
         raise UserError(str(err)) from None
 
 
-def check_mission(manifest: dict[str, Any], scenario: str, seed: int, method: str) -> None:
-    """UserError unless the key directory was made for this mission (its rules would deny everything else)."""
+def check_mission(manifest: dict[str, Any], scenario: str, seed: int, method: str, robots: int | None = None) -> None:
+    """UserError unless the key directory was made for this mission (its rules would deny everything else): the
+    scenario, seed and method, and for a sized scenario its robot count (one robot bundle per robot)."""
     want = (manifest.get("scenario"), manifest.get("seed"))
     if want != (scenario, seed) or manifest.get("method") not in (None, method):
         made = f"{want[0]}/seed {want[1]}" + (f"/{manifest['method']}" if manifest.get("method") else "")
         raise UserError(f"the key directory was made for {made}, not {scenario}/seed {seed}/{method}")
+    if robots is not None:
+        keyed = sum(1 for role in dict(manifest.get("participants") or {}).values() if role == "robot")
+        if keyed != robots:
+            raise UserError(f"the key directory was made for {keyed} robots, not {robots} (forestboard keys ... "
+                            f"--robots {robots})")
 
 
 def mission_or_discovery(manifest: dict[str, Any]) -> tuple[str | None, str]:

@@ -67,3 +67,17 @@ def test_a_warehouse_run_is_declared_audited_and_timed_per_epoch(tmp_path: Path,
     per_epoch = side["epoch_decision_s"]
     assert len(per_epoch) == summary["metrics"]["epochs"] and all(t >= 0 for t in per_epoch)
     assert sum(per_epoch) <= side["decision_time_s"] + 1e-3 and "epoch_decide" not in side["stats"]
+
+
+def test_a_governor_refuses_keys_made_for_another_fleet_size(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    keys = tmp_path / "k"
+    assert main(["keys", str(keys), "warehouse", "--robots", "10", "--method", "ours"]) == 0
+    capsys.readouterr()
+    argv = ["governor", "warehouse", "--keys", str(keys / "governor"), "--ledger", str(tmp_path / "g.mcap")]
+    assert main([*argv, "--robots", "11"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "made for 10 robots, not 11" in err[0], err
+    assert not (tmp_path / "g.mcap").exists()
+    from forestboard.app.keydir import check_mission, read_manifest
+
+    check_mission(read_manifest(str(keys / "governor")), "warehouse", 42, "ours", 10)  # the right size passes
