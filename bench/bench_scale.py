@@ -272,9 +272,14 @@ def main() -> int:
     ap.add_argument("--png", default=str(ROOT / "docs" / "img" / "scale.png"), help="the plot to write")
     ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON to FILE")
     ap.add_argument("--keep", metavar="DIR", help="keep the ledgers in DIR (default: a temporary folder)")
+    ap.add_argument("--merge", metavar="A.json,B.json",
+                    help="run nothing: report and plot the rows of earlier --json files together (sizes run apart, "
+                         "e.g. at the same time; they must share the clock and the peers)")
     args = ap.parse_args()
     if args.one is not None:
         return one(args)
+    if args.merge:
+        return merge(args, ap)
     try:
         sizes = sorted({int(x) for x in args.robots.split(",") if x.strip()})
     except ValueError:
@@ -292,17 +297,43 @@ def main() -> int:
             print(f"bench_scale: warehouse --robots {n} --peers {args.peers} ...", file=sys.stderr, flush=True)
             rows.append(run_size(n, args, directory))
             _print_row(rows[-1])
+    return report(rows, args.clock, args.peers, args)
+
+
+def merge(args: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
+    """`--merge`: the rows of earlier runs reported together."""
+    rows: list[dict[str, Any]] = []
+    kinds = set()
+    for name in (x for x in args.merge.split(",") if x.strip()):
+        try:
+            saved = json.loads(Path(name).read_text())
+        except (OSError, ValueError) as err:
+            ap.error(f"--merge: {name}: {err}")
+        kinds.add((saved.get("clock", args.clock), saved.get("peers", args.peers)))  # older files: the flags
+        rows += saved["rows"]
+    if len(kinds) != 1:
+        ap.error(f"--merge: the files differ in clock or peers: {sorted(map(str, kinds))}")
+    clock, peers = kinds.pop()
+    rows.sort(key=lambda r: int(r["robots"]))
+    for r in rows:
+        _print_row(r)
+    return report(rows, str(clock), str(peers), args)
+
+
+def report(rows: list[dict[str, Any]], clock: str, peers: str, args: argparse.Namespace) -> int:
+    """The growth exponents, the JSON file and the plot of the finished rows."""
     done = [r for r in rows if "error" not in r]
     fits = {k: slope([float(r["robots"]) for r in done], [float(r[k]) for r in done])
             for k in ("p50_ms", "p99_ms", "decision_s")}
-    print(f"clock: {args.clock}")
+    print(f"clock: {clock}, peers: {peers}")
     print(f"growth exponent (log-log least squares over {', '.join(str(r['robots']) for r in done)} robots): "
           f"p50 per epoch {fits['p50_ms']:.2f}, p99 per epoch {fits['p99_ms']:.2f}, "
           f"whole mission {fits['decision_s']:.2f}")
     if args.json:
-        Path(args.json).write_text(json.dumps({"rows": rows, "exponents": fits}, indent=1) + "\n")
+        Path(args.json).write_text(json.dumps({"rows": rows, "exponents": fits, "clock": clock, "peers": peers},
+                                              indent=1) + "\n")
     if done:
-        plot(done, Path(args.png), fits, args.peers)
+        plot(done, Path(args.png), fits, peers)
         print(f"plot written to {args.png}")
     return 0 if len(done) == len(rows) else 1
 
