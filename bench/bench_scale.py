@@ -314,7 +314,9 @@ def merge(args: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
     if len(kinds) != 1:
         ap.error(f"--merge: the files differ in clock or peers: {sorted(map(str, kinds))}")
     clock, peers = kinds.pop()
-    rows.sort(key=lambda r: int(r["robots"]))
+    finished = {int(r["robots"]) for r in rows if "error" not in r}
+    rows = sorted((r for r in rows if "error" not in r or int(r["robots"]) not in finished),
+                  key=lambda r: int(r["robots"]))  # a size that failed in one file and finished in another: finished
     for r in rows:
         _print_row(r)
     return report(rows, str(clock), str(peers), args)
