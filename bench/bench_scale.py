@@ -130,7 +130,16 @@ def run_size(n: int, args: argparse.Namespace, directory: Path) -> dict[str, Any
     if proc.returncode != 0:
         why = f"timed out (--timeout {args.timeout:g})" if timed_out.is_set() else f"exit {proc.returncode}"
         tail = (directory / f"n{n}.err").read_text()[-300:].strip().replace("\n", " | ")
-        return {"robots": n, "error": f"{why} after {wall:.0f} s: {tail}"}
+        row = {"robots": n, "error": f"{why} after {wall:.0f} s: {tail}"}
+        partial = Path(f"{ledger}.partial.json")
+        if partial.exists():  # the epochs it did decide, for the report (never for the fit)
+            done = json.loads(partial.read_text())
+            times = [float(t) for t in done["epoch_decision_s"]]
+            row.update(partial_epochs=len(times), partial_p50_ms=1e3 * percentile(times, 50),
+                       partial_p99_ms=1e3 * percentile(times, 99), partial_decision_s=float(done["decision_time_s"]),
+                       partial_candidates_per_epoch=done["candidates"] / max(1, len(times)),
+                       governor_peak_mb=usage.ru_maxrss / 1024.0)
+        return row
     summary = json.loads(out_path.read_text())
     side = json.loads(Path(f"{ledger}.run.json").read_text())
     per_epoch = [float(t) for t in side["epoch_decision_s"]]
@@ -201,6 +210,7 @@ def one(args: argparse.Namespace) -> int:
 
     methods.METHODS[args.method] = Clocked(**{f.name: getattr(base, f.name) for f in dataclasses.fields(base)})
     profiler = _profile_decisions() if args.profile else None
+    _record_partial(Path(f"{args.ledger}.partial.json"))
     try:
         result = run_mission("warehouse", args.seed, args.method, peers=args.peers, ledger=args.ledger,
                              robots=args.one)
@@ -211,6 +221,25 @@ def one(args: argparse.Namespace) -> int:
         _print_profile(profiler)
     print(json.dumps(result.summary()))
     return 0
+
+
+def _record_partial(path: Path, every: int = 10) -> None:
+    """Every `every` epochs, write the decision times so far to `path` (replaced atomically), so a size that runs
+    past --timeout still reports the epochs it did, marked partial."""
+    from governor.cycle.algorithm import DecisionCycle
+
+    inner = DecisionCycle.close_epoch
+
+    def close_epoch(self: Any, *a: Any) -> Any:
+        out = inner(self, *a)
+        if self.stats.epochs % every == 0:
+            tmp = path.with_suffix(".tmp")
+            tmp.write_text(json.dumps({"epoch_decision_s": self.stats.epoch_decide, "candidates": self.stats.candidates,
+                                       "decision_time_s": self.stats.t_decide}))
+            tmp.replace(path)
+        return out
+
+    DecisionCycle.close_epoch = close_epoch  # type: ignore[method-assign]
 
 
 def _profile_decisions() -> Any:
@@ -343,6 +372,11 @@ def report(rows: list[dict[str, Any]], clock: str, peers: str, args: argparse.Na
 def _print_row(r: dict[str, Any]) -> None:
     if "error" in r:
         print(f"{r['robots']:>4} robots: did not finish: {r['error']}")
+        if "partial_epochs" in r:
+            print(f"      its first {r['partial_epochs']} epochs: candidates/epoch {r['partial_candidates_per_epoch']:.1f}  "
+                  f"decision/epoch p50 {r['partial_p50_ms']:.2f} ms  p99 {r['partial_p99_ms']:.2f} ms  "
+                  f"decision so far {r['partial_decision_s']:.2f} s  peak {r['governor_peak_mb']:.0f} MB (partial: "
+                  f"not in the fit)")
         return
     line = (f"{r['robots']:>4} robots: epochs {r['epochs']:>5}  candidates/epoch {r['candidates_per_epoch']:7.1f}  "
             f"decision/epoch p50 {r['p50_ms']:8.2f} ms  p99 {r['p99_ms']:8.2f} ms  mission {r['decision_s']:8.2f} s  "
