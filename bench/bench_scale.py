@@ -165,6 +165,7 @@ def plot(rows: list[dict[str, Any]], path: Path, fits: dict[str, float], peers: 
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     xs = [float(r["robots"]) for r in rows]
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
@@ -182,6 +183,7 @@ def plot(rows: list[dict[str, Any]], path: Path, fits: dict[str, float], peers: 
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xticks(xs, [str(int(x)) for x in xs])
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.set_xlabel("robots (warehouse scenario)")
     ax.set_ylabel("governor decision time per epoch (ms)")
     ax.set_title(f"decision time per epoch vs fleet size ({peers} peers)")

@@ -3,7 +3,8 @@ service → robot peers (threads over the in-memory bus, or OS processes over Ze
 
 The ledger is written through the journal to an MCAP file (snapshots every 1,000 events); decision wall-clock
 time and proposal time, which never enter the ledger, go to a sidecar `<ledger>.run.json` that
-`forestboard audit --metrics` reads.
+`forestboard audit --metrics` reads, with the decision time of every epoch (`epoch_decision_s`, in epoch order;
+bench/bench_scale.py takes its p50 and p99 from it).
 
 Two times, so that methods compare like for like. Decision time (`decision_time_s`, the cycle's `t_decide`) is
 the governor's own work; proposal time (`proposal_time_s`) is the time spent generating proposals, one total per
