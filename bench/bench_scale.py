@@ -246,12 +246,13 @@ def _record_partial(path: Path, every: int = 10) -> None:
 
 def _profile_decisions() -> Any:
     """A cProfile profiler switched on around every `open_epoch` and `close_epoch` of the decision cycle (so it
-    covers the decision time only: not the bus, the ledger append, the robots or the audit)."""
+    covers the decision time only: not the bus, the ledger append, the robots or the audit), timing with the
+    governor thread's CPU clock (a loaded machine's preemption does not land in it)."""
     import cProfile
 
     from governor.cycle.algorithm import DecisionCycle
 
-    profiler = cProfile.Profile()
+    profiler = cProfile.Profile(time.thread_time)  # the governor thread's CPU time, like --clock cpu
     for name in ("open_epoch", "close_epoch"):
         inner = getattr(DecisionCycle, name)
 
