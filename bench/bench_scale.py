@@ -304,6 +304,9 @@ def main() -> int:
     ap.add_argument("--png", default=str(ROOT / "docs" / "img" / "scale.png"), help="the plot to write")
     ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON to FILE")
     ap.add_argument("--keep", metavar="DIR", help="keep the ledgers in DIR (default: a temporary folder)")
+    ap.add_argument("--window", type=int, metavar="K",
+                    help="with --merge: also every size over its first K epochs only, from the sidecars in the "
+                         "--keep folders (comma-separated), and the exponent over those")
     ap.add_argument("--merge", metavar="A.json,B.json",
                     help="run nothing: report and plot the rows of earlier --json files together (sizes run apart, "
                          "e.g. at the same time; they must share the clock and the peers)")
@@ -351,7 +354,37 @@ def merge(args: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
                   key=lambda r: int(r["robots"]))  # a size that failed in one file and finished in another: finished
     for r in rows:
         _print_row(r)
+    if args.window:
+        window(rows, args)
     return report(rows, str(clock), str(peers), args)
+
+
+def window(rows: list[dict[str, Any]], args: argparse.Namespace) -> None:
+    """`--window K`: every size over its first K epochs only (a size that ran past --timeout reports only the
+    epochs it did, which are the mission's lighter first ones; this compares like with like), from the sidecars
+    (`<ledger>.run.json`, or the partial record) found in the --keep folders; the exponent over the sizes that
+    reach K epochs."""
+    found: dict[int, list[float]] = {}
+    for folder in (Path(x) for x in (args.keep or "").split(",") if x.strip()):
+        for r in rows:
+            base = folder / f"warehouse-n{r['robots']}-s{args.seed}-{args.method}-{args.peers}.mcap"
+            for side in (Path(f"{base}.run.json"), Path(f"{base}.partial.json")):
+                if side.exists() and int(r["robots"]) not in found:
+                    found[int(r["robots"])] = [float(t) for t in json.loads(side.read_text())["epoch_decision_s"]]
+    k = args.window
+    sizes = sorted(n for n, times in found.items() if len(times) >= k)
+    print(f"first {k} epochs of each mission:")
+    p50, p99 = [], []
+    for n in sizes:
+        p50.append(1e3 * percentile(found[n][:k], 50))
+        p99.append(1e3 * percentile(found[n][:k], 99))
+        print(f"{n:>4} robots: decision/epoch p50 {p50[-1]:8.2f} ms  p99 {p99[-1]:8.2f} ms")
+    short = sorted(set(found) - set(sizes))
+    if short:
+        print(f"  (fewer than {k} epochs: {', '.join(map(str, short))} robots; not shown)")
+    xs = [float(n) for n in sizes]
+    print(f"growth exponent over the first {k} epochs ({', '.join(map(str, sizes))} robots): p50 {slope(xs, p50):.2f}, "
+          f"p99 {slope(xs, p99):.2f}")
 
 
 def report(rows: list[dict[str, Any]], clock: str, peers: str, args: argparse.Namespace) -> int:
