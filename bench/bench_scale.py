@@ -257,9 +257,13 @@ def merge(args: argparse.Namespace, ap: argparse.ArgumentParser) -> int:
     if len(kinds) != 1:
         ap.error(f"--merge: the files differ in clock or peers: {sorted(map(str, kinds))}")
     clock, peers = kinds.pop()
-    finished = {int(r["robots"]) for r in rows if "error" not in r}
-    rows = sorted((r for r in rows if "error" not in r or int(r["robots"]) not in finished),
-                  key=lambda r: int(r["robots"]))  # a size that failed in one file and finished in another: finished
+    best: dict[int, dict[str, Any]] = {}  # per size: a finished row, else the failure that got furthest
+    for r in rows:
+        n, have = int(r["robots"]), best.get(int(r["robots"]))
+        if have is None or ("error" in have and ("error" not in r or r.get("partial_epochs", 0) > have.get(
+                "partial_epochs", 0))):
+            best[n] = r
+    rows = [best[n] for n in sorted(best)]
     for r in rows:
         _print_row(r)
     if args.window:
