@@ -32,7 +32,7 @@ from forestboard.app.ledgerio import answerable, open_for_reading
 from forestboard.app.methods import Method
 from forestboard.app.mission import method_or_error
 from forestboard.errors import UserError
-from governor.events import AddedFault, AgentAnswered, EpochStarted, Forked, MissionDeclared, decode_event, stress_of
+from governor.events import AddedFault, AgentAnswered, EpochStarted, Forked, MissionDeclared, decode_event, robot_count_of, stress_of
 from governor.model import BlackboardMode
 from ledger import Envelope
 from replay.auditor.truth import forked_scenario
@@ -96,7 +96,7 @@ def plan_fork(origin: str, epoch: int, method: str | None, agent: AgentSpec | No
     meth = _method(decl, method or before)
     sources = tuple(decl.sources or ())
     _check_agent(sources, agent, peers, epoch)
-    scn = forked_scenario(generate(decl.scenario, decl.seed, stress_of(decl)),
+    scn = forked_scenario(generate(decl.scenario, decl.seed, stress_of(decl), robot_count_of(decl)),
                           [s.forked for s in segments if s.forked is not None])
     first_tick = (_tick(starts[epoch - 1]) if epoch > 1 else 0) + 1
     removed = [_removed(scn, text, first_tick) for text in remove]
@@ -166,7 +166,7 @@ def stress_faults(scn: Scenario, decl: MissionDeclared, stress: float, first_tic
         raise UserError(f"--stress must be a number in [0, 1], not {stress:g}")
     gone = [f for f in scn.faults if f.kind in CHANGEABLE and f.tick >= first_tick and f.id not in taken]
     robots, tasks = {r.id for r in scn.robots}, {t.id for t in scn.tasks}
-    drawn = generate(decl.scenario, decl.seed, stress).faults
+    drawn = generate(decl.scenario, decl.seed, stress, robot_count_of(decl)).faults
     new = [msgspec.structs.replace(f, id=f"s{depth}-{f.id}") for f in drawn if f.kind in CHANGEABLE
            and f.tick >= first_tick and (f.robot in robots if f.robot is not None else f.task in tasks)]
     return gone, new

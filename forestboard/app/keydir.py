@@ -43,27 +43,28 @@ LISTENERS = ("router", "governor")  # the participants that may listen: their ce
 _OURS = ("*.pem", "*.key", "*.json5", "governor-signing.key", "governor-signing.pub", "manifest.json")
 
 
-def participants(scenario: str, seed: int, sources: list[str],
-                 fleets: dict[str, list[str]] | None = None) -> dict[str, str]:
+def participants(scenario: str, seed: int, sources: list[str], fleets: dict[str, list[str]] | None = None,
+                 robots: int | None = None) -> dict[str, str]:
     """{participant id: role} of a mission: router, governor, each robot not in a fleet, each fleet (its robots
-    hold no identity of their own: the fleet's certificate writes for them), each declared source."""
+    hold no identity of their own: the fleet's certificate writes for them), each declared source; the robots
+    are those of a sized scenario at `robots`."""
     if seed < 0:
         raise UserError(f"--seed must be a non-negative integer, not {seed}")
-    scn = scenario_or_error(scenario, seed)
-    robots = sorted(x.id for x in scn.robots)
-    in_fleet = _check_fleets(fleets or {}, robots)
+    scn = scenario_or_error(scenario, seed, robots=robots)
+    team = sorted(x.id for x in scn.robots)
+    in_fleet = _check_fleets(fleets or {}, team)
     out = {"router": "router", "governor": "governor"}
-    for r in robots:
+    for r in team:
         if r not in in_fleet:
             out[r] = "robot"
     for f in sorted(fleets or {}):
-        if f in out or f in robots:
+        if f in out or f in team:
             raise UserError(f"--fleet: {f!r} is already a participant of the mission")
         out[f] = "fleet"
     for s in sources:
         if not keyspace.valid_id(s):
             raise UserError(f"--sources: {s!r} is not a valid id (1-64 letters, digits, '_' or '-')")
-        if s in out or s in robots:
+        if s in out or s in team:
             raise UserError(f"--sources: {s!r} is already a participant ({out.get(s, 'robot')})")
         out[s] = "source"
     return out
@@ -86,12 +87,12 @@ def _check_fleets(fleets: dict[str, list[str]], robots: list[str]) -> dict[str, 
 
 def mission_manifest(scenario: str, seed: int, method: str | None, sources: Sequence[str],
                      hosts: Sequence[str] | None, port: int,
-                     fleets: dict[str, list[str]] | None = None) -> dict[str, Any]:
+                     fleets: dict[str, list[str]] | None = None, robots: int | None = None) -> dict[str, Any]:
     """The manifest of a mission's key directory, every part checked (UserError): the method when named, the
     participants, the fleets and their robots, the router's port; hosts default to localhost and 127.0.0.1."""
     if method is not None:
         method_or_error(method)
-    parts = participants(scenario, seed, list(sources), fleets)
+    parts = participants(scenario, seed, list(sources), fleets, robots)
     reached = tuple(hosts) if hosts else DEFAULT_HOSTS
     if not 0 < port < 65536:
         raise UserError(f"--port must be 1-65535, not {port}")
@@ -233,12 +234,20 @@ def fleet_of_bundle(directory: str) -> tuple[str, list[str]] | None:
     return (held[0], [str(r) for r in fleets[held[0]]]) if held else None
 
 
-def check_mission(manifest: dict[str, Any], scenario: str, seed: int, method: str) -> None:
-    """UserError unless the key directory was made for this mission (its rules would deny everything else)."""
+def check_mission(manifest: dict[str, Any], scenario: str, seed: int, method: str, robots: int | None = None) -> None:
+    """UserError unless the key directory was made for this mission (its rules would deny everything else): the
+    scenario, seed and method, and for a sized scenario its robot count (robots with a bundle of their own and
+    robots of fleets)."""
     want = (manifest.get("scenario"), manifest.get("seed"))
     if want != (scenario, seed) or manifest.get("method") not in (None, method):
         made = f"{want[0]}/seed {want[1]}" + (f"/{manifest['method']}" if manifest.get("method") else "")
         raise UserError(f"the key directory was made for {made}, not {scenario}/seed {seed}/{method}")
+    if robots is not None:
+        keyed = sum(1 for role in dict(manifest.get("participants") or {}).values() if role == "robot")
+        keyed += sum(len(list(members)) for members in dict(manifest.get("fleets") or {}).values())
+        if keyed != robots:
+            raise UserError(f"the key directory was made for {keyed} robots, not {robots} (forestboard keys ... "
+                            f"--robots {robots})")
 
 
 def mission_or_discovery(manifest: dict[str, Any]) -> tuple[str | None, str]:

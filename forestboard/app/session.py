@@ -3,7 +3,8 @@ service → robot peers (threads over the in-memory bus, or OS processes over Ze
 
 The ledger is written through the journal to an MCAP file (snapshots every 1,000 events); decision wall-clock
 time and proposal time, which never enter the ledger, go to a sidecar `<ledger>.run.json` that
-`forestboard audit --metrics` reads.
+`forestboard audit --metrics` reads, with the decision time of every epoch (`epoch_decision_s`, in epoch order;
+bench/bench_scale.py takes its p50 and p99 from it).
 
 Two times, so that methods compare like for like. Decision time (`decision_time_s`, the cycle's `t_decide`) is
 the governor's own work; proposal time (`proposal_time_s`) is the time spent generating proposals, one total per
@@ -69,7 +70,7 @@ from peers.bus.acl import DEFAULT_HOSTS
 from peers.convert import declare, mission_id
 from replay.auditor.auditor import audit_ledger
 from replay.auditor.metrics import Metrics
-from sim2d import Scenario
+from sim2d import SIZED, Scenario
 
 
 @dataclass
@@ -92,11 +93,13 @@ class RunResult:
     stress: float = 0.0
     hazards: str = "declared"
     fleet_size: int | None = None  # robots per peer process (processes runs); None in-process
+    robots: int | None = None  # the robot count of a sized scenario (None: a scenario of fixed size)
 
     def summary(self) -> dict[str, Any]:
         m = self.metrics
         return {
             "scenario": self.scenario, "seed": self.seed, "stress": self.stress, "hazards": self.hazards,
+            **({"robots": self.robots} if self.robots is not None else {}),
             "method": self.method, "peers": self.peers,
             "mode": self.mode, "ledger": self.ledger, "events": self.events, "version": self.version,
             "head_hash": self.head_hash, "state_digest": self.state_digest, "processes": self.processes,
@@ -154,12 +157,15 @@ def run_mission(
     stress: float = 0.0,
     hazards: str = "declared",
     fleet_size: int | None = None,
+    robots: int | None = None,
 ) -> RunResult:
     """Run one mission (with `agent` as a declared proposal source when given) and audit it. With `foxglove`
     (a port, 0 for a free one), the mission is streamed live to the Foxglove app; `on_live` is told the port.
-    `stress` in [0, 1] and `hazards` ("declared" or "sensed", see peers.convert.declare) are declared;
-    `fleet_size` robots share a peer process (processes only; None: one process per core, see Launch.plan)."""
-    scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent, stress, hazards, fleet_size)
+    `stress` in [0, 1], `hazards` ("declared" or "sensed", see peers.convert.declare) and `robots` (a sized
+    scenario's robot count) are declared; `fleet_size` robots share a peer process (processes only; None: one
+    process per core, see Launch.plan)."""
+    scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent, stress, hazards, fleet_size,
+                               robots)
     return drive_mission(scn, _declaration(scn, meth, agent, hazards), meth.cycle(seed), meth.policy.robot_bids, path,
                          peers=peers, mode=mode, on_progress=on_progress, answer_timeout=answer_timeout,
                          secure=secure, agent=agent, foxglove=foxglove, on_live=on_live, fleet_size=fleet_size)
@@ -189,7 +195,7 @@ def drive_mission(scn: Scenario, decl: MissionDeclared, cycle: Any, robot_bids: 
         if peers == "inproc":
             bus, signer = launch.threads_over_memory(decl)
         else:
-            bus, signer = _zenoh_governor(launch, path, decl.scenario, decl.seed, decl.method, secure, agent)
+            bus, signer = _zenoh_governor(launch, path, scn, decl.method, secure, agent)
         launch.bus = bus
         service = GovernorService(bus, journal, cycle, mode=mode, on_progress=on_progress,
                                   answer_timeout=answer_timeout, signer=signer, deciding=collector_paused)
@@ -198,7 +204,7 @@ def drive_mission(scn: Scenario, decl: MissionDeclared, cycle: Any, robot_bids: 
         service.run()
         launch.wait()
         service.close()
-        stats = dict(vars(cycle.stats))
+        stats = dict(vars(cycle.stats))  # the per-epoch decision times go to the sidecar alone (_sidecar)
         proposal_time = launch.proposal_time(stats["t_propose"], robot_bids)
         final, head = journal.state, store.head()
     finally:
@@ -213,17 +219,26 @@ def drive_mission(scn: Scenario, decl: MissionDeclared, cycle: Any, robot_bids: 
                      ledger=str(path), events=head.count, version=final.version, head_hash=head.hash,
                      state_digest=state_digest(final), processes=launch.processes, metrics=metrics, stats=stats,
                      security=launch.security, proposal_time_s=proposal_time, stress=float(scn.stress),
-                     hazards=hazards_of(decl), fleet_size=launch.fleet_size)
+                     hazards=hazards_of(decl), fleet_size=launch.fleet_size, robots=_robots(scn))
 
 
 def _sidecar(path: Path, stats: dict[str, Any], peers: str, mode: str, launch: Launch,
              proposal_time: float | None) -> None:
-    """`<ledger>.run.json`: what never enters the ledger (decision and proposal wall-clock, how the peers ran)."""
+    """`<ledger>.run.json`: what never enters the ledger (decision and proposal wall-clock, how the peers ran),
+    with the decision time of every epoch in epoch order (`epoch_decision_s`, microsecond resolution; taken out
+    of `stats`, which a grid row copies)."""
+    per_epoch = stats.pop("epoch_decide")
     Path(f"{path}.run.json").write_text(json.dumps({"decision_time_s": stats["t_decide"],
+                                                    "epoch_decision_s": [round(t, 6) for t in per_epoch],
                                                     "proposal_time_s": proposal_time, "stats": stats,
                                                     "peers": peers, "mode": mode, "processes": launch.processes,
                                                     "fleet_size": launch.fleet_size,
                                                     "security": launch.security}))
+
+
+def _robots(scn: Scenario) -> int | None:
+    """The robot count of a sized scenario (None for one of fixed size)."""
+    return len(scn.robots) if scn.name in SIZED else None
 
 
 def _live(store: MCAPStore, port: int, on_live: Callable[[int], None] | None) -> Any:
@@ -251,7 +266,7 @@ def _feeding(live: Any, then: Callable[[Progress], None] | None) -> Callable[[Pr
 def _checked(scenario: str, seed: int, method_name: str, peers: str, mode: str,
              ledger: str | os.PathLike[str] | None, agent: AgentSpec | None,
              stress: float = 0.0, hazards: str = "declared",
-             fleet_size: int | None = None) -> tuple[Scenario, Method, Path]:
+             fleet_size: int | None = None, robots: int | None = None) -> tuple[Scenario, Method, Path]:
     """The scenario, the method and the ledger path of a run, every argument checked (UserError) before any
     file is made."""
     if fleet_size is not None and (fleet_size < 1 or peers != "processes"):
@@ -259,7 +274,7 @@ def _checked(scenario: str, seed: int, method_name: str, peers: str, mode: str,
                         else "--fleet-size is for --peers processes (in-process robots are threads of one process)")
     if hazards not in HAZARD_MODES:
         raise UserError(f"--hazards must be one of {', '.join(HAZARD_MODES)}, not {hazards!r}")
-    scn = scenario_or_error(scenario, seed, stress)
+    scn = scenario_or_error(scenario, seed, stress, robots)
     meth = method_or_error(method_name)
     if peers not in ("inproc", "processes"):
         raise UserError(f"--peers must be inproc or processes, not {peers!r}")
@@ -286,7 +301,7 @@ def keys_dir_for(ledger: Path) -> Path:
     return ledger.with_suffix(".keys")
 
 
-def _zenoh_governor(launch: Launch, path: Path, scenario: str, seed: int, method_name: str, secure: bool,
+def _zenoh_governor(launch: Launch, path: Path, scn: Scenario, method_name: str, secure: bool,
                     agent: AgentSpec | None = None) -> tuple[Any, Any]:
     """The governor's listening bus and its signer (or None); tells `launch` the robot processes' bus arguments,
     the run's key directory (whose private keys `launch.close` removes) and what the run's security is."""
@@ -304,9 +319,10 @@ def _zenoh_governor(launch: Launch, path: Path, scenario: str, seed: int, method
         raise UserError(f"{keys}: exists; a run makes its own keys (remove it or choose another --ledger)")
     endpoint = f"tls/127.0.0.1:{port}"
     launch.keys = keys
+    scenario, seed, robots = scn.name, scn.seed, _robots(scn)
     write_keys(keys, {"version": MANIFEST_VERSION, "scenario": scenario, "seed": seed, "method": method_name,
                       "mission": mission_id(scenario, seed, method_name),
-                      "participants": participants(scenario, seed, sources, launch.fleets),
+                      "participants": participants(scenario, seed, sources, launch.fleets, robots),
                       "fleets": launch.fleets, "sources": sources,
                       "hosts": list(DEFAULT_HOSTS), "endpoint": endpoint})
     launch.child_args = ["--connect", endpoint]

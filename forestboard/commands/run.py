@@ -13,7 +13,9 @@ from typing import Any
 
 from forestboard.app.gating import EXIT_GATED, FAIL_ON_HELP, fail_on, gate, gate_line
 from forestboard.app.methods import METHODS
-from forestboard.commands.flags import agent_spec, mission_flags, register_agent_flags, register_mission_flags
+from forestboard.commands.flags import (
+    agent_spec, mission_flags, register_agent_flags, register_mission_flags, register_robots_flag, robots_flag,
+)
 from forestboard.errors import UserError
 from sim2d import NAMES
 
@@ -52,6 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                         "what has arrived")
     r.add_argument("--ledger", metavar="PATH", help="ledger file to write (default runs/<scenario>-s<seed>-<method>.mcap)")
     register_mission_flags(r)
+    register_robots_flag(r)
     r.add_argument("--json", action="store_true", help="print one JSON object at the end")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
     r.add_argument("--fail-on", metavar="COUNTS", help=FAIL_ON_HELP)
@@ -70,6 +73,7 @@ def _run(args: argparse.Namespace) -> int:
         raise UserError(f"--seed must be a non-negative integer, not {args.seed}")
     stress, hazards = mission_flags(args)
     gates = fail_on(args.fail_on)
+    robots = robots_flag(args, args.scenario)
     t0 = time.monotonic()
     if args.insecure and args.peers == "processes":
         print("forestboard run: --insecure: plain TCP on loopback, no TLS, no access control, unsigned ledger",
@@ -79,7 +83,7 @@ def _run(args: argparse.Namespace) -> int:
         result = run_mission(args.scenario, args.seed, args.method, peers=args.peers, mode=args.mode,
                              ledger=args.ledger, on_progress=progress, secure=not args.insecure,
                              agent=agent_spec(args), foxglove=args.foxglove, on_live=_live_line, stress=stress,
-                             hazards=hazards, fleet_size=args.fleet_size)
+                             hazards=hazards, fleet_size=args.fleet_size, robots=robots)
     finally:
         progress.close()
     from forestboard.app.ledgerio import end_reason
@@ -98,8 +102,10 @@ def _run(args: argparse.Namespace) -> int:
 
 def _print_summary(result: Any, summary: dict[str, Any], t0: float) -> None:
     m = summary["metrics"]
+    fleet = f", {result.robots} robots" if result.robots is not None else ""
     rows = [
-        ("scenario", f"{result.scenario} (seed {result.seed}, stress {result.stress:g}, {result.hazards} hazards)"),
+        ("scenario", f"{result.scenario} (seed {result.seed}{fleet}, stress {result.stress:g}, {result.hazards} "
+                     f"hazards)"),
         ("method", result.method),
         ("peers", f"{result.peers}, {result.processes} OS process(es)"
                   + (f" (fleets of {result.fleet_size})" if result.fleet_size is not None else "") + f", {result.mode}"),

@@ -25,7 +25,7 @@ from collections.abc import Callable, Iterable
 from typing import Any
 
 from governor import keyspace as keys, messages
-from governor.events import EpochStarted, Event, MissionDeclared, MissionEnded, stress_of
+from governor.events import EpochStarted, Event, MissionDeclared, MissionEnded, robot_count_of, stress_of
 from ledger.trust import SealVerifier
 from peers.bus import Bus, Closeable
 from peers.errors import PeerError
@@ -143,7 +143,7 @@ class FleetRunner:
         missing = [rid for rid in self.robot_ids if rid not in {r.id for r in event.robots}]
         if missing:
             raise PeerError(f"robot {missing[0]!r} is not part of mission {self.mission!r}")
-        scn = generate(event.scenario, event.seed, stress_of(event))
+        scn = generate(event.scenario, event.seed, stress_of(event), robot_count_of(event))
         self.peers = {rid: RobotPeer(rid, event, scn, grids=self.grids) for rid in self.robot_ids}
 
     def _drills(self, seq: int) -> None:
