@@ -14,6 +14,7 @@ from pathlib import Path
 
 from forestboard.commands.flags import register_robots_flag, robots_flag
 from forestboard.errors import UserError
+from forestboard.evaluation import aggregate
 from forestboard.evaluation import grid as bench
 from forestboard.evaluation.cluster import DEFAULT_RETRIES
 from forestboard.evaluation.runner import done_rows, prepare_out, run_grid, write_outputs
@@ -200,7 +201,7 @@ def _bench(args: argparse.Namespace) -> int:
     if args.json:
         from forestboard.evaluation.claims import claims
 
-        print(json.dumps({**bench.summary(rows), "claims": claims(rows)}, indent=1))
+        print(json.dumps({**aggregate.summary(rows), "claims": claims(rows)}, indent=1))
     elif not args.quiet:
         print(f"bench: {len(rows) - failed} ok, {failed} failed; wrote {out}/runs.csv, runs.json, tables.md and "
               f"{len(pngs)} plot(s)", file=sys.stderr)

@@ -7,7 +7,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from forestboard.evaluation.grid import NOISY_METHODS, display, mean
+from forestboard.evaluation.aggregate import mean
+from forestboard.evaluation.grid import NOISY_METHODS, display
 from forestboard.evaluation.noisy_kinds import COUNTS, KINDS
 from peers.sources.noisy import EXPECTED_PREDICATE
 

@@ -15,9 +15,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from forestboard.evaluation.grid import (  # noqa: E402
-    ABLATION_SET, SCALE_ORDER, cells, display, method_sort_key, mean, split_cell, std, values,
-)
+from forestboard.evaluation.aggregate import cells, mean, std, values  # noqa: E402
+from forestboard.evaluation.grid import ABLATION_SET, SCALE_ORDER, display, method_sort_key, split_cell  # noqa: E402
 
 Rows = list[dict[str, Any]]
 DIAGNOSTICS: tuple[tuple[str, str], ...] = (

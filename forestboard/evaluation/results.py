@@ -19,7 +19,8 @@ from typing import Any
 from forestboard.evaluation import paper_numbers as paper
 from forestboard.evaluation.claims import claims_markdown
 from forestboard.evaluation.gate_table import gate_table
-from forestboard.evaluation.grid import cells, display, mean, row_cell, std, values
+from forestboard.evaluation.aggregate import cells, mean, std, values
+from forestboard.evaluation.grid import display, row_cell
 from forestboard.evaluation.noisy_table import noisy_table
 from forestboard.evaluation.tables import NOTES, median_iqr, pm, tables
 

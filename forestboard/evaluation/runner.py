@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from forestboard.errors import UserError
-from forestboard.evaluation import grid
+from forestboard.evaluation import aggregate, grid
 from forestboard.evaluation.cluster import DEFAULT_RETRIES, run_on_cluster
 from forestboard.evaluation.tables import tables_markdown
 
@@ -95,7 +95,7 @@ def write_outputs(rows: list[dict[str, Any]], out: Path) -> list[Path]:
     """Write runs.csv, runs.json, tables.md and the plots into `out`; the plots' paths."""
     from forestboard.evaluation import plots  # matplotlib, loaded once the grid has run
 
-    grid.write_csv(out / "runs.csv", rows)
-    grid.write_json(out / "runs.json", rows)
+    aggregate.write_csv(out / "runs.csv", rows)
+    aggregate.write_json(out / "runs.json", rows)
     (out / "tables.md").write_text(tables_markdown(rows))
     return plots.write_plots(rows, out)

@@ -11,9 +11,8 @@ import statistics
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from forestboard.evaluation.grid import (
-    ABLATION_SET, PAPER_BASELINES, SCALE_ORDER, cells, display, mean, row_cell, split_cell, std, values,
-)
+from forestboard.evaluation.aggregate import cells, mean, std, values
+from forestboard.evaluation.grid import ABLATION_SET, PAPER_BASELINES, SCALE_ORDER, display, row_cell, split_cell
 
 Rows = list[dict[str, Any]]
 
