@@ -11,7 +11,9 @@ from .errors import (
     HeadMismatch,
     InvalidEvent,
     LedgerError,
+    LedgerExists,
     LedgerFileMissing,
+    LedgerUnwritable,
     NotALedger,
 )
 from .mcap.layout import BATCH_SCHEMA_NAME, LEDGER_TOPIC, SNAPSHOT_TOPIC
@@ -34,8 +36,10 @@ __all__ = [
     "InvalidEvent",
     "LedgerBatch",
     "LedgerError",
+    "LedgerExists",
     "LedgerFileMissing",
     "LedgerStore",
+    "LedgerUnwritable",
     "MCAPStore",
     "MemoryStore",
     "NotALedger",

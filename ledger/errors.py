@@ -63,6 +63,23 @@ class LedgerFileMissing(LedgerError):
         super().__init__(f"{path}: no such ledger file")
 
 
+class LedgerExists(LedgerError):
+    """A new ledger was asked for at a path that is taken; nothing was written (a ledger is never overwritten)."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        super().__init__(f"{path}: file exists; open it instead of creating it")
+
+
+class LedgerUnwritable(LedgerError):
+    """A new ledger file cannot be made at the path (a read-only folder, no permission, not a folder)."""
+
+    def __init__(self, path: str, reason: str) -> None:
+        self.path = path
+        self.reason = reason
+        super().__init__(f"{path}: cannot create the ledger file ({reason})")
+
+
 class CorruptLedger(LedgerError):
     """A ledger file is damaged in a way the caller must see; ``recovery`` says what is still intact."""
 

@@ -18,6 +18,7 @@ from typing import Any
 
 from forestboard.app.joining import CONNECT_WAIT_S, DEFAULT_EP, check_endpoint
 from forestboard.app.keydir import check_mission, keyed_bus_or_error, read_manifest, signer_or_error
+from forestboard.app.ledgerio import create_ledger, make_folder
 from forestboard.app.methods import Method
 from forestboard.app.mission import method_or_error, scenario_or_error
 from forestboard.app.progress import progress_printer
@@ -28,7 +29,7 @@ from governor.model import RobotStatus
 from governor.service.journal import Journal, ledger_schema
 from governor.service.service import GovernorService
 from governor.state.state import State
-from ledger import CorruptLedger, LedgerError, MCAPStore, NotALedger
+from ledger import CorruptLedger, LedgerError, LedgerExists, MCAPStore, NotALedger
 from ledger.trust import Signer
 from peers.bus.zenoh import BusUnavailable, ConfigError, ZenohBus, zenoh_config
 from peers.convert import declare
@@ -161,9 +162,16 @@ def _open_journal(args: GovernorOptions, path: Path, scn: Scenario, meth: Method
                        blackboard=meth.policy.blackboard, hazards=args.hazards)
     except ValueError as err:
         raise UserError(f"--sources: {err}") from None
-    path.unlink(missing_ok=True)  # with --resume: a ledger that holds no event (a crash before the first)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    store = MCAPStore.create(path, batch_schema=ledger_schema())
+    try:
+        if path.exists():  # with --resume: a ledger that holds no event (a crash before the first)
+            path.unlink()
+    except OSError as err:
+        raise UserError(f"{path}: cannot replace the empty ledger ({err.strerror or err})") from None
+    make_folder(path.parent)
+    try:
+        store = create_ledger(path, ledger_schema())
+    except LedgerExists:
+        raise UserError(f"{path}: exists; use --resume to continue it") from None
     journal = Journal(store, snapshot_every=1000)
     journal.append([decl], 0)
     return journal, store

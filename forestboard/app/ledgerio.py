@@ -24,7 +24,7 @@ from governor.state.books import Books
 from governor.state.clock import Clock
 from governor.state.state import State
 from ledger import LedgerError, MCAPStore, Recovery, open_ledger
-from ledger.errors import CorruptLedger, LedgerFileMissing, NotALedger
+from ledger.errors import CorruptLedger, LedgerFileMissing, LedgerUnwritable, NotALedger
 from replay.errors import ReplayError, VersionOutOfRange
 from replay.facts import ledger_facts
 from replay.rebuild import Rebuilt, rebuild
@@ -53,6 +53,24 @@ def open_for_reading(path: str) -> tuple[MCAPStore, Recovery]:
         raise UserError(f"{path}: is a directory, not a ledger file") from None
     except PermissionError:
         raise UserError(f"{path}: permission denied") from None
+
+
+def create_ledger(path: Path, batch_schema: bytes) -> MCAPStore:
+    """A new ledger file at `path`, made atomically (never over another file: LedgerExists); a folder that
+    cannot take it (read-only, no permission) is one line, exit 2."""
+    try:
+        return MCAPStore.create(path, batch_schema=batch_schema)
+    except LedgerUnwritable as err:
+        raise UserError(f"{path}: cannot write the ledger here ({err.reason})") from None
+
+
+def make_folder(folder: Path) -> None:
+    """Make `folder` (and its parents) for a default ledger path; one line, exit 2, when it cannot be made."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UserError(f"{folder}: cannot make the folder for the ledger ({err.strerror or err}); choose "
+                        f"another --ledger") from None
 
 
 def damage_line(path: str, rec: Recovery) -> str:

@@ -51,6 +51,7 @@ from forestboard.app.keydir import (
     write_keys,
 )
 from forestboard.app.launch import Launch
+from forestboard.app.ledgerio import create_ledger, make_folder
 from forestboard.app.methods import Method
 from forestboard.app.mission import method_or_error, scenario_or_error
 from forestboard.errors import UserError
@@ -60,7 +61,7 @@ from governor.service.journal import Journal, ledger_schema
 from governor.service.progress import Progress
 from governor.service.service import GovernorService
 from governor.state.state import state_digest
-from ledger import MCAPStore
+from ledger import LedgerExists, MCAPStore
 from peers.bus.acl import DEFAULT_HOSTS
 from peers.convert import declare, mission_id
 from replay.auditor.auditor import audit_ledger
@@ -150,16 +151,18 @@ def run_mission(
     (a port, 0 for a free one), the mission is streamed live to the Foxglove app; `on_live` is told the port.
     `stress` in [0, 1] and `hazards` ("declared" or "sensed", see peers.convert.declare) are declared."""
     scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent, stress, hazards)
+    if foxglove:
+        port_or_error(foxglove)  # a taken port fails before any ledger is written
     decl = _declaration(scn, meth, agent, hazards)
     cycle = meth.cycle(seed)
-    store = MCAPStore.create(path, batch_schema=ledger_schema())
+    store, path = _new_ledger(path, (scenario, seed, method_name) if ledger is None else None)
     launch = Launch(peers, agent)
     live = None
     try:
         journal = Journal(store, snapshot_every=1000)
         journal.append([decl], 0)
         if foxglove is not None:
-            live = _live(store, foxglove, on_live)
+            live = _live(store, foxglove, on_live, path)
             on_progress = _feeding(live, on_progress)
         if peers == "inproc":
             bus, signer = launch.threads_over_memory(decl)
@@ -199,12 +202,38 @@ def _sidecar(path: Path, stats: dict[str, Any], peers: str, mode: str, launch: L
                                                     "security": launch.security}))
 
 
-def _live(store: MCAPStore, port: int, on_live: Callable[[int], None] | None) -> Any:
+def _new_ledger(path: Path, default: tuple[str, int, str] | None) -> tuple[MCAPStore, Path]:
+    """The run's new ledger file, made atomically. On the default path (`default` names the run) a name another
+    run took meanwhile moves on to the next free one (-2, -3, ...); a --ledger path taken is one line."""
+    for _ in range(1000):
+        try:
+            return create_ledger(path, ledger_schema()), path
+        except LedgerExists:
+            if default is None:
+                raise UserError(f"{path}: exists; a run never overwrites a ledger (choose another --ledger)") from None
+            path = default_ledger(*default, directory=str(path.parent))
+    raise UserError(f"{path.parent}: no free default ledger name; choose one with --ledger")
+
+
+def port_or_error(port: int, host: str = "127.0.0.1") -> None:
+    """UserError (exit 2) when `port` on `host` is taken by another listener."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # a port in TIME_WAIT is free to a server
+        try:
+            s.bind((host, port))
+        except OSError as err:
+            raise UserError(f"--foxglove {port}: the port is taken ({err.strerror or err}); choose another, or 0 "
+                            f"for a free one") from None
+
+
+def _live(store: MCAPStore, port: int, on_live: Callable[[int], None] | None, path: Path) -> Any:
     from forestboard.view.live import LiveStream  # the Foxglove server, loaded only for a live run
 
     try:
         live = LiveStream(store, port)
-    except RuntimeError as err:  # the server could not bind its port
+    except RuntimeError as err:  # the server could not bind its port (taken since the check): no ledger is left
+        store.close()
+        path.unlink(missing_ok=True)
         raise UserError(f"--foxglove {port}: {err}") from None
     if on_live is not None:
         on_live(live.port)
@@ -244,7 +273,7 @@ def _checked(scenario: str, seed: int, method_name: str, peers: str, mode: str,
     if path.exists():
         raise UserError(f"{path}: exists; a run never overwrites a ledger (choose another --ledger)")
     if ledger is None:
-        path.parent.mkdir(parents=True, exist_ok=True)  # the default runs/ folder is made; no other
+        make_folder(path.parent)  # the default runs/ folder is made; no other
     elif not path.parent.is_dir():
         raise UserError(f"{path.parent}: no such folder for --ledger (create it first)")
     return scn, meth, path

@@ -22,7 +22,7 @@ from ..chain import seal_batch
 from ..envelope import Recovery
 from ..codec import BATCH_SCHEMA, LedgerBatch, encode_snapshot
 from ..envelope import GENESIS_HASH, Envelope, Head, PendingEvent, Snapshot
-from ..errors import CorruptLedger, HeadMismatch, LedgerError
+from ..errors import CorruptLedger, HeadMismatch, LedgerError, LedgerExists, LedgerUnwritable
 from ..files import fsync_dir, ledger_size, locked
 from ..store import check_range, check_snapshot
 from .index import Index
@@ -61,7 +61,9 @@ class MCAPStore:
         try:
             f = locked(open(p, "xb"), p)  # noqa: SIM115  # the writer keeps it open until close()
         except FileExistsError:
-            raise LedgerError(f"{p}: file exists; open it instead of creating it") from None
+            raise LedgerExists(p) from None
+        except OSError as err:  # a read-only folder, no permission, a path under a regular file
+            raise LedgerUnwritable(p, err.strerror or str(err)) from None
         w = FileWriter(f, fsync, batch_schema=batch_schema)
         if fsync:
             fsync_dir(p)
