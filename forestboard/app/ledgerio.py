@@ -101,6 +101,15 @@ def answerable(path: str, rec: Recovery, version: int | None) -> None:
 def load_view(path: str, at: int | None = None, epoch: int | None = None) -> MissionView:
     """The view of the ledger at `path` (all of it, its first `at` events, or up to the end of `epoch`). A
     ledger damaged before the view's last event is UserError with exit 3."""
+    view, damage = load_view_of_prefix(path, at, epoch)
+    if damage is not None:
+        raise UserError(damage, EXIT_DAMAGED)
+    return view
+
+
+def load_view_of_prefix(path: str, at: int | None = None, epoch: int | None = None) -> tuple[MissionView, str | None]:
+    """Like `load_view`, but a damaged ledger asked for as a whole gives the view of its intact prefix and the
+    damage line (the caller answers, then exits 3); None when the view is of the whole ledger asked for."""
     store, rec = open_for_reading(path)
     damaged = rec.first_bad_seq is not None
     with store:
@@ -118,11 +127,16 @@ def load_view(path: str, at: int | None = None, epoch: int | None = None) -> Mis
             text = str(err) if path in str(err) else f"{path}: {err}"
             raise UserError(f"ledger damaged: {text}", EXIT_DAMAGED) from None
     if damaged and (at is None and epoch is None):
-        raise UserError(damage_line(path, rec), EXIT_DAMAGED)
+        return view, damage_line(path, rec)
     if damaged:
         print(f"warning: {damage_line(path, rec)}; shown up to version {view.version}, before the damage",
               file=sys.stderr)
-    return view
+    return view, None
+
+
+def prefix_warning(damage: str, what: str) -> None:
+    """The warning line of an answer for the intact prefix of a damaged ledger (the command then exits 3)."""
+    print(f"warning: {damage}; {what} the intact prefix", file=sys.stderr)
 
 
 def rebuilt_or_error(path: str, rec: Recovery, store: MCAPStore, to: int | None, use_snapshots: bool = True) -> Rebuilt:
@@ -284,6 +298,7 @@ def replay_ledger(path: str, to: int | None, use_snapshots: bool, verifier: Seal
         "valid": valid,
         "first_bad_seq": first_bad,
         "authorship": authorship.as_dict() if authorship is not None else _unchecked(held),
+        "mission_ended": _ended(result),
     }
     damage = None
     if not valid:
@@ -291,6 +306,11 @@ def replay_ledger(path: str, to: int | None, use_snapshots: bool, verifier: Seal
         damage = damage_line(path, rec) if rec.first_bad_seq is not None else (
             f"{path}: ledger invalid at seq {first_bad}: {reason}; {first_bad} events intact")
     return Replayed(summary, result, authorship, held, damage)
+
+
+def _ended(result: Rebuilt) -> bool | None:
+    """Whether the mission had ended at the rebuilt version (None before the declaration)."""
+    return result.state.clock.ended if isinstance(result.state, State) else None
 
 
 def _unchecked(held: dict[str, int]) -> dict[str, Any]:

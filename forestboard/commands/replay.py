@@ -15,6 +15,7 @@ from forestboard.app.ledgerio import (
     damage_line,
     damaged,
     open_for_reading,
+    prefix_warning,
     rebuilt_or_error,
     replay_ledger,
     sidecar_time,
@@ -88,7 +89,8 @@ def _register_audit(sub: argparse._SubParsersAction) -> None:  # type: ignore[ty
         help=(
             "print the paper's metrics, every commitment checked against scenario truth regenerated from the "
             "declaration (decision and proposal time from LEDGER.run.json's \"decision_time_s\" and "
-            "\"proposal_time_s\" when that file exists)"
+            "\"proposal_time_s\" when that file exists); a damaged ledger is audited up to its damage (the intact "
+            f"prefix), with a warning, and exits {EXIT_DAMAGED}"
         ),
     )
     a.set_defaults(handler=_audit)
@@ -125,6 +127,7 @@ def _replay(args: argparse.Namespace) -> int:
         print(f"state digest {out['state_digest']}")
         print(f"snapshot     {result.snapshot_used if result.snapshot_used is not None else 'none (full fold)'}")
         print(f"valid        {'yes' if out['valid'] else 'NO'}")
+        print(f"mission      {_ended_line(out, result)}")
         print(_authorship_line(authorship, found.held))
     if authorship is not None and not authorship.proven:
         print(f"forestboard replay: {args.ledger}: authorship not proven: {authorship.reason}", file=sys.stderr)
@@ -132,6 +135,22 @@ def _replay(args: argparse.Namespace) -> int:
         print(f"forestboard replay: {found.damage}", file=sys.stderr)
         return EXIT_DAMAGED
     return 0 if authorship is None or authorship.proven else EXIT_DAMAGED
+
+
+def _ended_line(out: dict[str, Any], result: Rebuilt) -> str:
+    """Whether the mission ended by this version: a ledger that stops without its end (a run interrupted, killed,
+    or still being written) says so."""
+    ended = out["mission_ended"]
+    if ended is None:
+        return "not declared at this version"
+    if ended:
+        return "ended"
+    assert isinstance(result.state, State)
+    clock = result.state.clock
+    if out["version"] < out["events"]:
+        return f"running at version {out['version']} (epoch {clock.epoch}, tick {clock.tick})"
+    return (f"DID NOT END: the ledger stops in epoch {clock.epoch} (tick {clock.tick}) without the mission's end "
+            "(interrupted, killed, or still being written)")
 
 
 def _authorship_line(authorship: Authorship | None, held: dict[str, int]) -> str:
@@ -156,9 +175,18 @@ def _audit(args: argparse.Namespace) -> int:
 
     store, rec = open_for_reading(args.ledger)
     with store:
-        result = valid_state(args.ledger, rec, store, _audit_version(args, store, rec))
-        if getattr(args, "metrics", False):
-            return _print_metrics(args, store, result)
+        version = _audit_version(args, store, rec)
+        prefix = args.metrics and version is None and rec.first_bad_seq is not None
+        if prefix and not rec.intact_events:
+            raise UserError(damage_line(args.ledger, rec), EXIT_DAMAGED)  # not even the declaration is intact
+        result = (rebuilt_or_error(args.ledger, rec, store, rec.first_bad_seq) if prefix
+                  else valid_state(args.ledger, rec, store, version))
+        if args.metrics:
+            code = _print_metrics(args, store, result)
+            if prefix:  # the metrics of the intact prefix of a damaged ledger: said, and exit 3
+                prefix_warning(damage_line(args.ledger, rec), f"the metrics are for versions 0..{result.version},")
+                return EXIT_DAMAGED
+            return code
         history = node_history(store, args.node, result.version) if args.node else None
         events = _events(store, result.version) if args.json or args.proposal else None
     nodes = result.state.forest.nodes if isinstance(result.state, State) else {}  # none before the declaration

@@ -13,10 +13,12 @@ import os
 import sys
 from pathlib import Path
 
-from forestboard.app.ledgerio import EXIT_DAMAGED, load_view
+from forestboard.app.ledgerio import EXIT_DAMAGED, load_view, load_view_of_prefix, prefix_warning
 from forestboard.errors import UserError
 
 DAMAGE_NOTE = f"A ledger damaged before the last event shown exits {EXIT_DAMAGED}; bad input exits 2."
+PREFIX_NOTE = (f"A damaged ledger is shown up to its damage (its intact prefix), with a warning, and exits "
+               f"{EXIT_DAMAGED}; with --at/--epoch below the damage it exits 0; bad input exits 2.")
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -38,7 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         description=("Write LEDGER's mission as a chunked, indexed MCAP in Foxglove's well-known schemas "
                      "(SceneUpdate, FrameTransforms, Log, and a JSON energy channel with its schema), with "
                      "simulated time as message time, so the Foxglove app opens it with a working time bar. The "
-                     "ledger stays the source of truth: this is a view of it. " + DAMAGE_NOTE))
+                     "ledger stays the source of truth: this is a view of it. " + PREFIX_NOTE))
     e.add_argument("ledger", metavar="LEDGER", help="ledger file (.mcap) written by forestboard run")
     e.add_argument("--foxglove", required=True, metavar="OUT.mcap",
                    help="file to write (replaced if it exists; its folder must exist)")
@@ -49,7 +51,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         description=("Draw LEDGER's mission to a PNG: the map with every robot's driven trajectory, task sites "
                      "coloured by node state, obstacles, learnt-blocked cells and keepouts, beside a Gantt chart "
                      "of the commitments (one row per robot, bars coloured by outcome, lock intervals, repairs "
-                     "marked). " + DAMAGE_NOTE))
+                     "marked). " + PREFIX_NOTE))
     r.add_argument("ledger", metavar="LEDGER", help="ledger file (.mcap) written by forestboard run")
     r.add_argument("--png", required=True, metavar="OUT.png", help="picture to write (its folder must exist)")
     when = r.add_mutually_exclusive_group()
@@ -108,7 +110,7 @@ def check_output(path: str, suffix: str, ledger: str) -> str:
 
 def _export(args: argparse.Namespace) -> int:
     out = check_output(args.foxglove, ".mcap", args.ledger)
-    view = load_view(args.ledger)
+    view, damage = load_view_of_prefix(args.ledger)
     from forestboard.view import foxglove as foxglove_out
 
     try:
@@ -118,13 +120,21 @@ def _export(args: argparse.Namespace) -> int:
     topics = dict(foxglove_out.stream_counts(view))
     print(f"wrote {out}: {n} messages on {len(topics)} topics, simulated time 0–{view.seconds(view.end_tick):.0f} s "
           f"({view.mission}, version {view.version})")
-    return 0
+    return _prefix_exit(damage, f"{out} shows versions 0..{view.version},")
+
+
+def _prefix_exit(damage: str | None, what: str) -> int:
+    """0 for a view of the whole ledger; the warning and exit 3 for a view of a damaged ledger's intact prefix."""
+    if damage is None:
+        return 0
+    prefix_warning(damage, what)
+    return EXIT_DAMAGED
 
 
 def _render(args: argparse.Namespace) -> int:
     out = check_output(args.png, ".png", args.ledger)
     gif = check_output(args.gif, ".gif", args.ledger) if args.gif else None
-    view = load_view(args.ledger, at=args.at, epoch=args.epoch)
+    view, damage = load_view_of_prefix(args.ledger, at=args.at, epoch=args.epoch)
     from forestboard.view import render
 
     try:
@@ -134,7 +144,7 @@ def _render(args: argparse.Namespace) -> int:
         raise UserError(f"cannot write the picture ({err.strerror or err})") from None
     print(f"wrote {out}" + (f" and {gif} ({frames} frames)" if gif else "")
           + f": {view.mission} at tick {view.end_tick}, version {view.version}")
-    return 0
+    return _prefix_exit(damage, f"the picture shows versions 0..{view.version},")
 
 
 def _view(args: argparse.Namespace) -> int:

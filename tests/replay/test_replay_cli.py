@@ -23,7 +23,8 @@ def test_replay_json_reports_a_valid_ledger(ledger_file, capsys) -> None:
     code, out, _ = _run(capsys, "replay", str(path), "--json")
     got = json.loads(out)
     assert code == 0
-    assert set(got) == {"events", "version", "head_hash", "state_digest", "valid", "first_bad_seq", "authorship"}
+    assert set(got) == {"events", "version", "head_hash", "state_digest", "valid", "first_bad_seq", "authorship",
+                        "mission_ended"}
     assert got["valid"] is True and got["first_bad_seq"] is None
     assert got["events"] == got["version"] == journal.state.version
     assert got["head_hash"] == journal.head

@@ -1,6 +1,6 @@
 """`forestboard export`/`render`/`view` at the edges: outputs checked up front (one line, exit 2), a damaged
-ledger is one line and exit 3 (never a traceback, never a picture over a corrupt middle), a version below the
-damage may still be drawn, and every flag has help."""
+ledger drawn or exported up to its damage with a warning and exit 3 (never a traceback, never a picture past the
+damage; `view` refuses it in one line), a version below the damage drawn with exit 0, and every flag has help."""
 
 from __future__ import annotations
 
@@ -97,14 +97,35 @@ def _damaged_copies(ledger: Path, tmp_path: Path) -> dict[str, Path]:
     return {"cut": cut, "flip": flip}
 
 
-def test_a_damaged_ledger_is_one_line_and_exit_3(factory_ledger: Path, tmp_path: Path) -> None:
+def test_a_damaged_ledger_is_drawn_up_to_its_damage_with_a_warning_and_exit_3(factory_ledger: Path,
+                                                                               tmp_path: Path) -> None:
+    """render and export answer for the intact prefix (never past the damage), say so, and exit 3; view, which
+    would serve the mission as if whole, is one line and exit 3."""
     for name, bad in _damaged_copies(factory_ledger, tmp_path).items():
-        for args in (("export", str(bad), "--foxglove", str(tmp_path / f"{name}.view.mcap")),
-                     ("render", str(bad), "--png", str(tmp_path / f"{name}.png")),
-                     ("view", str(bad), "--port", "0")):
-            line = _one_line(fb(*args), 3)
-            assert "damaged" in line, (name, args[0], line)
-        assert not (tmp_path / f"{name}.png").exists() and not (tmp_path / f"{name}.view.mcap").exists()
+        store, rec = open_ledger(bad, "r")
+        store.close()
+        assert rec.first_bad_seq is not None and rec.intact_events > 1
+        for args, out in ((("export", str(bad), "--foxglove", str(tmp_path / f"{name}.view.mcap")), f"{name}.view.mcap"),
+                          (("render", str(bad), "--png", str(tmp_path / f"{name}.png")), f"{name}.png")):
+            done = fb(*args)
+            assert done.returncode == 3 and "Traceback" not in done.stderr, done.stderr
+            warning, = done.stderr.strip().splitlines()
+            assert warning.startswith("warning: ") and f"damaged at seq {rec.first_bad_seq}" in warning
+            assert f"versions 0..{rec.intact_events}, the intact prefix" in warning
+            assert f"version {rec.intact_events}" in done.stdout, done.stdout
+            assert (tmp_path / out).stat().st_size > 1000
+        line = _one_line(fb("view", str(bad), "--port", "0"), 3)
+        assert "damaged" in line, (name, line)
+
+
+def test_a_ledger_damaged_in_its_declaration_draws_nothing(factory_ledger: Path, tmp_path: Path) -> None:
+    cut = tmp_path / "decl.mcap"
+    cut.write_bytes(factory_ledger.read_bytes()[:40_000])  # inside the first append, the mission declaration
+    for args in (("export", str(cut), "--foxglove", str(tmp_path / "decl.view.mcap")),
+                 ("render", str(cut), "--png", str(tmp_path / "decl.png")),
+                 ("audit", str(cut), "--metrics")):
+        assert "0 events intact" in _one_line(fb(*args), 3)
+    assert not (tmp_path / "decl.png").exists() and not (tmp_path / "decl.view.mcap").exists()
 
 
 def test_a_version_before_the_damage_is_drawn_with_a_warning(factory_ledger: Path, tmp_path: Path) -> None:
