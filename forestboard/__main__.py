@@ -1,8 +1,6 @@
 """`python -m forestboard`: the same command line as the `forestboard` script (how `run` starts its peer and
 agent processes with the interpreter it runs in)."""
 
-import sys
+from forestboard.cli import entry
 
-from forestboard.cli import main
-
-sys.exit(main())
+entry()

@@ -12,13 +12,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import signal
 import sys
-import threading
 from collections.abc import Sequence
 
 from forestboard.errors import Terminated, UserError
 from forestboard.runtime import tune_gc
+from forestboard.stopping import EXIT_CODES, StopSignals, exit_now
 
 COMMANDS: dict[str, str] = {
     "scenario": "forestboard.commands.scenario",
@@ -84,33 +83,42 @@ def modules_for(argv: Sequence[str]) -> tuple[str, ...]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
+    name = argv[0] if argv and argv[0] in COMMANDS else "command"
+    with StopSignals(name):  # SIGINT/SIGTERM from the first moment on: exit 130/143 (forestboard.stopping)
+        try:
+            return _main(argv)
+        except Terminated:
+            print(f"forestboard {name}: terminated", file=sys.stderr)
+            return 143
+        except KeyboardInterrupt:
+            print(f"forestboard {name}: interrupted", file=sys.stderr)
+            return 130
+
+
+def _main(argv: list[str]) -> int:
     if argv == ["--version"]:  # answered without registering (importing) every command module
         _Version(["--version"], "version")(argparse.ArgumentParser(prog="forestboard"))
     parser = build_parser(modules_for(argv))
     args = parser.parse_args(argv)
     tune_gc()
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _terminated)
     try:
         code: int = args.handler(args)
     except UserError as err:
         print(f"forestboard {args.command}: error: {err}", file=sys.stderr)
         return err.exit_code
-    except Terminated:
-        print(f"forestboard {args.command}: terminated", file=sys.stderr)
-        return 143
-    except KeyboardInterrupt:
-        print(f"forestboard {args.command}: interrupted", file=sys.stderr)
-        return 130
     except BrokenPipeError:
         return 0
     return code
 
 
-def _terminated(_signum: int, _frame: object) -> None:
-    """SIGTERM ends a command the way Ctrl-C does (a run removes its private keys, a ledger is closed), exit 143."""
-    raise Terminated
+def entry() -> None:
+    """The `forestboard` script: `main`, then exit; an interrupted or terminated command, cleaned up, leaves
+    without waiting for threads its libraries left running (forestboard.stopping)."""
+    code = main()
+    if code in EXIT_CODES.values():
+        exit_now(code, atexit_handlers=True)
+    sys.exit(code)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -26,7 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "view", help="serve a finished mission to the Foxglove app for playback",
         description=("Serve LEDGER's mission over Foxglove's WebSocket protocol for playback: connect the Foxglove "
                      "app to ws://HOST:PORT and its time bar plays, pauses and seeks the mission (map, robots, "
-                     "committed paths, task sites by node state, keepouts, log, energy). Runs until Ctrl-C. "
+                     "committed paths, task sites by node state, keepouts, log, energy). Runs until Ctrl-C "
+                     "(exit 130) or SIGTERM "
+                     "(exit 143). "
                      + DAMAGE_NOTE))
     v.add_argument("ledger", metavar="LEDGER", help="ledger file (.mcap) written by forestboard run")
     v.add_argument("--port", type=_port, default=8765, metavar="PORT",
@@ -158,13 +160,21 @@ def _view(args: argparse.Namespace) -> int:
     import signal
     import threading
 
+    from forestboard.errors import Terminated
+
     stop = threading.Event()  # Ctrl-C / SIGTERM end the playback loop between two steps, never inside the server
+    received: list[int] = []
+
+    def stopping(signum: int, _frame: object) -> None:
+        received.append(signum)
+        stop.set()
+
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+        signal.signal(sig, stopping)
     try:
         foxglove_out.serve(view, args.port, host=args.host, ready=ready, stop=stop)
-    except KeyboardInterrupt:
-        return 0
     except RuntimeError as err:
         raise UserError(f"cannot serve on {args.host}:{args.port}: {err}") from None
+    if received:  # served until stopped: exit 130 (Ctrl-C) or 143 (SIGTERM), like every command
+        raise Terminated if received[0] == signal.SIGTERM else KeyboardInterrupt
     return 0

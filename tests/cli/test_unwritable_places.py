@@ -103,7 +103,7 @@ def test_two_runs_started_together_on_the_default_path_both_succeed(tmp_path: Pa
                              cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
             for _ in range(2)]
     outs = [p.communicate(timeout=220) for p in runs]
-    for p, (out, err) in zip(runs, outs, strict=True):
+    for p, (_out, err) in zip(runs, outs, strict=True):
         assert p.returncode == 0 and "Traceback" not in err, err
     ledgers = sorted(f.name for f in (tmp_path / "runs").glob("*.mcap"))
     assert ledgers == ["factory-s42-ours-2.mcap", "factory-s42-ours.mcap"]

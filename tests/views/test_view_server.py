@@ -111,7 +111,7 @@ def _exercise(proc: subprocess.Popen[str]) -> None:
             names = {proto_fields(d)[4][0] for d in _data(frames, 4)}
             assert b"commit" in names or b"rejection" in names
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=45) == 0  # bounded; a loaded machine takes its time to shut the server down
+        assert proc.wait(timeout=45) == 130  # bounded; a loaded machine takes its time to shut the server down
     finally:
         if proc.poll() is None:
             proc.kill()
