@@ -25,7 +25,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 FB = [sys.executable, "-m", "forestboard"]
@@ -33,13 +32,14 @@ TARGETS = ("run", "governor", "peer", "router", "view")
 EXPECTED = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
 
-@dataclass
 class Round:
-    target: str
-    sig: signal.Signals
-    seconds: float = 0.0
-    code: int | None = None
-    problems: list[str] = field(default_factory=list)
+    """One round: the target, the signal sent, how long it took to exit, its exit code, what went wrong."""
+
+    def __init__(self, target: str, sig: signal.Signals) -> None:
+        self.target, self.sig = target, sig
+        self.seconds = 0.0
+        self.code: int | None = None
+        self.problems: list[str] = []
 
 
 def free_port() -> int:

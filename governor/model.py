@@ -91,6 +91,14 @@ TERMINAL = frozenset({NodeState.COMPLETED, NodeState.ABANDONED})
 ACTIVE = frozenset({NodeState.COMMITTED, NodeState.RUNNING})
 
 
+DIAGNOSTIC_PREFIXES = ("diag.", "scout.")  # surveys of ungrounded sites, scouts of unknown ground, a source's checks
+
+
+def is_diagnostic(node: str) -> bool:
+    """Nodes inserted by DIAGNOSE proposals: means to mission work, not mission work (nor progress on it)."""
+    return node.startswith(DIAGNOSTIC_PREFIXES)
+
+
 def next_state(node: str, state: NodeState, trigger: Trigger) -> NodeState:
     """The state `trigger` leads to from `state`, or IllegalTransition."""
     from governor.errors import IllegalTransition

@@ -151,8 +151,7 @@ def run_mission(
     (a port, 0 for a free one), the mission is streamed live to the Foxglove app; `on_live` is told the port.
     `stress` in [0, 1] and `hazards` ("declared" or "sensed", see peers.convert.declare) are declared."""
     scn, meth, path = _checked(scenario, seed, method_name, peers, mode, ledger, agent, stress, hazards)
-    if foxglove:
-        port_or_error(foxglove)  # a taken port fails before any ledger is written
+    port_or_error(foxglove)  # a taken port fails before any ledger is written
     decl = _declaration(scn, meth, agent, hazards)
     cycle = meth.cycle(seed)
     store, path = _new_ledger(path, (scenario, seed, method_name) if ledger is None else None)
@@ -215,8 +214,10 @@ def _new_ledger(path: Path, default: tuple[str, int, str] | None) -> tuple[MCAPS
     raise UserError(f"{path.parent}: no free default ledger name; choose one with --ledger")
 
 
-def port_or_error(port: int, host: str = "127.0.0.1") -> None:
-    """UserError (exit 2) when `port` on `host` is taken by another listener."""
+def port_or_error(port: int | None, host: str = "127.0.0.1") -> None:
+    """UserError (exit 2) when `port` on `host` is taken by another listener (None or 0: nothing to check)."""
+    if not port:
+        return
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # a port in TIME_WAIT is free to a server
         try:

@@ -51,7 +51,7 @@ class Policy(msgspec.Struct, frozen=True, kw_only=True):
     repair: RepairMode = RepairMode.BOUNDED
     forest: ForestMode = ForestMode.EVOLVING
     blackboard: BlackboardMode = BlackboardMode.GOVERNED
-    stall_epochs: int = 40  # end the mission after this many epochs without any progress
+    stall_epochs: int = 40  # end the mission after this many epochs without progress (Books.progress_epoch)
     surveys_per_epoch: int = 2  # bounded diagnostic branches inserted per epoch for ungrounded work
     robot_bids: bool = True  # False: robots' bids are not candidates (a baseline whose allocator is its planner)
 

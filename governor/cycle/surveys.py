@@ -14,20 +14,28 @@ from __future__ import annotations
 
 import math
 
-from governor.model import Anchor, Attributes, Contract, Node, NodeSpec, NodeState, Trigger, cell_at
+from governor.model import (
+    DIAGNOSTIC_PREFIXES,
+    Anchor,
+    Attributes,
+    Contract,
+    Node,
+    NodeSpec,
+    NodeState,
+    Trigger,
+    cell_at,
+    is_diagnostic,
+)
 from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind
 from governor.state.forest import preds_done
 from governor.state.state import State
 
-DIAGNOSTIC_PREFIXES = ("diag.", "scout.")
 SURVEY_RING_M = 4.0  # spacing of the search pattern around a site hint
 SURVEY_ATTEMPTS = 25
 SURVEY_STALE_EPOCHS = 10  # a survey nobody could take for this long is abandoned for the next search point
 
-
-def is_diagnostic(node: str) -> bool:
-    """Nodes inserted by DIAGNOSE proposals (surveys of ungrounded sites, scouts of unknown ground)."""
-    return node.startswith(DIAGNOSTIC_PREFIXES)
+__all__ = ["DIAGNOSTIC_PREFIXES", "SURVEY_ATTEMPTS", "SURVEY_RING_M", "SURVEY_STALE_EPOCHS", "SurveySource",
+           "is_diagnostic", "survey_point"]
 
 
 def survey_point(hint: tuple[float, float], k: int) -> tuple[float, float]:

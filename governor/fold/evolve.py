@@ -43,7 +43,7 @@ from governor.events import (
 from governor.fold.board_delta import apply_blackboard_delta, change_constraint, rewritten
 from governor.fold.draft import Draft
 from governor.fold.forest_delta import apply_forest_delta, insert, refresh_ready, trigger
-from governor.model import NodeSpec, NodeState, RepairStatus, RobotStatus, Trigger
+from governor.model import NodeSpec, NodeState, RepairStatus, RobotStatus, Trigger, is_diagnostic
 from governor.proposals import ForestDelta
 from governor.state.belief import observe_terrain, terrain_problem
 from governor.state.state import Mission, RepairRecord, RobotRecord, State, Undeclared
@@ -234,7 +234,8 @@ def _committed(d: Draft, e: Committed) -> None:
         d.books.repairs()[e.repair] = replace(rep, status=RepairStatus.REPAIRED)
     books = d.books.part()
     books.commits += 1
-    books.progress_epoch = d.state.clock.epoch
+    if any(ch.trigger is Trigger.COMMIT and not is_diagnostic(ch.node) for ch in e.delta_f.changes):
+        books.progress_epoch = d.state.clock.epoch  # progress: mission work put in motion (or done: forest_delta)
 
 
 def _constraint_admitted(d: Draft, e: ConstraintAdmitted) -> None:

@@ -17,7 +17,7 @@ import msgspec
 from governor.errors import NotApplicable
 from governor.fold.board_delta import release_locks
 from governor.fold.draft import Draft
-from governor.model import ACTIVE, Node, NodeSpec, NodeState, Trigger, next_state
+from governor.model import ACTIVE, Node, NodeSpec, NodeState, Trigger, is_diagnostic, next_state
 from governor.proposals import ForestDelta
 from governor.state.blackboard import TaskRecord
 from governor.state.forest import Readiness
@@ -38,7 +38,8 @@ def trigger(d: Draft, node_id: str, trig: Trigger, kind: str, reason: str = "") 
         _release(d, node_id, clear_owner=new is not NodeState.COMPLETED, reason=reason,
                  failed=new is NodeState.FAILED)
     if new is NodeState.COMPLETED:
-        d.books.part().progress_epoch = d.state.clock.epoch
+        if not is_diagnostic(node_id):  # a survey or a scout done is a means, not mission progress
+            d.books.part().progress_epoch = d.state.clock.epoch
         _after_completion(d, node)
     elif new in (NodeState.OPEN, NodeState.READY) or not node.executable:
         refresh_ready(d)  # a composite halting or resuming takes or gives readiness to its subtree

@@ -2,8 +2,12 @@
 
 The commit of each proposal by version (a second commit of one proposal does not apply), the repairs scoped and
 their outcome, the inputs refused by reason, and counters of epochs and commits with the last epoch that made
-progress (a commit or a completion). None of it is blackboard: no proposal reads or writes it, and the verifier
-never consults it."""
+progress. Progress is mission work put in motion (a commit that commits an executable node that is not
+diagnostic: an assignment, a swap, a repair's reassignment) or done (its completion); a commit that inserts a
+diagnostic branch, admits a constraint, defers or relaxes, and the work on a diagnostic node (a survey, a scout,
+a source's "look around"), is activity, not progress, so a source that commits such things every epoch cannot
+keep a stalled mission alive (the stall rule, `governor/cycle/algorithm.py`). None of it is blackboard: no
+proposal reads or writes it, and the verifier never consults it."""
 
 from __future__ import annotations
 
