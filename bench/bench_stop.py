@@ -83,6 +83,21 @@ def spawn(args: list[str], cwd: Path, log: Path) -> subprocess.Popen[bytes]:
         return subprocess.Popen([*FB, *args], cwd=cwd, stdout=subprocess.DEVNULL, stderr=err)
 
 
+def grown(ledger: Path) -> object:
+    """A readiness check: the ledger has grown past its first append (the declaration): epochs are running, so
+    every participant has started."""
+    first: list[int] = []
+
+    def check() -> bool:
+        if not ledger.exists() or ledger.stat().st_size == 0:
+            return False
+        if not first:
+            first.append(ledger.stat().st_size)
+        return ledger.stat().st_size > first[0] + 5_000
+
+    return check
+
+
 def wait_for(predicate: object, timeout: float) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -103,19 +118,19 @@ def one_round(target: str, sig: signal.Signals, work: Path, limit: float, finish
     try:
         if target == "run":
             proc = spawn(["run", scenario, "--insecure", "--quiet", "--ledger", str(ledger)], work, work / "t.err")
-            ready = lambda: ledger.exists() and ledger.stat().st_size > 150_000  # noqa: E731
+            ready = grown(ledger)
         elif target == "governor":
             proc = spawn(["governor", scenario, "--seed", "42", "--insecure", "--quiet", "--listen", ep, "--ledger",
-                          str(ledger), "--join-timeout", "60"], work, work / "t.err")
+                          str(ledger), "--join-timeout", "15"], work, work / "t.err")
             helpers = [spawn(["peer", "--robot", f"r{i:02d}", "--insecure", "--connect", ep, "--timeout", "120"],
                              work, work / f"p{i}.err") for i in range(1, 4)]
-            ready = lambda: ledger.exists() and ledger.stat().st_size > 150_000  # noqa: E731
+            ready = grown(ledger)
         elif target == "peer":
             helpers = [spawn(["governor", scenario, "--seed", "42", "--insecure", "--quiet", "--listen", ep,
-                              "--ledger", str(ledger), "--join-timeout", "60"], work, work / "g.err")]
+                              "--ledger", str(ledger), "--join-timeout", "15"], work, work / "g.err")]
             proc = spawn(["peer", "--robot", "r01", "--insecure", "--connect", ep, "--timeout", "120"], work,
                          work / "t.err")
-            ready = lambda: ledger.exists() and ledger.stat().st_size > 150_000  # noqa: E731
+            ready = grown(ledger)
         elif target == "router":
             proc = spawn(["router", "--insecure", "--listen", ep], work, work / "t.err")
             ready = lambda: (work / "t.err").stat().st_size > 0  # noqa: E731  # it says it listens

@@ -36,16 +36,19 @@ def test_a_signal_ends_the_command_cleanly(target: str, sig: signal.Signals, fin
 
 
 @pytest.mark.timeout(60)
-def test_sigterm_during_start_up_is_exit_143_too(tmp_path: Path) -> None:
-    """A signal that arrives while the command is still parsing and importing (before, exit -15)."""
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.parametrize("after", [0.15, 0.6])
+def test_a_signal_during_start_up_is_exit_130_or_143_too(sig: signal.Signals, after: float, tmp_path: Path) -> None:
+    """A signal that arrives while the command is still importing, parsing or connecting. (The interpreter's own
+    start, the first ~50 ms, is before any handler can be installed: a signal then ends it as the system does.)"""
     proc = subprocess.Popen([sys.executable, "-m", "forestboard", "peer", "--robot", "r01", "--insecure",
                              "--connect", f"tcp/127.0.0.1:{bench_stop.free_port()}", "--timeout", "30"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    time.sleep(0.6)  # the interpreter is up, the command's imports are under way
-    proc.send_signal(signal.SIGTERM)
+    time.sleep(after)  # the interpreter is up; the command's imports are under way, or it is connecting
+    proc.send_signal(sig)
     _, err = proc.communicate(timeout=30)
-    assert proc.returncode == 143, err
-    assert "Traceback" not in err
+    assert proc.returncode == bench_stop.EXPECTED[sig], err
+    assert "Traceback" not in err and len(err.strip().splitlines()) <= 2, err  # the --insecure notice, the line
 
 
 STUCK = textwrap.dedent("""
