@@ -125,6 +125,7 @@ class MissionView:
     head_hash: str = ""
     end_tick: int = 0
     epochs: list[tuple[int, int]] = field(default_factory=list)  # (epoch, tick it started)
+    versions: list[tuple[int, int]] = field(default_factory=list)  # (last tick of an epoch, version at its end)
     poses: dict[str, list[Pose]] = field(default_factory=dict)
     sites: dict[str, tuple[float, float, int]] = field(default_factory=dict)  # node -> (x, y, tick known)
     node_changes: list[tuple[int, str, str]] = field(default_factory=list)  # (tick, node, state)
@@ -141,6 +142,10 @@ class MissionView:
                 break
             out[node] = state
         return out
+
+    def version_at(self, tick: int) -> int:
+        """The ledger version known at `tick`: after the last epoch ended by then (1: the declaration alone)."""
+        return next((v for t, v in reversed(self.versions) if t <= tick), 1)
 
     def blocked_at(self, tick: int) -> set[int]:
         """Cells learnt blocked (beyond the static map) by `tick`."""
@@ -233,6 +238,7 @@ class _Collector:
         elif isinstance(event, (EpochEnded, MissionEnded)):
             self.tick = max(self.tick, event.tick)
             self._sample(state, self.tick)
+            view.versions.append((self.tick, self.version))
             if isinstance(event, MissionEnded):
                 self._log("info", "mission", f"mission ended: {event.reason or 'done'}")
             elif event.epoch == self.want_epoch:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from forestboard.app.ledgerio import EXIT_DAMAGED, load_view, load_view_of_prefix, prefix_warning
@@ -141,12 +142,27 @@ def _render(args: argparse.Namespace) -> int:
 
     try:
         render.png(view, out)
-        frames = render.gif(view, gif, frames=args.frames) if gif else 0
+        frames = render.gif(view, gif, frames=args.frames, progress=_frames_done(gif)) if gif else 0
     except OSError as err:
         raise UserError(f"cannot write the picture ({err.strerror or err})") from None
     print(f"wrote {out}" + (f" and {gif} ({frames} frames)" if gif else "")
           + f": {view.mission} at tick {view.end_tick}, version {view.version}")
     return _prefix_exit(damage, f"the picture shows versions 0..{view.version},")
+
+
+def _frames_done(gif: str) -> Callable[[int, int], None]:
+    """Progress of a GIF on stderr: one line a tenth of the way (on a terminal, one line kept up to date)."""
+    tty = sys.stderr.isatty()
+
+    def said(done: int, total: int) -> None:
+        step = max(1, total // 10)
+        if tty:
+            print(f"\rrendering {gif}: frame {done}/{total}", end="\n" if done == total else "", file=sys.stderr,
+                  flush=True)
+        elif done % step == 0 or done == total:
+            print(f"rendering {gif}: frame {done}/{total}", file=sys.stderr, flush=True)
+
+    return said
 
 
 def _view(args: argparse.Namespace) -> int:

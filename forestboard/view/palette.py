@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
-# one colour per robot, cycled (tab20-like, the darker shade of each pair first)
+# one colour per robot: 24 distinct ones (CIE76 colour difference ≥ 23 between any two, each far from the map's
+# floor; picked greedily from matplotlib's qualitative maps, the first nine kept as before), cycled beyond 24
 ROBOT_COLOURS = (
     "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22",
-    "#393b79", "#e6550d", "#31a354", "#843c39", "#7b4173", "#3182bd", "#636363",
+    "#637939", "#c5b0d5", "#a6761d", "#ff9896", "#1b9e77", "#e7298a", "#393b79", "#7f7f7f", "#e6ab02",
+    "#fdae6b", "#74c476", "#7b4173", "#b15928", "#6baed6", "#b5cf6b",
 )
 
 # node state -> colour of its task site

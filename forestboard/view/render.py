@@ -20,7 +20,7 @@ from matplotlib.patches import Patch  # noqa: E402
 
 from governor.model import cell_at  # noqa: E402
 from forestboard.view import palette  # noqa: E402
-from replay.views import OUTCOMES, MissionView  # noqa: E402
+from replay.views import OUTCOMES, Commitment, MissionView  # noqa: E402
 
 FLOOR = "#f6f5f0"
 
@@ -30,9 +30,8 @@ def png(view: MissionView, out: str, dpi: int = 110) -> Callable[[float, float],
     (column, row in pixels), for a reader that checks what was drawn where."""
     fig, (ax_map, ax_gantt) = _figure(view)
     _draw_map(view, ax_map, view.end_tick)
-    now = _draw_gantt(view, ax_gantt)
-    now.set_xdata([_minutes(view, view.end_tick)] * 2)
-    _title(view, fig, view.end_tick)
+    _draw_gantt(view, ax_gantt, view.end_tick)
+    _title(view, fig, view.end_tick, view.version)
     fig.savefig(out, dpi=dpi)
     scale, height = dpi / fig.dpi, fig.get_size_inches()[1] * dpi
     to_data = ax_map.transData.frozen()
@@ -45,20 +44,25 @@ def png(view: MissionView, out: str, dpi: int = 110) -> Callable[[float, float],
     return pixel
 
 
-def gif(view: MissionView, out: str, frames: int = 40, fps: int = 8, dpi: int = 70) -> int:
-    """Animate the mission to `out` (GIF, pillow writer); returns the frames drawn."""
+def gif(view: MissionView, out: str, frames: int = 40, fps: int = 8, dpi: int = 70,
+        progress: Callable[[int, int], None] | None = None) -> int:
+    """Animate the mission to `out` (GIF, pillow writer); returns the frames drawn. Each frame shows what was
+    known at its tick — commitments made by then, outcomes known by then, the ledger version then — and
+    `progress(done, total)` is told after each frame."""
     fig, (ax_map, ax_gantt) = _figure(view)
-    now = _draw_gantt(view, ax_gantt)
     ticks = sorted({int(round(t)) for t in np.linspace(0, view.end_tick, max(2, frames))})
 
     writer = PillowWriter(fps=fps)
     with writer.saving(fig, out, dpi):
-        for tick in ticks:  # one draw per frame: redraw the map, move the Gantt's 'now' line
+        for k, tick in enumerate(ticks, 1):  # one draw per frame: the map and the Gantt as known at `tick`
             ax_map.clear()
+            ax_gantt.clear()
             _draw_map(view, ax_map, tick)
-            now.set_xdata([_minutes(view, tick)] * 2)
-            _title(view, fig, tick)
+            _draw_gantt(view, ax_gantt, tick)
+            _title(view, fig, tick, view.version_at(tick))
             writer.grab_frame()
+            if progress is not None:
+                progress(k, len(ticks))
     plt.close(fig)
     return len(ticks)
 
@@ -76,10 +80,10 @@ def _minutes(view: MissionView, tick: int) -> float:
     return view.seconds(tick) / 60.0
 
 
-def _title(view: MissionView, fig: Any, tick: int) -> None:
+def _title(view: MissionView, fig: Any, tick: int, version: int) -> None:
     epoch = max((e for e, t in view.epochs if t <= tick), default=0)
     text = (f"{view.mission}  ·  {view.scenario}, seed {view.seed}, method {view.method}  ·  "
-            f"t = {_minutes(view, tick):.1f} min (tick {tick}, epoch {epoch})  ·  ledger version {view.version}")
+            f"t = {_minutes(view, tick):.1f} min (tick {tick}, epoch {epoch})  ·  ledger version {version}")
     if fig.texts:
         fig.texts[0].set_text(text)
     else:
@@ -173,22 +177,24 @@ def _draw_sites(view: MissionView, ax: Any, tick: int) -> None:
               frameon=False)
 
 
-def _draw_gantt(view: MissionView, ax: Any) -> Any:
-    """The commitments, one row per robot; returns the 'now' line for the caller to move."""
+def _draw_gantt(view: MissionView, ax: Any, tick: int) -> None:
+    """The commitments made by `tick`, one row per robot, each coloured by its outcome as known at `tick`;
+    repairs opened, breakdowns of robots and their return by then; the 'now' line at `tick`."""
     rows = {r: i for i, r in enumerate(view.robots)}
     bars: dict[tuple[int, bool], list[tuple[tuple[float, float], str]]] = {}
     locks: list[list[tuple[float, float]]] = []
-    for cm in view.commitments:
+    for cm, outcome in known_commitments(view, tick):
         x0, x1 = _minutes(view, cm.start), _minutes(view, max(cm.end, cm.start + 1))
         for y in (rows[r] for r in cm.robots if r in rows):
-            bars.setdefault((y, bool(cm.repair)), []).append(((x0, x1 - x0), palette.OUTCOME_COLOURS[cm.outcome]))
+            bars.setdefault((y, bool(cm.repair)), []).append(((x0, x1 - x0), palette.OUTCOME_COLOURS[outcome]))
             locks += [[(_minutes(view, s), y + 0.39), (_minutes(view, e), y + 0.39)] for _, s, e in cm.locks]
     for (y, repair), spans in bars.items():
         ax.broken_barh([x for x, _ in spans], (y - 0.31, 0.62), facecolors=[c for _, c in spans],
                        edgecolors="black" if repair else "white", linewidths=0.6 if repair else 0.4,
                        hatch="////" if repair else None)
     ax.add_collection(LineCollection(locks, colors="#222222", linewidths=1.4, capstyle="butt"))
-    repairs = [line.tick for line in view.logs if line.kind == "repair"]
+    repairs = [line.tick for line in view.logs if line.kind == "repair" and line.tick <= tick]
+    _mark_robot_events(view, ax, rows, tick)
     for t in repairs:
         ax.axvline(_minutes(view, t), color=palette.KEEPOUT, ls="--", lw=1.0)
         ax.annotate("repair", (_minutes(view, t), len(rows) - 0.4), fontsize=7, color=palette.KEEPOUT,
@@ -205,7 +211,38 @@ def _draw_gantt(view: MissionView, ax: Any) -> Any:
     handles = [Patch(color=palette.OUTCOME_COLOURS[o], label=o) for o in OUTCOMES]
     handles += [Patch(facecolor="white", edgecolor="black", hatch="////", label="repair commitment"),
                 plt.Line2D([], [], color="#222222", lw=1.4, label="lock held"),
-                plt.Line2D([], [], color=palette.KEEPOUT, ls="--", lw=1.0, label="repair opened")]
+                plt.Line2D([], [], color=palette.KEEPOUT, ls="--", lw=1.0, label="repair opened"),
+                plt.Line2D([], [], color="black", marker="X", ls="", label="robot broke down"),
+                plt.Line2D([], [], color="black", marker="P", ls="", label="robot back in service")]
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=4, fontsize=8,
               frameon=False)
-    return ax.axvline(0.0, color="black", lw=1.2)
+    ax.axvline(_minutes(view, tick), color="black", lw=1.2)
+
+
+def known_commitments(view: MissionView, tick: int) -> list[tuple[Commitment, str]]:
+    """The commitments made by `tick`, each with its outcome as known at `tick` ("in progress" until it ends)."""
+    return [(cm, cm.outcome if cm.ended is not None and cm.ended <= tick else "in progress")
+            for cm in view.commitments if cm.tick <= tick]
+
+
+def robot_events(view: MissionView, tick: int) -> list[tuple[int, str, bool]]:
+    """(tick, robot, down?) each time, by `tick`, a robot reported itself broken (down) or working again after
+    a breakdown (up)."""
+    out: list[tuple[int, str, bool]] = []
+    for robot, poses in view.poses.items():
+        down = False
+        for p in poses:
+            if p.tick > tick:
+                break
+            now = p.status == "broken"
+            if now != down:
+                out.append((p.tick, robot, now))
+                down = now
+    return sorted(out)
+
+
+def _mark_robot_events(view: MissionView, ax: Any, rows: dict[str, int], tick: int) -> None:
+    for t, robot, down in robot_events(view, tick):
+        if robot in rows:
+            ax.plot(_minutes(view, t), rows[robot], marker="X" if down else "P", ms=10, color="black",
+                    mec="white", mew=0.8, zorder=6, ls="")
