@@ -251,6 +251,17 @@ def ledger_info(path: str) -> dict[str, Any]:
     return out
 
 
+def mission_end(path: str | os.PathLike[str]) -> str | None:
+    """Why the mission of the (whole, closed) ledger at `path` ended: its MissionEnded reason; None without one."""
+    from governor.events import MissionEnded
+
+    with MCAPStore.open(path, "r") as store:
+        count = store.head().count
+        last = next(iter(store.read(count - 1, count)), None) if count else None
+    event = decode_event(bytes(last.payload)) if last is not None else None
+    return event.reason or "done" if isinstance(event, MissionEnded) else None
+
+
 def _declared(store: MCAPStore) -> dict[str, Any]:
     """The declared stress level and hazard mode (empty when the first event is not a declaration)."""
     first = next(iter(store.read(0, 1)), None)

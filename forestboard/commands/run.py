@@ -82,6 +82,7 @@ def _run(args: argparse.Namespace) -> int:
                          secure=not args.insecure, agent=_agent_spec(args), foxglove=args.foxglove,
                          on_live=_live_line, stress=stress, hazards=hazards)
     summary = result.summary()
+    _warnings(result.ledger, summary["metrics"])
     if args.json:
         print(json.dumps(summary))
         return 0
@@ -103,6 +104,21 @@ def _run(args: argparse.Namespace) -> int:
     for k, v in rows:
         print(f"{k:<18} {v}")
     return 0
+
+
+def _warnings(ledger: str, m: dict[str, object]) -> None:
+    """One warning line on stderr each for what a run that exits 0 should not hide: a mission stopped by the
+    epoch limit with its work unfinished, commitments the auditor found invalid."""
+    from forestboard.app.ledgerio import mission_end
+
+    reason = mission_end(ledger)
+    if reason == "epoch limit reached":
+        print(f"warning: the mission stopped at the epoch limit ({m['epochs']} epochs) with work left undone; "
+              f"see `forestboard audit {ledger}`", file=sys.stderr)
+    if m["invalid"]:
+        print(f"warning: the auditor found {m['invalid']} invalid commitment(s) ({m['invalid_knowable']} knowable, "
+              f"{m['invalid_unforeseeable']} unforeseeable); see `forestboard audit {ledger} --metrics`",
+              file=sys.stderr)
 
 
 def _port(text: str) -> int:
