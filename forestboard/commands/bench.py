@@ -36,13 +36,14 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     b.add_argument("--hazards", metavar="LIST", help="comma-separated hazard modes: declared (the site schedule is "
                                                      "declared with the mission, default) and/or sensed (robots "
                                                      "report hazards; cells named <scenario>:sensed)")
-    b.add_argument("--peers", choices=("inproc", "processes"), default="inproc",
-                   help="robot peers as threads in the job's process (default); processes is not supported by bench")
+    b.add_argument("--peers", choices=("inproc",), default="inproc",
+                   help="robot peers as threads in the job's process, the only choice: every bench job runs its "
+                        "peers in-process (`forestboard run --peers processes` runs one mission with processes)")
     b.add_argument("--jobs", type=int, default=None, metavar="N", help="worker processes (default: the CPU count)")
     b.add_argument("--out", default="bench-out", metavar="DIR", help="output folder (default bench-out)")
     b.add_argument("--preset", metavar="NAME", help=f"a named grid: {', '.join(bench.PRESETS)} (replaces "
                                                     "--scenarios/--methods/--seeds/--stress/--hazards; "
-                                                    "stress-quick is a one-minute factory stress sweep)")
+                                                    "stress-quick is a factory stress sweep of about two minutes on 2 workers)")
     b.add_argument("--json", action="store_true", help="print a summary as JSON: cell -> method -> means "
                    "(decision_time_s and proposal_time_s among them) and n, and under \"claims\" the paper's "
                    "claims checked over the grid (id, claim, verdict, numbers)")
@@ -120,8 +121,6 @@ def _bench(args: argparse.Namespace) -> int:
     from forestboard.app.methods import METHODS
     from sim2d import NAMES
 
-    if args.peers != "inproc":
-        raise UserError("--peers processes is not supported by bench (each job runs its peers in-process)")
     if args.jobs is not None and args.jobs < 1:
         raise UserError(f"--jobs must be at least 1, not {args.jobs}")
     jobs = grid_from_args(args, list(METHODS), tuple(NAMES))

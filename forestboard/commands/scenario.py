@@ -4,6 +4,7 @@ as a map drawn to a PNG (forestboard.view.scenario_map)."""
 from __future__ import annotations
 
 import argparse
+import sys
 import json
 import os
 from pathlib import Path
@@ -67,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
         from forestboard.view.scenario_map import draw  # matplotlib, loaded only when a map is asked for
 
         draw(scn, args.png)
+        print(f"wrote {args.png}: the map of {args.name} (seed {args.seed})", file=sys.stderr)
     return 0
 
 

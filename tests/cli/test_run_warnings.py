@@ -1,5 +1,7 @@
 """A run that exits 0 still says what it should not hide, one warning line each on stderr: commitments the
-auditor found invalid, and a mission stopped by the epoch limit with work left (which used to pass silently)."""
+auditor found invalid, and a mission stopped by the epoch limit with work left (which used to pass silently).
+And two small papercuts: `bench --help` offers only the peers bench runs, and `scenario --png` says what it
+wrote."""
 
 from __future__ import annotations
 
@@ -44,3 +46,18 @@ def test_the_epoch_limit_is_a_warning_line(tmp_path: Path, capsys: pytest.Captur
     assert "warning: the mission stopped at the epoch limit (1500 epochs)" in capsys.readouterr().err
     _warnings(_ended(tmp_path / "done.mcap", "all executable nodes completed"), metrics)
     assert capsys.readouterr().err == ""
+
+
+def test_bench_help_offers_only_what_bench_runs(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        main(["bench", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "{inproc}" in text and "{inproc,processes}" not in text
+    assert "about two minutes on 2 workers" in text and "one-minute" not in text
+
+
+def test_scenario_png_says_what_it_wrote(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "map.png"
+    assert main(["scenario", "factory", "--png", str(out)]) == 0
+    assert f"wrote {out}: the map of factory (seed 42)" in capsys.readouterr().err
+    assert out.stat().st_size > 1000
