@@ -40,6 +40,7 @@ class Round:
         self.seconds = 0.0
         self.code: int | None = None
         self.problems: list[str] = []
+        self.skipped = False
 
 
 def free_port() -> int:
@@ -140,6 +141,9 @@ def one_round(target: str, sig: signal.Signals, work: Path, limit: float, finish
         if not wait_for(ready, 120):
             r.problems.append("never became ready")
         time.sleep(random.uniform(0.0, 2.0))
+        if proc.poll() is not None:  # its mission ended first: nothing was signalled, the round does not count
+            r.code, r.skipped = proc.returncode, True
+            return r
         kids = descendants(proc.pid)
         t0 = time.monotonic()
         proc.send_signal(sig)
@@ -206,15 +210,16 @@ def main() -> int:
                 sig = (signal.SIGINT, signal.SIGTERM)[k % 2]
                 r = one_round(target, sig, work, args.limit, finished)
                 rounds.append(r)
-                print(f"{target:<9} {sig.name:<8} exit {r.code}  {r.seconds:5.2f} s  "
-                      f"{'ok' if not r.problems else 'FAIL: ' + '; '.join(r.problems)}", flush=True)
+                verdict = "skipped (it ended before the signal)" if r.skipped else (
+                    "ok" if not r.problems else "FAIL: " + "; ".join(r.problems))
+                print(f"{target:<9} {sig.name:<8} exit {r.code}  {r.seconds:5.2f} s  {verdict}", flush=True)
     print()
     failed = 0
     for target in targets:
-        mine = [r for r in rounds if r.target == target]
+        mine = [r for r in rounds if r.target == target and not r.skipped]
         bad = sum(1 for r in mine if r.problems)
         failed += bad
-        times = [r.seconds for r in mine]
+        times = [r.seconds for r in mine] or [0.0]
         print(f"{target:<9} rounds {len(mine):>3}  exit time median {statistics.median(times):.2f} s, "
               f"worst {max(times):.2f} s  failures {bad}")
     return 1 if failed else 0

@@ -84,12 +84,18 @@ def diagnostics(grid: dict[str, dict[str, Rows]], path: Path) -> Path | None:
     for ax, s in zip(axes, scenarios):
         methods = list(grid[s])
         w = 0.8 / len(DIAGNOSTICS)
+        tallest = 0.0
         for i, ((key, label), c) in enumerate(zip(DIAGNOSTICS, colors)):
             ms = [_ms(grid[s][m], key) for m in methods]
+            tallest = max([tallest, *(m for m, _ in ms)])
             ax.bar([x - 0.4 + w * (i + 0.5) for x in range(len(methods))], [m for m, _ in ms], w,
                    label=label, color=c)
         ax.set_yscale("symlog", linthresh=1.0)
-        ax.set_ylim(bottom=0)
+        ax.set_ylim(bottom=0, top=None if tallest > 0 else 1.0)
+        if tallest == 0:  # nothing to draw: say so, on a plain 0..1 axis rather than an odd automatic tick
+            ax.set_yticks([0, 1], ["0", "1"])
+            ax.text((len(methods) - 1) / 2, 0.5, "0 on every run", ha="center", va="center", fontsize=10,
+                    color="#555555")
         ax.set_xticks(range(len(methods)), [display(m) for m in methods], rotation=40, ha="right")
         ax.set_ylabel("events per run (mean, symlog)")
         ax.set_title(f"{display(s)}: raw diagnostics")
