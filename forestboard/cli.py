@@ -17,7 +17,7 @@ from collections.abc import Sequence
 
 from forestboard.errors import Terminated, UserError
 from forestboard.runtime import tune_gc
-from forestboard.stopping import EXIT_CODES, StopSignals, exit_now
+from forestboard.stopping import StopSignals, exit_now
 
 COMMANDS: dict[str, str] = {
     "scenario": "forestboard.commands.scenario",
@@ -112,12 +112,11 @@ def _main(argv: list[str]) -> int:
 
 
 def entry() -> None:
-    """The `forestboard` script: `main`, then exit; an interrupted or terminated command, cleaned up, leaves
-    without waiting for threads its libraries left running (forestboard.stopping)."""
-    code = main()
-    if code in EXIT_CODES.values():
-        exit_now(code, atexit_handlers=True)
-    sys.exit(code)
+    """The `forestboard` script: `main`, then exit. A command that has returned has cleaned up (its ledger and
+    files closed, its children ended), so it leaves without waiting for threads its libraries left running: a
+    signal arriving during a slow interpreter teardown would otherwise kill it with the system's default (exit
+    -2 / -15 instead of 130 / 143; forestboard.stopping)."""
+    exit_now(main(), atexit_handlers=True)
 
 
 if __name__ == "__main__":

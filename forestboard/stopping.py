@@ -10,9 +10,11 @@ keys, a ledger is closed with its summary. Three things could still keep the pro
   KeyboardInterrupt inside a `finally`).
 - Interpreter exit: Python joins every non-daemon thread before it exits, and Zenoh runs its Python callbacks on
   threads of its own that can outlive their session (measured: a Ctrl-C'd `run` once waited at exit over 10 min
-  for three of them). After an interrupted command has returned and cleaned up, `exit_now` flushes the output,
-  runs the atexit handlers (a process pool's workers are ended there) and leaves with `os._exit`, not waiting for
-  them. (The watchdog and the second signal skip the atexit handlers: they are what may be stuck.)
+  for three of them); and a signal that arrives during that teardown, once Python has reset its handlers, kills
+  the process with the system's default (measured: a peer whose mission had just ended, exit -15). So once any
+  command has returned and cleaned up, `exit_now` flushes the output, runs the atexit handlers (a process pool's
+  workers are ended there) and leaves with `os._exit`, not waiting for them. (The watchdog and the second signal
+  skip the atexit handlers: they are what may be stuck.)
 
 The handlers are installed before the arguments are parsed (a signal during start-up ends the process the same
 way) and restored when `main` returns, so `main` called in a test leaves its process as it found it."""
