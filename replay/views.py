@@ -144,6 +144,10 @@ class MissionView:
             out[node] = state
         return out
 
+    def version_at(self, tick: int) -> int:
+        """The ledger version known at `tick`: after the last epoch ended by then (1: the declaration alone)."""
+        return next((c.version for t, c in reversed(self.progress) if t <= tick), 1)
+
     def blocked_at(self, tick: int) -> set[int]:
         """Cells learnt blocked (beyond the static map) by `tick`."""
         cells: set[int] = set()

@@ -27,7 +27,7 @@ from governor.state.counts import counts_dict, mission_counts
 from governor.state.clock import Clock
 from governor.state.state import State
 from ledger import LedgerError, MCAPStore, Recovery, open_ledger
-from ledger.errors import CorruptLedger, LedgerFileMissing, NotALedger
+from ledger.errors import CorruptLedger, LedgerFileMissing, LedgerUnwritable, NotALedger
 from ledger.mcap.survey import FileSummary, survey
 from replay.errors import ReplayError, VersionOutOfRange
 from replay.facts import fork_records, ledger_facts
@@ -59,6 +59,24 @@ def open_for_reading(path: str) -> tuple[MCAPStore, Recovery]:
         raise UserError(f"{path}: permission denied") from None
 
 
+def create_ledger(path: Path, batch_schema: bytes) -> MCAPStore:
+    """A new ledger file at `path`, made atomically (never over another file: LedgerExists); a folder that
+    cannot take it (read-only, no permission) is one line, exit 2."""
+    try:
+        return MCAPStore.create(path, batch_schema=batch_schema)
+    except LedgerUnwritable as err:
+        raise UserError(f"{path}: cannot write the ledger here ({err.reason})") from None
+
+
+def make_folder(folder: Path) -> None:
+    """Make `folder` (and its parents) for a default ledger path; one line, exit 2, when it cannot be made."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UserError(f"{folder}: cannot make the folder for the ledger ({err.strerror or err}); choose "
+                        f"another --ledger") from None
+
+
 def damage_line(path: str, rec: Recovery) -> str:
     """One line: what is damaged, where, how much is intact."""
     where = f"seq {rec.first_bad_seq}" if rec.first_bad_seq is not None else "its end"
@@ -87,6 +105,15 @@ def answerable(path: str, rec: Recovery, version: int | None) -> None:
 def load_view(path: str, at: int | None = None, epoch: int | None = None) -> MissionView:
     """The view of the ledger at `path` (all of it, its first `at` events, or up to the end of `epoch`). A
     ledger damaged before the view's last event is UserError with exit 3."""
+    view, damage = load_view_of_prefix(path, at, epoch)
+    if damage is not None:
+        raise UserError(damage, EXIT_DAMAGED)
+    return view
+
+
+def load_view_of_prefix(path: str, at: int | None = None, epoch: int | None = None) -> tuple[MissionView, str | None]:
+    """Like `load_view`, but a damaged ledger asked for as a whole gives the view of its intact prefix and the
+    damage line (the caller answers, then exits 3); None when the view is of the whole ledger asked for."""
     store, rec = open_for_reading(path)
     damaged = rec.first_bad_seq is not None
     with store:
@@ -104,11 +131,16 @@ def load_view(path: str, at: int | None = None, epoch: int | None = None) -> Mis
             text = str(err) if path in str(err) else f"{path}: {err}"
             raise UserError(f"ledger damaged: {text}", EXIT_DAMAGED) from None
     if damaged and (at is None and epoch is None):
-        raise UserError(damage_line(path, rec), EXIT_DAMAGED)
+        return view, damage_line(path, rec)
     if damaged:
         print(f"warning: {damage_line(path, rec)}; shown up to version {view.version}, before the damage",
               file=sys.stderr)
-    return view
+    return view, None
+
+
+def prefix_warning(damage: str, what: str) -> None:
+    """The warning line of an answer for the intact prefix of a damaged ledger (the command then exits 3)."""
+    print(f"warning: {damage}; {what} the intact prefix", file=sys.stderr)
 
 
 def rebuilt_or_error(path: str, rec: Recovery, store: MCAPStore, to: int | None, use_snapshots: bool = True) -> Rebuilt:
@@ -265,6 +297,17 @@ def ledger_info(path: str) -> dict[str, Any]:
     return out
 
 
+def mission_end(path: str | os.PathLike[str]) -> str | None:
+    """Why the mission of the (whole, closed) ledger at `path` ended: its MissionEnded reason; None without one."""
+    from governor.events import MissionEnded
+
+    with MCAPStore.open(path, "r") as store:
+        count = store.head().count
+        last = next(iter(store.read(count - 1, count)), None) if count else None
+    event = decode_event(bytes(last.payload)) if last is not None else None
+    return event.reason or "done" if isinstance(event, MissionEnded) else None
+
+
 def _declared(store: MCAPStore) -> dict[str, Any]:
     """The declared stress level and hazard mode (empty when the first event is not a declaration)."""
     first = next(iter(store.read(0, 1)), None)
@@ -314,6 +357,7 @@ def replay_ledger(path: str, to: int | None, use_snapshots: bool, verifier: Seal
         "first_bad_seq": first_bad,
         "forked": forked,
         "authorship": authorship.as_dict() if authorship is not None else _unchecked(held),
+        "mission_ended": _ended(result),
     }
     damage = None
     if not valid:
@@ -321,6 +365,11 @@ def replay_ledger(path: str, to: int | None, use_snapshots: bool, verifier: Seal
         damage = damage_line(path, rec) if rec.first_bad_seq is not None else (
             f"{path}: ledger invalid at seq {first_bad}: {reason}; {first_bad} events intact")
     return Replayed(summary, result, authorship, held, damage)
+
+
+def _ended(result: Rebuilt) -> bool | None:
+    """Whether the mission had ended at the rebuilt version (None before the declaration)."""
+    return result.state.clock.ended if isinstance(result.state, State) else None
 
 
 def _unchecked(held: dict[str, int]) -> dict[str, Any]:

@@ -89,6 +89,7 @@ def _run(args: argparse.Namespace) -> int:
     from forestboard.app.ledgerio import end_reason
 
     summary: dict[str, Any] = {**result.summary(), "ended_reason": end_reason(str(result.ledger))}
+    _warnings(result.ledger, summary["metrics"])
     failed = gate(summary["metrics"], gates)
     if args.json:
         print(json.dumps(summary | {"fail_on": {"gates": list(gates), "failed": failed}}))
@@ -156,6 +157,21 @@ def _fleet_size(text: str) -> int:
     if size < 1:
         raise argparse.ArgumentTypeError(f"a fleet holds at least 1 robot, not {size}")
     return size
+
+
+def _warnings(ledger: str, m: dict[str, object]) -> None:
+    """One warning line on stderr each for what a run that exits 0 should not hide: a mission stopped by the
+    epoch limit with its work unfinished, commitments the auditor found invalid."""
+    from forestboard.app.ledgerio import mission_end
+
+    reason = mission_end(ledger)
+    if reason == "epoch limit reached":
+        print(f"warning: the mission stopped at the epoch limit ({m['epochs']} epochs) with work left undone; "
+              f"see `forestboard audit {ledger}`", file=sys.stderr)
+    if m["invalid"]:
+        print(f"warning: the auditor found {m['invalid']} invalid commitment(s) ({m['invalid_knowable']} knowable, "
+              f"{m['invalid_unforeseeable']} unforeseeable); see `forestboard audit {ledger} --metrics`",
+              file=sys.stderr)
 
 
 def _port(text: str) -> int:

@@ -11,12 +11,15 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
-from forestboard.app.ledgerio import EXIT_DAMAGED, load_view
+from forestboard.app.ledgerio import EXIT_DAMAGED, load_view, load_view_of_prefix, prefix_warning
 from forestboard.errors import UserError
 
 DAMAGE_NOTE = f"A ledger damaged before the last event shown exits {EXIT_DAMAGED}; bad input exits 2."
+PREFIX_NOTE = (f"A damaged ledger is shown up to its damage (its intact prefix), with a warning, and exits "
+               f"{EXIT_DAMAGED}; with --at/--epoch below the damage it exits 0; bad input exits 2.")
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -24,7 +27,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "view", help="serve a finished mission to the Foxglove app for playback",
         description=("Serve LEDGER's mission over Foxglove's WebSocket protocol for playback: connect the Foxglove "
                      "app to ws://HOST:PORT and its time bar plays, pauses and seeks the mission (map, robots, "
-                     "committed paths, task sites by node state, keepouts, log, energy). Runs until Ctrl-C. "
+                     "committed paths, task sites by node state, keepouts, log, energy). Runs until Ctrl-C "
+                     "(exit 130) or SIGTERM "
+                     "(exit 143). "
                      + DAMAGE_NOTE))
     v.add_argument("ledger", metavar="LEDGER", help="ledger file (.mcap) written by forestboard run")
     v.add_argument("--port", type=_port, default=8765, metavar="PORT",
@@ -38,7 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         description=("Write LEDGER's mission as a chunked, indexed MCAP in Foxglove's well-known schemas "
                      "(SceneUpdate, FrameTransforms, Log, and a JSON energy channel with its schema), with "
                      "simulated time as message time, so the Foxglove app opens it with a working time bar. The "
-                     "ledger stays the source of truth: this is a view of it. " + DAMAGE_NOTE))
+                     "ledger stays the source of truth: this is a view of it. " + PREFIX_NOTE))
     e.add_argument("ledger", metavar="LEDGER", help="ledger file (.mcap) written by forestboard run")
     e.add_argument("--foxglove", required=True, metavar="OUT.mcap",
                    help="file to write (replaced if it exists; its folder must exist)")
@@ -49,7 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         description=("Draw LEDGER's mission to a PNG: the map with every robot's driven trajectory, task sites "
                      "coloured by node state, obstacles, learnt-blocked cells and keepouts, beside a Gantt chart "
                      "of the commitments (one row per robot, bars coloured by outcome, lock intervals, repairs "
-                     "marked). " + DAMAGE_NOTE))
+                     "marked). " + PREFIX_NOTE))
     r.add_argument("ledger", metavar="LEDGER", help="ledger file (.mcap) written by forestboard run")
     r.add_argument("--png", required=True, metavar="OUT.png", help="picture to write (its folder must exist)")
     when = r.add_mutually_exclusive_group()
@@ -110,7 +115,7 @@ def check_output(path: str, suffix: str, ledger: str) -> str:
 
 def _export(args: argparse.Namespace) -> int:
     out = check_output(args.foxglove, ".mcap", args.ledger)
-    view = load_view(args.ledger)
+    view, damage = load_view_of_prefix(args.ledger)
     from forestboard.view import foxglove as foxglove_out
 
     try:
@@ -120,18 +125,26 @@ def _export(args: argparse.Namespace) -> int:
     topics = dict(foxglove_out.stream_counts(view))
     print(f"wrote {out}: {n} messages on {len(topics)} topics, simulated time 0–{view.seconds(view.end_tick):.0f} s "
           f"({view.mission}, version {view.version})")
-    return 0
+    return _prefix_exit(damage, f"{out} shows versions 0..{view.version},")
+
+
+def _prefix_exit(damage: str | None, what: str) -> int:
+    """0 for a view of the whole ledger; the warning and exit 3 for a view of a damaged ledger's intact prefix."""
+    if damage is None:
+        return 0
+    prefix_warning(damage, what)
+    return EXIT_DAMAGED
 
 
 def _render(args: argparse.Namespace) -> int:
     out = check_output(args.png, ".png", args.ledger)
     gif = check_output(args.gif, ".gif", args.ledger) if args.gif else None
-    view = load_view(args.ledger, at=args.at, epoch=args.epoch)
+    view, damage = load_view_of_prefix(args.ledger, at=args.at, epoch=args.epoch)
     from forestboard.view import render
 
     try:
         render.png(view, out)
-        frames = render.gif(view, gif, frames=args.frames) if gif else 0
+        frames = render.gif(view, gif, frames=args.frames, progress=_frames_done(gif)) if gif else 0
     except OSError as err:
         raise UserError(f"cannot write the picture ({err.strerror or err})") from None
     counts = render.counts_at(view, view.end_tick)
@@ -143,11 +156,26 @@ def _render(args: argparse.Namespace) -> int:
         print(json.dumps({"png": out, "gif": gif, "frames": frames, "mission": view.mission,
                           "version": view.version, "tick": view.end_tick,
                           "legend": msgspec.to_builtins(counts) if counts is not None else None}))
-        return 0
+        return _prefix_exit(damage, f"the picture shows versions 0..{view.version},")
     done = f", completed {counts.completed} of {counts.task_nodes} task nodes" if counts is not None else ""
     print(f"wrote {out}" + (f" and {gif} ({frames} frames)" if gif else "")
           + f": {view.mission} at tick {view.end_tick}, version {view.version}{done}")
-    return 0
+    return _prefix_exit(damage, f"the picture shows versions 0..{view.version},")
+
+
+def _frames_done(gif: str) -> Callable[[int, int], None]:
+    """Progress of a GIF on stderr: one line a tenth of the way (on a terminal, one line kept up to date)."""
+    tty = sys.stderr.isatty()
+
+    def said(done: int, total: int) -> None:
+        step = max(1, total // 10)
+        if tty:
+            print(f"\rrendering {gif}: frame {done}/{total}", end="\n" if done == total else "", file=sys.stderr,
+                  flush=True)
+        elif done % step == 0 or done == total:
+            print(f"rendering {gif}: frame {done}/{total}", file=sys.stderr, flush=True)
+
+    return said
 
 
 def _view(args: argparse.Namespace) -> int:
@@ -161,13 +189,21 @@ def _view(args: argparse.Namespace) -> int:
     import signal
     import threading
 
+    from forestboard.errors import Terminated
+
     stop = threading.Event()  # Ctrl-C / SIGTERM end the playback loop between two steps, never inside the server
+    received: list[int] = []
+
+    def stopping(signum: int, _frame: object) -> None:
+        received.append(signum)
+        stop.set()
+
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+        signal.signal(sig, stopping)
     try:
         foxglove_out.serve(view, args.port, host=args.host, ready=ready, stop=stop)
-    except KeyboardInterrupt:
-        return 0
     except RuntimeError as err:
         raise UserError(f"cannot serve on {args.host}:{args.port}: {err}") from None
+    if received:  # served until stopped: exit 130 (Ctrl-C) or 143 (SIGTERM), like every command
+        raise Terminated if received[0] == signal.SIGTERM else KeyboardInterrupt
     return 0

@@ -6,7 +6,7 @@ from governor.cycle.policy import ForestMode, GateMode, Policy, RepairMode
 from governor.cycle.sources import Gate, ProposalSource, RepairSource
 from governor.messages import Report
 from governor.cycle.surveys import survey_point
-from governor.state.counts import DIAGNOSTIC_PREFIXES, is_diagnostic
+from governor.model import DIAGNOSTIC_PREFIXES, is_diagnostic
 
 __all__ = [
     "DIAGNOSTIC_PREFIXES",

@@ -41,7 +41,7 @@ from governor.model import BlackboardMode, NodeState
 from governor.proposals import Proposal
 from governor.state.state import State
 from governor.cycle.surveys import SurveySource
-from governor.state.counts import is_diagnostic
+from governor.model import is_diagnostic
 
 
 class DecisionCycle:

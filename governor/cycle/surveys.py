@@ -15,7 +15,16 @@ from __future__ import annotations
 
 import math
 
-from governor.model import Anchor, Attributes, Contract, Node, NodeSpec, NodeState, Trigger, cell_at
+from governor.model import (
+    Anchor,
+    Attributes,
+    Contract,
+    Node,
+    NodeSpec,
+    NodeState,
+    Trigger,
+    cell_at,
+)
 from governor.proposals import ForestDelta, NodeChange, Proposal, ProposalKind
 from governor.state.forest import preds_done
 from governor.state.state import State

@@ -27,15 +27,9 @@ from __future__ import annotations
 
 import msgspec
 
-from governor.model import NodeState
+from governor.model import NodeState, is_diagnostic
 from governor.state.state import State, Undeclared
 
-DIAGNOSTIC_PREFIXES = ("diag.", "scout.")
-
-
-def is_diagnostic(node: str) -> bool:
-    """Nodes inserted by DIAGNOSE proposals (surveys of ungrounded sites, scouts of unknown ground)."""
-    return node.startswith(DIAGNOSTIC_PREFIXES)
 
 
 class MissionCounts(msgspec.Struct, kw_only=True, frozen=True):
