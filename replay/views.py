@@ -6,7 +6,8 @@ energy, the commitments (who, which node, the committed interval and path, the l
 states and task sites as they change, keepouts and site windows as they open and close, the cells learnt blocked,
 and one log line per commit, rejection (with the failing predicates) and repair. The static map (size, cell,
 the obstacles known at start) comes from the mission declaration. Nothing here writes files or draws: this is a
-pure function of the ledger's events, and a ledger whose walk fails is a ViewError, never a partial view."""
+pure function of the ledger's events; a ledger whose walk fails is a ViewError (`forestboard.app.ledgerio`'s
+prefix loader builds the view of a damaged ledger's intact prefix instead, and says so)."""
 
 from __future__ import annotations
 
@@ -14,20 +15,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from governor.events import (
-    BranchBlocked,
-    Committed,
-    EpochEnded,
-    EpochStarted,
-    Event,
-    FeedbackRecorded,
-    InputRejected,
-    MissionDeclared,
-    MissionEnded,
-    NodeTransitioned,
-    ProposalReceived,
-    RepairScoped,
-    RobotLost,
-    VerificationRecorded,
+    BranchBlocked, Committed, EpochEnded, EpochStarted, Event, FeedbackRecorded, InputRejected,
+    MissionDeclared, MissionEnded, NodeTransitioned, ProposalReceived, RepairScoped, RobotLost, VerificationRecorded,
 )
 from governor.fold.evolve import initial_state
 from governor.fold.ledger_fold import LedgerFold
