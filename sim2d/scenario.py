@@ -94,6 +94,9 @@ class Station(msgspec.Struct, frozen=True, kw_only=True):
     pos: Point
 
 
+ROBOT_RADIUS_M = 0.4  # every robot's body is a circle of this radius (the world's pymunk shape, the views' footprint)
+
+
 class Robot(msgspec.Struct, frozen=True, kw_only=True):
     """A robot: capabilities kappa_r, power P_r, energy capacity and reserve, efficiencies eta_r^E / eta_r^T
     (multipliers on the terrain cost: higher means more energy / slower), sensor radius, start pose."""

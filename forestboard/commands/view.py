@@ -41,12 +41,17 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     e = sub.add_parser(
         "export", help="write a mission as a Foxglove MCAP file",
         description=("Write LEDGER's mission as a chunked, indexed MCAP in Foxglove's well-known schemas "
-                     "(SceneUpdate, FrameTransforms, Log, and a JSON energy channel with its schema), with "
-                     "simulated time as message time, so the Foxglove app opens it with a working time bar. The "
+                     "(SceneUpdate, FrameTransforms, Log, and JSON energy, fleet status and progress channels with "
+                     "their schemas), with simulated time as message time, so the Foxglove app opens it with a "
+                     "working time bar. Robots move smoothly: their poses are interpolated between the recorded "
+                     "ones (never past the last), headings along the motion. The "
                      "ledger stays the source of truth: this is a view of it. " + PREFIX_NOTE))
     e.add_argument("ledger", metavar="LEDGER", help="ledger file (.mcap) written by forestboard run")
     e.add_argument("--foxglove", required=True, metavar="OUT.mcap",
                    help="file to write (replaced if it exists; its folder must exist)")
+    e.add_argument("--pose-hz", type=_hz, default=5.0, metavar="HZ",
+                   help="robot poses per second of simulated time, interpolated on the straight line between "
+                        "two recorded poses (default 5; 0: the recorded poses alone, once per epoch)")
     e.set_defaults(handler=_export)
 
     r = sub.add_parser(
@@ -91,6 +96,16 @@ def _count(text: str) -> int:
     return _int(text, 0, 2**62, "value")
 
 
+def _hz(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"poses per second must be a number, got {text!r}") from None
+    if not 0 <= value <= 100:
+        raise argparse.ArgumentTypeError(f"poses per second must be in 0..100, got {text}")
+    return value
+
+
 def _frames(text: str) -> int:
     return _int(text, 2, 600, "frames")
 
@@ -119,10 +134,10 @@ def _export(args: argparse.Namespace) -> int:
     from forestboard.view import foxglove as foxglove_out
 
     try:
-        n = foxglove_out.export(view, out)
+        n = foxglove_out.export(view, out, pose_hz=args.pose_hz)
     except OSError as err:
         raise UserError(f"{out}: cannot write ({err.strerror or err})") from None
-    topics = dict(foxglove_out.stream_counts(view))
+    topics = dict(foxglove_out.stream_counts(view, pose_hz=args.pose_hz))
     print(f"wrote {out}: {n} messages on {len(topics)} topics, simulated time 0–{view.seconds(view.end_tick):.0f} s "
           f"({view.mission}, version {view.version})")
     return _prefix_exit(damage, f"{out} shows versions 0..{view.version},")

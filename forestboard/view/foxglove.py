@@ -9,9 +9,12 @@ schemas; no protocol is written by hand here). Both draw the same message stream
 - `/map/constraints` (SceneUpdate): keepouts and site windows while they are in force;
 - `/sites` (SceneUpdate): task sites, coloured by node state, whenever a state changes;
 - `/paths` (SceneUpdate): the committed paths (line strips) from commit until the commitment ends;
-- `/robots` (SceneUpdate, frame-locked to each robot's frame) and `/tf` (FrameTransforms map → robot);
+- `/robots` (SceneUpdate, frame-locked to each robot's frame: a footprint of the robot's size, an arrow along
+  its heading, its name) and `/tf` (FrameTransforms map → robot, turned by the heading; interpolated at 5 Hz of
+  simulated time between recorded poses, never past the last: forestboard/view/fleet.py);
 - `/log` (Log): one entry per commit, rejection (with the failing predicates), repair and other incidents;
 - `/energy` (JSON with a described schema): every robot's energy, one field per robot, for the Plot panel;
+- `/robots/status` (JSON): per robot its state, energy %, current node and queue, for a fleet panel;
 - `/progress` (JSON, forestboard.view.progress_channel): the mission's counts at the end of every epoch.
 
 Every scene message carries the whole of its topic's state (delete-all, then the entities), so a seek shows the
@@ -39,45 +42,34 @@ from foxglove.websocket import (
     PlaybackStatus,
 )
 
-from forestboard.view import palette
+from forestboard.view import fleet, palette
 from forestboard.view.progress_channel import progress_record, progress_schema
 from replay.views import MissionView
 
 SCENE_TOPICS = ("/map", "/map/blocked", "/map/constraints", "/sites", "/paths", "/robots")
-TOPICS = (*SCENE_TOPICS, "/tf", "/log", "/energy", "/progress")
-ENERGY_SCHEMA_TITLE = "forestboard.RobotEnergy"
+TOPICS = (*SCENE_TOPICS, "/tf", "/log", "/energy", "/robots/status", "/progress")
 LEVELS = {"info": fm.LogLevel.Info, "warning": fm.LogLevel.Warning, "error": fm.LogLevel.Error}
 FRAME = "map"
 
 Stream = list[tuple[int, str, Any]]  # (log time ns, topic, message), in time order
 
 
-def energy_schema(view: MissionView) -> dict[str, Any]:
-    """The JSON schema of `/energy`: the tick, the simulated time, and one number per robot."""
-    props: dict[str, Any] = {
-        "tick": {"type": "integer", "description": "simulation tick"},
-        "time_s": {"type": "number", "description": "simulated time in seconds"},
-    }
-    for r in view.robots:
-        props[r] = {"type": "number", "description": f"energy left on robot {r} (scenario energy unit)"}
-    return {"title": ENERGY_SCHEMA_TITLE, "type": "object", "properties": props,
-            "required": ["tick", "time_s", *view.robots]}
-
-
 def _channels(view: MissionView, ctx: foxglove.Context) -> dict[str, Any]:
     chans: dict[str, Any] = {t: fc.SceneUpdateChannel(t, context=ctx) for t in SCENE_TOPICS}
     chans["/tf"] = fc.FrameTransformsChannel("/tf", context=ctx)
     chans["/log"] = fc.LogChannel("/log", context=ctx)
-    chans["/energy"] = foxglove.Channel("/energy", schema=energy_schema(view), context=ctx)
+    chans["/energy"] = foxglove.Channel("/energy", schema=fleet.energy_schema(view), context=ctx)
+    chans["/robots/status"] = foxglove.Channel("/robots/status", schema=fleet.status_schema(), context=ctx)
     chans["/progress"] = foxglove.Channel("/progress", schema=progress_schema(), context=ctx)
     return chans
 
 
-def export(view: MissionView, out_path: str) -> int:
-    """Write the view as a chunked, indexed MCAP at `out_path` (replacing it); returns the messages written."""
+def export(view: MissionView, out_path: str, *, pose_hz: float = fleet.POSE_HZ) -> int:
+    """Write the view as a chunked, indexed MCAP at `out_path` (replacing it); returns the messages written.
+    `pose_hz`: interpolated robot poses per simulated second (0: the recorded poses alone)."""
     ctx = foxglove.Context()
     chans = _channels(view, ctx)
-    stream = build_stream(view)
+    stream = build_stream(view, pose_hz=pose_hz)
     with foxglove.open_mcap(out_path, allow_overwrite=True, context=ctx) as writer:
         writer.write_metadata("forestboard", {
             "mission": view.mission, "scenario": view.scenario, "seed": str(view.seed), "method": view.method,
@@ -183,14 +175,18 @@ def _paths(view: MissionView, tick: int, ns: int) -> fm.SceneUpdate:
 
 
 def _robots(view: MissionView, ns: int) -> fm.SceneUpdate:
-    ents = []
+    """Each robot in its own frame (turned by its heading): a footprint of its body's size, an arrow along its
+    heading (+x of its frame) and its name."""
+    ents, d = [], 2 * fleet.FOOTPRINT_RADIUS_M
     for r in view.robots:
         colour = _colour(palette.robot_colour(view.robots, r))
-        body = fm.CylinderPrimitive(pose=_pose(0, 0, 0.4), size=fm.Vector3(x=1.2, y=1.2, z=0.8), bottom_scale=1,
+        body = fm.CylinderPrimitive(pose=_pose(0, 0, 0.2), size=fm.Vector3(x=d, y=d, z=0.4), bottom_scale=1,
                                     top_scale=1, color=colour)
-        label = fm.TextPrimitive(pose=_pose(0, 0, 1.4), billboard=True, font_size=16, scale_invariant=True,
+        arrow = fm.ArrowPrimitive(pose=_pose(0, 0, 0.45), shaft_length=d * 0.6, shaft_diameter=d * 0.12,
+                                  head_length=d * 0.4, head_diameter=d * 0.3, color=_colour("#000000"))
+        label = fm.TextPrimitive(pose=_pose(0, 0, 1.0), billboard=True, font_size=16, scale_invariant=True,
                                  color=colour, text=r)
-        ents.append(_entity(ns, f"robot/{r}", frame=r, cylinders=[body], texts=[label]))
+        ents.append(_entity(ns, f"robot/{r}", frame=r, cylinders=[body], arrows=[arrow], texts=[label]))
     return _update(ns, ents)
 
 
@@ -213,14 +209,15 @@ SCENES: dict[str, Callable[[MissionView, int, int], fm.SceneUpdate]] = {
 }
 
 
-def build_stream(view: MissionView) -> Stream:
-    """Every message of the view, in time order (a stable order within one tick)."""
+def build_stream(view: MissionView, *, pose_hz: float = fleet.POSE_HZ) -> Stream:
+    """Every message of the view, in time order (a stable order within one tick); robot poses interpolated at
+    `pose_hz` per simulated second between recorded ones (0: recorded poses alone; forestboard/view/fleet.py)."""
     out: list[tuple[int, int, str, Any]] = []
     t0 = _ns(view, 0)
     out += [(t0, 0, "/map", _map(view, t0)), (t0, 0, "/robots", _robots(view, t0))]
     for topic, ticks in _ticks(view).items():
         out += [(_ns(view, t), 1, topic, SCENES[topic](view, t, _ns(view, t))) for t in sorted(ticks)]
-    out += _motion(view)
+    out += _motion(view, pose_hz)
     out += [(_ns(view, t), 2, "/progress", progress_record(t, view.seconds(t), c)) for t, c in view.progress]
     for line in view.logs:
         ns = _ns(view, line.tick)
@@ -230,24 +227,27 @@ def build_stream(view: MissionView) -> Stream:
     return [(t, topic, msg) for t, _, topic, msg in out]
 
 
-def _motion(view: MissionView) -> list[tuple[int, int, str, Any]]:
-    """Per reported tick: one FrameTransforms (map → each robot) and one energy record for every robot."""
-    at: dict[int, dict[str, Any]] = defaultdict(dict)
-    for robot, poses in view.poses.items():
-        for p in poses:
-            at[p.tick][robot] = p
+def _motion(view: MissionView, pose_hz: float) -> list[tuple[int, int, str, Any]]:
+    """FrameTransforms (map → each robot placed then, turned by its heading) at every pose sample; at every
+    reported tick, one energy record and one fleet status."""
     out: list[tuple[int, int, str, Any]] = []
-    latest: dict[str, Any] = {}
-    for tick in sorted(at):
-        latest.update(at[tick])
-        ns, stamp = _ns(view, tick), _stamp(_ns(view, tick))
+    for ns, samples in fleet.pose_samples(view, pose_hz):
+        stamp = _stamp(ns)
         tfs = [fm.FrameTransform(timestamp=stamp, parent_frame_id=FRAME, child_frame_id=r,
-                                 translation=fm.Vector3(x=p.x, y=p.y, z=0.0), rotation=fm.Quaternion(w=1.0))
-               for r, p in sorted(latest.items())]
+                                 translation=fm.Vector3(x=x, y=y, z=0.0), rotation=_turn(heading))
+               for r, x, y, heading in samples]
         out.append((ns, 2, "/tf", fm.FrameTransforms(transforms=tfs)))
-        energy = {"tick": tick, "time_s": view.seconds(tick)} | {r: p.energy for r, p in sorted(latest.items())}
+    for ns, status in fleet.status_records(view):
+        tick = status["tick"]
+        energy = {"tick": tick, "time_s": status["time_s"]} | {r["id"]: r["energy"] for r in status["robots"]}
         out.append((ns, 2, "/energy", energy))
+        out.append((ns, 2, "/robots/status", status))
     return out
+
+
+def _turn(heading: float) -> fm.Quaternion:
+    x, y, z, w = fleet.heading_quaternion(heading)
+    return fm.Quaternion(x=x, y=y, z=z, w=w)
 
 
 # --- playback server ----------------------------------------------------------------------------------------
@@ -388,9 +388,9 @@ def live_server(view: MissionView, port: int, *, host: str = "127.0.0.1",
     return server, lambda t, topic, msg: keep[1][topic].log(msg, log_time=t)
 
 
-def stream_counts(view: MissionView) -> Iterator[tuple[str, int]]:
+def stream_counts(view: MissionView, *, pose_hz: float = fleet.POSE_HZ) -> Iterator[tuple[str, int]]:
     """(topic, messages) of the view's stream, for a summary line."""
     counts: dict[str, int] = defaultdict(int)
-    for _, topic, _ in build_stream(view):
+    for _, topic, _ in build_stream(view, pose_hz=pose_hz):
         counts[topic] += 1
     yield from sorted(counts.items())

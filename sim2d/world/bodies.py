@@ -21,7 +21,7 @@ import numpy as np
 import numpy.typing as npt
 import pymunk
 
-from sim2d.scenario import Cell, Rect, Robot, Task
+from sim2d.scenario import ROBOT_RADIUS_M, Cell, Rect, Robot, Task
 from sim2d.world.records import Event, Record
 
 STATIC_CAT = 0b01
@@ -91,7 +91,7 @@ def kinematic_bot(space: pymunk.Space, robot: Robot) -> Bot:
     """Add the robot's kinematic circle (colliding with nothing) to the space; its state at the start pose."""
     body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
     body.position = robot.start
-    shape = pymunk.Circle(body, 0.4)
+    shape = pymunk.Circle(body, ROBOT_RADIUS_M)
     shape.filter = pymunk.ShapeFilter(categories=0, mask=0)
     space.add(body, shape)
     return Bot(robot, body)

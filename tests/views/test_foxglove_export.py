@@ -55,7 +55,7 @@ def test_the_file_is_chunked_indexed_and_uses_foxglove_schemas(exported: Path) -
             described = json.loads(schema.data)
             assert described["type"] == "object" and described["properties"], "an undescribed JSON schema"
     assert set(by_topic) == {"/map", "/map/blocked", "/map/constraints", "/sites", "/paths", "/robots", "/tf",
-                             "/log", "/energy", "/progress"}
+                             "/log", "/energy", "/robots/status", "/progress"}
 
 
 def test_log_entries_match_the_ledgers_commits_rejections_and_repairs(exported: Path, factory_events: list) -> None:
@@ -74,16 +74,19 @@ def test_poses_and_energy_follow_the_feedback_in_simulated_time(exported: Path, 
     feedback = [ev for _, ev in factory_events if isinstance(ev, FeedbackRecorded)]
     ticks = {0} | {ev.tick for ev in feedback}
     tick_ns = int(factory_view.tick_s * 1e9)
-    assert sorted(t for t, _ in by_topic["/tf"]) == sorted(t * tick_ns for t in ticks)
+    assert {t * tick_ns for t in ticks} <= {t for t, _ in by_topic["/tf"]}  # every recorded pose is there
+    assert sorted(t for t, _ in by_topic["/energy"]) == sorted(t * tick_ns for t in ticks)
     assert summary.statistics.message_end_time == factory_view.end_tick * tick_ns  # the mission end
-    schema = json.loads(next(s.data for s in summary.schemas.values() if s.encoding == "jsonschema"))
+    schema = json.loads(next(s.data for s in summary.schemas.values()
+                             if s.encoding == "jsonschema" and json.loads(s.data)["title"] == "forestboard.RobotEnergy"))
     records = [json.loads(data) for _, data in by_topic["/energy"]]
     for record in records:
         jsonschema.validate(record, schema)
     last = feedback[-1]
     at_last = next(r for r in records if r["tick"] == last.tick)
     assert at_last[last.robot] == pytest.approx(last.energy)
-    # one FrameTransform per robot in every /tf message (FrameTransforms.transforms = field 1)
+    # one FrameTransform per robot in every /tf message (FrameTransforms.transforms = field 1): in a lockstep
+    # factory mission every robot reports at every epoch, so every robot is placed at every pose time
     assert all(len(proto_fields(data)[1]) == len(factory_view.robots) for _, data in by_topic["/tf"])
 
 
