@@ -61,6 +61,12 @@ def pose_samples(view: MissionView, hz: float = POSE_HZ) -> list[tuple[int, list
     return [(t, _dedup(at[t])) for t in sorted(at)]
 
 
+def poses_known_until(view: MissionView) -> int:
+    """The log time (ns) of the latest robot report: every pose sample up to it is final (a later report only
+    adds samples after it, as long as the robots report together, as they do in lockstep)."""
+    return max((_ns(view, ps[-1].tick) for ps in view.poses.values() if ps), default=0)
+
+
 def _dedup(samples: list[Sample]) -> list[Sample]:
     """One sample per robot (the last one given: two records of a robot at one tick keep the later)."""
     return sorted({s[0]: s for s in samples}.values())

@@ -8,7 +8,10 @@ call from the ledger being written and hands them over. A streaming thread folds
 costs the governor a bounded share of the machine) and sends each message it has not sent yet, up to the tick
 the view has reached: a scene message carries the whole of its topic's state at its tick, so an earlier tick's
 message never changes when later events arrive. The messages at the last tick follow on the next rebuild, and
-everything when the mission ends. A client that subscribes late gets the latest message of each topic it
+everything when the mission ends. The stream also waits for the robots: a pose between two reports is only
+known once the second report is in (forestboard/view/fleet.py never places a robot past its last report), so
+the stream runs up to the robots' latest report, under one epoch behind the mission, and every robot moves
+smoothly in it too. A client that subscribes late gets the latest message of each topic it
 subscribes to at once."""
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from forestboard.view.fleet import poses_known_until
 from replay.views import MissionView, build_view
 
 MIN_INTERVAL_S = 0.25  # at most four rebuilds a second
@@ -85,7 +89,8 @@ class LiveStream:
 
     def _send(self, view: MissionView, final: bool) -> None:
         stream = self._build(view)
-        upto = max((t for t, _, _ in stream), default=-1) if final else _ns(view, view.end_tick) - 1
+        upto = (max((t for t, _, _ in stream), default=-1) if final
+                else min(_ns(view, view.end_tick) - 1, poses_known_until(view)))
         for t, topic, msg in stream:
             if self.sent_ns < t <= upto:
                 self.log(t, topic, msg)
@@ -115,3 +120,6 @@ class _Subscriptions:
         with self.live.lock:
             self.live.backfill.add(channel.topic)
             self.live.lock.notify()
+
+    def on_unsubscribe(self, client: Any, channel: Any) -> None:
+        return None  # nothing to undo: the stream sends every channel to whoever subscribed

@@ -1,12 +1,13 @@
 """`run --foxglove`: a mission streamed live to the Foxglove app while it runs. A client speaking Foxglove's
 WebSocket protocol (subprotocol `foxglove.sdk.v1`) on loopback sees the advertised channels and receives the map,
-the sites, the robots' transforms and the log while the mission is held at an epoch's end, then the rest; the
+the sites, the robots' transforms (interpolated between reports, too) and the log while the mission is held at an epoch's end, then the rest; the
 ledger is the one the run writes without the stream."""
 
 from __future__ import annotations
 
 import json
 import socket
+import struct
 import threading
 from pathlib import Path
 from typing import Any
@@ -60,9 +61,15 @@ def test_a_foxglove_client_receives_the_mission_while_it_runs(tmp_path: Path) ->
         assert mission.is_alive() and held in ([], [HELD_EPOCH])
         assert b"obstacles" in _data(frames, 1)[0]
         seen.set()
-        _, rest = _collect(ws, lambda o, f: _data(f, 4) and len(_data(f, 3)) >= 20 or not mission.is_alive(),
+        _, rest = _collect(ws, lambda o, f: _data(f, 4) and len(_data(f, 3)) >= 250 or not mission.is_alive(),
                            timeout=60)
         assert _data(frames + rest, 4) and _data(frames + rest, 5)  # log entries and committed paths came live
+        tf_times = [struct.unpack_from("<Q", f, 5)[0] for f in frames + rest
+                    if f[0] == 1 and struct.unpack_from("<I", f, 1)[0] == 3]  # MessageData: sub id, log time
+        tf_times = sorted(set(tf_times))
+        assert tf_times[-1] >= 40_000_000_000, "too little of the mission came live to judge its poses"
+        gaps = [b - a for a, b in zip(tf_times, tf_times[1:], strict=False)]
+        assert max(gaps) <= 200_000_000, f"poses came live with a gap of {max(gaps) / 1e9} s (under 5 Hz)"
     mission.join(timeout=60)
     assert held == [HELD_EPOCH] and not mission.is_alive()  # it waited there, then went on to its end
     oracle = json.loads((Path(__file__).parents[2] / "bench" / "oracle_heads.json").read_text())
