@@ -185,10 +185,10 @@ def drive_mission(scn: Scenario, decl: MissionDeclared, cycle: Any, robot_bids: 
     in-process agent's own; `method` names the method the result reports (default the declared one); `store_hook`
     is handed the new ledger's store before anything is written; `fleet_size` as for `run_mission`; `default`
     names the run when `path` is the default one (a name another run took meanwhile moves on, see _new_ledger)."""
+    launch = Launch(peers, agent, fleet_size, [r.id for r in decl.robots], backend)  # a bad grouping: no file made
     store, path = _new_ledger(path, default)
     if store_hook is not None:
         store_hook(store)
-    launch = Launch(peers, agent, fleet_size, [r.id for r in decl.robots], backend)
     live = None
     try:
         journal = Journal(store, snapshot_every=1000)
