@@ -19,6 +19,7 @@ import argparse
 import os
 import random
 import signal
+import re
 import socket
 import statistics
 import subprocess
@@ -30,6 +31,8 @@ from pathlib import Path
 FB = [sys.executable, "-m", "forestboard"]
 TARGETS = ("run", "governor", "peer", "router", "view")
 EXPECTED = {signal.SIGINT: 130, signal.SIGTERM: 143}
+# the lines a participant prints every 5 s while it waits (forestboard.app.waiting), apart from the stop's one line
+WAIT_NOTE = re.compile(r"waiting for |looking for a mission|has not moved for |no ledger event for ")
 
 
 class Round:
@@ -170,7 +173,8 @@ def _check(r: Round, limit: float, kids: set[int], work: Path, ledger: Path | No
     if r.code != EXPECTED[r.sig]:
         r.problems.append(f"exit {r.code}: {' | '.join(err.strip().splitlines()[-3:])}")
     lines = [x for x in err.strip().splitlines() if ": --insecure: " not in x and not x.startswith(("router ",
-                                                                                                   "serving "))]
+                                                                                                   "serving "))
+             and not WAIT_NOTE.search(x)]  # what a slow start is waiting for (every 5 s) is not the stop's line
     if "Traceback" in err or len(lines) > 1:
         r.problems.append("stderr: " + " | ".join(lines[-3:]))
     left = [k for k in kids if alive(k)]

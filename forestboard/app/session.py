@@ -186,7 +186,11 @@ def drive_mission(scn: Scenario, decl: MissionDeclared, cycle: Any, robot_bids: 
     is handed the new ledger's store before anything is written; `fleet_size` as for `run_mission`; `default`
     names the run when `path` is the default one (a name another run took meanwhile moves on, see _new_ledger)."""
     launch = Launch(peers, agent, fleet_size, [r.id for r in decl.robots], backend)  # a bad grouping: no file made
-    store, path = _new_ledger(path, default)
+    try:
+        store, path = _new_ledger(path, default)
+    except BaseException:
+        launch.close()  # nothing started yet: its temporary files go
+        raise
     if store_hook is not None:
         store_hook(store)
     live = None

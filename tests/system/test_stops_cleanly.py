@@ -32,7 +32,8 @@ def finished(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_a_signal_ends_the_command_cleanly(target: str, sig: signal.Signals, finished: Path,
                                            tmp_path: Path) -> None:
     scenario = "medium" if target in ("governor", "peer") else "factory"  # a few robots: medium runs long enough
-    r = bench_stop.one_round(target, sig, tmp_path, limit=5.0, finished=finished, scenario=scenario)
+    # the 5 s bound is bench_stop's, on purpose loaded; here a hang check that a busy CI machine cannot fail
+    r = bench_stop.one_round(target, sig, tmp_path, limit=15.0, finished=finished, scenario=scenario)
     if r.skipped:
         pytest.skip("the mission ended before the signal")
     assert r.problems == [] and r.code == bench_stop.EXPECTED[sig], (r.problems, r.code)
